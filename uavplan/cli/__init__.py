@@ -1,0 +1,108 @@
+"""The ``uavplan`` command line: a thin layer, one module per command.
+
+Each command lives in ``uavplan/cli/cmd_<name>.py`` and defines ``NAME``, ``HELP``,
+``DESCRIPTION`` (with an example), ``ORDER`` (its place in ``--help``), ``add_arguments(parser)``
+and ``run(args) -> int``. The commands are discovered here, so adding one touches no other
+file. A command parses, makes one library call, prints or writes.
+
+Exit codes: 0 ok, 1 the plan is infeasible or a vehicle failed, 2 bad input, 3 link failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import pkgutil
+import sys
+
+from uavplan.errors import EXIT_INPUT, UavplanError
+
+EPILOG = """\
+exit codes: 0 ok, 1 plan infeasible or a vehicle failed, 2 bad input, 3 link failure
+
+typical workflow:
+  uavplan validate missions/paper-43.toml
+  uavplan plan missions/paper-43.toml -o out/
+  uavplan simulate out/plan.json --cycles 20
+  uavplan upload out/ --connect udpin:127.0.0.1:14550
+"""
+
+
+def _command_modules():
+    import uavplan.cli as pkg
+
+    mods = []
+    for info in pkgutil.iter_modules(pkg.__path__):
+        if info.name.startswith("cmd_"):
+            mods.append(importlib.import_module(f"uavplan.cli.{info.name}"))
+    mods.sort(key=lambda m: (getattr(m, "ORDER", 100), m.NAME))
+    return mods
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with our bad-input code and an ``error:`` line."""
+
+    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(EXIT_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="uavplan",
+        description=(
+            "Plan balanced persistent-monitoring patrols for a fleet of multirotor UAVs, "
+            "turn them into PX4/ArduPilot missions, and upload and verify them over MAVLink."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=_version())
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress details to stderr")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for mod in _command_modules():
+        p = sub.add_parser(
+            mod.NAME,
+            help=mod.HELP,
+            description=getattr(mod, "DESCRIPTION", mod.HELP),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"uavplan {version('uavplan')}"
+    except PackageNotFoundError:  # running from a source tree
+        return "uavplan (source)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s: %(message)s",
+    )
+    logging.captureWarnings(True)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return EXIT_INPUT
+    try:
+        return int(args._run(args) or 0)
+    except UavplanError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return exc.exit_code
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
