@@ -64,3 +64,75 @@ class MissionItem:
     def y_int(self) -> int:
         """Longitude as MISSION_ITEM_INT carries it (degE7)."""
         return int(round(self.y_lon * 1e7))
+
+
+FIRMWARES = ("px4", "ardupilot")
+
+
+@dataclass(frozen=True)
+class Mission:
+    """One vehicle's mission in the internal form (``items`` has no home slot).
+
+    ``home`` is (lat, lon, alt_amsl_m) of the base. ``params`` are vehicle parameters the mission
+    relies on (ArduPilot continuous swap legs need ``MIS_OPTIONS=4`` and ``DISARM_DELAY=0``).
+    """
+
+    uav_id: int
+    firmware: str
+    home: tuple[float, float, float]
+    items: tuple[MissionItem, ...]
+    params: tuple[tuple[str, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.firmware not in FIRMWARES:
+            raise ValueError(f"mission for UAV {self.uav_id}: firmware must be one of {FIRMWARES}, got {self.firmware!r}")
+
+    def wire_items(self) -> list[MissionItem]:
+        """The items as they go to the vehicle: ArduPilot gets home at seq 0, PX4 does not."""
+        from dataclasses import replace
+
+        out: list[MissionItem] = []
+        if self.firmware == "ardupilot":
+            lat, lon, alt = self.home
+            out.append(
+                MissionItem(
+                    seq=0,
+                    command=mavlink.MAV_CMD_NAV_WAYPOINT,
+                    frame=mavlink.MAV_FRAME_GLOBAL,
+                    x_lat=lat,
+                    y_lon=lon,
+                    z_m=alt,
+                )
+            )
+        base = len(out)
+        for i, it in enumerate(self.items):
+            out.append(replace(it, seq=base + i))
+        return out
+
+    @classmethod
+    def from_wire(
+        cls,
+        items: list[MissionItem],
+        firmware: str,
+        uav_id: int = 1,
+        home: tuple[float, float, float] | None = None,
+        params: tuple[tuple[str, float], ...] = (),
+    ) -> "Mission":
+        """Inverse of ``wire_items``: strip ArduPilot's home slot (its position becomes ``home``)."""
+        from dataclasses import replace
+
+        items = list(items)
+        if firmware == "ardupilot" and items:
+            h = items[0]
+            if home is None:
+                home = (h.x_lat, h.y_lon, h.z_m)
+            items = items[1:]
+        if home is None:
+            home = (0.0, 0.0, 0.0)
+        return cls(
+            uav_id=uav_id,
+            firmware=firmware,
+            home=home,
+            items=tuple(replace(it, seq=i) for i, it in enumerate(items)),
+            params=params,
+        )
