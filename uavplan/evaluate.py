@@ -1,0 +1,347 @@
+"""The model's equations (SPEC §2–5): one path, or a whole population at once.
+
+A ``RouteProblem`` is one UAV's share: its nodes (local indices 1..m, 0 is the base), their
+periods, K, the fleet's speed and swap time, the planner weights and a bound timing model.
+Paths are integer arrays of local indices with the base at both ends.
+
+``evaluate_population`` is the vectorised form the planners call (arrays of shape (P, K)); it
+has no Python loop over individuals. ``evaluate_path`` is an independent scalar form written
+straight from the SPEC, used as the reference in tests and for reporting one path.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from uavplan.errors import RouteError
+from uavplan.timing import BoundTiming
+
+# Paths whose difficulty is +inf rank after every finite one (SPEC §3 fix): their search cost is
+# offset by this much, and ordered among themselves by flight time and overdue penalty.
+INFEASIBLE_OFFSET = 1e12
+# Revisit gaps may exceed their period by float rounding only.
+TIME_TOL_S = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class RouteProblem:
+    """One UAV's planning problem (SPEC §2). ``node_ids[j-1]`` is local index j."""
+
+    node_ids: tuple[int, ...]
+    pos_xy: np.ndarray  # (m+1, 2), row 0 = base
+    period_s: np.ndarray  # (m,)
+    steps: int  # K
+    speed_mps: float
+    swap_s: float
+    timing: BoundTiming
+    beta: float = 0.007
+    gamma1: float = 0.001
+    gamma2: float = 1000.0
+    endurance_s: float | None = None
+    objective: str = "full"  # "full" = C + γ1 S + γ2 W; "flight-time" = γ1 S + γ2 W
+    t_is0: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        m = len(self.node_ids)
+        if m < 1:
+            raise ValueError("route problem: needs at least one node")
+        if self.steps < m + 2:
+            raise ValueError(f"route problem: steps = {self.steps} is too small for {m} nodes (needs >= {m + 2})")
+        if self.objective not in ("full", "flight-time"):
+            raise ValueError(f"route problem: objective must be 'full' or 'flight-time', got {self.objective!r}")
+        object.__setattr__(self, "t_is0", np.asarray(self.timing.base_to_node_s(), dtype=float))
+
+    @property
+    def m(self) -> int:
+        return len(self.node_ids)
+
+    @classmethod
+    def from_scenario(cls, scen, node_ids: Sequence[int] | None = None, steps: int | None = None, objective: str | None = None) -> "RouteProblem":
+        """The problem of one UAV flying ``node_ids`` (default: all nodes) of a ``Scenario``."""
+        ids = tuple(scen.node_ids if node_ids is None else node_ids)
+        pos = scen.positions_xy(ids)
+        fl, pl = scen.fleet, scen.planner
+        return cls(
+            node_ids=ids,
+            pos_xy=pos,
+            period_s=scen.periods(ids),
+            steps=fl.steps if steps is None else steps,
+            speed_mps=fl.speed_mps,
+            swap_s=fl.swap_s,
+            timing=scen.timing.bind(pos, fl.speed_mps, fl.altitude_m),
+            beta=pl.beta,
+            gamma1=pl.gamma1,
+            gamma2=pl.gamma2,
+            endurance_s=fl.endurance_s,
+            objective=pl.objective if objective is None else objective,
+        )
+
+    # ---- conversions between node ids (what users see) and local indices (what solvers use)
+
+    def path_from_route(self, route_ids: Sequence[int]) -> np.ndarray:
+        """Local-index path (base at both ends) for a route of node ids (the interior steps)."""
+        index = {nid: j for j, nid in enumerate(self.node_ids, start=1)}
+        out = [0]
+        for k, nid in enumerate(route_ids, start=1):
+            if nid not in index:
+                raise RouteError(f"route step {k}: node {nid} is not one of this UAV's nodes ({_fmt_ids(self.node_ids)})")
+            out.append(index[nid])
+        out.append(0)
+        return np.asarray(out, dtype=np.int64)
+
+    def route_from_path(self, path: Sequence[int]) -> list[int]:
+        """Node ids of a path's interior steps."""
+        return [self.node_ids[int(j) - 1] for j in list(path)[1:-1]]
+
+
+def _fmt_ids(ids) -> str:
+    ids = list(ids)
+    return ", ".join(map(str, ids[:12])) + (" …" if len(ids) > 12 else "")
+
+
+def check_path(problem: RouteProblem, path: Sequence[int]) -> None:
+    """Raise ``RouteError`` unless ``path`` is valid (SPEC §2), naming the first broken rule."""
+    p = [int(v) for v in path]
+    K, m = problem.steps, problem.m
+    if len(p) != K:
+        raise RouteError(f"route has {len(p) - 2} interior steps, expected {K - 2} (steps = {K})")
+    if p[0] != 0 or p[-1] != 0:
+        raise RouteError("route must start and end at the base")
+    for k in range(1, K - 1):
+        if not 1 <= p[k] <= m:
+            raise RouteError(f"route step {k}: the base (or an unknown node) cannot stand in the interior")
+        if p[k] == p[k - 1]:
+            raise RouteError(f"route steps {k - 1} and {k}: node {problem.node_ids[p[k] - 1]} twice in a row")
+    missing = sorted(set(range(1, m + 1)) - set(p[1:-1]))
+    if missing:
+        raise RouteError(f"route does not visit node(s) {_fmt_ids(problem.node_ids[j - 1] for j in missing)}")
+
+
+def is_valid_population(problem: RouteProblem, paths: np.ndarray) -> np.ndarray:
+    """(P,) bool: which rows are valid paths (vectorised ``check_path``)."""
+    paths = np.asarray(paths)
+    m = problem.m
+    ok = (paths.shape[1] == problem.steps) & (paths[:, 0] == 0) & (paths[:, -1] == 0)
+    interior = paths[:, 1:-1]
+    ok &= ((interior >= 1) & (interior <= m)).all(axis=1)
+    ok &= (paths[:, 1:] != paths[:, :-1]).all(axis=1)
+    counts = np.zeros((paths.shape[0], m + 1), dtype=np.int64)
+    np.add.at(counts, (np.arange(paths.shape[0])[:, None], np.clip(interior, 0, m)), 1)
+    ok &= (counts[:, 1:] > 0).all(axis=1)
+    return ok
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class PathEval:
+    """Every figure of one path (SPEC §2–5); per-node arrays are indexed like ``node_ids``."""
+
+    path: tuple[int, ...]  # local indices, base at both ends
+    flight_time_s: float  # S
+    loop_period_s: float  # S + Δ
+    max_revisit_s: tuple[float, ...]  # R_i
+    f_k_s: tuple[float, ...]  # f_K,i = S − τ_m
+    waiting_factors: tuple[float, ...]  # V_i
+    mean_waiting_factor: float
+    variance_waiting_factor: float  # population variance
+    difficulty: float  # C (+inf when V̄ + βσ² <= 0)
+    overdue_penalty: float  # W
+    objective: float  # J (per the problem's objective)
+    feasible: bool
+
+
+@dataclass(frozen=True)
+class PopulationEval:
+    """The same figures for a population, as arrays with a leading (P,) axis."""
+
+    flight_time_s: np.ndarray  # (P,)
+    max_revisit_s: np.ndarray  # (P, m)
+    f_k_s: np.ndarray  # (P, m)
+    waiting_factors: np.ndarray  # (P, m)
+    mean_waiting_factor: np.ndarray
+    variance_waiting_factor: np.ndarray
+    difficulty: np.ndarray
+    overdue_penalty: np.ndarray
+    objective: np.ndarray
+    feasible: np.ndarray
+    cost: np.ndarray  # what searches minimise: objective, with +inf C ranked last, endurance enforced
+
+
+# --------------------------------------------------------------------------- scalar form
+
+
+def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True) -> PathEval:
+    """SPEC §2–5 for one path, written step by step (the reference the vectorised form must match)."""
+    if check:
+        check_path(problem, path)
+    p = [int(v) for v in path]
+    K, m = len(p), problem.m
+    dt = [float(v) for v in problem.timing.step_times(np.asarray([p], dtype=np.int64))[0]]
+    t = [0.0]
+    for d in dt:
+        t.append(t[-1] + d)
+    S = t[-1]
+    P = S + problem.swap_s
+    visits: dict[int, list[float]] = {j: [] for j in range(1, m + 1)}
+    for k in range(1, K - 1):
+        visits[p[k]].append(t[k])
+    R, fK, V = [], [], []
+    for j in range(1, m + 1):
+        tau = visits[j]
+        gaps = [tau[i + 1] - tau[i] for i in range(len(tau) - 1)] + [tau[0] + P - tau[-1]]
+        R.append(max(gaps))
+        fK.append(S - tau[-1])
+        T_is0 = float(problem.period_s[j - 1]) - fK[-1] - problem.swap_s
+        V.append(T_is0 / float(problem.t_is0[j - 1]))
+    vbar = sum(V) / m
+    var = sum((v - vbar) ** 2 for v in V) / m
+    denom = vbar + problem.beta * var
+    C = m / denom if denom > 0 else math.inf
+
+    # W (SPEC §4): two cycles, waiting times grow, the overdue is summed, then the visit resets.
+    durations = dt + [problem.swap_s] + dt
+    seq = p + p
+    wait = [0.0] * (m + 1)
+    W = 0.0
+    for k in range(1, len(seq)):
+        for j in range(1, m + 1):
+            wait[j] += durations[k - 1]
+        W += sum(max(0.0, wait[j] - float(problem.period_s[j - 1])) for j in range(1, m + 1))
+        if seq[k] != 0:
+            wait[seq[k]] = 0.0
+
+    J = (C if problem.objective == "full" else 0.0) + problem.gamma1 * S + problem.gamma2 * W
+    feasible = all(R[j] <= problem.period_s[j] + TIME_TOL_S for j in range(m))
+    if problem.endurance_s is not None:
+        feasible = feasible and S <= problem.endurance_s + TIME_TOL_S
+    return PathEval(
+        path=tuple(p),
+        flight_time_s=S,
+        loop_period_s=P,
+        max_revisit_s=tuple(R),
+        f_k_s=tuple(fK),
+        waiting_factors=tuple(V),
+        mean_waiting_factor=vbar,
+        variance_waiting_factor=var,
+        difficulty=C,
+        overdue_penalty=W,
+        objective=J,
+        feasible=bool(feasible),
+    )
+
+
+# --------------------------------------------------------------------------- vectorised form
+
+
+def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationEval:
+    """SPEC §2–5 for every row of ``paths`` (P, K) at once. Rows must be valid paths."""
+    paths = np.asarray(paths, dtype=np.int64)
+    Pn, K = paths.shape
+    m = problem.m
+    L = K - 2
+    dt = problem.timing.step_times(paths)  # (P, K-1)
+    t = np.zeros((Pn, K))
+    np.cumsum(dt, axis=1, out=t[:, 1:])
+    S = t[:, -1]
+    loop = S + problem.swap_s
+
+    # Group the interior visits by node, in time order: a stable sort by node keeps time order.
+    lab = paths[:, 1:-1]
+    tim = t[:, 1:-1]
+    order = np.argsort(lab, axis=1, kind="stable")
+    sl = np.take_along_axis(lab, order, axis=1)
+    st = np.take_along_axis(tim, order, axis=1)
+    first = np.ones((Pn, L), dtype=bool)
+    first[:, 1:] = sl[:, 1:] != sl[:, :-1]
+    last = np.ones((Pn, L), dtype=bool)
+    last[:, :-1] = first[:, 1:]
+    # Each row of a valid path has exactly m groups, so group g of row r is the (r*m + g)-th.
+    first_flat = np.flatnonzero(first.ravel())
+    last_flat = np.flatnonzero(last.ravel())
+    st_flat = st.ravel()
+    gap = np.empty_like(st)
+    gap[:, 1:] = st[:, 1:] - st[:, :-1]
+    gap_flat = gap.ravel()
+    # Wrap-around gap τ_1 + P − τ_m sits at each group's first element.
+    loop_rep = np.repeat(loop, m)
+    gap_flat[first_flat] = st_flat[first_flat] + loop_rep - st_flat[last_flat]
+    R = np.maximum.reduceat(gap_flat, first_flat).reshape(Pn, m)
+    tau_m = st_flat[last_flat].reshape(Pn, m)
+    fK = S[:, None] - tau_m
+
+    T = problem.period_s[None, :]
+    V = (T - fK - problem.swap_s) / problem.t_is0[None, :]
+    vbar = V.mean(axis=1)
+    var = ((V - vbar[:, None]) ** 2).mean(axis=1)
+    denom = vbar + problem.beta * var
+    with np.errstate(divide="ignore"):
+        C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
+
+    late = (R > T + TIME_TOL_S).any(axis=1)
+    W = np.zeros(Pn)
+    if late.any():
+        W[late] = _overdue_penalty(problem, paths[late], dt[late])
+
+    fly = problem.gamma1 * S + problem.gamma2 * W
+    J = C + fly if problem.objective == "full" else fly
+    feasible = ~late
+    cost = np.where(np.isfinite(J), J, INFEASIBLE_OFFSET + fly)
+    if problem.endurance_s is not None:
+        over = np.maximum(0.0, S - problem.endurance_s)
+        feasible &= over <= TIME_TOL_S
+        cost = cost + problem.gamma2 * over
+    return PopulationEval(
+        flight_time_s=S,
+        max_revisit_s=R,
+        f_k_s=fK,
+        waiting_factors=V,
+        mean_waiting_factor=vbar,
+        variance_waiting_factor=var,
+        difficulty=C,
+        overdue_penalty=W,
+        objective=J,
+        feasible=feasible,
+        cost=cost,
+    )
+
+
+def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """W of SPEC §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node."""
+    Pn, K = paths.shape
+    m = problem.m
+    T = problem.period_s[None, :]
+    wait = np.zeros((Pn, m + 1))
+    W = np.zeros(Pn)
+    rows = np.arange(Pn)
+    durations = np.concatenate([dt, np.full((Pn, 1), problem.swap_s), dt], axis=1)  # (P, 2K-1)
+    seq = np.concatenate([paths, paths], axis=1)  # (P, 2K): step K and K+1 are both the base
+    for k in range(1, 2 * K):
+        wait += durations[:, k - 1 : k]
+        W += np.maximum(0.0, wait[:, 1:] - T).sum(axis=1)
+        wait[rows, seq[:, k]] = 0.0  # resetting the base's slot (column 0) is harmless
+    return W
+
+
+def population_row(problem: RouteProblem, paths: np.ndarray, ev: PopulationEval, i: int) -> PathEval:
+    """Row ``i`` of a population evaluation as a ``PathEval``."""
+    S = float(ev.flight_time_s[i])
+    return PathEval(
+        path=tuple(int(v) for v in paths[i]),
+        flight_time_s=S,
+        loop_period_s=S + problem.swap_s,
+        max_revisit_s=tuple(float(v) for v in ev.max_revisit_s[i]),
+        f_k_s=tuple(float(v) for v in ev.f_k_s[i]),
+        waiting_factors=tuple(float(v) for v in ev.waiting_factors[i]),
+        mean_waiting_factor=float(ev.mean_waiting_factor[i]),
+        variance_waiting_factor=float(ev.variance_waiting_factor[i]),
+        difficulty=float(ev.difficulty[i]),
+        overdue_penalty=float(ev.overdue_penalty[i]),
+        objective=float(ev.objective[i]),
+        feasible=bool(ev.feasible[i]),
+    )

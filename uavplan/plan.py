@@ -1,0 +1,328 @@
+"""A fleet plan: each UAV's nodes and looping route with its figures, and plan.json I/O.
+
+``build_plan`` evaluates routes against their scenario (the figures in a ``Plan`` always come
+from ``evaluate``); ``load_plan`` re-evaluates a plan.json against its scenario and refuses one
+that does not match. plan.json is a public format, documented in the README.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from uavplan.errors import PlanError, ScenarioError
+from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
+from uavplan.fileio import atomic_write_text
+
+PLAN_FORMAT = "uavplan-plan"
+PLAN_VERSION = 1
+MATCH_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class UavRoute:
+    """One UAV's share: ``nodes`` (its set G_n) and ``route`` (interior steps, base implied)."""
+
+    id: int
+    nodes: tuple[int, ...]
+    route: tuple[int, ...]
+    flight_time_s: float
+    loop_period_s: float
+    difficulty: float
+    overdue_penalty: float
+    objective: float
+    mean_waiting_factor: float
+    variance_waiting_factor: float
+    max_revisit_s: dict[int, float]
+    waiting_factors: dict[int, float]
+    feasible: bool
+
+    @classmethod
+    def from_eval(cls, uav_id: int, problem: RouteProblem, ev: PathEval) -> "UavRoute":
+        ids = problem.node_ids
+        return cls(
+            id=uav_id,
+            nodes=tuple(ids),
+            route=tuple(problem.route_from_path(ev.path)),
+            flight_time_s=ev.flight_time_s,
+            loop_period_s=ev.loop_period_s,
+            difficulty=ev.difficulty,
+            overdue_penalty=ev.overdue_penalty,
+            objective=ev.objective,
+            mean_waiting_factor=ev.mean_waiting_factor,
+            variance_waiting_factor=ev.variance_waiting_factor,
+            max_revisit_s=dict(zip(ids, ev.max_revisit_s)),
+            waiting_factors=dict(zip(ids, ev.waiting_factors)),
+            feasible=ev.feasible,
+        )
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A period (or the endurance) a UAV's route does not meet, and by how much."""
+
+    uav: int
+    node: int | None  # None: the endurance, not a node
+    required_s: float
+    actual_s: float
+
+    @property
+    def overdue_s(self) -> float:
+        return self.actual_s - self.required_s
+
+
+@dataclass(frozen=True)
+class Plan:
+    scenario_name: str
+    scenario_hash: str
+    scenario_path: str
+    seed: int
+    algorithm: str
+    uavs: tuple[UavRoute, ...]
+    history: tuple[float, ...] = ()
+    runtime_s: float = 0.0
+    timing: dict[str, Any] = field(default_factory=dict)
+    steps: int = 0
+    failures: tuple[Failure, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)  # allocator details (iterations, workers, …)
+
+    @property
+    def max_difficulty(self) -> float:
+        return max(u.difficulty for u in self.uavs)
+
+    @property
+    def min_difficulty(self) -> float:
+        return min(u.difficulty for u in self.uavs)
+
+    @property
+    def max_deviation(self) -> float:
+        """C_max − C_min (SPEC §5); +inf when some UAV's C is +inf."""
+        hi, lo = self.max_difficulty, self.min_difficulty
+        return math.inf if math.isinf(hi) else hi - lo
+
+    @property
+    def feasible(self) -> bool:
+        return all(u.feasible for u in self.uavs)
+
+    def uav(self, uav_id: int) -> UavRoute:
+        for u in self.uavs:
+            if u.id == uav_id:
+                return u
+        raise PlanError(f"plan has no UAV {uav_id} (UAVs: {', '.join(str(u.id) for u in self.uavs)})")
+
+
+def _failures(scen, routes: Sequence[UavRoute]) -> tuple[Failure, ...]:
+    out = []
+    for u in routes:
+        for nid in u.nodes:
+            T = scen.node(nid).period_s
+            R = u.max_revisit_s[nid]
+            if R > T + 1e-9:
+                out.append(Failure(uav=u.id, node=nid, required_s=T, actual_s=R))
+        E = scen.fleet.endurance_s
+        if E is not None and u.flight_time_s > E + 1e-9:
+            out.append(Failure(uav=u.id, node=None, required_s=E, actual_s=u.flight_time_s))
+    return tuple(out)
+
+
+def build_plan(
+    scen,
+    assignments: Sequence[tuple[Sequence[int], Sequence[int]]],
+    *,
+    seed: int,
+    algorithm: str,
+    history: Sequence[float] = (),
+    runtime_s: float = 0.0,
+    steps: int | None = None,
+    extra: dict[str, Any] | None = None,
+) -> Plan:
+    """Evaluate each UAV's (nodes, route) against ``scen`` and assemble a ``Plan``.
+
+    UAV ids are 1..N in the order given. Raises ``PlanError`` unless the node sets partition the
+    scenario's nodes and every route is a valid path over its set.
+    """
+    K = scen.fleet.steps if steps is None else steps
+    all_ids = set(scen.node_ids)
+    seen: dict[int, int] = {}
+    routes = []
+    for n, (nodes, route) in enumerate(assignments, start=1):
+        if not nodes:
+            raise PlanError(f"UAV {n}: has no nodes")
+        for nid in nodes:
+            if nid not in all_ids:
+                raise PlanError(f"UAV {n}: node {nid} is not in scenario {scen.name!r}")
+            if nid in seen:
+                raise PlanError(f"node {nid} is assigned to UAV {seen[nid]} and UAV {n}")
+            seen[nid] = n
+        problem = RouteProblem.from_scenario(scen, tuple(nodes), steps=K)
+        path = problem.path_from_route(route)
+        try:
+            check_path(problem, path)
+        except Exception as exc:
+            raise PlanError(f"UAV {n}: {exc}") from None
+        routes.append(UavRoute.from_eval(n, problem, evaluate_path(problem, path, check=False)))
+    missing = sorted(all_ids - set(seen))
+    if missing:
+        raise PlanError(f"node(s) {', '.join(map(str, missing))} are assigned to no UAV")
+    return Plan(
+        scenario_name=scen.name,
+        scenario_hash=scen.source_hash,
+        scenario_path=scen.source,
+        seed=seed,
+        algorithm=algorithm,
+        uavs=tuple(routes),
+        history=tuple(float(h) for h in history),
+        runtime_s=float(runtime_s),
+        timing=scen.timing.describe(),
+        steps=K,
+        failures=_failures(scen, routes),
+        extra=dict(extra or {}),
+    )
+
+
+# --------------------------------------------------------------------------- JSON
+
+
+def _num(v: float) -> float | None:
+    return None if (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
+    """The plan.json object. ``plan_path`` (where it will be written) makes the scenario path relative."""
+    scen_path = plan.scenario_path
+    if scen_path and plan_path is not None:
+        try:
+            scen_path = os.path.relpath(Path(scen_path).resolve(), Path(plan_path).resolve().parent)
+        except ValueError:  # other drive on Windows
+            scen_path = str(Path(scen_path).resolve())
+    return {
+        "format": PLAN_FORMAT,
+        "version": PLAN_VERSION,
+        "scenario": {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": scen_path},
+        "seed": plan.seed,
+        "algorithm": plan.algorithm,
+        "steps": plan.steps,
+        "timing": plan.timing,
+        "max_deviation": _num(plan.max_deviation),
+        "max_difficulty": _num(plan.max_difficulty),
+        "feasible": plan.feasible,
+        "failures": [
+            {"uav": f.uav, "node": f.node, "required_s": f.required_s, "actual_s": f.actual_s, "overdue_s": f.overdue_s}
+            for f in plan.failures
+        ],
+        "history": [_num(h) for h in plan.history],
+        "runtime_s": plan.runtime_s,
+        "allocator": plan.extra,
+        "uavs": [
+            {
+                "id": u.id,
+                "nodes": list(u.nodes),
+                "route": list(u.route),
+                "flight_time_s": u.flight_time_s,
+                "loop_period_s": u.loop_period_s,
+                "difficulty": _num(u.difficulty),
+                "overdue_penalty": u.overdue_penalty,
+                "objective": _num(u.objective),
+                "mean_waiting_factor": u.mean_waiting_factor,
+                "variance_waiting_factor": u.variance_waiting_factor,
+                "max_revisit_s": {str(k): v for k, v in u.max_revisit_s.items()},
+                "waiting_factors": {str(k): v for k, v in u.waiting_factors.items()},
+                "feasible": u.feasible,
+            }
+            for u in plan.uavs
+        ],
+    }
+
+
+def save_plan(plan: Plan, path: str | Path) -> Path:
+    """Write plan.json atomically."""
+    path = Path(path)
+    text = json.dumps(plan_to_dict(plan, path), indent=2, allow_nan=False) + "\n"
+    return atomic_write_text(path, text)
+
+
+def read_plan_json(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PlanError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise PlanError(f"{path}: is a folder; expected a plan.json file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanError(f"{path}: cannot read: {exc}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+        raise PlanError(f"{path}: not a uavplan plan.json (missing \"format\": \"{PLAN_FORMAT}\")")
+    if data.get("version") != PLAN_VERSION:
+        raise PlanError(f"{path}: plan format version {data.get('version')!r} is not supported (expected {PLAN_VERSION})")
+    return data
+
+
+def load_plan(path: str | Path, scenario=None):
+    """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
+
+    Returns ``(plan, scenario)``. Raises ``PlanError`` when the file is malformed, the scenario
+    file changed since planning (hash), or any recorded figure differs from the re-evaluation.
+    """
+    from uavplan.scenario import load_scenario
+
+    path = Path(path)
+    data = read_plan_json(path)
+    try:
+        sc = data["scenario"]
+        uavs = data["uavs"]
+        seed = int(data["seed"])
+        algorithm = str(data["algorithm"])
+        steps = int(data["steps"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PlanError(f"{path}: missing or malformed key {exc}") from None
+    if scenario is None:
+        spath = Path(sc.get("path") or "")
+        if not spath.is_absolute():
+            spath = path.parent / spath
+        if not sc.get("path") or not spath.is_file():
+            raise PlanError(f"{path}: its scenario file {sc.get('path')!r} is not found (looked for {spath})")
+        try:
+            scenario = load_scenario(spath)
+        except ScenarioError as exc:
+            raise PlanError(f"{path}: its scenario does not load: {exc}") from None
+    if sc.get("sha256") and scenario.source_hash and sc["sha256"] != scenario.source_hash:
+        raise PlanError(
+            f"{path}: the scenario {scenario.source or scenario.name!r} changed since this plan was made "
+            f"(sha256 {scenario.source_hash[:12]}… vs {str(sc['sha256'])[:12]}… in the plan); plan again"
+        )
+    if sc.get("name") != scenario.name:
+        raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
+    try:
+        assignments = [(tuple(int(v) for v in u["nodes"]), tuple(int(v) for v in u["route"])) for u in uavs]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PlanError(f"{path}: malformed uavs entry: {exc}") from None
+    plan = build_plan(
+        scenario,
+        assignments,
+        seed=seed,
+        algorithm=algorithm,
+        history=[math.inf if h is None else h for h in data.get("history", [])],
+        runtime_s=float(data.get("runtime_s", 0.0)),
+        steps=steps,
+        extra=data.get("allocator") or {},
+    )
+    for u_json, u in zip(uavs, plan.uavs):
+        for key in ("flight_time_s", "difficulty", "overdue_penalty"):
+            rec = u_json.get(key)
+            val = getattr(u, key)
+            rec = math.inf if rec is None else float(rec)
+            if not (rec == val or abs(rec - val) <= MATCH_TOL * max(1.0, abs(val))):
+                raise PlanError(
+                    f"{path}: UAV {u.id}: recorded {key} {rec} does not match the scenario's {val} "
+                    f"(was the plan edited, or made for another scenario?)"
+                )
+    return plan, scenario

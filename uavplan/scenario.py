@@ -1,0 +1,533 @@
+"""Scenarios: the base, the fleet, the nodes and the planner settings, loaded and validated.
+
+A scenario is a TOML file (format in the README). Nodes are given inline (``[[nodes]]``) or in a
+CSV or GeoJSON file named by ``nodes = "…"``. Every value is checked once, here; everything
+downstream may trust a ``Scenario``. Each message names the file, the key or node and the value.
+Legal but odd input warns (``warnings.warn``, shown by the CLI as ``warning: …``).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavplan.errors import ScenarioError
+from uavplan.geo import LocalPlane
+from uavplan.timing import TimingModel, timing_from_config
+
+MAX_NODE_DISTANCE_M = 50_000.0
+MIN_NODE_DISTANCE_M = 1.0
+WARN_ALTITUDE_M = 120.0
+WARN_PERIOD_S = 60.0
+
+
+@dataclass(frozen=True)
+class Base:
+    """Home, take-off, landing and battery-swap point."""
+
+    lat: float
+    lon: float
+    alt_amsl_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Node:
+    """A site to revisit at least every ``period_s``; ``x_m``/``y_m`` on the base-centred plane."""
+
+    id: int
+    x_m: float
+    y_m: float
+    lat: float
+    lon: float
+    period_s: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if self.id <= 0:
+            raise ValueError(f"node {self.id}: id must be a positive integer, got {self.id}")
+        if not (self.period_s > 0 and math.isfinite(self.period_s)):
+            raise ValueError(f"node {self.id}: period_s must be > 0, got {self.period_s}")
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """N identical UAVs (SPEC §1): speed v, swap time Δ, K steps per energy cycle."""
+
+    uavs: int
+    speed_mps: float
+    swap_s: float
+    steps: int
+    altitude_m: float = 40.0
+    endurance_s: float | None = None
+    timing: str | None = None
+    altitude_step_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.uavs <= 0:
+            raise ValueError(f"fleet: uavs must be > 0, got {self.uavs}")
+        if not self.speed_mps > 0:
+            raise ValueError(f"fleet: speed_mps must be > 0, got {self.speed_mps}")
+        if not self.swap_s >= 0:
+            raise ValueError(f"fleet: swap_s must be >= 0, got {self.swap_s}")
+        if self.steps <= 2:
+            raise ValueError(f"fleet: steps must be > 2 (the base at both ends and at least one node), got {self.steps}")
+        if not self.altitude_m > 0:
+            raise ValueError(f"fleet: altitude_m must be > 0, got {self.altitude_m}")
+        if self.endurance_s is not None and not self.endurance_s > 0:
+            raise ValueError(f"fleet: endurance_s must be > 0, got {self.endurance_s}")
+        if not self.altitude_step_m >= 0:
+            raise ValueError(f"fleet: altitude_step_m must be >= 0, got {self.altitude_step_m}")
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Planner settings; defaults are the paper's (SPEC §1, §7, §8)."""
+
+    beta: float = 0.007
+    gamma1: float = 0.001
+    gamma2: float = 1000.0
+    seed: int = 0
+    objective: str = "full"  # "full" (eq. 13) or "flight-time" (Table IV, left)
+    # ACIGA (SPEC §7)
+    pop_size: int = 1000
+    generations: int = 100
+    operators: str = "default"  # "default" or "paper" (flip/swap/slide only)
+    aco_alpha: float = 1.0  # pheromone exponent
+    aco_beta: float = 2.0  # heuristic exponent
+    aco_evaporation: float = 0.1
+    aco_pheromone0: float = 1.0
+    # Improved K-means (SPEC §8)
+    omega0: float = 10.0
+    p: float = 5.0
+    epsilon: float = 0.5
+    max_iter2: int = 10
+    max_reweight: int = 20  # cap on the ε loop
+    transfer_nodes: int = 2  # nodes moved per transfer round
+    workers: int = 0  # 0 = all cores
+
+    def __post_init__(self) -> None:
+        for name in ("gamma1", "gamma2", "beta"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"planner: {name} must be a finite number >= 0, got {v}")
+        if self.objective not in ("full", "flight-time"):
+            raise ValueError(f"planner: objective must be 'full' or 'flight-time', got {self.objective!r}")
+        if self.operators not in ("default", "paper"):
+            raise ValueError(f"planner: operators must be 'default' or 'paper', got {self.operators!r}")
+        for name in ("pop_size", "generations", "max_reweight", "transfer_nodes"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"planner: {name} must be > 0, got {getattr(self, name)}")
+        if self.pop_size < 4:
+            raise ValueError(f"planner: pop_size must be >= 4 (groups of four), got {self.pop_size}")
+        for name in ("max_iter2", "workers", "seed"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"planner: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("aco_alpha", "aco_beta", "aco_evaporation", "aco_pheromone0", "omega0", "p", "epsilon"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"planner: {name} must be a finite number >= 0, got {v}")
+        if not 0 <= self.aco_evaporation <= 1:
+            raise ValueError(f"planner: aco_evaporation must be in [0, 1], got {self.aco_evaporation}")
+        if self.omega0 <= 0:
+            raise ValueError(f"planner: omega0 must be > 0, got {self.omega0}")
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario. ``nodes`` keep file order; ``plane`` maps lat/lon <-> metres."""
+
+    name: str
+    base: Base
+    fleet: Fleet
+    planner: PlannerParams
+    nodes: tuple[Node, ...]
+    timing: TimingModel
+    timing_table: dict = field(default_factory=dict)
+    source: str = ""  # the file it came from ("" when built in code)
+    source_hash: str = ""  # sha256 of the scenario file and any node file
+
+    @property
+    def plane(self) -> LocalPlane:
+        return _plane(self.base.lat, self.base.lon)
+
+    @property
+    def node_ids(self) -> tuple[int, ...]:
+        return tuple(n.id for n in self.nodes)
+
+    def node(self, node_id: int) -> Node:
+        for n in self.nodes:
+            if n.id == node_id:
+                return n
+        raise KeyError(node_id)
+
+    def positions_xy(self, node_ids=None) -> np.ndarray:
+        """(m+1, 2) array: row 0 the base (0, 0), then the named nodes (all nodes by default)."""
+        nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
+        out = np.zeros((len(nodes) + 1, 2))
+        for j, n in enumerate(nodes, start=1):
+            out[j] = (n.x_m, n.y_m)
+        return out
+
+    def periods(self, node_ids=None) -> np.ndarray:
+        nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
+        return np.array([n.period_s for n in nodes], dtype=float)
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+_PLANES: dict[tuple[float, float], LocalPlane] = {}
+
+
+def _plane(lat: float, lon: float) -> LocalPlane:
+    key = (lat, lon)
+    if key not in _PLANES:
+        _PLANES[key] = LocalPlane(lat, lon)
+    return _PLANES[key]
+
+
+# --------------------------------------------------------------------------- parsing helpers
+
+_TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing"}
+_BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}
+_FLEET_KEYS = {
+    "uavs": int,
+    "speed_mps": float,
+    "swap_s": float,
+    "steps": int,
+    "altitude_m": float,
+    "endurance_s": float,
+    "timing": str,
+    "altitude_step_m": float,
+}
+_FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
+_NODE_KEYS = {"id": int, "x_m": float, "y_m": float, "lat": float, "lon": float, "period_s": float, "name": str}
+
+
+def _typed(value: Any, kind: type, where: str, key: str) -> Any:
+    """Check one value's type; ints are accepted where floats are; bools never pass as numbers."""
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}: {key} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ScenarioError(f"{where}: {key} must be finite, got {value}")
+        return value
+    if kind is int:
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: {key} must be an integer, got {value!r}")
+        return value
+    if kind is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: {key} must be a string, got {value!r}")
+        return value
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def _table(data: Any, spec: dict[str, type], where: str, required=()) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: must be a table, got {data!r}")
+    unknown = sorted(set(data) - set(spec))
+    if unknown:
+        raise ScenarioError(
+            f"{where}: unknown key {unknown[0]!r} (known keys: {', '.join(sorted(spec))})"
+        )
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise ScenarioError(f"{where}: missing key {missing[0]!r}")
+    return {k: _typed(v, spec[k], where, k) for k, v in data.items()}
+
+
+def _construct(cls, values: dict[str, Any], where: str):
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+# --------------------------------------------------------------------------- node sources
+
+
+def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
+    text = path.read_text(encoding="utf-8-sig")
+    reader = csv.DictReader(io.StringIO(text))
+    if reader.fieldnames is None:
+        raise ScenarioError(f"{path}: empty CSV (expected a header id,period_s,x_m,y_m or id,period_s,lat,lon)")
+    cols = [c.strip() for c in reader.fieldnames]
+    unknown = sorted(set(cols) - set(_NODE_KEYS))
+    if unknown:
+        raise ScenarioError(f"{path}: unknown column {unknown[0]!r} (known: {', '.join(sorted(_NODE_KEYS))})")
+    out = []
+    for lineno, row in enumerate(reader, start=2):
+        rec: dict[str, Any] = {"_where": f"{path}: line {lineno}"}
+        for k, v in row.items():
+            if k is None:
+                raise ScenarioError(f"{path}: line {lineno}: more fields than columns")
+            k = k.strip()
+            v = (v or "").strip()
+            if v == "":
+                continue
+            if _NODE_KEYS[k] is str:
+                rec[k] = v
+                continue
+            try:
+                num = float(v)
+            except ValueError:
+                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}") from None
+            if _NODE_KEYS[k] is int:
+                if not num.is_integer():
+                    raise ScenarioError(f"{path}: line {lineno}: {k} must be an integer, got {v!r}")
+                num = int(num)
+            rec[k] = num
+        out.append(rec)
+    return out
+
+
+def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
+        raise ScenarioError(f"{path}: expected a GeoJSON FeatureCollection")
+    out = []
+    for k, feat in enumerate(doc.get("features", [])):
+        where = f"{path}: feature {k}"
+        geom = (feat or {}).get("geometry") or {}
+        if geom.get("type") != "Point":
+            raise ScenarioError(f"{where}: geometry must be a Point, got {geom.get('type')!r}")
+        coords = geom.get("coordinates")
+        if not isinstance(coords, list) or len(coords) < 2:
+            raise ScenarioError(f"{where}: Point needs [lon, lat] coordinates, got {coords!r}")
+        props = dict(feat.get("properties") or {})
+        unknown = sorted(set(props) - {"id", "period_s", "name"})
+        if unknown:
+            raise ScenarioError(f"{where}: unknown property {unknown[0]!r} (known: id, name, period_s)")
+        rec = {"_where": where, "lon": coords[0], "lat": coords[1], **props}
+        out.append(rec)
+    return out
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (and the node file it names)."""
+    path = Path(path)
+    try:
+        raw_bytes = path.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a folder, expected a scenario .toml file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(raw_bytes.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text file (expected TOML)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
+    digest = hashlib.sha256(raw_bytes)
+    nodes_ref = data.get("nodes")
+    if isinstance(nodes_ref, str):
+        node_path = (path.parent / nodes_ref).resolve()
+        try:
+            digest.update(node_path.read_bytes())
+        except OSError:
+            pass  # reported properly by scenario_from_dict
+    return scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=digest.hexdigest())
+
+
+def scenario_from_dict(
+    data: dict[str, Any],
+    where: str = "scenario",
+    base_dir: str | Path = ".",
+    source: str = "",
+    source_hash: str = "",
+) -> Scenario:
+    """Validate a scenario given as the parsed TOML dictionary."""
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (known top-level keys: {', '.join(sorted(_TOP_KEYS))})")
+    for key in ("base", "fleet", "nodes"):
+        if key not in data:
+            raise ScenarioError(f"{where}: missing [{key}]" if key != "nodes" else f"{where}: missing nodes ([[nodes]] tables or nodes = \"file.csv\")")
+    name = _typed(data.get("name", Path(where).stem), str, where, "name")
+
+    b = _table(data["base"], _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
+    if not -90 <= b["lat"] <= 90:
+        raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}")
+    if not -180 <= b["lon"] <= 180:
+        raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
+    base = Base(**b)
+
+    f = _table(data["fleet"], _FLEET_KEYS, f"{where}: [fleet]", required=_FLEET_REQUIRED)
+    fleet = _construct(Fleet, f, where)
+
+    ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
+    pvals = _table(data.get("planner", {}), ptypes, f"{where}: [planner]")
+    planner = _construct(PlannerParams, pvals, where)
+
+    timing_table = data.get("timing", {})
+    if not isinstance(timing_table, dict):
+        raise ScenarioError(f"{where}: [timing] must be a table, got {timing_table!r}")
+    timing = timing_from_config(fleet.timing, timing_table, where)
+
+    plane = _plane(base.lat, base.lon)
+    raw = data["nodes"]
+    if isinstance(raw, str):
+        npath = Path(base_dir) / raw
+        if not npath.is_file():
+            raise ScenarioError(f"{where}: nodes file {raw!r} not found (looked for {npath})")
+        suffix = npath.suffix.lower()
+        try:
+            if suffix == ".csv":
+                raw_nodes = _raw_nodes_from_csv(npath)
+            elif suffix in (".geojson", ".json"):
+                raw_nodes = _raw_nodes_from_geojson(npath)
+            else:
+                raise ScenarioError(f"{where}: nodes file {raw!r} must be .csv or .geojson, got {suffix or 'no extension'}")
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{npath}: not a text file") from None
+    elif isinstance(raw, list):
+        raw_nodes = []
+        for k, rec in enumerate(raw):
+            if not isinstance(rec, dict):
+                raise ScenarioError(f"{where}: nodes[{k}] must be a table, got {rec!r}")
+            raw_nodes.append({"_where": f"{where}: [[nodes]] #{k + 1}", **rec})
+    else:
+        raise ScenarioError(f"{where}: nodes must be [[nodes]] tables or a file name, got {raw!r}")
+    if not raw_nodes:
+        raise ScenarioError(f"{where}: no nodes")
+
+    nodes = []
+    seen: dict[int, str] = {}
+    for rec in raw_nodes:
+        rwhere = rec.pop("_where")
+        if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
+            rwhere = f"{rwhere} (node {rec['id']})"
+        v = _table(rec, _NODE_KEYS, rwhere, required=("id", "period_s"))
+        if v["id"] <= 0:
+            raise ScenarioError(f"{rwhere}: id must be a positive integer, got {v['id']}")
+        if v["id"] in seen:
+            raise ScenarioError(f"{rwhere}: duplicate node id {v['id']} (first at {seen[v['id']]})")
+        seen[v["id"]] = rwhere
+        has_xy = "x_m" in v or "y_m" in v
+        has_ll = "lat" in v or "lon" in v
+        if has_xy and has_ll:
+            raise ScenarioError(f"{rwhere}: give either x_m/y_m or lat/lon, not both")
+        if has_xy:
+            if "x_m" not in v or "y_m" not in v:
+                raise ScenarioError(f"{rwhere}: missing key {'y_m' if 'x_m' in v else 'x_m'!r}")
+            x, y = v["x_m"], v["y_m"]
+            lat, lon = plane.to_geo(x, y)
+        elif has_ll:
+            if "lat" not in v or "lon" not in v:
+                raise ScenarioError(f"{rwhere}: missing key {'lon' if 'lat' in v else 'lat'!r}")
+            lat, lon = v["lat"], v["lon"]
+            if not -90 <= lat <= 90:
+                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}")
+            if not -180 <= lon <= 180:
+                raise ScenarioError(f"{rwhere}: lon must be in [-180, 180], got {lon}")
+            x, y = plane.to_local(lat, lon)
+        else:
+            raise ScenarioError(f"{rwhere}: missing position (x_m and y_m, or lat and lon)")
+        dist = math.hypot(x, y)
+        if not math.isfinite(dist):
+            raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
+        if dist > MAX_NODE_DISTANCE_M:
+            raise ScenarioError(
+                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit"
+            )
+        if dist < MIN_NODE_DISTANCE_M:
+            raise ScenarioError(f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it")
+        try:
+            nodes.append(Node(id=v["id"], x_m=float(x), y_m=float(y), lat=float(lat), lon=float(lon), period_s=v["period_s"], name=v.get("name", "")))
+        except ValueError as exc:
+            raise ScenarioError(f"{rwhere}: {exc}") from None
+
+    scen = Scenario(
+        name=name,
+        base=base,
+        fleet=fleet,
+        planner=planner,
+        nodes=tuple(nodes),
+        timing=timing,
+        timing_table=dict(timing_table),
+        source=source,
+        source_hash=source_hash,
+    )
+    check_fleet_fits(scen, where)
+    _warn_odd(scen, where)
+    return scen
+
+
+def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None = None, steps: int | None = None) -> None:
+    """The scenario-level rules that depend on the fleet: UAV count, steps, unservable nodes."""
+    n = len(scen.nodes)
+    uavs = scen.fleet.uavs if uavs is None else uavs
+    steps = scen.fleet.steps if steps is None else steps
+    if uavs > n:
+        raise ScenarioError(f"{where}: more UAVs ({uavs}) than nodes ({n}); every UAV needs at least one node")
+    share = math.ceil(n / uavs)
+    if share + 2 > steps:
+        raise ScenarioError(
+            f"{where}: [fleet] steps = {steps} is too small: {n} nodes over {uavs} UAV(s) gives a UAV "
+            f"{share} nodes, which needs steps >= {share + 2} (base at both ends)"
+        )
+    bad = unservable_nodes(scen)
+    if bad:
+        node, need = bad[0]
+        more = f" (and {len(bad) - 1} more node(s))" if len(bad) > 1 else ""
+        raise ScenarioError(
+            f"{where}: node {node.id} can never be served: its period_s is {node.period_s:g} s but the shortest "
+            f"possible revisit (out, back and the {scen.fleet.swap_s:g} s battery swap) is {need:.1f} s{more}"
+        )
+
+
+def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
+    """Nodes whose period is below the shortest revisit any loop can give (SPEC §3: V_i >= 1).
+
+    Every loop flies out to a node and back with a swap in between, so its wrap-around gap is at
+    least out + back + Δ, timed by the scenario's model.
+    """
+    pos = scen.positions_xy()
+    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m)
+    m = len(scen.nodes)
+    paths = np.zeros((m, 3), dtype=np.int64)
+    paths[:, 1] = np.arange(1, m + 1)
+    need = bound.step_times(paths).sum(axis=1) + scen.fleet.swap_s
+    return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
+
+
+def _warn_odd(scen: Scenario, where: str) -> None:
+    if scen.fleet.altitude_m > WARN_ALTITUDE_M:
+        warnings.warn(
+            f"{where}: [fleet] altitude_m = {scen.fleet.altitude_m:g} m is above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",
+            UserWarning,
+            stacklevel=3,
+        )
+    short = [n for n in scen.nodes if n.period_s < WARN_PERIOD_S]
+    if short:
+        ids = ", ".join(str(n.id) for n in short[:5]) + (" …" if len(short) > 5 else "")
+        warnings.warn(
+            f"{where}: node(s) {ids} have a period shorter than a minute (e.g. node {short[0].id}: {short[0].period_s:g} s)",
+            UserWarning,
+            stacklevel=3,
+        )
