@@ -1,0 +1,786 @@
+"""A mock autopilot: a real MAVLink 2 peer on a UDP socket, in the spirit of QGroundControl's MockLink.
+
+It runs in a thread (``MockAutopilot(...).start()`` in tests, ``uavplan mock-autopilot`` for
+operators), sends heartbeats with the autopilot type of its firmware personality, and speaks the
+mission protocol from the vehicle's side: upload, download, clear, set-current, parameters.
+
+Personalities (from /work/shared/AUTOPILOT-NOTES.md):
+
+- ``ardupilot`` (as ArduCopter 4.5.6): asks for items with the legacy MISSION_REQUEST, seq 0 is
+  home and is replaced by the vehicle's home, DO_JUMP to 0 or past the end → MAV_MISSION_ERROR,
+  the upload is not atomic (a NACK leaves the items received so far), frames come back as the
+  non-INT numbers, MIS_OPTIONS / DISARM_DELAY parameters.
+- ``px4`` (as PX4 v1.16): MISSION_REQUEST_INT, no home slot, navigation commands accept frames
+  0/3/5/6 only, DO_JUMP / DO_CHANGE_SPEED / NAV_DELAY / RTL … must use MAV_FRAME_MISSION, the
+  upload is atomic; a NAV_TAKEOFF after the first positional item is accepted (real PX4 refuses
+  to arm later) and noted in ``warnings``; integer parameters are encoded bytewise.
+
+Faults are injected with ``Failure`` values (``FailureMode`` + knobs); every message received is
+recorded in ``received`` for assertions. With a signing key it signs what it sends and ignores
+unsigned or wrongly signed messages (counted in ``rejected``).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from uavplan.errors import LinkError, UavplanError
+from uavplan.link._mav import ardupilot_download_frame, encode_param, decode_param, mavlink, param_id_str
+from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
+
+log = logging.getLogger(__name__)
+
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+
+
+class FailureMode(enum.Enum):
+    """Faults the mock can inject (QGC MockLink style)."""
+
+    NO_COUNT_ANSWER = "no-count-answer"  # ignore MISSION_COUNT
+    WRONG_SEQUENCE = "wrong-sequence"  # request an item outside the mission
+    ERROR_ACK = "error-ack"  # answer an item with MAV_MISSION_ERROR
+    DROP_FIRST_REQUEST = "drop-first-request"  # never send the first request of a transfer
+    NO_FINAL_ACK = "no-final-ack"  # store the mission but send no final MISSION_ACK
+    CANCEL = "cancel"  # answer an item with OPERATION_CANCELLED
+    DUPLICATE = "duplicate"  # every packet it sends goes out twice
+    REORDER = "reorder"  # swap consecutive packets it sends
+    LINK_LOST = "link-lost"  # go silent (both ways, heartbeats too) at an item
+    NO_SPACE_AT_BOOT = "no-space-at-boot"  # answer counts with NO_SPACE for duration_s after start
+    RANDOM_LOSS = "random-loss"  # drop loss_pct % of packets each way (seeded)
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One injected fault. ``times``: transfers it affects (-1 = every one); ``at_item``: where."""
+
+    mode: FailureMode
+    times: int = 1
+    at_item: int | None = None
+    duration_s: float = 0.5
+    loss_pct: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, FailureMode):
+            raise UavplanError(f"failure: mode must be a FailureMode, got {self.mode!r}")
+        if self.times == 0 or self.times < -1:
+            raise UavplanError(f"failure {self.mode.value}: times must be >= 1 or -1 (always), got {self.times}")
+        if not 0.0 <= self.loss_pct < 100.0:
+            raise UavplanError(f"failure {self.mode.value}: loss_pct must be in [0, 100), got {self.loss_pct}")
+
+
+# The contract the tests check (tests/test_link_faults.py): what a correct client does with each
+# fault, with the client's default retry limits. "recover" = the upload verifies anyway;
+# "fail" = a clear UploadError/LinkError within bounded time, never a success.
+FAILURE_TABLE: tuple[tuple[Failure, str], ...] = (
+    (Failure(FailureMode.NO_COUNT_ANSWER, times=1), "recover"),
+    (Failure(FailureMode.NO_COUNT_ANSWER, times=-1), "fail"),
+    (Failure(FailureMode.WRONG_SEQUENCE, times=1), "recover"),
+    (Failure(FailureMode.WRONG_SEQUENCE, times=-1), "fail"),
+    (Failure(FailureMode.ERROR_ACK, times=1, at_item=2), "fail"),
+    (Failure(FailureMode.DROP_FIRST_REQUEST, times=1), "recover"),
+    (Failure(FailureMode.DROP_FIRST_REQUEST, times=-1), "recover"),
+    (Failure(FailureMode.NO_FINAL_ACK, times=1), "recover"),
+    (Failure(FailureMode.NO_FINAL_ACK, times=-1), "fail"),
+    (Failure(FailureMode.CANCEL, times=1, at_item=3), "recover"),
+    (Failure(FailureMode.CANCEL, times=-1, at_item=3), "fail"),
+    (Failure(FailureMode.DUPLICATE), "recover"),
+    (Failure(FailureMode.REORDER), "recover"),
+    (Failure(FailureMode.LINK_LOST, at_item=3), "fail"),
+    (Failure(FailureMode.NO_SPACE_AT_BOOT, duration_s=0.4), "recover"),
+    (Failure(FailureMode.NO_SPACE_AT_BOOT, duration_s=600.0), "fail"),
+    (Failure(FailureMode.RANDOM_LOSS, loss_pct=10.0), "recover"),
+)
+
+# PX4 (mavlink_mission.cpp): these commands must use MAV_FRAME_MISSION.
+PX4_MISSION_FRAME_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_JUMP,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED,
+        mavlink.MAV_CMD_DO_LAND_START,
+        mavlink.MAV_CMD_NAV_DELAY,
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        mavlink.MAV_CMD_CONDITION_DELAY,
+    }
+)
+PX4_NAV_FRAMES = frozenset(
+    {
+        mavlink.MAV_FRAME_GLOBAL,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        mavlink.MAV_FRAME_GLOBAL_INT,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    }
+)
+
+DEFAULT_PARAMS = {
+    "ardupilot": {
+        "MIS_OPTIONS": (0.0, mavlink.MAV_PARAM_TYPE_INT16),
+        "DISARM_DELAY": (10.0, mavlink.MAV_PARAM_TYPE_INT8),
+        "MIS_RESTART": (0.0, mavlink.MAV_PARAM_TYPE_INT8),
+        "WPNAV_SPEED": (1000.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "RTL_ALT": (1500.0, mavlink.MAV_PARAM_TYPE_INT32),
+    },
+    "px4": {
+        "MIS_TAKEOFF_ALT": (2.5, mavlink.MAV_PARAM_TYPE_REAL32),
+        "MPC_XY_CRUISE": (5.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "COM_DISARM_LAND": (2.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "NAV_ACC_RAD": (10.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "RTL_RETURN_ALT": (30.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "NAV_DLL_ACT": (0.0, mavlink.MAV_PARAM_TYPE_INT32),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Received:
+    """One message the mock accepted: when (monotonic s), its type and its fields."""
+
+    t: float
+    type: str
+    fields: dict
+
+
+class _Writer:
+    """File-like object pymavlink's ``MAVLink.send`` writes packed bytes to."""
+
+    def __init__(self, owner: "MockAutopilot") -> None:
+        self.owner = owner
+
+    def write(self, buf: bytes) -> None:
+        self.owner._emit(bytes(buf))
+
+
+def _parse_listen(url: str) -> tuple[str, str, int]:
+    for mode in ("udpin", "udpout"):
+        if url.startswith(mode + ":"):
+            host, sep, port = url[len(mode) + 1 :].rpartition(":")
+            if sep and port.isdigit() and host:
+                return mode, host, int(port)
+    raise UavplanError(
+        f"mock listen address {url!r}: expected udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS)"
+    )
+
+
+class MockAutopilot:
+    """A simulated PX4 or ArduPilot vehicle on a loopback UDP socket.
+
+    ``listen='udpin:127.0.0.1:0'`` binds a free port and answers whoever talks to it (connect the
+    client with ``mock.url``, a ``udpout:`` string); ``listen='udpout:127.0.0.1:14550'`` sends to a
+    GCS listening there (connect the client with ``udpin:127.0.0.1:14550``), like PX4 SITL does.
+    """
+
+    def __init__(
+        self,
+        firmware: str = "px4",
+        sysid: int = 1,
+        compid: int = 1,
+        listen: str = "udpin:127.0.0.1:0",
+        capacity: int = 1000,
+        failures: tuple[Failure, ...] | list[Failure] = (),
+        signing_key: bytes | None = None,
+        seed: int = 0,
+        heartbeat_hz: float = 1.0,
+        retry_s: float = 0.25,
+        max_retries: int = 20,
+        home: tuple[float, float, float] | None = None,
+        request_int: bool | None = None,
+    ) -> None:
+        if firmware not in ("px4", "ardupilot"):
+            raise UavplanError(f"mock autopilot: firmware must be px4 or ardupilot, got {firmware!r}")
+        if not 1 <= sysid <= 255:
+            raise UavplanError(f"mock autopilot: sysid must be 1..255, got {sysid}")
+        if capacity < 1:
+            raise UavplanError(f"mock autopilot: capacity must be >= 1, got {capacity}")
+        self.firmware = firmware
+        self.sysid = sysid
+        self.compid = compid
+        self.capacity = capacity
+        self.failures = list(failures)
+        self._left = [f.times for f in self.failures]
+        self.heartbeat_hz = heartbeat_hz
+        self.retry_s = retry_s
+        self.max_retries = max_retries
+        self.home = home
+        # ArduCopter 4.5.6 asks with the legacy MISSION_REQUEST; PX4 with MISSION_REQUEST_INT.
+        self.request_int = (firmware == "px4") if request_int is None else request_int
+        self._rng = np.random.default_rng(seed)
+        self._mode, host, port = _parse_listen(listen)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self._mode == "udpin":
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self._sock.bind((host, port))
+                self._peers: list[tuple[str, int]] = []
+            else:
+                self._sock.bind(("127.0.0.1" if host in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
+                self._peers = [(socket.gethostbyname(host), port)]
+        except OSError as exc:
+            self._sock.close()
+            raise LinkError(f"mock autopilot: cannot bind {listen}: {exc.strerror or exc}") from None
+        self._sock.setblocking(False)
+        self.mav = mavlink.MAVLink(_Writer(self), srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise UavplanError(f"mock autopilot: signing key must be 32 bytes, got {len(signing_key)}")
+            self.mav.signing.secret_key = signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = 0
+            self.mav.signing.timestamp = int((max(time.time(), 1420070400) - 1420070400) * 100_000)
+        self.signed = signing_key is not None
+        # state
+        self.params: dict[str, tuple[float, int]] = dict(DEFAULT_PARAMS[firmware])
+        self._store: list[MissionItem] = self._empty_store()
+        self.current_seq = 0
+        self.received: list[Received] = []
+        self.warnings: list[str] = []
+        self.rejected = 0  # messages ignored for a missing or bad signature
+        self.transfers = 0  # upload transfers started
+        self.completed = 0  # upload transfers accepted
+        self._rx: dict | None = None
+        self._last_done: tuple[tuple[int, int], int] | None = None
+        self._held: bytes | None = None
+        self._held_t = 0.0
+        self._silent = False
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t0 = time.monotonic()
+
+    # -- public ------------------------------------------------------------------------------
+    @property
+    def port(self) -> int:
+        return self._sock.getsockname()[1]
+
+    @property
+    def url(self) -> str:
+        """The connection string a client uses to reach this mock (udpin mode)."""
+        if self._mode != "udpin":
+            raise UavplanError("mock autopilot: in udpout mode the client listens (udpin:HOST:PORT of --listen)")
+        host = self._sock.getsockname()[0]
+        return f"udpout:{host}:{self.port}"
+
+    @property
+    def mission(self) -> list[MissionItem]:
+        """The stored mission as a download returns it (wire form)."""
+        with self._lock:
+            return [self._download_item(i) for i in range(len(self._store))]
+
+    def set_mission(self, items: list[MissionItem]) -> None:
+        """Preload the store (wire form), e.g. to check that a failed upload leaves it alone."""
+        with self._lock:
+            self._store = [replace(it, seq=i) for i, it in enumerate(items)]
+
+    def count(self, mtype: str) -> int:
+        """How many messages of type ``mtype`` were received."""
+        with self._lock:
+            return sum(1 for r in self.received if r.type == mtype)
+
+    def param(self, name: str) -> float:
+        return self.params[name][0]
+
+    def start(self) -> "MockAutopilot":
+        self._t0 = time.monotonic()
+        self._thread = threading.Thread(target=self._loop, name=f"mock-{self.firmware}-{self.sysid}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._sock.close()
+
+    def __enter__(self) -> "MockAutopilot":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def serve_forever(self) -> None:
+        """Run in the calling thread until KeyboardInterrupt (the CLI)."""
+        self._t0 = time.monotonic()
+        try:
+            self._loop()
+        finally:
+            self._sock.close()
+
+    # -- faults ------------------------------------------------------------------------------
+    def _active(self, mode: FailureMode, item: int | None = None, consume: bool = True) -> Failure | None:
+        for i, f in enumerate(self.failures):
+            if f.mode != mode or self._left[i] == 0:
+                continue
+            if item is not None and f.at_item is not None and f.at_item != item:
+                continue
+            if consume and self._left[i] > 0:
+                self._left[i] -= 1
+            return f
+        return None
+
+    def _loss(self) -> float:
+        return sum(f.loss_pct for f in self.failures if f.mode == FailureMode.RANDOM_LOSS) / 100.0
+
+    # -- transport ---------------------------------------------------------------------------
+    def _emit(self, buf: bytes) -> None:
+        if self._silent or not self._peers:
+            return
+        loss = self._loss()
+        if loss and self._rng.random() < loss:
+            return
+        copies = 2 if self._active(FailureMode.DUPLICATE, consume=False) else 1
+        if self._active(FailureMode.REORDER, consume=False):
+            if self._held is None:
+                self._held, self._held_t = buf, time.monotonic()
+                return
+            held, self._held = self._held, None
+            self._raw_send(buf, copies)
+            self._raw_send(held, copies)
+            return
+        self._raw_send(buf, copies)
+
+    def _raw_send(self, buf: bytes, copies: int) -> None:
+        for _ in range(copies):
+            for peer in self._peers:
+                try:
+                    self._sock.sendto(buf, peer)
+                except OSError:
+                    pass
+
+    def _send(self, msg) -> None:
+        self.mav.send(msg)
+
+    def _loop(self) -> None:
+        next_hb = 0.0
+        period = 1.0 / self.heartbeat_hz if self.heartbeat_hz > 0 else math.inf
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([self._sock], [], [], 0.005)
+            except (OSError, ValueError):
+                return
+            if ready:
+                while True:
+                    try:
+                        data, addr = self._sock.recvfrom(65535)
+                    except BlockingIOError:
+                        break
+                    except OSError:
+                        break
+                    with self._lock:
+                        self._on_datagram(data, addr)
+            now = time.monotonic()
+            with self._lock:
+                if now >= next_hb:
+                    self._heartbeat()
+                    next_hb = now + period
+                if self._held is not None and now - self._held_t > 0.03:
+                    held, self._held = self._held, None
+                    self._raw_send(held, 1)
+                self._tick(now)
+
+    def _on_datagram(self, data: bytes, addr) -> None:
+        if self._silent:
+            return
+        loss = self._loss()
+        if loss and self._rng.random() < loss:
+            return
+        if self._mode == "udpin" and addr not in self._peers:
+            self._peers.append(addr)
+            self._heartbeat()  # introduce ourselves to a new GCS at once
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - robust parsing should not raise; never kill the vehicle
+            return
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if "signature" in str(getattr(msg, "reason", "")).lower():
+                    self.rejected += 1
+                continue
+            self._handle(msg)
+
+    # -- messages ----------------------------------------------------------------------------
+    def _heartbeat(self) -> None:
+        if self._silent:
+            return
+        autopilot = mavlink.MAV_AUTOPILOT_PX4 if self.firmware == "px4" else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        self._send(
+            self.mav.heartbeat_encode(
+                type=mavlink.MAV_TYPE_QUADROTOR,
+                autopilot=autopilot,
+                base_mode=mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                custom_mode=0,
+                system_status=mavlink.MAV_STATE_STANDBY,
+            )
+        )
+
+    def _for_me(self, msg) -> bool:
+        ts = getattr(msg, "target_system", None)
+        if ts is not None and ts not in (0, self.sysid):
+            return False
+        tc = getattr(msg, "target_component", None)
+        if tc is not None and tc not in (0, self.compid, mavlink.MAV_COMP_ID_ALL):
+            return False
+        return True
+
+    def _handle(self, msg) -> None:
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            return
+        if not self._for_me(msg):
+            return
+        self.received.append(Received(time.monotonic(), mtype, msg.to_dict()))
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        handler = getattr(self, "_on_" + mtype.lower(), None)
+        if handler is not None:
+            handler(msg, src)
+
+    def _ack(self, src, code: int, mission_type: int = MISSION) -> None:
+        self._send(
+            self.mav.mission_ack_encode(target_system=src[0], target_component=src[1], type=code, mission_type=mission_type)
+        )
+
+    def _request(self, src, seq: int, mission_type: int = MISSION) -> None:
+        if self.request_int:
+            m = self.mav.mission_request_int_encode(target_system=src[0], target_component=src[1], seq=seq, mission_type=mission_type)
+        else:
+            m = self.mav.mission_request_encode(target_system=src[0], target_component=src[1], seq=seq, mission_type=mission_type)
+        self._send(m)
+
+    # upload ---------------------------------------------------------------------------------
+    def _on_mission_count(self, msg, src) -> None:
+        mt = getattr(msg, "mission_type", MISSION)
+        if mt != MISSION:
+            # Fence / rally: hold nothing, accept an empty list (MAVSDK may send one).
+            self._ack(src, mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_UNSUPPORTED, mt)
+            return
+        if self._active(FailureMode.NO_COUNT_ANSWER):
+            return
+        boot = self._active(FailureMode.NO_SPACE_AT_BOOT, consume=False)
+        if boot is not None and time.monotonic() - self._t0 < boot.duration_s:
+            self._ack(src, mavlink.MAV_MISSION_NO_SPACE)
+            return
+        if msg.count > self.capacity:
+            self._ack(src, mavlink.MAV_MISSION_NO_SPACE)
+            return
+        self.transfers += 1
+        self._last_done = None
+        if msg.count == 0:
+            self._store = self._empty_store()
+            self._rx = None
+            self.completed += 1
+            self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
+            return
+        if self.firmware == "ardupilot":
+            # Not atomic: items are written as they arrive, the old mission is cut to the new count.
+            self._store = self._store[: msg.count]
+        self._rx = {"src": src, "count": msg.count, "expected": 0, "items": [], "retries": 0, "t": time.monotonic()}
+        if self._active(FailureMode.DROP_FIRST_REQUEST):
+            return
+        self._ask(0)
+
+    def _ask(self, seq: int) -> None:
+        rx = self._rx
+        rx["t"] = time.monotonic()
+        if self._active(FailureMode.WRONG_SEQUENCE):
+            self._request(rx["src"], rx["count"] + 3)
+            return
+        self._request(rx["src"], seq)
+
+    def _tick(self, now: float) -> None:
+        rx = self._rx
+        if rx is None or self._silent:
+            return
+        if now - rx["t"] >= self.retry_s:
+            rx["retries"] += 1
+            if rx["retries"] > self.max_retries:
+                self._rx = None
+                self._ack(rx["src"], mavlink.MAV_MISSION_OPERATION_CANCELLED)
+                return
+            self._ask(rx["expected"])
+
+    def _on_mission_item_int(self, msg, src) -> None:
+        self._on_item(msg, src, msg.x / 1e7, msg.y / 1e7)
+
+    def _on_mission_item(self, msg, src) -> None:
+        self._on_item(msg, src, float(msg.x), float(msg.y))
+
+    def _on_item(self, msg, src, lat: float, lon: float) -> None:
+        if getattr(msg, "mission_type", MISSION) != MISSION:
+            return
+        rx = self._rx
+        if rx is None or rx["src"] != src:
+            # A repeat of the last item after the transfer ended: the final ack was lost; ack again.
+            if self._last_done is not None and self._last_done[0] == src and msg.seq == self._last_done[1] - 1:
+                if not self._active(FailureMode.NO_FINAL_ACK, consume=False) or self._no_final_ack_exhausted():
+                    self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
+            return
+        if msg.seq != rx["expected"]:
+            return  # a duplicate or an item from the future: our retry timer asks again
+        seq = msg.seq
+        try:
+            item = MissionItem(
+                seq=seq,
+                command=msg.command,
+                frame=msg.frame,
+                param1=float(msg.param1),
+                param2=float(msg.param2),
+                param3=float(msg.param3),
+                param4=float(msg.param4),
+                x_lat=lat,
+                y_lon=lon,
+                z_m=float(msg.z),
+                autocontinue=msg.autocontinue,
+                current=msg.current,
+            )
+            code = self._check_item(item, rx["count"])
+        except ValueError:
+            code = mavlink.MAV_MISSION_INVALID_PARAM5_X
+        if code == mavlink.MAV_MISSION_ACCEPTED and self._active(FailureMode.ERROR_ACK, item=seq):
+            code = mavlink.MAV_MISSION_ERROR
+        if code == mavlink.MAV_MISSION_ACCEPTED and self._active(FailureMode.CANCEL, item=seq):
+            code = mavlink.MAV_MISSION_OPERATION_CANCELLED
+        if code != mavlink.MAV_MISSION_ACCEPTED:
+            self._rx = None
+            self._ack(src, code)
+            return
+        if self.firmware == "ardupilot":
+            if seq == 0:  # the vehicle's home replaces whatever was sent for seq 0
+                item = self._home_item()
+            if seq < len(self._store):
+                self._store[seq] = item
+            else:
+                self._store.append(item)
+        rx["items"].append(item)
+        rx["expected"] = seq + 1
+        rx["retries"] = 0
+        if self._active(FailureMode.LINK_LOST, item=seq):
+            self._silent = True
+            self._rx = None
+            return
+        if rx["expected"] < rx["count"]:
+            self._ask(rx["expected"])
+            return
+        # complete
+        self._rx = None
+        if self.firmware == "px4":
+            self._store = list(rx["items"])  # atomic switch to the new mission
+            self._px4_warnings(self._store)
+        self.current_seq = 0
+        self.completed += 1
+        self._last_done = (src, rx["count"])
+        if self._active(FailureMode.NO_FINAL_ACK):
+            return
+        self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
+
+    def _no_final_ack_exhausted(self) -> bool:
+        return all(self._left[i] == 0 for i, f in enumerate(self.failures) if f.mode == FailureMode.NO_FINAL_ACK)
+
+    def _check_item(self, it: MissionItem, count: int) -> int:
+        if self.firmware == "px4":
+            if it.command in PX4_MISSION_FRAME_COMMANDS:
+                if it.frame != mavlink.MAV_FRAME_MISSION:
+                    return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+                if it.command == mavlink.MAV_CMD_DO_JUMP and it.param2 < 0:
+                    return mavlink.MAV_MISSION_INVALID_PARAM2  # repeat count is a uint16 on PX4
+                return mavlink.MAV_MISSION_ACCEPTED
+            if it.command in POSITIONAL_COMMANDS:
+                if it.frame not in PX4_NAV_FRAMES:
+                    return (
+                        mavlink.MAV_MISSION_UNSUPPORTED
+                        if it.frame == mavlink.MAV_FRAME_MISSION
+                        else mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+                    )
+                return mavlink.MAV_MISSION_ACCEPTED
+            if it.frame not in PX4_NAV_FRAMES and it.frame != mavlink.MAV_FRAME_MISSION:
+                return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+            return mavlink.MAV_MISSION_ACCEPTED
+        # ArduPilot (AP_Mission): DO_JUMP to 0 (home) or past the end is an error.
+        if it.command == mavlink.MAV_CMD_DO_JUMP:
+            target = int(it.param1)
+            if target <= 0 or target >= count:
+                return mavlink.MAV_MISSION_ERROR
+        return mavlink.MAV_MISSION_ACCEPTED
+
+    def _px4_warnings(self, items: list[MissionItem]) -> None:
+        seen_pos = False
+        for it in items:
+            if it.command == mavlink.MAV_CMD_NAV_TAKEOFF and seen_pos:
+                self.warnings.append(
+                    f"item {it.seq}: NAV_TAKEOFF after the first positional item; PX4 accepts the upload but "
+                    "refuses to arm ('takeoff not first waypoint item')"
+                )
+            if it.command in POSITIONAL_COMMANDS:
+                seen_pos = True
+
+    # download -------------------------------------------------------------------------------
+    def _empty_store(self) -> list[MissionItem]:
+        return [self._home_item()] if self.firmware == "ardupilot" else []
+
+    def _home_item(self) -> MissionItem:
+        lat, lon, alt = self.home if self.home is not None else (0.0, 0.0, 0.0)
+        return MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt)
+
+    def _download_item(self, seq: int) -> MissionItem:
+        it = self._store[seq]
+        if self.firmware == "ardupilot":
+            it = replace(it, frame=ardupilot_download_frame(it.frame))
+        return replace(it, seq=seq, current=1 if seq == self.current_seq else 0)
+
+    def _on_mission_request_list(self, msg, src) -> None:
+        mt = getattr(msg, "mission_type", MISSION)
+        n = len(self._store) if mt == MISSION else 0
+        self._send(self.mav.mission_count_encode(target_system=src[0], target_component=src[1], count=n, mission_type=mt))
+
+    def _on_mission_request_int(self, msg, src) -> None:
+        self._send_item(msg, src, as_int=True)
+
+    def _on_mission_request(self, msg, src) -> None:
+        self._send_item(msg, src, as_int=False)
+
+    def _send_item(self, msg, src, as_int: bool) -> None:
+        mt = getattr(msg, "mission_type", MISSION)
+        if mt != MISSION or not 0 <= msg.seq < len(self._store):
+            self._ack(src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
+            return
+        it = self._download_item(msg.seq)
+        common = dict(
+            target_system=src[0],
+            target_component=src[1],
+            seq=it.seq,
+            frame=it.frame,
+            command=it.command,
+            current=it.current,
+            autocontinue=it.autocontinue,
+            param1=it.param1,
+            param2=it.param2,
+            param3=it.param3,
+            param4=it.param4,
+            z=it.z_m,
+            mission_type=MISSION,
+        )
+        if as_int:
+            self._send(self.mav.mission_item_int_encode(x=it.x_int, y=it.y_int, **common))
+        else:
+            self._send(self.mav.mission_item_encode(x=it.x_lat, y=it.y_lon, **common))
+
+    def _on_mission_ack(self, msg, src) -> None:
+        pass  # end of a download; recorded in ``received``
+
+    # clear, current ---------------------------------------------------------------------------
+    def _on_mission_clear_all(self, msg, src) -> None:
+        mt = getattr(msg, "mission_type", MISSION)
+        if mt == MISSION:
+            self._store = self._empty_store()
+            self._rx = None
+            self.current_seq = 0
+        self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)
+
+    def _mission_current(self) -> None:
+        self._send(self.mav.mission_current_encode(seq=self.current_seq))
+
+    def _on_mission_set_current(self, msg, src) -> None:
+        if 0 <= msg.seq < len(self._store):
+            self.current_seq = msg.seq
+        self._mission_current()
+
+    def _on_command_long(self, msg, src) -> None:
+        cmd = msg.command
+        result = mavlink.MAV_RESULT_UNSUPPORTED
+        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(msg.param1)
+            if 0 <= seq < len(self._store):
+                self.current_seq = seq
+                result = mavlink.MAV_RESULT_ACCEPTED
+            else:
+                result = mavlink.MAV_RESULT_DENIED
+        elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            result = mavlink.MAV_RESULT_ACCEPTED
+        elif cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            result = mavlink.MAV_RESULT_ACCEPTED
+        self._send(
+            self.mav.command_ack_encode(
+                command=cmd, result=result, progress=0, result_param2=0, target_system=src[0], target_component=src[1]
+            )
+        )
+        if result == mavlink.MAV_RESULT_ACCEPTED:
+            if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+                self._mission_current()
+            else:
+                self._autopilot_version()
+
+    def _autopilot_version(self) -> None:
+        caps = (
+            mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+        )
+        caps |= (
+            mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            if self.firmware == "px4"
+            else mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        )
+        self._send(
+            self.mav.autopilot_version_encode(
+                capabilities=caps,
+                flight_sw_version=0,
+                middleware_sw_version=0,
+                os_sw_version=0,
+                board_version=0,
+                flight_custom_version=b"\0" * 8,
+                middleware_custom_version=b"\0" * 8,
+                os_custom_version=b"\0" * 8,
+                vendor_id=0,
+                product_id=0,
+                uid=self.sysid,
+            )
+        )
+
+    # params ---------------------------------------------------------------------------------
+    def _bytewise(self) -> bool:
+        return self.firmware == "px4"
+
+    def _param_value(self, name: str) -> None:
+        names = sorted(self.params)
+        value, ptype = self.params[name]
+        self._send(
+            self.mav.param_value_encode(
+                param_id=name.encode("ascii"),
+                param_value=encode_param(value, ptype, self._bytewise()),
+                param_type=ptype,
+                param_count=len(names),
+                param_index=names.index(name),
+            )
+        )
+
+    def _on_param_request_read(self, msg, src) -> None:
+        names = sorted(self.params)
+        if msg.param_index >= 0:
+            if msg.param_index < len(names):
+                self._param_value(names[msg.param_index])
+            return
+        name = param_id_str(msg.param_id)
+        if name in self.params:
+            self._param_value(name)
+
+    def _on_param_request_list(self, msg, src) -> None:
+        for name in sorted(self.params):
+            self._param_value(name)
+
+    def _on_param_set(self, msg, src) -> None:
+        name = param_id_str(msg.param_id)
+        if name not in self.params:
+            return  # ArduPilot and PX4 ignore unknown names
+        _, ptype = self.params[name]
+        value = decode_param(msg.param_value, ptype, self._bytewise())
+        if ptype != mavlink.MAV_PARAM_TYPE_REAL32:
+            value = float(int(round(value)))
+        self.params[name] = (value, ptype)
+        self._param_value(name)
