@@ -1,0 +1,272 @@
+"""ACIGA (SPEC §7): ant initialisation, mutations, the GA loop, validity and determinism."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from uavplan import aciga, baselines
+from uavplan.errors import RouteError
+from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
+from uavplan.scenario import PlannerParams, load_scenario
+from uavplan.timing import PaperTiming
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+
+
+def make_problem(pos, periods, steps, speed=10.0, swap=30.0, objective="full", endurance=None):
+    pos = np.vstack([[0.0, 0.0], np.asarray(pos, dtype=float)])
+    return RouteProblem(
+        node_ids=tuple(range(1, len(periods) + 1)),
+        pos_xy=pos,
+        period_s=np.asarray(periods, dtype=float),
+        steps=steps,
+        speed_mps=speed,
+        swap_s=swap,
+        timing=PaperTiming().bind(pos, speed),
+        objective=objective,
+        endurance_s=endurance,
+    )
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return RouteProblem.from_scenario(load_scenario(MISSIONS / "tiny.toml"))
+
+
+@pytest.fixture(scope="module")
+def p15():
+    return RouteProblem.from_scenario(load_scenario(MISSIONS / "paper-15.toml"), steps=22)
+
+
+def random_problem(seed, m, extra, objective="full"):
+    r = np.random.default_rng(seed)
+    pos = r.uniform(-800, 800, size=(m, 2))
+    periods = r.uniform(300, 1500, size=m)
+    return make_problem(pos, periods, m + 2 + extra, objective=objective)
+
+
+def assert_valid_solution(problem, sol):
+    check_path(problem, sol.path)
+    ref = evaluate_path(problem, sol.path)
+    assert ref.path == sol.eval.path
+    assert np.isclose(ref.objective, sol.eval.objective, rtol=1e-9, atol=1e-9) or (
+        np.isinf(ref.objective) and np.isinf(sol.eval.objective)
+    )
+
+
+# --------------------------------------------------------------------------- ant colony
+
+
+def test_ant_paths_are_all_valid(p15):
+    """Every ant path is valid: base at both ends, no equal neighbours, every node visited."""
+    paths = aciga.ant_paths(p15, np.random.default_rng(0), 500)
+    assert paths.shape == (500, 22)
+    assert is_valid_population(p15, paths).all()
+
+
+def test_ant_paths_forcing_rule_gives_permutations_when_k_is_tight():
+    """With K = m + 2 the forcing rule makes every ant visit each node exactly once."""
+    prob = random_problem(3, 8, 0)
+    paths = aciga.ant_paths(prob, np.random.default_rng(1), 300)
+    assert is_valid_population(prob, paths).all()
+    assert (np.sort(paths[:, 1:-1], axis=1) == np.arange(1, 9)).all()
+
+
+def test_ant_heuristic_prefers_near_long_waiting_nodes():
+    """η = f/(d/v) (eq. 15) with the SPEC fix: from the base, a near node is chosen far more often."""
+    prob = make_problem([[100, 0], [0, 2000]], [1e4, 1e4], 4)
+    first = aciga.ant_paths(prob, np.random.default_rng(2), 2000)[:, 1]
+    assert (first == 1).mean() > 0.8
+
+
+def test_ant_paths_with_pheromone_matrix_follow_the_trail():
+    """A strong trail towards node 2 from the base makes ants start there (α active with a matrix)."""
+    prob = make_problem([[100, 0], [120, 10], [0, 300]], [1e4] * 3, 6)
+    tau = np.ones((4, 4))
+    tau[0, 2] = 1e4
+    first = aciga.ant_paths(prob, np.random.default_rng(3), 500, pheromone=tau, alpha=1.0)[:, 1]
+    assert (first == 2).mean() > 0.95
+
+
+# --------------------------------------------------------------------------- mutations
+
+
+def test_flip_swap_slide_index_semantics():
+    """flip reverses i..j, swap exchanges i and j, slide rotates i..j left by one (paper Fig. 4)."""
+    idx = np.arange(8)[None, :]
+    path = np.array([0, 1, 2, 3, 4, 5, 6, 0])
+    assert path[aciga._flip_src(idx, 2, 5)[0]].tolist() == [0, 1, 5, 4, 3, 2, 6, 0]
+    assert path[aciga._swap_src(idx, 2, 5)[0]].tolist() == [0, 1, 5, 3, 4, 2, 6, 0]
+    assert path[aciga._slide_src(idx, 2, 5)[0]].tolist() == [0, 1, 3, 4, 5, 2, 6, 0]
+
+
+@pytest.mark.parametrize("op", ["flip", "swap", "slide"])
+def test_reorder_keeps_base_multiset_and_validity(p15, op):
+    """Reordering mutations never move the base, keep the visits' multiset and never yield equal neighbours."""
+    rng = np.random.default_rng(4)
+    t0 = aciga.ant_paths(p15, rng, 400)
+    kids = aciga.reorder(t0, rng, op)
+    assert is_valid_population(p15, kids).all()
+    assert (kids[:, 0] == 0).all() and (kids[:, -1] == 0).all()
+    assert (np.sort(kids, axis=1) == np.sort(t0, axis=1)).all()
+    assert (kids != t0).any(axis=1).mean() > 0.5
+
+
+def test_reorder_discards_to_parent_when_no_valid_offspring_exists():
+    """A path whose every reordering puts a node twice in a row comes back as an unchanged copy."""
+    prob = make_problem([[100, 0], [0, 100]], [1e4, 1e4], 7)
+    t0 = np.array([[0, 1, 2, 1, 2, 1, 0]] * 20)
+    # The multiset {1,1,1,2,2} has one valid order, 1 2 1 2 1: every offspring is the parent.
+    for op in ("flip", "swap", "slide"):
+        kids = aciga.reorder(t0, np.random.default_rng(5), op)
+        assert is_valid_population(prob, kids).all()
+        assert (kids == t0).all()
+
+
+def test_reassign_changes_which_nodes_repeat_and_stays_valid(p15):
+    """reassign moves one repeated visit to another node: valid, and the visit multiset changes."""
+    rng = np.random.default_rng(6)
+    t0 = aciga.ant_paths(p15, rng, 400)
+    kids, changed = aciga.reassign(t0, rng, p15.m)
+    assert is_valid_population(p15, kids).all()
+    assert changed.all()  # K = 22 > m + 2: every path has a repeated node
+    diff = (np.sort(kids, axis=1) != np.sort(t0, axis=1)).any(axis=1)
+    assert diff[changed].all()
+    assert ((kids != t0).sum(axis=1) == 1).all()
+
+
+def test_reassign_is_a_noop_without_repeated_visits():
+    """With K = m + 2 there is nothing to reassign; the paths come back unchanged."""
+    prob = random_problem(7, 6, 0)
+    t0 = aciga.ant_paths(prob, np.random.default_rng(7), 50)
+    kids, changed = aciga.reassign(t0, np.random.default_rng(8), prob.m)
+    assert not changed.any() and (kids == t0).all()
+
+
+# --------------------------------------------------------------------------- GA and solve
+
+
+def test_history_is_non_increasing_and_one_entry_per_generation(p15):
+    """The best so far is kept: the per-generation best cost never rises."""
+    sol = aciga.solve(p15, np.random.default_rng(9), pop_size=80, generations=15, operators="paper")
+    h = np.array(sol.history)
+    assert len(h) == 15
+    assert (np.diff(h) <= 0).all()
+    assert np.isclose(h[-1], evaluate_population(p15, sol.path[None, :]).cost[0])
+
+
+def test_same_seed_same_path_bit_for_bit(p15):
+    """Two runs with the same seed return identical paths and histories; another seed may differ."""
+    a = aciga.solve(p15, np.random.default_rng(11), pop_size=60, generations=10)
+    b = aciga.solve(p15, np.random.default_rng(11), pop_size=60, generations=10)
+    assert a.path.tobytes() == b.path.tobytes()
+    assert a.history == b.history
+    assert a.eval == b.eval
+
+
+def test_solve_finds_the_spec_worked_example_optimum(tiny):
+    """On tiny.toml (SPEC §6) ACIGA returns row 1, 0 1 2 3 1 0 with J = 0.934578."""
+    sol = aciga.solve(tiny, np.random.default_rng(0), pop_size=40, generations=20)
+    assert sol.path.tolist() == [0, 1, 2, 3, 1, 0]
+    assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)
+
+
+def test_paper_operators_find_the_spec_optimum_too(tiny):
+    """operators='paper' (no reassign, no local search) also solves the worked example."""
+    sol = aciga.solve(tiny, np.random.default_rng(1), pop_size=100, generations=30, operators="paper")
+    assert sol.algorithm == "aciga-paper"
+    assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)
+
+
+def test_local_search_never_worsens_and_reaches_a_local_optimum(p15):
+    """local_search returns a path no worse than its start, and a second pass finds nothing."""
+    rng = np.random.default_rng(12)
+    start = aciga.ant_paths(p15, rng, 1)[0]
+    c0 = float(evaluate_population(p15, start[None, :]).cost[0])
+    path, c, rounds = aciga.local_search(p15, start, c0, max_rounds=200)
+    assert c <= c0 and rounds > 0
+    check_path(p15, path)
+    _, c2, rounds2 = aciga.local_search(p15, path, c, max_rounds=5)
+    assert rounds2 == 0 and c2 == c
+
+
+def test_flight_time_objective_is_gamma1_s_plus_gamma2_w(p15):
+    """With objective 'flight-time' the returned objective is γ1 S + γ2 W (no difficulty term)."""
+    prob = RouteProblem.from_scenario(load_scenario(MISSIONS / "paper-15.toml"), steps=17, objective="flight-time")
+    sol = aciga.solve(prob, np.random.default_rng(13), pop_size=80, generations=10)
+    ev = sol.eval
+    assert ev.objective == pytest.approx(prob.gamma1 * ev.flight_time_s + prob.gamma2 * ev.overdue_penalty)
+
+
+def test_progress_is_called_once_per_generation(tiny):
+    """progress(done, total) reports every generation, ending at total."""
+    calls = []
+    aciga.solve(tiny, np.random.default_rng(0), pop_size=8, generations=7, progress=lambda d, t: calls.append((d, t)))
+    assert calls == [(g, 7) for g in range(1, 8)]
+
+
+def test_solve_params_reads_planner_params(tiny):
+    """solve_params takes pop_size, generations and operators from PlannerParams."""
+    sol = aciga.solve_params(tiny, np.random.default_rng(0), PlannerParams(pop_size=8, generations=5, operators="paper"))
+    assert len(sol.history) == 5 and sol.algorithm == "aciga-paper"
+
+
+def test_one_node_problems():
+    """One node: K = 3 gives base-node-base; K > 3 has no valid path and is a RouteError."""
+    sol = aciga.solve(make_problem([[100, 0]], [1000], 3), np.random.default_rng(0), pop_size=4, generations=2)
+    assert sol.path.tolist() == [0, 1, 0]
+    with pytest.raises(RouteError, match="one node"):
+        aciga.solve(make_problem([[100, 0]], [1000], 5), np.random.default_rng(0), pop_size=4, generations=2)
+
+
+def test_bad_arguments_are_rejected(tiny):
+    """Unknown keywords, a too-small population and unknown operators raise."""
+    rng = np.random.default_rng(0)
+    with pytest.raises(TypeError):
+        aciga.solve(tiny, rng, pop_size=8, generations=1, nonsense=1)
+    with pytest.raises(ValueError):
+        aciga.solve(tiny, rng, pop_size=3, generations=1)
+    with pytest.raises(ValueError):
+        aciga.solve(tiny, rng, pop_size=8, generations=1, operators="fancy")
+
+
+def test_population_not_a_multiple_of_four_still_valid(p15):
+    """pop_size 10 (two groups and two carried over) still returns a valid path."""
+    sol = aciga.solve(p15, np.random.default_rng(14), pop_size=10, generations=5)
+    assert_valid_solution(p15, sol)
+
+
+# --------------------------------------------------------------------------- properties
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    inst=st.integers(0, 10_000),
+    m=st.integers(1, 6),
+    extra=st.integers(0, 4),
+    seed=st.integers(0, 2**32 - 1),
+    objective=st.sampled_from(["full", "flight-time"]),
+)
+def test_every_solver_returns_a_valid_path(inst, m, extra, seed, objective):
+    """Property: on random small instances every planner returns a valid, correctly evaluated path."""
+    if m == 1:
+        extra = 0
+    prob = random_problem(inst, m, extra, objective)
+    sols = [
+        aciga.solve(prob, np.random.default_rng(seed), pop_size=12, generations=4),
+        aciga.solve(prob, np.random.default_rng(seed), pop_size=12, generations=4, operators="paper"),
+        baselines.solve_ga(prob, np.random.default_rng(seed), pop_size=12, generations=4),
+        baselines.solve_oaco(prob, np.random.default_rng(seed), ants=8, iterations=3),
+    ]
+    if baselines.count_valid_sequences(m, prob.steps) <= 20_000:
+        exact = baselines.solve_exact(prob)
+        sols.append(exact)
+        for s in sols:
+            assert evaluate_population(prob, s.path[None, :]).cost[0] >= exact.history[-1] - 1e-9
+    for s in sols:
+        assert_valid_solution(prob, s)
