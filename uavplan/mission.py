@@ -136,3 +136,253 @@ class Mission:
             items=tuple(replace(it, seq=i) for i, it in enumerate(items)),
             params=params,
         )
+
+
+# --------------------------------------------------------------------------- the builder
+#
+# Plan -> one Mission per UAV. The item sequences are the ones measured on ArduCopter 4.5.6 and
+# PX4 v1.16.0 SITL (/work/shared/AUTOPILOT-NOTES.md, "Battery-swap legs inside one mission");
+# docs/FORMATS.md shows them item by item.
+
+import math  # noqa: E402  (kept below the public types the link helper imports)
+from dataclasses import replace as _replace  # noqa: E402
+
+from uavplan.errors import MissionError  # noqa: E402
+
+SWAPS = ("sortie", "continuous")
+RETURNS = ("land", "rtl")
+
+# Most items one vehicle's mission may hold, counted as on the wire (ArduPilot: home included).
+# ArduPilot: AP_Mission stores (storage bytes - 4) / 15 commands, home at index 0. ArduCopter's
+# StorageManager layout on 16 KB-storage boards (Pixhawk 1, Cube Black and most F7/H7 boards)
+# gives the mission 2422 + 2132 + 5204 = 9758 bytes -> 650 commands (boards that keep missions
+# on the SD card, BRD_SD_MISSION, hold more: pass max_items). PX4: NUM_MISSIONS_SUPPORTED in
+# navigation.h is 500 on NuttX flight controllers (50 on memory-constrained boards, 65534 in SITL).
+MISSION_LIMITS = {"ardupilot": 650, "px4": 500}
+
+# PX4 refuses any frame but MAV_FRAME_MISSION for these (PX4 mavlink_mission.cpp).
+_MISSION_FRAME_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_JUMP,
+        mavlink.MAV_CMD_DO_CHANGE_SPEED,
+        mavlink.MAV_CMD_DO_LAND_START,
+        mavlink.MAV_CMD_NAV_DELAY,
+        mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        mavlink.MAV_CMD_CONDITION_DELAY,
+    }
+)
+
+# Navigation items use the relative-altitude frame (3). MAVLink deprecates the *_INT twins
+# (6 = GLOBAL_RELATIVE_ALT_INT): MISSION_ITEM_INT with frame 3 already carries degE7 integers;
+# QGroundControl and Mission Planner files use 3, and ArduPilot reads 3 back (it answers 6 with 3).
+NAV_FRAME = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+CMD_FRAME = mavlink.MAV_FRAME_MISSION
+
+
+def degE7(deg: float) -> float:
+    """``deg`` rounded to the nearest 1e-7 degree (the MISSION_ITEM_INT resolution)."""
+    return round(float(deg) * 1e7) / 1e7
+
+
+def cruise_altitude_m(scenario, uav_id: int, altitude_step_m: float | None = None) -> float:
+    """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step."""
+    step = scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m
+    return float(scenario.fleet.altitude_m) + (uav_id - 1) * float(step)
+
+
+def _finite(name: str, value: float, *, positive: bool = False, where: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise MissionError(f"{where}: {name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or (v <= 0 if positive else v < 0):
+        raise MissionError(f"{where}: {name} must be {'> 0' if positive else '>= 0'} and finite, got {value!r}")
+    return v
+
+
+def _renumber(items: list[MissionItem]) -> tuple[MissionItem, ...]:
+    return tuple(_replace(it, seq=i) for i, it in enumerate(items))
+
+
+def build_mission(
+    plan,
+    scenario,
+    uav_id: int,
+    firmware: str,
+    *,
+    swap: str = "sortie",
+    cycles: int = 1,
+    ret: str = "land",
+    acceptance_radius_m: float = 2.0,
+    hold_s: float = 0.0,
+    altitude_step_m: float | None = None,
+    speed_mps: float | None = None,
+    max_items: int | None = None,
+) -> Mission:
+    """The mission UAV ``uav_id`` of ``plan`` flies on ``firmware`` ("px4" or "ardupilot").
+
+    One cycle: DO_CHANGE_SPEED to ``speed_mps`` (default: the fleet's, so flown legs match the
+    planned ones), NAV_TAKEOFF at the base to the UAV's cruise altitude, one NAV_WAYPOINT per
+    interior step of its route in route order, then the battery-swap leg:
+
+    - ``swap="sortie"`` (one cycle): NAV_LAND at the base, or NAV_RETURN_TO_LAUNCH (``ret="rtl"``);
+    - ``swap="continuous"``, ``cycles=N``: the cycles joined by LAND at the base -> NAV_DELAY swap_s;
+      ArduPilot then takes off again with a NAV_TAKEOFF (needs MIS_OPTIONS=4 and DISARM_DELAY=0,
+      returned in ``Mission.params``); PX4 flies on to the next waypoint by itself (it rejects a
+      NAV_TAKEOFF after the first positional item). The last cycle ends as ``ret`` says.
+
+    Raises ``MissionError`` for a bad option, an unknown UAV, or a mission longer than the
+    firmware's limit (``MISSION_LIMITS``, or ``max_items``).
+    """
+    from uavplan.errors import PlanError
+
+    where = f"UAV {uav_id}"
+    if firmware not in FIRMWARES:
+        raise MissionError(f"{where}: firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}")
+    if swap not in SWAPS:
+        raise MissionError(f"{where}: swap must be one of {', '.join(SWAPS)}, got {swap!r}")
+    if ret not in RETURNS:
+        raise MissionError(f"{where}: return must be one of {', '.join(RETURNS)}, got {ret!r}")
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
+        raise MissionError(f"{where}: cycles must be an integer >= 1, got {cycles!r}")
+    if swap == "sortie" and cycles != 1:
+        raise MissionError(
+            f"{where}: a sortie mission is one energy cycle (cycles must be 1, got {cycles}); "
+            f"use swap 'continuous' for several cycles in one mission"
+        )
+    radius = _finite("acceptance_radius_m", acceptance_radius_m, positive=True, where=where)
+    hold = _finite("hold_s", hold_s, where=where)
+    speed = _finite(
+        "speed_mps", scenario.fleet.speed_mps if speed_mps is None else speed_mps, positive=True, where=where
+    )
+    step = _finite(
+        "altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where
+    )
+    try:
+        uav = plan.uav(uav_id)
+    except PlanError as exc:
+        raise MissionError(str(exc)) from None
+    alt = cruise_altitude_m(scenario, uav_id, step)
+    base = scenario.base
+    px4 = firmware == "px4"
+    # Yaw (param4) of positional items: NaN = "keep the vehicle's yaw mode" (MAVLink; what QGC
+    # writes for PX4, where 0 would mean "face north"). ArduCopter ignores it and reads back 0.
+    yaw = math.nan if px4 else 0.0
+
+    def nav(command: int, lat: float, lon: float, z: float, **params: float) -> MissionItem:
+        # Positions rounded to the degE7 integers MISSION_ITEM_INT carries, so every file and
+        # every upload holds exactly these numbers (error <= 5e-8 degrees, ~6 mm).
+        return MissionItem(
+            seq=0, command=command, frame=NAV_FRAME, param4=yaw,
+            x_lat=degE7(lat), y_lon=degE7(lon), z_m=z, **params,
+        )
+
+    def cmd(command: int, **params: float) -> MissionItem:
+        return MissionItem(seq=0, command=command, frame=CMD_FRAME, **params)
+
+    def takeoff() -> MissionItem:
+        return nav(mavlink.MAV_CMD_NAV_TAKEOFF, base.lat, base.lon, alt)
+
+    def land() -> MissionItem:
+        return nav(mavlink.MAV_CMD_NAV_LAND, base.lat, base.lon, 0.0)
+
+    def waypoints() -> list[MissionItem]:
+        out = []
+        for nid in uav.route:
+            node = scenario.node(nid)
+            out.append(
+                nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, param1=hold, param2=radius)
+            )
+        return out
+
+    def final_leg() -> MissionItem:
+        if ret == "rtl":
+            return cmd(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        return land()
+
+    items: list[MissionItem] = [
+        # param1 1 = ground speed, param3 -1 = throttle unchanged, param4 0 = absolute speed.
+        cmd(mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed, param3=-1.0, param4=0.0),
+        takeoff(),
+    ]
+    for c in range(cycles):
+        items += waypoints()
+        if c == cycles - 1:
+            items.append(final_leg())
+            break
+        items.append(land())
+        swap_s = float(scenario.fleet.swap_s)
+        # NAV_DELAY param1 = seconds; params 2-4 (time of day) 0: what ArduPilot stores and
+        # reads back. ArduPilot treats seconds <= 0 as "wait for that time of day", so a zero
+        # swap time gets no delay item there (LAND -> TAKEOFF directly is allowed).
+        if px4 or swap_s > 0:
+            items.append(cmd(mavlink.MAV_CMD_NAV_DELAY, param1=swap_s))
+        if not px4:
+            items.append(takeoff())
+
+    params: tuple[tuple[str, float], ...] = ()
+    if swap == "continuous" and cycles > 1 and not px4:
+        params = (("MIS_OPTIONS", 4.0), ("DISARM_DELAY", 0.0))
+    mission = Mission(uav_id=uav_id, firmware=firmware, home=(base.lat, base.lon, base.alt_amsl_m),
+                      items=_renumber(items), params=params)
+    check_mission_size(mission, max_items=max_items)
+    return mission
+
+
+def check_mission_size(mission: Mission, max_items: int | None = None) -> None:
+    """Refuse a mission with more items on the wire than its firmware (or ``max_items``) holds."""
+    limit = MISSION_LIMITS[mission.firmware] if max_items is None else int(max_items)
+    n = len(mission.wire_items())
+    if n > limit:
+        home = " including home at seq 0" if mission.firmware == "ardupilot" else ""
+        raise MissionError(
+            f"UAV {mission.uav_id}: the {mission.firmware} mission has {n} items{home}, more than the "
+            f"{limit} the vehicle can hold; use fewer cycles (or a larger max_items if this vehicle "
+            f"is known to store more)"
+        )
+
+
+def build_missions(plan, scenario, firmware: str, **kw) -> list[Mission]:
+    """``build_mission`` for every UAV of ``plan``, in UAV order (all built before any is returned)."""
+    return [build_mission(plan, scenario, u.id, firmware, **kw) for u in plan.uavs]
+
+
+def mission_notes(mission: Mission, *, swap: str = "sortie", ret: str = "land") -> list[str]:
+    """Human notes for an exported mission: the parameters it needs and how the swap works."""
+    notes: list[str] = []
+    if mission.params:
+        notes.append(
+            "set " + ", ".join(f"{k}={v:g}" for k, v in mission.params)
+            + " before flying: ArduCopter continues after LAND only with MIS_OPTIONS bit 2 (4), and "
+            "disarms during the NAV_DELAY on the ground unless DISARM_DELAY=0"
+        )
+    if swap == "continuous" and mission.firmware == "px4":
+        notes.append(
+            "PX4 stays armed on the ground during each NAV_DELAY and takes off by itself towards the "
+            "next waypoint (no NAV_TAKEOFF after the first one: PX4 rejects it)"
+        )
+    if swap == "sortie":
+        notes.append("one energy cycle: swap the battery at the base and restart the mission")
+    if ret == "rtl" and mission.firmware == "px4":
+        notes.append("PX4 flies RTL at its RTL_RETURN_ALT (30 m by default), not the cruise altitude")
+    if ret == "rtl" and mission.firmware == "ardupilot":
+        notes.append("ArduCopter flies RTL at RTL_ALT and ignores DO_CHANGE_SPEED on the way home")
+    return notes
+
+
+def _key(v: float):
+    return None if isinstance(v, float) and math.isnan(v) else v
+
+
+def item_key(it: MissionItem) -> tuple:
+    """A comparable form of an item: NaN params compare equal to each other (NaN != NaN otherwise)."""
+    return (
+        it.seq, it.command, it.frame, _key(it.param1), _key(it.param2), _key(it.param3), _key(it.param4),
+        it.x_lat, it.y_lon, it.z_m, it.autocontinue, it.current, it.mission_type,
+    )
+
+
+def same_items(a, b) -> bool:
+    """True when two item sequences are identical field for field (NaN equal to NaN)."""
+    a, b = list(a), list(b)
+    return len(a) == len(b) and all(item_key(x) == item_key(y) for x, y in zip(a, b))

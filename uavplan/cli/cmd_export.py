@@ -1,0 +1,89 @@
+"""uavplan export: a plan.json -> mission files per UAV and firmware, plus fleet maps."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+
+NAME = "export"
+ORDER = 40
+HELP = "write each UAV's mission (.plan, .waypoints) for PX4/ArduPilot and the fleet map (.geojson, .kml)"
+DESCRIPTION = """\
+Turn a plan.json into the missions the autopilots fly and the files ground stations open:
+uav{n}-{firmware}.plan (QGroundControl), uav{n}-{firmware}.waypoints (Mission Planner,
+MAVProxy), fleet.geojson and fleet.kml (maps), and missions-{firmware}.json (a manifest: files,
+item counts, vehicle parameters the mission needs). A mission is one energy cycle: set speed,
+take off, fly the route, land (or RTL) at the base. --swap continuous --cycles N strings N cycles
+together with a landing and a NAV_DELAY of the swap time between them (SITL, unattended runs);
+on ArduPilot that needs MIS_OPTIONS=4 and DISARM_DELAY=0 (the export says so).
+
+examples:
+  uavplan export out/plan.json --firmware px4 -o out/
+  uavplan export out/plan.json --firmware both --format plan,waypoints -o out/missions
+  uavplan export out/plan.json --firmware ardupilot --swap continuous --cycles 3 --altitude-step-m 5
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("plan", help="plan.json written by `uavplan plan`")
+    p.add_argument("--firmware", default="px4", help="px4, ardupilot or both (comma list allowed); default px4")
+    p.add_argument("--format", default="plan,waypoints,geojson,kml", dest="formats",
+                   help="comma list of plan, waypoints, geojson, kml (default: all)")
+    p.add_argument("-o", "--outdir", default=None, help="folder to write into (default: the plan's folder)")
+    p.add_argument("--swap", choices=("sortie", "continuous"), default="sortie",
+                   help="sortie: one cycle, swap by hand (default); continuous: --cycles cycles in one mission")
+    p.add_argument("--cycles", type=int, default=1, help="energy cycles in one continuous mission (default 1)")
+    p.add_argument("--return", dest="ret", choices=("land", "rtl"), default="land",
+                   help="how the (last) cycle ends: LAND at the base (default) or RTL")
+    p.add_argument("--altitude-step-m", type=float, default=None,
+                   help="UAV n cruises at altitude_m + (n-1)*step (default: the scenario's altitude_step_m)")
+    p.add_argument("--acceptance-radius-m", type=float, default=2.0, help="waypoint acceptance radius (default 2)")
+    p.add_argument("--hold-s", type=float, default=0.0, help="hold time at each waypoint (default 0)")
+    p.add_argument("--max-items", type=int, default=None,
+                   help="override the firmware's mission size limit (ArduPilot 650, PX4 500)")
+    add_json(p)
+    add_quiet(p)
+
+
+def run(args) -> int:
+    from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, write_export
+    from uavplan.plan import load_plan
+
+    with collect_warnings() as caught:
+        plan, scenario = load_plan(args.plan)
+    print_warnings(caught, args.quiet)
+    fws = parse_firmwares(args.firmware)
+    fmts = parse_formats(args.formats)
+    outdir = Path(args.outdir) if args.outdir else Path(args.plan).resolve().parent
+    kw = dict(
+        swap=args.swap,
+        cycles=args.cycles,
+        ret=args.ret,
+        altitude_step_m=args.altitude_step_m,
+        acceptance_radius_m=args.acceptance_radius_m,
+        hold_s=args.hold_s,
+        max_items=args.max_items,
+    )
+    files, manifests = prepare_export(plan, scenario, fws, fmts, **kw)
+    written = write_export(outdir, files, manifests)
+    if args.json:
+        print_json({"outdir": str(outdir), "written": [str(w) for w in written], "manifests": manifests})
+        return 0
+    if args.quiet:
+        return 0
+    out = sys.stdout
+    for fw, man in manifests.items():
+        out.write(f"{fw} ({man['swap']}, {man['cycles']} cycle(s), ends with {man['return'].upper()}):\n")
+        for u in man["uavs"]:
+            files = ", ".join(u["files"].values()) or "(no mission files)"
+            out.write(f"  uav {u['id']}: {u['items']} items at {u['cruise_altitude_m']:g} m -> {files}\n")
+            if u["params"]:
+                out.write("    requires: " + " ".join(f"{k}={v}" for k, v in u["params"].items()) + "\n")
+        out.write(f"  manifest: {manifest_name(fw)}\n")
+    maps = [w.name for w in written if w.suffix in (".geojson", ".kml")]
+    if maps:
+        out.write("maps: " + ", ".join(maps) + "\n")
+    out.write(f"wrote {len(written)} file(s) to {outdir}\n")
+    return 0
