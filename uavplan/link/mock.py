@@ -379,6 +379,8 @@ class MockAutopilot:
             with self._lock:
                 if now >= next_hb:
                     self._heartbeat()
+                    if not self._silent and self._peers:
+                        self._mission_current()  # streamed like real autopilots (MAVSDK reads 'total')
                     next_hb = now + period
                 if self._held is not None and now - self._held_t > 0.03:
                     held, self._held = self._held, None
@@ -394,6 +396,7 @@ class MockAutopilot:
         if self._mode == "udpin" and addr not in self._peers:
             self._peers.append(addr)
             self._heartbeat()  # introduce ourselves to a new GCS at once
+            self._mission_current()
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - robust parsing should not raise; never kill the vehicle
@@ -575,6 +578,7 @@ class MockAutopilot:
         self.current_seq = 0
         self.completed += 1
         self._last_done = (src, rx["count"])
+        self._mission_current()
         if self._active(FailureMode.NO_FINAL_ACK):
             return
         self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
@@ -683,7 +687,9 @@ class MockAutopilot:
         self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)
 
     def _mission_current(self) -> None:
-        self._send(self.mav.mission_current_encode(seq=self.current_seq))
+        n = len(self._store)
+        state = mavlink.MISSION_STATE_NOT_STARTED if n else mavlink.MISSION_STATE_NO_MISSION
+        self._send(self.mav.mission_current_encode(seq=self.current_seq, total=n, mission_state=state, mission_mode=0))
 
     def _on_mission_set_current(self, msg, src) -> None:
         if 0 <= msg.seq < len(self._store):
