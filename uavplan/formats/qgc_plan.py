@@ -108,7 +108,9 @@ def plan_dict(
             "version": 2,
         },
         "rallyPoints": {"points": [], "version": 2},
-        "uavplan": {"uav_id": mission.uav_id, "params": {k: _param_value(v) for k, v in mission.params}},
+        # [name, value] pairs, not an object: the keys are sorted on output and order matters
+        # (the link sets them in this order).
+        "uavplan": {"uav_id": mission.uav_id, "params": [[k, _param_value(v)] for k, v in mission.params]},
         "version": 1,
     }
     return out
@@ -186,7 +188,13 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
     extra = d.get("uavplan") if isinstance(d.get("uavplan"), dict) else {}
     if uav_id is None:
         uav_id = int(extra.get("uav_id", 1)) if isinstance(extra.get("uav_id", 1), int) else 1
-    params = extra.get("params") if isinstance(extra.get("params"), dict) else {}
+    raw_params = extra.get("params") or []
+    if isinstance(raw_params, dict):
+        raw_params = list(raw_params.items())
+    try:
+        params = tuple((str(k), float(v)) for k, v in raw_params)
+    except (TypeError, ValueError):
+        raise MissionError(f"{source}: uavplan.params must be [name, value] pairs, got {raw_params!r}") from None
     off = jump_offset(firmware)
     items: list[MissionItem] = []
     for i, obj in enumerate(raw_items):
@@ -227,7 +235,7 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
         firmware=firmware,
         home=home,  # type: ignore[arg-type]
         items=tuple(items),
-        params=tuple((str(k), float(v)) for k, v in params.items()),
+        params=params,
     )
 
 

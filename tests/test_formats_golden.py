@@ -1,0 +1,102 @@
+"""Golden files: the exports of missions/tiny.toml (route 1,2,3,1) in both firmwares and all formats.
+
+Regenerate after a deliberate format change with
+    UAVPLAN_REGEN_GOLDEN=1 .venv/bin/pytest -q tests/test_formats_golden.py
+and review the diff of tests/golden/ before committing it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from uavplan.formats import export_plan
+from uavplan.plan import build_plan
+from uavplan.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = Path(__file__).resolve().parent / "golden"
+REGEN = os.environ.get("UAVPLAN_REGEN_GOLDEN") == "1"
+
+# name -> export options; each case exports both firmwares and all formats into one folder
+CASES = {
+    "tiny-sortie": {},
+    "tiny-continuous": {"swap": "continuous", "cycles": 2},
+    "tiny-rtl": {"ret": "rtl", "acceptance_radius_m": 3.0, "hold_s": 2.0},
+}
+EXPECTED = [
+    "fleet.geojson",
+    "fleet.kml",
+    "missions-ardupilot.json",
+    "missions-px4.json",
+    "uav1-ardupilot.plan",
+    "uav1-ardupilot.waypoints",
+    "uav1-px4.plan",
+    "uav1-px4.waypoints",
+]
+
+_NUM = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
+_HASH = re.compile(r'"scenario_sha256": "[0-9a-f]*"')
+
+
+def same_text(got: str, want: str, rel: float = 1e-12) -> bool:
+    """Equal text, numbers compared with a tiny relative tolerance (last-bit pyproj differences).
+
+    The scenario file's hash in the manifests is masked: editing a comment in tiny.toml must not
+    break the format's golden files.
+    """
+    got, want = _HASH.sub('"scenario_sha256": "…"', got), _HASH.sub('"scenario_sha256": "…"', want)
+    gs, ws = _NUM.split(got), _NUM.split(want)
+    if gs != ws:
+        return False
+    for a, b in zip(_NUM.findall(got), _NUM.findall(want)):
+        if a != b and abs(float(a) - float(b)) > rel * max(1.0, abs(float(b))):
+            return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    scen = load_scenario(ROOT / "missions" / "tiny.toml")
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
+    return plan, scen
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_golden_exports(tiny, tmp_path, case):
+    """Every exported file for tiny (both firmwares, all formats) equals its golden copy."""
+    plan, scen = tiny
+    export_plan(plan, scen, tmp_path, "both", **CASES[case])
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == EXPECTED
+    gdir = GOLDEN / case
+    if REGEN:
+        gdir.mkdir(parents=True, exist_ok=True)
+        for n in names:
+            (gdir / n).write_bytes((tmp_path / n).read_bytes())
+    for n in names:
+        want = (gdir / n).read_text(encoding="utf-8")
+        got = (tmp_path / n).read_text(encoding="utf-8")
+        assert same_text(got, want), f"{case}/{n} differs from its golden file (UAVPLAN_REGEN_GOLDEN=1 to regenerate)"
+
+
+def test_golden_waypoints_are_byte_exact(tiny, tmp_path):
+    """The .waypoints golden files match byte for byte (positions are degE7-rounded, so no pyproj noise)."""
+    plan, scen = tiny
+    export_plan(plan, scen, tmp_path, "both", formats="waypoints")
+    for fw in ("px4", "ardupilot"):
+        n = f"uav1-{fw}.waypoints"
+        assert (tmp_path / n).read_bytes() == (GOLDEN / "tiny-sortie" / n).read_bytes()
+
+
+def test_same_text_detects_changes():
+    """The golden comparator tolerates last-bit float noise but not a changed number or word."""
+    assert same_text("a 1.0000000000000002 b", "a 1.0 b")
+    assert not same_text("a 1.001 b", "a 1.0 b")
+    assert not same_text("a 1.0 c", "a 1.0 b")
+    assert same_text('"scenario_sha256": "00ab"', '"scenario_sha256": "ff12"')
