@@ -1,0 +1,117 @@
+"""uavplan mock-autopilot: run simulated PX4/ArduPilot vehicles on loopback UDP to try uploads."""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+from uavplan.errors import UavplanError
+
+NAME = "mock-autopilot"
+ORDER = 72
+HELP = "run a mock PX4/ArduPilot vehicle (MAVLink 2 on UDP) to try upload/download without a drone"
+DESCRIPTION = """\
+Start one or more simulated vehicles that speak the MAVLink mission protocol like PX4 v1.16 or
+ArduCopter 4.5.6 (heartbeats, upload/download/clear/set-current, parameters, per-firmware
+content checks, a capacity limit). Faults can be injected to see how the uploader copes.
+Runs until Ctrl-C (or --seconds).
+
+--listen udpin:HOST:PORT waits for a ground station (connect it with udpout:HOST:PORT);
+--listen udpout:HOST:PORT sends to a ground station listening there (connect it with
+udpin:HOST:PORT), as PX4 SITL does to 14550. With --vehicles N, sysids N.. and, for udpin,
+consecutive ports.
+
+fault modes (--fail MODE[:TIMES], TIMES -1 = always): no-count-answer, wrong-sequence,
+error-ack, drop-first-request, no-final-ack, cancel, duplicate, reorder, link-lost,
+no-space-at-boot; --loss PCT drops PCT % each way.
+
+examples:
+  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --sysid 1
+  uavplan upload out/ --connect udpout:127.0.0.1:14555
+  uavplan mock-autopilot --listen udpout:127.0.0.1:14550 --firmware ardupilot --vehicles 3
+  uavplan upload out/ --firmware ardupilot --connect udpin:127.0.0.1:14550
+  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --fail no-final-ack:1 --loss 10
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--listen", default="udpin:127.0.0.1:14555", metavar="URL",
+                   help="udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS); default udpin:127.0.0.1:14555")
+    p.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4", help="personality (default px4)")
+    p.add_argument("--sysid", type=int, default=1, help="system id of the (first) vehicle (default 1)")
+    p.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
+    p.add_argument("--capacity", type=int, default=1000, help="mission items the vehicle can hold (default 1000)")
+    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="ArduPilot home reported at seq 0 (default 0,0,0: not set)")
+    p.add_argument("--fail", action="append", default=[], metavar="MODE[:TIMES]", help="inject a fault (repeatable)")
+    p.add_argument("--loss", type=float, default=0.0, metavar="PCT", help="random packet loss each way, percent")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random loss (default 0)")
+    p.add_argument("--signing-key", default=None, metavar="FILE", help="require MAVLink 2 signing with this key")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+
+
+def _failures(specs: list[str], loss: float):
+    from uavplan.link.mock import Failure, FailureMode
+
+    out = []
+    names = {m.value: m for m in FailureMode}
+    for spec in specs:
+        name, _, times = spec.partition(":")
+        mode = names.get(name.strip())
+        if mode is None or mode == FailureMode.RANDOM_LOSS:
+            raise UavplanError(f"--fail {spec}: unknown mode; one of {', '.join(n for n in names if n != 'random-loss')}")
+        try:
+            n = int(times) if times else 1
+        except ValueError:
+            raise UavplanError(f"--fail {spec}: TIMES must be an integer") from None
+        out.append(Failure(mode, times=n))
+    if loss:
+        out.append(Failure(FailureMode.RANDOM_LOSS, loss_pct=loss))
+    return out
+
+
+def _home(text: str | None):
+    if text is None:
+        return None
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise UavplanError(f"--home: expected LAT,LON,ALT, got {text!r}") from None
+    return lat, lon, alt
+
+
+def run(args) -> int:
+    from uavplan.link import load_signing_key
+    from uavplan.link.mock import MockAutopilot, _parse_listen
+
+    if args.vehicles < 1 or not 1 <= args.sysid <= 255 or args.sysid + args.vehicles - 1 > 255:
+        raise UavplanError("--sysid and --vehicles must give system ids within 1..255")
+    mode, host, port = _parse_listen(args.listen)
+    failures = _failures(args.fail, args.loss)
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    home = _home(args.home)
+    mocks = []
+    try:
+        for i in range(args.vehicles):
+            listen = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
+            mocks.append(
+                MockAutopilot(firmware=args.firmware, sysid=args.sysid + i, listen=listen, capacity=args.capacity,
+                              failures=failures, signing_key=key, seed=args.seed + i, home=home).start()
+            )
+        for m in mocks:
+            if mode == "udpin":
+                where = f"listening on udpin:{host}:{m.port}; connect with --connect {m.url}"
+            else:
+                where = f"sending to {host}:{port}; connect with --connect udpin:{host}:{port}"
+            sys.stdout.write(f"mock {args.firmware} vehicle sysid {m.sysid} {where}\n")
+        sys.stdout.flush()
+        done = threading.Event()
+        try:
+            done.wait(args.seconds)
+        except KeyboardInterrupt:
+            pass
+    finally:
+        for m in mocks:
+            m.stop()
+    for m in mocks:
+        sys.stdout.write(f"sysid {m.sysid}: {m.completed} upload(s) accepted, holds {len(m.mission)} items\n")
+    return 0

@@ -1,0 +1,225 @@
+"""uavplan upload: send each UAV's mission to its vehicle, verify it by download, print a table."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from uavplan.cli._common import add_json, add_quiet, print_json
+from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
+
+NAME = "upload"
+ORDER = 70
+HELP = "upload every UAV's mission to its vehicle over MAVLink and verify it by download"
+DESCRIPTION = """\
+Upload each UAV's mission (from an export folder's missions-{firmware}.json manifest, or one
+.plan / .waypoints file) to its vehicle, all vehicles at once, then download it again and
+compare item by item (1e-7 deg, 1 cm). Only a mission read back intact counts as on board.
+Parameters the manifest lists for a UAV (ArduPilot continuous swaps: MIS_OPTIONS=4,
+DISARM_DELAY=0) and --set-params are set and read back before the upload.
+
+One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
+vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
+Exit 0 all verified, 1 a vehicle refused or lost its mission (named), 2 bad input,
+3 link failure (URL cannot be opened, no heartbeat within --timeout).
+
+examples:
+  uavplan upload out/ --connect udpin:127.0.0.1:14550
+  uavplan upload out/ --firmware ardupilot --connect udpout:127.0.0.1:14552 --connect udpout:127.0.0.1:14562
+  uavplan upload out/ --connect udpin:0.0.0.0:14550 --sysid-map 1=11,2=12 --set-params MIS_OPTIONS=4,DISARM_DELAY=0
+  uavplan upload out/uav1-px4.plan --connect tcp:127.0.0.1:5760 --signing-key fleet.key
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("source", help="export folder (with missions-{firmware}.json) or one .plan / .waypoints file")
+    p.add_argument("--connect", action="append", required=True, metavar="URL",
+                   help="pymavlink connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600 "
+                        "(repeat: one per vehicle)")
+    p.add_argument("--sysid-map", default=None, metavar="UAV=SYSID,...",
+                   help="vehicle system id of each UAV, e.g. 1=1,2=2 (default: UAV n is sysid n behind a shared link; "
+                        "the first autopilot heard on a link of its own)")
+    p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None,
+                   help="which export to upload when the folder has both; firmware of a .waypoints file (default ardupilot)")
+    p.add_argument("--uav", default=None, metavar="N[,M…]", help="upload only these UAVs")
+    p.add_argument("--set-params", default=None, metavar="NAME=VALUE,...",
+                   help="extra vehicle parameters to set (and read back) before the upload, e.g. MIS_OPTIONS=4")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (32 raw bytes or 64 hex characters); every message is signed")
+    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each vehicle's heartbeat (default 10)")
+    p.add_argument("--retries", type=int, default=5, help="resends per message before a transfer attempt gives up (default 5)")
+    p.add_argument("--timeout-scale", type=float, default=1.0, metavar="F",
+                   help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links")
+    add_json(p)
+    add_quiet(p)
+
+
+def _int_list(text: str, what: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise UavplanError(f"{what}: expected comma-separated integers, got {text!r}") from None
+
+
+def parse_sysid_map(text: str | None) -> dict[int, int]:
+    """``1=1,2=12`` → {1: 1, 2: 12}."""
+    out: dict[int, int] = {}
+    if not text:
+        return out
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        a, sep, b = part.partition("=")
+        try:
+            uav, sysid = int(a), int(b)
+        except ValueError:
+            raise UavplanError(f"--sysid-map: expected UAV=SYSID, got {part!r}") from None
+        if not sep or not 1 <= sysid <= 255:
+            raise UavplanError(f"--sysid-map: expected UAV=SYSID with SYSID in 1..255, got {part!r}")
+        out[uav] = sysid
+    return out
+
+
+def _manifest_path(folder: Path, firmware: str | None) -> Path:
+    cands = []
+    for fw in ("px4", "ardupilot"):
+        if firmware in (None, fw) and (folder / f"missions-{fw}.json").is_file():
+            cands.append(folder / f"missions-{fw}.json")
+    if not cands and (folder / "missions.json").is_file():
+        cands.append(folder / "missions.json")
+    if not cands:
+        want = f"missions-{firmware}.json" if firmware else "missions-px4.json / missions-ardupilot.json"
+        raise UavplanError(f"{folder}: no {want} manifest (run `uavplan export` into it first)")
+    if len(cands) > 1:
+        raise UavplanError(f"{folder}: holds missions for px4 and ardupilot; choose one with --firmware")
+    return cands[0]
+
+
+def load_missions(source: str, firmware: str | None = None):
+    """The Missions to upload from an export folder (manifest) or one mission file."""
+    from uavplan.formats.qgc_plan import read_plan
+    from uavplan.formats.waypoints import read_waypoints
+
+    path = Path(source)
+    if path.is_dir():
+        mpath = _manifest_path(path, firmware)
+        try:
+            man = json.loads(mpath.read_text(encoding="utf-8"))
+            uavs = man["uavs"]
+            fw = man.get("firmware", firmware)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UavplanError(f"{mpath}: not a readable missions manifest ({exc})") from None
+        if firmware is not None and fw != firmware:
+            raise UavplanError(f"{mpath}: missions are for {fw}, not --firmware {firmware}")
+        missions = []
+        for u in uavs:
+            try:
+                uid = int(u["id"])
+                files = u.get("files", {})
+                params = {str(k): float(v) for k, v in (u.get("params") or {}).items()}
+            except (KeyError, TypeError, ValueError) as exc:
+                raise UavplanError(f"{mpath}: bad UAV entry {u!r} ({exc})") from None
+            if files.get("plan"):
+                m = read_plan(path / files["plan"], uav_id=uid)
+            elif files.get("waypoints"):
+                m = read_waypoints(path / files["waypoints"], firmware=fw, uav_id=uid)
+            else:
+                raise UavplanError(f"{mpath}: UAV {uid} names no .plan or .waypoints file")
+            if m.firmware != fw:
+                raise UavplanError(f"{mpath}: UAV {uid}'s file is a {m.firmware} mission in a {fw} manifest")
+            merged = dict(m.params)
+            merged.update(params)
+            missions.append(replace(m, uav_id=uid, params=tuple(merged.items())))
+        if not missions:
+            raise UavplanError(f"{mpath}: lists no UAVs")
+        return missions
+    if not path.exists():
+        raise UavplanError(f"{path}: no such file or folder")
+    suffix = path.suffix.lower()
+    if suffix == ".plan":
+        m = read_plan(path)
+        if firmware is not None and m.firmware != firmware:
+            raise UavplanError(f"{path}: is a {m.firmware} mission, not --firmware {firmware}")
+        return [m]
+    if suffix in (".waypoints", ".txt"):
+        return [read_waypoints(path, firmware=firmware or "ardupilot")]
+    raise UavplanError(f"{path}: expected an export folder, a .plan or a .waypoints file")
+
+
+def run(args) -> int:
+    from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
+
+    if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
+        raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
+    missions = load_missions(args.source, args.firmware)
+    if args.uav:
+        want = _int_list(args.uav, "--uav")
+        unknown = sorted(set(want) - {m.uav_id for m in missions})
+        if unknown:
+            raise UavplanError(f"--uav: no mission for UAV {', '.join(map(str, unknown))} in {args.source}")
+        missions = [m for m in missions if m.uav_id in want]
+    extra = parse_params(args.set_params) if args.set_params else {}
+    sysids = parse_sysid_map(args.sysid_map)
+    urls = list(args.connect)
+    if len(urls) not in (1, len(missions)):
+        raise UavplanError(f"--connect given {len(urls)} times for {len(missions)} UAVs: give one per UAV, or one shared link")
+    shared = len(urls) == 1 and len(missions) > 1
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    timeouts = replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout)
+
+    links = {}
+    try:
+        for url in dict.fromkeys(urls):
+            links[url] = connect(url, signing_key=key)  # LinkError (exit 3) names the URL
+        jobs = []
+        for i, m in enumerate(missions):
+            url = urls[0] if len(urls) == 1 else urls[i]
+            target = sysids.get(m.uav_id, m.uav_id if shared else None)
+            jobs.append(FleetJob(uav_id=m.uav_id, link=links[url], mission=m, target=target, params=dict(extra)))
+        results = upload_fleet(jobs, timeouts)
+    finally:
+        for link in links.values():
+            link.close()
+
+    rows = []
+    for job, r in zip(jobs, results):
+        rows.append(
+            {
+                "uav": r.uav_id,
+                "sysid": r.sysid,
+                "url": job.link.url,
+                "items": r.items,
+                "ok": r.ok,
+                "result": "verified" if r.ok else "FAILED",
+                "seconds": round(r.seconds, 3),
+                "params": dict(r.report.params) if r.report else {},
+                "error": None if r.ok else str(r.error),
+            }
+        )
+    failed = [r for r in results if not r.ok]
+    if args.json:
+        print_json({"ok": not failed, "vehicles": rows})
+    elif not args.quiet:
+        out = sys.stdout
+        out.write(f"{'uav':>4} {'sysid':>5} {'items':>6}  {'result':<9} {'seconds':>8}  link\n")
+        for row in rows:
+            sid = "?" if row["sysid"] is None else str(row["sysid"])
+            out.write(f"{row['uav']:>4} {sid:>5} {row['items']:>6}  {row['result']:<9} {row['seconds']:>8.2f}  {row['url']}\n")
+        if not failed:
+            out.write(f"all {len(rows)} mission(s) verified on board\n")
+    for r in failed:
+        sys.stderr.write(f"error: UAV {r.uav_id}: {r.error}\n")
+    if not failed:
+        return EXIT_OK
+    for r in failed:
+        if not isinstance(r.error, UavplanError):
+            raise r.error  # a bug: keep its traceback
+    sys.stderr.write(
+        f"error: {len(failed)} of {len(rows)} vehicle(s) do NOT hold their mission: UAV "
+        + ", ".join(str(r.uav_id) for r in failed)
+        + "\n"
+    )
+    link_only = all(isinstance(r.error, LinkError) and not isinstance(r.error, UploadError) for r in failed)
+    return EXIT_LINK if link_only else EXIT_FAILED
