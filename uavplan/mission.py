@@ -154,7 +154,7 @@ RETURNS = ("land", "rtl")
 
 # Most items one vehicle's mission may hold, counted as on the wire (ArduPilot: home included).
 # ArduPilot: AP_Mission stores (storage bytes - 4) / 15 commands, home at index 0. ArduCopter's
-# StorageManager layout on 16 KB-storage boards (Pixhawk 1, Cube Black and most F7/H7 boards)
+# StorageManager layout on 16 KB-storage boards (Pixhawk 1, Cube Black and the like)
 # gives the mission 2422 + 2132 + 5204 = 9758 bytes -> 650 commands (boards that keep missions
 # on the SD card, BRD_SD_MISSION, hold more: pass max_items). PX4: NUM_MISSIONS_SUPPORTED in
 # navigation.h is 500 on NuttX flight controllers (50 on memory-constrained boards, 65534 in SITL).
