@@ -266,3 +266,22 @@ def test_property_every_waypoint_matches_the_route(pc, firmware, swap, cycles):
         assert_waypoints_match_route(m, plan, scen, cycles=cycles)
         takeoffs = commands(m).count(M.MAV_CMD_NAV_TAKEOFF)
         assert takeoffs == (cycles if firmware == "ardupilot" else 1)
+
+
+def test_check_mission_refuses_what_px4_refuses(tiny, tiny_plan):
+    """check_mission: a PX4 DO_* item outside frame 2, or a second NAV_TAKEOFF, is a MissionError."""
+    from dataclasses import replace
+
+    from uavplan.mission import check_mission
+
+    m = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=2)
+    check_mission(m)
+    items = list(m.items)
+    items[0] = replace(items[0], frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT)
+    with pytest.raises(MissionError, match="accepts only MAV_FRAME_MISSION"):
+        check_mission(replace(m, items=tuple(items)))
+    ap = build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=2)
+    as_px4 = replace(ap, firmware="px4", params=())
+    with pytest.raises(MissionError, match="NAV_TAKEOFF after the first positional item"):
+        check_mission(as_px4)
+    check_mission(ap)  # ArduPilot takes off again after each landing

@@ -7,9 +7,13 @@ conversion (ArduPilot puts home at seq 0, PX4 does not) happens at export and up
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from dataclasses import replace as _replace
 
 from pymavlink import mavutil
+
+from uavplan.errors import MissionError
 
 mavlink = mavutil.mavlink
 
@@ -144,11 +148,6 @@ class Mission:
 # PX4 v1.16.0 SITL (/work/shared/AUTOPILOT-NOTES.md, "Battery-swap legs inside one mission");
 # docs/FORMATS.md shows them item by item.
 
-import math  # noqa: E402  (kept below the public types the link helper imports)
-from dataclasses import replace as _replace  # noqa: E402
-
-from uavplan.errors import MissionError  # noqa: E402
-
 SWAPS = ("sortie", "continuous")
 RETURNS = ("land", "rtl")
 
@@ -161,7 +160,7 @@ RETURNS = ("land", "rtl")
 MISSION_LIMITS = {"ardupilot": 650, "px4": 500}
 
 # PX4 refuses any frame but MAV_FRAME_MISSION for these (PX4 mavlink_mission.cpp).
-_MISSION_FRAME_COMMANDS = frozenset(
+MISSION_FRAME_COMMANDS = frozenset(
     {
         mavlink.MAV_CMD_DO_JUMP,
         mavlink.MAV_CMD_DO_CHANGE_SPEED,
@@ -325,8 +324,31 @@ def build_mission(
         params = (("MIS_OPTIONS", 4.0), ("DISARM_DELAY", 0.0))
     mission = Mission(uav_id=uav_id, firmware=firmware, home=(base.lat, base.lon, base.alt_amsl_m),
                       items=_renumber(items), params=params)
-    check_mission_size(mission, max_items=max_items)
+    check_mission(mission, max_items=max_items)
     return mission
+
+
+def check_mission(mission: Mission, max_items: int | None = None) -> None:
+    """Refuse what the firmware would refuse: too many items; on PX4 a DO_*/NAV_DELAY/RTL item
+    outside MAV_FRAME_MISSION, or a NAV_TAKEOFF after the first positional item (both measured
+    or read in PX4's source, AUTOPILOT-NOTES.md). Useful for hand-edited files before upload."""
+    check_mission_size(mission, max_items=max_items)
+    if mission.firmware != "px4":
+        return
+    seen_positional = False
+    for it in mission.items:
+        if it.command in MISSION_FRAME_COMMANDS and it.frame != mavlink.MAV_FRAME_MISSION:
+            raise MissionError(
+                f"UAV {mission.uav_id}: item {it.seq} (command {it.command}) has frame {it.frame}; "
+                f"PX4 accepts only MAV_FRAME_MISSION ({mavlink.MAV_FRAME_MISSION}) for it"
+            )
+        if it.command == mavlink.MAV_CMD_NAV_TAKEOFF and seen_positional:
+            raise MissionError(
+                f"UAV {mission.uav_id}: item {it.seq} is a NAV_TAKEOFF after the first positional item; "
+                f"PX4 rejects such a mission (use swap legs LAND -> NAV_DELAY -> next waypoint)"
+            )
+        if it.command in POSITIONAL_COMMANDS:
+            seen_positional = True
 
 
 def check_mission_size(mission: Mission, max_items: int | None = None) -> None:
