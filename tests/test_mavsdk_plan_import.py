@@ -112,7 +112,7 @@ def assert_same(sdk_items: list, ours: list[MissionItem], skip_current_of_first:
         assert _f32_eq(s.z, o.z_m)
 
 
-VARIANTS = [({}, "sortie"), ({"swap": "continuous", "cycles": 2}, "continuous"), ({"ret": "rtl", "hold_s": 1.5}, "rtl")]
+VARIANTS = [({}, "sortie"), ({"swap": "continuous", "cycles": 2}, "continuous"), ({"ret": "rtl", "hold_s": 2.0}, "rtl")]
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])

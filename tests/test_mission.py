@@ -285,3 +285,14 @@ def test_check_mission_refuses_what_px4_refuses(tiny, tiny_plan):
     with pytest.raises(MissionError, match="NAV_TAKEOFF after the first positional item"):
         check_mission(as_px4)
     check_mission(ap)  # ArduPilot takes off again after each landing
+
+
+def test_fractional_hold_warns_on_ardupilot(tiny, tiny_plan):
+    """A fractional hold time warns for ArduPilot (it keeps whole seconds), not for PX4."""
+    import warnings
+
+    with pytest.warns(UserWarning, match="keeps whole seconds"):
+        build_mission(tiny_plan, tiny, 1, "ardupilot", hold_s=2.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        build_mission(tiny_plan, tiny, 1, "px4", hold_s=2.5)

@@ -8,6 +8,7 @@ conversion (ArduPilot puts home at seq 0, PX4 does not) happens at export and up
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from dataclasses import replace as _replace
 
@@ -257,6 +258,12 @@ def build_mission(
     step = _finite(
         "altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where
     )
+    if firmware == "ardupilot" and not float(hold).is_integer():
+        warnings.warn(
+            f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time "
+            f"(it will hold {int(hold)} s)",
+            stacklevel=2,
+        )
     try:
         uav = plan.uav(uav_id)
     except PlanError as exc:
@@ -385,6 +392,11 @@ def mission_notes(mission: Mission, *, swap: str = "sortie", ret: str = "land") 
         )
     if swap == "sortie":
         notes.append("one energy cycle: swap the battery at the base and restart the mission")
+    if mission.firmware == "ardupilot":
+        notes.append(
+            "ArduCopter reaches each waypoint within WPNAV_RADIUS; it does not store the items' "
+            "acceptance radius (param2 reads back 0)"
+        )
     if ret == "rtl" and mission.firmware == "px4":
         notes.append("PX4 flies RTL at its RTL_RETURN_ALT (30 m by default), not the cruise altitude")
     if ret == "rtl" and mission.firmware == "ardupilot":
