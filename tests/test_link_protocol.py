@@ -82,8 +82,57 @@ def test_ardupilot_home_slot_replaced_and_frames_non_int():
         got = download_mission(link, timeouts=FAST)
     assert (got[0].x_lat, got[0].y_lon) == (1.0, 2.0)
     assert {it.frame for it in got[1:]} == {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT}
-    # Without the firmware's frame equivalence the same lists differ.
+    # The home slot is only ignored for ArduPilot.
     assert mission_differences(mission.wire_items(), got, "px4")
+
+
+def test_frames_compare_modulo_int_numbers():
+    """PX4 reports frame 3 items as 6 to MISSION_REQUEST_INT; both firmwares compare them equal, 2 vs 3 differs."""
+    m = make_mission("px4", 4)
+    m = replace(m, items=tuple(replace(it, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT) for it in m.items))
+    with MockAutopilot(firmware="px4") as mock, connect(mock.url) as link:
+        upload_and_verify(link, m, timeouts=FAST)
+        got = download_mission(link, timeouts=FAST)
+    assert {it.frame for it in got} == {REL}
+    assert mission_differences(m.wire_items(), got, "px4") == []
+    wrong = [replace(it, frame=mavlink.MAV_FRAME_MISSION) for it in got]
+    assert mission_differences(m.wire_items(), wrong, "px4")
+
+
+def test_ardupilot_drops_waypoint_params_and_says_so():
+    """ArduCopter keeps only NAV_WAYPOINT's hold time: verify compares what it stores and notes the dropped radius."""
+    m = make_mission("ardupilot", 5)
+    m = replace(m, items=tuple(replace(it, param2=2.0) if it.command == mavlink.MAV_CMD_NAV_WAYPOINT else it
+                               for it in m.items))
+    with MockAutopilot(firmware="ardupilot") as mock, connect(mock.url) as link:
+        rep = upload_and_verify(link, m, timeouts=FAST)
+        got = download_mission(link, timeouts=FAST)
+    assert rep.verified
+    assert {it.param2 for it in got if it.command == mavlink.MAV_CMD_NAV_WAYPOINT} == {0.0}
+    assert any("param2 of MAV_CMD_NAV_WAYPOINT" in n for n in rep.notes)
+    # A change ArduPilot does keep (the hold time) is still caught.
+    bad = [replace(it, param1=9.0) if it.command == mavlink.MAV_CMD_NAV_WAYPOINT else it for it in got]
+    assert mission_differences(m.wire_items(), bad, "ardupilot")
+
+
+@pytest.mark.parametrize("swap", ["sortie", "continuous"])
+def test_builder_missions_verify(firmware, swap):
+    """Missions from uavplan.mission.build_mission (tiny.toml) upload and verify on both personalities."""
+    from pathlib import Path
+
+    from uavplan.mission import build_mission
+    from uavplan.plan import build_plan
+    from uavplan.scenario import load_scenario
+
+    scen = load_scenario(Path(__file__).resolve().parents[1] / "missions" / "tiny.toml")
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="given")
+    m = build_mission(plan, scen, 1, firmware, swap=swap, cycles=2 if swap == "continuous" else 1)
+    with MockAutopilot(firmware=firmware, home=m.home) as mock, connect(mock.url) as link:
+        rep = upload_and_verify(link, m, timeouts=FAST)
+        assert rep.verified and rep.items == len(m.wire_items())
+        assert not mock.warnings  # PX4: no NAV_TAKEOFF after the first positional item
+        if firmware == "ardupilot" and swap == "continuous":
+            assert mock.param("MIS_OPTIONS") == 4 and mock.param("DISARM_DELAY") == 0
 
 
 def test_verify_tolerances_and_differences():

@@ -34,7 +34,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from uavplan.errors import LinkError, UavplanError
-from uavplan.link._mav import ardupilot_download_frame, encode_param, decode_param, mavlink, param_id_str
+from uavplan.link._mav import (
+    ardupilot_download_frame,
+    ardupilot_stored,
+    decode_param,
+    encode_param,
+    mavlink,
+    param_id_str,
+    px4_download_frame,
+)
 from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
 
 log = logging.getLogger(__name__)
@@ -554,6 +562,7 @@ class MockAutopilot:
             self._ack(src, code)
             return
         if self.firmware == "ardupilot":
+            item = ardupilot_stored(item)  # 15-byte storage: some params are not kept
             if seq == 0:  # the vehicle's home replaces whatever was sent for seq 0
                 item = self._home_item()
             if seq < len(self._store):
@@ -631,10 +640,12 @@ class MockAutopilot:
         lat, lon, alt = self.home if self.home is not None else (0.0, 0.0, 0.0)
         return MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt)
 
-    def _download_item(self, seq: int) -> MissionItem:
+    def _download_item(self, seq: int, as_int: bool = True) -> MissionItem:
         it = self._store[seq]
         if self.firmware == "ardupilot":
             it = replace(it, frame=ardupilot_download_frame(it.frame))
+        else:
+            it = replace(it, frame=px4_download_frame(it.frame, as_int))
         return replace(it, seq=seq, current=1 if seq == self.current_seq else 0)
 
     def _on_mission_request_list(self, msg, src) -> None:
@@ -653,7 +664,7 @@ class MockAutopilot:
         if mt != MISSION or not 0 <= msg.seq < len(self._store):
             self._ack(src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        it = self._download_item(msg.seq)
+        it = self._download_item(msg.seq, as_int)
         common = dict(
             target_system=src[0],
             target_component=src[1],

@@ -451,8 +451,10 @@ def mission_differences(
     """Human-readable differences between two wire lists (empty when they match).
 
     Tolerances: lat/lon 1e-7° (one unit of degE7), altitude 1 cm, params at float32 precision.
-    Frames compare modulo ArduPilot's non-INT numbers (6→3, 5→0, 11→10); ArduPilot's home
-    slot (seq 0) is ignored because the vehicle replaces it.
+    Frames compare modulo INT/non-INT numbers (6→3, 5→0, 11→10: ArduPilot returns the non-INT
+    ones, PX4 the INT ones). On ArduPilot the home slot (seq 0) is ignored because the vehicle
+    replaces it, and each sent item is compared as ArduPilot stores it (``ardupilot_stored``:
+    e.g. NAV_WAYPOINT keeps only its hold time; see ``storage_notes``).
     """
     diffs: list[str] = []
     if len(sent) != len(received):
@@ -461,6 +463,8 @@ def mission_differences(
     first = 1 if firmware == "ardupilot" else 0
     for i in range(first, len(sent)):
         a, b = sent[i], received[i]
+        if firmware == "ardupilot":
+            a = _mav.ardupilot_stored(a)
         fields: list[str] = []
         if a.command != b.command:
             fields.append(f"command {command_name(a.command)} != {command_name(b.command)}")
@@ -484,6 +488,24 @@ def mission_differences(
                 diffs.append("…")
                 break
     return diffs
+
+
+def storage_notes(sent: Sequence[MissionItem], firmware: str) -> tuple[str, ...]:
+    """What the vehicle keeps differently from what was sent (ArduPilot's dropped parameters)."""
+    if firmware != "ardupilot":
+        return ()
+    dropped: dict[tuple[int, str], int] = {}
+    for it in sent[1:]:
+        st = _mav.ardupilot_stored(it)
+        for k in ("param1", "param2", "param3", "param4"):
+            a, b = getattr(it, k), getattr(st, k)
+            if not (a == b or (math.isnan(a) and math.isnan(b))):
+                dropped[(it.command, k)] = dropped.get((it.command, k), 0) + 1
+    return tuple(
+        f"ArduPilot does not keep {k} of {command_name(cmd)} as sent ({n} item(s)); it reads back "
+        f"{'truncated to whole seconds' if k == 'param1' else '0'} and the vehicle uses its own parameters instead"
+        for (cmd, k), n in sorted(dropped.items())
+    )
 
 
 def verify_mission(sent: Sequence[MissionItem], received: Sequence[MissionItem], firmware: str, who: str = "vehicle") -> None:
@@ -708,6 +730,7 @@ def upload_and_verify(
         seconds=time.monotonic() - start,
         firmware=fw,
         params=tuple(sorted(set_vals.items())),
+        notes=storage_notes(items, fw),
     )
 
 
