@@ -51,9 +51,6 @@ def run(args) -> int:
     from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, write_export
     from uavplan.plan import load_plan
 
-    with collect_warnings() as caught:
-        plan, scenario = load_plan(args.plan)
-    print_warnings(caught, args.quiet)
     fws = parse_firmwares(args.firmware)
     fmts = parse_formats(args.formats)
     outdir = Path(args.outdir) if args.outdir else Path(args.plan).resolve().parent
@@ -66,7 +63,10 @@ def run(args) -> int:
         hold_s=args.hold_s,
         max_items=args.max_items,
     )
-    files, manifests = prepare_export(plan, scenario, fws, fmts, **kw)
+    with collect_warnings() as caught:
+        plan, scenario = load_plan(args.plan)
+        files, manifests = prepare_export(plan, scenario, fws, fmts, **kw)
+    print_warnings(caught, args.quiet)
     written = write_export(outdir, files, manifests)
     if args.json:
         print_json({"outdir": str(outdir), "written": [str(w) for w in written], "manifests": manifests})
