@@ -61,16 +61,29 @@ def bundled_plan(n: int):
     return scen, build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)
 
 
+def _entries():
+    """(url, sysid or None) per vehicle; ``URL#SYSID`` addresses one of several vehicles behind one URL."""
+    out = []
+    for u in URLS:
+        url, sep, sid = u.partition("#")
+        out.append((url, int(sid) if sep else None))
+    return out
+
+
 @pytest.fixture(scope="module")
 def vehicles():
-    links = [connect(u) for u in URLS]
+    links = {}
     try:
-        infos = [link.wait_heartbeat(timeout=T.heartbeat_s) for link in links]
-        for u, info in zip(URLS, infos):
-            assert info.firmware in ("px4", "ardupilot"), f"{u}: autopilot type {info.autopilot} is not PX4/ArduPilot"
-        yield list(zip(links, infos))
+        pairs = []
+        for url, sysid in _entries():
+            if url not in links:
+                links[url] = connect(url)
+            info = links[url].wait_heartbeat(sysid=sysid, timeout=T.heartbeat_s)
+            assert info.firmware in ("px4", "ardupilot"), f"{url}: autopilot type {info.autopilot} is not PX4/ArduPilot"
+            pairs.append((links[url], info))
+        yield pairs
     finally:
-        for link in links:
+        for link in links.values():
             link.close()
 
 
