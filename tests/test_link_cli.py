@@ -117,6 +117,7 @@ def test_upload_no_heartbeat_exit_3(tmp_path, capsys):
     (["--connect", "udpout:127.0.0.1:9", "--connect", "udpout:127.0.0.1:8"], "one per UAV"),
     (["--connect", "udpout:127.0.0.1:9", "--set-params", "MIS_OPTIONS"], "NAME=VALUE"),
     (["--connect", "udpout:127.0.0.1:9", "--uav", "7"], "UAV 7"),
+    (["--connect", "udpout:127.0.0.1:9", "--sysid-map", "1=5,2=5"], "both go to sysid 5"),
 ])
 def test_upload_bad_input_exit_2(tmp_path, capsys, argv, msg):
     """Malformed options are refused with exit 2 and a message naming the problem, before any traffic."""

@@ -306,7 +306,8 @@ def test_stale_messages_from_an_earlier_transfer_are_ignored():
     with MockAutopilot(firmware="px4") as mock, connect(mock.url) as link:
         upload_and_verify(link, make_mission("px4", 8), timeouts=FAST)
         # A duplicate stale ACCEPTED before the next upload's items are sent must not end it early.
-        mock._ack((255, 190), mavlink.MAV_MISSION_ACCEPTED)
+        with mock._lock:
+            mock._ack((255, 190), mavlink.MAV_MISSION_ACCEPTED)
         m2 = make_mission("px4", 10, lat0=46.0)
         rep = upload_and_verify(link, m2, timeouts=FAST)
         assert rep.verified and mission_differences(m2.wire_items(), mock.mission, "px4") == []

@@ -165,18 +165,25 @@ def run(args) -> int:
     urls = list(args.connect)
     if len(urls) not in (1, len(missions)):
         raise UavplanError(f"--connect given {len(urls)} times for {len(missions)} UAVs: give one per UAV, or one shared link")
-    shared = len(urls) == 1 and len(missions) > 1
+    per_url = [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))]
+    users = {u: per_url.count(u) for u in per_url}
     key = load_signing_key(args.signing_key) if args.signing_key else None
     timeouts = replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout)
 
     links = {}
+    jobs: list = []
     try:
         for url in dict.fromkeys(urls):
             links[url] = connect(url, signing_key=key)  # LinkError (exit 3) names the URL
         jobs = []
-        for i, m in enumerate(missions):
-            url = urls[0] if len(urls) == 1 else urls[i]
-            target = sysids.get(m.uav_id, m.uav_id if shared else None)
+        taken: dict[tuple[str, int], int] = {}
+        for m, url in zip(missions, per_url):
+            # Behind a shared link UAV n is sysid n unless mapped; a link of its own discovers its vehicle.
+            target = sysids.get(m.uav_id, m.uav_id if users[url] > 1 else None)
+            if target is not None:
+                other = taken.setdefault((url, target), m.uav_id)
+                if other != m.uav_id:
+                    raise UavplanError(f"UAV {other} and UAV {m.uav_id} would both go to sysid {target} on {url}; fix --sysid-map")
             jobs.append(FleetJob(uav_id=m.uav_id, link=links[url], mission=m, target=target, params=dict(extra)))
         results = upload_fleet(jobs, timeouts)
     finally:
