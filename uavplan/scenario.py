@@ -367,6 +367,12 @@ def scenario_from_dict(
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (known top-level keys: {', '.join(sorted(_TOP_KEYS))})")
     for key in ("base", "fleet", "nodes"):
         if key not in data:
+            stray = [t for t, v in data.items() if isinstance(v, dict) and key in v]
+            if stray:
+                raise ScenarioError(
+                    f"{where}: [{stray[0]}] has a key {key!r}: a top-level {key} = … must come before the first "
+                    f"[table] header (TOML puts it inside the table above it)"
+                )
             raise ScenarioError(f"{where}: missing [{key}]" if key != "nodes" else f"{where}: missing nodes ([[nodes]] tables or nodes = \"file.csv\")")
     name = _typed(data.get("name", Path(where).stem), str, where, "name")
 
@@ -423,6 +429,8 @@ def scenario_from_dict(
         if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
             rwhere = f"{rwhere} (node {rec['id']})"
         v = _table(rec, _NODE_KEYS, rwhere, required=("id", "period_s"))
+        if v["period_s"] <= 0:
+            raise ScenarioError(f"{rwhere}: period_s must be > 0, got {v['period_s']:g}")
         if v["id"] <= 0:
             raise ScenarioError(f"{rwhere}: id must be a positive integer, got {v['id']}")
         if v["id"] in seen:

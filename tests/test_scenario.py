@@ -1,0 +1,134 @@
+"""Scenario loading: the validation table, node files, warnings, bundled missions."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from uavplan.errors import ScenarioError
+from uavplan.scenario import load_scenario, scenario_from_dict
+
+from conftest import DATA, MISSIONS
+
+# file under tests/data -> fragments the message must contain (what, where, which value)
+BROKEN = [
+    ("missing-fleet.toml", ["missing-fleet.toml", "missing [fleet]"]),
+    ("missing-key.toml", ["[fleet]", "missing key 'swap_s'"]),
+    ("mistyped-key.toml", ["[fleet]", "uavs must be an integer", "'two'"]),
+    ("unknown-key.toml", ["[fleet]", "unknown key 'sped_mps'"]),
+    ("unknown-top-key.toml", ["unknown key 'nodez'"]),
+    ("speed-nonpositive.toml", ["speed_mps must be > 0", "0.0"]),
+    ("period-nonpositive.toml", ["node 1", "period_s must be > 0", "-5"]),
+    ("steps-nonpositive.toml", ["steps must be > 2", "got 0"]),
+    ("uavs-nonpositive.toml", ["uavs must be > 0", "got 0"]),
+    ("duplicate-id.toml", ["duplicate node id 1", "#2"]),
+    ("lat-out-of-range.toml", ["node 1", "lat must be in [-90, 90]", "95.0"]),
+    ("base-lon-out-of-range.toml", ["[base]", "lon must be in [-180, 180]", "190.0"]),
+    ("nan-value.toml", ["node 1", "x_m must be finite", "nan"]),
+    ("inf-value.toml", ["[fleet]", "speed_mps must be finite", "inf"]),
+    ("node-too-far.toml", ["node 1", "60.0 km", "50 km"]),
+    ("steps-too-small.toml", ["steps = 3 is too small", "needs steps >= 4"]),
+    ("more-uavs-than-nodes.toml", ["more UAVs (3) than nodes (2)"]),
+    ("unservable-node.toml", ["node 1 can never be served", "500 s", "630.0 s"]),
+    ("broken-toml.toml", ["invalid TOML", "line 1"]),
+    ("node-missing-position.toml", ["node 1", "missing position"]),
+    ("node-at-base.toml", ["node 1", "at the base"]),
+    ("csv-missing-file.toml", ["nowhere.csv", "not found"]),
+    ("csv-bad-number.toml", ["bad-number.csv", "line 3", "period_s must be a number", "'abc'"]),
+    ("geojson-not-point.toml", ["not-point.geojson", "feature 0", "Point", "LineString"]),
+]
+
+
+@pytest.mark.parametrize("name,fragments", BROKEN, ids=[b[0] for b in BROKEN])
+def test_broken_file_is_refused_with_a_precise_message(name, fragments):
+    """Each validation rule refuses its broken file, naming the file, the key or node and the value."""
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(DATA / name)
+    msg = str(exc.value)
+    assert name in msg or any(f in msg for f in ("bad-number.csv", "not-point.geojson")), msg
+    for frag in fragments:
+        assert frag in msg, (frag, msg)
+
+
+def test_every_broken_file_in_tests_data_is_covered():
+    """No file under tests/data/ escapes the validation table (each rule has its file, each file a rule)."""
+    listed = {b[0] for b in BROKEN}
+    on_disk = {p.name for p in DATA.glob("*.toml") if not p.name.startswith(("good-", "odd-"))}
+    assert on_disk == listed
+
+
+def test_missing_scenario_file_is_a_scenario_error(tmp_path):
+    """A path that does not exist is reported as such, not as a traceback."""
+    with pytest.raises(ScenarioError, match="no such file"):
+        load_scenario(tmp_path / "nope.toml")
+
+
+def test_csv_and_geojson_nodes_equal_inline_nodes():
+    """The same three nodes given inline, as CSV x/y and as GeoJSON lat/lon load to the same plane positions."""
+    inline = load_scenario(MISSIONS / "tiny.toml")
+    for name in ("good-csv.toml", "good-geojson.toml"):
+        other = load_scenario(DATA / name)
+        assert other.node_ids == inline.node_ids
+        for a, b in zip(other.nodes, inline.nodes):
+            assert a.period_s == b.period_s
+            assert a.x_m == pytest.approx(b.x_m, abs=1e-6)
+            assert a.y_m == pytest.approx(b.y_m, abs=1e-6)
+
+
+def test_odd_but_legal_input_warns():
+    """Cruise altitude above 120 m and a period under a minute load, with a warning for each."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scen = load_scenario(DATA / "odd-warnings.toml")
+    texts = [str(w.message) for w in caught]
+    assert scen.fleet.altitude_m == 150.0
+    assert any("above 120 m" in t for t in texts), texts
+    assert any("shorter than a minute" in t for t in texts), texts
+
+
+def test_stray_nodes_key_inside_a_table_is_explained():
+    """`nodes = "x.csv"` written after [fleet] (TOML puts it inside) gets a message saying why."""
+    data = {
+        "base": {"lat": 0.0, "lon": 0.0},
+        "fleet": {"uavs": 1, "speed_mps": 10.0, "swap_s": 0.0, "steps": 4, "nodes": "x.csv"},
+    }
+    with pytest.raises(ScenarioError, match=r"\[fleet\] has a key 'nodes'.*before the first"):
+        scenario_from_dict(data)
+
+
+def test_planner_defaults_are_the_papers():
+    """Omitted [planner] keys take the paper's values (SPEC §1, §7, §8)."""
+    scen = load_scenario(DATA / "good-csv.toml")
+    p = scen.planner
+    assert (p.beta, p.gamma1, p.gamma2) == (0.007, 0.001, 1000.0)
+    assert (p.pop_size, p.generations) == (1000, 100)
+    assert (p.omega0, p.p, p.epsilon, p.max_iter2) == (10.0, 5.0, 0.5, 10)
+
+
+def test_bool_is_not_a_number():
+    """`speed_mps = true` is a type error, not speed 1."""
+    data = {"base": {"lat": 0.0, "lon": 0.0}, "fleet": {"uavs": 1, "speed_mps": True, "swap_s": 0.0, "steps": 4},
+            "nodes": [{"id": 1, "x_m": 10.0, "y_m": 0.0, "period_s": 100}]}
+    with pytest.raises(ScenarioError, match="speed_mps must be a number"):
+        scenario_from_dict(data)
+
+
+@pytest.mark.parametrize("path", sorted(MISSIONS.glob("*.toml")), ids=lambda p: p.name)
+def test_bundled_missions_load(path):
+    """Every bundled mission loads without error or warning and records its file hash."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scen = load_scenario(path)
+    assert scen.nodes and len(scen.source_hash) == 64
+
+
+def test_paper_missions_follow_the_paper():
+    """paper-15 has Table III's periods; paper-43 has 43 nodes, 3 UAVs, K = 30, periods 1300–1500 s."""
+    p15 = load_scenario(MISSIONS / "paper-15.toml")
+    table3 = {1300: {1, 5, 8}, 1400: {2, 3, 4, 6, 10, 11, 15}, 1500: {7, 9, 12, 13, 14}}
+    for T, ids in table3.items():
+        assert {n.id for n in p15.nodes if n.period_s == T} == ids
+    p43 = load_scenario(MISSIONS / "paper-43.toml")
+    assert len(p43.nodes) == 43 and p43.fleet.uavs == 3 and p43.fleet.steps == 30
+    assert all(1300 <= n.period_s <= 1500 for n in p43.nodes)

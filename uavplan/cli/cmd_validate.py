@@ -1,0 +1,80 @@
+"""uavplan validate: load a scenario, report what it holds and anything odd."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from uavplan.cli._common import add_json, collect_warnings, print_json, print_warnings
+from uavplan.scenario import load_scenario
+
+NAME = "validate"
+ORDER = 10
+HELP = "check a scenario file and print a short summary"
+DESCRIPTION = """\
+Load and validate a scenario (TOML, with its CSV/GeoJSON node file if it names one) and print
+its nodes, fleet, base and any warnings. Exit 0 when valid, 2 with an error message otherwise.
+
+example:
+  uavplan validate missions/paper-43.toml
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scenario", help="scenario .toml file")
+    add_json(p)
+
+
+def summary(scen) -> dict:
+    import numpy as np
+
+    d = np.hypot([n.x_m for n in scen.nodes], [n.y_m for n in scen.nodes])
+    periods = [n.period_s for n in scen.nodes]
+    return {
+        "name": scen.name,
+        "file": scen.source,
+        "sha256": scen.source_hash,
+        "base": {"lat": scen.base.lat, "lon": scen.base.lon, "alt_amsl_m": scen.base.alt_amsl_m},
+        "fleet": {
+            "uavs": scen.fleet.uavs,
+            "speed_mps": scen.fleet.speed_mps,
+            "swap_s": scen.fleet.swap_s,
+            "steps": scen.fleet.steps,
+            "altitude_m": scen.fleet.altitude_m,
+            "endurance_s": scen.fleet.endurance_s,
+        },
+        "timing": scen.timing.describe(),
+        "nodes": len(scen.nodes),
+        "node_distance_m": {"min": float(d.min()), "max": float(d.max())},
+        "period_s": {"min": min(periods), "max": max(periods)},
+        "seed": scen.planner.seed,
+    }
+
+
+def run(args) -> int:
+    with collect_warnings() as caught:
+        scen = load_scenario(args.scenario)
+    s = summary(scen)
+    if args.json:
+        s["warnings"] = [str(w.message) for w in caught]
+        print_json(s)
+        return 0
+    print_warnings(caught)
+    f = s["fleet"]
+    out = sys.stdout
+    out.write(f"scenario {s['name']!r} ({s['file']}) is valid\n")
+    out.write(f"  base      {s['base']['lat']:.7f}, {s['base']['lon']:.7f}, {s['base']['alt_amsl_m']:g} m AMSL\n")
+    out.write(
+        f"  fleet     {f['uavs']} UAV(s), {f['speed_mps']:g} m/s, swap {f['swap_s']:g} s, K = {f['steps']} steps, "
+        f"cruise {f['altitude_m']:g} m"
+        + (f", endurance {f['endurance_s']:g} s" if f["endurance_s"] else "")
+        + "\n"
+    )
+    out.write(
+        f"  nodes     {s['nodes']} at {s['node_distance_m']['min']:.0f}-{s['node_distance_m']['max']:.0f} m from the base, "
+        f"periods {s['period_s']['min']:g}-{s['period_s']['max']:g} s\n"
+    )
+    out.write(f"  timing    {s['timing'].get('model', '?')}\n")
+    per_uav = math.ceil(s["nodes"] / f["uavs"])
+    out.write(f"  share     up to {per_uav} node(s) per UAV of {f['steps'] - 2} interior steps\n")
+    return 0
