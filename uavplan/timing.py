@@ -8,13 +8,29 @@ evaluator asks (SPEC §2–3):
 * ``base_to_node_s()``: ``t_is0`` of the waiting factor, the model's shortest time from the
   base to each node, shape (m,).
 
-``PaperTiming`` is the paper's model (distance / speed) with SPEC §2's optional realism terms
-(dwell at each visit, take-off and landing at the base), all 0 by default.
+Two families:
+
+* ``PaperTiming`` is the paper's model (distance / speed) with SPEC §2's optional realism terms
+  (dwell at each visit, take-off and landing at the base), all 0 by default.
+* ``CopterTiming`` is the model fitted to a real multirotor mission (docs/TIMING.md,
+  FLIGHT-TIMING.md): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
+  overhead at both ends that depends on the turn angle at that waypoint and on the speed
+  (Table 1, interpolated linearly in both), a larger stop–start overhead at the first leg
+  after the take-off and at the last waypoint; the landing from the last waypoint (horizontal
+  leg, fast descent to ``land_alt_low_m``, then the final rate, + const), or an RTL with its
+  own speed, altitude and loiter. Presets: ``"copter"`` (ArduCopter 4.5.6, measured) and
+  ``"px4"`` (PX4 parameter defaults, not flight-measured).
+
+Convention (both models): a visit's time is the moment the autopilot reports the waypoint
+reached. A waypoint's turn overhead ``a(θ, v)`` is split half to the leg that arrives and half
+to the leg that leaves, so the arrival time of waypoint k is the sum of the legs before it
+with half of waypoint k's own overhead. Revisit gaps are differences of such times.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -40,6 +56,9 @@ def distance_matrix(pos_xy: np.ndarray) -> np.ndarray:
     """Euclidean distances between all rows of ``pos_xy`` (n, 2) on the local plane."""
     diff = pos_xy[:, None, :] - pos_xy[None, :, :]
     return np.sqrt((diff**2).sum(axis=-1))
+
+
+# =========================================================================== paper
 
 
 @dataclass(frozen=True)
@@ -96,9 +115,394 @@ class _BoundPaper:
         return self.leg_s[0, 1:] + self.model.takeoff_s
 
 
+# =========================================================================== copter
+
+# FLIGHT-TIMING.md, Table 1: a(θ, v) = leg time − d/v_eff (s) for legs with turn θ at both
+# ends; rows θ = 0, 45, 90, 135, 180°, columns v = 5, 8, 10, 12 m/s. The v = 12 column is the
+# one measured against d / 10.33 (the speed the quad actually cruises at with 12 commanded).
+ARDUCOPTER_TURN_ANGLES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
+ARDUCOPTER_TURN_SPEEDS_MPS = (5.0, 8.0, 10.0, 12.0)
+ARDUCOPTER_TURN_OVERHEAD_S = (
+    (0.00, 0.00, 0.36, 0.43),
+    (-0.20, 0.70, 1.65, 1.99),
+    (0.47, 1.78, 2.72, 3.01),
+    (1.06, 2.42, 3.38, 3.55),
+    (1.52, 2.95, 3.93, 4.02),
+)
+# Table 1, last row: a_ss, a leg stopped at both ends (lead-in from hover + lead-out to a stop).
+ARDUCOPTER_STOP_OVERHEAD_S = (5.14, 6.49, 7.34, 7.73)
+
+# PX4 parameter defaults (PX4-Autopilot parameter files, v1.14–v1.16):
+#   MPC_TKO_SPEED 1.5 m/s, MPC_TKO_RAMP_T 3 s, MPC_Z_V_AUTO_DN 1.5 m/s, MPC_LAND_SPEED 0.7 m/s,
+#   MPC_LAND_ALT1 10 m, MPC_LAND_ALT2 5 m (speed ramps between them), MPC_XY_VEL_MAX 12 m/s,
+#   MPC_ACC_HOR 3 m/s², MPC_JERK_AUTO 4 m/s³, MPC_XY_CRUISE 5 m/s (RTL speed),
+#   RTL_DESCEND_ALT 30 m (RTL_RETURN_ALT 60 m reduced by the 45° RTL_CONE_ANG near home),
+#   RTL_LAND_DELAY 0 s.
+# Not flight-measured. The overheads scale ArduCopter's measured Table 1 by the ratio of the
+# jerk-limited stop–start loss v/A + A/J of the two parameter sets (ArduCopter: A = 2.5 m/s²,
+# J = 1 m/s³; PX4: A = 3, J = 4), speed by speed: the shape in θ is ArduCopter's.
+_AC_A, _AC_J, _PX4_A, _PX4_J = 2.5, 1.0, 3.0, 4.0
+
+
+def _px4_scale(v: float) -> float:
+    return (v / _PX4_A + _PX4_A / _PX4_J) / (v / _AC_A + _AC_A / _AC_J)
+
+
+PX4_TURN_OVERHEAD_S = tuple(
+    tuple(round(a * _px4_scale(v), 2) for a, v in zip(row, ARDUCOPTER_TURN_SPEEDS_MPS))
+    for row in ARDUCOPTER_TURN_OVERHEAD_S
+)
+PX4_STOP_OVERHEAD_S = tuple(
+    round(a * _px4_scale(v), 2) for a, v in zip(ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_SPEEDS_MPS)
+)
+
+# (P·K lookups of a (m+1)³ table are the fastest way to get the turn overhead; beyond this many
+# entries the overhead is computed from the positions instead, with the same result.)
+TURN_TABLE_MAX_ENTRIES = 2_000_000
+
+
+def _tuple2(rows) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(x) for x in r) for r in rows)
+
+
+@dataclass(frozen=True)
+class CopterTiming:
+    """A multirotor flying a waypoint mission (docs/TIMING.md). Defaults: ArduCopter, measured.
+
+    Durations of one path 0, x_2 … x_{K-1}, 0 at cruise speed v and altitude h:
+
+    * step 1: ``takeoff(h) + d/v_eff + a_ss(v)/2 + c(θ_2)``;
+    * inner steps: ``d/v_eff + c(θ_start) + c(θ_end)`` with ``c = turn_scale · a(θ, v) / 2``;
+    * the step into the last waypoint ends with ``a_ss(v)/2`` (the vehicle stops there before
+      LAND/RTL);
+    * the last step: ``land(h, d, v)`` or ``rtl(h, d)``.
+
+    ``v_eff = min(v, max_speed_mps)``. ``a`` and ``a_ss`` interpolate linearly in θ and in v
+    over the grid; outside the speed grid the nearest column holds. ``dwell_s`` is spent at
+    each visit, after its arrival.
+    """
+
+    name: str = "copter"
+    source: str = "ArduCopter 4.5.6 SITL, default parameters, flight-measured (FLIGHT-TIMING.md)"
+    flight_measured: bool = True
+    climb_mps: float = 2.5  # WPNAV_SPEED_UP
+    takeoff_const_s: float = 3.95
+    descent_mps: float = 1.5  # WPNAV_SPEED_DN (= LAND_SPEED_HIGH 0)
+    land_speed_mps: float = 0.5  # LAND_SPEED
+    land_alt_low_m: float = 10.0  # LAND_ALT_LOW
+    land_ramp_m: float = 0.0  # PX4: MPC_LAND_ALT1 − MPC_LAND_ALT2, speed ramps over it
+    land_const_s: float = 4.3
+    max_speed_mps: float = 10.33  # ANGLE_MAX 30° caps the cruise speed
+    return_mode: str = "land"  # "land" | "rtl" (TOML key: return)
+    rtl_speed_mps: float = 10.0  # RTL_SPEED 0 = WPNAV_SPEED
+    rtl_loiter_s: float = 5.0  # RTL_LOIT_TIME
+    rtl_alt_m: float = 15.0  # RTL_ALT
+    rtl_const_s: float = 4.0
+    dwell_s: float = 0.0
+    turn_scale: float = 1.0
+    turn_angles_deg: tuple[float, ...] = ARDUCOPTER_TURN_ANGLES_DEG
+    turn_speeds_mps: tuple[float, ...] = ARDUCOPTER_TURN_SPEEDS_MPS
+    turn_overhead_s: tuple[tuple[float, ...], ...] = ARDUCOPTER_TURN_OVERHEAD_S
+    stop_overhead_s: tuple[float, ...] = ARDUCOPTER_STOP_OVERHEAD_S
+
+    def __post_init__(self) -> None:
+        for f in ("turn_angles_deg", "turn_speeds_mps", "stop_overhead_s"):
+            object.__setattr__(self, f, tuple(float(x) for x in getattr(self, f)))
+        object.__setattr__(self, "turn_overhead_s", _tuple2(self.turn_overhead_s))
+        for f in ("climb_mps", "descent_mps", "land_speed_mps", "max_speed_mps", "rtl_speed_mps"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{f} must be a finite number > 0, got {v}")
+        for f in ("takeoff_const_s", "land_const_s", "land_alt_low_m", "land_ramp_m", "rtl_loiter_s",
+                  "rtl_alt_m", "rtl_const_s", "dwell_s", "turn_scale"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{f} must be a finite number >= 0, got {v}")
+        if self.land_ramp_m > self.land_alt_low_m:
+            raise ValueError(f"land_ramp_m ({self.land_ramp_m:g}) must not exceed land_alt_low_m ({self.land_alt_low_m:g})")
+        if self.return_mode not in ("land", "rtl"):
+            raise ValueError(f"return must be 'land' or 'rtl', got {self.return_mode!r}")
+        ang, spd = self.turn_angles_deg, self.turn_speeds_mps
+        if len(ang) < 2 or ang[0] != 0.0 or ang[-1] != 180.0 or any(b <= a for a, b in zip(ang, ang[1:])):
+            raise ValueError(f"turn_angles_deg must increase strictly from 0 to 180, got {list(ang)}")
+        if not spd or any(not (math.isfinite(s) and s > 0) for s in spd) or any(b <= a for a, b in zip(spd, spd[1:])):
+            raise ValueError(f"turn_speeds_mps must be positive and strictly increasing, got {list(spd)}")
+        tab = self.turn_overhead_s
+        if len(tab) != len(ang) or any(len(r) != len(spd) for r in tab):
+            raise ValueError(
+                f"turn_overhead_s must have one row per turn angle ({len(ang)}) and one column per speed "
+                f"({len(spd)}), got {len(tab)} row(s) of {sorted({len(r) for r in tab})} column(s)"
+            )
+        if len(self.stop_overhead_s) != len(spd):
+            raise ValueError(
+                f"stop_overhead_s must have one value per speed in turn_speeds_mps ({len(spd)}), got {len(self.stop_overhead_s)}"
+            )
+        for r in tab:
+            for x in r:
+                if not math.isfinite(x):
+                    raise ValueError(f"turn_overhead_s values must be finite, got {x}")
+        for x in self.stop_overhead_s:
+            if not (math.isfinite(x) and x >= 0):
+                raise ValueError(f"stop_overhead_s values must be finite and >= 0, got {x}")
+
+    # ---- the model's pieces, for one speed / altitude (also used by calibrate)
+
+    def v_eff(self, speed_mps: float) -> float:
+        """The speed the vehicle cruises at when ``speed_mps`` is commanded."""
+        return min(float(speed_mps), self.max_speed_mps)
+
+    def turn_column(self, speed_mps: float) -> np.ndarray:
+        """``a(θ_g, v)`` at every grid angle for one speed (linear in v, nearest column outside)."""
+        tab = np.asarray(self.turn_overhead_s)
+        spd = np.asarray(self.turn_speeds_mps)
+        return np.array([np.interp(speed_mps, spd, row) for row in tab]) * self.turn_scale
+
+    def turn_overhead(self, theta_deg, speed_mps: float) -> np.ndarray:
+        """``a(θ, v)`` (s) for turn angles in degrees (0 = straight on, 180 = reversal)."""
+        return np.interp(theta_deg, self.turn_angles_deg, self.turn_column(speed_mps))
+
+    def stop_overhead(self, speed_mps: float) -> float:
+        """``a_ss(v)``: the overhead of a leg that starts from and ends in a hover."""
+        return float(np.interp(speed_mps, self.turn_speeds_mps, self.stop_overhead_s))
+
+    def takeoff_time(self, altitude_m: float) -> float:
+        """From the ground to ``altitude_m`` (TAKEOFF started -> reached)."""
+        return altitude_m / self.climb_mps + self.takeoff_const_s
+
+    def descent_time(self, altitude_m: float) -> float:
+        """Vertical descent from ``altitude_m`` to the ground: fast to land_alt_low_m, then slow."""
+        h = max(float(altitude_m), 0.0)
+        low, ramp = self.land_alt_low_m, self.land_ramp_m
+        fast, slow = self.descent_mps, self.land_speed_mps
+        t = max(h - low, 0.0) / fast
+        # Between low and low − ramp the rate falls linearly with altitude from fast to slow:
+        # ∫ dz / v(z) = ramp / (fast − slow) · ln(fast / slow) over the whole band.
+        top = min(h, low)
+        bottom = max(low - ramp, 0.0)
+        if ramp > 0 and top > bottom:
+            k = (fast - slow) / ramp  # dv/dz
+            v_top = slow + k * (top - bottom)
+            t += math.log(v_top / slow) / k if k != 0 else (top - bottom) / slow
+        t += min(h, bottom) / slow
+        return t
+
+    def land_time(self, altitude_m: float, dist_m: float, speed_mps: float) -> float:
+        """FLIGHT-TIMING ``land(h, d, v)``: last waypoint reached -> LAND complete."""
+        return dist_m / self.v_eff(speed_mps) + self.stop_overhead(speed_mps) + self.descent_time(altitude_m) + self.land_const_s
+
+    def rtl_time(self, altitude_m: float, dist_m: float) -> float:
+        """FLIGHT-TIMING ``rtl(h, d)``: last waypoint reached -> RTL complete (own speed, loiter)."""
+        h = float(altitude_m)
+        climb = max(self.rtl_alt_m - h, 0.0) / self.climb_mps
+        v = self.rtl_speed_mps
+        return (
+            climb
+            + dist_m / self.v_eff(v)
+            + self.stop_overhead(v)
+            + self.rtl_loiter_s
+            + self.descent_time(max(h, self.rtl_alt_m))
+            + self.rtl_const_s
+        )
+
+    def return_time(self, altitude_m: float, dist_m: float, speed_mps: float) -> float:
+        """Landing from the last waypoint, by the model's return mode."""
+        if self.return_mode == "rtl":
+            return self.rtl_time(altitude_m, dist_m)
+        return self.land_time(altitude_m, dist_m, speed_mps)
+
+    # ---- protocol
+
+    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 40.0) -> "_BoundCopter":
+        return _BoundCopter(self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m))
+
+    def describe(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"model": self.name}
+        for f in fields(self):
+            if f.name == "name":
+                continue
+            v = getattr(self, f.name)
+            key = "return" if f.name == "return_mode" else f.name
+            d[key] = [list(r) for r in v] if f.name == "turn_overhead_s" else (list(v) if isinstance(v, tuple) else v)
+        return d
+
+
+def turn_angles_deg(pos_xy: np.ndarray, prev: np.ndarray, cur: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+    """Heading change (degrees, 0 = straight on, 180 = reversal) at ``cur`` between prev and nxt.
+
+    Index arrays of any equal shape into ``pos_xy``. A zero-length leg counts as straight on.
+    """
+    pos = np.asarray(pos_xy, dtype=float)
+    u = pos[cur] - pos[prev]
+    w = pos[nxt] - pos[cur]
+    nu = np.sqrt((u**2).sum(axis=-1))
+    nw = np.sqrt((w**2).sum(axis=-1))
+    ok = (nu > 0) & (nw > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(ok, (u * w).sum(axis=-1) / np.where(ok, nu * nw, 1.0), 1.0)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+class _BoundCopter:
+    """A ``CopterTiming`` for one geometry, speed and altitude: lookup tables, then gathers."""
+
+    def __init__(self, model: CopterTiming, pos_xy: np.ndarray, speed_mps: float, altitude_m: float) -> None:
+        self.model = model
+        self.pos_xy = pos_xy
+        self.speed_mps = speed_mps
+        self.altitude_m = altitude_m
+        n = len(pos_xy)
+        dist = distance_matrix(pos_xy)
+        self.leg_s = dist / model.v_eff(speed_mps)
+        self.half_stop_s = model.stop_overhead(speed_mps) / 2.0
+        self._angles = np.asarray(model.turn_angles_deg)
+        self._half_col = model.turn_column(speed_mps) / 2.0
+        self.takeoff_s = model.takeoff_time(altitude_m)
+        # Landing (or RTL) from each possible last waypoint; includes that waypoint's departure.
+        self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
+        self._c3 = None
+        if n**3 <= TURN_TABLE_MAX_ENTRIES:
+            i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing="ij")
+            self._c3 = self._half_turn(turn_angles_deg(pos_xy, i, j, k))
+
+    def _half_turn(self, theta_deg: np.ndarray) -> np.ndarray:
+        return np.interp(theta_deg, self._angles, self._half_col)
+
+    def half_turn_s(self, prev: np.ndarray, cur: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """``c(θ, v) = a(θ, v)/2`` at waypoint ``cur`` flown from ``prev`` towards ``nxt``."""
+        if self._c3 is not None:
+            return self._c3[prev, cur, nxt]
+        return self._half_turn(turn_angles_deg(self.pos_xy, prev, cur, nxt))
+
+    def step_times(self, paths: np.ndarray) -> np.ndarray:
+        paths = np.asarray(paths)
+        dt = self.leg_s[paths[:, :-1], paths[:, 1:]]  # (P, K-1), plain d / v_eff
+        m = self.model
+        # Overhead at every interior waypoint (P, K-2); the last one is a stop before LAND/RTL.
+        ov = self.half_turn_s(paths[:, :-2], paths[:, 1:-1], paths[:, 2:])
+        ov[:, -1] = self.half_stop_s
+        dt[:, :-1] += ov  # half to the arriving leg
+        dt[:, 1:-1] += ov[:, :-1]  # half to the leaving leg (the last one's is in return_s)
+        dt[:, 0] += self.takeoff_s + self.half_stop_s  # climb, then start from hover
+        dt[:, -1] = self.return_s[paths[:, -2]]
+        if m.dwell_s:
+            dt[:, 1:] += m.dwell_s
+        return dt
+
+    def base_to_node_s(self) -> np.ndarray:
+        # Take-off, start from hover, straight flight, and the smallest overhead any turn at the
+        # node adds to its arrival: no path reaches the node sooner.
+        return self.takeoff_s + self.half_stop_s + self.leg_s[0, 1:] + float(self._half_col.min())
+
+
+# =========================================================================== presets
+
+COPTER = CopterTiming()
+PX4 = CopterTiming(
+    name="px4",
+    source="PX4 v1.14-v1.16 parameter defaults; NOT flight-measured (turn overheads scaled from ArduCopter's)",
+    flight_measured=False,
+    climb_mps=1.5,  # MPC_TKO_SPEED
+    takeoff_const_s=4.0,  # MPC_TKO_RAMP_T 3 s + spool-up and acceptance (estimate)
+    descent_mps=1.5,  # MPC_Z_V_AUTO_DN
+    land_speed_mps=0.7,  # MPC_LAND_SPEED
+    land_alt_low_m=10.0,  # MPC_LAND_ALT1
+    land_ramp_m=5.0,  # MPC_LAND_ALT1 − MPC_LAND_ALT2
+    land_const_s=3.0,  # land detector (estimate)
+    max_speed_mps=12.0,  # MPC_XY_VEL_MAX
+    rtl_speed_mps=5.0,  # MPC_XY_CRUISE
+    rtl_loiter_s=0.0,  # RTL_LAND_DELAY
+    rtl_alt_m=30.0,  # RTL_DESCEND_ALT / cone near home
+    rtl_const_s=3.0,
+    turn_overhead_s=PX4_TURN_OVERHEAD_S,
+    stop_overhead_s=PX4_STOP_OVERHEAD_S,
+)
+PRESETS: dict[str, CopterTiming] = {"copter": COPTER, "px4": PX4}
+
 # Scenarios that do not say which model they use get this one.
-DEFAULT_TIMING = "paper"
-TIMING_KINDS = ("paper",)
+DEFAULT_TIMING = "copter"
+TIMING_KINDS = ("copter", "px4", "paper")
+
+# [timing] keys of the copter model: TOML key -> (field, kind)
+_COPTER_KEYS: dict[str, tuple[str, str]] = {
+    "climb_mps": ("climb_mps", "num"),
+    "takeoff_const_s": ("takeoff_const_s", "num"),
+    "descent_mps": ("descent_mps", "num"),
+    "land_speed_mps": ("land_speed_mps", "num"),
+    "land_alt_low_m": ("land_alt_low_m", "num"),
+    "land_ramp_m": ("land_ramp_m", "num"),
+    "land_const_s": ("land_const_s", "num"),
+    "max_speed_mps": ("max_speed_mps", "num"),
+    "return": ("return_mode", "str"),
+    "rtl_speed_mps": ("rtl_speed_mps", "num"),
+    "rtl_loiter_s": ("rtl_loiter_s", "num"),
+    "rtl_alt_m": ("rtl_alt_m", "num"),
+    "rtl_const_s": ("rtl_const_s", "num"),
+    "dwell_s": ("dwell_s", "num"),
+    "turn_scale": ("turn_scale", "num"),
+    "turn_angles_deg": ("turn_angles_deg", "list"),
+    "turn_speeds_mps": ("turn_speeds_mps", "list"),
+    "turn_overhead_s": ("turn_overhead_s", "table"),
+    "stop_overhead_s": ("stop_overhead_s", "list"),
+    "source": ("source", "str"),
+    "flight_measured": ("flight_measured", "bool"),
+}
+COPTER_TABLE_KEYS = tuple(_COPTER_KEYS)
+
+
+def _is_num(v: Any) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(float(v))
+
+
+def _copter_value(key: str, kind: str, v: Any, where: str) -> Any:
+    if kind == "num":
+        if not _is_num(v):
+            raise ScenarioError(f"{where}: [timing] {key} must be a finite number, got {v!r}")
+        return float(v)
+    if kind == "str":
+        if not isinstance(v, str):
+            raise ScenarioError(f"{where}: [timing] {key} must be a string, got {v!r}")
+        return v
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{where}: [timing] {key} must be true or false, got {v!r}")
+        return v
+    if kind == "list":
+        if not isinstance(v, list) or not v or not all(_is_num(x) for x in v):
+            raise ScenarioError(f"{where}: [timing] {key} must be a non-empty array of numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+    if kind == "table":
+        if not isinstance(v, list) or not v or not all(isinstance(r, list) and r and all(_is_num(x) for x in r) for r in v):
+            raise ScenarioError(
+                f"{where}: [timing] {key} must be an array of arrays of numbers (one row per turn angle), got {v!r}"
+            )
+        return _tuple2(v)
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def copter_from_table(kind: str, table: dict[str, Any], where: str) -> CopterTiming:
+    """The ``kind`` preset with the ``[timing]`` table's overrides, validated."""
+    unknown = sorted(set(table) - set(_COPTER_KEYS))
+    if unknown:
+        raise ScenarioError(
+            f"{where}: [timing] unknown key(s) {', '.join(unknown)} for timing = {kind!r} "
+            f"(allowed: {', '.join(sorted(_COPTER_KEYS))})"
+        )
+    changes = {}
+    for key, v in table.items():
+        fname, vk = _COPTER_KEYS[key]
+        changes[fname] = _copter_value(key, vk, v, where)
+    base = PRESETS[kind]
+    # A new speed grid without its tables would pair the old overheads with the wrong speeds.
+    if "turn_speeds_mps" in changes and not {"turn_overhead_s", "stop_overhead_s"} <= set(changes):
+        raise ScenarioError(f"{where}: [timing] turn_speeds_mps needs turn_overhead_s and stop_overhead_s for the same speeds")
+    if "turn_angles_deg" in changes and "turn_overhead_s" not in changes:
+        raise ScenarioError(f"{where}: [timing] turn_angles_deg needs turn_overhead_s for the same angles")
+    if changes and "source" not in changes:
+        changes["source"] = base.source + "; overridden by [timing]: " + ", ".join(sorted(table))
+    try:
+        return replace(base, **changes)
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: [timing] {exc}") from None
 
 
 def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: str) -> TimingModel:
@@ -123,6 +527,8 @@ def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: st
             return PaperTiming(**{k: float(v) for k, v in table.items()})
         except ValueError as exc:
             raise ScenarioError(f"{where}: {exc}") from None
+    if kind in PRESETS:
+        return copter_from_table(kind, table, where)
     raise ScenarioError(
         f"{where}: [fleet] timing must be one of {', '.join(repr(k) for k in TIMING_KINDS)}, got {kind!r}"
     )
