@@ -204,7 +204,9 @@ class Link:
                 if now >= next_hb:
                     self._heartbeat()
                     next_hb = now + 1.0
-                msg = self._conn.recv_msg()
+                # pymavlink's udpin adds new peers to the set its write() iterates: one lock for both.
+                with self._send_lock:
+                    msg = self._conn.recv_msg()
                 if msg is None:
                     self._conn.select(0.02)
                     continue
@@ -264,7 +266,7 @@ class Link:
                     break
                 self._hb_cond.wait(min(left, 0.2))
         who = "any vehicle" if sysid is None else f"vehicle sysid {sysid}" + ("" if compid is None else f" compid {compid}")
-        heard = ", ".join(f"sysid {v.sysid}/comp {v.compid}" for v in self._vehicles.values()) or "nothing"
+        heard = ", ".join(f"sysid {v.sysid}/comp {v.compid}" for v in self.vehicles()) or "nothing"
         extra = ""
         if self.signed:
             extra = f"; signing is on: {self.rejected_signatures} unsigned or wrongly signed messages were ignored"
