@@ -188,11 +188,21 @@ def test_local_search_never_worsens_and_reaches_a_local_optimum(p15):
     rng = np.random.default_rng(12)
     start = aciga.ant_paths(p15, rng, 1)[0]
     c0 = float(evaluate_population(p15, start[None, :]).cost[0])
-    path, c, rounds = aciga.local_search(p15, start, c0, max_rounds=200)
-    assert c <= c0 and rounds > 0
+    path, c, used = aciga.local_search(p15, start, c0, max_rounds=200, wide_nodes=4)
+    assert c < c0 and used > 0
     check_path(p15, path)
-    _, c2, rounds2 = aciga.local_search(p15, path, c, max_rounds=5)
-    assert rounds2 == 0 and c2 == c
+    path2, c2, _ = aciga.local_search(p15, path, c, max_rounds=5, wide_nodes=4)
+    assert c2 == c and (path2 == path).all()
+
+
+def test_local_search_respects_its_row_budget(p15):
+    """local_search never evaluates more rows than its budget (0 rows: returns the start)."""
+    start = aciga.ant_paths(p15, np.random.default_rng(12), 1)[0]
+    c0 = float(evaluate_population(p15, start[None, :]).cost[0])
+    path, c, used = aciga.local_search(p15, start, c0, budget_rows=0)
+    assert used == 0 and c == c0 and (path == start).all()
+    _, _, used = aciga.local_search(p15, start, c0, budget_rows=3000, wide_nodes=4)
+    assert 0 < used <= 3000
 
 
 def test_flight_time_objective_is_gamma1_s_plus_gamma2_w(p15):

@@ -232,11 +232,41 @@ def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
     return out
 
 
-def reassign(t0: np.ndarray, rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarray]:
+def repeated_steps(interior: np.ndarray, m: int) -> np.ndarray:
+    """(G, L) bool: which interior steps hold a node that the row visits more than once."""
+    G, L = interior.shape
+    flat = interior + (m + 1) * np.arange(G)[:, None]
+    counts = np.bincount(flat.ravel(), minlength=G * (m + 1))
+    return counts[flat] >= 2
+
+
+GUIDE_NODES = 3
+
+
+def _near_node(rng: np.random.Generator, leg: np.ndarray, prev: np.ndarray, nxt: np.ndarray,
+               exclude: np.ndarray | None = None, q: int = GUIDE_NODES) -> tuple[np.ndarray, np.ndarray]:
+    """A random node among the ``q`` with the smallest detour prev -> node -> nxt, per row.
+
+    Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
+    """
+    detour = leg[prev][:, 1:] + leg[nxt][:, 1:]  # +inf where the node is prev or nxt
+    if exclude is not None:
+        detour[np.arange(len(prev)), exclude - 1] = np.inf
+    m = detour.shape[1]
+    q = max(1, min(q, m))
+    best = np.argpartition(detour, q - 1, axis=1)[:, :q]
+    k = rng.integers(0, q, size=len(prev))
+    pick = best[np.arange(len(prev)), k]
+    ok = np.isfinite(detour[np.arange(len(prev)), pick])
+    return pick + 1, ok
+
+
+def reassign(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Move one repeated visit of each row to another node (beyond the paper).
 
     Picks a random interior step whose node is visited more than once and gives it a random
-    node that differs from the step's neighbours and from its old node. Coverage holds (the old
+    node that differs from the step's neighbours and from its old node (with ``leg``, one of the
+    ``GUIDE_NODES`` nodes with the shortest detour between the neighbours). Coverage holds (the old
     node keeps another visit) and no neighbours become equal, so the result is always valid.
     Returns the offspring and a (G,) bool of rows that changed (rows with no repeated visit,
     or no admissible new node, are returned unchanged).
@@ -245,8 +275,7 @@ def reassign(t0: np.ndarray, rng: np.random.Generator, m: int) -> tuple[np.ndarr
     interior = t0[:, 1:-1]
     L = K - 2
     nodes = np.arange(1, m + 1)
-    counts = (interior[:, :, None] == nodes[None, None, :]).sum(axis=1)  # (G, m)
-    repeated = np.take_along_axis(counts, interior - 1, axis=1) >= 2  # (G, L)
+    repeated = repeated_steps(interior, m)  # (G, L)
     keys = rng.random((G, L))
     keys[~repeated] = -1.0
     pos = np.argmax(keys, axis=1)  # interior index 0..L-1, step pos+1
@@ -254,30 +283,92 @@ def reassign(t0: np.ndarray, rng: np.random.Generator, m: int) -> tuple[np.ndarr
     left = t0[rows, pos]
     right = t0[rows, pos + 2]
     old = interior[rows, pos]
-    allowed = (nodes[None, :] != left[:, None]) & (nodes[None, :] != right[:, None]) & (nodes[None, :] != old[:, None])
-    keys2 = rng.random((G, m))
-    keys2[~allowed] = -1.0
-    new = np.argmax(keys2, axis=1) + 1
-    changed = repeated.any(axis=1) & allowed.any(axis=1)
+    if leg is None:
+        allowed = (nodes[None, :] != left[:, None]) & (nodes[None, :] != right[:, None]) & (nodes[None, :] != old[:, None])
+        keys2 = rng.random((G, m))
+        keys2[~allowed] = -1.0
+        new = np.argmax(keys2, axis=1) + 1
+        ok = allowed.any(axis=1)
+    else:
+        new, ok = _near_node(rng, leg, left, right, exclude=old)
+    changed = repeated.any(axis=1) & ok
     out = t0.copy()
     out[rows[changed], pos[changed] + 1] = new[changed]
     return out, changed
 
 
-def offspring(t0: np.ndarray, rng: np.random.Generator, operators: str, m: int, reassign_prob: float = 0.5) -> np.ndarray:
+def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Delete one repeated visit and insert a random node at a random interior step (beyond the paper).
+
+    Changes both which node is visited twice and where: a relocation and a reassignment at
+    once; with ``leg`` the inserted node is one of the ``GUIDE_NODES`` with the shortest detour
+    between its new neighbours. Coverage holds (the deleted node keeps another visit); an offspring with equal
+    neighbours is redrawn up to ``MUTATION_RETRIES`` times, else returned unchanged. Returns the
+    offspring and a (G,) bool of rows that changed.
+    """
+    G, K = t0.shape
+    L = K - 2
+    out = t0.copy()
+    changed = np.zeros(G, dtype=bool)
+    if L < 2 or G == 0:
+        return out, changed
+    interior = t0[:, 1:-1]
+    repeated = repeated_steps(interior, m)  # (G, L)
+    todo = np.flatnonzero(repeated.any(axis=1))
+    pos = np.arange(L)[None, :]
+    for _ in range(MUTATION_RETRIES):
+        if len(todo) == 0:
+            break
+        n = len(todo)
+        keys = rng.random((n, L))
+        keys[~repeated[todo]] = -1.0
+        i = np.argmax(keys, axis=1)[:, None]  # the deleted interior index
+        j = rng.integers(0, L, size=n)[:, None]  # where the new node goes in the result
+        # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
+        # kept[q] = interior[q + (q >= i)] is the interior without index i.
+        q = np.where(pos < j, pos, pos - 1)
+        src = q + (q >= i)
+        kid = np.take_along_axis(interior[todo], np.clip(src, 0, L - 1), axis=1)
+        full = np.concatenate([np.zeros((n, 1), dtype=kid.dtype), kid, np.zeros((n, 1), dtype=kid.dtype)], axis=1)
+        r = np.arange(n)
+        if leg is None:
+            new = rng.integers(1, m + 1, size=n)
+        else:
+            jj = j[:, 0]
+            # In ``full`` the slot is step jj + 1; its neighbours are steps jj and jj + 2.
+            prev = np.where(jj == 0, 0, full[r, jj])
+            nxt = np.where(jj == L - 1, 0, full[r, np.minimum(jj + 2, K - 1)])
+            new, _ = _near_node(rng, leg, prev, nxt)
+        full[r, j[:, 0] + 1] = new
+        bad = equal_neighbours(full) | (full == t0[todo]).all(axis=1)
+        good = todo[~bad]
+        out[good] = full[~bad]
+        changed[good] = True
+        todo = todo[bad]
+    return out, changed
+
+
+def offspring(t0: np.ndarray, rng: np.random.Generator, operators: str, m: int, reassign_prob: float = 0.5,
+              reinsert_prob: float = 0.5, leg: np.ndarray | None = None) -> np.ndarray:
     """The three children (G, 3, K) of each group's best: flip, swap, slide (paper Algorithm 1).
 
     ``operators="default"`` replaces the swap child, with probability ``reassign_prob``, by a
-    reassign child (which changes the set of nodes visited twice); rows where reassign is not
-    possible keep their swap child.
+    reassign child and the slide child, with probability ``reinsert_prob``, by a reinsert
+    child (both change the set of nodes visited twice); rows where the new operator cannot
+    apply keep their paper child.
     """
     t1 = reorder(t0, rng, "flip")
     t2 = reorder(t0, rng, "swap")
     t3 = reorder(t0, rng, "slide")
-    if operators == "default" and reassign_prob > 0:
-        ra, changed = reassign(t0, rng, m)
-        pick = changed & (rng.random(len(t0)) < reassign_prob)
-        t2[pick] = ra[pick]
+    if operators == "default":
+        if reassign_prob > 0:
+            ra, changed = reassign(t0, rng, m, leg)
+            pick = changed & (rng.random(len(t0)) < reassign_prob)
+            t2[pick] = ra[pick]
+        if reinsert_prob > 0:
+            ri, changed = reinsert(t0, rng, m, leg)
+            pick = changed & (rng.random(len(t0)) < reinsert_prob)
+            t3[pick] = ri[pick]
     return np.stack([t1, t2, t3], axis=1)
 
 
@@ -297,20 +388,35 @@ def _move_tables(K: int) -> np.ndarray:
     return np.concatenate(tabs, axis=0)
 
 
+def _reinsert_table(K: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every (deleted interior index i, inserted position j): the source index array (L,)
+    into the interior (the inserted slot marked -1), with i and j alongside."""
+    L = K - 2
+    i, j = np.meshgrid(np.arange(L), np.arange(L), indexing="ij")
+    i, j = i.ravel()[:, None], j.ravel()[:, None]
+    pos = np.arange(L)[None, :]
+    q = np.where(pos < j, pos, pos - 1)
+    src = np.where(pos == j, -1, q + (q >= i))
+    return src, i.ravel(), j.ravel()
+
+
 _MOVE_CACHE: dict[int, np.ndarray] = {}
+_REINSERT_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-def _neighbourhood(path: np.ndarray, m: int) -> np.ndarray:
-    """Every valid neighbour of ``path``: reversals, swaps, moves and reassignments."""
+def _neighbourhood(path: np.ndarray, m: int, leg: np.ndarray | None = None, wide_nodes: int = 0) -> np.ndarray:
+    """The valid neighbours of ``path``: every reversal, swap, single-step move and reassignment;
+    with ``wide_nodes = q > 0`` also every deletion of a repeated visit combined with an insertion
+    elsewhere of each of the ``q`` nodes with the smallest detour (``leg``: plain leg times)."""
     K = len(path)
     if K - 2 < 2:
         return np.empty((0, K), dtype=path.dtype)
     if K not in _MOVE_CACHE:
         _MOVE_CACHE[K] = _move_tables(K)
-    cand = path[_MOVE_CACHE[K]]
-    # Reassign: every interior step of a repeated node, to every other admissible node.
+    parts = [path[_MOVE_CACHE[K]]]
     interior = path[1:-1]
     counts = np.bincount(interior, minlength=m + 1)
+    # Reassign: every interior step of a repeated node, to every other admissible node.
     steps = np.flatnonzero(counts[interior] >= 2) + 1
     if len(steps):
         nodes = np.arange(1, m + 1)
@@ -320,30 +426,58 @@ def _neighbourhood(path: np.ndarray, m: int) -> np.ndarray:
         s, nd = s[ok], nd[ok]
         ra = np.repeat(path[None, :], len(s), axis=0)
         ra[np.arange(len(s)), s] = nd
-        cand = np.concatenate([cand, ra], axis=0)
+        parts.append(ra)
+    if wide_nodes > 0 and len(steps) and leg is not None:
+        if K not in _REINSERT_CACHE:
+            _REINSERT_CACHE[K] = _reinsert_table(K)
+        src, di, dj = _REINSERT_CACHE[K]
+        keep = counts[interior[di]] >= 2
+        src, dj = src[keep], dj[keep]
+        body = interior[np.maximum(src, 0)]  # the slot holds a placeholder for now
+        # Neighbours of the inserted slot in the result (the base beyond either end).
+        full = np.zeros((len(body), K), dtype=path.dtype)
+        full[:, 1:-1] = body
+        rows = np.arange(len(body))
+        prev, nxt = full[rows, dj], full[rows, dj + 2]
+        detour = leg[prev][:, 1:] + leg[:, 1:][nxt]  # (n, m); +inf where a node equals a neighbour
+        q = min(int(wide_nodes), m)
+        pick = np.argpartition(detour, q - 1, axis=1)[:, :q] + 1  # (n, q) node ids
+        full = np.repeat(full, q, axis=0)
+        full[np.arange(len(full)), np.repeat(dj, q) + 1] = pick.ravel()
+        parts.append(full)
+    cand = np.concatenate(parts, axis=0)
     return cand[~equal_neighbours(cand)]
 
 
-def local_search(problem: RouteProblem, path: np.ndarray, cost: float, max_rounds: int = 50) -> tuple[np.ndarray, float, int]:
-    """Best-improvement descent from ``path`` over its whole neighbourhood (beyond the paper).
+def local_search(
+    problem: RouteProblem,
+    path: np.ndarray,
+    cost: float,
+    max_rounds: int = 50,
+    wide_nodes: int = 0,
+    budget_rows: int | None = None,
+) -> tuple[np.ndarray, float, int]:
+    """Best-improvement descent from ``path`` (beyond the paper).
 
-    Each round evaluates every reversal, swap, single-step move and reassignment of the current
-    path in one ``evaluate_population`` call and takes the best strict improvement. Returns the
-    path, its cost and the number of rounds that improved. Deterministic.
+    Each round evaluates the whole neighbourhood of the current path (``_neighbourhood``) in one
+    ``evaluate_population`` call and takes the best strict improvement. It stops after
+    ``max_rounds`` rounds, at a local optimum, or before a round would take the evaluated rows
+    past ``budget_rows``. Returns the path, its cost and the rows evaluated. Deterministic.
     """
     path = np.array(path, dtype=np.int64)
-    rounds = 0
+    leg = leg_times(problem) if wide_nodes > 0 else None
+    used = 0
     for _ in range(max_rounds):
-        cand = _neighbourhood(path, problem.m)
-        if len(cand) == 0:
+        cand = _neighbourhood(path, problem.m, leg, wide_nodes)
+        if len(cand) == 0 or (budget_rows is not None and used + len(cand) > budget_rows):
             break
+        used += len(cand)
         c = evaluate_population(problem, cand).cost
         b = int(np.argmin(c))
         if not c[b] < cost - IMPROVE_TOL * max(1.0, abs(cost)):
             break
         path, cost = cand[b].copy(), float(c[b])
-        rounds += 1
-    return path, cost, rounds
+    return path, cost, used
 
 
 # --------------------------------------------------------------------------- the GA
@@ -357,13 +491,21 @@ def genetic_search(
     operators: str,
     progress: Progress = None,
     reassign_prob: float = 0.5,
-) -> tuple[np.ndarray, float, list[float]]:
+    reinsert_prob: float = 0.5,
+    islands: int = 1,
+    guided: bool = True,
+) -> tuple[np.ndarray, float, list[float], np.ndarray]:
     """Algorithm 1, lines 2-12, from the initial population ``pop`` (P, K).
 
-    Returns the best path seen, its cost and the best cost after each generation. Each group's
-    best survives unchanged, so the best so far is never lost. When P is not a multiple of 4 the
-    last P mod 4 individuals of the shuffled population are carried over unchanged (as the
-    paper's loop ``for p = 4:4:pop_size`` leaves them).
+    Returns the best path seen, its cost, the best cost after each generation and the best
+    path of each island (islands, K). Each group's best survives unchanged, so the best so far
+    is never lost. When P is not a multiple of 4 the last P mod 4 individuals of the shuffled
+    population are carried over unchanged (as the paper's loop ``for p = 4:4:pop_size`` leaves
+    them).
+
+    ``islands > 1`` (beyond the paper) shuffles within equal blocks of the population only, so
+    the blocks evolve as separate populations (in the same vectorised arrays) and one basin
+    cannot take over the whole population; ``islands = 1`` is the paper's single shuffle.
     """
     pop = np.array(pop, dtype=np.int64)
     P, K = pop.shape
@@ -371,10 +513,17 @@ def genetic_search(
     b = int(np.argmin(cost))
     best_path, best_cost = pop[b].copy(), float(cost[b])
     history: list[float] = []
-    G = P // 4
+    islands = max(1, min(int(islands), P // 4))
+    isl = (P // 4 // islands) * 4  # individuals per island
+    G = isl * islands // 4
     garange = np.arange(G)
+    tail = np.arange(isl * islands, P)
+    leg = leg_times(problem) if guided and operators == "default" else None
     for g in range(generations):
-        perm = rng.permutation(P)
+        if islands == 1:
+            perm = rng.permutation(P)
+        else:
+            perm = np.concatenate([(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail])
         pop = pop[perm]
         cost = cost[perm]
         grp = pop[: 4 * G].reshape(G, 4, K)
@@ -382,7 +531,7 @@ def genetic_search(
         w = np.argmin(gcost, axis=1)
         t0 = grp[garange, w]
         t0_cost = gcost[garange, w]
-        kids = offspring(t0, rng, operators, problem.m, reassign_prob)  # (G, 3, K)
+        kids = offspring(t0, rng, operators, problem.m, reassign_prob, reinsert_prob, leg)  # (G, 3, K)
         kid_cost = evaluate_population(problem, kids.reshape(-1, K)).cost.reshape(G, 3)
         pop[: 4 * G] = np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K)
         cost[: 4 * G] = np.concatenate([t0_cost[:, None], kid_cost], axis=1).ravel()
@@ -392,7 +541,33 @@ def genetic_search(
         history.append(best_cost)
         if progress is not None:
             progress(g + 1, generations)
-    return best_path, best_cost, history
+    if islands == 1:
+        elites = best_path[None, :]
+    else:
+        blocks = cost[: isl * islands].reshape(islands, isl)
+        elites = pop[np.argmin(blocks, axis=1) + isl * np.arange(islands)]
+    return best_path, best_cost, history, elites
+
+
+def polish(problem: RouteProblem, elites: np.ndarray, best: np.ndarray, best_cost: float, budget_rows: int,
+           wide_nodes: int = 4) -> tuple[np.ndarray, float]:
+    """Local search on the GA's elites within ``budget_rows`` evaluations (beyond the paper).
+
+    From each island's best, in order of cost: a narrow descent (reversals, swaps, moves,
+    reassignments), then a wide one (adding delete-and-insert moves), until the budget is spent.
+    """
+    ecost = evaluate_population(problem, elites).cost
+    left = int(budget_rows)
+    for k in np.argsort(ecost, kind="stable"):
+        p, c = elites[k], float(ecost[k])
+        for q in (0, wide_nodes) if wide_nodes > 0 else (0,):
+            p, c, used = local_search(problem, p, c, 1000, q, left)
+            left -= used
+        if c < best_cost:
+            best, best_cost = p, c
+        if left <= 0:
+            break
+    return best, best_cost
 
 
 # --------------------------------------------------------------------------- public entry points
@@ -422,8 +597,12 @@ def solve(
     aco_beta: float = 2.0,
     aco_pheromone0: float = 1.0,
     wait_floor_s: float | None = None,
-    local_search_rounds: int | None = None,
+    local_search_budget: float | None = None,
+    wide_nodes: int = 4,
+    islands: int | None = None,
     reassign_prob: float = 0.5,
+    reinsert_prob: float = 0.5,
+    guided: bool = True,
     progress: Progress = None,
     **kw,
 ) -> Solution:
@@ -436,10 +615,18 @@ def solve(
     the initial population), so ``aco_alpha`` (default 1) has no effect here. ``wait_floor_s``
     floors the waiting times in η (default: the shortest leg time).
 
-    ``operators="paper"``: flip, swap, slide, nothing else. ``operators="default"``: the swap
-    child is replaced with probability ``reassign_prob`` by a *reassign* child (see
-    ``reassign``), and the final best path is polished by ``local_search`` for up to
-    ``local_search_rounds`` rounds (default 50; 0 turns it off; always 0 for "paper").
+    ``operators="paper"``: flip, swap, slide, one shuffled population, nothing else.
+    ``operators="default"`` (beyond the paper):
+
+    * the swap child is replaced with probability ``reassign_prob`` by a *reassign* child and
+      the slide child with probability ``reinsert_prob`` by a *reinsert* child, which change
+      which nodes are visited more than once;
+    * the population evolves as ``islands`` (default 4) blocks shuffled separately, so one
+      basin cannot take over the whole population;
+    * the islands' best paths are polished by ``polish`` (local search) within
+      ``local_search_budget`` × pop_size × generations evaluated rows (default 0.15, i.e. at
+      most 15 % more evaluations than the GA; 0 turns it off), the wide moves trying the
+      ``wide_nodes`` cheapest insertions.
 
     ``progress(done, total)`` is called after each generation. ``aco_evaporation`` is accepted
     and ignored (no trail update in a single pass).
@@ -452,11 +639,16 @@ def solve(
     check_solvable(problem)
     pop = ant_paths(problem, rng, int(pop_size), alpha=aco_alpha, beta=aco_beta, pheromone=aco_pheromone0,
                     heuristic="aciga", wait_floor_s=wait_floor_s)
-    best, best_cost, history = genetic_search(problem, rng, pop, int(generations), operators, progress, reassign_prob)
-    if local_search_rounds is None:
-        local_search_rounds = 50 if operators == "default" else 0
-    if operators == "default" and local_search_rounds > 0:
-        best, best_cost, _ = local_search(problem, best, best_cost, local_search_rounds)
+    if islands is None:
+        islands = 4 if operators == "default" else 1
+    best, best_cost, history, elites = genetic_search(problem, rng, pop, int(generations), operators, progress,
+                                                      reassign_prob, reinsert_prob, islands if operators == "default" else 1,
+                                                      guided)
+    if local_search_budget is None:
+        local_search_budget = 0.15 if operators == "default" else 0.0
+    budget = int(local_search_budget * int(pop_size) * max(int(generations), 1))
+    if operators == "default" and budget > 0:
+        best, best_cost = polish(problem, elites, best, best_cost, budget, wide_nodes)
         if history:
             history[-1] = best_cost
     if not history:

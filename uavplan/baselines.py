@@ -66,7 +66,7 @@ def solve_ga(
     _check_common(pop_size, generations, operators)
     t_start = time.perf_counter()
     pop = random_paths(problem, rng, int(pop_size))
-    best, best_cost, history = genetic_search(problem, rng, pop, int(generations), operators, progress)
+    best, best_cost, history, _ = genetic_search(problem, rng, pop, int(generations), operators, progress)
     if operators == "default":
         best, best_cost, _ = local_search(problem, best, best_cost)
         if history:
