@@ -139,7 +139,9 @@ def test_upload_single_file_then_download(tmp_path, capsys, ext):
     out = _export(tmp_path, "ardupilot", uavs=1)
     src = out / f"uav1-ardupilot{ext}"
     with MockAutopilot(firmware="ardupilot", sysid=4) as mock:
-        assert main(["upload", str(src), "--connect", mock.url, "--sysid-map", "1=4"] + FAST) == 0
+        assert main(["upload", str(src), "--connect", mock.url, "--sysid-map", "1=4", "--source-system", "200"] + FAST) == 0
+        assert {r.src[0] for r in mock.received} == {200}
+        assert {r.fields["target_system"] for r in mock.received if r.type == "MISSION_COUNT"} == {4}
         dst = tmp_path / f"back{ext}"
         assert main(["download", "--connect", mock.url, "--sysid", "4", "-o", str(dst), "--timeout", "3"]) == 0
         assert f"to {dst}" in capsys.readouterr().out

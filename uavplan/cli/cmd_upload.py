@@ -50,6 +50,8 @@ def add_arguments(p) -> None:
                    help="MAVLink 2 signing key file (32 raw bytes or 64 hex characters); every message is signed")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each vehicle's heartbeat (default 10)")
     p.add_argument("--retries", type=int, default=5, help="resends per message before a transfer attempt gives up (default 5)")
+    p.add_argument("--source-system", type=int, default=255, metavar="SYSID",
+                   help="our own MAVLink system id (default 255; use another when a GCS on the same link is 255)")
     p.add_argument("--timeout-scale", type=float, default=1.0, metavar="F",
                    help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links")
     add_json(p)
@@ -153,6 +155,8 @@ def run(args) -> int:
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
+    if not 1 <= args.source_system <= 255:
+        raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
     missions = load_missions(args.source, args.firmware)
     if args.uav:
         want = _int_list(args.uav, "--uav")
@@ -174,7 +178,7 @@ def run(args) -> int:
     jobs: list = []
     try:
         for url in dict.fromkeys(urls):
-            links[url] = connect(url, signing_key=key)  # LinkError (exit 3) names the URL
+            links[url] = connect(url, source_system=args.source_system, signing_key=key)  # LinkError names the URL
         jobs = []
         taken: dict[tuple[str, int], int] = {}
         for m, url in zip(missions, per_url):

@@ -149,11 +149,12 @@ DEFAULT_PARAMS = {
 
 @dataclass(frozen=True)
 class Received:
-    """One message the mock accepted: when (monotonic s), its type and its fields."""
+    """One message the mock accepted: when (monotonic s), its type, its fields and its sender (sysid, compid)."""
 
     t: float
     type: str
     fields: dict
+    src: tuple[int, int] = (0, 0)
 
 
 class _Writer:
@@ -446,8 +447,8 @@ class MockAutopilot:
             return
         if not self._for_me(msg):
             return
-        self.received.append(Received(time.monotonic(), mtype, msg.to_dict()))
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        self.received.append(Received(time.monotonic(), mtype, msg.to_dict(), src))
         handler = getattr(self, "_on_" + mtype.lower(), None)
         if handler is not None:
             handler(msg, src)
