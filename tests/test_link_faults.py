@@ -101,3 +101,24 @@ def test_random_loss_20_percent_300_items():
         assert mission_differences(mission.wire_items(), mock.mission, firmware) == []
         # The loss really happened: the vehicle had to ask again for items.
         assert mock.count("MISSION_ITEM_INT") > len(mission.wire_items())
+
+
+RESULTS = [c for c in mavlink.enums["MAV_MISSION_RESULT"] if 0 < c < 16]
+
+
+@pytest.mark.parametrize("code", RESULTS, ids=lambda c: mavlink.enums["MAV_MISSION_RESULT"][c].name)
+def test_every_mission_result_is_a_named_error(code):
+    """Each MAV_MISSION_RESULT error answered to an item fails the upload with its name (and the item, when final)."""
+    mission = make_mission("px4", 6)
+    name = mavlink.enums["MAV_MISSION_RESULT"][code].name
+    with MockAutopilot(firmware="px4", failures=[Failure(FailureMode.ERROR_ACK, times=-1, at_item=2, result=code)],
+                       retry_s=0.03) as mock, connect(mock.url) as link:
+        with pytest.raises(UploadError) as exc:
+            upload_and_verify(link, mission, timeouts=FAST)
+    msg = str(exc.value)
+    assert name in msg and "sysid 1" in msg
+    if code not in (mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_INVALID_SEQUENCE):
+        assert "item 2 (MAV_CMD_NAV_WAYPOINT" in msg
+        assert mock.count("MISSION_COUNT") == 1  # a real error is not retried
+    else:
+        assert "after 2 attempts" in msg  # restarted, then given up

@@ -75,6 +75,7 @@ class Failure:
     at_item: int | None = None
     duration_s: float = 0.5
     loss_pct: float = 0.0
+    result: int = mavlink.MAV_MISSION_ERROR  # the MAV_MISSION_RESULT an ERROR_ACK sends
 
     def __post_init__(self) -> None:
         if not isinstance(self.mode, FailureMode):
@@ -554,8 +555,10 @@ class MockAutopilot:
             code = self._check_item(item, rx["count"])
         except ValueError:
             code = mavlink.MAV_MISSION_INVALID_PARAM5_X
-        if code == mavlink.MAV_MISSION_ACCEPTED and self._active(FailureMode.ERROR_ACK, item=seq):
-            code = mavlink.MAV_MISSION_ERROR
+        if code == mavlink.MAV_MISSION_ACCEPTED:
+            err = self._active(FailureMode.ERROR_ACK, item=seq)
+            if err is not None:
+                code = err.result
         if code == mavlink.MAV_MISSION_ACCEPTED and self._active(FailureMode.CANCEL, item=seq):
             code = mavlink.MAV_MISSION_OPERATION_CANCELLED
         if code != mavlink.MAV_MISSION_ACCEPTED:

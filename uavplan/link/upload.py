@@ -145,7 +145,7 @@ def _item_msg(link: Link, it: MissionItem, target: tuple[int, int], mission_type
     )
 
 
-def _bounded(what: str, t: Timeouts, n: int) -> float:
+def _bounded(t: Timeouts, n: int) -> float:
     """Upper bound of one attempt's duration, a safety net over the per-message retry limits."""
     per = t.retries + 1
     return per * (t.count_s + t.ack_s) + max(n, 1) * per * t.item_s * 2 + 1.0
@@ -244,10 +244,10 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
     resends = 0
     bad_requests = 0
     wait = t.count_s
-    hard_deadline = time.monotonic() + _bounded("upload", t, n)
+    hard_deadline = time.monotonic() + _bounded(t, n)
     while True:
         if time.monotonic() > hard_deadline:
-            raise _Restart(f"transfer took longer than its bound ({_bounded('upload', t, n):.1f} s), last item sent {last_sent}")
+            raise _Restart(f"transfer took longer than its bound ({_bounded(t, n):.1f} s), last item sent {last_sent}")
         msg = box.get(_REQUESTS + ("MISSION_ACK",), timeout=wait)
         if msg is None:
             retries += 1
@@ -303,9 +303,7 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
             raise _Restart("NO_SPACE to the count", no_space=True)
         if code in _RESTARTABLE:
             raise _Restart(f"vehicle answered {result_name(code)} ({result_text(code)})")
-        where = "the count" if last_sent is None else _item_label(items, last_sent)
-        if last_sent is None and code == mavlink.MAV_MISSION_NO_SPACE:
-            where = f"the count ({n} items)"
+        where = f"the count ({n} items)" if last_sent is None else _item_label(items, last_sent)
         raise UploadError(
             f"{_who(target)}: mission rejected at {where}: {result_name(code)}: {result_text(code)}"
         )
