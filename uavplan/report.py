@@ -1,0 +1,369 @@
+"""Summaries and plots of a plan: per-UAV and fleet tables (Markdown) and PNG figures.
+
+``report_data`` gathers the figures (pure); ``report_markdown`` renders them. The plot functions
+draw with matplotlib's Agg backend (no display needed; selected inside the functions, never at
+import of uavplan) and return PNG bytes; ``write_plots`` writes them atomically into a folder.
+
+Figures (the paper's numbering):
+
+* ``allocation.png``: the nodes coloured by UAV, every route, the base, each node's period;
+* ``revisits.png``: longest revisit vs period per node (paper Figures 6(b), 9(b, c));
+* ``history.png``: the maximum deviation C_max − C_min over the allocator's iterations (Figure 10);
+* ``timelines.png``: per UAV, each node's waiting time over the simulated time, as a fraction of
+  its period (1 = overdue), with the battery swaps shaded.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from uavplan.fileio import atomic_write_bytes, atomic_write_text
+
+# Colour-blind-safe palette (Okabe-Ito), the same as the GeoJSON/KML export's.
+PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000")
+PLOT_FILES = ("allocation.png", "revisits.png", "history.png", "timelines.png")
+TIMELINE_CYCLES = 3  # cycles shown in the timelines (the pattern repeats; more is unreadable)
+
+
+def uav_colour(uav_id: int) -> str:
+    return PALETTE[(uav_id - 1) % len(PALETTE)]
+
+
+def _fin(v: float) -> float | None:
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def report_data(plan, scenario, sim=None) -> dict[str, Any]:
+    """Every figure the report shows, as plain JSON-able values (``sim``: a ``SimulationResult``)."""
+    from uavplan.simulate import slack
+
+    slacks = {u.id: u.slack_s for u in sim.uavs} if sim is not None else slack(plan, scenario)
+    uavs = []
+    for u in plan.uavs:
+        V = list(u.waiting_factors.values())
+        row = {
+            "id": u.id,
+            "nodes": list(u.nodes),
+            "n_nodes": len(u.nodes),
+            "route": list(u.route),
+            "flight_time_s": u.flight_time_s,
+            "loop_period_s": u.loop_period_s,
+            "difficulty": _fin(u.difficulty),
+            "min_waiting_factor": min(V),
+            "mean_waiting_factor": u.mean_waiting_factor,
+            "slack_s": slacks[u.id],
+            "feasible": u.feasible,
+        }
+        if sim is not None:
+            row["violations"] = sum(1 for v in sim.violations if v.uav == u.id)
+        uavs.append(row)
+    timing = dict(plan.timing or scenario.timing.describe())
+    fleet = {
+        "scenario": plan.scenario_name,
+        "algorithm": plan.algorithm,
+        "seed": plan.seed,
+        "uavs": len(plan.uavs),
+        "nodes": sum(len(u.nodes) for u in plan.uavs),
+        "steps": plan.steps,
+        "speed_mps": scenario.fleet.speed_mps,
+        "swap_s": scenario.fleet.swap_s,
+        "max_deviation": _fin(plan.max_deviation),
+        "max_difficulty": _fin(plan.max_difficulty),
+        "min_difficulty": _fin(plan.min_difficulty),
+        "feasible": plan.feasible,
+        "runtime_s": plan.runtime_s,
+        "timing_model": timing.get("model", "?"),
+        "timing": timing,
+    }
+    failures = [
+        {
+            "uav": f.uav,
+            "node": f.node,
+            "what": "endurance" if f.node is None else f"node {f.node} period",
+            "required_s": f.required_s,
+            "actual_s": f.actual_s,
+            "overdue_s": f.overdue_s,
+        }
+        for f in plan.failures
+    ]
+    out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures}
+    if sim is not None:
+        out["simulation"] = {
+            "cycles": sim.cycles,
+            "swap_delay": sim.swap_delay,
+            "violations": len(sim.violations),
+            "worst_revisit_ratio": max(sim.max_revisit_s[n] / sim.period_s[n] for n in sim.period_s),
+        }
+    return out
+
+
+def _f(v, fmt: str = ".1f") -> str:
+    if v is None:
+        return "inf"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "inf" if v > 0 else "-inf"
+    return format(v, fmt)
+
+
+def _ids(ids: list[int], limit: int = 14) -> str:
+    s = ", ".join(map(str, ids[:limit]))
+    return s + (f", … ({len(ids)})" if len(ids) > limit else "")
+
+
+def _timing_lines(timing: dict[str, Any]) -> list[str]:
+    lines = []
+    for k, v in timing.items():
+        if k == "model":
+            continue
+        if isinstance(v, list) and v and isinstance(v[0], list):
+            v = f"table {len(v)}×{len(v[0])}"
+        elif isinstance(v, list):
+            v = ", ".join(f"{x:g}" if isinstance(x, (int, float)) else str(x) for x in v)
+        elif isinstance(v, float):
+            v = f"{v:g}"
+        lines.append(f"- `{k}`: {v}")
+    return lines or ["- (no parameters)"]
+
+
+def report_markdown(data: dict[str, Any]) -> str:
+    """The report as Markdown: fleet summary, one row per UAV, failures, timing model."""
+    fl = data["fleet"]
+    L = [f"# uavplan report: {fl['scenario']}", ""]
+    verdict = "FEASIBLE: every node is revisited within its period" if fl["feasible"] else "INFEASIBLE: see Failures"
+    L += [f"**{verdict}**", ""]
+    L += [
+        "| fleet | value |",
+        "|---|---|",
+        f"| UAVs / nodes / steps K | {fl['uavs']} / {fl['nodes']} / {fl['steps']} |",
+        f"| speed / swap time | {fl['speed_mps']:g} m/s / {fl['swap_s']:g} s |",
+        f"| max deviation C_max − C_min | {_f(fl['max_deviation'], '.4f')} |",
+        f"| max difficulty C_max | {_f(fl['max_difficulty'], '.4f')} |",
+        f"| algorithm (seed) | {fl['algorithm']} ({fl['seed']}) |",
+        f"| planning time | {fl['runtime_s']:.1f} s |",
+        f"| timing model | {fl['timing_model']} |",
+    ]
+    sim = data.get("simulation")
+    if sim:
+        L.append(
+            f"| simulation | {sim['cycles']} cycles, swap delay {sim['swap_delay']}: "
+            f"{sim['violations']} violation(s), worst revisit/period {sim['worst_revisit_ratio']:.3f} |"
+        )
+    L += ["", "## UAVs", ""]
+    L += [
+        "| UAV | nodes | S (s) | loop (s) | C | min V | slack (s) | feasible | node ids |",
+        "|---:|---:|---:|---:|---:|---:|---:|:---:|---|",
+    ]
+    for u in data["uavs"]:
+        L.append(
+            f"| {u['id']} | {u['n_nodes']} | {_f(u['flight_time_s'])} | {_f(u['loop_period_s'])} | "
+            f"{_f(u['difficulty'], '.4f')} | {_f(u['min_waiting_factor'], '.3f')} | {_f(u['slack_s'])} | "
+            f"{'yes' if u['feasible'] else '**NO**'} | {_ids(u['nodes'])} |"
+        )
+    L += [
+        "",
+        "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (SPEC §3); "
+        "min V: the smallest waiting factor; slack: the largest extra delay at a battery swap the UAV "
+        "absorbs with no node overdue (negative: already overdue).",
+        "",
+        "## Failures",
+        "",
+    ]
+    if data["failures"]:
+        L += ["| UAV | what | required (s) | actual (s) | overdue (s) |", "|---:|---|---:|---:|---:|"]
+        for f in data["failures"]:
+            L.append(f"| {f['uav']} | {f['what']} | {_f(f['required_s'])} | {_f(f['actual_s'])} | {_f(f['overdue_s'])} |")
+    else:
+        L.append("None: every period (and the endurance, if given) is met.")
+    L += ["", f"## Timing model: {fl['timing_model']}", ""]
+    L += _timing_lines(fl["timing"])
+    return "\n".join(L) + "\n"
+
+
+def write_report(path: str | Path, text: str) -> Path:
+    return atomic_write_text(path, text)
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> bytes:
+    plt = _pyplot()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plot_allocation(plan, scenario) -> bytes:
+    """Map of the plan: nodes coloured by UAV with their periods, routes, the base."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 8))
+    n_nodes = sum(len(u.nodes) for u in plan.uavs)
+    small = n_nodes > 25
+    for u in plan.uavs:
+        c = uav_colour(u.id)
+        xy = scenario.positions_xy(u.route)
+        path = np.vstack([[0.0, 0.0], xy[1:], [0.0, 0.0]])
+        ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1)
+        pts = scenario.positions_xy(u.nodes)[1:]
+        ax.scatter(pts[:, 0], pts[:, 1], s=46, color=c, edgecolor="black", linewidth=0.5, zorder=3,
+                   label=f"UAV {u.id}: {len(u.nodes)} nodes, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}")
+        for nid, (x, y) in zip(u.nodes, pts):
+            T = scenario.node(nid).period_s
+            ax.annotate(f"{nid}\n{T:g}s" if not small else f"{nid}: {T:g}s", (x, y), xytext=(4, 4),
+                        textcoords="offset points", fontsize=6.5 if small else 8, zorder=4)
+    ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=5, label="base")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m from base)")
+    ax.set_ylabel("north (m from base)")
+    ax.grid(alpha=0.3)
+    dev = _f(plan.max_deviation, ".3f")
+    ax.set_title(f"{plan.scenario_name}: allocation and routes (labels: node id: period)\n"
+                 f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8, framealpha=0.9)
+    return _png(fig)
+
+
+def plot_revisits(plan, scenario, sim=None) -> bytes:
+    """Longest revisit (bars) vs period (black marks) per node, grouped by UAV (paper Fig. 6(b), 9(b,c))."""
+    plt = _pyplot()
+    order = [(u.id, nid) for u in plan.uavs for nid in u.nodes]
+    n = len(order)
+    fig, ax = plt.subplots(figsize=(max(8, 0.26 * n + 2), 5))
+    x = np.arange(n)
+    R = np.array([sim.max_revisit_s[nid] if sim is not None else plan.uav(uid).max_revisit_s[nid] for uid, nid in order])
+    T = np.array([scenario.node(nid).period_s for _, nid in order])
+    cols = [uav_colour(uid) for uid, _ in order]
+    ax.bar(x, R, color=cols, edgecolor="black", linewidth=0.4, width=0.75)
+    ax.scatter(x, T, marker="_", s=200, color="black", linewidth=2, zorder=3, label="period T (the limit)")
+    late = R > T + 1e-9
+    if late.any():
+        ax.scatter(x[late], R[late], marker="x", color="red", s=50, zorder=4, label="overdue")
+    ax.set_xticks(x)
+    ax.set_xticklabels([str(nid) for _, nid in order], fontsize=7 if n > 30 else 9, rotation=90 if n > 30 else 0)
+    ax.set_xlabel("node id (grouped by UAV)")
+    ax.set_ylabel("seconds")
+    src = f"simulated, {sim.cycles} cycles, swap delay {sim.swap_delay}" if sim is not None else "evaluated"
+    ax.set_title(f"{plan.scenario_name}: longest revisit vs period per node ({src})")
+    from matplotlib.patches import Patch
+
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color=uav_colour(u.id), label=f"UAV {u.id} longest revisit") for u in plan.uavs]
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.set_ylim(0, max(R.max(), T.max()) * 1.12)
+    ax.grid(axis="y", alpha=0.3)
+    return _png(fig)
+
+
+def plot_history(plan) -> bytes:
+    """Maximum deviation over the allocator's iterations (paper Figure 10)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    h = np.array(plan.history, dtype=float)
+    if len(h) == 0:
+        ax.text(0.5, 0.5, "this plan has no allocation history\n(routes given by hand, or one UAV)",
+                ha="center", va="center", transform=ax.transAxes, fontsize=12)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    else:
+        it = np.arange(len(h))
+        fin = np.isfinite(h)
+        ax.plot(it[fin], h[fin], "o-", color=PALETTE[0], label="C_max − C_min of the iteration")
+        best = np.minimum.accumulate(np.where(fin, h, np.inf))
+        okb = np.isfinite(best)
+        ax.step(it[okb], best[okb], where="post", color=PALETTE[3], ls="--", label="best so far")
+        if (~fin).any():
+            top = h[fin].max() * 1.1 if fin.any() else 1.0
+            ax.scatter(it[~fin], np.full((~fin).sum(), top), marker="^", color="red", label="some UAV infeasible (C = inf)")
+        ax.set_xlabel("iteration (0 = ordinary K-means, then re-weighting and transfer rounds)")
+        ax.set_ylabel("max deviation C_max − C_min")
+        ax.set_xticks(it if len(it) <= 30 else np.arange(0, len(it), max(1, len(it) // 15)))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    ax.set_title(f"{plan.scenario_name}: balancing history ({plan.algorithm})")
+    return _png(fig)
+
+
+def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> bytes:
+    """Per UAV: each node's waiting time / period over the first ``cycles_shown`` cycles of ``sim``."""
+    from uavplan.simulate import waiting_curve
+
+    plt = _pyplot()
+    N = len(plan.uavs)
+    fig, axes = plt.subplots(N, 1, figsize=(11, 2.6 * N + 0.8), squeeze=False)
+    cmap = plt.get_cmap("viridis")
+    for ax, u in zip(axes[:, 0], plan.uavs):
+        us = sim.uav(u.id)
+        k = min(cycles_shown, sim.cycles)
+        end = us.cycle_starts_s[k] if k < sim.cycles else us.horizon_s
+        for j, nid in enumerate(u.nodes):
+            T = sim.period_s[nid]
+            xs, ys = waiting_curve(sim.visits[nid], us.horizon_s)
+            keep = xs <= end + 1e-9
+            ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=cmap(j / max(1, len(u.nodes) - 1)), alpha=0.85)
+        for c in range(k):
+            land = us.cycle_starts_s[c] + us.flight_time_s
+            nxt = us.cycle_starts_s[c + 1] if c + 1 < len(us.cycle_starts_s) else land
+            ax.axvspan(land, min(nxt, end), color="grey", alpha=0.2, lw=0)
+        ax.axhline(1.0, color="red", lw=1.2, ls="--")
+        ax.set_xlim(0, end)
+        top = max(1.15, ax.get_ylim()[1])
+        ax.axhspan(1.0, top, color="red", alpha=0.08, lw=0)  # above the line: overdue
+        ax.set_ylim(0, top)
+        ax.set_ylabel("wait / period")
+        ax.set_title(f"UAV {u.id}: {len(u.nodes)} nodes, slack {us.slack_s:.0f} s"
+                     + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
+                     fontsize=10, loc="left")
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time since the start of the mission (s); grey: battery swap; red dashed: the period (red band: overdue)")
+    fig.suptitle(f"{plan.scenario_name}: waiting time of every node (one line per node), first {min(cycles_shown, sim.cycles)} "
+                 f"of {sim.cycles} simulated cycles, swap delay {sim.swap_delay}", fontsize=11)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def render_plots(plan, scenario, sim) -> dict[str, bytes]:
+    """All four PNGs in memory: {file name: bytes}."""
+    return {
+        "allocation.png": plot_allocation(plan, scenario),
+        "revisits.png": plot_revisits(plan, scenario, sim),
+        "history.png": plot_history(plan),
+        "timelines.png": plot_timelines(plan, scenario, sim),
+    }
+
+
+def write_plots(plots: dict[str, bytes], outdir: str | Path) -> list[Path]:
+    """Write rendered PNGs into ``outdir`` atomically (rendered first, so a failure writes nothing)."""
+    outdir = Path(outdir)
+    return [atomic_write_bytes(outdir / name, data) for name, data in plots.items()]
+
+
+__all__ = [
+    "PLOT_FILES",
+    "plot_allocation",
+    "plot_history",
+    "plot_revisits",
+    "plot_timelines",
+    "render_plots",
+    "report_data",
+    "report_markdown",
+    "write_plots",
+    "write_report",
+]
