@@ -719,7 +719,13 @@ def upload_and_verify(
     if fw is None:
         raise UavplanError(f"{who}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware")
     set_vals = set_params(link, all_params, tgt, fw, t) if all_params else {}
-    rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
+    try:
+        rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
+    except UploadError as exc:
+        if fw == "ardupilot":
+            # AP_Mission writes items as they arrive and does not roll back on a NACK.
+            raise type(exc)(f"{exc}; ArduPilot may now hold part of this mission: upload again or clear it") from None
+        raise
     got = download_mission(link, tgt, timeouts=t)
     verify_mission(items, got, fw, who=who)
     return replace(
