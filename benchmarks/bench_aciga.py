@@ -77,47 +77,68 @@ def peak_memory_mb(fn, problem) -> float:
 
 def table_iv(scen, seeds) -> list[str]:
     out = ["## Table IV: K = 17, one UAV over the 15 nodes", "",
-           f"ACIGA default operators, pop 1000, 100 generations; best of seeds {seeds[0]}..{seeds[-1]} "
-           "(all seeds' spread in the last column).", "",
-           "| objective | S (s) ours | S paper | mean V ours | mean V paper | var V ours | var V paper | J ours (min..max over seeds) |",
-           "|---|---|---|---|---|---|---|---|"]
+           f"ACIGA, pop 1000, 100 generations; the best of seeds {seeds[0]}..{seeds[-1]} "
+           "(the objective's spread over all seeds in the last column).", "",
+           "| objective | operators | S (s) ours | S paper | mean V ours | mean V paper | var V ours | var V paper | objective min..max over seeds |",
+           "|---|---|---|---|---|---|---|---|---|"]
     routes = []
-    for obj in ("flight-time", "full"):
+    for obj, ops in (("flight-time", "paper"), ("flight-time", "default"), ("full", "paper"), ("full", "default")):
         prob = RouteProblem.from_scenario(scen, steps=17, objective=obj)
-        sols = [aciga.solve(prob, np.random.default_rng(s)) for s in seeds]
+        sols = [aciga.solve(prob, np.random.default_rng(s), operators=ops) for s in seeds]
         best = min(sols, key=lambda s: s.history[-1])
         e = best.eval
         js = [s.eval.objective for s in sols]
         S_p, V_p, var_p = PAPER_TABLE_IV[obj]
         out.append(
-            f"| {obj} | {e.flight_time_s:.1f} | {S_p} | {e.mean_waiting_factor:.2f} | {V_p} | "
+            f"| {obj} | {ops} | {e.flight_time_s:.1f} | {S_p} | {e.mean_waiting_factor:.2f} | {V_p} | "
             f"{e.variance_waiting_factor:.1f} | {var_p} | {min(js):.5f}..{max(js):.5f} |"
         )
-        routes.append(f"- {obj}: base {' '.join(map(str, prob.route_from_path(best.path)))} base")
+        routes.append(f"- {obj}, {ops}: base {' '.join(map(str, prob.route_from_path(best.path)))} base")
     return out + ["", "Best routes:", ""] + routes
+
+
+def run_seeds(fn, prob, seeds):
+    js, ts, cs, feas = [], [], [], 0
+    for s in seeds:
+        t, c = time.perf_counter(), time.process_time()
+        sol = fn(prob, np.random.default_rng(s))
+        ts.append(time.perf_counter() - t)
+        cs.append(time.process_time() - c)
+        js.append(sol.eval.objective)
+        feas += sol.eval.feasible
+    return js, ts, cs, feas
 
 
 def table_v(scen, seeds) -> list[str]:
     prob = RouteProblem.from_scenario(scen, steps=22, objective="full")
     out = [f"## Table V: K = 22, objective J, {len(seeds)} seeds each", "",
-           "| planner | max J | min J | mean J | max/min | median s/solve | peak MB | feasible | paper max / min / s |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "pop 1000 / 100 generations for ACIGA and GA; 100 ants x 100 iterations for OACO. Wall and CPU "
+           "seconds are medians per solve (CPU time is less disturbed by the other jobs on the machine); "
+           "peak MB is tracemalloc's peak over one separate solve.", "",
+           "| planner | max J | min J | mean J | max/min | median wall s | median CPU s | peak MB | feasible | paper max / min / s |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    cpu = {}
     for label, paper, fn in solvers():
-        js, ts, feas = [], [], 0
         load0 = load()
-        for s in seeds:
-            t = time.perf_counter()
-            sol = fn(prob, np.random.default_rng(s))
-            ts.append(time.perf_counter() - t)
-            js.append(sol.eval.objective)
-            feas += sol.eval.feasible
+        js, ts, cs, feas = run_seeds(fn, prob, seeds)
+        cpu[label] = statistics.median(cs)
         mem = peak_memory_mb(fn, prob)
         pm = PAPER_TABLE_V[paper]
         out.append(
             f"| {label} | {max(js):.5f} | {min(js):.5f} | {statistics.fmean(js):.5f} | {max(js) / min(js):.5f} | "
-            f"{statistics.median(ts):.3f} | {mem:.1f} | {feas}/{len(seeds)} | {pm[0]} / {pm[1]} / {pm[3]} |"
+            f"{statistics.median(ts):.3f} | {cpu[label]:.3f} | {mem:.1f} | {feas}/{len(seeds)} | {pm[0]} / {pm[1]} / {pm[3]} |"
         )
         print(f"  {label}: done (load {load0:.2f} -> {load():.2f})", file=sys.stderr, flush=True)
+    # The paper's operators given the default's CPU time: is the default better at equal time?
+    ratio = cpu["ACIGA default operators"] / cpu["ACIGA paper operators"]
+    gens = max(100, int(round(100 * ratio)))
+    fn = lambda p, r: aciga.solve(p, r, operators="paper", generations=gens)  # noqa: E731
+    js, ts, cs, feas = run_seeds(fn, prob, seeds)
+    out.append(
+        f"| ACIGA paper operators, {gens} generations (time-matched) | {max(js):.5f} | {min(js):.5f} | "
+        f"{statistics.fmean(js):.5f} | {max(js) / min(js):.5f} | {statistics.median(ts):.3f} | "
+        f"{statistics.median(cs):.3f} | - | {feas}/{len(seeds)} | - |"
+    )
     return out
 
 
@@ -132,7 +153,7 @@ def random_tiny(seed: int) -> RouteProblem:
     d0 = np.hypot(pos[1:, 0], pos[1:, 1])
     loop = (2 * d0.max() + d0.sum()) / speed + swap
     lo = 2 * d0 / speed + swap
-    periods = np.maximum(lo * 1.05, r.uniform(0.5, 1.6, size=m) * loop)
+    periods = np.maximum(lo * 1.05, r.uniform(0.7, 2.0, size=m) * loop)
     return RouteProblem(
         node_ids=tuple(range(1, m + 1)), pos_xy=pos, period_s=periods, steps=K, speed_mps=speed, swap_s=swap,
         timing=PaperTiming().bind(pos, speed),

@@ -358,18 +358,22 @@ def offspring(t0: np.ndarray, rng: np.random.Generator, operators: str, m: int, 
     apply keep their paper child.
     """
     t1 = reorder(t0, rng, "flip")
-    t2 = reorder(t0, rng, "swap")
-    t3 = reorder(t0, rng, "slide")
-    if operators == "default":
-        if reassign_prob > 0:
-            ra, changed = reassign(t0, rng, m, leg)
-            pick = changed & (rng.random(len(t0)) < reassign_prob)
-            t2[pick] = ra[pick]
-        if reinsert_prob > 0:
-            ri, changed = reinsert(t0, rng, m, leg)
-            pick = changed & (rng.random(len(t0)) < reinsert_prob)
-            t3[pick] = ri[pick]
-    return np.stack([t1, t2, t3], axis=1)
+    if operators != "default":
+        return np.stack([t1, reorder(t0, rng, "swap"), reorder(t0, rng, "slide")], axis=1)
+    children = []
+    for paper_op, new_op, prob in (("swap", reassign, reassign_prob), ("slide", reinsert, reinsert_prob)):
+        # Draw which rows get the new operator first, so that each row's child is computed once.
+        use = rng.random(len(t0)) < prob
+        child = np.empty_like(t0)
+        if use.any():
+            kid, changed = new_op(t0[use], rng, m, leg)
+            idx = np.flatnonzero(use)
+            child[idx[changed]] = kid[changed]
+            use[idx[~changed]] = False  # the new operator cannot apply there: paper child instead
+        if (~use).any():
+            child[~use] = reorder(t0[~use], rng, paper_op)
+        children.append(child)
+    return np.stack([t1, *children], axis=1)
 
 
 # --------------------------------------------------------------------------- local search
