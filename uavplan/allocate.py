@@ -1,0 +1,649 @@
+"""Balanced allocation of the nodes to a fleet (SPEC §8, paper §4.2 and Algorithm 2), and replanning.
+
+``balance`` splits a scenario's nodes among N UAVs and gives each UAV its path:
+
+* ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
+  one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
+* ``allocator="improved"`` (default): the improved K-means of SPEC §8. From the ordinary
+  clustering, while ``C_max − C_min ≥ ε`` (or some UAV misses a period), update the weights by
+  eq. (16c) ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with
+  the scaled distance of eq. (16a) ``d* = d / ω_n``, and re-plan; at most
+  ``planner.max_reweight`` times. Then ``planner.max_iter2`` transfer rounds between the hardest
+  and the easiest cluster, both directions tried (SPEC §8 fix), a move kept only when the maximum
+  deviation improves without making a feasible UAV infeasible.
+
+The best allocation seen is kept, ranked by: every UAV feasible first, then the maximum
+deviation, then ``C_max`` (SPEC §5). Clusters always hold between ``min_size`` and ``K − 2``
+nodes (the assignment step is capacity-aware); ``min_size`` is 2 when ``K > 3``, because a path
+over one node would put that node on two neighbouring steps (SPEC §2).
+
+Determinism: each planner run draws its generator from ``SeedSequence([seed, iteration,
+|G_n|, *sorted(G_n)])``; results are cached per node set, and worker processes only compute
+those runs, so the plan is the same for any worker count (``workers=1`` runs in-process).
+
+``min_fleet`` finds the smallest fleet with a feasible plan; ``replan`` rebalances the nodes of
+lost UAVs over the survivors. Survivors keep their UAV ids in the replanned plan.
+
+Everything here is pure: no file access, no printing. Progress goes through an optional
+``progress(done, total)`` callback, called from the calling process only; a new run of the
+loop always starts with ``progress(0, total)``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from uavplan.errors import InfeasibleError, PlanError, ScenarioError
+from uavplan.evaluate import RouteProblem, evaluate_path
+from uavplan.plan import Plan, build_plan
+from uavplan.scenario import Scenario, check_fleet_fits
+
+ALLOCATORS = ("improved", "kmeans")
+KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
+LLOYD_MAX_ITER = 100
+IMPROVE_TOL = 1e-9
+RECLUSTER = "lloyd"  # a transfer must lower the maximum deviation by more than this
+
+Progress = Callable[[int, int], None]
+Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .path, .eval, .algorithm
+
+
+# --------------------------------------------------------------------------- cluster sizes
+
+
+def size_bounds(steps: int) -> tuple[int, int]:
+    """(min, max) nodes one UAV can fly in a path of ``steps`` steps (SPEC §2)."""
+    cap = steps - 2
+    return (1 if steps == 3 else 2), cap
+
+
+def _check_fleet(scen: Scenario, uavs: int, where: str) -> None:
+    check_fleet_fits(scen, where, uavs=uavs)
+    lo, _ = size_bounds(scen.fleet.steps)
+    n = len(scen.nodes)
+    if n < lo * uavs:
+        raise ScenarioError(
+            f"{where}: {n} nodes cannot be split over {uavs} UAVs with [fleet] steps = {scen.fleet.steps}: "
+            f"a path of more than 3 steps needs at least 2 nodes (one node cannot fill neighbouring steps), "
+            f"so at most {n // lo} UAVs"
+        )
+
+
+# --------------------------------------------------------------------------- clustering (pure numpy)
+
+
+def _distances(X: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    return np.sqrt(((X[:, None, :] - centres[None, :, :]) ** 2).sum(axis=-1))
+
+
+def assign_capacity(
+    X: np.ndarray,
+    centres: np.ndarray,
+    omega: np.ndarray,
+    lo: int,
+    hi: int,
+    fixed: np.ndarray | None = None,
+) -> np.ndarray:
+    """Labels (n,) giving each point a centre by the scaled distance d / ω (eq. 16a), with sizes in [lo, hi].
+
+    Pairs (point, centre) are taken in increasing scaled distance; a point goes to the first centre
+    that still has room. Centres left below ``lo`` then take the points that cost them least to move
+    (the smallest increase of scaled distance) from centres above ``lo``. ``fixed`` (labels, −1 = free)
+    pins points to centres; pinned points are never moved.
+    """
+    n, N = len(X), len(centres)
+    D = _distances(X, centres) / omega[None, :]
+    labels = np.full(n, -1, dtype=np.int64) if fixed is None else np.asarray(fixed, dtype=np.int64).copy()
+    pinned = labels >= 0
+    counts = np.bincount(labels[pinned], minlength=N)
+    flat = D.ravel()
+    # lexsort: last key first; ties broken by point then centre index, so the result is deterministic.
+    order = np.lexsort((np.tile(np.arange(N), n), np.repeat(np.arange(n), N), flat))
+    for f in order:
+        j, c = divmod(int(f), N)
+        if labels[j] < 0 and counts[c] < hi:
+            labels[j] = c
+            counts[c] += 1
+    if (labels < 0).any():  # pragma: no cover - guarded by the callers' size checks
+        raise ScenarioError(f"{n} nodes do not fit {N} UAVs of at most {hi} nodes")
+    for c in range(N):
+        while counts[c] < lo:
+            donors = (labels != c) & ~pinned & (counts[labels] > lo)
+            if not donors.any():  # pragma: no cover - guarded by the callers' size checks
+                raise ScenarioError(f"{n} nodes cannot give each of {N} UAVs at least {lo} nodes")
+            cost = np.where(donors, D[:, c] - D[np.arange(n), labels], np.inf)
+            j = int(np.argmin(cost))
+            counts[labels[j]] -= 1
+            labels[j] = c
+            counts[c] += 1
+    return labels
+
+
+def _centroids(X: np.ndarray, labels: np.ndarray, N: int) -> np.ndarray:
+    return np.array([X[labels == c].mean(axis=0) for c in range(N)])
+
+
+def lloyd(
+    X: np.ndarray,
+    centres: np.ndarray,
+    omega: np.ndarray,
+    lo: int,
+    hi: int,
+    fixed: np.ndarray | None = None,
+    max_iter: int = LLOYD_MAX_ITER,
+) -> tuple[np.ndarray, np.ndarray]:
+    """K-means iterations (capacity-aware assignment, centres at the means) until the labels settle."""
+    labels = None
+    for _ in range(max_iter):
+        new = assign_capacity(X, centres, omega, lo, hi, fixed)
+        if labels is not None and np.array_equal(new, labels):
+            break
+        labels = new
+        centres = _centroids(X, labels, len(centres))
+    return labels, centres
+
+
+def kmeans_pp(X: np.ndarray, N: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means++ seeding: the first centre uniformly, each next one with probability ∝ D²."""
+    n = len(X)
+    idx = [int(rng.integers(n))]
+    d2 = ((X - X[idx[0]]) ** 2).sum(axis=1)
+    for _ in range(1, N):
+        total = d2.sum()
+        j = int(rng.choice(n, p=d2 / total)) if total > 0 else int(rng.integers(n))
+        idx.append(j)
+        d2 = np.minimum(d2, ((X - X[j]) ** 2).sum(axis=1))
+    return X[idx].copy()
+
+
+def ordinary_kmeans(X: np.ndarray, N: int, lo: int, hi: int, rng: np.random.Generator, inits: int = KMEANS_INITS):
+    """Seeded k-means++ + Lloyd, ``inits`` restarts, the lowest inertia kept. Returns (labels, centres)."""
+    omega = np.ones(N)
+    best = None
+    for _ in range(inits):
+        labels, centres = lloyd(X, kmeans_pp(X, N, rng), omega, lo, hi)
+        inertia = float(((X - centres[labels]) ** 2).sum())
+        if best is None or inertia < best[0] - 1e-9:
+            best = (inertia, labels, centres)
+    return best[1], best[2]
+
+
+# --------------------------------------------------------------------------- planning clusters
+
+
+@dataclass(frozen=True)
+class ClusterResult:
+    """One UAV's share planned: its node set (sorted), route (interior node ids), C and feasibility."""
+
+    nodes: tuple[int, ...]
+    route: tuple[int, ...]
+    difficulty: float
+    feasible: bool
+    algorithm: str
+    iteration: int  # the iteration whose seed produced it (-1: an existing route, kept)
+
+
+def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int]) -> list[int]:
+    """SeedSequence entropy of one planner run: (seed, iteration, sorted node ids) — never the worker."""
+    ids = sorted(int(v) for v in nodes)
+    return [int(seed), int(iteration), len(ids), *ids]
+
+
+def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str]:
+    """Worker entry point: run the planner for one cluster. Module-level so it pickles."""
+    planner, problem, params, entropy = job
+    rng = np.random.default_rng(np.random.SeedSequence(entropy))
+    sol = planner(problem, rng, params)
+    ev = sol.eval
+    return (
+        tuple(problem.route_from_path(sol.path)),
+        float(ev.difficulty),
+        bool(ev.feasible),
+        str(getattr(sol, "algorithm", "") or getattr(planner, "__name__", "planner")),
+    )
+
+
+def _default_planner() -> Planner:
+    from uavplan import aciga  # looked up at call time: the allocator does not depend on one planner
+
+    return aciga.solve_params
+
+
+def resolve_workers(workers: int | None, scen: Scenario) -> int:
+    w = scen.planner.workers if workers is None else int(workers)
+    if w < 0:
+        raise ScenarioError(f"workers must be >= 0 (0 = all cores), got {w}")
+    if w == 0:
+        try:
+            w = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover - not Linux
+            w = os.cpu_count() or 1
+    return max(1, w)
+
+
+class _Engine:
+    """Plans node sets with the planner, in worker processes, caching one result per node set."""
+
+    def __init__(self, scen: Scenario, seed: int, workers: int, planner: Planner | None) -> None:
+        self.scen = scen
+        self.seed = seed
+        self.workers = workers
+        self.planner = planner if planner is not None else _default_planner()
+        self.params = scen.planner
+        self.steps = scen.fleet.steps
+        self.cache: dict[tuple[int, ...], ClusterResult] = {}
+        self.runs = 0
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> "_Engine":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def problem(self, nodes: Sequence[int]) -> RouteProblem:
+        return RouteProblem.from_scenario(self.scen, tuple(sorted(nodes)), steps=self.steps)
+
+    def keep_route(self, nodes: Sequence[int], route: Sequence[int]) -> ClusterResult:
+        """Put an existing route into the cache for its node set (replanning keeps survivors' routes)."""
+        key = tuple(sorted(nodes))
+        problem = self.problem(key)
+        ev = evaluate_path(problem, problem.path_from_route(route))
+        res = ClusterResult(key, tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1)
+        self.cache[key] = res
+        return res
+
+    def plan(self, sets: Sequence[Sequence[int]], iteration: int) -> list[ClusterResult]:
+        keys = [tuple(sorted(int(v) for v in s)) for s in sets]
+        todo = []
+        for k in keys:
+            if k not in self.cache and k not in todo:
+                todo.append(k)
+        if todo:
+            jobs = [(self.planner, self.problem(k), self.params, cluster_entropy(self.seed, iteration, k)) for k in todo]
+            if self.workers > 1 and len(jobs) > 1:
+                if self._pool is None:
+                    self._pool = ProcessPoolExecutor(max_workers=self.workers)
+                outs = list(self._pool.map(_plan_one, jobs))
+            else:
+                outs = [_plan_one(j) for j in jobs]
+            self.runs += len(jobs)
+            for k, (route, C, feas, alg) in zip(todo, outs):
+                self.cache[k] = ClusterResult(k, route, C, feas, alg, iteration)
+        return [self.cache[k] for k in keys]
+
+
+# --------------------------------------------------------------------------- allocations
+
+
+@dataclass(frozen=True)
+class _Alloc:
+    labels: np.ndarray  # (n,) cluster index per scenario node (scenario order)
+    results: tuple[ClusterResult, ...]
+
+    @property
+    def C(self) -> np.ndarray:
+        return np.array([r.difficulty for r in self.results])
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return np.array([r.feasible for r in self.results])
+
+    @property
+    def max_deviation(self) -> float:
+        C = self.C
+        return math.inf if np.isinf(C).any() else float(C.max() - C.min())
+
+    @property
+    def key(self) -> tuple[bool, float, float]:
+        """Ranking (smaller is better): every UAV feasible first, then C_max − C_min, then C_max."""
+        return (not bool(self.feasible.all()), self.max_deviation, float(self.C.max()))
+
+
+def _sets(ids: np.ndarray, labels: np.ndarray, N: int) -> list[tuple[int, ...]]:
+    return [tuple(sorted(int(v) for v in ids[labels == c])) for c in range(N)]
+
+
+class _Search:
+    """State of one allocation search over ``N`` clusters (the improved loop of Algorithm 2)."""
+
+    def __init__(self, engine: _Engine, N: int, progress: Progress | None, total: int) -> None:
+        scen = engine.scen
+        self.engine = engine
+        self.N = N
+        self.ids = np.array(scen.node_ids)
+        self.X = scen.positions_xy()[1:]
+        self.lo, self.hi = size_bounds(scen.fleet.steps)
+        self.pl = scen.planner
+        self.iteration = 0
+        self.history: list[float] = []
+        self.best: _Alloc | None = None
+        self.progress = progress
+        self.total = total
+        self.done = 0
+        self.stats = {"reweight_iterations": 0, "transfer_rounds": 0, "transfers_kept": 0}
+        if progress:
+            progress(0, total)
+
+    def tick(self) -> None:
+        self.done = min(self.done + 1, self.total)
+        if self.progress:
+            self.progress(self.done, self.total)
+
+    def evaluate(self, labels: np.ndarray) -> _Alloc:
+        res = self.engine.plan(_sets(self.ids, labels, self.N), self.iteration)
+        return _Alloc(labels.copy(), tuple(res))
+
+    def consider(self, alloc: _Alloc) -> None:
+        if self.best is None or alloc.key < self.best.key:
+            self.best = alloc
+
+    def reweight(self, alloc: _Alloc, centres: np.ndarray, omega: np.ndarray) -> _Alloc:
+        """The ε loop (SPEC §8 step 2): eq. (16c) weights, eq. (16a) re-clustering, re-planning."""
+        eps = self.pl.epsilon
+        floor = 1e-3 * self.pl.omega0
+        for _ in range(self.pl.max_reweight if self.N > 1 else 0):
+            if alloc.max_deviation < eps and alloc.feasible.all():
+                break
+            self.iteration += 1
+            self.stats["reweight_iterations"] += 1
+            C = alloc.C
+            inv = np.where(np.isfinite(C) & (C > 0), 1.0 / np.where(C > 0, C, 1.0), 0.0)  # C = +inf -> 1/C = 0
+            omega = np.maximum(omega + self.pl.p * (inv - inv.mean()), floor)
+            if RECLUSTER == "lloyd":
+                labels, centres = lloyd(self.X, centres, omega, self.lo, self.hi)
+            elif RECLUSTER == "fixed":
+                labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
+            else:
+                labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
+                centres = _centroids(self.X, labels, self.N)
+            alloc = self.evaluate(labels)
+            self.consider(alloc)
+            self.history.append(alloc.max_deviation)
+            self.tick()
+        self.omega = omega
+        return alloc
+
+    def _move(self, alloc: _Alloc, donor: int, receiver: int, q: int) -> np.ndarray | None:
+        labels = alloc.labels
+        members = np.flatnonzero(labels == donor)
+        room = self.hi - int((labels == receiver).sum())
+        q = min(q, len(members) - self.lo, room)
+        if q <= 0:
+            return None
+        centre = self.X[labels == receiver].mean(axis=0)
+        d = np.sqrt(((self.X[members] - centre) ** 2).sum(axis=1))
+        pick = members[np.lexsort((members, d))[:q]]  # nearest the receiving centre, ties by node order
+        new = labels.copy()
+        new[pick] = receiver
+        return new
+
+    def transfer(self, alloc: _Alloc) -> _Alloc:
+        """SPEC §8 step 3: move nodes between the hardest and easiest cluster, both directions."""
+        for _ in range(self.pl.max_iter2):
+            C = alloc.C
+            hard = int(np.argmax(C))
+            easy = int(np.argmin(np.where(np.arange(self.N) == hard, np.inf, C)))
+            if hard == easy:
+                break
+            q = self.pl.transfer_nodes
+            cands = []
+            for donor, receiver in ((hard, easy), (easy, hard)):
+                for size in dict.fromkeys((q, 1)):
+                    lab = self._move(alloc, donor, receiver, size)
+                    if lab is not None and not any(np.array_equal(lab, c) for c in cands):
+                        cands.append(lab)
+            self.iteration += 1
+            self.stats["transfer_rounds"] += 1
+            if not cands:
+                self.history.append(alloc.max_deviation)
+                self.tick()
+                break
+            # Plan every candidate's clusters in one parallel batch.
+            sets = [s for lab in cands for s in _sets(self.ids, lab, self.N)]
+            self.engine.plan(sets, self.iteration)
+            kept = None
+            for lab in cands:
+                cand = self.evaluate(lab)  # cached now
+                self.consider(cand)
+                if not cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
+                    continue
+                if (alloc.feasible & ~cand.feasible).any():  # a feasible UAV would become infeasible
+                    continue
+                if kept is None or cand.key < kept.key:
+                    kept = cand
+            self.history.append((kept or alloc).max_deviation)
+            self.tick()
+            if kept is None:
+                break  # the next round would try the same moves again
+            alloc = kept
+            self.stats["transfers_kept"] += 1
+        return alloc
+
+
+def _total_ticks(pl, allocator: str) -> int:
+    return 1 + (pl.max_reweight + pl.max_iter2 if allocator == "improved" else 0)
+
+
+def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: float, extra: dict[str, Any]) -> Plan:
+    best = search.best
+    alg = next((r.algorithm for r in best.results if r.algorithm != "kept"), "aciga")
+    name = ("improved-kmeans" if allocator == "improved" else "kmeans") + "+" + alg
+    if search.progress and search.done < search.total:
+        search.progress(search.total, search.total)
+    info = {
+        "allocator": allocator,
+        "uavs": search.N,
+        "iterations": search.iteration + 1,
+        **search.stats,
+        "planner_runs": search.engine.runs,
+        "omega": [float(v) for v in getattr(search, "omega", np.full(search.N, scen.planner.omega0))],
+        "planner": {
+            "pop_size": scen.planner.pop_size,
+            "generations": scen.planner.generations,
+            "operators": scen.planner.operators,
+        },
+        **extra,
+    }
+    return build_plan(
+        scen,
+        [(r.nodes, r.route) for r in best.results],
+        seed=seed,
+        algorithm=name,
+        history=search.history,
+        runtime_s=time.perf_counter() - t0,
+        steps=scen.fleet.steps,
+        extra=info,
+    )
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def balance(
+    scenario: Scenario,
+    *,
+    uavs: int | None = None,
+    allocator: str = "improved",
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    planner: Planner | None = None,
+) -> Plan:
+    """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
+
+    ``allocator``: ``"improved"`` (SPEC §8) or ``"kmeans"`` (the ordinary baseline). ``seed``
+    defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
+    in-process). ``planner(problem, rng, params)`` plans one cluster (default
+    ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
+    ``plan.failures`` say which UAVs miss which periods by how much. Raises ``ScenarioError`` when no
+    partition can exist (too many UAVs for the nodes, or too few for ``K − 2`` nodes each).
+    """
+    if allocator not in ALLOCATORS:
+        raise ScenarioError(f"allocator must be one of {', '.join(ALLOCATORS)}, got {allocator!r}")
+    t0 = time.perf_counter()
+    N = scenario.fleet.uavs if uavs is None else int(uavs)
+    if N <= 0:
+        raise ScenarioError(f"uavs must be > 0, got {N}")
+    scen = scenario if N == scenario.fleet.uavs else scenario.replace(fleet=replace(scenario.fleet, uavs=N))
+    _check_fleet(scen, N, scen.source or scen.name)
+    seed = scen.planner.seed if seed is None else int(seed)
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner) as engine:
+        search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
+        rng = np.random.default_rng(seed)
+        labels, centres = ordinary_kmeans(search.X, N, search.lo, search.hi, rng)
+        alloc = search.evaluate(labels)
+        search.consider(alloc)
+        search.history.append(alloc.max_deviation)
+        search.tick()
+        if allocator == "improved":
+            omega = np.full(N, scen.planner.omega0)
+            alloc = search.reweight(alloc, centres, omega)
+            search.transfer(search.best)
+        return _finish(scen, search, seed, allocator, t0, {})
+
+
+def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
+    """(lower, upper) fleet sizes worth trying: ``ceil(n / (K − 2))`` .. ``n // min_size``."""
+    lo, hi = size_bounds(scenario.fleet.steps)
+    n = len(scenario.nodes)
+    return max(1, math.ceil(n / hi)), max(1, n // lo)
+
+
+def min_fleet(
+    scenario: Scenario,
+    *,
+    allocator: str = "improved",
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    planner: Planner | None = None,
+    max_uavs: int | None = None,
+) -> tuple[int, Plan]:
+    """The smallest fleet size with a feasible plan, and that plan (for ``--uavs auto``).
+
+    Tries N from the lower bound ``ceil(n / (K − 2))`` upward (to ``max_uavs``, default the most
+    UAVs the nodes can fill). When no size gives a feasible plan, returns the largest size tried
+    and its (infeasible) plan: check ``plan.feasible``. ``plan.extra["tried"]`` lists each attempt.
+    """
+    lo, hi = fleet_bounds(scenario)
+    if max_uavs is not None:
+        hi = min(hi, int(max_uavs))
+    if hi < lo:
+        raise ScenarioError(f"{scenario.source or scenario.name}: no fleet size fits {len(scenario.nodes)} nodes with steps = {scenario.fleet.steps}")
+    tried = []
+    plan = None
+    for n in range(lo, hi + 1):
+        plan = balance(scenario, uavs=n, allocator=allocator, seed=seed, workers=workers, progress=progress, planner=planner)
+        tried.append({"uavs": n, "feasible": plan.feasible, "max_deviation": _fin(plan.max_deviation), "max_difficulty": _fin(plan.max_difficulty)})
+        if plan.feasible:
+            break
+    return n, replace(plan, extra={**plan.extra, "fleet_search": {"lower_bound": lo, "upper_bound": hi, "tried": tried, "found": plan.feasible}})
+
+
+def _fin(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def replan(
+    plan: Plan,
+    scenario: Scenario,
+    lost: Sequence[int],
+    *,
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    planner: Planner | None = None,
+) -> Plan:
+    """Rebalance the nodes of the ``lost`` UAVs over the survivors.
+
+    First the lost nodes go to the survivors (nearest centre, scaled by eq. 16a with weights from
+    the survivors' difficulty levels, capacity-aware) while every survivor keeps its nodes; UAVs
+    whose node set does not change keep their route exactly. Transfer rounds follow. If the
+    result meets every period and its maximum deviation is below ε, it stands; otherwise the full
+    improved loop runs from there and the best allocation seen is kept.
+
+    Survivors keep their ids from ``plan`` (so UAV 3 stays UAV 3 when UAV 2 is lost).
+    ``plan.feasible`` says whether every period can still be met; ``plan.extra`` records the lost
+    UAVs, the kept routes and where each lost node went.
+    """
+    t0 = time.perf_counter()
+    ids = [u.id for u in plan.uavs]
+    lost = sorted(set(int(v) for v in lost))
+    if not lost:
+        raise PlanError("replan: name at least one lost UAV")
+    unknown = [v for v in lost if v not in ids]
+    if unknown:
+        raise PlanError(f"replan: the plan has no UAV {unknown[0]} (UAVs: {', '.join(map(str, ids))})")
+    survivors = [u for u in plan.uavs if u.id not in lost]
+    if not survivors:
+        raise InfeasibleError(f"replan: every UAV of the plan is lost ({', '.join(map(str, lost))}); nothing can fly the nodes")
+    M = len(survivors)
+    if plan.steps and plan.steps != scenario.fleet.steps:
+        scenario = scenario.replace(fleet=replace(scenario.fleet, steps=plan.steps))
+    scen = scenario.replace(fleet=replace(scenario.fleet, uavs=M))
+    lo, hi = size_bounds(scen.fleet.steps)
+    n = len(scen.nodes)
+    if n > M * hi:
+        raise InfeasibleError(
+            f"replan: {M} surviving UAV(s) cannot carry {n} nodes: with steps = {scen.fleet.steps} one UAV flies at most {hi} nodes"
+        )
+    if n < M * lo:  # pragma: no cover - survivors held >= lo nodes each before
+        raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")
+    seed = (plan.seed if seed is None else int(seed))
+    pl = scen.planner
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner) as engine:
+        search = _Search(engine, M, progress, 1 + 2 * pl.max_iter2 + pl.max_reweight)
+        index = {nid: j for j, nid in enumerate(scen.node_ids)}
+        fixed = np.full(n, -1, dtype=np.int64)
+        kept_res = []
+        for c, u in enumerate(survivors):
+            for nid in u.nodes:
+                fixed[index[nid]] = c
+            kept_res.append(engine.keep_route(u.nodes, u.route))
+        C = np.array([r.difficulty for r in kept_res])
+        inv = np.where(np.isfinite(C) & (C > 0), 1.0 / np.where(C > 0, C, 1.0), 0.0)
+        omega = np.maximum(pl.omega0 + pl.p * (inv - inv.mean()), 1e-3 * pl.omega0)
+        centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes
+        labels = assign_capacity(search.X, centres, omega, lo, hi, fixed=fixed)
+        alloc = search.evaluate(labels)
+        search.consider(alloc)
+        search.history.append(alloc.max_deviation)
+        search.tick()
+        alloc = search.transfer(alloc)
+        local_best = search.best
+        phase = "local"
+        if not (local_best.feasible.all() and local_best.max_deviation < pl.epsilon):
+            phase = "full"
+            alloc = search.reweight(local_best, _centroids(search.X, local_best.labels, M), omega)
+            search.transfer(search.best)
+        best = search.best
+        new_plan = _finish(scen, search, seed, "improved", t0, {})
+    # Survivors keep their ids: cluster c is survivor c throughout the search.
+    id_of = {c + 1: u.id for c, u in enumerate(survivors)}
+    kept = [u.id for c, u in enumerate(survivors) if best.results[c].iteration == -1]
+    lost_nodes = sorted(nid for u in plan.uavs if u.id in lost for nid in u.nodes)
+    where = {str(nid): id_of[int(best.labels[index[nid]]) + 1] for nid in lost_nodes}
+    uav_routes = tuple(replace(u, id=id_of[u.id]) for u in new_plan.uavs)
+    failures = tuple(replace(f, uav=id_of[f.uav]) for f in new_plan.failures)
+    extra = {
+        **new_plan.extra,
+        "replan": {
+            "from_algorithm": plan.algorithm,
+            "lost": lost,
+            "survivors": [u.id for u in survivors],
+            "kept_routes": kept,
+            "lost_nodes_to": where,
+            "phase": phase,
+        },
+    }
+    return replace(new_plan, uavs=uav_routes, failures=failures, extra=extra, algorithm="replan+" + new_plan.algorithm)

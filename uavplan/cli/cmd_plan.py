@@ -1,0 +1,243 @@
+"""uavplan plan: split a scenario's nodes over the fleet, balanced (SPEC §8), and write plan.json + missions."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
+from uavplan.errors import EXIT_FAILED, EXIT_OK, ScenarioError
+
+NAME = "plan"
+ORDER = 30
+HELP = "allocate the nodes to the UAVs (balanced) and plan each UAV's path; writes plan.json and missions"
+DESCRIPTION = """\
+Split the scenario's nodes among the UAVs so that their difficulty levels are as equal as
+possible and every node's period is met, then plan each UAV's looping path with ACIGA
+(SPEC §8, the paper's Algorithm 2). Writes OUTDIR/plan.json and, unless --no-export, every
+UAV's mission for each firmware (uav{n}-{firmware}.plan / .waypoints, fleet maps, manifests;
+see `uavplan export`). Prints one line per UAV: its nodes, flight time S, difficulty C, its
+worst revisit against that node's period, and whether it meets every period; then the
+maximum deviation C_max - C_min and C_max.
+
+  --allocator improved   improved K-means: ω-weighted re-clustering + transfer rounds (default)
+  --allocator kmeans     ordinary K-means on positions (the paper's baseline)
+  --uavs auto            the smallest fleet that gives a feasible plan
+
+Clusters are planned in parallel (--workers, default [planner] workers, 0 = all cores); the
+plan is the same for any worker count. Exit 0 when every period is met, 1 when not (the plan
+is still written and the failing UAVs and nodes are listed), 2 on bad input (nothing written).
+
+examples:
+  uavplan plan missions/paper-43.toml -o out/
+  uavplan plan missions/paper-43.toml -o out/ --uavs 6 --allocator kmeans --seed 3
+  uavplan plan missions/paper-43.toml -o out/ --uavs auto --firmware px4 --json
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scenario", help="scenario .toml file")
+    p.add_argument("-o", "--outdir", required=True, help="folder for plan.json and the mission files")
+    p.add_argument("--uavs", default=None, help="fleet size N, or 'auto' for the smallest feasible fleet (default: [fleet] uavs)")
+    p.add_argument("--allocator", choices=("improved", "kmeans"), default="improved", help="allocation method (default: improved)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: [planner] seed)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)")
+    p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
+    p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
+    p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (comma list; default both)")
+    p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
+    add_json(p)
+    add_quiet(p)
+
+
+def parse_uavs(value: str | None) -> int | str | None:
+    if value is None:
+        return None
+    if value.strip().lower() == "auto":
+        return "auto"
+    try:
+        n = int(value)
+    except ValueError:
+        raise ScenarioError(f"--uavs must be a whole number or 'auto', got {value!r}") from None
+    if n < 1:
+        raise ScenarioError(f"--uavs must be >= 1, got {n}")
+    return n
+
+
+def apply_overrides(scen, args):
+    """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
+    changes = {}
+    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers")):
+        v = getattr(args, opt, None)
+        if v is not None:
+            changes[key] = v
+    if not changes:
+        return scen
+    try:
+        return scen.replace(planner=dataclasses.replace(scen.planner, **changes))
+    except ValueError as exc:
+        raise ScenarioError(f"command line: {exc}") from None
+
+
+def check_outdir(outdir: Path) -> None:
+    if outdir.exists() and not outdir.is_dir():
+        raise ScenarioError(f"{outdir}: exists and is not a folder (-o names the output folder)")
+
+
+class Bar:
+    """A terminal progress bar that restarts whenever the library reports ``progress(0, total)``."""
+
+    def __init__(self, desc: str, quiet: bool) -> None:
+        self.desc, self.quiet = desc, quiet
+        self._update = None
+        self._close = lambda: None
+        self.enabled = progress_callback(1, desc, quiet)[0] is not None
+
+    def __call__(self, done: int, total: int) -> None:
+        if done == 0 or self._update is None:
+            self._close()
+            self._update, self._close = progress_callback(total, self.desc, self.quiet)
+        if self._update is not None:
+            self._update(done)
+
+    def close(self) -> None:
+        self._close()
+
+
+def _fmt(v: float, nd: int = 3) -> str:
+    return "inf" if math.isinf(v) else f"{v:.{nd}f}"
+
+
+def worst_revisit(u, scen) -> tuple[int, float, float]:
+    """(node, R, T) of the node whose longest revisit is closest to (or furthest over) its period."""
+    best = None
+    for nid in u.nodes:
+        T = scen.node(nid).period_s
+        R = u.max_revisit_s[nid]
+        if best is None or R / T > best[1] / best[2]:
+            best = (nid, R, T)
+    return best
+
+
+def print_table(plan, scen, out=sys.stdout) -> None:
+    rows = [("UAV", "nodes", "S (s)", "C", "worst revisit / period", "feasible")]
+    for u in plan.uavs:
+        nid, R, T = worst_revisit(u, scen)
+        rows.append(
+            (str(u.id), str(len(u.nodes)), f"{u.flight_time_s:.1f}", _fmt(u.difficulty, 4),
+             f"{R:.0f} / {T:.0f} s (node {nid})", "yes" if u.feasible else "NO")
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        out.write("  ".join(c.rjust(w) if i in (0, 1, 2, 3) else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n")
+    out.write(
+        f"max deviation C_max - C_min = {_fmt(plan.max_deviation, 4)}, C_max = {_fmt(plan.max_difficulty, 4)} "
+        f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"
+    )
+
+
+def print_verdict(plan, out=sys.stdout, err=sys.stderr) -> None:
+    """Whether every period is met; if not, per failing UAV: how many nodes, which, the worst overrun."""
+    if plan.feasible:
+        out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
+        return
+    bad = sorted({f.uav for f in plan.failures})
+    err.write(f"infeasible: UAV(s) {', '.join(map(str, bad))} miss periods (every failure is listed in plan.json):\n")
+    for uid in bad:
+        fs = [f for f in plan.failures if f.uav == uid]
+        nodes = [f for f in fs if f.node is not None]
+        if nodes:
+            w = max(nodes, key=lambda f: f.overdue_s)
+            ids = ", ".join(str(f.node) for f in nodes[:10]) + (" …" if len(nodes) > 10 else "")
+            err.write(
+                f"  UAV {uid}: {len(nodes)} node(s) miss their period ({ids}); worst node {w.node}: longest revisit "
+                f"{w.actual_s:.1f} s > period {w.required_s:.1f} s (over by {w.overdue_s:.1f} s)\n"
+            )
+        for f in fs:
+            if f.node is None:
+                err.write(f"  UAV {uid}: flight time {f.actual_s:.1f} s > endurance {f.required_s:.1f} s (over by {f.overdue_s:.1f} s)\n")
+
+
+def prepare_files(plan, scen, firmware: str | None):
+    """Mission files in memory (nothing written); ``None`` with --no-export."""
+    if firmware is None:
+        return None
+    from uavplan.formats import prepare_export
+
+    return prepare_export(plan, scen, firmware)
+
+
+def write_all(plan, outdir: Path, export) -> list[Path]:
+    """Mission files first (each atomic, manifests last), plan.json last of all."""
+    from uavplan.plan import save_plan
+
+    written: list[Path] = []
+    if export is not None:
+        from uavplan.formats import write_export
+
+        written += write_export(outdir, *export)
+    written.append(save_plan(plan, outdir / "plan.json"))
+    return written
+
+
+def result_json(plan, outdir: Path, written: list[Path]) -> dict:
+    from uavplan.plan import plan_to_dict
+
+    d = plan_to_dict(plan, outdir / "plan.json")
+    d["outdir"] = str(outdir)
+    d["written"] = [str(w) for w in written]
+    return d
+
+
+def run(args) -> int:
+    from uavplan.allocate import balance, min_fleet
+    from uavplan.scenario import check_fleet_fits, load_scenario
+
+    outdir = Path(args.outdir)
+    check_outdir(outdir)
+    uavs = parse_uavs(args.uavs)
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
+    firmware = None
+    if not args.no_export:
+        from uavplan.formats import parse_firmwares
+
+        firmware = ",".join(parse_firmwares(args.firmware))
+    with collect_warnings() as caught:
+        scen = load_scenario(args.scenario)
+    print_warnings(caught, quiet=args.quiet)
+    scen = apply_overrides(scen, args)
+    if isinstance(uavs, int):
+        check_fleet_fits(scen, args.scenario, uavs=uavs)
+    bar = Bar("planning", args.quiet or args.json)
+    try:
+        if uavs == "auto":
+            n, plan = min_fleet(scen, allocator=args.allocator, seed=args.seed, progress=bar)
+        else:
+            plan = balance(scen, uavs=uavs, allocator=args.allocator, seed=args.seed, progress=bar)
+    finally:
+        bar.close()
+    scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
+    export = prepare_files(plan, scen_n, firmware)
+    written = write_all(plan, outdir, export)
+    if args.json:
+        print_json(result_json(plan, outdir, written))
+    elif not args.quiet:
+        if uavs == "auto":
+            fs = plan.extra.get("fleet_search", {})
+            tried = ", ".join(f"{t['uavs']} {'ok' if t['feasible'] else 'no'}" for t in fs.get("tried", []))
+            if plan.feasible:
+                sys.stdout.write(f"smallest feasible fleet: {len(plan.uavs)} UAV(s) (tried {tried})\n")
+            else:
+                sys.stderr.write(
+                    f"no fleet of {fs.get('lower_bound')}..{fs.get('upper_bound')} UAVs meets every period (tried {tried}); "
+                    f"showing the plan for {len(plan.uavs)}\n"
+                )
+        print_table(plan, scen)
+        print_verdict(plan)
+        sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
+    elif not plan.feasible:
+        print_verdict(plan)
+    return EXIT_OK if plan.feasible else EXIT_FAILED

@@ -1,0 +1,104 @@
+"""uavplan replan: rebalance a plan's nodes over the UAVs left after some are lost."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli.cmd_plan import Bar, apply_overrides, check_outdir, prepare_files, print_table, print_verdict, result_json, write_all
+from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
+
+NAME = "replan"
+ORDER = 31
+HELP = "rebalance a plan after losing UAVs: the lost UAVs' nodes go to the survivors"
+DESCRIPTION = """\
+Read a plan.json (re-evaluated against its scenario), drop the --lost UAVs and give their
+nodes to the survivors, keeping the survivors' own nodes and routes where that stays balanced
+(maximum deviation below ε and every period met); otherwise the improved K-means loop
+rebalances the survivors fully. Survivors keep their UAV ids (losing UAV 2 of 1..3 leaves
+UAVs 1 and 3). Writes OUTDIR/plan.json and the missions; states whether every period can
+still be met: exit 0 yes, 1 no (the plan is still written, the failures listed), 2 bad input.
+
+examples:
+  uavplan replan out/plan.json --lost 2 -o out-lost2/
+  uavplan replan out/plan.json --lost 2,3 -o out-lost23/ --json
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("plan", help="plan.json written by `uavplan plan`")
+    p.add_argument("--lost", required=True, help="ids of the lost UAVs, comma-separated (e.g. 2 or 2,3)")
+    p.add_argument("-o", "--outdir", required=True, help="folder for the new plan.json and the mission files")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: the plan's seed)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
+    p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
+    p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
+    p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
+    p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
+    add_json(p)
+    add_quiet(p)
+
+
+def parse_lost(value: str) -> list[int]:
+    out = []
+    for part in value.split(","):
+        part = part.strip()
+        try:
+            v = int(part)
+        except ValueError:
+            raise PlanError(f"--lost: {part!r} is not a UAV id (expected e.g. 2 or 2,3)") from None
+        if v < 1:
+            raise PlanError(f"--lost: UAV ids start at 1, got {v}")
+        out.append(v)
+    return out
+
+
+def run(args) -> int:
+    from uavplan.allocate import replan
+    from uavplan.plan import load_plan
+
+    outdir = Path(args.outdir)
+    check_outdir(outdir)
+    lost = parse_lost(args.lost)
+    if args.seed is not None and args.seed < 0:
+        raise PlanError(f"--seed must be >= 0, got {args.seed}")
+    firmware = None
+    if not args.no_export:
+        from uavplan.formats import parse_firmwares
+
+        firmware = ",".join(parse_firmwares(args.firmware))
+    with collect_warnings() as caught:
+        plan, scen = load_plan(args.plan)
+    print_warnings(caught, quiet=args.quiet)
+    ids = [u.id for u in plan.uavs]
+    unknown = [v for v in lost if v not in ids]
+    if unknown:
+        raise PlanError(f"--lost: {args.plan} has no UAV {unknown[0]} (its UAVs: {', '.join(map(str, ids))})")
+    scen = apply_overrides(scen, args)
+    bar = Bar("replanning", args.quiet or args.json)
+    try:
+        new = replan(plan, scen, lost, seed=args.seed, progress=bar)
+    finally:
+        bar.close()
+    export = prepare_files(new, scen, firmware)
+    written = write_all(new, outdir, export)
+    if args.json:
+        print_json(result_json(new, outdir, written))
+    elif not args.quiet:
+        info = new.extra.get("replan", {})
+        kept = info.get("kept_routes", [])
+        sys.stdout.write(
+            f"lost UAV(s) {', '.join(map(str, info.get('lost', lost)))}; survivors {', '.join(map(str, info.get('survivors', [])))} "
+            f"(routes kept: {', '.join(map(str, kept)) if kept else 'none'})\n"
+        )
+        print_table(new, scen)
+        if new.feasible:
+            sys.stdout.write("every period can still be met\n")
+        else:
+            sys.stderr.write("the surviving UAVs cannot meet every period\n")
+        print_verdict(new)
+        sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
+    elif not new.feasible:
+        print_verdict(new)
+    return EXIT_OK if new.feasible else EXIT_FAILED
