@@ -148,6 +148,65 @@ def test_reassign_is_a_noop_without_repeated_visits():
     assert not changed.any() and (kids == t0).all()
 
 
+def test_reinsert_changes_the_visits_and_stays_valid(p15):
+    """reinsert deletes a repeated visit and inserts a node elsewhere: valid, multiset changed."""
+    rng = np.random.default_rng(15)
+    t0 = aciga.ant_paths(p15, rng, 400)
+    for leg in (None, aciga.leg_times(p15)):
+        kids, changed = aciga.reinsert(t0, rng, p15.m, leg)
+        assert is_valid_population(p15, kids).all()
+        assert changed.mean() > 0.9
+        assert (kids[~changed] == t0[~changed]).all()
+        assert (kids[changed] != t0[changed]).any(axis=1).all()
+
+
+def test_guided_reassign_picks_one_of_the_nearest_nodes():
+    """With leg times, reassign gives the step one of the GUIDE_NODES nodes with the least detour."""
+    # In 0 3 4 5 6 1 2 1 0 node 1 repeats (steps 5 and 7). At step 7 (between node 2 and the
+    # base) the admissible nodes are 3..6; node 5 has the longest detour, so the three nearest
+    # are 3, 4 and 6 and node 5 must never be chosen there (a uniform pick would choose it 1/4).
+    pos = [[100, 0], [110, 10], [5000, 0], [0, 5000], [-5000, 0], [0, -5000]]
+    prob = make_problem(pos, [1e5] * 6, 9)
+    t0 = np.array([[0, 3, 4, 5, 6, 1, 2, 1, 0]] * 400)
+    kids, changed = aciga.reassign(t0, np.random.default_rng(16), prob.m, aciga.leg_times(prob))
+    assert is_valid_population(prob, kids).all() and changed.all()
+    at7 = kids[kids[:, 7] != 1, 7]
+    assert len(at7) > 100
+    assert set(at7.tolist()) == {3, 4, 6}
+    unguided, _ = aciga.reassign(t0, np.random.default_rng(16), prob.m)
+    assert 5 in set(unguided[unguided[:, 7] != 1, 7].tolist())
+
+
+def test_islands_give_one_valid_elite_each(p15):
+    """genetic_search with 4 islands returns 4 valid elites, the best among them no worse than reported."""
+    rng = np.random.default_rng(17)
+    pop = aciga.ant_paths(p15, rng, 80)
+    best, best_cost, hist, elites = aciga.genetic_search(p15, rng, pop, 6, "default", islands=4)
+    assert elites.shape == (4, 22) and is_valid_population(p15, elites).all()
+    assert evaluate_population(p15, elites).cost.min() >= best_cost - 1e-12
+    assert len(hist) == 6
+
+
+def test_paper_operators_never_change_the_multiset_of_visits(p15):
+    """operators='paper' only reorders: the answer's visits are those of some initial ant path."""
+    seed, pop_size = 18, 40
+    initial = aciga.ant_paths(p15, np.random.default_rng(seed), pop_size)
+    sol = aciga.solve(p15, np.random.default_rng(seed), pop_size=pop_size, generations=15, operators="paper")
+    multisets = {tuple(r) for r in np.sort(initial, axis=1)}
+    assert tuple(np.sort(sol.path)) in multisets
+
+
+def test_polish_never_worsens_the_best(p15):
+    """polish returns a path no worse than the GA's best, within its row budget."""
+    rng = np.random.default_rng(19)
+    pop = aciga.ant_paths(p15, rng, 40)
+    best, best_cost, _, elites = aciga.genetic_search(p15, rng, pop, 3, "default", islands=2)
+    p, c = aciga.polish(p15, elites, best, best_cost, 5000)
+    check_path(p15, p)
+    assert c <= best_cost
+    assert c == pytest.approx(float(evaluate_population(p15, p[None, :]).cost[0]))
+
+
 # --------------------------------------------------------------------------- GA and solve
 
 
