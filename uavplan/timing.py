@@ -158,7 +158,7 @@ PX4_STOP_OVERHEAD_S = tuple(
 
 # (P·K lookups of a (m+1)³ table are the fastest way to get the turn overhead; beyond this many
 # entries the overhead is computed from the positions instead, with the same result.)
-TURN_TABLE_MAX_ENTRIES = 2_000_000
+TURN_TABLE_MAX_ENTRIES = 300_000
 
 
 def _tuple2(rows) -> tuple[tuple[float, ...], ...]:
@@ -361,8 +361,14 @@ class _BoundCopter:
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
         self._c3 = None
         if n**3 <= TURN_TABLE_MAX_ENTRIES:
-            i, j, k = np.meshgrid(np.arange(n), np.arange(n), np.arange(n), indexing="ij")
-            self._c3 = self._half_turn(turn_angles_deg(pos_xy, i, j, k))
+            # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on.
+            diff = pos_xy[None, :, :] - pos_xy[:, None, :]  # [i, j] = pos[j] − pos[i]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                unit = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+            cos = np.einsum("ijd,jkd->ijk", unit, unit)
+            zero = (dist[:, :, None] == 0) | (dist[None, :, :] == 0)
+            cos[zero] = 1.0
+            self._c3 = self._half_turn(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
 
     def _half_turn(self, theta_deg: np.ndarray) -> np.ndarray:
         return np.interp(theta_deg, self._angles, self._half_col)
