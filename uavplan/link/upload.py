@@ -191,12 +191,13 @@ def upload_mission(
     attempts = 0
     resends = 0
     no_space_since: float | None = None
-    last_reason = ""
+    reasons: list[str] = []
+    state = {"sent_any": False}
     with link.inbox(target[0], target[1]) as box:
         while True:
             attempts += 1
             try:
-                resends += _upload_attempt(link, box, items, target, mission_type, t, progress)
+                resends += _upload_attempt(link, box, items, target, mission_type, t, progress, state)
                 return UploadReport(
                     sysid=target[0],
                     compid=target[1],
@@ -205,33 +206,44 @@ def upload_mission(
                     resends=resends,
                     seconds=time.monotonic() - start,
                 )
+            except UploadError as exc:
+                exc.partial = state["sent_any"]  # type: ignore[attr-defined]
+                raise
             except _Restart as r:
-                last_reason = str(r)
                 now = time.monotonic()
                 if r.no_space:
                     # NO_SPACE to the count right after boot: the vehicle is not ready yet.
                     if no_space_since is None:
                         no_space_since = now
                     if now - no_space_since >= t.no_space_wait_s:
-                        raise UploadError(
+                        err = UploadError(
                             f"{_who(target)}: refused a mission of {len(items)} items with {result_name(mavlink.MAV_MISSION_NO_SPACE)} "
                             f"for {now - no_space_since:.1f} s: more items than it can hold (or it never finished booting)"
-                        ) from None
+                        )
+                        err.partial = state["sent_any"]  # type: ignore[attr-defined]
+                        raise err from None
                     attempts -= 1  # waiting for the vehicle to boot is not a failed attempt
                     log.info("%s: NO_SPACE to the count, waiting %.2f s and retrying", _who(target), t.no_space_backoff_s)
                     time.sleep(t.no_space_backoff_s)
                 else:
+                    reasons.append(str(r))
                     if attempts >= t.attempts:
-                        raise UploadError(
-                            f"{_who(target)}: mission upload failed after {attempts} attempts: {last_reason}"
-                        ) from None
-                    log.info("%s: restarting the upload (%s)", _who(target), last_reason)
+                        detail = "; ".join(f"attempt {i}: {x}" for i, x in enumerate(reasons, 1))
+                        err = UploadError(f"{_who(target)}: mission upload failed after {attempts} attempts: {detail}")
+                        err.partial = state["sent_any"]  # type: ignore[attr-defined]
+                        raise err from None
+                    log.info("%s: restarting the upload (%s)", _who(target), r)
                     # Let the vehicle's pending requests of the failed transfer arrive, then drop them.
                     time.sleep(min(t.item_s, 0.25))
                 box.drain()
 
 
-def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progress) -> int:
+def _silence(link: Link, sysid: int) -> str:
+    silent = link.silent_for(sysid)
+    return f"; nothing at all heard from the vehicle for {silent:.1f} s (link lost?)" if silent > 1.2 else ""
+
+
+def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progress, state) -> int:
     n = len(items)
     box.drain()
     count_msg = link.mav.mission_count_encode(
@@ -258,11 +270,12 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
                         f"{_who(target)}: link lost during mission upload: nothing heard for {silent:.1f} s "
                         f"({'before the first request' if last_sent is None else f'after item {last_sent} of {n}'})"
                     )
+                quiet = _silence(link, target[0])
                 if last_sent is None:
-                    raise _Restart(f"no MISSION_REQUEST after MISSION_COUNT ({n} items), {t.retries} retries")
+                    raise _Restart(f"no MISSION_REQUEST after MISSION_COUNT ({n} items), {t.retries} retries{quiet}")
                 if last_sent == n - 1:
-                    raise _Restart(f"no MISSION_ACK after the last item (seq {last_sent}), {t.retries} retries")
-                raise _Restart(f"no request for item {highest + 1} after item {last_sent}, {t.retries} retries")
+                    raise _Restart(f"no MISSION_ACK after the last item (seq {last_sent}), {t.retries} retries{quiet}")
+                raise _Restart(f"no request for item {highest + 1} after item {last_sent}, {t.retries} retries{quiet}")
             resends += 1
             if last_sent is None:
                 link.send(count_msg)
@@ -282,6 +295,7 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
                 continue
             link.send(_item_msg(link, items[seq], target, mission_type))
             last_sent = seq
+            state["sent_any"] = True
             if seq > highest:
                 highest = seq
                 retries = 0
@@ -722,7 +736,7 @@ def upload_and_verify(
     try:
         rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
     except UploadError as exc:
-        if fw == "ardupilot":
+        if fw == "ardupilot" and getattr(exc, "partial", True):
             # AP_Mission writes items as they arrive and does not roll back on a NACK.
             raise type(exc)(f"{exc}; ArduPilot may now hold part of this mission: upload again or clear it") from None
         raise
