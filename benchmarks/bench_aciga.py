@@ -142,6 +142,22 @@ def table_v(scen, seeds) -> list[str]:
     return out
 
 
+def table_k30(scen, seeds) -> list[str]:
+    """Beyond the paper: the same 15 nodes with K = 30 (13 extra visits), the allocator's K."""
+    prob = RouteProblem.from_scenario(scen, steps=30, objective="full")
+    out = [f"## Beyond the paper: K = 30 on the same 15 nodes, {len(seeds)} seeds", "",
+           "Thirteen extra visits must be placed almost for free; an infeasible path's J is dominated by "
+           "gamma2 W (gamma2 = 1000).", "",
+           "| planner | max J | min J | median J | feasible | median wall s | median CPU s |",
+           "|---|---|---|---|---|---|---|"]
+    for label, fn in (("ACIGA paper operators", lambda p, r: aciga.solve(p, r, operators="paper")),
+                      ("ACIGA default operators", lambda p, r: aciga.solve(p, r, operators="default"))):
+        js, ts, cs, feas = run_seeds(fn, prob, seeds)
+        out.append(f"| {label} | {max(js):.5g} | {min(js):.5g} | {statistics.median(js):.5g} | {feas}/{len(seeds)} | "
+                   f"{statistics.median(ts):.3f} | {statistics.median(cs):.3f} |")
+    return out
+
+
 def random_tiny(seed: int) -> RouteProblem:
     r = np.random.default_rng(seed)
     m = int(r.integers(4, 8))
@@ -196,7 +212,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="5 seeds and 15 tiny instances (for iterating)")
     ap.add_argument("--out", default=None, help="write the tables here (default: benchmarks/RESULTS-aciga.md on full runs)")
-    ap.add_argument("--only", choices=("iv", "v", "opt"), default=None, help="run one table only")
+    ap.add_argument("--only", choices=("iv", "v", "k30", "opt"), default=None, help="run one table only")
     args = ap.parse_args(argv)
     n_seeds, n_tiny = (5, 15) if args.quick else (20, 50)
     seeds = list(range(n_seeds))
@@ -215,6 +231,8 @@ def main(argv=None) -> int:
         lines_printed = 0
     if args.only in (None, "v"):
         lines += table_v(scen, seeds) + [""]
+    if args.only in (None, "k30"):
+        lines += table_k30(scen, seeds) + [""]
     if args.only in (None, "opt"):
         lines += optimality(n_tiny) + [""]
     lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s; load average at end {load():.2f}."]
