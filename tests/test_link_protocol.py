@@ -377,3 +377,32 @@ def test_wire_items_must_be_numbered():
         with pytest.raises(UavplanError, match="seq must be 2"):
             upload_mission(link, items, timeouts=FAST)
         assert mock.transfers == 0
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_coord = st.tuples(st.floats(-89.9, 89.9, allow_nan=False), st.floats(-179.9, 179.9, allow_nan=False))
+_param = st.floats(-1e6, 1e6, allow_nan=False, width=64)
+_item = st.tuples(_coord, st.floats(-100, 5000, allow_nan=False), _param, _param, _param, _param)
+
+
+@pytest.fixture(scope="module")
+def px4_vehicle():
+    mock = MockAutopilot(firmware="px4").start()
+    link = connect(mock.url)
+    yield mock, link
+    link.close()
+    mock.stop()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(_item, min_size=1, max_size=12))
+def test_any_mission_roundtrips_within_tolerance(px4_vehicle, raw):
+    """Any positions/params survive upload + download within verify's tolerances (degE7 and float32 quantisation)."""
+    mock, link = px4_vehicle
+    items = [MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL, x_lat=lat, y_lon=lon, z_m=z,
+                         param1=p1, param2=p2, param3=p3, param4=p4)
+             for i, ((lat, lon), z, p1, p2, p3, p4) in enumerate(raw)]
+    upload_mission(link, items, timeouts=FAST)
+    got = download_mission(link, timeouts=FAST)
+    assert mission_differences(items, got, "px4") == []

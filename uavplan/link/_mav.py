@@ -128,9 +128,14 @@ def param_id_str(pid) -> str:
 
 def f32(v: float) -> float:
     """Round a float to what a float32 field carries."""
-    if math.isnan(v):
+    if math.isnan(v) or math.isinf(v):
         return v
+    if abs(v) > FLOAT32_MAX:
+        return math.copysign(math.inf, v)
     return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 # ArduPilot (AP_Mission, Copter build) keeps only some parameters of each command in its 15-byte

@@ -122,6 +122,10 @@ def _check_items(items: Sequence[MissionItem]) -> list[MissionItem]:
             raise UavplanError(f"mission item {i}: expected MissionItem, got {type(it).__name__}")
         if it.seq != i:
             raise UavplanError(f"mission item {i}: seq must be {i} (wire items are numbered from 0), got {it.seq}")
+        for name in ("param1", "param2", "param3", "param4", "z_m"):
+            v = getattr(it, name)
+            if not math.isnan(v) and not abs(v) <= _mav.FLOAT32_MAX:
+                raise UavplanError(f"mission item {i}: {name} {v!r} does not fit the float32 MAVLink carries")
     return items
 
 
