@@ -531,7 +531,7 @@ class MockAutopilot:
         if rx is None or rx["src"] != src:
             # A repeat of the last item after the transfer ended: the final ack was lost; ack again.
             if self._last_done is not None and self._last_done[0] == src and msg.seq == self._last_done[1] - 1:
-                if not self._active(FailureMode.NO_FINAL_ACK, consume=False) or self._no_final_ack_exhausted():
+                if self._active(FailureMode.NO_FINAL_ACK, consume=False) is None:
                     self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
             return
         if msg.seq != rx["expected"]:
@@ -595,9 +595,6 @@ class MockAutopilot:
         if self._active(FailureMode.NO_FINAL_ACK):
             return
         self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
-
-    def _no_final_ack_exhausted(self) -> bool:
-        return all(self._left[i] == 0 for i, f in enumerate(self.failures) if f.mode == FailureMode.NO_FINAL_ACK)
 
     def _check_item(self, it: MissionItem, count: int) -> int:
         if self.firmware == "px4":
