@@ -1,0 +1,118 @@
+"""The report's figures and Markdown, and the PNG plots."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from uavplan.plan import build_plan
+from uavplan.report import (
+    PLOT_FILES,
+    plot_allocation,
+    plot_history,
+    plot_revisits,
+    plot_timelines,
+    render_plots,
+    report_data,
+    report_markdown,
+    write_plots,
+)
+from uavplan.scenario import load_scenario
+from uavplan.simulate import simulate
+
+from conftest import MISSIONS
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return load_scenario(MISSIONS / "tiny.toml")
+
+
+@pytest.fixture(scope="module")
+def good(tiny):
+    return build_plan(tiny, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="hand", history=[3.0, 1.0, math.inf, 0.5])
+
+
+@pytest.fixture(scope="module")
+def bad(tiny):
+    return build_plan(tiny, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # SPEC §6 row 2: node 1 late
+
+
+@pytest.fixture(scope="module")
+def p15():
+    return load_scenario(MISSIONS / "paper-15.toml")
+
+
+@pytest.fixture(scope="module")
+def p15_two(p15):
+    """Two UAVs over paper-15 (hand-split), steps 12."""
+    ids = list(p15.node_ids)
+    a, b = ids[::2], ids[1::2]
+    r = lambda g: tuple(g[k % len(g)] for k in range(10))  # noqa: E731
+    return build_plan(p15, [(tuple(a), r(a)), (tuple(b), r(b))], seed=0, algorithm="hand", steps=12)
+
+
+def test_report_data_per_uav_figures(tiny, good):
+    """Per UAV: nodes, S, C, min V, slack and feasibility come from the plan and the simulation."""
+    sim = simulate(good, tiny, cycles=5)
+    d = report_data(good, tiny, sim)
+    (u,) = d["uavs"]
+    assert u["nodes"] == [1, 2, 3] and u["flight_time_s"] == pytest.approx(180.0)
+    assert u["difficulty"] == pytest.approx(0.754578, abs=1e-6)
+    assert u["min_waiting_factor"] == pytest.approx(3.0, abs=1e-6)
+    assert u["slack_s"] == pytest.approx(40.0) and u["feasible"] is True
+    fl = d["fleet"]
+    assert fl["max_deviation"] == 0.0 and fl["max_difficulty"] == pytest.approx(0.754578, abs=1e-6)
+    assert fl["timing_model"] == "paper" and "dwell_s" in fl["timing"]
+    assert d["failures"] == [] and d["simulation"]["violations"] == 0
+
+
+def test_report_lists_failures_of_an_infeasible_plan(tiny, bad):
+    """An infeasible plan's report says INFEASIBLE and lists node 1's missed period with its overdue."""
+    d = report_data(bad, tiny)
+    assert [f["node"] for f in d["failures"]] == [1]
+    assert d["failures"][0]["overdue_s"] == pytest.approx(10.0)
+    md = report_markdown(d)
+    assert "INFEASIBLE" in md and "node 1 period" in md and "**NO**" in md
+
+
+def test_markdown_has_one_row_per_uav_and_the_fleet_figures(p15, p15_two):
+    """The Markdown has a row per UAV, the fleet's max deviation / max difficulty and the timing model."""
+    d = report_data(p15_two, p15, simulate(p15_two, p15, cycles=3))
+    md = report_markdown(d)
+    section = md.split("## UAVs")[1].split("## Failures")[0]
+    rows = [ln for ln in section.splitlines() if ln.startswith("| 1 |") or ln.startswith("| 2 |")]
+    assert len(rows) == 2
+    assert "max deviation C_max − C_min" in md and "max difficulty C_max" in md
+    assert f"{d['fleet']['max_deviation']:.4f}" in md
+    assert "## Timing model: paper" in md
+
+
+def test_each_plot_is_a_png(tiny, good, bad, p15, p15_two):
+    """Every plot renders to PNG bytes, for feasible and infeasible plans, with and without history."""
+    for plan, scen in ((good, tiny), (bad, tiny), (p15_two, p15)):
+        sim = simulate(plan, scen, cycles=4)
+        for png in (plot_allocation(plan, scen), plot_revisits(plan, scen, sim), plot_history(plan),
+                    plot_timelines(plan, scen, sim)):
+            assert png.startswith(PNG) and len(png) > 5000
+
+
+def test_write_plots_writes_the_four_files(tmp_path, tiny, good):
+    """write_plots writes allocation/revisits/history/timelines.png and nothing else (no temp files)."""
+    sim = simulate(good, tiny, cycles=3)
+    written = write_plots(render_plots(good, tiny, sim), tmp_path / "plots")
+    assert sorted(p.name for p in written) == sorted(PLOT_FILES)
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(PLOT_FILES)
+
+
+def test_import_does_not_select_a_matplotlib_backend():
+    """Importing uavplan.report does not import matplotlib (the backend is chosen inside the plot functions)."""
+    import subprocess
+    import sys
+
+    code = "import sys, uavplan.report, uavplan.simulate; print('matplotlib' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
