@@ -288,7 +288,11 @@ def plot_history(plan) -> bytes:
         ax.plot(it[fin], h[fin], "o-", color=PALETTE[0], label="C_max − C_min of the iteration")
         best = np.minimum.accumulate(np.where(fin, h, np.inf))
         okb = np.isfinite(best)
-        ax.step(it[okb], best[okb], where="post", color=PALETTE[3], ls="--", label="best so far")
+        ax.step(it[okb], best[okb], where="post", color=PALETTE[3], ls="--", lw=1, label="lowest so far")
+        if math.isfinite(plan.max_deviation):
+            # The allocator ranks feasibility first, so the chosen plan need not be the lowest point.
+            ax.axhline(plan.max_deviation, color=PALETTE[2], lw=2, alpha=0.8,
+                       label=f"chosen plan: {plan.max_deviation:.3f} (every UAV feasible first, then lowest)")
         if (~fin).any():
             top = h[fin].max() * 1.1 if fin.any() else 1.0
             ax.scatter(it[~fin], np.full((~fin).sum(), top), marker="^", color="red", label="some UAV infeasible (C = inf)")
