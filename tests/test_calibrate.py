@@ -119,7 +119,7 @@ def write_tlog(path, items, events, repeat_reached=False):
         put(0.6 + 0.01 * seq, m.mission_item_int_encode(
             1, 1, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, p1, p2, 0, 0,
             int(round(x * 1e7)), int(round(y * 1e7)), z, 0), 255)
-    end = max(t for t, _ in events) + 10
+    end = max((t for t, _ in events), default=0.0) + 10
     for k in range(int(end)):
         put(float(k), m.system_time_encode(int((LOG_T0 + k / SPEEDUP) * 1e6), int(k * 1000)), 1)
         put(k + 0.5, m.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0), 1)
@@ -240,3 +240,130 @@ def test_fit_needs_segments():
     """Fitting nothing is an error, not a silent prior."""
     with pytest.raises(CalibrationError, match="no timed segments"):
         fit_timing([])
+
+
+# --------------------------------------------------------------------------- exporter <-> model
+
+
+def _scenario(timing="copter", speed=8.0, alt=30.0):
+    from uavplan.scenario import scenario_from_dict
+
+    nodes = [(1, 250.0, 120.0), (2, 420.0, -60.0), (3, 640.0, 80.0), (4, 300.0, -300.0)]
+    return scenario_from_dict({
+        "base": {"lat": HOME[0], "lon": HOME[1]},
+        "fleet": {"uavs": 1, "speed_mps": speed, "swap_s": 20.0, "steps": 7, "altitude_m": alt, "timing": timing},
+        "nodes": [{"id": i, "x_m": x, "y_m": y, "period_s": 2000} for i, x, y in nodes],
+    })
+
+
+def flown_events_from_items(items, dt, takeoff_s, px4, t0=30.0):
+    """Completion times of an exported mission's items when the flight takes the model's times."""
+    t, events, k, last = t0, [], 0, None
+    for it in items:
+        c = it.command
+        if c == mav.MAV_CMD_NAV_TAKEOFF:
+            t += takeoff_s
+        elif c == mav.MAV_CMD_NAV_WAYPOINT and not (not px4 and it.seq == 0):
+            t += (dt[0] - (takeoff_s if last == mav.MAV_CMD_NAV_TAKEOFF else 0.0)) if k == 0 else dt[k]
+            k += 1
+        elif c in (mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            t += dt[-1]
+            k = 0
+            if px4 and c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                last = c
+                continue  # PX4 sends no MISSION_ITEM_REACHED for RTL
+        elif c == mav.MAV_CMD_NAV_DELAY:
+            t += it.param1
+        else:
+            continue
+        last = c
+        events.append((t, it.seq))
+    return events
+
+
+@pytest.mark.parametrize("firmware,timing", [("ardupilot", "copter"), ("px4", "px4")])
+def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(tmp_path, firmware, timing):
+    """An exported continuous mission flown at the model's times is predicted by the model to 1 ms, segment by segment.
+
+    The exporter's DO_CHANGE_SPEED, take-off altitude and LAND at the base are what the model assumes,
+    and calibrate reads the exporter's mission the way step_times times the planned path.
+    """
+    from uavplan.evaluate import RouteProblem
+    from uavplan.mission import build_mission
+    from uavplan.plan import build_plan
+
+    scen = _scenario(timing)
+    route = (1, 2, 3, 2, 4)  # node 3 is a reversal (2 -> 3 -> 2)
+    plan = build_plan(scen, [((1, 2, 3, 4), route)], seed=0, algorithm="test")
+    mission = build_mission(plan, scen, 1, firmware, swap="continuous", cycles=3)
+    wire = mission.wire_items()
+    speeds = [it.param2 for it in wire if it.command == mav.MAV_CMD_DO_CHANGE_SPEED]
+    assert speeds == [scen.fleet.speed_mps]
+    assert {it.z_m for it in wire if it.command == mav.MAV_CMD_NAV_TAKEOFF} == {scen.fleet.altitude_m}
+    lands = [it for it in wire if it.command == mav.MAV_CMD_NAV_LAND]
+    assert all((it.x_lat, it.y_lon) == pytest.approx(HOME, abs=1e-6) for it in lands)
+
+    problem = RouteProblem.from_scenario(scen)
+    path = problem.path_from_route(route)
+    dt = problem.timing.step_times(path[None, :])[0]
+    assert plan.uavs[0].flight_time_s == pytest.approx(dt.sum())
+    events = flown_events_from_items(wire, dt, scen.timing.takeoff_time(scen.fleet.altitude_m), firmware == "px4")
+    rows = [(it.command, it.x_lat, it.y_lon, it.z_m, it.param1, it.param2) for it in wire]
+    tlog = tmp_path / "flown.tlog"
+    write_tlog(tlog, rows, events, repeat_reached=firmware == "px4")
+    res = calibrate_tlog(tlog, prior=scen.timing, base=HOME)
+    kinds = [s.kind for s in res.segments]
+    assert kinds.count("land") == 3 and kinds.count("leg") == 3 * (len(route) - 1) + (3 if firmware == "ardupilot" else 1)
+    assert np.abs(res.prior_residuals_s).max() < 1e-3
+    # The loop as flown (take-off start to landing, plus the swap) is the planned period.
+    first_land = next(t for t, s in events if wire[s].command == mav.MAV_CMD_NAV_LAND)
+    assert first_land - 30.0 == pytest.approx(plan.uavs[0].flight_time_s, abs=1e-6)
+
+
+def test_climb_rate_is_fitted_from_takeoffs_to_several_altitudes():
+    """FLIGHT-TIMING Table 2's take-offs (20/40/60 m) give climb 2.5 m/s and the 3.95 s constant."""
+    from uavplan.calibrate import Segment
+
+    segs = [Segment("takeoff", 0, 1, d, alt_m=h) for h, d in ((20, 11.94), (40, 19.95), (60, 27.95))]
+    res = fit_timing(segs, prior=replace(COPTER, climb_mps=2.0, takeoff_const_s=2.0))
+    assert res.model.climb_mps == pytest.approx(2.5, abs=0.05)
+    assert res.model.takeoff_const_s == pytest.approx(3.95, abs=0.1)
+
+
+def test_cli_takes_the_prior_and_base_from_the_scenario(tmp_path, capsys):
+    """--scenario supplies the prior (its copter model) and base; a paper-timed scenario is refused."""
+    path, _, _ = synthetic_flight(tmp_path, true_model(), speed=8.0, cycles=2)
+    scen = tmp_path / "site.toml"
+    body = f"""
+[base]
+lat = {HOME[0]}
+lon = {HOME[1]}
+[fleet]
+uavs = 1
+speed_mps = 8.0
+swap_s = 20.0
+steps = 3
+timing = "{{kind}}"
+[[nodes]]
+id = 1
+x_m = 100.0
+y_m = 0.0
+period_s = 3000
+"""
+    scen.write_text(body.replace("{kind}", "px4"))
+    assert main(["calibrate", str(path), "--scenario", str(scen), "--json"]) == 0
+    assert '"model": "px4"' in capsys.readouterr().out
+    scen.write_text(body.replace("{kind}", "paper"))
+    assert main(["calibrate", str(path), "--scenario", str(scen)]) == 2
+    assert "calibrate fits the copter model" in capsys.readouterr().err
+
+
+def test_log_with_a_mission_but_no_item_completions_is_refused(tmp_path):
+    """A mission transfer alone gives nothing to time: CalibrationError naming the file."""
+    plane = LocalPlane(*HOME)
+    lat, lon = plane.to_geo(route_xy()[:, 0], route_xy()[:, 1])
+    items = build_mission(list(zip(lat, lon)), 30.0, 8.0, 1)
+    path = tmp_path / "quiet.tlog"
+    write_tlog(path, items, [])
+    with pytest.raises(CalibrationError, match="quiet.tlog: no MISSION_ITEM_REACHED"):
+        read_tlog(path)

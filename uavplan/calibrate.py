@@ -248,7 +248,8 @@ def _next_nav(by_seq: dict[int, LogItem], seq: int) -> int | None:
 def _prev_position_item(by_seq: dict[int, LogItem], seq: int) -> LogItem | None:
     for s in range(seq - 1, -1, -1):
         it = by_seq.get(s)
-        if it is not None and it.command in (CMD_WAYPOINT, CMD_TAKEOFF):
+        # A LAND before it means the flight to ``seq`` started at the base (PX4 after NAV_DELAY).
+        if it is not None and it.command in (CMD_WAYPOINT, CMD_TAKEOFF, CMD_LAND):
             return it
     return None
 
@@ -609,8 +610,10 @@ def format_report(result: CalibrationResult) -> str:
         fmt = lambda c: "stop" if c == "stop" else f"{c:.0f}°"  # noqa: E731
         st = fmt(s.start) if s.kind == "leg" else "-"
         en = fmt(s.end) if s.kind in ("leg", "takeoff_leg") else "-"
+        d = f"{s.dist_m:.0f}" if s.kind != "takeoff" else "-"
+        v = f"{s.speed_mps:.1f}" if s.kind != "takeoff" else "-"
         out.append(
-            f"{s.kind:<12}{f'{s.seq_from}->{s.seq_to}':>9}{s.dist_m:>8.0f}{s.speed_mps:>6.1f}{st:>7}{en:>7}"
+            f"{s.kind:<12}{f'{s.seq_from}->{s.seq_to}':>9}{d:>8}{v:>6}{st:>7}{en:>7}"
             f"{s.duration_s:>9.2f}{p:>9.2f}{r:>+8.2f}{rp:>+8.2f}"
         )
     res, pres = result.residuals_s, result.prior_residuals_s
