@@ -413,3 +413,15 @@ def test_short_loop_period_matches_the_flown_one():
     copter = COPTER.bind(pos, 8.0, 20.0).step_times(path).sum() + 15.0
     assert paper == pytest.approx(343.0 / 8 + 15.0)
     assert copter == pytest.approx(117.0, rel=0.05)
+
+
+def test_summary_line_names_model_and_main_parameters():
+    """summarize(describe()) is one line naming the model, whether it is measured, and its return mode."""
+    from uavplan.timing import summarize
+
+    assert summarize(PaperTiming().describe()) == "paper (distance / speed)"
+    assert summarize(PaperTiming(takeoff_s=5).describe()) == "paper (distance / speed, takeoff_s 5 s)"
+    line = summarize(COPTER.describe())
+    assert line.startswith("copter (flight-measured): take-off h/2.5 m/s + 3.95 s") and "land 1.5/0.5 m/s below 10 m + 4.3 s" in line
+    rtl = summarize(replace(PX4, return_mode="rtl").describe())
+    assert rtl.startswith("px4 (NOT flight-measured)") and "RTL at 5 m/s" in rtl

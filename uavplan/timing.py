@@ -511,6 +511,28 @@ def copter_from_table(kind: str, table: dict[str, Any], where: str) -> CopterTim
         raise ScenarioError(f"{where}: [timing] {exc}") from None
 
 
+def summarize(desc: dict[str, Any]) -> str:
+    """One line naming a model and its main parameters, from ``describe()`` (or plan.json's "timing")."""
+    model = desc.get("model", "?")
+    if model == "paper":
+        extra = [f"{k} {desc[k]:g} s" for k in ("dwell_s", "takeoff_s", "landing_s") if desc.get(k)]
+        return "paper (distance / speed" + (", " + ", ".join(extra) if extra else "") + ")"
+    if "climb_mps" not in desc:
+        return str(model)
+    measured = "flight-measured" if desc.get("flight_measured") else "NOT flight-measured"
+    ret = desc.get("return", "land")
+    back = (
+        f"RTL at {desc['rtl_speed_mps']:g} m/s + {desc['rtl_loiter_s']:g} s loiter + {desc['rtl_const_s']:g} s"
+        if ret == "rtl"
+        else f"land {desc['descent_mps']:g}/{desc['land_speed_mps']:g} m/s below {desc['land_alt_low_m']:g} m + {desc['land_const_s']:g} s"
+    )
+    scale = f" x{desc['turn_scale']:g}" if desc.get("turn_scale", 1.0) != 1.0 else ""
+    return (
+        f"{model} ({measured}): take-off h/{desc['climb_mps']:g} m/s + {desc['takeoff_const_s']:g} s, "
+        f"turn/stop overheads a(θ, v){scale}, cruise cap {desc['max_speed_mps']:g} m/s, {back}"
+    )
+
+
 def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: str) -> TimingModel:
     """Build the model named by ``[fleet] timing`` with the optional ``[timing]`` table.
 
