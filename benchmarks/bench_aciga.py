@@ -55,6 +55,14 @@ def load() -> float:
         return float("nan")
 
 
+def peak_rss_mb() -> float:
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not on Windows
+        return float("nan")
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux reports KiB
+
+
 def solvers():
     """(label, paper row, function(problem, rng) -> Solution)."""
     return [
@@ -126,7 +134,7 @@ def table_v(scen, seeds) -> list[str]:
         pm = PAPER_TABLE_V[paper]
         out.append(
             f"| {label} | {max(js):.5f} | {min(js):.5f} | {statistics.fmean(js):.5f} | {max(js) / min(js):.5f} | "
-            f"{statistics.median(ts):.3f} | {cpu[label]:.3f} | {mem:.1f} | {feas}/{len(seeds)} | {pm[0]} / {pm[1]} / {pm[3]} |"
+            f"{statistics.median(ts):.3f} | {cpu[label]:.3f} | {mem:.1f} | {feas}/{len(seeds)} | {pm[0]:.3f} / {pm[1]:.3f} / {pm[3]} |"
         )
         print(f"  {label}: done (load {load0:.2f} -> {load():.2f})", file=sys.stderr, flush=True)
     # The paper's operators given the default's CPU time: is the default better at equal time?
@@ -235,7 +243,8 @@ def main(argv=None) -> int:
         lines += table_k30(scen, seeds) + [""]
     if args.only in (None, "opt"):
         lines += optimality(n_tiny) + [""]
-    lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s; load average at end {load():.2f}."]
+    lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s; load average at end {load():.2f}; "
+              f"peak resident memory of the whole benchmark process {peak_rss_mb():.0f} MB."]
     print("\n".join(lines[lines_printed:]))
     out = args.out or (None if args.quick or args.only else str(HERE / "RESULTS-aciga.md"))
     if out:

@@ -103,3 +103,20 @@ def test_infeasible_best_path_exits_1(capsys, tmp_path):
     rc = main(["route", str(scen), "--algorithm", "exact"])
     out = capsys.readouterr().out
     assert rc == 1 and "feasible     NO" in out
+
+
+def test_progress_reaches_the_bar_once_per_generation(capsys, monkeypatch):
+    """On a terminal the solver's progress drives the bar: one update per generation, then close."""
+    import uavplan.cli.cmd_route as cmd
+
+    seen = []
+
+    def fake_progress(total, desc, quiet=False):
+        seen.append(("open", total))
+        return (lambda n: seen.append(n)), (lambda: seen.append("close"))
+
+    monkeypatch.setattr(cmd, "progress_callback", fake_progress)
+    assert main(["route", TINY, "--pop-size", "8", "--generations", "6", "--quiet"]) == 0
+    assert seen == [("open", 6), 1, 2, 3, 4, 5, 6, "close"]
+    out = capsys.readouterr().out
+    assert out.startswith("route        base")  # --quiet: no header line
