@@ -49,7 +49,9 @@ ALLOCATORS = ("improved", "kmeans")
 KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
 LLOYD_MAX_ITER = 100
 IMPROVE_TOL = 1e-9
-RECLUSTER = "lloyd"  # a transfer must lower the maximum deviation by more than this
+OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
+RECLUSTER = "lloyd"
+TRANSFER_PAIRS = 3  # cluster pairs a transfer round tries, largest difficulty gap first  # a transfer must lower the maximum deviation by more than this
 
 Progress = Callable[[int, int], None]
 Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .path, .eval, .algorithm
@@ -124,6 +126,18 @@ def assign_capacity(
             labels[j] = c
             counts[c] += 1
     return labels
+
+
+def update_weights(omega: np.ndarray, C: np.ndarray, p: float, floor: float) -> np.ndarray:
+    """Eq. (16b, 16c): ω_n ← ω_n + p (1/C_n − mean(1/C)), with 1/C = 0 for C = +∞, kept >= ``floor``.
+
+    A UAV with a lower difficulty gets a larger ω, so its centre attracts more nodes (eq. 16a).
+    """
+    C = np.asarray(C, dtype=float)
+    inv = np.zeros_like(C)
+    ok = np.isfinite(C) & (C > 0)
+    inv[ok] = 1.0 / C[ok]
+    return np.maximum(np.asarray(omega, dtype=float) + p * (inv - inv.mean()), floor)
 
 
 def _centroids(X: np.ndarray, labels: np.ndarray, N: int) -> np.ndarray:
@@ -350,15 +364,13 @@ class _Search:
     def reweight(self, alloc: _Alloc, centres: np.ndarray, omega: np.ndarray) -> _Alloc:
         """The ε loop (SPEC §8 step 2): eq. (16c) weights, eq. (16a) re-clustering, re-planning."""
         eps = self.pl.epsilon
-        floor = 1e-3 * self.pl.omega0
+        floor = OMEGA_FLOOR * self.pl.omega0
         for _ in range(self.pl.max_reweight if self.N > 1 else 0):
             if alloc.max_deviation < eps and alloc.feasible.all():
                 break
             self.iteration += 1
             self.stats["reweight_iterations"] += 1
-            C = alloc.C
-            inv = np.where(np.isfinite(C) & (C > 0), 1.0 / np.where(C > 0, C, 1.0), 0.0)  # C = +inf -> 1/C = 0
-            omega = np.maximum(omega + self.pl.p * (inv - inv.mean()), floor)
+            omega = update_weights(omega, alloc.C, self.pl.p, floor)
             if RECLUSTER == "lloyd":
                 labels, centres = lloyd(self.X, centres, omega, self.lo, self.hi)
             elif RECLUSTER == "fixed":
@@ -387,40 +399,50 @@ class _Search:
         new[pick] = receiver
         return new
 
+    def _candidates(self, alloc: _Alloc, hard: int, easy: int) -> list[np.ndarray]:
+        """Moves between two clusters: both directions (SPEC §8 fix), ``transfer_nodes`` nodes and 1."""
+        out: list[np.ndarray] = []
+        for donor, receiver in ((hard, easy), (easy, hard)):
+            for size in dict.fromkeys((self.pl.transfer_nodes, 1)):
+                lab = self._move(alloc, donor, receiver, size)
+                if lab is not None and not any(np.array_equal(lab, c) for c in out):
+                    out.append(lab)
+        return out
+
     def transfer(self, alloc: _Alloc) -> _Alloc:
-        """SPEC §8 step 3: move nodes between the hardest and easiest cluster, both directions."""
+        """SPEC §8 step 3: ``max_iter2`` rounds of moves between the hardest and the easiest cluster.
+
+        A move is kept only when it lowers the maximum deviation and no feasible UAV becomes
+        infeasible. When no move between the hardest and the easiest cluster qualifies, the round
+        tries the next pairs by difficulty gap (hardest with the second easiest, second hardest
+        with the easiest), up to ``TRANSFER_PAIRS`` pairs; a round with no kept move ends the phase.
+        """
         for _ in range(self.pl.max_iter2):
-            C = alloc.C
-            hard = int(np.argmax(C))
-            easy = int(np.argmin(np.where(np.arange(self.N) == hard, np.inf, C)))
-            if hard == easy:
-                break
-            q = self.pl.transfer_nodes
-            cands = []
-            for donor, receiver in ((hard, easy), (easy, hard)):
-                for size in dict.fromkeys((q, 1)):
-                    lab = self._move(alloc, donor, receiver, size)
-                    if lab is not None and not any(np.array_equal(lab, c) for c in cands):
-                        cands.append(lab)
+            C = np.where(np.isfinite(alloc.C), alloc.C, np.finfo(float).max)
+            pairs = sorted(
+                ((a, b) for a in range(self.N) for b in range(self.N) if C[a] > C[b] or (C[a] == C[b] and a < b)),
+                key=lambda ab: (-(C[ab[0]] - C[ab[1]]), ab),
+            )[:TRANSFER_PAIRS]
             self.iteration += 1
             self.stats["transfer_rounds"] += 1
-            if not cands:
-                self.history.append(alloc.max_deviation)
-                self.tick()
-                break
-            # Plan every candidate's clusters in one parallel batch.
-            sets = [s for lab in cands for s in _sets(self.ids, lab, self.N)]
-            self.engine.plan(sets, self.iteration)
             kept = None
-            for lab in cands:
-                cand = self.evaluate(lab)  # cached now
-                self.consider(cand)
-                if not cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
+            for hard, easy in pairs:
+                cands = self._candidates(alloc, hard, easy)
+                if not cands:
                     continue
-                if (alloc.feasible & ~cand.feasible).any():  # a feasible UAV would become infeasible
-                    continue
-                if kept is None or cand.key < kept.key:
-                    kept = cand
+                # Plan every candidate's clusters in one parallel batch.
+                self.engine.plan([s for lab in cands for s in _sets(self.ids, lab, self.N)], self.iteration)
+                for lab in cands:
+                    cand = self.evaluate(lab)  # cached now
+                    self.consider(cand)
+                    if not cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
+                        continue
+                    if (alloc.feasible & ~cand.feasible).any():  # a feasible UAV would become infeasible
+                        continue
+                    if kept is None or cand.key < kept.key:
+                        kept = cand
+                if kept is not None:
+                    break
             self.history.append((kept or alloc).max_deviation)
             self.tick()
             if kept is None:
@@ -566,11 +588,12 @@ def replan(
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
 
-    First the lost nodes go to the survivors (nearest centre, scaled by eq. 16a with weights from
-    the survivors' difficulty levels, capacity-aware) while every survivor keeps its nodes; UAVs
-    whose node set does not change keep their route exactly. Transfer rounds follow. If the
-    result meets every period and its maximum deviation is below ε, it stands; otherwise the full
-    improved loop runs from there and the best allocation seen is kept.
+    Phase "assign": the lost nodes go to the survivors (nearest centre, scaled by eq. 16a with
+    weights from the survivors' difficulty levels, capacity-aware) while every survivor keeps its
+    nodes; UAVs whose node set does not change keep their route exactly. If that meets every
+    period with a maximum deviation below ε, it stands. Otherwise phase "transfer" runs the
+    transfer rounds from there (each move touches two UAVs only), and if that is still not
+    balanced, phase "full" runs the whole improved loop; the best allocation seen is kept.
 
     Survivors keep their ids from ``plan`` (so UAV 3 stays UAV 3 when UAV 2 is lost).
     ``plan.feasible`` says whether every period can still be met; ``plan.extra`` records the lost
@@ -611,21 +634,22 @@ def replan(
                 fixed[index[nid]] = c
             kept_res.append(engine.keep_route(u.nodes, u.route))
         C = np.array([r.difficulty for r in kept_res])
-        inv = np.where(np.isfinite(C) & (C > 0), 1.0 / np.where(C > 0, C, 1.0), 0.0)
-        omega = np.maximum(pl.omega0 + pl.p * (inv - inv.mean()), 1e-3 * pl.omega0)
+        omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)
         centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes
         labels = assign_capacity(search.X, centres, omega, lo, hi, fixed=fixed)
         alloc = search.evaluate(labels)
         search.consider(alloc)
         search.history.append(alloc.max_deviation)
         search.tick()
-        alloc = search.transfer(alloc)
-        local_best = search.best
-        phase = "local"
-        if not (local_best.feasible.all() and local_best.max_deviation < pl.epsilon):
-            phase = "full"
-            alloc = search.reweight(local_best, _centroids(search.X, local_best.labels, M), omega)
-            search.transfer(search.best)
+        balanced = lambda a: bool(a.feasible.all()) and a.max_deviation < pl.epsilon  # noqa: E731
+        phase = "assign"
+        if not balanced(alloc):
+            phase = "transfer"
+            search.transfer(alloc)
+            if not balanced(search.best):
+                phase = "full"
+                search.reweight(search.best, _centroids(search.X, search.best.labels, M), omega)
+                search.transfer(search.best)
         best = search.best
         new_plan = _finish(scen, search, seed, "improved", t0, {})
     # Survivors keep their ids: cluster c is survivor c throughout the search.
