@@ -425,3 +425,27 @@ def test_summary_line_names_model_and_main_parameters():
     assert line.startswith("copter (flight-measured): take-off h/2.5 m/s + 3.95 s") and "land 1.5/0.5 m/s below 10 m + 4.3 s" in line
     rtl = summarize(replace(PX4, return_mode="rtl").describe())
     assert rtl.startswith("px4 (NOT flight-measured)") and "RTL at 5 m/s" in rtl
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_round_trip_lower_bound_holds_for_every_path(seed):
+    """No valid path's wrap-around gap (minus the swap) is below round_trip_lower_bound_s; paper's is [0, j, 0]."""
+    model, pos, v, h, pr, paths = random_copter_instance(seed)
+    if (np.hypot(*np.diff(pos[1:], axis=0).T) < 1).any():
+        return  # coincident nodes: no turn is defined there
+    bt = model.bind(pos, v, h)
+    bound = bt.round_trip_lower_bound_s()
+    dt = bt.step_times(paths)
+    t = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(dt, axis=1)], axis=1)
+    for r, p in enumerate(paths):
+        for j in range(1, pr.m + 1):
+            ks = [k for k in range(1, len(p) - 1) if p[k] == j]
+            gap = t[r, ks[0]] + t[r, -1] - t[r, ks[-1]]
+            assert gap >= bound[j - 1] - 1e-9
+    lone = bt.step_times(np.array([[0, j, 0] for j in range(1, pr.m + 1)])).sum(axis=1)
+    assert (lone >= bound - 1e-9).all()
+    paper = PaperTiming(takeoff_s=3.0, dwell_s=1.0).bind(pos, v)
+    np.testing.assert_allclose(
+        paper.round_trip_lower_bound_s(),
+        paper.step_times(np.array([[0, j, 0] for j in range(1, pr.m + 1)])).sum(axis=1))

@@ -114,6 +114,12 @@ class _BoundPaper:
     def base_to_node_s(self) -> np.ndarray:
         return self.leg_s[0, 1:] + self.model.takeoff_s
 
+    def round_trip_lower_bound_s(self) -> np.ndarray:
+        """(m,) the shortest time any loop spends from its last visit of a node to its first
+        (excluding the swap): out and back, here exactly ``step_times([0, j, 0]).sum()``."""
+        m = self.model
+        return self.leg_s[0, 1:] + self.leg_s[1:, 0] + m.takeoff_s + m.landing_s + m.dwell_s
+
 
 # =========================================================================== copter
 
@@ -398,6 +404,26 @@ class _BoundCopter:
         # Take-off, start from hover, straight flight, and the smallest overhead any turn at the
         # node adds to its arrival: no path reaches the node sooner.
         return self.takeoff_s + self.half_stop_s + self.leg_s[0, 1:] + float(self._half_col.min())
+
+    def round_trip_lower_bound_s(self) -> np.ndarray:
+        """(m,) the shortest time any loop spends from its last visit of a node to its first
+        visit of the next cycle, excluding the swap (the bound behind "can never be served").
+
+        ``step_times([0, j, 0]).sum()`` also charges a stop on arrival at j; a longer loop may
+        reach j first with a turn instead. The bound is the first arrival ``base_to_node_s``
+        (smallest turn overhead) plus the landing from j as the last waypoint, which every
+        other continuation exceeds (it adds a stop at its own last waypoint). Corner-cutting
+        gains at other waypoints (Table 1: at most 0.2 s, at 45° and 5 m/s) are ignored. An RTL
+        slower than the cruise could be shortened by flying on towards the base first, so its
+        horizontal part is counted at the faster of the two speeds.
+        """
+        back = self.return_s[1:]
+        m = self.model
+        if m.return_mode == "rtl":
+            d = self.leg_s[0, 1:] * m.v_eff(self.speed_mps)
+            v_rtl, v_fast = m.v_eff(m.rtl_speed_mps), max(m.v_eff(m.rtl_speed_mps), m.v_eff(self.speed_mps))
+            back = back - d / v_rtl + d / v_fast
+        return self.base_to_node_s() + m.dwell_s + back
 
 
 # =========================================================================== presets
