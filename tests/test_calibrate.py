@@ -367,3 +367,15 @@ def test_log_with_a_mission_but_no_item_completions_is_refused(tmp_path):
     write_tlog(path, items, [])
     with pytest.raises(CalibrationError, match="quiet.tlog: no MISSION_ITEM_REACHED"):
         read_tlog(path)
+
+
+def test_take_off_is_timed_across_a_delay_without_its_own_completion(tmp_path):
+    """LAND -> NAV_DELAY -> TAKEOFF with no MISSION_ITEM_REACHED for the delay: the known delay is subtracted."""
+    truth = true_model()
+    path, items, events = synthetic_flight(tmp_path, truth, speed=8.0, noise_s=0.0)
+    delays = {seq for seq, it in enumerate(items) if it[0] == mav.MAV_CMD_NAV_DELAY}
+    write_tlog(path, items, [e for e in events if e[1] not in delays])
+    res = calibrate_tlog(path)
+    takeoffs = [s for s in res.segments if s.kind == "takeoff"]
+    assert len(takeoffs) == 2 and all(s.hold_s == 20.0 for s in takeoffs)
+    assert res.model.takeoff_const_s == pytest.approx(truth.takeoff_const_s, abs=0.01)

@@ -88,6 +88,8 @@ class Segment:
 
     ``kind``: "takeoff", "leg", "takeoff_leg" (PX4: airborne from NAV_DELAY to a waypoint),
     "land" or "rtl". ``start``/``end``: "stop" or a turn angle in degrees (legs only).
+    ``hold_s``: known time inside the segment (a waypoint's hold, or a NAV_DELAY whose own
+    completion the log does not hold).
     """
 
     kind: str
@@ -296,12 +298,20 @@ def mission_segments(
     segs: list[Segment] = []
     for (t0, a), (t1, b) in zip(log.events, log.events[1:]):
         ia, ib = by_seq.get(a), by_seq.get(b)
-        if ia is None or ib is None or _next_nav(by_seq, a) != b:
+        if ia is None or ib is None:
+            continue
+        nxt = _next_nav(by_seq, a)
+        delay = 0.0
+        if nxt != b and ia.command == CMD_LAND and nxt is not None and by_seq[nxt].command == CMD_DELAY \
+                and _next_nav(by_seq, nxt) == b:
+            # LAND -> NAV_DELAY -> b with no completion logged for the delay: its time is known.
+            delay = max(by_seq[nxt].param1, 0.0)
+        elif nxt != b:
             continue  # a missed event, or not consecutive in the mission
         dur = t1 - t0
         ground = ia.command in (CMD_LAND, CMD_DELAY)
         if ib.command == CMD_TAKEOFF and ground:
-            segs.append(Segment("takeoff", a, b, dur, alt_m=ib.z))
+            segs.append(Segment("takeoff", a, b, dur, alt_m=ib.z, hold_s=delay))
         elif ib.command == CMD_WAYPOINT and ia.command in (CMD_TAKEOFF, CMD_WAYPOINT):
             v = speed_at(b)
             d = float(np.linalg.norm(xy(ib) - xy(ia)))
@@ -316,7 +326,7 @@ def mission_segments(
             v = speed_at(b)
             d = float(np.linalg.norm(xy(ib)))
             end = turn_at(None, ib, _next_nav(by_seq, b))
-            segs.append(Segment("takeoff_leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, end=end))
+            segs.append(Segment("takeoff_leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, end=end, hold_s=delay))
         elif ib.command == CMD_LAND and ia.command == CMD_WAYPOINT:
             d = float(np.linalg.norm(xy(ib) - xy(ia))) if not (ib.lat == 0 and ib.lon == 0) else 0.0
             segs.append(Segment("land", a, b, dur, dist_m=d, speed_mps=speed_at(b), alt_m=ia.z, hold_s=ia.param1))
@@ -396,11 +406,11 @@ def predict(model: CopterTiming, seg: Segment) -> float:
         return model.stop_overhead(v) / 2 if c == "stop" else float(model.turn_overhead(c, v)) / 2
 
     if seg.kind == "takeoff":
-        return model.takeoff_time(seg.alt_m)
+        return model.takeoff_time(seg.alt_m) + seg.hold_s
     if seg.kind == "leg":
         return seg.dist_m / model.v_eff(v) + end(seg.start) + end(seg.end) + seg.hold_s
     if seg.kind == "takeoff_leg":
-        return model.takeoff_time(seg.alt_m) + seg.dist_m / model.v_eff(v) + end("stop") + end(seg.end)
+        return model.takeoff_time(seg.alt_m) + seg.dist_m / model.v_eff(v) + end("stop") + end(seg.end) + seg.hold_s
     if seg.kind == "land":
         return model.land_time(seg.alt_m, seg.dist_m, v) + seg.hold_s
     if seg.kind == "rtl":
@@ -458,13 +468,14 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
 
         if s.kind == "takeoff":
             add_takeoff(s.alt_m)
+            known += s.hold_s
         elif s.kind == "leg":
             known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
             add_end(s.start)
             add_end(s.end)
         elif s.kind == "takeoff_leg":
             add_takeoff(s.alt_m)
-            known += s.dist_m / prior.v_eff(s.speed_mps)
+            known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
             add_end("stop")
             add_end(s.end)
         elif s.kind == "land":
