@@ -53,7 +53,9 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--outdir", default="uavplan-demo", metavar="DIR", help="output folder (default ./uavplan-demo)")
     p.add_argument("--settings", choices=tuple(SETTINGS), default="paper",
                    help="planner settings: paper (pop 1000, 100 generations; default) or light (pop 300, 60)")
-    p.add_argument("--workers", type=int, default=None, help="planner processes (default: all cores)")
+    p.add_argument("--pop-size", type=int, default=None, help="override the ACIGA population of --settings")
+    p.add_argument("--generations", type=int, default=None, help="override the ACIGA generations of --settings")
+    p.add_argument("--workers", type=int, default=None, help="planner processes (0 = all cores, 1 = none; default all cores)")
     add_json(p)
     add_quiet(p)
 
@@ -61,6 +63,21 @@ def add_arguments(p) -> None:
 def bundled_missions_dir() -> Path:
     """The repository's missions/ folder (uavplan/cli/cmd_demo.py -> ../../missions)."""
     return Path(__file__).resolve().parents[2] / "missions"
+
+
+def planner_overrides(args) -> dict:
+    """[planner] changes from --settings, --pop-size, --generations, --workers; checked before any work."""
+    from uavplan.scenario import PlannerParams
+
+    out = dict(SETTINGS[args.settings])
+    for key in ("pop_size", "generations", "workers"):
+        if getattr(args, key) is not None:
+            out[key] = getattr(args, key)
+    try:
+        PlannerParams(**out)
+    except ValueError as exc:
+        raise UavplanError(f"command line: {exc}") from None
+    return out
 
 
 def _prepare_outdir(outdir: Path) -> None:
@@ -122,14 +139,13 @@ def run(args) -> int:
     t_all = time.perf_counter()
     outdir = Path(args.outdir)
     _prepare_outdir(outdir)
-    if args.workers is not None and args.workers < 0:
-        raise UavplanError(f"--workers must be >= 0 (0 = all cores), got {args.workers}")
     src = bundled_missions_dir() / DEMO_SCENARIO
     if not src.is_file():
         raise UavplanError(
             f"the bundled scenario {src} is not there: `uavplan demo` runs from a source checkout "
             "(git clone; pip install -e .). Otherwise plan your own: uavplan plan SCENARIO.toml -o out/"
         )
+    overrides = planner_overrides(args)
     timings: dict[str, float] = {}
     say = (lambda s: None) if (args.quiet or args.json) else (lambda s: sys.stderr.write(s + "\n"))
 
@@ -141,7 +157,6 @@ def run(args) -> int:
         shutil.copyfile(src, scen_copy)
         scen = load_scenario(scen_copy)
     print_warnings(caught, args.quiet or args.json)
-    overrides = SETTINGS[args.settings]
     if overrides:
         scen = scen.replace(planner=replace(scen.planner, **overrides))
     pl = scen.planner
@@ -152,7 +167,7 @@ def run(args) -> int:
     t = time.perf_counter()
     bar = ProgressBar("planning", args.quiet or args.json)
     try:
-        plan = balance(scen, workers=args.workers, progress=bar if bar.enabled else None)
+        plan = balance(scen, progress=bar if bar.enabled else None)
     finally:
         bar.close()
     plan_path = save_plan(plan, outdir / "plan.json")
