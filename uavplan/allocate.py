@@ -50,7 +50,7 @@ KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest 
 LLOYD_MAX_ITER = 100
 IMPROVE_TOL = 1e-9
 OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
-RECLUSTER = "lloyd"
+RECLUSTER = "step"
 TRANSFER_PAIRS = 3  # cluster pairs a transfer round tries, largest difficulty gap first  # a transfer must lower the maximum deviation by more than this
 
 Progress = Callable[[int, int], None]
@@ -399,35 +399,46 @@ class _Search:
         new[pick] = receiver
         return new
 
-    def _candidates(self, alloc: _Alloc, hard: int, easy: int) -> list[np.ndarray]:
-        """Moves between two clusters: both directions (SPEC §8 fix), ``transfer_nodes`` nodes and 1."""
+    def _candidates(self, alloc: _Alloc, hard: int, easy: int, size: int) -> list[np.ndarray]:
+        """Moves of ``size`` nodes between two clusters, both directions (SPEC §8 fix)."""
         out: list[np.ndarray] = []
         for donor, receiver in ((hard, easy), (easy, hard)):
-            for size in dict.fromkeys((self.pl.transfer_nodes, 1)):
-                lab = self._move(alloc, donor, receiver, size)
-                if lab is not None and not any(np.array_equal(lab, c) for c in out):
-                    out.append(lab)
+            lab = self._move(alloc, donor, receiver, size)
+            if lab is not None and not any(np.array_equal(lab, c) for c in out):
+                out.append(lab)
         return out
+
+    def _pairs(self, alloc: _Alloc) -> list[tuple[int, int]]:
+        """(hard, easy) cluster pairs to try, best first: infeasible or high-C UAVs with feasible low-C ones."""
+        C = np.where(np.isfinite(alloc.C), alloc.C, np.finfo(float).max)
+        feas = alloc.feasible
+        hard = sorted(range(self.N), key=lambda c: (bool(feas[c]), -C[c], c))
+        easy = sorted(range(self.N), key=lambda c: (not feas[c], C[c], c))
+        pairs = [(h, e) for i, h in enumerate(hard[:TRANSFER_PAIRS]) for e in easy[: TRANSFER_PAIRS - i] if h != e]
+        return sorted(pairs, key=lambda he: (hard.index(he[0]) + easy.index(he[1]), hard.index(he[0])))[:TRANSFER_PAIRS]
 
     def transfer(self, alloc: _Alloc) -> _Alloc:
         """SPEC §8 step 3: ``max_iter2`` rounds of moves between the hardest and the easiest cluster.
 
-        A move is kept only when it lowers the maximum deviation and no feasible UAV becomes
-        infeasible. When no move between the hardest and the easiest cluster qualifies, the round
-        tries the next pairs by difficulty gap (hardest with the second easiest, second hardest
-        with the easiest), up to ``TRANSFER_PAIRS`` pairs; a round with no kept move ends the phase.
+        A move is kept only when no feasible UAV becomes infeasible and it lowers the maximum
+        deviation (or, our addition, leaves fewer UAVs missing periods: meeting every period
+        comes first, SPEC §8). The hardest cluster is the one missing periods, if any, else the
+        one with the highest C; the easiest the feasible one with the lowest C. Each batch (planned in parallel) is one pair and one move size, both
+        directions: first ``transfer_nodes`` nodes, then a single node. When no move between the
+        hardest and the easiest cluster qualifies, the round tries the next pairs by difficulty
+        gap (hardest with the second easiest, second hardest with the easiest), up to
+        ``TRANSFER_PAIRS`` pairs; a round with no kept move ends the phase.
         """
         for _ in range(self.pl.max_iter2):
-            C = np.where(np.isfinite(alloc.C), alloc.C, np.finfo(float).max)
-            pairs = sorted(
-                ((a, b) for a in range(self.N) for b in range(self.N) if C[a] > C[b] or (C[a] == C[b] and a < b)),
-                key=lambda ab: (-(C[ab[0]] - C[ab[1]]), ab),
-            )[:TRANSFER_PAIRS]
+            pairs = self._pairs(alloc)
             self.iteration += 1
             self.stats["transfer_rounds"] += 1
             kept = None
-            for hard, easy in pairs:
-                cands = self._candidates(alloc, hard, easy)
+            tried: list[np.ndarray] = []
+            batches = [(h, e, size) for h, e in pairs for size in dict.fromkeys((self.pl.transfer_nodes, 1))]
+            for hard, easy, size in batches:
+                cands = [c for c in self._candidates(alloc, hard, easy, size) if not any(np.array_equal(c, t) for t in tried)]
+                tried += cands
                 if not cands:
                     continue
                 # Plan every candidate's clusters in one parallel batch.
@@ -435,9 +446,10 @@ class _Search:
                 for lab in cands:
                     cand = self.evaluate(lab)  # cached now
                     self.consider(cand)
-                    if not cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
-                        continue
                     if (alloc.feasible & ~cand.feasible).any():  # a feasible UAV would become infeasible
+                        continue
+                    fewer_late = int((~cand.feasible).sum()) < int((~alloc.feasible).sum())
+                    if not (fewer_late or cand.max_deviation < alloc.max_deviation - IMPROVE_TOL):
                         continue
                     if kept is None or cand.key < kept.key:
                         kept = cand

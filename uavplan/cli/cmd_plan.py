@@ -121,7 +121,8 @@ def worst_revisit(u, scen) -> tuple[int, float, float]:
     return best
 
 
-def print_table(plan, scen, out=sys.stdout) -> None:
+def print_table(plan, scen, out=None) -> None:
+    out = out or sys.stdout
     rows = [("UAV", "nodes", "S (s)", "C", "worst revisit / period", "feasible")]
     for u in plan.uavs:
         nid, R, T = worst_revisit(u, scen)
@@ -138,8 +139,9 @@ def print_table(plan, scen, out=sys.stdout) -> None:
     )
 
 
-def print_verdict(plan, out=sys.stdout, err=sys.stderr) -> None:
+def print_verdict(plan, out=None, err=None) -> None:
     """Whether every period is met; if not, per failing UAV: how many nodes, which, the worst overrun."""
+    out, err = out or sys.stdout, err or sys.stderr
     if plan.feasible:
         out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
         return

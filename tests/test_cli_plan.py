@@ -1,0 +1,185 @@
+"""`uavplan plan` and `uavplan replan`: files written, output, exit codes, bad input writes nothing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from uavplan.cli import main
+from uavplan.plan import load_plan
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+P43 = str(MISSIONS / "paper-43.toml")
+TINY = str(MISSIONS / "tiny.toml")
+# Real ACIGA, tiny settings: the CLI path end to end in well under a second per plan.
+FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
+TOP_KEYS = {"scenario", "seed", "algorithm", "uavs", "max_deviation", "max_difficulty", "feasible", "history", "runtime_s", "failures"}
+UAV_KEYS = {"id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty", "max_revisit_s", "waiting_factors", "feasible"}
+
+
+def plan_json(capsys, argv):
+    rc = main(argv + ["--json"])
+    return rc, json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    """One 3-UAV plan of paper-43 written with mission files (shared by several tests)."""
+    out = tmp_path_factory.mktemp("plan43")
+    rc = main(["plan", P43, "-o", str(out), "--quiet"] + FAST)
+    return rc, out
+
+
+def test_plan_writes_plan_json_and_missions_for_both_firmwares(planned):
+    """plan.json plus each UAV's .plan/.waypoints for px4 and ardupilot and the manifests are written."""
+    rc, out = planned
+    names = {p.name for p in out.iterdir()}
+    assert "plan.json" in names and {"missions-px4.json", "missions-ardupilot.json"} <= names
+    for n in (1, 2, 3):
+        assert {f"uav{n}-px4.plan", f"uav{n}-ardupilot.waypoints"} <= names
+    plan, _ = load_plan(out / "plan.json")
+    assert rc == (0 if plan.feasible else 1)
+    assert len(plan.uavs) == 3 and plan.algorithm == "improved-kmeans+aciga"
+
+
+def test_plan_json_has_the_issue_keys(planned):
+    """plan.json has the documented top-level and per-UAV keys; ids are 1..N."""
+    _, out = planned
+    d = json.loads((out / "plan.json").read_text())
+    assert TOP_KEYS <= set(d) and {"name", "sha256"} <= set(d["scenario"])
+    assert [u["id"] for u in d["uavs"]] == [1, 2, 3]
+    for u in d["uavs"]:
+        assert UAV_KEYS <= set(u)
+        assert set(u["max_revisit_s"]) == {str(n) for n in u["nodes"]}
+    assert len(d["history"]) >= 1 and d["max_deviation"] is None or d["max_deviation"] >= 0
+
+
+def test_table_shows_each_uav_and_the_max_deviation(tmp_path, capsys):
+    """The text output has one row per UAV (nodes, S, C, worst revisit vs period, feasible) and the deviation."""
+    rc = main(["plan", P43, "-o", str(tmp_path), "--uavs", "6", "--no-export"] + FAST)
+    out, err = capsys.readouterr()
+    assert "worst revisit / period" in out and "max deviation C_max - C_min" in out and "C_max =" in out
+    assert len([ln for ln in out.splitlines() if ln.strip()[:1].isdigit() and "node" in ln]) == 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]
+    if rc == 1:
+        assert "infeasible: UAV(s)" in err and "over by" in err
+    else:
+        assert rc == 0 and "every period is met by 6 UAV(s)" in out
+
+
+def test_json_output_matches_the_file_and_the_allocator_flag(tmp_path, capsys):
+    """--json prints the plan.json object; --allocator kmeans is the ordinary baseline."""
+    rc, d = plan_json(capsys, ["plan", P43, "-o", str(tmp_path), "--allocator", "kmeans", "--seed", "3", "--no-export"] + FAST)
+    on_disk = json.loads((tmp_path / "plan.json").read_text())
+    assert d["algorithm"] == on_disk["algorithm"] == "kmeans+aciga"
+    assert d["seed"] == 3 and d["uavs"] == on_disk["uavs"] and len(d["history"]) == 1
+    assert rc == (0 if d["feasible"] else 1)
+
+
+def test_same_plan_for_one_or_two_workers(tmp_path, capsys):
+    """--workers 1 and --workers 2 write the same UAVs and history."""
+    base = ["plan", P43, "--no-export", "--pop-size", "12", "--generations", "2"]
+    _, a = plan_json(capsys, base + ["-o", str(tmp_path / "a"), "--workers", "1"])
+    _, b = plan_json(capsys, base + ["-o", str(tmp_path / "b"), "--workers", "2"])
+    assert a["uavs"] == b["uavs"] and a["history"] == b["history"]
+
+
+def test_infeasible_plan_exits_1_and_lists_the_failures(tmp_path, capsys):
+    """Ordinary K-means on paper-43 overloads a UAV: exit 1, the plan is still written, failures on stderr."""
+    rc = main(["plan", P43, "-o", str(tmp_path), "--allocator", "kmeans", "--no-export"] + FAST)
+    _, err = capsys.readouterr()
+    d = json.loads((tmp_path / "plan.json").read_text())
+    assert rc == 1 and d["feasible"] is False and d["failures"]
+    assert "infeasible: UAV(s)" in err and "longest revisit" in err
+
+
+def test_uavs_auto_reports_the_smallest_fleet(tmp_path, capsys):
+    """--uavs auto on tiny.toml: one UAV is enough, and the output says so."""
+    rc = main(["plan", TINY, "-o", str(tmp_path), "--uavs", "auto", "--no-export"] + FAST)
+    out = capsys.readouterr().out
+    assert rc == 0 and "smallest feasible fleet: 1 UAV(s)" in out
+    d = json.loads((tmp_path / "plan.json").read_text())
+    assert len(d["uavs"]) == 1 and d["allocator"]["fleet_search"]["found"] is True
+
+
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (["--uavs", "0"], "--uavs must be >= 1"),
+        (["--uavs", "three"], "whole number or 'auto'"),
+        (["--uavs", "50"], "more UAVs (50) than nodes"),
+        (["--uavs", "1"], "steps = 30 is too small"),
+        (["--firmware", "inav"], "firmware must be px4, ardupilot or both"),
+        (["--seed", "-1"], "--seed must be >= 0"),
+        (["--pop-size", "2"], "pop_size must be >= 4"),
+    ],
+)
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, needle):
+    """Bad options: `error: …` naming the problem, exit 2, and the output folder stays untouched."""
+    out = tmp_path / "out"
+    rc = main(["plan", P43, "-o", str(out)] + FAST + extra)
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in err and err.startswith("error: ")
+    assert not out.exists()
+
+
+def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
+    """A missing scenario file and an -o that is a file are input errors (exit 2)."""
+    assert main(["plan", str(tmp_path / "nope.toml"), "-o", str(tmp_path / "o")]) == 2
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["plan", P43, "-o", str(f)] + FAST) == 2
+    err = capsys.readouterr().err
+    assert "no such file" in err and "is not a folder" in err
+
+
+# --------------------------------------------------------------------------- replan
+
+
+def test_replan_after_losing_uav_2(planned, tmp_path, capsys):
+    """replan --lost 2: UAVs 1 and 3 carry all nodes, their files are written, the verdict is stated."""
+    _, src = planned
+    rc = main(["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path)] + FAST)
+    out, err = capsys.readouterr()
+    d = json.loads((tmp_path / "plan.json").read_text())
+    assert [u["id"] for u in d["uavs"]] == [1, 3]
+    assert sorted(n for u in d["uavs"] for n in u["nodes"]) == list(range(1, 44))
+    assert d["allocator"]["replan"]["lost"] == [2]
+    assert "lost UAV(s) 2; survivors 1, 3" in out
+    assert ("every period can still be met" in out) if rc == 0 else ("cannot meet every period" in err and rc == 1)
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"uav1-px4.plan", "uav3-ardupilot.plan"} <= names and "uav2-px4.plan" not in names
+
+
+def test_replan_json(planned, tmp_path, capsys):
+    """replan --json prints the new plan with the replan record."""
+    _, src = planned
+    rc, d = plan_json(capsys, ["replan", str(src / "plan.json"), "--lost", "3", "-o", str(tmp_path), "--no-export"] + FAST)
+    assert [u["id"] for u in d["uavs"]] == [1, 2]
+    assert d["allocator"]["replan"]["survivors"] == [1, 2] and rc == (0 if d["feasible"] else 1)
+    src_uav3 = json.loads((src / "plan.json").read_text())["uavs"][2]["nodes"]
+    assert set(d["allocator"]["replan"]["lost_nodes_to"]) == {str(n) for n in src_uav3}
+
+
+@pytest.mark.parametrize(
+    "lost,needle",
+    [("7", "has no UAV 7"), ("x", "is not a UAV id"), ("0", "start at 1"), ("1,2,3", "every UAV of the plan is lost"),
+     ("1,3", "cannot carry 43 nodes")],
+)
+def test_replan_bad_lost_writes_nothing(planned, tmp_path, capsys, lost, needle):
+    """Unknown, malformed or all-lost --lost: an error naming it, nothing written."""
+    _, src = planned
+    out = tmp_path / "o"
+    rc = main(["replan", str(src / "plan.json"), "--lost", lost, "-o", str(out)] + FAST)
+    err = capsys.readouterr().err
+    assert rc in (1, 2) and needle in err and not out.exists()
+
+
+def test_replan_refuses_a_plan_that_is_not_a_plan(tmp_path, capsys):
+    """A file that is not plan.json is bad input."""
+    bad = tmp_path / "plan.json"
+    bad.write_text("{}")
+    assert main(["replan", str(bad), "--lost", "1", "-o", str(tmp_path / "o")]) == 2
+    assert "not a uavplan plan.json" in capsys.readouterr().err
