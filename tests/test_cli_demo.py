@@ -1,0 +1,121 @@
+"""`uavplan demo`: the whole workflow on the bundled mission, its files, summary and exit codes (small settings)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import shutil
+
+import pytest
+
+from uavplan.cli import main
+
+SMALL = ["--pop-size", "40", "--generations", "10", "--workers", "1"]
+
+
+def run_cli(*args) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:
+            code = exc.code
+    assert "Traceback" not in err.getvalue()
+    return code, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """One demo run with no -o, from an empty working folder: (folder, exit code, stdout, stderr)."""
+    cwd = tmp_path_factory.mktemp("demo")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(cwd)
+        code, out, err = run_cli("demo", *SMALL)
+    return cwd / "uavplan-demo", code, out, err
+
+
+def test_demo_writes_everything_into_the_default_folder(demo):
+    """With no -o the demo writes ./uavplan-demo: scenario, plan, both firmwares' missions, report, simulation, plots."""
+    d, _, out, _ = demo
+    names = {p.name for p in d.iterdir()}
+    assert {"paper-43.toml", "plan.json", "missions", "report.md", "simulation.json", "plots", "summary.json"} <= names
+    missions = {p.name for p in (d / "missions").iterdir()}
+    for n in (1, 2, 3):
+        for fw in ("px4", "ardupilot"):
+            assert {f"uav{n}-{fw}.plan", f"uav{n}-{fw}.waypoints"} <= missions
+    assert {"fleet.geojson", "fleet.kml", "missions-px4.json", "missions-ardupilot.json"} <= missions
+    assert sorted(p.name for p in (d / "plots").iterdir()) == ["allocation.png", "history.png", "revisits.png", "timelines.png"]
+    assert not [p for p in d.rglob("*") if p.name.endswith(".tmp")]
+    assert "uavplan-demo" in out and "report.md" in out
+
+
+def test_demo_uploads_and_verifies_every_mission(demo):
+    """Every UAV's mission, for both firmwares, is uploaded to its mock autopilot and verified by download."""
+    d, _, out, _ = demo
+    s = json.loads((d / "summary.json").read_text())
+    assert [(u["firmware"], u["uav"]) for u in s["uploads"]] == [(fw, n) for fw in ("px4", "ardupilot") for n in (1, 2, 3)]
+    assert all(u["verified"] for u in s["uploads"]) and s["all_verified"]
+    assert out.count("verified") >= 6
+
+
+def test_demo_exit_code_follows_verification_and_feasibility(demo):
+    """Exit 0 exactly when every mission verified and the plan is feasible, else 1; the summary says which."""
+    d, code, out, _ = demo
+    s = json.loads((d / "summary.json").read_text())
+    plan = json.loads((d / "plan.json").read_text())
+    assert s["feasible"] == plan["feasible"]
+    assert s["ok"] == (s["all_verified"] and s["feasible"] and s["simulation"]["violations"] == 0)
+    assert code == (0 if s["ok"] else 1)
+    assert out.strip().splitlines()[-1].startswith("ok:" if s["ok"] else "FAILED:")
+
+
+def test_demo_folder_is_self_contained(demo, tmp_path):
+    """The demo folder can be moved: its plan.json still loads against the scenario copy beside it."""
+    d = demo[0]
+    moved = tmp_path / "elsewhere"
+    shutil.copytree(d, moved)
+    code, out, _ = run_cli("simulate", moved / "plan.json", "--cycles", "3", "--json")
+    assert code in (0, 1) and json.loads(out)["cycles"] == 3
+    sim = json.loads((d / "simulation.json").read_text())
+    assert sim["cycles"] == 20
+
+
+def test_demo_json_and_quiet(tmp_path):
+    """--json prints the summary object (timings, files); --quiet prints one line."""
+    code, out, err = run_cli("demo", "-o", tmp_path / "j", "--json", *SMALL)
+    s = json.loads(out)
+    assert code == (0 if s["ok"] else 1) and err == ""
+    assert {"plan_s", "upload_s", "total_s"} <= set(s["timings_s"])
+    assert s["planner"]["pop_size"] == 40
+    code, out, _ = run_cli("demo", "-o", tmp_path / "q", "--quiet", *SMALL)
+    assert len(out.strip().splitlines()) == 1
+
+
+def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch):
+    """A mock that answers an item with an error: the demo names the UAV, says FAILED and exits 1."""
+    import uavplan.link.mock as mock
+
+    class Faulty(mock.MockAutopilot):
+        def __init__(self, *a, **kw):
+            if kw.get("sysid") == 2 and kw.get("firmware") == "px4":
+                kw["failures"] = (mock.Failure(mock.FailureMode.ERROR_ACK, times=-1, at_item=2),)
+            super().__init__(*a, **kw)
+
+    monkeypatch.setattr(mock, "MockAutopilot", Faulty)
+    code, out, _ = run_cli("demo", "-o", tmp_path / "f", *SMALL)
+    assert code == 1
+    s = json.loads((tmp_path / "f" / "summary.json").read_text())
+    bad = [u for u in s["uploads"] if not u["verified"]]
+    assert [(u["firmware"], u["uav"]) for u in bad] == [("px4", 2)] and bad[0]["error"]
+    assert "FAILED" in out
+
+
+def test_demo_without_bundled_missions_is_a_clear_error(tmp_path, monkeypatch):
+    """When missions/ is not there (an installed wheel), exit 2 with a message saying why, and write nothing."""
+    from uavplan.cli import cmd_demo
+
+    monkeypatch.setattr(cmd_demo, "bundled_missions_dir", lambda: tmp_path / "no-missions")
+    code, out, err = run_cli("demo", "-o", tmp_path / "out", *SMALL)
+    assert code == 2 and "paper-43.toml" in err and "source checkout" in err
+    assert not (tmp_path / "out").exists()
