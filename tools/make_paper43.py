@@ -1,8 +1,11 @@
 """Regenerate missions/paper-43.toml, and the recipe for more instances like it.
 
-43 nodes, periods 1300–1500 s, in three groups of unequal size and density around the base, so
-that ordinary K-means (which splits by position only) hands one UAV far more work than the
-others and part of it misses its periods, as in the paper's Figure 8.
+43 nodes, periods 1300–1500 s, in three groups of unequal size (8, 12 and 23 nodes) that lie
+round the base and touch one another, so that ordinary K-means (which splits by position only)
+hands the 23-node group to one UAV, which then misses part of its periods (the paper's
+Figure 8), while moving the groups' borders (improved K-means) can give every UAV a feasible,
+balanced share. Groups: (count, bearing from east in degrees, distance from the base in
+metres, spread in metres); positions are normal round each group's centre.
 
     .venv/bin/python tools/make_paper43.py > missions/paper-43.toml
     .venv/bin/python tools/make_paper43.py --seed 7   # another instance of the same recipe
@@ -14,19 +17,23 @@ import argparse
 
 import numpy as np
 
-# (count, centre x/y metres, spread metres)
-GROUPS = ((8, (-1900.0, 300.0), 450.0), (12, (1200.0, 1900.0), 550.0), (23, (1700.0, -1500.0), 700.0))
+# (count, bearing deg, distance m, spread m)
+GROUPS = ((8, 160.0, 1200.0, 430.0), (12, 70.0, 1300.0, 470.0), (23, -40.0, 1450.0, 640.0))
+MIN_FROM_BASE_M = 300.0
+MIN_APART_M = 120.0
 
 
 def paper43_nodes(seed: int) -> list[tuple[int, float, float, int]]:
     """(id, x_m, y_m, period_s) for the recipe's 43 nodes, drawn with ``seed``."""
     rng = np.random.default_rng(seed)
     pts = []
-    for count, (cx, cy), spread in GROUPS:
+    for count, bearing, dist, spread in GROUPS:
+        a = np.deg2rad(bearing)
+        centre = np.array([dist * np.cos(a), dist * np.sin(a)])
         for _ in range(count):
             while True:
-                p = rng.normal([cx, cy], spread)
-                if np.hypot(*p) > 300 and all(np.hypot(*(p - q)) > 120 for q in pts):
+                p = rng.normal(centre, spread)
+                if np.hypot(*p) > MIN_FROM_BASE_M and all(np.hypot(*(p - q)) > MIN_APART_M for q in pts):
                     break
             pts.append(p)
     periods = rng.choice(np.arange(1300, 1501, 50), size=len(pts))
@@ -36,7 +43,7 @@ def paper43_nodes(seed: int) -> list[tuple[int, float, float, int]]:
 def render(seed: int) -> str:
     out = [
         f"# 43 nodes, 3 UAVs, K = 30 (the paper's §5.2 setting), recipe tools/make_paper43.py seed {seed}.",
-        "# Three groups of 8, 12 and 23 nodes: ordinary K-means overloads one UAV.",
+        "# Three touching groups of 8, 12 and 23 nodes: ordinary K-means overloads one UAV.",
         "# Base: Canberra Model Aircraft Club field (the ArduPilot SITL default home).",
         f'name = "paper-43{"" if seed == 43 else f"-s{seed}"}"',
         "",
