@@ -60,8 +60,19 @@ class RouteProblem:
         return len(self.node_ids)
 
     @classmethod
-    def from_scenario(cls, scen, node_ids: Sequence[int] | None = None, steps: int | None = None, objective: str | None = None) -> "RouteProblem":
-        """The problem of one UAV flying ``node_ids`` (default: all nodes) of a ``Scenario``."""
+    def from_scenario(
+        cls,
+        scen,
+        node_ids: Sequence[int] | None = None,
+        steps: int | None = None,
+        objective: str | None = None,
+        uav_id: int | None = None,
+    ) -> "RouteProblem":
+        """The problem of one UAV flying ``node_ids`` (default: all nodes) of a ``Scenario``.
+
+        ``uav_id`` (1-based) times the flight at that UAV's cruise altitude (UAVs sharing a base
+        are stacked by ``altitude_step_m``); without it, at the fleet's ``altitude_m``.
+        """
         ids = tuple(scen.node_ids if node_ids is None else node_ids)
         pos = scen.positions_xy(ids)
         fl, pl = scen.fleet, scen.planner
@@ -72,7 +83,7 @@ class RouteProblem:
             steps=fl.steps if steps is None else steps,
             speed_mps=fl.speed_mps,
             swap_s=fl.swap_s,
-            timing=scen.timing.bind(pos, fl.speed_mps, fl.altitude_m),
+            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id)),
             beta=pl.beta,
             gamma1=pl.gamma1,
             gamma2=pl.gamma2,

@@ -186,8 +186,7 @@ def degE7(deg: float) -> float:
 
 def cruise_altitude_m(scenario, uav_id: int, altitude_step_m: float | None = None) -> float:
     """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step."""
-    step = scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m
-    return float(scenario.fleet.altitude_m) + (uav_id - 1) * float(step)
+    return scenario.fleet.cruise_altitude_m(uav_id, altitude_step_m)
 
 
 def _finite(name: str, value: float, *, positive: bool = False, where: str) -> float:

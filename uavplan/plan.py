@@ -158,7 +158,7 @@ def build_plan(
             if nid in seen:
                 raise PlanError(f"node {nid} is assigned to UAV {seen[nid]} and UAV {n}")
             seen[nid] = n
-        problem = RouteProblem.from_scenario(scen, tuple(nodes), steps=K)
+        problem = RouteProblem.from_scenario(scen, tuple(nodes), steps=K, uav_id=n)
         path = problem.path_from_route(route)
         try:
             check_path(problem, path)

@@ -88,6 +88,13 @@ class Fleet:
         if not self.altitude_step_m >= 0:
             raise ValueError(f"fleet: altitude_step_m must be >= 0, got {self.altitude_step_m}")
 
+    def cruise_altitude_m(self, uav_id: int | None = None, altitude_step_m: float | None = None) -> float:
+        """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step (1-based ids)."""
+        if uav_id is None:
+            return float(self.altitude_m)
+        step = self.altitude_step_m if altitude_step_m is None else altitude_step_m
+        return float(self.altitude_m) + (uav_id - 1) * float(step)
+
 
 @dataclass(frozen=True)
 class PlannerParams:
@@ -517,10 +524,7 @@ def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
     """
     pos = scen.positions_xy()
     bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m)
-    m = len(scen.nodes)
-    paths = np.zeros((m, 3), dtype=np.int64)
-    paths[:, 1] = np.arange(1, m + 1)
-    need = bound.step_times(paths).sum(axis=1) + scen.fleet.swap_s
+    need = np.asarray(bound.round_trip_lower_bound_s(), dtype=float) + scen.fleet.swap_s
     return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
 
 

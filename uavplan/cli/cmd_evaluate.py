@@ -9,6 +9,7 @@ from uavplan.cli._common import add_json, collect_warnings, print_json, print_wa
 from uavplan.errors import RouteError, ScenarioError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.scenario import load_scenario
+from uavplan.timing import summarize
 
 NAME = "evaluate"
 ORDER = 20
@@ -120,6 +121,6 @@ def run(args) -> int:
         print_json(eval_json(problem, ev))
     else:
         print_warnings(caught)
-        sys.stdout.write(f"scenario {scen.name!r}, timing model {scen.timing.describe().get('model', '?')}\n")
+        sys.stdout.write(f"scenario {scen.name!r}\ntiming       {summarize(scen.timing.describe())}\n")
         sys.stdout.write(eval_table(problem, ev))
     return 0

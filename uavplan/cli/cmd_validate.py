@@ -7,6 +7,7 @@ import sys
 
 from uavplan.cli._common import add_json, collect_warnings, print_json, print_warnings
 from uavplan.scenario import load_scenario
+from uavplan.timing import summarize
 
 NAME = "validate"
 ORDER = 10
@@ -74,7 +75,7 @@ def run(args) -> int:
         f"  nodes     {s['nodes']} at {s['node_distance_m']['min']:.0f}-{s['node_distance_m']['max']:.0f} m from the base, "
         f"periods {s['period_s']['min']:g}-{s['period_s']['max']:g} s\n"
     )
-    out.write(f"  timing    {s['timing'].get('model', '?')}\n")
+    out.write(f"  timing    {summarize(s['timing'])}\n")
     per_uav = math.ceil(s["nodes"] / f["uavs"])
     out.write(f"  share     up to {per_uav} node(s) per UAV of {f['steps'] - 2} interior steps\n")
     return 0
