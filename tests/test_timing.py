@@ -132,7 +132,7 @@ def test_turn_angle_convention():
 
 
 def test_unservable_bound_is_out_back_and_swap_under_copter_timing():
-    """unservable_nodes sums the copter model's [0, j, 0]: take-off, a_ss leg, the landing, the swap."""
+    """unservable_nodes uses the copter model's round-trip bound: take-off, out, landing from the node, the swap."""
     data = {
         "base": {"lat": -35.363261, "lon": 149.165230},
         "fleet": {"uavs": 1, "speed_mps": 10.0, "swap_s": 30.0, "steps": 3, "altitude_m": 40.0},
@@ -145,9 +145,15 @@ def test_unservable_bound_is_out_back_and_swap_under_copter_timing():
     expect_out = 19.95 + 300.0 + 7.34
     expect_back = 300.0 + 7.34 + 30.0 / 1.5 + 10.0 / 0.5 + 4.3
     assert dt == pytest.approx([expect_out, expect_back], abs=1e-9)
+    # The bound is the first arrival plus the landing from the node (a turn, not a stop, may
+    # precede the node in a longer loop): a_ss/2 less than the [0, j, 0] sum, plus the swap.
+    bound = bt.round_trip_lower_bound_s()[0]
+    assert bound == pytest.approx(dt.sum() - 7.34 / 2, abs=0.01)
     data["nodes"][0]["period_s"] = 700
-    with pytest.raises(ScenarioError, match="node 1 can never be served.*708.9 s"):
+    with pytest.raises(ScenarioError, match="node 1 can never be served.*705.4 s"):
         scenario_from_dict(data, where="x.toml")
+    data["nodes"][0]["period_s"] = 706
+    scenario_from_dict(data, where="x.toml")
 
 
 def test_t_is0_includes_take_off_and_never_exceeds_a_first_arrival():
