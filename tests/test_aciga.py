@@ -84,6 +84,18 @@ def test_ant_heuristic_prefers_near_long_waiting_nodes():
     assert (first == 1).mean() > 0.8
 
 
+def test_nearest_ants_are_valid_and_bounce_between_close_nodes():
+    """The distance-only ants (default's second half) are valid and use close pairs for extra steps."""
+    # Nodes 1 and 2 are 10 m apart, node 3 far: with 3 extra steps a nearest ant bounces 1-2.
+    prob = make_problem([[300, 0], [310, 0], [0, 2000]], [1e5] * 3, 8)
+    paths = aciga.ant_paths(prob, np.random.default_rng(20), 300, beta=4.0, heuristic="nearest")
+    assert is_valid_population(prob, paths).all()
+    bounces = ((paths[:, 1:-2] == 1) & (paths[:, 2:-1] == 2)) | ((paths[:, 1:-2] == 2) & (paths[:, 2:-1] == 1))
+    assert (bounces.sum(axis=1) >= 3).mean() > 0.8
+    with pytest.raises(ValueError):
+        aciga.ant_paths(prob, np.random.default_rng(0), 3, heuristic="psychic")
+
+
 def test_ant_paths_with_pheromone_matrix_follow_the_trail():
     """A strong trail towards node 2 from the base makes ants start there (α active with a matrix)."""
     prob = make_problem([[100, 0], [120, 10], [0, 300]], [1e4] * 3, 6)

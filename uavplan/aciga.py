@@ -9,10 +9,11 @@ Everything is vectorised over the population: the ants are built step by step fo
 at once, the mutations of all groups are index arithmetic on one (G, K) array, and each
 generation makes one ``evaluate_population`` call. No Python loop runs over individuals.
 
-``operators="paper"`` is exactly that algorithm. ``operators="default"`` adds two things the
-paper lacks (see ``solve``): a *reassign* mutation, which changes which node a repeated visit
-goes to (flip/swap/slide only reorder the steps, so the multiset of visits is otherwise frozen
-by the initial population), and a best-improvement local search on the final best path.
+``operators="paper"`` is exactly that algorithm. ``operators="default"`` adds what the paper
+lacks (details in ``solve``): *reassign* and *reinsert* mutations, which change which nodes are
+visited more than once (flip/swap/slide only reorder the steps, so the multiset of visits is
+otherwise frozen by the initial population); half of the ants guided by distance alone; island
+sub-populations; and a budgeted best-improvement local search on the islands' best paths.
 
 Durations come only from the problem's timing model through ``evaluate_population``; the ant
 heuristic alone uses the plain leg times distance / speed (a guide, not a figure reported).
@@ -142,11 +143,13 @@ def ant_paths(
         t_next = leg[cur][:, 1:]  # (n, m); +inf on the current node
         if heuristic == "aciga":
             eta = np.maximum(f, wait_floor_s) / t_next
+        elif heuristic == "nearest":
+            eta = 1.0 / t_next
         elif heuristic == "overdue":
             with np.errstate(invalid="ignore"):  # inf / inf on the current node, zeroed below
                 eta = (np.maximum(f + t_next, wait_floor_s) / period) / t_next
         else:
-            raise ValueError(f"ant_paths: heuristic must be 'aciga' or 'overdue', got {heuristic!r}")
+            raise ValueError(f"ant_paths: heuristic must be 'aciga', 'nearest' or 'overdue', got {heuristic!r}")
         w = eta**beta if beta != 1 else eta
         if use_tau:
             w = w * tau[cur][:, 1:] ** alpha
@@ -607,6 +610,8 @@ def solve(
     reassign_prob: float = 0.5,
     reinsert_prob: float = 0.5,
     guided: bool = True,
+    nearest_share: float = 0.5,
+    nearest_beta: float = 4.0,
     progress: Progress = None,
     **kw,
 ) -> Solution:
@@ -625,6 +630,11 @@ def solve(
     * the swap child is replaced with probability ``reassign_prob`` by a *reassign* child and
       the slide child with probability ``reinsert_prob`` by a *reinsert* child, which change
       which nodes are visited more than once;
+    * a share ``nearest_share`` (default 0.5) of the ants uses the classic ant-colony distance
+      heuristic ``η = 1 / (d_ij / v)`` with exponent ``nearest_beta = 4`` instead of eq. 15
+      (same forcing rule); eq. 15 favours long-waiting nodes and so never makes the cheap
+      back-and-forth visits between close nodes that good paths use for their extra steps,
+      which leaves the paper's initial population far from feasible when K > m + 2;
     * the population evolves as ``islands`` (default 4) blocks shuffled separately, so one
       basin cannot take over the whole population;
     * the islands' best paths are polished by ``polish`` (local search) within
@@ -641,8 +651,12 @@ def solve(
     _check_common(pop_size, generations, operators)
     t_start = time.perf_counter()
     check_solvable(problem)
-    pop = ant_paths(problem, rng, int(pop_size), alpha=aco_alpha, beta=aco_beta, pheromone=aco_pheromone0,
+    n_near = int(round(nearest_share * int(pop_size))) if operators == "default" else 0
+    pop = ant_paths(problem, rng, int(pop_size) - n_near, alpha=aco_alpha, beta=aco_beta, pheromone=aco_pheromone0,
                     heuristic="aciga", wait_floor_s=wait_floor_s)
+    if n_near:
+        near = ant_paths(problem, rng, n_near, beta=nearest_beta, heuristic="nearest")
+        pop = np.concatenate([pop, near], axis=0)
     if islands is None:
         islands = 4 if operators == "default" else 1
     best, best_cost, history, elites = genetic_search(problem, rng, pop, int(generations), operators, progress,
