@@ -36,9 +36,7 @@ def hand_routes(scen, n_uavs: int, steps: int | None = None):
     out = []
     for g in groups:
         g = [int(v) for v in g]
-        route = [g[k % len(g)] for k in range(K - 2)]
-        if route[-1] == route[0] and len(route) > 1:  # fine: base in between; neighbours differ by construction
-            pass
+        route = [g[k % len(g)] for k in range(K - 2)]  # cycling >= 2 nodes: neighbours always differ
         out.append((tuple(sorted(g)), tuple(route)))
     return out
 
@@ -163,11 +161,8 @@ def test_slack_in_copter_fleet_breaks_at_slack_plus_eps(p43):
     """Per UAV of a copter-timed 3-UAV plan with positive slack: slack − ε holds, slack + ε breaks that UAV only."""
     scen = p43.replace(fleet=replace(p43.fleet, steps=10))
     scen = _copter(scen)
-    routes = []
-    for nodes, route in hand_routes(scen, 3, steps=10):
-        routes.append((nodes, route))
     # keep 4 nodes per UAV with generous periods so every UAV has positive slack
-    small = [(tuple(n[:4]), tuple(n[k % 4] for k in range(8))) for n, _ in routes]
+    small = [(tuple(n[:4]), tuple(n[k % 4] for k in range(8))) for n, _ in hand_routes(scen, 3, steps=10)]
     keep = {i for n, _ in small for i in n}
     scen = scen.replace(nodes=tuple(replace(n, period_s=5000.0) for n in scen.nodes if n.id in keep))
     plan = build_plan(scen, small, seed=0, algorithm="hand", steps=10)
