@@ -351,3 +351,22 @@ def test_every_solver_returns_a_valid_path(inst, m, extra, seed, objective):
             assert evaluate_population(prob, s.path[None, :]).cost[0] >= exact.history[-1] - 1e-9
     for s in sols:
         assert_valid_solution(prob, s)
+
+
+@pytest.mark.parametrize("model", ["copter", "px4"])
+def test_solvers_work_with_turn_dependent_timing(tmp_path, model):
+    """With a timing model whose legs depend on turns, every planner returns a valid, correctly evaluated path."""
+    text = (MISSIONS / "paper-15.toml").read_text().replace('timing = "paper"', f'timing = "{model}"')
+    f = tmp_path / "p15.toml"
+    f.write_text(text)
+    scen = load_scenario(f)
+    prob = RouteProblem.from_scenario(scen, node_ids=[1, 2, 3, 4, 5], steps=9)
+    exact = baselines.solve_exact(prob)
+    for sol in (
+        aciga.solve(prob, np.random.default_rng(0), pop_size=60, generations=15),
+        baselines.solve_ga(prob, np.random.default_rng(0), pop_size=20, generations=5),
+        baselines.solve_oaco(prob, np.random.default_rng(0), ants=10, iterations=3),
+        exact,
+    ):
+        assert_valid_solution(prob, sol)
+        assert sol.history[-1] >= exact.history[-1] - 1e-9
