@@ -231,6 +231,8 @@ BAD = [
     ("plan-missing-file", ["plan", "{ws}/nope.toml", "-o", "{ws}/newout"], 2, "nope.toml"),
     ("plan-outdir-is-a-file", ["plan", "{ws}/s43.toml", "-o", "{ws}/afile.txt"], 2, "afile.txt"),
     ("simulate-missing-plan", ["simulate", "{ws}/nope.json"], 2, "no such file"),
+    ("simulate-given-a-scenario", ["simulate", "{ws}/s43.toml"], 2, "is a scenario"),
+    ("report-given-a-scenario", ["report", "{ws}/s43.toml", "-o", "{ws}/r.md"], 2, "is a scenario"),
     ("simulate-not-json", ["simulate", "{ws}/notjson.json"], 2, "not valid JSON"),
     ("simulate-scenario-not-found", ["simulate", "{ws}/moved/deep/plan.json"], 2, "not found"),
     ("simulate-scenario-edited", ["simulate", EDITED], 2, "changed since"),

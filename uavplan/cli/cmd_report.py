@@ -36,7 +36,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.plan import load_plan
+    from uavplan.cli.cmd_simulate import load_plan_arg
     from uavplan.report import report_data, report_markdown, write_report
     from uavplan.simulate import SimulationError, simulate
 
@@ -46,7 +46,7 @@ def run(args) -> int:
     if out is not None and out.is_dir():
         raise UavplanError(f"-o {out}: is a folder; give a file name such as {out / 'report.md'}")
     with collect_warnings() as caught:
-        plan, scen = load_plan(args.plan)
+        plan, scen = load_plan_arg(args.plan)
     sim = simulate(plan, scen, cycles=args.cycles)
     data = report_data(plan, scen, sim)
     text = report_markdown(data)

@@ -40,7 +40,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from uavplan.plan import load_plan
+    from uavplan.cli.cmd_simulate import load_plan_arg
     from uavplan.report import render_plots, write_plots
     from uavplan.simulate import SimulationError, parse_delay_spec, simulate
 
@@ -51,7 +51,7 @@ def run(args) -> int:
     if outdir.exists() and not outdir.is_dir():
         raise UavplanError(f"-o {outdir}: exists and is not a folder")
     with collect_warnings() as caught:
-        plan, scen = load_plan(args.plan)
+        plan, scen = load_plan_arg(args.plan)
     sim = simulate(plan, scen, cycles=args.cycles, swap_delay=spec, rng=np.random.default_rng(args.seed))
     plots = render_plots(plan, scen, sim)
     written = write_plots(plots, outdir)

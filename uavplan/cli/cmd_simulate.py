@@ -64,17 +64,26 @@ def check_args(args):
     return spec
 
 
+def load_plan_arg(path: str):
+    """``load_plan`` with a hint for the usual mix-up: a scenario .toml given where a plan.json is expected."""
+    from uavplan.errors import PlanError
+    from uavplan.plan import load_plan
+
+    if str(path).lower().endswith(".toml"):
+        raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
+    return load_plan(path)
+
+
 def _s(v: float) -> str:
     return "   n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:8.1f}"
 
 
 def run(args) -> int:
-    from uavplan.plan import load_plan
     from uavplan.simulate import monte_carlo, simulate
 
     spec = check_args(args)
     with collect_warnings() as caught:
-        plan, scen = load_plan(args.plan)
+        plan, scen = load_plan_arg(args.plan)
     rng = np.random.default_rng(args.seed)
     sim = simulate(plan, scen, cycles=args.cycles, swap_delay=spec, rng=rng)
     mc = monte_carlo(plan, scen, spec, args.trials, cycles=args.cycles, rng=rng) if args.trials else None
