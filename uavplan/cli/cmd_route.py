@@ -31,7 +31,7 @@ Exit 0 when the path meets every period, 1 when the best path found does not, 2 
 
 examples:
   uavplan route missions/tiny.toml --algorithm exact
-  uavplan route missions/paper-15.toml --steps 22 --seed 3
+  uavplan route missions/paper-15.toml --seed 3 --operators paper
   uavplan route missions/paper-15.toml --nodes 1,4,7,9 --steps 8 --json
 """
 
@@ -47,7 +47,8 @@ def add_arguments(p) -> None:
     p.add_argument("--objective", choices=("full", "flight-time"), default=None,
                    help="full J = C + g1 S + g2 W, or flight-time g1 S + g2 W (default: the scenario's)")
     p.add_argument("--operators", choices=("default", "paper"), default=None,
-                   help="GA operators: default (adds reassign + local search) or paper (flip/swap/slide only)")
+                   help="default: the paper's ACIGA plus reassign/reinsert mutations, distance-guided ants, islands and a "
+                        "local search; paper: the paper's algorithm exactly (flip/swap/slide). Default: the scenario's")
     p.add_argument("--pop-size", type=int, default=None, help="population (aciga, ga) or ants (oaco); default: the scenario's / 100 ants")
     p.add_argument("--generations", type=int, default=None, help="generations (aciga, ga) or iterations (oaco); default: the scenario's / 100")
     add_json(p)
