@@ -127,6 +127,7 @@ def run(args) -> int:
             worst = sorted(mc.node_violation_probability.items(), key=lambda kv: -kv[1])[:10]
             w.write("most fragile nodes: " + ", ".join(f"{n} ({p:.3f})" for n, p in worst if p > 0) + "\n"
                     if any(p > 0 for _, p in worst) else "no node went overdue in any trial\n")
-    verdict = "no violation" if sim.ok else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles"
+    delay = "" if spec is None else f" with swap delay {spec.text}" + (" (one draw)" if spec.random else "")
+    verdict = "no violation" if sim.ok else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
     w.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
     return code
