@@ -46,7 +46,8 @@ class Solution:
 
     path: np.ndarray  # (K,) int64, read-only
     eval: PathEval
-    history: tuple[float, ...]  # best search cost after each generation / iteration
+    history: tuple[float, ...]  # best search cost after each generation / iteration (the last
+    # entry includes any final local search)
     algorithm: str
     runtime_s: float
 
@@ -636,7 +637,8 @@ def solve(
       back-and-forth visits between close nodes that good paths use for their extra steps,
       which leaves the paper's initial population far from feasible when K > m + 2;
     * the population evolves as ``islands`` (default 4) blocks shuffled separately, so one
-      basin cannot take over the whole population;
+      basin cannot take over the whole population (the eq. 15 ants fill the first blocks and
+      the distance-guided ants the last, so by default two islands start from each kind);
     * the islands' best paths are polished by ``polish`` (local search) within
       ``local_search_budget`` × pop_size × generations evaluated rows (default 0.15, i.e. at
       most 15 % more evaluations than the GA; 0 turns it off), the wide moves trying the
