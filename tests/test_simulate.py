@@ -68,7 +68,7 @@ def _copter(scen, model=COPTER):
 def _evaluator_R(plan, scen):
     out = {}
     for u in plan.uavs:
-        prob = RouteProblem.from_scenario(scen, u.nodes, steps=plan.steps)
+        prob = RouteProblem.from_scenario(scen, u.nodes, steps=plan.steps, uav_id=u.id)
         ev = evaluate_path(prob, prob.path_from_route(u.route))
         out.update(dict(zip(u.nodes, ev.max_revisit_s)))
     return out
@@ -107,6 +107,20 @@ def test_copter_timing_is_honoured(tiny_scen, tiny_plan):
     copter = simulate(plan, scen, cycles=3).uavs[0]
     assert copter.flight_time_s > paper.flight_time_s + 30  # take-off + landing alone are > 30 s
     assert copter.flight_time_s == pytest.approx(plan.uavs[0].flight_time_s, abs=1e-9)
+
+
+def test_each_uav_is_timed_at_its_own_cruise_altitude(p43, p43_plan):
+    """With altitude_step_m, copter take-off/landing are timed per UAV altitude, as in the plan's figures."""
+    scen = _copter(p43.replace(fleet=replace(p43.fleet, altitude_step_m=20.0)))
+    plan = build_plan(scen, [(u.nodes, u.route) for u in p43_plan.uavs], seed=0, algorithm="hand")
+    flat = build_plan(_copter(p43), [(u.nodes, u.route) for u in p43_plan.uavs], seed=0, algorithm="hand")
+    sim = simulate(plan, scen, cycles=3)
+    for u, f, us in zip(plan.uavs, flat.uavs, sim.uavs):
+        assert us.flight_time_s == pytest.approx(u.flight_time_s, abs=1e-9)
+        if u.id > 1:
+            assert us.flight_time_s > f.flight_time_s + 1.0  # higher: longer climb and descent
+    R = _evaluator_R(plan, scen)
+    assert all(abs(sim.max_revisit_s[n] - r) <= 1e-9 for n, r in R.items())
 
 
 def test_infeasible_plan_violations_match_plan_failures(p43, p43_plan):

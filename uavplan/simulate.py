@@ -165,14 +165,16 @@ class Loop:
 
 
 def build_loops(plan, scenario) -> list[Loop]:
-    """Each UAV's loop: step durations from ``scenario.timing`` (the same model the planner used)."""
+    """Each UAV's loop: step durations from ``scenario.timing`` (the same model the planner used), at its cruise altitude."""
     fl = scenario.fleet
     loops = []
     for u in plan.uavs:
         nodes = tuple(u.nodes)
         index = {nid: j for j, nid in enumerate(nodes, start=1)}
         path = np.asarray([[0, *(index[n] for n in u.route), 0]], dtype=np.int64)
-        bound = scenario.timing.bind(scenario.positions_xy(nodes), fl.speed_mps, fl.altitude_m)
+        # Each UAV flies at its own cruise altitude (altitude_m + (id − 1) · altitude_step_m), as its
+        # mission does; take-off and landing times depend on it.
+        bound = scenario.timing.bind(scenario.positions_xy(nodes), fl.speed_mps, fl.cruise_altitude_m(u.id))
         dt = np.asarray(bound.step_times(path), dtype=float)[0]
         t = np.concatenate([[0.0], np.cumsum(dt)])
         loops.append(
