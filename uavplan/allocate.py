@@ -5,12 +5,13 @@
 * ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
   one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
 * ``allocator="improved"`` (default): the improved K-means of SPEC §8. From the ordinary
-  clustering, while ``C_max − C_min ≥ ε`` (or some UAV misses a period), update the weights by
-  eq. (16c) ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with
-  the scaled distance of eq. (16a) ``d* = d / ω_n``, and re-plan; at most
-  ``planner.max_reweight`` times. Then ``planner.max_iter2`` transfer rounds between the hardest
-  and the easiest cluster, both directions tried (SPEC §8 fix), a move kept only when the maximum
-  deviation improves without making a feasible UAV infeasible.
+  clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
+  ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
+  scaled distance of eq. (16a) ``d* = d / ω_n`` (one K-means step from the current centres), and
+  re-plan; at most ``planner.max_reweight`` times. Then up to ``planner.max_iter2`` transfer
+  rounds between the hardest and the easiest cluster, both directions tried (SPEC §8 fix), a
+  move kept only when no feasible UAV becomes infeasible and the maximum deviation improves (or
+  fewer UAVs miss periods). UAVs missing periods count as the hardest.
 
 The best allocation seen is kept, ranked by: every UAV feasible first, then the maximum
 deviation, then ``C_max`` (SPEC §5). Clusters always hold between ``min_size`` and ``K − 2``
@@ -50,7 +51,6 @@ KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest 
 LLOYD_MAX_ITER = 100
 IMPROVE_TOL = 1e-9
 OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
-RECLUSTER = "step"
 TRANSFER_PAIRS = 3  # cluster pairs a transfer round tries, largest difficulty gap first  # a transfer must lower the maximum deviation by more than this
 
 Progress = Callable[[int, int], None]
@@ -344,7 +344,13 @@ class _Search:
         self.progress = progress
         self.total = total
         self.done = 0
-        self.stats = {"reweight_iterations": 0, "transfer_rounds": 0, "transfers_kept": 0}
+        self.stats = {
+            "reweight_iterations": 0,
+            "transfer_rounds": 0,
+            "transfers_kept": 0,
+            "planner_runs_reweight": 0,
+            "planner_runs_transfer": 0,
+        }
         if progress:
             progress(0, total)
 
@@ -366,19 +372,19 @@ class _Search:
         eps = self.pl.epsilon
         floor = OMEGA_FLOOR * self.pl.omega0
         for _ in range(self.pl.max_reweight if self.N > 1 else 0):
-            if alloc.max_deviation < eps and alloc.feasible.all():
+            if alloc.max_deviation < eps:  # Algorithm 2, line 2; feasibility is the transfer phase's job
                 break
             self.iteration += 1
             self.stats["reweight_iterations"] += 1
             omega = update_weights(omega, alloc.C, self.pl.p, floor)
-            if RECLUSTER == "lloyd":
-                labels, centres = lloyd(self.X, centres, omega, self.lo, self.hi)
-            elif RECLUSTER == "fixed":
-                labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
-            else:
-                labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
-                centres = _centroids(self.X, labels, self.N)
+            # Re-cluster (eq. 16a): one K-means step with the scaled distance from the current
+            # centres, then the centres move to their clusters' means. A full Lloyd run per weight
+            # update lets the centres drift across the gaps between groups and oscillate.
+            labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
+            centres = _centroids(self.X, labels, self.N)
+            runs = self.engine.runs
             alloc = self.evaluate(labels)
+            self.stats["planner_runs_reweight"] += self.engine.runs - runs
             self.consider(alloc)
             self.history.append(alloc.max_deviation)
             self.tick()
@@ -399,10 +405,10 @@ class _Search:
         new[pick] = receiver
         return new
 
-    def _candidates(self, alloc: _Alloc, hard: int, easy: int, size: int) -> list[np.ndarray]:
-        """Moves of ``size`` nodes between two clusters, both directions (SPEC §8 fix)."""
+    def _candidates(self, alloc: _Alloc, hard: int, easy: int, size: int, both: bool) -> list[np.ndarray]:
+        """Moves of ``size`` nodes from ``hard`` to ``easy`` and, when ``both``, back (SPEC §8 fix)."""
         out: list[np.ndarray] = []
-        for donor, receiver in ((hard, easy), (easy, hard)):
+        for donor, receiver in ((hard, easy), (easy, hard))[: 2 if both else 1]:
             lab = self._move(alloc, donor, receiver, size)
             if lab is not None and not any(np.array_equal(lab, c) for c in out):
                 out.append(lab)
@@ -435,14 +441,17 @@ class _Search:
             self.stats["transfer_rounds"] += 1
             kept = None
             tried: list[np.ndarray] = []
-            batches = [(h, e, size) for h, e in pairs for size in dict.fromkeys((self.pl.transfer_nodes, 1))]
-            for hard, easy, size in batches:
-                cands = [c for c in self._candidates(alloc, hard, easy, size) if not any(np.array_equal(c, t) for t in tried)]
+            sizes = tuple(dict.fromkeys((self.pl.transfer_nodes, 1)))
+            batches = [(h, e, size, i == 0 and size == sizes[0]) for i, (h, e) in enumerate(pairs) for size in sizes]
+            for hard, easy, size, both in batches:
+                cands = [c for c in self._candidates(alloc, hard, easy, size, both) if not any(np.array_equal(c, t) for t in tried)]
                 tried += cands
                 if not cands:
                     continue
                 # Plan every candidate's clusters in one parallel batch.
+                runs = self.engine.runs
                 self.engine.plan([s for lab in cands for s in _sets(self.ids, lab, self.N)], self.iteration)
+                self.stats["planner_runs_transfer"] += self.engine.runs - runs
                 for lab in cands:
                     cand = self.evaluate(lab)  # cached now
                     self.consider(cand)
