@@ -55,7 +55,7 @@ def planned(tmp_path_factory):
     ws = tmp_path_factory.mktemp("ws")
     small_copy(MISSIONS / "paper-43.toml", ws / "s43.toml")
     small_copy(MISSIONS / "tiny.toml", ws / "tiny.toml")
-    # plan runs through a real process here (cmd_plan binds sys.stdout/err at import; see the report)
+    # planned through a real process: the module fixture has no capsys
     assert _run("plan", ws / "s43.toml", "-o", ws / "out", "-q").returncode in (0, 1)
     assert _run("plan", ws / "tiny.toml", "-o", ws / "tout", "-q", "--no-export").returncode == 0
     # the scenario edited after planning: the same plan.json next to a changed scenario
