@@ -117,6 +117,18 @@ def run_seeds(fn, prob, seeds):
     return js, ts, cs, feas
 
 
+def interleaved(planners, prob, seeds) -> dict:
+    """Run every planner on every seed, seeds outer and planners inner, so that all of them see
+    the same machine load (the 2 cores are shared); returns label -> (J list, wall, CPU, feasible)."""
+    runs = {label: ([], [], [], 0) for label, fn in planners}
+    for s in seeds:
+        for label, fn in planners:
+            js, ts, cs, feas = run_seeds(fn, prob, [s])
+            a = runs[label]
+            runs[label] = (a[0] + js, a[1] + ts, a[2] + cs, a[3] + feas)
+    return runs
+
+
 def table_v(scen, seeds) -> list[str]:
     prob = RouteProblem.from_scenario(scen, steps=22, objective="full")
     out = [f"## Table V: K = 22, objective J, {len(seeds)} seeds each", "",
@@ -125,10 +137,13 @@ def table_v(scen, seeds) -> list[str]:
            "peak MB is tracemalloc's peak over one separate solve.", "",
            "| planner | max J | min J | mean J | max/min | median wall s | median CPU s | peak MB | feasible | paper max / min / s |",
            "|---|---|---|---|---|---|---|---|---|---|"]
+    # Seeds outer, planners inner: every planner sees the same machine load (the 2 cores are shared).
+    load0 = load()
+    runs = interleaved([(label, fn) for label, _, fn in solvers()], prob, seeds)
+    print(f"  Table V runs done (load {load0:.2f} -> {load():.2f})", file=sys.stderr, flush=True)
     cpu = {}
     for label, paper, fn in solvers():
-        load0 = load()
-        js, ts, cs, feas = run_seeds(fn, prob, seeds)
+        js, ts, cs, feas = runs[label]
         cpu[label] = statistics.median(cs)
         mem = peak_memory_mb(fn, prob)
         pm = PAPER_TABLE_V[paper]
@@ -136,10 +151,9 @@ def table_v(scen, seeds) -> list[str]:
             f"| {label} | {max(js):.5f} | {min(js):.5f} | {statistics.fmean(js):.5f} | {max(js) / min(js):.5f} | "
             f"{statistics.median(ts):.3f} | {cpu[label]:.3f} | {mem:.1f} | {feas}/{len(seeds)} | {pm[0]:.3f} / {pm[1]:.3f} / {pm[3]} |"
         )
-        print(f"  {label}: done (load {load0:.2f} -> {load():.2f})", file=sys.stderr, flush=True)
     # The paper's operators given the default's CPU time: is the default better at equal time?
     ratio = cpu["ACIGA default operators"] / cpu["ACIGA paper operators"]
-    gens = max(100, int(round(100 * ratio)))
+    gens = int(round(100 * ratio))
     fn = lambda p, r: aciga.solve(p, r, operators="paper", generations=gens)  # noqa: E731
     js, ts, cs, feas = run_seeds(fn, prob, seeds)
     out.append(
@@ -158,9 +172,11 @@ def table_k30(scen, seeds) -> list[str]:
            "gamma2 W (gamma2 = 1000).", "",
            "| planner | max J | min J | median J | feasible | median wall s | median CPU s |",
            "|---|---|---|---|---|---|---|"]
-    for label, fn in (("ACIGA paper operators", lambda p, r: aciga.solve(p, r, operators="paper")),
-                      ("ACIGA default operators", lambda p, r: aciga.solve(p, r, operators="default"))):
-        js, ts, cs, feas = run_seeds(fn, prob, seeds)
+    planners = (("ACIGA paper operators", lambda p, r: aciga.solve(p, r, operators="paper")),
+                ("ACIGA default operators", lambda p, r: aciga.solve(p, r, operators="default")))
+    runs = interleaved(planners, prob, seeds)
+    for label, _ in planners:
+        js, ts, cs, feas = runs[label]
         out.append(f"| {label} | {max(js):.5g} | {min(js):.5g} | {statistics.median(js):.5g} | {feas}/{len(seeds)} | "
                    f"{statistics.median(ts):.3f} | {statistics.median(cs):.3f} |")
     return out
