@@ -131,8 +131,6 @@ def test_replan_keeps_survivor_ids(ws):
     assert sum(len(u["nodes"]) for u in d["uavs"]) == 43
 
 
-@pytest.mark.xfail(strict=True, reason="plan.load_plan renumbers UAV ids 1..N, so a replanned plan's UAV 3 is exported "
-                   "and uploaded as UAV 2 (reported to the lead; remove this marker with the fix)")
 def test_replanned_plan_keeps_its_uav_ids_through_export(capsys, ws):
     """After replan --lost 2, export writes uav1 and uav3 missions: the survivors keep their ids on disk."""
     r = _run("replan", ws / "out" / "plan.json", "--lost", "2", "-o", ws / "rp", "-q", "--no-export")

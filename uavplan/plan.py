@@ -139,17 +139,25 @@ def build_plan(
     runtime_s: float = 0.0,
     steps: int | None = None,
     extra: dict[str, Any] | None = None,
+    uav_ids: Sequence[int] | None = None,
 ) -> Plan:
     """Evaluate each UAV's (nodes, route) against ``scen`` and assemble a ``Plan``.
 
-    UAV ids are 1..N in the order given. Raises ``PlanError`` unless the node sets partition the
-    scenario's nodes and every route is a valid path over its set.
+    UAV ids are ``uav_ids`` (default 1..N in the order given; a replanned fleet keeps its
+    survivors' ids, so UAV 3 stays UAV 3). Each UAV is timed at its own cruise altitude. Raises
+    ``PlanError`` unless the node sets partition the scenario's nodes and every route is a
+    valid path over its set.
     """
     K = scen.fleet.steps if steps is None else steps
+    ids = list(range(1, len(assignments) + 1)) if uav_ids is None else [int(v) for v in uav_ids]
+    if len(ids) != len(assignments):
+        raise PlanError(f"plan: {len(assignments)} UAV route(s) but {len(ids)} UAV id(s)")
+    if any(v <= 0 for v in ids) or len(set(ids)) != len(ids):
+        raise PlanError(f"plan: UAV ids must be distinct positive integers, got {ids}")
     all_ids = set(scen.node_ids)
     seen: dict[int, int] = {}
     routes = []
-    for n, (nodes, route) in enumerate(assignments, start=1):
+    for n, (nodes, route) in zip(ids, assignments):
         if not nodes:
             raise PlanError(f"UAV {n}: has no nodes")
         for nid in nodes:
@@ -303,6 +311,7 @@ def load_plan(path: str | Path, scenario=None):
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
     try:
         assignments = [(tuple(int(v) for v in u["nodes"]), tuple(int(v) for v in u["route"])) for u in uavs]
+        uav_ids = [int(u["id"]) for u in uavs]
     except (KeyError, TypeError, ValueError) as exc:
         raise PlanError(f"{path}: malformed uavs entry: {exc}") from None
     plan = build_plan(
@@ -314,6 +323,7 @@ def load_plan(path: str | Path, scenario=None):
         runtime_s=float(data.get("runtime_s", 0.0)),
         steps=steps,
         extra=data.get("allocator") or {},
+        uav_ids=uav_ids,
     )
     for u_json, u in zip(uavs, plan.uavs):
         for key in ("flight_time_s", "difficulty", "overdue_penalty"):
