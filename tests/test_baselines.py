@@ -105,6 +105,14 @@ def test_ga_is_deterministic_and_valid(p15):
     assert (np.diff(a.history) <= 0).all() and a.algorithm == "ga"
 
 
+def test_ga_with_default_operators_is_valid(p15):
+    """solve_ga(operators='default') (islands, new mutations, local search) returns a valid path."""
+    sol = baselines.solve_ga(p15, np.random.default_rng(7), pop_size=40, generations=5, operators="default")
+    check_path(p15, sol.path)
+    assert sol.algorithm == "ga-default"
+    assert sol.history[-1] == pytest.approx(float(evaluate_population(p15, sol.path[None, :]).cost[0]))
+
+
 def test_oaco_is_deterministic_valid_and_improves(p15):
     """OACO: same seed, same path; valid; best-so-far history non-increasing, one entry per iteration."""
     a = baselines.solve_oaco(p15, np.random.default_rng(6), ants=20, iterations=10)

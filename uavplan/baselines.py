@@ -23,8 +23,8 @@ from uavplan.aciga import (
     ant_paths,
     check_solvable,
     genetic_search,
-    local_search,
     make_solution,
+    polish,
 )
 from uavplan.evaluate import RouteProblem, evaluate_population
 
@@ -61,14 +61,17 @@ def solve_ga(
     """Plain GA: Algorithm 1 without the ant colony (random valid initial population).
 
     ``operators`` defaults to "paper" (flip/swap/slide), the GA of the paper's Table V;
-    "default" adds the reassign mutation and the final local search, as in ``aciga.solve``.
+    "default" adds the reassign/reinsert mutations, islands and the budgeted local search of
+    ``aciga.solve`` (everything but the ant colony).
     """
     _check_common(pop_size, generations, operators)
     t_start = time.perf_counter()
     pop = random_paths(problem, rng, int(pop_size))
-    best, best_cost, history, _ = genetic_search(problem, rng, pop, int(generations), operators, progress)
+    islands = 4 if operators == "default" else 1
+    best, best_cost, history, elites = genetic_search(problem, rng, pop, int(generations), operators, progress, islands=islands)
     if operators == "default":
-        best, best_cost, _ = local_search(problem, best, best_cost)
+        budget = int(0.15 * int(pop_size) * max(int(generations), 1))
+        best, best_cost = polish(problem, elites, best, best_cost, budget)
         if history:
             history[-1] = best_cost
     return make_solution(problem, best, history or [best_cost], "ga" if operators == "paper" else "ga-default", t_start)
