@@ -342,6 +342,7 @@ def test_every_solver_returns_a_valid_path(inst, m, extra, seed, objective):
         aciga.solve(prob, np.random.default_rng(seed), pop_size=12, generations=4),
         aciga.solve(prob, np.random.default_rng(seed), pop_size=12, generations=4, operators="paper"),
         baselines.solve_ga(prob, np.random.default_rng(seed), pop_size=12, generations=4),
+        baselines.solve_ga(prob, np.random.default_rng(seed), pop_size=12, generations=4, operators="default"),
         baselines.solve_oaco(prob, np.random.default_rng(seed), ants=8, iterations=3),
     ]
     if baselines.count_valid_sequences(m, prob.steps) <= 20_000:
