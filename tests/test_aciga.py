@@ -325,7 +325,7 @@ def test_population_not_a_multiple_of_four_still_valid(p15):
 # --------------------------------------------------------------------------- properties
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     inst=st.integers(0, 10_000),
     m=st.integers(1, 6),
