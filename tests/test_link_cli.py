@@ -126,11 +126,12 @@ def test_upload_bad_input_exit_2(tmp_path, capsys, argv, msg):
     assert msg in capsys.readouterr().err
 
 
-def test_upload_folder_with_both_firmwares_needs_choice(tmp_path, capsys):
-    """An export holding px4 and ardupilot missions needs --firmware to say which to upload."""
+def test_upload_folder_with_both_firmwares_and_no_vehicle_says_so(tmp_path, capsys):
+    """Both exports, nothing answering: a link failure (exit 3) that names the missing heartbeat and --firmware."""
     out = _export(tmp_path, "both", uavs=1)
-    assert main(["upload", str(out), "--connect", "udpout:127.0.0.1:9"]) == 2
-    assert "--firmware" in capsys.readouterr().err
+    assert main(["upload", str(out), "--connect", "udpout:127.0.0.1:9", "--timeout", "0.5"]) == 3
+    err = capsys.readouterr().err
+    assert "no heartbeat" in err and "--firmware" in err
 
 
 @pytest.mark.parametrize("ext", [".plan", ".waypoints"])
@@ -182,3 +183,21 @@ def test_mock_autopilot_command_runs_and_stops(capsys):
     assert rc == 0
     assert "sysid 1" in text and "sysid 2" in text and "--connect udpout:127.0.0.1:" in text
     assert main(["mock-autopilot", "--fail", "nonsense", "--seconds", "0.1"]) == 2
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_upload_folder_with_both_firmwares_picks_the_vehicles_own(tmp_path, capsys, firmware):
+    """A `plan -o out/` folder holds both exports: without --firmware, upload takes the one the heartbeat names."""
+    out = _export(tmp_path, "both", uavs=3)
+    assert (out / "missions-px4.json").is_file() and (out / "missions-ardupilot.json").is_file()
+    mocks = [MockAutopilot(firmware=firmware, sysid=30 + i).start() for i in range(3)]
+    try:
+        argv = ["upload", str(out)] + sum((["--connect", m.url] for m in mocks), []) + FAST
+        assert main(argv) == 0
+        assert "all 3 mission(s) verified on board" in capsys.readouterr().out
+        for m, mission in zip(mocks, _missions(out, firmware)):
+            assert mission.firmware == firmware
+            assert mission_differences(mission.wire_items(), m.mission, firmware) == []
+    finally:
+        for m in mocks:
+            m.stop()

@@ -42,7 +42,8 @@ def add_arguments(p) -> None:
                    help="vehicle system id of each UAV, e.g. 1=1,2=2 (default: UAV n is sysid n behind a shared link; "
                         "the first autopilot heard on a link of its own)")
     p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None,
-                   help="which export to upload when the folder has both; firmware of a .waypoints file (default ardupilot)")
+                   help="which export to upload when the folder has both (default: the first vehicle's, from its heartbeat); "
+                        "firmware of a .waypoints file (default ardupilot)")
     p.add_argument("--uav", default=None, metavar="N[,M…]", help="upload only these UAVs")
     p.add_argument("--set-params", default=None, metavar="NAME=VALUE,...",
                    help="extra vehicle parameters to set (and read back) before the upload, e.g. MIS_OPTIONS=4")
@@ -150,6 +151,33 @@ def load_missions(source: str, firmware: str | None = None):
     raise UavplanError(f"{path}: expected an export folder, a .plan or a .waypoints file")
 
 
+def _detect_firmware(args, connect) -> str:
+    """The firmware of the vehicle behind the first --connect, from its heartbeat's autopilot type.
+
+    Used when an export folder holds missions for both firmwares and --firmware is not given, so
+    `uavplan plan -o out/ && uavplan upload out/ --connect …` uploads the right export.
+    """
+    key = None
+    if args.signing_key:
+        from uavplan.link import load_signing_key
+
+        key = load_signing_key(args.signing_key)
+    link = connect(args.connect[0], source_system=args.source_system, signing_key=key)
+    try:
+        info = link.wait_heartbeat(timeout=args.timeout)
+    except LinkError as exc:
+        raise LinkError(f"{exc}; {args.source} holds px4 and ardupilot missions: the vehicle's heartbeat "
+                        f"picks one, or choose it with --firmware") from None
+    finally:
+        link.close()
+    if info.firmware not in ("px4", "ardupilot"):
+        raise UavplanError(
+            f"{args.source}: holds missions for px4 and ardupilot and the vehicle on {args.connect[0]} "
+            f"(sysid {info.sysid}) is neither; choose one with --firmware"
+        )
+    return info.firmware
+
+
 def run(args) -> int:
     from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
 
@@ -157,7 +185,11 @@ def run(args) -> int:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
     if not 1 <= args.source_system <= 255:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
-    missions = load_missions(args.source, args.firmware)
+    firmware = args.firmware
+    src = Path(args.source)
+    if firmware is None and src.is_dir() and all((src / f"missions-{fw}.json").is_file() for fw in ("px4", "ardupilot")):
+        firmware = _detect_firmware(args, connect)
+    missions = load_missions(args.source, firmware)
     if args.uav:
         want = _int_list(args.uav, "--uav")
         unknown = sorted(set(want) - {m.uav_id for m in missions})
