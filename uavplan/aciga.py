@@ -115,6 +115,8 @@ def ant_paths(
       the previous cycle had just ended, ``f_j = d_j0 / v + Δ`` (the node was last seen, at the
       latest, before the flight back to the base and the swap), and ``f_j`` is floored at
       ``wait_floor_s`` (default: the shortest leg time), so ``η`` is never zero.
+    * ``heuristic="nearest"`` (half of the default's ants): ``η = 1 / (d_ij / v)``, the classic
+      ant-colony distance heuristic.
     * ``heuristic="overdue"`` (the OACO baseline): ``η = ((f_j + d_ij/v) / T_j) / (d_ij / v)``,
       the share of its period node j will have waited on arrival, per second of travel; nodes
       close to or past their deadline are preferred.
