@@ -120,3 +120,12 @@ def test_help_lists_commands_with_examples(capsys):
     with pytest.raises(SystemExit):
         main(["evaluate", "--help"])
     assert "example" in capsys.readouterr().out
+
+
+def test_quiet_validate_prints_nothing_and_keeps_the_exit_code(capsys):
+    """validate -q: no summary, no warnings; the exit code still tells valid (0) from invalid (2)."""
+    assert main(["validate", "-q", str(DATA / "odd-warnings.toml")]) == 0
+    got = capsys.readouterr()
+    assert got.out == "" and got.err == ""
+    assert main(["validate", "-q", str(DATA / "unknown-key.toml")]) == 2
+    assert capsys.readouterr().err.startswith("error:")

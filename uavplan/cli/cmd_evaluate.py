@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-from uavplan.cli._common import add_json, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import RouteError, ScenarioError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.scenario import load_scenario
@@ -30,6 +30,7 @@ def add_arguments(p) -> None:
     p.add_argument("--route", required=True, help="interior steps as node ids, comma-separated, e.g. 1,2,3,1")
     p.add_argument("--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)")
     add_json(p)
+    add_quiet(p)
 
 
 def parse_ids(text: str, what: str) -> list[int]:
@@ -120,7 +121,8 @@ def run(args) -> int:
     if args.json:
         print_json(eval_json(problem, ev))
     else:
-        print_warnings(caught)
-        sys.stdout.write(f"scenario {scen.name!r}\ntiming       {summarize(scen.timing.describe())}\n")
+        print_warnings(caught, quiet=args.quiet)
+        if not args.quiet:
+            sys.stdout.write(f"scenario {scen.name!r}\ntiming       {summarize(scen.timing.describe())}\n")
         sys.stdout.write(eval_table(problem, ev))
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-from uavplan.cli._common import add_json, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.scenario import load_scenario
 from uavplan.timing import summarize
 
@@ -24,6 +24,7 @@ example:
 def add_arguments(p) -> None:
     p.add_argument("scenario", help="scenario .toml file")
     add_json(p)
+    add_quiet(p)
 
 
 def summary(scen) -> dict:
@@ -60,7 +61,9 @@ def run(args) -> int:
         s["warnings"] = [str(w.message) for w in caught]
         print_json(s)
         return 0
-    print_warnings(caught)
+    print_warnings(caught, quiet=args.quiet)
+    if args.quiet:
+        return 0
     f = s["fleet"]
     out = sys.stdout
     out.write(f"scenario {s['name']!r} ({s['file']}) is valid\n")
