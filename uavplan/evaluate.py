@@ -323,20 +323,27 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
 
 
 def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """W of SPEC §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node."""
+    """W of SPEC §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node.
+
+    A node's waiting time at step k is t_k minus the time of its last reset, so the loop keeps
+    each node's deadline (reset time + period) instead of growing every waiting time at every
+    step: the overdue is max(0, t_k − deadline), the same numbers.
+    """
     Pn, K = paths.shape
-    m = problem.m
-    T = problem.period_s[None, :]
-    wait = np.zeros((Pn, m + 1))
-    W = np.zeros(Pn)
-    rows = np.arange(Pn)
     durations = np.concatenate([dt, np.full((Pn, 1), problem.swap_s), dt], axis=1)  # (P, 2K-1)
     seq = np.concatenate([paths, paths], axis=1)  # (P, 2K): step K and K+1 are both the base
+    t = np.zeros((Pn, 2 * K))
+    np.cumsum(durations, axis=1, out=t[:, 1:])
+    # deadline = last reset time + period; column 0 is the base, whose deadline never comes.
+    period = np.concatenate([[np.inf], problem.period_s])
+    deadline = np.broadcast_to(period, (Pn, problem.m + 1)).copy()
+    acc = np.zeros((Pn, problem.m))
+    rows = np.arange(Pn)
     for k in range(1, 2 * K):
-        wait += durations[:, k - 1 : k]
-        W += np.maximum(0.0, wait[:, 1:] - T).sum(axis=1)
-        wait[rows, seq[:, k]] = 0.0  # resetting the base's slot (column 0) is harmless
-    return W
+        acc += np.maximum(0.0, t[:, k : k + 1] - deadline[:, 1:])
+        node = seq[:, k]
+        deadline[rows, node] = period[node] + t[:, k]
+    return acc.sum(axis=1)
 
 
 def population_row(problem: RouteProblem, paths: np.ndarray, ev: PopulationEval, i: int) -> PathEval:
