@@ -8,7 +8,7 @@ Instances: missions/paper-43.toml and four more from the same recipe (tools/make
 seeds 1-4), each for 3, 6 and 10 UAVs, K = 30, planner seed 0. For each: ordinary K-means
 (+ ACIGA per cluster) against improved K-means (SPEC §8): maximum deviation C_max − C_min, C_max,
 how many UAVs meet every period, wall time. Then 200 nodes / 10 UAVs (the same recipe scaled:
-counts x 200/43, distances and spreads x sqrt(200/43)), improved K-means, wall time and peak
+counts x 200/43, distances and spreads x 1.5), improved K-means, wall time and peak
 memory (ru_maxrss of this process and of its worker processes).
 
 Targets (issue 4): improved deviation <= 0.2 x ordinary and <= 0.5 at every fleet size (the
@@ -44,6 +44,9 @@ from uavplan.scenario import load_scenario, scenario_from_dict  # noqa: E402
 PAPER_TABLE_VI = {3: (6.6327, 0.1486), 6: (3.4628, 0.0750), 10: (4.2047, 0.3674)}
 FLEETS = (3, 6, 10)
 SEEDS = (1, 2, 3, 4)
+# 200 nodes over 10 UAVs is 20 per UAV (43 / 3 is ~14): the area grows by 1.5² so that a UAV's
+# share stays comparable; the group sizes scale with the node count.
+LARGE_SCALE = 1.5
 
 
 def instance(seed: int):
@@ -52,13 +55,13 @@ def instance(seed: int):
     return scenario_from_dict(tomllib.loads(make_paper43.render(seed)), where=f"recipe seed {seed}")
 
 
-def large_instance(n: int = 200, seed: int = 200):
-    """The recipe scaled to ``n`` nodes: group sizes x n/43, distances and spreads x sqrt(n/43)."""
+def large_instance(n: int = 200, seed: int = 200, scale: float = LARGE_SCALE):
+    """The recipe with ``n`` nodes: group sizes x n/43, distances and spreads x ``scale``."""
     f = n / 43
-    groups = [(c, b, d, s) for c, b, d, s in make_paper43.GROUPS]
-    counts = [round(c * f) for c, *_ in groups]
+    counts = [round(c * f) for c, *_ in make_paper43.GROUPS]
     counts[-1] += n - sum(counts)
-    make_paper43.GROUPS, saved = tuple((k, b, d * math.sqrt(f), s * math.sqrt(f)) for k, (_, b, d, s) in zip(counts, groups)), make_paper43.GROUPS
+    saved = make_paper43.GROUPS
+    make_paper43.GROUPS = tuple((k, b, d * scale, s * scale) for k, (_, b, d, s) in zip(counts, saved))
     try:
         text = make_paper43.render(seed)
     finally:

@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 # (count, bearing deg, distance m, spread m)
-GROUPS = ((8, 160.0, 1200.0, 430.0), (12, 70.0, 1300.0, 470.0), (23, -40.0, 1450.0, 640.0))
+GROUPS = ((8, 160.0, 1300.0, 460.0), (12, 70.0, 1400.0, 500.0), (23, -40.0, 1500.0, 720.0))
 MIN_FROM_BASE_M = 300.0
 MIN_APART_M = 120.0
 
