@@ -201,7 +201,8 @@ def test_improved_is_never_worse_than_ordinary_and_history_starts_there(p43):
     assert improved.history[0] == pytest.approx(ordinary.max_deviation)
     key = lambda p: (not p.feasible, p.max_deviation, p.max_difficulty)  # noqa: E731
     assert key(improved) <= key(ordinary)
-    assert len(improved.history) == 1 + improved.extra["reweight_iterations"] + improved.extra["transfer_rounds"]
+    assert len(improved.history) - (1 + improved.extra["reweight_iterations"] + improved.extra["transfer_rounds"]) in (0, 1)
+    assert improved.history[-1] == pytest.approx(improved.max_deviation)
 
 
 def test_ordinary_kmeans_overloads_one_uav_on_paper43(p43):
@@ -209,6 +210,18 @@ def test_ordinary_kmeans_overloads_one_uav_on_paper43(p43):
     plan = balance(p43, allocator="kmeans", planner=quick_planner, workers=1)
     assert not plan.feasible and plan.failures
     assert max(len(u.nodes) for u in plan.uavs) >= 18
+
+
+def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43):
+    """With altitude_step_m > 0 the allocator's figures are the plan's (each UAV timed at its altitude)."""
+    fleet = dataclasses.replace(p43.fleet, altitude_step_m=30.0, timing="copter")
+    from uavplan.timing import timing_from_config
+
+    scen = p43.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
+    plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, workers=1)
+    assert plan.history[-1] == pytest.approx(plan.max_deviation)
+    flat = balance(small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2), planner=quick_planner, workers=1)
+    assert [u.flight_time_s for u in plan.uavs] != [u.flight_time_s for u in flat.uavs]
 
 
 def test_unchanged_clusters_are_not_replanned(p43):

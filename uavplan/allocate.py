@@ -204,10 +204,13 @@ class ClusterResult:
     iteration: int  # the iteration whose seed produced it (-1: an existing route, kept)
 
 
-def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int]) -> list[int]:
-    """SeedSequence entropy of one planner run: (seed, iteration, sorted node ids) — never the worker."""
+def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int], uav_id: int | None = None) -> list[int]:
+    """SeedSequence entropy of one planner run: (seed, iteration, sorted node ids) — never the worker.
+
+    ``uav_id`` joins in only when the UAVs' shares differ by UAV (stacked cruise altitudes).
+    """
     ids = sorted(int(v) for v in nodes)
-    return [int(seed), int(iteration), len(ids), *ids]
+    return [int(seed), int(iteration), len(ids), *ids] + ([] if uav_id is None else [int(uav_id)])
 
 
 def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str]:
@@ -243,16 +246,23 @@ def resolve_workers(workers: int | None, scen: Scenario) -> int:
 
 
 class _Engine:
-    """Plans node sets with the planner, in worker processes, caching one result per node set."""
+    """Plans node sets with the planner, in worker processes, caching one result per node set.
 
-    def __init__(self, scen: Scenario, seed: int, workers: int, planner: Planner | None) -> None:
+    Cluster ``c`` is flown by UAV ``uav_ids[c]``. When UAVs cruise at different altitudes
+    (``altitude_step_m`` > 0) a share's figures depend on which UAV flies it, so the cache key
+    and the seed then include the UAV id; otherwise one result serves every UAV.
+    """
+
+    def __init__(self, scen: Scenario, seed: int, workers: int, planner: Planner | None, uav_ids: Sequence[int]) -> None:
         self.scen = scen
         self.seed = seed
         self.workers = workers
         self.planner = planner if planner is not None else _default_planner()
         self.params = scen.planner
         self.steps = scen.fleet.steps
-        self.cache: dict[tuple[int, ...], ClusterResult] = {}
+        self.uav_ids = [int(v) for v in uav_ids]
+        self.per_uav = scen.fleet.altitude_step_m > 0
+        self.cache: dict[tuple[int, tuple[int, ...]], ClusterResult] = {}
         self.runs = 0
         self._pool: ProcessPoolExecutor | None = None
 
@@ -264,26 +274,33 @@ class _Engine:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
-    def problem(self, nodes: Sequence[int]) -> RouteProblem:
-        return RouteProblem.from_scenario(self.scen, tuple(sorted(nodes)), steps=self.steps)
+    def _key(self, c: int, nodes: Sequence[int]) -> tuple[int, tuple[int, ...]]:
+        return (self.uav_ids[c] if self.per_uav else 0, tuple(sorted(int(v) for v in nodes)))
 
-    def keep_route(self, nodes: Sequence[int], route: Sequence[int]) -> ClusterResult:
-        """Put an existing route into the cache for its node set (replanning keeps survivors' routes)."""
-        key = tuple(sorted(nodes))
-        problem = self.problem(key)
+    def problem(self, c: int, nodes: Sequence[int]) -> RouteProblem:
+        return RouteProblem.from_scenario(self.scen, tuple(sorted(nodes)), steps=self.steps, uav_id=self.uav_ids[c])
+
+    def keep_route(self, c: int, nodes: Sequence[int], route: Sequence[int]) -> ClusterResult:
+        """Put cluster ``c``'s existing route into the cache (replanning keeps survivors' routes)."""
+        key = self._key(c, nodes)
+        problem = self.problem(c, key[1])
         ev = evaluate_path(problem, problem.path_from_route(route))
-        res = ClusterResult(key, tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1)
+        res = ClusterResult(key[1], tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1)
         self.cache[key] = res
         return res
 
-    def plan(self, sets: Sequence[Sequence[int]], iteration: int) -> list[ClusterResult]:
-        keys = [tuple(sorted(int(v) for v in s)) for s in sets]
-        todo = []
-        for k in keys:
+    def plan(self, items: Sequence[tuple[int, Sequence[int]]], iteration: int) -> list[ClusterResult]:
+        """Results for (cluster index, node set) pairs; the uncached ones are planned in one parallel batch."""
+        keys = [self._key(c, nodes) for c, nodes in items]
+        todo: dict[tuple[int, tuple[int, ...]], int] = {}
+        for (c, _), k in zip(items, keys):
             if k not in self.cache and k not in todo:
-                todo.append(k)
+                todo[k] = c
         if todo:
-            jobs = [(self.planner, self.problem(k), self.params, cluster_entropy(self.seed, iteration, k)) for k in todo]
+            jobs = [
+                (self.planner, self.problem(c, k[1]), self.params, cluster_entropy(self.seed, iteration, k[1], k[0] or None))
+                for k, c in todo.items()
+            ]
             if self.workers > 1 and len(jobs) > 1:
                 if self._pool is None:
                     self._pool = ProcessPoolExecutor(max_workers=self.workers)
@@ -292,7 +309,7 @@ class _Engine:
                 outs = [_plan_one(j) for j in jobs]
             self.runs += len(jobs)
             for k, (route, C, feas, alg) in zip(todo, outs):
-                self.cache[k] = ClusterResult(k, route, C, feas, alg, iteration)
+                self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration)
         return [self.cache[k] for k in keys]
 
 
@@ -360,7 +377,7 @@ class _Search:
             self.progress(self.done, self.total)
 
     def evaluate(self, labels: np.ndarray) -> _Alloc:
-        res = self.engine.plan(_sets(self.ids, labels, self.N), self.iteration)
+        res = self.engine.plan(list(enumerate(_sets(self.ids, labels, self.N))), self.iteration)
         return _Alloc(labels.copy(), tuple(res))
 
     def consider(self, alloc: _Alloc) -> None:
@@ -450,7 +467,7 @@ class _Search:
                     continue
                 # Plan every candidate's clusters in one parallel batch.
                 runs = self.engine.runs
-                self.engine.plan([s for lab in cands for s in _sets(self.ids, lab, self.N)], self.iteration)
+                self.engine.plan([cs for lab in cands for cs in enumerate(_sets(self.ids, lab, self.N))], self.iteration)
                 self.stats["planner_runs_transfer"] += self.engine.runs - runs
                 for lab in cands:
                     cand = self.evaluate(lab)  # cached now
@@ -464,7 +481,7 @@ class _Search:
                         kept = cand
                 if kept is not None:
                     break
-            self.history.append((kept or alloc).max_deviation)
+            self.history.append(self.best.max_deviation)  # transfer rounds record the best so far
             self.tick()
             if kept is None:
                 break  # the next round would try the same moves again
@@ -481,6 +498,8 @@ def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: floa
     best = search.best
     alg = next((r.algorithm for r in best.results if r.algorithm != "kept"), "aciga")
     name = ("improved-kmeans" if allocator == "improved" else "kmeans") + "+" + alg
+    if not search.history or search.history[-1] != best.max_deviation:
+        search.history.append(best.max_deviation)  # the last entry is always the plan's own
     if search.progress and search.done < search.total:
         search.progress(search.total, search.total)
     info = {
@@ -506,6 +525,7 @@ def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: floa
         runtime_s=time.perf_counter() - t0,
         steps=scen.fleet.steps,
         extra=info,
+        uav_ids=search.engine.uav_ids,
     )
 
 
@@ -540,7 +560,7 @@ def balance(
     scen = scenario if N == scenario.fleet.uavs else scenario.replace(fleet=replace(scenario.fleet, uavs=N))
     _check_fleet(scen, N, scen.source or scen.name)
     seed = scen.planner.seed if seed is None else int(seed)
-    with _Engine(scen, seed, resolve_workers(workers, scen), planner) as engine:
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
         rng = np.random.default_rng(seed)
         labels, centres = ordinary_kmeans(search.X, N, search.lo, search.hi, rng)
@@ -645,7 +665,7 @@ def replan(
         raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")
     seed = (plan.seed if seed is None else int(seed))
     pl = scen.planner
-    with _Engine(scen, seed, resolve_workers(workers, scen), planner) as engine:
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner, [u.id for u in survivors]) as engine:
         search = _Search(engine, M, progress, 1 + 2 * pl.max_iter2 + pl.max_reweight)
         index = {nid: j for j, nid in enumerate(scen.node_ids)}
         fixed = np.full(n, -1, dtype=np.int64)
@@ -653,7 +673,7 @@ def replan(
         for c, u in enumerate(survivors):
             for nid in u.nodes:
                 fixed[index[nid]] = c
-            kept_res.append(engine.keep_route(u.nodes, u.route))
+            kept_res.append(engine.keep_route(c, u.nodes, u.route))
         C = np.array([r.difficulty for r in kept_res])
         omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)
         centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes
@@ -673,13 +693,10 @@ def replan(
                 search.transfer(search.best)
         best = search.best
         new_plan = _finish(scen, search, seed, "improved", t0, {})
-    # Survivors keep their ids: cluster c is survivor c throughout the search.
-    id_of = {c + 1: u.id for c, u in enumerate(survivors)}
+    # Cluster c is survivor c throughout the search, and the plan carries the survivors' ids.
     kept = [u.id for c, u in enumerate(survivors) if best.results[c].iteration == -1]
     lost_nodes = sorted(nid for u in plan.uavs if u.id in lost for nid in u.nodes)
-    where = {str(nid): id_of[int(best.labels[index[nid]]) + 1] for nid in lost_nodes}
-    uav_routes = tuple(replace(u, id=id_of[u.id]) for u in new_plan.uavs)
-    failures = tuple(replace(f, uav=id_of[f.uav]) for f in new_plan.failures)
+    where = {str(nid): survivors[int(best.labels[index[nid]])].id for nid in lost_nodes}
     extra = {
         **new_plan.extra,
         "replan": {
@@ -691,4 +708,4 @@ def replan(
             "phase": phase,
         },
     }
-    return replace(new_plan, uavs=uav_routes, failures=failures, extra=extra, algorithm="replan+" + new_plan.algorithm)
+    return replace(new_plan, extra=extra, algorithm="replan+" + new_plan.algorithm)
