@@ -131,16 +131,21 @@ def summary(rows, out):
 
 def large(pop, gens, workers, out):
     scen = with_aciga(large_instance(), pop, gens)
+    o, to = run_one(scen, 10, "kmeans", workers)
     t0 = time.perf_counter()
     plan = balance(scen, uavs=10, allocator="improved", workers=workers)
     wall = time.perf_counter() - t0
     own, kids = maxrss_mb()
     out.append("")
-    out.append("| instance | UAVs | improved dev | C_max | feasible UAVs | wall s | planner runs | max RSS MB (main / largest worker) |")
-    out.append("|---|---|---|---|---|---|---|---|")
+    out.append(
+        "| instance | UAVs | ordinary dev | improved dev | ordinary C_max | improved C_max | feasible UAVs ord / imp "
+        "| wall s ord / imp | planner runs imp | max RSS MB (main / largest worker) |"
+    )
+    out.append("|---|---|---|---|---|---|---|---|---|---|")
     line = (
-        f"| {scen.name} ({len(scen.nodes)} nodes) | 10 | {fmt(plan.max_deviation)} | {fmt(plan.max_difficulty, 3)} | "
-        f"{sum(u.feasible for u in plan.uavs)}/10 | {wall:.1f} | {plan.extra['planner_runs']} | {own:.0f} / {kids:.0f} |"
+        f"| {scen.name} ({len(scen.nodes)} nodes) | 10 | {fmt(o.max_deviation)} | {fmt(plan.max_deviation)} | "
+        f"{fmt(o.max_difficulty, 3)} | {fmt(plan.max_difficulty, 3)} | {sum(u.feasible for u in o.uavs)}/10 / "
+        f"{sum(u.feasible for u in plan.uavs)}/10 | {to:.1f} / {wall:.1f} | {plan.extra['planner_runs']} | {own:.0f} / {kids:.0f} |"
     )
     out.append(line)
     print(line, flush=True)
