@@ -49,9 +49,9 @@ from uavplan.scenario import Scenario, check_fleet_fits
 ALLOCATORS = ("improved", "kmeans")
 KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
 LLOYD_MAX_ITER = 100
-IMPROVE_TOL = 1e-9
+IMPROVE_TOL = 1e-9  # a transfer must lower the maximum deviation by more than this
 OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
-TRANSFER_PAIRS = 3  # cluster pairs a transfer round tries, largest difficulty gap first  # a transfer must lower the maximum deviation by more than this
+TRANSFER_PAIRS = 3  # (hard, easy) cluster pairs a transfer round may try, most promising first
 
 Progress = Callable[[int, int], None]
 Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .path, .eval, .algorithm
@@ -297,9 +297,12 @@ class _Engine:
             if k not in self.cache and k not in todo:
                 todo[k] = c
         if todo:
+            # Largest shares first: workers pull jobs in order, so this shortens the batch's makespan.
+            # Each job's result depends only on its own seed, never on the order or the worker.
+            order = sorted(todo, key=lambda k: (-len(k[1]), k))
             jobs = [
-                (self.planner, self.problem(c, k[1]), self.params, cluster_entropy(self.seed, iteration, k[1], k[0] or None))
-                for k, c in todo.items()
+                (self.planner, self.problem(todo[k], k[1]), self.params, cluster_entropy(self.seed, iteration, k[1], k[0] or None))
+                for k in order
             ]
             if self.workers > 1 and len(jobs) > 1:
                 if self._pool is None:
@@ -308,7 +311,7 @@ class _Engine:
             else:
                 outs = [_plan_one(j) for j in jobs]
             self.runs += len(jobs)
-            for k, (route, C, feas, alg) in zip(todo, outs):
+            for k, (route, C, feas, alg) in zip(order, outs):
                 self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration)
         return [self.cache[k] for k in keys]
 
@@ -559,7 +562,7 @@ def balance(
         raise ScenarioError(f"uavs must be > 0, got {N}")
     scen = scenario if N == scenario.fleet.uavs else scenario.replace(fleet=replace(scenario.fleet, uavs=N))
     _check_fleet(scen, N, scen.source or scen.name)
-    seed = scen.planner.seed if seed is None else int(seed)
+    seed = _check_seed(scen.planner.seed if seed is None else seed)
     with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
         rng = np.random.default_rng(seed)
@@ -573,6 +576,13 @@ def balance(
             alloc = search.reweight(alloc, centres, omega)
             search.transfer(search.best)
         return _finish(scen, search, seed, allocator, t0, {})
+
+
+def _check_seed(seed) -> int:
+    seed = int(seed)
+    if seed < 0:
+        raise ScenarioError(f"seed must be >= 0, got {seed}")
+    return seed
 
 
 def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
@@ -596,7 +606,8 @@ def min_fleet(
 
     Tries N from the lower bound ``ceil(n / (K − 2))`` upward (to ``max_uavs``, default the most
     UAVs the nodes can fill). When no size gives a feasible plan, returns the largest size tried
-    and its (infeasible) plan: check ``plan.feasible``. ``plan.extra["tried"]`` lists each attempt.
+    and its (infeasible) plan: check ``plan.feasible``. ``plan.extra["fleet_search"]`` lists each
+    attempt (``tried``), the bounds and whether a feasible size was ``found``.
     """
     lo, hi = fleet_bounds(scenario)
     if max_uavs is not None:
@@ -663,7 +674,7 @@ def replan(
         )
     if n < M * lo:  # pragma: no cover - survivors held >= lo nodes each before
         raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")
-    seed = (plan.seed if seed is None else int(seed))
+    seed = _check_seed(plan.seed if seed is None else seed)
     pl = scen.planner
     with _Engine(scen, seed, resolve_workers(workers, scen), planner, [u.id for u in survivors]) as engine:
         search = _Search(engine, M, progress, 1 + 2 * pl.max_iter2 + pl.max_reweight)
