@@ -132,6 +132,30 @@ def test_capacity_aware_assignment_keeps_every_cluster_within_its_bounds(n, N, h
     assert counts.min() >= lo and counts.max() <= hi
 
 
+@settings(max_examples=12, deadline=None)
+@given(n=st.integers(4, 14), N=st.integers(1, 4), steps=st.integers(4, 12), seed=st.integers(0, 1000))
+def test_every_balanced_plan_partitions_the_nodes_with_no_empty_or_overfull_uav(n, N, steps, seed):
+    """Random small scenarios: every node on exactly one UAV, each UAV 2..K−2 nodes and a valid route."""
+    if not (2 * N <= n <= N * (steps - 2)):
+        return
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1500, 1500, size=(n, 2))
+    pts[np.hypot(pts[:, 0], pts[:, 1]) < 50] += 200.0
+    scen = scenario_from_dict(
+        {
+            "name": "random",
+            "base": {"lat": -35.363261, "lon": 149.165230},
+            "fleet": {"uavs": N, "speed_mps": 10.0, "swap_s": 30.0, "steps": steps, "timing": "paper"},
+            "planner": {"seed": seed, "max_reweight": 3, "max_iter2": 2},
+            "nodes": [{"id": i + 1, "x_m": float(x), "y_m": float(y), "period_s": 5000} for i, (x, y) in enumerate(pts)],
+        }
+    )
+    plan = balance(scen, planner=quick_planner, workers=1)
+    assert sorted(v for u in plan.uavs for v in u.nodes) == list(range(1, n + 1))
+    for u in plan.uavs:
+        assert 2 <= len(u.nodes) <= steps - 2 and len(u.route) == steps - 2 and set(u.route) == set(u.nodes)
+
+
 def test_ordinary_kmeans_finds_three_separated_blobs():
     """Seeded k-means++ + Lloyd recovers three well-separated groups of points."""
     rng = np.random.default_rng(1)

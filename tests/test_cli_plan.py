@@ -125,6 +125,18 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, extra, needle):
     assert not out.exists()
 
 
+def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
+    """On a terminal stderr shows a progress bar that ends complete; --quiet shows none."""
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    main(["plan", P43, "-o", str(tmp_path / "a"), "--no-export"] + FAST)
+    err = capsys.readouterr().err
+    assert "planning [" in err and "] 31/31" in err
+    main(["plan", P43, "-o", str(tmp_path / "b"), "--no-export", "--quiet"] + FAST)
+    assert "planning [" not in capsys.readouterr().err
+
+
 def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
     """A missing scenario file and an -o that is a file are input errors (exit 2)."""
     assert main(["plan", str(tmp_path / "nope.toml"), "-o", str(tmp_path / "o")]) == 2
