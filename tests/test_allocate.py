@@ -82,6 +82,12 @@ def noisy_planner(problem, rng, params=None):
     return SimpleNamespace(path=path, eval=evaluate_path(problem, path), algorithm="noisy")
 
 
+def hopeless_planner(problem, rng, params=None):
+    """quick_planner whose every share reports C = +inf (V̄ + βσ² <= 0, SPEC §3)."""
+    sol = quick_planner(problem, rng, params)
+    return SimpleNamespace(path=sol.path, eval=dataclasses.replace(sol.eval, difficulty=math.inf, feasible=False), algorithm="hopeless")
+
+
 def small(scen, **kw):
     """The scenario with a short improved loop (keeps the tests quick)."""
     base = dict(max_reweight=6, max_iter2=4, pop_size=24, generations=4)
@@ -190,6 +196,13 @@ def test_weight_update_is_eq_16c_with_infinite_difficulty_as_zero():
     assert w == pytest.approx(10 + 5 * (inv - inv.mean()))
     assert w[2] < 10 < w[0]
     assert update_weights(np.array([0.1, 0.1]), np.array([0.01, math.inf]), 5.0, 0.05)[1] == 0.05
+
+
+def test_all_infinite_difficulties_stop_the_reweighting(p43):
+    """When every C is +inf, eq. 16c moves no weight, so the ε loop stops instead of spinning to its cap."""
+    plan = balance(p43, planner=hopeless_planner, workers=1)
+    assert plan.extra["reweight_iterations"] == 0 and plan.extra["planner_runs_reweight"] == 0
+    assert math.isinf(plan.history[0])
 
 
 def test_seed_entropy_depends_on_the_node_set_not_its_order():

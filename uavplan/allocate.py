@@ -394,9 +394,12 @@ class _Search:
         for _ in range(self.pl.max_reweight if self.N > 1 else 0):
             if alloc.max_deviation < eps:  # Algorithm 2, line 2; feasibility is the transfer phase's job
                 break
+            new = update_weights(omega, alloc.C, self.pl.p, floor)
+            if np.array_equal(new, omega):  # every 1/C equal (e.g. all C = +inf): nothing would move
+                break
+            omega = new
             self.iteration += 1
             self.stats["reweight_iterations"] += 1
-            omega = update_weights(omega, alloc.C, self.pl.p, floor)
             # Re-cluster (eq. 16a): one K-means step with the scaled distance from the current
             # centres, then the centres move to their clusters' means. A full Lloyd run per weight
             # update lets the centres drift across the gaps between groups and oscillate.
