@@ -191,3 +191,22 @@ def px4_download_frame(frame: int, as_int: bool) -> int:
     if as_int:
         return _INT_FRAME.get(frame, frame)
     return _AP_FRAME_EQUIV.get(frame, frame)
+
+
+def item_fields(it, target: tuple[int, int], mission_type: int = 0) -> dict:
+    """The fields MISSION_ITEM(_INT) carries for a ``MissionItem``, except x and y (their units differ)."""
+    return dict(
+        target_system=target[0],
+        target_component=target[1],
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=it.current,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        z=it.z_m,
+        mission_type=mission_type,
+    )

@@ -39,6 +39,7 @@ from uavplan.link._mav import (
     ardupilot_stored,
     decode_param,
     encode_param,
+    item_fields,
     mavlink,
     param_id_str,
     px4_download_frame,
@@ -666,21 +667,7 @@ class MockAutopilot:
             self._ack(src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
         it = self._download_item(msg.seq, as_int)
-        common = dict(
-            target_system=src[0],
-            target_component=src[1],
-            seq=it.seq,
-            frame=it.frame,
-            command=it.command,
-            current=it.current,
-            autocontinue=it.autocontinue,
-            param1=it.param1,
-            param2=it.param2,
-            param3=it.param3,
-            param4=it.param4,
-            z=it.z_m,
-            mission_type=MISSION,
-        )
+        common = item_fields(it, src, MISSION)
         if as_int:
             self._send(self.mav.mission_item_int_encode(x=it.x_int, y=it.y_int, **common))
         else:

@@ -130,23 +130,7 @@ def _check_items(items: Sequence[MissionItem]) -> list[MissionItem]:
 
 
 def _item_msg(link: Link, it: MissionItem, target: tuple[int, int], mission_type: int):
-    return link.mav.mission_item_int_encode(
-        target_system=target[0],
-        target_component=target[1],
-        seq=it.seq,
-        frame=it.frame,
-        command=it.command,
-        current=it.current,
-        autocontinue=it.autocontinue,
-        param1=it.param1,
-        param2=it.param2,
-        param3=it.param3,
-        param4=it.param4,
-        x=it.x_int,
-        y=it.y_int,
-        z=it.z_m,
-        mission_type=mission_type,
-    )
+    return link.mav.mission_item_int_encode(x=it.x_int, y=it.y_int, **_mav.item_fields(it, target, mission_type))
 
 
 def _bounded(t: Timeouts, n: int) -> float:
