@@ -13,6 +13,11 @@
   move kept only when no feasible UAV becomes infeasible and the maximum deviation improves (or
   fewer UAVs miss periods). UAVs missing periods count as the hardest.
 
+``plan.history`` (the paper's Figure 10): the maximum deviation of the ordinary clustering, then
+of each ε-loop iteration's allocation, then of the best allocation so far after each transfer
+round (ranked as below, so it can rise when the ε loop's lowest deviation missed a period); the
+last entry is always the returned plan's.
+
 The best allocation seen is kept, ranked by: every UAV feasible first, then the maximum
 deviation, then ``C_max`` (SPEC §5). Clusters always hold between ``min_size`` and ``K − 2``
 nodes (the assignment step is capacity-aware); ``min_size`` is 2 when ``K > 3``, because a path
