@@ -297,7 +297,7 @@ def test_progress_runs_from_zero_to_total(p43):
 
 @pytest.mark.parametrize(
     "uavs,needle",
-    [(44, r"more UAVs \(44\) than nodes"), (1, "steps = 30 is too small"), (22, "at most 21 UAVs"), (0, "must be > 0")],
+    [(44, r"more UAVs \(44\) than nodes"), (1, "steps = 30 is too small"), (22, "22 UAVs need at least 44 nodes"), (0, "must be > 0")],
 )
 def test_impossible_fleets_are_refused_before_any_search(p43, uavs, needle):
     """Too many UAVs, too few for K−2 nodes each, or more than n/2 when K > 3: ScenarioError."""

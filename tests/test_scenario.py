@@ -30,6 +30,7 @@ BROKEN = [
     ("node-too-far.toml", ["node 1", "60.0 km", "50 km"]),
     ("steps-too-small.toml", ["steps = 3 is too small", "needs steps >= 4"]),
     ("more-uavs-than-nodes.toml", ["more UAVs (3) than nodes (2)"]),
+    ("too-many-uavs-for-steps.toml", ["2 UAVs need at least 4 nodes", "steps = 6", "there are 3 nodes"]),
     ("unservable-node.toml", ["node 1 can never be served", "500 s", "630.0 s"]),
     ("broken-toml.toml", ["invalid TOML", "line 1"]),
     ("node-missing-position.toml", ["node 1", "missing position"]),

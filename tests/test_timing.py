@@ -385,7 +385,7 @@ lon = 149.165230
 uavs = 1
 speed_mps = 8.0
 swap_s = 30.0
-steps = 4
+steps = 3
 altitude_m = 25.0
 timing = "px4"
 [timing]

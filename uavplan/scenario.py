@@ -500,6 +500,11 @@ def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None =
     steps = scen.fleet.steps if steps is None else steps
     if uavs > n:
         raise ScenarioError(f"{where}: more UAVs ({uavs}) than nodes ({n}); every UAV needs at least one node")
+    if steps > 3 and 2 * uavs > n:
+        raise ScenarioError(
+            f"{where}: {uavs} UAV{'s need' if uavs > 1 else ' needs'} at least {2 * uavs} nodes with steps = {steps}: a UAV with one node "
+            f"cannot fill {steps - 2} interior steps without visiting it twice in a row (there are {n} nodes)"
+        )
     share = math.ceil(n / uavs)
     if share + 2 > steps:
         raise ScenarioError(
