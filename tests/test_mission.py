@@ -157,8 +157,23 @@ def test_altitude_step_separates_uavs():
             if it.command in (M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_WAYPOINT):
                 assert it.z_m == want
         assert_waypoints_match_route(m, plan, scen)
-    m2 = build_mission(plan, scen, 2, "ardupilot", altitude_step_m=20.0)
+    with pytest.warns(UserWarning, match="altitude step 20 m differs from the scenario's 5 m"):
+        m2 = build_mission(plan, scen, 2, "ardupilot", altitude_step_m=20.0)
     assert {it.z_m for it in m2.items if it.command == M.MAV_CMD_NAV_WAYPOINT} == {45.0}
+
+
+def test_return_follows_the_timing_model_and_a_mismatch_warns():
+    """Without --return the mission ends as the copter model times it (RTL here); LAND against an RTL model warns."""
+    from uavplan.timing import timing_from_config
+
+    plan, scen = two_uav_plan()
+    rtl = scen.replace(timing=timing_from_config("copter", {"return": "rtl"}, "t"))
+    m = build_mission(plan, rtl, 1, "px4")
+    assert m.items[-1].command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    with pytest.warns(UserWarning, match="returns with LAND but the timing model assumes RTL"):
+        m = build_mission(plan, rtl, 1, "px4", ret="land")
+    assert m.items[-1].command == M.MAV_CMD_NAV_LAND
+    assert build_mission(plan, scen, 1, "px4").items[-1].command == M.MAV_CMD_NAV_LAND
 
 
 def test_speed_radius_and_hold_options(tiny, tiny_plan):

@@ -203,6 +203,25 @@ def _renumber(items: list[MissionItem]) -> tuple[MissionItem, ...]:
     return tuple(_replace(it, seq=i) for i, it in enumerate(items))
 
 
+def resolve_return(scenario, ret: str | None, where: str = "mission") -> str:
+    """How a mission ends: ``ret`` if given, else the return the timing model assumes (LAND).
+
+    An explicit ``ret`` that differs from the copter model's ``return`` warns: the model times
+    the return (an RTL climbs, loiters and flies at its own speed), so the plan's figures would
+    no longer be the flown ones.
+    """
+    model_ret = getattr(scenario.timing, "return_mode", "land")
+    if ret is None:
+        return model_ret
+    if ret != model_ret and scenario.timing.name != "paper":
+        warnings.warn(
+            f"{where}: the mission returns with {ret.upper()} but the timing model assumes {model_ret.upper()} "
+            f"([timing] return = \"{model_ret}\"): the plan's revisit times will not hold; set it in the scenario and plan again",
+            stacklevel=3,
+        )
+    return ret
+
+
 def build_mission(
     plan,
     scenario,
@@ -211,7 +230,7 @@ def build_mission(
     *,
     swap: str = "sortie",
     cycles: int = 1,
-    ret: str = "land",
+    ret: str | None = None,
     acceptance_radius_m: float = 2.0,
     hold_s: float = 0.0,
     altitude_step_m: float | None = None,
@@ -228,7 +247,11 @@ def build_mission(
     - ``swap="continuous"``, ``cycles=N``: the cycles joined by LAND at the base -> NAV_DELAY swap_s;
       ArduPilot then takes off again with a NAV_TAKEOFF (needs MIS_OPTIONS=4 and DISARM_DELAY=0,
       returned in ``Mission.params``); PX4 flies on to the next waypoint by itself (it rejects a
-      NAV_TAKEOFF after the first positional item). The last cycle ends as ``ret`` says.
+      NAV_TAKEOFF after the first positional item). The last cycle ends as ``ret`` says
+      (default: as the scenario's timing model assumes, ``[timing] return``, else LAND).
+
+    Options that make the flight differ from what the plan was timed with (a return, a speed or
+    an altitude step other than the scenario's) warn: the plan's revisit times would not hold.
 
     Raises ``MissionError`` for a bad option, an unknown UAV, or a mission longer than the
     firmware's limit (``MISSION_LIMITS``, or ``max_items``).
@@ -240,6 +263,7 @@ def build_mission(
         raise MissionError(f"{where}: firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}")
     if swap not in SWAPS:
         raise MissionError(f"{where}: swap must be one of {', '.join(SWAPS)}, got {swap!r}")
+    ret = resolve_return(scenario, ret, where)
     if ret not in RETURNS:
         raise MissionError(f"{where}: return must be one of {', '.join(RETURNS)}, got {ret!r}")
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
@@ -257,6 +281,13 @@ def build_mission(
     step = _finite(
         "altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where
     )
+    if scenario.timing.name != "paper":  # the paper's model times none of these
+        if speed != scenario.fleet.speed_mps:
+            warnings.warn(f"{where}: cruise speed {speed:g} m/s differs from the {scenario.fleet.speed_mps:g} m/s "
+                          f"the plan was timed at: revisit times will not hold", stacklevel=2)
+        if step != scenario.fleet.altitude_step_m:
+            warnings.warn(f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
+                          f"the plan was timed with (climb and descent times change)", stacklevel=2)
     if firmware == "ardupilot" and not float(hold).is_integer():
         warnings.warn(
             f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time "

@@ -35,8 +35,9 @@ def add_arguments(p) -> None:
     p.add_argument("--swap", choices=("sortie", "continuous"), default="sortie",
                    help="sortie: one cycle, swap by hand (default); continuous: --cycles cycles in one mission")
     p.add_argument("--cycles", type=int, default=1, help="energy cycles in one continuous mission (default 1)")
-    p.add_argument("--return", dest="ret", choices=("land", "rtl"), default="land",
-                   help="how the (last) cycle ends: LAND at the base (default) or RTL")
+    p.add_argument("--return", dest="ret", choices=("land", "rtl"), default=None,
+                   help="how the (last) cycle ends: LAND at the base or RTL (default: what the scenario's "
+                        "timing model assumes, [timing] return, else land)")
     p.add_argument("--altitude-step-m", type=float, default=None,
                    help="UAV n cruises at altitude_m + (n-1)*step (default: the scenario's altitude_step_m)")
     p.add_argument("--acceptance-radius-m", type=float, default=2.0, help="waypoint acceptance radius (default 2)")

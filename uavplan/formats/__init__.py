@@ -21,7 +21,7 @@ from typing import Any, Iterable
 
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text
-from uavplan.mission import FIRMWARES, build_missions, cruise_altitude_m, mission_notes
+from uavplan.mission import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
 
 FORMATS = ("plan", "waypoints", "geojson", "kml")
 MANIFEST_FORMAT = "uavplan-missions"
@@ -89,7 +89,7 @@ def prepare_export(
     fws = parse_firmwares(firmware)
     fmts = parse_formats(formats)
     swap = mission_kw.get("swap", "sortie")
-    ret = mission_kw.get("ret", "land")
+    ret = mission_kw.get("ret") or resolve_return(scenario, None)  # build_missions warns on a mismatch
     step = mission_kw.get("altitude_step_m")
     files: dict[str, str] = {}
     manifests: dict[str, dict[str, Any]] = {}
