@@ -33,8 +33,8 @@ def test_evaluate_json_has_exactly_the_documented_keys_and_spec_values(capsys):
 
 
 def test_evaluate_table_shows_an_infeasible_route(capsys):
-    """The readable table marks the late node and says the route is not feasible (still exit 0: it is a report)."""
-    assert main(["evaluate", str(MISSIONS / "tiny.toml"), "--route", "1,3,2,3"]) == 0
+    """The readable table marks the late node and says the route is not feasible; exit 1 (infeasible)."""
+    assert main(["evaluate", str(MISSIONS / "tiny.toml"), "--route", "1,3,2,3"]) == 1
     out = capsys.readouterr().out
     assert "feasible     NO" in out and "LATE" in out and "W = 10" in out
 
@@ -50,7 +50,7 @@ def test_evaluate_reports_infinite_difficulty_as_null(tmp_path, capsys):
     # Node 1 is visited 10 s after take-off and then waits 290 s > its 150 s period: V_1 = -14, V̄ < 0.
     rc = main(["evaluate", str(scen), "--route", "1,2", "--json"])
     out = json.loads(capsys.readouterr().out)
-    assert rc == 0
+    assert rc == 1
     assert out["difficulty"] is None and out["objective"] is None and out["feasible"] is False
 
 

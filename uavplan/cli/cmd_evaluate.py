@@ -6,7 +6,7 @@ import math
 import sys
 
 from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.errors import RouteError, ScenarioError
+from uavplan.errors import EXIT_FAILED, EXIT_OK, RouteError, ScenarioError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.scenario import load_scenario
 from uavplan.timing import summarize
@@ -17,7 +17,8 @@ HELP = "evaluate one UAV's route: flight time, revisits, waiting factors, diffic
 DESCRIPTION = """\
 Evaluate one UAV's looping route over the nodes it names. The route lists the interior steps
 (node ids; the base is implied at both ends); its node set is that UAV's share, and its length
-must be steps - 2 (--steps overrides the scenario's K).
+must be steps - 2 (--steps overrides the scenario's K). Exit 0 when the route meets every
+period (and the endurance), 1 when it does not, 2 for bad input.
 
 examples:
   uavplan evaluate missions/tiny.toml --route 1,2,3,1
@@ -125,4 +126,5 @@ def run(args) -> int:
         if not args.quiet:
             sys.stdout.write(f"scenario {scen.name!r}\ntiming       {summarize(scen.timing.describe())}\n")
         sys.stdout.write(eval_table(problem, ev))
-    return 0
+    # Like every command that judges a plan: 1 when a period (or the endurance) is not met.
+    return EXIT_OK if ev.feasible else EXIT_FAILED
