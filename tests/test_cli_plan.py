@@ -175,6 +175,14 @@ def test_replan_json(planned, tmp_path, capsys):
     assert set(d["allocator"]["replan"]["lost_nodes_to"]) == {str(n) for n in src_uav3}
 
 
+def test_replan_uses_the_plans_own_planner_settings(planned, tmp_path, capsys):
+    """Without --pop-size/--generations, replan plans with the settings the plan was made with."""
+    _, src = planned
+    rc, d = plan_json(capsys, ["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path), "--no-export",
+                               "--workers", "1"])
+    assert d["allocator"]["planner"]["pop_size"] == 16 and d["allocator"]["planner"]["generations"] == 3
+
+
 @pytest.mark.parametrize(
     "lost,needle",
     [("7", "has no UAV 7"), ("x", "is not a UAV id"), ("0", "start at 1"), ("1,2,3", "every UAV of the plan is lost"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -32,8 +33,8 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--outdir", required=True, help="folder for the new plan.json and the mission files")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the plan's seed)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
-    p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
-    p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
+    p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)")
+    p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)")
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)
@@ -75,6 +76,13 @@ def run(args) -> int:
     unknown = [v for v in lost if v not in ids]
     if unknown:
         raise PlanError(f"--lost: {args.plan} has no UAV {unknown[0]} (its UAVs: {', '.join(map(str, ids))})")
+    # Unless told otherwise, replan with the planner settings the plan itself was made with.
+    recorded = (plan.extra or {}).get("planner") or {}
+    for opt in ("pop_size", "generations"):
+        if getattr(args, opt, None) is None and isinstance(recorded.get(opt), int):
+            setattr(args, opt, recorded[opt])
+    if isinstance(recorded.get("operators"), str) and recorded["operators"] != scen.planner.operators:
+        scen = scen.replace(planner=dataclasses.replace(scen.planner, operators=recorded["operators"]))
     scen = apply_overrides(scen, args)
     bar = Bar("replanning", args.quiet or args.json)
     try:
