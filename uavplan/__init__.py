@@ -7,7 +7,7 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
 * the model (SPEC §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
   ``check_path``, ``PathEval``
 * planners: ``solve`` (ACIGA, one UAV), ``Solution``, ``solve_ga``, ``solve_oaco``,
-  ``solve_exact``; ``balance`` (improved K-means fleet allocation), ``min_fleet``, ``replan``
+  ``solve_exact``, ``solve_with`` (any of them by name); ``balance`` (improved K-means fleet allocation), ``min_fleet``, ``replan``
 * plans: ``Plan``, ``UavRoute``, ``build_plan``, ``save_plan``, ``load_plan``
 * missions and files: ``Mission``, ``MissionItem``, ``build_mission``, ``build_missions``,
   ``export_plan``
@@ -55,6 +55,7 @@ _LAZY = {
     "solve_ga": "uavplan.baselines",
     "solve_oaco": "uavplan.baselines",
     "solve_exact": "uavplan.baselines",
+    "solve_with": "uavplan.baselines",
     "balance": "uavplan.allocate",
     "min_fleet": "uavplan.allocate",
     "replan": "uavplan.allocate",

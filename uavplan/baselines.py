@@ -26,6 +26,7 @@ from uavplan.aciga import (
     make_solution,
     polish,
 )
+from uavplan.errors import RouteError
 from uavplan.evaluate import RouteProblem, evaluate_population
 
 EXACT_MAX_NODES = 7
@@ -182,3 +183,40 @@ def solve_exact(problem: RouteProblem, chunk: int = 100_000, progress: Progress 
         if progress is not None:
             progress(ci + 1, n_chunks)
     return make_solution(problem, best_path, [best_cost], "exact", t_start)
+
+
+ALGORITHMS = ("aciga", "ga", "oaco", "exact")
+
+
+def solve_with(problem: RouteProblem, algorithm: str, rng: np.random.Generator, planner, *, operators: str | None = None,
+               pop_size: int | None = None, generations: int | None = None, progress=None) -> Solution:
+    """Plan one UAV with ``algorithm`` ("aciga", "ga", "oaco" or "exact"); settings not given come
+    from ``planner`` (a ``PlannerParams``). Bad settings raise ``RouteError``."""
+    from uavplan import aciga
+
+    if algorithm not in ALGORITHMS:
+        raise RouteError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+    ops = planner.operators if operators is None else operators
+    for name, v in (("--pop-size", pop_size), ("--generations", generations)):
+        if v is not None and v < 1:
+            raise RouteError(f"{name} must be >= 1, got {v}")
+    if algorithm == "exact":
+        try:
+            return solve_exact(problem, progress=progress)
+        except ValueError as exc:
+            raise RouteError(f"{exc}; use --algorithm aciga") from None
+    if algorithm == "oaco":
+        return solve_oaco(
+            problem, rng, ants=100 if pop_size is None else pop_size, iterations=100 if generations is None else generations,
+            alpha=planner.aco_alpha, beta=planner.aco_beta, evaporation=planner.aco_evaporation,
+            pheromone0=planner.aco_pheromone0, progress=progress,
+        )
+    pop = planner.pop_size if pop_size is None else pop_size
+    gens = planner.generations if generations is None else generations
+    if pop < 4:
+        raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
+    if algorithm == "ga":
+        return solve_ga(problem, rng, pop_size=pop, generations=gens, operators="paper" if operators is None else ops,
+                        progress=progress)
+    return aciga.solve(problem, rng, pop_size=pop, generations=gens, operators=ops, aco_alpha=planner.aco_alpha,
+                       aco_beta=planner.aco_beta, aco_pheromone0=planner.aco_pheromone0, progress=progress)

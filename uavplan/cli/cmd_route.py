@@ -8,6 +8,7 @@ import numpy as np
 
 from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
 from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
+from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
 from uavplan.scenario import load_scenario
 
@@ -86,38 +87,6 @@ def _fmt(ids) -> str:
     return ", ".join(map(str, ids[:12])) + (" …" if len(ids) > 12 else "")
 
 
-def plan_route(problem: RouteProblem, algorithm: str, seed: int, planner, operators: str | None,
-               pop_size: int | None, generations: int | None, progress=None):
-    """Run the chosen planner; settings not given come from the scenario's [planner]."""
-    from uavplan import aciga, baselines
-
-    ops = planner.operators if operators is None else operators
-    rng = np.random.default_rng(seed)
-    for name, v in (("--pop-size", pop_size), ("--generations", generations)):
-        if v is not None and v < 1:
-            raise RouteError(f"{name} must be >= 1, got {v}")
-    if algorithm == "exact":
-        try:
-            return baselines.solve_exact(problem, progress=progress)
-        except ValueError as exc:
-            raise RouteError(f"{exc}; use --algorithm aciga") from None
-    if algorithm == "oaco":
-        return baselines.solve_oaco(
-            problem, rng, ants=100 if pop_size is None else pop_size, iterations=100 if generations is None else generations,
-            alpha=planner.aco_alpha, beta=planner.aco_beta, evaporation=planner.aco_evaporation,
-            pheromone0=planner.aco_pheromone0, progress=progress,
-        )
-    pop = planner.pop_size if pop_size is None else pop_size
-    gens = planner.generations if generations is None else generations
-    if pop < 4:
-        raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
-    if algorithm == "ga":
-        return baselines.solve_ga(problem, rng, pop_size=pop, generations=gens, operators="paper" if operators is None else ops,
-                                  progress=progress)
-    return aciga.solve(problem, rng, pop_size=pop, generations=gens, operators=ops, aco_alpha=planner.aco_alpha,
-                       aco_beta=planner.aco_beta, aco_pheromone0=planner.aco_pheromone0, progress=progress)
-
-
 def run(args) -> int:
     with collect_warnings() as caught:
         scen = load_scenario(args.scenario)
@@ -135,7 +104,8 @@ def run(args) -> int:
         else:
             progress = lambda done, _total: update(done)  # noqa: E731
     try:
-        sol = plan_route(problem, args.algorithm, seed, scen.planner, args.operators, args.pop_size, args.generations, progress)
+        sol = solve_with(problem, args.algorithm, np.random.default_rng(seed), scen.planner, operators=args.operators,
+                         pop_size=args.pop_size, generations=args.generations, progress=progress)
     finally:
         close()
     if args.json:
