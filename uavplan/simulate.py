@@ -82,12 +82,6 @@ class DelaySpec:
     def random(self) -> bool:
         return self.kind != "const" and not (self.kind == "uniform" and self.params[0] == self.params[1])
 
-    @property
-    def mean_s(self) -> float:
-        if self.kind == "uniform":
-            return (self.params[0] + self.params[1]) / 2
-        return self.params[0]
-
     def sample(self, rng: np.random.Generator | None, shape) -> np.ndarray:
         """Delays of the given shape; ``rng`` is required for the random kinds."""
         if self.kind == "const":
