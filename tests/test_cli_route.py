@@ -34,10 +34,11 @@ def test_exact_on_tiny_prints_the_worked_example_route(capsys):
 
 
 def test_json_has_the_evaluate_keys_and_agrees_with_evaluate(capsys):
-    """--json repeats evaluate's keys plus algorithm/seed/runtime_s/history, with the same values."""
+    """--json repeats evaluate's keys plus algorithm/seed/runtime_s/history and the timing model, same values."""
     rc, d = run_json(capsys, ["route", P15, "--nodes", "1,4,7,9", "--steps", "8", "--seed", "3"] + FAST)
     assert rc == 0
-    assert set(d) == EVAL_KEYS | {"algorithm", "seed", "runtime_s", "history"}
+    assert set(d) == EVAL_KEYS | {"algorithm", "seed", "runtime_s", "history", "timing"}
+    assert d["timing"]["model"] == "paper"
     assert d["algorithm"] == "aciga" and d["seed"] == 3 and len(d["history"]) == 5
     assert set(d["max_revisit_s"]) == {"1", "4", "7", "9"}
     rc2, e = run_json(capsys, ["evaluate", P15, "--route", ",".join(map(str, d["route"])), "--steps", "8"])

@@ -11,6 +11,7 @@ from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
 from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
 from uavplan.scenario import load_scenario
+from uavplan.timing import summarize
 
 # The lead's shared formatting: route --json repeats `uavplan evaluate --json`'s keys.
 from uavplan.cli.cmd_evaluate import eval_json, eval_table, parse_ids
@@ -115,6 +116,7 @@ def run(args) -> int:
             "seed": seed,
             "runtime_s": sol.runtime_s,
             "history": list(sol.history),
+            "timing": scen.timing.describe(),
         })
         print_json(out)
     else:
@@ -122,6 +124,7 @@ def run(args) -> int:
             sys.stdout.write(
                 f"scenario {scen.name!r}: {problem.m} node(s), steps = {problem.steps}, algorithm {sol.algorithm}, "
                 f"seed {seed}, {sol.runtime_s:.2f} s\n"
+                f"timing       {summarize(scen.timing.describe())}\n"
             )
         sys.stdout.write(eval_table(problem, sol.eval))
     return 0 if sol.eval.feasible else EXIT_FAILED
