@@ -9,6 +9,7 @@ from pathlib import Path
 
 from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
 from uavplan.errors import EXIT_FAILED, EXIT_OK, ScenarioError
+from uavplan.timing import summarize
 
 NAME = "plan"
 ORDER = 30
@@ -137,6 +138,7 @@ def print_table(plan, scen, out=None) -> None:
         f"max deviation C_max - C_min = {_fmt(plan.max_deviation, 4)}, C_max = {_fmt(plan.max_difficulty, 4)} "
         f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"
     )
+    out.write(f"timing: {summarize(plan.timing)}\n")
 
 
 def print_verdict(plan, out=None, err=None) -> None:
