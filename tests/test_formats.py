@@ -200,6 +200,32 @@ def test_plan_reader_errors(tiny, mutate, msg):
         loads_plan("{")
 
 
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+@pytest.mark.parametrize(
+    "home",
+    [[None, None, None], [None, 8.5, 400], [47.3, None, 400], [91.0, 8.5, 400], [47.3, -181.0, 400], [47.3, 8.5, 1e400]],
+)
+def test_plan_reader_refuses_a_home_that_is_no_place(tiny, firmware, home):
+    """plannedHomePosition needs a finite lat in -90..90 and lon in -180..180: else a MissionError naming the file."""
+    plan, scen = tiny
+    d = json.loads(dumps_plan(build_mission(plan, scen, 1, firmware)))
+    d["mission"]["plannedHomePosition"] = home
+    with pytest.raises(MissionError, match=r"bad\.plan: plannedHomePosition"):
+        loads_plan(json.dumps(d), source="bad.plan")
+
+
+@pytest.mark.parametrize("param1", [None, 0, -3])
+def test_plan_reader_do_jump_without_a_target_names_the_item(tiny, param1):
+    """A DO_JUMP whose param1 (target doJumpId) is null or < 1 is a MissionError naming the item, not a ValueError."""
+    plan, scen = tiny
+    m = with_jump(build_mission(plan, scen, 1, "ardupilot"))
+    d = json.loads(dumps_plan(m))
+    k = next(i for i, it in enumerate(d["mission"]["items"]) if it["command"] == M.MAV_CMD_DO_JUMP)
+    d["mission"]["items"][k]["params"][0] = param1
+    with pytest.raises(MissionError, match=rf"x\.plan: mission item {k + 1}: DO_JUMP param1"):
+        loads_plan(json.dumps(d), source="x.plan")
+
+
 # --------------------------------------------------------------------------- pymavlink's mavwp
 
 

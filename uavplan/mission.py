@@ -365,6 +365,35 @@ def build_mission(
     return mission
 
 
+# ArduPilot (AP_Mission): after a NAV_LAND the mission continues only if MIS_OPTIONS bit 2 is set
+# and the next navigation command is a TAKEOFF, with at most these in between.
+_LAND_TAKEOFF_GAP = frozenset({mavlink.MAV_CMD_NAV_DELAY, mavlink.MAV_CMD_DO_AUX_FUNCTION})
+MIS_OPTIONS_CONTINUE_AFTER_LAND = 4  # MIS_OPTIONS bit 2
+
+
+def required_params(mission: Mission) -> dict[str, float]:
+    """Vehicle parameters the mission's items need to fly as written, whatever file it came from.
+
+    ArduPilot: a NAV_LAND followed (after NAV_DELAY / DO_AUX_FUNCTION items only) by a
+    NAV_TAKEOFF is a swap landing inside the mission; it needs ``MIS_OPTIONS`` bit 2 (continue
+    after land) and ``DISARM_DELAY=0`` (measured: with the default 10 s the copter disarms during
+    the delay), so this returns ``{"MIS_OPTIONS": 4, "DISARM_DELAY": 0}``. Otherwise ``{}``.
+    ``MIS_OPTIONS`` is a bitmask: the uploader ORs the bit into the vehicle's value.
+    """
+    if mission.firmware != "ardupilot":
+        return {}
+    items = mission.items
+    for i, it in enumerate(items):
+        if it.command != mavlink.MAV_CMD_NAV_LAND:
+            continue
+        j = i + 1
+        while j < len(items) and items[j].command in _LAND_TAKEOFF_GAP:
+            j += 1
+        if j < len(items) and items[j].command == mavlink.MAV_CMD_NAV_TAKEOFF:
+            return {"MIS_OPTIONS": float(MIS_OPTIONS_CONTINUE_AFTER_LAND), "DISARM_DELAY": 0.0}
+    return {}
+
+
 def check_mission(mission: Mission, max_items: int | None = None) -> None:
     """Refuse what the firmware would refuse: too many items; on PX4 a DO_*/NAV_DELAY/RTL item
     outside MAV_FRAME_MISSION, or a NAV_TAKEOFF after the first positional item (both measured

@@ -87,7 +87,7 @@ def _prepare_outdir(outdir: Path) -> None:
 
 def _upload_all(export_dir: Path, plan, firmwares=("px4", "ardupilot")) -> list[dict]:
     """One mock autopilot per UAV and firmware on loopback; upload and verify each exported mission."""
-    from uavplan.cli.cmd_upload import load_missions
+    from uavplan.formats import load_export as load_missions
     from uavplan.link import FleetJob, connect, upload_fleet
     from uavplan.link.mock import MockAutopilot
 

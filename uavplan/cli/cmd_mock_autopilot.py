@@ -18,19 +18,24 @@ Runs until Ctrl-C (or --seconds).
 
 --listen udpin:HOST:PORT waits for a ground station (connect it with udpout:HOST:PORT);
 --listen udpout:HOST:PORT sends to a ground station listening there (connect it with
-udpin:HOST:PORT), as PX4 SITL does to 14550. With --vehicles N, sysids N.. and, for udpin,
-consecutive ports.
+udpin:HOST:PORT), as PX4 SITL does to 14550. With --vehicles N the vehicles get sysids
+S..S+N-1 (S = --sysid) and, for udpin, consecutive ports PORT..PORT+N-1 (one --connect each);
+for udpout they all send to the one port (one shared --connect, UAV n -> sysid n).
 
 fault modes (--fail MODE[:TIMES], TIMES -1 = always): no-count-answer, wrong-sequence,
 error-ack, drop-first-request, no-final-ack, cancel, duplicate, reorder, link-lost,
 no-space-at-boot; --loss PCT drops PCT % each way.
 
-examples:
-  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --sysid 1
-  uavplan upload out/ --connect udpout:127.0.0.1:14555
+examples (out/ from `uavplan plan scenario.toml --uavs 3 -o out/`; run each mock in its own
+terminal, then the upload below it):
+  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --vehicles 3
+  uavplan upload out/ --firmware px4 --connect udpout:127.0.0.1:14555 --connect udpout:127.0.0.1:14556 --connect udpout:127.0.0.1:14557
+
   uavplan mock-autopilot --listen udpout:127.0.0.1:14550 --firmware ardupilot --vehicles 3
   uavplan upload out/ --firmware ardupilot --connect udpin:127.0.0.1:14550
-  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --fail no-final-ack:1 --loss 10
+
+  uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --fail no-final-ack:1 --loss 10
+  uavplan upload out/uav1-px4.plan --connect udpout:127.0.0.1:14555
 """
 
 
@@ -86,6 +91,8 @@ def run(args) -> int:
     if args.vehicles < 1 or not 1 <= args.sysid <= 255 or args.sysid + args.vehicles - 1 > 255:
         raise UavplanError("--sysid and --vehicles must give system ids within 1..255")
     mode, host, port = _parse_listen(args.listen)
+    if mode == "udpin" and port and port + args.vehicles - 1 > 65535:
+        raise UavplanError(f"--listen {args.listen} --vehicles {args.vehicles}: ports {port}..{port + args.vehicles - 1} exceed 65535")
     failures = _failures(args.fail, args.loss)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     home = _home(args.home)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -43,7 +42,7 @@ def add_arguments(p) -> None:
                         "the first autopilot heard on a link of its own)")
     p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None,
                    help="which export to upload when the folder has both (default: the first vehicle's, from its heartbeat); "
-                        "firmware of a .waypoints file (default ardupilot)")
+                        "firmware of a .waypoints file (default: its name's -px4 / -ardupilot suffix, else the first vehicle's heartbeat)")
     p.add_argument("--uav", default=None, metavar="N[,M…]", help="upload only these UAVs")
     p.add_argument("--set-params", default=None, metavar="NAME=VALUE,...",
                    help="extra vehicle parameters to set (and read back) before the upload, e.g. MIS_OPTIONS=4")
@@ -85,70 +84,26 @@ def parse_sysid_map(text: str | None) -> dict[int, int]:
     return out
 
 
-def _manifest_path(folder: Path, firmware: str | None) -> Path:
-    cands = []
-    for fw in ("px4", "ardupilot"):
-        if firmware in (None, fw) and (folder / f"missions-{fw}.json").is_file():
-            cands.append(folder / f"missions-{fw}.json")
-    if not cands and (folder / "missions.json").is_file():
-        cands.append(folder / "missions.json")
-    if not cands:
-        want = f"missions-{firmware}.json" if firmware else "missions-px4.json / missions-ardupilot.json"
-        raise UavplanError(f"{folder}: no {want} manifest (run `uavplan export` into it first)")
-    if len(cands) > 1:
-        raise UavplanError(f"{folder}: holds missions for px4 and ardupilot; choose one with --firmware")
-    return cands[0]
-
-
 def load_missions(source: str, firmware: str | None = None):
-    """The Missions to upload from an export folder (manifest) or one mission file."""
-    from uavplan.formats.qgc_plan import read_plan
-    from uavplan.formats.waypoints import read_waypoints
+    """The Missions to upload (kept for callers of the old name): ``uavplan.formats.load_export``."""
+    from uavplan.formats import load_export
 
-    path = Path(source)
-    if path.is_dir():
-        mpath = _manifest_path(path, firmware)
-        try:
-            man = json.loads(mpath.read_text(encoding="utf-8"))
-            uavs = man["uavs"]
-            fw = man.get("firmware", firmware)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise UavplanError(f"{mpath}: not a readable missions manifest ({exc})") from None
-        if firmware is not None and fw != firmware:
-            raise UavplanError(f"{mpath}: missions are for {fw}, not --firmware {firmware}")
-        missions = []
-        for u in uavs:
-            try:
-                uid = int(u["id"])
-                files = u.get("files", {})
-                params = {str(k): float(v) for k, v in (u.get("params") or {}).items()}
-            except (KeyError, TypeError, ValueError) as exc:
-                raise UavplanError(f"{mpath}: bad UAV entry {u!r} ({exc})") from None
-            if files.get("plan"):
-                m = read_plan(path / files["plan"], uav_id=uid)
-            elif files.get("waypoints"):
-                m = read_waypoints(path / files["waypoints"], firmware=fw, uav_id=uid)
-            else:
-                raise UavplanError(f"{mpath}: UAV {uid} names no .plan or .waypoints file")
-            if m.firmware != fw:
-                raise UavplanError(f"{mpath}: UAV {uid}'s file is a {m.firmware} mission in a {fw} manifest")
-            merged = dict(m.params)
-            merged.update(params)
-            missions.append(replace(m, uav_id=uid, params=tuple(merged.items())))
-        if not missions:
-            raise UavplanError(f"{mpath}: lists no UAVs")
-        return missions
-    if not path.exists():
-        raise UavplanError(f"{path}: no such file or folder")
-    suffix = path.suffix.lower()
-    if suffix == ".plan":
-        m = read_plan(path)
-        if firmware is not None and m.firmware != firmware:
-            raise UavplanError(f"{path}: is a {m.firmware} mission, not --firmware {firmware}")
-        return [m]
-    if suffix in (".waypoints", ".txt"):
-        return [read_waypoints(path, firmware=firmware or "ardupilot")]
-    raise UavplanError(f"{path}: expected an export folder, a .plan or a .waypoints file")
+    return load_export(source, firmware)
+
+
+def _why(source: str) -> str:
+    if Path(source).is_dir():
+        return "holds px4 and ardupilot missions"
+    return "does not say its firmware (no -px4 / -ardupilot in its name)"
+
+
+def _needs_detection(src: Path) -> bool:
+    """No --firmware and the source itself does not decide the firmware."""
+    from uavplan.formats import firmware_from_name, manifest_name
+
+    if src.is_dir():
+        return all((src / manifest_name(fw)).is_file() for fw in ("px4", "ardupilot"))
+    return src.is_file() and src.suffix.lower() in (".waypoints", ".txt") and firmware_from_name(src) is None
 
 
 def _detect_firmware(args, connect) -> str:
@@ -166,19 +121,20 @@ def _detect_firmware(args, connect) -> str:
     try:
         info = link.wait_heartbeat(timeout=args.timeout)
     except LinkError as exc:
-        raise LinkError(f"{exc}; {args.source} holds px4 and ardupilot missions: the vehicle's heartbeat "
+        raise LinkError(f"{exc}; {args.source} {_why(args.source)}: the vehicle's heartbeat "
                         f"picks one, or choose it with --firmware") from None
     finally:
         link.close()
     if info.firmware not in ("px4", "ardupilot"):
         raise UavplanError(
-            f"{args.source}: holds missions for px4 and ardupilot and the vehicle on {args.connect[0]} "
+            f"{args.source}: {_why(args.source)} and the vehicle on {args.connect[0]} "
             f"(sysid {info.sysid}) is neither; choose one with --firmware"
         )
     return info.firmware
 
 
 def run(args) -> int:
+    from uavplan.formats import load_export
     from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
@@ -187,9 +143,9 @@ def run(args) -> int:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
     firmware = args.firmware
     src = Path(args.source)
-    if firmware is None and src.is_dir() and all((src / f"missions-{fw}.json").is_file() for fw in ("px4", "ardupilot")):
+    if firmware is None and _needs_detection(src):
         firmware = _detect_firmware(args, connect)
-    missions = load_missions(args.source, firmware)
+    missions = load_export(args.source, firmware)
     if args.uav:
         want = _int_list(args.uav, "--uav")
         unknown = sorted(set(want) - {m.uav_id for m in missions})
@@ -226,6 +182,10 @@ def run(args) -> int:
         for link in links.values():
             link.close()
 
+    if len(results) != len(jobs):  # upload_fleet promises one result per job; never report fewer as success
+        raise RuntimeError(f"upload_fleet returned {len(results)} results for {len(jobs)} vehicles")
+    if any(r.uav_id != job.uav_id for job, r in zip(jobs, results)):  # results come in job order
+        raise RuntimeError("upload_fleet results are not in the order of the jobs")
     rows = []
     for job, r in zip(jobs, results):
         rows.append(

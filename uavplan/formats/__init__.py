@@ -183,7 +183,102 @@ def read_manifest(outdir: str | os.PathLike, firmware: str) -> dict[str, Any]:
     return data
 
 
+def firmware_from_name(path: str | os.PathLike) -> str | None:
+    """The firmware an exported file's name says (``uav1-px4.waypoints`` -> "px4"), else None."""
+    stem = Path(path).stem.lower()
+    for fw in FIRMWARES:
+        if stem.endswith("-" + fw):
+            return fw
+    return None
+
+
+def _manifest_firmware(folder: Path, firmware: str | None) -> str:
+    have = [fw for fw in FIRMWARES if (folder / manifest_name(fw)).is_file()]
+    if firmware is not None:
+        if firmware not in FIRMWARES:
+            raise MissionError(f"firmware must be px4 or ardupilot, got {firmware!r}")
+        return firmware  # read_manifest names the missing file
+    if not have:
+        raise MissionError(
+            f"{folder}: no {manifest_name('px4')} / {manifest_name('ardupilot')} manifest (run `uavplan export` into it first)"
+        )
+    if len(have) > 1:
+        raise MissionError(f"{folder}: holds missions for px4 and ardupilot; choose one with --firmware")
+    return have[0]
+
+
+def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
+    from dataclasses import replace
+
+    from uavplan.formats.qgc_plan import read_plan
+    from uavplan.formats.waypoints import read_waypoints
+
+    fw_req = _manifest_firmware(folder, firmware)
+    mpath = folder / manifest_name(fw_req)
+    man = read_manifest(folder, fw_req)
+    fw = man.get("firmware", fw_req)
+    if fw != fw_req:
+        raise MissionError(f"{mpath}: missions are for {fw!r}, not {fw_req}")
+    uavs = man.get("uavs")
+    if not isinstance(uavs, list) or not uavs:
+        raise MissionError(f"{mpath}: lists no UAVs")
+    missions = []
+    for u in uavs:
+        try:
+            uid = int(u["id"])
+            files = u.get("files") or {}
+            params = {str(k): float(v) for k, v in (u.get("params") or {}).items()}
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise MissionError(f"{mpath}: bad UAV entry {u!r} ({exc})") from None
+        if files.get("plan"):
+            m = read_plan(folder / files["plan"], uav_id=uid)
+        elif files.get("waypoints"):
+            m = read_waypoints(folder / files["waypoints"], firmware=fw, uav_id=uid)
+        else:
+            raise MissionError(f"{mpath}: UAV {uid} names no .plan or .waypoints file")
+        if m.firmware != fw:
+            raise MissionError(f"{mpath}: UAV {uid}'s file is a {m.firmware} mission in a {fw} manifest")
+        merged = dict(m.params)
+        merged.update(params)
+        missions.append(replace(m, uav_id=uid, params=tuple(merged.items())))
+    return missions
+
+
+def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
+    """The ``Mission``s to upload from an export folder (its ``missions-{firmware}.json``) or one file.
+
+    Folder: the manifest of ``firmware`` (or the only one there); each UAV's .plan (else
+    .waypoints) with the manifest's params merged over the file's. A ``.plan`` file carries its
+    firmware (``firmware``, if given, must match). A ``.waypoints`` file does not: ``firmware``
+    if given, else what its name says (``uav1-px4.waypoints``, as ``export`` names it), else
+    ``MissionError`` asking for one. Raises ``MissionError`` naming the file.
+    """
+    from uavplan.formats.qgc_plan import _UAV_RE, read_plan
+    from uavplan.formats.waypoints import read_waypoints
+
+    path = Path(source)
+    if path.is_dir():
+        return _load_manifest_missions(path, firmware)
+    if not path.exists():
+        raise MissionError(f"{path}: no such file or folder")
+    suffix = path.suffix.lower()
+    if suffix == ".plan":
+        m = read_plan(path)
+        if firmware is not None and m.firmware != firmware:
+            raise MissionError(f"{path}: is a {m.firmware} mission, not --firmware {firmware}")
+        return [m]
+    if suffix in (".waypoints", ".txt"):
+        fw = firmware or firmware_from_name(path)
+        if fw is None:
+            raise MissionError(f"{path}: a .waypoints file does not say its firmware; give --firmware px4 or ardupilot")
+        mo = _UAV_RE.search(path.name)
+        return [read_waypoints(path, firmware=fw, uav_id=int(mo.group(1)) if mo else 1)]
+    raise MissionError(f"{path}: expected an export folder, a .plan or a .waypoints file")
+
+
 __all__ = [
+    "load_export",
+    "firmware_from_name",
     "FORMATS",
     "export_plan",
     "prepare_export",

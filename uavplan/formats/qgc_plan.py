@@ -182,6 +182,14 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
     if not isinstance(home_raw, list) or len(home_raw) != 3:
         raise MissionError(f"{source}: plannedHomePosition must be [lat, lon, alt], got {home_raw!r}")
     home = tuple(_num(v, f"{source}: plannedHomePosition") for v in home_raw)
+    # The home position becomes ArduPilot's seq 0 and PX4's reference: it must be a real place.
+    if not (math.isfinite(home[0]) and -90.0 <= home[0] <= 90.0 and math.isfinite(home[1]) and -180.0 <= home[1] <= 180.0):
+        raise MissionError(
+            f"{source}: plannedHomePosition must hold a finite latitude in -90..90 and longitude in "
+            f"-180..180, got {home_raw!r}"
+        )
+    if math.isinf(home[2]):
+        raise MissionError(f"{source}: plannedHomePosition altitude must be finite, got {home_raw!r}")
     raw_items = m.get("items")
     if not isinstance(raw_items, list):
         raise MissionError(f"{source}: mission.items must be a list")
@@ -211,6 +219,8 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
         vals = [_num(v, f"{where}: params") for v in ps]
         command = _int(obj["command"], f"{where}: command")
         if command == mavlink.MAV_CMD_DO_JUMP:
+            if not (math.isfinite(vals[0]) and vals[0] >= 1):
+                raise MissionError(f"{where}: DO_JUMP param1 must be the target's doJumpId (an integer >= 1), got {ps[0]!r}")
             vals[0] = float(int(round(vals[0])) - 1 + off)  # doJumpId -> wire seq
         try:
             items.append(

@@ -72,16 +72,12 @@ _AP_FRAME_EQUIV = {
 }
 
 
-def normalize_frame(frame: int, firmware: str | None = None) -> int:
-    """The frame number to compare: 6→3, 5→0, 11→10 (INT and non-INT frames mean the same location).
+def normalize_frame(frame: int) -> int:
+    """The non-INT twin of a frame: 6→3, 5→0, 11→10 (INT and non-INT frames mean the same location).
 
-    ArduPilot returns the non-INT numbers (measured); PX4 the INT ones to MISSION_REQUEST_INT.
+    Used both to compare frames and as what ArduPilot reports for a stored frame on download
+    (it returns the non-INT numbers, measured); PX4 returns the INT ones to MISSION_REQUEST_INT.
     """
-    return _AP_FRAME_EQUIV.get(frame, frame)
-
-
-def ardupilot_download_frame(frame: int) -> int:
-    """What ArduPilot reports for a stored frame on download (the non-INT number)."""
     return _AP_FRAME_EQUIV.get(frame, frame)
 
 

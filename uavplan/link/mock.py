@@ -35,12 +35,12 @@ import numpy as np
 
 from uavplan.errors import LinkError, UavplanError
 from uavplan.link._mav import (
-    ardupilot_download_frame,
     ardupilot_stored,
     decode_param,
     encode_param,
     item_fields,
     mavlink,
+    normalize_frame,
     param_id_str,
     px4_download_frame,
 )
@@ -110,7 +110,9 @@ FAILURE_TABLE: tuple[tuple[Failure, str], ...] = (
     (Failure(FailureMode.RANDOM_LOSS, loss_pct=10.0), "recover"),
 )
 
-# PX4 (mavlink_mission.cpp): these commands must use MAV_FRAME_MISSION.
+# PX4 (mavlink_mission.cpp): these commands must use MAV_FRAME_MISSION. Deliberately the mock's
+# own copy, not uavplan.mission.MISSION_FRAME_COMMANDS: the mock stands for the autopilot, so a
+# mistake in the builder's rule list must show up as a rejected upload here, not be shared.
 PX4_MISSION_FRAME_COMMANDS = frozenset(
     {
         mavlink.MAV_CMD_DO_JUMP,
@@ -174,6 +176,11 @@ def _parse_listen(url: str) -> tuple[str, str, int]:
         if url.startswith(mode + ":"):
             host, sep, port = url[len(mode) + 1 :].rpartition(":")
             if sep and port.isdigit() and host:
+                # udpin may bind port 0 (any free one); a udpout peer needs a real port.
+                if not (0 if mode == "udpin" else 1) <= int(port) <= 65535:
+                    raise UavplanError(
+                        f"mock listen address {url!r}: port must be {'0' if mode == 'udpin' else '1'}..65535, got {port}"
+                    )
                 return mode, host, int(port)
     raise UavplanError(
         f"mock listen address {url!r}: expected udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS)"
@@ -227,7 +234,7 @@ class MockAutopilot:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             if self._mode == "udpin":
-                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                # No SO_REUSEADDR: on UDP it lets two processes share a port, so a busy port must fail here.
                 self._sock.bind((host, port))
                 self._peers: list[tuple[str, int]] = []
             else:
@@ -645,7 +652,7 @@ class MockAutopilot:
     def _download_item(self, seq: int, as_int: bool = True) -> MissionItem:
         it = self._store[seq]
         if self.firmware == "ardupilot":
-            it = replace(it, frame=ardupilot_download_frame(it.frame))
+            it = replace(it, frame=normalize_frame(it.frame))
         else:
             it = replace(it, frame=px4_download_frame(it.frame, as_int))
         return replace(it, seq=seq, current=1 if seq == self.current_seq else 0)

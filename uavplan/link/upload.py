@@ -28,7 +28,7 @@ from uavplan.errors import LinkError, UavplanError, UploadError, VerifyError
 from uavplan.link import _mav
 from uavplan.link._mav import command_name, f32, mavlink, normalize_frame, result_name, result_text
 from uavplan.link.connection import Link, VehicleInfo
-from uavplan.mission import Mission, MissionItem
+from uavplan.mission import Mission, MissionItem, required_params
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +36,8 @@ MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 _REQUESTS = ("MISSION_REQUEST_INT", "MISSION_REQUEST")
 # Silence (not even a heartbeat, sent at 1 Hz) longer than this means the link is gone.
 LINK_LOST_S = 2.5
+# ArduPilot parameters that are bitmasks: the uploader ORs a mission's bits into the vehicle's value.
+BITMASK_PARAMS = ("MIS_OPTIONS",)
 _RESTARTABLE = {mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_INVALID_SEQUENCE}
 
 
@@ -468,7 +470,7 @@ def mission_differences(
         fields: list[str] = []
         if a.command != b.command:
             fields.append(f"command {command_name(a.command)} != {command_name(b.command)}")
-        if normalize_frame(a.frame, firmware) != normalize_frame(b.frame, firmware):
+        if normalize_frame(a.frame) != normalize_frame(b.frame):
             fields.append(f"frame {a.frame} != {b.frame}")
         for name in ("param1", "param2", "param3", "param4"):
             va, vb = f32(getattr(a, name)), f32(getattr(b, name))
@@ -692,6 +694,10 @@ def upload_and_verify(
     """Set the mission's parameters (and ``params``), upload, download and compare.
 
     ``mission`` is a ``Mission`` (its ``wire_items()`` and ``params`` are used) or a wire list.
+    Parameters set: ``uavplan.mission.required_params(mission)`` (an ArduPilot LAND → TAKEOFF
+    swap needs MIS_OPTIONS bit 2 and DISARM_DELAY=0 even when no manifest says so), updated by
+    ``mission.params``; on ArduPilot the bitmask MIS_OPTIONS is read first and the mission's
+    bits ORed in (a vehicle holding 1 ends with 5), then ``params`` (explicit, set exactly).
     The firmware the vehicle's heartbeat reports must match the mission's. Returns a report with
     ``verified=True``, or raises: there is no "uploaded but unverified" success.
     """
@@ -704,22 +710,32 @@ def upload_and_verify(
     if isinstance(mission, Mission):
         items = mission.wire_items()
         want_fw = mission.firmware
+        # What the items themselves need (a .waypoints file has no manifest to say it), then
+        # what the file / manifest lists.
+        all_params.update(required_params(mission))
         all_params.update({k: float(v) for k, v in mission.params})
     else:
         items = list(mission)
         want_fw = firmware
     if firmware is not None and want_fw is not None and firmware != want_fw:
         raise UavplanError(f"{who}: --firmware {firmware} but the mission was built for {want_fw}")
-    if params:
-        all_params.update(params)
     fw = info.firmware
     if want_fw is not None and fw is not None and fw != want_fw:
         raise UploadError(
-            f"{who}: mission built for {want_fw} but the vehicle's heartbeat says {fw}; rebuild it with --firmware {fw}"
+            f"{who}: mission built for {want_fw} but the vehicle's heartbeat says {fw}; give --firmware {fw} "
+            f"(or export the mission for {fw})"
         )
     fw = want_fw or fw
     if fw is None:
         raise UavplanError(f"{who}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware")
+    if fw == "ardupilot":
+        # Bitmasks: set the mission's bits without clearing the ones the vehicle already has.
+        for name in BITMASK_PARAMS:
+            if name in all_params:
+                have, _ = get_param(link, name, tgt, fw, t)
+                all_params[name] = float(int(have) | int(all_params[name]))
+    if params:
+        all_params.update(params)  # explicit values are set exactly as given
     set_vals = set_params(link, all_params, tgt, fw, t) if all_params else {}
     try:
         rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
@@ -770,17 +786,23 @@ class FleetResult:
 
 
 def upload_fleet(jobs: Sequence[FleetJob], timeouts: Timeouts = DEFAULT_TIMEOUTS) -> list[FleetResult]:
-    """``upload_and_verify`` for every job at once, one thread per vehicle; never raises for one vehicle."""
+    """``upload_and_verify`` for every job at once, one thread per vehicle; never raises for one vehicle.
+
+    Returns exactly one result per job, in job order; a job that raised is a failed result.
+    """
     results: list[FleetResult | None] = [None] * len(jobs)
 
     def run(i: int, job: FleetJob) -> None:
+        # Everything in the try: a vehicle whose job raises is reported failed, never dropped.
         start = time.monotonic()
-        n = len(job.mission.wire_items()) if isinstance(job.mission, Mission) else len(job.mission)
-        sysid = job.target if isinstance(job.target, int) else (job.target[0] if job.target else None)
+        n = 0
+        sysid = None
         try:
+            sysid = job.target if isinstance(job.target, int) else (job.target[0] if job.target else None)
+            n = len(job.mission.wire_items()) if isinstance(job.mission, Mission) else len(job.mission)
             rep = upload_and_verify(job.link, job.mission, job.target, job.firmware, job.params, timeouts)
             results[i] = FleetResult(job.uav_id, rep.sysid, n, True, time.monotonic() - start, report=rep)
-        except Exception as exc:  # noqa: BLE001 - reported per vehicle; bugs keep their type
+        except BaseException as exc:  # noqa: BLE001 - reported per vehicle; bugs keep their type
             results[i] = FleetResult(job.uav_id, sysid, n, False, time.monotonic() - start, error=exc)
 
     threads = [threading.Thread(target=run, args=(i, j), name=f"upload uav{j.uav_id}", daemon=True) for i, j in enumerate(jobs)]
@@ -788,4 +810,10 @@ def upload_fleet(jobs: Sequence[FleetJob], timeouts: Timeouts = DEFAULT_TIMEOUTS
         th.start()
     for th in threads:
         th.join()
-    return [r for r in results if r is not None]
+    out: list[FleetResult] = []
+    for job, r in zip(jobs, results):
+        if r is None:  # cannot happen unless the thread itself failed to run: still never hide the vehicle
+            r = FleetResult(job.uav_id, None, 0, False, 0.0,
+                            error=UavplanError(f"UAV {job.uav_id}: the upload thread ended without a result"))
+        out.append(r)
+    return out
