@@ -16,8 +16,10 @@ DESCRIPTION = """\
 Upload each UAV's mission (from an export folder's missions-{firmware}.json manifest, or one
 .plan / .waypoints file) to its vehicle, all vehicles at once, then download it again and
 compare item by item (1e-7 deg, 1 cm). Only a mission read back intact counts as on board.
-Parameters the manifest lists for a UAV (ArduPilot continuous swaps: MIS_OPTIONS=4,
-DISARM_DELAY=0) and --set-params are set and read back before the upload.
+A .waypoints file's firmware: --firmware, else its name (uav1-px4.waypoints), else the first
+vehicle's heartbeat. Parameters the mission needs (an ArduPilot LAND -> TAKEOFF swap:
+MIS_OPTIONS bit 2, ORed into the vehicle's value, and DISARM_DELAY=0, even without a manifest),
+those the manifest lists and --set-params (set exactly) are set and read back before the upload.
 
 One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
 vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
