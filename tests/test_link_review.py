@@ -292,3 +292,17 @@ def test_load_export_is_the_library_loader_and_old_name_still_works(tmp_path):
         load_export(lone)
     assert load_export(out / "uav2-px4.waypoints")[0].uav_id == 2
     assert not math.isnan(load_export(out / "uav1-px4.plan")[0].home[0])
+
+
+def test_wire_list_upload_also_sets_required_params():
+    """upload_and_verify of a bare ArduPilot wire list with a LAND -> TAKEOFF swap sets MIS_OPTIONS and DISARM_DELAY."""
+    from uavplan.link import Timeouts, connect, upload_and_verify
+
+    m = _mission("ardupilot", [T, W, L, D, T, W, L])
+    with MockAutopilot(firmware="ardupilot") as mock:
+        link = connect(mock.url)
+        try:
+            rep = upload_and_verify(link, m.wire_items(), firmware="ardupilot", timeouts=Timeouts().scaled(0.3))
+        finally:
+            link.close()
+        assert rep.verified and mock.param("MIS_OPTIONS") == 4 and mock.param("DISARM_DELAY") == 0

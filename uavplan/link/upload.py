@@ -728,6 +728,9 @@ def upload_and_verify(
     fw = want_fw or fw
     if fw is None:
         raise UavplanError(f"{who}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware")
+    if not isinstance(mission, Mission):
+        # A bare wire list: its items still say what they need.
+        all_params = {**required_params(Mission.from_wire(items, fw)), **all_params}
     if fw == "ardupilot":
         # Bitmasks: set the mission's bits without clearing the ones the vehicle already has.
         for name in BITMASK_PARAMS:
