@@ -82,3 +82,33 @@ def progress_callback(total: int, desc: str, quiet: bool = False) -> tuple[Calla
             sys.stderr.flush()
 
     return update, close
+
+
+class ProgressBar:
+    """A ``progress(done, total)`` callback for the library, drawn as a bar on a terminal only.
+
+    A new bar starts whenever the library reports ``progress(0, total)`` or a new ``total``
+    (allocate restarts its count when a phase adds work). ``close()`` ends the line.
+    """
+
+    def __init__(self, desc: str, quiet: bool = False) -> None:
+        self.desc, self.quiet = desc, quiet
+        self.total: int | None = None
+        self._update: Callable[[int], None] | None = None
+        self._close: Callable[[], None] = lambda: None
+
+    def __call__(self, done: int, total: int) -> None:
+        if done == 0 or total != self.total or self._update is None:
+            self._close()
+            self.total = total
+            self._update, self._close = progress_callback(total, self.desc, self.quiet)
+        if self._update is not None:
+            self._update(done)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether a bar is drawn at all (a terminal, not quiet)."""
+        return not self.quiet and sys.stderr.isatty()
+
+    def close(self) -> None:
+        self._close()

@@ -9,7 +9,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
+from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "demo"
@@ -245,28 +245,6 @@ def run(args) -> int:
     else:
         sys.stdout.write(("ok" if ok else "FAILED") + f": see {outdir}\n")
     return EXIT_OK if ok else EXIT_FAILED
-
-
-class ProgressBar:
-    """A ``progress(done, total)`` callback drawing ``_common.progress_callback``'s bar (terminal only)."""
-
-    def __init__(self, desc: str, quiet: bool) -> None:
-        self.desc = desc
-        self.enabled = not quiet and sys.stderr.isatty()
-        self.total = None
-        self._update = None
-        self._close = lambda: None
-
-    def __call__(self, done: int, total: int) -> None:
-        if total != self.total:
-            self._close()
-            self.total = total
-            self._update, self._close = progress_callback(total, self.desc, not self.enabled)
-        if self._update is not None:
-            self._update(done)
-
-    def close(self) -> None:
-        self._close()
 
 
 def _fmt(v, spec: str) -> str:

@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
+from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import EXIT_FAILED, EXIT_OK, ScenarioError
 from uavplan.timing import summarize
 
@@ -85,26 +85,6 @@ def apply_overrides(scen, args):
 def check_outdir(outdir: Path) -> None:
     if outdir.exists() and not outdir.is_dir():
         raise ScenarioError(f"{outdir}: exists and is not a folder (-o names the output folder)")
-
-
-class Bar:
-    """A terminal progress bar that restarts whenever the library reports ``progress(0, total)``."""
-
-    def __init__(self, desc: str, quiet: bool) -> None:
-        self.desc, self.quiet = desc, quiet
-        self._update = None
-        self._close = lambda: None
-        self.enabled = progress_callback(1, desc, quiet)[0] is not None
-
-    def __call__(self, done: int, total: int) -> None:
-        if done == 0 or self._update is None:
-            self._close()
-            self._update, self._close = progress_callback(total, self.desc, self.quiet)
-        if self._update is not None:
-            self._update(done)
-
-    def close(self) -> None:
-        self._close()
 
 
 def _fmt(v: float, nd: int = 3) -> str:
@@ -215,7 +195,7 @@ def run(args) -> int:
     scen = apply_overrides(scen, args)
     if isinstance(uavs, int):
         check_fleet_fits(scen, args.scenario, uavs=uavs)
-    bar = Bar("planning", args.quiet or args.json)
+    bar = ProgressBar("planning", args.quiet or args.json)
     try:
         if uavs == "auto":
             n, plan = min_fleet(scen, allocator=args.allocator, seed=args.seed, progress=bar)

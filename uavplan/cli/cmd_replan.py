@@ -6,8 +6,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.cli.cmd_plan import Bar, apply_overrides, check_outdir, prepare_files, print_table, print_verdict, result_json, write_all
+from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli.cmd_plan import apply_overrides, check_outdir, prepare_files, print_table, print_verdict, result_json, write_all
 from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
 NAME = "replan"
@@ -84,7 +84,7 @@ def run(args) -> int:
     if isinstance(recorded.get("operators"), str) and recorded["operators"] != scen.planner.operators:
         scen = scen.replace(planner=dataclasses.replace(scen.planner, operators=recorded["operators"]))
     scen = apply_overrides(scen, args)
-    bar = Bar("replanning", args.quiet or args.json)
+    bar = ProgressBar("replanning", args.quiet or args.json)
     try:
         new = replan(plan, scen, lost, seed=args.seed, progress=bar)
     finally:
