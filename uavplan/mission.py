@@ -94,8 +94,6 @@ class Mission:
 
     def wire_items(self) -> list[MissionItem]:
         """The items as they go to the vehicle: ArduPilot gets home at seq 0, PX4 does not."""
-        from dataclasses import replace
-
         out: list[MissionItem] = []
         if self.firmware == "ardupilot":
             lat, lon, alt = self.home
@@ -111,7 +109,7 @@ class Mission:
             )
         base = len(out)
         for i, it in enumerate(self.items):
-            out.append(replace(it, seq=base + i))
+            out.append(_replace(it, seq=base + i))
         return out
 
     @classmethod
@@ -124,8 +122,6 @@ class Mission:
         params: tuple[tuple[str, float], ...] = (),
     ) -> "Mission":
         """Inverse of ``wire_items``: strip ArduPilot's home slot (its position becomes ``home``)."""
-        from dataclasses import replace
-
         items = list(items)
         if firmware == "ardupilot" and items:
             h = items[0]
@@ -138,7 +134,7 @@ class Mission:
             uav_id=uav_id,
             firmware=firmware,
             home=home,
-            items=tuple(replace(it, seq=i) for i, it in enumerate(items)),
+            items=tuple(_replace(it, seq=i) for i, it in enumerate(items)),
             params=params,
         )
 

@@ -22,6 +22,7 @@ from typing import Any, Iterable
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text
 from uavplan.mission import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
+from uavplan.formats.qgc_plan import param_value
 
 FORMATS = ("plan", "waypoints", "geojson", "kml")
 MANIFEST_FORMAT = "uavplan-missions"
@@ -65,10 +66,6 @@ def parse_formats(spec: str | Iterable[str]) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _param_value(v: float) -> float | int:
-    return int(v) if float(v).is_integer() else float(v)
-
-
 def prepare_export(
     plan,
     scenario,
@@ -108,7 +105,7 @@ def prepare_export(
                 {
                     "id": m.uav_id,
                     "files": names,
-                    "params": {k: _param_value(v) for k, v in m.params},
+                    "params": {k: param_value(v) for k, v in m.params},
                     "items": len(m.wire_items()),
                     "cruise_altitude_m": cruise_altitude_m(scenario, m.uav_id, step),
                     "route": list(u.route),

@@ -110,13 +110,14 @@ def plan_dict(
         "rallyPoints": {"points": [], "version": 2},
         # [name, value] pairs, not an object: the keys are sorted on output and order matters
         # (the link sets them in this order).
-        "uavplan": {"uav_id": mission.uav_id, "params": [[k, _param_value(v)] for k, v in mission.params]},
+        "uavplan": {"uav_id": mission.uav_id, "params": [[k, param_value(v)] for k, v in mission.params]},
         "version": 1,
     }
     return out
 
 
-def _param_value(v: float) -> float | int:
+def param_value(v: float) -> float | int:
+    """A parameter value as JSON shows it: whole numbers as integers (MIS_OPTIONS 4, not 4.0)."""
     return int(v) if float(v).is_integer() else float(v)
 
 
