@@ -206,3 +206,31 @@ def item_fields(it, target: tuple[int, int], mission_type: int = 0) -> dict:
         z=it.z_m,
         mission_type=mission_type,
     )
+
+
+def item_from_msg(msg):
+    """The ``MissionItem`` a MISSION_ITEM_INT (degE7) or legacy MISSION_ITEM (degrees) carries.
+
+    Raises ``ValueError`` (from ``MissionItem``) for a position out of range.
+    """
+    from uavplan.mission import MissionItem
+
+    if msg.get_type() == "MISSION_ITEM_INT":
+        lat, lon = msg.x / 1e7, msg.y / 1e7
+    else:
+        lat, lon = float(msg.x), float(msg.y)
+    return MissionItem(
+        seq=msg.seq,
+        command=msg.command,
+        frame=msg.frame,
+        param1=float(msg.param1),
+        param2=float(msg.param2),
+        param3=float(msg.param3),
+        param4=float(msg.param4),
+        x_lat=lat,
+        y_lon=lon,
+        z_m=float(msg.z),
+        autocontinue=msg.autocontinue,
+        current=msg.current,
+        mission_type=getattr(msg, "mission_type", mavlink.MAV_MISSION_TYPE_MISSION),
+    )

@@ -39,6 +39,7 @@ from uavplan.link._mav import (
     decode_param,
     encode_param,
     item_fields,
+    item_from_msg,
     mavlink,
     normalize_frame,
     param_id_str,
@@ -527,12 +528,12 @@ class MockAutopilot:
             self._ask(rx["expected"])
 
     def _on_mission_item_int(self, msg, src) -> None:
-        self._on_item(msg, src, msg.x / 1e7, msg.y / 1e7)
+        self._on_item(msg, src)
 
     def _on_mission_item(self, msg, src) -> None:
-        self._on_item(msg, src, float(msg.x), float(msg.y))
+        self._on_item(msg, src)
 
-    def _on_item(self, msg, src, lat: float, lon: float) -> None:
+    def _on_item(self, msg, src) -> None:
         if getattr(msg, "mission_type", MISSION) != MISSION:
             return
         rx = self._rx
@@ -546,20 +547,7 @@ class MockAutopilot:
             return  # a duplicate or an item from the future: our retry timer asks again
         seq = msg.seq
         try:
-            item = MissionItem(
-                seq=seq,
-                command=msg.command,
-                frame=msg.frame,
-                param1=float(msg.param1),
-                param2=float(msg.param2),
-                param3=float(msg.param3),
-                param4=float(msg.param4),
-                x_lat=lat,
-                y_lon=lon,
-                z_m=float(msg.z),
-                autocontinue=msg.autocontinue,
-                current=msg.current,
-            )
+            item = item_from_msg(msg)
             code = self._check_item(item, rx["count"])
         except ValueError:
             code = mavlink.MAV_MISSION_INVALID_PARAM5_X

@@ -318,26 +318,8 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
 
 
 def _to_item(msg) -> MissionItem:
-    if msg.get_type() == "MISSION_ITEM_INT":
-        lat, lon = msg.x / 1e7, msg.y / 1e7
-    else:  # legacy MISSION_ITEM carries degrees as float
-        lat, lon = float(msg.x), float(msg.y)
     try:
-        return MissionItem(
-            seq=msg.seq,
-            command=msg.command,
-            frame=msg.frame,
-            param1=float(msg.param1),
-            param2=float(msg.param2),
-            param3=float(msg.param3),
-            param4=float(msg.param4),
-            x_lat=lat,
-            y_lon=lon,
-            z_m=float(msg.z),
-            autocontinue=msg.autocontinue,
-            current=msg.current,
-            mission_type=getattr(msg, "mission_type", MISSION),
-        )
+        return _mav.item_from_msg(msg)
     except ValueError as exc:
         raise UploadError(f"vehicle sysid {msg.get_srcSystem()}: downloaded {exc}") from None
 
