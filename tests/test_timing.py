@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import uavplan.timing as timing_mod
 from uavplan.errors import ScenarioError
 from uavplan.evaluate import RouteProblem, evaluate_path, evaluate_population
-from uavplan.scenario import load_scenario, scenario_from_dict, unservable_nodes
+from uavplan.scenario import load_scenario, scenario_from_dict
 from uavplan.timing import (
     COPTER,
     DEFAULT_TIMING,
