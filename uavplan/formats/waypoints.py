@@ -29,7 +29,7 @@ HEADER = "QGC WPL 110"
 def _fmt(v: float) -> str:
     """A float as Mission Planner writes it (6 decimals) when that is exact, else its repr."""
     if math.isnan(v):
-        return "nan"
+        return "NaN"  # the spelling .NET (Mission Planner), Qt (QGC) and Python all parse
     s = f"{v:.6f}"
     return s if float(s) == v else repr(float(v))
 
