@@ -32,3 +32,17 @@ def atomic_write_text(path: str | os.PathLike, text: str, newline: str = "\n") -
     if newline != "\n":
         text = text.replace("\n", newline)
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_text(path: str | os.PathLike, error: type[Exception]) -> str:
+    """A text file's contents (UTF-8, a BOM tolerated); a missing or unreadable file raises ``error``
+    with a message naming the path."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, expected a file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{path}: cannot read: {exc}") from None

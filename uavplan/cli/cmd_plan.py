@@ -175,20 +175,28 @@ def result_json(plan, outdir: Path, written: list[Path]) -> dict:
     return d
 
 
+def output_options(args) -> tuple[Path, str | None]:
+    """The checks plan and replan share: -o is a folder, --seed >= 0, --firmware parses.
+
+    Returns the output folder and the firmware list to export (None with --no-export).
+    """
+    outdir = Path(args.outdir)
+    check_outdir(outdir)
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
+    if args.no_export:
+        return outdir, None
+    from uavplan.formats import parse_firmwares
+
+    return outdir, ",".join(parse_firmwares(args.firmware))
+
+
 def run(args) -> int:
     from uavplan.allocate import balance, min_fleet
     from uavplan.scenario import check_fleet_fits, load_scenario
 
-    outdir = Path(args.outdir)
-    check_outdir(outdir)
     uavs = parse_uavs(args.uavs)
-    if args.seed is not None and args.seed < 0:
-        raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
-    firmware = None
-    if not args.no_export:
-        from uavplan.formats import parse_firmwares
-
-        firmware = ",".join(parse_firmwares(args.firmware))
+    outdir, firmware = output_options(args)
     with collect_warnings() as caught:
         scen = load_scenario(args.scenario)
     print_warnings(caught, quiet=args.quiet)

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from pathlib import Path
 
 from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.cli.cmd_plan import apply_overrides, check_outdir, prepare_files, print_table, print_verdict, result_json, write_all
+from uavplan.cli.cmd_plan import apply_overrides, output_options, prepare_files, print_table, print_verdict, result_json, write_all
 from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
 NAME = "replan"
@@ -59,16 +58,8 @@ def run(args) -> int:
     from uavplan.allocate import replan
     from uavplan.plan import load_plan
 
-    outdir = Path(args.outdir)
-    check_outdir(outdir)
     lost = parse_lost(args.lost)
-    if args.seed is not None and args.seed < 0:
-        raise PlanError(f"--seed must be >= 0, got {args.seed}")
-    firmware = None
-    if not args.no_export:
-        from uavplan.formats import parse_firmwares
-
-        firmware = ",".join(parse_firmwares(args.firmware))
+    outdir, firmware = output_options(args)
     with collect_warnings() as caught:
         plan, scen = load_plan(args.plan)
     print_warnings(caught, quiet=args.quiet)

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from uavplan.errors import MissionError
-from uavplan.fileio import atomic_write_text
+from uavplan.fileio import atomic_write_text, read_text
 from uavplan.mission import FIRMWARES, POSITIONAL_COMMANDS, Mission, MissionItem, mavlink
 
 FIRMWARE_TYPE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
@@ -256,12 +256,7 @@ _UAV_RE = re.compile(r"uav(\d+)", re.IGNORECASE)
 def read_plan(path: str | os.PathLike, uav_id: int | None = None) -> Mission:
     """Read a .plan file into a ``Mission`` (``uav_id``: from the file, else its name uavN-…, else 1)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise MissionError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(f"{path}: cannot read: {exc}") from None
+    text = read_text(path, MissionError)
     if uav_id is None and '"uav_id"' not in text:
         mo = _UAV_RE.search(path.name)
         uav_id = int(mo.group(1)) if mo else None

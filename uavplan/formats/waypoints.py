@@ -20,7 +20,7 @@ import os
 from pathlib import Path
 
 from uavplan.errors import MissionError
-from uavplan.fileio import atomic_write_text
+from uavplan.fileio import atomic_write_text, read_text
 from uavplan.mission import FIRMWARES, Mission, MissionItem, mavlink
 
 HEADER = "QGC WPL 110"
@@ -173,12 +173,7 @@ def loads_waypoints(
 def read_waypoints(path: str | os.PathLike, firmware: str = "ardupilot", uav_id: int = 1) -> Mission:
     """Read a .waypoints file (see ``loads_waypoints``)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(f"{path}: cannot read: {exc}") from None
+    text = read_text(path, MissionError)
     return loads_waypoints(text, firmware=firmware, uav_id=uav_id, source=str(path))
 
 
