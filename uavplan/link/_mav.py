@@ -134,61 +134,6 @@ def f32(v: float) -> float:
 FLOAT32_MAX = 3.4028234663852886e38
 
 
-# ArduPilot (AP_Mission, Copter build) keeps only some parameters of each command in its 15-byte
-# storage and reads the others back as 0; the hold time of NAV_WAYPOINT and the first parameter
-# of TAKEOFF/LAND/LOITER_TIME are a uint16. Commands not listed keep all four (as far as we know).
-ARDUPILOT_STORED_PARAMS: dict[int, tuple[int, ...]] = {
-    mavlink.MAV_CMD_NAV_WAYPOINT: (1,),
-    mavlink.MAV_CMD_NAV_TAKEOFF: (1,),
-    mavlink.MAV_CMD_NAV_LAND: (1,),
-    mavlink.MAV_CMD_NAV_LOITER_TIME: (1,),
-    mavlink.MAV_CMD_NAV_LOITER_UNLIM: (),
-    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: (),
-    mavlink.MAV_CMD_DO_JUMP: (1, 2),
-    mavlink.MAV_CMD_NAV_DELAY: (1, 2, 3, 4),
-    mavlink.MAV_CMD_DO_CHANGE_SPEED: (1, 2, 3),
-}
-_AP_UINT16_P1 = frozenset(
-    {
-        mavlink.MAV_CMD_NAV_WAYPOINT,
-        mavlink.MAV_CMD_NAV_TAKEOFF,
-        mavlink.MAV_CMD_NAV_LAND,
-        mavlink.MAV_CMD_NAV_LOITER_TIME,
-        mavlink.MAV_CMD_DO_JUMP,
-    }
-)
-
-
-def ardupilot_stored(it):
-    """The item as ArduPilot holds (and returns) it: unstored params 0, uint16 params truncated."""
-    from dataclasses import replace
-
-    keep = ARDUPILOT_STORED_PARAMS.get(it.command)
-    if keep is None:
-        return it
-    vals = {}
-    for k in (1, 2, 3, 4):
-        v = getattr(it, f"param{k}")
-        if k not in keep:
-            v = 0.0
-        elif k == 1 and it.command in _AP_UINT16_P1 and math.isfinite(v):
-            v = float(min(max(int(v), 0), 65535))
-        vals[f"param{k}"] = v
-    return replace(it, **vals)
-
-
-# The frame's INT-ness only says how MISSION_ITEM encodes x/y; the location meaning is the same.
-# PX4 answers MISSION_REQUEST_INT with the INT numbers, ArduPilot with the non-INT ones.
-_INT_FRAME = {v: k for k, v in _AP_FRAME_EQUIV.items()}
-
-
-def px4_download_frame(frame: int, as_int: bool) -> int:
-    """What PX4 reports for a stored frame: INT numbers to MISSION_REQUEST_INT, else non-INT."""
-    if as_int:
-        return _INT_FRAME.get(frame, frame)
-    return _AP_FRAME_EQUIV.get(frame, frame)
-
-
 def item_fields(it, target: tuple[int, int], mission_type: int = 0) -> dict:
     """The fields MISSION_ITEM(_INT) carries for a ``MissionItem``, except x and y (their units differ)."""
     return dict(

@@ -35,7 +35,6 @@ import numpy as np
 
 from uavplan.errors import LinkError, UavplanError
 from uavplan.link._mav import (
-    ardupilot_stored,
     decode_param,
     encode_param,
     item_fields,
@@ -43,8 +42,8 @@ from uavplan.link._mav import (
     mavlink,
     normalize_frame,
     param_id_str,
-    px4_download_frame,
 )
+from uavplan.link.storage import stored_item
 from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
 
 log = logging.getLogger(__name__)
@@ -562,7 +561,7 @@ class MockAutopilot:
             self._ack(src, code)
             return
         if self.firmware == "ardupilot":
-            item = ardupilot_stored(item)  # 15-byte storage: some params are not kept
+            # Written as it arrives (no rollback); what a download returns is storage.stored_item.
             if seq == 0:  # the vehicle's home replaces whatever was sent for seq 0
                 item = self._home_item()
             if seq < len(self._store):
@@ -597,8 +596,7 @@ class MockAutopilot:
             if it.command in PX4_MISSION_FRAME_COMMANDS:
                 if it.frame != mavlink.MAV_FRAME_MISSION:
                     return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-                if it.command == mavlink.MAV_CMD_DO_JUMP and it.param2 < 0:
-                    return mavlink.MAV_MISSION_INVALID_PARAM2  # repeat count is a uint16 on PX4
+                # DO_JUMP repeat -1 is accepted and stored as a uint16 (reads back 65535; recorded).
                 return mavlink.MAV_MISSION_ACCEPTED
             if it.command in POSITIONAL_COMMANDS:
                 if it.frame not in PX4_NAV_FRAMES:
@@ -639,10 +637,8 @@ class MockAutopilot:
 
     def _download_item(self, seq: int, as_int: bool = True) -> MissionItem:
         it = self._store[seq]
-        if self.firmware == "ardupilot":
-            it = replace(it, frame=normalize_frame(it.frame))
-        else:
-            it = replace(it, frame=px4_download_frame(it.frame, as_int))
+        if not (self.firmware == "ardupilot" and seq == 0):  # home is the vehicle's own
+            it = stored_item(it, self.firmware, as_int)  # what the real firmware keeps (recorded)
         return replace(it, seq=seq, current=1 if seq == self.current_seq else 0)
 
     def _on_mission_request_list(self, msg, src) -> None:

@@ -27,8 +27,9 @@ from typing import Callable, Iterable, Sequence
 from uavplan.errors import LinkError, UavplanError, UploadError, VerifyError
 from uavplan.link import _mav
 from uavplan.link._mav import command_name, f32, mavlink, normalize_frame, result_name, result_text
+from uavplan.link.storage import storage_notes, stored_item
 from uavplan.link.connection import Link, VehicleInfo
-from uavplan.mission import Mission, MissionItem, required_params
+from uavplan.mission import POSITIONAL_COMMANDS, Mission, MissionItem, required_params
 
 log = logging.getLogger(__name__)
 
@@ -434,11 +435,13 @@ def mission_differences(
 ) -> list[str]:
     """Human-readable differences between two wire lists (empty when they match).
 
-    Tolerances: lat/lon 1e-7° (one unit of degE7), altitude 1 cm, params at float32 precision.
-    Frames compare modulo INT/non-INT numbers (6→3, 5→0, 11→10: ArduPilot returns the non-INT
-    ones, PX4 the INT ones). On ArduPilot the home slot (seq 0) is ignored because the vehicle
-    replaces it, and each sent item is compared as ArduPilot stores it (``ardupilot_stored``:
-    e.g. NAV_WAYPOINT keeps only its hold time; see ``storage_notes``).
+    Each sent item is compared **as the vehicle keeps it** (``storage.stored_item``: the fields
+    ArduCopter 4.5.6 and PX4 1.16 drop, round or rewrite, recorded on the real autopilots; see
+    docs/LINK.md, "What the autopilots keep"): command, position (1e-7°), altitude (1 cm), the
+    four parameters (float32 precision) and autocontinue. Frames are compared for items with a
+    position, modulo the INT/non-INT numbering (6 ≡ 3, 5 ≡ 0); for a command without a position
+    the frame carries no meaning and ArduPilot reads back 0 whatever was sent. ArduPilot's home
+    slot (seq 0) is skipped: the vehicle replaces it with its own home.
     """
     diffs: list[str] = []
     if len(sent) != len(received):
@@ -446,18 +449,18 @@ def mission_differences(
         return diffs
     first = 1 if firmware == "ardupilot" else 0
     for i in range(first, len(sent)):
-        a, b = sent[i], received[i]
-        if firmware == "ardupilot":
-            a = _mav.ardupilot_stored(a)
+        a, b = stored_item(sent[i], firmware), received[i]
         fields: list[str] = []
         if a.command != b.command:
             fields.append(f"command {command_name(a.command)} != {command_name(b.command)}")
-        if normalize_frame(a.frame) != normalize_frame(b.frame):
-            fields.append(f"frame {a.frame} != {b.frame}")
+        elif a.command in POSITIONAL_COMMANDS and normalize_frame(a.frame) != normalize_frame(b.frame):
+            fields.append(f"frame {sent[i].frame} != {b.frame}")
         for name in ("param1", "param2", "param3", "param4"):
             va, vb = f32(getattr(a, name)), f32(getattr(b, name))
             if not _close(va, vb, 1e-6 * max(1.0, abs(va))):
-                fields.append(f"{name} {getattr(a, name)!r} != {getattr(b, name)!r}")
+                orig = getattr(sent[i], name)
+                kept = "" if _close(va, f32(orig), 0.0) else f" (kept as {va!r})"
+                fields.append(f"{name} {orig!r}{kept} != {vb!r}")
         if abs(a.x_int - b.x_int) > 1:
             fields.append(f"x/lat {a.x_lat:.7f} != {b.x_lat:.7f}")
         if abs(a.y_int - b.y_int) > 1:
@@ -472,24 +475,6 @@ def mission_differences(
                 diffs.append("…")
                 break
     return diffs
-
-
-def storage_notes(sent: Sequence[MissionItem], firmware: str) -> tuple[str, ...]:
-    """What the vehicle keeps differently from what was sent (ArduPilot's dropped parameters)."""
-    if firmware != "ardupilot":
-        return ()
-    dropped: dict[tuple[int, str], int] = {}
-    for it in sent[1:]:
-        st = _mav.ardupilot_stored(it)
-        for k in ("param1", "param2", "param3", "param4"):
-            a, b = getattr(it, k), getattr(st, k)
-            if not (a == b or (math.isnan(a) and math.isnan(b))):
-                dropped[(it.command, k)] = dropped.get((it.command, k), 0) + 1
-    return tuple(
-        f"ArduPilot does not keep {k} of {command_name(cmd)} as sent ({n} item(s)); it reads back "
-        f"{'truncated to whole seconds' if k == 'param1' else '0'} and the vehicle uses its own parameters instead"
-        for (cmd, k), n in sorted(dropped.items())
-    )
 
 
 def verify_mission(sent: Sequence[MissionItem], received: Sequence[MissionItem], firmware: str, who: str = "vehicle") -> None:

@@ -1,0 +1,114 @@
+"""uavplan's model of what real autopilots keep, and the mock autopilot, held to recordings of them.
+
+tests/data/autopilots/*.json were recorded from ArduCopter 4.5.6 and PX4 v1.16.0 SITL by
+tools/record_autopilots.py: each case is a mission uploaded with plain pymavlink and what a
+download returned. These tests are the fast, offline half of "the real autopilot is the judge";
+sitl_tests/ re-checks the mock against the live vehicles.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from uavplan.link import _mav  # noqa: F401  (MAVLink 2 before any connection)
+from uavplan.link import Timeouts, connect, download_mission, mission_differences, upload_mission
+from uavplan.link.mock import MockAutopilot
+from uavplan.link.storage import stored_item
+from uavplan.mission import MissionItem
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "autopilots"
+FIRMWARES = ("ardupilot", "px4")
+
+
+def _num(v):
+    return math.nan if v == "NaN" else float(v)
+
+
+def _item(d: dict) -> MissionItem:
+    return MissionItem(
+        seq=d["seq"], command=d["command"], frame=d["frame"],
+        param1=_num(d["param1"]), param2=_num(d["param2"]), param3=_num(d["param3"]), param4=_num(d["param4"]),
+        x_lat=d["x"] / 1e7, y_lon=d["y"] / 1e7, z_m=_num(d["z"]), autocontinue=d["autocontinue"],
+    )
+
+
+def _recording(fw: str) -> dict:
+    return json.loads((DATA / f"{fw}.json").read_text())
+
+
+def _cases():
+    for fw in FIRMWARES:
+        for case in _recording(fw)["cases"]:
+            yield pytest.param(fw, case, id=f"{fw}-{case['name']}")
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def _fields(it: MissionItem) -> tuple:
+    return (it.command, it.frame, it.param1, it.param2, it.param3, it.param4, it.x_int, it.y_int, it.z_m, it.autocontinue)
+
+
+def _equal(a: MissionItem, b: MissionItem) -> bool:
+    return all(_same(x, y) if isinstance(x, float) else x == y for x, y in zip(_fields(a), _fields(b)))
+
+
+def test_recordings_cover_every_export_style_and_a_probe():
+    """Both firmwares were recorded for the probe mission and all four export styles, all accepted."""
+    for fw in FIRMWARES:
+        rec = _recording(fw)
+        assert rec["firmware"] == fw
+        names = {c["name"] for c in rec["cases"]}
+        assert names == {"probe", "sortie-land", "sortie-rtl", "continuous-land", "continuous-rtl"}
+        assert all(c["ack"] == 0 for c in rec["cases"])
+        assert all(len(c["sent"]) == len(c["received"]) for c in rec["cases"])
+
+
+@pytest.mark.parametrize("fw, case", list(_cases()))
+def test_storage_model_reproduces_the_recording(fw, case):
+    """stored_item(sent) equals, field for field, what the real vehicle returned (ArduPilot's home slot aside)."""
+    first = 1 if fw == "ardupilot" else 0
+    for s, r in list(zip(case["sent"], case["received"]))[first:]:
+        want, got = stored_item(_item(s), fw), _item(r)
+        assert _equal(want, got), f"seq {s['seq']}: model {_fields(want)} != vehicle {_fields(got)}"
+
+
+@pytest.mark.parametrize("fw, case", list(_cases()))
+def test_verify_accepts_every_recorded_readback(fw, case):
+    """What the real vehicle returned for a faithful upload verifies clean (no false failure)."""
+    sent = [_item(d) for d in case["sent"]]
+    got = [_item(d) for d in case["received"]]
+    assert mission_differences(sent, got, fw) == []
+
+
+@pytest.mark.parametrize("fw, case", list(_cases()))
+def test_verify_catches_a_changed_item_in_every_recording(fw, case):
+    """Changing any one kept field of any one read-back item makes verify report exactly that item."""
+    sent = [_item(d) for d in case["sent"]]
+    got = [_item(d) for d in case["received"]]
+    first = 1 if fw == "ardupilot" else 0
+    for i in range(first, len(got)):
+        b = got[i]
+        bad = MissionItem(**{**b.__dict__, "z_m": b.z_m + 5.0}) if b.z_m else MissionItem(**{**b.__dict__, "command": 19})
+        diffs = mission_differences(sent, got[:i] + [bad] + got[i + 1:], fw)
+        assert len(diffs) == 1 and diffs[0].startswith(f"item {i} "), diffs
+
+
+@pytest.mark.parametrize("fw, case", list(_cases()))
+def test_mock_download_equals_the_real_download(fw, case):
+    """The mock's personality returns, for the recorded upload, exactly what the real vehicle returned."""
+    rec = _recording(fw)
+    sent = [_item(d) for d in case["sent"]]
+    with MockAutopilot(firmware=fw, home=tuple(rec["home"])) as mock, connect(mock.url) as link:
+        t = Timeouts(heartbeat_s=5.0)
+        upload_mission(link, sent, timeouts=t)
+        got = download_mission(link, timeouts=t)
+    first = 1 if fw == "ardupilot" else 0
+    assert len(got) == len(case["received"])
+    for g, r in list(zip(got, case["received"]))[first:]:
+        assert _equal(g, _item(r)), f"seq {r['seq']}: mock {_fields(g)} != vehicle {_fields(_item(r))}"
