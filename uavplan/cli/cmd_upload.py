@@ -31,6 +31,7 @@ examples:
   uavplan upload out/ --firmware ardupilot --connect udpout:127.0.0.1:14552 --connect udpout:127.0.0.1:14562
   uavplan upload out/ --connect udpin:0.0.0.0:14550 --sysid-map 1=11,2=12 --set-params MIS_OPTIONS=4,DISARM_DELAY=0
   uavplan upload out/uav1-px4.plan --connect tcp:127.0.0.1:5760 --signing-key fleet.key
+  uavplan upload out/ --connect tcp:127.0.0.1:5760 --verify-only      # is the right mission still on board?
 """
 
 
@@ -56,6 +57,9 @@ def add_arguments(p) -> None:
                    help="our own MAVLink system id (default 255; use another when a GCS on the same link is 255)")
     p.add_argument("--timeout-scale", type=float, default=1.0, metavar="F",
                    help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links")
+    p.add_argument("--verify-only", action="store_true",
+                   help="write nothing: read each vehicle's mission (and the parameters it needs) back and compare; "
+                        "exit 1 naming every item that differs")
     add_json(p)
     add_quiet(p)
 
@@ -178,7 +182,8 @@ def run(args) -> int:
                 other = taken.setdefault((url, target), m.uav_id)
                 if other != m.uav_id:
                     raise UavplanError(f"UAV {other} and UAV {m.uav_id} would both go to sysid {target} on {url}; fix --sysid-map")
-            jobs.append(FleetJob(uav_id=m.uav_id, link=links[url], mission=m, target=target, params=dict(extra)))
+            jobs.append(FleetJob(uav_id=m.uav_id, link=links[url], mission=m, target=target, params=dict(extra),
+                                 verify_only=args.verify_only))
         results = upload_fleet(jobs, timeouts)
     finally:
         for link in links.values():
@@ -213,7 +218,10 @@ def run(args) -> int:
             sid = "?" if row["sysid"] is None else str(row["sysid"])
             out.write(f"{row['uav']:>4} {sid:>5} {row['items']:>6}  {row['result']:<9} {row['seconds']:>8.2f}  {row['url']}\n")
         if not failed:
-            out.write(f"all {len(rows)} mission(s) verified on board\n")
+            if args.verify_only:
+                out.write(f"all {len(rows)} vehicle(s) hold their mission (read back; nothing written)\n")
+            else:
+                out.write(f"all {len(rows)} mission(s) verified on board\n")
     for r in failed:
         sys.stderr.write(f"error: UAV {r.uav_id}: {r.error}\n")
     if not failed:

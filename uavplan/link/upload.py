@@ -657,8 +657,13 @@ def upload_and_verify(
     params: dict[str, float] | None = None,
     timeouts: Timeouts = DEFAULT_TIMEOUTS,
     progress: Callable[[int, int], None] | None = None,
+    verify_only: bool = False,
 ) -> UploadReport:
     """Set the mission's parameters (and ``params``), upload, download and compare.
+
+    ``verify_only=True`` writes nothing: it reads the parameters the mission needs and the
+    vehicle's mission back and raises ``VerifyError`` naming every parameter and item that is
+    not what the mission says (an operator's "is the right mission still on board?").
 
     ``mission`` is a ``Mission`` (its ``wire_items()`` and ``params`` are used) or a wire list.
     Parameters set: ``uavplan.mission.required_params(mission)`` (an ArduPilot LAND → TAKEOFF
@@ -706,6 +711,8 @@ def upload_and_verify(
                 all_params[name] = float(int(have) | int(all_params[name]))
     if params:
         all_params.update(params)  # explicit values are set exactly as given
+    if verify_only:
+        return _verify_on_board(link, items, tgt, fw, all_params, t, start)
     set_vals = set_params(link, all_params, tgt, fw, t) if all_params else {}
     try:
         rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
@@ -726,6 +733,26 @@ def upload_and_verify(
     )
 
 
+def _verify_on_board(link: Link, items, tgt, fw: str, want_params: dict[str, float], t: Timeouts, start: float) -> UploadReport:
+    """Read the vehicle's parameters and mission and compare them with what the mission needs."""
+    who = _who(tgt)
+    problems: list[str] = []
+    have_params: dict[str, float] = {}
+    for name, want in sorted(want_params.items()):
+        have, _ = get_param(link, name, tgt, fw, t)
+        have_params[name] = have
+        ok = (int(have) & int(want)) == int(want) if name in BITMASK_PARAMS else f32(have) == f32(want)
+        if not ok:
+            problems.append(f"parameter {name} is {have:g}, the mission needs {want:g}")
+    got = download_mission(link, tgt, timeouts=t)
+    problems += mission_differences(items, got, fw)
+    if problems:
+        raise VerifyError(f"{who}: the vehicle does not hold this mission: " + " | ".join(problems))
+    return UploadReport(sysid=tgt[0], compid=tgt[1], items=len(items), attempts=0, resends=0, verified=True,
+                        seconds=time.monotonic() - start, firmware=fw, params=tuple(sorted(have_params.items())),
+                        notes=storage_notes(items, fw))
+
+
 @dataclass
 class FleetJob:
     """One vehicle's part of a fleet upload."""
@@ -736,6 +763,7 @@ class FleetJob:
     target: tuple[int, int] | int | None = None
     firmware: str | None = None
     params: dict[str, float] = field(default_factory=dict)
+    verify_only: bool = False
 
 
 @dataclass(frozen=True)
@@ -770,7 +798,8 @@ def upload_fleet(jobs: Sequence[FleetJob], timeouts: Timeouts = DEFAULT_TIMEOUTS
         try:
             sysid = job.target if isinstance(job.target, int) else (job.target[0] if job.target else None)
             n = len(job.mission.wire_items()) if isinstance(job.mission, Mission) else len(job.mission)
-            rep = upload_and_verify(job.link, job.mission, job.target, job.firmware, job.params, timeouts)
+            rep = upload_and_verify(job.link, job.mission, job.target, job.firmware, job.params, timeouts,
+                                    verify_only=job.verify_only)
             results[i] = FleetResult(job.uav_id, rep.sysid, n, True, time.monotonic() - start, report=rep)
         except BaseException as exc:  # noqa: BLE001 - reported per vehicle; bugs keep their type
             results[i] = FleetResult(job.uav_id, sysid, n, False, time.monotonic() - start, error=exc)

@@ -1,0 +1,118 @@
+"""Fixtures of the SITL tests: plans and exports made once, vehicles started and stopped per test.
+
+The vehicles come from the builds named by UAVPLAN_SITL_ARDUPILOT and UAVPLAN_SITL_PX4
+(sitl_tests/harness.py, docs/LINK.md "SITL tests"); without them every test here skips with
+the reason. PX4 tests share one lock (its ports are fixed) and one xdist group.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sitl_tests import harness
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Export styles of issue "every export uploads, verifies and flies": (folder, swap, cycles, return).
+STYLES = [
+    ("sortie-land", "sortie", 1, "land"),
+    ("sortie-rtl", "sortie", 1, "rtl"),
+    ("continuous-land", "continuous", 3, "land"),
+    ("continuous-rtl", "continuous", 2, "rtl"),
+]
+
+
+def uavplan(*args: str, check: bool = False, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    """Run the uavplan command line as a user would (a separate process)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.run([sys.executable, "-m", "uavplan", *args], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=timeout)
+    if check and p.returncode != 0:
+        raise AssertionError(f"uavplan {' '.join(args)} exited {p.returncode}\n{p.stdout}\n{p.stderr}")
+    return p
+
+
+def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
+    """Every export style of ``plan_json`` for ``firmware``, one folder each."""
+    dirs = {}
+    for name, swap, cycles, ret in STYLES:
+        d = out / f"{firmware}-{name}"
+        uavplan("export", str(plan_json), "--firmware", firmware, "--swap", swap, "--cycles", str(cycles),
+                "--return", ret, "-o", str(d), "-q", check=True)
+        dirs[name] = d
+    return dirs
+
+
+@pytest.fixture(scope="session")
+def demo_plan(tmp_path_factory) -> Path:
+    """The demo's plan: the bundled 43-site mission for 3 UAVs, planned as `uavplan demo` plans it."""
+    out = tmp_path_factory.mktemp("demo-plan")
+    uavplan("plan", "missions/paper-43.toml", "-o", str(out), "-q", check=True, timeout=600)
+    return out / "plan.json"
+
+
+@pytest.fixture(scope="session")
+def field6_plan(tmp_path_factory) -> Path:
+    """missions/field-6.toml planned for its one UAV (copter timing): the flight tests' mission."""
+    out = tmp_path_factory.mktemp("field6-plan")
+    uavplan("plan", "missions/field-6.toml", "-o", str(out), "-q", check=True)
+    return out / "plan.json"
+
+
+def plan_figures(plan_json: Path) -> dict:
+    return json.loads(Path(plan_json).read_text())
+
+
+@pytest.fixture
+def ardupilot(request):
+    """A factory of fresh ArduCopter SITL vehicles (stopped after the test, console shown on failure)."""
+    reason = harness.ardupilot_skip_reason()
+    if reason:
+        pytest.skip(reason)
+    started: list[harness.SitlVehicle] = []
+
+    def start(sysid: int = 1, **kw) -> harness.SitlVehicle:
+        v = harness.start_ardupilot(sysid=sysid, **kw)
+        started.append(v)
+        return v
+
+    yield start
+    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
+    for v in started:
+        if failed:
+            print(v.console_tail())
+        v.stop()
+
+
+@pytest.fixture
+def px4(request):
+    """A factory for the one PX4 SITL vehicle this machine can run at a time."""
+    reason = harness.px4_skip_reason()
+    if reason:
+        pytest.skip(reason)
+    started: list[harness.SitlVehicle] = []
+
+    def start(**kw) -> harness.SitlVehicle:
+        v = harness.start_px4(**kw)
+        started.append(v)
+        return v
+
+    yield start
+    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
+    for v in started:
+        if failed:
+            print(v.console_tail())
+        v.stop()
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    rep = yield
+    setattr(item, f"rep_{rep.when}", rep)
+    return rep
