@@ -1,4 +1,4 @@
-"""ACIGA against the paper's figures (SPEC §9) and against its baselines, on missions/paper-15.toml.
+"""ACIGA against the paper's figures (docs/MODEL.md §9) and against its baselines, on missions/paper-15.toml.
 
     .venv/bin/python benchmarks/bench_aciga.py           # full: 20 seeds, 50 tiny instances
     .venv/bin/python benchmarks/bench_aciga.py --quick   # 5 seeds, 15 tiny instances

@@ -1,4 +1,4 @@
-"""Balanced allocation against the paper's Table VI (SPEC §9), plus a 200-node / 10-UAV run.
+"""Balanced allocation against the paper's Table VI (docs/MODEL.md §9), plus a 200-node / 10-UAV run.
 
     .venv/bin/python benchmarks/bench_allocate.py            # paper ACIGA settings (pop 1000, 100 gen)
     .venv/bin/python benchmarks/bench_allocate.py --quick    # pop 200, 30 generations, paper-43 only
@@ -6,7 +6,7 @@
 
 Instances: missions/paper-43.toml and four more from the same recipe (tools/make_paper43.py,
 seeds 1-4), each for 3, 6 and 10 UAVs, K = 30, planner seed 0. For each: ordinary K-means
-(+ ACIGA per cluster) against improved K-means (SPEC §8): maximum deviation C_max − C_min, C_max,
+(+ ACIGA per cluster) against improved K-means (docs/MODEL.md §8): maximum deviation C_max − C_min, C_max,
 how many UAVs meet every period, wall time. Then 200 nodes / 10 UAVs (the same recipe scaled:
 counts x 200/43, distances and spreads x 1.5), improved K-means, wall time and peak
 memory (ru_maxrss of this process and of its worker processes).

@@ -1,4 +1,4 @@
-"""ACIGA (SPEC §7): ant initialisation, mutations, the GA loop, validity and determinism."""
+"""ACIGA (docs/MODEL.md §7): ant initialisation, mutations, the GA loop, validity and determinism."""
 
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def test_ant_paths_forcing_rule_gives_permutations_when_k_is_tight():
 
 
 def test_ant_heuristic_prefers_near_long_waiting_nodes():
-    """η = f/(d/v) (eq. 15) with the SPEC fix: from the base, a near node is chosen far more often."""
+    """η = f/(d/v) (eq. 15) with the docs/MODEL.md §7 reading: from the base, a near node is chosen far more often."""
     prob = make_problem([[100, 0], [0, 2000]], [1e4, 1e4], 4)
     first = aciga.ant_paths(prob, np.random.default_rng(2), 2000)[:, 1]
     assert (first == 1).mean() > 0.8
@@ -241,7 +241,7 @@ def test_same_seed_same_path_bit_for_bit(p15):
 
 
 def test_solve_finds_the_spec_worked_example_optimum(tiny):
-    """On tiny.toml (SPEC §6) ACIGA returns row 1, 0 1 2 3 1 0 with J = 0.934578."""
+    """On tiny.toml (docs/MODEL.md §6) ACIGA returns row 1, 0 1 2 3 1 0 with J = 0.934578."""
     sol = aciga.solve(tiny, np.random.default_rng(0), pop_size=40, generations=20)
     assert sol.path.tolist() == [0, 1, 2, 3, 1, 0]
     assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)

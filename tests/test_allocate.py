@@ -1,4 +1,4 @@
-"""Balanced allocation (SPEC §8): clustering, the improved loop, determinism, min_fleet, replan."""
+"""Balanced allocation (docs/MODEL.md §8): clustering, the improved loop, determinism, min_fleet, replan."""
 
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def noisy_planner(problem, rng, params=None):
 
 
 def hopeless_planner(problem, rng, params=None):
-    """quick_planner whose every share reports C = +inf (V̄ + βσ² <= 0, SPEC §3)."""
+    """quick_planner whose every share reports C = +inf (V̄ + βσ² <= 0, docs/MODEL.md §3)."""
     sol = quick_planner(problem, rng, params)
     return SimpleNamespace(path=sol.path, eval=dataclasses.replace(sol.eval, difficulty=math.inf, feasible=False), algorithm="hopeless")
 

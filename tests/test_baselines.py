@@ -56,7 +56,7 @@ def brute_force(problem):
 
 
 def test_exact_returns_the_spec_worked_example_row_1(tiny):
-    """SPEC §6: 0 1 2 3 1 0 (J = 0.934578) is the optimum over every valid path for K = 6."""
+    """docs/MODEL.md §6: 0 1 2 3 1 0 (J = 0.934578) is the optimum over every valid path for K = 6."""
     sol = baselines.solve_exact(tiny)
     assert sol.path.tolist() == [0, 1, 2, 3, 1, 0]
     assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)

@@ -19,7 +19,7 @@ EVAL_KEYS = {
 
 
 def test_evaluate_json_has_exactly_the_documented_keys_and_spec_values(capsys):
-    """`evaluate --json` prints one object with exactly the issue's keys, SPEC §6 row 1's values."""
+    """`evaluate --json` prints one object with exactly the issue's keys, docs/MODEL.md §6 row 1's values."""
     assert main(["evaluate", str(MISSIONS / "tiny.toml"), "--route", "1,2,3,1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out) == EVAL_KEYS

@@ -1,4 +1,4 @@
-"""The evaluator (SPEC §2–6): the worked example value for value, and its invariants."""
+"""The evaluator (docs/MODEL.md §2–6): the worked example value for value, and its invariants."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def spec_problem(objective="full", **timing):
 
 @pytest.mark.parametrize("row", SPEC_ROWS, ids=["row1", "row2"])
 def test_spec_worked_example_scalar_and_vectorised(row):
-    """SPEC §6: both evaluators give the table's S, R, f_K, V, V̄, σ², C, W and J (to its 6 decimals)."""
+    """docs/MODEL.md §6: both evaluators give the table's S, R, f_K, V, V̄, σ², C, W and J (to its 6 decimals)."""
     path, S, R, fK, V, vbar, var, C, W, J = row
     pr = spec_problem()
     ev = evaluate_path(pr, path)
@@ -63,7 +63,7 @@ def test_spec_worked_example_scalar_and_vectorised(row):
 
 
 def test_spec_row1_is_the_optimum_of_J_over_every_valid_path():
-    """SPEC §6: no valid path of K = 6 over the three nodes has a lower J than 0 1 2 3 1 0."""
+    """docs/MODEL.md §6: no valid path of K = 6 over the three nodes has a lower J than 0 1 2 3 1 0."""
     pr = spec_problem()
     paths = [
         (0, *mid, 0)
@@ -85,7 +85,7 @@ def test_flight_time_objective_drops_the_difficulty():
 
 
 def test_difficulty_is_infinite_when_the_denominator_is_not_positive():
-    """SPEC §3 fix: V̄ + βσ² <= 0 gives C = +inf, and such a path ranks after every finite one."""
+    """docs/MODEL.md §3 fix: V̄ + βσ² <= 0 gives C = +inf, and such a path ranks after every finite one."""
     pos = np.array([[0.0, 0.0], [1000.0, 0.0]])
     # Period barely above out-and-back + swap: the node is reachable in time only by flying straight.
     pr = RouteProblem((1,), pos, np.array([190.0]), 3, 10.0, 0.0, PaperTiming().bind(pos, 10.0))
@@ -128,7 +128,7 @@ def test_invalid_paths_are_refused(path, msg):
 
 
 def test_dwell_and_takeoff_terms_add_to_the_timeline():
-    """SPEC §2 optional realism: dwell per visit, take-off and landing add to S like leg times."""
+    """docs/MODEL.md §2 optional realism: dwell per visit, take-off and landing add to S like leg times."""
     pr = spec_problem(dwell_s=5.0, takeoff_s=10.0, landing_s=20.0)
     ev = evaluate_path(pr, (0, 1, 2, 3, 1, 0))
     assert ev.flight_time_s == pytest.approx(180 + 4 * 5 + 10 + 20)
@@ -186,7 +186,7 @@ def test_scalar_and_vectorised_evaluators_agree(seed):
 @settings(max_examples=150, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_W_is_zero_exactly_when_every_revisit_is_within_its_period(seed):
-    """SPEC §4: W = 0 if and only if R_i <= T_i for every node (checked before the reset)."""
+    """docs/MODEL.md §4: W = 0 if and only if R_i <= T_i for every node (checked before the reset)."""
     pr, paths = random_instance(seed)
     for p in paths:
         ev = evaluate_path(pr, p)
@@ -197,7 +197,7 @@ def test_W_is_zero_exactly_when_every_revisit_is_within_its_period(seed):
 @settings(max_examples=150, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_every_feasible_path_has_all_waiting_factors_at_least_one(seed):
-    """SPEC §3: feasibility implies V_i >= 1 for every node."""
+    """docs/MODEL.md §3: feasibility implies V_i >= 1 for every node."""
     pr, paths = random_instance(seed)
     pop = evaluate_population(pr, paths)
     for i in np.flatnonzero(pop.feasible):

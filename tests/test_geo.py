@@ -1,4 +1,4 @@
-"""The base-centred azimuthal-equidistant plane (SPEC §1)."""
+"""The base-centred azimuthal-equidistant plane (docs/MODEL.md §1)."""
 
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ def good(tiny):
 
 @pytest.fixture(scope="module")
 def bad(tiny):
-    return build_plan(tiny, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # SPEC §6 row 2: node 1 late
+    return build_plan(tiny, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # docs/MODEL.md §6 row 2: node 1 late
 
 
 @pytest.fixture(scope="module")

@@ -99,7 +99,7 @@ def test_stray_nodes_key_inside_a_table_is_explained():
 
 
 def test_planner_defaults_are_the_papers():
-    """Omitted [planner] keys take the paper's values (SPEC §1, §7, §8)."""
+    """Omitted [planner] keys take the paper's values (docs/MODEL.md §1, §7, §8)."""
     scen = load_scenario(DATA / "good-csv.toml")
     p = scen.planner
     assert (p.beta, p.gamma1, p.gamma2) == (0.007, 0.001, 1000.0)

@@ -78,7 +78,7 @@ def _evaluator_R(plan, scen):
 
 
 def test_tiny_no_delay_revisits_equal_spec_table(tiny_scen, tiny_plan):
-    """SPEC §6 row 1: simulated longest revisits are 120, 210, 210 s and nothing is overdue."""
+    """docs/MODEL.md §6 row 1: simulated longest revisits are 120, 210, 210 s and nothing is overdue."""
     sim = simulate(tiny_plan, tiny_scen, cycles=5)
     assert sim.max_revisit_s == pytest.approx({1: 120.0, 2: 210.0, 3: 210.0}, abs=1e-9)
     assert sim.violations == ()
@@ -192,7 +192,7 @@ def test_slack_in_copter_fleet_breaks_at_slack_plus_eps(p43):
 
 def test_negative_slack_when_a_within_cycle_gap_is_overdue(tiny_scen):
     """When a gap inside one cycle already exceeds its period no delay is absorbable: slack < 0."""
-    plan = build_plan(tiny_scen, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # SPEC §6 row 2
+    plan = build_plan(tiny_scen, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # docs/MODEL.md §6 row 2
     s = slack(plan, tiny_scen)[1]
     assert s < 0
     assert s == pytest.approx(min(200 - 210, 300 - 210, 250 - 150))
@@ -326,7 +326,7 @@ def test_waiting_curve_is_a_sawtooth(tiny_scen, tiny_plan):
 
 
 def test_build_loops_route_order_and_times(tiny_scen, tiny_plan):
-    """A loop's arrivals are the cumulative leg times of SPEC §6 (30, 80, 110, 150 s; S = 180)."""
+    """A loop's arrivals are the cumulative leg times of docs/MODEL.md §6 (30, 80, 110, 150 s; S = 180)."""
     (lp,) = build_loops(tiny_plan, tiny_scen)
     assert lp.arrivals_s == pytest.approx([30, 80, 110, 150])
     assert lp.flight_time_s == pytest.approx(180.0) and lp.loop_period_s == pytest.approx(210.0)

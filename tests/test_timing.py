@@ -1,5 +1,5 @@
-"""Timing models: the copter model against FLIGHT-TIMING.md's measurements, paper mode against
-SPEC §6, vectorised against scalar, and the [timing] table's validation."""
+"""Timing models: the copter model against the measurements in docs/TIMING.md, paper mode against
+docs/MODEL.md §6, vectorised against scalar, and the [timing] table's validation."""
 
 from __future__ import annotations
 
@@ -279,7 +279,7 @@ def test_scalar_and_vectorised_evaluators_agree_under_copter_timing(seed):
 
 
 def test_paper_timing_reproduces_spec_section6_through_the_timing_api():
-    """timing_from_config('paper') gives SPEC §6's leg times (S = 180) and, via tiny.toml, J = 0.934578."""
+    """timing_from_config('paper') gives docs/MODEL.md §6's leg times (S = 180) and, via tiny.toml, J = 0.934578."""
     model = timing_from_config("paper", {}, "tiny.toml")
     assert isinstance(model, PaperTiming)
     pos = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 400.0], [300.0, 400.0]])

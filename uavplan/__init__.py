@@ -4,7 +4,7 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
 
 * scenarios: ``load_scenario``, ``scenario_from_dict``, ``Scenario``, ``Base``, ``Node``,
   ``Fleet``, ``PlannerParams``
-* the model (SPEC §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
+* the model (docs/MODEL.md §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
   ``check_path``, ``PathEval``
 * planners: ``solve`` (ACIGA, one UAV), ``Solution``, ``solve_ga``, ``solve_oaco``,
   ``solve_exact``, ``solve_with`` (any of them by name); ``balance`` (improved K-means fleet allocation), ``min_fleet``, ``replan``

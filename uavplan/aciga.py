@@ -1,7 +1,7 @@
-"""ACIGA: the ant-colony initialised genetic algorithm that plans one UAV's loop (SPEC §7).
+"""ACIGA: the ant-colony initialised genetic algorithm that plans one UAV's loop (docs/MODEL.md §7).
 
 Paper §4.1, Algorithm 1. An ant colony builds the initial population (one construction pass,
-heuristic eq. 15 with SPEC §7's fix for the all-zero waiting times at the first steps); a GA
+heuristic eq. 15 with docs/MODEL.md §7's fix for the all-zero waiting times at the first steps); a GA
 then improves it for ``generations`` rounds: shuffle, split into groups of four, keep each
 group's best ``t0`` and replace the group with ``t0, flip(t0), swap(t0), slide(t0)``.
 
@@ -34,7 +34,7 @@ from uavplan.timing import distance_matrix
 Progress = Callable[[int, int], None] | None
 
 # How many times a mutation that put one node on two neighbouring steps is redrawn before the
-# offspring is replaced by a copy of its parent t0 (SPEC §7: repaired or discarded).
+# offspring is replaced by a copy of its parent t0 (docs/MODEL.md §7: repaired or discarded).
 MUTATION_RETRIES = 4
 # A move must beat the current cost by more than this to count as an improvement.
 IMPROVE_TOL = 1e-12
@@ -111,7 +111,7 @@ def ant_paths(
     The probability of moving from ``i`` to ``j`` is proportional to ``τ_ij^α η_ij^β``:
 
     * ``heuristic="aciga"``: ``η = f_j / (d_ij / v)`` (eq. 15), ``f_j`` the time since node j
-      was last visited. **SPEC §7 fix**: at departure every node's waiting time is set as if
+      was last visited. **docs/MODEL.md §7 fix**: at departure every node's waiting time is set as if
       the previous cycle had just ended, ``f_j = d_j0 / v + Δ`` (the node was last seen, at the
       latest, before the flight back to the base and the swap), and ``f_j`` is floored at
       ``wait_floor_s`` (default: the shortest leg time), so ``η`` is never zero.
@@ -618,7 +618,7 @@ def solve(
     progress: Progress = None,
     **kw,
 ) -> Solution:
-    """Plan one UAV's path with ACIGA (SPEC §7). Paper settings: pop_size 1000, 100 generations.
+    """Plan one UAV's path with ACIGA (docs/MODEL.md §7). Paper settings: pop_size 1000, 100 generations.
 
     Ant-colony settings (paper §5.1 takes them from its ref. [14]): ``aco_beta = 2`` weights
     the heuristic η (eq. 15) squared, which sharpens the preference for long-waiting, nearby

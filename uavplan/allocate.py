@@ -1,15 +1,15 @@
-"""Balanced allocation of the nodes to a fleet (SPEC §8, paper §4.2 and Algorithm 2), and replanning.
+"""Balanced allocation of the nodes to a fleet (docs/MODEL.md §8, paper §4.2 and Algorithm 2), and replanning.
 
 ``balance`` splits a scenario's nodes among N UAVs and gives each UAV its path:
 
 * ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
   one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
-* ``allocator="improved"`` (default): the improved K-means of SPEC §8. From the ordinary
+* ``allocator="improved"`` (default): the improved K-means of docs/MODEL.md §8. From the ordinary
   clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
   ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
   scaled distance of eq. (16a) ``d* = d / ω_n`` (one K-means step from the current centres), and
   re-plan; at most ``planner.max_reweight`` times. Then up to ``planner.max_iter2`` transfer
-  rounds between the hardest and the easiest cluster, both directions tried (SPEC §8 fix), a
+  rounds between the hardest and the easiest cluster, both directions tried (docs/MODEL.md §8 fix), a
   move kept only when no feasible UAV becomes infeasible and the maximum deviation improves (or
   fewer UAVs miss periods). UAVs missing periods count as the hardest.
 
@@ -19,9 +19,9 @@ round (ranked as below, so it can rise when the ε loop's lowest deviation misse
 last entry is always the returned plan's.
 
 The best allocation seen is kept, ranked by: every UAV feasible first, then the maximum
-deviation, then ``C_max`` (SPEC §5). Clusters always hold between ``min_size`` and ``K − 2``
+deviation, then ``C_max`` (docs/MODEL.md §5). Clusters always hold between ``min_size`` and ``K − 2``
 nodes (the assignment step is capacity-aware); ``min_size`` is 2 when ``K > 3``, because a path
-over one node would put that node on two neighbouring steps (SPEC §2).
+over one node would put that node on two neighbouring steps (docs/MODEL.md §2).
 
 Determinism: each planner run draws its generator from ``SeedSequence([seed, iteration,
 |G_n|, *sorted(G_n)])``; results are cached per node set, and worker processes only compute
@@ -66,7 +66,7 @@ Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .pa
 
 
 def size_bounds(steps: int) -> tuple[int, int]:
-    """(min, max) nodes one UAV can fly in a path of ``steps`` steps (SPEC §2)."""
+    """(min, max) nodes one UAV can fly in a path of ``steps`` steps (docs/MODEL.md §2)."""
     cap = steps - 2
     return (1 if steps == 3 else 2), cap
 
@@ -393,7 +393,7 @@ class _Search:
             self.best = alloc
 
     def reweight(self, alloc: _Alloc, centres: np.ndarray, omega: np.ndarray) -> _Alloc:
-        """The ε loop (SPEC §8 step 2): eq. (16c) weights, eq. (16a) re-clustering, re-planning."""
+        """The ε loop (docs/MODEL.md §8 step 2): eq. (16c) weights, eq. (16a) re-clustering, re-planning."""
         eps = self.pl.epsilon
         floor = OMEGA_FLOOR * self.pl.omega0
         for _ in range(self.pl.max_reweight if self.N > 1 else 0):
@@ -434,7 +434,7 @@ class _Search:
         return new
 
     def _candidates(self, alloc: _Alloc, hard: int, easy: int, size: int, both: bool) -> list[np.ndarray]:
-        """Moves of ``size`` nodes from ``hard`` to ``easy`` and, when ``both``, back (SPEC §8 fix)."""
+        """Moves of ``size`` nodes from ``hard`` to ``easy`` and, when ``both``, back (docs/MODEL.md §8 fix)."""
         out: list[np.ndarray] = []
         for donor, receiver in ((hard, easy), (easy, hard))[: 2 if both else 1]:
             lab = self._move(alloc, donor, receiver, size)
@@ -452,11 +452,11 @@ class _Search:
         return sorted(pairs, key=lambda he: (hard.index(he[0]) + easy.index(he[1]), hard.index(he[0])))[:TRANSFER_PAIRS]
 
     def transfer(self, alloc: _Alloc) -> _Alloc:
-        """SPEC §8 step 3: ``max_iter2`` rounds of moves between the hardest and the easiest cluster.
+        """docs/MODEL.md §8 step 3: ``max_iter2`` rounds of moves between the hardest and the easiest cluster.
 
         A move is kept only when no feasible UAV becomes infeasible and it lowers the maximum
         deviation (or, our addition, leaves fewer UAVs missing periods: meeting every period
-        comes first, SPEC §8). The hardest cluster is the one missing periods, if any, else the
+        comes first, docs/MODEL.md §8). The hardest cluster is the one missing periods, if any, else the
         one with the highest C; the easiest the feasible one with the lowest C. Each batch (planned in parallel) is one pair and one move size, both
         directions: first ``transfer_nodes`` nodes, then a single node. When no move between the
         hardest and the easiest cluster qualifies, the round tries the next pairs by difficulty
@@ -555,7 +555,7 @@ def balance(
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
-    ``allocator``: ``"improved"`` (SPEC §8) or ``"kmeans"`` (the ordinary baseline). ``seed``
+    ``allocator``: ``"improved"`` (docs/MODEL.md §8) or ``"kmeans"`` (the ordinary baseline). ``seed``
     defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
     in-process). ``planner(problem, rng, params)`` plans one cluster (default
     ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and

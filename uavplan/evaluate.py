@@ -1,4 +1,4 @@
-"""The model's equations (SPEC §2–5): one path, or a whole population at once.
+"""The model's equations (docs/MODEL.md §2–5): one path, or a whole population at once.
 
 A ``RouteProblem`` is one UAV's share: its nodes (local indices 1..m, 0 is the base), their
 periods, K, the fleet's speed and swap time, the planner weights and a bound timing model.
@@ -6,7 +6,7 @@ Paths are integer arrays of local indices with the base at both ends.
 
 ``evaluate_population`` is the vectorised form the planners call (arrays of shape (P, K)); it
 has no Python loop over individuals. ``evaluate_path`` is an independent scalar form written
-straight from the SPEC, used as the reference in tests and for reporting one path.
+straight from docs/MODEL.md, used as the reference in tests and for reporting one path.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from uavplan.errors import RouteError
 from uavplan.timing import BoundTiming
 
-# Paths whose difficulty is +inf rank after every finite one (SPEC §3 fix): their search cost is
+# Paths whose difficulty is +inf rank after every finite one (docs/MODEL.md §3 fix): their search cost is
 # offset by this much, and ordered among themselves by flight time and overdue penalty.
 INFEASIBLE_OFFSET = 1e12
 # Revisit gaps may exceed their period by float rounding only.
@@ -29,7 +29,7 @@ TIME_TOL_S = 1e-9
 
 @dataclass(frozen=True, eq=False)
 class RouteProblem:
-    """One UAV's planning problem (SPEC §2). ``node_ids[j-1]`` is local index j."""
+    """One UAV's planning problem (docs/MODEL.md §2). ``node_ids[j-1]`` is local index j."""
 
     node_ids: tuple[int, ...]
     pos_xy: np.ndarray  # (m+1, 2), row 0 = base
@@ -115,7 +115,7 @@ def _fmt_ids(ids) -> str:
 
 
 def check_path(problem: RouteProblem, path: Sequence[int]) -> None:
-    """Raise ``RouteError`` unless ``path`` is valid (SPEC §2), naming the first broken rule."""
+    """Raise ``RouteError`` unless ``path`` is valid (docs/MODEL.md §2), naming the first broken rule."""
     p = [int(v) for v in path]
     K, m = problem.steps, problem.m
     if len(p) != K:
@@ -151,7 +151,7 @@ def is_valid_population(problem: RouteProblem, paths: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PathEval:
-    """Every figure of one path (SPEC §2–5); per-node arrays are indexed like ``node_ids``."""
+    """Every figure of one path (docs/MODEL.md §2–5); per-node arrays are indexed like ``node_ids``."""
 
     path: tuple[int, ...]  # local indices, base at both ends
     flight_time_s: float  # S
@@ -188,7 +188,7 @@ class PopulationEval:
 
 
 def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True) -> PathEval:
-    """SPEC §2–5 for one path, written step by step (the reference the vectorised form must match)."""
+    """docs/MODEL.md §2–5 for one path, written step by step (the reference the vectorised form must match)."""
     if check:
         check_path(problem, path)
     p = [int(v) for v in path]
@@ -215,7 +215,7 @@ def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True
     denom = vbar + problem.beta * var
     C = m / denom if denom > 0 else math.inf
 
-    # W (SPEC §4): two cycles, waiting times grow, the overdue is summed, then the visit resets.
+    # W (docs/MODEL.md §4): two cycles, waiting times grow, the overdue is summed, then the visit resets.
     durations = dt + [problem.swap_s] + dt
     seq = p + p
     wait = [0.0] * (m + 1)
@@ -251,7 +251,7 @@ def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True
 
 
 def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationEval:
-    """SPEC §2–5 for every row of ``paths`` (P, K) at once. Rows must be valid paths."""
+    """docs/MODEL.md §2–5 for every row of ``paths`` (P, K) at once. Rows must be valid paths."""
     paths = np.asarray(paths, dtype=np.int64)
     Pn, K = paths.shape
     m = problem.m
@@ -323,7 +323,7 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
 
 
 def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    """W of SPEC §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node.
+    """W of docs/MODEL.md §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node.
 
     A node's waiting time at step k is t_k minus the time of its last reset, so the loop keeps
     each node's deadline (reset time + period) instead of growing every waiting time at every

@@ -1,4 +1,4 @@
-"""Geometry: a base-centred azimuthal-equidistant plane (SPEC §1), metres, x east, y north."""
+"""Geometry: a base-centred azimuthal-equidistant plane (docs/MODEL.md §1), metres, x east, y north."""
 
 from __future__ import annotations
 

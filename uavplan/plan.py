@@ -100,7 +100,7 @@ class Plan:
 
     @property
     def max_deviation(self) -> float:
-        """C_max − C_min (SPEC §5); +inf when some UAV's C is +inf."""
+        """C_max − C_min (docs/MODEL.md §5); +inf when some UAV's C is +inf."""
         hi, lo = self.max_difficulty, self.min_difficulty
         return math.inf if math.isinf(hi) else hi - lo
 

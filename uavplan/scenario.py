@@ -61,7 +61,7 @@ class Node:
 
 @dataclass(frozen=True)
 class Fleet:
-    """N identical UAVs (SPEC §1): speed v, swap time Δ, K steps per energy cycle."""
+    """N identical UAVs (docs/MODEL.md §1): speed v, swap time Δ, K steps per energy cycle."""
 
     uavs: int
     speed_mps: float
@@ -98,14 +98,14 @@ class Fleet:
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """Planner settings; defaults are the paper's (SPEC §1, §7, §8)."""
+    """Planner settings; defaults are the paper's (docs/MODEL.md §1, §7, §8)."""
 
     beta: float = 0.007
     gamma1: float = 0.001
     gamma2: float = 1000.0
     seed: int = 0
     objective: str = "full"  # "full" (eq. 13) or "flight-time" (Table IV, left)
-    # ACIGA (SPEC §7)
+    # ACIGA (docs/MODEL.md §7)
     pop_size: int = 1000
     generations: int = 100
     operators: str = "default"  # "default" or "paper" (flip/swap/slide only)
@@ -113,7 +113,7 @@ class PlannerParams:
     aco_beta: float = 2.0  # heuristic exponent
     aco_evaporation: float = 0.1
     aco_pheromone0: float = 1.0
-    # Improved K-means (SPEC §8)
+    # Improved K-means (docs/MODEL.md §8)
     omega0: float = 10.0
     p: float = 5.0
     epsilon: float = 0.5
@@ -522,7 +522,7 @@ def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None =
 
 
 def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
-    """Nodes whose period is below the shortest revisit any loop can give (SPEC §3: V_i >= 1).
+    """Nodes whose period is below the shortest revisit any loop can give (docs/MODEL.md §3: V_i >= 1).
 
     Every loop flies out to a node and back with a swap in between, so its wrap-around gap is at
     least out + back + Δ, timed by the scenario's model.

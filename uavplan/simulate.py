@@ -6,12 +6,12 @@ This is a second, independent computation of what a plan promises. It does not c
 honoured exactly as the planner saw them), lays the cycles end to end with the battery swap
 between them, and collects every visit as an event on an absolute clock.
 
-Timeline of one UAV (SPEC §2): cycle ``c`` starts at ``s_c`` (``s_0 = 0``), node visits happen at
+Timeline of one UAV (docs/MODEL.md §2): cycle ``c`` starts at ``s_c`` (``s_0 = 0``), node visits happen at
 ``s_c + t_k`` (``t_k`` the arrival time of interior step ``k``), the UAV lands at ``s_c + S``, and
 the next cycle starts at ``s_{c+1} = s_c + S + Δ + d_c`` where ``d_c ≥ 0`` is the extra delay at
 swap ``c`` (``cycles − 1`` swaps in all). Every UAV starts its first cycle at ``t = 0``.
 
-Start-of-mission transient (SPEC §4): every node's waiting clock starts at 0 at ``t = 0``. The
+Start-of-mission transient (docs/MODEL.md §4): every node's waiting clock starts at 0 at ``t = 0``. The
 first wait (``t = 0`` to the first visit) is reported as ``first_visit_s`` and checked against the
 period, but it is not a revisit: ``max_revisit_s``/``mean_revisit_s`` are over visit-to-visit gaps,
 so with no delays the longest one equals the evaluator's ``R_i`` (the wrap-around gap

@@ -1,7 +1,7 @@
 """How long things take: the timing models every duration in uavplan comes from.
 
 A ``TimingModel`` is bound to one UAV's geometry (``bind``) and then answers two questions the
-evaluator asks (SPEC §2–3):
+evaluator asks (docs/MODEL.md §2–3):
 
 * ``step_times(paths)``: the duration of every step of every path, shape (P, K-1), for paths
   of shape (P, K) holding local indices (0 = base, 1..m = the UAV's nodes);
@@ -10,7 +10,7 @@ evaluator asks (SPEC §2–3):
 
 Two families:
 
-* ``PaperTiming`` is the paper's model (distance / speed) with SPEC §2's optional realism terms
+* ``PaperTiming`` is the paper's model (distance / speed) with docs/MODEL.md §2's optional realism terms
   (dwell at each visit, take-off and landing at the base), all 0 by default.
 * ``CopterTiming`` is the model fitted to a real multirotor mission (docs/TIMING.md,
   FLIGHT-TIMING.md): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
@@ -63,7 +63,7 @@ def distance_matrix(pos_xy: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PaperTiming:
-    """The paper's model: a leg lasts distance / speed (SPEC §2), plus optional fixed terms.
+    """The paper's model: a leg lasts distance / speed (docs/MODEL.md §2), plus optional fixed terms.
 
     ``dwell_s`` is spent at each node visit (after the arrival, so it delays the next leg);
     ``takeoff_s`` is added to the first leg and ``landing_s`` to the last; ``t_is0`` is the

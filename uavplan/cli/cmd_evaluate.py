@@ -1,4 +1,4 @@
-"""uavplan evaluate: the model's figures (SPEC §2–5) for one UAV's route."""
+"""uavplan evaluate: the model's figures (docs/MODEL.md §2–5) for one UAV's route."""
 
 from __future__ import annotations
 

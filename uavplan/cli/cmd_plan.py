@@ -1,4 +1,4 @@
-"""uavplan plan: split a scenario's nodes over the fleet, balanced (SPEC §8), and write plan.json + missions."""
+"""uavplan plan: split a scenario's nodes over the fleet, balanced (docs/MODEL.md §8), and write plan.json + missions."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""uavplan route: plan one UAV's looping path over a scenario's nodes (SPEC §7)."""
+"""uavplan route: plan one UAV's looping path over a scenario's nodes (docs/MODEL.md §7)."""
 
 from __future__ import annotations
 
