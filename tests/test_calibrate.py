@@ -321,7 +321,7 @@ def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(t
 
 
 def test_climb_rate_is_fitted_from_takeoffs_to_several_altitudes():
-    """FLIGHT-TIMING Table 2's take-offs (20/40/60 m) give climb 2.5 m/s and the 3.95 s constant."""
+    """docs/TIMING.md Table 2's take-offs (20/40/60 m) give climb 2.5 m/s and the 3.95 s constant."""
     from uavplan.calibrate import Segment
 
     segs = [Segment("takeoff", 0, 1, d, alt_m=h) for h, d in ((20, 11.94), (40, 19.95), (60, 27.95))]

@@ -29,7 +29,7 @@ from uavplan.timing import (
 
 from conftest import MISSIONS
 
-# FLIGHT-TIMING.md Table 1 (means): θ -> {v: a}; v = 12 is the column measured against d/10.33.
+# docs/TIMING.md, Measurements, Table 1 (means): θ -> {v: a}; v = 12 is the column measured against d/10.33.
 TABLE1 = {
     0: {5: 0.00, 8: 0.00, 10: 0.36, 12: 0.43},
     45: {5: -0.20, 8: 0.70, 10: 1.65, 12: 1.99},
@@ -175,7 +175,7 @@ def test_t_is0_includes_take_off_and_never_exceeds_a_first_arrival():
 
 
 def scalar_step_times(model: CopterTiming, pos, v, h, path) -> list[float]:
-    """FLIGHT-TIMING's formulas written leg by leg, straight from the text (the test's reference)."""
+    """docs/TIMING.md's measured formulas written leg by leg, straight from the text (the test's reference)."""
     path = list(path)
     K = len(path)
     ve = min(v, model.max_speed_mps)
@@ -408,7 +408,7 @@ period_s = 900
 
 
 def test_short_loop_period_matches_the_flown_one():
-    """AUTOPILOT-NOTES' short loop (4 legs, 343 m, 8 m/s, 20 m, Δ = 15 s): planned 58 s by the paper, flown 117 s.
+    """docs/TIMING.md's short loop (4 legs, 343 m, 8 m/s, 20 m, Δ = 15 s): planned 58 s by the paper, flown 117 s.
 
     The notes do not give the loop's shape; a square through the base is assumed.
     """

@@ -13,7 +13,7 @@ Two families:
 * ``PaperTiming`` is the paper's model (distance / speed) with docs/MODEL.md §2's optional realism terms
   (dwell at each visit, take-off and landing at the base), all 0 by default.
 * ``CopterTiming`` is the model fitted to a real multirotor mission (docs/TIMING.md,
-  FLIGHT-TIMING.md): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
+  Measurements): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
   overhead at both ends that depends on the turn angle at that waypoint and on the speed
   (Table 1, interpolated linearly in both), a larger stop–start overhead at the first leg
   after the take-off and at the last waypoint; the landing from the last waypoint (horizontal
@@ -123,7 +123,7 @@ class _BoundPaper:
 
 # =========================================================================== copter
 
-# FLIGHT-TIMING.md, Table 1: a(θ, v) = leg time − d/v_eff (s) for legs with turn θ at both
+# docs/TIMING.md, Measurements, Table 1: a(θ, v) = leg time − d/v_eff (s) for legs with turn θ at both
 # ends; rows θ = 0, 45, 90, 135, 180°, columns v = 5, 8, 10, 12 m/s. The v = 12 column is the
 # one measured against d / 10.33 (the speed the quad actually cruises at with 12 commanded).
 ARDUCOPTER_TURN_ANGLES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
@@ -293,11 +293,11 @@ class CopterTiming:
         return t
 
     def land_time(self, altitude_m: float, dist_m: float, speed_mps: float) -> float:
-        """FLIGHT-TIMING ``land(h, d, v)``: last waypoint reached -> LAND complete."""
+        """docs/TIMING.md (Measurements) ``land(h, d, v)``: last waypoint reached -> LAND complete."""
         return dist_m / self.v_eff(speed_mps) + self.stop_overhead(speed_mps) + self.descent_time(altitude_m) + self.land_const_s
 
     def rtl_time(self, altitude_m: float, dist_m: float) -> float:
-        """FLIGHT-TIMING ``rtl(h, d)``: last waypoint reached -> RTL complete (own speed, loiter)."""
+        """docs/TIMING.md (Measurements) ``rtl(h, d)``: last waypoint reached -> RTL complete (own speed, loiter)."""
         h = float(altitude_m)
         climb = max(self.rtl_alt_m - h, 0.0) / self.climb_mps
         v = self.rtl_speed_mps
