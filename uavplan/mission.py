@@ -142,8 +142,8 @@ class Mission:
 # --------------------------------------------------------------------------- the builder
 #
 # Plan -> one Mission per UAV. The item sequences are the ones measured on ArduCopter 4.5.6 and
-# PX4 v1.16.0 SITL (/work/shared/AUTOPILOT-NOTES.md, "Battery-swap legs inside one mission");
-# docs/FORMATS.md shows them item by item.
+# PX4 v1.16.0 SITL (docs/FORMATS.md §8, "Battery-swap legs inside one mission"); §2 of the same
+# page shows them item by item.
 
 SWAPS = ("sortie", "continuous")
 RETURNS = ("land", "rtl")
@@ -393,7 +393,7 @@ def required_params(mission: Mission) -> dict[str, float]:
 def check_mission(mission: Mission, max_items: int | None = None) -> None:
     """Refuse what the firmware would refuse: too many items; on PX4 a DO_*/NAV_DELAY/RTL item
     outside MAV_FRAME_MISSION, or a NAV_TAKEOFF after the first positional item (both measured
-    or read in PX4's source, AUTOPILOT-NOTES.md). Useful for hand-edited files before upload."""
+    or read in PX4's source, docs/FORMATS.md §8). Useful for hand-edited files before upload."""
     check_mission_size(mission, max_items=max_items)
     if mission.firmware != "px4":
         return

@@ -22,7 +22,7 @@ if getattr(mavutil.mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":
 
 mavlink = mavutil.mavlink
 
-# Defaults of the MAVLink mission protocol page (AUTOPILOT-NOTES.md).
+# Defaults of the MAVLink mission protocol page (docs/FORMATS.md §8).
 COUNT_TIMEOUT_S = 1.5
 ITEM_TIMEOUT_S = 0.25
 ACK_TIMEOUT_S = 1.5

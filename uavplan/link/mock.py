@@ -4,7 +4,7 @@ It runs in a thread (``MockAutopilot(...).start()`` in tests, ``uavplan mock-aut
 operators), sends heartbeats with the autopilot type of its firmware personality, and speaks the
 mission protocol from the vehicle's side: upload, download, clear, set-current, parameters.
 
-Personalities (from /work/shared/AUTOPILOT-NOTES.md):
+Personalities (the autopilot facts of docs/FORMATS.md §8):
 
 - ``ardupilot`` (as ArduCopter 4.5.6): asks for items with the legacy MISSION_REQUEST, seq 0 is
   home and is replaced by the vehicle's home, DO_JUMP to 0 or past the end → MAV_MISSION_ERROR,

@@ -1,7 +1,7 @@
 """The MAVLink mission protocol, client side: upload, download, verify, clear, set-current, params.
 
 Follows https://mavlink.io/en/services/mission.html and what real autopilots do
-(/work/shared/AUTOPILOT-NOTES.md):
+(docs/FORMATS.md §8, "What the autopilots do"):
 
 - upload: MISSION_COUNT → the vehicle asks for each item with MISSION_REQUEST_INT *or the legacy
   MISSION_REQUEST* (ArduCopter 4.5.6) → we always answer MISSION_ITEM_INT → MISSION_ACK;
