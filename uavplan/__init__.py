@@ -35,6 +35,7 @@ from uavplan.errors import (
     VerifyError,
 )
 
+# The one place the version is written: pyproject.toml reads it ([tool.setuptools.dynamic]).
 __version__ = "0.1.0"
 
 _LAZY = {
