@@ -4,7 +4,7 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
 
 * scenarios: ``load_scenario``, ``scenario_from_dict``, ``Scenario``, ``Base``, ``Node``,
   ``Fleet``, ``PlannerParams``
-* the model (SPEC §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
+* the model (docs/MODEL.md §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
   ``check_path``, ``PathEval``
 * planners: ``solve`` (ACIGA, one UAV), ``Solution``, ``solve_ga``, ``solve_oaco``,
   ``solve_exact``, ``solve_with`` (any of them by name); ``balance`` (improved K-means fleet allocation), ``min_fleet``, ``replan``
@@ -35,6 +35,7 @@ from uavplan.errors import (
     VerifyError,
 )
 
+# The one place the version is written: pyproject.toml reads it ([tool.setuptools.dynamic]).
 __version__ = "0.1.0"
 
 _LAZY = {

@@ -1,7 +1,7 @@
 """How long things take: the timing models every duration in uavplan comes from.
 
 A ``TimingModel`` is bound to one UAV's geometry (``bind``) and then answers two questions the
-evaluator asks (SPEC §2–3):
+evaluator asks (docs/MODEL.md §2–3):
 
 * ``step_times(paths)``: the duration of every step of every path, shape (P, K-1), for paths
   of shape (P, K) holding local indices (0 = base, 1..m = the UAV's nodes);
@@ -10,10 +10,10 @@ evaluator asks (SPEC §2–3):
 
 Two families:
 
-* ``PaperTiming`` is the paper's model (distance / speed) with SPEC §2's optional realism terms
+* ``PaperTiming`` is the paper's model (distance / speed) with docs/MODEL.md §2's optional realism terms
   (dwell at each visit, take-off and landing at the base), all 0 by default.
 * ``CopterTiming`` is the model fitted to a real multirotor mission (docs/TIMING.md,
-  FLIGHT-TIMING.md): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
+  Measurements): take-off ``h / climb + const``; each leg ``d / min(v, v_max)`` plus an
   overhead at both ends that depends on the turn angle at that waypoint and on the speed
   (Table 1, interpolated linearly in both), a larger stop–start overhead at the first leg
   after the take-off and at the last waypoint; the landing from the last waypoint (horizontal
@@ -63,7 +63,7 @@ def distance_matrix(pos_xy: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PaperTiming:
-    """The paper's model: a leg lasts distance / speed (SPEC §2), plus optional fixed terms.
+    """The paper's model: a leg lasts distance / speed (docs/MODEL.md §2), plus optional fixed terms.
 
     ``dwell_s`` is spent at each node visit (after the arrival, so it delays the next leg);
     ``takeoff_s`` is added to the first leg and ``landing_s`` to the last; ``t_is0`` is the
@@ -123,7 +123,7 @@ class _BoundPaper:
 
 # =========================================================================== copter
 
-# FLIGHT-TIMING.md, Table 1: a(θ, v) = leg time − d/v_eff (s) for legs with turn θ at both
+# docs/TIMING.md, Measurements, Table 1: a(θ, v) = leg time − d/v_eff (s) for legs with turn θ at both
 # ends; rows θ = 0, 45, 90, 135, 180°, columns v = 5, 8, 10, 12 m/s. The v = 12 column is the
 # one measured against d / 10.33 (the speed the quad actually cruises at with 12 commanded).
 ARDUCOPTER_TURN_ANGLES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)
@@ -293,11 +293,11 @@ class CopterTiming:
         return t
 
     def land_time(self, altitude_m: float, dist_m: float, speed_mps: float) -> float:
-        """FLIGHT-TIMING ``land(h, d, v)``: last waypoint reached -> LAND complete."""
+        """docs/TIMING.md (Measurements) ``land(h, d, v)``: last waypoint reached -> LAND complete."""
         return dist_m / self.v_eff(speed_mps) + self.stop_overhead(speed_mps) + self.descent_time(altitude_m) + self.land_const_s
 
     def rtl_time(self, altitude_m: float, dist_m: float) -> float:
-        """FLIGHT-TIMING ``rtl(h, d)``: last waypoint reached -> RTL complete (own speed, loiter)."""
+        """docs/TIMING.md (Measurements) ``rtl(h, d)``: last waypoint reached -> RTL complete (own speed, loiter)."""
         h = float(altitude_m)
         climb = max(self.rtl_alt_m - h, 0.0) / self.climb_mps
         v = self.rtl_speed_mps
