@@ -142,6 +142,7 @@ def _detect_firmware(args, connect) -> str:
 def run(args) -> int:
     from uavplan.formats import load_export
     from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
+    from uavplan.link.fleet import assign_targets
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
@@ -164,7 +165,6 @@ def run(args) -> int:
     if len(urls) not in (1, len(missions)):
         raise UavplanError(f"--connect given {len(urls)} times for {len(missions)} UAVs: give one per UAV, or one shared link")
     per_url = [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))]
-    users = {u: per_url.count(u) for u in per_url}
     key = load_signing_key(args.signing_key) if args.signing_key else None
     timeouts = replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout)
 
@@ -173,17 +173,16 @@ def run(args) -> int:
     try:
         for url in dict.fromkeys(urls):
             links[url] = connect(url, source_system=args.source_system, signing_key=key)  # LinkError names the URL
-        jobs = []
-        taken: dict[tuple[str, int], int] = {}
-        for m, url in zip(missions, per_url):
-            # Behind a shared link UAV n is sysid n unless mapped; a link of its own discovers its vehicle.
-            target = sysids.get(m.uav_id, m.uav_id if users[url] > 1 else None)
-            if target is not None:
-                other = taken.setdefault((url, target), m.uav_id)
-                if other != m.uav_id:
-                    raise UavplanError(f"UAV {other} and UAV {m.uav_id} would both go to sysid {target} on {url}; fix --sysid-map")
-            jobs.append(FleetJob(uav_id=m.uav_id, link=links[url], mission=m, target=target, params=dict(extra),
-                                 verify_only=args.verify_only))
+        # Every UAV's vehicle is settled before anything is written to any of them.
+        targets = assign_targets([(m.uav_id, url) for m, url in zip(missions, per_url)], links, sysids,
+                                 timeout_s=args.timeout)
+        if not (args.json or args.quiet):
+            for t in targets:
+                sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n")
+            sys.stdout.flush()
+        jobs = [FleetJob(uav_id=m.uav_id, link=links[t.url], mission=m, target=(t.sysid, t.vehicle.compid),
+                         params=dict(extra), verify_only=args.verify_only)
+                for m, t in zip(missions, targets)]
         results = upload_fleet(jobs, timeouts)
     finally:
         for link in links.values():
