@@ -135,14 +135,15 @@ def test_replanned_plan_keeps_its_uav_ids_through_export(capsys, ws):
     """After replan --lost 2, export writes uav1 and uav3 missions: the survivors keep their ids on disk."""
     r = _run("replan", ws / "out" / "plan.json", "--lost", "2", "-o", ws / "rp", "-q", "--no-export")
     assert r.returncode in (0, 1)
-    code, _, _ = cli(capsys, "export", ws / "rp" / "plan.json", "--firmware", "px4", "-o", ws / "rpx", "-q")
+    code, _, _ = cli(capsys, "export", ws / "rp" / "plan.json", "--firmware", "px4", "-o", ws / "rpx", "-q", "--allow-infeasible")
     assert code == 0
     assert {p.name for p in (ws / "rpx").glob("*.plan")} == {"uav1-px4.plan", "uav3-px4.plan"}
 
 
 def test_export(capsys, ws):
     """export writes both firmwares' missions, maps and manifests."""
-    code, out, _ = cli(capsys, "export", ws / "out" / "plan.json", "--firmware", "both", "-o", ws / "ex", "--json")
+    # the small-settings 3-UAV plan may miss periods: this test is about the files, so allow it
+    code, out, _ = cli(capsys, "export", ws / "out" / "plan.json", "--firmware", "both", "-o", ws / "ex", "--json", "--allow-infeasible")
     assert code == 0
     names = {p.name for p in (ws / "ex").iterdir()}
     assert {"missions-px4.json", "missions-ardupilot.json", "fleet.geojson", "fleet.kml", "uav3-px4.plan"} <= names
@@ -208,7 +209,7 @@ def test_upload_and_download_against_mock_autopilots(capsys, ws):
 
     mocks = [MockAutopilot(firmware="px4", sysid=i, heartbeat_hz=10.0).start() for i in (1, 2, 3)]
     try:
-        args = ["upload", ws / "out", "--firmware", "px4", "--json", "--timeout", "3"]
+        args = ["upload", ws / "out", "--firmware", "px4", "--json", "--timeout", "3", "--allow-infeasible"]
         for m in mocks:
             args += ["--connect", m.url]
         code, out, _ = cli(capsys, *args)
@@ -265,8 +266,8 @@ BAD = [
     ("evaluate-unknown-node", ["evaluate", "{ws}/tiny.toml", "--route", "1,2,9,1"], 2, "9"),
     ("upload-missing-folder", ["upload", "{ws}/nope", "--connect", "udpout:127.0.0.1:9"], 2, "nope"),
     ("upload-unknown-uav", ["upload", "{ws}/out", "--firmware", "px4", "--uav", "9", "--connect", "udpout:127.0.0.1:9"], 2, "9"),
-    ("upload-unreachable", ["upload", "{ws}/out", "--firmware", "px4", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5"], 3, "127.0.0.1"),
-    ("upload-no-heartbeat", ["upload", "{ws}/out", "--firmware", "px4", "--uav", "1", "--connect", "udpout:127.0.0.1:{port}", "--timeout", "0.5"], 3, "heartbeat"),
+    ("upload-unreachable", ["upload", "{ws}/out", "--firmware", "px4", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5", "--allow-infeasible"], 3, "127.0.0.1"),
+    ("upload-no-heartbeat", ["upload", "{ws}/out", "--firmware", "px4", "--uav", "1", "--connect", "udpout:127.0.0.1:{port}", "--timeout", "0.5", "--allow-infeasible"], 3, "heartbeat"),
     ("download-unreachable", ["download", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5", "-o", "{ws}/dl.plan"], 3, "127.0.0.1"),
     ("calibrate-missing-log", ["calibrate", "{ws}/nope.tlog"], 2, "nope.tlog"),
     ("unknown-command", ["fly"], 2, "fly"),
@@ -305,7 +306,7 @@ def test_subprocess_help_and_bad_plan_no_traceback(ws):
 
 def test_subprocess_unreachable_link_exit_3(ws):
     """An unreachable connection URL exits 3 with a message naming it, no traceback."""
-    r = _run("upload", ws / "out", "--firmware", "px4", "--connect", f"tcp:127.0.0.1:{closed_port()}", "--timeout", "0.5")
+    r = _run("upload", ws / "out", "--firmware", "px4", "--connect", f"tcp:127.0.0.1:{closed_port()}", "--timeout", "0.5", "--allow-infeasible")
     assert r.returncode == 3 and "Traceback" not in r.stderr and "error:" in r.stderr
 
 

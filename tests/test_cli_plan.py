@@ -64,7 +64,7 @@ def test_table_shows_each_uav_and_the_max_deviation(tmp_path, capsys):
     assert len([ln for ln in out.splitlines() if ln.strip()[:1].isdigit() and "node" in ln]) == 6
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]
     if rc == 1:
-        assert "infeasible: UAV(s)" in err and "over by" in err
+        assert "infeasible: UAV" in err and "over by" in err
     else:
         assert rc == 0 and "every period is met by 6 UAV(s)" in out
 
@@ -92,7 +92,7 @@ def test_infeasible_plan_exits_1_and_lists_the_failures(tmp_path, capsys):
     _, err = capsys.readouterr()
     d = json.loads((tmp_path / "plan.json").read_text())
     assert rc == 1 and d["feasible"] is False and d["failures"]
-    assert "infeasible: UAV(s)" in err and "longest revisit" in err
+    assert "infeasible: UAV" in err and "misses periods" in err and "longest revisit" in err
 
 
 def test_uavs_auto_reports_the_smallest_fleet(tmp_path, capsys):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -31,6 +32,8 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
     from uavplan.scenario import load_scenario
 
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
+    scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)
     per = len(ids) // uavs
     parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]

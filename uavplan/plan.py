@@ -199,6 +199,11 @@ def _num(v: float) -> float | None:
     return None if (isinstance(v, float) and not math.isfinite(v)) else v
 
 
+def failure_dict(f: Failure) -> dict[str, Any]:
+    """A failure as plan.json (and the export manifest) record it."""
+    return {"uav": f.uav, "node": f.node, "required_s": f.required_s, "actual_s": f.actual_s, "overdue_s": f.overdue_s}
+
+
 def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
     """The plan.json object. ``plan_path`` (where it will be written) makes the scenario path relative."""
     scen_path = plan.scenario_path
@@ -218,10 +223,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
         "max_deviation": _num(plan.max_deviation),
         "max_difficulty": _num(plan.max_difficulty),
         "feasible": plan.feasible,
-        "failures": [
-            {"uav": f.uav, "node": f.node, "required_s": f.required_s, "actual_s": f.actual_s, "overdue_s": f.overdue_s}
-            for f in plan.failures
-        ],
+        "failures": [failure_dict(f) for f in plan.failures],
         "history": [_num(h) for h in plan.history],
         "runtime_s": plan.runtime_s,
         "allocator": plan.extra,

@@ -193,6 +193,14 @@ def loop_slack_s(loop: Loop) -> float:
     return min(loop.period_s[n] - loop.wrap_gap_s(n) for n in loop.nodes)
 
 
+def loop_slack_node(loop: Loop) -> int:
+    """The node that sets ``loop_slack_s``: the one with the least room before it goes overdue."""
+    inner_ok = all(loop.inner_gap_s(n) <= loop.period_s[n] + TIME_TOL_S for n in loop.nodes)
+    if not inner_ok:
+        return min(loop.nodes, key=lambda n: loop.period_s[n] - max(loop.inner_gap_s(n), loop.wrap_gap_s(n)))
+    return min(loop.nodes, key=lambda n: loop.period_s[n] - loop.wrap_gap_s(n))
+
+
 def slack(plan, scenario) -> dict[int, float]:
     """Per UAV id, its slack (s): the largest extra delay at a battery swap it can absorb."""
     return {lp.uav: loop_slack_s(lp) for lp in build_loops(plan, scenario)}
@@ -513,6 +521,7 @@ __all__ = [
     "UavSim",
     "Violation",
     "build_loops",
+    "loop_slack_node",
     "loop_slack_s",
     "monte_carlo",
     "parse_delay_spec",

@@ -19,6 +19,10 @@ take off, fly the route, land (or RTL) at the base. --swap continuous --cycles N
 together with a landing and a NAV_DELAY of the swap time between them (SITL, unattended runs);
 on ArduPilot that needs MIS_OPTIONS=4 and DISARM_DELAY=0 (the export says so).
 
+The missions of an infeasible plan (a period or the battery endurance missed) are refused,
+exit 1, unless --allow-infeasible is given; then every run warns. The manifest records the
+plan's feasibility, its failures and each UAV's slack, which `uavplan upload` checks again.
+
 examples:
   uavplan export out/plan.json --firmware px4 -o out/
   uavplan export out/plan.json --firmware both --format plan,waypoints -o out/missions
@@ -44,6 +48,8 @@ def add_arguments(p) -> None:
     p.add_argument("--hold-s", type=float, default=0.0, help="hold time at each waypoint (default 0)")
     p.add_argument("--max-items", type=int, default=None,
                    help="override the firmware's mission size limit (ArduPilot 650, PX4 500)")
+    p.add_argument("--allow-infeasible", action="store_true",
+                   help="export the missions of a plan that misses periods or the endurance (refused without it; warns)")
     add_json(p)
     add_quiet(p)
 
@@ -51,6 +57,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, write_export
     from uavplan.plan import load_plan
+    from uavplan.safety import check_plan_flyable
 
     fws = parse_firmwares(args.firmware)
     fmts = parse_formats(args.formats)
@@ -66,8 +73,11 @@ def run(args) -> int:
     )
     with collect_warnings() as caught:
         plan, scenario = load_plan(args.plan)
+        loud = check_plan_flyable(plan, args.plan, args.allow_infeasible)
         files, manifests = prepare_export(plan, scenario, fws, fmts, **kw)
     print_warnings(caught, args.quiet)
+    for w in loud:  # safety warnings: printed even with --quiet
+        sys.stderr.write(f"warning: {w}\n")
     written = write_export(outdir, files, manifests)
     if args.json:
         print_json({"outdir": str(outdir), "written": [str(w) for w in written], "manifests": manifests})

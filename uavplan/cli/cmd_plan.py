@@ -127,21 +127,33 @@ def print_verdict(plan, out=None, err=None) -> None:
     if plan.feasible:
         out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
         return
+    from uavplan.safety import failure_kinds, failure_text
+
     bad = sorted({f.uav for f in plan.failures})
-    err.write(f"infeasible: UAV(s) {', '.join(map(str, bad))} miss periods (every failure is listed in plan.json):\n")
+    heads = []
+    for uid in bad:
+        heads.append(f"UAV {uid} {failure_kinds([f for f in plan.failures if f.uav == uid])}")
+    err.write(f"infeasible: {'; '.join(heads)} (every failure is listed in plan.json):\n")
     for uid in bad:
         fs = [f for f in plan.failures if f.uav == uid]
         nodes = [f for f in fs if f.node is not None]
         if nodes:
             w = max(nodes, key=lambda f: f.overdue_s)
             ids = ", ".join(str(f.node) for f in nodes[:10]) + (" …" if len(nodes) > 10 else "")
-            err.write(
-                f"  UAV {uid}: {len(nodes)} node(s) miss their period ({ids}); worst node {w.node}: longest revisit "
-                f"{w.actual_s:.1f} s > period {w.required_s:.1f} s (over by {w.overdue_s:.1f} s)\n"
-            )
+            err.write(f"  UAV {uid}: {len(nodes)} node(s) miss their period ({ids}); worst: {failure_text(w).split(': ', 1)[1]}\n")
         for f in fs:
             if f.node is None:
-                err.write(f"  UAV {uid}: flight time {f.actual_s:.1f} s > endurance {f.required_s:.1f} s (over by {f.overdue_s:.1f} s)\n")
+                err.write(f"  {failure_text(f)}\n")
+    err.write("  its missions are marked infeasible: `export` and `upload` refuse them without --allow-infeasible\n")
+
+
+def print_slack_warnings(plan, scen, err=None) -> None:
+    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S``."""
+    from uavplan.safety import plan_slack, slack_warnings
+
+    err = err or sys.stderr
+    for w in slack_warnings(plan_slack(plan, scen)):
+        err.write(f"warning: {w}\n")
 
 
 def prepare_files(plan, scen, firmware: str | None):

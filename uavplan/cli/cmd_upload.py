@@ -23,7 +23,10 @@ those the manifest lists and --set-params (set exactly) are set and read back be
 
 One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
 vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
-Exit 0 all verified, 1 a vehicle refused or lost its mission (named), 2 bad input,
+The manifest records the plan's feasibility: the missions of an infeasible plan are refused
+(exit 1, nothing sent) unless --allow-infeasible is given, which warns on every run; a UAV whose
+slack is below 30 s is warned about, naming the site that goes overdue first.
+Exit 0 all verified, 1 an infeasible plan refused or a vehicle refused or lost its mission (named), 2 bad input,
 3 link failure (URL cannot be opened, no heartbeat within --timeout).
 
 examples:
@@ -56,6 +59,8 @@ def add_arguments(p) -> None:
                    help="our own MAVLink system id (default 255; use another when a GCS on the same link is 255)")
     p.add_argument("--timeout-scale", type=float, default=1.0, metavar="F",
                    help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links")
+    p.add_argument("--allow-infeasible", action="store_true",
+                   help="upload the missions of a plan the manifest records as infeasible (refused without it; warns)")
     add_json(p)
     add_quiet(p)
 
@@ -137,6 +142,7 @@ def _detect_firmware(args, connect) -> str:
 
 def run(args) -> int:
     from uavplan.formats import load_export
+    from uavplan.safety import upload_gate
     from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
@@ -154,6 +160,8 @@ def run(args) -> int:
         if unknown:
             raise UavplanError(f"--uav: no mission for UAV {', '.join(map(str, unknown))} in {args.source}")
         missions = [m for m in missions if m.uav_id in want]
+    for w in upload_gate(args.source, firmware, args.allow_infeasible, [m.uav_id for m in missions]):
+        sys.stderr.write(f"warning: {w}\n")  # safety warnings: printed even with --quiet
     extra = parse_params(args.set_params) if args.set_params else {}
     sysids = parse_sysid_map(args.sysid_map)
     urls = list(args.connect)

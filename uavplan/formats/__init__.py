@@ -90,6 +90,9 @@ def prepare_export(
     step = mission_kw.get("altitude_step_m")
     files: dict[str, str] = {}
     manifests: dict[str, dict[str, Any]] = {}
+    from uavplan.safety import plan_record
+
+    record = plan_record(plan, scenario)  # feasibility, failures, slack: what `upload` checks
     for fw in fws:
         missions = build_missions(plan, scenario, fw, **mission_kw)
         uavs = []
@@ -125,6 +128,7 @@ def prepare_export(
             "seed": plan.seed,
             "algorithm": plan.algorithm,
             "items_counted": "on the wire (ArduPilot: including home at seq 0)",
+            **record,
             "uavs": uavs,
         }
     if "geojson" in fmts:
