@@ -124,3 +124,79 @@ def test_endurance_failure_says_endurance(tmp_path, capsys):
     assert main(["export", str(path), "-o", str(tmp_path / "m")]) == 1
     err = capsys.readouterr().err
     assert "battery endurance 150.0 s" in err and "> period" not in err
+
+
+# --------------------------------------------------------------------------- Safety 3: margins
+
+FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
+
+
+def _thin_tiny(tmp_path: Path) -> Path:
+    """tiny with node 3's period 210.3 s: its best route revisits node 3 every 210 s, 0.3 s of slack."""
+    text = (ROOT / "missions" / "tiny.toml").read_text().replace("period_s = 250", "period_s = 210.3")
+    p = tmp_path / "thin.toml"
+    p.write_text(text)
+    return p
+
+
+def test_plan_warns_on_thin_slack_naming_uav_and_site(tmp_path, capsys):
+    """A feasible plan with 0.3 s of slack: `plan` still exits 0 but warns, naming the UAV and the site (also with -q)."""
+    assert main(["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--no-export", "-q"] + FAST) == 0
+    err = capsys.readouterr().err
+    assert "warning: UAV 1 absorbs only 0.3 s" in err and "site 3" in err and "--min-slack-s" in err
+
+
+def test_report_and_upload_warn_on_thin_slack(tmp_path, capsys):
+    """report and upload warn about the same UAV and site (upload from what the manifest records)."""
+    assert main(["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--firmware", "px4", "-q"] + FAST) == 0
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "o" / "plan.json"), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "UAV 1 absorbs only 0.3 s" in err and "site 3" in err
+    assert main(["upload", str(tmp_path / "o"), "--connect", "udpout:127.0.0.1:9", "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert "UAV 1 absorbs only 0.3 s" in err and "site 3" in err
+
+
+def test_min_slack_s_is_honoured_by_planning_and_the_simulation_agrees(tmp_path, capsys):
+    """--min-slack-s 30: a feasible plan whose every UAV absorbs a 29 s late swap with no violation in 20 cycles."""
+    from uavplan.plan import load_plan
+    from uavplan.safety import plan_slack
+
+    assert main(["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export",
+                 "--min-slack-s", "30", "-q"] + FAST) == 0
+    plan, scen = load_plan(tmp_path / "o" / "plan.json")
+    assert plan.min_slack_s == 30 and scen.planner.min_slack_s == 30
+    assert all(s.slack_s >= 30 for s in plan_slack(plan, scen))
+    capsys.readouterr()
+    assert main(["simulate", str(tmp_path / "o" / "plan.json"), "--swap-delay-s", "const:29", "-q"]) == 0
+
+
+def test_min_slack_s_makes_a_thin_plan_infeasible_and_says_why(tmp_path, capsys):
+    """[planner] min_slack_s = 50 on tiny (40 s at best): infeasible, exit 1, the failure names min_slack_s."""
+    p = _tiny_copy(tmp_path, extra_planner="min_slack_s = 50.0\n")
+    assert main(["plan", str(p), "-o", str(tmp_path / "o"), "--no-export"] + FAST) == 1
+    err = capsys.readouterr().err
+    assert "min_slack_s 50" in err and "site 3" in err
+    d = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert d["feasible"] is False and d["min_slack_s"] == 50 and d["failures"][0]["min_slack_s"] == 50
+
+
+def test_uavs_auto_honours_min_slack_s(tmp_path, capsys):
+    """paper-15 --uavs auto: 2 UAVs suffice with no margin, a 500 s margin needs 3."""
+    base = ["plan", str(ROOT / "missions" / "paper-15.toml"), "--uavs", "auto", "--no-export", "-q", "--json"] + FAST
+    main(base + ["-o", str(tmp_path / "a")])
+    a = json.loads(capsys.readouterr().out)
+    main(base + ["-o", str(tmp_path / "b"), "--min-slack-s", "500"])
+    b = json.loads(capsys.readouterr().out)
+    assert len(a["uavs"]) == 2 and a["feasible"]
+    assert len(b["uavs"]) == 3 and b["feasible"] and b["min_slack_s"] == 500
+
+
+def test_min_slack_s_bad_values_are_refused(tmp_path, capsys):
+    """A negative --min-slack-s or [planner] min_slack_s is bad input (exit 2), named, nothing written."""
+    assert main(["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--min-slack-s", "-1"]) == 2
+    assert "min_slack_s" in capsys.readouterr().err and not (tmp_path / "o").exists()
+    p = _tiny_copy(tmp_path, extra_planner="min_slack_s = -5.0\n")
+    assert main(["validate", str(p)]) == 2
+    assert "min_slack_s" in capsys.readouterr().err

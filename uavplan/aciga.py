@@ -133,7 +133,7 @@ def ant_paths(
     use_tau = tau.ndim == 2 and alpha != 0
     if wait_floor_s is None:
         wait_floor_s = float(np.min(leg[np.isfinite(leg)])) if m > 0 else 1.0
-    period = np.asarray(problem.period_s, dtype=float)
+    period = np.asarray(problem.deadline_s, dtype=float)  # the period less any min_slack_s margin
     n = int(n_ants)
     rows = np.arange(n)
     f = np.broadcast_to(leg[1:, 0] + problem.swap_s, (n, m)).copy()

@@ -43,7 +43,9 @@ class RouteProblem:
     gamma2: float = 1000.0
     endurance_s: float | None = None
     objective: str = "full"  # "full" = C + γ1 S + γ2 W; "flight-time" = γ1 S + γ2 W
+    margin_s: float = 0.0  # [planner] min_slack_s: every revisit must leave this much of its period
     t_is0: np.ndarray = field(init=False)
+    deadline_s: np.ndarray = field(init=False)  # period_s − margin_s: what feasibility and W check
 
     def __post_init__(self) -> None:
         m = len(self.node_ids)
@@ -53,7 +55,11 @@ class RouteProblem:
             raise ValueError(f"route problem: steps = {self.steps} is too small for {m} nodes (needs >= {m + 2})")
         if self.objective not in ("full", "flight-time"):
             raise ValueError(f"route problem: objective must be 'full' or 'flight-time', got {self.objective!r}")
+        if not (math.isfinite(self.margin_s) and self.margin_s >= 0):
+            raise ValueError(f"route problem: margin_s must be a finite number >= 0, got {self.margin_s}")
         object.__setattr__(self, "t_is0", np.asarray(self.timing.base_to_node_s(), dtype=float))
+        period = np.asarray(self.period_s, dtype=float)
+        object.__setattr__(self, "deadline_s", period - self.margin_s if self.margin_s else period)
 
     @property
     def m(self) -> int:
@@ -89,6 +95,7 @@ class RouteProblem:
             gamma2=pl.gamma2,
             endurance_s=fl.endurance_s,
             objective=pl.objective if objective is None else objective,
+            margin_s=pl.min_slack_s,
         )
 
     # ---- conversions between node ids (what users see) and local indices (what solvers use)
@@ -223,12 +230,12 @@ def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True
     for k in range(1, len(seq)):
         for j in range(1, m + 1):
             wait[j] += durations[k - 1]
-        W += sum(max(0.0, wait[j] - float(problem.period_s[j - 1])) for j in range(1, m + 1))
+        W += sum(max(0.0, wait[j] - float(problem.deadline_s[j - 1])) for j in range(1, m + 1))
         if seq[k] != 0:
             wait[seq[k]] = 0.0
 
     J = (C if problem.objective == "full" else 0.0) + problem.gamma1 * S + problem.gamma2 * W
-    feasible = all(R[j] <= problem.period_s[j] + TIME_TOL_S for j in range(m))
+    feasible = all(R[j] <= problem.deadline_s[j] + TIME_TOL_S for j in range(m))
     if problem.endurance_s is not None:
         feasible = feasible and S <= problem.endurance_s + TIME_TOL_S
     return PathEval(
@@ -294,7 +301,7 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
 
-    late = (R > T + TIME_TOL_S).any(axis=1)
+    late = (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1)
     W = np.zeros(Pn)
     if late.any():
         W[late] = _overdue_penalty(problem, paths[late], dt[late])
@@ -335,7 +342,7 @@ def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -
     t = np.zeros((Pn, 2 * K))
     np.cumsum(durations, axis=1, out=t[:, 1:])
     # deadline = last reset time + period; column 0 is the base, whose deadline never comes.
-    period = np.concatenate([[np.inf], problem.period_s])
+    period = np.concatenate([[np.inf], problem.deadline_s])
     deadline = np.broadcast_to(period, (Pn, problem.m + 1)).copy()
     acc = np.zeros((Pn, problem.m))
     rows = np.arange(Pn)

@@ -67,8 +67,9 @@ class Failure:
 
     uav: int
     node: int | None  # None: the endurance, not a node
-    required_s: float
+    required_s: float  # the longest revisit allowed: the period less min_slack_s (or the endurance)
     actual_s: float
+    min_slack_s: float = 0.0  # the margin the plan was asked for (required_s = period − min_slack_s)
 
     @property
     def overdue_s(self) -> float:
@@ -89,6 +90,7 @@ class Plan:
     steps: int = 0
     failures: tuple[Failure, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # allocator details (iterations, workers, …)
+    min_slack_s: float = 0.0  # [planner] min_slack_s / --min-slack-s the plan was made (and is checked) with
 
     @property
     def max_difficulty(self) -> float:
@@ -117,12 +119,13 @@ class Plan:
 
 def _failures(scen, routes: Sequence[UavRoute]) -> tuple[Failure, ...]:
     out = []
+    margin = scen.planner.min_slack_s
     for u in routes:
         for nid in u.nodes:
-            T = scen.node(nid).period_s
+            T = scen.node(nid).period_s - margin
             R = u.max_revisit_s[nid]
             if R > T + 1e-9:
-                out.append(Failure(uav=u.id, node=nid, required_s=T, actual_s=R))
+                out.append(Failure(uav=u.id, node=nid, required_s=T, actual_s=R, min_slack_s=margin))
         E = scen.fleet.endurance_s
         if E is not None and u.flight_time_s > E + 1e-9:
             out.append(Failure(uav=u.id, node=None, required_s=E, actual_s=u.flight_time_s))
@@ -189,6 +192,7 @@ def build_plan(
         steps=K,
         failures=_failures(scen, routes),
         extra=dict(extra or {}),
+        min_slack_s=float(scen.planner.min_slack_s),
     )
 
 
@@ -201,7 +205,10 @@ def _num(v: float) -> float | None:
 
 def failure_dict(f: Failure) -> dict[str, Any]:
     """A failure as plan.json (and the export manifest) record it."""
-    return {"uav": f.uav, "node": f.node, "required_s": f.required_s, "actual_s": f.actual_s, "overdue_s": f.overdue_s}
+    d = {"uav": f.uav, "node": f.node, "required_s": f.required_s, "actual_s": f.actual_s, "overdue_s": f.overdue_s}
+    if f.min_slack_s:
+        d["min_slack_s"] = f.min_slack_s
+    return d
 
 
 def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
@@ -222,6 +229,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
         "timing": plan.timing,
         "max_deviation": _num(plan.max_deviation),
         "max_difficulty": _num(plan.max_difficulty),
+        "min_slack_s": plan.min_slack_s,
         "feasible": plan.feasible,
         "failures": [failure_dict(f) for f in plan.failures],
         "history": [_num(h) for h in plan.history],
@@ -311,6 +319,13 @@ def load_plan(path: str | Path, scenario=None):
         )
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
+    margin = data.get("min_slack_s", 0.0)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+        raise PlanError(f"{path}: \"min_slack_s\" must be a number >= 0, got {margin!r}")
+    if float(margin) != scenario.planner.min_slack_s:  # made with --min-slack-s: checked with it too
+        from dataclasses import replace
+
+        scenario = scenario.replace(planner=replace(scenario.planner, min_slack_s=float(margin)))
     try:
         assignments = [(tuple(int(v) for v in u["nodes"]), tuple(int(v) for v in u["route"])) for u in uavs]
         uav_ids = [int(u["id"]) for u in uavs]

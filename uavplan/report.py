@@ -87,14 +87,22 @@ def report_data(plan, scenario, sim=None) -> dict[str, Any]:
         {
             "uav": f.uav,
             "node": f.node,
-            "what": "endurance" if f.node is None else f"node {f.node} period",
+            "what": "endurance" if f.node is None else (
+                f"node {f.node} period" if not f.min_slack_s else f"node {f.node} period less min_slack_s {f.min_slack_s:g} s"),
             "required_s": f.required_s,
             "actual_s": f.actual_s,
             "overdue_s": f.overdue_s,
         }
         for f in plan.failures
     ]
-    out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures}
+    from uavplan.safety import SLACK_WARN_S, plan_slack, slack_warnings
+
+    fleet["min_slack_s"] = float(getattr(plan, "min_slack_s", 0.0))
+    fleet["slack_warn_s"] = SLACK_WARN_S
+    for row, s in zip(uavs, plan_slack(plan, scenario)):
+        row["slack_node"] = s.node
+    warn = slack_warnings(plan_slack(plan, scenario))
+    out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
     if sim is not None:
         out["simulation"] = {
             "cycles": sim.cycles,
@@ -150,6 +158,8 @@ def report_markdown(data: dict[str, Any]) -> str:
         f"| planning time | {fl['runtime_s']:.1f} s |",
         f"| timing model | {fl['timing_model']} |",
     ]
+    if fl.get("min_slack_s"):
+        L.append(f"| min_slack_s (asked for) | {fl['min_slack_s']:g} s |")
     sim = data.get("simulation")
     if sim:
         L.append(
@@ -182,6 +192,9 @@ def report_markdown(data: dict[str, Any]) -> str:
             L.append(f"| {f['uav']} | {f['what']} | {_f(f['required_s'])} | {_f(f['actual_s'])} | {_f(f['overdue_s'])} |")
     else:
         L.append("None: every period (and the endurance, if given) is met.")
+    if data.get("warnings"):
+        L += ["", "## Warnings", ""]
+        L += [f"- {w}" for w in data["warnings"]]
     L += ["", f"## Timing model: {fl['timing_model']}", ""]
     L += _timing_lines(fl["timing"])
     return "\n".join(L) + "\n"

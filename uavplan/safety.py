@@ -97,8 +97,15 @@ def failure_summary(failures: Sequence[Any], limit: int = 3) -> str:
 def failure_kinds(failures: Sequence[Any]) -> str:
     """'misses periods', 'exceeds endurance' or both, for a headline."""
     kinds = []
-    if any(_get(f, "node") is not None for f in failures):
+
+    def margin(f) -> float:
+        return float((f.get("min_slack_s") if isinstance(f, Mapping) else getattr(f, "min_slack_s", 0.0)) or 0.0)
+
+    nodes = [f for f in failures if _get(f, "node") is not None]
+    if any(float(_get(f, "actual_s")) > float(_get(f, "required_s")) + margin(f) + 1e-9 for f in nodes):
         kinds.append("misses periods")
+    if any(float(_get(f, "actual_s")) <= float(_get(f, "required_s")) + margin(f) + 1e-9 for f in nodes):
+        kinds.append("leaves less than min_slack_s at some sites")
     if any(_get(f, "node") is None for f in failures):
         kinds.append("exceeds the battery endurance")
     return " and ".join(kinds) or "is infeasible"

@@ -121,9 +121,10 @@ class PlannerParams:
     max_reweight: int = 20  # cap on the ε loop
     transfer_nodes: int = 2  # nodes moved per transfer round
     workers: int = 0  # 0 = all cores
+    min_slack_s: float = 0.0  # every UAV must absorb this much extra delay at a battery swap
 
     def __post_init__(self) -> None:
-        for name in ("gamma1", "gamma2", "beta"):
+        for name in ("gamma1", "gamma2", "beta", "min_slack_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"planner: {name} must be a finite number >= 0, got {v}")

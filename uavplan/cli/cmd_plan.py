@@ -47,10 +47,17 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)")
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
+    add_min_slack(p)
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (comma list; default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)
     add_quiet(p)
+
+
+def add_min_slack(p) -> None:
+    p.add_argument("--min-slack-s", type=float, default=None, metavar="S",
+                   help="every UAV must absorb S seconds of extra delay at a battery swap: planning, --uavs auto and "
+                        "feasibility require each revisit to leave S of its period (default: [planner] min_slack_s, 0)")
 
 
 def parse_uavs(value: str | None) -> int | str | None:
@@ -70,7 +77,7 @@ def parse_uavs(value: str | None) -> int | str | None:
 def apply_overrides(scen, args):
     """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
     changes = {}
-    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers")):
+    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers"), ("min_slack_s", "min_slack_s")):
         v = getattr(args, opt, None)
         if v is not None:
             changes[key] = v
@@ -140,7 +147,8 @@ def print_verdict(plan, out=None, err=None) -> None:
         if nodes:
             w = max(nodes, key=lambda f: f.overdue_s)
             ids = ", ".join(str(f.node) for f in nodes[:10]) + (" …" if len(nodes) > 10 else "")
-            err.write(f"  UAV {uid}: {len(nodes)} node(s) miss their period ({ids}); worst: {failure_text(w).split(': ', 1)[1]}\n")
+            what = "miss their period" + (f" less min_slack_s {plan.min_slack_s:g} s" if plan.min_slack_s else "")
+            err.write(f"  UAV {uid}: {len(nodes)} node(s) {what} ({ids}); worst: {failure_text(w).split(': ', 1)[1]}\n")
         for f in fs:
             if f.node is None:
                 err.write(f"  {failure_text(f)}\n")
@@ -241,7 +249,10 @@ def run(args) -> int:
                 )
         print_table(plan, scen)
         print_verdict(plan)
+        print_slack_warnings(plan, scen)
         sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
-    elif not plan.feasible:
-        print_verdict(plan)
+    else:
+        if not plan.feasible:
+            print_verdict(plan)
+        print_slack_warnings(plan, scen)  # safety warnings: printed even with --quiet
     return EXIT_OK if plan.feasible else EXIT_FAILED

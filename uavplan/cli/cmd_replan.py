@@ -6,7 +6,7 @@ import dataclasses
 import sys
 
 from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.cli.cmd_plan import apply_overrides, output_options, prepare_files, print_table, print_verdict, result_json, write_all
+from uavplan.cli.cmd_plan import add_min_slack, apply_overrides, output_options, prepare_files, print_table, print_verdict, result_json, write_all
 from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
 NAME = "replan"
@@ -34,6 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)")
+    add_min_slack(p)
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)

@@ -59,6 +59,8 @@ def run(args) -> int:
         print_json(data)
         return code
     print_warnings(caught, args.quiet)
+    for w in data["warnings"]:  # safety warnings: printed even with --quiet
+        sys.stderr.write(f"warning: {w}\n")
     if not args.quiet:
         sys.stdout.write(text)
         if out is not None:
