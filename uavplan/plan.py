@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from uavplan.errors import PlanError, ScenarioError
+from uavplan.errors import PlanError, ScenarioError, UavplanError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.fileio import atomic_write_text
+from uavplan.jsoncheck import Schema, is_int, is_num
 
 PLAN_FORMAT = "uavplan-plan"
 PLAN_VERSION = 1
@@ -264,50 +265,128 @@ def save_plan(plan: Plan, path: str | Path) -> Path:
 
 
 def read_plan_json(path: str | Path) -> dict[str, Any]:
+    """plan.json as a dictionary, checked key by key (``validate_plan_dict``); ``PlanError`` names the key."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise PlanError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise PlanError(f"{path}: is a folder; expected a plan.json file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise PlanError(f"{path}: cannot read: {exc}") from None
+    except OSError as exc:
+        raise PlanError(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
-        data = json.loads(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise PlanError(f"{path}: not UTF-8 text (byte {exc.start}); is it a plan.json? plan again to rewrite it") from None
+    try:
+        data = json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise PlanError(f"{path}: not valid JSON: {exc}") from None
+    except ValueError as exc:
+        raise PlanError(f"{path}: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
         raise PlanError(f"{path}: not a uavplan plan.json (missing \"format\": \"{PLAN_FORMAT}\")")
     if data.get("version") != PLAN_VERSION:
         raise PlanError(f"{path}: plan format version {data.get('version')!r} is not supported (expected {PLAN_VERSION})")
+    validate_plan_dict(data, path)
     return data
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows (infinite figures are written as null)")
+
+
+# --------------------------------------------------------------------------- plan.json schema
+
+_TOP = {
+    "format", "version", "scenario", "seed", "algorithm", "steps", "timing", "max_deviation", "max_difficulty",
+    "min_slack_s", "feasible", "failures", "history", "runtime_s", "allocator", "uavs",
+}
+_TOP_REQUIRED = ("scenario", "seed", "algorithm", "steps", "uavs")
+_UAV = {
+    "id", "nodes", "route", "flight_time_s", "loop_period_s", "difficulty", "overdue_penalty", "objective",
+    "mean_waiting_factor", "variance_waiting_factor", "max_revisit_s", "waiting_factors", "feasible",
+}
+_UAV_REQUIRED = ("id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty")
+
+
+def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
+    """Check every key and value type of a plan.json object; raise ``PlanError`` naming the first bad key.
+
+    The figures themselves are checked later, against a re-evaluation of each route.
+    """
+    c = Schema(Path(path), PlanError)
+    c.keys(data, "", _TOP, _TOP_REQUIRED)
+    sc = c.keys(data["scenario"], "scenario", {"name", "sha256", "path"}, ("name", "path"))
+    for k in ("name", "sha256", "path"):
+        if k in sc and not isinstance(sc[k], str):
+            c.fail(f"scenario.{k}", "a string", sc[k])
+    c.int_(data, "seed", "seed", lo=0)
+    c.type_(data, "algorithm", "algorithm", str, "a string")
+    c.int_(data, "steps", "steps", lo=3)
+    c.type_(data, "timing", "timing", dict, "an object")
+    for k in ("max_deviation", "max_difficulty"):
+        c.num(data, k, k, null=True)
+    c.num(data, "min_slack_s", "min_slack_s", lo=0.0)
+    c.num(data, "runtime_s", "runtime_s", lo=0.0)
+    c.type_(data, "feasible", "feasible", bool, "true or false")
+    c.type_(data, "failures", "failures", list, "a list")
+    for i, f in enumerate(data.get("failures", [])):
+        if not isinstance(f, dict):
+            c.fail(f"failures[{i}]", "an object", f)
+    hist = data.get("history", [])
+    if not isinstance(hist, list) or not all(h is None or is_num(h) for h in hist):
+        c.fail("history", "a list of numbers (null for infinite)", hist)
+    alloc = data.get("allocator", {})
+    c.type_(data, "allocator", "allocator", dict, "an object")
+    for k in ("planner", "replan", "fleet_search"):
+        if k in alloc and not isinstance(alloc[k], dict):
+            c.fail(f"allocator.{k}", "an object", alloc[k])
+    uavs = data["uavs"]
+    if not isinstance(uavs, list) or not uavs:
+        c.fail("uavs", "a non-empty list of UAV objects", uavs)
+    for i, u in enumerate(uavs):
+        key = f"uavs[{i}]"
+        c.keys(u, key, _UAV, _UAV_REQUIRED)
+        c.int_(u, "id", f"{key}.id", lo=1)
+        c.ids(u, "nodes", f"{key}.nodes")
+        c.ids(u, "route", f"{key}.route")
+        for k in ("flight_time_s", "loop_period_s", "overdue_penalty", "mean_waiting_factor", "variance_waiting_factor"):
+            c.num(u, k, f"{key}.{k}")
+        for k in ("difficulty", "objective"):
+            c.num(u, k, f"{key}.{k}", null=True)
+        c.num_map(u, "max_revisit_s", f"{key}.max_revisit_s")
+        c.num_map(u, "waiting_factors", f"{key}.waiting_factors")
+        c.type_(u, "feasible", f"{key}.feasible", bool, "true or false")
 
 
 def load_plan(path: str | Path, scenario=None):
     """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
 
-    Returns ``(plan, scenario)``. Raises ``PlanError`` when the file is malformed, the scenario
-    file changed since planning (hash), or any recorded figure differs from the re-evaluation.
+    Returns ``(plan, scenario)``. Raises ``PlanError`` when the file is malformed (naming the
+    key), the scenario changed since planning (hash), or any recorded figure differs from the
+    re-evaluation.
     """
     from uavplan.scenario import load_scenario
 
     path = Path(path)
     data = read_plan_json(path)
-    try:
-        sc = data["scenario"]
-        uavs = data["uavs"]
-        seed = int(data["seed"])
-        algorithm = str(data["algorithm"])
-        steps = int(data["steps"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise PlanError(f"{path}: missing or malformed key {exc}") from None
+    sc = data["scenario"]
+    uavs = data["uavs"]
+    seed = data["seed"]
+    algorithm = data["algorithm"]
+    steps = data["steps"]
     if scenario is None:
-        spath = Path(sc.get("path") or "")
+        spath = Path(sc["path"])
         if not spath.is_absolute():
             spath = path.parent / spath
-        if not sc.get("path") or not spath.is_file():
-            raise PlanError(f"{path}: its scenario file {sc.get('path')!r} is not found (looked for {spath})")
+        try:
+            found = bool(sc["path"]) and spath.is_file()
+        except (OSError, ValueError):  # a NUL byte or an over-long name
+            found = False
+        if not found:
+            raise PlanError(f"{path}: its scenario file {sc['path']!r} is not found (looked for {spath})")
         try:
             scenario = load_scenario(spath)
         except ScenarioError as exc:
@@ -319,29 +398,34 @@ def load_plan(path: str | Path, scenario=None):
         )
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
-    margin = data.get("min_slack_s", 0.0)
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
-        raise PlanError(f"{path}: \"min_slack_s\" must be a number >= 0, got {margin!r}")
-    if float(margin) != scenario.planner.min_slack_s:  # made with --min-slack-s: checked with it too
+    margin = float(data.get("min_slack_s", 0.0))
+    if margin != scenario.planner.min_slack_s:  # made with --min-slack-s: checked with it too
         from dataclasses import replace
 
-        scenario = scenario.replace(planner=replace(scenario.planner, min_slack_s=float(margin)))
+        scenario = scenario.replace(planner=replace(scenario.planner, min_slack_s=margin))
+    assignments = [(tuple(u["nodes"]), tuple(u["route"])) for u in uavs]
+    uav_ids = [u["id"] for u in uavs]
     try:
-        assignments = [(tuple(int(v) for v in u["nodes"]), tuple(int(v) for v in u["route"])) for u in uavs]
-        uav_ids = [int(u["id"]) for u in uavs]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise PlanError(f"{path}: malformed uavs entry: {exc}") from None
-    plan = build_plan(
-        scenario,
-        assignments,
-        seed=seed,
-        algorithm=algorithm,
-        history=[math.inf if h is None else h for h in data.get("history", [])],
-        runtime_s=float(data.get("runtime_s", 0.0)),
-        steps=steps,
-        extra=data.get("allocator") or {},
-        uav_ids=uav_ids,
-    )
+        plan = build_plan(
+            scenario,
+            assignments,
+            seed=seed,
+            algorithm=algorithm,
+            history=[math.inf if h is None else h for h in data.get("history", [])],
+            runtime_s=float(data.get("runtime_s", 0.0)),
+            steps=steps,
+            extra=data.get("allocator") or {},
+            uav_ids=uav_ids,
+        )
+    except PlanError as exc:
+        raise PlanError(f"{path}: {exc}") from None
+    except (UavplanError, ValueError) as exc:  # a route or steps edited into something no UAV can fly
+        raise PlanError(f"{path}: key 'uavs' / 'steps': {exc}") from None
+    if "feasible" in data and data["feasible"] != plan.feasible:
+        raise PlanError(
+            f"{path}: key 'feasible': recorded {str(data['feasible']).lower()} but its routes are "
+            f"{'feasible' if plan.feasible else 'infeasible'} against the scenario (was the plan edited?)"
+        )
     for u_json, u in zip(uavs, plan.uavs):
         for key in ("flight_time_s", "difficulty", "overdue_penalty"):
             rec = u_json.get(key)

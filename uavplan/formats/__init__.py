@@ -171,17 +171,108 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
 
 
 def read_manifest(outdir: str | os.PathLike, firmware: str) -> dict[str, Any]:
-    """Load ``missions-{firmware}.json`` from an export folder (``MissionError`` if absent or bad)."""
+    """Load ``missions-{firmware}.json`` from an export folder, checked key by key (``MissionError``
+    naming the file and the key if it is absent, not UTF-8, not JSON or malformed)."""
     path = Path(outdir) / manifest_name(firmware)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise MissionError(f"{path}: no such file (export with --firmware {firmware} first)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise MissionError(f"{path}: cannot read: {exc}") from None
+    except OSError as exc:
+        raise MissionError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        data = json.loads(raw.decode("utf-8-sig"), parse_constant=_no_constant)
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"{path}: not UTF-8 text (byte {exc.start}); export again to rewrite it") from None
+    except json.JSONDecodeError as exc:
+        raise MissionError(f"{path}: not valid JSON: {exc}; export again to rewrite it") from None
+    except ValueError as exc:
+        raise MissionError(f"{path}: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
-        raise MissionError(f"{path}: not a uavplan missions manifest")
+        raise MissionError(f"{path}: not a uavplan missions manifest (missing \"format\": \"{MANIFEST_FORMAT}\")")
+    validate_manifest(data, path)
     return data
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")
+
+
+_MAN_KEYS = {
+    "format", "version", "firmware", "swap", "cycles", "return", "scenario", "scenario_sha256", "seed", "algorithm",
+    "items_counted", "feasible", "failures", "min_slack_s", "slack", "uavs",
+}
+_MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes"}
+
+
+def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
+    """Check every key of an export manifest; ``MissionError`` names the file and the first bad key."""
+    from uavplan.jsoncheck import Schema, is_int, is_num
+
+    c = Schema(Path(path), MissionError)
+    c.keys(data, "", _MAN_KEYS, ("format", "version", "firmware", "uavs"))
+    if data["version"] != MANIFEST_VERSION:
+        raise MissionError(f"{path}: manifest version {data['version']!r} is not supported (expected {MANIFEST_VERSION})")
+    if data["firmware"] not in FIRMWARES:
+        c.fail("firmware", "px4 or ardupilot", data["firmware"])
+    if "swap" in data and data["swap"] not in ("sortie", "continuous"):
+        c.fail("swap", "sortie or continuous", data["swap"])
+    c.int_(data, "cycles", "cycles", lo=1)
+    c.int_(data, "seed", "seed", lo=0)
+    for k in ("return", "scenario", "scenario_sha256", "algorithm", "items_counted"):
+        c.type_(data, k, k, str, "a string")
+    c.type_(data, "feasible", "feasible", bool, "true or false")
+    c.num(data, "min_slack_s", "min_slack_s", lo=0.0)
+    fails = data.get("failures", [])
+    if not isinstance(fails, list):
+        c.fail("failures", "a list", fails)
+    for i, f in enumerate(fails):
+        key = f"failures[{i}]"
+        c.keys(f, key, {"uav", "node", "required_s", "actual_s", "overdue_s", "min_slack_s"}, ("uav", "node", "required_s", "actual_s"))
+        c.int_(f, "uav", f"{key}.uav", lo=1)
+        if f["node"] is not None and not (is_int(f["node"]) and f["node"] > 0):
+            c.fail(f"{key}.node", "a node id or null (the endurance)", f["node"])
+        for k in ("required_s", "actual_s", "overdue_s"):
+            c.num(f, k, f"{key}.{k}")
+        c.num(f, "min_slack_s", f"{key}.min_slack_s", lo=0.0)
+    slack = data.get("slack", {})
+    if not isinstance(slack, dict):
+        c.fail("slack", "an object of UAV id -> {slack_s, node, name}", slack)
+    for k, rec in slack.items():
+        key = f"slack.{k}"
+        if not k.isdigit():
+            c.fail("slack", "UAV ids as keys", k)
+        c.keys(rec, key, {"slack_s", "node", "name"}, ("slack_s", "node"))
+        c.num(rec, "slack_s", f"{key}.slack_s")
+        c.int_(rec, "node", f"{key}.node", lo=1)
+        c.type_(rec, "name", f"{key}.name", str, "a string")
+    uavs = data["uavs"]
+    if not isinstance(uavs, list) or not uavs:
+        c.fail("uavs", "a non-empty list of UAV objects", uavs)
+    seen = set()
+    for i, u in enumerate(uavs):
+        key = f"uavs[{i}]"
+        c.keys(u, key, _MAN_UAV_KEYS, ("id", "files"))
+        c.int_(u, "id", f"{key}.id", lo=1)
+        if u["id"] in seen:
+            raise MissionError(f"{path}: key '{key}.id': UAV {u['id']} is listed twice")
+        seen.add(u["id"])
+        files = u["files"]
+        if not isinstance(files, dict) or set(files) - {"plan", "waypoints"}:
+            c.fail(f"{key}.files", "an object with plan and/or waypoints file names", files)
+        for kind, name in files.items():
+            if not isinstance(name, str) or not name or Path(name).name != name or name in (".", ".."):
+                c.fail(f"{key}.files.{kind}", "a file name in the export folder (no folders)", name)
+        params = u.get("params", {})
+        if not isinstance(params, dict) or not all(isinstance(k, str) and k and is_num(v) for k, v in params.items()):
+            c.fail(f"{key}.params", "an object of parameter name -> number", params)
+        c.int_(u, "items", f"{key}.items", lo=0)
+        c.num(u, "cruise_altitude_m", f"{key}.cruise_altitude_m")
+        c.num(u, "flight_time_s", f"{key}.flight_time_s")
+        if "route" in u and not (isinstance(u["route"], list) and all(is_int(x) for x in u["route"])):
+            c.fail(f"{key}.route", "a list of node ids", u["route"])
+        if "notes" in u and not (isinstance(u["notes"], list) and all(isinstance(x, str) for x in u["notes"])):
+            c.fail(f"{key}.notes", "a list of strings", u["notes"])
 
 
 def firmware_from_name(path: str | os.PathLike) -> str | None:
@@ -225,12 +316,9 @@ def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
         raise MissionError(f"{mpath}: lists no UAVs")
     missions = []
     for u in uavs:
-        try:
-            uid = int(u["id"])
-            files = u.get("files") or {}
-            params = {str(k): float(v) for k, v in (u.get("params") or {}).items()}
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise MissionError(f"{mpath}: bad UAV entry {u!r} ({exc})") from None
+        uid = u["id"]  # read_manifest checked every key
+        files = u["files"]
+        params = {k: float(v) for k, v in (u.get("params") or {}).items()}
         if files.get("plan"):
             m = read_plan(folder / files["plan"], uav_id=uid)
         elif files.get("waypoints"):
