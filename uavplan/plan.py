@@ -92,6 +92,7 @@ class Plan:
     failures: tuple[Failure, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # allocator details (iterations, workers, …)
     min_slack_s: float = 0.0  # [planner] min_slack_s / --min-slack-s the plan was made (and is checked) with
+    scenario_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) per file the scenario was loaded from
 
     @property
     def max_difficulty(self) -> float:
@@ -194,6 +195,7 @@ def build_plan(
         failures=_failures(scen, routes),
         extra=dict(extra or {}),
         min_slack_s=float(scen.planner.min_slack_s),
+        scenario_files=tuple(scen.source_files),
     )
 
 
@@ -214,16 +216,21 @@ def failure_dict(f: Failure) -> dict[str, Any]:
 
 def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
     """The plan.json object. ``plan_path`` (where it will be written) makes the scenario path relative."""
-    scen_path = plan.scenario_path
-    if scen_path and plan_path is not None:
+    def rel(p: str) -> str:
+        if not p or plan_path is None:
+            return p
         try:
-            scen_path = os.path.relpath(Path(scen_path).resolve(), Path(plan_path).resolve().parent)
+            return os.path.relpath(Path(p).resolve(), Path(plan_path).resolve().parent)
         except ValueError:  # other drive on Windows
-            scen_path = str(Path(scen_path).resolve())
+            return str(Path(p).resolve())
+
+    scenario = {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": rel(plan.scenario_path)}
+    if plan.scenario_files:
+        scenario["files"] = [{"path": rel(p), "sha256": h} for p, h in plan.scenario_files]
     return {
         "format": PLAN_FORMAT,
         "version": PLAN_VERSION,
-        "scenario": {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": scen_path},
+        "scenario": scenario,
         "seed": plan.seed,
         "algorithm": plan.algorithm,
         "steps": plan.steps,
@@ -318,7 +325,15 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
     """
     c = Schema(Path(path), PlanError)
     c.keys(data, "", _TOP, _TOP_REQUIRED)
-    sc = c.keys(data["scenario"], "scenario", {"name", "sha256", "path"}, ("name", "path"))
+    sc = c.keys(data["scenario"], "scenario", {"name", "sha256", "path", "files"}, ("name", "path"))
+    files = sc.get("files", [])
+    if not isinstance(files, list):
+        c.fail("scenario.files", "a list of {path, sha256}", files)
+    for i, f in enumerate(files):
+        c.keys(f, f"scenario.files[{i}]", {"path", "sha256"}, ("path", "sha256"))
+        for k in ("path", "sha256"):
+            if not isinstance(f[k], str):
+                c.fail(f"scenario.files[{i}].{k}", "a string", f[k])
     for k in ("name", "sha256", "path"):
         if k in sc and not isinstance(sc[k], str):
             c.fail(f"scenario.{k}", "a string", sc[k])
@@ -361,6 +376,34 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         c.type_(u, "feasible", f"{key}.feasible", bool, "true or false")
 
 
+def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
+    """Refuse a plan whose scenario changed, naming the file that changed (the TOML's values or its node file)."""
+    rec = sc.get("sha256")
+    if not rec or not scenario.source_hash or rec in (scenario.source_hash, scenario.legacy_hash):
+        return  # legacy_hash: a plan made before the values hash, whose files are byte for byte the same
+    now = {str(Path(p).resolve()): (p, h) for p, h in scenario.source_files}
+    changed = []
+    for f in sc.get("files", []):
+        p = Path(f["path"]) if Path(f["path"]).is_absolute() else path.parent / f["path"]
+        cur = now.get(str(p.resolve()))
+        if cur is None:
+            changed.append(f"{f['path']} (no longer part of the scenario)")
+        elif cur[1] != f["sha256"]:
+            changed.append(cur[0])
+    recorded = {str((Path(f["path"]) if Path(f["path"]).is_absolute() else path.parent / f["path"]).resolve()) for f in sc.get("files", [])}
+    changed += [p for key, (p, _) in now.items() if sc.get("files") and key not in recorded]
+    if changed:
+        which = " and ".join(repr(c) for c in changed)
+        raise PlanError(
+            f"{path}: {which} changed since this plan was made (the plan's figures depend on every value in it); "
+            f"plan again, or undo the edit"
+        )
+    raise PlanError(
+        f"{path}: the scenario {scenario.source or scenario.name!r} changed since this plan was made "
+        f"(sha256 {scenario.source_hash[:12]}… vs {str(rec)[:12]}… in the plan); plan again"
+    )
+
+
 def load_plan(path: str | Path, scenario=None):
     """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
 
@@ -391,11 +434,7 @@ def load_plan(path: str | Path, scenario=None):
             scenario = load_scenario(spath)
         except ScenarioError as exc:
             raise PlanError(f"{path}: its scenario does not load: {exc}") from None
-    if sc.get("sha256") and scenario.source_hash and sc["sha256"] != scenario.source_hash:
-        raise PlanError(
-            f"{path}: the scenario {scenario.source or scenario.name!r} changed since this plan was made "
-            f"(sha256 {scenario.source_hash[:12]}… vs {str(sc['sha256'])[:12]}… in the plan); plan again"
-        )
+    _check_scenario_hash(path, sc, scenario)
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
     margin = float(data.get("min_slack_s", 0.0))

@@ -162,7 +162,9 @@ class Scenario:
     timing: TimingModel
     timing_table: dict = field(default_factory=dict)
     source: str = ""  # the file it came from ("" when built in code)
-    source_hash: str = ""  # sha256 of the scenario file and any node file
+    source_hash: str = ""  # sha256 of what was loaded: the scenario's values (not its comments) and any node file
+    source_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) of the scenario file's values and of its node file
+    legacy_hash: str = ""  # sha256 of the files' bytes, as plans made before the values hash recorded it
 
     @property
     def plane(self) -> LocalPlane:
@@ -351,15 +353,29 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not a text file (expected TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    digest = hashlib.sha256(raw_bytes)
+    # Hash what is loaded, not the bytes: a comment or a blank line does not change a plan's scenario,
+    # every value does. The node file (CSV/GeoJSON) is hashed as it is.
+    legacy = hashlib.sha256(raw_bytes)
+    toml_hash = hashlib.sha256(_canonical(data)).hexdigest()
+    files = [(str(path), toml_hash)]
     nodes_ref = data.get("nodes")
     if isinstance(nodes_ref, str):
-        node_path = (path.parent / nodes_ref).resolve()
+        node_path = path.parent / nodes_ref
         try:
-            digest.update(node_path.read_bytes())
-        except OSError:
+            node_bytes = node_path.read_bytes()
+        except (OSError, ValueError):
             pass  # reported properly by scenario_from_dict
-    return scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=digest.hexdigest())
+        else:
+            legacy.update(node_bytes)
+            files.append((str(node_path), hashlib.sha256(node_bytes).hexdigest()))
+    combined = hashlib.sha256("".join(h for _, h in files).encode()).hexdigest()
+    scen = scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=combined)
+    return scen.replace(source_files=tuple(files), legacy_hash=legacy.hexdigest())
+
+
+def _canonical(data: Any) -> bytes:
+    """The parsed TOML as canonical JSON (sorted keys): equal for files that differ only in comments and layout."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=str, allow_nan=True).encode("utf-8")
 
 
 def scenario_from_dict(
