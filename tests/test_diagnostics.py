@@ -65,3 +65,67 @@ def test_plan_made_before_the_values_hash_still_loads(tmp_path, capsys):
     plan.write_text(json.dumps(d))
     assert main(["report", str(plan), "-q"]) != 2
     assert "error:" not in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- CSV / GeoJSON sites
+
+SITES = [(1, "pump house", -35.3581, 149.1702, 1300), (2, "north gate", -35.3544, 149.1655, 1500), (3, "tank 2", -35.3610, 149.1760, 1400)]
+TOML = """name = "farm"
+nodes = "{nodes}"
+[base]
+lat = -35.363261
+lon = 149.165230
+[fleet]
+uavs = 1
+speed_mps = 10.0
+swap_s = 60.0
+steps = 6
+"""
+
+
+def _sites(tmp_path: Path, header: str, rows: list[str], name: str = "sites.csv") -> Path:
+    (tmp_path / name).write_text(header + "\n" + "\n".join(rows) + "\n")
+    p = tmp_path / "farm.toml"
+    p.write_text(TOML.format(nodes=name))
+    return p
+
+
+def test_csv_missing_column_says_column_missing_from_the_header(tmp_path, capsys):
+    """A header without period_s (here 'period'): exit 2, 'column missing from the header', and the likely column."""
+    p = _sites(tmp_path, "id,name,lat,lon,period", [f"{i},{n},{la},{lo},{T}" for i, n, la, lo, T in SITES])
+    assert main(["validate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "sites.csv" in err and "column missing from the header: period_s" in err and "'period'" in err
+
+
+def test_csv_semicolon_separated_is_read(tmp_path, capsys):
+    """A ';'-separated export (spreadsheets in many locales) reads as the same sites as the ','-separated file."""
+    rows = [f"{i};{n};{la};{lo};{T}" for i, n, la, lo, T in SITES]
+    scen = load_scenario(_sites(tmp_path, "id;name;lat;lon;period_s", rows))
+    assert [(n.id, n.name, n.lat, n.lon, n.period_s) for n in scen.nodes] == [(i, n, la, lo, float(T)) for i, n, la, lo, T in SITES]
+
+
+def test_csv_semicolon_with_decimal_commas_gets_a_hint(tmp_path, capsys):
+    """'-35,3581' in a ';' file: exit 2 and a hint about the decimal comma."""
+    rows = [f"{i};{n};{str(la).replace('.', ',')};{str(lo).replace('.', ',')};{T}" for i, n, la, lo, T in SITES]
+    assert main(["validate", str(_sites(tmp_path, "id;name;lat;lon;period_s", rows))]) == 2
+    assert "decimal comma" in capsys.readouterr().err
+
+
+def test_csv_extra_columns_are_warned_about_and_ignored(tmp_path, capsys):
+    """Extra columns (elevation, notes): validate passes (exit 0) with one warning naming them."""
+    rows = [f"{i},{n},{la},{lo},{T},580,ok" for i, n, la, lo, T in SITES]
+    assert main(["validate", str(_sites(tmp_path, "id,name,lat,lon,period_s,elevation,notes", rows))]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "'elevation'" in err and "'notes'" in err and "ignoring" in err
+
+
+def test_geojson_extra_properties_are_warned_about_and_ignored(tmp_path, capsys):
+    """A GIS export with extra properties (fid, layer): validate passes with a warning naming them."""
+    feats = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [lo, la]},
+              "properties": {"id": i, "name": n, "period_s": T, "fid": i * 10, "layer": "sites"}} for i, n, la, lo, T in SITES]
+    (tmp_path / "sites.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    (tmp_path / "farm.toml").write_text(TOML.format(nodes="sites.geojson"))
+    assert main(["validate", str(tmp_path / "farm.toml")]) == 0
+    err = capsys.readouterr().err
+    assert "'fid'" in err and "'layer'" in err and "ignoring" in err

@@ -273,22 +273,59 @@ def _construct(cls, values: dict[str, Any], where: str):
 # --------------------------------------------------------------------------- node sources
 
 
+_POSITION_HINT = "x_m,y_m (metres east/north of the base) or lat,lon"
+
+
+def _csv_delimiter(header: str) -> str:
+    """',' unless the header line is clearly ';'- or tab-separated (spreadsheet exports in many locales)."""
+    for d in (";", "\t"):
+        if d in header and "," not in header:
+            return d
+    return ","
+
+
 def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
     text = path.read_text(encoding="utf-8-sig")
-    reader = csv.DictReader(io.StringIO(text))
+    header = text.splitlines()[0] if text.strip() else ""
+    delim = _csv_delimiter(header)
+    reader = csv.DictReader(io.StringIO(text), delimiter=delim)
     if reader.fieldnames is None:
         raise ScenarioError(f"{path}: empty CSV (expected a header id,period_s,x_m,y_m or id,period_s,lat,lon)")
     cols = [c.strip() for c in reader.fieldnames]
-    unknown = sorted(set(cols) - set(_NODE_KEYS))
-    if unknown:
-        raise ScenarioError(f"{path}: unknown column {unknown[0]!r} (known: {', '.join(sorted(_NODE_KEYS))})")
+    reader.fieldnames = cols
+    known = [c for c in cols if c in _NODE_KEYS]
+    extra = [c for c in cols if c not in _NODE_KEYS]
+    has = set(known)
+    missing = [c for c in ("id", "period_s") if c not in has]
+    if not ({"x_m", "y_m"} <= has or {"lat", "lon"} <= has):
+        missing.append(_POSITION_HINT)
+    if missing:
+        hint = ""
+        if len(cols) == 1 and ";" in cols[0]:
+            hint = "; the file looks ';'-separated but its header also has commas: save it as comma-separated CSV"
+        elif extra:
+            hint = f"; did you mean one of the other columns ({', '.join(repr(c) for c in extra[:6])})?"
+        raise ScenarioError(
+            f"{path}: column missing from the header: {', '.join(missing)} (the header has: {', '.join(cols) or 'nothing'}; "
+            f"needed: id, period_s and {_POSITION_HINT}, optional name){hint}"
+        )
+    if extra:
+        warnings.warn(
+            f"{path}: ignoring column(s) {', '.join(repr(c) for c in extra)} (uavplan reads {', '.join(sorted(_NODE_KEYS))})",
+            UserWarning,
+            stacklevel=4,
+        )
     out = []
     for lineno, row in enumerate(reader, start=2):
         rec: dict[str, Any] = {"_where": f"{path}: line {lineno}"}
         for k, v in row.items():
             if k is None:
-                raise ScenarioError(f"{path}: line {lineno}: more fields than columns")
-            k = k.strip()
+                raise ScenarioError(
+                    f"{path}: line {lineno}: more fields than the header's {len(cols)} columns "
+                    f"(a '{delim}' inside a value? quote it, or add a column name to the header)"
+                )
+            if k not in _NODE_KEYS:
+                continue  # an extra column, warned about once above
             v = (v or "").strip()
             if v == "":
                 continue
@@ -298,7 +335,8 @@ def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
             try:
                 num = float(v)
             except ValueError:
-                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}") from None
+                comma = " (a decimal comma? write numbers with a point: 47.5)" if "," in v and delim != "," else ""
+                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}{comma}") from None
             if _NODE_KEYS[k] is int:
                 if not num.is_integer():
                     raise ScenarioError(f"{path}: line {lineno}: {k} must be an integer, got {v!r}")
@@ -316,20 +354,34 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
     if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
         raise ScenarioError(f"{path}: expected a GeoJSON FeatureCollection")
     out = []
-    for k, feat in enumerate(doc.get("features", [])):
+    extra: set[str] = set()
+    feats = doc.get("features", [])
+    if not isinstance(feats, list):
+        raise ScenarioError(f"{path}: features must be a list, got {feats!r}")
+    for k, feat in enumerate(feats):
         where = f"{path}: feature {k}"
-        geom = (feat or {}).get("geometry") or {}
-        if geom.get("type") != "Point":
-            raise ScenarioError(f"{where}: geometry must be a Point, got {geom.get('type')!r}")
+        if not isinstance(feat, dict):
+            raise ScenarioError(f"{where}: must be a Feature object, got {feat!r}")
+        geom = feat.get("geometry") or {}
+        if not isinstance(geom, dict) or geom.get("type") != "Point":
+            raise ScenarioError(f"{where}: geometry must be a Point, got {(geom.get('type') if isinstance(geom, dict) else geom)!r}")
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or len(coords) < 2:
             raise ScenarioError(f"{where}: Point needs [lon, lat] coordinates, got {coords!r}")
-        props = dict(feat.get("properties") or {})
-        unknown = sorted(set(props) - {"id", "period_s", "name"})
-        if unknown:
-            raise ScenarioError(f"{where}: unknown property {unknown[0]!r} (known: id, name, period_s)")
+        props = feat.get("properties") or {}
+        if not isinstance(props, dict):
+            raise ScenarioError(f"{where}: properties must be an object, got {props!r}")
+        extra.update(set(props) - {"id", "period_s", "name"})
+        props = {k: v for k, v in props.items() if k in ("id", "period_s", "name")}
         rec = {"_where": where, "lon": coords[0], "lat": coords[1], **props}
         out.append(rec)
+    if extra:  # GIS exports carry many properties: read what uavplan needs, say what it ignores
+        warnings.warn(
+            f"{path}: ignoring propert{'y' if len(extra) == 1 else 'ies'} {', '.join(repr(k) for k in sorted(extra))} "
+            f"(uavplan reads id, period_s, name)",
+            UserWarning,
+            stacklevel=4,
+        )
     return out
 
 
