@@ -129,3 +129,39 @@ def test_geojson_extra_properties_are_warned_about_and_ignored(tmp_path, capsys)
     assert main(["validate", str(tmp_path / "farm.toml")]) == 0
     err = capsys.readouterr().err
     assert "'fid'" in err and "'layer'" in err and "ignoring" in err
+
+
+# --------------------------------------------------------------------------- lat/lon swapped
+
+EUROPE = [(1, 47.3770, 8.5420), (2, 47.3790, 8.5460), (3, 47.3750, 8.5480)]
+
+
+def _ll_scenario(tmp_path: Path, base: tuple[float, float], sites) -> Path:
+    text = f'name = "ll"\n[base]\nlat = {base[0]}\nlon = {base[1]}\n[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 30.0\nsteps = 6\n'
+    for i, la, lo in sites:
+        text += f"[[nodes]]\nid = {i}\nlat = {la}\nlon = {lo}\nperiod_s = 1500\n"
+    p = tmp_path / "ll.toml"
+    p.write_text(text)
+    return p
+
+
+def test_swapped_node_thousands_of_km_away_says_lat_lon_swapped(tmp_path, capsys):
+    """One site with lat and lon exchanged (both in range, 4000 km away): exit 2, that node, 'lat/lon swapped?'."""
+    sites = [EUROPE[0], EUROPE[1], (3, 8.5480, 47.3750)]
+    assert main(["validate", str(_ll_scenario(tmp_path, (47.3765, 8.5440), sites))]) == 2
+    err = capsys.readouterr().err
+    assert "node 3" in err and "lat/lon swapped?" in err and "[base]" not in err
+
+
+def test_swapped_base_is_pointed_at(tmp_path, capsys):
+    """The base with lat and lon exchanged: every site is far away, so the message points at [base], 'lat/lon swapped?'."""
+    assert main(["validate", str(_ll_scenario(tmp_path, (8.5440, 47.3765), EUROPE))]) == 2
+    err = capsys.readouterr().err
+    assert "[base]" in err and "lat/lon swapped?" in err and "lat = 47.3765, lon = 8.544" in err
+
+
+def test_swapped_base_out_of_range_says_lat_lon_swapped(tmp_path, capsys):
+    """A base lat of 149 (Canberra's lon): the range error adds 'lat/lon swapped?'."""
+    assert main(["validate", str(_ll_scenario(tmp_path, (149.16523, -35.363261), [(1, -35.3581, 149.1702)]))]) == 2
+    err = capsys.readouterr().err
+    assert "[base] lat must be in [-90, 90]" in err and "lat/lon swapped?" in err

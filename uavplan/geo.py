@@ -37,6 +37,14 @@ class LocalPlane:
         return _same_kind(lat, x), _same_kind(lon, x)
 
 
+def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Geodesic distance (WGS84) between two points, metres."""
+    from pyproj import Geod
+
+    _, _, d = Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)
+    return float(d)
+
+
 def _same_kind(v, like):
     if np.ndim(like) == 0:
         return float(v)

@@ -454,7 +454,7 @@ def scenario_from_dict(
 
     b = _table(data["base"], _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
     if not -90 <= b["lat"] <= 90:
-        raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}")
+        raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}{_swapped_range_hint(b['lat'], b['lon'])}")
     if not -180 <= b["lon"] <= 180:
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
     base = Base(**b)
@@ -500,6 +500,11 @@ def scenario_from_dict(
 
     nodes = []
     seen: dict[int, str] = {}
+    raw_nodes_ll = [
+        (float(r["lat"]), float(r["lon"])) for r in raw_nodes
+        if all(isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool) and math.isfinite(r[k]) for k in ("lat", "lon"))
+        and -90 <= r["lat"] <= 90 and -180 <= r["lon"] <= 180
+    ]
     for rec in raw_nodes:
         rwhere = rec.pop("_where")
         if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
@@ -526,7 +531,7 @@ def scenario_from_dict(
                 raise ScenarioError(f"{rwhere}: missing key {'lon' if 'lat' in v else 'lat'!r}")
             lat, lon = v["lat"], v["lon"]
             if not -90 <= lat <= 90:
-                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}")
+                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}{_swapped_range_hint(lat, lon)}")
             if not -180 <= lon <= 180:
                 raise ScenarioError(f"{rwhere}: lon must be in [-180, 180], got {lon}")
             x, y = plane.to_local(lat, lon)
@@ -536,8 +541,12 @@ def scenario_from_dict(
         if not math.isfinite(dist):
             raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
         if dist > MAX_NODE_DISTANCE_M:
+            odd = _base_odd_one_out(base, raw_nodes_ll)
+            if odd:
+                raise ScenarioError(f"{where}: {odd}")
+            hint = _swapped_node_hint(base, lat, lon) if has_ll else ""
             raise ScenarioError(
-                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit"
+                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit{hint}"
             )
         if dist < MIN_NODE_DISTANCE_M:
             raise ScenarioError(f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it")
@@ -560,6 +569,51 @@ def scenario_from_dict(
     check_fleet_fits(scen, where)
     _warn_odd(scen, where)
     return scen
+
+
+def _swapped_range_hint(lat: float, lon: float) -> str:
+    """' (lat/lon swapped? …)' when exchanging an out-of-range lat with its lon gives a valid point."""
+    if -90 <= lon <= 90 and -180 <= lat <= 180:
+        return f" (lat/lon swapped? lat = {lon}, lon = {lat} would be valid)"
+    return ""
+
+
+def _swapped_node_hint(base: Base, lat: float, lon: float) -> str:
+    """'; lat/lon swapped? …' when this site, with lat and lon exchanged, lies within the distance limit."""
+    from uavplan.geo import distance_m
+
+    if -90 <= lon <= 90 and -180 <= lat <= 180:
+        d = distance_m(base.lat, base.lon, lon, lat)
+        if d <= MAX_NODE_DISTANCE_M:
+            return f"; lat/lon swapped? exchanged (lat = {lon}, lon = {lat}) it would be {d / 1000:.1f} km from the base"
+    return ""
+
+
+def _base_odd_one_out(base: Base, points: list[tuple[float, float]]) -> str | None:
+    """A message pointing at [base] when most sites are far from it but close to each other (a swapped or mistyped base)."""
+    from uavplan.geo import distance_m
+
+    if not points:
+        return None
+    far = [p for p in points if distance_m(base.lat, base.lon, *p) > MAX_NODE_DISTANCE_M]
+    if 2 * len(far) < len(points):
+        return None
+    lats = sorted(p[0] for p in points)
+    lons = sorted(p[1] for p in points)
+    centre = (lats[len(lats) // 2], lons[len(lons) // 2])
+    spread = max(distance_m(*centre, *p) for p in points)
+    if spread > MAX_NODE_DISTANCE_M:
+        return None
+    away = distance_m(base.lat, base.lon, *centre)
+    msg = (
+        f"[base] is the odd one out: lat/lon swapped? the base (lat {base.lat}, lon {base.lon}) is {away / 1000:.0f} km "
+        f"from the sites, which lie within {spread / 1000:.1f} km of each other"
+    )
+    if -90 <= base.lon <= 90:
+        d = distance_m(base.lon, base.lat, *centre)
+        if d <= MAX_NODE_DISTANCE_M:
+            return msg + f"; exchanged ([base] lat = {base.lon}, lon = {base.lat}) it is {d / 1000:.1f} km from them"
+    return msg + "; check [base] lat and lon"
 
 
 def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None = None, steps: int | None = None) -> None:
