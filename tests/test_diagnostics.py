@@ -165,3 +165,107 @@ def test_swapped_base_out_of_range_says_lat_lon_swapped(tmp_path, capsys):
     assert main(["validate", str(_ll_scenario(tmp_path, (149.16523, -35.363261), [(1, -35.3581, 149.1702)]))]) == 2
     err = capsys.readouterr().err
     assert "[base] lat must be in [-90, 90]" in err and "lat/lon swapped?" in err
+
+
+# --------------------------------------------------------------------------- link hints (CLI layer)
+
+
+@pytest.fixture
+def tiny_export(tmp_path):
+    """A feasible 1-UAV PX4 export of tiny.toml."""
+    from uavplan.formats import export_plan
+
+    scen = load_scenario(ROOT / "missions" / "tiny.toml")
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
+    export_plan(plan, scen, tmp_path / "m", "px4", formats="plan")
+    return tmp_path / "m"
+
+
+@pytest.fixture
+def busy_udp_port():
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    yield s.getsockname()[1]
+    s.close()
+
+
+@pytest.mark.parametrize("scheme", ["udpin", "udp"])
+def test_port_in_use_names_the_cause_and_the_fix(tiny_export, busy_udp_port, capsys, scheme):
+    """udpin:/udp: on a port another program holds ([Errno 98]): exit 3, one error, and hints naming the cause and udpout."""
+    assert main(["upload", str(tiny_export), "--connect", f"{scheme}:127.0.0.1:{busy_udp_port}", "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "another program holds that port" in err and "udpout:" in err
+
+
+def test_no_heartbeat_on_udpout_suggests_udpin(tiny_export, busy_udp_port, capsys):
+    """udpout: to a port where nobody answers: exit 3, 'no heartbeat', and a hint to try udpin: (the other direction)."""
+    assert main(["upload", str(tiny_export), "--connect", f"udpout:127.0.0.1:{busy_udp_port}", "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert "no heartbeat" in err and "hint:" in err and "use udpin:0.0.0.0:PORT" in err
+
+
+def test_no_heartbeat_on_udpin_suggests_udpout(tiny_export, capsys):
+    """udpin: on a free port nobody sends to: exit 3 and a hint to try udpout: (the other direction)."""
+    assert main(["download", "--connect", "udpin:127.0.0.1:0", "-o", str(tiny_export / "x.plan"), "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert "heartbeat" in err and "use udpout:VEHICLE_IP:PORT" in err
+
+
+# --------------------------------------------------------------------------- Ctrl-C, broken pipe
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc to see the worker processes")
+def test_ctrl_c_during_plan_prints_one_line_and_no_worker_traceback(tmp_path):
+    """SIGINT to the whole process group while 2 planner workers run: exit 130, one 'error: interrupted' line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "uavplan", "plan", str(ROOT / "missions" / "paper-43.toml"), "-o", str(tmp_path / "o"),
+         "--workers", "2", "--no-export"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    try:
+        for _ in range(600):  # until the worker pool exists (bounded: at most ~60 s)
+            if len(_children(proc.pid)) >= 2 or proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.3)  # let the workers start their first job
+        os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130
+    assert err.strip().splitlines() == ["error: interrupted (Ctrl-C)"], err
+    assert not (tmp_path / "o" / "plan.json").exists()
+
+
+def test_broken_pipe_exits_quietly(tmp_path):
+    """stdout closed by the reader (`validate … | head -3`): no traceback, no message, exit 141."""
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        res = subprocess.run([sys.executable, "-m", "uavplan", "validate", str(ROOT / "missions" / "paper-43.toml")],
+                             stdout=w, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    finally:
+        os.close(w)
+    assert res.stderr == "" and res.returncode == 141

@@ -250,6 +250,13 @@ def resolve_workers(workers: int | None, scen: Scenario) -> int:
     return max(1, w)
 
 
+def _ignore_sigint() -> None:
+    """Planner workers ignore Ctrl-C: the parent stops them, so the terminal shows one line, no worker tracebacks."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class _Engine:
     """Plans node sets with the planner, in worker processes, caching one result per node set.
 
@@ -274,9 +281,14 @@ class _Engine:
     def __enter__(self) -> "_Engine":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            if exc_type is not None and not issubclass(exc_type, Exception):  # Ctrl-C: stop now, not after the batch
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+            else:
+                self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
     def _key(self, c: int, nodes: Sequence[int]) -> tuple[int, tuple[int, ...]]:
@@ -311,7 +323,7 @@ class _Engine:
             ]
             if self.workers > 1 and len(jobs) > 1:
                 if self._pool is None:
-                    self._pool = ProcessPoolExecutor(max_workers=self.workers)
+                    self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_sigint)
                 outs = list(self._pool.map(_plan_one, jobs))
             else:
                 outs = [_plan_one(j) for j in jobs]

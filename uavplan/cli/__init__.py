@@ -16,7 +16,8 @@ import logging
 import pkgutil
 import sys
 
-from uavplan.errors import EXIT_INPUT, UavplanError
+from uavplan.cli._common import link_hints
+from uavplan.errors import EXIT_INPUT, EXIT_LINK, LinkError, UavplanError
 
 EPILOG = """\
 exit codes: 0 ok, 1 plan infeasible or a vehicle failed, 2 bad input, 3 link failure
@@ -94,14 +95,44 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return EXIT_INPUT
+    urls = list(getattr(args, "connect", None) or [])
+    if isinstance(getattr(args, "connect", None), str):
+        urls = [args.connect]
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe (`uavplan validate … | head -3`) shows up here, not at exit
     except UavplanError as exc:
         sys.stderr.write(f"error: {exc}\n")
+        if isinstance(exc, LinkError) and exc.exit_code == EXIT_LINK:
+            for hint in link_hints(str(exc), urls):
+                sys.stderr.write(hint + "\n")
         return exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted\n")
-        return 130
+        sys.stderr.write(("\n" if sys.stderr.isatty() else "") + "error: interrupted (Ctrl-C)\n")  # "\n" ends a progress bar
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
+    if code == EXIT_LINK and urls:  # vehicles that never answered (the command printed their errors)
+        for hint in link_hints("", urls):
+            sys.stderr.write(hint + "\n")
+    return code
+
+
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader went away; nothing is printed
+
+
+def _silence_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so the interpreter's final flush stays quiet."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout is not a real file (tests): nothing to silence
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -112,3 +112,43 @@ class ProgressBar:
 
     def close(self) -> None:
         self._close()
+
+
+def _scheme(url: str) -> str:
+    return url.split(":", 1)[0].lower() if ":" in url else ""
+
+
+def link_hints(message: str, urls: list[str]) -> list[str]:
+    """``hint:`` lines for a link failure: the likely cause and the fix (port in use, udpin/udpout direction).
+
+    ``message`` is the error text ('' when only the exit code is known); ``urls`` the --connect values.
+    """
+    schemes = {_scheme(u) for u in urls}
+    text = message.lower()
+    out = []
+    if "errno 98" in text or "address already in use" in text or "errno 48" in text:
+        out.append(
+            "hint: another program holds that port (MAVProxy, QGroundControl, mavlink-router or a second uavplan): "
+            "close it, or give the vehicle a second output port and use that one"
+        )
+        if schemes & {"udp", "udpin"}:
+            out.append(
+                "hint: udpin:/udp: listen on the port; if the vehicle listens there itself (SITL, a companion computer), "
+                "send to it with udpout:HOST:PORT instead"
+            )
+        return out
+    if "connection refused" in text and "tcp" in schemes:
+        out.append("hint: nothing listens at that address: is the vehicle or SITL running? (ArduPilot SITL: tcp:127.0.0.1:5760)")
+        return out
+    if "heartbeat" in text or not text:
+        if "udpin" in schemes or "udp" in schemes:
+            out.append(
+                "hint: udpin: waits for a vehicle that sends to this port; if the vehicle listens instead, use "
+                "udpout:VEHICLE_IP:PORT (and check the port, and that no ground station takes its packets)"
+            )
+        if "udpout" in schemes:
+            out.append(
+                "hint: udpout: sends to a vehicle listening at that address; if the vehicle sends to you instead "
+                "(most telemetry radios, SITL's --out), use udpin:0.0.0.0:PORT"
+            )
+    return out
