@@ -82,14 +82,14 @@ def test_demo_folder_is_self_contained(demo, tmp_path):
 
 
 def test_demo_json_and_quiet(tmp_path):
-    """--json prints the summary object (timings, files); --quiet prints one line."""
+    """--json prints the summary object (timings, files); --quiet prints nothing on stdout (a failure: one stderr line)."""
     code, out, err = run_cli("demo", "-o", tmp_path / "j", "--json", *SMALL)
     s = json.loads(out)
     assert code == (0 if s["ok"] else 1) and err == ""
     assert {"plan_s", "upload_s", "total_s"} <= set(s["timings_s"])
     assert s["planner"]["pop_size"] == 40
-    code, out, _ = run_cli("demo", "-o", tmp_path / "q", "--quiet", *SMALL)
-    assert len(out.strip().splitlines()) == 1
+    code, out, err = run_cli("demo", "-o", tmp_path / "q", "--quiet", *SMALL)
+    assert out == "" and (code == 0 or err.strip().splitlines()[-1].startswith("FAILED: see"))
 
 
 def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch):

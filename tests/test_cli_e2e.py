@@ -177,11 +177,11 @@ def test_simulate_monte_carlo_json(capsys, ws):
 
 
 def test_simulate_table_and_quiet(capsys, ws):
-    """The table names every node; --quiet prints only the verdict line."""
+    """The table names every node; --quiet prints nothing on stdout when there is no violation."""
     code, out, _ = cli(capsys, "simulate", ws / "tout" / "plan.json", "--cycles", "3")
     assert code == 0 and "slack" in out and out.strip().endswith("no violation")
     code, out, _ = cli(capsys, "simulate", ws / "tout" / "plan.json", "-q")
-    assert code == 0 and out.strip().splitlines() == ["ok: no violation"]
+    assert code == 0 and out == ""
 
 
 def test_report_markdown_and_json(capsys, ws):

@@ -119,5 +119,4 @@ def test_progress_reaches_the_bar_once_per_generation(capsys, monkeypatch):
     monkeypatch.setattr(cmd, "progress_callback", fake_progress)
     assert main(["route", TINY, "--pop-size", "8", "--generations", "6", "--quiet"]) == 0
     assert seen == [("open", 6), 1, 2, 3, 4, 5, 6, "close"]
-    out = capsys.readouterr().out
-    assert out.startswith("route        base")  # --quiet: no header line
+    assert capsys.readouterr().out == ""  # --quiet: nothing on stdout, as in every command

@@ -10,8 +10,18 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
 
+QUIET_HELP = ("print nothing on stdout; stderr keeps errors, one verdict line when the result is a failure, and "
+              "safety warnings (the exit code is the result)")
+
+
 def add_quiet(parser) -> None:
-    parser.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors and the result")
+    """-q/--quiet, the same in every command: see ``QUIET_HELP``."""
+    parser.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
+
+
+def quiet_verdict(text: str) -> None:
+    """Under --quiet, a failure's one verdict line (on stderr, so stdout stays empty)."""
+    sys.stderr.write(text.rstrip("\n") + "\n")
 
 
 def add_json(parser) -> None:

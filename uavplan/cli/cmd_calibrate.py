@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import ScenarioError
 
 NAME = "calibrate"
@@ -35,6 +35,7 @@ def add_arguments(p) -> None:
     p.add_argument("--speed", type=float, default=None,
                    help="cruise speed (m/s) before any DO_CHANGE_SPEED (default: the scenario's, else 10)")
     add_json(p)
+    add_quiet(p)
 
 
 def run(args) -> int:
@@ -42,6 +43,8 @@ def run(args) -> int:
     from uavplan.fileio import atomic_write_text
     from uavplan.timing import PRESETS, CopterTiming
 
+    if args.quiet and not args.output and not args.json:
+        raise ScenarioError("calibrate --quiet prints nothing: give -o FILE.toml for the fitted [timing] table (or drop -q)")
     prior = PRESETS[args.prior] if args.prior else None
     base = None
     speed = args.speed
@@ -59,7 +62,7 @@ def run(args) -> int:
                         f"model: set timing = \"copter\" or \"px4\" there, or give --prior"
                     )
                 prior = scen.timing
-    print_warnings(caught)
+    print_warnings(caught, quiet=args.quiet)
     if speed is not None and not speed > 0:
         raise ScenarioError(f"--speed must be > 0, got {speed}")
     result = calibrate_tlog(args.tlog, prior=prior or PRESETS["copter"],
@@ -82,6 +85,8 @@ def run(args) -> int:
             "residual_rms_s": float(np.sqrt(np.mean(result.residuals_s**2))),
             "output": args.output,
         })
+        return 0
+    if args.quiet:
         return 0
     sys.stdout.write(format_report(result) + "\n\n")
     if args.output:

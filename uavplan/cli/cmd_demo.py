@@ -9,7 +9,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "demo"
@@ -242,8 +242,8 @@ def run(args) -> int:
         print_json(summary)
     elif not args.quiet:
         _print_summary(summary, len(written))
-    else:
-        sys.stdout.write(("ok" if ok else "FAILED") + f": see {outdir}\n")
+    elif not ok:
+        quiet_verdict(f"FAILED: see {outdir / 'summary.json'}")
     return EXIT_OK if ok else EXIT_FAILED
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, RouteError, ScenarioError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.scenario import load_scenario
@@ -83,11 +83,12 @@ def eval_table(problem: RouteProblem, ev: PathEval) -> str:
     lines.append(f"penalty      W = {ev.overdue_penalty:g}   objective ({problem.objective}) J = {J}")
     lines.append(f"feasible     {'yes' if ev.feasible else 'NO'}")
     lines.append("")
-    lines.append(f"{'node':>6} {'period s':>9} {'revisit s':>10} {'slack s':>9} {'f_K s':>8} {'V':>9}  ok")
+    # "margin": period minus longest revisit, per node. "slack" is kept for the swap delay a UAV absorbs.
+    lines.append(f"{'node':>6} {'period s':>9} {'revisit s':>10} {'margin s':>9} {'f_K s':>8} {'V':>9}  ok")
     for j, nid in enumerate(problem.node_ids):
         T = float(problem.period_s[j])
         R = ev.max_revisit_s[j]
-        ok = R <= T + 1e-9
+        ok = R <= float(problem.deadline_s[j]) + 1e-9
         lines.append(
             f"{nid:>6} {T:>9.1f} {R:>10.1f} {T - R:>9.1f} {ev.f_k_s[j]:>8.1f} {ev.waiting_factors[j]:>9.4f}  {'ok' if ok else 'LATE'}"
         )
@@ -95,6 +96,17 @@ def eval_table(problem: RouteProblem, ev: PathEval) -> str:
         lines.append("")
         lines.append(f"endurance    {ev.flight_time_s:.1f} s of {problem.endurance_s:g} s")
     return "\n".join(lines) + "\n"
+
+
+def route_verdict(problem, ev) -> str:
+    """One line: which nodes' periods (or the endurance) the route misses."""
+    late = [nid for j, nid in enumerate(problem.node_ids) if ev.max_revisit_s[j] > problem.deadline_s[j] + 1e-9]
+    parts = []
+    if late:
+        parts.append(f"node(s) {', '.join(map(str, late[:10]))}{' …' if len(late) > 10 else ''} miss their period")
+    if problem.endurance_s is not None and ev.flight_time_s > problem.endurance_s + 1e-9:
+        parts.append(f"flight time {ev.flight_time_s:.1f} s exceeds the endurance {problem.endurance_s:g} s")
+    return "FAILED: the route is infeasible: " + "; ".join(parts or ["see the table without --quiet"])
 
 
 def run(args) -> int:
@@ -125,6 +137,8 @@ def run(args) -> int:
         print_warnings(caught, quiet=args.quiet)
         if not args.quiet:
             sys.stdout.write(f"scenario {scen.name!r}\ntiming       {summarize(scen.timing.describe())}\n")
-        sys.stdout.write(eval_table(problem, ev))
+            sys.stdout.write(eval_table(problem, ev))
+        elif not ev.feasible:
+            quiet_verdict(route_verdict(problem, ev))
     # Like every command that judges a plan: 1 when a period (or the endurance) is not met.
     return EXIT_OK if ev.feasible else EXIT_FAILED

@@ -55,7 +55,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, write_export
+    from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, remove_stale, write_export
     from uavplan.plan import load_plan
     from uavplan.safety import check_plan_flyable
 
@@ -79,6 +79,9 @@ def run(args) -> int:
     for w in loud:  # safety warnings: printed even with --quiet
         sys.stderr.write(f"warning: {w}\n")
     written = write_export(outdir, files, manifests)
+    gone = remove_stale(outdir, written, firmwares=fws)  # uav4-* of an older 4-UAV export, same firmware
+    if gone and not args.quiet and not args.json:
+        sys.stderr.write(f"removed {len(gone)} mission file(s) of an earlier export: {', '.join(p.name for p in gone)}\n")
     if args.json:
         print_json({"outdir": str(outdir), "written": [str(w) for w in written], "manifests": manifests})
         return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 import threading
 
+from uavplan.cli._common import add_quiet
 from uavplan.errors import UavplanError
 
 NAME = "mock-autopilot"
@@ -52,6 +53,7 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random loss (default 0)")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="require MAVLink 2 signing with this key")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    add_quiet(p)
 
 
 def _failures(specs: list[str], loss: float):
@@ -109,7 +111,8 @@ def run(args) -> int:
                 where = f"listening on udpin:{host}:{m.port}; connect with --connect {m.url}"
             else:
                 where = f"sending to {host}:{port}; connect with --connect udpin:{host}:{port}"
-            sys.stdout.write(f"mock {args.firmware} vehicle sysid {m.sysid} {where}\n")
+            if not args.quiet:
+                sys.stdout.write(f"mock {args.firmware} vehicle sysid {m.sysid} {where}\n")
         sys.stdout.flush()
         done = threading.Event()
         try:
@@ -119,6 +122,6 @@ def run(args) -> int:
     finally:
         for m in mocks:
             m.stop()
-    for m in mocks:
+    for m in mocks if not args.quiet else ():
         sys.stdout.write(f"sysid {m.sysid}: {m.completed} upload(s) accepted, holds {len(m.mission)} items\n")
     return 0

@@ -173,8 +173,10 @@ def prepare_files(plan, scen, firmware: str | None):
     return prepare_export(plan, scen, firmware)
 
 
-def write_all(plan, outdir: Path, export) -> list[Path]:
-    """Mission files first (each atomic, manifests last), plan.json last of all."""
+def write_all(plan, outdir: Path, export, quiet: bool = False) -> list[Path]:
+    """Mission files first (each atomic, manifests last), plan.json last of all; then the files an older
+    plan left in the folder (``uav4-*`` after a 3-UAV plan, its plots) are removed, and said so."""
+    from uavplan.formats import remove_stale
     from uavplan.plan import save_plan
 
     written: list[Path] = []
@@ -183,6 +185,10 @@ def write_all(plan, outdir: Path, export) -> list[Path]:
 
         written += write_export(outdir, *export)
     written.append(save_plan(plan, outdir / "plan.json"))
+    gone = remove_stale(outdir, written, plots=True)
+    if gone and not quiet:
+        names = ", ".join(str(p.relative_to(outdir)) for p in gone[:8]) + (" …" if len(gone) > 8 else "")
+        sys.stderr.write(f"removed {len(gone)} file(s) of an earlier plan from {outdir}: {names}\n")
     return written
 
 
@@ -233,7 +239,7 @@ def run(args) -> int:
         bar.close()
     scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
     export = prepare_files(plan, scen_n, firmware)
-    written = write_all(plan, outdir, export)
+    written = write_all(plan, outdir, export, quiet=args.quiet or args.json)
     if args.json:
         print_json(result_json(plan, outdir, written))
     elif not args.quiet:

@@ -82,7 +82,7 @@ def run(args) -> int:
     finally:
         bar.close()
     export = prepare_files(new, scen, firmware)
-    written = write_all(new, outdir, export)
+    written = write_all(new, outdir, export, quiet=args.quiet or args.json)
     if args.json:
         print_json(result_json(new, outdir, written))
     elif not args.quiet:

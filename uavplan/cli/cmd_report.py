@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "report"
@@ -66,5 +66,7 @@ def run(args) -> int:
         if out is not None:
             sys.stdout.write(f"\nwrote {out}\n")
     elif not plan.feasible:
-        sys.stdout.write("INFEASIBLE\n")
+        from uavplan.safety import failure_summary
+
+        quiet_verdict(f"INFEASIBLE: {failure_summary(plan.failures)}")
     return code

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback, quiet_verdict
 from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
 from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
@@ -126,5 +126,9 @@ def run(args) -> int:
                 f"seed {seed}, {sol.runtime_s:.2f} s\n"
                 f"timing       {summarize(scen.timing.describe())}\n"
             )
-        sys.stdout.write(eval_table(problem, sol.eval))
+            sys.stdout.write(eval_table(problem, sol.eval))
+        elif not sol.eval.feasible:
+            from uavplan.cli.cmd_evaluate import route_verdict
+
+            quiet_verdict(route_verdict(problem, sol.eval))
     return 0 if sol.eval.feasible else EXIT_FAILED

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK
 
 NAME = "simulate"
@@ -129,5 +129,8 @@ def run(args) -> int:
                     if any(p > 0 for _, p in worst) else "no node went overdue in any trial\n")
     delay = "" if spec is None else f" with swap delay {spec.text}" + (" (one draw)" if spec.random else "")
     verdict = "no violation" if sim.ok else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
-    w.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
+    if not args.quiet:
+        w.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
+    elif not sim.ok:
+        quiet_verdict(f"FAILED: {verdict}")
     return code

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -168,6 +169,52 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
         text = json.dumps(man, indent=2, allow_nan=False) + "\n"
         written.append(atomic_write_text(outdir / manifest_name(fw), text))
     return written
+
+
+_GENERATED = re.compile(
+    r"^(uav\d+-(px4|ardupilot)\.(plan|waypoints)|missions-(px4|ardupilot)\.json|fleet\.(geojson|kml))$"
+)
+_PLOTS = ("allocation.png", "revisits.png", "history.png", "timelines.png")
+
+
+def stale_files(outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None,
+                plots: bool = False) -> list[Path]:
+    """Files uavplan generated in ``outdir`` earlier that this run did not write: they belong to an older plan.
+
+    Only uavplan's own names count (``uav{n}-{fw}.plan/.waypoints``, ``missions-{fw}.json``,
+    ``fleet.geojson/.kml``; with ``plots``, the four PNGs in ``outdir/plots``). ``firmwares``
+    limits them to those firmwares' mission files and manifests (an export of one firmware leaves
+    the other's files and the maps alone).
+    """
+    outdir = Path(outdir)
+    keep = {Path(w).resolve() for w in written}
+    fws = None if firmwares is None else set(firmwares)
+    out: list[Path] = []
+    if outdir.is_dir():
+        for p in sorted(outdir.iterdir()):
+            m = _GENERATED.match(p.name)
+            if not m or not p.is_file() or p.resolve() in keep:
+                continue
+            fw = m.group(2) or m.group(4)
+            if fws is not None and (fw is None or fw not in fws):
+                continue
+            out.append(p)
+    if plots and (outdir / "plots").is_dir():
+        out += [outdir / "plots" / n for n in _PLOTS if (outdir / "plots" / n).is_file() and (outdir / "plots" / n).resolve() not in keep]
+    return out
+
+
+def remove_stale(outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None,
+                 plots: bool = False) -> list[Path]:
+    """Delete ``stale_files(...)`` and return them (so nothing of an older plan sits beside a new one)."""
+    gone = []
+    for p in stale_files(outdir, written, firmwares, plots):
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            continue
+        gone.append(p)
+    return gone
 
 
 def read_manifest(outdir: str | os.PathLike, firmware: str) -> dict[str, Any]:
@@ -376,4 +423,6 @@ __all__ = [
     "parse_formats",
     "manifest_name",
     "read_manifest",
+    "remove_stale",
+    "stale_files",
 ]
