@@ -269,3 +269,43 @@ def test_broken_pipe_exits_quietly(tmp_path):
     finally:
         os.close(w)
     assert res.stderr == "" and res.returncode == 141
+
+
+# --------------------------------------------------------------------------- replan hints
+
+FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
+
+
+@pytest.fixture(scope="module")
+def p15_three(tmp_path_factory):
+    """paper-15 planned for 3 UAVs (feasible at K = 22)."""
+    d = tmp_path_factory.mktemp("r15")
+    assert main(["plan", str(ROOT / "missions" / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST) == 0
+    return d / "o" / "plan.json"
+
+
+def test_replan_that_cannot_fit_says_what_would(p15_three, tmp_path, capsys):
+    """Losing 2 of 3 UAVs: exit 1, a hint with --steps N and what it gives, and one naming the UAV to keep and what that gives."""
+    rc = main(["replan", str(p15_three), "--lost", "2,3", "-o", str(tmp_path / "r"), "--no-export", "-q"] + FAST)
+    err = capsys.readouterr().err
+    assert rc == 1
+    steps_hint = [ln for ln in err.splitlines() if ln.startswith("hint: more steps")]
+    assert steps_hint and "--steps " in steps_hint[0] and "would" in steps_hint[0]
+    assert "hint: more UAVs: keeping UAV 3 flying, the fleet would meet every period" in err
+
+
+def test_replan_steps_option_tries_more_steps_without_editing_the_scenario(p15_three, tmp_path, capsys):
+    """replan --steps K plans the survivors with K steps (recorded in plan.json); the scenario file is untouched."""
+    import json
+
+    before = (ROOT / "missions" / "paper-15.toml").read_bytes()
+    rc = main(["replan", str(p15_three), "--lost", "3", "-o", str(tmp_path / "r"), "--no-export", "-q", "--steps", "26"] + FAST)
+    assert rc in (0, 1)
+    assert json.loads((tmp_path / "r" / "plan.json").read_text())["steps"] == 26
+    assert (ROOT / "missions" / "paper-15.toml").read_bytes() == before
+
+
+def test_replan_too_few_steps_says_how_many(p15_three, tmp_path, capsys):
+    """One survivor cannot carry 15 sites in 10 steps: exit 1 and the message names --steps 17."""
+    rc = main(["replan", str(p15_three), "--lost", "2,3", "-o", str(tmp_path / "r"), "--steps", "10"] + FAST)
+    assert rc == 1 and "try --steps 17" in capsys.readouterr().err

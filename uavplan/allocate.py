@@ -657,8 +657,12 @@ def replan(
     workers: int | None = None,
     progress: Progress | None = None,
     planner: Planner | None = None,
+    steps: int | None = None,
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
+
+    ``steps`` (K) replaces the plan's for the new plan (more steps let a UAV revisit its tightest
+    nodes); the survivors' routes are then planned again rather than kept.
 
     Phase "assign": the lost nodes go to the survivors (nearest centre, scaled by eq. 16a with
     weights from the survivors' difficulty levels, capacity-aware) while every survivor keeps its
@@ -683,14 +687,18 @@ def replan(
     if not survivors:
         raise InfeasibleError(f"replan: every UAV of the plan is lost ({', '.join(map(str, lost))}); nothing can fly the nodes")
     M = len(survivors)
-    if plan.steps and plan.steps != scenario.fleet.steps:
-        scenario = scenario.replace(fleet=replace(scenario.fleet, steps=plan.steps))
+    K = int(steps) if steps is not None else (plan.steps or scenario.fleet.steps)
+    if K < 3:
+        raise ScenarioError(f"replan: steps must be >= 3, got {K}")
+    if K != scenario.fleet.steps:
+        scenario = scenario.replace(fleet=replace(scenario.fleet, steps=K))
     scen = scenario.replace(fleet=replace(scenario.fleet, uavs=M))
     lo, hi = size_bounds(scen.fleet.steps)
     n = len(scen.nodes)
     if n > M * hi:
         raise InfeasibleError(
-            f"replan: {M} surviving UAV(s) cannot carry {n} nodes: with steps = {scen.fleet.steps} one UAV flies at most {hi} nodes"
+            f"replan: {M} surviving UAV(s) cannot carry {n} nodes: with steps = {scen.fleet.steps} one UAV flies at most {hi} nodes; "
+            f"try --steps {math.ceil(n / M) + 2} or more (no scenario edit needed), or keep more UAVs flying"
         )
     if n < M * lo:  # pragma: no cover - survivors held >= lo nodes each before
         raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")
@@ -704,7 +712,10 @@ def replan(
         for c, u in enumerate(survivors):
             for nid in u.nodes:
                 fixed[index[nid]] = c
-            kept_res.append(engine.keep_route(c, u.nodes, u.route))
+            if len(u.route) == scen.fleet.steps - 2:
+                kept_res.append(engine.keep_route(c, u.nodes, u.route))
+            else:  # --steps changed K: the survivor's own nodes are planned again
+                kept_res.append(engine.plan([(c, u.nodes)], 0)[0])
         C = np.array([r.difficulty for r in kept_res])
         omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)
         centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes

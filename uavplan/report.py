@@ -95,13 +95,13 @@ def report_data(plan, scenario, sim=None) -> dict[str, Any]:
         }
         for f in plan.failures
     ]
-    from uavplan.safety import SLACK_WARN_S, plan_slack, slack_warnings
+    from uavplan.safety import SLACK_WARN_S, plan_slack, plan_slack_warnings
 
     fleet["min_slack_s"] = float(getattr(plan, "min_slack_s", 0.0))
     fleet["slack_warn_s"] = SLACK_WARN_S
     for row, s in zip(uavs, plan_slack(plan, scenario)):
         row["slack_node"] = s.node
-    warn = slack_warnings(plan_slack(plan, scenario))
+    warn = plan_slack_warnings(plan, scenario)
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
     if sim is not None:
         out["simulation"] = {

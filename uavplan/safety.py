@@ -65,6 +65,12 @@ def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S
     return lines
 
 
+def plan_slack_warnings(plan, scenario, threshold_s: float = SLACK_WARN_S) -> list[str]:
+    """``slack_warnings`` for a plan's feasible UAVs (an infeasible UAV's failures are reported already)."""
+    failing = {f.uav for f in plan.failures}
+    return slack_warnings([s for s in plan_slack(plan, scenario) if s.uav not in failing], threshold_s)
+
+
 def _get(f: Any, key: str) -> Any:
     return f.get(key) if isinstance(f, Mapping) else getattr(f, key)
 
@@ -166,10 +172,11 @@ def check_manifest_flyable(
             raise _refusal(where, failures, "upload")
         out.append(_allowed_warning(where, failures))
     slack = manifest.get("slack") or {}
+    failing = {f.get("uav") for f in manifest.get("failures") or []}
     rows = []
     for key, rec in slack.items():
         uav = int(key)
-        if uav_ids is not None and uav not in uav_ids:
+        if (uav_ids is not None and uav not in uav_ids) or uav in failing:
             continue
         rows.append(UavSlack(uav=uav, slack_s=float(rec["slack_s"]), node=int(rec["node"]), node_name=str(rec.get("name") or "")))
     out += [f"{where}: {w}" for w in slack_warnings(rows, threshold_s)]
@@ -226,6 +233,7 @@ __all__ = [
     "failure_text",
     "plan_record",
     "plan_slack",
+    "plan_slack_warnings",
     "slack_warnings",
     "upload_gate",
 ]

@@ -157,10 +157,10 @@ def print_verdict(plan, out=None, err=None) -> None:
 
 def print_slack_warnings(plan, scen, err=None) -> None:
     """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S``."""
-    from uavplan.safety import plan_slack, slack_warnings
+    from uavplan.safety import plan_slack_warnings
 
     err = err or sys.stderr
-    for w in slack_warnings(plan_slack(plan, scen)):
+    for w in plan_slack_warnings(plan, scen):
         err.write(f"warning: {w}\n")
 
 

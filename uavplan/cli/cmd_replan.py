@@ -6,7 +6,17 @@ import dataclasses
 import sys
 
 from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.cli.cmd_plan import add_min_slack, apply_overrides, output_options, prepare_files, print_table, print_verdict, result_json, write_all
+from uavplan.cli.cmd_plan import (
+    add_min_slack,
+    apply_overrides,
+    output_options,
+    prepare_files,
+    print_slack_warnings,
+    print_table,
+    print_verdict,
+    result_json,
+    write_all,
+)
 from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
 NAME = "replan"
@@ -34,6 +44,9 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)")
+    p.add_argument("--steps", type=int, default=None, metavar="K",
+                   help="steps per energy cycle for the new plan (default: the plan's); more steps let a UAV revisit "
+                        "its tightest nodes, without editing the scenario")
     add_min_slack(p)
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
@@ -78,7 +91,7 @@ def run(args) -> int:
     scen = apply_overrides(scen, args)
     bar = ProgressBar("replanning", args.quiet or args.json)
     try:
-        new = replan(plan, scen, lost, seed=args.seed, progress=bar)
+        new = replan(plan, scen, lost, seed=args.seed, progress=bar, steps=args.steps)
     finally:
         bar.close()
     export = prepare_files(new, scen, firmware)
@@ -98,7 +111,55 @@ def run(args) -> int:
         else:
             sys.stderr.write("the surviving UAVs cannot meet every period\n")
         print_verdict(new)
+        print_slack_warnings(new, scen)
         sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
-    elif not new.feasible:
-        print_verdict(new)
+    else:
+        if not new.feasible:
+            print_verdict(new)
+        print_slack_warnings(new, scen)
+    if not new.feasible and not args.json:
+        for line in replan_hints(args, plan, scen, new, lost):
+            sys.stderr.write(line + "\n")
     return EXIT_OK if new.feasible else EXIT_FAILED
+
+
+def replan_hints(args, old, scen, new, lost: list[int]) -> list[str]:
+    """What would fit when the survivors cannot meet every period, found by trying (same settings, same seed):
+    more steps (as many more as the worst UAV has late sites: one more visit each), and one UAV fewer lost."""
+    from uavplan.allocate import replan
+    from uavplan.errors import UavplanError
+
+    def attempt(lost_: list[int], steps: int | None) -> str:
+        try:
+            p = replan(old, scen, lost_, seed=args.seed, steps=steps)
+        except UavplanError as exc:
+            return f"would not fit ({exc})"
+        if p.feasible:
+            return "would meet every period"
+        return f"would still miss {len(p.failures)} period(s) or the endurance"
+
+    late: dict[int, int] = {}
+    for f in new.failures:
+        if f.node is not None:
+            late[f.uav] = late.get(f.uav, 0) + 1
+    out = []
+    base_cmd = f"uavplan replan {args.plan} -o {args.outdir}"
+    if late:
+        uid, count = max(late.items(), key=lambda kv: kv[1])
+        more = new.steps + count
+        verdict = attempt(lost, more)
+        out.append(
+            f"hint: more steps: with --steps {more} ({count} more, one more visit for each of UAV {uid}'s late sites) the "
+            f"survivors {verdict}: {base_cmd} --lost {args.lost} --steps {more} (no scenario edit needed)"
+        )
+    if len(lost) > 1:
+        keep = lost[-1]
+        rest = ",".join(map(str, lost[:-1]))
+        out.append(f"hint: more UAVs: keeping UAV {keep} flying, the fleet {attempt(lost[:-1], None)}: {base_cmd} --lost {rest}")
+    else:
+        was = "met every period" if old.feasible else "did not meet every period either"
+        out.append(
+            f"hint: more UAVs: the plan's {len(old.uavs)} UAVs {was}; bring a spare to replace UAV {lost[0]}, or find the "
+            f"smallest fleet that works with `uavplan plan SCENARIO --uavs auto`"
+        )
+    return out
