@@ -224,34 +224,81 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def plot_allocation(plan, scenario) -> bytes:
-    """Map of the plan: nodes coloured by UAV with their periods, routes, the base."""
+def _site_label(scenario, nid: int) -> str:
+    """A site's name when it has one, else its id."""
+    name = scenario.node(nid).name
+    return name if name else str(nid)
+
+
+ALLOC_STEP_NUMBERS_MAX = 60  # above this many sites the map shows arrows only (numbers would cover it)
+ALLOC_LABELS_MAX = 80  # above this many sites only failing sites are labelled
+
+
+def allocation_figure(plan, scenario, sim=None):
+    """The allocation map as a matplotlib figure (``plot_allocation`` renders it).
+
+    Sites coloured by UAV and labelled by name (else id) with their period; each UAV's route with
+    arrows along every leg and, up to ``ALLOC_STEP_NUMBERS_MAX`` sites, the step number at each
+    leg's middle; sites that miss their period (in the plan, or in ``sim``) ringed in red.
+    """
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(9, 8))
     n_nodes = sum(len(u.nodes) for u in plan.uavs)
+    side = 9 if n_nodes <= 60 else min(18, 9 + (n_nodes - 60) / 20)
+    fig, ax = plt.subplots(figsize=(side, side * 8 / 9))
     small = n_nodes > 25
+    numbers = n_nodes <= ALLOC_STEP_NUMBERS_MAX
+    labels = n_nodes <= ALLOC_LABELS_MAX
+    late = {f.node for f in plan.failures if f.node is not None}
+    if sim is not None:
+        late |= {v.node for v in sim.violations}
+    ratio = {nid: u.max_revisit_s[nid] / scenario.node(nid).period_s for u in plan.uavs for nid in u.nodes}
+    named_late = set(sorted(late, key=lambda n: -ratio[n])[:ALLOC_LABELS_MAX // 2])  # the worst, when there are many
     for u in plan.uavs:
         c = uav_colour(u.id)
         xy = scenario.positions_xy(u.route)
         path = np.vstack([[0.0, 0.0], xy[1:], [0.0, 0.0]])
         ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1)
+        # visiting order: an arrow at the middle of every leg, and the leg's step number
+        d = path[1:] - path[:-1]
+        at = path[:-1] + 0.6 * d  # an arrowhead of fixed size at 60 % of the leg, its number at 35 %
+        unit = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+        ax.quiver(at[:, 0], at[:, 1], unit[:, 0], unit[:, 1], color=c, angles="xy", pivot="middle", scale=60,
+                  width=0.0025, headwidth=5, headlength=6, headaxislength=5, alpha=0.9, zorder=2)
+        if numbers:
+            for k, (mx, my) in enumerate(path[:-1] + 0.35 * d, start=1):
+                ax.text(mx, my, str(k), fontsize=6, color=c, ha="center", va="center", zorder=2,
+                        bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85), gid="step")
         pts = scenario.positions_xy(u.nodes)[1:]
-        ax.scatter(pts[:, 0], pts[:, 1], s=46, color=c, edgecolor="black", linewidth=0.5, zorder=3,
-                   label=f"UAV {u.id}: {len(u.nodes)} nodes, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}")
+        ax.scatter(pts[:, 0], pts[:, 1], s=46 if n_nodes <= 100 else 22, color=c, edgecolor="black", linewidth=0.5, zorder=3,
+                   label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}")
         for nid, (x, y) in zip(u.nodes, pts):
+            if not labels and nid not in named_late:
+                continue
             T = scenario.node(nid).period_s
-            ax.annotate(f"{nid}\n{T:g}s" if not small else f"{nid}: {T:g}s", (x, y), xytext=(4, 4),
-                        textcoords="offset points", fontsize=6.5 if small else 8, zorder=4)
-    ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=5, label="base")
+            name = _site_label(scenario, nid)
+            ax.annotate(f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s", (x, y), xytext=(4, 4),
+                        textcoords="offset points", fontsize=6.5 if small else 8, zorder=4, gid="site")
+    if late:
+        lp = scenario.positions_xy(sorted(late))[1:]
+        ax.scatter(lp[:, 0], lp[:, 1], s=180, facecolors="none", edgecolors="red", linewidths=1.8, zorder=5,
+                   label=f"misses its period ({len(late)} site{'s' if len(late) != 1 else ''})")
+    ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=6, label="base")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east (m from base)")
     ax.set_ylabel("north (m from base)")
     ax.grid(alpha=0.3)
     dev = _f(plan.max_deviation, ".3f")
-    ax.set_title(f"{plan.scenario_name}: allocation and routes (labels: node id: period)\n"
+    what = "labels: site: period" if labels else f"only the {len(named_late)} worst failing sites labelled"
+    order = "arrows and numbers: visiting order" if numbers else "arrows: visiting order"
+    ax.set_title(f"{plan.scenario_name}: allocation and routes ({what}; {order})\n"
                  f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8, framealpha=0.9)
-    return _png(fig)
+    return fig
+
+
+def plot_allocation(plan, scenario, sim=None) -> bytes:
+    """Map of the plan: sites coloured by UAV with their periods, routes with their visiting order, the base."""
+    return _png(allocation_figure(plan, scenario, sim))
 
 
 def plot_revisits(plan, scenario, sim=None) -> bytes:
@@ -318,8 +365,17 @@ def plot_history(plan) -> bytes:
     return _png(fig)
 
 
-def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> bytes:
-    """Per UAV: each node's waiting time / period over the first ``cycles_shown`` cycles of ``sim``."""
+TIMELINE_LEGEND_MAX = 15  # sites per UAV named in a legend; above, only the tightest few are labelled on their line
+TIMELINE_TIGHTEST = 3
+
+
+def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
+    """Per UAV (one panel each): each site's waiting time / period over the first ``cycles_shown`` cycles.
+
+    Every line is labelled: by a legend (name, else id) up to ``TIMELINE_LEGEND_MAX`` sites per UAV,
+    else the ``TIMELINE_TIGHTEST`` closest to their period are labelled at their peak. Violations
+    are marked with a red x where the site went overdue.
+    """
     from uavplan.simulate import waiting_curve
 
     plt = _pyplot()
@@ -330,36 +386,64 @@ def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> 
         us = sim.uav(u.id)
         k = min(cycles_shown, sim.cycles)
         end = us.cycle_starts_s[k] if k < sim.cycles else us.horizon_s
+        peaks = []
         for j, nid in enumerate(u.nodes):
             T = sim.period_s[nid]
             xs, ys = waiting_curve(sim.visits[nid], us.horizon_s)
             keep = xs <= end + 1e-9
-            ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=cmap(j / max(1, len(u.nodes) - 1)), alpha=0.85)
+            col = cmap(j / max(1, len(u.nodes) - 1))
+            ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=col, alpha=0.85, label=_site_label(scenario, nid))
+            if keep.any():
+                i = int(np.argmax(ys[keep]))
+                peaks.append((float(ys[keep][i] / T), float(xs[keep][i]), nid, col))
         for c in range(k):
             land = us.cycle_starts_s[c] + us.flight_time_s
             nxt = us.cycle_starts_s[c + 1] if c + 1 < len(us.cycle_starts_s) else land
             ax.axvspan(land, min(nxt, end), color="grey", alpha=0.2, lw=0)
         ax.axhline(1.0, color="red", lw=1.2, ls="--")
+        viol = [v for v in sim.violations if v.uav == u.id and v.time_s <= end]
+        if viol:
+            ax.scatter([v.time_s for v in viol], [1.0] * len(viol), marker="x", color="red", s=40, zorder=5,
+                       label=f"overdue ({len(viol)})")
+            first: dict[int, float] = {}
+            for v in viol:
+                first.setdefault(v.node, v.time_s)
+            for row, (nid, t) in enumerate(list(first.items())[:TIMELINE_TIGHTEST]):  # staggered: never on top of each other
+                ax.annotate(_site_label(scenario, nid), (t, 1.0), xytext=(2, 5 + 9 * row), textcoords="offset points",
+                            fontsize=7, color="red", gid="violation")
         ax.set_xlim(0, end)
         top = max(1.15, ax.get_ylim()[1])
         ax.axhspan(1.0, top, color="red", alpha=0.08, lw=0)  # above the line: overdue
         ax.set_ylim(0, top)
         ax.set_ylabel("wait / period")
-        ax.set_title(f"UAV {u.id}: {len(u.nodes)} nodes, slack {us.slack_s:.0f} s"
+        ax.set_title(f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
                      + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
                      fontsize=10, loc="left")
+        if len(u.nodes) <= TIMELINE_LEGEND_MAX:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=1 if len(u.nodes) <= 8 else 2,
+                      title="site", title_fontsize=7, framealpha=0.9)
+        else:
+            for ratio, x, nid, col in sorted(peaks, reverse=True)[:TIMELINE_TIGHTEST]:
+                ax.annotate(f"{_site_label(scenario, nid)} ({ratio:.2f})", (x, ratio), xytext=(3, 3),
+                            textcoords="offset points", fontsize=7, color=col, gid="site")
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time since the start of the mission (s); grey: battery swap; red dashed: the period (red band: overdue)")
-    fig.suptitle(f"{plan.scenario_name}: waiting time of every node (one line per node), first {min(cycles_shown, sim.cycles)} "
+    axes[-1, 0].set_xlabel("time since the start of the mission (s); grey: battery swap; red dashed: the period "
+                           "(red band: overdue, x: a site goes overdue)")
+    fig.suptitle(f"{plan.scenario_name}: waiting time of every site (one line per site), first {min(cycles_shown, sim.cycles)} "
                  f"of {sim.cycles} simulated cycles, swap delay {sim.swap_delay}", fontsize=11)
     fig.tight_layout()
-    return _png(fig)
+    return fig
+
+
+def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> bytes:
+    """Per UAV: each site's waiting time / period over the first ``cycles_shown`` cycles of ``sim``."""
+    return _png(timelines_figure(plan, scenario, sim, cycles_shown))
 
 
 def render_plots(plan, scenario, sim) -> dict[str, bytes]:
     """All four PNGs in memory: {file name: bytes}."""
     return {
-        "allocation.png": plot_allocation(plan, scenario),
+        "allocation.png": plot_allocation(plan, scenario, sim),
         "revisits.png": plot_revisits(plan, scenario, sim),
         "history.png": plot_history(plan),
         "timelines.png": plot_timelines(plan, scenario, sim),
@@ -374,10 +458,12 @@ def write_plots(plots: dict[str, bytes], outdir: str | Path) -> list[Path]:
 
 __all__ = [
     "PLOT_FILES",
+    "allocation_figure",
     "plot_allocation",
     "plot_history",
     "plot_revisits",
     "plot_timelines",
+    "timelines_figure",
     "render_plots",
     "report_data",
     "report_markdown",
