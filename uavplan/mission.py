@@ -142,7 +142,7 @@ class Mission:
 # --------------------------------------------------------------------------- the builder
 #
 # Plan -> one Mission per UAV. The item sequences are the ones measured on ArduCopter 4.5.6 and
-# PX4 v1.16.0 SITL (/work/shared/AUTOPILOT-NOTES.md, "Battery-swap legs inside one mission");
+# PX4 v1.16.0 SITL (the project's autopilot notes, "Battery-swap legs inside one mission");
 # docs/FORMATS.md shows them item by item.
 
 SWAPS = ("sortie", "continuous")

@@ -205,6 +205,9 @@ def run(args) -> int:
     t = time.perf_counter()
     say("[5/6] writing report.md and plots")
     data = report_data(plan, scen_loaded, sim)
+    if not args.json:
+        for w in data["warnings"]:  # thin slack: a safety warning, printed even with --quiet
+            sys.stderr.write(f"warning: {w}\n")
     write_report(outdir / "report.md", report_markdown(data))
     plots = write_plots(render_plots(plan, scen_loaded, sim), outdir / "plots")
     timings["report_s"] = time.perf_counter() - t
