@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
-
 from uavplan.plan import build_plan
 from uavplan.report import allocation_figure, plot_allocation, plot_timelines, timelines_figure
 from uavplan.scenario import scenario_from_dict

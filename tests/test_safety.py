@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
-
 from uavplan.cli import main
 from uavplan.plan import build_plan, save_plan
 from uavplan.scenario import load_scenario
