@@ -121,9 +121,10 @@ class PlannerParams:
     max_reweight: int = 20  # cap on the ε loop
     transfer_nodes: int = 2  # nodes moved per transfer round
     workers: int = 0  # 0 = all cores
+    min_slack_s: float = 0.0  # every UAV must absorb this much extra delay at a battery swap
 
     def __post_init__(self) -> None:
-        for name in ("gamma1", "gamma2", "beta"):
+        for name in ("gamma1", "gamma2", "beta", "min_slack_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"planner: {name} must be a finite number >= 0, got {v}")
@@ -161,7 +162,9 @@ class Scenario:
     timing: TimingModel
     timing_table: dict = field(default_factory=dict)
     source: str = ""  # the file it came from ("" when built in code)
-    source_hash: str = ""  # sha256 of the scenario file and any node file
+    source_hash: str = ""  # sha256 of what was loaded: the scenario's values (not its comments) and any node file
+    source_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) of the scenario file's values and of its node file
+    legacy_hash: str = ""  # sha256 of the files' bytes, as plans made before the values hash recorded it
 
     @property
     def plane(self) -> LocalPlane:
@@ -270,22 +273,59 @@ def _construct(cls, values: dict[str, Any], where: str):
 # --------------------------------------------------------------------------- node sources
 
 
+_POSITION_HINT = "x_m,y_m (metres east/north of the base) or lat,lon"
+
+
+def _csv_delimiter(header: str) -> str:
+    """',' unless the header line is clearly ';'- or tab-separated (spreadsheet exports in many locales)."""
+    for d in (";", "\t"):
+        if d in header and "," not in header:
+            return d
+    return ","
+
+
 def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
     text = path.read_text(encoding="utf-8-sig")
-    reader = csv.DictReader(io.StringIO(text))
+    header = text.splitlines()[0] if text.strip() else ""
+    delim = _csv_delimiter(header)
+    reader = csv.DictReader(io.StringIO(text), delimiter=delim)
     if reader.fieldnames is None:
         raise ScenarioError(f"{path}: empty CSV (expected a header id,period_s,x_m,y_m or id,period_s,lat,lon)")
     cols = [c.strip() for c in reader.fieldnames]
-    unknown = sorted(set(cols) - set(_NODE_KEYS))
-    if unknown:
-        raise ScenarioError(f"{path}: unknown column {unknown[0]!r} (known: {', '.join(sorted(_NODE_KEYS))})")
+    reader.fieldnames = cols
+    known = [c for c in cols if c in _NODE_KEYS]
+    extra = [c for c in cols if c not in _NODE_KEYS]
+    has = set(known)
+    missing = [c for c in ("id", "period_s") if c not in has]
+    if not ({"x_m", "y_m"} <= has or {"lat", "lon"} <= has):
+        missing.append(_POSITION_HINT)
+    if missing:
+        hint = ""
+        if len(cols) == 1 and ";" in cols[0]:
+            hint = "; the file looks ';'-separated but its header also has commas: save it as comma-separated CSV"
+        elif extra:
+            hint = f"; did you mean one of the other columns ({', '.join(repr(c) for c in extra[:6])})?"
+        raise ScenarioError(
+            f"{path}: column missing from the header: {', '.join(missing)} (the header has: {', '.join(cols) or 'nothing'}; "
+            f"needed: id, period_s and {_POSITION_HINT}, optional name){hint}"
+        )
+    if extra:
+        warnings.warn(
+            f"{path}: ignoring column(s) {', '.join(repr(c) for c in extra)} (uavplan reads {', '.join(sorted(_NODE_KEYS))})",
+            UserWarning,
+            stacklevel=4,
+        )
     out = []
     for lineno, row in enumerate(reader, start=2):
         rec: dict[str, Any] = {"_where": f"{path}: line {lineno}"}
         for k, v in row.items():
             if k is None:
-                raise ScenarioError(f"{path}: line {lineno}: more fields than columns")
-            k = k.strip()
+                raise ScenarioError(
+                    f"{path}: line {lineno}: more fields than the header's {len(cols)} columns "
+                    f"(a '{delim}' inside a value? quote it, or add a column name to the header)"
+                )
+            if k not in _NODE_KEYS:
+                continue  # an extra column, warned about once above
             v = (v or "").strip()
             if v == "":
                 continue
@@ -295,7 +335,8 @@ def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
             try:
                 num = float(v)
             except ValueError:
-                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}") from None
+                comma = " (a decimal comma? write numbers with a point: 47.5)" if "," in v and delim != "," else ""
+                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}{comma}") from None
             if _NODE_KEYS[k] is int:
                 if not num.is_integer():
                     raise ScenarioError(f"{path}: line {lineno}: {k} must be an integer, got {v!r}")
@@ -313,20 +354,34 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
     if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection":
         raise ScenarioError(f"{path}: expected a GeoJSON FeatureCollection")
     out = []
-    for k, feat in enumerate(doc.get("features", [])):
+    extra: set[str] = set()
+    feats = doc.get("features", [])
+    if not isinstance(feats, list):
+        raise ScenarioError(f"{path}: features must be a list, got {feats!r}")
+    for k, feat in enumerate(feats):
         where = f"{path}: feature {k}"
-        geom = (feat or {}).get("geometry") or {}
-        if geom.get("type") != "Point":
-            raise ScenarioError(f"{where}: geometry must be a Point, got {geom.get('type')!r}")
+        if not isinstance(feat, dict):
+            raise ScenarioError(f"{where}: must be a Feature object, got {feat!r}")
+        geom = feat.get("geometry") or {}
+        if not isinstance(geom, dict) or geom.get("type") != "Point":
+            raise ScenarioError(f"{where}: geometry must be a Point, got {(geom.get('type') if isinstance(geom, dict) else geom)!r}")
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or len(coords) < 2:
             raise ScenarioError(f"{where}: Point needs [lon, lat] coordinates, got {coords!r}")
-        props = dict(feat.get("properties") or {})
-        unknown = sorted(set(props) - {"id", "period_s", "name"})
-        if unknown:
-            raise ScenarioError(f"{where}: unknown property {unknown[0]!r} (known: id, name, period_s)")
+        props = feat.get("properties") or {}
+        if not isinstance(props, dict):
+            raise ScenarioError(f"{where}: properties must be an object, got {props!r}")
+        extra.update(set(props) - {"id", "period_s", "name"})
+        props = {k: v for k, v in props.items() if k in ("id", "period_s", "name")}
         rec = {"_where": where, "lon": coords[0], "lat": coords[1], **props}
         out.append(rec)
+    if extra:  # GIS exports carry many properties: read what uavplan needs, say what it ignores
+        warnings.warn(
+            f"{path}: ignoring propert{'y' if len(extra) == 1 else 'ies'} {', '.join(repr(k) for k in sorted(extra))} "
+            f"(uavplan reads id, period_s, name)",
+            UserWarning,
+            stacklevel=4,
+        )
     return out
 
 
@@ -350,15 +405,29 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not a text file (expected TOML)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: invalid TOML: {exc}") from None
-    digest = hashlib.sha256(raw_bytes)
+    # Hash what is loaded, not the bytes: a comment or a blank line does not change a plan's scenario,
+    # every value does. The node file (CSV/GeoJSON) is hashed as it is.
+    legacy = hashlib.sha256(raw_bytes)
+    toml_hash = hashlib.sha256(_canonical(data)).hexdigest()
+    files = [(str(path), toml_hash)]
     nodes_ref = data.get("nodes")
     if isinstance(nodes_ref, str):
-        node_path = (path.parent / nodes_ref).resolve()
+        node_path = path.parent / nodes_ref
         try:
-            digest.update(node_path.read_bytes())
-        except OSError:
+            node_bytes = node_path.read_bytes()
+        except (OSError, ValueError):
             pass  # reported properly by scenario_from_dict
-    return scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=digest.hexdigest())
+        else:
+            legacy.update(node_bytes)
+            files.append((str(node_path), hashlib.sha256(node_bytes).hexdigest()))
+    combined = hashlib.sha256("".join(h for _, h in files).encode()).hexdigest()
+    scen = scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=combined)
+    return scen.replace(source_files=tuple(files), legacy_hash=legacy.hexdigest())
+
+
+def _canonical(data: Any) -> bytes:
+    """The parsed TOML as canonical JSON (sorted keys): equal for files that differ only in comments and layout."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=str, allow_nan=True).encode("utf-8")
 
 
 def scenario_from_dict(
@@ -385,7 +454,7 @@ def scenario_from_dict(
 
     b = _table(data["base"], _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
     if not -90 <= b["lat"] <= 90:
-        raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}")
+        raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}{_swapped_range_hint(b['lat'], b['lon'])}")
     if not -180 <= b["lon"] <= 180:
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
     base = Base(**b)
@@ -431,6 +500,11 @@ def scenario_from_dict(
 
     nodes = []
     seen: dict[int, str] = {}
+    raw_nodes_ll = [
+        (float(r["lat"]), float(r["lon"])) for r in raw_nodes
+        if all(isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool) and math.isfinite(r[k]) for k in ("lat", "lon"))
+        and -90 <= r["lat"] <= 90 and -180 <= r["lon"] <= 180
+    ]
     for rec in raw_nodes:
         rwhere = rec.pop("_where")
         if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
@@ -457,7 +531,7 @@ def scenario_from_dict(
                 raise ScenarioError(f"{rwhere}: missing key {'lon' if 'lat' in v else 'lat'!r}")
             lat, lon = v["lat"], v["lon"]
             if not -90 <= lat <= 90:
-                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}")
+                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}{_swapped_range_hint(lat, lon)}")
             if not -180 <= lon <= 180:
                 raise ScenarioError(f"{rwhere}: lon must be in [-180, 180], got {lon}")
             x, y = plane.to_local(lat, lon)
@@ -467,8 +541,12 @@ def scenario_from_dict(
         if not math.isfinite(dist):
             raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
         if dist > MAX_NODE_DISTANCE_M:
+            odd = _base_odd_one_out(base, raw_nodes_ll)
+            if odd:
+                raise ScenarioError(f"{where}: {odd}")
+            hint = _swapped_node_hint(base, lat, lon) if has_ll else ""
             raise ScenarioError(
-                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit"
+                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit{hint}"
             )
         if dist < MIN_NODE_DISTANCE_M:
             raise ScenarioError(f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it")
@@ -491,6 +569,51 @@ def scenario_from_dict(
     check_fleet_fits(scen, where)
     _warn_odd(scen, where)
     return scen
+
+
+def _swapped_range_hint(lat: float, lon: float) -> str:
+    """' (lat/lon swapped? …)' when exchanging an out-of-range lat with its lon gives a valid point."""
+    if -90 <= lon <= 90 and -180 <= lat <= 180:
+        return f" (lat/lon swapped? lat = {lon}, lon = {lat} would be valid)"
+    return ""
+
+
+def _swapped_node_hint(base: Base, lat: float, lon: float) -> str:
+    """'; lat/lon swapped? …' when this site, with lat and lon exchanged, lies within the distance limit."""
+    from uavplan.geo import distance_m
+
+    if -90 <= lon <= 90 and -180 <= lat <= 180:
+        d = distance_m(base.lat, base.lon, lon, lat)
+        if d <= MAX_NODE_DISTANCE_M:
+            return f"; lat/lon swapped? exchanged (lat = {lon}, lon = {lat}) it would be {d / 1000:.1f} km from the base"
+    return ""
+
+
+def _base_odd_one_out(base: Base, points: list[tuple[float, float]]) -> str | None:
+    """A message pointing at [base] when most sites are far from it but close to each other (a swapped or mistyped base)."""
+    from uavplan.geo import distance_m
+
+    if not points:
+        return None
+    far = [p for p in points if distance_m(base.lat, base.lon, *p) > MAX_NODE_DISTANCE_M]
+    if 2 * len(far) < len(points):
+        return None
+    lats = sorted(p[0] for p in points)
+    lons = sorted(p[1] for p in points)
+    centre = (lats[len(lats) // 2], lons[len(lons) // 2])
+    spread = max(distance_m(*centre, *p) for p in points)
+    if spread > MAX_NODE_DISTANCE_M:
+        return None
+    away = distance_m(base.lat, base.lon, *centre)
+    msg = (
+        f"[base] is the odd one out: lat/lon swapped? the base (lat {base.lat}, lon {base.lon}) is {away / 1000:.0f} km "
+        f"from the sites, which lie within {spread / 1000:.1f} km of each other"
+    )
+    if -90 <= base.lon <= 90:
+        d = distance_m(base.lon, base.lat, *centre)
+        if d <= MAX_NODE_DISTANCE_M:
+            return msg + f"; exchanged ([base] lat = {base.lon}, lon = {base.lat}) it is {d / 1000:.1f} km from them"
+    return msg + "; check [base] lat and lon"
 
 
 def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None = None, steps: int | None = None) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import socket
 from pathlib import Path
 
@@ -19,11 +20,12 @@ def _export(tmp_path: Path, uavs: int = 3) -> Path:
     from uavplan.scenario import load_scenario
 
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
+    scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)
     per = len(ids) // uavs
     parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]
-    routes = [p for p in parts]
-    plan = build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=per + 2)
+    plan = build_plan(scen, list(zip(parts, parts)), seed=0, algorithm="given", steps=per + 2)
     out = tmp_path / "out"
     export_plan(plan, scen, out, "ardupilot", formats="plan,waypoints")
     return out

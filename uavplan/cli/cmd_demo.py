@@ -9,7 +9,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "demo"
@@ -205,6 +205,9 @@ def run(args) -> int:
     t = time.perf_counter()
     say("[5/6] writing report.md and plots")
     data = report_data(plan, scen_loaded, sim)
+    if not args.json:
+        for w in data["warnings"]:  # thin slack: a safety warning, printed even with --quiet
+            sys.stderr.write(f"warning: {w}\n")
     write_report(outdir / "report.md", report_markdown(data))
     plots = write_plots(render_plots(plan, scen_loaded, sim), outdir / "plots")
     timings["report_s"] = time.perf_counter() - t
@@ -242,8 +245,8 @@ def run(args) -> int:
         print_json(summary)
     elif not args.quiet:
         _print_summary(summary, len(written))
-    else:
-        sys.stdout.write(("ok" if ok else "FAILED") + f": see {outdir}\n")
+    elif not ok:
+        quiet_verdict(f"FAILED: see {outdir / 'summary.json'}")
     return EXIT_OK if ok else EXIT_FAILED
 
 

@@ -47,10 +47,17 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)")
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
+    add_min_slack(p)
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (comma list; default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)
     add_quiet(p)
+
+
+def add_min_slack(p) -> None:
+    p.add_argument("--min-slack-s", type=float, default=None, metavar="S",
+                   help="every UAV must absorb S seconds of extra delay at a battery swap: planning, --uavs auto and "
+                        "feasibility require each revisit to leave S of its period (default: [planner] min_slack_s, 0)")
 
 
 def parse_uavs(value: str | None) -> int | str | None:
@@ -70,7 +77,7 @@ def parse_uavs(value: str | None) -> int | str | None:
 def apply_overrides(scen, args):
     """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
     changes = {}
-    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers")):
+    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers"), ("min_slack_s", "min_slack_s")):
         v = getattr(args, opt, None)
         if v is not None:
             changes[key] = v
@@ -127,21 +134,34 @@ def print_verdict(plan, out=None, err=None) -> None:
     if plan.feasible:
         out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
         return
+    from uavplan.safety import failure_kinds, failure_text
+
     bad = sorted({f.uav for f in plan.failures})
-    err.write(f"infeasible: UAV(s) {', '.join(map(str, bad))} miss periods (every failure is listed in plan.json):\n")
+    heads = []
+    for uid in bad:
+        heads.append(f"UAV {uid} {failure_kinds([f for f in plan.failures if f.uav == uid])}")
+    err.write(f"infeasible: {'; '.join(heads)} (every failure is listed in plan.json):\n")
     for uid in bad:
         fs = [f for f in plan.failures if f.uav == uid]
         nodes = [f for f in fs if f.node is not None]
         if nodes:
             w = max(nodes, key=lambda f: f.overdue_s)
             ids = ", ".join(str(f.node) for f in nodes[:10]) + (" …" if len(nodes) > 10 else "")
-            err.write(
-                f"  UAV {uid}: {len(nodes)} node(s) miss their period ({ids}); worst node {w.node}: longest revisit "
-                f"{w.actual_s:.1f} s > period {w.required_s:.1f} s (over by {w.overdue_s:.1f} s)\n"
-            )
+            what = "miss their period" + (f" less min_slack_s {plan.min_slack_s:g} s" if plan.min_slack_s else "")
+            err.write(f"  UAV {uid}: {len(nodes)} node(s) {what} ({ids}); worst: {failure_text(w).split(': ', 1)[1]}\n")
         for f in fs:
             if f.node is None:
-                err.write(f"  UAV {uid}: flight time {f.actual_s:.1f} s > endurance {f.required_s:.1f} s (over by {f.overdue_s:.1f} s)\n")
+                err.write(f"  {failure_text(f)}\n")
+    err.write("  its missions are marked infeasible: `export` and `upload` refuse them without --allow-infeasible\n")
+
+
+def print_slack_warnings(plan, scen, err=None) -> None:
+    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S``."""
+    from uavplan.safety import plan_slack_warnings
+
+    err = err or sys.stderr
+    for w in plan_slack_warnings(plan, scen):
+        err.write(f"warning: {w}\n")
 
 
 def prepare_files(plan, scen, firmware: str | None):
@@ -153,8 +173,10 @@ def prepare_files(plan, scen, firmware: str | None):
     return prepare_export(plan, scen, firmware)
 
 
-def write_all(plan, outdir: Path, export) -> list[Path]:
-    """Mission files first (each atomic, manifests last), plan.json last of all."""
+def write_all(plan, outdir: Path, export, quiet: bool = False) -> list[Path]:
+    """Mission files first (each atomic, manifests last), plan.json last of all; then the files an older
+    plan left in the folder (``uav4-*`` after a 3-UAV plan, its plots) are removed, and said so."""
+    from uavplan.formats import remove_stale
     from uavplan.plan import save_plan
 
     written: list[Path] = []
@@ -163,6 +185,10 @@ def write_all(plan, outdir: Path, export) -> list[Path]:
 
         written += write_export(outdir, *export)
     written.append(save_plan(plan, outdir / "plan.json"))
+    gone = remove_stale(outdir, written, plots=True)
+    if gone and not quiet:
+        names = ", ".join(str(p.relative_to(outdir)) for p in gone[:8]) + (" …" if len(gone) > 8 else "")
+        sys.stderr.write(f"removed {len(gone)} file(s) of an earlier plan from {outdir}: {names}\n")
     return written
 
 
@@ -213,7 +239,7 @@ def run(args) -> int:
         bar.close()
     scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
     export = prepare_files(plan, scen_n, firmware)
-    written = write_all(plan, outdir, export)
+    written = write_all(plan, outdir, export, quiet=args.quiet or args.json)
     if args.json:
         print_json(result_json(plan, outdir, written))
     elif not args.quiet:
@@ -229,7 +255,10 @@ def run(args) -> int:
                 )
         print_table(plan, scen)
         print_verdict(plan)
+        print_slack_warnings(plan, scen)
         sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
-    elif not plan.feasible:
-        print_verdict(plan)
+    else:
+        if not plan.feasible:
+            print_verdict(plan)
+        print_slack_warnings(plan, scen)  # safety warnings: printed even with --quiet
     return EXIT_OK if plan.feasible else EXIT_FAILED

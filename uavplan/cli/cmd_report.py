@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "report"
@@ -59,10 +59,14 @@ def run(args) -> int:
         print_json(data)
         return code
     print_warnings(caught, args.quiet)
+    for w in data["warnings"]:  # safety warnings: printed even with --quiet
+        sys.stderr.write(f"warning: {w}\n")
     if not args.quiet:
         sys.stdout.write(text)
         if out is not None:
             sys.stdout.write(f"\nwrote {out}\n")
     elif not plan.feasible:
-        sys.stdout.write("INFEASIBLE\n")
+        from uavplan.safety import failure_summary
+
+        quiet_verdict(f"INFEASIBLE: {failure_summary(plan.failures)}")
     return code
