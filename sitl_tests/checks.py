@@ -80,6 +80,7 @@ class Telemetry:
         self.statustext: list[str] = []
         self.armed = False
         self.landed_state = None
+        self._hb = 0.0
 
     def request_streams(self, hz: int = 10) -> None:
         c = self.g.c
@@ -89,8 +90,13 @@ class Telemetry:
             c.mav.command_long_send(*self.g.target, m.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz, 0, 0, 0, 0, 0)
 
     def pump(self, seconds: float) -> None:
+        """Read telemetry for ``seconds``, sending a GCS heartbeat every second as a ground station
+        does (PX4 declares the data link lost without one and starts its failsafe)."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
+            if time.monotonic() - self._hb >= 1.0:
+                self.g.c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                self._hb = time.monotonic()
             msg = self.g.c.recv_match(blocking=True, timeout=0.1)
             if msg is None or msg.get_srcSystem() != self.g.target[0]:
                 continue

@@ -49,20 +49,31 @@ def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
     return dirs
 
 
+def _shared_plan(tmp_path_factory, name: str, scenario: str) -> Path:
+    """``uavplan plan SCENARIO`` made once for all xdist workers (a folder they share, a file lock)."""
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # shared by the workers of one run
+    out = root / f"plan-{name}"
+    with open(root / f"plan-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "plan.json").is_file():
+            uavplan("plan", scenario, "-o", str(out), "-q", check=True, timeout=600)
+    return out / "plan.json"
+
+
 @pytest.fixture(scope="session")
 def demo_plan(tmp_path_factory) -> Path:
     """The demo's plan: the bundled 43-site mission for 3 UAVs, planned as `uavplan demo` plans it."""
-    out = tmp_path_factory.mktemp("demo-plan")
-    uavplan("plan", "missions/paper-43.toml", "-o", str(out), "-q", check=True, timeout=600)
-    return out / "plan.json"
+    return _shared_plan(tmp_path_factory, "demo", "missions/paper-43.toml")
 
 
 @pytest.fixture(scope="session")
 def field6_plan(tmp_path_factory) -> Path:
     """missions/field-6.toml planned for its one UAV (copter timing): the flight tests' mission."""
-    out = tmp_path_factory.mktemp("field6-plan")
-    uavplan("plan", "missions/field-6.toml", "-o", str(out), "-q", check=True)
-    return out / "plan.json"
+    return _shared_plan(tmp_path_factory, "field6", "missions/field-6.toml")
 
 
 def plan_figures(plan_json: Path) -> dict:

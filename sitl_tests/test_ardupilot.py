@@ -7,8 +7,7 @@ uavplan's own downloader, and compared with the exported files as pymavlink's lo
 
 from __future__ import annotations
 
-import json
-import threading
+import math
 import time
 
 import pytest
@@ -79,12 +78,10 @@ def test_mock_download_equals_real_download(ardupilot, demo_exports, style):
             fake = g.download()
     assert len(real) == len(fake)
     for r, f in list(zip(real, fake))[1:]:  # seq 0: each vehicle's own home
-        assert {k: r[k] for k in r if k != "current"} == {k: f[k] for k in f if k != "current"} or _nan_eq(r, f), (r, f)
+        assert _same_item(r, f), (r, f)
 
 
-def _nan_eq(a: dict, b: dict) -> bool:
-    import math
-
+def _same_item(a: dict, b: dict) -> bool:
     return all(a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k]))
                for k in a if k != "current")
 
@@ -224,8 +221,7 @@ def test_continuous_three_cycle_flight_meets_the_plan(ardupilot, field6_plan, tm
     assert wps[-1] in reached, f"the mission did not reach its last waypoint: reached {reached}"
     assert not tel.armed, "the vehicle did not land and disarm at the end"
     flown = revisits(tel.reached, seq_site)
-    scen = {n["id"]: n for n in json.loads((d / "missions-ardupilot.json").read_text())["uavs"]}
-    assert scen  # the manifest is there
+    assert set(flown) == set(route), f"sites flown twice or more: {sorted(flown)}"
     planned = {int(k): v for k, v in plan["uavs"][0]["max_revisit_s"].items()}
     periods = _periods("missions/field-6.toml")
     for site, got in sorted(flown.items()):

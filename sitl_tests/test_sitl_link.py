@@ -14,7 +14,6 @@ for each vehicle's first heartbeat (a SITL still booting).
 from __future__ import annotations
 
 import os
-from dataclasses import replace
 from pathlib import Path
 
 import pytest

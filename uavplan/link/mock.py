@@ -40,7 +40,6 @@ from uavplan.link._mav import (
     item_fields,
     item_from_msg,
     mavlink,
-    normalize_frame,
     param_id_str,
 )
 from uavplan.link.storage import stored_item
