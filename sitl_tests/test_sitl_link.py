@@ -21,8 +21,9 @@ import pytest
 URLS = [u.strip() for u in os.environ.get("UAVPLAN_SITL", "").split(",") if u.strip()]
 if not URLS:
     pytest.skip(
-        "UAVPLAN_SITL is not set: these tests need a running ArduPilot or PX4 SITL "
-        "(e.g. UAVPLAN_SITL=tcp:127.0.0.1:5760; see docs/LINK.md)",
+        "UAVPLAN_SITL is not set: this module checks vehicles you started yourself "
+        "(e.g. UAVPLAN_SITL=tcp:127.0.0.1:5760); test_ardupilot.py and test_px4.py start their own "
+        "(UAVPLAN_SITL_ARDUPILOT / UAVPLAN_SITL_PX4; docs/LINK.md)",
         allow_module_level=True,
     )
 
