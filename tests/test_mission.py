@@ -118,10 +118,11 @@ def test_ardupilot_continuous_sequence_and_params(tiny, tiny_plan):
 
 
 def test_px4_continuous_has_a_single_takeoff(tiny, tiny_plan):
-    """PX4 continuous: LAND -> NAV_DELAY (frame 2) -> next waypoint; exactly one NAV_TAKEOFF, first positional item."""
+    """PX4 continuous: LAND -> NAV_DELAY (frame 2) -> LAND -> next waypoint (the sequence PX4 1.16 flies);
+    exactly one NAV_TAKEOFF, the first positional item."""
     m = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=3)
     wp = [M.MAV_CMD_NAV_WAYPOINT] * 4
-    cyc = [M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_DELAY]
+    cyc = [M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_DELAY, M.MAV_CMD_NAV_LAND]
     assert commands(m) == [M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_NAV_TAKEOFF, *wp, *cyc, *wp, *cyc, *wp, M.MAV_CMD_NAV_LAND]
     assert commands(m).count(M.MAV_CMD_NAV_TAKEOFF) == 1
     first_pos = next(it for it in m.items if it.frame != M.MAV_FRAME_MISSION)
@@ -227,11 +228,11 @@ def test_too_long_mission_is_refused_with_the_numbers(tiny, tiny_plan):
         build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=94)
     ok = build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=92)
     assert len(ok.wire_items()) <= MISSION_LIMITS["ardupilot"]
-    # PX4: 2 + 4 + (cycles-1)*6 + 1 items; 84 cycles -> 505 > 500
-    with pytest.raises(MissionError, match=r"has 505 items, more than the 500"):
-        build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=84)
-    big = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=84, max_items=1000)
-    assert len(big.items) == 505
+    # PX4: 2 + 4 + (cycles-1)*7 + 1 items (LAND, NAV_DELAY, LAND, 4 waypoints per swap); 72 cycles -> 504 > 500
+    with pytest.raises(MissionError, match=r"has 504 items, more than the 500"):
+        build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=72)
+    big = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=72, max_items=1000)
+    assert len(big.items) == 504
 
 
 # --------------------------------------------------------------------------- property

@@ -242,8 +242,9 @@ def build_mission(
     - ``swap="sortie"`` (one cycle): NAV_LAND at the base, or NAV_RETURN_TO_LAUNCH (``ret="rtl"``);
     - ``swap="continuous"``, ``cycles=N``: the cycles joined by LAND at the base -> NAV_DELAY swap_s;
       ArduPilot then takes off again with a NAV_TAKEOFF (needs MIS_OPTIONS=4 and DISARM_DELAY=0,
-      returned in ``Mission.params``); PX4 flies on to the next waypoint by itself (it rejects a
-      NAV_TAKEOFF after the first positional item). The last cycle ends as ``ret`` says
+      returned in ``Mission.params``); PX4 gets a second LAND at the base (it is already down:
+      the item completes at once) and then flies on to the next waypoint by itself (it rejects a
+      NAV_TAKEOFF after the first positional item, and does not climb out of a NAV_DELAY). The last cycle ends as ``ret`` says
       (default: as the scenario's timing model assumes, ``[timing] return``, else LAND).
 
     Options that make the flight differ from what the plan was timed with (a return, a speed or
@@ -349,7 +350,14 @@ def build_mission(
         # swap time gets no delay item there (LAND -> TAKEOFF directly is allowed).
         if px4 or swap_s > 0:
             items.append(cmd(mavlink.MAV_CMD_NAV_DELAY, param1=swap_s))
-        if not px4:
+        if px4:
+            # Measured on PX4 1.16 SITL: after LAND -> NAV_DELAY the vehicle stayed on the ground,
+            # armed (the next waypoint never started its climb) in every variant tried; straight
+            # after a LAND it does climb to the next waypoint. A second LAND at the base after the
+            # delay completes at once; with it PX4 took off again, but not in every flight
+            # (docs/FORMATS.md, "Battery-swap legs inside one mission").
+            items.append(land())
+        else:
             items.append(takeoff())
 
     params: tuple[tuple[str, float], ...] = ()
@@ -442,8 +450,14 @@ def mission_notes(mission: Mission, *, swap: str = "sortie", ret: str = "land") 
         )
     if swap == "continuous" and mission.firmware == "px4":
         notes.append(
-            "PX4 stays armed on the ground during each NAV_DELAY and takes off by itself towards the "
-            "next waypoint (no NAV_TAKEOFF after the first one: PX4 rejects it)"
+            "PX4 stays armed on the ground during each NAV_DELAY; a second LAND at the base after it "
+            "completes at once and PX4 takes off by itself towards the next waypoint (no NAV_TAKEOFF "
+            "after the first one: PX4 rejects it)"
+        )
+        notes.append(
+            "WARNING: on PX4 1.16 SITL the vehicle did not always take off again after the swap landing "
+            "(it stayed on the ground, armed); watch it at every swap and be ready to restart the "
+            "mission, or fly sortie missions (docs/FORMATS.md, 'Battery-swap legs')"
         )
     if swap == "sortie":
         notes.append("one energy cycle: swap the battery at the base and restart the mission")
