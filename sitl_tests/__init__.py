@@ -1,0 +1,1 @@
+"""Tests against real SITL autopilots (started by the tests; see docs/LINK.md, "SITL tests")."""
