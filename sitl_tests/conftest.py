@@ -80,37 +80,14 @@ def plan_figures(plan_json: Path) -> dict:
     return json.loads(Path(plan_json).read_text())
 
 
-@pytest.fixture
-def ardupilot(request):
-    """A factory of fresh ArduCopter SITL vehicles (stopped after the test, console shown on failure)."""
-    reason = harness.ardupilot_skip_reason()
-    if reason:
-        pytest.skip(reason)
-    started: list[harness.SitlVehicle] = []
-
-    def start(sysid: int = 1, **kw) -> harness.SitlVehicle:
-        v = harness.start_ardupilot(sysid=sysid, **kw)
-        started.append(v)
-        return v
-
-    yield start
-    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
-    for v in started:
-        if failed:
-            print(v.console_tail())
-        v.stop()
-
-
-@pytest.fixture
-def px4(request):
-    """A factory for the one PX4 SITL vehicle this machine can run at a time."""
-    reason = harness.px4_skip_reason()
+def _vehicles(request, reason: str | None, start_one):
+    """Yield a factory of vehicles; stop them all afterwards, printing their consoles if the test failed."""
     if reason:
         pytest.skip(reason)
     started: list[harness.SitlVehicle] = []
 
     def start(**kw) -> harness.SitlVehicle:
-        v = harness.start_px4(**kw)
+        v = start_one(**kw)
         started.append(v)
         return v
 
@@ -120,6 +97,18 @@ def px4(request):
         if failed:
             print(v.console_tail())
         v.stop()
+
+
+@pytest.fixture
+def ardupilot(request):
+    """A factory of fresh ArduCopter SITL vehicles (``ardupilot(sysid=2)``), stopped after the test."""
+    yield from _vehicles(request, harness.ardupilot_skip_reason(), harness.start_ardupilot)
+
+
+@pytest.fixture
+def px4(request):
+    """A factory for the one PX4 SITL vehicle this machine can run at a time."""
+    yield from _vehicles(request, harness.px4_skip_reason(), harness.start_px4)
 
 
 @pytest.hookimpl(wrapper=True, tryfirst=True)

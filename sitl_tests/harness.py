@@ -83,22 +83,22 @@ def px4_skip_reason() -> str | None:
     return None
 
 
-def _tcp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+def _port_free(port: int, kind: int) -> bool:
+    """Whether ``port`` on 127.0.0.1 can be bound (kind: socket.SOCK_STREAM or SOCK_DGRAM)."""
+    with socket.socket(socket.AF_INET, kind) as s:
         try:
             s.bind(("127.0.0.1", port))
         except OSError:
             return False
     return True
+
+
+def _tcp_free(port: int) -> bool:
+    return _port_free(port, socket.SOCK_STREAM)
 
 
 def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
+    return _port_free(port, socket.SOCK_DGRAM)
 
 
 def free_udp_port() -> int:
