@@ -156,7 +156,7 @@ def test_every_balanced_plan_partitions_the_nodes_with_no_empty_or_overfull_uav(
             "nodes": [{"id": i + 1, "x_m": float(x), "y_m": float(y), "period_s": 5000} for i, (x, y) in enumerate(pts)],
         }
     )
-    plan = balance(scen, planner=quick_planner, workers=1)
+    plan = balance(scen, planner=quick_planner, allocator="improved", workers=1)
     assert sorted(v for u in plan.uavs for v in u.nodes) == list(range(1, n + 1))
     for u in plan.uavs:
         assert 2 <= len(u.nodes) <= steps - 2 and len(u.route) == steps - 2 and set(u.route) == set(u.nodes)
@@ -200,7 +200,7 @@ def test_weight_update_is_eq_16c_with_infinite_difficulty_as_zero():
 
 def test_all_infinite_difficulties_stop_the_reweighting(p43):
     """When every C is +inf, eq. 16c moves no weight, so the ε loop stops instead of spinning to its cap."""
-    plan = balance(p43, planner=hopeless_planner, workers=1)
+    plan = balance(p43, planner=hopeless_planner, allocator="improved", workers=1)
     assert plan.extra["reweight_iterations"] == 0 and plan.extra["planner_runs_reweight"] == 0
     assert math.isinf(plan.history[0])
 
@@ -221,7 +221,7 @@ def test_size_bounds():
 
 def test_balance_partitions_the_nodes_within_the_size_bounds(p43):
     """Improved K-means gives every node to one UAV, each UAV 2..K−2 nodes, with a valid route."""
-    plan = balance(p43, uavs=3, planner=quick_planner, workers=1)
+    plan = balance(p43, uavs=3, planner=quick_planner, allocator="improved", workers=1)
     nodes = sorted(n for u in plan.uavs for n in u.nodes)
     assert nodes == sorted(p43.node_ids)
     assert all(2 <= len(u.nodes) <= 28 and set(u.route) == set(u.nodes) and len(u.route) == 28 for u in plan.uavs)
@@ -255,24 +255,24 @@ def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43):
     from uavplan.timing import timing_from_config
 
     scen = p43.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
-    plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, workers=1)
+    plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
     assert plan.history[-1] == pytest.approx(plan.max_deviation)
-    flat = balance(small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2), planner=quick_planner, workers=1)
+    flat = balance(small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
     assert [u.flight_time_s for u in plan.uavs] != [u.flight_time_s for u in flat.uavs]
 
 
 def test_unchanged_clusters_are_not_replanned(p43):
     """The planner runs once per distinct node set; the run count is recorded."""
     CALLS.clear()
-    plan = balance(p43, planner=counting_planner, workers=1)
+    plan = balance(p43, planner=counting_planner, allocator="improved", workers=1)
     assert len(CALLS) == len(set(CALLS)) == plan.extra["planner_runs"]
 
 
 def test_same_plan_for_any_worker_count(p43):
     """workers=1 (in-process) and workers=2 (processes) give the same routes and history."""
     scen = small(p43, max_reweight=3, max_iter2=2)
-    a = balance(scen, planner=noisy_planner, workers=1, seed=4)
-    b = balance(scen, planner=noisy_planner, workers=2, seed=4)
+    a = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=4)
+    b = balance(scen, planner=noisy_planner, allocator="improved", workers=2, seed=4)
     assert [u.route for u in a.uavs] == [u.route for u in b.uavs]
     assert a.history == b.history and a.seed == b.seed == 4
 
@@ -280,9 +280,9 @@ def test_same_plan_for_any_worker_count(p43):
 def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43):
     """seed=None uses [planner] seed; another seed gives another plan with a random planner."""
     scen = small(p43, max_reweight=2, max_iter2=1)
-    a = balance(scen, planner=noisy_planner, workers=1)
-    b = balance(scen, planner=noisy_planner, workers=1, seed=scen.planner.seed)
-    c = balance(scen, planner=noisy_planner, workers=1, seed=scen.planner.seed + 1)
+    a = balance(scen, planner=noisy_planner, allocator="improved", workers=1)
+    b = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=scen.planner.seed)
+    c = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=scen.planner.seed + 1)
     assert a.seed == scen.planner.seed
     assert [u.route for u in a.uavs] == [u.route for u in b.uavs] != [u.route for u in c.uavs]
 
@@ -290,7 +290,7 @@ def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43):
 def test_progress_runs_from_zero_to_total(p43):
     """progress(done, total) starts at 0, never goes back, and ends at total."""
     seen = []
-    balance(small(p43, max_reweight=2, max_iter2=2), planner=quick_planner, workers=1, progress=lambda d, t: seen.append((d, t)))
+    balance(small(p43, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1, progress=lambda d, t: seen.append((d, t)))
     assert seen[0][0] == 0 and seen[-1][0] == seen[-1][1]
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
 
@@ -302,7 +302,7 @@ def test_progress_runs_from_zero_to_total(p43):
 def test_impossible_fleets_are_refused_before_any_search(p43, uavs, needle):
     """Too many UAVs, too few for K−2 nodes each, or more than n/2 when K > 3: ScenarioError."""
     with pytest.raises(ScenarioError, match=needle):
-        balance(p43, uavs=uavs, planner=quick_planner, workers=1)
+        balance(p43, uavs=uavs, planner=quick_planner, allocator="improved", workers=1)
 
 
 def test_unknown_allocator_is_refused(p43):
@@ -314,7 +314,7 @@ def test_unknown_allocator_is_refused(p43):
 def test_an_overloaded_fleet_reports_which_uavs_and_nodes_fail():
     """Four nodes 1 km out with 250 s periods: 2 UAVs cannot; the plan lists failures and overruns."""
     scen = ring_scenario([250, 250, 250, 250])
-    plan = balance(scen, planner=quick_planner, workers=1)
+    plan = balance(scen, planner=quick_planner, allocator="improved", workers=1)
     assert not plan.feasible and plan.failures
     for f in plan.failures:
         assert f.uav in (1, 2) and f.node in plan.uav(f.uav).nodes
@@ -326,7 +326,7 @@ def test_an_overloaded_fleet_reports_which_uavs_and_nodes_fail():
 
 def test_min_fleet_finds_one_uav_for_tiny():
     """tiny.toml's three nodes fit one UAV (the worked example is feasible)."""
-    n, plan = min_fleet(load_scenario(MISSIONS / "tiny.toml"), planner=quick_planner, workers=1)
+    n, plan = min_fleet(load_scenario(MISSIONS / "tiny.toml"), planner=quick_planner, allocator="improved", workers=1)
     assert n == 1 and plan.feasible and len(plan.uavs) == 1
     assert plan.extra["fleet_search"]["tried"][0] == {"uavs": 1, "feasible": True, "max_deviation": 0.0, "max_difficulty": plan.max_difficulty}
 
@@ -334,7 +334,7 @@ def test_min_fleet_finds_one_uav_for_tiny():
 def test_min_fleet_tries_upward_and_stops_at_the_first_feasible():
     """Eight ring nodes, K = 6: N from ceil(8/4) = 2 upward; the first feasible N is reported."""
     scen = ring_scenario([700] * 8, radius=800.0)
-    n, plan = min_fleet(scen, planner=quick_planner, workers=1)
+    n, plan = min_fleet(scen, planner=quick_planner, allocator="improved", workers=1)
     tried = plan.extra["fleet_search"]["tried"]
     assert tried[0]["uavs"] == 2 and [t["uavs"] for t in tried] == list(range(2, n + 1))
     assert plan.feasible and all(not t["feasible"] for t in tried[:-1])
@@ -343,7 +343,7 @@ def test_min_fleet_tries_upward_and_stops_at_the_first_feasible():
 def test_min_fleet_says_when_no_fleet_can():
     """Periods too tight for any pairing: every N up to n/2 fails and the result says so."""
     scen = ring_scenario([250, 250, 250, 250])
-    n, plan = min_fleet(scen, planner=quick_planner, workers=1)
+    n, plan = min_fleet(scen, planner=quick_planner, allocator="improved", workers=1)
     assert n == 2 and not plan.feasible and plan.extra["fleet_search"]["found"] is False
 
 
@@ -352,12 +352,12 @@ def test_min_fleet_says_when_no_fleet_can():
 
 @pytest.fixture(scope="module")
 def plan3(p43):
-    return balance(p43, uavs=3, planner=quick_planner, workers=1)
+    return balance(p43, uavs=3, planner=quick_planner, allocator="improved", workers=1)
 
 
 def test_replan_gives_the_lost_nodes_to_the_survivors_who_keep_their_ids(p43, plan3):
     """Losing UAV 2: UAVs 1 and 3 remain, with every node between them; the plan says what happened."""
-    new = replan(plan3, p43, [2], planner=quick_planner, workers=1)
+    new = replan(plan3, p43, [2], planner=quick_planner, allocator="improved", workers=1)
     assert [u.id for u in new.uavs] == [1, 3]
     assert sorted(n for u in new.uavs for n in u.nodes) == sorted(p43.node_ids)
     info = new.extra["replan"]
@@ -380,10 +380,10 @@ def test_replan_keeps_a_survivors_route_when_its_nodes_are_unchanged():
             "nodes": [{"id": i + 1, "x_m": x, "y_m": y, "period_s": 3000} for i, (x, y) in enumerate(pts)],
         }
     )
-    plan = balance(scen, planner=quick_planner, workers=1)
+    plan = balance(scen, planner=quick_planner, allocator="improved", workers=1)
     lost = next(u.id for u in plan.uavs if 5 in u.nodes)
     west = next(u for u in plan.uavs if 3 in u.nodes)
-    new = replan(plan, scen, [lost], planner=quick_planner, workers=1)
+    new = replan(plan, scen, [lost], planner=quick_planner, allocator="improved", workers=1)
     assert new.extra["replan"]["kept_routes"] == [west.id]
     assert new.uav(west.id).route == west.route and new.uav(west.id).nodes == west.nodes
     assert new.feasible
@@ -392,11 +392,11 @@ def test_replan_keeps_a_survivors_route_when_its_nodes_are_unchanged():
 def test_replan_refuses_unknown_or_all_lost_uavs(p43, plan3):
     """Lost ids must exist in the plan; losing every UAV is infeasible."""
     with pytest.raises(PlanError, match="no UAV 7"):
-        replan(plan3, p43, [7], planner=quick_planner, workers=1)
+        replan(plan3, p43, [7], planner=quick_planner, allocator="improved", workers=1)
     with pytest.raises(InfeasibleError, match="every UAV"):
-        replan(plan3, p43, [1, 2, 3], planner=quick_planner, workers=1)
+        replan(plan3, p43, [1, 2, 3], planner=quick_planner, allocator="improved", workers=1)
     with pytest.raises(InfeasibleError, match="cannot carry 43 nodes"):
-        replan(plan3, p43, [1, 2], planner=quick_planner, workers=1)
+        replan(plan3, p43, [1, 2], planner=quick_planner, allocator="improved", workers=1)
 
 
 def test_a_saved_plan_reloads_and_re_evaluates(p43, plan3, tmp_path):

@@ -4,7 +4,11 @@
 
 * ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
   one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
-* ``allocator="improved"`` (default): the improved K-means of docs/MODEL.md §8. From the ordinary
+* ``allocator="balanced"`` (default): feasibility first (``_Balanced``, docs/MODEL.md §10): equal-count
+  angular sectors (and, on small instances, capacity-aware K-means) screened by a cheap planner,
+  screened repairs that move sites from late UAVs to their nearest UAVs, the full planner on the
+  result, then the paper's transfer rounds with each candidate screened before a full run.
+* ``allocator="improved"``: the improved K-means of docs/MODEL.md §8. From the ordinary
   clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
   ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
   scaled distance of eq. (16a) ``d* = d / ω_n`` (one K-means step from the current centres), and
@@ -51,7 +55,7 @@ from uavplan.evaluate import RouteProblem, evaluate_path
 from uavplan.plan import Plan, build_plan
 from uavplan.scenario import Scenario, check_fleet_fits
 
-ALLOCATORS = ("improved", "kmeans")
+ALLOCATORS = ("balanced", "improved", "kmeans")
 KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
 LLOYD_MAX_ITER = 100
 IMPROVE_TOL = 1e-9  # a transfer must lower the maximum deviation by more than this
@@ -207,6 +211,7 @@ class ClusterResult:
     feasible: bool
     algorithm: str
     iteration: int  # the iteration whose seed produced it (-1: an existing route, kept)
+    overdue: float = 0.0  # W of the route (docs/MODEL.md §4): how late a late UAV is
 
 
 def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int], uav_id: int | None = None) -> list[int]:
@@ -218,7 +223,7 @@ def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int], uav_id: int
     return [int(seed), int(iteration), len(ids), *ids] + ([] if uav_id is None else [int(uav_id)])
 
 
-def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str]:
+def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
     """Worker entry point: run the planner for one cluster. Module-level so it pickles."""
     planner, problem, params, entropy = job
     rng = np.random.default_rng(np.random.SeedSequence(entropy))
@@ -229,6 +234,7 @@ def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str]:
         float(ev.difficulty),
         bool(ev.feasible),
         str(getattr(sol, "algorithm", "") or getattr(planner, "__name__", "planner")),
+        float(ev.overdue_penalty),
     )
 
 
@@ -302,7 +308,7 @@ class _Engine:
         key = self._key(c, nodes)
         problem = self.problem(c, key[1])
         ev = evaluate_path(problem, problem.path_from_route(route))
-        res = ClusterResult(key[1], tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1)
+        res = ClusterResult(key[1], tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1, float(ev.overdue_penalty))
         self.cache[key] = res
         return res
 
@@ -328,8 +334,8 @@ class _Engine:
             else:
                 outs = [_plan_one(j) for j in jobs]
             self.runs += len(jobs)
-            for k, (route, C, feas, alg) in zip(order, outs):
-                self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration)
+            for k, (route, C, feas, alg, W) in zip(order, outs):
+                self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration, W)
         return [self.cache[k] for k in keys]
 
 
@@ -513,14 +519,246 @@ class _Search:
         return alloc
 
 
+# --------------------------------------------------------------------------- the balanced (feasibility-first) allocator
+
+SCREEN_POP = 200  # the screening planner: ACIGA with this population ...
+SCREEN_GENERATIONS = 30  # ... and generations (about 1/16 of the paper's evaluations)
+SWEEP_ROTATIONS = 4  # equal-count angular sweeps tried, rotations spread over one share
+KMEANS_SCREEN_MAX = 5000  # nodes x UAVs up to which capacity-aware K-means is also screened
+REPAIR_ROUNDS = 30  # repair rounds (each may apply one move per late UAV)
+REPAIR_NEIGHBOURS = 3  # receivers tried per late UAV: the nearest by centroid
+BALANCE_CONFIRM = 2  # screened balance moves confirmed with the full planner per round
+
+
+def _late_key(a: _Alloc) -> tuple[int, float, float, float]:
+    """Repair ranking (smaller is better): UAVs missing periods, their total overdue W, then §5's figures."""
+    late = ~a.feasible
+    W = float(sum(r.overdue for r, bad in zip(a.results, late) if bad))
+    return (int(late.sum()), W, a.max_deviation, float(np.where(np.isfinite(a.C), a.C, np.finfo(float).max).max()))
+
+
+def sweep_labels(X: np.ndarray, N: int, lo: int, hi: int, rotations: int = SWEEP_ROTATIONS) -> list[np.ndarray]:
+    """Equal-count angular sectors round the base: the nodes sorted by bearing, cut into N runs.
+
+    One cut set starts at the widest angular gap between neighbouring nodes (where a border
+    costs nothing), the others at ``rotations`` offsets spread over one share. Sizes differ by
+    at most one and stay within [lo, hi].
+    """
+    n = len(X)
+    theta = np.arctan2(X[:, 1], X[:, 0])
+    order = np.lexsort((np.arange(n), theta))
+    sizes = np.full(N, n // N)
+    sizes[: n % N] += 1
+    sizes = np.clip(sizes, lo, hi)
+    seg = np.repeat(np.arange(N), sizes)[:n]
+    gaps = np.diff(np.concatenate([theta[order], [theta[order[0]] + 2 * np.pi]]))
+    share = max(1, n // N)
+    starts = [int((np.argmax(gaps) + 1) % n)] + [int(round(i * share / rotations)) for i in range(min(rotations, share))]
+    out: list[np.ndarray] = []
+    for s0 in dict.fromkeys(starts):
+        lab = np.empty(n, dtype=np.int64)
+        lab[order[(np.arange(n) + s0) % n]] = seg
+        out.append(lab)
+    return out
+
+
+class _Balanced:
+    """The feasibility-first allocator (``allocator="balanced"``).
+
+    1. **Start**: equal-count angular sweeps (``sweep_labels``) and, on small instances, the
+       capacity-aware K-means of the paper's first step, each planned by a cheap *screening*
+       planner (ACIGA with ``SCREEN_POP`` x ``SCREEN_GENERATIONS``); the best by ``_late_key`` is kept.
+    2. **Repair** (screened): while UAVs miss periods, move one node (or exchange two, when the
+       receiver is full) from each late UAV to one of its ``REPAIR_NEIGHBOURS`` nearest UAVs;
+       moves on disjoint UAV pairs are applied together when each lowers the pair's
+       (late count, overdue W) and no feasible UAV becomes late.
+    3. **Full plan**: every share is planned with the full planner (the scenario's settings);
+       if some UAV is still late, the repair runs again with the full planner.
+    4. **Balance** (the paper's transfer rounds, docs/MODEL.md §8 step 3): candidate moves
+       between the hardest and the easiest UAVs are screened with the cheap planner and only the
+       best ``BALANCE_CONFIRM`` are planned in full; a move is kept by the paper's rule (no feasible
+       UAV becomes infeasible; the maximum deviation falls, or fewer UAVs are late).
+
+    Every figure of the returned plan comes from the full planner; the screening planner only
+    decides which candidates are worth a full run. Results are cached per node set in both.
+    """
+
+    def __init__(self, full: _Search, screen: _Search) -> None:
+        self.full, self.screen = full, screen
+        self.N, self.X, self.ids = full.N, full.X, full.ids
+        self.lo, self.hi = full.lo, full.hi
+        self.stats = {"start_candidates": 0, "repair_moves": 0, "repair_rounds": 0, "balance_rounds": 0,
+                      "balance_kept": 0, "screen_runs": 0}
+
+    def _eval(self, search: _Search, labels_list: list[np.ndarray]) -> list[_Alloc]:
+        """Plan every allocation's clusters in one batch, then read them from the cache."""
+        search.engine.plan([cs for lab in labels_list for cs in enumerate(_sets(self.ids, lab, self.N))], search.iteration)
+        return [search.evaluate(lab) for lab in labels_list]
+
+    def start(self, rng: np.random.Generator) -> _Alloc:
+        cands = sweep_labels(self.X, self.N, self.lo, self.hi)
+        if len(self.X) * self.N <= KMEANS_SCREEN_MAX:
+            cands.append(ordinary_kmeans(self.X, self.N, self.lo, self.hi, rng)[0])
+        self.stats["start_candidates"] = len(cands)
+        allocs = self._eval(self.screen, cands)
+        return min(allocs, key=_late_key)
+
+    def _centres(self, labels: np.ndarray) -> np.ndarray:
+        return _centroids(self.X, labels, self.N)
+
+    def _repair_moves(self, alloc: _Alloc) -> list[tuple[int, int, np.ndarray]]:
+        labels = alloc.labels
+        centres = self._centres(labels)
+        counts = np.bincount(labels, minlength=self.N)
+        out = []
+        late = [c for c in range(self.N) if not alloc.feasible[c]]
+        for h in sorted(late, key=lambda c: (-alloc.results[c].overdue, c)):
+            d = np.sqrt(((centres - centres[h]) ** 2).sum(axis=1))
+            d[h] = np.inf
+            for e in [int(v) for v in np.argsort(d, kind="stable")[:REPAIR_NEIGHBOURS] if np.isfinite(d[v])]:
+                if counts[h] > self.lo and counts[e] < self.hi:
+                    lab = self.full._move(alloc, h, e, 1)
+                    if lab is not None:
+                        out.append((h, e, lab))
+                # An exchange keeps both sizes: h's node nearest e's centre for e's node nearest h's centre.
+                mh = np.flatnonzero(labels == h)
+                me = np.flatnonzero(labels == e)
+                if len(mh) and len(me):
+                    a = mh[np.argmin(((self.X[mh] - centres[e]) ** 2).sum(axis=1))]
+                    b = me[np.argmin(((self.X[me] - centres[h]) ** 2).sum(axis=1))]
+                    lab = labels.copy()
+                    lab[a], lab[b] = e, h
+                    out.append((h, e, lab))
+        return out
+
+    def repair(self, search: _Search, alloc: _Alloc, rounds: int) -> _Alloc:
+        """Screened (or, after the full plan, full) repair rounds; returns the best allocation by ``_late_key``."""
+        for _ in range(rounds):
+            if alloc.feasible.all():
+                break
+            moves = self._repair_moves(alloc)
+            if not moves:
+                break
+            search.iteration += 1
+            self.stats["repair_rounds"] += 1
+            cands = self._eval(search, [lab for _, _, lab in moves])
+            scored = []
+            for (h, e, lab), cand in zip(moves, cands):
+                if (alloc.feasible & ~cand.feasible).any() and cand.feasible[[h, e]].sum() <= alloc.feasible[[h, e]].sum():
+                    continue  # a feasible UAV becomes late and the pair gains nothing
+                before = (int((~alloc.feasible[[h, e]]).sum()), alloc.results[h].overdue + alloc.results[e].overdue)
+                after = (int((~cand.feasible[[h, e]]).sum()), cand.results[h].overdue + cand.results[e].overdue)
+                if after < before and not (alloc.feasible & ~cand.feasible)[[c for c in range(self.N) if c not in (h, e)]].any():
+                    scored.append((after[0] - before[0], after[1] - before[1], h, e, lab))
+            scored.sort(key=lambda t: (t[0], t[1], t[2], t[3]))
+            used: set[int] = set()
+            labels = alloc.labels.copy()
+            applied = 0
+            for _, _, h, e, lab in scored:
+                if h in used or e in used:
+                    continue
+                changed = np.flatnonzero(lab != alloc.labels)
+                labels[changed] = lab[changed]
+                used |= {h, e}
+                applied += 1
+            if not applied:
+                break
+            new = self._eval(search, [labels])[0]
+            if _late_key(new) >= _late_key(alloc):  # the moves together did not help: take the best single one
+                new = self._eval(search, [scored[0][4]])[0]
+                applied = 1
+                if _late_key(new) >= _late_key(alloc):
+                    break
+            self.stats["repair_moves"] += applied
+            alloc = new
+            search.consider(alloc)
+        return alloc
+
+    def balance(self, alloc: _Alloc, rounds: int) -> _Alloc:
+        """The paper's transfer rounds, each candidate screened and the best few planned in full."""
+        full, screen = self.full, self.screen
+        for _ in range(rounds):
+            self.stats["balance_rounds"] += 1
+            full.iteration += 1
+            screen.iteration += 1
+            cands = []
+            sizes = tuple(dict.fromkeys((full.pl.transfer_nodes, 1)))
+            for i, (h, e) in enumerate(full._pairs(alloc)):
+                for size in sizes:
+                    for lab in full._candidates(alloc, h, e, size, True):
+                        if not any(np.array_equal(lab, c) for c in cands):
+                            cands.append(lab)
+            if not cands:
+                break
+            cur = screen.evaluate(alloc.labels)  # the screening planner's view of the current allocation
+            scr = self._eval(screen, cands)
+            ok = []
+            for lab, sc in zip(cands, scr):
+                if (cur.feasible & ~sc.feasible).any():
+                    continue
+                # Judge the move on the clusters it changes: full figures elsewhere, screened ones where it moves.
+                changed = [c for c in range(self.N) if not np.array_equal(lab == c, alloc.labels == c)]
+                C = alloc.C.copy()
+                with np.errstate(invalid="ignore"):
+                    shift = alloc.C[changed] - cur.C[changed]  # how far the screen's C sits from the full planner's
+                shift = shift[np.isfinite(shift)]
+                C[changed] = sc.C[changed] + (float(shift.mean()) if len(shift) else 0.0)
+                dev = math.inf if np.isinf(C).any() else float(C.max() - C.min())
+                ok.append((dev, len(ok), lab))
+            ok.sort(key=lambda t: (t[0], t[1]))
+            top = [lab for _, _, lab in ok[:BALANCE_CONFIRM]]
+            if not top:
+                break
+            kept = None
+            for cand in self._eval(full, top):
+                full.consider(cand)
+                if (alloc.feasible & ~cand.feasible).any():
+                    continue
+                fewer_late = int((~cand.feasible).sum()) < int((~alloc.feasible).sum())
+                if fewer_late or cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
+                    if kept is None or cand.key < kept.key:
+                        kept = cand
+            full.history.append(full.best.max_deviation)
+            full.tick()
+            if kept is None:
+                break
+            alloc = kept
+            self.stats["balance_kept"] += 1
+        return alloc
+
+    def run(self, rng: np.random.Generator) -> _Alloc:
+        full, screen = self.full, self.screen
+        alloc = self.start(rng)
+        alloc = self.repair(screen, alloc, REPAIR_ROUNDS)
+        full.tick()
+        falloc = full.evaluate(alloc.labels)
+        full.consider(falloc)
+        full.history.append(falloc.max_deviation)
+        if not falloc.feasible.all():
+            falloc = self.repair(full, falloc, REPAIR_ROUNDS)
+        full.tick()
+        if self.N > 1:
+            self.balance(full.best, full.pl.max_iter2)
+        self.stats["screen_runs"] = screen.engine.runs
+        full.stats.update(self.stats)
+        return full.best
+
+
+def _screen_scenario(scen: Scenario) -> Scenario:
+    pl = scen.planner
+    return scen.replace(planner=replace(pl, pop_size=min(pl.pop_size, SCREEN_POP), generations=min(pl.generations, SCREEN_GENERATIONS)))
+
+
 def _total_ticks(pl, allocator: str) -> int:
+    if allocator == "balanced":
+        return 2 + pl.max_iter2
     return 1 + (pl.max_reweight + pl.max_iter2 if allocator == "improved" else 0)
 
 
 def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: float, extra: dict[str, Any]) -> Plan:
     best = search.best
     alg = next((r.algorithm for r in best.results if r.algorithm != "kept"), "aciga")
-    name = ("improved-kmeans" if allocator == "improved" else "kmeans") + "+" + alg
+    name = {"improved": "improved-kmeans", "kmeans": "kmeans", "balanced": "balanced"}[allocator] + "+" + alg
     if not search.history or search.history[-1] != best.max_deviation:
         search.history.append(best.max_deviation)  # the last entry is always the plan's own
     if search.progress and search.done < search.total:
@@ -559,7 +797,7 @@ def balance(
     scenario: Scenario,
     *,
     uavs: int | None = None,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -567,7 +805,8 @@ def balance(
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
-    ``allocator``: ``"improved"`` (docs/MODEL.md §8) or ``"kmeans"`` (the ordinary baseline). ``seed``
+    ``allocator``: ``"balanced"`` (default: the feasibility-first allocator, ``_Balanced``),
+    ``"improved"`` (docs/MODEL.md §8, as published) or ``"kmeans"`` (the ordinary baseline). ``seed``
     defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
     in-process). ``planner(problem, rng, params)`` plans one cluster (default
     ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
@@ -583,6 +822,13 @@ def balance(
     scen = scenario if N == scenario.fleet.uavs else scenario.replace(fleet=replace(scenario.fleet, uavs=N))
     _check_fleet(scen, N, scen.source or scen.name)
     seed = _check_seed(scen.planner.seed if seed is None else seed)
+    if allocator == "balanced":
+        w = resolve_workers(workers, scen)
+        with _Engine(scen, seed, w, planner, range(1, N + 1)) as engine, \
+                _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap:
+            search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
+            _Balanced(search, _Search(cheap, N, None, 0)).run(np.random.default_rng(seed))
+            return _finish(scen, search, seed, allocator, t0, {})
     with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
         rng = np.random.default_rng(seed)
@@ -615,7 +861,7 @@ def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
 def min_fleet(
     scenario: Scenario,
     *,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -658,8 +904,13 @@ def replan(
     progress: Progress | None = None,
     planner: Planner | None = None,
     steps: int | None = None,
+    allocator: str = "balanced",
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
+
+    ``allocator="balanced"`` (default) follows the assignment below with the balanced
+    allocator's screened repair and balance rounds (``_Balanced``); ``"improved"`` with the
+    paper's transfer rounds and improved loop (the phases below).
 
     ``steps`` (K) replaces the plan's for the new plan (more steps let a UAV revisit its tightest
     nodes); the survivors' routes are then planned again rather than kept.
@@ -675,6 +926,8 @@ def replan(
     ``plan.feasible`` says whether every period can still be met; ``plan.extra`` records the lost
     UAVs, the kept routes and where each lost node went.
     """
+    if allocator not in ("balanced", "improved"):
+        raise ScenarioError(f"replan: allocator must be 'balanced' or 'improved', got {allocator!r}")
     t0 = time.perf_counter()
     ids = [u.id for u in plan.uavs]
     lost = sorted(set(int(v) for v in lost))
@@ -726,7 +979,22 @@ def replan(
         search.tick()
         balanced = lambda a: bool(a.feasible.all()) and a.max_deviation < pl.epsilon  # noqa: E731
         phase = "assign"
-        if not balanced(alloc):
+        if allocator == "balanced" and not balanced(alloc):
+            phase = "balanced"
+            with _Engine(_screen_scenario(scen), seed, engine.workers, planner, [u.id for u in survivors]) as cheap:
+                bal = _Balanced(search, _Search(cheap, M, None, 0))
+                if not alloc.feasible.all():
+                    search.iteration += 1
+                    rep = bal.repair(bal.screen, bal.screen.evaluate(alloc.labels), REPAIR_ROUNDS)
+                    full = search.evaluate(rep.labels)
+                    search.consider(full)
+                    if not full.feasible.all():
+                        bal.repair(search, full, REPAIR_ROUNDS)
+                if M > 1:
+                    bal.balance(search.best, pl.max_iter2)
+                bal.stats["screen_runs"] = cheap.runs
+                search.stats.update(bal.stats)
+        elif allocator != "balanced" and not balanced(alloc):
             phase = "transfer"
             search.transfer(alloc)
             if not balanced(search.best):
@@ -734,7 +1002,7 @@ def replan(
                 search.reweight(search.best, _centroids(search.X, search.best.labels, M), omega)
                 search.transfer(search.best)
         best = search.best
-        new_plan = _finish(scen, search, seed, "improved", t0, {})
+        new_plan = _finish(scen, search, seed, "balanced" if allocator == "balanced" else "improved", t0, {})
     # Cluster c is survivor c throughout the search, and the plan carries the survivors' ids.
     kept = [u.id for c, u in enumerate(survivors) if best.results[c].iteration == -1]
     lost_nodes = sorted(nid for u in plan.uavs if u.id in lost for nid in u.nodes)
