@@ -65,7 +65,7 @@ def test_sweep_gives_equal_counts_within_the_bounds():
 def test_balanced_finds_an_all_feasible_plan_on_a_planted_instance():
     """On a small planted instance the balanced allocator makes every UAV feasible (judged by the scalar evaluator)."""
     scen = _quick(make_planted.planted(40, 2, seed=2).scenario())
-    plan = balance(scen, workers=1)
+    plan = balance(scen, allocator="balanced", workers=1)
     assert plan.extra["allocator"] == "balanced" and plan.algorithm.startswith("balanced+")
     assert all(_feasible_by_scalar(scen, plan)) and plan.feasible
     assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)
@@ -74,17 +74,26 @@ def test_balanced_finds_an_all_feasible_plan_on_a_planted_instance():
 def test_balanced_is_deterministic_for_a_seed_and_worker_count():
     """The same seed and worker count give identical plan.json figures."""
     scen = _quick(make_planted.planted(30, 3, seed=4).scenario(), pop=100, gens=15)
-    a, b = (plan_to_dict(balance(scen, workers=1, seed=7)) for _ in range(2))
+    a, b = (plan_to_dict(balance(scen, allocator="balanced", workers=1, seed=7)) for _ in range(2))
     for d in (a, b):
         d.pop("runtime_s", None)
     assert a == b
 
 
+def test_balanced_min_fleet_uses_the_balanced_allocator():
+    """--uavs auto (min_fleet) with allocator="balanced" plans every fleet size with it."""
+    from uavplan.allocate import min_fleet
+
+    scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
+    n, plan = min_fleet(scen, allocator="balanced", workers=1)
+    assert plan.algorithm.startswith("balanced+") and plan.extra["fleet_search"]["tried"][-1]["uavs"] == n
+
+
 def test_balanced_replan_covers_every_node_and_keeps_survivor_ids():
     """replan with the balanced allocator gives the lost UAV's nodes to survivors that keep their ids."""
     scen = _quick(make_planted.planted(36, 3, seed=5, spare=4).scenario(), pop=100, gens=15)
-    plan = balance(scen, workers=1)
-    new = replan(plan, scen, [2], workers=1, steps=scen.fleet.steps + 10)
+    plan = balance(scen, allocator="balanced", workers=1)
+    new = replan(plan, scen, [2], allocator="balanced", workers=1, steps=scen.fleet.steps + 10)
     assert [u.id for u in new.uavs] == [1, 3]
     assert sorted(n for u in new.uavs for n in u.nodes) == sorted(scen.node_ids)
     assert new.algorithm.startswith("replan+balanced+")

@@ -4,11 +4,11 @@
 
 * ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
   one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
-* ``allocator="balanced"`` (default): feasibility first (``_Balanced``, docs/MODEL.md §10): equal-count
+* ``allocator="balanced"``: feasibility first (``_Balanced``, docs/MODEL.md §10): equal-count
   angular sectors (and, on small instances, capacity-aware K-means) screened by a cheap planner,
   screened repairs that move sites from late UAVs to their nearest UAVs, the full planner on the
   result, then the paper's transfer rounds with each candidate screened before a full run.
-* ``allocator="improved"``: the improved K-means of docs/MODEL.md §8. From the ordinary
+* ``allocator="improved"`` (default): the improved K-means of docs/MODEL.md §8. From the ordinary
   clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
   ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
   scaled distance of eq. (16a) ``d* = d / ω_n`` (one K-means step from the current centres), and
@@ -527,7 +527,8 @@ SWEEP_ROTATIONS = 4  # equal-count angular sweeps tried, rotations spread over o
 KMEANS_SCREEN_MAX = 5000  # nodes x UAVs up to which capacity-aware K-means is also screened
 REPAIR_ROUNDS = 30  # repair rounds (each may apply one move per late UAV)
 REPAIR_NEIGHBOURS = 3  # receivers tried per late UAV: the nearest by centroid
-BALANCE_CONFIRM = 2  # screened balance moves confirmed with the full planner per round
+BALANCE_CONFIRM = 2  # screened balance moves planned in full together ...
+BALANCE_CHUNKS = 3  # ... and at most this many such batches per round, until one move is kept
 
 
 def _late_key(a: _Alloc) -> tuple[int, float, float, float]:
@@ -575,8 +576,9 @@ class _Balanced:
     3. **Full plan**: every share is planned with the full planner (the scenario's settings);
        if some UAV is still late, the repair runs again with the full planner.
     4. **Balance** (the paper's transfer rounds, docs/MODEL.md §8 step 3): candidate moves
-       between the hardest and the easiest UAVs are screened with the cheap planner and only the
-       best ``BALANCE_CONFIRM`` are planned in full; a move is kept by the paper's rule (no feasible
+       between the hardest and the easiest UAVs are screened with the cheap planner and only those
+       it expects to lower the deviation are planned in full, best first, ``BALANCE_CONFIRM`` at a
+       time (at most ``BALANCE_CHUNKS`` batches a round); a move is kept by the paper's rule (no feasible
        UAV becomes infeasible; the maximum deviation falls, or fewer UAVs are late).
 
     Every figure of the returned plan comes from the full planner; the screening planner only
@@ -588,7 +590,7 @@ class _Balanced:
         self.N, self.X, self.ids = full.N, full.X, full.ids
         self.lo, self.hi = full.lo, full.hi
         self.stats = {"start_candidates": 0, "repair_moves": 0, "repair_rounds": 0, "balance_rounds": 0,
-                      "balance_kept": 0, "screen_runs": 0}
+                      "balance_kept": 0, "reweight_screened": 0, "reweight_kept": 0, "screen_runs": 0}
 
     def _eval(self, search: _Search, labels_list: list[np.ndarray]) -> list[_Alloc]:
         """Plan every allocation's clusters in one batch, then read them from the cache."""
@@ -706,18 +708,20 @@ class _Balanced:
                 dev = math.inf if np.isinf(C).any() else float(C.max() - C.min())
                 ok.append((dev, len(ok), lab))
             ok.sort(key=lambda t: (t[0], t[1]))
-            top = [lab for _, _, lab in ok[:BALANCE_CONFIRM]]
-            if not top:
-                break
+            # Only moves the screen expects to help are worth a full run; the best first, in chunks.
+            promising = [lab for dev, _, lab in ok if dev < alloc.max_deviation or not alloc.feasible.all()]
             kept = None
-            for cand in self._eval(full, top):
-                full.consider(cand)
-                if (alloc.feasible & ~cand.feasible).any():
-                    continue
-                fewer_late = int((~cand.feasible).sum()) < int((~alloc.feasible).sum())
-                if fewer_late or cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
-                    if kept is None or cand.key < kept.key:
-                        kept = cand
+            for k in range(0, min(len(promising), BALANCE_CONFIRM * BALANCE_CHUNKS), BALANCE_CONFIRM):
+                for cand in self._eval(full, promising[k : k + BALANCE_CONFIRM]):
+                    full.consider(cand)
+                    if (alloc.feasible & ~cand.feasible).any():
+                        continue
+                    fewer_late = int((~cand.feasible).sum()) < int((~alloc.feasible).sum())
+                    if fewer_late or cand.max_deviation < alloc.max_deviation - IMPROVE_TOL:
+                        if kept is None or cand.key < kept.key:
+                            kept = cand
+                if kept is not None:
+                    break
             full.history.append(full.best.max_deviation)
             full.tick()
             if kept is None:
@@ -725,6 +729,49 @@ class _Balanced:
             alloc = kept
             self.stats["balance_kept"] += 1
         return alloc
+
+    def reweight(self, alloc: _Alloc) -> _Alloc:
+        """The paper's ε loop (docs/MODEL.md §8 step 2), screened: eq. (16c) weights and eq. (16a)
+        re-clustering from ``alloc``'s centroids, each allocation planned by the screening planner;
+        the ``BALANCE_CONFIRM`` allocations it ranks best (all feasible, then the estimated
+        deviation) are planned in full, and the best of them replaces ``alloc`` if it ranks better."""
+        full, screen, pl = self.full, self.screen, self.full.pl
+        omega = np.full(self.N, pl.omega0)
+        centres = self._centres(alloc.labels)
+        cur = screen.evaluate(alloc.labels)
+        seen: list[_Alloc] = []
+        for _ in range(pl.max_reweight):
+            if cur.max_deviation < pl.epsilon:
+                break
+            new = update_weights(omega, cur.C, pl.p, OMEGA_FLOOR * pl.omega0)
+            if np.array_equal(new, omega):
+                break
+            omega = new
+            screen.iteration += 1
+            self.stats["reweight_screened"] += 1
+            labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
+            centres = _centroids(self.X, labels, self.N)
+            cur = screen.evaluate(labels)
+            seen.append(cur)
+        seen = [a for a in seen if a.feasible.all()]
+        seen.sort(key=lambda a: a.key)
+        top: list[np.ndarray] = []
+        for a in seen:
+            if not any(np.array_equal(a.labels, t) for t in top):
+                top.append(a.labels)
+            if len(top) == BALANCE_CONFIRM:
+                break
+        if not top:
+            return alloc
+        full.iteration += 1
+        best = alloc
+        for cand in self._eval(full, top):
+            full.consider(cand)
+            if cand.key < best.key:
+                best = cand
+        if best is not alloc:
+            self.stats["reweight_kept"] += 1
+        return best
 
     def run(self, rng: np.random.Generator) -> _Alloc:
         full, screen = self.full, self.screen
@@ -739,6 +786,10 @@ class _Balanced:
         full.tick()
         if self.N > 1:
             self.balance(full.best, full.pl.max_iter2)
+            if full.best.feasible.all() and full.best.max_deviation >= full.pl.epsilon:
+                before = full.best
+                if self.reweight(before) is not before:
+                    self.balance(full.best, full.pl.max_iter2)
         self.stats["screen_runs"] = screen.engine.runs
         full.stats.update(self.stats)
         return full.best
@@ -797,7 +848,7 @@ def balance(
     scenario: Scenario,
     *,
     uavs: int | None = None,
-    allocator: str = "balanced",
+    allocator: str = "improved",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -805,8 +856,9 @@ def balance(
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
-    ``allocator``: ``"balanced"`` (default: the feasibility-first allocator, ``_Balanced``),
-    ``"improved"`` (docs/MODEL.md §8, as published) or ``"kmeans"`` (the ordinary baseline). ``seed``
+    ``allocator``: ``"improved"`` (default, docs/MODEL.md §8, as published), ``"balanced"`` (the
+    feasibility-first allocator, ``_Balanced``, docs/MODEL.md §10) or ``"kmeans"`` (the ordinary
+    baseline). ``seed``
     defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
     in-process). ``planner(problem, rng, params)`` plans one cluster (default
     ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
@@ -861,7 +913,7 @@ def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
 def min_fleet(
     scenario: Scenario,
     *,
-    allocator: str = "balanced",
+    allocator: str = "improved",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -904,13 +956,13 @@ def replan(
     progress: Progress | None = None,
     planner: Planner | None = None,
     steps: int | None = None,
-    allocator: str = "balanced",
+    allocator: str = "improved",
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
 
-    ``allocator="balanced"`` (default) follows the assignment below with the balanced
-    allocator's screened repair and balance rounds (``_Balanced``); ``"improved"`` with the
-    paper's transfer rounds and improved loop (the phases below).
+    ``allocator="improved"`` (default) follows the assignment below with the paper's transfer
+    rounds and improved loop (the phases below); ``"balanced"`` with the balanced allocator's
+    screened repair and balance rounds (``_Balanced``, phase "balanced").
 
     ``steps`` (K) replaces the plan's for the new plan (more steps let a UAV revisit its tightest
     nodes); the survivors' routes are then planned again rather than kept.

@@ -41,8 +41,8 @@ def add_arguments(p) -> None:
     p.add_argument("--lost", required=True, help="ids of the lost UAVs, comma-separated (e.g. 2 or 2,3)")
     p.add_argument("-o", "--outdir", required=True, help="folder for the new plan.json and the mission files")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the plan's seed)")
-    p.add_argument("--allocator", choices=("balanced", "improved"), default="balanced",
-                   help="balanced: screened repairs and transfers (default); improved: the paper's transfer rounds and loop")
+    p.add_argument("--allocator", choices=("improved", "balanced"), default="improved",
+                   help="improved: the paper's transfer rounds and loop (default); balanced: screened repairs and transfers")
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)")
