@@ -113,10 +113,11 @@ def part_growth(out: list[str]) -> None:
         r = child("paper-43" if n == 43 else f"planted:{n}:0")
         rows.append(r)
         out.append(f"| {n} | {r['uavs']} | {r['wall_s']:.1f} | {r['runs']} | {r['screen_runs']} | {r['peak_mb']:.0f} | {r['feasible']}/{r['uavs']} |")
-    x = np.log([r["sites"] for r in rows])
-    for key, label in (("wall_s", "wall time"), ("runs", "full planner runs"), ("peak_mb", "peak memory")):
-        y = np.log([max(r[key], 1e-9) for r in rows])
-        out.append(f"\nfitted exponent of {label} vs sites (least squares on log-log, all rows): **{np.polyfit(x, y, 1)[0]:.2f}**")
+    for which, sel in (("all rows", rows), ("planted rows only", [r for r in rows if r["spec"] != "paper-43"])):
+        x = np.log([r["sites"] for r in sel])
+        for key, label in (("wall_s", "wall time"), ("runs", "full planner runs"), ("peak_mb", "peak memory")):
+            y = np.log([max(r[key], 1e-9) for r in sel])
+            out.append(f"\nfitted exponent of {label} vs sites (least squares on log-log, {which}): **{np.polyfit(x, y, 1)[0]:.2f}**")
     out.append("")
 
 
