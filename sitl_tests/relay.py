@@ -91,11 +91,12 @@ class MavlinkTcpRelay:
             self._client = c
             self._from_client(c)
 
-    def _from_client(self, c: socket.socket) -> None:
+    def _pump(self, src: socket.socket, keep, targets) -> None:
+        """Forward whole MAVLink frames read from ``src`` to ``targets()``, those ``keep(msg)`` allows."""
         p = _parser()
         while not self._stop.is_set():
             try:
-                data = c.recv(65536)
+                data = src.recv(65536)
             except socket.timeout:
                 continue
             except OSError:
@@ -103,38 +104,24 @@ class MavlinkTcpRelay:
             if not data:
                 return
             for msg in p.parse_buffer(data) or []:
-                if msg.get_type() == "BAD_DATA":
+                if msg.get_type() == "BAD_DATA" or not keep(msg):
                     continue
-                if (self.on_item is not None and not self.killed and msg.get_type() == "MISSION_ITEM_INT"
-                        and msg.seq == self.on_item[0]):
-                    self.killed = True
-                    self.on_item[1]()
-                    continue
-                if self._drop():
-                    continue
-                for s in self._up:
+                for s in targets():
                     try:
                         s.sendall(msg.get_msgbuf())
                     except OSError:
                         pass
 
+    def _from_client(self, c: socket.socket) -> None:
+        def keep(msg) -> bool:
+            if (self.on_item is not None and not self.killed and msg.get_type() == "MISSION_ITEM_INT"
+                    and msg.seq == self.on_item[0]):
+                self.killed = True
+                self.on_item[1]()
+                return False
+            return not self._drop()
+
+        self._pump(c, keep, lambda: self._up)
+
     def _from_vehicle(self, s: socket.socket) -> None:
-        p = _parser()
-        while not self._stop.is_set():
-            try:
-                data = s.recv(65536)
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-            if not data:
-                return
-            for msg in p.parse_buffer(data) or []:
-                if msg.get_type() == "BAD_DATA" or self._drop():
-                    continue
-                c = self._client
-                if c is not None:
-                    try:
-                        c.sendall(msg.get_msgbuf())
-                    except OSError:
-                        pass
+        self._pump(s, lambda msg: not self._drop(), lambda: [self._client] if self._client is not None else [])
