@@ -23,16 +23,17 @@ from __future__ import annotations
 
 from importlib import import_module
 
+# Explicit re-exports (``X as X``): IDEs, mypy and ruff follow them.
 from uavplan.errors import (
-    InfeasibleError,
-    LinkError,
-    MissionError,
-    PlanError,
-    RouteError,
-    ScenarioError,
-    UavplanError,
-    UploadError,
-    VerifyError,
+    InfeasibleError as InfeasibleError,
+    LinkError as LinkError,
+    MissionError as MissionError,
+    PlanError as PlanError,
+    RouteError as RouteError,
+    ScenarioError as ScenarioError,
+    UavplanError as UavplanError,
+    UploadError as UploadError,
+    VerifyError as VerifyError,
 )
 
 # The one place the version is written: pyproject.toml reads it ([tool.setuptools.dynamic]).

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 from uavplan.errors import PlanError, ScenarioError, UavplanError
 from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.fileio import atomic_write_text
-from uavplan.jsoncheck import Schema, is_int, is_num
+from uavplan.jsoncheck import Schema, is_num
 
 PLAN_FORMAT = "uavplan-plan"
 PLAN_VERSION = 1
