@@ -102,6 +102,29 @@ class Telemetry:
                 continue
             self.on(msg)
 
+    def arm(self, prepare, seconds: float, who: str) -> None:
+        """Arm, retrying (after ``prepare()``, e.g. a mode change) until the pre-arm checks pass."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            prepare()
+            if command(self.g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED:
+                return
+            self.pump(1.0)
+        raise AssertionError(f"{who} would not arm: " + " | ".join(self.statustext[-5:]))
+
+    def follow(self, wall_limit_s: float, stall_s: float | None = None) -> None:
+        """Read telemetry until the vehicle disarms after flying (the final LAND), no item is
+        reached for ``stall_s`` simulated seconds, or ``wall_limit_s`` of wall time pass."""
+        end = time.monotonic() + wall_limit_s
+        seen_air = False
+        while time.monotonic() < end:
+            self.pump(1.0)
+            seen_air = seen_air or len(self.reached) > 1
+            if seen_air and not self.armed:
+                return
+            if stall_s is not None and self.reached and self.boot_ms / 1000.0 - self.reached[-1][1] > stall_s:
+                return
+
     def on(self, msg) -> None:
         t = msg.get_type()
         tb = getattr(msg, "time_boot_ms", None)

@@ -181,24 +181,11 @@ def _fly_ardupilot(v, wall_limit_s: float) -> Telemetry:
     with harness.Gcs(v.url, v.sysid) as g:
         tel = Telemetry(g)
         tel.request_streams(10)
-        end = time.monotonic() + 60
-        armed = False
-        while time.monotonic() < end and not armed:  # pre-arm checks pass once GPS and EKF are ready
-            g.c.set_mode("GUIDED")
-            armed = command(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
-            if not armed:
-                tel.pump(1.0)
-        assert armed, "ArduCopter would not arm: " + " | ".join(tel.statustext[-5:])
+        tel.arm(lambda: g.c.set_mode("GUIDED"), 60, "ArduCopter")
         g.c.set_mode("AUTO")
         tel.pump(0.5)
         assert command(g, m.MAV_CMD_MISSION_START, 0, 0) == m.MAV_RESULT_ACCEPTED
-        end = time.monotonic() + wall_limit_s
-        seen_air = False
-        while time.monotonic() < end:
-            tel.pump(1.0)
-            seen_air = seen_air or len(tel.reached) > 1
-            if seen_air and not tel.armed:
-                break  # the final LAND disarms (no MISSION_ITEM_REACHED for it)
+        tel.follow(wall_limit_s)  # the final LAND disarms (no MISSION_ITEM_REACHED for it)
         return tel
 
 

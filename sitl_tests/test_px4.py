@@ -7,7 +7,6 @@ one xdist group and the harness holds a machine-wide lock while a PX4 runs.
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -70,28 +69,14 @@ def test_tampered_item_is_reported_by_verify_only(px4, demo_exports):
 
 
 def _fly_px4(v, wall_limit_s: float, stall_s: float = 150.0) -> Telemetry:
-    """Mission mode, arm (PX4 then takes off and flies the mission); collect telemetry until it ends."""
+    """Mission mode, arm (PX4 then takes off and flies the mission); collect telemetry until it
+    ends ("Mission finished, landed" disarms) or no item comes for longer than any leg takes."""
     with harness.Gcs(v.url, v.sysid) as g:
         tel = Telemetry(g)
         tel.request_streams(10)
-        end = time.monotonic() + 90
-        armed = False
-        while time.monotonic() < end and not armed:  # pre-flight checks pass once the estimator is ready
-            # MAV_CMD_DO_SET_MODE: custom mode, main mode AUTO (4), sub mode MISSION (4).
-            command(g, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
-            armed = command(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
-            if not armed:
-                tel.pump(1.0)
-        assert armed, "PX4 would not arm: " + " | ".join(tel.statustext[-5:])
-        end = time.monotonic() + wall_limit_s
-        seen_air = False
-        while time.monotonic() < end:
-            tel.pump(1.0)
-            seen_air = seen_air or len(tel.reached) > 1
-            if seen_air and not tel.armed:
-                break  # "Mission finished, landed": PX4 disarms at the final LAND
-            if tel.reached and tel.boot_ms / 1000.0 - tel.reached[-1][1] > stall_s:
-                break  # no item for longer than any leg, landing or delay of the mission takes
+        # MAV_CMD_DO_SET_MODE: custom mode, main mode AUTO (4), sub mode MISSION (4).
+        tel.arm(lambda: command(g, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4), 90, "PX4")
+        tel.follow(wall_limit_s, stall_s)
         return tel
 
 
