@@ -84,11 +84,15 @@ def peak_memory_mb(fn, problem) -> float:
 
 
 def table_iv(scen, seeds) -> list[str]:
-    out = ["## Table IV: K = 17, one UAV over the 15 nodes", "",
-           f"ACIGA, pop 1000, 100 generations; the best of seeds {seeds[0]}..{seeds[-1]} "
-           "(the objective's spread over all seeds in the last column).", "",
-           "| objective | operators | S (s) ours | S paper | mean V ours | mean V paper | var V ours | var V paper | objective min..max over seeds |",
-           "|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        "## Table IV: K = 17, one UAV over the 15 nodes",
+        "",
+        f"ACIGA, pop 1000, 100 generations; the best of seeds {seeds[0]}..{seeds[-1]} "
+        "(the objective's spread over all seeds in the last column).",
+        "",
+        "| objective | operators | S (s) ours | S paper | mean V ours | mean V paper | var V ours | var V paper | objective min..max over seeds |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     routes = []
     for obj, ops in (("flight-time", "paper"), ("flight-time", "default"), ("full", "paper"), ("full", "default")):
         prob = RouteProblem.from_scenario(scen, steps=17, objective=obj)
@@ -131,12 +135,16 @@ def interleaved(planners, prob, seeds) -> dict:
 
 def table_v(scen, seeds) -> list[str]:
     prob = RouteProblem.from_scenario(scen, steps=22, objective="full")
-    out = [f"## Table V: K = 22, objective J, {len(seeds)} seeds each", "",
-           "pop 1000 / 100 generations for ACIGA and GA; 100 ants x 100 iterations for OACO. Wall and CPU "
-           "seconds are medians per solve (CPU time is less disturbed by the other jobs on the machine); "
-           "peak MB is tracemalloc's peak over one separate solve.", "",
-           "| planner | max J | min J | mean J | max/min | median wall s | median CPU s | peak MB | feasible | paper max / min / s |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = [
+        f"## Table V: K = 22, objective J, {len(seeds)} seeds each",
+        "",
+        "pop 1000 / 100 generations for ACIGA and GA; 100 ants x 100 iterations for OACO. Wall and CPU "
+        "seconds are medians per solve (CPU time is less disturbed by the other jobs on the machine); "
+        "peak MB is tracemalloc's peak over one separate solve.",
+        "",
+        "| planner | max J | min J | mean J | max/min | median wall s | median CPU s | peak MB | feasible | paper max / min / s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     # Seeds outer, planners inner: every planner sees the same machine load (the 2 cores are shared).
     load0 = load()
     runs = interleaved([(label, fn) for label, _, fn in solvers()], prob, seeds)
@@ -167,18 +175,25 @@ def table_v(scen, seeds) -> list[str]:
 def table_k30(scen, seeds) -> list[str]:
     """Beyond the paper: the same 15 nodes with K = 30 (13 extra visits), the allocator's K."""
     prob = RouteProblem.from_scenario(scen, steps=30, objective="full")
-    out = [f"## Beyond the paper: K = 30 on the same 15 nodes, {len(seeds)} seeds", "",
-           "Thirteen extra visits must be placed almost for free; an infeasible path's J is dominated by "
-           "gamma2 W (gamma2 = 1000).", "",
-           "| planner | max J | min J | median J | feasible | median wall s | median CPU s |",
-           "|---|---|---|---|---|---|---|"]
-    planners = (("ACIGA paper operators", lambda p, r: aciga.solve(p, r, operators="paper")),
-                ("ACIGA default operators", lambda p, r: aciga.solve(p, r, operators="default")))
+    out = [
+        f"## Beyond the paper: K = 30 on the same 15 nodes, {len(seeds)} seeds",
+        "",
+        "Thirteen extra visits must be placed almost for free; an infeasible path's J is dominated by gamma2 W (gamma2 = 1000).",
+        "",
+        "| planner | max J | min J | median J | feasible | median wall s | median CPU s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    planners = (
+        ("ACIGA paper operators", lambda p, r: aciga.solve(p, r, operators="paper")),
+        ("ACIGA default operators", lambda p, r: aciga.solve(p, r, operators="default")),
+    )
     runs = interleaved(planners, prob, seeds)
     for label, _ in planners:
         js, ts, cs, feas = runs[label]
-        out.append(f"| {label} | {max(js):.5g} | {min(js):.5g} | {statistics.median(js):.5g} | {feas}/{len(seeds)} | "
-                   f"{statistics.median(ts):.3f} | {statistics.median(cs):.3f} |")
+        out.append(
+            f"| {label} | {max(js):.5g} | {min(js):.5g} | {statistics.median(js):.5g} | {feas}/{len(seeds)} | "
+            f"{statistics.median(ts):.3f} | {statistics.median(cs):.3f} |"
+        )
     return out
 
 
@@ -195,7 +210,12 @@ def random_tiny(seed: int) -> RouteProblem:
     lo = 2 * d0 / speed + swap
     periods = np.maximum(lo * 1.05, r.uniform(0.7, 2.0, size=m) * loop)
     return RouteProblem(
-        node_ids=tuple(range(1, m + 1)), pos_xy=pos, period_s=periods, steps=K, speed_mps=speed, swap_s=swap,
+        node_ids=tuple(range(1, m + 1)),
+        pos_xy=pos,
+        period_s=periods,
+        steps=K,
+        speed_mps=speed,
+        swap_s=swap,
         timing=PaperTiming().bind(pos, speed),
     )
 
@@ -219,12 +239,16 @@ def optimality(n: int) -> list[str]:
         rows.append((prob.m, prob.steps, opt, got, gap, ex.eval.feasible))
     worst = max(gaps)
     feas = sum(r[5] for r in rows)
-    out = [f"## Optimality on {n} random tiny instances (4-7 nodes, K <= 10)", "",
-           "ACIGA default operators, pop 1000, 100 generations, against the exhaustive solver.", "",
-           "| instances | reached the optimum | worst gap | mean gap | optimum feasible | median s exact | median s ACIGA |",
-           "|---|---|---|---|---|---|---|",
-           f"| {n} | {hits}/{n} ({100 * hits / n:.0f} %) | {100 * worst:.3f} % | {100 * statistics.fmean(gaps):.4f} % | "
-           f"{feas}/{n} | {statistics.median(t_exact):.3f} | {statistics.median(t_aciga):.3f} |"]
+    out = [
+        f"## Optimality on {n} random tiny instances (4-7 nodes, K <= 10)",
+        "",
+        "ACIGA default operators, pop 1000, 100 generations, against the exhaustive solver.",
+        "",
+        "| instances | reached the optimum | worst gap | mean gap | optimum feasible | median s exact | median s ACIGA |",
+        "|---|---|---|---|---|---|---|",
+        f"| {n} | {hits}/{n} ({100 * hits / n:.0f} %) | {100 * worst:.3f} % | {100 * statistics.fmean(gaps):.4f} % | "
+        f"{feas}/{n} | {statistics.median(t_exact):.3f} | {statistics.median(t_aciga):.3f} |",
+    ]
     misses = [r for r in rows if r[4] > 1e-9]
     if misses:
         out += ["", "Misses (m, K, optimum, ACIGA, gap):", ""]
@@ -242,11 +266,15 @@ def main(argv=None) -> int:
     seeds = list(range(n_seeds))
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
     t0, load0 = time.perf_counter(), load()
-    lines = ["# ACIGA benchmark (SPEC §9)", "",
-             f"`benchmarks/bench_aciga.py{' --quick' if args.quick else ''}` on missions/paper-15.toml "
-             f"(15 nodes, Table III periods, shortest loop about 1046 s). Python {platform.python_version()}, "
-             f"numpy {np.__version__}, {os.cpu_count()} cores shared with other jobs; "
-             f"1-minute load average at start {load0:.2f}.", ""]
+    lines = [
+        "# ACIGA benchmark (SPEC §9)",
+        "",
+        f"`benchmarks/bench_aciga.py{' --quick' if args.quick else ''}` on missions/paper-15.toml "
+        f"(15 nodes, Table III periods, shortest loop about 1046 s). Python {platform.python_version()}, "
+        f"numpy {np.__version__}, {os.cpu_count()} cores shared with other jobs; "
+        f"1-minute load average at start {load0:.2f}.",
+        "",
+    ]
     if args.only in (None, "iv"):
         lines += table_iv(scen, seeds) + [""]
         print("\n".join(lines), flush=True)
@@ -259,8 +287,10 @@ def main(argv=None) -> int:
         lines += table_k30(scen, seeds) + [""]
     if args.only in (None, "opt"):
         lines += optimality(n_tiny) + [""]
-    lines += [f"Total benchmark time {time.perf_counter() - t0:.0f} s; load average at end {load():.2f}; "
-              f"peak resident memory of the whole benchmark process {peak_rss_mb():.0f} MB."]
+    lines += [
+        f"Total benchmark time {time.perf_counter() - t0:.0f} s; load average at end {load():.2f}; "
+        f"peak resident memory of the whole benchmark process {peak_rss_mb():.0f} MB."
+    ]
     print("\n".join(lines[lines_printed:]))
     out = args.out or (None if args.quick or args.only else str(HERE / "RESULTS-aciga.md"))
     if out:

@@ -94,7 +94,9 @@ def maxrss_mb() -> tuple[float, float]:
 
 
 def table_vi(seeds, fleets, pop, gens, workers, out):
-    out.append("| instance | UAVs | ordinary dev | improved dev | ratio | ordinary C_max | improved C_max | feasible UAVs ord / imp | wall s ord / imp | planner runs imp |")
+    out.append(
+        "| instance | UAVs | ordinary dev | improved dev | ratio | ordinary C_max | improved C_max | feasible UAVs ord / imp | wall s ord / imp | planner runs imp |"
+    )
     out.append("|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for seed in seeds:
@@ -116,7 +118,9 @@ def table_vi(seeds, fleets, pop, gens, workers, out):
 
 def summary(rows, out):
     out.append("")
-    out.append("| UAVs | paper ordinary -> improved | ours: mean ordinary -> mean improved | worst ratio | worst improved dev | all UAVs feasible (improved) |")
+    out.append(
+        "| UAVs | paper ordinary -> improved | ours: mean ordinary -> mean improved | worst ratio | worst improved dev | all UAVs feasible (improved) |"
+    )
     out.append("|---|---|---|---|---|---|")
     for N in sorted({r[1] for r in rows}):
         rs = [r for r in rows if r[1] == N]
@@ -126,7 +130,9 @@ def summary(rows, out):
         worst_ratio = max(r[6] for r in rs)
         worst = max(r[3].max_deviation for r in rs)
         feas = sum(r[3].feasible for r in rs)
-        out.append(f"| {N} | {po} -> {pi} | {mo:.4f} -> {mi:.4f} | {worst_ratio:.3f} | {worst:.4f} | {feas}/{len(rs)} instances |")
+        out.append(
+            f"| {N} | {po} -> {pi} | {mo:.4f} -> {mi:.4f} | {worst_ratio:.3f} | {worst:.4f} | {feas}/{len(rs)} instances |"
+        )
 
 
 def large(pop, gens, workers, out):

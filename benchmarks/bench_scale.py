@@ -74,9 +74,17 @@ def one(spec: str, allocator: str, uavs: int | None) -> dict:
         ok += bool(evaluate_path(pr, pr.path_from_route(u.route)).feasible)
     fin = lambda v: v if math.isfinite(v) else None  # noqa: E731
     return {
-        "spec": spec, "allocator": allocator, "sites": len(scen.nodes), "uavs": len(plan.uavs), "steps": plan.steps,
-        "feasible": ok, "wall_s": wall, "dev": fin(plan.max_deviation), "cmax": fin(plan.max_difficulty),
-        "runs": plan.extra.get("planner_runs", 0), "screen_runs": plan.extra.get("screen_runs", 0),
+        "spec": spec,
+        "allocator": allocator,
+        "sites": len(scen.nodes),
+        "uavs": len(plan.uavs),
+        "steps": plan.steps,
+        "feasible": ok,
+        "wall_s": wall,
+        "dev": fin(plan.max_deviation),
+        "cmax": fin(plan.max_difficulty),
+        "runs": plan.extra.get("planner_runs", 0),
+        "screen_runs": plan.extra.get("screen_runs", 0),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -94,46 +102,69 @@ def f(v, nd=3):
 
 
 def part_planted(out: list[str], seeds_cap: int) -> None:
-    out += ["## Planted instances (balanced allocator, 1 worker)", "",
-            "| sites | UAVs | K | seed | UAVs feasible (scalar) | wall s | full / screening planner runs | dev | peak MB |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    out += [
+        "## Planted instances (balanced allocator, 1 worker)",
+        "",
+        "| sites | UAVs | K | seed | UAVs feasible (scalar) | wall s | full / screening planner runs | dev | peak MB |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for sites, seeds in PLANTED:
         for seed in seeds[:seeds_cap]:
             r = child(f"planted:{sites}:{seed}")
-            out.append(f"| {sites} | {r['uavs']} | {r['steps']} | {seed} | {r['feasible']}/{r['uavs']} | {r['wall_s']:.1f} | "
-                       f"{r['runs']} / {r['screen_runs']} | {f(r['dev'])} | {r['peak_mb']:.0f} |")
+            out.append(
+                f"| {sites} | {r['uavs']} | {r['steps']} | {seed} | {r['feasible']}/{r['uavs']} | {r['wall_s']:.1f} | "
+                f"{r['runs']} / {r['screen_runs']} | {f(r['dev'])} | {r['peak_mb']:.0f} |"
+            )
     out.append("")
 
 
 def part_growth(out: list[str]) -> None:
-    out += ["## Cost growth (balanced allocator, 1 worker; 43 = missions/paper-43.toml, the rest planted seed 0)", "",
-            "| sites | UAVs | wall s | full planner runs | screening runs | peak MB | UAVs feasible |", "|---|---|---|---|---|---|---|"]
+    out += [
+        "## Cost growth (balanced allocator, 1 worker; 43 = missions/paper-43.toml, the rest planted seed 0)",
+        "",
+        "| sites | UAVs | wall s | full planner runs | screening runs | peak MB | UAVs feasible |",
+        "|---|---|---|---|---|---|---|",
+    ]
     rows = []
     for n in GROWTH:
         r = child("paper-43" if n == 43 else f"planted:{n}:0")
         rows.append(r)
-        out.append(f"| {n} | {r['uavs']} | {r['wall_s']:.1f} | {r['runs']} | {r['screen_runs']} | {r['peak_mb']:.0f} | {r['feasible']}/{r['uavs']} |")
+        out.append(
+            f"| {n} | {r['uavs']} | {r['wall_s']:.1f} | {r['runs']} | {r['screen_runs']} | {r['peak_mb']:.0f} | {r['feasible']}/{r['uavs']} |"
+        )
     for which, sel in (("all rows", rows), ("planted rows only", [r for r in rows if r["spec"] != "paper-43"])):
         x = np.log([r["sites"] for r in sel])
         for key, label in (("wall_s", "wall time"), ("runs", "full planner runs"), ("peak_mb", "peak memory")):
             y = np.log([max(r[key], 1e-9) for r in sel])
-            out.append(f"\nfitted exponent of {label} vs sites (least squares on log-log, {which}): **{np.polyfit(x, y, 1)[0]:.2f}**")
+            out.append(
+                f"\nfitted exponent of {label} vs sites (least squares on log-log, {which}): **{np.polyfit(x, y, 1)[0]:.2f}**"
+            )
     out.append("")
 
 
 def part_table6(out: list[str]) -> None:
-    out += ["## Table VI instances: balanced (1 worker)", "",
-            "| instance | UAVs | balanced dev | balanced C_max | feasible | wall s | full / screening runs |", "|---|---|---|---|---|---|---|"]
+    out += [
+        "## Table VI instances: balanced (1 worker)",
+        "",
+        "| instance | UAVs | balanced dev | balanced C_max | feasible | wall s | full / screening runs |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for spec in ("paper-43", "recipe:1", "recipe:2", "recipe:3", "recipe:4"):
         for N in (3, 6, 10):
             r = child(spec, "balanced", N)
-            out.append(f"| {spec} | {N} | {f(r['dev'], 4)} | {f(r['cmax'])} | {r['feasible']}/{N} | {r['wall_s']:.1f} | {r['runs']} / {r['screen_runs']} |")
+            out.append(
+                f"| {spec} | {N} | {f(r['dev'], 4)} | {f(r['cmax'])} | {r['feasible']}/{N} | {r['wall_s']:.1f} | {r['runs']} / {r['screen_runs']} |"
+            )
     out.append("")
 
 
 def part_compare(out: list[str]) -> None:
-    out += ["## Planted instances: balanced against the paper's allocators (1 worker)", "",
-            "| instance | allocator | UAVs feasible (scalar) | dev | wall s | full planner runs |", "|---|---|---|---|---|---|"]
+    out += [
+        "## Planted instances: balanced against the paper's allocators (1 worker)",
+        "",
+        "| instance | allocator | UAVs feasible (scalar) | dev | wall s | full planner runs |",
+        "|---|---|---|---|---|---|",
+    ]
     for spec in ("planted:40:0", "planted:40:1", "planted:40:0:copter", "planted:200:0", "planted:200:1"):
         for alloc in ("balanced", "improved", "kmeans"):
             r = child(spec, alloc)
@@ -150,11 +181,30 @@ def part_targets(out: list[str]) -> None:
         for _ in range(3):
             with tempfile.TemporaryDirectory() as d:
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "uavplan", "plan", str(ROOT / "missions" / "paper-43.toml"), "-o", d,
-                                "--workers", "1", "--allocator", alloc, "-q"], check=False, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "uavplan",
+                        "plan",
+                        str(ROOT / "missions" / "paper-43.toml"),
+                        "-o",
+                        d,
+                        "--workers",
+                        "1",
+                        "--allocator",
+                        alloc,
+                        "-q",
+                    ],
+                    check=False,
+                    env={**os.environ, "PYTHONPATH": str(ROOT)},
+                )
                 walls.append(time.perf_counter() - t0)
-        out += [f"`uavplan plan missions/paper-43.toml -o DIR --workers 1 --allocator {alloc}` (export included), 3 runs: "
-                f"{', '.join(f'{w:.1f}' for w in walls)} s wall (median {statistics.median(walls):.1f} s)", ""]
+        out += [
+            f"`uavplan plan missions/paper-43.toml -o DIR --workers 1 --allocator {alloc}` (export included), 3 runs: "
+            f"{', '.join(f'{w:.1f}' for w in walls)} s wall (median {statistics.median(walls):.1f} s)",
+            "",
+        ]
     from uavplan import aciga
     from uavplan.evaluate import RouteProblem
     from uavplan.scenario import load_scenario
@@ -168,8 +218,11 @@ def part_targets(out: list[str]) -> None:
         cs.append(time.process_time() - c0)
         J.append(sol.eval.objective)
         feas += bool(sol.eval.feasible)
-    out += [f"ACIGA paper-15 K = 22, pop 1000, 100 generations, default operators, 20 seeds: median {statistics.median(ts):.3f} s wall "
-            f"({statistics.median(cs):.3f} s CPU), max/min J {max(J) / min(J):.5f} (min J {min(J):.5f}), feasible {feas}/20", ""]
+    out += [
+        f"ACIGA paper-15 K = 22, pop 1000, 100 generations, default operators, 20 seeds: median {statistics.median(ts):.3f} s wall "
+        f"({statistics.median(cs):.3f} s CPU), max/min J {max(J) / min(J):.5f} (min J {min(J):.5f}), feasible {feas}/20",
+        "",
+    ]
 
 
 def main() -> int:
@@ -183,13 +236,21 @@ def main() -> int:
     if args.one:
         print(json.dumps(one(args.one, args.allocator, args.uavs)))
         return 0
-    out = [f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}; "
-           f"one worker; load average at start {os.getloadavg()[0]:.2f}", ""]
+    out = [
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}; "
+        f"one worker; load average at start {os.getloadavg()[0]:.2f}",
+        "",
+    ]
     t0 = time.perf_counter()
     parts = ("targets", "planted", "growth", "compare", "table6") if args.part == "all" else (args.part,)
     for p in parts:
-        {"planted": lambda: part_planted(out, args.seeds), "growth": lambda: part_growth(out), "table6": lambda: part_table6(out),
-         "compare": lambda: part_compare(out), "targets": lambda: part_targets(out)}[p]()
+        {
+            "planted": lambda: part_planted(out, args.seeds),
+            "growth": lambda: part_growth(out),
+            "table6": lambda: part_table6(out),
+            "compare": lambda: part_compare(out),
+            "targets": lambda: part_targets(out),
+        }[p]()
     out.append(f"total {time.perf_counter() - t0:.0f} s; load average at end {os.getloadavg()[0]:.2f}")
     print("\n".join(out))
     return 0

@@ -27,9 +27,21 @@ def file_items(path: Path, firmware: str) -> list[MissionItem]:
     out = []
     for i in range(wp.count()):
         w = wp.wp(i)
-        out.append(MissionItem(seq=i, command=w.command, frame=w.frame, param1=w.param1, param2=w.param2,
-                               param3=w.param3, param4=w.param4, x_lat=w.x, y_lon=w.y, z_m=w.z,
-                               autocontinue=w.autocontinue))
+        out.append(
+            MissionItem(
+                seq=i,
+                command=w.command,
+                frame=w.frame,
+                param1=w.param1,
+                param2=w.param2,
+                param3=w.param3,
+                param4=w.param4,
+                x_lat=w.x,
+                y_lon=w.y,
+                z_m=w.z,
+                autocontinue=w.autocontinue,
+            )
+        )
     if firmware == "px4":
         out = [MissionItem(**{**it.__dict__, "seq": it.seq - 1}) for it in out[1:]]
     return out
@@ -85,8 +97,7 @@ class Telemetry:
     def request_streams(self, hz: int = 10) -> None:
         c = self.g.c
         c.mav.request_data_stream_send(*self.g.target, m.MAV_DATA_STREAM_ALL, hz, 1)
-        for msg_id in (m.MAVLINK_MSG_ID_SYSTEM_TIME, m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-                       m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+        for msg_id in (m.MAVLINK_MSG_ID_SYSTEM_TIME, m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
             c.mav.command_long_send(*self.g.target, m.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz, 0, 0, 0, 0, 0)
 
     def pump(self, seconds: float) -> None:

@@ -31,8 +31,9 @@ STYLES = [
 def uavplan(*args: str, check: bool = False, timeout: float = 300.0) -> subprocess.CompletedProcess:
     """Run the uavplan command line as a user would (a separate process)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.run([sys.executable, "-m", "uavplan", *args], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=timeout)
+    p = subprocess.run(
+        [sys.executable, "-m", "uavplan", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
     if check and p.returncode != 0:
         raise AssertionError(f"uavplan {' '.join(args)} exited {p.returncode}\n{p.stdout}\n{p.stderr}")
     return p
@@ -43,8 +44,22 @@ def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
     dirs = {}
     for name, swap, cycles, ret in STYLES:
         d = out / f"{firmware}-{name}"
-        uavplan("export", str(plan_json), "--firmware", firmware, "--swap", swap, "--cycles", str(cycles),
-                "--return", ret, "-o", str(d), "-q", check=True)
+        uavplan(
+            "export",
+            str(plan_json),
+            "--firmware",
+            firmware,
+            "--swap",
+            swap,
+            "--cycles",
+            str(cycles),
+            "--return",
+            ret,
+            "-o",
+            str(d),
+            "-q",
+            check=True,
+        )
         dirs[name] = d
     return dirs
 

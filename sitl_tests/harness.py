@@ -195,28 +195,48 @@ def start_ardupilot(
     own = workdir is None
     wd = Path(tempfile.mkdtemp(prefix=f"uavplan-ap{sysid}-")) if workdir is None else Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
-    inst = _pick_instance(0 if instance is None else instance) if instance is None or not all(
-        _tcp_free(5760 + 10 * instance + k) for k in range(4)) else instance
+    inst = (
+        _pick_instance(0 if instance is None else instance)
+        if instance is None or not all(_tcp_free(5760 + 10 * instance + k) for k in range(4))
+        else instance
+    )
     defaults_arg = str(defaults.resolve())
     if params:
         extra = wd / "extra.parm"
         extra.write_text("".join(f"{k} {v:g}\n" for k, v in params.items()))
         defaults_arg += f",{extra}"
     cmd = [
-        str(binary.resolve()), "-S", "--model", "quad", "--speedup", str(speedup),
-        "--defaults", defaults_arg, f"--home={home[0]},{home[1]},{home[2]},0",
-        f"-I{inst}", "--sysid", str(sysid),
+        str(binary.resolve()),
+        "-S",
+        "--model",
+        "quad",
+        "--speedup",
+        str(speedup),
+        "--defaults",
+        defaults_arg,
+        f"--home={home[0]},{home[1]},{home[2]},0",
+        f"-I{inst}",
+        "--sysid",
+        str(sysid),
     ]
     if wipe:
         cmd.insert(2, "-w")
     log = open(wd / "console.log", "a")
     log.write(f"$ {' '.join(cmd)}\n")
     log.flush()
-    proc = subprocess.Popen(cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
     base = 5760 + 10 * inst
-    v = SitlVehicle("ardupilot", sysid, f"tcp:127.0.0.1:{base}", wd, proc, inst,
-                    (f"tcp:127.0.0.1:{base + 2}", f"tcp:127.0.0.1:{base + 3}"), _log=log, _own_dir=own)
+    v = SitlVehicle(
+        "ardupilot",
+        sysid,
+        f"tcp:127.0.0.1:{base}",
+        wd,
+        proc,
+        inst,
+        (f"tcp:127.0.0.1:{base + 2}", f"tcp:127.0.0.1:{base + 3}"),
+        _log=log,
+        _own_dir=own,
+    )
     try:
         # SERIAL0 waits for a client before the vehicle boots: this first connection starts it.
         deadline = time.monotonic() + timeout_s
@@ -224,7 +244,9 @@ def start_ardupilot(
             if not v.alive():
                 raise RuntimeError("ArduCopter SITL exited at start\n" + v.console_tail())
             if time.monotonic() > deadline:
-                raise RuntimeError(f"ArduCopter SITL did not accept a connection on {v.url} in {timeout_s:.0f} s\n" + v.console_tail())
+                raise RuntimeError(
+                    f"ArduCopter SITL did not accept a connection on {v.url} in {timeout_s:.0f} s\n" + v.console_tail()
+                )
             try:
                 c = mavutil.mavlink_connection(v.url, source_system=254, autoreconnect=False)
                 break
@@ -266,8 +288,14 @@ def _px4_bin(folder: Path, wd: Path) -> Path:
     return dst
 
 
-def start_px4(*, workdir: Path | None = None, speedup: int = PX4_SPEEDUP, home: tuple[float, float, float] = HOME,
-              timeout_s: float = 90.0, lock_timeout_s: float = 900.0) -> SitlVehicle:
+def start_px4(
+    *,
+    workdir: Path | None = None,
+    speedup: int = PX4_SPEEDUP,
+    home: tuple[float, float, float] = HOME,
+    timeout_s: float = 90.0,
+    lock_timeout_s: float = 900.0,
+) -> SitlVehicle:
     """Start PX4 SITL (SIH quadrotor) and wait for its heartbeat on ``udpin:127.0.0.1:14550``.
 
     PX4's ports are fixed, so only one instance runs on a machine: a file lock serialises the
@@ -299,17 +327,24 @@ def start_px4(*, workdir: Path | None = None, speedup: int = PX4_SPEEDUP, home: 
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
         raise RuntimeError(f"UDP port {PX4_GCS_PORT} or 18570 is in use: another PX4 SITL or ground station is running")
-    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIMULATOR="sihsim",
-               PX4_SIM_SPEED_FACTOR=str(speedup), PX4_HOME_LAT=str(home[0]), PX4_HOME_LON=str(home[1]),
-               PX4_HOME_ALT=str(home[2]))
+    env = dict(
+        os.environ,
+        PX4_SIM_MODEL="sihsim_quadx",
+        PX4_SIMULATOR="sihsim",
+        PX4_SIM_SPEED_FACTOR=str(speedup),
+        PX4_HOME_LAT=str(home[0]),
+        PX4_HOME_LON=str(home[1]),
+        PX4_HOME_ALT=str(home[2]),
+    )
     bindir = _px4_bin(folder, wd)
     env["PATH"] = f"{bindir}{os.pathsep}{env.get('PATH', '')}"
     cmd = [str(bindir / "px4"), "-d", "-w", str(wd), str(folder / "etc")]
     log = open(wd / "console.log", "a")
     log.write(f"$ {' '.join(cmd)}\n")
     log.flush()
-    proc = subprocess.Popen(cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            env=env, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True
+    )
     v = SitlVehicle("px4", 1, f"udpin:127.0.0.1:{PX4_GCS_PORT}", wd, proc, 0, _log=log, _lock=lock, _own_dir=own)
     try:
         c = mavutil.mavlink_connection(v.url, source_system=254)
@@ -406,9 +441,21 @@ class Gcs:
                 return msg.type
             d = items[msg.seq]
             self.c.mav.mission_item_int_send(
-                *self.target, msg.seq, d["frame"], d["command"], 0, d["autocontinue"],
-                d["param1"], d["param2"], d["param3"], d["param4"], d["x"], d["y"], d["z"],
-                m.MAV_MISSION_TYPE_MISSION)
+                *self.target,
+                msg.seq,
+                d["frame"],
+                d["command"],
+                0,
+                d["autocontinue"],
+                d["param1"],
+                d["param2"],
+                d["param3"],
+                d["param4"],
+                d["x"],
+                d["y"],
+                d["z"],
+                m.MAV_MISSION_TYPE_MISSION,
+            )
         raise RuntimeError(f"{self.url}: upload did not end")
 
     def write_item(self, seq: int, **changes) -> int:
@@ -420,8 +467,21 @@ class Gcs:
         if req is None:
             raise RuntimeError(f"{self.url}: no request after MISSION_WRITE_PARTIAL_LIST")
         self.c.mav.mission_item_int_send(
-            *self.target, seq, d["frame"], d["command"], 0, d["autocontinue"],
-            d["param1"], d["param2"], d["param3"], d["param4"], d["x"], d["y"], d["z"], m.MAV_MISSION_TYPE_MISSION)
+            *self.target,
+            seq,
+            d["frame"],
+            d["command"],
+            0,
+            d["autocontinue"],
+            d["param1"],
+            d["param2"],
+            d["param3"],
+            d["param4"],
+            d["x"],
+            d["y"],
+            d["z"],
+            m.MAV_MISSION_TYPE_MISSION,
+        )
         ack = self._recv("MISSION_ACK", 3.0)
         return -1 if ack is None else ack.type
 

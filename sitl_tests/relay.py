@@ -114,8 +114,12 @@ class MavlinkTcpRelay:
 
     def _from_client(self, c: socket.socket) -> None:
         def keep(msg) -> bool:
-            if (self.on_item is not None and not self.killed and msg.get_type() == "MISSION_ITEM_INT"
-                    and msg.seq == self.on_item[0]):
+            if (
+                self.on_item is not None
+                and not self.killed
+                and msg.get_type() == "MISSION_ITEM_INT"
+                and msg.seq == self.on_item[0]
+            ):
                 self.killed = True
                 self.on_item[1]()
                 return False

@@ -45,8 +45,9 @@ def test_tampered_item_is_reported_by_verify_only(ardupilot, demo_exports):
     """After a verified upload, one item changed behind uavplan's back: --verify-only names it and exits 1."""
     v = ardupilot(sysid=1)
     d = demo_exports["continuous-land"]
-    assert uavplan("upload", str(d), "--connect", v.url, "--firmware", "ardupilot", "--uav", "1",
-                   "--timeout", "30").returncode == 0
+    assert (
+        uavplan("upload", str(d), "--connect", v.url, "--firmware", "ardupilot", "--uav", "1", "--timeout", "30").returncode == 0
+    )
     ok = uavplan("upload", str(d), "--connect", v.url, "--firmware", "ardupilot", "--uav", "1", "--verify-only")
     assert ok.returncode == 0, ok.stdout + ok.stderr
     with harness.Gcs(v.url, 1) as g:
@@ -82,8 +83,7 @@ def test_mock_download_equals_real_download(ardupilot, demo_exports, style):
 
 
 def _same_item(a: dict, b: dict) -> bool:
-    return all(a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k]))
-               for k in a if k != "current")
+    return all(a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k])) for k in a if k != "current")
 
 
 def test_fleet_each_route_on_its_own_vehicle(ardupilot, demo_plan, tmp_path):
@@ -130,8 +130,20 @@ def test_lossy_link_never_gives_a_false_verified(ardupilot, demo_exports):
     outcomes = []
     for seed in (1, 2):
         with MavlinkTcpRelay([v.url], loss=0.2, seed=seed) as relay:
-            p = uavplan("upload", str(d), "--connect", relay.url, "--firmware", "ardupilot", "--uav", "1",
-                        "--timeout", "30", "--retries", "10")
+            p = uavplan(
+                "upload",
+                str(d),
+                "--connect",
+                relay.url,
+                "--firmware",
+                "ardupilot",
+                "--uav",
+                "1",
+                "--timeout",
+                "30",
+                "--retries",
+                "10",
+            )
         with harness.Gcs(v.url, 1) as g:
             got = g.download()
         on_board = compare_download(file, got, "ardupilot") == []
@@ -152,8 +164,22 @@ def test_vehicle_killed_mid_upload_is_never_success(ardupilot, demo_exports):
     v = ardupilot(sysid=1)
     d = demo_exports["continuous-land"]
     with MavlinkTcpRelay([v.url], on_item=(10, v.kill)) as relay:
-        p = uavplan("upload", str(d), "--connect", relay.url, "--firmware", "ardupilot", "--uav", "1",
-                    "--timeout", "30", "--timeout-scale", "0.5", "--retries", "2")
+        p = uavplan(
+            "upload",
+            str(d),
+            "--connect",
+            relay.url,
+            "--firmware",
+            "ardupilot",
+            "--uav",
+            "1",
+            "--timeout",
+            "30",
+            "--timeout-scale",
+            "0.5",
+            "--retries",
+            "2",
+        )
         assert relay.killed, "the relay never saw item 10 go to the vehicle"
     assert p.returncode in (1, 3), p.stdout + p.stderr
     assert "verified on board" not in p.stdout
@@ -163,13 +189,15 @@ def test_mission_survives_a_restart_without_wipe(ardupilot, demo_exports):
     """Restarted without -w in its own folder, the vehicle still holds the verified mission and its parameters."""
     v = ardupilot(sysid=1)
     d = demo_exports["continuous-land"]
-    assert uavplan("upload", str(d), "--connect", v.url, "--firmware", "ardupilot", "--uav", "1",
-                   "--timeout", "30").returncode == 0
+    assert (
+        uavplan("upload", str(d), "--connect", v.url, "--firmware", "ardupilot", "--uav", "1", "--timeout", "30").returncode == 0
+    )
     wd, inst = v.workdir, v.instance
     v.stop(remove=False)
     v2 = ardupilot(sysid=1, workdir=wd, wipe=False, instance=inst)
-    p = uavplan("upload", str(d), "--connect", v2.url, "--firmware", "ardupilot", "--uav", "1", "--verify-only",
-                "--timeout", "30")
+    p = uavplan(
+        "upload", str(d), "--connect", v2.url, "--firmware", "ardupilot", "--uav", "1", "--verify-only", "--timeout", "30"
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     with harness.Gcs(v2.url, 1) as g:
         got = g.download()
@@ -193,8 +221,20 @@ def test_continuous_three_cycle_flight_meets_the_plan(ardupilot, field6_plan, tm
     """A 3-cycle continuous mission of field-6 flies to its end; each site's flown longest revisit is
     within 2 % of the plan's max_revisit_s and within its period."""
     d = tmp_path / "fly"
-    uavplan("export", str(field6_plan), "--firmware", "ardupilot", "--swap", "continuous", "--cycles", "3",
-            "-o", str(d), "-q", check=True)
+    uavplan(
+        "export",
+        str(field6_plan),
+        "--firmware",
+        "ardupilot",
+        "--swap",
+        "continuous",
+        "--cycles",
+        "3",
+        "-o",
+        str(d),
+        "-q",
+        check=True,
+    )
     v = ardupilot(sysid=1)
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0
     plan = plan_figures(field6_plan)

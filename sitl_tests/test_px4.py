@@ -54,15 +54,13 @@ def test_tampered_item_is_reported_by_verify_only(px4, demo_exports):
     """After a verified upload, one item changed behind uavplan's back: --verify-only names it and exits 1."""
     v = px4()
     d = demo_exports["continuous-land"]
-    assert uavplan("upload", str(d), "--connect", v.url, "--firmware", "px4", "--uav", "1",
-                   "--timeout", "30").returncode == 0
+    assert uavplan("upload", str(d), "--connect", v.url, "--firmware", "px4", "--uav", "1", "--timeout", "30").returncode == 0
     with harness.Gcs(v.url, v.sysid) as g:
         before = g.download()
         # PX4 takes no partial write of a stored mission: upload the whole list with one item moved.
         before[4]["x"] += 200  # about 2 m north
         assert g.upload(before) == m.MAV_MISSION_ACCEPTED
-    bad = uavplan("upload", str(d), "--connect", v.url, "--firmware", "px4", "--uav", "1", "--verify-only",
-                  "--timeout", "30")
+    bad = uavplan("upload", str(d), "--connect", v.url, "--firmware", "px4", "--uav", "1", "--verify-only", "--timeout", "30")
     assert bad.returncode == 1, bad.stdout + bad.stderr
     assert "item 4 (MAV_CMD_NAV_WAYPOINT)" in bad.stderr and "x/lat" in bad.stderr
     assert "item 5" not in bad.stderr
@@ -84,8 +82,9 @@ def test_continuous_two_cycle_flight_crosses_the_landing(px4, field6_plan, tmp_p
     """A 2-cycle continuous PX4 mission of field-6 flies its first cycle, lands at the base and waits
     armed through the swap; then it flies the second cycle to the end (xfail where PX4 1.16 stays down)."""
     d = tmp_path / "fly"
-    uavplan("export", str(field6_plan), "--firmware", "px4", "--swap", "continuous", "--cycles", "2",
-            "-o", str(d), "-q", check=True)
+    uavplan(
+        "export", str(field6_plan), "--firmware", "px4", "--swap", "continuous", "--cycles", "2", "-o", str(d), "-q", check=True
+    )
     v = px4()
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0
     route = plan_figures(field6_plan)["uavs"][0]["route"]
@@ -108,5 +107,4 @@ def test_continuous_two_cycle_flight_crosses_the_landing(px4, field6_plan, tmp_p
     planned = {int(k): x for k, x in plan_figures(field6_plan)["uavs"][0]["max_revisit_s"].items()}
     # The plan is timed with the copter (ArduCopter) model; PX4's own timing is another issue.
     # Printed for the record, not asserted here.
-    print("PX4 flown vs planned (copter model) revisits:",
-          {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)})
+    print("PX4 flown vs planned (copter model) revisits:", {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)})

@@ -55,7 +55,7 @@ def bundled_plan(n: int):
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
     ids = list(scen.node_ids)
     per = len(ids) // n
-    parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(n - 1)] + [tuple(ids[(n - 1) * per:])]
+    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(n - 1)] + [tuple(ids[(n - 1) * per :])]
     longest = max(len(p) for p in parts)
     routes = [p + p[:1] * (longest - len(p)) for p in parts]
     return scen, build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)

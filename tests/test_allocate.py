@@ -55,7 +55,9 @@ def quick_planner(problem, rng, params=None):
                     better = True
     path = tour
     while len(path) < K:
-        cands = [path[:i] + [j] + path[i:] for i in range(1, len(path)) for j in range(1, m + 1) if j not in (path[i - 1], path[i])]
+        cands = [
+            path[:i] + [j] + path[i:] for i in range(1, len(path)) for j in range(1, m + 1) if j not in (path[i - 1], path[i])
+        ]
         path = cands[int(np.argmin(evaluate_population(problem, np.array(cands)).cost))]
     path = np.array(path, dtype=np.int64)
     return SimpleNamespace(path=path, eval=evaluate_path(problem, path), algorithm="quick")
@@ -85,7 +87,9 @@ def noisy_planner(problem, rng, params=None):
 def hopeless_planner(problem, rng, params=None):
     """quick_planner whose every share reports C = +inf (V̄ + βσ² <= 0, docs/MODEL.md §3)."""
     sol = quick_planner(problem, rng, params)
-    return SimpleNamespace(path=sol.path, eval=dataclasses.replace(sol.eval, difficulty=math.inf, feasible=False), algorithm="hopeless")
+    return SimpleNamespace(
+        path=sol.path, eval=dataclasses.replace(sol.eval, difficulty=math.inf, feasible=False), algorithm="hopeless"
+    )
 
 
 def small(scen, **kw):
@@ -104,7 +108,12 @@ def ring_scenario(periods, radius=1000.0, steps=6, swap=30.0):
     """Nodes evenly on a circle round the base (servable alone; tight together)."""
     n = len(periods)
     nodes = [
-        {"id": i + 1, "x_m": round(radius * math.cos(2 * math.pi * i / n), 1), "y_m": round(radius * math.sin(2 * math.pi * i / n), 1), "period_s": T}
+        {
+            "id": i + 1,
+            "x_m": round(radius * math.cos(2 * math.pi * i / n), 1),
+            "y_m": round(radius * math.sin(2 * math.pi * i / n), 1),
+            "period_s": T,
+        }
         for i, T in enumerate(periods)
     ]
     return scenario_from_dict(
@@ -257,7 +266,12 @@ def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43):
     scen = p43.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
     plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
     assert plan.history[-1] == pytest.approx(plan.max_deviation)
-    flat = balance(small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
+    flat = balance(
+        small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2),
+        planner=quick_planner,
+        allocator="improved",
+        workers=1,
+    )
     assert [u.flight_time_s for u in plan.uavs] != [u.flight_time_s for u in flat.uavs]
 
 
@@ -290,14 +304,25 @@ def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43):
 def test_progress_runs_from_zero_to_total(p43):
     """progress(done, total) starts at 0, never goes back, and ends at total."""
     seen = []
-    balance(small(p43, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1, progress=lambda d, t: seen.append((d, t)))
+    balance(
+        small(p43, max_reweight=2, max_iter2=2),
+        planner=quick_planner,
+        allocator="improved",
+        workers=1,
+        progress=lambda d, t: seen.append((d, t)),
+    )
     assert seen[0][0] == 0 and seen[-1][0] == seen[-1][1]
     assert [d for d, _ in seen] == sorted(d for d, _ in seen)
 
 
 @pytest.mark.parametrize(
     "uavs,needle",
-    [(44, r"more UAVs \(44\) than nodes"), (1, "steps = 30 is too small"), (22, "22 UAVs need at least 44 nodes"), (0, "must be > 0")],
+    [
+        (44, r"more UAVs \(44\) than nodes"),
+        (1, "steps = 30 is too small"),
+        (22, "22 UAVs need at least 44 nodes"),
+        (0, "must be > 0"),
+    ],
 )
 def test_impossible_fleets_are_refused_before_any_search(p43, uavs, needle):
     """Too many UAVs, too few for K−2 nodes each, or more than n/2 when K > 3: ScenarioError."""
@@ -328,7 +353,12 @@ def test_min_fleet_finds_one_uav_for_tiny():
     """tiny.toml's three nodes fit one UAV (the worked example is feasible)."""
     n, plan = min_fleet(load_scenario(MISSIONS / "tiny.toml"), planner=quick_planner, allocator="improved", workers=1)
     assert n == 1 and plan.feasible and len(plan.uavs) == 1
-    assert plan.extra["fleet_search"]["tried"][0] == {"uavs": 1, "feasible": True, "max_deviation": 0.0, "max_difficulty": plan.max_difficulty}
+    assert plan.extra["fleet_search"]["tried"][0] == {
+        "uavs": 1,
+        "feasible": True,
+        "max_deviation": 0.0,
+        "max_difficulty": plan.max_difficulty,
+    }
 
 
 def test_min_fleet_tries_upward_and_stops_at_the_first_feasible():

@@ -64,7 +64,9 @@ def test_exact_returns_the_spec_worked_example_row_1(tiny):
     assert sol.algorithm == "exact"
 
 
-@pytest.mark.parametrize("seed,m,steps,objective", [(1, 3, 7, "full"), (2, 4, 7, "full"), (3, 2, 6, "flight-time"), (4, 4, 6, "full")])
+@pytest.mark.parametrize(
+    "seed,m,steps,objective", [(1, 3, 7, "full"), (2, 4, 7, "full"), (3, 2, 6, "flight-time"), (4, 4, 6, "full")]
+)
 def test_exact_matches_itertools_brute_force(seed, m, steps, objective):
     """The chunked mixed-radix enumeration finds the same optimal cost as plain itertools."""
     prob = make_problem(seed, m, steps, objective)
@@ -138,5 +140,8 @@ def test_heuristics_never_beat_the_exact_optimum_and_aciga_reaches_it():
     rng = np.random.default_rng
     got = aciga.solve(prob, rng(0), pop_size=200, generations=30).history[-1]
     assert got == pytest.approx(opt, rel=1e-9)
-    for s in (baselines.solve_ga(prob, rng(0), pop_size=40, generations=10), baselines.solve_oaco(prob, rng(0), ants=10, iterations=5)):
+    for s in (
+        baselines.solve_ga(prob, rng(0), pop_size=40, generations=10),
+        baselines.solve_oaco(prob, rng(0), ants=10, iterations=5),
+    ):
         assert s.history[-1] >= opt - 1e-9

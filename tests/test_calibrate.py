@@ -116,9 +116,27 @@ def write_tlog(path, items, events, repeat_reached=False):
     put(0.5, m.mission_count_encode(1, 1, len(items), 0), 255)
     for seq, (cmd, x, y, z, p1, p2) in enumerate(items):
         put(0.2 + 0.01 * seq, None, 1)  # placeholder keeps order; request not needed for the reader
-        put(0.6 + 0.01 * seq, m.mission_item_int_encode(
-            1, 1, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1, p1, p2, 0, 0,
-            int(round(x * 1e7)), int(round(y * 1e7)), z, 0), 255)
+        put(
+            0.6 + 0.01 * seq,
+            m.mission_item_int_encode(
+                1,
+                1,
+                seq,
+                mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                cmd,
+                0,
+                1,
+                p1,
+                p2,
+                0,
+                0,
+                int(round(x * 1e7)),
+                int(round(y * 1e7)),
+                z,
+                0,
+            ),
+            255,
+        )
     end = max((t for t, _ in events), default=0.0) + 10
     for k in range(int(end)):
         put(float(k), m.system_time_encode(int((LOG_T0 + k / SPEEDUP) * 1e6), int(k * 1000)), 1)
@@ -249,11 +267,13 @@ def _scenario(timing="copter", speed=8.0, alt=30.0):
     from uavplan.scenario import scenario_from_dict
 
     nodes = [(1, 250.0, 120.0), (2, 420.0, -60.0), (3, 640.0, 80.0), (4, 300.0, -300.0)]
-    return scenario_from_dict({
-        "base": {"lat": HOME[0], "lon": HOME[1]},
-        "fleet": {"uavs": 1, "speed_mps": speed, "swap_s": 20.0, "steps": 7, "altitude_m": alt, "timing": timing},
-        "nodes": [{"id": i, "x_m": x, "y_m": y, "period_s": 2000} for i, x, y in nodes],
-    })
+    return scenario_from_dict(
+        {
+            "base": {"lat": HOME[0], "lon": HOME[1]},
+            "fleet": {"uavs": 1, "speed_mps": speed, "swap_s": 20.0, "steps": 7, "altitude_m": alt, "timing": timing},
+            "nodes": [{"id": i, "x_m": x, "y_m": y, "period_s": 2000} for i, x, y in nodes],
+        }
+    )
 
 
 def flown_events_from_items(items, dt, takeoff_s, px4, t0=30.0):

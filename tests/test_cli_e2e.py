@@ -143,7 +143,9 @@ def test_replanned_plan_keeps_its_uav_ids_through_export(capsys, ws):
 def test_export(capsys, ws):
     """export writes both firmwares' missions, maps and manifests."""
     # the small-settings 3-UAV plan may miss periods: this test is about the files, so allow it
-    code, out, _ = cli(capsys, "export", ws / "out" / "plan.json", "--firmware", "both", "-o", ws / "ex", "--json", "--allow-infeasible")
+    code, out, _ = cli(
+        capsys, "export", ws / "out" / "plan.json", "--firmware", "both", "-o", ws / "ex", "--json", "--allow-infeasible"
+    )
     assert code == 0
     names = {p.name for p in (ws / "ex").iterdir()}
     assert {"missions-px4.json", "missions-ardupilot.json", "fleet.geojson", "fleet.kml", "uav3-px4.plan"} <= names
@@ -166,8 +168,18 @@ def test_simulate_json_matches_the_plan(capsys, ws):
 
 def test_simulate_monte_carlo_json(capsys, ws):
     """simulate --trials adds monte_carlo with per-node and per-UAV probabilities in [0, 1]."""
-    code, out, _ = cli(capsys, "simulate", ws / "tout" / "plan.json", "--swap-delay-s", "uniform:0:120",
-                       "--trials", "200", "--seed", "3", "--json")
+    code, out, _ = cli(
+        capsys,
+        "simulate",
+        ws / "tout" / "plan.json",
+        "--swap-delay-s",
+        "uniform:0:120",
+        "--trials",
+        "200",
+        "--seed",
+        "3",
+        "--json",
+    )
     d = json.loads(out)
     mc = d["monte_carlo"]
     assert mc["trials"] == 200 and mc["swap_delay"] == "uniform:0:120"
@@ -266,9 +278,46 @@ BAD = [
     ("evaluate-unknown-node", ["evaluate", "{ws}/tiny.toml", "--route", "1,2,9,1"], 2, "9"),
     ("upload-missing-folder", ["upload", "{ws}/nope", "--connect", "udpout:127.0.0.1:9"], 2, "nope"),
     ("upload-unknown-uav", ["upload", "{ws}/out", "--firmware", "px4", "--uav", "9", "--connect", "udpout:127.0.0.1:9"], 2, "9"),
-    ("upload-unreachable", ["upload", "{ws}/out", "--firmware", "px4", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5", "--allow-infeasible"], 3, "127.0.0.1"),
-    ("upload-no-heartbeat", ["upload", "{ws}/out", "--firmware", "px4", "--uav", "1", "--connect", "udpout:127.0.0.1:{port}", "--timeout", "0.5", "--allow-infeasible"], 3, "heartbeat"),
-    ("download-unreachable", ["download", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5", "-o", "{ws}/dl.plan"], 3, "127.0.0.1"),
+    (
+        "upload-unreachable",
+        [
+            "upload",
+            "{ws}/out",
+            "--firmware",
+            "px4",
+            "--connect",
+            "tcp:127.0.0.1:{port}",
+            "--timeout",
+            "0.5",
+            "--allow-infeasible",
+        ],
+        3,
+        "127.0.0.1",
+    ),
+    (
+        "upload-no-heartbeat",
+        [
+            "upload",
+            "{ws}/out",
+            "--firmware",
+            "px4",
+            "--uav",
+            "1",
+            "--connect",
+            "udpout:127.0.0.1:{port}",
+            "--timeout",
+            "0.5",
+            "--allow-infeasible",
+        ],
+        3,
+        "heartbeat",
+    ),
+    (
+        "download-unreachable",
+        ["download", "--connect", "tcp:127.0.0.1:{port}", "--timeout", "0.5", "-o", "{ws}/dl.plan"],
+        3,
+        "127.0.0.1",
+    ),
     ("calibrate-missing-log", ["calibrate", "{ws}/nope.tlog"], 2, "nope.tlog"),
     ("unknown-command", ["fly"], 2, "fly"),
 ]
@@ -291,8 +340,9 @@ def test_bad_input(capsys, ws, case):
 
 
 def _run(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "uavplan.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "uavplan.cli", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=60
+    )
 
 
 def test_subprocess_help_and_bad_plan_no_traceback(ws):
@@ -306,7 +356,17 @@ def test_subprocess_help_and_bad_plan_no_traceback(ws):
 
 def test_subprocess_unreachable_link_exit_3(ws):
     """An unreachable connection URL exits 3 with a message naming it, no traceback."""
-    r = _run("upload", ws / "out", "--firmware", "px4", "--connect", f"tcp:127.0.0.1:{closed_port()}", "--timeout", "0.5", "--allow-infeasible")
+    r = _run(
+        "upload",
+        ws / "out",
+        "--firmware",
+        "px4",
+        "--connect",
+        f"tcp:127.0.0.1:{closed_port()}",
+        "--timeout",
+        "0.5",
+        "--allow-infeasible",
+    )
     assert r.returncode == 3 and "Traceback" not in r.stderr and "error:" in r.stderr
 
 

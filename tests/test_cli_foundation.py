@@ -13,8 +13,17 @@ from uavplan.cli import main
 from conftest import DATA, MISSIONS
 
 EVAL_KEYS = {
-    "route", "flight_time_s", "loop_period_s", "max_revisit_s", "waiting_factors", "mean_waiting_factor",
-    "variance_waiting_factor", "difficulty", "overdue_penalty", "objective", "feasible",
+    "route",
+    "flight_time_s",
+    "loop_period_s",
+    "max_revisit_s",
+    "waiting_factors",
+    "mean_waiting_factor",
+    "variance_waiting_factor",
+    "difficulty",
+    "overdue_penalty",
+    "objective",
+    "feasible",
 }
 
 
@@ -94,9 +103,7 @@ def test_validate_warnings_go_to_stderr(capsys):
 @pytest.mark.parametrize("name", ["broken-toml.toml", "unknown-key.toml", "node-too-far.toml"])
 def test_validate_bad_files_exit_2_without_traceback(name):
     """Through the real console script: exit 2, one `error:` line, no Python traceback."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "uavplan.cli", "validate", str(DATA / name)], capture_output=True, text=True
-    )
+    proc = subprocess.run([sys.executable, "-m", "uavplan.cli", "validate", str(DATA / name)], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.startswith("error:") and "Traceback" not in proc.stderr
     assert proc.stdout == ""

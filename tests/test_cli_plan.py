@@ -15,8 +15,29 @@ P43 = str(MISSIONS / "paper-43.toml")
 TINY = str(MISSIONS / "tiny.toml")
 # Real ACIGA, tiny settings: the CLI path end to end in well under a second per plan.
 FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
-TOP_KEYS = {"scenario", "seed", "algorithm", "uavs", "max_deviation", "max_difficulty", "feasible", "history", "runtime_s", "failures"}
-UAV_KEYS = {"id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty", "max_revisit_s", "waiting_factors", "feasible"}
+TOP_KEYS = {
+    "scenario",
+    "seed",
+    "algorithm",
+    "uavs",
+    "max_deviation",
+    "max_difficulty",
+    "feasible",
+    "history",
+    "runtime_s",
+    "failures",
+}
+UAV_KEYS = {
+    "id",
+    "nodes",
+    "route",
+    "flight_time_s",
+    "difficulty",
+    "overdue_penalty",
+    "max_revisit_s",
+    "waiting_factors",
+    "feasible",
+}
 
 
 def plan_json(capsys, argv):
@@ -178,15 +199,21 @@ def test_replan_json(planned, tmp_path, capsys):
 def test_replan_uses_the_plans_own_planner_settings(planned, tmp_path, capsys):
     """Without --pop-size/--generations, replan plans with the settings the plan was made with."""
     _, src = planned
-    rc, d = plan_json(capsys, ["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path), "--no-export",
-                               "--workers", "1"])
+    rc, d = plan_json(
+        capsys, ["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path), "--no-export", "--workers", "1"]
+    )
     assert d["allocator"]["planner"]["pop_size"] == 16 and d["allocator"]["planner"]["generations"] == 3
 
 
 @pytest.mark.parametrize(
     "lost,needle",
-    [("7", "has no UAV 7"), ("x", "is not a UAV id"), ("0", "start at 1"), ("1,2,3", "every UAV of the plan is lost"),
-     ("1,3", "cannot carry 43 nodes")],
+    [
+        ("7", "has no UAV 7"),
+        ("x", "is not a UAV id"),
+        ("0", "start at 1"),
+        ("1,2,3", "every UAV of the plan is lost"),
+        ("1,3", "cannot carry 43 nodes"),
+    ],
 )
 def test_replan_bad_lost_writes_nothing(planned, tmp_path, capsys, lost, needle):
     """Unknown, malformed or all-lost --lost: an error naming it, nothing written."""

@@ -69,7 +69,11 @@ def test_plan_made_before_the_values_hash_still_loads(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- CSV / GeoJSON sites
 
-SITES = [(1, "pump house", -35.3581, 149.1702, 1300), (2, "north gate", -35.3544, 149.1655, 1500), (3, "tank 2", -35.3610, 149.1760, 1400)]
+SITES = [
+    (1, "pump house", -35.3581, 149.1702, 1300),
+    (2, "north gate", -35.3544, 149.1655, 1500),
+    (3, "tank 2", -35.3610, 149.1760, 1400),
+]
 TOML = """name = "farm"
 nodes = "{nodes}"
 [base]
@@ -102,7 +106,9 @@ def test_csv_semicolon_separated_is_read(tmp_path, capsys):
     """A ';'-separated export (spreadsheets in many locales) reads as the same sites as the ','-separated file."""
     rows = [f"{i};{n};{la};{lo};{T}" for i, n, la, lo, T in SITES]
     scen = load_scenario(_sites(tmp_path, "id;name;lat;lon;period_s", rows))
-    assert [(n.id, n.name, n.lat, n.lon, n.period_s) for n in scen.nodes] == [(i, n, la, lo, float(T)) for i, n, la, lo, T in SITES]
+    assert [(n.id, n.name, n.lat, n.lon, n.period_s) for n in scen.nodes] == [
+        (i, n, la, lo, float(T)) for i, n, la, lo, T in SITES
+    ]
 
 
 def test_csv_semicolon_with_decimal_commas_gets_a_hint(tmp_path, capsys):
@@ -122,8 +128,14 @@ def test_csv_extra_columns_are_warned_about_and_ignored(tmp_path, capsys):
 
 def test_geojson_extra_properties_are_warned_about_and_ignored(tmp_path, capsys):
     """A GIS export with extra properties (fid, layer): validate passes with a warning naming them."""
-    feats = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [lo, la]},
-              "properties": {"id": i, "name": n, "period_s": T, "fid": i * 10, "layer": "sites"}} for i, n, la, lo, T in SITES]
+    feats = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [lo, la]},
+            "properties": {"id": i, "name": n, "period_s": T, "fid": i * 10, "layer": "sites"},
+        }
+        for i, n, la, lo, T in SITES
+    ]
     (tmp_path / "sites.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
     (tmp_path / "farm.toml").write_text(TOML.format(nodes="sites.geojson"))
     assert main(["validate", str(tmp_path / "farm.toml")]) == 0
@@ -137,7 +149,9 @@ EUROPE = [(1, 47.3770, 8.5420), (2, 47.3790, 8.5460), (3, 47.3750, 8.5480)]
 
 
 def _ll_scenario(tmp_path: Path, base: tuple[float, float], sites) -> Path:
-    text = f'name = "ll"\n[base]\nlat = {base[0]}\nlon = {base[1]}\n[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 30.0\nsteps = 6\n'
+    text = (
+        f'name = "ll"\n[base]\nlat = {base[0]}\nlon = {base[1]}\n[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 30.0\nsteps = 6\n'
+    )
     for i, la, lo in sites:
         text += f"[[nodes]]\nid = {i}\nlat = {la}\nlon = {lo}\nperiod_s = 1500\n"
     p = tmp_path / "ll.toml"
@@ -233,9 +247,22 @@ def test_ctrl_c_during_plan_prints_one_line_and_no_worker_traceback(tmp_path):
     import time
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "uavplan", "plan", str(ROOT / "missions" / "paper-43.toml"), "-o", str(tmp_path / "o"),
-         "--workers", "2", "--no-export"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        [
+            sys.executable,
+            "-m",
+            "uavplan",
+            "plan",
+            str(ROOT / "missions" / "paper-43.toml"),
+            "-o",
+            str(tmp_path / "o"),
+            "--workers",
+            "2",
+            "--no-export",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     try:
@@ -264,8 +291,13 @@ def test_broken_pipe_exits_quietly(tmp_path):
     r, w = os.pipe()
     os.close(r)
     try:
-        res = subprocess.run([sys.executable, "-m", "uavplan", "validate", str(ROOT / "missions" / "paper-43.toml")],
-                             stdout=w, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        res = subprocess.run(
+            [sys.executable, "-m", "uavplan", "validate", str(ROOT / "missions" / "paper-43.toml")],
+            stdout=w,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+        )
     finally:
         os.close(w)
     assert res.stderr == "" and res.returncode == 141
@@ -280,7 +312,10 @@ FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
 def p15_three(tmp_path_factory):
     """paper-15 planned for 3 UAVs (feasible at K = 22)."""
     d = tmp_path_factory.mktemp("r15")
-    assert main(["plan", str(ROOT / "missions" / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST) == 0
+    assert (
+        main(["plan", str(ROOT / "missions" / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST)
+        == 0
+    )
     return d / "o" / "plan.json"
 
 

@@ -24,7 +24,18 @@ from uavplan.timing import PaperTiming
 SPEC_ROWS = [
     # path, S, R, f_K, V, V̄, σ², C, W, J
     ((0, 1, 2, 3, 1, 0), 180, (120, 210, 210), (30, 100, 70), (4.666667, 4.25, 3.0), 3.972222, 0.501543, 0.754578, 0, 0.934578),
-    ((0, 1, 3, 2, 3, 0), 180, (210, 210, 150), (150, 80, 50), (0.666667, 4.75, 3.4), 2.938889, 2.885247, 1.013827, 10, 10001.193827),
+    (
+        (0, 1, 3, 2, 3, 0),
+        180,
+        (210, 210, 150),
+        (150, 80, 50),
+        (0.666667, 4.75, 3.4),
+        2.938889,
+        2.885247,
+        1.013827,
+        10,
+        10001.193827,
+    ),
 ]
 
 
@@ -148,8 +159,16 @@ def random_instance(seed: int):
     swap = float(rng.uniform(0, 90))
     d0 = np.hypot(pos[1:, 0], pos[1:, 1]) / speed
     periods = 2 * d0 + swap + rng.uniform(0, 600, size=m)
-    pr = RouteProblem(tuple(range(10, 10 + m)), pos, periods, K, speed, swap, PaperTiming().bind(pos, speed),
-                      endurance_s=float(rng.uniform(100, 2000)) if rng.random() < 0.3 else None)
+    pr = RouteProblem(
+        tuple(range(10, 10 + m)),
+        pos,
+        periods,
+        K,
+        speed,
+        swap,
+        PaperTiming().bind(pos, speed),
+        endurance_s=float(rng.uniform(100, 2000)) if rng.random() < 0.3 else None,
+    )
     paths = []
     while len(paths) < 12:
         interior = [int(v) for v in rng.permutation(np.arange(1, m + 1))]

@@ -145,7 +145,12 @@ def test_waypoints_file_layout(tiny):
             assert len(f[8].split(".")[1]) >= 8 and len(f[9].split(".")[1]) >= 8
         home = lines[1].split("\t")
         assert (home[2], home[3], float(home[8]), float(home[9]), float(home[10])) == (
-            "0", "16", scen.base.lat, scen.base.lon, 584.0)
+            "0",
+            "16",
+            scen.base.lat,
+            scen.base.lon,
+            584.0,
+        )
 
 
 def test_waypoints_reader_accepts_crlf_comments_and_spaces(tiny):
@@ -283,8 +288,13 @@ def scenarios_and_plans(draw):
         {
             "name": "prop",
             "base": {"lat": lat, "lon": lon, "alt_amsl_m": draw(st.floats(0, 3000))},
-            "fleet": {"uavs": 1, "speed_mps": draw(st.floats(1, 20)), "swap_s": 30.0, "steps": len(route) + 2,
-                      "altitude_m": draw(st.floats(5, 119))},
+            "fleet": {
+                "uavs": 1,
+                "speed_mps": draw(st.floats(1, 20)),
+                "swap_s": 30.0,
+                "steps": len(route) + 2,
+                "altitude_m": draw(st.floats(5, 119)),
+            },
             "nodes": [{"id": i + 1, "x_m": x, "y_m": y, "period_s": 5000.0} for i, (x, y) in enumerate(pts)],
         }
     )
@@ -340,15 +350,21 @@ def test_kml_is_valid_xml_with_one_style_per_uav():
             "name": "two & <more>",
             "base": {"lat": 47.39, "lon": 8.54},
             "fleet": {"uavs": 2, "speed_mps": 10.0, "swap_s": 30.0, "steps": 4, "altitude_step_m": 5.0},
-            "nodes": [{"id": i + 1, "x_m": x, "y_m": y, "period_s": 900.0}
-                      for i, (x, y) in enumerate([(300, 0), (0, 300), (-300, 0), (0, -300)])],
+            "nodes": [
+                {"id": i + 1, "x_m": x, "y_m": y, "period_s": 900.0}
+                for i, (x, y) in enumerate([(300, 0), (0, 300), (-300, 0), (0, -300)])
+            ],
         }
     )
     plan = build_plan(scen, [((1, 2), (1, 2)), ((3, 4), (3, 4))], seed=0, algorithm="manual")
     root = ET.fromstring(dumps_kml(plan, scen))
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     assert root.find("k:Document/k:name", ns).text == "uavplan: two & <more>"
-    colours = {s.get("id"): s.find("k:LineStyle/k:color", ns).text for s in root.iter("{%s}Style" % ns["k"]) if s.get("id", "").startswith("uav")}
+    colours = {
+        s.get("id"): s.find("k:LineStyle/k:color", ns).text
+        for s in root.iter("{%s}Style" % ns["k"])
+        if s.get("id", "").startswith("uav")
+    }
     assert set(colours) == {"uav1", "uav2"} and len(set(colours.values())) == 2
     lines = root.findall(".//k:LineString", ns)
     assert len(lines) == 2
@@ -368,10 +384,18 @@ def test_export_both_firmwares_into_one_folder(tiny, tmp_path):
     export_plan(plan, scen, tmp_path, "px4", swap="continuous", cycles=2)
     export_plan(plan, scen, tmp_path, "ardupilot", swap="continuous", cycles=2)
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == sorted([
-        "fleet.geojson", "fleet.kml", "missions-ardupilot.json", "missions-px4.json",
-        "uav1-ardupilot.plan", "uav1-ardupilot.waypoints", "uav1-px4.plan", "uav1-px4.waypoints",
-    ])
+    assert names == sorted(
+        [
+            "fleet.geojson",
+            "fleet.kml",
+            "missions-ardupilot.json",
+            "missions-px4.json",
+            "uav1-ardupilot.plan",
+            "uav1-ardupilot.waypoints",
+            "uav1-px4.plan",
+            "uav1-px4.waypoints",
+        ]
+    )
     px4, ap = read_manifest(tmp_path, "px4"), read_manifest(tmp_path, "ardupilot")
     assert px4["uavs"][0]["params"] == {} and px4["uavs"][0]["files"]["plan"] == "uav1-px4.plan"
     assert ap["uavs"][0]["params"] == {"MIS_OPTIONS": 4, "DISARM_DELAY": 0}
@@ -389,7 +413,8 @@ def test_export_sortie_manifest_has_no_params(tiny, tmp_path):
     plan, scen = tiny
     paths = export_plan(plan, scen, tmp_path, "both", formats="plan")
     assert sorted(p.name for p in paths) == sorted(
-        ["uav1-px4.plan", "uav1-ardupilot.plan", "missions-px4.json", "missions-ardupilot.json"])
+        ["uav1-px4.plan", "uav1-ardupilot.plan", "missions-px4.json", "missions-ardupilot.json"]
+    )
     for fw in ("px4", "ardupilot"):
         u = read_manifest(tmp_path, fw)["uavs"][0]
         assert u["params"] == {} and list(u["files"]) == ["plan"]

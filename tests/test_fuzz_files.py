@@ -125,14 +125,17 @@ def test_non_utf8_manifest_upload_is_one_error_exit_2(good, tmp_path, capsys):
     assert _one_error_line(capsys.readouterr().err, "missions-px4.json")
 
 
-@pytest.mark.parametrize("edit, key", [
-    (lambda d: d["uavs"][0].__setitem__("route", "1,2"), "uavs[0].route"),
-    (lambda d: d.__setitem__("steps", 2), "steps"),
-    (lambda d: d["uavs"][1].pop("nodes"), "uavs[1].nodes"),
-    (lambda d: d.__setitem__("scenario", ["p15"]), "scenario"),
-    (lambda d: d.__setitem__("history", [1, "x"]), "history"),
-    (lambda d: d["uavs"][0].__setitem__("speed", 3), "uavs[0].speed"),
-])
+@pytest.mark.parametrize(
+    "edit, key",
+    [
+        (lambda d: d["uavs"][0].__setitem__("route", "1,2"), "uavs[0].route"),
+        (lambda d: d.__setitem__("steps", 2), "steps"),
+        (lambda d: d["uavs"][1].pop("nodes"), "uavs[1].nodes"),
+        (lambda d: d.__setitem__("scenario", ["p15"]), "scenario"),
+        (lambda d: d.__setitem__("history", [1, "x"]), "history"),
+        (lambda d: d["uavs"][0].__setitem__("speed", 3), "uavs[0].speed"),
+    ],
+)
 def test_hand_edited_plan_json_names_the_key(good, tmp_path, capsys, edit, key):
     """A hand edit of plan.json is refused with exit 2 and a message naming the key."""
     d = json.loads((good / "out" / "plan.json").read_text())

@@ -28,8 +28,8 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)
     per = len(ids) // uavs
-    parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]
-    parts[-1] = tuple(ids[(uavs - 1) * per:])
+    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
+    parts[-1] = tuple(ids[(uavs - 1) * per :])
     longest = max(len(p) for p in parts)
     routes = [p + p[:1] * (longest - len(p)) for p in parts]  # equal step counts: revisit the first node
     plan = build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)
@@ -40,6 +40,7 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
 
 def _missions(outdir: Path, firmware: str) -> list[Mission]:
     from uavplan.cli.cmd_upload import load_missions
+
     return load_missions(str(outdir), firmware)
 
 
@@ -74,8 +75,20 @@ def test_upload_shared_link_sysid_map_json(tmp_path, capsys):
     s.close()
     mocks = [MockAutopilot(firmware="px4", sysid=sid, listen=f"udpout:127.0.0.1:{port}").start() for sid in (21, 22)]
     try:
-        rc = main(["upload", str(out), "--connect", f"udpin:127.0.0.1:{port}", "--sysid-map", "1=21,2=22",
-                   "--set-params", "MPC_XY_CRUISE=8", "--json"] + FAST)
+        rc = main(
+            [
+                "upload",
+                str(out),
+                "--connect",
+                f"udpin:127.0.0.1:{port}",
+                "--sysid-map",
+                "1=21,2=22",
+                "--set-params",
+                "MPC_XY_CRUISE=8",
+                "--json",
+            ]
+            + FAST
+        )
         res = json.loads(capsys.readouterr().out)
         assert rc == 0 and res["ok"]
         assert [(v["uav"], v["sysid"], v["ok"]) for v in res["vehicles"]] == [(1, 21, True), (2, 22, True)]
@@ -114,14 +127,17 @@ def test_upload_no_heartbeat_exit_3(tmp_path, capsys):
     assert "no heartbeat" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv, msg", [
-    (["--connect", "udp://:14540"], "no '//'"),
-    (["--connect", "udpout:127.0.0.1:9", "--sysid-map", "1=x"], "UAV=SYSID"),
-    (["--connect", "udpout:127.0.0.1:9", "--connect", "udpout:127.0.0.1:8"], "one per UAV"),
-    (["--connect", "udpout:127.0.0.1:9", "--set-params", "MIS_OPTIONS"], "NAME=VALUE"),
-    (["--connect", "udpout:127.0.0.1:9", "--uav", "7"], "UAV 7"),
-    (["--connect", "udpout:127.0.0.1:9", "--sysid-map", "1=5,2=5"], "both go to sysid 5"),
-])
+@pytest.mark.parametrize(
+    "argv, msg",
+    [
+        (["--connect", "udp://:14540"], "no '//'"),
+        (["--connect", "udpout:127.0.0.1:9", "--sysid-map", "1=x"], "UAV=SYSID"),
+        (["--connect", "udpout:127.0.0.1:9", "--connect", "udpout:127.0.0.1:8"], "one per UAV"),
+        (["--connect", "udpout:127.0.0.1:9", "--set-params", "MIS_OPTIONS"], "NAME=VALUE"),
+        (["--connect", "udpout:127.0.0.1:9", "--uav", "7"], "UAV 7"),
+        (["--connect", "udpout:127.0.0.1:9", "--sysid-map", "1=5,2=5"], "both go to sysid 5"),
+    ],
+)
 def test_upload_bad_input_exit_2(tmp_path, capsys, argv, msg):
     """Malformed options are refused with exit 2 and a message naming the problem, before any traffic."""
     out = _export(tmp_path, "px4", uavs=3)
@@ -151,6 +167,7 @@ def test_upload_single_file_then_download(tmp_path, capsys, ext):
         assert f"to {dst}" in capsys.readouterr().out
     from uavplan.formats.qgc_plan import read_plan
     from uavplan.formats.waypoints import read_waypoints
+
     read = read_plan if ext == ".plan" else read_waypoints
     sent, back = read(src), read(dst)
     assert mission_differences(sent.wire_items(), back.wire_items(), "ardupilot") == []
@@ -180,8 +197,23 @@ def test_signed_cli_upload(tmp_path, capsys):
 
 def test_mock_autopilot_command_runs_and_stops(capsys):
     """`uavplan mock-autopilot --seconds` starts the vehicles, prints how to connect, stops, exit 0."""
-    rc = main(["mock-autopilot", "--listen", "udpin:127.0.0.1:0", "--firmware", "ardupilot", "--vehicles", "2",
-               "--seconds", "0.2", "--fail", "no-final-ack:1", "--loss", "5"])
+    rc = main(
+        [
+            "mock-autopilot",
+            "--listen",
+            "udpin:127.0.0.1:0",
+            "--firmware",
+            "ardupilot",
+            "--vehicles",
+            "2",
+            "--seconds",
+            "0.2",
+            "--fail",
+            "no-final-ack:1",
+            "--loss",
+            "5",
+        ]
+    )
     text = capsys.readouterr().out
     assert rc == 0
     assert "sysid 1" in text and "sysid 2" in text and "--connect udpout:127.0.0.1:" in text

@@ -14,15 +14,32 @@ from uavplan.mission import Mission, MissionItem
 
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 # Short timeouts keep the suite fast; the retry limits are the protocol's (5 retries).
-FAST = Timeouts(count_s=0.1, item_s=0.05, ack_s=0.1, retries=5, attempts=2, no_space_wait_s=1.0,
-                no_space_backoff_s=0.1, param_s=0.15, heartbeat_s=3.0)
+FAST = Timeouts(
+    count_s=0.1,
+    item_s=0.05,
+    ack_s=0.1,
+    retries=5,
+    attempts=2,
+    no_space_wait_s=1.0,
+    no_space_backoff_s=0.1,
+    param_s=0.15,
+    heartbeat_s=3.0,
+)
 
 
 def make_mission(firmware: str, n: int, lat0: float = 47.3977419) -> Mission:
     items = [MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=REL, x_lat=lat0, y_lon=8.5455938, z_m=20.0)]
     for i in range(1, n):
-        items.append(MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL,
-                                 x_lat=lat0 + i * 3.3e-5, y_lon=8.5455938 + i * 1.7e-5, z_m=20.0 + 0.01 * i))
+        items.append(
+            MissionItem(
+                seq=i,
+                command=mavlink.MAV_CMD_NAV_WAYPOINT,
+                frame=REL,
+                x_lat=lat0 + i * 3.3e-5,
+                y_lon=8.5455938 + i * 1.7e-5,
+                z_m=20.0 + 0.01 * i,
+            )
+        )
     return Mission(uav_id=1, firmware=firmware, home=(lat0, 8.5455938, 488.0), items=tuple(items))
 
 
@@ -65,8 +82,10 @@ def test_failure_table(case, firmware):
 def test_failed_partial_upload_is_not_on_board_ardupilot():
     """ArduPilot keeps items of an aborted upload (not atomic): the error stands and a download shows the gap."""
     mission = make_mission("ardupilot", 10)
-    with MockAutopilot(firmware="ardupilot", failures=[Failure(FailureMode.ERROR_ACK, at_item=6)],
-                       retry_s=0.03) as mock, connect(mock.url) as link:
+    with (
+        MockAutopilot(firmware="ardupilot", failures=[Failure(FailureMode.ERROR_ACK, at_item=6)], retry_s=0.03) as mock,
+        connect(mock.url) as link,
+    ):
         with pytest.raises(UploadError, match="item 6"):
             upload_and_verify(link, mission, timeouts=FAST)
         held = download_mission(link, timeouts=FAST)
@@ -77,8 +96,10 @@ def test_failed_partial_upload_is_not_on_board_ardupilot():
 def test_no_final_ack_always_is_not_success_even_if_stored():
     """A vehicle that stores the mission but never acks it is reported as failed, not as uploaded."""
     mission = make_mission("px4", 6)
-    with MockAutopilot(firmware="px4", failures=[Failure(FailureMode.NO_FINAL_ACK, times=-1)],
-                       retry_s=0.03) as mock, connect(mock.url) as link:
+    with (
+        MockAutopilot(firmware="px4", failures=[Failure(FailureMode.NO_FINAL_ACK, times=-1)], retry_s=0.03) as mock,
+        connect(mock.url) as link,
+    ):
         with pytest.raises(UploadError, match="no MISSION_ACK after the last item"):
             upload_and_verify(link, mission, timeouts=FAST)
         assert mock.completed >= 1  # it did store it: the client still did not claim success
@@ -94,8 +115,16 @@ def test_random_loss_20_percent_300_items():
     firmware = "ardupilot"  # legacy MISSION_REQUEST, home slot, non-INT frames on the way back
     mission = make_mission(firmware, 300)
     t = replace(FAST, item_s=0.02, retries=10)
-    with MockAutopilot(firmware=firmware, failures=[Failure(FailureMode.RANDOM_LOSS, loss_pct=20.0)],
-                       retry_s=0.015, seed=20, heartbeat_hz=5.0) as mock, connect(mock.url) as link:
+    with (
+        MockAutopilot(
+            firmware=firmware,
+            failures=[Failure(FailureMode.RANDOM_LOSS, loss_pct=20.0)],
+            retry_s=0.015,
+            seed=20,
+            heartbeat_hz=5.0,
+        ) as mock,
+        connect(mock.url) as link,
+    ):
         rep = upload_and_verify(link, mission, timeouts=t)
         assert rep.verified and rep.items == len(mission.wire_items())
         assert mission_differences(mission.wire_items(), mock.mission, firmware) == []
@@ -111,8 +140,12 @@ def test_every_mission_result_is_a_named_error(code):
     """Each MAV_MISSION_RESULT error answered to an item fails the upload with its name (and the item, when final)."""
     mission = make_mission("px4", 6)
     name = mavlink.enums["MAV_MISSION_RESULT"][code].name
-    with MockAutopilot(firmware="px4", failures=[Failure(FailureMode.ERROR_ACK, times=-1, at_item=2, result=code)],
-                       retry_s=0.03) as mock, connect(mock.url) as link:
+    with (
+        MockAutopilot(
+            firmware="px4", failures=[Failure(FailureMode.ERROR_ACK, times=-1, at_item=2, result=code)], retry_s=0.03
+        ) as mock,
+        connect(mock.url) as link,
+    ):
         with pytest.raises(UploadError) as exc:
             upload_and_verify(link, mission, timeouts=FAST)
     msg = str(exc.value)

@@ -28,8 +28,17 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
-FAST = Timeouts(count_s=0.3, item_s=0.1, ack_s=0.3, retries=5, attempts=2, no_space_wait_s=1.0,
-                no_space_backoff_s=0.1, param_s=0.2, heartbeat_s=3.0)
+FAST = Timeouts(
+    count_s=0.3,
+    item_s=0.1,
+    ack_s=0.3,
+    retries=5,
+    attempts=2,
+    no_space_wait_s=1.0,
+    no_space_backoff_s=0.1,
+    param_s=0.2,
+    heartbeat_s=3.0,
+)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
@@ -38,8 +47,14 @@ def make_mission(firmware: str, n: int = 6, uav_id: int = 1, lat0: float = 47.39
     items = [MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=REL, x_lat=lat0, y_lon=8.5455938, z_m=20.0)]
     for i in range(1, n - 1):
         items.append(
-            MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL,
-                        x_lat=lat0 + i * 1.234567e-4, y_lon=8.5455938 - i * 7.654321e-5, z_m=20.0 + 0.37 * i)
+            MissionItem(
+                seq=i,
+                command=mavlink.MAV_CMD_NAV_WAYPOINT,
+                frame=REL,
+                x_lat=lat0 + i * 1.234567e-4,
+                y_lon=8.5455938 - i * 7.654321e-5,
+                z_m=20.0 + 0.37 * i,
+            )
         )
     items.append(MissionItem(seq=n - 1, command=mavlink.MAV_CMD_NAV_LAND, frame=REL, x_lat=lat0, y_lon=8.5455938))
     params = (("MIS_OPTIONS", 4.0), ("DISARM_DELAY", 0.0)) if firmware == "ardupilot" else ()
@@ -101,8 +116,7 @@ def test_frames_compare_modulo_int_numbers():
 def test_ardupilot_drops_waypoint_params_and_says_so():
     """ArduCopter keeps only NAV_WAYPOINT's hold time: verify compares what it stores and notes the dropped radius."""
     m = make_mission("ardupilot", 5)
-    m = replace(m, items=tuple(replace(it, param2=2.0) if it.command == mavlink.MAV_CMD_NAV_WAYPOINT else it
-                               for it in m.items))
+    m = replace(m, items=tuple(replace(it, param2=2.0) if it.command == mavlink.MAV_CMD_NAV_WAYPOINT else it for it in m.items))
     with MockAutopilot(firmware="ardupilot") as mock, connect(mock.url) as link:
         rep = upload_and_verify(link, m, timeouts=FAST)
         got = download_mission(link, timeouts=FAST)
@@ -195,8 +209,7 @@ def test_unknown_param_fails_naming_it():
     """Setting a parameter the vehicle does not have fails with its name, before any upload."""
     with MockAutopilot(firmware="ardupilot") as mock, connect(mock.url) as link:
         with pytest.raises(UploadError, match="NO_SUCH_PARAM"):
-            upload_and_verify(link, make_mission("ardupilot"), params={"NO_SUCH_PARAM": 1},
-                              timeouts=replace(FAST, retries=1))
+            upload_and_verify(link, make_mission("ardupilot"), params={"NO_SUCH_PARAM": 1}, timeouts=replace(FAST, retries=1))
         assert mock.transfers == 0
 
 
@@ -235,8 +248,9 @@ def test_px4_takeoff_after_waypoint_is_accepted_with_warning():
 def test_ardupilot_do_jump_target_rules(target):
     """ArduPilot answers a DO_JUMP to home (0) or past the end with MAV_MISSION_ERROR naming the item."""
     m = make_mission("ardupilot", 5)
-    items = list(m.items) + [MissionItem(seq=5, command=mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION,
-                                         param1=target, param2=-1)]
+    items = list(m.items) + [
+        MissionItem(seq=5, command=mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION, param1=target, param2=-1)
+    ]
     m = replace(m, items=tuple(items))
     with MockAutopilot(firmware="ardupilot") as mock, connect(mock.url) as link:
         with pytest.raises(UploadError, match=r"item 6 \(MAV_CMD_DO_JUMP.*MAV_MISSION_ERROR"):
@@ -246,8 +260,9 @@ def test_ardupilot_do_jump_target_rules(target):
 def test_ardupilot_do_jump_valid_target_accepted():
     """A DO_JUMP back to item 2 with repeat -1 (forever) is accepted by ArduPilot."""
     m = make_mission("ardupilot", 5)
-    items = list(m.items) + [MissionItem(seq=5, command=mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION,
-                                         param1=2, param2=-1)]
+    items = list(m.items) + [
+        MissionItem(seq=5, command=mavlink.MAV_CMD_DO_JUMP, frame=mavlink.MAV_FRAME_MISSION, param1=2, param2=-1)
+    ]
     with MockAutopilot(firmware="ardupilot") as mock, connect(mock.url) as link:
         assert upload_and_verify(link, replace(m, items=tuple(items)), timeouts=FAST).verified
 
@@ -288,6 +303,7 @@ def test_bad_url_is_input_error(url):
 def test_unusable_url_is_link_error():
     """A URL that cannot be opened (UDP port taken, TCP refused) is a LinkError (exit 3)."""
     import socket
+
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     try:
@@ -317,8 +333,10 @@ def test_several_vehicles_on_separate_links_concurrently():
     mocks = [MockAutopilot(firmware="px4", sysid=i + 1).start() for i in range(3)]
     links = [connect(m.url) for m in mocks]
     try:
-        jobs = [FleetJob(uav_id=i + 1, link=links[i], mission=make_mission("px4", 30 + i, uav_id=i + 1, lat0=47 + i),
-                         target=i + 1) for i in range(3)]
+        jobs = [
+            FleetJob(uav_id=i + 1, link=links[i], mission=make_mission("px4", 30 + i, uav_id=i + 1, lat0=47 + i), target=i + 1)
+            for i in range(3)
+        ]
         results = upload_fleet(jobs, timeouts=FAST)
         assert [r.ok for r in results] == [True, True, True]
         for i, m in enumerate(mocks):
@@ -333,13 +351,16 @@ def test_several_vehicles_on_separate_links_concurrently():
 def test_several_sysids_behind_one_connection():
     """Two vehicles sending to one GCS port (like two SITLs to 14550) upload concurrently over one link."""
     import socket
+
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
     with connect(f"udpin:127.0.0.1:{port}") as link:
-        mocks = [MockAutopilot(firmware=fw, sysid=sid, listen=f"udpout:127.0.0.1:{port}").start()
-                 for fw, sid in (("px4", 1), ("ardupilot", 2))]
+        mocks = [
+            MockAutopilot(firmware=fw, sysid=sid, listen=f"udpout:127.0.0.1:{port}").start()
+            for fw, sid in (("px4", 1), ("ardupilot", 2))
+        ]
         try:
             link.wait_heartbeat(sysid=1, timeout=3)
             link.wait_heartbeat(sysid=2, timeout=3)
@@ -359,13 +380,17 @@ def test_fleet_reports_failing_vehicle_without_hiding_others():
     small = MockAutopilot(firmware="px4", sysid=2, capacity=3).start()
     la, lb = connect(good.url), connect(small.url)
     try:
-        res = upload_fleet([FleetJob(1, la, make_mission("px4", 6), target=1),
-                            FleetJob(2, lb, make_mission("px4", 6, uav_id=2), target=2)],
-                           timeouts=replace(FAST, no_space_wait_s=0.2))
+        res = upload_fleet(
+            [FleetJob(1, la, make_mission("px4", 6), target=1), FleetJob(2, lb, make_mission("px4", 6, uav_id=2), target=2)],
+            timeouts=replace(FAST, no_space_wait_s=0.2),
+        )
         assert res[0].ok and not res[1].ok
         assert "NO_SPACE" in res[1].message and res[1].report is None
     finally:
-        la.close(); lb.close(); good.stop(); small.stop()
+        la.close()
+        lb.close()
+        good.stop()
+        small.stop()
 
 
 def test_wire_items_must_be_numbered():
@@ -399,9 +424,21 @@ def px4_vehicle():
 def test_any_mission_roundtrips_within_tolerance(px4_vehicle, raw):
     """Any positions/params survive upload + download within verify's tolerances (degE7 and float32 quantisation)."""
     mock, link = px4_vehicle
-    items = [MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL, x_lat=lat, y_lon=lon, z_m=z,
-                         param1=p1, param2=p2, param3=p3, param4=p4)
-             for i, ((lat, lon), z, p1, p2, p3, p4) in enumerate(raw)]
+    items = [
+        MissionItem(
+            seq=i,
+            command=mavlink.MAV_CMD_NAV_WAYPOINT,
+            frame=REL,
+            x_lat=lat,
+            y_lon=lon,
+            z_m=z,
+            param1=p1,
+            param2=p2,
+            param3=p3,
+            param4=p4,
+        )
+        for i, ((lat, lon), z, p1, p2, p3, p4) in enumerate(raw)
+    ]
     upload_mission(link, items, timeouts=FAST)
     got = download_mission(link, timeouts=FAST)
     assert mission_differences(items, got, "px4") == []

@@ -36,8 +36,8 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)
     per = len(ids) // uavs
-    parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]
-    parts[-1] = tuple(ids[(uavs - 1) * per:])
+    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
+    parts[-1] = tuple(ids[(uavs - 1) * per :])
     longest = max(len(p) for p in parts)
     routes = [p + p[:1] * (longest - len(p)) for p in parts]
     plan = build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)
@@ -86,10 +86,15 @@ def test_fleet_job_raising_in_wire_items_is_a_failed_result_not_dropped():
 
         link = connect(mock.url)
         try:
-            good = Mission(uav_id=1, firmware="px4", home=(47.0, 8.0, 400.0), items=(
-                MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=3, x_lat=47.0, y_lon=8.0, z_m=20.0),))
-            res = upload_fleet([FleetJob(uav_id=7, link=link, mission=bad, target=1),
-                                FleetJob(uav_id=1, link=link, mission=good, target=1)])
+            good = Mission(
+                uav_id=1,
+                firmware="px4",
+                home=(47.0, 8.0, 400.0),
+                items=(MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=3, x_lat=47.0, y_lon=8.0, z_m=20.0),),
+            )
+            res = upload_fleet(
+                [FleetJob(uav_id=7, link=link, mission=bad, target=1), FleetJob(uav_id=1, link=link, mission=good, target=1)]
+            )
         finally:
             link.close()
     assert [(r.uav_id, r.ok) for r in res] == [(7, False), (1, True)]
@@ -137,15 +142,21 @@ def test_firmware_mismatch_advice_says_give_firmware(tmp_path, capsys):
 
 def _mission(firmware: str, commands: list[int]) -> Mission:
     items = tuple(
-        MissionItem(seq=i, command=c, frame=3 if c != mavlink.MAV_CMD_NAV_DELAY else 2, x_lat=47.0, y_lon=8.0,
-                    z_m=20.0, param1=15.0 if c == mavlink.MAV_CMD_NAV_DELAY else 0.0)
+        MissionItem(
+            seq=i,
+            command=c,
+            frame=3 if c != mavlink.MAV_CMD_NAV_DELAY else 2,
+            x_lat=47.0,
+            y_lon=8.0,
+            z_m=20.0,
+            param1=15.0 if c == mavlink.MAV_CMD_NAV_DELAY else 0.0,
+        )
         for i, c in enumerate(commands)
     )
     return Mission(uav_id=1, firmware=firmware, home=(47.0, 8.0, 400.0), items=items)
 
 
-T, W, L, D = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LAND,
-              mavlink.MAV_CMD_NAV_DELAY)
+T, W, L, D = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_DELAY)
 
 
 @pytest.mark.parametrize(

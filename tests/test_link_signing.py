@@ -18,8 +18,10 @@ REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 
 
 def mission(firmware="px4"):
-    items = tuple(MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL, x_lat=47 + i * 1e-4, y_lon=8.0, z_m=20)
-                  for i in range(6))
+    items = tuple(
+        MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL, x_lat=47 + i * 1e-4, y_lon=8.0, z_m=20)
+        for i in range(6)
+    )
     return Mission(uav_id=1, firmware=firmware, home=(47.0, 8.0, 400.0), items=items)
 
 

@@ -23,24 +23,59 @@ REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 def mission(firmware: str) -> Mission:
     items = [MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=REL, x_lat=47.3977419, y_lon=8.5455938, z_m=20)]
     for i in range(1, 9):
-        items.append(MissionItem(seq=i, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=REL,
-                                 x_lat=47.3977419 + i * 1.1111e-4, y_lon=8.5455938 - i * 2.2222e-5, z_m=20 + 0.25 * i))
-    items.append(MissionItem(seq=9, command=mavlink.MAV_CMD_NAV_DELAY, frame=mavlink.MAV_FRAME_MISSION, param1=15,
-                             param2=-1, param3=-1, param4=-1))
+        items.append(
+            MissionItem(
+                seq=i,
+                command=mavlink.MAV_CMD_NAV_WAYPOINT,
+                frame=REL,
+                x_lat=47.3977419 + i * 1.1111e-4,
+                y_lon=8.5455938 - i * 2.2222e-5,
+                z_m=20 + 0.25 * i,
+            )
+        )
+    items.append(
+        MissionItem(
+            seq=9, command=mavlink.MAV_CMD_NAV_DELAY, frame=mavlink.MAV_FRAME_MISSION, param1=15, param2=-1, param3=-1, param4=-1
+        )
+    )
     items.append(MissionItem(seq=10, command=mavlink.MAV_CMD_NAV_LAND, frame=REL, x_lat=47.3977419, y_lon=8.5455938))
     return Mission(uav_id=1, firmware=firmware, home=(47.3977419, 8.5455938, 488.0), items=tuple(items))
 
 
 def to_raw(it: MissionItem):
-    return mr.MissionItem(seq=it.seq, frame=it.frame, command=it.command, current=1 if it.seq == 0 else 0,
-                          autocontinue=it.autocontinue, param1=it.param1, param2=it.param2, param3=it.param3,
-                          param4=it.param4, x=it.x_int, y=it.y_int, z=it.z_m, mission_type=it.mission_type)
+    return mr.MissionItem(
+        seq=it.seq,
+        frame=it.frame,
+        command=it.command,
+        current=1 if it.seq == 0 else 0,
+        autocontinue=it.autocontinue,
+        param1=it.param1,
+        param2=it.param2,
+        param3=it.param3,
+        param4=it.param4,
+        x=it.x_int,
+        y=it.y_int,
+        z=it.z_m,
+        mission_type=it.mission_type,
+    )
 
 
 def from_raw(r) -> MissionItem:
-    return MissionItem(seq=r.seq, command=r.command, frame=r.frame, param1=r.param1, param2=r.param2, param3=r.param3,
-                       param4=r.param4, x_lat=r.x / 1e7, y_lon=r.y / 1e7, z_m=r.z, autocontinue=r.autocontinue,
-                       current=r.current, mission_type=r.mission_type)
+    return MissionItem(
+        seq=r.seq,
+        command=r.command,
+        frame=r.frame,
+        param1=r.param1,
+        param2=r.param2,
+        param3=r.param3,
+        param4=r.param4,
+        x_lat=r.x / 1e7,
+        y_lon=r.y / 1e7,
+        z_m=r.z,
+        autocontinue=r.autocontinue,
+        current=r.current,
+        mission_type=r.mission_type,
+    )
 
 
 async def _with_mavsdk(port: int, job):
@@ -58,8 +93,10 @@ def test_mavsdk_uploads_uavplan_downloads(firmware):
     m = mission(firmware)
     wire = m.wire_items()
     with MockAutopilot(firmware=firmware) as mock:
+
         async def job(raw):
             await raw.upload_mission([to_raw(it) for it in wire])
+
         asyncio.run(_with_mavsdk(mock.port, job))
         assert mock.completed == 1
         with connect(mock.url) as link:
@@ -78,6 +115,7 @@ def test_uavplan_uploads_mavsdk_downloads(firmware):
 
         async def job(raw):
             return await raw.download_mission()
+
         got = [from_raw(r) for r in asyncio.run(_with_mavsdk(mock.port, job))]
     assert len(got) == len(wire)
     assert mission_differences(wire, got, firmware) == []
@@ -98,5 +136,6 @@ def test_mavsdk_clear_and_set_current():
             cur = mock.current_seq
             await raw.clear_mission()
             return cur
+
         assert asyncio.run(_with_mavsdk(mock.port, job)) == 4
         assert mock.mission == []

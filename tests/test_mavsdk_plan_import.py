@@ -102,7 +102,13 @@ def _f32_eq(got: float, want: float) -> bool:
 def assert_same(sdk_items: list, ours: list[MissionItem], skip_current_of_first: bool = True) -> None:
     assert len(sdk_items) == len(ours)
     for k, (s, o) in enumerate(zip(sdk_items, ours)):
-        assert (s.seq, s.command, s.frame, s.autocontinue, s.mission_type) == (o.seq, o.command, o.frame, o.autocontinue, o.mission_type), k
+        assert (s.seq, s.command, s.frame, s.autocontinue, s.mission_type) == (
+            o.seq,
+            o.command,
+            o.frame,
+            o.autocontinue,
+            o.mission_type,
+        ), k
         for got, want in zip((s.param1, s.param2, s.param3, s.param4), (o.param1, o.param2, o.param3, o.param4)):
             assert _f32_eq(got, want), (k, got, want)
         if o.frame == M.MAV_FRAME_MISSION:

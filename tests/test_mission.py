@@ -243,11 +243,8 @@ def _scenario(points, periods, uavs: int, steps: int):
         {
             "name": "prop",
             "base": {"lat": 47.397742, "lon": 8.545594, "alt_amsl_m": 488.0},
-            "fleet": {"uavs": uavs, "speed_mps": 8.0, "swap_s": 20.0, "steps": steps, "altitude_m": 25.0,
-                      "altitude_step_m": 5.0},
-            "nodes": [
-                {"id": i + 1, "x_m": x, "y_m": y, "period_s": T} for i, ((x, y), T) in enumerate(zip(points, periods))
-            ],
+            "fleet": {"uavs": uavs, "speed_mps": 8.0, "swap_s": 20.0, "steps": steps, "altitude_m": 25.0, "altitude_step_m": 5.0},
+            "nodes": [{"id": i + 1, "x_m": x, "y_m": y, "period_s": T} for i, ((x, y), T) in enumerate(zip(points, periods))],
         }
     )
 

@@ -37,10 +37,13 @@ def _recv(c, types, timeout=2.0, cond=lambda msg: True):
     return None
 
 
-@pytest.mark.parametrize("firmware, autopilot, req_type", [
-    ("px4", m.MAV_AUTOPILOT_PX4, "MISSION_REQUEST_INT"),
-    ("ardupilot", m.MAV_AUTOPILOT_ARDUPILOTMEGA, "MISSION_REQUEST"),
-])
+@pytest.mark.parametrize(
+    "firmware, autopilot, req_type",
+    [
+        ("px4", m.MAV_AUTOPILOT_PX4, "MISSION_REQUEST_INT"),
+        ("ardupilot", m.MAV_AUTOPILOT_ARDUPILOTMEGA, "MISSION_REQUEST"),
+    ],
+)
 def test_heartbeat_and_request_kind(gcs, firmware, autopilot, req_type):
     """Heartbeat says quadrotor + the firmware's autopilot; a count is answered with its request message for seq 0."""
     with MockAutopilot(firmware=firmware, sysid=5) as mock:

@@ -21,18 +21,20 @@ def _scenario(n: int, uavs: int, names: bool, period_s: float = 4000.0):
             node["name"] = f"panel {i:03d}"
         nodes.append(node)
     share = math.ceil(n / uavs)
-    return scenario_from_dict({
-        "name": f"farm-{n}",
-        "base": {"lat": -35.363261, "lon": 149.165230},
-        "fleet": {"uavs": uavs, "speed_mps": 10.0, "swap_s": 60.0, "steps": share + 2, "timing": "paper"},
-        "nodes": nodes,
-    })
+    return scenario_from_dict(
+        {
+            "name": f"farm-{n}",
+            "base": {"lat": -35.363261, "lon": 149.165230},
+            "fleet": {"uavs": uavs, "speed_mps": 10.0, "swap_s": 60.0, "steps": share + 2, "timing": "paper"},
+            "nodes": nodes,
+        }
+    )
 
 
 def _plan(scen, uavs: int):
     ids = list(scen.node_ids)
     share = math.ceil(len(ids) / uavs)
-    parts = [tuple(ids[k * share:(k + 1) * share]) for k in range(uavs)]
+    parts = [tuple(ids[k * share : (k + 1) * share]) for k in range(uavs)]
     routes = [p + p[:1] * (share - len(p)) for p in parts]
     return build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given")
 

@@ -95,8 +95,12 @@ def test_each_plot_is_a_png(tiny, good, bad, p15, p15_two):
     """Every plot renders to PNG bytes, for feasible and infeasible plans, with and without history."""
     for plan, scen in ((good, tiny), (bad, tiny), (p15_two, p15)):
         sim = simulate(plan, scen, cycles=4)
-        for png in (plot_allocation(plan, scen), plot_revisits(plan, scen, sim), plot_history(plan),
-                    plot_timelines(plan, scen, sim)):
+        for png in (
+            plot_allocation(plan, scen),
+            plot_revisits(plan, scen, sim),
+            plot_history(plan),
+            plot_timelines(plan, scen, sim),
+        ):
             assert png.startswith(PNG) and len(png) > 5000
 
 

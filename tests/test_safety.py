@@ -18,8 +18,8 @@ def _split_plan(tmp_path: Path, uavs: int = 3) -> Path:
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
     ids = list(scen.node_ids)
     per = len(ids) // uavs
-    parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]
-    parts[-1] = tuple(ids[(uavs - 1) * per:])
+    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
+    parts[-1] = tuple(ids[(uavs - 1) * per :])
     longest = max(len(p) for p in parts)
     routes = [p + p[:1] * (longest - len(p)) for p in parts]
     plan = build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)
@@ -85,8 +85,25 @@ def test_upload_refuses_one_file_of_an_infeasible_export(tmp_path, capsys):
 
 def test_plan_command_missions_of_an_infeasible_plan_are_refused_by_upload(tmp_path, capsys):
     """`plan` writes an infeasible plan's missions, but upload then refuses them: never 'all verified' silently."""
-    rc = main(["plan", str(ROOT / "missions" / "paper-15.toml"), "-o", str(tmp_path / "o"), "--uavs", "1",
-               "--pop-size", "16", "--generations", "2", "--workers", "1", "--firmware", "px4", "-q"])
+    rc = main(
+        [
+            "plan",
+            str(ROOT / "missions" / "paper-15.toml"),
+            "-o",
+            str(tmp_path / "o"),
+            "--uavs",
+            "1",
+            "--pop-size",
+            "16",
+            "--generations",
+            "2",
+            "--workers",
+            "1",
+            "--firmware",
+            "px4",
+            "-q",
+        ]
+    )
     assert rc == 1
     assert "upload" in capsys.readouterr().err
     assert main(["upload", str(tmp_path / "o"), *DEAD]) == 1
@@ -161,8 +178,13 @@ def test_min_slack_s_is_honoured_by_planning_and_the_simulation_agrees(tmp_path,
     from uavplan.plan import load_plan
     from uavplan.safety import plan_slack
 
-    assert main(["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export",
-                 "--min-slack-s", "30", "-q"] + FAST) == 0
+    assert (
+        main(
+            ["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export", "--min-slack-s", "30", "-q"]
+            + FAST
+        )
+        == 0
+    )
     plan, scen = load_plan(tmp_path / "o" / "plan.json")
     assert plan.min_slack_s == 30 and scen.planner.min_slack_s == 30
     assert all(s.slack_s >= 30 for s in plan_slack(plan, scen))

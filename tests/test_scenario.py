@@ -109,8 +109,11 @@ def test_planner_defaults_are_the_papers():
 
 def test_bool_is_not_a_number():
     """`speed_mps = true` is a type error, not speed 1."""
-    data = {"base": {"lat": 0.0, "lon": 0.0}, "fleet": {"uavs": 1, "speed_mps": True, "swap_s": 0.0, "steps": 4},
-            "nodes": [{"id": 1, "x_m": 10.0, "y_m": 0.0, "period_s": 100}]}
+    data = {
+        "base": {"lat": 0.0, "lon": 0.0},
+        "fleet": {"uavs": 1, "speed_mps": True, "swap_s": 0.0, "steps": 4},
+        "nodes": [{"id": 1, "x_m": 10.0, "y_m": 0.0, "period_s": 100}],
+    }
     with pytest.raises(ScenarioError, match="speed_mps must be a number"):
         scenario_from_dict(data)
 

@@ -89,7 +89,9 @@ def test_tiny_no_delay_revisits_equal_spec_table(tiny_scen, tiny_plan):
 def test_steady_state_longest_revisit_equals_evaluator(p43, p43_plan, model):
     """With no delays, every node's longest simulated revisit is the evaluator's R_i to 1e-9, for each timing model."""
     scen = p43 if model == "paper" else _copter(p43, COPTER if model == "copter" else PX4)
-    plan = p43_plan if model == "paper" else build_plan(scen, [(u.nodes, u.route) for u in p43_plan.uavs], seed=0, algorithm="hand")
+    plan = (
+        p43_plan if model == "paper" else build_plan(scen, [(u.nodes, u.route) for u in p43_plan.uavs], seed=0, algorithm="hand")
+    )
     sim = simulate(plan, scen, cycles=20)
     R = _evaluator_R(plan, scen)
     assert set(sim.max_revisit_s) == set(R) == set(scen.node_ids)
@@ -203,8 +205,13 @@ def test_negative_slack_when_a_within_cycle_gap_is_overdue(tiny_scen):
 
 @pytest.mark.parametrize(
     "text, kind, params",
-    [("const:20", "const", (20.0,)), ("uniform:0:120", "uniform", (0.0, 120.0)), ("exp:30", "exp", (30.0,)),
-     ("15", "const", (15.0,)), (" UNIFORM:5:5 ", "uniform", (5.0, 5.0))],
+    [
+        ("const:20", "const", (20.0,)),
+        ("uniform:0:120", "uniform", (0.0, 120.0)),
+        ("exp:30", "exp", (30.0,)),
+        ("15", "const", (15.0,)),
+        (" UNIFORM:5:5 ", "uniform", (5.0, 5.0)),
+    ],
 )
 def test_parse_delay_spec_good(text, kind, params):
     """The three distributions (and a bare number) parse to their kind and parameters."""
@@ -214,9 +221,17 @@ def test_parse_delay_spec_good(text, kind, params):
 
 @pytest.mark.parametrize(
     "text, words",
-    [("", "empty"), ("gauss:1:2", "unknown distribution"), ("uniform:0", "takes 2"), ("uniform:9:1", "A <= B"),
-     ("exp:-3", ">= 0"), ("const:abc", "not a number"), ("const:nan", "finite"), ("exp:1:2", "takes 1"),
-     ("const:inf", "finite")],
+    [
+        ("", "empty"),
+        ("gauss:1:2", "unknown distribution"),
+        ("uniform:0", "takes 2"),
+        ("uniform:9:1", "A <= B"),
+        ("exp:-3", ">= 0"),
+        ("const:abc", "not a number"),
+        ("const:nan", "finite"),
+        ("exp:1:2", "takes 1"),
+        ("const:inf", "finite"),
+    ],
 )
 def test_parse_delay_spec_bad(text, words):
     """Each malformed spec is a SimulationError (exit 2) naming the problem."""
@@ -250,8 +265,14 @@ def test_random_delay_needs_rng_and_is_seeded(tiny_scen, tiny_plan):
 
 def test_bad_simulation_inputs(tiny_scen, tiny_plan):
     """Bad cycle counts, delays for unknown UAVs and negative delays are SimulationErrors."""
-    for kw in ({"cycles": 0}, {"cycles": 2.5}, {"swap_delay": {9: [1.0]}}, {"swap_delay": {1: [-1.0]}},
-               {"swap_delay": -5.0}, {"swap_delay": {1: [1.0] * 10}, "cycles": 3}):
+    for kw in (
+        {"cycles": 0},
+        {"cycles": 2.5},
+        {"swap_delay": {9: [1.0]}},
+        {"swap_delay": {1: [-1.0]}},
+        {"swap_delay": -5.0},
+        {"swap_delay": {1: [1.0] * 10}, "cycles": 3},
+    ):
         with pytest.raises(SimulationError):
             simulate(tiny_plan, tiny_scen, **kw)
     with pytest.raises(SimulationError):

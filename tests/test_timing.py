@@ -318,7 +318,13 @@ def test_presets_say_where_their_numbers_come_from():
     assert d["model"] == "px4" and d["flight_measured"] is False and "NOT flight-measured" in d["source"]
     # PX4 defaults: MPC_TKO_SPEED 1.5, MPC_Z_V_AUTO_DN 1.5, MPC_LAND_SPEED 0.7, MPC_LAND_ALT1/2 10/5, MPC_XY_VEL_MAX 12.
     assert (d["climb_mps"], d["descent_mps"], d["land_speed_mps"], d["land_alt_low_m"], d["land_ramp_m"], d["max_speed_mps"]) == (
-        1.5, 1.5, 0.7, 10.0, 5.0, 12.0)
+        1.5,
+        1.5,
+        0.7,
+        10.0,
+        5.0,
+        12.0,
+    )
     # Over the ramp the descent rate falls linearly from 1.5 to 0.7 m/s: 5/0.8·ln(1.5/0.7) s.
     assert PX4.descent_time(20.0) == pytest.approx(10 / 1.5 + 5 / 0.8 * math.log(1.5 / 0.7) + 5 / 0.7)
 
@@ -352,7 +358,10 @@ BAD_TABLES = [
     ({"turn_speeds_mps": [5, 8]}, ["turn_speeds_mps needs turn_overhead_s and stop_overhead_s"]),
     ({"turn_angles_deg": [0, 90, 180]}, ["turn_angles_deg needs turn_overhead_s"]),
     ({"turn_angles_deg": [0, 90, 170], "turn_overhead_s": [[0], [1], [2]]}, ["increase strictly from 0 to 180", "170"]),
-    ({"turn_speeds_mps": [8, 5], "turn_overhead_s": [[0, 0]] * 5, "stop_overhead_s": [1, 2]}, ["strictly increasing", "[8.0, 5.0]"]),
+    (
+        {"turn_speeds_mps": [8, 5], "turn_overhead_s": [[0, 0]] * 5, "stop_overhead_s": [1, 2]},
+        ["strictly increasing", "[8.0, 5.0]"],
+    ),
     ({"flight_measured": "yes"}, ["flight_measured must be true or false"]),
 ]
 
@@ -428,7 +437,9 @@ def test_summary_line_names_model_and_main_parameters():
     assert summarize(PaperTiming().describe()) == "paper (distance / speed)"
     assert summarize(PaperTiming(takeoff_s=5).describe()) == "paper (distance / speed, takeoff_s 5 s)"
     line = summarize(COPTER.describe())
-    assert line.startswith("copter (flight-measured): take-off h/2.5 m/s + 3.95 s") and "land 1.5/0.5 m/s below 10 m + 4.3 s" in line
+    assert (
+        line.startswith("copter (flight-measured): take-off h/2.5 m/s + 3.95 s") and "land 1.5/0.5 m/s below 10 m + 4.3 s" in line
+    )
     rtl = summarize(replace(PX4, return_mode="rtl").describe())
     assert rtl.startswith("px4 (NOT flight-measured)") and "RTL at 5 m/s" in rtl
 
@@ -453,5 +464,5 @@ def test_round_trip_lower_bound_holds_for_every_path(seed):
     assert (lone >= bound - 1e-9).all()
     paper = PaperTiming(takeoff_s=3.0, dwell_s=1.0).bind(pos, v)
     np.testing.assert_allclose(
-        paper.round_trip_lower_bound_s(),
-        paper.step_times(np.array([[0, j, 0] for j in range(1, pr.m + 1)])).sum(axis=1))
+        paper.round_trip_lower_bound_s(), paper.step_times(np.array([[0, j, 0] for j in range(1, pr.m + 1)])).sum(axis=1)
+    )

@@ -27,8 +27,16 @@ from conftest import MISSIONS, ROOT
 
 # What a source checkout may hold that is not part of the project.
 IGNORE = shutil.ignore_patterns(
-    ".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", ".pytest_cache", ".hypothesis",
-    "out", "uavplan-demo",
+    ".git",
+    ".venv",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    ".hypothesis",
+    "out",
+    "uavplan-demo",
 )
 TIMEOUT_S = 120
 
@@ -83,8 +91,23 @@ def test_wheel_installs_into_a_fresh_venv_and_validates_tiny(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(ROOT, src, ignore=IGNORE)
     dist = tmp_path / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-          "-w", str(dist), str(src)], cwd=tmp_path, env=env)
+    _run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-w",
+            str(dist),
+            str(src),
+        ],
+        cwd=tmp_path,
+        env=env,
+    )
     (wheel,) = dist.glob("uavplan-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "uavplan/py.typed" in names
@@ -94,12 +117,16 @@ def test_wheel_installs_into_a_fresh_venv_and_validates_tiny(tmp_path):
     _run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv_dir)], cwd=tmp_path)
     bindir = venv_dir / ("Scripts" if os.name == "nt" else "bin")
     py = bindir / ("python.exe" if os.name == "nt" else "python")
-    venv_site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
-                          cwd=tmp_path, env=env).stdout.strip())
+    venv_site = Path(
+        _run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"], cwd=tmp_path, env=env).stdout.strip()
+    )
     parent_path = [p for p in sys.path if p and Path(p).is_dir() and Path(p).resolve() != ROOT]
     (venv_site / "_uavplan_test_parent_path.pth").write_text("\n".join(parent_path) + "\n")
-    _run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--no-index", str(wheel)],
-         cwd=tmp_path, env=env)
+    _run(
+        [sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--no-index", str(wheel)],
+        cwd=tmp_path,
+        env=env,
+    )
 
     work = tmp_path / "elsewhere"
     (work / "missions").mkdir(parents=True)
@@ -107,12 +134,18 @@ def test_wheel_installs_into_a_fresh_venv_and_validates_tiny(tmp_path):
     uavplan = bindir / ("uavplan.exe" if os.name == "nt" else "uavplan")
     _run([str(uavplan), "validate", "missions/tiny.toml"], cwd=work, env=env)
 
-    probe = _run([str(py), "-c",
-                  "import importlib.metadata as m, pathlib, uavplan;"
-                  "pkg = pathlib.Path(uavplan.__file__).resolve().parent;"
-                  "print(pkg); print((pkg / 'py.typed').is_file());"
-                  "print(uavplan.__version__); print(m.version('uavplan'))"],
-                 cwd=work, env=env).stdout.split("\n")
+    probe = _run(
+        [
+            str(py),
+            "-c",
+            "import importlib.metadata as m, pathlib, uavplan;"
+            "pkg = pathlib.Path(uavplan.__file__).resolve().parent;"
+            "print(pkg); print((pkg / 'py.typed').is_file());"
+            "print(uavplan.__version__); print(m.version('uavplan'))",
+        ],
+        cwd=work,
+        env=env,
+    ).stdout.split("\n")
     pkg, typed, version, dist_version = probe[:4]
     assert Path(pkg).is_relative_to(venv_dir.resolve()), f"uavplan imported from {pkg}, not the fresh venv"
     assert typed == "True"

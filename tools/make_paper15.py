@@ -44,13 +44,13 @@ def main() -> None:
             best = (L, order)
     pts *= TARGET_M / best[0]
     period = {n: T for T, ids in PERIODS.items() for n in ids}
-    print('# 15 nodes with the paper\'s Table III periods (Balanced multi-UAV path planning, §5.1).')
+    print("# 15 nodes with the paper's Table III periods (Balanced multi-UAV path planning, §5.1).")
     print("# Coordinates are ours (tools/make_paper15.py): the shortest loop through all 15 is 1046 s")
     print("# at 10 m/s, the paper's Table IV flight time. Base: Canberra Model Aircraft Club field,")
     print("# the ArduPilot SITL default home.")
     print('name = "paper-15"\n')
     print("[base]\nlat = -35.363261\nlon = 149.165230\nalt_amsl_m = 584.0\n")
-    print("[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 60.0\nsteps = 22\naltitude_m = 40.0\ntiming = \"paper\"\n")
+    print('[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 60.0\nsteps = 22\naltitude_m = 40.0\ntiming = "paper"\n')
     print("[planner]\nbeta = 0.007\ngamma1 = 0.001\ngamma2 = 1000.0\nseed = 0\n")
     for n in range(1, 16):
         x, y = pts[n]

@@ -237,7 +237,9 @@ def main(argv=None) -> int:
         Path(args.output).write_text(p.toml)
     else:
         sys.stdout.write(p.toml)
-    sys.stderr.write(f"planted: {args.sites} sites, {args.uavs} UAVs, K = {p.data['fleet']['steps']}, smallest planted slack {worst:.1%}\n")
+    sys.stderr.write(
+        f"planted: {args.sites} sites, {args.uavs} UAVs, K = {p.data['fleet']['steps']}, smallest planted slack {worst:.1%}\n"
+    )
     return 0
 
 

@@ -43,8 +43,13 @@ NAN = float("nan")
 # file might (the INT twins 6, 5 and, on ArduPilot, non-MISSION frames for commands).
 W, T, L, R = m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND, m.MAV_CMD_NAV_RETURN_TO_LAUNCH
 D, S, J = m.MAV_CMD_NAV_DELAY, m.MAV_CMD_DO_CHANGE_SPEED, m.MAV_CMD_DO_JUMP
-REL, REL_INT, GLOB, GLOB_INT, MIS = (m.MAV_FRAME_GLOBAL_RELATIVE_ALT, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-                                     m.MAV_FRAME_GLOBAL, m.MAV_FRAME_GLOBAL_INT, m.MAV_FRAME_MISSION)
+REL, REL_INT, GLOB, GLOB_INT, MIS = (
+    m.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    m.MAV_FRAME_GLOBAL,
+    m.MAV_FRAME_GLOBAL_INT,
+    m.MAV_FRAME_MISSION,
+)
 PROBE = [
     (S, MIS, (1, 8.5, -1, 0), False),
     (S, MIS, (0, 5.25, 40, 1), False),
@@ -74,8 +79,12 @@ PROBE_ARDUPILOT_ONLY = [
     (R, GLOB, (0, 0, 0, 0), False),
 ]
 
-STYLES = [("sortie-land", "sortie", 1, "land"), ("sortie-rtl", "sortie", 1, "rtl"),
-          ("continuous-land", "continuous", 3, "land"), ("continuous-rtl", "continuous", 2, "rtl")]
+STYLES = [
+    ("sortie-land", "sortie", 1, "land"),
+    ("sortie-rtl", "sortie", 1, "rtl"),
+    ("continuous-land", "continuous", 3, "land"),
+    ("continuous-rtl", "continuous", 2, "rtl"),
+]
 
 
 def encode(v):
@@ -91,10 +100,20 @@ def encode(v):
 
 def item(seq, command, frame, p, positional, z=40.0, dlat=0.0):
     lat, lon = HOME[0] + dlat, HOME[1] + 0.0004 * (seq % 5)
-    return dict(seq=seq, frame=frame, command=command, current=0, autocontinue=1,
-                param1=float(p[0]), param2=float(p[1]), param3=float(p[2]), param4=float(p[3]),
-                x=int(round(lat * 1e7)) if positional else 0, y=int(round(lon * 1e7)) if positional else 0,
-                z=(0.0 if command == L else z) if positional else 0.0)
+    return dict(
+        seq=seq,
+        frame=frame,
+        command=command,
+        current=0,
+        autocontinue=1,
+        param1=float(p[0]),
+        param2=float(p[1]),
+        param3=float(p[2]),
+        param4=float(p[3]),
+        x=int(round(lat * 1e7)) if positional else 0,
+        y=int(round(lon * 1e7)) if positional else 0,
+        z=(0.0 if command == L else z) if positional else 0.0,
+    )
 
 
 def probe_items(firmware: str) -> list[dict]:
@@ -117,9 +136,22 @@ def style_items(firmware: str, swap: str, cycles: int, ret: str) -> list[dict]:
     mission = build_mission(plan, scen, 1, firmware, swap=swap, cycles=cycles, ret=ret)
     out = []
     for it in mission.wire_items():
-        out.append(dict(seq=it.seq, frame=it.frame, command=it.command, current=0, autocontinue=it.autocontinue,
-                        param1=it.param1, param2=it.param2, param3=it.param3, param4=it.param4,
-                        x=it.x_int, y=it.y_int, z=it.z_m))
+        out.append(
+            dict(
+                seq=it.seq,
+                frame=it.frame,
+                command=it.command,
+                current=0,
+                autocontinue=it.autocontinue,
+                param1=it.param1,
+                param2=it.param2,
+                param3=it.param3,
+                param4=it.param4,
+                x=it.x_int,
+                y=it.y_int,
+                z=it.z_m,
+            )
+        )
     return out
 
 
@@ -136,7 +168,8 @@ def record(firmware: str) -> dict:
         with Gcs(v.url, v.sysid) as g:
             boot = g.download()
             cases_in = [("probe", probe_items(firmware))] + [
-                (name, style_items(firmware, swap, cycles, ret)) for name, swap, cycles, ret in STYLES]
+                (name, style_items(firmware, swap, cycles, ret)) for name, swap, cycles, ret in STYLES
+            ]
             for name, sent in cases_in:
                 ack = None
                 for _ in range(20):  # ArduPilot answers NO_SPACE until it is ready after boot
@@ -150,9 +183,14 @@ def record(firmware: str) -> dict:
     finally:
         v.stop()
     return dict(
-        format="uavplan-autopilot-recording", version=1, autopilot=version, firmware=firmware,
+        format="uavplan-autopilot-recording",
+        version=1,
+        autopilot=version,
+        firmware=firmware,
         recorded_with="tools/record_autopilots.py (plain pymavlink: MISSION_ITEM_INT up, MISSION_REQUEST_INT down)",
-        home=list(HOME), boot_mission=boot, cases=cases,
+        home=list(HOME),
+        boot_mission=boot,
+        cases=cases,
     )
 
 

@@ -78,8 +78,19 @@ _LAZY = {
 }
 
 __all__ = sorted(
-    [*_LAZY, "UavplanError", "ScenarioError", "RouteError", "PlanError", "InfeasibleError", "MissionError",
-     "LinkError", "UploadError", "VerifyError", "__version__"]
+    [
+        *_LAZY,
+        "UavplanError",
+        "ScenarioError",
+        "RouteError",
+        "PlanError",
+        "InfeasibleError",
+        "MissionError",
+        "LinkError",
+        "UploadError",
+        "VerifyError",
+        "__version__",
+    ]
 )
 
 

@@ -83,8 +83,9 @@ def make_solution(problem: RouteProblem, path: np.ndarray, history, algorithm: s
     ev = evaluate_population(problem, path[None, :])
     pe = population_row(problem, path[None, :], ev, 0)
     path.setflags(write=False)
-    return Solution(path=path, eval=pe, history=tuple(float(h) for h in history), algorithm=algorithm,
-                    runtime_s=time.perf_counter() - t_start)
+    return Solution(
+        path=path, eval=pe, history=tuple(float(h) for h in history), algorithm=algorithm, runtime_s=time.perf_counter() - t_start
+    )
 
 
 def equal_neighbours(paths: np.ndarray) -> np.ndarray:
@@ -249,8 +250,14 @@ def repeated_steps(interior: np.ndarray, m: int) -> np.ndarray:
 GUIDE_NODES = 3
 
 
-def _near_node(rng: np.random.Generator, leg: np.ndarray, prev: np.ndarray, nxt: np.ndarray,
-               exclude: np.ndarray | None = None, q: int = GUIDE_NODES) -> tuple[np.ndarray, np.ndarray]:
+def _near_node(
+    rng: np.random.Generator,
+    leg: np.ndarray,
+    prev: np.ndarray,
+    nxt: np.ndarray,
+    exclude: np.ndarray | None = None,
+    q: int = GUIDE_NODES,
+) -> tuple[np.ndarray, np.ndarray]:
     """A random node among the ``q`` with the smallest detour prev -> node -> nxt, per row.
 
     Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
@@ -354,8 +361,15 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     return out, changed
 
 
-def offspring(t0: np.ndarray, rng: np.random.Generator, operators: str, m: int, reassign_prob: float = 0.5,
-              reinsert_prob: float = 0.5, leg: np.ndarray | None = None) -> np.ndarray:
+def offspring(
+    t0: np.ndarray,
+    rng: np.random.Generator,
+    operators: str,
+    m: int,
+    reassign_prob: float = 0.5,
+    reinsert_prob: float = 0.5,
+    leg: np.ndarray | None = None,
+) -> np.ndarray:
     """The three children (G, 3, K) of each group's best: flip, swap, slide (paper Algorithm 1).
 
     ``operators="default"`` replaces the swap child, with probability ``reassign_prob``, by a
@@ -533,7 +547,9 @@ def genetic_search(
         if islands == 1:
             perm = rng.permutation(P)
         else:
-            perm = np.concatenate([(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail])
+            perm = np.concatenate(
+                [(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail]
+            )
         pop = pop[perm]
         cost = cost[perm]
         grp = pop[: 4 * G].reshape(G, 4, K)
@@ -559,8 +575,9 @@ def genetic_search(
     return best_path, best_cost, history, elites
 
 
-def polish(problem: RouteProblem, elites: np.ndarray, best: np.ndarray, best_cost: float, budget_rows: int,
-           wide_nodes: int = 4) -> tuple[np.ndarray, float]:
+def polish(
+    problem: RouteProblem, elites: np.ndarray, best: np.ndarray, best_cost: float, budget_rows: int, wide_nodes: int = 4
+) -> tuple[np.ndarray, float]:
     """Local search on the GA's elites within ``budget_rows`` evaluations (beyond the paper).
 
     From each island's best, in order of cost: a narrow descent (reversals, swaps, moves,
@@ -656,16 +673,33 @@ def solve(
     t_start = time.perf_counter()
     check_solvable(problem)
     n_near = int(round(nearest_share * int(pop_size))) if operators == "default" else 0
-    pop = ant_paths(problem, rng, int(pop_size) - n_near, alpha=aco_alpha, beta=aco_beta, pheromone=aco_pheromone0,
-                    heuristic="aciga", wait_floor_s=wait_floor_s)
+    pop = ant_paths(
+        problem,
+        rng,
+        int(pop_size) - n_near,
+        alpha=aco_alpha,
+        beta=aco_beta,
+        pheromone=aco_pheromone0,
+        heuristic="aciga",
+        wait_floor_s=wait_floor_s,
+    )
     if n_near:
         near = ant_paths(problem, rng, n_near, beta=nearest_beta, heuristic="nearest")
         pop = np.concatenate([pop, near], axis=0)
     if islands is None:
         islands = 4 if operators == "default" else 1
-    best, best_cost, history, elites = genetic_search(problem, rng, pop, int(generations), operators, progress,
-                                                      reassign_prob, reinsert_prob, islands if operators == "default" else 1,
-                                                      guided)
+    best, best_cost, history, elites = genetic_search(
+        problem,
+        rng,
+        pop,
+        int(generations),
+        operators,
+        progress,
+        reassign_prob,
+        reinsert_prob,
+        islands if operators == "default" else 1,
+        guided,
+    )
     if local_search_budget is None:
         local_search_budget = 0.15 if operators == "default" else 0.0
     budget = int(local_search_budget * int(pop_size) * max(int(generations), 1))

@@ -324,7 +324,12 @@ class _Engine:
             # Each job's result depends only on its own seed, never on the order or the worker.
             order = sorted(todo, key=lambda k: (-len(k[1]), k))
             jobs = [
-                (self.planner, self.problem(todo[k], k[1]), self.params, cluster_entropy(self.seed, iteration, k[1], k[0] or None))
+                (
+                    self.planner,
+                    self.problem(todo[k], k[1]),
+                    self.params,
+                    cluster_entropy(self.seed, iteration, k[1], k[0] or None),
+                )
                 for k in order
             ]
             if self.workers > 1 and len(jobs) > 1:
@@ -490,7 +495,9 @@ class _Search:
             sizes = tuple(dict.fromkeys((self.pl.transfer_nodes, 1)))
             batches = [(h, e, size, i == 0 and size == sizes[0]) for i, (h, e) in enumerate(pairs) for size in sizes]
             for hard, easy, size, both in batches:
-                cands = [c for c in self._candidates(alloc, hard, easy, size, both) if not any(np.array_equal(c, t) for t in tried)]
+                cands = [
+                    c for c in self._candidates(alloc, hard, easy, size, both) if not any(np.array_equal(c, t) for t in tried)
+                ]
                 tried += cands
                 if not cands:
                     continue
@@ -589,8 +596,16 @@ class _Balanced:
         self.full, self.screen = full, screen
         self.N, self.X, self.ids = full.N, full.X, full.ids
         self.lo, self.hi = full.lo, full.hi
-        self.stats = {"start_candidates": 0, "repair_moves": 0, "repair_rounds": 0, "balance_rounds": 0,
-                      "balance_kept": 0, "reweight_screened": 0, "reweight_kept": 0, "screen_runs": 0}
+        self.stats = {
+            "start_candidates": 0,
+            "repair_moves": 0,
+            "repair_rounds": 0,
+            "balance_rounds": 0,
+            "balance_kept": 0,
+            "reweight_screened": 0,
+            "reweight_kept": 0,
+            "screen_runs": 0,
+        }
 
     def _eval(self, search: _Search, labels_list: list[np.ndarray]) -> list[_Alloc]:
         """Plan every allocation's clusters in one batch, then read them from the cache."""
@@ -797,7 +812,9 @@ class _Balanced:
 
 def _screen_scenario(scen: Scenario) -> Scenario:
     pl = scen.planner
-    return scen.replace(planner=replace(pl, pop_size=min(pl.pop_size, SCREEN_POP), generations=min(pl.generations, SCREEN_GENERATIONS)))
+    return scen.replace(
+        planner=replace(pl, pop_size=min(pl.pop_size, SCREEN_POP), generations=min(pl.generations, SCREEN_GENERATIONS))
+    )
 
 
 def _total_ticks(pl, allocator: str) -> int:
@@ -876,8 +893,10 @@ def balance(
     seed = _check_seed(scen.planner.seed if seed is None else seed)
     if allocator == "balanced":
         w = resolve_workers(workers, scen)
-        with _Engine(scen, seed, w, planner, range(1, N + 1)) as engine, \
-                _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap:
+        with (
+            _Engine(scen, seed, w, planner, range(1, N + 1)) as engine,
+            _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap,
+        ):
             search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
             _Balanced(search, _Search(cheap, N, None, 0)).run(np.random.default_rng(seed))
             return _finish(scen, search, seed, allocator, t0, {})
@@ -931,15 +950,26 @@ def min_fleet(
     if max_uavs is not None:
         hi = min(hi, int(max_uavs))
     if hi < lo:
-        raise ScenarioError(f"{scenario.source or scenario.name}: no fleet size fits {len(scenario.nodes)} nodes with steps = {scenario.fleet.steps}")
+        raise ScenarioError(
+            f"{scenario.source or scenario.name}: no fleet size fits {len(scenario.nodes)} nodes with steps = {scenario.fleet.steps}"
+        )
     tried = []
     plan = None
     for n in range(lo, hi + 1):
         plan = balance(scenario, uavs=n, allocator=allocator, seed=seed, workers=workers, progress=progress, planner=planner)
-        tried.append({"uavs": n, "feasible": plan.feasible, "max_deviation": _fin(plan.max_deviation), "max_difficulty": _fin(plan.max_difficulty)})
+        tried.append(
+            {
+                "uavs": n,
+                "feasible": plan.feasible,
+                "max_deviation": _fin(plan.max_deviation),
+                "max_difficulty": _fin(plan.max_difficulty),
+            }
+        )
         if plan.feasible:
             break
-    return n, replace(plan, extra={**plan.extra, "fleet_search": {"lower_bound": lo, "upper_bound": hi, "tried": tried, "found": plan.feasible}})
+    return n, replace(
+        plan, extra={**plan.extra, "fleet_search": {"lower_bound": lo, "upper_bound": hi, "tried": tried, "found": plan.feasible}}
+    )
 
 
 def _fin(v: float) -> float | None:

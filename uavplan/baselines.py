@@ -188,8 +188,17 @@ def solve_exact(problem: RouteProblem, chunk: int = 100_000, progress: Progress 
 ALGORITHMS = ("aciga", "ga", "oaco", "exact")
 
 
-def solve_with(problem: RouteProblem, algorithm: str, rng: np.random.Generator, planner, *, operators: str | None = None,
-               pop_size: int | None = None, generations: int | None = None, progress=None) -> Solution:
+def solve_with(
+    problem: RouteProblem,
+    algorithm: str,
+    rng: np.random.Generator,
+    planner,
+    *,
+    operators: str | None = None,
+    pop_size: int | None = None,
+    generations: int | None = None,
+    progress=None,
+) -> Solution:
     """Plan one UAV with ``algorithm`` ("aciga", "ga", "oaco" or "exact"); settings not given come
     from ``planner`` (a ``PlannerParams``). Bad settings raise ``RouteError``."""
     from uavplan import aciga
@@ -207,16 +216,32 @@ def solve_with(problem: RouteProblem, algorithm: str, rng: np.random.Generator, 
             raise RouteError(f"{exc}; use --algorithm aciga") from None
     if algorithm == "oaco":
         return solve_oaco(
-            problem, rng, ants=100 if pop_size is None else pop_size, iterations=100 if generations is None else generations,
-            alpha=planner.aco_alpha, beta=planner.aco_beta, evaporation=planner.aco_evaporation,
-            pheromone0=planner.aco_pheromone0, progress=progress,
+            problem,
+            rng,
+            ants=100 if pop_size is None else pop_size,
+            iterations=100 if generations is None else generations,
+            alpha=planner.aco_alpha,
+            beta=planner.aco_beta,
+            evaporation=planner.aco_evaporation,
+            pheromone0=planner.aco_pheromone0,
+            progress=progress,
         )
     pop = planner.pop_size if pop_size is None else pop_size
     gens = planner.generations if generations is None else generations
     if pop < 4:
         raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
     if algorithm == "ga":
-        return solve_ga(problem, rng, pop_size=pop, generations=gens, operators="paper" if operators is None else ops,
-                        progress=progress)
-    return aciga.solve(problem, rng, pop_size=pop, generations=gens, operators=ops, aco_alpha=planner.aco_alpha,
-                       aco_beta=planner.aco_beta, aco_pheromone0=planner.aco_pheromone0, progress=progress)
+        return solve_ga(
+            problem, rng, pop_size=pop, generations=gens, operators="paper" if operators is None else ops, progress=progress
+        )
+    return aciga.solve(
+        problem,
+        rng,
+        pop_size=pop,
+        generations=gens,
+        operators=ops,
+        aco_alpha=planner.aco_alpha,
+        aco_beta=planner.aco_beta,
+        aco_pheromone0=planner.aco_pheromone0,
+        progress=progress,
+    )

@@ -164,8 +164,13 @@ def read_tlog(path: str | Path) -> MissionLog:
                     continue
                 scale = 1e-7 if mtype == "MISSION_ITEM_INT" else 1.0
                 cur_items[int(msg.seq)] = LogItem(
-                    seq=int(msg.seq), command=int(msg.command), lat=float(msg.x) * scale,
-                    lon=float(msg.y) * scale, z=float(msg.z), param1=float(msg.param1), param2=float(msg.param2),
+                    seq=int(msg.seq),
+                    command=int(msg.command),
+                    lat=float(msg.x) * scale,
+                    lon=float(msg.y) * scale,
+                    z=float(msg.z),
+                    param1=float(msg.param1),
+                    param2=float(msg.param2),
                 )
                 if len(cur_items) == cur_count and set(cur_items) == set(range(cur_count)):
                     transfers.append((ts, dict(cur_items)))
@@ -302,8 +307,13 @@ def mission_segments(
             continue
         nxt = _next_nav(by_seq, a)
         delay = 0.0
-        if nxt != b and ia.command == CMD_LAND and nxt is not None and by_seq[nxt].command == CMD_DELAY \
-                and _next_nav(by_seq, nxt) == b:
+        if (
+            nxt != b
+            and ia.command == CMD_LAND
+            and nxt is not None
+            and by_seq[nxt].command == CMD_DELAY
+            and _next_nav(by_seq, nxt) == b
+        ):
             # LAND -> NAV_DELAY -> b with no completion logged for the delay: its time is known.
             delay = max(by_seq[nxt].param1, 0.0)
         elif nxt != b:
@@ -484,8 +494,13 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
             add_end("stop", 1.0)
         elif s.kind == "rtl":
             h = s.alt_m
-            known += (max(prior.rtl_alt_m - h, 0.0) / prior.climb_mps + s.dist_m / prior.v_eff(rtl_v)
-                      + prior.rtl_loiter_s + prior.descent_time(max(h, prior.rtl_alt_m)) + s.hold_s)
+            known += (
+                max(prior.rtl_alt_m - h, 0.0) / prior.climb_mps
+                + s.dist_m / prior.v_eff(rtl_v)
+                + prior.rtl_loiter_s
+                + prior.descent_time(max(h, prior.rtl_alt_m))
+                + s.hold_s
+            )
             row[2] += 1.0
             jr = _speed_index(speeds, rtl_v)
             if jr is not None:
@@ -594,7 +609,7 @@ def timing_toml(result: CalibrationResult) -> str:
     kind = d.pop("model")
     lines = [
         f"# Written by `uavplan calibrate`: {result.model.source}.",
-        f"# Use with [fleet] timing = \"{kind}\". Fitted: {', '.join(k for k in result.fitted if not k.startswith('a('))}"
+        f'# Use with [fleet] timing = "{kind}". Fitted: {", ".join(k for k in result.fitted if not k.startswith("a("))}'
         + (", a(θ, v) columns" if any(k.startswith("a(") for k in result.fitted) else ""),
         "[timing]",
     ]
@@ -616,7 +631,9 @@ def format_report(result: CalibrationResult) -> str:
     if result.unexercised:
         out.append("not exercised by this flight (kept at the prior): " + ", ".join(result.unexercised))
     out.append("")
-    out.append(f"{'kind':<12}{'items':>9}{'d m':>8}{'v':>6}{'start':>7}{'end':>7}{'flown s':>9}{'model s':>9}{'resid':>8}{'prior':>8}")
+    out.append(
+        f"{'kind':<12}{'items':>9}{'d m':>8}{'v':>6}{'start':>7}{'end':>7}{'flown s':>9}{'model s':>9}{'resid':>8}{'prior':>8}"
+    )
     for s, p, r, rp in zip(result.segments, result.predicted_s, result.residuals_s, result.prior_residuals_s):
         fmt = lambda c: "stop" if c == "stop" else f"{c:.0f}°"  # noqa: E731
         st = fmt(s.start) if s.kind == "leg" else "-"

@@ -212,7 +212,7 @@ def resolve_return(scenario, ret: str | None, where: str = "mission") -> str:
     if ret != model_ret and scenario.timing.name != "paper":
         warnings.warn(
             f"{where}: the mission returns with {ret.upper()} but the timing model assumes {model_ret.upper()} "
-            f"([timing] return = \"{model_ret}\"): the plan's revisit times will not hold; set it in the scenario and plan again",
+            f'([timing] return = "{model_ret}"): the plan\'s revisit times will not hold; set it in the scenario and plan again',
             stacklevel=3,
         )
     return ret
@@ -272,23 +272,24 @@ def build_mission(
         )
     radius = _finite("acceptance_radius_m", acceptance_radius_m, positive=True, where=where)
     hold = _finite("hold_s", hold_s, where=where)
-    speed = _finite(
-        "speed_mps", scenario.fleet.speed_mps if speed_mps is None else speed_mps, positive=True, where=where
-    )
-    step = _finite(
-        "altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where
-    )
+    speed = _finite("speed_mps", scenario.fleet.speed_mps if speed_mps is None else speed_mps, positive=True, where=where)
+    step = _finite("altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where)
     if scenario.timing.name != "paper":  # the paper's model times none of these
         if speed != scenario.fleet.speed_mps:
-            warnings.warn(f"{where}: cruise speed {speed:g} m/s differs from the {scenario.fleet.speed_mps:g} m/s "
-                          f"the plan was timed at: revisit times will not hold", stacklevel=2)
+            warnings.warn(
+                f"{where}: cruise speed {speed:g} m/s differs from the {scenario.fleet.speed_mps:g} m/s "
+                f"the plan was timed at: revisit times will not hold",
+                stacklevel=2,
+            )
         if step != scenario.fleet.altitude_step_m:
-            warnings.warn(f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
-                          f"the plan was timed with (climb and descent times change)", stacklevel=2)
+            warnings.warn(
+                f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
+                f"the plan was timed with (climb and descent times change)",
+                stacklevel=2,
+            )
     if firmware == "ardupilot" and not float(hold).is_integer():
         warnings.warn(
-            f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time "
-            f"(it will hold {int(hold)} s)",
+            f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time (it will hold {int(hold)} s)",
             stacklevel=2,
         )
     try:
@@ -306,8 +307,14 @@ def build_mission(
         # Positions rounded to the degE7 integers MISSION_ITEM_INT carries, so every file and
         # every upload holds exactly these numbers (error <= 5e-8 degrees, ~6 mm).
         return MissionItem(
-            seq=0, command=command, frame=NAV_FRAME, param4=yaw,
-            x_lat=degE7(lat), y_lon=degE7(lon), z_m=z, **params,
+            seq=0,
+            command=command,
+            frame=NAV_FRAME,
+            param4=yaw,
+            x_lat=degE7(lat),
+            y_lon=degE7(lon),
+            z_m=z,
+            **params,
         )
 
     def cmd(command: int, **params: float) -> MissionItem:
@@ -323,9 +330,7 @@ def build_mission(
         out = []
         for nid in uav.route:
             node = scenario.node(nid)
-            out.append(
-                nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, param1=hold, param2=radius)
-            )
+            out.append(nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, param1=hold, param2=radius))
         return out
 
     def final_leg() -> MissionItem:
@@ -363,8 +368,9 @@ def build_mission(
     params: tuple[tuple[str, float], ...] = ()
     if swap == "continuous" and cycles > 1 and not px4:
         params = (("MIS_OPTIONS", 4.0), ("DISARM_DELAY", 0.0))
-    mission = Mission(uav_id=uav_id, firmware=firmware, home=(base.lat, base.lon, base.alt_amsl_m),
-                      items=_renumber(items), params=params)
+    mission = Mission(
+        uav_id=uav_id, firmware=firmware, home=(base.lat, base.lon, base.alt_amsl_m), items=_renumber(items), params=params
+    )
     check_mission(mission, max_items=max_items)
     return mission
 
@@ -444,7 +450,8 @@ def mission_notes(mission: Mission, *, swap: str = "sortie", ret: str = "land") 
     notes: list[str] = []
     if mission.params:
         notes.append(
-            "set " + ", ".join(f"{k}={v:g}" for k, v in mission.params)
+            "set "
+            + ", ".join(f"{k}={v:g}" for k, v in mission.params)
             + " before flying: ArduCopter continues after LAND only with MIS_OPTIONS bit 2 (4), and "
             "disarms during the NAV_DELAY on the ground unless DISARM_DELAY=0"
         )
@@ -480,8 +487,19 @@ def _key(v: float):
 def item_key(it: MissionItem) -> tuple:
     """A comparable form of an item: NaN params compare equal to each other (NaN != NaN otherwise)."""
     return (
-        it.seq, it.command, it.frame, _key(it.param1), _key(it.param2), _key(it.param3), _key(it.param4),
-        it.x_lat, it.y_lon, it.z_m, it.autocontinue, it.current, it.mission_type,
+        it.seq,
+        it.command,
+        it.frame,
+        _key(it.param1),
+        _key(it.param2),
+        _key(it.param3),
+        _key(it.param4),
+        it.x_lat,
+        it.y_lon,
+        it.z_m,
+        it.autocontinue,
+        it.current,
+        it.mission_type,
     )
 
 

@@ -216,6 +216,7 @@ def failure_dict(f: Failure) -> dict[str, Any]:
 
 def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
     """The plan.json object. ``plan_path`` (where it will be written) makes the scenario path relative."""
+
     def rel(p: str) -> str:
         if not p or plan_path is None:
             return p
@@ -293,7 +294,7 @@ def read_plan_json(path: str | Path) -> dict[str, Any]:
     except ValueError as exc:
         raise PlanError(f"{path}: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
-        raise PlanError(f"{path}: not a uavplan plan.json (missing \"format\": \"{PLAN_FORMAT}\")")
+        raise PlanError(f'{path}: not a uavplan plan.json (missing "format": "{PLAN_FORMAT}")')
     if data.get("version") != PLAN_VERSION:
         raise PlanError(f"{path}: plan format version {data.get('version')!r} is not supported (expected {PLAN_VERSION})")
     validate_plan_dict(data, path)
@@ -307,13 +308,38 @@ def _no_constant(name: str):
 # --------------------------------------------------------------------------- plan.json schema
 
 _TOP = {
-    "format", "version", "scenario", "seed", "algorithm", "steps", "timing", "max_deviation", "max_difficulty",
-    "min_slack_s", "feasible", "failures", "history", "runtime_s", "allocator", "uavs",
+    "format",
+    "version",
+    "scenario",
+    "seed",
+    "algorithm",
+    "steps",
+    "timing",
+    "max_deviation",
+    "max_difficulty",
+    "min_slack_s",
+    "feasible",
+    "failures",
+    "history",
+    "runtime_s",
+    "allocator",
+    "uavs",
 }
 _TOP_REQUIRED = ("scenario", "seed", "algorithm", "steps", "uavs")
 _UAV = {
-    "id", "nodes", "route", "flight_time_s", "loop_period_s", "difficulty", "overdue_penalty", "objective",
-    "mean_waiting_factor", "variance_waiting_factor", "max_revisit_s", "waiting_factors", "feasible",
+    "id",
+    "nodes",
+    "route",
+    "flight_time_s",
+    "loop_period_s",
+    "difficulty",
+    "overdue_penalty",
+    "objective",
+    "mean_waiting_factor",
+    "variance_waiting_factor",
+    "max_revisit_s",
+    "waiting_factors",
+    "feasible",
 }
 _UAV_REQUIRED = ("id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty")
 
@@ -390,7 +416,10 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
             changed.append(f"{f['path']} (no longer part of the scenario)")
         elif cur[1] != f["sha256"]:
             changed.append(cur[0])
-    recorded = {str((Path(f["path"]) if Path(f["path"]).is_absolute() else path.parent / f["path"]).resolve()) for f in sc.get("files", [])}
+    recorded = {
+        str((Path(f["path"]) if Path(f["path"]).is_absolute() else path.parent / f["path"]).resolve())
+        for f in sc.get("files", [])
+    }
     changed += [p for key, (p, _) in now.items() if sc.get("files") and key not in recorded]
     if changed:
         which = " and ".join(repr(c) for c in changed)

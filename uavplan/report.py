@@ -87,8 +87,9 @@ def report_data(plan, scenario, sim=None) -> dict[str, Any]:
         {
             "uav": f.uav,
             "node": f.node,
-            "what": "endurance" if f.node is None else (
-                f"node {f.node} period" if not f.min_slack_s else f"node {f.node} period less min_slack_s {f.min_slack_s:g} s"),
+            "what": "endurance"
+            if f.node is None
+            else (f"node {f.node} period" if not f.min_slack_s else f"node {f.node} period less min_slack_s {f.min_slack_s:g} s"),
             "required_s": f.required_s,
             "actual_s": f.actual_s,
             "overdue_s": f.overdue_s,
@@ -252,7 +253,7 @@ def allocation_figure(plan, scenario, sim=None):
     if sim is not None:
         late |= {v.node for v in sim.violations}
     ratio = {nid: u.max_revisit_s[nid] / scenario.node(nid).period_s for u in plan.uavs for nid in u.nodes}
-    named_late = set(sorted(late, key=lambda n: -ratio[n])[:ALLOC_LABELS_MAX // 2])  # the worst, when there are many
+    named_late = set(sorted(late, key=lambda n: -ratio[n])[: ALLOC_LABELS_MAX // 2])  # the worst, when there are many
     for u in plan.uavs:
         c = uav_colour(u.id)
         xy = scenario.positions_xy(u.route)
@@ -262,26 +263,73 @@ def allocation_figure(plan, scenario, sim=None):
         d = path[1:] - path[:-1]
         at = path[:-1] + 0.6 * d  # an arrowhead of fixed size at 60 % of the leg, its number at 35 %
         unit = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
-        ax.quiver(at[:, 0], at[:, 1], unit[:, 0], unit[:, 1], color=c, angles="xy", pivot="middle", scale=60,
-                  width=0.0025, headwidth=5, headlength=6, headaxislength=5, alpha=0.9, zorder=2)
+        ax.quiver(
+            at[:, 0],
+            at[:, 1],
+            unit[:, 0],
+            unit[:, 1],
+            color=c,
+            angles="xy",
+            pivot="middle",
+            scale=60,
+            width=0.0025,
+            headwidth=5,
+            headlength=6,
+            headaxislength=5,
+            alpha=0.9,
+            zorder=2,
+        )
         if numbers:
             for k, (mx, my) in enumerate(path[:-1] + 0.35 * d, start=1):
-                ax.text(mx, my, str(k), fontsize=6, color=c, ha="center", va="center", zorder=2,
-                        bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85), gid="step")
+                ax.text(
+                    mx,
+                    my,
+                    str(k),
+                    fontsize=6,
+                    color=c,
+                    ha="center",
+                    va="center",
+                    zorder=2,
+                    bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85),
+                    gid="step",
+                )
         pts = scenario.positions_xy(u.nodes)[1:]
-        ax.scatter(pts[:, 0], pts[:, 1], s=46 if n_nodes <= 100 else 22, color=c, edgecolor="black", linewidth=0.5, zorder=3,
-                   label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}")
+        ax.scatter(
+            pts[:, 0],
+            pts[:, 1],
+            s=46 if n_nodes <= 100 else 22,
+            color=c,
+            edgecolor="black",
+            linewidth=0.5,
+            zorder=3,
+            label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}",
+        )
         for nid, (x, y) in zip(u.nodes, pts):
             if not labels and nid not in named_late:
                 continue
             T = scenario.node(nid).period_s
             name = _site_label(scenario, nid)
-            ax.annotate(f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s", (x, y), xytext=(4, 4),
-                        textcoords="offset points", fontsize=6.5 if small else 8, zorder=4, gid="site")
+            ax.annotate(
+                f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s",
+                (x, y),
+                xytext=(4, 4),
+                textcoords="offset points",
+                fontsize=6.5 if small else 8,
+                zorder=4,
+                gid="site",
+            )
     if late:
         lp = scenario.positions_xy(sorted(late))[1:]
-        ax.scatter(lp[:, 0], lp[:, 1], s=180, facecolors="none", edgecolors="red", linewidths=1.8, zorder=5,
-                   label=f"misses its period ({len(late)} site{'s' if len(late) != 1 else ''})")
+        ax.scatter(
+            lp[:, 0],
+            lp[:, 1],
+            s=180,
+            facecolors="none",
+            edgecolors="red",
+            linewidths=1.8,
+            zorder=5,
+            label=f"misses its period ({len(late)} site{'s' if len(late) != 1 else ''})",
+        )
     ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=6, label="base")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("east (m from base)")
@@ -290,8 +338,10 @@ def allocation_figure(plan, scenario, sim=None):
     dev = _f(plan.max_deviation, ".3f")
     what = "labels: site: period" if labels else f"only the {len(named_late)} worst failing sites labelled"
     order = "arrows and numbers: visiting order" if numbers else "arrows: visiting order"
-    ax.set_title(f"{plan.scenario_name}: allocation and routes ({what}; {order})\n"
-                 f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}")
+    ax.set_title(
+        f"{plan.scenario_name}: allocation and routes ({what}; {order})\n"
+        f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}"
+    )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8, framealpha=0.9)
     return fig
 
@@ -338,8 +388,15 @@ def plot_history(plan) -> bytes:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     h = np.array(plan.history, dtype=float)
     if len(h) == 0:
-        ax.text(0.5, 0.5, "this plan has no allocation history\n(routes given by hand, or one UAV)",
-                ha="center", va="center", transform=ax.transAxes, fontsize=12)
+        ax.text(
+            0.5,
+            0.5,
+            "this plan has no allocation history\n(routes given by hand, or one UAV)",
+            ha="center",
+            va="center",
+            transform=ax.transAxes,
+            fontsize=12,
+        )
         ax.set_xticks([])
         ax.set_yticks([])
     else:
@@ -351,8 +408,13 @@ def plot_history(plan) -> bytes:
         ax.step(it[okb], best[okb], where="post", color=PALETTE[3], ls="--", lw=1, label="lowest so far")
         if math.isfinite(plan.max_deviation):
             # The allocator ranks feasibility first, so the chosen plan need not be the lowest point.
-            ax.axhline(plan.max_deviation, color=PALETTE[2], lw=2, alpha=0.8,
-                       label=f"chosen plan: {plan.max_deviation:.3f} (every UAV feasible first, then lowest)")
+            ax.axhline(
+                plan.max_deviation,
+                color=PALETTE[2],
+                lw=2,
+                alpha=0.8,
+                label=f"chosen plan: {plan.max_deviation:.3f} (every UAV feasible first, then lowest)",
+            )
         if (~fin).any():
             top = h[fin].max() * 1.1 if fin.any() else 1.0
             ax.scatter(it[~fin], np.full((~fin).sum(), top), marker="^", color="red", label="some UAV infeasible (C = inf)")
@@ -403,34 +465,70 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
         ax.axhline(1.0, color="red", lw=1.2, ls="--")
         viol = [v for v in sim.violations if v.uav == u.id and v.time_s <= end]
         if viol:
-            ax.scatter([v.time_s for v in viol], [1.0] * len(viol), marker="x", color="red", s=40, zorder=5,
-                       label=f"overdue ({len(viol)})")
+            ax.scatter(
+                [v.time_s for v in viol],
+                [1.0] * len(viol),
+                marker="x",
+                color="red",
+                s=40,
+                zorder=5,
+                label=f"overdue ({len(viol)})",
+            )
             first: dict[int, float] = {}
             for v in viol:
                 first.setdefault(v.node, v.time_s)
             for row, (nid, t) in enumerate(list(first.items())[:TIMELINE_TIGHTEST]):  # staggered: never on top of each other
-                ax.annotate(_site_label(scenario, nid), (t, 1.0), xytext=(2, 5 + 9 * row), textcoords="offset points",
-                            fontsize=7, color="red", gid="violation")
+                ax.annotate(
+                    _site_label(scenario, nid),
+                    (t, 1.0),
+                    xytext=(2, 5 + 9 * row),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color="red",
+                    gid="violation",
+                )
         ax.set_xlim(0, end)
         top = max(1.15, ax.get_ylim()[1])
         ax.axhspan(1.0, top, color="red", alpha=0.08, lw=0)  # above the line: overdue
         ax.set_ylim(0, top)
         ax.set_ylabel("wait / period")
-        ax.set_title(f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
-                     + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
-                     fontsize=10, loc="left")
+        ax.set_title(
+            f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
+            + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
+            fontsize=10,
+            loc="left",
+        )
         if len(u.nodes) <= TIMELINE_LEGEND_MAX:
-            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=1 if len(u.nodes) <= 8 else 2,
-                      title="site", title_fontsize=7, framealpha=0.9)
+            ax.legend(
+                loc="upper left",
+                bbox_to_anchor=(1.0, 1.0),
+                fontsize=7,
+                ncol=1 if len(u.nodes) <= 8 else 2,
+                title="site",
+                title_fontsize=7,
+                framealpha=0.9,
+            )
         else:
             for ratio, x, nid, col in sorted(peaks, reverse=True)[:TIMELINE_TIGHTEST]:
-                ax.annotate(f"{_site_label(scenario, nid)} ({ratio:.2f})", (x, ratio), xytext=(3, 3),
-                            textcoords="offset points", fontsize=7, color=col, gid="site")
+                ax.annotate(
+                    f"{_site_label(scenario, nid)} ({ratio:.2f})",
+                    (x, ratio),
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color=col,
+                    gid="site",
+                )
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time since the start of the mission (s); grey: battery swap; red dashed: the period "
-                           "(red band: overdue, x: a site goes overdue)")
-    fig.suptitle(f"{plan.scenario_name}: waiting time of every site (one line per site), first {min(cycles_shown, sim.cycles)} "
-                 f"of {sim.cycles} simulated cycles, swap delay {sim.swap_delay}", fontsize=11)
+    axes[-1, 0].set_xlabel(
+        "time since the start of the mission (s); grey: battery swap; red dashed: the period "
+        "(red band: overdue, x: a site goes overdue)"
+    )
+    fig.suptitle(
+        f"{plan.scenario_name}: waiting time of every site (one line per site), first {min(cycles_shown, sim.cycles)} "
+        f"of {sim.cycles} simulated cycles, swap delay {sim.swap_delay}",
+        fontsize=11,
+    )
     fig.tight_layout()
     return fig
 

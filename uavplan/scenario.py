@@ -254,9 +254,7 @@ def _table(data: Any, spec: dict[str, type], where: str, required=()) -> dict[st
         raise ScenarioError(f"{where}: must be a table, got {data!r}")
     unknown = sorted(set(data) - set(spec))
     if unknown:
-        raise ScenarioError(
-            f"{where}: unknown key {unknown[0]!r} (known keys: {', '.join(sorted(spec))})"
-        )
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (known keys: {', '.join(sorted(spec))})")
     missing = [k for k in required if k not in data]
     if missing:
         raise ScenarioError(f"{where}: missing key {missing[0]!r}")
@@ -364,7 +362,9 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
             raise ScenarioError(f"{where}: must be a Feature object, got {feat!r}")
         geom = feat.get("geometry") or {}
         if not isinstance(geom, dict) or geom.get("type") != "Point":
-            raise ScenarioError(f"{where}: geometry must be a Point, got {(geom.get('type') if isinstance(geom, dict) else geom)!r}")
+            raise ScenarioError(
+                f"{where}: geometry must be a Point, got {(geom.get('type') if isinstance(geom, dict) else geom)!r}"
+            )
         coords = geom.get("coordinates")
         if not isinstance(coords, list) or len(coords) < 2:
             raise ScenarioError(f"{where}: Point needs [lon, lat] coordinates, got {coords!r}")
@@ -449,7 +449,11 @@ def scenario_from_dict(
                     f"{where}: [{stray[0]}] has a key {key!r}: a top-level {key} = … must come before the first "
                     f"[table] header (TOML puts it inside the table above it)"
                 )
-            raise ScenarioError(f"{where}: missing [{key}]" if key != "nodes" else f"{where}: missing nodes ([[nodes]] tables or nodes = \"file.csv\")")
+            raise ScenarioError(
+                f"{where}: missing [{key}]"
+                if key != "nodes"
+                else f'{where}: missing nodes ([[nodes]] tables or nodes = "file.csv")'
+            )
     name = _typed(data.get("name", Path(where).stem), str, where, "name")
 
     b = _table(data["base"], _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
@@ -501,9 +505,13 @@ def scenario_from_dict(
     nodes = []
     seen: dict[int, str] = {}
     raw_nodes_ll = [
-        (float(r["lat"]), float(r["lon"])) for r in raw_nodes
-        if all(isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool) and math.isfinite(r[k]) for k in ("lat", "lon"))
-        and -90 <= r["lat"] <= 90 and -180 <= r["lon"] <= 180
+        (float(r["lat"]), float(r["lon"]))
+        for r in raw_nodes
+        if all(
+            isinstance(r.get(k), (int, float)) and not isinstance(r.get(k), bool) and math.isfinite(r[k]) for k in ("lat", "lon")
+        )
+        and -90 <= r["lat"] <= 90
+        and -180 <= r["lon"] <= 180
     ]
     for rec in raw_nodes:
         rwhere = rec.pop("_where")
@@ -549,9 +557,21 @@ def scenario_from_dict(
                 f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit{hint}"
             )
         if dist < MIN_NODE_DISTANCE_M:
-            raise ScenarioError(f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it")
+            raise ScenarioError(
+                f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it"
+            )
         try:
-            nodes.append(Node(id=v["id"], x_m=float(x), y_m=float(y), lat=float(lat), lon=float(lon), period_s=v["period_s"], name=v.get("name", "")))
+            nodes.append(
+                Node(
+                    id=v["id"],
+                    x_m=float(x),
+                    y_m=float(y),
+                    lat=float(lat),
+                    lon=float(lon),
+                    period_s=v["period_s"],
+                    name=v.get("name", ""),
+                )
+            )
         except ValueError as exc:
             raise ScenarioError(f"{rwhere}: {exc}") from None
 

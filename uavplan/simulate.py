@@ -96,7 +96,7 @@ class DelaySpec:
 def parse_delay_spec(text: str) -> DelaySpec:
     """``"uniform:0:120"``, ``"exp:30"``, ``"const:20"`` (or a bare number, = const) -> ``DelaySpec``."""
     if not isinstance(text, str) or not text.strip():
-        raise SimulationError('--swap-delay-s: expected const:D, uniform:A:B or exp:MEAN (seconds), got an empty value')
+        raise SimulationError("--swap-delay-s: expected const:D, uniform:A:B or exp:MEAN (seconds), got an empty value")
     s = text.strip()
     parts = [p.strip() for p in s.split(":")]
     kind = parts[0].lower()
@@ -366,10 +366,14 @@ def _resolve_delays(swap_delay, loops: Sequence[Loop], cycles: int, rng) -> tupl
         if unknown:
             raise SimulationError(f"swap delays given for UAV(s) {', '.join(map(str, unknown))} not in the plan")
         return out, "given"
-    raise SimulationError(f"swap delay: expected None, seconds, a DelaySpec or {{uav: [delays]}}, got {type(swap_delay).__name__}")
+    raise SimulationError(
+        f"swap delay: expected None, seconds, a DelaySpec or {{uav: [delays]}}, got {type(swap_delay).__name__}"
+    )
 
 
-def simulate(plan, scenario, cycles: int = DEFAULT_CYCLES, swap_delay=None, rng: np.random.Generator | None = None) -> SimulationResult:
+def simulate(
+    plan, scenario, cycles: int = DEFAULT_CYCLES, swap_delay=None, rng: np.random.Generator | None = None
+) -> SimulationResult:
     """Fly every UAV's loop ``cycles`` times and record every visit and every violation.
 
     ``swap_delay``: None (no extra delay), seconds (the same at every swap), a ``DelaySpec`` or

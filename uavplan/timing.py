@@ -155,12 +155,9 @@ def _px4_scale(v: float) -> float:
 
 
 PX4_TURN_OVERHEAD_S = tuple(
-    tuple(round(a * _px4_scale(v), 2) for a, v in zip(row, ARDUCOPTER_TURN_SPEEDS_MPS))
-    for row in ARDUCOPTER_TURN_OVERHEAD_S
+    tuple(round(a * _px4_scale(v), 2) for a, v in zip(row, ARDUCOPTER_TURN_SPEEDS_MPS)) for row in ARDUCOPTER_TURN_OVERHEAD_S
 )
-PX4_STOP_OVERHEAD_S = tuple(
-    round(a * _px4_scale(v), 2) for a, v in zip(ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_SPEEDS_MPS)
-)
+PX4_STOP_OVERHEAD_S = tuple(round(a * _px4_scale(v), 2) for a, v in zip(ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_SPEEDS_MPS))
 
 # (P·K lookups of a (m+1)³ table are the fastest way to get the turn overhead; beyond this many
 # entries the overhead is computed from the positions instead, with the same result.)
@@ -219,8 +216,17 @@ class CopterTiming:
             v = getattr(self, f)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{f} must be a finite number > 0, got {v}")
-        for f in ("takeoff_const_s", "land_const_s", "land_alt_low_m", "land_ramp_m", "rtl_loiter_s",
-                  "rtl_alt_m", "rtl_const_s", "dwell_s", "turn_scale"):
+        for f in (
+            "takeoff_const_s",
+            "land_const_s",
+            "land_alt_low_m",
+            "land_ramp_m",
+            "rtl_loiter_s",
+            "rtl_alt_m",
+            "rtl_const_s",
+            "dwell_s",
+            "turn_scale",
+        ):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f} must be a finite number >= 0, got {v}")
@@ -571,7 +577,7 @@ def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: st
         unknown = sorted(set(table) - allowed)
         if unknown:
             raise ScenarioError(
-                f"{where}: [timing] unknown key(s) {', '.join(unknown)} for timing = \"paper\" "
+                f'{where}: [timing] unknown key(s) {", ".join(unknown)} for timing = "paper" '
                 f"(allowed: {', '.join(sorted(allowed))})"
             )
         for k, v in table.items():
@@ -583,6 +589,4 @@ def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: st
             raise ScenarioError(f"{where}: {exc}") from None
     if kind in PRESETS:
         return copter_from_table(kind, table, where)
-    raise ScenarioError(
-        f"{where}: [fleet] timing must be one of {', '.join(repr(k) for k in TIMING_KINDS)}, got {kind!r}"
-    )
+    raise ScenarioError(f"{where}: [fleet] timing must be one of {', '.join(repr(k) for k in TIMING_KINDS)}, got {kind!r}")

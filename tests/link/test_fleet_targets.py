@@ -24,7 +24,7 @@ def _export(tmp_path: Path, uavs: int = 3) -> Path:
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)
     per = len(ids) // uavs
-    parts = [tuple(ids[i * per:(i + 1) * per]) for i in range(uavs)]
+    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
     plan = build_plan(scen, list(zip(parts, parts)), seed=0, algorithm="given", steps=per + 2)
     out = tmp_path / "out"
     export_plan(plan, scen, out, "ardupilot", formats="plan,waypoints")
@@ -85,8 +85,9 @@ def test_sysid_map_settles_an_ambiguous_link(tmp_path, capsys):
     port = _free_port()
     mocks = _fleet(port, (1, 3))
     try:
-        rc = main(["upload", str(out), "--connect", f"udpin:127.0.0.1:{port}", "--uav", "2", "--sysid-map", "2=3",
-                   "--timeout", "5"])
+        rc = main(
+            ["upload", str(out), "--connect", f"udpin:127.0.0.1:{port}", "--uav", "2", "--sysid-map", "2=3", "--timeout", "5"]
+        )
     finally:
         for mk in mocks:
             mk.stop()

@@ -30,9 +30,17 @@ def _num(v):
 
 def _item(d: dict) -> MissionItem:
     return MissionItem(
-        seq=d["seq"], command=d["command"], frame=d["frame"],
-        param1=_num(d["param1"]), param2=_num(d["param2"]), param3=_num(d["param3"]), param4=_num(d["param4"]),
-        x_lat=d["x"] / 1e7, y_lon=d["y"] / 1e7, z_m=_num(d["z"]), autocontinue=d["autocontinue"],
+        seq=d["seq"],
+        command=d["command"],
+        frame=d["frame"],
+        param1=_num(d["param1"]),
+        param2=_num(d["param2"]),
+        param3=_num(d["param3"]),
+        param4=_num(d["param4"]),
+        x_lat=d["x"] / 1e7,
+        y_lon=d["y"] / 1e7,
+        z_m=_num(d["z"]),
+        autocontinue=d["autocontinue"],
     )
 
 
@@ -95,7 +103,7 @@ def test_verify_catches_a_changed_item_in_every_recording(fw, case):
     for i in range(first, len(got)):
         b = got[i]
         bad = MissionItem(**{**b.__dict__, "z_m": b.z_m + 5.0}) if b.z_m else MissionItem(**{**b.__dict__, "command": 19})
-        diffs = mission_differences(sent, got[:i] + [bad] + got[i + 1:], fw)
+        diffs = mission_differences(sent, got[:i] + [bad] + got[i + 1 :], fw)
         assert len(diffs) == 1 and diffs[0].startswith(f"item {i} "), diffs
 
 

@@ -10,8 +10,10 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
 
-QUIET_HELP = ("print nothing on stdout; stderr keeps errors, one verdict line when the result is a failure, and "
-              "safety warnings (the exit code is the result)")
+QUIET_HELP = (
+    "print nothing on stdout; stderr keeps errors, one verdict line when the result is a failure, and "
+    "safety warnings (the exit code is the result)"
+)
 
 
 def add_quiet(parser) -> None:

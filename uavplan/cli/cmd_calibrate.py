@@ -28,12 +28,23 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("tlog", help="telemetry log (.tlog) recorded while the mission was uploaded and flown")
     p.add_argument("-o", "--output", default=None, help="write the fitted [timing] table to this .toml file")
-    p.add_argument("--scenario", default=None,
-                   help="the scenario flown: its base, cruise speed and timing model (copter or px4) as the prior")
-    p.add_argument("--prior", choices=("copter", "px4"), default=None,
-                   help="start from this preset (default: the scenario's model, else copter)")
-    p.add_argument("--speed", type=float, default=None,
-                   help="cruise speed (m/s) before any DO_CHANGE_SPEED (default: the scenario's, else 10)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="the scenario flown: its base, cruise speed and timing model (copter or px4) as the prior",
+    )
+    p.add_argument(
+        "--prior",
+        choices=("copter", "px4"),
+        default=None,
+        help="start from this preset (default: the scenario's model, else copter)",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        help="cruise speed (m/s) before any DO_CHANGE_SPEED (default: the scenario's, else 10)",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -59,39 +70,50 @@ def run(args) -> int:
                 if not isinstance(scen.timing, CopterTiming):
                     raise ScenarioError(
                         f"{args.scenario}: [fleet] timing is {scen.timing.name!r}; calibrate fits the copter "
-                        f"model: set timing = \"copter\" or \"px4\" there, or give --prior"
+                        f'model: set timing = "copter" or "px4" there, or give --prior'
                     )
                 prior = scen.timing
     print_warnings(caught, quiet=args.quiet)
     if speed is not None and not speed > 0:
         raise ScenarioError(f"--speed must be > 0, got {speed}")
-    result = calibrate_tlog(args.tlog, prior=prior or PRESETS["copter"],
-                            default_speed_mps=10.0 if speed is None else speed, base=base)
+    result = calibrate_tlog(
+        args.tlog, prior=prior or PRESETS["copter"], default_speed_mps=10.0 if speed is None else speed, base=base
+    )
     text = timing_toml(result)
     if args.output:
         atomic_write_text(args.output, text)
     if args.json:
         import numpy as np
 
-        print_json({
-            "timing": result.model.describe(),
-            "fitted": result.fitted,
-            "unexercised": list(result.unexercised),
-            "segments": [
-                {"kind": s.kind, "from": s.seq_from, "to": s.seq_to, "flown_s": s.duration_s,
-                 "model_s": float(p), "prior_s": float(q)}
-                for s, p, q in zip(result.segments, result.predicted_s, result.prior_predicted_s)
-            ],
-            "residual_rms_s": float(np.sqrt(np.mean(result.residuals_s**2))),
-            "output": args.output,
-        })
+        print_json(
+            {
+                "timing": result.model.describe(),
+                "fitted": result.fitted,
+                "unexercised": list(result.unexercised),
+                "segments": [
+                    {
+                        "kind": s.kind,
+                        "from": s.seq_from,
+                        "to": s.seq_to,
+                        "flown_s": s.duration_s,
+                        "model_s": float(p),
+                        "prior_s": float(q),
+                    }
+                    for s, p, q in zip(result.segments, result.predicted_s, result.prior_predicted_s)
+                ],
+                "residual_rms_s": float(np.sqrt(np.mean(result.residuals_s**2))),
+                "output": args.output,
+            }
+        )
         return 0
     if args.quiet:
         return 0
     sys.stdout.write(format_report(result) + "\n\n")
     if args.output:
-        sys.stdout.write(f"wrote {Path(args.output)}: paste its [timing] table into the scenario "
-                         f"(with [fleet] timing = \"{result.model.name}\")\n")
+        sys.stdout.write(
+            f"wrote {Path(args.output)}: paste its [timing] table into the scenario "
+            f'(with [fleet] timing = "{result.model.name}")\n'
+        )
     else:
         sys.stdout.write(text)
     return 0

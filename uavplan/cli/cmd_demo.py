@@ -51,8 +51,12 @@ DEMO_CYCLES = 20
 
 def add_arguments(p) -> None:
     p.add_argument("-o", "--outdir", default="uavplan-demo", metavar="DIR", help="output folder (default ./uavplan-demo)")
-    p.add_argument("--settings", choices=tuple(SETTINGS), default="paper",
-                   help="planner settings: paper (pop 1000, 100 generations; default) or light (pop 300, 60)")
+    p.add_argument(
+        "--settings",
+        choices=tuple(SETTINGS),
+        default="paper",
+        help="planner settings: paper (pop 1000, 100 generations; default) or light (pop 300, 60)",
+    )
     p.add_argument("--pop-size", type=int, default=None, help="override the ACIGA population of --settings")
     p.add_argument("--generations", type=int, default=None, help="override the ACIGA generations of --settings")
     p.add_argument("--workers", type=int, default=None, help="planner processes (0 = all cores, 1 = none; default all cores)")
@@ -160,8 +164,10 @@ def run(args) -> int:
     if overrides:
         scen = scen.replace(planner=replace(scen.planner, **overrides))
     pl = scen.planner
-    say(f"[1/6] planning {scen.name}: {len(scen.nodes)} nodes, {scen.fleet.uavs} UAVs, K = {scen.fleet.steps}, "
-        f"ACIGA pop {pl.pop_size} x {pl.generations} generations ({args.settings} settings)")
+    say(
+        f"[1/6] planning {scen.name}: {len(scen.nodes)} nodes, {scen.fleet.uavs} UAVs, K = {scen.fleet.steps}, "
+        f"ACIGA pop {pl.pop_size} x {pl.generations} generations ({args.settings} settings)"
+    )
 
     # 2. plan
     t = time.perf_counter()
@@ -256,16 +262,24 @@ def _fmt(v, spec: str) -> str:
 
 def _print_summary(s: dict, n_files: int) -> None:
     w = sys.stdout
-    w.write(f"\nuavplan demo: {s['scenario']}, planner {s['settings']} settings "
-            f"(pop {s['planner']['pop_size']}, {s['planner']['generations']} generations, seed {s['planner']['seed']})\n\n")
+    w.write(
+        f"\nuavplan demo: {s['scenario']}, planner {s['settings']} settings "
+        f"(pop {s['planner']['pop_size']}, {s['planner']['generations']} generations, seed {s['planner']['seed']})\n\n"
+    )
     w.write(f"{'UAV':>4} {'nodes':>5} {'S s':>8} {'C':>8} {'min V':>7} {'slack s':>8}  feasible\n")
     for u in s["uavs"]:
-        w.write(f"{u['id']:>4} {u['n_nodes']:>5} {u['flight_time_s']:8.1f} {_fmt(u['difficulty'], '8.4f')} "
-                f"{u['min_waiting_factor']:7.3f} {u['slack_s']:8.1f}  {'yes' if u['feasible'] else 'NO'}\n")
-    w.write(f"fleet: max deviation {_fmt(s['max_deviation'], '.4f')}, max difficulty {_fmt(s['max_difficulty'], '.4f')}, "
-            f"{'feasible' if s['feasible'] else 'INFEASIBLE'}\n")
+        w.write(
+            f"{u['id']:>4} {u['n_nodes']:>5} {u['flight_time_s']:8.1f} {_fmt(u['difficulty'], '8.4f')} "
+            f"{u['min_waiting_factor']:7.3f} {u['slack_s']:8.1f}  {'yes' if u['feasible'] else 'NO'}\n"
+        )
+    w.write(
+        f"fleet: max deviation {_fmt(s['max_deviation'], '.4f')}, max difficulty {_fmt(s['max_difficulty'], '.4f')}, "
+        f"{'feasible' if s['feasible'] else 'INFEASIBLE'}\n"
+    )
     for f in s["failures"]:
-        w.write(f"  failure: UAV {f['uav']} {f['what']}: {f['actual_s']:.1f} s > {f['required_s']:.1f} s (+{f['overdue_s']:.1f} s)\n")
+        w.write(
+            f"  failure: UAV {f['uav']} {f['what']}: {f['actual_s']:.1f} s > {f['required_s']:.1f} s (+{f['overdue_s']:.1f} s)\n"
+        )
     w.write("\nuploads (mock autopilots on 127.0.0.1, verified by download):\n")
     for r in s["uploads"]:
         res = "verified" if r["verified"] else f"FAILED: {r['error']}"
@@ -282,5 +296,10 @@ def _print_summary(s: dict, n_files: int) -> None:
     w.write(f"  simulation {f['simulation']}\n")
     w.write(f"  plots      {', '.join(Path(p).name for p in f['plots'])} in {Path(f['plots'][0]).parent}\n")
     w.write(f"\nnext: uavplan upload {f['missions']} --firmware px4 --connect udpin:127.0.0.1:14550   (a real vehicle or SITL)\n")
-    w.write(("ok: every mission verified on board and the plan is feasible\n" if s["ok"]
-             else "FAILED: see above (infeasible plan or a mission not verified)\n"))
+    w.write(
+        (
+            "ok: every mission verified on board and the plan is feasible\n"
+            if s["ok"]
+            else "FAILED: see above (infeasible plan or a mission not verified)\n"
+        )
+    )

@@ -29,8 +29,12 @@ def add_arguments(p) -> None:
     p.add_argument("--connect", required=True, metavar="URL", help="pymavlink connection string (see `uavplan upload -h`)")
     p.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: the first autopilot heard)")
     p.add_argument("-o", "--output", required=True, metavar="FILE", help="output file, .plan or .waypoints")
-    p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None,
-                   help="firmware of the vehicle when its heartbeat does not say (default: from the heartbeat)")
+    p.add_argument(
+        "--firmware",
+        choices=("px4", "ardupilot"),
+        default=None,
+        help="firmware of the vehicle when its heartbeat does not say (default: from the heartbeat)",
+    )
     p.add_argument("--uav", type=int, default=None, help="UAV id to record in the file (default: the sysid)")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for the heartbeat (default 10)")
@@ -58,7 +62,9 @@ def run(args) -> int:
         if args.firmware and info.firmware and args.firmware != info.firmware:
             raise UavplanError(f"--firmware {args.firmware}, but vehicle sysid {info.sysid} reports {info.firmware}")
         if fw is None:
-            raise UavplanError(f"vehicle sysid {info.sysid}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware")
+            raise UavplanError(
+                f"vehicle sysid {info.sysid}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware"
+            )
         items = download_mission(link, (info.sysid, info.compid), timeouts=t)
     mission = Mission.from_wire(items, fw, uav_id=args.uav if args.uav is not None else info.sysid)
     if suffix == ".plan":

@@ -29,7 +29,9 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("--route", required=True, help="interior steps as node ids, comma-separated, e.g. 1,2,3,1")
-    p.add_argument("--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)")
+    p.add_argument(
+        "--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)"
+    )
     add_json(p)
     add_quiet(p)
 
@@ -76,8 +78,7 @@ def eval_table(problem: RouteProblem, ev: PathEval) -> str:
     lines.append(f"flight time  S = {ev.flight_time_s:.1f} s   loop period S + swap = {ev.loop_period_s:.1f} s")
     C = "inf" if math.isinf(ev.difficulty) else f"{ev.difficulty:.6f}"
     lines.append(
-        f"waiting      mean V = {ev.mean_waiting_factor:.6f}   variance = {ev.variance_waiting_factor:.6f}   "
-        f"difficulty C = {C}"
+        f"waiting      mean V = {ev.mean_waiting_factor:.6f}   variance = {ev.variance_waiting_factor:.6f}   difficulty C = {C}"
     )
     J = "inf" if math.isinf(ev.objective) else f"{ev.objective:.6f}"
     lines.append(f"penalty      W = {ev.overdue_penalty:g}   objective ({problem.objective}) J = {J}")

@@ -33,23 +33,44 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("plan", help="plan.json written by `uavplan plan`")
     p.add_argument("--firmware", default="px4", help="px4, ardupilot or both (comma list allowed); default px4")
-    p.add_argument("--format", default="plan,waypoints,geojson,kml", dest="formats",
-                   help="comma list of plan, waypoints, geojson, kml (default: all)")
+    p.add_argument(
+        "--format",
+        default="plan,waypoints,geojson,kml",
+        dest="formats",
+        help="comma list of plan, waypoints, geojson, kml (default: all)",
+    )
     p.add_argument("-o", "--outdir", default=None, help="folder to write into (default: the plan's folder)")
-    p.add_argument("--swap", choices=("sortie", "continuous"), default="sortie",
-                   help="sortie: one cycle, swap by hand (default); continuous: --cycles cycles in one mission")
+    p.add_argument(
+        "--swap",
+        choices=("sortie", "continuous"),
+        default="sortie",
+        help="sortie: one cycle, swap by hand (default); continuous: --cycles cycles in one mission",
+    )
     p.add_argument("--cycles", type=int, default=1, help="energy cycles in one continuous mission (default 1)")
-    p.add_argument("--return", dest="ret", choices=("land", "rtl"), default=None,
-                   help="how the (last) cycle ends: LAND at the base or RTL (default: what the scenario's "
-                        "timing model assumes, [timing] return, else land)")
-    p.add_argument("--altitude-step-m", type=float, default=None,
-                   help="UAV n cruises at altitude_m + (n-1)*step (default: the scenario's altitude_step_m)")
+    p.add_argument(
+        "--return",
+        dest="ret",
+        choices=("land", "rtl"),
+        default=None,
+        help="how the (last) cycle ends: LAND at the base or RTL (default: what the scenario's "
+        "timing model assumes, [timing] return, else land)",
+    )
+    p.add_argument(
+        "--altitude-step-m",
+        type=float,
+        default=None,
+        help="UAV n cruises at altitude_m + (n-1)*step (default: the scenario's altitude_step_m)",
+    )
     p.add_argument("--acceptance-radius-m", type=float, default=2.0, help="waypoint acceptance radius (default 2)")
     p.add_argument("--hold-s", type=float, default=0.0, help="hold time at each waypoint (default 0)")
-    p.add_argument("--max-items", type=int, default=None,
-                   help="override the firmware's mission size limit (ArduPilot 650, PX4 500)")
-    p.add_argument("--allow-infeasible", action="store_true",
-                   help="export the missions of a plan that misses periods or the endurance (refused without it; warns)")
+    p.add_argument(
+        "--max-items", type=int, default=None, help="override the firmware's mission size limit (ArduPilot 650, PX4 500)"
+    )
+    p.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="export the missions of a plan that misses periods or the endurance (refused without it; warns)",
+    )
     add_json(p)
     add_quiet(p)
 

@@ -41,13 +41,19 @@ terminal, then the upload below it):
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--listen", default="udpin:127.0.0.1:14555", metavar="URL",
-                   help="udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS); default udpin:127.0.0.1:14555")
+    p.add_argument(
+        "--listen",
+        default="udpin:127.0.0.1:14555",
+        metavar="URL",
+        help="udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS); default udpin:127.0.0.1:14555",
+    )
     p.add_argument("--firmware", choices=("px4", "ardupilot"), default="px4", help="personality (default px4)")
     p.add_argument("--sysid", type=int, default=1, help="system id of the (first) vehicle (default 1)")
     p.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
     p.add_argument("--capacity", type=int, default=1000, help="mission items the vehicle can hold (default 1000)")
-    p.add_argument("--home", default=None, metavar="LAT,LON,ALT", help="ArduPilot home reported at seq 0 (default 0,0,0: not set)")
+    p.add_argument(
+        "--home", default=None, metavar="LAT,LON,ALT", help="ArduPilot home reported at seq 0 (default 0,0,0: not set)"
+    )
     p.add_argument("--fail", action="append", default=[], metavar="MODE[:TIMES]", help="inject a fault (repeatable)")
     p.add_argument("--loss", type=float, default=0.0, metavar="PCT", help="random packet loss each way, percent")
     p.add_argument("--seed", type=int, default=0, help="seed of the random loss (default 0)")
@@ -94,7 +100,9 @@ def run(args) -> int:
         raise UavplanError("--sysid and --vehicles must give system ids within 1..255")
     mode, host, port = _parse_listen(args.listen)
     if mode == "udpin" and port and port + args.vehicles - 1 > 65535:
-        raise UavplanError(f"--listen {args.listen} --vehicles {args.vehicles}: ports {port}..{port + args.vehicles - 1} exceed 65535")
+        raise UavplanError(
+            f"--listen {args.listen} --vehicles {args.vehicles}: ports {port}..{port + args.vehicles - 1} exceed 65535"
+        )
     failures = _failures(args.fail, args.loss)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     home = _home(args.home)
@@ -103,8 +111,16 @@ def run(args) -> int:
         for i in range(args.vehicles):
             listen = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
             mocks.append(
-                MockAutopilot(firmware=args.firmware, sysid=args.sysid + i, listen=listen, capacity=args.capacity,
-                              failures=failures, signing_key=key, seed=args.seed + i, home=home).start()
+                MockAutopilot(
+                    firmware=args.firmware,
+                    sysid=args.sysid + i,
+                    listen=listen,
+                    capacity=args.capacity,
+                    failures=failures,
+                    signing_key=key,
+                    seed=args.seed + i,
+                    home=home,
+                ).start()
             )
         for m in mocks:
             if mode == "udpin":

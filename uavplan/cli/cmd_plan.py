@@ -45,9 +45,16 @@ def add_arguments(p) -> None:
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("-o", "--outdir", required=True, help="folder for plan.json and the mission files")
     p.add_argument("--uavs", default=None, help="fleet size N, or 'auto' for the smallest feasible fleet (default: [fleet] uavs)")
-    p.add_argument("--allocator", choices=("improved", "balanced", "kmeans"), default="improved", help="allocation method (default: improved)")
+    p.add_argument(
+        "--allocator",
+        choices=("improved", "balanced", "kmeans"),
+        default="improved",
+        help="allocation method (default: improved)",
+    )
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [planner] seed)")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)"
+    )
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
     add_min_slack(p)
@@ -58,9 +65,14 @@ def add_arguments(p) -> None:
 
 
 def add_min_slack(p) -> None:
-    p.add_argument("--min-slack-s", type=float, default=None, metavar="S",
-                   help="every UAV must absorb S seconds of extra delay at a battery swap: planning, --uavs auto and "
-                        "feasibility require each revisit to leave S of its period (default: [planner] min_slack_s, 0)")
+    p.add_argument(
+        "--min-slack-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="every UAV must absorb S seconds of extra delay at a battery swap: planning, --uavs auto and "
+        "feasibility require each revisit to leave S of its period (default: [planner] min_slack_s, 0)",
+    )
 
 
 def parse_uavs(value: str | None) -> int | str | None:
@@ -80,7 +92,12 @@ def parse_uavs(value: str | None) -> int | str | None:
 def apply_overrides(scen, args):
     """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
     changes = {}
-    for opt, key in (("pop_size", "pop_size"), ("generations", "generations"), ("workers", "workers"), ("min_slack_s", "min_slack_s")):
+    for opt, key in (
+        ("pop_size", "pop_size"),
+        ("generations", "generations"),
+        ("workers", "workers"),
+        ("min_slack_s", "min_slack_s"),
+    ):
         v = getattr(args, opt, None)
         if v is not None:
             changes[key] = v
@@ -118,12 +135,20 @@ def print_table(plan, scen, out=None) -> None:
     for u in plan.uavs:
         nid, R, T = worst_revisit(u, scen)
         rows.append(
-            (str(u.id), str(len(u.nodes)), f"{u.flight_time_s:.1f}", _fmt(u.difficulty, 4),
-             f"{R:.0f} / {T:.0f} s (node {nid})", "yes" if u.feasible else "NO")
+            (
+                str(u.id),
+                str(len(u.nodes)),
+                f"{u.flight_time_s:.1f}",
+                _fmt(u.difficulty, 4),
+                f"{R:.0f} / {T:.0f} s (node {nid})",
+                "yes" if u.feasible else "NO",
+            )
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
-        out.write("  ".join(c.rjust(w) if i in (0, 1, 2, 3) else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n")
+        out.write(
+            "  ".join(c.rjust(w) if i in (0, 1, 2, 3) else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n"
+        )
     out.write(
         f"max deviation C_max - C_min = {_fmt(plan.max_deviation, 4)}, C_max = {_fmt(plan.max_difficulty, 4)} "
         f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"

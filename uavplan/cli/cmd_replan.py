@@ -41,14 +41,27 @@ def add_arguments(p) -> None:
     p.add_argument("--lost", required=True, help="ids of the lost UAVs, comma-separated (e.g. 2 or 2,3)")
     p.add_argument("-o", "--outdir", required=True, help="folder for the new plan.json and the mission files")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the plan's seed)")
-    p.add_argument("--allocator", choices=("improved", "balanced"), default="improved",
-                   help="improved: the paper's transfer rounds and loop (default); balanced: screened repairs and transfers")
+    p.add_argument(
+        "--allocator",
+        choices=("improved", "balanced"),
+        default="improved",
+        help="improved: the paper's transfer rounds and loop (default); balanced: screened repairs and transfers",
+    )
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
-    p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)")
-    p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)")
-    p.add_argument("--steps", type=int, default=None, metavar="K",
-                   help="steps per energy cycle for the new plan (default: the plan's); more steps let a UAV revisit "
-                        "its tightest nodes, without editing the scenario")
+    p.add_argument(
+        "--pop-size", type=int, default=None, help="ACIGA population per cluster (default: what the plan was made with)"
+    )
+    p.add_argument(
+        "--generations", type=int, default=None, help="ACIGA generations per cluster (default: what the plan was made with)"
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        metavar="K",
+        help="steps per energy cycle for the new plan (default: the plan's); more steps let a UAV revisit "
+        "its tightest nodes, without editing the scenario",
+    )
     add_min_slack(p)
     p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")

@@ -6,7 +6,15 @@ import sys
 
 import numpy as np
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, progress_callback, quiet_verdict
+from uavplan.cli._common import (
+    add_json,
+    add_quiet,
+    collect_warnings,
+    print_json,
+    print_warnings,
+    progress_callback,
+    quiet_verdict,
+)
 from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
 from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
@@ -43,16 +51,33 @@ ALGORITHMS = ("aciga", "ga", "oaco", "exact")
 def add_arguments(p) -> None:
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("--nodes", default=None, help="plan over these node ids only, comma-separated (default: all nodes)")
-    p.add_argument("--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)")
+    p.add_argument(
+        "--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)"
+    )
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's [planner] seed)")
     p.add_argument("--algorithm", choices=ALGORITHMS, default="aciga", help="planner (default: aciga)")
-    p.add_argument("--objective", choices=("full", "flight-time"), default=None,
-                   help="full J = C + g1 S + g2 W, or flight-time g1 S + g2 W (default: the scenario's)")
-    p.add_argument("--operators", choices=("default", "paper"), default=None,
-                   help="default: the paper's ACIGA plus reassign/reinsert mutations, distance-guided ants, islands and a "
-                        "local search; paper: the paper's algorithm exactly (flip/swap/slide). Default: the scenario's")
-    p.add_argument("--pop-size", type=int, default=None, help="population (aciga, ga) or ants (oaco); default: the scenario's / 100 ants")
-    p.add_argument("--generations", type=int, default=None, help="generations (aciga, ga) or iterations (oaco); default: the scenario's / 100")
+    p.add_argument(
+        "--objective",
+        choices=("full", "flight-time"),
+        default=None,
+        help="full J = C + g1 S + g2 W, or flight-time g1 S + g2 W (default: the scenario's)",
+    )
+    p.add_argument(
+        "--operators",
+        choices=("default", "paper"),
+        default=None,
+        help="default: the paper's ACIGA plus reassign/reinsert mutations, distance-guided ants, islands and a "
+        "local search; paper: the paper's algorithm exactly (flip/swap/slide). Default: the scenario's",
+    )
+    p.add_argument(
+        "--pop-size", type=int, default=None, help="population (aciga, ga) or ants (oaco); default: the scenario's / 100 ants"
+    )
+    p.add_argument(
+        "--generations",
+        type=int,
+        default=None,
+        help="generations (aciga, ga) or iterations (oaco); default: the scenario's / 100",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -105,19 +130,29 @@ def run(args) -> int:
         else:
             progress = lambda done, _total: update(done)  # noqa: E731
     try:
-        sol = solve_with(problem, args.algorithm, np.random.default_rng(seed), scen.planner, operators=args.operators,
-                         pop_size=args.pop_size, generations=args.generations, progress=progress)
+        sol = solve_with(
+            problem,
+            args.algorithm,
+            np.random.default_rng(seed),
+            scen.planner,
+            operators=args.operators,
+            pop_size=args.pop_size,
+            generations=args.generations,
+            progress=progress,
+        )
     finally:
         close()
     if args.json:
         out = eval_json(problem, sol.eval)
-        out.update({
-            "algorithm": sol.algorithm,
-            "seed": seed,
-            "runtime_s": sol.runtime_s,
-            "history": list(sol.history),
-            "timing": scen.timing.describe(),
-        })
+        out.update(
+            {
+                "algorithm": sol.algorithm,
+                "seed": seed,
+                "runtime_s": sol.runtime_s,
+                "history": list(sol.history),
+                "timing": scen.timing.describe(),
+            }
+        )
         print_json(out)
     else:
         if not args.quiet:

@@ -30,8 +30,12 @@ def add_arguments(p) -> None:
     p.add_argument("plan", help="plan.json written by `uavplan plan`")
     p.add_argument("-o", "--outdir", required=True, metavar="DIR", help="folder to write the PNG files into")
     p.add_argument("--cycles", type=int, default=20, help="cycles simulated (default 20)")
-    p.add_argument("--swap-delay-s", default=None, metavar="SPEC",
-                   help="extra delay at each swap for the simulation: const:D, uniform:A:B, exp:MEAN (default none)")
+    p.add_argument(
+        "--swap-delay-s",
+        default=None,
+        metavar="SPEC",
+        help="extra delay at each swap for the simulation: const:D, uniform:A:B, exp:MEAN (default none)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of random swap delays (default 0)")
     add_json(p)
     add_quiet(p)

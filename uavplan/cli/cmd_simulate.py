@@ -38,13 +38,23 @@ examples:
 def add_arguments(p) -> None:
     p.add_argument("plan", help="plan.json written by `uavplan plan`")
     p.add_argument("--cycles", type=int, default=20, help="energy cycles each UAV flies (default 20)")
-    p.add_argument("--swap-delay-s", default=None, metavar="SPEC",
-                   help="extra delay at each battery swap: const:D, uniform:A:B or exp:MEAN seconds (default: none)")
-    p.add_argument("--trials", type=int, default=None, metavar="M",
-                   help="Monte Carlo trials over random swap delays (needs --swap-delay-s)")
+    p.add_argument(
+        "--swap-delay-s",
+        default=None,
+        metavar="SPEC",
+        help="extra delay at each battery swap: const:D, uniform:A:B or exp:MEAN seconds (default: none)",
+    )
+    p.add_argument(
+        "--trials", type=int, default=None, metavar="M", help="Monte Carlo trials over random swap delays (needs --swap-delay-s)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the swap-delay draws (default 0)")
-    p.add_argument("--max-violations", type=int, default=20, metavar="N",
-                   help="violations listed in the table output (default 20; --json lists all)")
+    p.add_argument(
+        "--max-violations",
+        type=int,
+        default=20,
+        metavar="N",
+        help="violations listed in the table output (default 20; --json lists all)",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -99,14 +109,18 @@ def run(args) -> int:
     print_warnings(caught, args.quiet)
     w = sys.stdout
     if not args.quiet:
-        w.write(f"scenario {plan.scenario_name!r}: {len(plan.uavs)} UAV(s), {args.cycles} cycles, "
-                f"swap delay {sim.swap_delay}, timing model {plan.timing.get('model', '?')}\n\n")
+        w.write(
+            f"scenario {plan.scenario_name!r}: {len(plan.uavs)} UAV(s), {args.cycles} cycles, "
+            f"swap delay {sim.swap_delay}, timing model {plan.timing.get('model', '?')}\n\n"
+        )
         w.write(f"{'uav':>4} {'node':>5} {'period':>8} {'longest':>8} {'mean':>8} {'first':>8}  ok\n")
         for u in plan.uavs:
             for nid in u.nodes:
                 late = any(v.node == nid for v in sim.violations)
-                w.write(f"{u.id:>4} {nid:>5} {sim.period_s[nid]:8.1f} {_s(sim.max_revisit_s[nid])} "
-                        f"{_s(sim.mean_revisit_s[nid])} {sim.first_visit_s[nid]:8.1f}  {'LATE' if late else 'ok'}\n")
+                w.write(
+                    f"{u.id:>4} {nid:>5} {sim.period_s[nid]:8.1f} {_s(sim.max_revisit_s[nid])} "
+                    f"{_s(sim.mean_revisit_s[nid])} {sim.first_visit_s[nid]:8.1f}  {'LATE' if late else 'ok'}\n"
+                )
         w.write("\n")
         w.write(f"{'uav':>4} {'nodes':>5} {'S s':>8} {'loop s':>8} {'slack s':>8}  violations\n")
         for us in sim.uavs:
@@ -125,10 +139,17 @@ def run(args) -> int:
             for uid, pr in mc.uav_violation_probability.items():
                 w.write(f"{uid:>4} {pr:13.3f}\n")
             worst = sorted(mc.node_violation_probability.items(), key=lambda kv: -kv[1])[:10]
-            w.write("most fragile nodes: " + ", ".join(f"{n} ({p:.3f})" for n, p in worst if p > 0) + "\n"
-                    if any(p > 0 for _, p in worst) else "no node went overdue in any trial\n")
+            w.write(
+                "most fragile nodes: " + ", ".join(f"{n} ({p:.3f})" for n, p in worst if p > 0) + "\n"
+                if any(p > 0 for _, p in worst)
+                else "no node went overdue in any trial\n"
+            )
     delay = "" if spec is None else f" with swap delay {spec.text}" + (" (one draw)" if spec.random else "")
-    verdict = "no violation" if sim.ok else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
+    verdict = (
+        "no violation"
+        if sim.ok
+        else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
+    )
     if not args.quiet:
         w.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
     elif not sim.ok:

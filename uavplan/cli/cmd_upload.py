@@ -40,31 +40,70 @@ examples:
 
 def add_arguments(p) -> None:
     p.add_argument("source", help="export folder (with missions-{firmware}.json) or one .plan / .waypoints file")
-    p.add_argument("--connect", action="append", required=True, metavar="URL",
-                   help="pymavlink connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600 "
-                        "(repeat: one per vehicle)")
-    p.add_argument("--sysid-map", default=None, metavar="UAV=SYSID,...",
-                   help="vehicle system id of each UAV, e.g. 1=1,2=2 (default: UAV n is sysid n behind a shared link; "
-                        "the first autopilot heard on a link of its own)")
-    p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None,
-                   help="which export to upload when the folder has both (default: the first vehicle's, from its heartbeat); "
-                        "firmware of a .waypoints file (default: its name's -px4 / -ardupilot suffix, else the first vehicle's heartbeat)")
+    p.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        metavar="URL",
+        help="pymavlink connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, serial:/dev/ttyUSB0:57600 "
+        "(repeat: one per vehicle)",
+    )
+    p.add_argument(
+        "--sysid-map",
+        default=None,
+        metavar="UAV=SYSID,...",
+        help="vehicle system id of each UAV, e.g. 1=1,2=2 (default: UAV n is sysid n behind a shared link; "
+        "the first autopilot heard on a link of its own)",
+    )
+    p.add_argument(
+        "--firmware",
+        choices=("px4", "ardupilot"),
+        default=None,
+        help="which export to upload when the folder has both (default: the first vehicle's, from its heartbeat); "
+        "firmware of a .waypoints file (default: its name's -px4 / -ardupilot suffix, else the first vehicle's heartbeat)",
+    )
     p.add_argument("--uav", default=None, metavar="N[,M…]", help="upload only these UAVs")
-    p.add_argument("--set-params", default=None, metavar="NAME=VALUE,...",
-                   help="extra vehicle parameters to set (and read back) before the upload, e.g. MIS_OPTIONS=4")
-    p.add_argument("--signing-key", default=None, metavar="FILE",
-                   help="MAVLink 2 signing key file (32 raw bytes or 64 hex characters); every message is signed")
-    p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each vehicle's heartbeat (default 10)")
+    p.add_argument(
+        "--set-params",
+        default=None,
+        metavar="NAME=VALUE,...",
+        help="extra vehicle parameters to set (and read back) before the upload, e.g. MIS_OPTIONS=4",
+    )
+    p.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key file (32 raw bytes or 64 hex characters); every message is signed",
+    )
+    p.add_argument(
+        "--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each vehicle's heartbeat (default 10)"
+    )
     p.add_argument("--retries", type=int, default=5, help="resends per message before a transfer attempt gives up (default 5)")
-    p.add_argument("--source-system", type=int, default=255, metavar="SYSID",
-                   help="our own MAVLink system id (default 255; use another when a GCS on the same link is 255)")
-    p.add_argument("--timeout-scale", type=float, default=1.0, metavar="F",
-                   help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links")
-    p.add_argument("--verify-only", action="store_true",
-                   help="write nothing: read each vehicle's mission (and the parameters it needs) back and compare; "
-                        "exit 1 naming every item that differs")
-    p.add_argument("--allow-infeasible", action="store_true",
-                   help="upload the missions of a plan the manifest records as infeasible (refused without it; warns)")
+    p.add_argument(
+        "--source-system",
+        type=int,
+        default=255,
+        metavar="SYSID",
+        help="our own MAVLink system id (default 255; use another when a GCS on the same link is 255)",
+    )
+    p.add_argument(
+        "--timeout-scale",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="multiply the protocol timeouts (1.5 s count/ack, 0.25 s item) for slow radio links",
+    )
+    p.add_argument(
+        "--verify-only",
+        action="store_true",
+        help="write nothing: read each vehicle's mission (and the parameters it needs) back and compare; "
+        "exit 1 naming every item that differs",
+    )
+    p.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="upload the missions of a plan the manifest records as infeasible (refused without it; warns)",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -132,8 +171,9 @@ def _detect_firmware(args, connect) -> str:
     try:
         info = link.wait_heartbeat(timeout=args.timeout)
     except LinkError as exc:
-        raise LinkError(f"{exc}; {args.source} {_why(args.source)}: the vehicle's heartbeat "
-                        f"picks one, or choose it with --firmware") from None
+        raise LinkError(
+            f"{exc}; {args.source} {_why(args.source)}: the vehicle's heartbeat picks one, or choose it with --firmware"
+        ) from None
     finally:
         link.close()
     if info.firmware not in ("px4", "ardupilot"):
@@ -183,15 +223,24 @@ def run(args) -> int:
         for url in dict.fromkeys(urls):
             links[url] = connect(url, source_system=args.source_system, signing_key=key)  # LinkError names the URL
         # Every UAV's vehicle is settled before anything is written to any of them.
-        targets = assign_targets([(m.uav_id, url) for m, url in zip(missions, per_url)], links, sysids,
-                                 timeout_s=args.timeout)
+        targets = assign_targets([(m.uav_id, url) for m, url in zip(missions, per_url)], links, sysids, timeout_s=args.timeout)
         if not (args.json or args.quiet):
             for t in targets:
-                sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n")
+                sys.stdout.write(
+                    f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n"
+                )
             sys.stdout.flush()
-        jobs = [FleetJob(uav_id=m.uav_id, link=links[t.url], mission=m, target=(t.sysid, t.vehicle.compid),
-                         params=dict(extra), verify_only=args.verify_only)
-                for m, t in zip(missions, targets)]
+        jobs = [
+            FleetJob(
+                uav_id=m.uav_id,
+                link=links[t.url],
+                mission=m,
+                target=(t.sysid, t.vehicle.compid),
+                params=dict(extra),
+                verify_only=args.verify_only,
+            )
+            for m, t in zip(missions, targets)
+        ]
         results = upload_fleet(jobs, timeouts)
     finally:
         for link in links.values():

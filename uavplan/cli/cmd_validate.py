@@ -70,9 +70,7 @@ def run(args) -> int:
     out.write(f"  base      {s['base']['lat']:.7f}, {s['base']['lon']:.7f}, {s['base']['alt_amsl_m']:g} m AMSL\n")
     out.write(
         f"  fleet     {f['uavs']} UAV(s), {f['speed_mps']:g} m/s, swap {f['swap_s']:g} s, K = {f['steps']} steps, "
-        f"cruise {f['altitude_m']:g} m"
-        + (f", endurance {f['endurance_s']:g} s" if f["endurance_s"] else "")
-        + "\n"
+        f"cruise {f['altitude_m']:g} m" + (f", endurance {f['endurance_s']:g} s" if f["endurance_s"] else "") + "\n"
     )
     out.write(
         f"  nodes     {s['nodes']} at {s['node_distance_m']['min']:.0f}-{s['node_distance_m']['max']:.0f} m from the base, "

@@ -36,7 +36,7 @@ def manifest_name(firmware: str) -> str:
 
 
 def parse_firmwares(spec: str | Iterable[str]) -> tuple[str, ...]:
-    """"px4", "ardupilot", "both" or a comma list (or an iterable of names) -> firmware tuple."""
+    """ "px4", "ardupilot", "both" or a comma list (or an iterable of names) -> firmware tuple."""
     parts = [p.strip().lower() for p in (spec.split(",") if isinstance(spec, str) else spec)]
     out: list[str] = []
     for p in parts:
@@ -171,14 +171,13 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
     return written
 
 
-_GENERATED = re.compile(
-    r"^(uav\d+-(px4|ardupilot)\.(plan|waypoints)|missions-(px4|ardupilot)\.json|fleet\.(geojson|kml))$"
-)
+_GENERATED = re.compile(r"^(uav\d+-(px4|ardupilot)\.(plan|waypoints)|missions-(px4|ardupilot)\.json|fleet\.(geojson|kml))$")
 _PLOTS = ("allocation.png", "revisits.png", "history.png", "timelines.png")
 
 
-def stale_files(outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None,
-                plots: bool = False) -> list[Path]:
+def stale_files(
+    outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None, plots: bool = False
+) -> list[Path]:
     """Files uavplan generated in ``outdir`` earlier that this run did not write: they belong to an older plan.
 
     Only uavplan's own names count (``uav{n}-{fw}.plan/.waypoints``, ``missions-{fw}.json``,
@@ -200,12 +199,17 @@ def stale_files(outdir: str | os.PathLike, written: Iterable[str | os.PathLike],
                 continue
             out.append(p)
     if plots and (outdir / "plots").is_dir():
-        out += [outdir / "plots" / n for n in _PLOTS if (outdir / "plots" / n).is_file() and (outdir / "plots" / n).resolve() not in keep]
+        out += [
+            outdir / "plots" / n
+            for n in _PLOTS
+            if (outdir / "plots" / n).is_file() and (outdir / "plots" / n).resolve() not in keep
+        ]
     return out
 
 
-def remove_stale(outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None,
-                 plots: bool = False) -> list[Path]:
+def remove_stale(
+    outdir: str | os.PathLike, written: Iterable[str | os.PathLike], firmwares: Iterable[str] | None = None, plots: bool = False
+) -> list[Path]:
     """Delete ``stale_files(...)`` and return them (so nothing of an older plan sits beside a new one)."""
     gone = []
     for p in stale_files(outdir, written, firmwares, plots):
@@ -236,7 +240,7 @@ def read_manifest(outdir: str | os.PathLike, firmware: str) -> dict[str, Any]:
     except ValueError as exc:
         raise MissionError(f"{path}: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
-        raise MissionError(f"{path}: not a uavplan missions manifest (missing \"format\": \"{MANIFEST_FORMAT}\")")
+        raise MissionError(f'{path}: not a uavplan missions manifest (missing "format": "{MANIFEST_FORMAT}")')
     validate_manifest(data, path)
     return data
 
@@ -246,8 +250,22 @@ def _no_constant(name: str):
 
 
 _MAN_KEYS = {
-    "format", "version", "firmware", "swap", "cycles", "return", "scenario", "scenario_sha256", "seed", "algorithm",
-    "items_counted", "feasible", "failures", "min_slack_s", "slack", "uavs",
+    "format",
+    "version",
+    "firmware",
+    "swap",
+    "cycles",
+    "return",
+    "scenario",
+    "scenario_sha256",
+    "seed",
+    "algorithm",
+    "items_counted",
+    "feasible",
+    "failures",
+    "min_slack_s",
+    "slack",
+    "uavs",
 }
 _MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes"}
 
@@ -275,7 +293,12 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
         c.fail("failures", "a list", fails)
     for i, f in enumerate(fails):
         key = f"failures[{i}]"
-        c.keys(f, key, {"uav", "node", "required_s", "actual_s", "overdue_s", "min_slack_s"}, ("uav", "node", "required_s", "actual_s"))
+        c.keys(
+            f,
+            key,
+            {"uav", "node", "required_s", "actual_s", "overdue_s", "min_slack_s"},
+            ("uav", "node", "required_s", "actual_s"),
+        )
         c.int_(f, "uav", f"{key}.uav", lo=1)
         if f["node"] is not None and not (is_int(f["node"]) and f["node"] > 0):
             c.fail(f"{key}.node", "a node id or null (the endurance)", f["node"])

@@ -117,9 +117,9 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
     kml = ET.Element(q("kml"))
     doc = ET.SubElement(kml, q("Document"))
     ET.SubElement(doc, q("name")).text = f"uavplan: {scenario.name}"
-    ET.SubElement(doc, q("description")).text = (
-        f"{len(plan.uavs)} UAV(s), {len(scenario.nodes)} nodes, algorithm {plan.algorithm}, seed {plan.seed}"
-    )
+    ET.SubElement(
+        doc, q("description")
+    ).text = f"{len(plan.uavs)} UAV(s), {len(scenario.nodes)} nodes, algorithm {plan.algorithm}, seed {plan.seed}"
     base_style = ET.SubElement(doc, q("Style"), id="base")
     ic = ET.SubElement(base_style, q("IconStyle"))
     ET.SubElement(ic, q("color")).text = "ff0000ff"

@@ -88,7 +88,8 @@ def plan_dict(
             obj["AMSLAltAboveTerrain"] = None
             obj["Altitude"] = it.z_m
             obj["AltitudeMode"] = (
-                ALTITUDE_MODE_ABSOLUTE if it.frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
+                ALTITUDE_MODE_ABSOLUTE
+                if it.frame in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
                 else ALTITUDE_MODE_RELATIVE
             )
         items.append(obj)
@@ -164,19 +165,18 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
     except json.JSONDecodeError as exc:
         raise MissionError(f"{source}: not valid JSON: {exc}") from None
     if not isinstance(d, dict) or d.get("fileType") != "Plan":
-        raise MissionError(f"{source}: not a QGroundControl plan (fileType must be \"Plan\")")
+        raise MissionError(f'{source}: not a QGroundControl plan (fileType must be "Plan")')
     if d.get("version") != 1:
         raise MissionError(f"{source}: plan version {d.get('version')!r} is not supported (expected 1)")
     m = d.get("mission")
     if not isinstance(m, dict):
-        raise MissionError(f"{source}: no \"mission\" object")
+        raise MissionError(f'{source}: no "mission" object')
     if m.get("version") != 2:
         raise MissionError(f"{source}: mission version {m.get('version')!r} is not supported (expected 2)")
     ft = m.get("firmwareType")
     if ft not in FIRMWARE_OF_TYPE:
         raise MissionError(
-            f"{source}: firmwareType {ft!r} is neither PX4 ({FIRMWARE_TYPE['px4']}) nor ArduPilot "
-            f"({FIRMWARE_TYPE['ardupilot']})"
+            f"{source}: firmwareType {ft!r} is neither PX4 ({FIRMWARE_TYPE['px4']}) nor ArduPilot ({FIRMWARE_TYPE['ardupilot']})"
         )
     firmware = FIRMWARE_OF_TYPE[ft]
     home_raw = m.get("plannedHomePosition")
@@ -186,8 +186,7 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
     # The home position becomes ArduPilot's seq 0 and PX4's reference: it must be a real place.
     if not (math.isfinite(home[0]) and -90.0 <= home[0] <= 90.0 and math.isfinite(home[1]) and -180.0 <= home[1] <= 180.0):
         raise MissionError(
-            f"{source}: plannedHomePosition must hold a finite latitude in -90..90 and longitude in "
-            f"-180..180, got {home_raw!r}"
+            f"{source}: plannedHomePosition must hold a finite latitude in -90..90 and longitude in -180..180, got {home_raw!r}"
         )
     if math.isinf(home[2]):
         raise MissionError(f"{source}: plannedHomePosition altitude must be finite, got {home_raw!r}")

@@ -65,8 +65,7 @@ def _jump_shift(firmware: str) -> int:
 def dumps_waypoints(mission: Mission) -> str:
     """``mission`` as QGC WPL 110 text with home on line 0 (LF line ends)."""
     lat, lon, alt = mission.home
-    home = MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL,
-                       x_lat=lat, y_lon=lon, z_m=alt)
+    home = MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt)
     lines = [HEADER, _line(0, home, current=1)]  # Mission Planner marks home current
     shift = _jump_shift(mission.firmware)
     for i, it in enumerate(mission.items, start=1):

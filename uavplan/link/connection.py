@@ -246,7 +246,9 @@ class Link:
         return float("inf") if t is None else time.monotonic() - t
 
     def _match(self, sysid: int | None, compid: int | None) -> VehicleInfo | None:
-        cands = [v for v in self._vehicles.values() if (sysid is None or v.sysid == sysid) and (compid is None or v.compid == compid)]
+        cands = [
+            v for v in self._vehicles.values() if (sysid is None or v.sysid == sysid) and (compid is None or v.compid == compid)
+        ]
         if not cands:
             return None
         cands.sort(key=lambda v: (v.compid != mavlink.MAV_COMP_ID_AUTOPILOT1, v.sysid, v.compid))

@@ -468,7 +468,9 @@ class MockAutopilot:
 
     def _request(self, src, seq: int, mission_type: int = MISSION) -> None:
         if self.request_int:
-            m = self.mav.mission_request_int_encode(target_system=src[0], target_component=src[1], seq=seq, mission_type=mission_type)
+            m = self.mav.mission_request_int_encode(
+                target_system=src[0], target_component=src[1], seq=seq, mission_type=mission_type
+            )
         else:
             m = self.mav.mission_request_encode(target_system=src[0], target_component=src[1], seq=seq, mission_type=mission_type)
         self._send(m)
@@ -632,7 +634,9 @@ class MockAutopilot:
 
     def _home_item(self) -> MissionItem:
         lat, lon, alt = self.home if self.home is not None else (0.0, 0.0, 0.0)
-        return MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt)
+        return MissionItem(
+            seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt
+        )
 
     def _download_item(self, seq: int, as_int: bool = True) -> MissionItem:
         it = self._store[seq]

@@ -29,9 +29,7 @@ def parse_signing_key(data: bytes, where: str = "signing key") -> bytes:
         s = ""
     if _HEX.match(s):
         return bytes.fromhex(s)
-    raise UavplanError(
-        f"{where}: expected 32 raw bytes or 64 hex characters, got {len(data)} bytes"
-    )
+    raise UavplanError(f"{where}: expected 32 raw bytes or 64 hex characters, got {len(data)} bytes")
 
 
 def load_signing_key(path: str | os.PathLike) -> bytes:

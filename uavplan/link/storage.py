@@ -141,8 +141,15 @@ def storage_notes(sent, firmware: str) -> tuple[str, ...]:
         for slot in (1, 2, 3, 4):
             a, b = _f32(float(getattr(it, f"param{slot}"))), getattr(st, f"param{slot}")
             if not _same(a, b):
-                how = ("0" if slot in k.dropped else f"{k.constant[slot]:g}" if slot in k.constant
-                       else "a whole number" if slot in k.whole else "an unsigned 16-bit number")
+                how = (
+                    "0"
+                    if slot in k.dropped
+                    else f"{k.constant[slot]:g}"
+                    if slot in k.constant
+                    else "a whole number"
+                    if slot in k.whole
+                    else "an unsigned 16-bit number"
+                )
                 seen.setdefault((it.command, slot), [how, 0])[1] += 1
     out = []
     for (cmd, slot), (how, n) in sorted(seen.items()):

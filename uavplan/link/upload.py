@@ -309,9 +309,7 @@ def _upload_attempt(link, box, items, target, mission_type, t: Timeouts, progres
         if code in _RESTARTABLE:
             raise _Restart(f"vehicle answered {result_name(code)} ({result_text(code)})")
         where = f"the count ({n} items)" if last_sent is None else _item_label(items, last_sent)
-        raise UploadError(
-            f"{_who(target)}: mission rejected at {where}: {result_name(code)}: {result_text(code)}"
-        )
+        raise UploadError(f"{_who(target)}: mission rejected at {where}: {result_name(code)}: {result_text(code)}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -508,9 +506,7 @@ def clear_mission(
     raise UploadError(f"{_who(target)}: no MISSION_ACK to MISSION_CLEAR_ALL after {t.retries} retries")
 
 
-def set_current(
-    link: Link, seq: int, target: tuple[int, int] | int | None = None, timeouts: Timeouts = DEFAULT_TIMEOUTS
-) -> None:
+def set_current(link: Link, seq: int, target: tuple[int, int] | int | None = None, timeouts: Timeouts = DEFAULT_TIMEOUTS) -> None:
     """Make wire item ``seq`` the current one (MISSION_SET_CURRENT, confirmed by MISSION_CURRENT)."""
     t = timeouts
     target = _target_tuple(link, target, t)
@@ -748,9 +744,18 @@ def _verify_on_board(link: Link, items, tgt, fw: str, want_params: dict[str, flo
     problems += mission_differences(items, got, fw)
     if problems:
         raise VerifyError(f"{who}: the vehicle does not hold this mission: " + " | ".join(problems))
-    return UploadReport(sysid=tgt[0], compid=tgt[1], items=len(items), attempts=0, resends=0, verified=True,
-                        seconds=time.monotonic() - start, firmware=fw, params=tuple(sorted(have_params.items())),
-                        notes=storage_notes(items, fw))
+    return UploadReport(
+        sysid=tgt[0],
+        compid=tgt[1],
+        items=len(items),
+        attempts=0,
+        resends=0,
+        verified=True,
+        seconds=time.monotonic() - start,
+        firmware=fw,
+        params=tuple(sorted(have_params.items())),
+        notes=storage_notes(items, fw),
+    )
 
 
 @dataclass
@@ -798,8 +803,9 @@ def upload_fleet(jobs: Sequence[FleetJob], timeouts: Timeouts = DEFAULT_TIMEOUTS
         try:
             sysid = job.target if isinstance(job.target, int) else (job.target[0] if job.target else None)
             n = len(job.mission.wire_items()) if isinstance(job.mission, Mission) else len(job.mission)
-            rep = upload_and_verify(job.link, job.mission, job.target, job.firmware, job.params, timeouts,
-                                    verify_only=job.verify_only)
+            rep = upload_and_verify(
+                job.link, job.mission, job.target, job.firmware, job.params, timeouts, verify_only=job.verify_only
+            )
             results[i] = FleetResult(job.uav_id, rep.sysid, n, True, time.monotonic() - start, report=rep)
         except BaseException as exc:  # noqa: BLE001 - reported per vehicle; bugs keep their type
             results[i] = FleetResult(job.uav_id, sysid, n, False, time.monotonic() - start, error=exc)
@@ -812,7 +818,8 @@ def upload_fleet(jobs: Sequence[FleetJob], timeouts: Timeouts = DEFAULT_TIMEOUTS
     out: list[FleetResult] = []
     for job, r in zip(jobs, results):
         if r is None:  # cannot happen unless the thread itself failed to run: still never hide the vehicle
-            r = FleetResult(job.uav_id, None, 0, False, 0.0,
-                            error=UavplanError(f"UAV {job.uav_id}: the upload thread ended without a result"))
+            r = FleetResult(
+                job.uav_id, None, 0, False, 0.0, error=UavplanError(f"UAV {job.uav_id}: the upload thread ended without a result")
+            )
         out.append(r)
     return out
