@@ -17,6 +17,7 @@ import tomllib
 import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -249,7 +250,7 @@ def _typed(value: Any, kind: type, where: str, key: str) -> Any:
     raise AssertionError(kind)  # pragma: no cover
 
 
-def _table(data: Any, spec: dict[str, type], where: str, required=()) -> dict[str, Any]:
+def _table(data: Any, spec: Mapping[str, type], where: str, required: Sequence[str] = ()) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: must be a table, got {data!r}")
     unknown = sorted(set(data) - set(spec))
@@ -311,7 +312,7 @@ def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
         warnings.warn(
             f"{path}: ignoring column(s) {', '.join(repr(c) for c in extra)} (uavplan reads {', '.join(sorted(_NODE_KEYS))})",
             UserWarning,
-            stacklevel=4,
+            stacklevel=5,
         )
     out = []
     for lineno, row in enumerate(reader, start=2):
@@ -380,7 +381,7 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
             f"{path}: ignoring propert{'y' if len(extra) == 1 else 'ies'} {', '.join(repr(k) for k in sorted(extra))} "
             f"(uavplan reads id, period_s, name)",
             UserWarning,
-            stacklevel=4,
+            stacklevel=5,
         )
     return out
 
@@ -438,6 +439,41 @@ def scenario_from_dict(
     source_hash: str = "",
 ) -> Scenario:
     """Validate a scenario given as the parsed TOML dictionary."""
+    _check_top_level(data, where)
+    name = _typed(data.get("name", Path(where).stem), str, where, "name")
+    base = _base_from(data["base"], where)
+
+    f = _table(data["fleet"], _FLEET_KEYS, f"{where}: [fleet]", required=_FLEET_REQUIRED)
+    fleet = _construct(Fleet, f, where)
+
+    ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
+    pvals = _table(data.get("planner", {}), ptypes, f"{where}: [planner]")
+    planner = _construct(PlannerParams, pvals, where)
+
+    timing_table = data.get("timing", {})
+    if not isinstance(timing_table, dict):
+        raise ScenarioError(f"{where}: [timing] must be a table, got {timing_table!r}")
+    timing = timing_from_config(fleet.timing, timing_table, where)
+
+    raw_nodes = _raw_node_records(data["nodes"], where, Path(base_dir))
+    scen = Scenario(
+        name=name,
+        base=base,
+        fleet=fleet,
+        planner=planner,
+        nodes=_nodes_from_records(raw_nodes, base, where),
+        timing=timing,
+        timing_table=dict(timing_table),
+        source=source,
+        source_hash=source_hash,
+    )
+    check_fleet_fits(scen, where)
+    _warn_odd(scen, where)
+    return scen
+
+
+def _check_top_level(data: dict[str, Any], where: str) -> None:
+    """Only known top-level keys, and [base], [fleet] and nodes present (a misplaced key is named)."""
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (known top-level keys: {', '.join(sorted(_TOP_KEYS))})")
@@ -454,31 +490,21 @@ def scenario_from_dict(
                 if key != "nodes"
                 else f'{where}: missing nodes ([[nodes]] tables or nodes = "file.csv")'
             )
-    name = _typed(data.get("name", Path(where).stem), str, where, "name")
 
-    b = _table(data["base"], _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
+
+def _base_from(table: Any, where: str) -> Base:
+    b = _table(table, _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
     if not -90 <= b["lat"] <= 90:
         raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}{_swapped_range_hint(b['lat'], b['lon'])}")
     if not -180 <= b["lon"] <= 180:
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
-    base = Base(**b)
+    return Base(**b)
 
-    f = _table(data["fleet"], _FLEET_KEYS, f"{where}: [fleet]", required=_FLEET_REQUIRED)
-    fleet = _construct(Fleet, f, where)
 
-    ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
-    pvals = _table(data.get("planner", {}), ptypes, f"{where}: [planner]")
-    planner = _construct(PlannerParams, pvals, where)
-
-    timing_table = data.get("timing", {})
-    if not isinstance(timing_table, dict):
-        raise ScenarioError(f"{where}: [timing] must be a table, got {timing_table!r}")
-    timing = timing_from_config(fleet.timing, timing_table, where)
-
-    plane = _plane(base.lat, base.lon)
-    raw = data["nodes"]
+def _raw_node_records(raw: Any, where: str, base_dir: Path) -> list[dict[str, Any]]:
+    """The node records, each with its ``_where`` (for messages), from [[nodes]] tables or the file ``nodes`` names."""
     if isinstance(raw, str):
-        npath = Path(base_dir) / raw
+        npath = base_dir / raw
         if not npath.is_file():
             raise ScenarioError(f"{where}: nodes file {raw!r} not found (looked for {npath})")
         suffix = npath.suffix.lower()
@@ -501,9 +527,15 @@ def scenario_from_dict(
         raise ScenarioError(f"{where}: nodes must be [[nodes]] tables or a file name, got {raw!r}")
     if not raw_nodes:
         raise ScenarioError(f"{where}: no nodes")
+    return raw_nodes
 
+
+def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str) -> tuple[Node, ...]:
+    """Validate each node record (ids unique, one position, within reach of the base) into a ``Node``."""
+    plane = _plane(base.lat, base.lon)
     nodes = []
     seen: dict[int, str] = {}
+    # The sites that have a valid lat/lon, to name [base] when it is the one far from all of them.
     raw_nodes_ll = [
         (float(r["lat"]), float(r["lon"]))
         for r in raw_nodes
@@ -525,41 +557,8 @@ def scenario_from_dict(
         if v["id"] in seen:
             raise ScenarioError(f"{rwhere}: duplicate node id {v['id']} (first at {seen[v['id']]})")
         seen[v["id"]] = rwhere
-        has_xy = "x_m" in v or "y_m" in v
-        has_ll = "lat" in v or "lon" in v
-        if has_xy and has_ll:
-            raise ScenarioError(f"{rwhere}: give either x_m/y_m or lat/lon, not both")
-        if has_xy:
-            if "x_m" not in v or "y_m" not in v:
-                raise ScenarioError(f"{rwhere}: missing key {'y_m' if 'x_m' in v else 'x_m'!r}")
-            x, y = v["x_m"], v["y_m"]
-            lat, lon = plane.to_geo(x, y)
-        elif has_ll:
-            if "lat" not in v or "lon" not in v:
-                raise ScenarioError(f"{rwhere}: missing key {'lon' if 'lat' in v else 'lat'!r}")
-            lat, lon = v["lat"], v["lon"]
-            if not -90 <= lat <= 90:
-                raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}{_swapped_range_hint(lat, lon)}")
-            if not -180 <= lon <= 180:
-                raise ScenarioError(f"{rwhere}: lon must be in [-180, 180], got {lon}")
-            x, y = plane.to_local(lat, lon)
-        else:
-            raise ScenarioError(f"{rwhere}: missing position (x_m and y_m, or lat and lon)")
-        dist = math.hypot(x, y)
-        if not math.isfinite(dist):
-            raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
-        if dist > MAX_NODE_DISTANCE_M:
-            odd = _base_odd_one_out(base, raw_nodes_ll)
-            if odd:
-                raise ScenarioError(f"{where}: {odd}")
-            hint = _swapped_node_hint(base, lat, lon) if has_ll else ""
-            raise ScenarioError(
-                f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit{hint}"
-            )
-        if dist < MIN_NODE_DISTANCE_M:
-            raise ScenarioError(
-                f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it"
-            )
+        x, y, lat, lon = _node_position(v, rwhere, plane)
+        _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where)
         try:
             nodes.append(
                 Node(
@@ -574,21 +573,61 @@ def scenario_from_dict(
             )
         except ValueError as exc:
             raise ScenarioError(f"{rwhere}: {exc}") from None
+    return tuple(nodes)
 
-    scen = Scenario(
-        name=name,
-        base=base,
-        fleet=fleet,
-        planner=planner,
-        nodes=tuple(nodes),
-        timing=timing,
-        timing_table=dict(timing_table),
-        source=source,
-        source_hash=source_hash,
-    )
-    check_fleet_fits(scen, where)
-    _warn_odd(scen, where)
-    return scen
+
+def _node_position(v: dict[str, Any], rwhere: str, plane: LocalPlane) -> tuple[float, float, float, float]:
+    """(x, y, lat, lon) of a node given as x_m/y_m or as lat/lon (exactly one of the two)."""
+    has_xy = "x_m" in v or "y_m" in v
+    has_ll = "lat" in v or "lon" in v
+    if has_xy and has_ll:
+        raise ScenarioError(f"{rwhere}: give either x_m/y_m or lat/lon, not both")
+    if has_xy:
+        if "x_m" not in v or "y_m" not in v:
+            raise ScenarioError(f"{rwhere}: missing key {'y_m' if 'x_m' in v else 'x_m'!r}")
+        x, y = v["x_m"], v["y_m"]
+        lat, lon = plane.to_geo(x, y)
+    elif has_ll:
+        if "lat" not in v or "lon" not in v:
+            raise ScenarioError(f"{rwhere}: missing key {'lon' if 'lat' in v else 'lat'!r}")
+        lat, lon = v["lat"], v["lon"]
+        if not -90 <= lat <= 90:
+            raise ScenarioError(f"{rwhere}: lat must be in [-90, 90], got {lat}{_swapped_range_hint(lat, lon)}")
+        if not -180 <= lon <= 180:
+            raise ScenarioError(f"{rwhere}: lon must be in [-180, 180], got {lon}")
+        x, y = plane.to_local(lat, lon)
+    else:
+        raise ScenarioError(f"{rwhere}: missing position (x_m and y_m, or lat and lon)")
+    return x, y, lat, lon
+
+
+def _check_node_distance(
+    x: float,
+    y: float,
+    lat: float,
+    lon: float,
+    has_ll: bool,
+    rwhere: str,
+    base: Base,
+    raw_nodes_ll: list[tuple[float, float]],
+    where: str,
+) -> None:
+    """A node lies between MIN_NODE_DISTANCE_M and MAX_NODE_DISTANCE_M from the base (a far one names a likely swap)."""
+    dist = math.hypot(x, y)
+    if not math.isfinite(dist):
+        raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
+    if dist > MAX_NODE_DISTANCE_M:
+        odd = _base_odd_one_out(base, raw_nodes_ll)
+        if odd:
+            raise ScenarioError(f"{where}: {odd}")
+        hint = _swapped_node_hint(base, lat, lon) if has_ll else ""
+        raise ScenarioError(
+            f"{rwhere}: {dist / 1000:.1f} km from the base, beyond the {MAX_NODE_DISTANCE_M / 1000:.0f} km limit{hint}"
+        )
+    if dist < MIN_NODE_DISTANCE_M:
+        raise ScenarioError(
+            f"{rwhere}: at the base ({dist:.2f} m away); a node must be at least {MIN_NODE_DISTANCE_M:.0f} m from it"
+        )
 
 
 def _swapped_range_hint(lat: float, lon: float) -> str:
@@ -672,7 +711,7 @@ def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
     """
     pos = scen.positions_xy()
     bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m)
-    need = np.asarray(bound.round_trip_lower_bound_s(), dtype=float) + scen.fleet.swap_s
+    need = np.asarray(bound.round_trip_lower_bound_s(), dtype=np.float64) + scen.fleet.swap_s
     return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
 
 

@@ -39,13 +39,25 @@ from uavplan.errors import ScenarioError
 
 
 class BoundTiming(Protocol):
-    def step_times(self, paths: np.ndarray) -> np.ndarray: ...
+    """A timing model bound to one scenario's positions, speed and altitude (``TimingModel.bind``)."""
 
-    def base_to_node_s(self) -> np.ndarray: ...
+    def step_times(self, paths: np.ndarray) -> np.ndarray:
+        """(n, K-1) the duration of every leg of each of the ``n`` paths (n, K)."""
+        ...
+
+    def base_to_node_s(self) -> np.ndarray:
+        """(m,) the earliest time any path can reach each node after the take-off (t_is0)."""
+        ...
+
+    def round_trip_lower_bound_s(self) -> np.ndarray:
+        """(m,) the shortest time any loop spends from its last visit of a node to its first visit
+        of the next cycle, excluding the swap."""
+        ...
 
 
 class TimingModel(Protocol):
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float) -> BoundTiming: ...
 
@@ -584,7 +596,8 @@ def timing_from_config(kind: str | None, table: dict[str, Any] | None, where: st
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ScenarioError(f"{where}: [timing] {k} must be a number, got {v!r}")
         try:
-            return PaperTiming(**{k: float(v) for k, v in table.items()})
+            values: dict[str, Any] = {k: float(v) for k, v in table.items()}
+            return PaperTiming(**values)
         except ValueError as exc:
             raise ScenarioError(f"{where}: {exc}") from None
     if kind in PRESETS:
