@@ -274,24 +274,7 @@ def build_mission(
     hold = _finite("hold_s", hold_s, where=where)
     speed = _finite("speed_mps", scenario.fleet.speed_mps if speed_mps is None else speed_mps, positive=True, where=where)
     step = _finite("altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where)
-    if scenario.timing.name != "paper":  # the paper's model times none of these
-        if speed != scenario.fleet.speed_mps:
-            warnings.warn(
-                f"{where}: cruise speed {speed:g} m/s differs from the {scenario.fleet.speed_mps:g} m/s "
-                f"the plan was timed at: revisit times will not hold",
-                stacklevel=2,
-            )
-        if step != scenario.fleet.altitude_step_m:
-            warnings.warn(
-                f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
-                f"the plan was timed with (climb and descent times change)",
-                stacklevel=2,
-            )
-    if firmware == "ardupilot" and not float(hold).is_integer():
-        warnings.warn(
-            f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time (it will hold {int(hold)} s)",
-            stacklevel=2,
-        )
+    _warn_untimed(scenario, firmware, speed, step, hold, where)
     try:
         uav = plan.uav(uav_id)
     except PlanError as exc:
@@ -302,68 +285,25 @@ def build_mission(
     # Yaw (param4) of positional items: NaN = "keep the vehicle's yaw mode" (MAVLink; what QGC
     # writes for PX4, where 0 would mean "face north"). ArduCopter ignores it and reads back 0.
     yaw = math.nan if px4 else 0.0
-
-    def nav(command: int, lat: float, lon: float, z: float, **params: float) -> MissionItem:
-        # Positions rounded to the degE7 integers MISSION_ITEM_INT carries, so every file and
-        # every upload holds exactly these numbers (error <= 5e-8 degrees, ~6 mm).
-        return MissionItem(
-            seq=0,
-            command=command,
-            frame=NAV_FRAME,
-            param4=yaw,
-            x_lat=degE7(lat),
-            y_lon=degE7(lon),
-            z_m=z,
-            **params,
-        )
-
-    def cmd(command: int, **params: float) -> MissionItem:
-        return MissionItem(seq=0, command=command, frame=CMD_FRAME, **params)
-
-    def takeoff() -> MissionItem:
-        return nav(mavlink.MAV_CMD_NAV_TAKEOFF, base.lat, base.lon, alt)
-
-    def land() -> MissionItem:
-        return nav(mavlink.MAV_CMD_NAV_LAND, base.lat, base.lon, 0.0)
-
-    def waypoints() -> list[MissionItem]:
-        out = []
-        for nid in uav.route:
-            node = scenario.node(nid)
-            out.append(nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, param1=hold, param2=radius))
-        return out
-
-    def final_leg() -> MissionItem:
-        if ret == "rtl":
-            return cmd(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
-        return land()
+    takeoff = _nav(mavlink.MAV_CMD_NAV_TAKEOFF, base.lat, base.lon, alt, yaw)
+    land = _nav(mavlink.MAV_CMD_NAV_LAND, base.lat, base.lon, 0.0, yaw)
+    waypoints = [
+        _nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, yaw, param1=hold, param2=radius)
+        for node in map(scenario.node, uav.route)
+    ]
+    final_leg = _cmd(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) if ret == "rtl" else land
 
     items: list[MissionItem] = [
         # param1 1 = ground speed, param3 -1 = throttle unchanged, param4 0 = absolute speed.
-        cmd(mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed, param3=-1.0, param4=0.0),
-        takeoff(),
+        _cmd(mavlink.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=speed, param3=-1.0, param4=0.0),
+        takeoff,
     ]
     for c in range(cycles):
-        items += waypoints()
+        items += waypoints
         if c == cycles - 1:
-            items.append(final_leg())
+            items.append(final_leg)
             break
-        items.append(land())
-        swap_s = float(scenario.fleet.swap_s)
-        # NAV_DELAY param1 = seconds; params 2-4 (time of day) 0: what ArduPilot stores and
-        # reads back. ArduPilot treats seconds <= 0 as "wait for that time of day", so a zero
-        # swap time gets no delay item there (LAND -> TAKEOFF directly is allowed).
-        if px4 or swap_s > 0:
-            items.append(cmd(mavlink.MAV_CMD_NAV_DELAY, param1=swap_s))
-        if px4:
-            # Measured on PX4 1.16 SITL: after LAND -> NAV_DELAY the vehicle stayed on the ground,
-            # armed (the next waypoint never started its climb) in every variant tried; straight
-            # after a LAND it does climb to the next waypoint. A second LAND at the base after the
-            # delay completes at once; with it PX4 took off again, but not in every flight
-            # (docs/FORMATS.md, "Battery-swap legs inside one mission").
-            items.append(land())
-        else:
-            items.append(takeoff())
+        items += _swap_leg(land, takeoff, float(scenario.fleet.swap_s), px4)
 
     params: tuple[tuple[str, float], ...] = ()
     if swap == "continuous" and cycles > 1 and not px4:
@@ -373,6 +313,69 @@ def build_mission(
     )
     check_mission(mission, max_items=max_items)
     return mission
+
+
+def _warn_untimed(scenario, firmware: str, speed: float, step: float, hold: float, where: str) -> None:
+    """Warn (at ``build_mission``'s caller) about options that make the flight differ from what the plan was timed with."""
+    if scenario.timing.name != "paper":  # the paper's model times none of these
+        if speed != scenario.fleet.speed_mps:
+            warnings.warn(
+                f"{where}: cruise speed {speed:g} m/s differs from the {scenario.fleet.speed_mps:g} m/s "
+                f"the plan was timed at: revisit times will not hold",
+                stacklevel=3,
+            )
+        if step != scenario.fleet.altitude_step_m:
+            warnings.warn(
+                f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
+                f"the plan was timed with (climb and descent times change)",
+                stacklevel=3,
+            )
+    if firmware == "ardupilot" and not float(hold).is_integer():
+        warnings.warn(
+            f"{where}: hold_s {hold:g} s: ArduCopter keeps whole seconds of a waypoint's hold time (it will hold {int(hold)} s)",
+            stacklevel=3,
+        )
+
+
+def _nav(command: int, lat: float, lon: float, z: float, yaw: float, *, param1: float = 0.0, param2: float = 0.0) -> MissionItem:
+    """A positional item (renumbered later). Positions rounded to the degE7 integers MISSION_ITEM_INT
+    carries, so every file and every upload holds exactly these numbers (error <= 5e-8 degrees, ~6 mm)."""
+    return MissionItem(
+        seq=0,
+        command=command,
+        frame=NAV_FRAME,
+        param1=param1,
+        param2=param2,
+        param4=yaw,
+        x_lat=degE7(lat),
+        y_lon=degE7(lon),
+        z_m=z,
+    )
+
+
+def _cmd(command: int, *, param1: float = 0.0, param2: float = 0.0, param3: float = 0.0, param4: float = 0.0) -> MissionItem:
+    """A non-positional item (renumbered later)."""
+    return MissionItem(seq=0, command=command, frame=CMD_FRAME, param1=param1, param2=param2, param3=param3, param4=param4)
+
+
+def _swap_leg(land: MissionItem, takeoff: MissionItem, swap_s: float, px4: bool) -> list[MissionItem]:
+    """The items between two cycles of a continuous mission: land at the base, wait out the swap, go on."""
+    items = [land]
+    # NAV_DELAY param1 = seconds; params 2-4 (time of day) 0: what ArduPilot stores and
+    # reads back. ArduPilot treats seconds <= 0 as "wait for that time of day", so a zero
+    # swap time gets no delay item there (LAND -> TAKEOFF directly is allowed).
+    if px4 or swap_s > 0:
+        items.append(_cmd(mavlink.MAV_CMD_NAV_DELAY, param1=swap_s))
+    if px4:
+        # Measured on PX4 1.16 SITL: after LAND -> NAV_DELAY the vehicle stayed on the ground,
+        # armed (the next waypoint never started its climb) in every variant tried; straight
+        # after a LAND it does climb to the next waypoint. A second LAND at the base after the
+        # delay completes at once; with it PX4 took off again, but not in every flight
+        # (docs/FORMATS.md, "Battery-swap legs inside one mission").
+        items.append(land)
+    else:
+        items.append(takeoff)
+    return items
 
 
 # ArduPilot (AP_Mission): after a NAV_LAND the mission continues only if MIS_OPTIONS bit 2 is set
