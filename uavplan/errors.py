@@ -38,6 +38,14 @@ class InfeasibleError(UavplanError):
     exit_code = EXIT_FAILED
 
 
+class SimulationError(UavplanError):
+    """A simulation input is bad: a swap-delay spec, a cycle or trial count (CLI exit 2)."""
+
+
+class CalibrationError(UavplanError):
+    """A telemetry log holds no usable mission or no usable item timings."""
+
+
 class MissionError(UavplanError):
     """A mission cannot be built or exported (too many items for the firmware, bad option)."""
 

@@ -36,16 +36,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from uavplan.errors import UavplanError
+from uavplan.errors import SimulationError  # defined with the others; importable from here too (__all__)
 
 # A gap may exceed its period by float rounding only (same tolerance as the evaluator's).
 TIME_TOL_S = 1e-9
 DEFAULT_CYCLES = 20
 DELAY_KINDS = ("const", "uniform", "exp")
-
-
-class SimulationError(UavplanError):
-    """A simulation input is bad: a swap-delay spec, a cycle or trial count (CLI exit 2)."""
 
 
 # --------------------------------------------------------------------------- swap delays

@@ -14,6 +14,8 @@ alone is a step, not a success. See docs/LINK.md.
 from uavplan.link._mav import normalize_frame, result_name
 from uavplan.link.connection import Inbox, Link, VehicleInfo, connect
 from uavplan.link.signing import key_from_passphrase, load_signing_key, parse_signing_key
+from uavplan.link.storage import storage_notes
+from uavplan.link.tlog import open_tlog
 from uavplan.link.upload import (
     DEFAULT_TIMEOUTS,
     FleetJob,
@@ -28,7 +30,6 @@ from uavplan.link.upload import (
     resolve_target,
     set_current,
     set_params,
-    storage_notes,
     upload_and_verify,
     upload_fleet,
     upload_mission,
@@ -52,6 +53,7 @@ __all__ = [
     "load_signing_key",
     "mission_differences",
     "normalize_frame",
+    "open_tlog",
     "parse_params",
     "parse_signing_key",
     "resolve_target",

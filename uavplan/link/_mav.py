@@ -14,7 +14,7 @@ import struct
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil as mavutil  # noqa: E402  (re-exported: the link modules use this set-up)
 
 if getattr(mavutil.mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":
     os.environ["MAVLINK20"] = "1"
