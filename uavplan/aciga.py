@@ -444,6 +444,8 @@ def _neighbourhood(path: np.ndarray, m: int, leg: np.ndarray | None = None, wide
     steps = np.flatnonzero(counts[interior] >= 2) + 1
     if len(steps):
         nodes = np.arange(1, m + 1)
+        s: np.ndarray
+        nd: np.ndarray
         s, nd = np.meshgrid(steps, nodes, indexing="ij")
         s, nd = s.ravel(), nd.ravel()
         ok = (nd != path[s - 1]) & (nd != path[s + 1]) & (nd != path[s])

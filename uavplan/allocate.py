@@ -163,13 +163,14 @@ def lloyd(
     max_iter: int = LLOYD_MAX_ITER,
 ) -> tuple[np.ndarray, np.ndarray]:
     """K-means iterations (capacity-aware assignment, centres at the means) until the labels settle."""
-    labels = None
+    labels: np.ndarray | None = None
     for _ in range(max_iter):
         new = assign_capacity(X, centres, omega, lo, hi, fixed)
         if labels is not None and np.array_equal(new, labels):
             break
         labels = new
         centres = _centroids(X, labels, len(centres))
+    assert labels is not None, "lloyd: max_iter must be >= 1"
     return labels, centres
 
 
@@ -189,12 +190,13 @@ def kmeans_pp(X: np.ndarray, N: int, rng: np.random.Generator) -> np.ndarray:
 def ordinary_kmeans(X: np.ndarray, N: int, lo: int, hi: int, rng: np.random.Generator, inits: int = KMEANS_INITS):
     """Seeded k-means++ + Lloyd, ``inits`` restarts, the lowest inertia kept. Returns (labels, centres)."""
     omega = np.ones(N)
-    best = None
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
     for _ in range(inits):
         labels, centres = lloyd(X, kmeans_pp(X, N, rng), omega, lo, hi)
         inertia = float(((X - centres[labels]) ** 2).sum())
         if best is None or inertia < best[0] - 1e-9:
             best = (inertia, labels, centres)
+    assert best is not None, "ordinary_kmeans: inits must be >= 1"
     return best[1], best[2]
 
 
@@ -388,7 +390,7 @@ class _Search:
         self.pl = scen.planner
         self.iteration = 0
         self.history: list[float] = []
-        self.best: _Alloc | None = None
+        self._best: _Alloc | None = None
         self.progress = progress
         self.total = total
         self.done = 0
@@ -411,9 +413,15 @@ class _Search:
         res = self.engine.plan(list(enumerate(_sets(self.ids, labels, self.N))), self.iteration)
         return _Alloc(labels.copy(), tuple(res))
 
+    @property
+    def best(self) -> _Alloc:
+        """The best allocation considered so far (the search considers one before anything reads it)."""
+        assert self._best is not None, "no allocation considered yet"
+        return self._best
+
     def consider(self, alloc: _Alloc) -> None:
-        if self.best is None or alloc.key < self.best.key:
-            self.best = alloc
+        if self._best is None or alloc.key < self._best.key:
+            self._best = alloc
 
     def reweight(self, alloc: _Alloc, centres: np.ndarray, omega: np.ndarray) -> _Alloc:
         """The ε loop (docs/MODEL.md §8 step 2): eq. (16c) weights, eq. (16a) re-clustering, re-planning."""
@@ -698,7 +706,7 @@ class _Balanced:
             self.stats["balance_rounds"] += 1
             full.iteration += 1
             screen.iteration += 1
-            cands = []
+            cands: list[np.ndarray] = []
             sizes = tuple(dict.fromkeys((full.pl.transfer_nodes, 1)))
             for i, (h, e) in enumerate(full._pairs(alloc)):
                 for size in sizes:
@@ -709,7 +717,7 @@ class _Balanced:
                 break
             cur = screen.evaluate(alloc.labels)  # the screening planner's view of the current allocation
             scr = self._eval(screen, cands)
-            ok = []
+            ok: list[tuple[float, int, np.ndarray]] = []
             for lab, sc in zip(cands, scr):
                 if (cur.feasible & ~sc.feasible).any():
                     continue
@@ -967,6 +975,7 @@ def min_fleet(
         )
         if plan.feasible:
             break
+    assert plan is not None  # lo <= hi: at least one size was tried
     return n, replace(
         plan, extra={**plan.extra, "fleet_search": {"lower_bound": lo, "upper_bound": hi, "tried": tried, "found": plan.feasible}}
     )

@@ -117,6 +117,7 @@ def solve_oaco(
         b = int(np.argmin(cost))
         if cost[b] < best_cost:
             best_path, best_cost = paths[b].copy(), float(cost[b])
+        assert best_path is not None  # costs are finite: the first iteration sets it
         if Q is None:
             Q = max(float(cost[b]), 1e-9)
         tau *= 1.0 - evaporation
@@ -126,6 +127,7 @@ def solve_oaco(
         history.append(best_cost)
         if progress is not None:
             progress(it + 1, int(iterations))
+    assert best_path is not None  # iterations >= 1
     return make_solution(problem, best_path, history, "oaco", t_start)
 
 
@@ -182,6 +184,7 @@ def solve_exact(problem: RouteProblem, chunk: int = 100_000, progress: Progress 
                 best_path, best_cost = paths[b].copy(), float(cost[b])
         if progress is not None:
             progress(ci + 1, n_chunks)
+    assert best_path is not None  # check_solvable: some sequence covers every node
     return make_solution(problem, best_path, [best_cost], "exact", t_start)
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Sequence, cast
 
 import numpy as np
 
@@ -121,7 +121,7 @@ def _fmt_ids(ids) -> str:
     return ", ".join(map(str, ids[:12])) + (" …" if len(ids) > 12 else "")
 
 
-def check_path(problem: RouteProblem, path: Sequence[int]) -> None:
+def check_path(problem: RouteProblem, path: Sequence[int] | np.ndarray) -> None:
     """Raise ``RouteError`` unless ``path`` is valid (docs/MODEL.md §2), naming the first broken rule."""
     p = [int(v) for v in path]
     K, m = problem.steps, problem.m
@@ -194,7 +194,7 @@ class PopulationEval:
 # --------------------------------------------------------------------------- scalar form
 
 
-def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True) -> PathEval:
+def evaluate_path(problem: RouteProblem, path: Sequence[int] | np.ndarray, check: bool = True) -> PathEval:
     """docs/MODEL.md §2–5 for one path, written step by step (the reference the vectorised form must match)."""
     if check:
         check_path(problem, path)
@@ -301,7 +301,7 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
 
-    late = (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1)
+    late = cast(np.ndarray, (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1))
     W = np.zeros(Pn)
     if late.any():
         W[late] = _overdue_penalty(problem, paths[late], dt[late])

@@ -225,7 +225,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
         except ValueError:  # other drive on Windows
             return str(Path(p).resolve())
 
-    scenario = {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": rel(plan.scenario_path)}
+    scenario: dict[str, Any] = {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": rel(plan.scenario_path)}
     if plan.scenario_files:
         scenario["files"] = [{"path": rel(p), "sha256": h} for p, h in plan.scenario_files]
     return {

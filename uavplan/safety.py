@@ -210,11 +210,11 @@ def upload_gate(
     ``source`` is an export folder (its ``missions-{firmware}.json``) or one mission file (the
     manifest beside it that lists it, if any).
     """
-    from uavplan.formats import _manifest_firmware, manifest_name, read_manifest
+    from uavplan.formats import manifest_firmware, manifest_name, read_manifest
 
     path = Path(source)
     if path.is_dir():
-        fw = _manifest_firmware(path, firmware)
+        fw = manifest_firmware(path, firmware)
         return check_manifest_flyable(read_manifest(path, fw), str(path / manifest_name(fw)), allow_infeasible, uav_ids)
     found = _manifest_naming(path, firmware)
     if found is None:

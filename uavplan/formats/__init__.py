@@ -354,7 +354,8 @@ def firmware_from_name(path: str | os.PathLike) -> str | None:
     return None
 
 
-def _manifest_firmware(folder: Path, firmware: str | None) -> str:
+def manifest_firmware(folder: Path, firmware: str | None) -> str:
+    """The firmware whose export manifest ``folder`` holds: ``firmware`` if given, else the only one there."""
     have = [fw for fw in FIRMWARES if (folder / manifest_name(fw)).is_file()]
     if firmware is not None:
         if firmware not in FIRMWARES:
@@ -375,7 +376,7 @@ def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
     from uavplan.formats.qgc_plan import read_plan
     from uavplan.formats.waypoints import read_waypoints
 
-    fw_req = _manifest_firmware(folder, firmware)
+    fw_req = manifest_firmware(folder, firmware)
     mpath = folder / manifest_name(fw_req)
     man = read_manifest(folder, fw_req)
     fw = man.get("firmware", fw_req)
@@ -444,6 +445,7 @@ __all__ = [
     "write_export",
     "parse_firmwares",
     "parse_formats",
+    "manifest_firmware",
     "manifest_name",
     "read_manifest",
     "remove_stale",

@@ -153,8 +153,7 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
             R = u.max_revisit_s[n.id]
             desc += f"; UAV {u.id}; longest revisit {R:.1f} s" if math.isfinite(R) else f"; UAV {u.id}"
         pm = placemark(nodes_folder, n.name or f"node {n.id}", f"uav{u.id}" if u else "base", desc)
-        ET.SubElement(pm, q("ExtendedData"))
-        ed = pm.find(q("ExtendedData"))
+        ed = ET.SubElement(pm, q("ExtendedData"))
         for key, val in (("id", n.id), ("period_s", n.period_s), ("uav", u.id if u else "")):
             d = ET.SubElement(ed, q("Data"), name=key)
             ET.SubElement(d, q("value")).text = str(val)

@@ -193,7 +193,8 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
     raw_items = m.get("items")
     if not isinstance(raw_items, list):
         raise MissionError(f"{source}: mission.items must be a list")
-    extra = d.get("uavplan") if isinstance(d.get("uavplan"), dict) else {}
+    raw_extra = d.get("uavplan")
+    extra = raw_extra if isinstance(raw_extra, dict) else {}
     if uav_id is None:
         uav_id = int(extra.get("uav_id", 1)) if isinstance(extra.get("uav_id", 1), int) else 1
     raw_params = extra.get("params") or []

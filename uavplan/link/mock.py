@@ -170,7 +170,9 @@ class _Writer:
         self.owner._emit(bytes(buf))
 
 
-def _parse_listen(url: str) -> tuple[str, str, int]:
+def parse_listen(url: str) -> tuple[str, str, int]:
+    """(mode, host, port) of a mock listen address ``udpin:HOST:PORT`` or ``udpout:HOST:PORT``;
+    ``UavplanError`` naming the address otherwise."""
     for mode in ("udpin", "udpout"):
         if url.startswith(mode + ":"):
             host, sep, port = url[len(mode) + 1 :].rpartition(":")
@@ -184,6 +186,10 @@ def _parse_listen(url: str) -> tuple[str, str, int]:
     raise UavplanError(
         f"mock listen address {url!r}: expected udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS)"
     )
+
+
+# The old private name, until ``uavplan mock-autopilot`` imports ``parse_listen``.
+_parse_listen = parse_listen
 
 
 class MockAutopilot:
@@ -229,7 +235,7 @@ class MockAutopilot:
         # ArduCopter 4.5.6 asks with the legacy MISSION_REQUEST; PX4 with MISSION_REQUEST_INT.
         self.request_int = (firmware == "px4") if request_int is None else request_int
         self._rng = np.random.default_rng(seed)
-        self._mode, host, port = _parse_listen(listen)
+        self._mode, host, port = parse_listen(listen)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             if self._mode == "udpin":
@@ -509,6 +515,7 @@ class MockAutopilot:
 
     def _ask(self, seq: int) -> None:
         rx = self._rx
+        assert rx is not None  # asked only while a transfer is under way
         rx["t"] = time.monotonic()
         if self._active(FailureMode.WRONG_SEQUENCE):
             self._request(rx["src"], rx["count"] + 3)

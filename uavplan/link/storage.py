@@ -106,7 +106,7 @@ def stored_item(it: MissionItem, firmware: str, as_int: bool = True) -> MissionI
     ArduPilot's seq 0 (home) is not modelled here: the vehicle replaces it with its own home.
     """
     k = KEEPS.get(firmware, {}).get(it.command, Keeps())
-    vals: dict[str, float] = {}
+    vals: list[float] = []
     for slot in (1, 2, 3, 4):
         v = float(getattr(it, f"param{slot}"))
         if slot in k.dropped:
@@ -117,8 +117,10 @@ def stored_item(it: MissionItem, firmware: str, as_int: bool = True) -> MissionI
             v = float(min(max(int(v), 0), 65535))
         elif slot in k.uint16 and math.isfinite(v):
             v = float(int(v) & 0xFFFF)
-        vals[f"param{slot}"] = _f32(v)
-    return replace(it, frame=stored_frame(it.frame, it.command, firmware, as_int), z_m=_f32(it.z_m), **vals)
+        vals.append(_f32(v))
+    p1, p2, p3, p4 = vals
+    frame = stored_frame(it.frame, it.command, firmware, as_int)
+    return replace(it, frame=frame, z_m=_f32(it.z_m), param1=p1, param2=p2, param3=p3, param4=p4)
 
 
 def _same(a: float, b: float) -> bool:
