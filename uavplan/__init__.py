@@ -6,8 +6,9 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
   ``Fleet``, ``PlannerParams``
 * the model (docs/MODEL.md §2–5): ``RouteProblem``, ``evaluate_path``, ``evaluate_population``,
   ``check_path``, ``PathEval``
-* planners: ``solve`` (ACIGA, one UAV), ``Solution``, ``solve_ga``, ``solve_oaco``,
-  ``solve_exact``, ``solve_with`` (any of them by name); ``balance`` (improved K-means fleet allocation), ``min_fleet``, ``replan``
+* planners: ``solve`` (one UAV; ``algorithm=`` any of ``ALGORITHMS``, ACIGA by default),
+  ``Solution``, ``solve_ga``, ``solve_oaco``, ``solve_exact``; ``balance`` (improved K-means
+  fleet allocation), ``min_fleet``, ``replan``
 * plans: ``Plan``, ``UavRoute``, ``build_plan``, ``save_plan``, ``load_plan``
 * missions and files: ``Mission``, ``MissionItem``, ``build_mission``, ``build_missions``,
   ``export_plan``
@@ -16,21 +17,24 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
 * timing models: ``PaperTiming``, ``CopterTiming``
 * the MAVLink link lives in ``uavplan.link`` (``connect``, ``upload_and_verify``, …) and the
   mock autopilot in ``uavplan.link.mock``.
-* errors: ``UavplanError`` and its children.
+* errors: ``UavplanError`` and its children (all defined in ``uavplan.errors``).
 """
 
 from __future__ import annotations
 
 from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
 # Explicit re-exports (``X as X``): IDEs, mypy and ruff follow them.
 from uavplan.errors import (
+    CalibrationError as CalibrationError,
     InfeasibleError as InfeasibleError,
     LinkError as LinkError,
     MissionError as MissionError,
     PlanError as PlanError,
     RouteError as RouteError,
     ScenarioError as ScenarioError,
+    SimulationError as SimulationError,
     UavplanError as UavplanError,
     UploadError as UploadError,
     VerifyError as VerifyError,
@@ -39,6 +43,67 @@ from uavplan.errors import (
 # The one place the version is written: pyproject.toml reads it ([tool.setuptools.dynamic]).
 __version__ = "0.1.0"
 
+if TYPE_CHECKING:  # what the lazy names below resolve to, spelled out for IDEs and mypy
+    from uavplan.scenario import (
+        load_scenario as load_scenario,
+        scenario_from_dict as scenario_from_dict,
+        Scenario as Scenario,
+        Base as Base,
+        Node as Node,
+        Fleet as Fleet,
+        PlannerParams as PlannerParams,
+    )
+    from uavplan.evaluate import (
+        RouteProblem as RouteProblem,
+        evaluate_path as evaluate_path,
+        evaluate_population as evaluate_population,
+        check_path as check_path,
+        PathEval as PathEval,
+    )
+    from uavplan.solvers import (
+        solve as solve,
+        ALGORITHMS as ALGORITHMS,
+    )
+    from uavplan.aciga import (
+        Solution as Solution,
+    )
+    from uavplan.baselines import (
+        solve_ga as solve_ga,
+        solve_oaco as solve_oaco,
+        solve_exact as solve_exact,
+    )
+    from uavplan.allocate import (
+        balance as balance,
+        min_fleet as min_fleet,
+        replan as replan,
+    )
+    from uavplan.plan import (
+        Plan as Plan,
+        UavRoute as UavRoute,
+        build_plan as build_plan,
+        save_plan as save_plan,
+        load_plan as load_plan,
+    )
+    from uavplan.mission import (
+        Mission as Mission,
+        MissionItem as MissionItem,
+        build_mission as build_mission,
+        build_missions as build_missions,
+    )
+    from uavplan.formats import (
+        export_plan as export_plan,
+    )
+    from uavplan.simulate import (
+        monte_carlo as monte_carlo,
+        slack as slack,
+    )
+    from uavplan.timing import (
+        PaperTiming as PaperTiming,
+        CopterTiming as CopterTiming,
+    )
+
+# Loaded on first use (``import uavplan`` stays cheap); tests/test_api_surface.py holds this
+# table equal to the TYPE_CHECKING imports above.
 _LAZY = {
     "load_scenario": "uavplan.scenario",
     "scenario_from_dict": "uavplan.scenario",
@@ -52,12 +117,12 @@ _LAZY = {
     "evaluate_population": "uavplan.evaluate",
     "check_path": "uavplan.evaluate",
     "PathEval": "uavplan.evaluate",
-    "solve": "uavplan.aciga",
+    "solve": "uavplan.solvers",
+    "ALGORITHMS": "uavplan.solvers",
     "Solution": "uavplan.aciga",
     "solve_ga": "uavplan.baselines",
     "solve_oaco": "uavplan.baselines",
     "solve_exact": "uavplan.baselines",
-    "solve_with": "uavplan.baselines",
     "balance": "uavplan.allocate",
     "min_fleet": "uavplan.allocate",
     "replan": "uavplan.allocate",
@@ -77,24 +142,58 @@ _LAZY = {
     "CopterTiming": "uavplan.timing",
 }
 
-__all__ = sorted(
-    [
-        *_LAZY,
-        "UavplanError",
-        "ScenarioError",
-        "RouteError",
-        "PlanError",
-        "InfeasibleError",
-        "MissionError",
-        "LinkError",
-        "UploadError",
-        "VerifyError",
-        "__version__",
-    ]
-)
+__all__ = [
+    "ALGORITHMS",
+    "Base",
+    "CalibrationError",
+    "CopterTiming",
+    "Fleet",
+    "InfeasibleError",
+    "LinkError",
+    "Mission",
+    "MissionError",
+    "MissionItem",
+    "Node",
+    "PaperTiming",
+    "PathEval",
+    "Plan",
+    "PlanError",
+    "PlannerParams",
+    "RouteError",
+    "RouteProblem",
+    "Scenario",
+    "ScenarioError",
+    "SimulationError",
+    "Solution",
+    "UavRoute",
+    "UavplanError",
+    "UploadError",
+    "VerifyError",
+    "__version__",
+    "balance",
+    "build_mission",
+    "build_missions",
+    "build_plan",
+    "check_path",
+    "evaluate_path",
+    "evaluate_population",
+    "export_plan",
+    "load_plan",
+    "load_scenario",
+    "min_fleet",
+    "monte_carlo",
+    "replan",
+    "save_plan",
+    "scenario_from_dict",
+    "slack",
+    "solve",
+    "solve_exact",
+    "solve_ga",
+    "solve_oaco",
+]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     mod = _LAZY.get(name)
     if mod is None:
         raise AttributeError(f"module 'uavplan' has no attribute {name!r}")
@@ -103,5 +202,5 @@ def __getattr__(name: str):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return __all__

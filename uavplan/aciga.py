@@ -602,7 +602,8 @@ def polish(
 # --------------------------------------------------------------------------- public entry points
 
 
-def _check_common(pop_size: int, generations: int, operators: str) -> None:
+def check_settings(pop_size: int, generations: int, operators: str) -> None:
+    """``ValueError`` unless the GA settings are usable (shared by the planners that take them)."""
     if operators not in ("default", "paper"):
         raise ValueError(f"aciga: operators must be 'default' or 'paper', got {operators!r}")
     if int(pop_size) < 4:
@@ -671,7 +672,7 @@ def solve(
     unknown = sorted(set(kw) - _IGNORED_KW)
     if unknown:
         raise TypeError(f"solve() got unexpected keyword argument(s): {', '.join(unknown)}")
-    _check_common(pop_size, generations, operators)
+    check_settings(pop_size, generations, operators)
     t_start = time.perf_counter()
     check_solvable(problem)
     n_near = int(round(nearest_share * int(pop_size))) if operators == "default" else 0

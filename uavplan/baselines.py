@@ -13,14 +13,15 @@ All return ``uavplan.aciga.Solution`` and take randomness only from ``rng``.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from uavplan.aciga import (
     Progress,
     Solution,
-    _check_common,
     ant_paths,
+    check_settings,
     check_solvable,
     genetic_search,
     make_solution,
@@ -28,6 +29,10 @@ from uavplan.aciga import (
 )
 from uavplan.errors import RouteError
 from uavplan.evaluate import RouteProblem, evaluate_population
+from uavplan.solvers import ALGORITHMS as ALGORITHMS  # the names ``uavplan.solve`` takes
+
+if TYPE_CHECKING:
+    from uavplan.scenario import PlannerParams
 
 EXACT_MAX_NODES = 7
 EXACT_MAX_STEPS = 10
@@ -65,7 +70,7 @@ def solve_ga(
     "default" adds the reassign/reinsert mutations, islands and the budgeted local search of
     ``aciga.solve`` (everything but the ant colony).
     """
-    _check_common(pop_size, generations, operators)
+    check_settings(pop_size, generations, operators)
     t_start = time.perf_counter()
     pop = random_paths(problem, rng, int(pop_size))
     islands = 4 if operators == "default" else 1
@@ -188,63 +193,43 @@ def solve_exact(problem: RouteProblem, chunk: int = 100_000, progress: Progress 
     return make_solution(problem, best_path, [best_cost], "exact", t_start)
 
 
-ALGORITHMS = ("aciga", "ga", "oaco", "exact")
-
-
 def solve_with(
     problem: RouteProblem,
     algorithm: str,
     rng: np.random.Generator,
-    planner,
+    planner: PlannerParams,
     *,
     operators: str | None = None,
     pop_size: int | None = None,
     generations: int | None = None,
-    progress=None,
+    progress: Progress = None,
 ) -> Solution:
-    """Plan one UAV with ``algorithm`` ("aciga", "ga", "oaco" or "exact"); settings not given come
-    from ``planner`` (a ``PlannerParams``). Bad settings raise ``RouteError``."""
-    from uavplan import aciga
+    """``uavplan.solve(problem, rng, algorithm=algorithm, planner=planner, …)`` with the checks of
+    ``uavplan route``'s flags (a ``RouteError`` naming ``--pop-size``, ``--generations`` or
+    ``--algorithm``). Kept for that command until it checks its own flags; use ``uavplan.solve``."""
+    from uavplan.solvers import solve
 
     if algorithm not in ALGORITHMS:
         raise RouteError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    ops = planner.operators if operators is None else operators
     for name, v in (("--pop-size", pop_size), ("--generations", generations)):
         if v is not None and v < 1:
             raise RouteError(f"{name} must be >= 1, got {v}")
-    if algorithm == "exact":
-        try:
-            return solve_exact(problem, progress=progress)
-        except ValueError as exc:
-            raise RouteError(f"{exc}; use --algorithm aciga") from None
-    if algorithm == "oaco":
-        return solve_oaco(
+    if algorithm in ("aciga", "ga"):
+        pop = planner.pop_size if pop_size is None else pop_size
+        if pop < 4:
+            raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
+    try:
+        return solve(
             problem,
             rng,
-            ants=100 if pop_size is None else pop_size,
-            iterations=100 if generations is None else generations,
-            alpha=planner.aco_alpha,
-            beta=planner.aco_beta,
-            evaporation=planner.aco_evaporation,
-            pheromone0=planner.aco_pheromone0,
+            algorithm=algorithm,
+            planner=planner,
+            operators=operators,
+            pop_size=pop_size,
+            generations=generations,
             progress=progress,
         )
-    pop = planner.pop_size if pop_size is None else pop_size
-    gens = planner.generations if generations is None else generations
-    if pop < 4:
-        raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
-    if algorithm == "ga":
-        return solve_ga(
-            problem, rng, pop_size=pop, generations=gens, operators="paper" if operators is None else ops, progress=progress
-        )
-    return aciga.solve(
-        problem,
-        rng,
-        pop_size=pop,
-        generations=gens,
-        operators=ops,
-        aco_alpha=planner.aco_alpha,
-        aco_beta=planner.aco_beta,
-        aco_pheromone0=planner.aco_pheromone0,
-        progress=progress,
-    )
+    except ValueError as exc:
+        if algorithm != "exact":
+            raise
+        raise RouteError(f"{exc}; use --algorithm aciga") from None

@@ -413,7 +413,7 @@ def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
     if given, else what its name says (``uav1-px4.waypoints``, as ``export`` names it), else
     ``MissionError`` asking for one. Raises ``MissionError`` naming the file.
     """
-    from uavplan.formats.qgc_plan import _UAV_RE, read_plan
+    from uavplan.formats.qgc_plan import read_plan, uav_id_from_name
     from uavplan.formats.waypoints import read_waypoints
 
     path = Path(source)
@@ -431,8 +431,8 @@ def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
         fw = firmware or firmware_from_name(path)
         if fw is None:
             raise MissionError(f"{path}: a .waypoints file does not say its firmware; give --firmware px4 or ardupilot")
-        mo = _UAV_RE.search(path.name)
-        return [read_waypoints(path, firmware=fw, uav_id=int(mo.group(1)) if mo else 1)]
+        uav_id = uav_id_from_name(path)
+        return [read_waypoints(path, firmware=fw, uav_id=1 if uav_id is None else uav_id)]
     raise MissionError(f"{path}: expected an export folder, a .plan or a .waypoints file")
 
 

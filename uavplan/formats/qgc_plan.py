@@ -253,13 +253,18 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
 _UAV_RE = re.compile(r"uav(\d+)", re.IGNORECASE)
 
 
+def uav_id_from_name(path: str | os.PathLike) -> int | None:
+    """The N of a file named like ``uavN-…`` (as ``export`` names them), else None."""
+    mo = _UAV_RE.search(Path(path).name)
+    return int(mo.group(1)) if mo else None
+
+
 def read_plan(path: str | os.PathLike, uav_id: int | None = None) -> Mission:
     """Read a .plan file into a ``Mission`` (``uav_id``: from the file, else its name uavN-…, else 1)."""
     path = Path(path)
     text = read_text(path, MissionError)
     if uav_id is None and '"uav_id"' not in text:
-        mo = _UAV_RE.search(path.name)
-        uav_id = int(mo.group(1)) if mo else None
+        uav_id = uav_id_from_name(path)
     return loads_plan(text, uav_id=uav_id, source=str(path))
 
 
