@@ -267,7 +267,7 @@ def main(argv=None) -> int:
     scen = load_scenario(ROOT / "missions" / "paper-15.toml")
     t0, load0 = time.perf_counter(), load()
     lines = [
-        "# ACIGA benchmark (SPEC §9)",
+        "# ACIGA benchmark (docs/MODEL.md §9)",
         "",
         f"`benchmarks/bench_aciga.py{' --quick' if args.quick else ''}` on missions/paper-15.toml "
         f"(15 nodes, Table III periods, shortest loop about 1046 s). Python {platform.python_version()}, "

@@ -180,7 +180,7 @@ def report_markdown(data: dict[str, Any]) -> str:
         )
     L += [
         "",
-        "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (SPEC §3); "
+        "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (docs/MODEL.md §3); "
         "min V: the smallest waiting factor; slack: the largest extra delay at a battery swap the UAV "
         "absorbs with no node overdue (negative: already overdue).",
         "",

@@ -198,7 +198,7 @@ class CopterTiming:
     """
 
     name: str = "copter"
-    source: str = "ArduCopter 4.5.6 SITL, default parameters, flight-measured (FLIGHT-TIMING.md)"
+    source: str = "ArduCopter 4.5.6 SITL, default parameters, flight-measured (docs/TIMING.md, Measurements)"
     flight_measured: bool = True
     climb_mps: float = 2.5  # WPNAV_SPEED_UP
     takeoff_const_s: float = 3.95
