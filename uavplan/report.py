@@ -246,7 +246,6 @@ def allocation_figure(plan, scenario, sim=None):
     n_nodes = sum(len(u.nodes) for u in plan.uavs)
     side = 9 if n_nodes <= 60 else min(18, 9 + (n_nodes - 60) / 20)
     fig, ax = plt.subplots(figsize=(side, side * 8 / 9))
-    small = n_nodes > 25
     numbers = n_nodes <= ALLOC_STEP_NUMBERS_MAX
     labels = n_nodes <= ALLOC_LABELS_MAX
     late = {f.node for f in plan.failures if f.node is not None}
@@ -257,67 +256,8 @@ def allocation_figure(plan, scenario, sim=None):
     for u in plan.uavs:
         c = uav_colour(u.id)
         xy = scenario.positions_xy(u.route)
-        path = np.vstack([[0.0, 0.0], xy[1:], [0.0, 0.0]])
-        ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1)
-        # visiting order: an arrow at the middle of every leg, and the leg's step number
-        d = path[1:] - path[:-1]
-        at = path[:-1] + 0.6 * d  # an arrowhead of fixed size at 60 % of the leg, its number at 35 %
-        unit = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
-        ax.quiver(
-            at[:, 0],
-            at[:, 1],
-            unit[:, 0],
-            unit[:, 1],
-            color=c,
-            angles="xy",
-            pivot="middle",
-            scale=60,
-            width=0.0025,
-            headwidth=5,
-            headlength=6,
-            headaxislength=5,
-            alpha=0.9,
-            zorder=2,
-        )
-        if numbers:
-            for k, (mx, my) in enumerate(path[:-1] + 0.35 * d, start=1):
-                ax.text(
-                    mx,
-                    my,
-                    str(k),
-                    fontsize=6,
-                    color=c,
-                    ha="center",
-                    va="center",
-                    zorder=2,
-                    bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85),
-                    gid="step",
-                )
-        pts = scenario.positions_xy(u.nodes)[1:]
-        ax.scatter(
-            pts[:, 0],
-            pts[:, 1],
-            s=46 if n_nodes <= 100 else 22,
-            color=c,
-            edgecolor="black",
-            linewidth=0.5,
-            zorder=3,
-            label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}",
-        )
-        for nid, (x, y) in zip(u.nodes, pts):
-            if not labels and nid not in named_late:
-                continue
-            T = scenario.node(nid).period_s
-            name = _site_label(scenario, nid)
-            ax.annotate(
-                f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s",
-                (x, y),
-                xytext=(4, 4),
-                textcoords="offset points",
-                fontsize=6.5 if small else 8,
-                zorder=4,
-                gid="site",
-            )
+        _draw_route(ax, np.vstack([[0.0, 0.0], xy[1:], [0.0, 0.0]]), c, numbers)
+        _draw_sites(ax, u, scenario, c, n_nodes, {nid for nid in u.nodes if labels or nid in named_late})
     if late:
         lp = scenario.positions_xy(sorted(late))[1:]
         ax.scatter(
@@ -344,6 +284,75 @@ def allocation_figure(plan, scenario, sim=None):
     )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8, framealpha=0.9)
     return fig
+
+
+def _draw_route(ax, path: np.ndarray, c, numbers: bool) -> None:
+    """One UAV's closed route ``path`` (base, sites, base): its legs, an arrow on each and, with ``numbers``, the step numbers."""
+    ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1)
+    # visiting order: an arrow at the middle of every leg, and the leg's step number
+    d = path[1:] - path[:-1]
+    at = path[:-1] + 0.6 * d  # an arrowhead of fixed size at 60 % of the leg, its number at 35 %
+    unit = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+    ax.quiver(
+        at[:, 0],
+        at[:, 1],
+        unit[:, 0],
+        unit[:, 1],
+        color=c,
+        angles="xy",
+        pivot="middle",
+        scale=60,
+        width=0.0025,
+        headwidth=5,
+        headlength=6,
+        headaxislength=5,
+        alpha=0.9,
+        zorder=2,
+    )
+    if numbers:
+        for k, (mx, my) in enumerate(path[:-1] + 0.35 * d, start=1):
+            ax.text(
+                mx,
+                my,
+                str(k),
+                fontsize=6,
+                color=c,
+                ha="center",
+                va="center",
+                zorder=2,
+                bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85),
+                gid="step",
+            )
+
+
+def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:
+    """One UAV's sites in its colour (the legend entry names its figures), the ``labelled`` ones with name and period."""
+    small = n_nodes > 25
+    pts = scenario.positions_xy(u.nodes)[1:]
+    ax.scatter(
+        pts[:, 0],
+        pts[:, 1],
+        s=46 if n_nodes <= 100 else 22,
+        color=c,
+        edgecolor="black",
+        linewidth=0.5,
+        zorder=3,
+        label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}",
+    )
+    for nid, (x, y) in zip(u.nodes, pts):
+        if nid not in labelled:
+            continue
+        T = scenario.node(nid).period_s
+        name = _site_label(scenario, nid)
+        ax.annotate(
+            f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s",
+            (x, y),
+            xytext=(4, 4),
+            textcoords="offset points",
+            fontsize=6.5 if small else 8,
+            zorder=4,
+            gid="site",
+        )
 
 
 def plot_allocation(plan, scenario, sim=None) -> bytes:
@@ -438,88 +447,12 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
     else the ``TIMELINE_TIGHTEST`` closest to their period are labelled at their peak. Violations
     are marked with a red x where the site went overdue.
     """
-    from uavplan.simulate import waiting_curve
-
     plt = _pyplot()
     N = len(plan.uavs)
     fig, axes = plt.subplots(N, 1, figsize=(11, 2.6 * N + 0.8), squeeze=False)
     cmap = plt.get_cmap("viridis")
     for ax, u in zip(axes[:, 0], plan.uavs):
-        us = sim.uav(u.id)
-        k = min(cycles_shown, sim.cycles)
-        end = us.cycle_starts_s[k] if k < sim.cycles else us.horizon_s
-        peaks = []
-        for j, nid in enumerate(u.nodes):
-            T = sim.period_s[nid]
-            xs, ys = waiting_curve(sim.visits[nid], us.horizon_s)
-            keep = xs <= end + 1e-9
-            col = cmap(j / max(1, len(u.nodes) - 1))
-            ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=col, alpha=0.85, label=_site_label(scenario, nid))
-            if keep.any():
-                i = int(np.argmax(ys[keep]))
-                peaks.append((float(ys[keep][i] / T), float(xs[keep][i]), nid, col))
-        for c in range(k):
-            land = us.cycle_starts_s[c] + us.flight_time_s
-            nxt = us.cycle_starts_s[c + 1] if c + 1 < len(us.cycle_starts_s) else land
-            ax.axvspan(land, min(nxt, end), color="grey", alpha=0.2, lw=0)
-        ax.axhline(1.0, color="red", lw=1.2, ls="--")
-        viol = [v for v in sim.violations if v.uav == u.id and v.time_s <= end]
-        if viol:
-            ax.scatter(
-                [v.time_s for v in viol],
-                [1.0] * len(viol),
-                marker="x",
-                color="red",
-                s=40,
-                zorder=5,
-                label=f"overdue ({len(viol)})",
-            )
-            first: dict[int, float] = {}
-            for v in viol:
-                first.setdefault(v.node, v.time_s)
-            for row, (nid, t) in enumerate(list(first.items())[:TIMELINE_TIGHTEST]):  # staggered: never on top of each other
-                ax.annotate(
-                    _site_label(scenario, nid),
-                    (t, 1.0),
-                    xytext=(2, 5 + 9 * row),
-                    textcoords="offset points",
-                    fontsize=7,
-                    color="red",
-                    gid="violation",
-                )
-        ax.set_xlim(0, end)
-        top = max(1.15, ax.get_ylim()[1])
-        ax.axhspan(1.0, top, color="red", alpha=0.08, lw=0)  # above the line: overdue
-        ax.set_ylim(0, top)
-        ax.set_ylabel("wait / period")
-        ax.set_title(
-            f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
-            + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
-            fontsize=10,
-            loc="left",
-        )
-        if len(u.nodes) <= TIMELINE_LEGEND_MAX:
-            ax.legend(
-                loc="upper left",
-                bbox_to_anchor=(1.0, 1.0),
-                fontsize=7,
-                ncol=1 if len(u.nodes) <= 8 else 2,
-                title="site",
-                title_fontsize=7,
-                framealpha=0.9,
-            )
-        else:
-            for ratio, x, nid, col in sorted(peaks, reverse=True)[:TIMELINE_TIGHTEST]:
-                ax.annotate(
-                    f"{_site_label(scenario, nid)} ({ratio:.2f})",
-                    (x, ratio),
-                    xytext=(3, 3),
-                    textcoords="offset points",
-                    fontsize=7,
-                    color=col,
-                    gid="site",
-                )
-        ax.grid(alpha=0.3)
+        _timeline_panel(ax, u, scenario, sim, cycles_shown, cmap)
     axes[-1, 0].set_xlabel(
         "time since the start of the mission (s); grey: battery swap; red dashed: the period "
         "(red band: overdue, x: a site goes overdue)"
@@ -531,6 +464,92 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
     )
     fig.tight_layout()
     return fig
+
+
+def _timeline_panel(ax, u, scenario, sim, cycles_shown: int, cmap) -> None:
+    """UAV ``u``'s panel: a waiting-time line per site, the swaps in grey, the period line and its violations."""
+    from uavplan.simulate import waiting_curve
+
+    us = sim.uav(u.id)
+    k = min(cycles_shown, sim.cycles)
+    end = us.cycle_starts_s[k] if k < sim.cycles else us.horizon_s
+    peaks = []
+    for j, nid in enumerate(u.nodes):
+        T = sim.period_s[nid]
+        xs, ys = waiting_curve(sim.visits[nid], us.horizon_s)
+        keep = xs <= end + 1e-9
+        col = cmap(j / max(1, len(u.nodes) - 1))
+        ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=col, alpha=0.85, label=_site_label(scenario, nid))
+        if keep.any():
+            i = int(np.argmax(ys[keep]))
+            peaks.append((float(ys[keep][i] / T), float(xs[keep][i]), nid, col))
+    for c in range(k):
+        land = us.cycle_starts_s[c] + us.flight_time_s
+        nxt = us.cycle_starts_s[c + 1] if c + 1 < len(us.cycle_starts_s) else land
+        ax.axvspan(land, min(nxt, end), color="grey", alpha=0.2, lw=0)
+    ax.axhline(1.0, color="red", lw=1.2, ls="--")
+    viol = [v for v in sim.violations if v.uav == u.id and v.time_s <= end]
+    if viol:
+        _mark_violations(ax, viol, scenario)
+    ax.set_xlim(0, end)
+    top = max(1.15, ax.get_ylim()[1])
+    ax.axhspan(1.0, top, color="red", alpha=0.08, lw=0)  # above the line: overdue
+    ax.set_ylim(0, top)
+    ax.set_ylabel("wait / period")
+    ax.set_title(
+        f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
+        + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
+        fontsize=10,
+        loc="left",
+    )
+    if len(u.nodes) <= TIMELINE_LEGEND_MAX:
+        ax.legend(
+            loc="upper left",
+            bbox_to_anchor=(1.0, 1.0),
+            fontsize=7,
+            ncol=1 if len(u.nodes) <= 8 else 2,
+            title="site",
+            title_fontsize=7,
+            framealpha=0.9,
+        )
+    else:
+        for ratio, x, nid, col in sorted(peaks, reverse=True)[:TIMELINE_TIGHTEST]:
+            ax.annotate(
+                f"{_site_label(scenario, nid)} ({ratio:.2f})",
+                (x, ratio),
+                xytext=(3, 3),
+                textcoords="offset points",
+                fontsize=7,
+                color=col,
+                gid="site",
+            )
+    ax.grid(alpha=0.3)
+
+
+def _mark_violations(ax, viol, scenario) -> None:
+    """A red x where a site goes overdue; the first sites to do so named, staggered so no two overlap."""
+    ax.scatter(
+        [v.time_s for v in viol],
+        [1.0] * len(viol),
+        marker="x",
+        color="red",
+        s=40,
+        zorder=5,
+        label=f"overdue ({len(viol)})",
+    )
+    first: dict[int, float] = {}
+    for v in viol:
+        first.setdefault(v.node, v.time_s)
+    for row, (nid, t) in enumerate(list(first.items())[:TIMELINE_TIGHTEST]):  # staggered: never on top of each other
+        ax.annotate(
+            _site_label(scenario, nid),
+            (t, 1.0),
+            xytext=(2, 5 + 9 * row),
+            textcoords="offset points",
+            fontsize=7,
+            color="red",
+            gid="violation",
+        )
 
 
 def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> bytes:
