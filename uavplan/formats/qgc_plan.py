@@ -164,6 +164,19 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionError(f"{source}: not valid JSON: {exc}") from None
+    m, firmware = _mission_object(d, source)
+    home = _home_position(m.get("plannedHomePosition"), source)
+    raw_items = m.get("items")
+    if not isinstance(raw_items, list):
+        raise MissionError(f"{source}: mission.items must be a list")
+    uav_id, params = _uavplan_extra(d.get("uavplan"), uav_id, source)
+    off = jump_offset(firmware)
+    items = [_simple_item(obj, i, off, source) for i, obj in enumerate(raw_items)]
+    return Mission(uav_id=uav_id, firmware=firmware, home=home, items=tuple(items), params=params)
+
+
+def _mission_object(d: Any, source: str) -> tuple[dict[str, Any], str]:
+    """The plan's "mission" object and its firmware, after the file and format versions are checked."""
     if not isinstance(d, dict) or d.get("fileType") != "Plan":
         raise MissionError(f'{source}: not a QGroundControl plan (fileType must be "Plan")')
     if d.get("version") != 1:
@@ -178,22 +191,25 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
         raise MissionError(
             f"{source}: firmwareType {ft!r} is neither PX4 ({FIRMWARE_TYPE['px4']}) nor ArduPilot ({FIRMWARE_TYPE['ardupilot']})"
         )
-    firmware = FIRMWARE_OF_TYPE[ft]
-    home_raw = m.get("plannedHomePosition")
+    return m, FIRMWARE_OF_TYPE[ft]
+
+
+def _home_position(home_raw: Any, source: str) -> tuple[float, float, float]:
     if not isinstance(home_raw, list) or len(home_raw) != 3:
         raise MissionError(f"{source}: plannedHomePosition must be [lat, lon, alt], got {home_raw!r}")
-    home = tuple(_num(v, f"{source}: plannedHomePosition") for v in home_raw)
+    lat, lon, alt = (_num(v, f"{source}: plannedHomePosition") for v in home_raw)
     # The home position becomes ArduPilot's seq 0 and PX4's reference: it must be a real place.
-    if not (math.isfinite(home[0]) and -90.0 <= home[0] <= 90.0 and math.isfinite(home[1]) and -180.0 <= home[1] <= 180.0):
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0 and math.isfinite(lon) and -180.0 <= lon <= 180.0):
         raise MissionError(
             f"{source}: plannedHomePosition must hold a finite latitude in -90..90 and longitude in -180..180, got {home_raw!r}"
         )
-    if math.isinf(home[2]):
+    if math.isinf(alt):
         raise MissionError(f"{source}: plannedHomePosition altitude must be finite, got {home_raw!r}")
-    raw_items = m.get("items")
-    if not isinstance(raw_items, list):
-        raise MissionError(f"{source}: mission.items must be a list")
-    raw_extra = d.get("uavplan")
+    return lat, lon, alt
+
+
+def _uavplan_extra(raw_extra: Any, uav_id: int | None, source: str) -> tuple[int, tuple[tuple[str, float], ...]]:
+    """The UAV id (``uav_id`` if given, else the file's, else 1) and vehicle params of the "uavplan" object."""
     extra = raw_extra if isinstance(raw_extra, dict) else {}
     if uav_id is None:
         uav_id = int(extra.get("uav_id", 1)) if isinstance(extra.get("uav_id", 1), int) else 1
@@ -204,50 +220,43 @@ def loads_plan(text: str, uav_id: int | None = None, source: str = ".plan") -> M
         params = tuple((str(k), float(v)) for k, v in raw_params)
     except (TypeError, ValueError):
         raise MissionError(f"{source}: uavplan.params must be [name, value] pairs, got {raw_params!r}") from None
-    off = jump_offset(firmware)
-    items: list[MissionItem] = []
-    for i, obj in enumerate(raw_items):
-        where = f"{source}: mission item {i + 1}"
-        if not isinstance(obj, dict) or obj.get("type") != "SimpleItem":
-            kind = obj.get("type") if isinstance(obj, dict) else obj
-            raise MissionError(f"{where}: only SimpleItem is supported, got {kind!r}")
-        for key in ("command", "frame", "params", "autoContinue"):
-            if key not in obj:
-                raise MissionError(f"{where}: missing {key!r}")
-        ps = obj["params"]
-        if not isinstance(ps, list) or len(ps) != 7:
-            raise MissionError(f"{where}: params must be a list of 7 values, got {ps!r}")
-        vals = [_num(v, f"{where}: params") for v in ps]
-        command = _int(obj["command"], f"{where}: command")
-        if command == mavlink.MAV_CMD_DO_JUMP:
-            if not (math.isfinite(vals[0]) and vals[0] >= 1):
-                raise MissionError(f"{where}: DO_JUMP param1 must be the target's doJumpId (an integer >= 1), got {ps[0]!r}")
-            vals[0] = float(int(round(vals[0])) - 1 + off)  # doJumpId -> wire seq
-        try:
-            items.append(
-                MissionItem(
-                    seq=i,
-                    command=command,
-                    frame=_int(obj["frame"], f"{where}: frame"),
-                    param1=vals[0],
-                    param2=vals[1],
-                    param3=vals[2],
-                    param4=vals[3],
-                    x_lat=0.0 if math.isnan(vals[4]) else vals[4],
-                    y_lon=0.0 if math.isnan(vals[5]) else vals[5],
-                    z_m=vals[6],
-                    autocontinue=1 if obj["autoContinue"] else 0,
-                )
-            )
-        except ValueError as exc:
-            raise MissionError(f"{where}: {exc}") from None
-    return Mission(
-        uav_id=uav_id,
-        firmware=firmware,
-        home=home,  # type: ignore[arg-type]
-        items=tuple(items),
-        params=params,
-    )
+    return uav_id, params
+
+
+def _simple_item(obj: Any, i: int, off: int, source: str) -> MissionItem:
+    """Item ``i`` (a SimpleItem) as a ``MissionItem``; a DO_JUMP's doJumpId becomes a wire seq (``off``: home slot)."""
+    where = f"{source}: mission item {i + 1}"
+    if not isinstance(obj, dict) or obj.get("type") != "SimpleItem":
+        kind = obj.get("type") if isinstance(obj, dict) else obj
+        raise MissionError(f"{where}: only SimpleItem is supported, got {kind!r}")
+    for key in ("command", "frame", "params", "autoContinue"):
+        if key not in obj:
+            raise MissionError(f"{where}: missing {key!r}")
+    ps = obj["params"]
+    if not isinstance(ps, list) or len(ps) != 7:
+        raise MissionError(f"{where}: params must be a list of 7 values, got {ps!r}")
+    vals = [_num(v, f"{where}: params") for v in ps]
+    command = _int(obj["command"], f"{where}: command")
+    if command == mavlink.MAV_CMD_DO_JUMP:
+        if not (math.isfinite(vals[0]) and vals[0] >= 1):
+            raise MissionError(f"{where}: DO_JUMP param1 must be the target's doJumpId (an integer >= 1), got {ps[0]!r}")
+        vals[0] = float(int(round(vals[0])) - 1 + off)  # doJumpId -> wire seq
+    try:
+        return MissionItem(
+            seq=i,
+            command=command,
+            frame=_int(obj["frame"], f"{where}: frame"),
+            param1=vals[0],
+            param2=vals[1],
+            param3=vals[2],
+            param4=vals[3],
+            x_lat=0.0 if math.isnan(vals[4]) else vals[4],
+            y_lon=0.0 if math.isnan(vals[5]) else vals[5],
+            z_m=vals[6],
+            autocontinue=1 if obj["autoContinue"] else 0,
+        )
+    except ValueError as exc:
+        raise MissionError(f"{where}: {exc}") from None
 
 
 _UAV_RE = re.compile(r"uav(\d+)", re.IGNORECASE)
