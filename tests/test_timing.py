@@ -334,7 +334,8 @@ def test_describe_names_every_parameter_and_round_trips_through_the_table():
     model = timing_from_config("copter", {"return": "rtl", "climb_mps": 3.0, "turn_scale": 1.2}, "x")
     d = model.describe()
     assert d["model"] == "copter" and d["return"] == "rtl" and d["climb_mps"] == 3.0
-    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS}
+    # wind_oblique_gain (docs/TIMING.md, Wind) is recorded only when it differs from the preset's.
+    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS} - {"wind_oblique_gain"}
     table = {k: v for k, v in d.items() if k != "model"}
     assert timing_from_config("copter", table, "x") == model
 

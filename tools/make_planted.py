@@ -172,7 +172,7 @@ def planted(
 
 def _round_trip(scen: Scenario) -> np.ndarray:
     pos = scen.positions_xy()
-    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m)
+    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m, wind=scen.fleet.wind)
     return np.asarray(bound.round_trip_lower_bound_s(), dtype=float) + scen.fleet.swap_s
 
 

@@ -70,8 +70,13 @@ def check_solvable(problem: RouteProblem) -> None:
 
 
 def leg_times(problem: RouteProblem) -> np.ndarray:
-    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf."""
-    leg = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) / problem.speed_mps
+    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf.
+
+    In a design wind the timing model's ground speeds replace v: ``leg[i, j]`` is the flight
+    from i to j, which differs from j to i (every use below indexes it in the direction flown).
+    """
+    g = getattr(problem.timing, "ground_speed_mps", None)
+    leg = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) / (problem.speed_mps if g is None else g)
     # Two nodes at the same spot would give a zero leg and an infinite heuristic.
     leg = np.maximum(leg, 1e-6)
     np.fill_diagonal(leg, np.inf)
@@ -262,7 +267,7 @@ def _near_node(
 
     Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
     """
-    detour = leg[prev][:, 1:] + leg[nxt][:, 1:]  # +inf where the node is prev or nxt
+    detour = leg[prev][:, 1:] + leg[1:, nxt].T  # prev -> node -> nxt; +inf where the node is prev or nxt
     if exclude is not None:
         detour[np.arange(len(prev)), exclude - 1] = np.inf
     m = detour.shape[1]
@@ -463,7 +468,7 @@ def _neighbourhood(path: np.ndarray, m: int, leg: np.ndarray | None = None, wide
         full[:, 1:-1] = body
         rows = np.arange(len(body))
         prev, nxt = full[rows, dj], full[rows, dj + 2]
-        detour = leg[prev][:, 1:] + leg[:, 1:][nxt]  # (n, m); +inf where a node equals a neighbour
+        detour = leg[prev][:, 1:] + leg[1:, nxt].T  # (n, m) prev -> node -> nxt; +inf where a node equals a neighbour
         q = min(int(wide_nodes), m)
         pick = np.argpartition(detour, q - 1, axis=1)[:, :q] + 1  # (n, q) node ids
         full = np.repeat(full, q, axis=0)

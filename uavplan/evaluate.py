@@ -89,7 +89,7 @@ class RouteProblem:
             steps=fl.steps if steps is None else steps,
             speed_mps=fl.speed_mps,
             swap_s=fl.swap_s,
-            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id)),
+            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id), wind=fl.wind),
             beta=pl.beta,
             gamma1=pl.gamma1,
             gamma2=pl.gamma2,

@@ -93,6 +93,7 @@ class Plan:
     extra: dict[str, Any] = field(default_factory=dict)  # allocator details (iterations, workers, …)
     min_slack_s: float = 0.0  # [planner] min_slack_s / --min-slack-s the plan was made (and is checked) with
     scenario_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) per file the scenario was loaded from
+    wind: dict[str, Any] | None = None  # the design wind ([fleet] wind_mps, wind_from_deg); None = calm
 
     @property
     def max_difficulty(self) -> float:
@@ -196,6 +197,7 @@ def build_plan(
         extra=dict(extra or {}),
         min_slack_s=float(scen.planner.min_slack_s),
         scenario_files=tuple(scen.source_files),
+        wind=None if scen.fleet.wind.calm else scen.fleet.wind.describe(),
     )
 
 
@@ -228,7 +230,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
     scenario = {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": rel(plan.scenario_path)}
     if plan.scenario_files:
         scenario["files"] = [{"path": rel(p), "sha256": h} for p, h in plan.scenario_files]
-    return {
+    out: dict[str, Any] = {
         "format": PLAN_FORMAT,
         "version": PLAN_VERSION,
         "scenario": scenario,
@@ -263,6 +265,9 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
             for u in plan.uavs
         ],
     }
+    if plan.wind:  # only a windy plan has the key: calm plans stay byte for byte as before
+        out = {k: out[k] for k in list(out)[: list(out).index("timing") + 1]} | {"wind": dict(plan.wind)} | out
+    return out
 
 
 def save_plan(plan: Plan, path: str | Path) -> Path:
@@ -315,6 +320,7 @@ _TOP = {
     "algorithm",
     "steps",
     "timing",
+    "wind",
     "max_deviation",
     "max_difficulty",
     "min_slack_s",
@@ -367,6 +373,12 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
     c.type_(data, "algorithm", "algorithm", str, "a string")
     c.int_(data, "steps", "steps", lo=3)
     c.type_(data, "timing", "timing", dict, "an object")
+    if "wind" in data:
+        w = c.keys(data["wind"], "wind", {"wind_mps", "wind_from_deg"}, ("wind_mps", "wind_from_deg"))
+        c.num(data["wind"], "wind_mps", "wind.wind_mps", lo=0.0)
+        d = w["wind_from_deg"]
+        if d != "any" and not (is_num(d) and 0 <= d <= 360):
+            c.fail("wind.wind_from_deg", 'degrees in [0, 360] or "any"', d)
     for k in ("max_deviation", "max_difficulty"):
         c.num(data, k, k, null=True)
     c.num(data, "min_slack_s", "min_slack_s", lo=0.0)
@@ -433,6 +445,13 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
     )
 
 
+def _wind_text(w: dict[str, Any] | None) -> str:
+    if not w:
+        return "no wind"
+    d = "any direction" if w.get("wind_from_deg") == "any" else f"from {w.get('wind_from_deg')}°"
+    return f"a {w.get('wind_mps')} m/s wind {d}"
+
+
 def load_plan(path: str | Path, scenario=None):
     """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
 
@@ -466,6 +485,12 @@ def load_plan(path: str | Path, scenario=None):
     _check_scenario_hash(path, sc, scenario)
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
+    want_wind = None if scenario.fleet.wind.calm else scenario.fleet.wind.describe()
+    if data.get("wind") != want_wind:
+        raise PlanError(
+            f"{path}: key 'wind': the plan was made for {_wind_text(data.get('wind'))}, its scenario says "
+            f"{_wind_text(want_wind)} ([fleet] wind_mps, wind_from_deg); plan again"
+        )
     margin = float(data.get("min_slack_s", 0.0))
     if margin != scenario.planner.min_slack_s:  # made with --min-slack-s: checked with it too
         from dataclasses import replace

@@ -83,6 +83,8 @@ def report_data(plan, scenario, sim=None) -> dict[str, Any]:
         "timing_model": timing.get("model", "?"),
         "timing": timing,
     }
+    if not scenario.fleet.wind.calm:  # the design wind (docs/TIMING.md, Wind); calm reports are unchanged
+        fleet["wind"] = scenario.fleet.wind.describe()
     failures = [
         {
             "uav": f.uav,
@@ -159,6 +161,10 @@ def report_markdown(data: dict[str, Any]) -> str:
         f"| planning time | {fl['runtime_s']:.1f} s |",
         f"| timing model | {fl['timing_model']} |",
     ]
+    if fl.get("wind"):
+        w = fl["wind"]
+        d = "any direction (worst case per leg)" if w["wind_from_deg"] == "any" else f"from {w['wind_from_deg']:g}°"
+        L.append(f"| design wind | {w['wind_mps']:g} m/s {d} |")
     if fl.get("min_slack_s"):
         L.append(f"| min_slack_s (asked for) | {fl['min_slack_s']:g} s |")
     sim = data.get("simulation")

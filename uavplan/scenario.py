@@ -24,6 +24,7 @@ import numpy as np
 from uavplan.errors import ScenarioError
 from uavplan.geo import LocalPlane
 from uavplan.timing import TimingModel, timing_from_config
+from uavplan.wind import Wind, wind_check
 
 MAX_NODE_DISTANCE_M = 50_000.0
 MIN_NODE_DISTANCE_M = 1.0
@@ -71,6 +72,8 @@ class Fleet:
     endurance_s: float | None = None
     timing: str | None = None
     altitude_step_m: float = 0.0
+    wind_mps: float = 0.0  # design wind at the cruise altitude (docs/TIMING.md, Wind)
+    wind_from_deg: float | None = None  # where it blows from, degrees true; None = any direction (worst case)
 
     def __post_init__(self) -> None:
         if self.uavs <= 0:
@@ -87,6 +90,18 @@ class Fleet:
             raise ValueError(f"fleet: endurance_s must be > 0, got {self.endurance_s}")
         if not self.altitude_step_m >= 0:
             raise ValueError(f"fleet: altitude_step_m must be >= 0, got {self.altitude_step_m}")
+        if not (math.isfinite(self.wind_mps) and self.wind_mps >= 0):
+            raise ValueError(f"fleet: wind_mps must be >= 0 (a wind speed in m/s), got {self.wind_mps}")
+        if self.wind_from_deg is not None and not (math.isfinite(self.wind_from_deg) and 0 <= self.wind_from_deg <= 360):
+            raise ValueError(
+                f'fleet: wind_from_deg must be in [0, 360] (degrees true the wind blows from, 270 = west) or "any", '
+                f"got {self.wind_from_deg}"
+            )
+
+    @property
+    def wind(self) -> Wind:
+        """The design wind the timing model flies every UAV in (calm by default)."""
+        return Wind(self.wind_mps, self.wind_from_deg)
 
     def cruise_altitude_m(self, uav_id: int | None = None, altitude_step_m: float | None = None) -> float:
         """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step (1-based ids)."""
@@ -222,6 +237,8 @@ _FLEET_KEYS = {
     "endurance_s": float,
     "timing": str,
     "altitude_step_m": float,
+    "wind_mps": float,
+    "wind_from_deg": float,
 }
 _FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
 _NODE_KEYS = {"id": int, "x_m": float, "y_m": float, "lat": float, "lon": float, "period_s": float, "name": str}
@@ -463,7 +480,21 @@ def scenario_from_dict(
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
     base = Base(**b)
 
-    f = _table(data["fleet"], _FLEET_KEYS, f"{where}: [fleet]", required=_FLEET_REQUIRED)
+    raw_fleet = data["fleet"]
+    if isinstance(raw_fleet, dict) and isinstance(raw_fleet.get("wind_from_deg"), str):
+        if raw_fleet["wind_from_deg"].strip().lower() != "any":
+            raise ScenarioError(
+                f"{where}: [fleet] wind_from_deg must be a number of degrees (where the wind blows from, 270 = west) "
+                f'or "any", got {raw_fleet["wind_from_deg"]!r}'
+            )
+        raw_fleet = {k: v for k, v in raw_fleet.items() if k != "wind_from_deg"}  # "any": None, the worst case per leg
+    f = _table(raw_fleet, _FLEET_KEYS, f"{where}: [fleet]", required=_FLEET_REQUIRED)
+    if "wind_from_deg" in f and not f.get("wind_mps"):
+        warnings.warn(
+            f"{where}: [fleet] wind_from_deg = {f['wind_from_deg']:g} has no effect without wind_mps > 0",
+            UserWarning,
+            stacklevel=2,
+        )
     fleet = _construct(Fleet, f, where)
 
     ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
@@ -474,6 +505,9 @@ def scenario_from_dict(
     if not isinstance(timing_table, dict):
         raise ScenarioError(f"{where}: [timing] must be a table, got {timing_table!r}")
     timing = timing_from_config(fleet.timing, timing_table, where)
+    refusal, _ = wind_check(fleet.wind, fleet.speed_mps, timing)
+    if refusal:
+        raise ScenarioError(f"{where}: {refusal}")
 
     plane = _plane(base.lat, base.lon)
     raw = data["nodes"]
@@ -671,12 +705,15 @@ def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
     least out + back + Δ, timed by the scenario's model.
     """
     pos = scen.positions_xy()
-    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m)
+    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m, wind=scen.fleet.wind)
     need = np.asarray(bound.round_trip_lower_bound_s(), dtype=float) + scen.fleet.swap_s
     return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
 
 
 def _warn_odd(scen: Scenario, where: str) -> None:
+    _, wind_warning = wind_check(scen.fleet.wind, scen.fleet.speed_mps, scen.timing)
+    if wind_warning:
+        warnings.warn(f"{where}: {wind_warning}", UserWarning, stacklevel=3)
     if scen.fleet.altitude_m > WARN_ALTITUDE_M:
         warnings.warn(
             f"{where}: [fleet] altitude_m = {scen.fleet.altitude_m:g} m is above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",

@@ -36,6 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from uavplan.errors import ScenarioError
+from uavplan.wind import CALM, Wind, ground_speed_matrix
 
 
 class BoundTiming(Protocol):
@@ -47,7 +48,7 @@ class BoundTiming(Protocol):
 class TimingModel(Protocol):
     name: str
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float) -> BoundTiming: ...
+    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float, wind: Wind | None = None) -> BoundTiming: ...
 
     def describe(self) -> dict[str, Any]: ...
 
@@ -81,8 +82,9 @@ class PaperTiming:
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"timing: {f} must be a finite number >= 0, got {v}")
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 0.0) -> "_BoundPaper":
-        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps))
+    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 0.0, wind: Wind | None = None) -> "_BoundPaper":
+        """``wind`` (docs/TIMING.md, Wind): the speed is flown as an airspeed, legs take d / ground speed."""
+        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps), wind or CALM)
 
     def describe(self) -> dict[str, Any]:
         d = asdict(self)
@@ -91,9 +93,11 @@ class PaperTiming:
 
 
 class _BoundPaper:
-    def __init__(self, model: PaperTiming, pos_xy: np.ndarray, speed_mps: float) -> None:
+    def __init__(self, model: PaperTiming, pos_xy: np.ndarray, speed_mps: float, wind: Wind = CALM) -> None:
         self.model = model
-        self.leg_s = distance_matrix(pos_xy) / speed_mps
+        self.wind = wind
+        self.ground_speed_mps = None if wind.calm else ground_speed_matrix(pos_xy, speed_mps, speed_mps, wind, hold="air")
+        self.leg_s = distance_matrix(pos_xy) / (speed_mps if self.ground_speed_mps is None else self.ground_speed_mps)
         # Departing a node costs the dwell there; departing the base costs nothing extra.
         self._depart_extra = np.full(len(pos_xy), model.dwell_s)
         self._depart_extra[0] = 0.0
@@ -207,6 +211,9 @@ class CopterTiming:
     turn_speeds_mps: tuple[float, ...] = ARDUCOPTER_TURN_SPEEDS_MPS
     turn_overhead_s: tuple[tuple[float, ...], ...] = ARDUCOPTER_TURN_OVERHEAD_S
     stop_overhead_s: tuple[float, ...] = ARDUCOPTER_STOP_OVERHEAD_S
+    # In a wind (docs/TIMING.md, Wind): the highest airspeed with the airflow φ off the nose is
+    # max_speed_mps · (1 + k sin²2φ); k measured on ArduCopter SITL's quad, 0 = the same all round.
+    wind_oblique_gain: float = 0.12
 
     def __post_init__(self) -> None:
         for f in ("turn_angles_deg", "turn_speeds_mps", "stop_overhead_s"):
@@ -230,6 +237,8 @@ class CopterTiming:
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f} must be a finite number >= 0, got {v}")
+        if not (math.isfinite(self.wind_oblique_gain) and 0 <= self.wind_oblique_gain <= 1):
+            raise ValueError(f"wind_oblique_gain must be a number in [0, 1], got {self.wind_oblique_gain}")
         if self.land_ramp_m > self.land_alt_low_m:
             raise ValueError(f"land_ramp_m ({self.land_ramp_m:g}) must not exceed land_alt_low_m ({self.land_alt_low_m:g})")
         if self.return_mode not in ("land", "rtl"):
@@ -324,14 +333,18 @@ class CopterTiming:
 
     # ---- protocol
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 40.0) -> "_BoundCopter":
-        return _BoundCopter(self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m))
+    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 40.0, wind: Wind | None = None) -> "_BoundCopter":
+        """``wind`` (docs/TIMING.md, Wind): horizontal legs at the ground speed the vehicle holds in it."""
+        return _BoundCopter(self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m), wind or CALM)
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"model": self.name}
+        preset = PRESETS.get(self.name)
         for f in fields(self):
             if f.name == "name":
                 continue
+            if f.name == "wind_oblique_gain" and preset is not None and self.wind_oblique_gain == preset.wind_oblique_gain:
+                continue  # recorded only when it differs from the preset's (calm plans stay as they were)
             v = getattr(self, f.name)
             key = "return" if f.name == "return_mode" else f.name
             d[key] = [list(r) for r in v] if f.name == "turn_overhead_s" else (list(v) if isinstance(v, tuple) else v)
@@ -357,20 +370,25 @@ def turn_angles_deg(pos_xy: np.ndarray, prev: np.ndarray, cur: np.ndarray, nxt: 
 class _BoundCopter:
     """A ``CopterTiming`` for one geometry, speed and altitude: lookup tables, then gathers."""
 
-    def __init__(self, model: CopterTiming, pos_xy: np.ndarray, speed_mps: float, altitude_m: float) -> None:
+    def __init__(self, model: CopterTiming, pos_xy: np.ndarray, speed_mps: float, altitude_m: float, wind: Wind = CALM) -> None:
         self.model = model
         self.pos_xy = pos_xy
         self.speed_mps = speed_mps
         self.altitude_m = altitude_m
+        self.wind = wind
         n = len(pos_xy)
         dist = distance_matrix(pos_xy)
+        self.dist = dist
         self.leg_s = dist / model.v_eff(speed_mps)
+        self.ground_speed_mps = None
         self.half_stop_s = model.stop_overhead(speed_mps) / 2.0
         self._angles = np.asarray(model.turn_angles_deg)
         self._half_col = model.turn_column(speed_mps) / 2.0
         self.takeoff_s = model.takeoff_time(altitude_m)
         # Landing (or RTL) from each possible last waypoint; includes that waypoint's departure.
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
+        if not wind.calm:
+            _apply_wind(self, model, wind)
         self._c3 = None
         if n**3 <= TURN_TABLE_MAX_ENTRIES:
             # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on.
@@ -426,10 +444,43 @@ class _BoundCopter:
         back = self.return_s[1:]
         m = self.model
         if m.return_mode == "rtl":
-            d = self.leg_s[0, 1:] * m.v_eff(self.speed_mps)
-            v_rtl, v_fast = m.v_eff(m.rtl_speed_mps), max(m.v_eff(m.rtl_speed_mps), m.v_eff(self.speed_mps))
+            d = self.dist[1:, 0]
+            v_rtl, v_fast = self._return_ground_speeds()
             back = back - d / v_rtl + d / v_fast
         return self.base_to_node_s() + m.dwell_s + back
+
+    def _return_ground_speeds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(m,) ground speeds of the flight home from each node: at RTL's speed, and the faster of that
+        and the cruise (the lower bound's "fly on towards the base first")."""
+        m = self.model
+        if self.wind.calm:
+            v_rtl = np.full(len(self.pos_xy) - 1, m.v_eff(m.rtl_speed_mps))
+            v_cru = np.full(len(self.pos_xy) - 1, m.v_eff(self.speed_mps))
+        else:
+            v_rtl = self._rtl_ground_mps[1:]
+            v_cru = self.ground_speed_mps[1:, 0]
+        return v_rtl, np.maximum(v_rtl, v_cru)
+
+
+def _apply_wind(b: "_BoundCopter", model: CopterTiming, wind: Wind) -> None:
+    """Wind on a bound copter model (docs/TIMING.md, Wind): every horizontal leg at its ground speed.
+
+    The cruise legs ``d / v_eff`` become ``d / g(i→j)`` with ``g = min(v_eff, w_a + sqrt(v_air² −
+    w_c²))``, ``v_air = max_speed_mps`` (the autopilot holds the commanded ground speed while its tilt
+    limit allows); the horizontal part of the landing leg (or the RTL's, at RTL's own speed) likewise.
+    Turn and stop overheads, take-off, descent and the constants stay as in still air (measured in
+    SITL: docs/TIMING.md, Wind).
+    """
+    k = model.wind_oblique_gain
+    g = ground_speed_matrix(b.pos_xy, b.speed_mps, model.max_speed_mps, wind, hold="ground", oblique_gain=k)
+    b.ground_speed_mps = g
+    b.leg_s = b.dist / g
+    home = b.dist[:, 0]
+    b._rtl_ground_mps = ground_speed_matrix(b.pos_xy, model.rtl_speed_mps, model.max_speed_mps, wind, "ground", k)[:, 0]
+    if model.return_mode == "rtl":
+        b.return_s = b.return_s + home / b._rtl_ground_mps - home / model.v_eff(model.rtl_speed_mps)
+    else:
+        b.return_s = b.return_s + home / g[:, 0] - home / model.v_eff(b.speed_mps)
 
 
 # =========================================================================== presets
@@ -453,6 +504,7 @@ PX4 = CopterTiming(
     rtl_const_s=3.0,
     turn_overhead_s=PX4_TURN_OVERHEAD_S,
     stop_overhead_s=PX4_STOP_OVERHEAD_S,
+    wind_oblique_gain=0.0,  # not measured: the same airspeed limit all round
 )
 PRESETS: dict[str, CopterTiming] = {"copter": COPTER, "px4": PX4}
 
@@ -481,6 +533,7 @@ _COPTER_KEYS: dict[str, tuple[str, str]] = {
     "turn_speeds_mps": ("turn_speeds_mps", "list"),
     "turn_overhead_s": ("turn_overhead_s", "table"),
     "stop_overhead_s": ("stop_overhead_s", "list"),
+    "wind_oblique_gain": ("wind_oblique_gain", "num"),
     "source": ("source", "str"),
     "flight_measured": ("flight_measured", "bool"),
 }

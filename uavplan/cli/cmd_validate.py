@@ -46,6 +46,7 @@ def summary(scen) -> dict:
             "endurance_s": scen.fleet.endurance_s,
         },
         "timing": scen.timing.describe(),
+        **({} if scen.fleet.wind.calm else {"wind": scen.fleet.wind.describe()}),
         "nodes": len(scen.nodes),
         "node_distance_m": {"min": float(d.min()), "max": float(d.max())},
         "period_s": {"min": min(periods), "max": max(periods)},
@@ -77,6 +78,8 @@ def run(args) -> int:
         f"periods {s['period_s']['min']:g}-{s['period_s']['max']:g} s\n"
     )
     out.write(f"  timing    {summarize(s['timing'])}\n")
+    if not scen.fleet.wind.calm:
+        out.write(f"  wind      {scen.fleet.wind.summary()} at cruise altitude (legs timed at their ground speeds)\n")
     per_uav = math.ceil(s["nodes"] / f["uavs"])
     out.write(f"  share     up to {per_uav} node(s) per UAV of {f['steps'] - 2} interior steps\n")
     return 0
