@@ -19,7 +19,7 @@ from sitl_tests.checks import file_items, m, revisits
 from sitl_tests.conftest import ROOT, plan_figures, uavplan
 from sitl_tests.test_ardupilot import _fly_ardupilot, _periods
 
-pytestmark = pytest.mark.sitl
+pytestmark = [pytest.mark.sitl, pytest.mark.filterwarnings("ignore:.*of the 8 m/s cruise speed:UserWarning")]
 
 
 def _windy_scenario(tmp_path, wind_mps: float, from_deg: float):

@@ -20,6 +20,9 @@ from uavplan.scenario import load_scenario, scenario_from_dict
 from uavplan.timing import COPTER, PaperTiming
 from uavplan.wind import CALM, Wind, ground_speed, ground_speed_matrix, wind_check
 
+# The winds below are strong on purpose: their "x % of the cruise speed" warning is expected.
+pytestmark = pytest.mark.filterwarnings("ignore:.*of the 8 m/s cruise speed:UserWarning")
+
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 FIELD6 = MISSIONS / "field-6.toml"
 
@@ -372,3 +375,17 @@ def test_oblique_gain_is_a_timing_key_recorded_only_when_changed():
     assert m.describe()["wind_oblique_gain"] == 0.0
     with pytest.raises(ScenarioError, match="wind_oblique_gain must be a number in"):
         timing_from_config("copter", {"wind_oblique_gain": 2.0}, "site.toml")
+
+
+def test_local_search_insertions_use_the_direction_flown():
+    """The wide neighbourhood inserts, between prev and next, the node with the cheapest prev -> node -> next."""
+    from uavplan.aciga import _neighbourhood
+
+    leg = np.full((5, 5), 100.0)
+    np.fill_diagonal(leg, np.inf)
+    leg[1, 2], leg[2, 3], leg[3, 2], leg[2, 1] = 1.0, 1.0, 500.0, 500.0
+    leg[1, 4], leg[4, 3], leg[3, 4], leg[4, 1] = 60.0, 60.0, 1.0, 1.0
+    path = np.array([0, 1, 3, 4, 2, 1, 0])
+    rows = {tuple(int(x) for x in r) for r in _neighbourhood(path, 4, leg, wide_nodes=1)}
+    assert (0, 1, 2, 3, 4, 2, 0) in rows  # 1 -> 2 -> 3 costs 2
+    assert (0, 1, 4, 3, 4, 2, 0) not in rows  # 1 -> 4 -> 3 costs 120 (the reverse legs would say 2)

@@ -208,7 +208,7 @@ def wind_check(wind: Wind, speed_mps: float, timing: Any) -> tuple[str | None, s
         slow = max(va - w, 0.0)
         return None, (
             f"[fleet] wind_mps = {w:g} m/s is {w / speed_mps:.0%} of the {speed_mps:g} m/s cruise speed: "
-            f"straight into it the ground speed drops from {head:g} to {slow:.2g} m/s, and a stronger gust "
-            f"than the design wind costs more time than the plan has"
+            f"straight into it the ground speed drops from {head:g} to {slow:.2g} m/s, and a gust above the "
+            f"design wind costs time the plan does not have (keep slack: [planner] min_slack_s)"
         )
     return None, None
