@@ -440,14 +440,24 @@ class _BoundCopter:
         gains at other waypoints (Table 1: at most 0.2 s, at 45° and 5 m/s) are ignored. An RTL
         slower than the cruise could be shortened by flying on towards the base first, so its
         horizontal part is counted at the faster of the two speeds.
+
+        In a wind the airspeed limit depends on the airflow's angle off the nose
+        (``wind_oblique_gain``), so a zig-zag through other nodes can beat a straight leg into
+        the wind; the bound's horizontal legs out and home fly at the isotropic triangle with
+        the largest airspeed, ``max_speed_mps · (1 + k)``, which no path beats.
         """
         back = self.return_s[1:]
+        first = self.base_to_node_s()
         m = self.model
+        d = self.dist[1:, 0]
+        if not self.wind.calm:
+            first = first - self.leg_s[0, 1:] + self.dist[0, 1:] / self._fast_ground_mps[0, 1:]
+            if m.return_mode == "land":
+                back = back - self.leg_s[1:, 0] + d / self._fast_ground_mps[1:, 0]
         if m.return_mode == "rtl":
-            d = self.dist[1:, 0]
             v_rtl, v_fast = self._return_ground_speeds()
             back = back - d / v_rtl + d / v_fast
-        return self.base_to_node_s() + m.dwell_s + back
+        return first + m.dwell_s + back
 
     def _return_ground_speeds(self) -> tuple[np.ndarray, np.ndarray]:
         """(m,) ground speeds of the flight home from each node: at RTL's speed, and the faster of that
@@ -455,11 +465,11 @@ class _BoundCopter:
         m = self.model
         if self.wind.calm:
             v_rtl = np.full(len(self.pos_xy) - 1, m.v_eff(m.rtl_speed_mps))
-            v_cru = np.full(len(self.pos_xy) - 1, m.v_eff(self.speed_mps))
+            v_fast = np.maximum(v_rtl, m.v_eff(self.speed_mps))
         else:
             v_rtl = self._rtl_ground_mps[1:]
-            v_cru = self.ground_speed_mps[1:, 0]
-        return v_rtl, np.maximum(v_rtl, v_cru)
+            v_fast = np.maximum(self._fast_rtl_ground_mps[1:], self._fast_ground_mps[1:, 0])
+        return v_rtl, v_fast
 
 
 def _apply_wind(b: "_BoundCopter", model: CopterTiming, wind: Wind) -> None:
@@ -477,6 +487,13 @@ def _apply_wind(b: "_BoundCopter", model: CopterTiming, wind: Wind) -> None:
     b.leg_s = b.dist / g
     home = b.dist[:, 0]
     b._rtl_ground_mps = ground_speed_matrix(b.pos_xy, model.rtl_speed_mps, model.max_speed_mps, wind, "ground", k)[:, 0]
+    # For round_trip_lower_bound_s: no path, however it zig-zags, beats the largest airspeed all round.
+    fast_air = model.max_speed_mps * (1.0 + k)
+    b._fast_ground_mps = ground_speed_matrix(b.pos_xy, b.speed_mps, fast_air, wind, "ground")
+    b._fast_ground_mps = np.minimum(b._fast_ground_mps, model.v_eff(b.speed_mps))
+    b._fast_rtl_ground_mps = np.minimum(
+        ground_speed_matrix(b.pos_xy, model.rtl_speed_mps, fast_air, wind, "ground")[:, 0], model.v_eff(model.rtl_speed_mps)
+    )
     if model.return_mode == "rtl":
         b.return_s = b.return_s + home / b._rtl_ground_mps - home / model.v_eff(model.rtl_speed_mps)
     else:
