@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import sys
 from dataclasses import replace
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 from uavplan.cli._common import add_json, add_quiet, print_json
 from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
+
+if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
+    from uavplan.link import FleetResult, LinkOptions, OptionNames, Target
+    from uavplan.mission import Mission
 
 NAME = "upload"
 ORDER = 70
@@ -108,6 +112,13 @@ def add_arguments(p) -> None:
     add_quiet(p)
 
 
+def option_names() -> OptionNames:
+    """How library messages name the choices an operator makes here: by these flags."""
+    from uavplan.link import OptionNames
+
+    return OptionNames(firmware="--firmware", sysid_map="--sysid-map")
+
+
 def _int_list(text: str, what: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
@@ -134,77 +145,49 @@ def parse_sysid_map(text: str | None) -> dict[int, int]:
     return out
 
 
-def load_missions(source: str, firmware: str | None = None):
+def load_missions(source: str, firmware: str | None = None) -> list[Mission]:
     """The Missions to upload (kept for callers of the old name): ``uavplan.formats.load_export``."""
     from uavplan.formats import load_export
 
     return load_export(source, firmware)
 
 
-def _why(source: str) -> str:
-    if Path(source).is_dir():
-        return "holds px4 and ardupilot missions"
-    return "does not say its firmware (no -px4 / -ardupilot in its name)"
+def _link_options(args) -> LinkOptions:
+    """--source-system, --signing-key (read now) and --timeout as the library's link options."""
+    from uavplan.link import LinkOptions, load_signing_key
+
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    return LinkOptions(source_system=args.source_system, signing_key=key, heartbeat_s=args.timeout)
 
 
-def _needs_detection(src: Path) -> bool:
-    """No --firmware and the source itself does not decide the firmware."""
-    from uavplan.formats import firmware_from_name, manifest_name
+def _chosen(missions: list[Mission], uavs: str | None, source: str) -> list[Mission]:
+    """The missions --uav names (all without it)."""
+    if not uavs:
+        return missions
+    want = _int_list(uavs, "--uav")
+    unknown = sorted(set(want) - {m.uav_id for m in missions})
+    if unknown:
+        raise UavplanError(f"--uav: no mission for UAV {', '.join(map(str, unknown))} in {source}")
+    return [m for m in missions if m.uav_id in want]
 
-    if src.is_dir():
-        return all((src / manifest_name(fw)).is_file() for fw in ("px4", "ardupilot"))
-    return src.is_file() and src.suffix.lower() in (".waypoints", ".txt") and firmware_from_name(src) is None
 
-
-def _detect_firmware(args, connect) -> str:
-    """The firmware of the vehicle behind the first --connect, from its heartbeat's autopilot type.
-
-    Used when an export folder holds missions for both firmwares and --firmware is not given, so
-    `uavplan plan -o out/ && uavplan upload out/ --connect …` uploads the right export.
-    """
-    key = None
-    if args.signing_key:
-        from uavplan.link import load_signing_key
-
-        key = load_signing_key(args.signing_key)
-    link = connect(args.connect[0], source_system=args.source_system, signing_key=key)
-    try:
-        info = link.wait_heartbeat(timeout=args.timeout)
-    except LinkError as exc:
-        raise LinkError(
-            f"{exc}; {args.source} {_why(args.source)}: the vehicle's heartbeat picks one, or choose it with --firmware"
-        ) from None
-    finally:
-        link.close()
-    if info.firmware not in ("px4", "ardupilot"):
-        raise UavplanError(
-            f"{args.source}: {_why(args.source)} and the vehicle on {args.connect[0]} "
-            f"(sysid {info.sysid}) is neither; choose one with --firmware"
-        )
-    return info.firmware
+def _print_targets(targets: list[Target]) -> None:
+    for t in targets:
+        sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n")
+    sys.stdout.flush()
 
 
 def run(args) -> int:
     from uavplan.formats import load_export
+    from uavplan.link import Timeouts, firmware_for_source, parse_params, upload_missions
     from uavplan.safety import upload_gate
-    from uavplan.link import FleetJob, Timeouts, connect, load_signing_key, parse_params, upload_fleet
-    from uavplan.link.fleet import assign_targets
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
     if not 1 <= args.source_system <= 255:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
-    firmware = args.firmware
-    src = Path(args.source)
-    if firmware is None and _needs_detection(src):
-        firmware = _detect_firmware(args, connect)
-    missions = load_export(args.source, firmware)
-    if args.uav:
-        want = _int_list(args.uav, "--uav")
-        unknown = sorted(set(want) - {m.uav_id for m in missions})
-        if unknown:
-            raise UavplanError(f"--uav: no mission for UAV {', '.join(map(str, unknown))} in {args.source}")
-        missions = [m for m in missions if m.uav_id in want]
+    firmware = args.firmware or firmware_for_source(args.source, args.connect[0], _link_options(args), option_names())
+    missions = _chosen(load_export(args.source, firmware), args.uav, args.source)
     # --verify-only writes nothing: an infeasible plan is still worth checking (its warnings still print).
     for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions]):
         sys.stderr.write(f"warning: {w}\n")  # safety warnings: printed even with --quiet
@@ -213,58 +196,36 @@ def run(args) -> int:
     urls = list(args.connect)
     if len(urls) not in (1, len(missions)):
         raise UavplanError(f"--connect given {len(urls)} times for {len(missions)} UAVs: give one per UAV, or one shared link")
-    per_url = [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))]
-    key = load_signing_key(args.signing_key) if args.signing_key else None
-    timeouts = replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout)
+    results = upload_missions(
+        missions,
+        [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))],
+        sysids,
+        options=_link_options(args),
+        timeouts=replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout),
+        params=extra,
+        verify_only=args.verify_only,
+        names=option_names(),
+        on_targets=None if (args.json or args.quiet) else _print_targets,
+    )
+    return _report(args, results)
 
-    links = {}
-    jobs: list = []
-    try:
-        for url in dict.fromkeys(urls):
-            links[url] = connect(url, source_system=args.source_system, signing_key=key)  # LinkError names the URL
-        # Every UAV's vehicle is settled before anything is written to any of them.
-        targets = assign_targets([(m.uav_id, url) for m, url in zip(missions, per_url)], links, sysids, timeout_s=args.timeout)
-        if not (args.json or args.quiet):
-            for t in targets:
-                sys.stdout.write(
-                    f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n"
-                )
-            sys.stdout.flush()
-        jobs = [
-            FleetJob(
-                uav_id=m.uav_id,
-                link=links[t.url],
-                mission=m,
-                target=(t.sysid, t.vehicle.compid),
-                params=dict(extra),
-                verify_only=args.verify_only,
-            )
-            for m, t in zip(missions, targets)
-        ]
-        results = upload_fleet(jobs, timeouts)
-    finally:
-        for link in links.values():
-            link.close()
 
-    if len(results) != len(jobs):  # upload_fleet promises one result per job; never report fewer as success
-        raise RuntimeError(f"upload_fleet returned {len(results)} results for {len(jobs)} vehicles")
-    if any(r.uav_id != job.uav_id for job, r in zip(jobs, results)):  # results come in job order
-        raise RuntimeError("upload_fleet results are not in the order of the jobs")
-    rows = []
-    for job, r in zip(jobs, results):
-        rows.append(
-            {
-                "uav": r.uav_id,
-                "sysid": r.sysid,
-                "url": job.link.url,
-                "items": r.items,
-                "ok": r.ok,
-                "result": "verified" if r.ok else "FAILED",
-                "seconds": round(r.seconds, 3),
-                "params": dict(r.report.params) if r.report else {},
-                "error": None if r.ok else str(r.error),
-            }
-        )
+def _report(args, results: list[FleetResult]) -> int:
+    """The table (or JSON), an error line per vehicle that does not hold its mission, and the exit code."""
+    rows = [
+        {
+            "uav": r.uav_id,
+            "sysid": r.sysid,
+            "url": r.url,
+            "items": r.items,
+            "ok": r.ok,
+            "result": "verified" if r.ok else "FAILED",
+            "seconds": round(r.seconds, 3),
+            "params": dict(r.report.params) if r.report else {},
+            "error": None if r.ok else str(r.error),
+        }
+        for r in results
+    ]
     failed = [r for r in results if not r.ok]
     if args.json:
         print_json({"ok": not failed, "vehicles": rows})
@@ -284,7 +245,7 @@ def run(args) -> int:
     if not failed:
         return EXIT_OK
     for r in failed:
-        if not isinstance(r.error, UavplanError):
+        if r.error is not None and not isinstance(r.error, UavplanError):
             raise r.error  # a bug: keep its traceback
     sys.stderr.write(
         f"error: {len(failed)} of {len(rows)} vehicle(s) do NOT hold their mission: UAV "

@@ -2,24 +2,34 @@
 
 The rule, settled before anything is written to any vehicle:
 
-- ``sysid_map`` (``--sysid-map 2=12``) decides where it names a UAV;
+- ``sysid_map`` (``{2: 12}``; the CLI's ``--sysid-map 2=12``) decides where it names a UAV;
 - otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded;
 - except on a link that carries exactly one UAV's mission and exactly one vehicle: that
   vehicle is the target whatever its sysid (a radio to one aircraft).
 
 A target that was not heard, or a link of its own with several vehicles and none of them sysid n,
-is refused with the sysids that were heard, so the operator can fix the mapping.
+is refused with the sysids that were heard, so the operator can fix the mapping. Messages name
+the mapping as ``names.sysid_map`` says (the library: ``sysid_map``; the CLI: ``--sysid-map``).
+
+``open_fleet`` opens the links and settles the targets (what any command talking to a fleet
+needs first); ``upload_missions`` is the whole fleet upload on top of it, and
+``firmware_for_source`` picks the export a vehicle needs when the files do not say.
 """
 
 from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from pathlib import Path
+from typing import Callable, Iterator, Mapping, Sequence
 
 from uavplan.errors import LinkError, UavplanError
-from uavplan.link.connection import Link, VehicleInfo
+from uavplan.link.connection import Link, VehicleInfo, connect
+from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
+from uavplan.link.upload import FleetJob, FleetResult, upload_fleet
+from uavplan.mission import Mission
 
 # Autopilots send HEARTBEAT at 1 Hz: after the first one, listen this long for the others.
 SETTLE_S = 1.2
@@ -32,7 +42,7 @@ class Target:
     uav_id: int
     url: str
     vehicle: VehicleInfo
-    reason: str  # "--sysid-map", "UAV n = sysid n", "the only vehicle on its link"
+    reason: str  # the sysid map's name ("--sysid-map" in the CLI), "UAV n = sysid n", "the only vehicle on its link"
 
     @property
     def sysid(self) -> int:
@@ -59,12 +69,16 @@ def _heard_text(vs: Sequence[VehicleInfo]) -> str:
     return ", ".join(f"{v.sysid} ({v.firmware or 'autopilot ' + str(v.autopilot)})" for v in vs) or "none"
 
 
+NAMES = OptionNames()
+
+
 def assign_targets(
     uav_urls: Sequence[tuple[int, str]],
     links: Mapping[str, Link],
     sysid_map: Mapping[int, int] | None = None,
     timeout_s: float = 10.0,
     settle_s: float = SETTLE_S,
+    names: OptionNames = NAMES,
 ) -> list[Target]:
     """The vehicle of each (uav_id, url), by the rule in this module's docstring.
 
@@ -78,11 +92,37 @@ def assign_targets(
     mapped: dict[tuple[str, int], int] = {}
     for uav, url in uav_urls:  # a mapping that sends two UAVs to one vehicle is refused before any wait
         if uav in sysid_map:
-            other = mapped.setdefault((url, sysid_map[uav]), uav)
-            if other != uav:
-                raise UavplanError(f"UAV {other} and UAV {uav} would both go to sysid {sysid_map[uav]} on {url}; fix --sysid-map")
-    # Only a link of its own with an unmapped UAV needs to hear *every* vehicle on it (is there
-    # exactly one?); elsewhere the wanted sysids are known and waited for by name. All at once.
+            _claim(mapped, url, sysid_map[uav], uav, names)
+    heard = _listen(uav_urls, links, sysid_map, per_url, timeout_s, settle_s)
+    out: list[Target] = []
+    taken: dict[tuple[str, int], int] = {}
+    for uav, url in uav_urls:
+        target = _pick(uav, url, heard[url], sysid_map, per_url[url] == 1, names)
+        _claim(taken, url, target.sysid, uav, names)
+        out.append(target)
+    return out
+
+
+def _claim(taken: dict[tuple[str, int], int], url: str, sysid: int, uav: int, names: OptionNames) -> None:
+    """Record that ``uav`` goes to ``sysid`` on ``url``; refuse a second UAV for the same vehicle."""
+    other = taken.setdefault((url, sysid), uav)
+    if other != uav:
+        raise UavplanError(f"UAV {other} and UAV {uav} would both go to sysid {sysid} on {url}; fix {names.sysid_map}")
+
+
+def _listen(
+    uav_urls: Sequence[tuple[int, str]],
+    links: Mapping[str, Link],
+    sysid_map: Mapping[int, int],
+    per_url: Mapping[str, int],
+    timeout_s: float,
+    settle_s: float,
+) -> dict[str, list[VehicleInfo]]:
+    """The vehicles heard on each link, all links at once.
+
+    Only a link of its own with an unmapped UAV needs to hear *every* vehicle on it (is there
+    exactly one?); elsewhere the wanted sysids are known and waited for by name.
+    """
     wanted: dict[str, set[int]] = {}
     settle: dict[str, bool] = {}
     for uav, url in uav_urls:
@@ -100,35 +140,157 @@ def assign_targets(
             try:
                 links[url].wait_heartbeat(sysid=sid, timeout=timeout_s)
             except LinkError:
-                pass  # reported below with what was heard
+                pass  # reported by the caller with what was heard
         return heard_vehicles(links[url], timeout_s, 0.0)
 
     urls = list(dict.fromkeys(u for _, u in uav_urls))
     with ThreadPoolExecutor(max_workers=max(1, len(urls))) as pool:
-        heard = dict(zip(urls, pool.map(listen, urls)))
-    out: list[Target] = []
-    taken: dict[tuple[str, int], int] = {}
-    for uav, url in uav_urls:
-        vs = heard[url]
-        by_id = {v.sysid: v for v in vs}
-        if uav in sysid_map:
-            want, reason = sysid_map[uav], "--sysid-map"
-        elif per_url[url] == 1 and len(vs) == 1:
-            want, reason = vs[0].sysid, "the only vehicle on its link"
-        else:
-            want, reason = uav, f"UAV {uav} = sysid {uav}"
-        if want not in by_id:
-            if per_url[url] == 1 and len(vs) > 1 and uav not in sysid_map:
-                raise UavplanError(
-                    f"UAV {uav}: {len(vs)} vehicles on {url} (sysids heard: {_heard_text(vs)}) and none is sysid {uav}; "
-                    f"say which one with --sysid-map {uav}=SYSID"
-                )
-            raise LinkError(
-                f"UAV {uav}: no vehicle with sysid {want} ({reason}) on {url}; sysids heard there: {_heard_text(vs)}; "
-                f"fix --sysid-map (e.g. --sysid-map {uav}={vs[0].sysid if vs else 'N'}) or check the vehicle's SYSID"
+        return dict(zip(urls, pool.map(listen, urls)))
+
+
+def _pick(
+    uav: int, url: str, vs: Sequence[VehicleInfo], sysid_map: Mapping[int, int], own_link: bool, names: OptionNames
+) -> Target:
+    """UAV ``uav``'s vehicle among ``vs`` (those heard on ``url``), or the error that says how to fix the mapping."""
+    by_id = {v.sysid: v for v in vs}
+    if uav in sysid_map:
+        want, reason = sysid_map[uav], names.sysid_map
+    elif own_link and len(vs) == 1:
+        want, reason = vs[0].sysid, "the only vehicle on its link"
+    else:
+        want, reason = uav, f"UAV {uav} = sysid {uav}"
+    if want in by_id:
+        return Target(uav, url, by_id[want], reason)
+    if own_link and len(vs) > 1 and uav not in sysid_map:
+        raise UavplanError(
+            f"UAV {uav}: {len(vs)} vehicles on {url} (sysids heard: {_heard_text(vs)}) and none is sysid {uav}; "
+            f"say which one with {names.sysid_map} {uav}=SYSID"
+        )
+    raise LinkError(
+        f"UAV {uav}: no vehicle with sysid {want} ({reason}) on {url}; sysids heard there: {_heard_text(vs)}; "
+        f"fix {names.sysid_map} (e.g. {names.sysid_map} {uav}={vs[0].sysid if vs else 'N'}) or check the vehicle's SYSID"
+    )
+
+
+# ----------------------------------------------------------------------------------------------
+# a fleet's links, and the whole fleet upload
+
+
+@dataclass(frozen=True)
+class FleetLinks:
+    """The open links of a fleet (one per distinct URL) and each UAV's vehicle on them."""
+
+    links: Mapping[str, Link]
+    targets: list[Target]
+
+
+@contextmanager
+def open_fleet(
+    uav_urls: Sequence[tuple[int, str]],
+    sysid_map: Mapping[int, int] | None = None,
+    options: LinkOptions = LinkOptions(),
+    names: OptionNames = NAMES,
+    settle_s: float = SETTLE_S,
+) -> Iterator[FleetLinks]:
+    """Open one link per distinct URL and settle every UAV's vehicle (``assign_targets``); the links close on exit.
+
+    ``uav_urls`` pairs each UAV id with the URL of its link (several UAVs may share one). Every
+    target is settled before the caller writes anything to any vehicle. ``LinkError`` names a
+    URL that cannot be opened or a vehicle that is not heard.
+    """
+    links: dict[str, Link] = {}
+    try:
+        for url in dict.fromkeys(u for _, u in uav_urls):
+            links[url] = connect(url, source_system=options.source_system, signing_key=options.signing_key)
+        targets = assign_targets(uav_urls, links, sysid_map, timeout_s=options.heartbeat_s, settle_s=settle_s, names=names)
+        yield FleetLinks(links, targets)
+    finally:
+        for link in links.values():
+            link.close()
+
+
+def upload_missions(
+    missions: Sequence[Mission],
+    urls: Sequence[str],
+    sysid_map: Mapping[int, int] | None = None,
+    options: LinkOptions = LinkOptions(),
+    timeouts: Timeouts = DEFAULT_TIMEOUTS,
+    params: Mapping[str, float] | None = None,
+    verify_only: bool = False,
+    names: OptionNames = NAMES,
+    on_targets: Callable[[list[Target]], None] | None = None,
+) -> list[FleetResult]:
+    """Upload (or with ``verify_only`` only read back and compare) each UAV's mission on its own vehicle, all at once.
+
+    ``urls[i]`` is the link of ``missions[i]``'s UAV. The targets are settled first (``open_fleet``;
+    ``on_targets`` sees them before anything is written), then ``upload_fleet`` runs with
+    ``params`` set exactly on every vehicle. Returns one result per mission, in order, with its URL.
+    """
+    if len(urls) != len(missions):
+        raise UavplanError(f"upload_missions: {len(urls)} URLs for {len(missions)} missions; give one URL per mission")
+    with open_fleet([(m.uav_id, url) for m, url in zip(missions, urls)], sysid_map, options, names) as fleet:
+        if on_targets is not None:
+            on_targets(fleet.targets)
+        jobs = [
+            FleetJob(
+                uav_id=m.uav_id,
+                link=fleet.links[t.url],
+                mission=m,
+                target=(t.sysid, t.vehicle.compid),
+                params=dict(params or {}),
+                verify_only=verify_only,
             )
-        other = taken.setdefault((url, want), uav)
-        if other != uav:
-            raise UavplanError(f"UAV {other} and UAV {uav} would both go to sysid {want} on {url}; fix --sysid-map")
-        out.append(Target(uav, url, by_id[want], reason))
-    return out
+            for m, t in zip(missions, fleet.targets)
+        ]
+        results = upload_fleet(jobs, timeouts, names)
+    if len(results) != len(jobs):  # upload_fleet promises one result per job; never report fewer as success
+        raise RuntimeError(f"upload_fleet returned {len(results)} results for {len(jobs)} vehicles")
+    if any(r.uav_id != job.uav_id for job, r in zip(jobs, results)):  # results come in job order
+        raise RuntimeError("upload_fleet results are not in the order of the jobs")
+    return results
+
+
+# ----------------------------------------------------------------------------------------------
+# which export a vehicle needs
+
+
+def source_decides_firmware(source: str | Path) -> bool:
+    """Whether an export source says its firmware itself: a folder with one firmware's manifest, a .plan,
+    or a .waypoints named ``…-px4`` / ``…-ardupilot``."""
+    from uavplan.formats import firmware_from_name, manifest_name
+
+    src = Path(source)
+    if src.is_dir():
+        return not all((src / manifest_name(fw)).is_file() for fw in ("px4", "ardupilot"))
+    return not (src.is_file() and src.suffix.lower() in (".waypoints", ".txt") and firmware_from_name(src) is None)
+
+
+def firmware_for_source(
+    source: str | Path, url: str, options: LinkOptions = LinkOptions(), names: OptionNames = NAMES
+) -> str | None:
+    """The firmware whose missions to take from ``source``: ``None`` when the source decides it itself,
+    else the firmware of the first vehicle heard on ``url`` (its heartbeat's autopilot type).
+
+    So ``uavplan plan -o out/ && uavplan upload out/ --connect …`` uploads the right export of a
+    folder that holds both. Raises ``LinkError`` (no vehicle heard) or ``UavplanError`` (neither
+    PX4 nor ArduPilot), each saying why the vehicle was asked and that ``names.firmware`` decides.
+    """
+    if source_decides_firmware(source):
+        return None
+    why = (
+        "holds px4 and ardupilot missions"
+        if Path(source).is_dir()
+        else "does not say its firmware (no -px4 / -ardupilot in its name)"
+    )
+    link = connect(url, source_system=options.source_system, signing_key=options.signing_key)
+    try:
+        info = link.wait_heartbeat(timeout=options.heartbeat_s)
+    except LinkError as exc:
+        raise LinkError(f"{exc}; {source} {why}: the vehicle's heartbeat picks one, or choose it with {names.firmware}") from None
+    finally:
+        link.close()
+    if info.firmware not in ("px4", "ardupilot"):
+        raise UavplanError(
+            f"{source}: {why} and the vehicle on {url} (sysid {info.sysid}) is neither; choose one with {names.firmware}"
+        )
+    return info.firmware
