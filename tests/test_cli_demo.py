@@ -113,9 +113,9 @@ def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch):
 
 def test_demo_without_bundled_missions_is_a_clear_error(tmp_path, monkeypatch):
     """When missions/ is not there (an installed wheel), exit 2 with a message saying why, and write nothing."""
-    from uavplan.cli import cmd_demo
+    import uavplan.demo
 
-    monkeypatch.setattr(cmd_demo, "bundled_missions_dir", lambda: tmp_path / "no-missions")
+    monkeypatch.setattr(uavplan.demo, "bundled_missions_dir", lambda: tmp_path / "no-missions")
     code, out, err = run_cli("demo", "-o", tmp_path / "out", *SMALL)
     assert code == 2 and "paper-43.toml" in err and "source checkout" in err
     assert not (tmp_path / "out").exists()

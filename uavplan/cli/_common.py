@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 import warnings
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
+
+from uavplan.fileio import to_jsonable
 
 
 QUIET_HELP = (
@@ -28,25 +29,6 @@ def quiet_verdict(text: str) -> None:
 
 def add_json(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Turn numpy scalars/arrays and non-finite floats into plain JSON (inf/nan become null)."""
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        np = None
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if np is not None and isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if np is not None and isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def print_json(obj: Any) -> None:
