@@ -3,7 +3,9 @@
 Each command lives in ``uavplan/cli/cmd_<name>.py`` and defines ``NAME``, ``HELP``,
 ``DESCRIPTION`` (with an example), ``ORDER`` (its place in ``--help``), ``add_arguments(parser)``
 and ``run(args) -> int``. The commands are discovered here, so adding one touches no other
-file. A command parses, makes one library call, prints or writes.
+file. A command parses, makes one library call, prints or writes. Commands do not import each
+other: what several share lives in ``_common.py`` (output options, JSON, progress bars, warnings),
+``_planning.py`` (plan and replan) and ``_routes.py`` (evaluate and route).
 
 Exit codes: 0 ok, 1 the plan is infeasible or a vehicle failed, 2 bad input, 3 link failure.
 """

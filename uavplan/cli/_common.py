@@ -108,6 +108,16 @@ class ProgressBar:
         self._close()
 
 
+def load_plan_arg(path: str):
+    """``load_plan`` with a hint for the usual mix-up: a scenario .toml given where a plan.json is expected."""
+    from uavplan.errors import PlanError
+    from uavplan.plan import load_plan
+
+    if str(path).lower().endswith(".toml"):
+        raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
+    return load_plan(path)
+
+
 def _scheme(url: str) -> str:
     return url.split(":", 1)[0].lower() if ":" in url else ""
 

@@ -6,7 +6,7 @@ import dataclasses
 import sys
 
 from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.cli.cmd_plan import (
+from uavplan.cli._planning import (
     add_min_slack,
     apply_overrides,
     output_options,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "report"
@@ -36,7 +36,6 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.cli.cmd_simulate import load_plan_arg
     from uavplan.report import report_data, report_markdown, write_report
     from uavplan.simulate import SimulationError, simulate
 

@@ -20,9 +20,7 @@ from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
 from uavplan.scenario import load_scenario
 from uavplan.timing import summarize
-
-# The lead's shared formatting: route --json repeats `uavplan evaluate --json`'s keys.
-from uavplan.cli.cmd_evaluate import eval_json, eval_table, parse_ids
+from uavplan.cli._routes import eval_json, eval_table, parse_ids, route_verdict  # route --json repeats evaluate --json's keys
 
 NAME = "route"
 ORDER = 25
@@ -163,7 +161,5 @@ def run(args) -> int:
             )
             sys.stdout.write(eval_table(problem, sol.eval))
         elif not sol.eval.feasible:
-            from uavplan.cli.cmd_evaluate import route_verdict
-
             quiet_verdict(route_verdict(problem, sol.eval))
     return 0 if sol.eval.feasible else EXIT_FAILED

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings
 from uavplan.errors import UavplanError
 
 NAME = "show"
@@ -44,7 +44,6 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from uavplan.cli.cmd_simulate import load_plan_arg
     from uavplan.report import render_plots, write_plots
     from uavplan.simulate import SimulationError, parse_delay_spec, simulate
 

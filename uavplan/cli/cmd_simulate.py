@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
+from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings, quiet_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK
 
 NAME = "simulate"
@@ -72,16 +72,6 @@ def check_args(args):
         if spec is None:
             raise SimulationError("--trials needs --swap-delay-s (e.g. uniform:0:120): the trials draw random swap delays")
     return spec
-
-
-def load_plan_arg(path: str):
-    """``load_plan`` with a hint for the usual mix-up: a scenario .toml given where a plan.json is expected."""
-    from uavplan.errors import PlanError
-    from uavplan.plan import load_plan
-
-    if str(path).lower().endswith(".toml"):
-        raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
-    return load_plan(path)
 
 
 def _s(v: float) -> str:

@@ -1,0 +1,178 @@
+"""What `uavplan plan` and `uavplan replan` share: options, the per-UAV table, the verdict, writing the files."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+from uavplan.errors import ScenarioError
+from uavplan.timing import summarize
+
+
+def add_min_slack(p) -> None:
+    p.add_argument(
+        "--min-slack-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="every UAV must absorb S seconds of extra delay at a battery swap: planning, --uavs auto and "
+        "feasibility require each revisit to leave S of its period (default: [planner] min_slack_s, 0)",
+    )
+
+
+def apply_overrides(scen, args):
+    """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
+    changes = {}
+    for opt, key in (
+        ("pop_size", "pop_size"),
+        ("generations", "generations"),
+        ("workers", "workers"),
+        ("min_slack_s", "min_slack_s"),
+    ):
+        v = getattr(args, opt, None)
+        if v is not None:
+            changes[key] = v
+    if not changes:
+        return scen
+    try:
+        return scen.replace(planner=dataclasses.replace(scen.planner, **changes))
+    except ValueError as exc:
+        raise ScenarioError(f"command line: {exc}") from None
+
+
+def check_outdir(outdir: Path) -> None:
+    if outdir.exists() and not outdir.is_dir():
+        raise ScenarioError(f"{outdir}: exists and is not a folder (-o names the output folder)")
+
+
+def _fmt(v: float, nd: int = 3) -> str:
+    return "inf" if math.isinf(v) else f"{v:.{nd}f}"
+
+
+def worst_revisit(u, scen) -> tuple[int, float, float]:
+    """(node, R, T) of the node whose longest revisit is closest to (or furthest over) its period."""
+    best = None
+    for nid in u.nodes:
+        T = scen.node(nid).period_s
+        R = u.max_revisit_s[nid]
+        if best is None or R / T > best[1] / best[2]:
+            best = (nid, R, T)
+    return best
+
+
+def print_table(plan, scen, out=None) -> None:
+    out = out or sys.stdout
+    rows = [("UAV", "nodes", "S (s)", "C", "worst revisit / period", "feasible")]
+    for u in plan.uavs:
+        nid, R, T = worst_revisit(u, scen)
+        rows.append(
+            (
+                str(u.id),
+                str(len(u.nodes)),
+                f"{u.flight_time_s:.1f}",
+                _fmt(u.difficulty, 4),
+                f"{R:.0f} / {T:.0f} s (node {nid})",
+                "yes" if u.feasible else "NO",
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        out.write(
+            "  ".join(c.rjust(w) if i in (0, 1, 2, 3) else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n"
+        )
+    out.write(
+        f"max deviation C_max - C_min = {_fmt(plan.max_deviation, 4)}, C_max = {_fmt(plan.max_difficulty, 4)} "
+        f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"
+    )
+    out.write(f"timing: {summarize(plan.timing)}\n")
+
+
+def print_verdict(plan, out=None, err=None) -> None:
+    """Whether every period is met; if not, per failing UAV: how many nodes, which, the worst overrun."""
+    out, err = out or sys.stdout, err or sys.stderr
+    if plan.feasible:
+        out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
+        return
+    from uavplan.safety import failure_kinds, failure_text
+
+    bad = sorted({f.uav for f in plan.failures})
+    heads = []
+    for uid in bad:
+        heads.append(f"UAV {uid} {failure_kinds([f for f in plan.failures if f.uav == uid])}")
+    err.write(f"infeasible: {'; '.join(heads)} (every failure is listed in plan.json):\n")
+    for uid in bad:
+        fs = [f for f in plan.failures if f.uav == uid]
+        nodes = [f for f in fs if f.node is not None]
+        if nodes:
+            w = max(nodes, key=lambda f: f.overdue_s)
+            ids = ", ".join(str(f.node) for f in nodes[:10]) + (" …" if len(nodes) > 10 else "")
+            what = "miss their period" + (f" less min_slack_s {plan.min_slack_s:g} s" if plan.min_slack_s else "")
+            err.write(f"  UAV {uid}: {len(nodes)} node(s) {what} ({ids}); worst: {failure_text(w).split(': ', 1)[1]}\n")
+        for f in fs:
+            if f.node is None:
+                err.write(f"  {failure_text(f)}\n")
+    err.write("  its missions are marked infeasible: `export` and `upload` refuse them without --allow-infeasible\n")
+
+
+def print_slack_warnings(plan, scen, err=None) -> None:
+    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S``."""
+    from uavplan.safety import plan_slack_warnings
+
+    err = err or sys.stderr
+    for w in plan_slack_warnings(plan, scen):
+        err.write(f"warning: {w}\n")
+
+
+def prepare_files(plan, scen, firmware: str | None):
+    """Mission files in memory (nothing written); ``None`` with --no-export."""
+    if firmware is None:
+        return None
+    from uavplan.formats import prepare_export
+
+    return prepare_export(plan, scen, firmware)
+
+
+def write_all(plan, outdir: Path, export, quiet: bool = False) -> list[Path]:
+    """Mission files first (each atomic, manifests last), plan.json last of all; then the files an older
+    plan left in the folder (``uav4-*`` after a 3-UAV plan, its plots) are removed, and said so."""
+    from uavplan.formats import remove_stale
+    from uavplan.plan import save_plan
+
+    written: list[Path] = []
+    if export is not None:
+        from uavplan.formats import write_export
+
+        written += write_export(outdir, *export)
+    written.append(save_plan(plan, outdir / "plan.json"))
+    gone = remove_stale(outdir, written, plots=True)
+    if gone and not quiet:
+        names = ", ".join(str(p.relative_to(outdir)) for p in gone[:8]) + (" …" if len(gone) > 8 else "")
+        sys.stderr.write(f"removed {len(gone)} file(s) of an earlier plan from {outdir}: {names}\n")
+    return written
+
+
+def result_json(plan, outdir: Path, written: list[Path]) -> dict:
+    from uavplan.plan import plan_to_dict
+
+    d = plan_to_dict(plan, outdir / "plan.json")
+    d["outdir"] = str(outdir)
+    d["written"] = [str(w) for w in written]
+    return d
+
+
+def output_options(args) -> tuple[Path, str | None]:
+    """The checks plan and replan share: -o is a folder, --seed >= 0, --firmware parses.
+
+    Returns the output folder and the firmware list to export (None with --no-export).
+    """
+    outdir = Path(args.outdir)
+    check_outdir(outdir)
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
+    if args.no_export:
+        return outdir, None
+    from uavplan.formats import parse_firmwares
+
+    return outdir, ",".join(parse_firmwares(args.firmware))
