@@ -1,8 +1,9 @@
-"""Small helpers the command modules share: JSON output, progress bars, warnings."""
+"""Small helpers the command modules share: JSON output, progress bars (tqdm), warnings, plan loading, link hints."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import warnings
 from contextlib import contextmanager
@@ -51,35 +52,29 @@ def collect_warnings() -> Iterator[list[warnings.WarningMessage]]:
 
 
 def progress_callback(total: int, desc: str, quiet: bool = False) -> tuple[Callable[[int], None] | None, Callable[[], None]]:
-    """A ``(update, close)`` pair drawing a bar on stderr when it is a terminal, else ``(None, noop)``.
+    """A ``(update, close)`` pair drawing a tqdm bar on stderr when it is a terminal, else ``(None, noop)``.
 
-    ``update(n)`` sets the completed count to ``n``.
+    ``update(n)`` sets the completed count to ``n``. Off a terminal (pipes, CI, tests) nothing at
+    all is drawn, so the output stays what the command prints.
     """
     if quiet or not sys.stderr.isatty():
         return None, lambda: None
-    state = {"last": -1}
-    width = 30
+    from tqdm import tqdm
+
+    # A terminal that reports no size (a bare pty, some serial consoles) gets 80 x 24: tqdm would draw nothing.
+    size = shutil.get_terminal_size((80, 24))
+    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=True, ncols=size.columns or 80, nrows=size.lines or 24)
 
     def update(n: int) -> None:
         n = min(max(n, 0), total)
-        frac = n / total if total else 1.0
-        filled = int(frac * width)
-        if filled == state["last"] and n != total:
-            return
-        state["last"] = filled
-        sys.stderr.write(f"\r{desc} [{'#' * filled}{'.' * (width - filled)}] {n}/{total}")
-        sys.stderr.flush()
+        if n != bar.n:
+            bar.update(n - bar.n)
 
-    def close() -> None:
-        if state["last"] >= 0:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    return update, close
+    return update, bar.close
 
 
 class ProgressBar:
-    """A ``progress(done, total)`` callback for the library, drawn as a bar on a terminal only.
+    """A ``progress(done, total)`` callback for the library, drawn as a tqdm bar on a terminal only.
 
     A new bar starts whenever the library reports ``progress(0, total)`` or a new ``total``
     (allocate restarts its count when a phase adds work). ``close()`` ends the line.
