@@ -153,9 +153,9 @@ def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     main(["plan", P43, "-o", str(tmp_path / "a"), "--no-export"] + FAST)
     err = capsys.readouterr().err
-    assert "planning [" in err and "] 31/31" in err
+    assert "planning: 100%" in err and "| 31/31 [" in err  # tqdm's bar, ended complete
     main(["plan", P43, "-o", str(tmp_path / "b"), "--no-export", "--quiet"] + FAST)
-    assert "planning [" not in capsys.readouterr().err
+    assert "planning:" not in capsys.readouterr().err
 
 
 def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):

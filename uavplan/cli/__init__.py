@@ -17,6 +17,7 @@ import importlib
 import logging
 import pkgutil
 import sys
+from typing import NoReturn
 
 from uavplan.cli._common import link_hints
 from uavplan.errors import EXIT_INPUT, EXIT_LINK, LinkError, UavplanError
@@ -46,7 +47,7 @@ def _command_modules():
 class _Parser(argparse.ArgumentParser):
     """argparse that exits with our bad-input code and an ``error:`` line."""
 
-    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+    def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse API
         self.print_usage(sys.stderr)
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(EXIT_INPUT)

@@ -59,7 +59,7 @@ def progress_callback(total: int, desc: str, quiet: bool = False) -> tuple[Calla
     """
     if quiet or not sys.stderr.isatty():
         return None, lambda: None
-    from tqdm import tqdm
+    from tqdm import tqdm  # type: ignore[import-untyped]  # tqdm ships no type hints (types-tqdm is separate)
 
     # A terminal that reports no size (a bare pty, some serial consoles) gets 80 x 24: tqdm would draw nothing.
     size = shutil.get_terminal_size((80, 24))

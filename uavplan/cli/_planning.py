@@ -59,6 +59,7 @@ def worst_revisit(u, scen) -> tuple[int, float, float]:
         R = u.max_revisit_s[nid]
         if best is None or R / T > best[1] / best[2]:
             best = (nid, R, T)
+    assert best is not None, f"UAV {u.id} has no nodes"  # a plan's UAVs each have at least one
     return best
 
 

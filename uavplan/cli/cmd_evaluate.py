@@ -55,7 +55,7 @@ def run(args) -> int:
         problem = RouteProblem.from_scenario(scen, nodes, steps=steps)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
-    path = problem.path_from_route(route)
+    path = problem.path_from_route(route).tolist()
     check_path(problem, path)
     ev = evaluate_path(problem, path, check=False)
     if args.json:

@@ -112,8 +112,8 @@ def run(args) -> int:
     for fw, man in manifests.items():
         out.write(f"{fw} ({man['swap']}, {man['cycles']} cycle(s), ends with {man['return'].upper()}):\n")
         for u in man["uavs"]:
-            files = ", ".join(u["files"].values()) or "(no mission files)"
-            out.write(f"  uav {u['id']}: {u['items']} items at {u['cruise_altitude_m']:g} m -> {files}\n")
+            names = ", ".join(u["files"].values()) or "(no mission files)"
+            out.write(f"  uav {u['id']}: {u['items']} items at {u['cruise_altitude_m']:g} m -> {names}\n")
             if u["params"]:
                 out.write("    requires: " + " ".join(f"{k}={v}" for k, v in u["params"].items()) + "\n")
         out.write(f"  manifest: {manifest_name(fw)}\n")

@@ -103,7 +103,9 @@ def run(args) -> int:
         if uavs == "auto":
             n, plan = min_fleet(scen, allocator=args.allocator, seed=args.seed, progress=bar)
         else:
-            plan = balance(scen, uavs=uavs, allocator=args.allocator, seed=args.seed, progress=bar)
+            plan = balance(
+                scen, uavs=uavs if isinstance(uavs, int) else None, allocator=args.allocator, seed=args.seed, progress=bar
+            )
     finally:
         bar.close()
     scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
