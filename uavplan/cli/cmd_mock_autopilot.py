@@ -94,11 +94,11 @@ def _home(text: str | None):
 
 def run(args) -> int:
     from uavplan.link import load_signing_key
-    from uavplan.link.mock import MockAutopilot, _parse_listen
+    from uavplan.link.mock import parse_listen, start_mocks
 
     if args.vehicles < 1 or not 1 <= args.sysid <= 255 or args.sysid + args.vehicles - 1 > 255:
         raise UavplanError("--sysid and --vehicles must give system ids within 1..255")
-    mode, host, port = _parse_listen(args.listen)
+    mode, host, port = parse_listen(args.listen)
     if mode == "udpin" and port and port + args.vehicles - 1 > 65535:
         raise UavplanError(
             f"--listen {args.listen} --vehicles {args.vehicles}: ports {port}..{port + args.vehicles - 1} exceed 65535"
@@ -106,22 +106,18 @@ def run(args) -> int:
     failures = _failures(args.fail, args.loss)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     home = _home(args.home)
-    mocks = []
+    mocks = start_mocks(
+        args.listen,
+        args.vehicles,
+        args.sysid,
+        seed=args.seed,
+        firmware=args.firmware,
+        capacity=args.capacity,
+        failures=failures,
+        signing_key=key,
+        home=home,
+    )
     try:
-        for i in range(args.vehicles):
-            listen = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
-            mocks.append(
-                MockAutopilot(
-                    firmware=args.firmware,
-                    sysid=args.sysid + i,
-                    listen=listen,
-                    capacity=args.capacity,
-                    failures=failures,
-                    signing_key=key,
-                    seed=args.seed + i,
-                    home=home,
-                ).start()
-            )
         for m in mocks:
             if mode == "udpin":
                 where = f"listening on udpin:{host}:{m.port}; connect with --connect {m.url}"

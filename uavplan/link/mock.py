@@ -30,6 +30,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -170,7 +171,8 @@ class _Writer:
         self.owner._emit(bytes(buf))
 
 
-def _parse_listen(url: str) -> tuple[str, str, int]:
+def parse_listen(url: str) -> tuple[str, str, int]:
+    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` → ``(mode, host, port)``; ``UavplanError`` naming the address otherwise."""
     for mode in ("udpin", "udpout"):
         if url.startswith(mode + ":"):
             host, sep, port = url[len(mode) + 1 :].rpartition(":")
@@ -229,7 +231,7 @@ class MockAutopilot:
         # ArduCopter 4.5.6 asks with the legacy MISSION_REQUEST; PX4 with MISSION_REQUEST_INT.
         self.request_int = (firmware == "px4") if request_int is None else request_int
         self._rng = np.random.default_rng(seed)
-        self._mode, host, port = _parse_listen(listen)
+        self._mode, host, port = parse_listen(listen)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             if self._mode == "udpin":
@@ -783,3 +785,27 @@ class MockAutopilot:
             value = float(int(round(value)))
         self.params[name] = (value, ptype)
         self._param_value(name)
+
+
+def start_mocks(listen: str, vehicles: int = 1, sysid: int = 1, seed: int = 0, **options: Any) -> list[MockAutopilot]:
+    """``vehicles`` started mocks with sysids ``sysid``.. and seeds ``seed``..; ``options`` go to each ``MockAutopilot``.
+
+    ``udpin:HOST:PORT`` gives vehicle i the port PORT+i (one link each; port 0: any free ones);
+    ``udpout:HOST:PORT`` makes every vehicle send to that one port (one shared link). If one
+    cannot start, those already started are stopped.
+    """
+    mode, host, port = parse_listen(listen)
+    if vehicles < 1 or not 1 <= sysid <= 255 or sysid + vehicles - 1 > 255:
+        raise UavplanError(f"mock sysids {sysid}..{sysid + vehicles - 1}: system ids must be within 1..255")
+    if mode == "udpin" and port and port + vehicles - 1 > 65535:
+        raise UavplanError(f"mock listen address {listen!r}: ports {port}..{port + vehicles - 1} exceed 65535")
+    mocks: list[MockAutopilot] = []
+    try:
+        for i in range(vehicles):
+            at = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
+            mocks.append(MockAutopilot(sysid=sysid + i, listen=at, seed=seed + i, **options).start())
+    except BaseException:
+        for m in mocks:
+            m.stop()
+        raise
+    return mocks
