@@ -126,11 +126,28 @@ def run_demo(
     data, plots = _report(plan, scen_loaded, sim, outdir)
     timings["report_s"] = time.perf_counter() - t
 
-    verified = all(r["verified"] for r in uploads)
-    ok = verified and plan.feasible and sim.ok
     timings["total_s"] = time.perf_counter() - t_all
-    summary = {
-        "ok": ok,
+    files = {
+        "scenario": str(scen_copy),
+        "plan": str(plan_path),
+        "missions": str(export_dir),
+        "report": str(outdir / "report.md"),
+        "simulation": str(outdir / "simulation.json"),
+        "plots": [str(p) for p in plots],
+    }
+    summary = _summary(scen, settings, plan, data, sim, uploads, timings, outdir, files)
+    summary_path = outdir / "summary.json"
+    atomic_write_json(summary_path, summary)
+    return DemoResult(summary["ok"], summary, summary_path, len(written), tuple(data["warnings"]))
+
+
+def _summary(scen, settings: str, plan, data, sim, uploads, timings, outdir: Path, files) -> dict[str, Any]:
+    """What summary.json holds: ok (every mission verified, the plan feasible, no violation), the planner
+    settings, the plan's figures, the uploads, the simulation's violations, the timings and the files."""
+    verified = all(r["verified"] for r in uploads)
+    pl = scen.planner
+    return {
+        "ok": verified and plan.feasible and sim.ok,
         "scenario": scen.name,
         "settings": settings,
         "planner": {"pop_size": pl.pop_size, "generations": pl.generations, "seed": plan.seed},
@@ -144,18 +161,8 @@ def run_demo(
         "simulation": {"cycles": sim.cycles, "violations": len(sim.violations)},
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
         "outdir": str(outdir),
-        "files": {
-            "scenario": str(scen_copy),
-            "plan": str(plan_path),
-            "missions": str(export_dir),
-            "report": str(outdir / "report.md"),
-            "simulation": str(outdir / "simulation.json"),
-            "plots": [str(p) for p in plots],
-        },
+        "files": files,
     }
-    summary_path = outdir / "summary.json"
-    atomic_write_json(summary_path, summary)
-    return DemoResult(ok, summary, summary_path, len(written), tuple(data["warnings"]))
 
 
 def _copy_scenario(src: Path, outdir: Path, planner: Mapping[str, Any]):

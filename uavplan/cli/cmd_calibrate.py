@@ -83,28 +83,7 @@ def run(args) -> int:
     if args.output:
         atomic_write_text(args.output, text)
     if args.json:
-        import numpy as np
-
-        print_json(
-            {
-                "timing": result.model.describe(),
-                "fitted": result.fitted,
-                "unexercised": list(result.unexercised),
-                "segments": [
-                    {
-                        "kind": s.kind,
-                        "from": s.seq_from,
-                        "to": s.seq_to,
-                        "flown_s": s.duration_s,
-                        "model_s": float(p),
-                        "prior_s": float(q),
-                    }
-                    for s, p, q in zip(result.segments, result.predicted_s, result.prior_predicted_s)
-                ],
-                "residual_rms_s": float(np.sqrt(np.mean(result.residuals_s**2))),
-                "output": args.output,
-            }
-        )
+        print_json(_result_json(result, args.output))
         return 0
     if args.quiet:
         return 0
@@ -117,3 +96,27 @@ def run(args) -> int:
     else:
         sys.stdout.write(text)
     return 0
+
+
+def _result_json(result, output: str | None) -> dict:
+    """calibrate --json: the fitted model, what was fitted, each segment flown vs modelled, the residual."""
+    import numpy as np
+
+    return {
+        "timing": result.model.describe(),
+        "fitted": result.fitted,
+        "unexercised": list(result.unexercised),
+        "segments": [
+            {
+                "kind": s.kind,
+                "from": s.seq_from,
+                "to": s.seq_to,
+                "flown_s": s.duration_s,
+                "model_s": float(p),
+                "prior_s": float(q),
+            }
+            for s, p, q in zip(result.segments, result.predicted_s, result.prior_predicted_s)
+        ],
+        "residual_rms_s": float(np.sqrt(np.mean(result.residuals_s**2))),
+        "output": output,
+    }

@@ -139,39 +139,23 @@ def run(args) -> int:
 
 
 def replan_hints(args, old, scen, new, lost: list[int]) -> list[str]:
-    """What would fit when the survivors cannot meet every period, found by trying (same settings, same seed):
-    more steps (as many more as the worst UAV has late sites: one more visit each), and one UAV fewer lost."""
-    from uavplan.allocate import replan
-    from uavplan.errors import UavplanError
+    """``hint:`` lines saying what would fit when the survivors cannot meet every period
+    (``uavplan.alternatives``: more steps, one UAV fewer lost; same settings, same seed), with the command for each."""
+    from uavplan.alternatives import replan_alternatives
 
-    def attempt(lost_: list[int], steps: int | None) -> str:
-        try:
-            p = replan(old, scen, lost_, seed=args.seed, steps=steps, allocator=args.allocator)
-        except UavplanError as exc:
-            return f"would not fit ({exc})"
-        if p.feasible:
-            return "would meet every period"
-        return f"would still miss {len(p.failures)} period(s) or the endurance"
-
-    late: dict[int, int] = {}
-    for f in new.failures:
-        if f.node is not None:
-            late[f.uav] = late.get(f.uav, 0) + 1
     out = []
     base_cmd = f"uavplan replan {args.plan} -o {args.outdir}"
-    if late:
-        uid, count = max(late.items(), key=lambda kv: kv[1])
-        more = new.steps + count
-        verdict = attempt(lost, more)
-        out.append(
-            f"hint: more steps: with --steps {more} ({count} more, one more visit for each of UAV {uid}'s late sites) the "
-            f"survivors {verdict}: {base_cmd} --lost {args.lost} --steps {more} (no scenario edit needed)"
-        )
-    if len(lost) > 1:
-        keep = lost[-1]
-        rest = ",".join(map(str, lost[:-1]))
-        out.append(f"hint: more UAVs: keeping UAV {keep} flying, the fleet {attempt(lost[:-1], None)}: {base_cmd} --lost {rest}")
-    else:
+    for alt in replan_alternatives(old, scen, lost, new, seed=args.seed, allocator=args.allocator):
+        if alt.kind == "more_steps":
+            out.append(
+                f"hint: more steps: with --steps {alt.steps} ({alt.late_sites} more, one more visit for each of UAV {alt.uav}'s "
+                f"late sites) the survivors {alt.outcome}: {base_cmd} --lost {args.lost} --steps {alt.steps} "
+                "(no scenario edit needed)"
+            )
+        else:
+            rest = ",".join(map(str, alt.lost))
+            out.append(f"hint: more UAVs: keeping UAV {alt.kept} flying, the fleet {alt.outcome}: {base_cmd} --lost {rest}")
+    if len(lost) == 1:
         was = "met every period" if old.feasible else "did not meet every period either"
         out.append(
             f"hint: more UAVs: the plan's {len(old.uavs)} UAVs {was}; bring a spare to replace UAV {lost[0]}, or find the "

@@ -97,43 +97,8 @@ def run(args) -> int:
         print_json(out)
         return code
     print_warnings(caught, args.quiet)
-    w = sys.stdout
     if not args.quiet:
-        w.write(
-            f"scenario {plan.scenario_name!r}: {len(plan.uavs)} UAV(s), {args.cycles} cycles, "
-            f"swap delay {sim.swap_delay}, timing model {plan.timing.get('model', '?')}\n\n"
-        )
-        w.write(f"{'uav':>4} {'node':>5} {'period':>8} {'longest':>8} {'mean':>8} {'first':>8}  ok\n")
-        for u in plan.uavs:
-            for nid in u.nodes:
-                late = any(v.node == nid for v in sim.violations)
-                w.write(
-                    f"{u.id:>4} {nid:>5} {sim.period_s[nid]:8.1f} {_s(sim.max_revisit_s[nid])} "
-                    f"{_s(sim.mean_revisit_s[nid])} {sim.first_visit_s[nid]:8.1f}  {'LATE' if late else 'ok'}\n"
-                )
-        w.write("\n")
-        w.write(f"{'uav':>4} {'nodes':>5} {'S s':>8} {'loop s':>8} {'slack s':>8}  violations\n")
-        for us in sim.uavs:
-            nv = sum(1 for v in sim.violations if v.uav == us.id)
-            w.write(f"{us.id:>4} {len(us.nodes):>5} {us.flight_time_s:8.1f} {us.loop_period_s:8.1f} {us.slack_s:8.1f}  {nv}\n")
-        if sim.violations:
-            w.write(f"\n{len(sim.violations)} violation(s) (node overdue from time_s for overdue_s):\n")
-            w.write(f"{'uav':>4} {'node':>5} {'time s':>10} {'overdue s':>10}\n")
-            for v in sim.violations[: max(0, args.max_violations)]:
-                w.write(f"{v.uav:>4} {v.node:>5} {v.time_s:10.1f} {v.overdue_s:10.1f}\n")
-            if len(sim.violations) > args.max_violations:
-                w.write(f"  … {len(sim.violations) - args.max_violations} more (--json lists all)\n")
-        if mc is not None:
-            w.write(f"\nMonte Carlo: {mc.trials} trials, swap delay {mc.swap_delay}, {mc.cycles} cycles, seed {args.seed}\n")
-            w.write(f"{'uav':>4} {'P(violation)':>13}\n")
-            for uid, pr in mc.uav_violation_probability.items():
-                w.write(f"{uid:>4} {pr:13.3f}\n")
-            worst = sorted(mc.node_violation_probability.items(), key=lambda kv: -kv[1])[:10]
-            w.write(
-                "most fragile nodes: " + ", ".join(f"{n} ({p:.3f})" for n, p in worst if p > 0) + "\n"
-                if any(p > 0 for _, p in worst)
-                else "no node went overdue in any trial\n"
-            )
+        _print_tables(plan, sim, mc, args)
     delay = "" if spec is None else f" with swap delay {spec.text}" + (" (one draw)" if spec.random else "")
     verdict = (
         "no violation"
@@ -141,7 +106,47 @@ def run(args) -> int:
         else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
     )
     if not args.quiet:
-        w.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
+        sys.stdout.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
     elif not sim.ok:
         quiet_verdict(f"FAILED: {verdict}")
     return code
+
+
+def _print_tables(plan, sim, mc, args) -> None:
+    """Per node its revisits, per UAV its slack and violations, the violations, and the Monte Carlo if run."""
+    w = sys.stdout
+    w.write(
+        f"scenario {plan.scenario_name!r}: {len(plan.uavs)} UAV(s), {args.cycles} cycles, "
+        f"swap delay {sim.swap_delay}, timing model {plan.timing.get('model', '?')}\n\n"
+    )
+    w.write(f"{'uav':>4} {'node':>5} {'period':>8} {'longest':>8} {'mean':>8} {'first':>8}  ok\n")
+    for u in plan.uavs:
+        for nid in u.nodes:
+            late = any(v.node == nid for v in sim.violations)
+            w.write(
+                f"{u.id:>4} {nid:>5} {sim.period_s[nid]:8.1f} {_s(sim.max_revisit_s[nid])} "
+                f"{_s(sim.mean_revisit_s[nid])} {sim.first_visit_s[nid]:8.1f}  {'LATE' if late else 'ok'}\n"
+            )
+    w.write("\n")
+    w.write(f"{'uav':>4} {'nodes':>5} {'S s':>8} {'loop s':>8} {'slack s':>8}  violations\n")
+    for us in sim.uavs:
+        nv = sum(1 for v in sim.violations if v.uav == us.id)
+        w.write(f"{us.id:>4} {len(us.nodes):>5} {us.flight_time_s:8.1f} {us.loop_period_s:8.1f} {us.slack_s:8.1f}  {nv}\n")
+    if sim.violations:
+        w.write(f"\n{len(sim.violations)} violation(s) (node overdue from time_s for overdue_s):\n")
+        w.write(f"{'uav':>4} {'node':>5} {'time s':>10} {'overdue s':>10}\n")
+        for v in sim.violations[: max(0, args.max_violations)]:
+            w.write(f"{v.uav:>4} {v.node:>5} {v.time_s:10.1f} {v.overdue_s:10.1f}\n")
+        if len(sim.violations) > args.max_violations:
+            w.write(f"  … {len(sim.violations) - args.max_violations} more (--json lists all)\n")
+    if mc is not None:
+        w.write(f"\nMonte Carlo: {mc.trials} trials, swap delay {mc.swap_delay}, {mc.cycles} cycles, seed {args.seed}\n")
+        w.write(f"{'uav':>4} {'P(violation)':>13}\n")
+        for uid, pr in mc.uav_violation_probability.items():
+            w.write(f"{uid:>4} {pr:13.3f}\n")
+        worst = sorted(mc.node_violation_probability.items(), key=lambda kv: -kv[1])[:10]
+        w.write(
+            "most fragile nodes: " + ", ".join(f"{n} ({p:.3f})" for n, p in worst if p > 0) + "\n"
+            if any(p > 0 for _, p in worst)
+            else "no node went overdue in any trial\n"
+        )
