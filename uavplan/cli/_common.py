@@ -7,9 +7,12 @@ import shutil
 import sys
 import warnings
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 from uavplan.fileio import to_jsonable
+
+if TYPE_CHECKING:  # the link package loads pymavlink: imported where it is used
+    from uavplan.link import OptionNames
 
 
 QUIET_HELP = (
@@ -111,6 +114,13 @@ def load_plan_arg(path: str):
     if str(path).lower().endswith(".toml"):
         raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
     return load_plan(path)
+
+
+def link_option_names() -> OptionNames:
+    """How the link library's messages name the choices an operator makes: by the CLI's flags."""
+    from uavplan.link import OptionNames
+
+    return OptionNames(firmware="--firmware", sysid_map="--sysid-map")
 
 
 def _scheme(url: str) -> str:

@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, print_json
+from uavplan.cli._common import add_json, add_quiet, link_option_names, print_json
 from uavplan.errors import UavplanError
 
 NAME = "download"
@@ -45,8 +45,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from uavplan.formats.qgc_plan import write_plan
     from uavplan.formats.waypoints import write_waypoints
-    from uavplan.link import Timeouts, connect, download_mission, load_signing_key
-    from uavplan.mission import Mission
+    from uavplan.link import LinkOptions, Timeouts, download_vehicle_mission, load_signing_key
 
     out = Path(args.output)
     suffix = out.suffix.lower()
@@ -55,24 +54,22 @@ def run(args) -> int:
     if args.timeout <= 0:
         raise UavplanError(f"--timeout must be > 0, got {args.timeout}")
     key = load_signing_key(args.signing_key) if args.signing_key else None
-    t = replace(Timeouts(), heartbeat_s=args.timeout)
-    with connect(args.connect, signing_key=key) as link:
-        info = link.wait_heartbeat(sysid=args.sysid, timeout=args.timeout)
-        fw = info.firmware or args.firmware
-        if args.firmware and info.firmware and args.firmware != info.firmware:
-            raise UavplanError(f"--firmware {args.firmware}, but vehicle sysid {info.sysid} reports {info.firmware}")
-        if fw is None:
-            raise UavplanError(
-                f"vehicle sysid {info.sysid}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give --firmware"
-            )
-        items = download_mission(link, (info.sysid, info.compid), timeouts=t)
-    mission = Mission.from_wire(items, fw, uav_id=args.uav if args.uav is not None else info.sysid)
+    got = download_vehicle_mission(
+        args.connect,
+        sysid=args.sysid,
+        firmware=args.firmware,
+        uav_id=args.uav,
+        options=LinkOptions(signing_key=key, heartbeat_s=args.timeout),
+        timeouts=replace(Timeouts(), heartbeat_s=args.timeout),
+        names=link_option_names(),
+    )
     if suffix == ".plan":
-        write_plan(out, mission)
+        write_plan(out, got.mission)
     else:
-        write_waypoints(out, mission)
+        write_waypoints(out, got.mission)
+    sysid, fw, n = got.vehicle.sysid, got.firmware, len(got.items)
     if args.json:
-        print_json({"sysid": info.sysid, "firmware": fw, "items": len(items), "file": str(out)})
+        print_json({"sysid": sysid, "firmware": fw, "items": n, "file": str(out)})
     elif not args.quiet:
-        sys.stdout.write(f"saved {len(items)} items ({fw}, sysid {info.sysid}) to {out}\n")
+        sys.stdout.write(f"saved {n} items ({fw}, sysid {sysid}) to {out}\n")
     return 0

@@ -6,11 +6,11 @@ import sys
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from uavplan.cli._common import add_json, add_quiet, print_json
+from uavplan.cli._common import add_json, add_quiet, link_option_names, print_json
 from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
 
 if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
-    from uavplan.link import FleetResult, LinkOptions, OptionNames, Target
+    from uavplan.link import FleetResult, LinkOptions, Target
     from uavplan.mission import Mission
 
 NAME = "upload"
@@ -112,13 +112,6 @@ def add_arguments(p) -> None:
     add_quiet(p)
 
 
-def option_names() -> OptionNames:
-    """How library messages name the choices an operator makes here: by these flags."""
-    from uavplan.link import OptionNames
-
-    return OptionNames(firmware="--firmware", sysid_map="--sysid-map")
-
-
 def _int_list(text: str, what: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
@@ -186,7 +179,7 @@ def run(args) -> int:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
     if not 1 <= args.source_system <= 255:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
-    firmware = args.firmware or firmware_for_source(args.source, args.connect[0], _link_options(args), option_names())
+    firmware = args.firmware or firmware_for_source(args.source, args.connect[0], _link_options(args), link_option_names())
     missions = _chosen(load_export(args.source, firmware), args.uav, args.source)
     # --verify-only writes nothing: an infeasible plan is still worth checking (its warnings still print).
     for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions]):
@@ -204,7 +197,7 @@ def run(args) -> int:
         timeouts=replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout),
         params=extra,
         verify_only=args.verify_only,
-        names=option_names(),
+        names=link_option_names(),
         on_targets=None if (args.json or args.quiet) else _print_targets,
     )
     return _report(args, results)

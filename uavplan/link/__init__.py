@@ -34,11 +34,12 @@ from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Tim
 from uavplan.link.params import get_param, parse_params, set_params
 from uavplan.link.storage import storage_notes
 from uavplan.link.target import resolve_target
-from uavplan.link.upload import FleetJob, FleetResult, upload_and_verify, upload_fleet
+from uavplan.link.upload import Downloaded, FleetJob, FleetResult, download_vehicle_mission, upload_and_verify, upload_fleet
 from uavplan.link.verify import mission_differences, verify_mission
 
 __all__ = [
     "DEFAULT_TIMEOUTS",
+    "Downloaded",
     "FleetJob",
     "FleetLinks",
     "FleetResult",
@@ -54,6 +55,7 @@ __all__ = [
     "clear_mission",
     "connect",
     "download_mission",
+    "download_vehicle_mission",
     "firmware_for_source",
     "get_param",
     "heard_vehicles",

@@ -14,9 +14,9 @@ from typing import Sequence
 
 from uavplan.errors import UavplanError, UploadError, VerifyError
 from uavplan.link._mav import f32
-from uavplan.link.connection import Link, VehicleInfo
+from uavplan.link.connection import Link, VehicleInfo, connect
 from uavplan.link.mission_protocol import Progress, UploadReport, download_mission, upload_mission
-from uavplan.link.options import DEFAULT_TIMEOUTS, OptionNames, Timeouts
+from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.params import BITMASK_PARAMS, get_param, set_params
 from uavplan.link.storage import storage_notes
 from uavplan.link.target import TargetSpec, resolve_target, vehicle_label
@@ -161,6 +161,44 @@ def _verify_on_board(
         params=tuple(sorted(have_params.items())),
         notes=storage_notes(items, fw),
     )
+
+
+@dataclass(frozen=True)
+class Downloaded:
+    """A vehicle's mission as read back: the vehicle, its firmware, the wire items and the ``Mission`` they make."""
+
+    vehicle: VehicleInfo
+    firmware: str
+    items: list[MissionItem]
+    mission: Mission
+
+
+def download_vehicle_mission(
+    url: str,
+    sysid: int | None = None,
+    firmware: str | None = None,
+    uav_id: int | None = None,
+    options: LinkOptions = LinkOptions(),
+    timeouts: Timeouts = DEFAULT_TIMEOUTS,
+    names: OptionNames = NAMES,
+) -> Downloaded:
+    """Connect to ``url``, read the mission of vehicle ``sysid`` (None: the first autopilot heard) and close the link.
+
+    The firmware is the heartbeat's; ``firmware`` is used when the heartbeat does not say and
+    must agree when it does. ``uav_id`` is recorded in the ``Mission`` (default: the sysid).
+    """
+    with connect(url, source_system=options.source_system, signing_key=options.signing_key) as link:
+        info = link.wait_heartbeat(sysid=sysid, timeout=options.heartbeat_s)
+        fw = info.firmware or firmware
+        if firmware and info.firmware and firmware != info.firmware:
+            raise UavplanError(f"{names.firmware} {firmware}, but vehicle sysid {info.sysid} reports {info.firmware}")
+        if fw is None:
+            raise UavplanError(
+                f"vehicle sysid {info.sysid}: autopilot type {info.autopilot} is neither PX4 nor ArduPilot; give {names.firmware}"
+            )
+        items = download_mission(link, (info.sysid, info.compid), timeouts=timeouts)
+    mission = Mission.from_wire(items, fw, uav_id=uav_id if uav_id is not None else info.sysid)
+    return Downloaded(info, fw, items, mission)
 
 
 # ----------------------------------------------------------------------------------------------
