@@ -172,14 +172,16 @@ def _print_targets(targets: list[Target]) -> None:
 
 def run(args) -> int:
     from uavplan.formats import load_export
-    from uavplan.link import Timeouts, firmware_for_source, parse_params, upload_missions
+    from uavplan.link import Timeouts, firmware_for_source, parse_params, source_decides_firmware, upload_missions
     from uavplan.safety import upload_gate
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
     if not 1 <= args.source_system <= 255:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
-    firmware = args.firmware or firmware_for_source(args.source, args.connect[0], _link_options(args), link_option_names())
+    firmware = args.firmware
+    if firmware is None and not source_decides_firmware(args.source):  # ask the first vehicle (its key read only then)
+        firmware = firmware_for_source(args.source, args.connect[0], _link_options(args), link_option_names())
     missions = _chosen(load_export(args.source, firmware), args.uav, args.source)
     # --verify-only writes nothing: an infeasible plan is still worth checking (its warnings still print).
     for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions]):
