@@ -119,3 +119,21 @@ def test_demo_without_bundled_missions_is_a_clear_error(tmp_path, monkeypatch):
     code, out, err = run_cli("demo", "-o", tmp_path / "out", *SMALL)
     assert code == 2 and "paper-43.toml" in err and "source checkout" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_run_demo_is_a_library_call_that_prints_nothing(tmp_path, capsys):
+    """uavplan.demo.run_demo writes the demo's files and prints nothing; its stages come through on_stage, 1 to 5 in order."""
+    from uavplan.demo import STAGES, run_demo
+
+    stages = []
+    result = run_demo(
+        tmp_path / "lib",
+        "light",
+        {"pop_size": 40, "generations": 10, "workers": 1},
+        on_stage=lambda n, text: stages.append(n),
+    )
+    assert capsys.readouterr() == ("", "")
+    assert stages == list(range(1, STAGES))
+    s = json.loads(result.summary_path.read_text())
+    assert s["ok"] == result.ok and s["settings"] == "light" and s["planner"]["pop_size"] == 40
+    assert len(s["uploads"]) == 6 and result.mission_files > 0

@@ -137,6 +137,19 @@ def test_firmware_mismatch_advice_says_give_firmware(tmp_path, capsys):
     assert "give --firmware px4" in err and "rebuild" not in err
 
 
+def test_library_firmware_advice_names_the_parameter_not_the_flag(tmp_path):
+    """upload_and_verify called from Python says "give firmware px4" (its parameter), never a CLI flag; nothing is written."""
+    from uavplan.errors import UploadError
+    from uavplan.formats import load_export
+    from uavplan.link import Timeouts, connect, upload_and_verify
+
+    (mission,) = load_export(_export(tmp_path, "ardupilot"), "ardupilot")
+    with MockAutopilot(firmware="px4") as mock, connect(mock.url) as link:
+        with pytest.raises(UploadError, match="give firmware px4") as exc:
+            upload_and_verify(link, mission, timeouts=Timeouts(heartbeat_s=3.0))
+        assert "--" not in str(exc.value) and mock.completed == 0
+
+
 # ---------------------------------------------------------------------------------- 4
 
 

@@ -119,3 +119,20 @@ def test_one_vehicle_on_its_own_link_takes_the_uav_whatever_its_sysid(tmp_path, 
         assert mk.completed == 1
     text = capsys.readouterr().out
     assert rc == 0 and "UAV 2 -> sysid 7 (ardupilot)" in text and "the only vehicle on its link" in text
+
+
+def test_library_mapping_errors_name_the_parameter_and_the_cli_its_flag(tmp_path, capsys):
+    """Two UAVs mapped to one vehicle: assign_targets says "fix sysid_map" (its parameter); the CLI says "--sysid-map"."""
+    from uavplan.errors import UavplanError
+    from uavplan.link import OptionNames, assign_targets
+
+    url = "udpin:127.0.0.1:9"
+    with pytest.raises(UavplanError, match="would both go to sysid 5") as exc:
+        assign_targets([(1, url), (2, url)], {}, {1: 5, 2: 5})  # refused before any link is used
+    assert str(exc.value).endswith("fix sysid_map")
+    with pytest.raises(UavplanError) as exc:
+        assign_targets([(1, url), (2, url)], {}, {1: 5, 2: 5}, names=OptionNames(sysid_map="--sysid-map"))
+    assert str(exc.value).endswith("fix --sysid-map")
+    out = _export(tmp_path)
+    assert main(["upload", str(out), "--connect", url, "--uav", "1,2", "--sysid-map", "1=5,2=5"]) == 2
+    assert capsys.readouterr().err.strip().endswith("fix --sysid-map")
