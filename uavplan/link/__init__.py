@@ -12,8 +12,9 @@ alone is a step, not a success. See docs/LINK.md.
 
 Where things live: ``mission_protocol`` (upload, download, clear, set-current), ``verify``
 (compare what the vehicle holds), ``params`` (read and set parameters), ``upload`` (the whole
-job for one vehicle and for a fleet), ``fleet`` (which vehicle gets which UAV's mission),
-``connection``, ``signing``, ``options`` (timeouts), ``storage`` (what autopilots keep), ``mock``.
+job for one vehicle and for a fleet), ``fleet`` (which vehicle gets which UAV's mission; open a
+fleet's links; the whole fleet upload), ``connection``, ``signing``, ``options`` (timeouts, link
+options, how messages name options), ``target``, ``storage`` (what autopilots keep), ``mock``.
 """
 
 from uavplan.link._mav import normalize_frame, result_name
