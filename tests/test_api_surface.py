@@ -89,6 +89,5 @@ def _private_imports(path: Path) -> list[str]:
 
 
 def test_no_module_imports_another_modules_private_names():
-    # uavplan/cli: until `uavplan mock-autopilot` imports link.mock.parse_listen (the CLI part of issue 14).
-    files = [p for p in sorted(PACKAGE.rglob("*.py")) if "cli" not in p.relative_to(PACKAGE).parts]
+    files = sorted(PACKAGE.rglob("*.py"))
     assert [b for p in files for b in _private_imports(p)] == []

@@ -1,13 +1,18 @@
-"""Small helpers the command modules share: JSON output, progress bars, warnings."""
+"""Small helpers the command modules share: JSON output, progress bars (tqdm), warnings, plan loading, link hints."""
 
 from __future__ import annotations
 
 import json
-import math
+import shutil
 import sys
 import warnings
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
+
+from uavplan.fileio import to_jsonable
+
+if TYPE_CHECKING:  # the link package loads pymavlink: imported where it is used
+    from uavplan.link import OptionNames
 
 
 QUIET_HELP = (
@@ -30,25 +35,6 @@ def add_json(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Turn numpy scalars/arrays and non-finite floats into plain JSON (inf/nan become null)."""
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        np = None
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if np is not None and isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if np is not None and isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
@@ -69,35 +55,29 @@ def collect_warnings() -> Iterator[list[warnings.WarningMessage]]:
 
 
 def progress_callback(total: int, desc: str, quiet: bool = False) -> tuple[Callable[[int], None] | None, Callable[[], None]]:
-    """A ``(update, close)`` pair drawing a bar on stderr when it is a terminal, else ``(None, noop)``.
+    """A ``(update, close)`` pair drawing a tqdm bar on stderr when it is a terminal, else ``(None, noop)``.
 
-    ``update(n)`` sets the completed count to ``n``.
+    ``update(n)`` sets the completed count to ``n``. Off a terminal (pipes, CI, tests) nothing at
+    all is drawn, so the output stays what the command prints.
     """
     if quiet or not sys.stderr.isatty():
         return None, lambda: None
-    state = {"last": -1}
-    width = 30
+    from tqdm import tqdm  # type: ignore[import-untyped]  # tqdm ships no type hints (types-tqdm is separate)
+
+    # A terminal that reports no size (a bare pty, some serial consoles) gets 80 x 24: tqdm would draw nothing.
+    size = shutil.get_terminal_size((80, 24))
+    bar = tqdm(total=total, desc=desc, file=sys.stderr, leave=True, ncols=size.columns or 80, nrows=size.lines or 24)
 
     def update(n: int) -> None:
         n = min(max(n, 0), total)
-        frac = n / total if total else 1.0
-        filled = int(frac * width)
-        if filled == state["last"] and n != total:
-            return
-        state["last"] = filled
-        sys.stderr.write(f"\r{desc} [{'#' * filled}{'.' * (width - filled)}] {n}/{total}")
-        sys.stderr.flush()
+        if n != bar.n:
+            bar.update(n - bar.n)
 
-    def close() -> None:
-        if state["last"] >= 0:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    return update, close
+    return update, bar.close
 
 
 class ProgressBar:
-    """A ``progress(done, total)`` callback for the library, drawn as a bar on a terminal only.
+    """A ``progress(done, total)`` callback for the library, drawn as a tqdm bar on a terminal only.
 
     A new bar starts whenever the library reports ``progress(0, total)`` or a new ``total``
     (allocate restarts its count when a phase adds work). ``close()`` ends the line.
@@ -124,6 +104,23 @@ class ProgressBar:
 
     def close(self) -> None:
         self._close()
+
+
+def load_plan_arg(path: str):
+    """``load_plan`` with a hint for the usual mix-up: a scenario .toml given where a plan.json is expected."""
+    from uavplan.errors import PlanError
+    from uavplan.plan import load_plan
+
+    if str(path).lower().endswith(".toml"):
+        raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
+    return load_plan(path)
+
+
+def link_option_names() -> OptionNames:
+    """How the link library's messages name the choices an operator makes: by the CLI's flags."""
+    from uavplan.link import OptionNames
+
+    return OptionNames(firmware="--firmware", sysid_map="--sysid-map")
 
 
 def _scheme(url: str) -> str:

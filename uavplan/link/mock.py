@@ -30,6 +30,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -186,10 +187,6 @@ def parse_listen(url: str) -> tuple[str, str, int]:
     raise UavplanError(
         f"mock listen address {url!r}: expected udpin:HOST:PORT (wait for a GCS) or udpout:HOST:PORT (send to a GCS)"
     )
-
-
-# The old private name, until ``uavplan mock-autopilot`` imports ``parse_listen``.
-_parse_listen = parse_listen
 
 
 class MockAutopilot:
@@ -790,3 +787,27 @@ class MockAutopilot:
             value = float(int(round(value)))
         self.params[name] = (value, ptype)
         self._param_value(name)
+
+
+def start_mocks(listen: str, vehicles: int = 1, sysid: int = 1, seed: int = 0, **options: Any) -> list[MockAutopilot]:
+    """``vehicles`` started mocks with sysids ``sysid``.. and seeds ``seed``..; ``options`` go to each ``MockAutopilot``.
+
+    ``udpin:HOST:PORT`` gives vehicle i the port PORT+i (one link each; port 0: any free ones);
+    ``udpout:HOST:PORT`` makes every vehicle send to that one port (one shared link). If one
+    cannot start, those already started are stopped.
+    """
+    mode, host, port = parse_listen(listen)
+    if vehicles < 1 or not 1 <= sysid <= 255 or sysid + vehicles - 1 > 255:
+        raise UavplanError(f"mock sysids {sysid}..{sysid + vehicles - 1}: system ids must be within 1..255")
+    if mode == "udpin" and port and port + vehicles - 1 > 65535:
+        raise UavplanError(f"mock listen address {listen!r}: ports {port}..{port + vehicles - 1} exceed 65535")
+    mocks: list[MockAutopilot] = []
+    try:
+        for i in range(vehicles):
+            at = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
+            mocks.append(MockAutopilot(sysid=sysid + i, listen=at, seed=seed + i, **options).start())
+    except BaseException:
+        for m in mocks:
+            m.stop()
+        raise
+    return mocks
