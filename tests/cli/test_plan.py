@@ -10,7 +10,7 @@ import pytest
 from uavplan.cli import main
 from uavplan.plan import load_plan
 
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 P43 = str(MISSIONS / "paper-43.toml")
 TINY = str(MISSIONS / "tiny.toml")
 # Real ACIGA, tiny settings: the CLI path end to end in well under a second per plan.

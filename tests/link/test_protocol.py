@@ -137,7 +137,7 @@ def test_builder_missions_verify(firmware, swap):
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(Path(__file__).resolve().parents[1] / "missions" / "tiny.toml")
+    scen = load_scenario(Path(__file__).resolve().parents[2] / "missions" / "tiny.toml")
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="given")
     m = build_mission(plan, scen, 1, firmware, swap=swap, cycles=2 if swap == "continuous" else 1)
     with MockAutopilot(firmware=firmware, home=m.home) as mock, connect(mock.url) as link:

@@ -10,7 +10,7 @@ import pytest
 
 from uavplan.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 P15 = str(ROOT / "missions" / "paper-15.toml")
 TINY = str(ROOT / "missions" / "tiny.toml")
 FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]

@@ -29,8 +29,8 @@ from uavplan.plan import build_plan  # noqa: E402
 from uavplan.scenario import load_scenario  # noqa: E402
 
 M = mavutil.mavlink
-ROOT = Path(__file__).resolve().parent.parent
-GOLDEN = Path(__file__).resolve().parent / "golden"
+ROOT = Path(__file__).resolve().parents[2]
+GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 AUTOPILOT = {"px4": M.MAV_AUTOPILOT_PX4, "ardupilot": M.MAV_AUTOPILOT_ARDUPILOTMEGA}
 
 

@@ -23,7 +23,7 @@ from uavplan.plan import build_plan, save_plan
 from uavplan.scenario import load_scenario
 
 M = mavutil.mavlink
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 TOL_DEG = 1e-7
 VARIANTS = [
     ("px4", {}),

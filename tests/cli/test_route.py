@@ -9,7 +9,7 @@ import pytest
 
 from uavplan.cli import main
 
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 TINY = str(MISSIONS / "tiny.toml")
 P15 = str(MISSIONS / "paper-15.toml")
 EVAL_KEYS = {

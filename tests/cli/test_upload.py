@@ -14,7 +14,7 @@ from uavplan.link import mission_differences
 from uavplan.link.mock import Failure, FailureMode, MockAutopilot
 from uavplan.mission import Mission
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1, uavs: int = 3) -> Path:

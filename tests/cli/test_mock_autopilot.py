@@ -21,7 +21,7 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FAST = ["--timeout", "3", "--timeout-scale", "0.3"]
 
 

@@ -17,8 +17,8 @@ from uavplan.formats import export_plan
 from uavplan.plan import build_plan
 from uavplan.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parent.parent
-GOLDEN = Path(__file__).resolve().parent / "golden"
+ROOT = Path(__file__).resolve().parents[2]
+GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 REGEN = os.environ.get("UAVPLAN_REGEN_GOLDEN") == "1"
 
 # name -> export options; each case exports both firmwares and all formats into one folder
