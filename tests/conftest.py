@@ -1,23 +1,68 @@
-"""Shared fixtures: paths to the bundled missions and test data."""
+"""Fixtures shared by the whole suite; each name says what it holds.
+
+All of them are built from the bundled missions and are immutable (frozen dataclasses), so they
+are made once per session. Paths and settings live in ``tests/helpers.py``.
+"""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-MISSIONS = ROOT / "missions"
-DATA = Path(__file__).resolve().parent / "data"
+from tests.helpers import PAPER15, PAPER43, TINY
+
+# The route of docs/MODEL.md's worked example: sites 1, 2, 3 and back to 1 over K = 3 steps.
+TINY_ROUTE = [((1, 2, 3), (1, 2, 3, 1))]
 
 
-@pytest.fixture
-def tiny_path() -> Path:
-    return MISSIONS / "tiny.toml"
-
-
-@pytest.fixture
-def tiny():
+@pytest.fixture(scope="session")
+def tiny_scenario():
+    """missions/tiny.toml loaded (a ``Scenario``)."""
     from uavplan.scenario import load_scenario
 
-    return load_scenario(MISSIONS / "tiny.toml")
+    return load_scenario(TINY)
+
+
+@pytest.fixture(scope="session")
+def tiny_problem(tiny_scenario):
+    """The ``RouteProblem`` of tiny.toml's one UAV (the evaluator's and solvers' input)."""
+    from uavplan.evaluate import RouteProblem
+
+    return RouteProblem.from_scenario(tiny_scenario)
+
+
+@pytest.fixture(scope="session")
+def tiny_plan(tiny_scenario):
+    """A ``Plan`` of tiny.toml flying the worked example's route 1, 2, 3, 1 (made by hand, seed 0)."""
+    from uavplan.plan import build_plan
+
+    return build_plan(tiny_scenario, TINY_ROUTE, seed=0, algorithm="manual")
+
+
+@pytest.fixture(scope="session")
+def tiny_plan_and_scenario(tiny_plan, tiny_scenario):
+    """``(tiny_plan, tiny_scenario)``: what the exporters take."""
+    return tiny_plan, tiny_scenario
+
+
+@pytest.fixture(scope="session")
+def p15_scenario():
+    """missions/paper-15.toml loaded (a ``Scenario``)."""
+    from uavplan.scenario import load_scenario
+
+    return load_scenario(PAPER15)
+
+
+@pytest.fixture(scope="session")
+def p15_problem(p15_scenario):
+    """The ``RouteProblem`` of all 15 sites of paper-15 for one UAV over K = 22 steps."""
+    from uavplan.evaluate import RouteProblem
+
+    return RouteProblem.from_scenario(p15_scenario, steps=22)
+
+
+@pytest.fixture(scope="session")
+def p43_scenario():
+    """missions/paper-43.toml loaded (a ``Scenario``): the demo's 43 sites."""
+    from uavplan.scenario import load_scenario
+
+    return load_scenario(PAPER43)

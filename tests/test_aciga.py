@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_p
 from uavplan.scenario import PlannerParams, load_scenario
 from uavplan.timing import PaperTiming
 
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+from tests.helpers import MISSIONS
 
 
 def make_problem(pos, periods, steps, speed=10.0, swap=30.0, objective="full", endurance=None):
@@ -31,16 +30,6 @@ def make_problem(pos, periods, steps, speed=10.0, swap=30.0, objective="full", e
         objective=objective,
         endurance_s=endurance,
     )
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    return RouteProblem.from_scenario(load_scenario(MISSIONS / "tiny.toml"))
-
-
-@pytest.fixture(scope="module")
-def p15():
-    return RouteProblem.from_scenario(load_scenario(MISSIONS / "paper-15.toml"), steps=22)
 
 
 def random_problem(seed, m, extra, objective="full"):
@@ -62,11 +51,11 @@ def assert_valid_solution(problem, sol):
 # --------------------------------------------------------------------------- ant colony
 
 
-def test_ant_paths_are_all_valid(p15):
+def test_ant_paths_are_all_valid(p15_problem):
     """Every ant path is valid: base at both ends, no equal neighbours, every node visited."""
-    paths = aciga.ant_paths(p15, np.random.default_rng(0), 500)
+    paths = aciga.ant_paths(p15_problem, np.random.default_rng(0), 500)
     assert paths.shape == (500, 22)
-    assert is_valid_population(p15, paths).all()
+    assert is_valid_population(p15_problem, paths).all()
 
 
 def test_ant_paths_forcing_rule_gives_permutations_when_k_is_tight():
@@ -118,12 +107,12 @@ def test_flip_swap_slide_index_semantics():
 
 
 @pytest.mark.parametrize("op", ["flip", "swap", "slide"])
-def test_reorder_keeps_base_multiset_and_validity(p15, op):
+def test_reorder_keeps_base_multiset_and_validity(p15_problem, op):
     """Reordering mutations never move the base, keep the visits' multiset and never yield equal neighbours."""
     rng = np.random.default_rng(4)
-    t0 = aciga.ant_paths(p15, rng, 400)
+    t0 = aciga.ant_paths(p15_problem, rng, 400)
     kids = aciga.reorder(t0, rng, op)
-    assert is_valid_population(p15, kids).all()
+    assert is_valid_population(p15_problem, kids).all()
     assert (kids[:, 0] == 0).all() and (kids[:, -1] == 0).all()
     assert (np.sort(kids, axis=1) == np.sort(t0, axis=1)).all()
     assert (kids != t0).any(axis=1).mean() > 0.5
@@ -140,12 +129,12 @@ def test_reorder_discards_to_parent_when_no_valid_offspring_exists():
         assert (kids == t0).all()
 
 
-def test_reassign_changes_which_nodes_repeat_and_stays_valid(p15):
+def test_reassign_changes_which_nodes_repeat_and_stays_valid(p15_problem):
     """reassign moves one repeated visit to another node: valid, and the visit multiset changes."""
     rng = np.random.default_rng(6)
-    t0 = aciga.ant_paths(p15, rng, 400)
-    kids, changed = aciga.reassign(t0, rng, p15.m)
-    assert is_valid_population(p15, kids).all()
+    t0 = aciga.ant_paths(p15_problem, rng, 400)
+    kids, changed = aciga.reassign(t0, rng, p15_problem.m)
+    assert is_valid_population(p15_problem, kids).all()
     assert changed.all()  # K = 22 > m + 2: every path has a repeated node
     diff = (np.sort(kids, axis=1) != np.sort(t0, axis=1)).any(axis=1)
     assert diff[changed].all()
@@ -160,13 +149,13 @@ def test_reassign_is_a_noop_without_repeated_visits():
     assert not changed.any() and (kids == t0).all()
 
 
-def test_reinsert_changes_the_visits_and_stays_valid(p15):
+def test_reinsert_changes_the_visits_and_stays_valid(p15_problem):
     """reinsert deletes a repeated visit and inserts a node elsewhere: valid, multiset changed."""
     rng = np.random.default_rng(15)
-    t0 = aciga.ant_paths(p15, rng, 400)
-    for leg in (None, aciga.leg_times(p15)):
-        kids, changed = aciga.reinsert(t0, rng, p15.m, leg)
-        assert is_valid_population(p15, kids).all()
+    t0 = aciga.ant_paths(p15_problem, rng, 400)
+    for leg in (None, aciga.leg_times(p15_problem)):
+        kids, changed = aciga.reinsert(t0, rng, p15_problem.m, leg)
+        assert is_valid_population(p15_problem, kids).all()
         assert changed.mean() > 0.9
         assert (kids[~changed] == t0[~changed]).all()
         assert (kids[changed] != t0[changed]).any(axis=1).all()
@@ -189,94 +178,94 @@ def test_guided_reassign_picks_one_of_the_nearest_nodes():
     assert 5 in set(unguided[unguided[:, 7] != 1, 7].tolist())
 
 
-def test_islands_give_one_valid_elite_each(p15):
+def test_islands_give_one_valid_elite_each(p15_problem):
     """genetic_search with 4 islands returns 4 valid elites, the best among them no worse than reported."""
     rng = np.random.default_rng(17)
-    pop = aciga.ant_paths(p15, rng, 80)
-    best, best_cost, hist, elites = aciga.genetic_search(p15, rng, pop, 6, "default", islands=4)
-    assert elites.shape == (4, 22) and is_valid_population(p15, elites).all()
-    assert evaluate_population(p15, elites).cost.min() >= best_cost - 1e-12
+    pop = aciga.ant_paths(p15_problem, rng, 80)
+    best, best_cost, hist, elites = aciga.genetic_search(p15_problem, rng, pop, 6, "default", islands=4)
+    assert elites.shape == (4, 22) and is_valid_population(p15_problem, elites).all()
+    assert evaluate_population(p15_problem, elites).cost.min() >= best_cost - 1e-12
     assert len(hist) == 6
 
 
-def test_paper_operators_never_change_the_multiset_of_visits(p15):
+def test_paper_operators_never_change_the_multiset_of_visits(p15_problem):
     """operators='paper' only reorders: the answer's visits are those of some initial ant path."""
     seed, pop_size = 18, 40
-    initial = aciga.ant_paths(p15, np.random.default_rng(seed), pop_size)
-    sol = aciga.solve(p15, np.random.default_rng(seed), pop_size=pop_size, generations=15, operators="paper")
+    initial = aciga.ant_paths(p15_problem, np.random.default_rng(seed), pop_size)
+    sol = aciga.solve(p15_problem, np.random.default_rng(seed), pop_size=pop_size, generations=15, operators="paper")
     multisets = {tuple(r) for r in np.sort(initial, axis=1)}
     assert tuple(np.sort(sol.path)) in multisets
 
 
-def test_polish_never_worsens_the_best(p15):
+def test_polish_never_worsens_the_best(p15_problem):
     """polish returns a path no worse than the GA's best, within its row budget."""
     rng = np.random.default_rng(19)
-    pop = aciga.ant_paths(p15, rng, 40)
-    best, best_cost, _, elites = aciga.genetic_search(p15, rng, pop, 3, "default", islands=2)
-    p, c = aciga.polish(p15, elites, best, best_cost, 5000)
-    check_path(p15, p)
+    pop = aciga.ant_paths(p15_problem, rng, 40)
+    best, best_cost, _, elites = aciga.genetic_search(p15_problem, rng, pop, 3, "default", islands=2)
+    p, c = aciga.polish(p15_problem, elites, best, best_cost, 5000)
+    check_path(p15_problem, p)
     assert c <= best_cost
-    assert c == pytest.approx(float(evaluate_population(p15, p[None, :]).cost[0]))
+    assert c == pytest.approx(float(evaluate_population(p15_problem, p[None, :]).cost[0]))
 
 
 # --------------------------------------------------------------------------- GA and solve
 
 
-def test_history_is_non_increasing_and_one_entry_per_generation(p15):
+def test_history_is_non_increasing_and_one_entry_per_generation(p15_problem):
     """The best so far is kept: the per-generation best cost never rises."""
-    sol = aciga.solve(p15, np.random.default_rng(9), pop_size=80, generations=15, operators="paper")
+    sol = aciga.solve(p15_problem, np.random.default_rng(9), pop_size=80, generations=15, operators="paper")
     h = np.array(sol.history)
     assert len(h) == 15
     assert (np.diff(h) <= 0).all()
-    assert np.isclose(h[-1], evaluate_population(p15, sol.path[None, :]).cost[0])
+    assert np.isclose(h[-1], evaluate_population(p15_problem, sol.path[None, :]).cost[0])
 
 
-def test_same_seed_same_path_bit_for_bit(p15):
+def test_same_seed_same_path_bit_for_bit(p15_problem):
     """Two runs with the same seed return identical paths and histories; another seed may differ."""
-    a = aciga.solve(p15, np.random.default_rng(11), pop_size=60, generations=10)
-    b = aciga.solve(p15, np.random.default_rng(11), pop_size=60, generations=10)
+    a = aciga.solve(p15_problem, np.random.default_rng(11), pop_size=60, generations=10)
+    b = aciga.solve(p15_problem, np.random.default_rng(11), pop_size=60, generations=10)
     assert a.path.tobytes() == b.path.tobytes()
     assert a.history == b.history
     assert a.eval == b.eval
 
 
-def test_solve_finds_the_spec_worked_example_optimum(tiny):
+def test_solve_finds_the_spec_worked_example_optimum(tiny_problem):
     """On tiny.toml (docs/MODEL.md §6) ACIGA returns row 1, 0 1 2 3 1 0 with J = 0.934578."""
-    sol = aciga.solve(tiny, np.random.default_rng(0), pop_size=40, generations=20)
+    sol = aciga.solve(tiny_problem, np.random.default_rng(0), pop_size=40, generations=20)
     assert sol.path.tolist() == [0, 1, 2, 3, 1, 0]
     assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)
 
 
-def test_paper_operators_find_the_spec_optimum_too(tiny):
+def test_paper_operators_find_the_spec_optimum_too(tiny_problem):
     """operators='paper' (no reassign, no local search) also solves the worked example."""
-    sol = aciga.solve(tiny, np.random.default_rng(1), pop_size=100, generations=30, operators="paper")
+    sol = aciga.solve(tiny_problem, np.random.default_rng(1), pop_size=100, generations=30, operators="paper")
     assert sol.algorithm == "aciga-paper"
     assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)
 
 
-def test_local_search_never_worsens_and_reaches_a_local_optimum(p15):
+def test_local_search_never_worsens_and_reaches_a_local_optimum(p15_problem):
     """local_search returns a path no worse than its start, and a second pass finds nothing."""
     rng = np.random.default_rng(12)
-    start = aciga.ant_paths(p15, rng, 1)[0]
-    c0 = float(evaluate_population(p15, start[None, :]).cost[0])
-    path, c, used = aciga.local_search(p15, start, c0, max_rounds=200, wide_nodes=4)
+    start = aciga.ant_paths(p15_problem, rng, 1)[0]
+    c0 = float(evaluate_population(p15_problem, start[None, :]).cost[0])
+    path, c, used = aciga.local_search(p15_problem, start, c0, max_rounds=200, wide_nodes=4)
     assert c < c0 and used > 0
-    check_path(p15, path)
-    path2, c2, _ = aciga.local_search(p15, path, c, max_rounds=5, wide_nodes=4)
+    check_path(p15_problem, path)
+    path2, c2, _ = aciga.local_search(p15_problem, path, c, max_rounds=5, wide_nodes=4)
     assert c2 == c and (path2 == path).all()
 
 
-def test_local_search_respects_its_row_budget(p15):
+def test_local_search_respects_its_row_budget(p15_problem):
     """local_search never evaluates more rows than its budget (0 rows: returns the start)."""
-    start = aciga.ant_paths(p15, np.random.default_rng(12), 1)[0]
-    c0 = float(evaluate_population(p15, start[None, :]).cost[0])
-    path, c, used = aciga.local_search(p15, start, c0, budget_rows=0)
+    start = aciga.ant_paths(p15_problem, np.random.default_rng(12), 1)[0]
+    c0 = float(evaluate_population(p15_problem, start[None, :]).cost[0])
+    path, c, used = aciga.local_search(p15_problem, start, c0, budget_rows=0)
     assert used == 0 and c == c0 and (path == start).all()
-    _, _, used = aciga.local_search(p15, start, c0, budget_rows=3000, wide_nodes=4)
+    _, _, used = aciga.local_search(p15_problem, start, c0, budget_rows=3000, wide_nodes=4)
     assert 0 < used <= 3000
 
 
-def test_flight_time_objective_is_gamma1_s_plus_gamma2_w(p15):
+def test_flight_time_objective_is_gamma1_s_plus_gamma2_w(p15_problem):
     """With objective 'flight-time' the returned objective is γ1 S + γ2 W (no difficulty term)."""
     prob = RouteProblem.from_scenario(load_scenario(MISSIONS / "paper-15.toml"), steps=17, objective="flight-time")
     sol = aciga.solve(prob, np.random.default_rng(13), pop_size=80, generations=10)
@@ -284,16 +273,16 @@ def test_flight_time_objective_is_gamma1_s_plus_gamma2_w(p15):
     assert ev.objective == pytest.approx(prob.gamma1 * ev.flight_time_s + prob.gamma2 * ev.overdue_penalty)
 
 
-def test_progress_is_called_once_per_generation(tiny):
+def test_progress_is_called_once_per_generation(tiny_problem):
     """progress(done, total) reports every generation, ending at total."""
     calls = []
-    aciga.solve(tiny, np.random.default_rng(0), pop_size=8, generations=7, progress=lambda d, t: calls.append((d, t)))
+    aciga.solve(tiny_problem, np.random.default_rng(0), pop_size=8, generations=7, progress=lambda d, t: calls.append((d, t)))
     assert calls == [(g, 7) for g in range(1, 8)]
 
 
-def test_solve_params_reads_planner_params(tiny):
+def test_solve_params_reads_planner_params(tiny_problem):
     """solve_params takes pop_size, generations and operators from PlannerParams."""
-    sol = aciga.solve_params(tiny, np.random.default_rng(0), PlannerParams(pop_size=8, generations=5, operators="paper"))
+    sol = aciga.solve_params(tiny_problem, np.random.default_rng(0), PlannerParams(pop_size=8, generations=5, operators="paper"))
     assert len(sol.history) == 5 and sol.algorithm == "aciga-paper"
 
 
@@ -305,21 +294,21 @@ def test_one_node_problems():
         aciga.solve(make_problem([[100, 0]], [1000], 5), np.random.default_rng(0), pop_size=4, generations=2)
 
 
-def test_bad_arguments_are_rejected(tiny):
+def test_bad_arguments_are_rejected(tiny_problem):
     """Unknown keywords, a too-small population and unknown operators raise."""
     rng = np.random.default_rng(0)
     with pytest.raises(TypeError):
-        aciga.solve(tiny, rng, pop_size=8, generations=1, nonsense=1)
+        aciga.solve(tiny_problem, rng, pop_size=8, generations=1, nonsense=1)
     with pytest.raises(ValueError):
-        aciga.solve(tiny, rng, pop_size=3, generations=1)
+        aciga.solve(tiny_problem, rng, pop_size=3, generations=1)
     with pytest.raises(ValueError):
-        aciga.solve(tiny, rng, pop_size=8, generations=1, operators="fancy")
+        aciga.solve(tiny_problem, rng, pop_size=8, generations=1, operators="fancy")
 
 
-def test_population_not_a_multiple_of_four_still_valid(p15):
+def test_population_not_a_multiple_of_four_still_valid(p15_problem):
     """pop_size 10 (two groups and two carried over) still returns a valid path."""
-    sol = aciga.solve(p15, np.random.default_rng(14), pop_size=10, generations=5)
-    assert_valid_solution(p15, sol)
+    sol = aciga.solve(p15_problem, np.random.default_rng(14), pop_size=10, generations=5)
+    assert_valid_solution(p15_problem, sol)
 
 
 # --------------------------------------------------------------------------- properties

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -29,7 +28,7 @@ from uavplan.evaluate import evaluate_path, evaluate_population
 from uavplan.plan import load_plan, save_plan
 from uavplan.scenario import load_scenario, scenario_from_dict
 
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+from tests.helpers import MISSIONS
 
 
 # --------------------------------------------------------------------------- a cheap planner
@@ -100,7 +99,7 @@ def small(scen, **kw):
 
 
 @pytest.fixture(scope="module")
-def p43():
+def p43_quick():
     return small(load_scenario(MISSIONS / "paper-43.toml"))
 
 
@@ -207,9 +206,9 @@ def test_weight_update_is_eq_16c_with_infinite_difficulty_as_zero():
     assert update_weights(np.array([0.1, 0.1]), np.array([0.01, math.inf]), 5.0, 0.05)[1] == 0.05
 
 
-def test_all_infinite_difficulties_stop_the_reweighting(p43):
+def test_all_infinite_difficulties_stop_the_reweighting(p43_quick):
     """When every C is +inf, eq. 16c moves no weight, so the ε loop stops instead of spinning to its cap."""
-    plan = balance(p43, planner=hopeless_planner, allocator="improved", workers=1)
+    plan = balance(p43_quick, planner=hopeless_planner, allocator="improved", workers=1)
     assert plan.extra["reweight_iterations"] == 0 and plan.extra["planner_runs_reweight"] == 0
     assert math.isinf(plan.history[0])
 
@@ -228,21 +227,21 @@ def test_size_bounds():
 # --------------------------------------------------------------------------- balance
 
 
-def test_balance_partitions_the_nodes_within_the_size_bounds(p43):
+def test_balance_partitions_the_nodes_within_the_size_bounds(p43_quick):
     """Improved K-means gives every node to one UAV, each UAV 2..K−2 nodes, with a valid route."""
-    plan = balance(p43, uavs=3, planner=quick_planner, allocator="improved", workers=1)
+    plan = balance(p43_quick, uavs=3, planner=quick_planner, allocator="improved", workers=1)
     nodes = sorted(n for u in plan.uavs for n in u.nodes)
-    assert nodes == sorted(p43.node_ids)
+    assert nodes == sorted(p43_quick.node_ids)
     assert all(2 <= len(u.nodes) <= 28 and set(u.route) == set(u.nodes) and len(u.route) == 28 for u in plan.uavs)
     assert [u.id for u in plan.uavs] == [1, 2, 3]
     assert plan.algorithm == "improved-kmeans+quick"
     assert plan.extra["allocator"] == "improved" and plan.extra["uavs"] == 3
 
 
-def test_improved_is_never_worse_than_ordinary_and_history_starts_there(p43):
+def test_improved_is_never_worse_than_ordinary_and_history_starts_there(p43_quick):
     """The improved loop starts from the ordinary clustering and keeps the best allocation seen."""
-    ordinary = balance(p43, allocator="kmeans", planner=quick_planner, workers=1)
-    improved = balance(p43, allocator="improved", planner=quick_planner, workers=1)
+    ordinary = balance(p43_quick, allocator="kmeans", planner=quick_planner, workers=1)
+    improved = balance(p43_quick, allocator="improved", planner=quick_planner, workers=1)
     assert ordinary.algorithm == "kmeans+quick" and len(ordinary.history) == 1
     assert improved.history[0] == pytest.approx(ordinary.max_deviation)
     key = lambda p: (not p.feasible, p.max_deviation, p.max_difficulty)  # noqa: E731
@@ -251,23 +250,23 @@ def test_improved_is_never_worse_than_ordinary_and_history_starts_there(p43):
     assert improved.history[-1] == pytest.approx(improved.max_deviation)
 
 
-def test_ordinary_kmeans_overloads_one_uav_on_paper43(p43):
+def test_ordinary_kmeans_overloads_one_uav_on_paper43(p43_quick):
     """paper-43's shape: ordinary K-means with 3 UAVs leaves at least one UAV missing periods."""
-    plan = balance(p43, allocator="kmeans", planner=quick_planner, workers=1)
+    plan = balance(p43_quick, allocator="kmeans", planner=quick_planner, workers=1)
     assert not plan.feasible and plan.failures
     assert max(len(u.nodes) for u in plan.uavs) >= 18
 
 
-def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43):
+def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43_quick):
     """With altitude_step_m > 0 the allocator's figures are the plan's (each UAV timed at its altitude)."""
-    fleet = dataclasses.replace(p43.fleet, altitude_step_m=30.0, timing="copter")
+    fleet = dataclasses.replace(p43_quick.fleet, altitude_step_m=30.0, timing="copter")
     from uavplan.timing import timing_from_config
 
-    scen = p43.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
+    scen = p43_quick.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
     plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
     assert plan.history[-1] == pytest.approx(plan.max_deviation)
     flat = balance(
-        small(p43.replace(timing=scen.timing), max_reweight=2, max_iter2=2),
+        small(p43_quick.replace(timing=scen.timing), max_reweight=2, max_iter2=2),
         planner=quick_planner,
         allocator="improved",
         workers=1,
@@ -275,25 +274,25 @@ def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43):
     assert [u.flight_time_s for u in plan.uavs] != [u.flight_time_s for u in flat.uavs]
 
 
-def test_unchanged_clusters_are_not_replanned(p43):
+def test_unchanged_clusters_are_not_replanned(p43_quick):
     """The planner runs once per distinct node set; the run count is recorded."""
     CALLS.clear()
-    plan = balance(p43, planner=counting_planner, allocator="improved", workers=1)
+    plan = balance(p43_quick, planner=counting_planner, allocator="improved", workers=1)
     assert len(CALLS) == len(set(CALLS)) == plan.extra["planner_runs"]
 
 
-def test_same_plan_for_any_worker_count(p43):
+def test_same_plan_for_any_worker_count(p43_quick):
     """workers=1 (in-process) and workers=2 (processes) give the same routes and history."""
-    scen = small(p43, max_reweight=3, max_iter2=2)
+    scen = small(p43_quick, max_reweight=3, max_iter2=2)
     a = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=4)
     b = balance(scen, planner=noisy_planner, allocator="improved", workers=2, seed=4)
     assert [u.route for u in a.uavs] == [u.route for u in b.uavs]
     assert a.history == b.history and a.seed == b.seed == 4
 
 
-def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43):
+def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43_quick):
     """seed=None uses [planner] seed; another seed gives another plan with a random planner."""
-    scen = small(p43, max_reweight=2, max_iter2=1)
+    scen = small(p43_quick, max_reweight=2, max_iter2=1)
     a = balance(scen, planner=noisy_planner, allocator="improved", workers=1)
     b = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=scen.planner.seed)
     c = balance(scen, planner=noisy_planner, allocator="improved", workers=1, seed=scen.planner.seed + 1)
@@ -301,11 +300,11 @@ def test_seed_changes_the_plan_and_defaults_to_the_scenario(p43):
     assert [u.route for u in a.uavs] == [u.route for u in b.uavs] != [u.route for u in c.uavs]
 
 
-def test_progress_runs_from_zero_to_total(p43):
+def test_progress_runs_from_zero_to_total(p43_quick):
     """progress(done, total) starts at 0, never goes back, and ends at total."""
     seen = []
     balance(
-        small(p43, max_reweight=2, max_iter2=2),
+        small(p43_quick, max_reweight=2, max_iter2=2),
         planner=quick_planner,
         allocator="improved",
         workers=1,
@@ -324,16 +323,16 @@ def test_progress_runs_from_zero_to_total(p43):
         (0, "must be > 0"),
     ],
 )
-def test_impossible_fleets_are_refused_before_any_search(p43, uavs, needle):
+def test_impossible_fleets_are_refused_before_any_search(p43_quick, uavs, needle):
     """Too many UAVs, too few for K−2 nodes each, or more than n/2 when K > 3: ScenarioError."""
     with pytest.raises(ScenarioError, match=needle):
-        balance(p43, uavs=uavs, planner=quick_planner, allocator="improved", workers=1)
+        balance(p43_quick, uavs=uavs, planner=quick_planner, allocator="improved", workers=1)
 
 
-def test_unknown_allocator_is_refused(p43):
+def test_unknown_allocator_is_refused(p43_quick):
     """allocator must be 'improved' or 'kmeans'."""
     with pytest.raises(ScenarioError, match="allocator"):
-        balance(p43, allocator="greedy", planner=quick_planner)
+        balance(p43_quick, allocator="greedy", planner=quick_planner)
 
 
 def test_an_overloaded_fleet_reports_which_uavs_and_nodes_fail():
@@ -381,15 +380,15 @@ def test_min_fleet_says_when_no_fleet_can():
 
 
 @pytest.fixture(scope="module")
-def plan3(p43):
-    return balance(p43, uavs=3, planner=quick_planner, allocator="improved", workers=1)
+def plan3(p43_quick):
+    return balance(p43_quick, uavs=3, planner=quick_planner, allocator="improved", workers=1)
 
 
-def test_replan_gives_the_lost_nodes_to_the_survivors_who_keep_their_ids(p43, plan3):
+def test_replan_gives_the_lost_nodes_to_the_survivors_who_keep_their_ids(p43_quick, plan3):
     """Losing UAV 2: UAVs 1 and 3 remain, with every node between them; the plan says what happened."""
-    new = replan(plan3, p43, [2], planner=quick_planner, allocator="improved", workers=1)
+    new = replan(plan3, p43_quick, [2], planner=quick_planner, allocator="improved", workers=1)
     assert [u.id for u in new.uavs] == [1, 3]
-    assert sorted(n for u in new.uavs for n in u.nodes) == sorted(p43.node_ids)
+    assert sorted(n for u in new.uavs for n in u.nodes) == sorted(p43_quick.node_ids)
     info = new.extra["replan"]
     assert info["lost"] == [2] and info["survivors"] == [1, 3]
     assert set(info["lost_nodes_to"]) == {str(n) for n in plan3.uav(2).nodes}
@@ -419,28 +418,28 @@ def test_replan_keeps_a_survivors_route_when_its_nodes_are_unchanged():
     assert new.feasible
 
 
-def test_replan_refuses_unknown_or_all_lost_uavs(p43, plan3):
+def test_replan_refuses_unknown_or_all_lost_uavs(p43_quick, plan3):
     """Lost ids must exist in the plan; losing every UAV is infeasible."""
     with pytest.raises(PlanError, match="no UAV 7"):
-        replan(plan3, p43, [7], planner=quick_planner, allocator="improved", workers=1)
+        replan(plan3, p43_quick, [7], planner=quick_planner, allocator="improved", workers=1)
     with pytest.raises(InfeasibleError, match="every UAV"):
-        replan(plan3, p43, [1, 2, 3], planner=quick_planner, allocator="improved", workers=1)
+        replan(plan3, p43_quick, [1, 2, 3], planner=quick_planner, allocator="improved", workers=1)
     with pytest.raises(InfeasibleError, match="cannot carry 43 nodes"):
-        replan(plan3, p43, [1, 2], planner=quick_planner, allocator="improved", workers=1)
+        replan(plan3, p43_quick, [1, 2], planner=quick_planner, allocator="improved", workers=1)
 
 
-def test_a_saved_plan_reloads_and_re_evaluates(p43, plan3, tmp_path):
+def test_a_saved_plan_reloads_and_re_evaluates(p43_quick, plan3, tmp_path):
     """save_plan + load_plan round-trips a balanced plan (figures re-evaluated, same routes)."""
     path = tmp_path / "plan.json"
     save_plan(plan3, path)
-    loaded, _ = load_plan(path, scenario=p43)
+    loaded, _ = load_plan(path, scenario=p43_quick)
     assert [u.route for u in loaded.uavs] == [u.route for u in plan3.uavs]
     assert loaded.max_deviation == pytest.approx(plan3.max_deviation)
 
 
-def test_default_planner_is_aciga(p43):
+def test_default_planner_is_aciga(p43_quick):
     """Without planner=, each cluster is planned by uavplan.aciga.solve_params (algorithm name shows it)."""
-    scen = small(p43, max_reweight=1, max_iter2=1, pop_size=8, generations=2)
+    scen = small(p43_quick, max_reweight=1, max_iter2=1, pop_size=8, generations=2)
     plan = balance(scen, allocator="kmeans", workers=1)
     assert plan.algorithm in ("kmeans+aciga", "kmeans+aciga-paper")
     assert allocate._default_planner().__module__ == "uavplan.aciga"

@@ -6,7 +6,7 @@ import numpy as np
 
 import uavplan
 
-from conftest import MISSIONS
+from tests.helpers import MISSIONS
 
 
 def test_every_public_name_resolves():

@@ -3,17 +3,13 @@
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from uavplan import aciga, baselines
 from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
-from uavplan.scenario import load_scenario
 from uavplan.timing import PaperTiming
-
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
 
 def make_problem(seed, m, steps, objective="full"):
@@ -31,16 +27,6 @@ def make_problem(seed, m, steps, objective="full"):
     )
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    return RouteProblem.from_scenario(load_scenario(MISSIONS / "tiny.toml"))
-
-
-@pytest.fixture(scope="module")
-def p15():
-    return RouteProblem.from_scenario(load_scenario(MISSIONS / "paper-15.toml"), steps=22)
-
-
 def brute_force(problem):
     """Plain itertools enumeration of every valid path, scored by the scalar evaluator."""
     best, best_cost = None, np.inf
@@ -55,9 +41,9 @@ def brute_force(problem):
     return best, best_cost
 
 
-def test_exact_returns_the_spec_worked_example_row_1(tiny):
+def test_exact_returns_the_spec_worked_example_row_1(tiny_problem):
     """docs/MODEL.md §6: 0 1 2 3 1 0 (J = 0.934578) is the optimum over every valid path for K = 6."""
-    sol = baselines.solve_exact(tiny)
+    sol = baselines.solve_exact(tiny_problem)
     assert sol.path.tolist() == [0, 1, 2, 3, 1, 0]
     assert sol.eval.objective == pytest.approx(0.934578, abs=1e-6)
     assert sol.eval.difficulty == pytest.approx(0.754578, abs=1e-6)
@@ -92,44 +78,44 @@ def test_exact_refuses_large_instances():
         baselines.solve_exact(make_problem(0, 3, 11))
 
 
-def test_random_paths_are_valid(p15):
+def test_random_paths_are_valid(p15_problem):
     """The GA's random initial population (permutation + fills) is all valid."""
-    paths = baselines.random_paths(p15, np.random.default_rng(0), 500)
-    assert is_valid_population(p15, paths).all()
+    paths = baselines.random_paths(p15_problem, np.random.default_rng(0), 500)
+    assert is_valid_population(p15_problem, paths).all()
 
 
-def test_ga_is_deterministic_and_valid(p15):
+def test_ga_is_deterministic_and_valid(p15_problem):
     """Plain GA: same seed, same path; the path is valid and its history non-increasing."""
-    a = baselines.solve_ga(p15, np.random.default_rng(5), pop_size=40, generations=8)
-    b = baselines.solve_ga(p15, np.random.default_rng(5), pop_size=40, generations=8)
+    a = baselines.solve_ga(p15_problem, np.random.default_rng(5), pop_size=40, generations=8)
+    b = baselines.solve_ga(p15_problem, np.random.default_rng(5), pop_size=40, generations=8)
     assert a.path.tobytes() == b.path.tobytes() and a.history == b.history
-    check_path(p15, a.path)
+    check_path(p15_problem, a.path)
     assert (np.diff(a.history) <= 0).all() and a.algorithm == "ga"
 
 
-def test_ga_with_default_operators_is_valid(p15):
+def test_ga_with_default_operators_is_valid(p15_problem):
     """solve_ga(operators='default') (islands, new mutations, local search) returns a valid path."""
-    sol = baselines.solve_ga(p15, np.random.default_rng(7), pop_size=40, generations=5, operators="default")
-    check_path(p15, sol.path)
+    sol = baselines.solve_ga(p15_problem, np.random.default_rng(7), pop_size=40, generations=5, operators="default")
+    check_path(p15_problem, sol.path)
     assert sol.algorithm == "ga-default"
-    assert sol.history[-1] == pytest.approx(float(evaluate_population(p15, sol.path[None, :]).cost[0]))
+    assert sol.history[-1] == pytest.approx(float(evaluate_population(p15_problem, sol.path[None, :]).cost[0]))
 
 
-def test_oaco_is_deterministic_valid_and_improves(p15):
+def test_oaco_is_deterministic_valid_and_improves(p15_problem):
     """OACO: same seed, same path; valid; best-so-far history non-increasing, one entry per iteration."""
-    a = baselines.solve_oaco(p15, np.random.default_rng(6), ants=20, iterations=10)
-    b = baselines.solve_oaco(p15, np.random.default_rng(6), ants=20, iterations=10)
+    a = baselines.solve_oaco(p15_problem, np.random.default_rng(6), ants=20, iterations=10)
+    b = baselines.solve_oaco(p15_problem, np.random.default_rng(6), ants=20, iterations=10)
     assert a.path.tobytes() == b.path.tobytes()
-    check_path(p15, a.path)
+    check_path(p15_problem, a.path)
     assert len(a.history) == 10 and (np.diff(a.history) <= 0).all()
-    ref = evaluate_path(p15, a.path)
+    ref = evaluate_path(p15_problem, a.path)
     assert a.eval.objective == pytest.approx(ref.objective, rel=1e-9) and a.eval.feasible == ref.feasible
 
 
-def test_oaco_reports_progress(tiny):
+def test_oaco_reports_progress(tiny_problem):
     """OACO calls progress once per iteration."""
     calls = []
-    baselines.solve_oaco(tiny, np.random.default_rng(0), ants=5, iterations=4, progress=lambda d, t: calls.append(d))
+    baselines.solve_oaco(tiny_problem, np.random.default_rng(0), ants=5, iterations=4, progress=lambda d, t: calls.append(d))
     assert calls == [1, 2, 3, 4]
 
 

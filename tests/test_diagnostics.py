@@ -12,8 +12,7 @@ from uavplan.cli import main
 from uavplan.plan import build_plan, save_plan
 from uavplan.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).resolve().parent / "data"
+from tests.helpers import DATA, MISSIONS, QUICK_PLANNER as FAST, ROOT
 
 
 def _csv_plan(tmp_path: Path) -> Path:
@@ -189,7 +188,7 @@ def tiny_export(tmp_path):
     """A feasible 1-UAV PX4 export of tiny.toml."""
     from uavplan.formats import export_plan
 
-    scen = load_scenario(ROOT / "missions" / "tiny.toml")
+    scen = load_scenario(MISSIONS / "tiny.toml")
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
     export_plan(plan, scen, tmp_path / "m", "px4", formats="plan")
     return tmp_path / "m"
@@ -252,7 +251,7 @@ def test_ctrl_c_during_plan_prints_one_line_and_no_worker_traceback(tmp_path):
             "-m",
             "uavplan",
             "plan",
-            str(ROOT / "missions" / "paper-43.toml"),
+            str(MISSIONS / "paper-43.toml"),
             "-o",
             str(tmp_path / "o"),
             "--workers",
@@ -292,7 +291,7 @@ def test_broken_pipe_exits_quietly(tmp_path):
     os.close(r)
     try:
         res = subprocess.run(
-            [sys.executable, "-m", "uavplan", "validate", str(ROOT / "missions" / "paper-43.toml")],
+            [sys.executable, "-m", "uavplan", "validate", str(MISSIONS / "paper-43.toml")],
             stdout=w,
             stderr=subprocess.PIPE,
             text=True,
@@ -305,17 +304,12 @@ def test_broken_pipe_exits_quietly(tmp_path):
 
 # --------------------------------------------------------------------------- replan hints
 
-FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
-
 
 @pytest.fixture(scope="module")
 def p15_three(tmp_path_factory):
     """paper-15 planned for 3 UAVs (feasible at K = 22)."""
     d = tmp_path_factory.mktemp("r15")
-    assert (
-        main(["plan", str(ROOT / "missions" / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST)
-        == 0
-    )
+    assert main(["plan", str(MISSIONS / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST) == 0
     return d / "o" / "plan.json"
 
 
@@ -333,11 +327,11 @@ def test_replan_steps_option_tries_more_steps_without_editing_the_scenario(p15_t
     """replan --steps K plans the survivors with K steps (recorded in plan.json); the scenario file is untouched."""
     import json
 
-    before = (ROOT / "missions" / "paper-15.toml").read_bytes()
+    before = (MISSIONS / "paper-15.toml").read_bytes()
     rc = main(["replan", str(p15_three), "--lost", "3", "-o", str(tmp_path / "r"), "--no-export", "-q", "--steps", "26"] + FAST)
     assert rc in (0, 1)
     assert json.loads((tmp_path / "r" / "plan.json").read_text())["steps"] == 26
-    assert (ROOT / "missions" / "paper-15.toml").read_bytes() == before
+    assert (MISSIONS / "paper-15.toml").read_bytes() == before
 
 
 def test_replan_too_few_steps_says_how_many(p15_three, tmp_path, capsys):

@@ -6,15 +6,14 @@ import copy
 import json
 import random
 import shutil
-from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
 from uavplan.errors import UavplanError
 
-ROOT = Path(__file__).resolve().parents[1]
-FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
+from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
+
 RUNS = 150  # per file kind; each is one in-process command on a 15-site plan (a few ms)
 VALUES = [None, True, False, "", "x", "../x", 0, -1, 1, 2, 10**12, -0.0, 1.5, 1e308, [], [1], [[]], {}, {"a": 1}, float("nan")]
 
@@ -60,10 +59,10 @@ def _mutate(doc, rng: random.Random) -> bytes:
 
 
 @pytest.fixture(scope="module")
-def good(tmp_path_factory):
+def p15_workspace(tmp_path_factory):
     """A real 2-UAV plan of paper-15 with its PX4 export: the files to damage."""
     ws = tmp_path_factory.mktemp("fuzz")
-    shutil.copy(ROOT / "missions" / "paper-15.toml", ws / "p15.toml")
+    shutil.copy(MISSIONS / "paper-15.toml", ws / "p15.toml")
     rc = main(["plan", str(ws / "p15.toml"), "-o", str(ws / "out"), "--uavs", "2", "--firmware", "px4", "-q"] + FAST)
     assert rc == 0
     return ws
@@ -74,11 +73,11 @@ def _one_error_line(err: str, name: str) -> bool:
     return len(lines) == 1 and name in lines[0] and "Traceback" not in err
 
 
-def test_fuzz_plan_json_report_and_export(good, tmp_path, capsys):
+def test_fuzz_plan_json_report_and_export(p15_workspace, tmp_path, capsys):
     """RUNS randomly mutated plan.json copies: report/export exit 0, 1 or 2, never a traceback; a 2 names the file."""
-    doc = json.loads((good / "out" / "plan.json").read_text())
+    doc = json.loads((p15_workspace / "out" / "plan.json").read_text())
     rng = random.Random(12)
-    shutil.copy(good / "p15.toml", tmp_path / "p15.toml")
+    shutil.copy(p15_workspace / "p15.toml", tmp_path / "p15.toml")
     (tmp_path / "out").mkdir()
     bad = tmp_path / "out" / "plan.json"
     refused = 0
@@ -94,13 +93,13 @@ def test_fuzz_plan_json_report_and_export(good, tmp_path, capsys):
     assert refused > RUNS // 2  # most edits matter: the check is not vacuous
 
 
-def test_fuzz_manifest_load_and_upload_gate(good, tmp_path):
+def test_fuzz_manifest_load_and_upload_gate(p15_workspace, tmp_path):
     """RUNS randomly mutated manifests: reading the export and the upload's gate raise a named UavplanError or pass."""
     from uavplan.formats import load_export
     from uavplan.safety import upload_gate
 
     folder = tmp_path / "m"
-    shutil.copytree(good / "out", folder)
+    shutil.copytree(p15_workspace / "out", folder)
     man = folder / "missions-px4.json"
     doc = json.loads(man.read_text())
     rng = random.Random(21)
@@ -116,10 +115,10 @@ def test_fuzz_manifest_load_and_upload_gate(good, tmp_path):
     assert refused > RUNS // 2
 
 
-def test_non_utf8_manifest_upload_is_one_error_exit_2(good, tmp_path, capsys):
+def test_non_utf8_manifest_upload_is_one_error_exit_2(p15_workspace, tmp_path, capsys):
     """upload DIR with a non-UTF-8 manifest: exit 2 and one error naming the file (it used to crash)."""
     folder = tmp_path / "m"
-    shutil.copytree(good / "out", folder)
+    shutil.copytree(p15_workspace / "out", folder)
     (folder / "missions-px4.json").write_bytes(b"\xff\xfe{ not text")
     assert main(["upload", str(folder), "--connect", "udpout:127.0.0.1:9", "--timeout", "0.2"]) == 2
     assert _one_error_line(capsys.readouterr().err, "missions-px4.json")
@@ -136,11 +135,11 @@ def test_non_utf8_manifest_upload_is_one_error_exit_2(good, tmp_path, capsys):
         (lambda d: d["uavs"][0].__setitem__("speed", 3), "uavs[0].speed"),
     ],
 )
-def test_hand_edited_plan_json_names_the_key(good, tmp_path, capsys, edit, key):
+def test_hand_edited_plan_json_names_the_key(p15_workspace, tmp_path, capsys, edit, key):
     """A hand edit of plan.json is refused with exit 2 and a message naming the key."""
-    d = json.loads((good / "out" / "plan.json").read_text())
+    d = json.loads((p15_workspace / "out" / "plan.json").read_text())
     edit(d)
-    shutil.copy(good / "p15.toml", tmp_path / "p15.toml")
+    shutil.copy(p15_workspace / "p15.toml", tmp_path / "p15.toml")
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "plan.json").write_text(json.dumps(d))
     assert main(["report", str(tmp_path / "out" / "plan.json")]) == 2
@@ -148,11 +147,11 @@ def test_hand_edited_plan_json_names_the_key(good, tmp_path, capsys, edit, key):
     assert _one_error_line(err, "plan.json") and key in err
 
 
-def test_steps_edited_to_a_larger_value_is_a_named_error(good, tmp_path, capsys):
+def test_steps_edited_to_a_larger_value_is_a_named_error(p15_workspace, tmp_path, capsys):
     """`steps` raised by hand (routes no longer fit it): exit 2 naming the key, not a ValueError traceback."""
-    d = json.loads((good / "out" / "plan.json").read_text())
+    d = json.loads((p15_workspace / "out" / "plan.json").read_text())
     d["steps"] = 3
-    shutil.copy(good / "p15.toml", tmp_path / "p15.toml")
+    shutil.copy(p15_workspace / "p15.toml", tmp_path / "p15.toml")
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "plan.json").write_text(json.dumps(d))
     assert main(["export", str(tmp_path / "out" / "plan.json"), "-o", str(tmp_path / "ex")]) == 2

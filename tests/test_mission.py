@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -21,21 +20,11 @@ from uavplan.mission import (
     same_items,
 )
 from uavplan.plan import build_plan
-from uavplan.scenario import load_scenario, scenario_from_dict
+from uavplan.scenario import scenario_from_dict
+
 
 M = mavutil.mavlink
-TINY = Path(__file__).resolve().parent.parent / "missions" / "tiny.toml"
 TOL_DEG = 1e-7
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    return load_scenario(TINY)
-
-
-@pytest.fixture(scope="module")
-def tiny_plan(tiny):
-    return build_plan(tiny, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
 
 
 def commands(m: Mission) -> list[int]:
@@ -53,9 +42,9 @@ def assert_waypoints_match_route(mission: Mission, plan, scen, cycles: int = 1) 
         assert abs(it.y_lon - node.lon) <= TOL_DEG
 
 
-def test_px4_sortie_sequence(tiny, tiny_plan):
+def test_px4_sortie_sequence(tiny_scenario, tiny_plan):
     """PX4 sortie: speed, take-off at the base, one waypoint per route step, LAND at the base; no home."""
-    m = build_mission(tiny_plan, tiny, 1, "px4")
+    m = build_mission(tiny_plan, tiny_scenario, 1, "px4")
     assert commands(m) == [
         M.MAV_CMD_DO_CHANGE_SPEED,
         M.MAV_CMD_NAV_TAKEOFF,
@@ -65,29 +54,34 @@ def test_px4_sortie_sequence(tiny, tiny_plan):
     assert len(m.wire_items()) == len(m.items)  # PX4: no home slot on the wire
     speed, to, *_, land = m.items
     assert (speed.frame, speed.param1, speed.param2, speed.param3) == (M.MAV_FRAME_MISSION, 1.0, 10.0, -1.0)
-    assert (to.x_lat, to.y_lon, to.z_m) == (tiny.base.lat, tiny.base.lon, 30.0)
-    assert (land.x_lat, land.y_lon, land.z_m) == (tiny.base.lat, tiny.base.lon, 0.0)
+    assert (to.x_lat, to.y_lon, to.z_m) == (tiny_scenario.base.lat, tiny_scenario.base.lon, 30.0)
+    assert (land.x_lat, land.y_lon, land.z_m) == (tiny_scenario.base.lat, tiny_scenario.base.lon, 0.0)
     assert m.params == ()
     assert [it.seq for it in m.items] == list(range(len(m.items)))
-    assert_waypoints_match_route(m, tiny_plan, tiny)
+    assert_waypoints_match_route(m, tiny_plan, tiny_scenario)
 
 
-def test_ardupilot_sortie_has_home_on_the_wire(tiny, tiny_plan):
+def test_ardupilot_sortie_has_home_on_the_wire(tiny_scenario, tiny_plan):
     """ArduPilot: the same items, with home (the base, AMSL) at wire seq 0."""
-    m = build_mission(tiny_plan, tiny, 1, "ardupilot")
+    m = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot")
     wire = m.wire_items()
     assert len(wire) == len(m.items) + 1
     home = wire[0]
-    assert (home.command, home.x_lat, home.y_lon, home.z_m) == (M.MAV_CMD_NAV_WAYPOINT, tiny.base.lat, tiny.base.lon, 584.0)
+    assert (home.command, home.x_lat, home.y_lon, home.z_m) == (
+        M.MAV_CMD_NAV_WAYPOINT,
+        tiny_scenario.base.lat,
+        tiny_scenario.base.lon,
+        584.0,
+    )
     assert [it.command for it in wire[1:]] == commands(m)
     assert Mission.from_wire(wire, "ardupilot").items == m.items
 
 
-def test_frames_per_item_kind(tiny, tiny_plan):
+def test_frames_per_item_kind(tiny_scenario, tiny_plan):
     """Navigation items use the relative-altitude frame; DO_*, NAV_DELAY and RTL use MAV_FRAME_MISSION."""
     for fw in ("px4", "ardupilot"):
         for kw in ({}, {"ret": "rtl"}, {"swap": "continuous", "cycles": 3}):
-            m = build_mission(tiny_plan, tiny, 1, fw, **kw)
+            m = build_mission(tiny_plan, tiny_scenario, 1, fw, **kw)
             for it in m.items:
                 if it.command in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_TAKEOFF, M.MAV_CMD_NAV_LAND):
                     assert it.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT
@@ -96,16 +90,16 @@ def test_frames_per_item_kind(tiny, tiny_plan):
                     assert it.frame == M.MAV_FRAME_MISSION
 
 
-def test_return_rtl_ends_with_rtl(tiny, tiny_plan):
+def test_return_rtl_ends_with_rtl(tiny_scenario, tiny_plan):
     """--return rtl replaces the final LAND with NAV_RETURN_TO_LAUNCH."""
-    m = build_mission(tiny_plan, tiny, 1, "px4", ret="rtl")
+    m = build_mission(tiny_plan, tiny_scenario, 1, "px4", ret="rtl")
     assert m.items[-1].command == M.MAV_CMD_NAV_RETURN_TO_LAUNCH
     assert M.MAV_CMD_NAV_LAND not in commands(m)
 
 
-def test_ardupilot_continuous_sequence_and_params(tiny, tiny_plan):
+def test_ardupilot_continuous_sequence_and_params(tiny_scenario, tiny_plan):
     """ArduPilot continuous: LAND -> NAV_DELAY swap_s -> TAKEOFF between cycles; MIS_OPTIONS=4, DISARM_DELAY=0."""
-    m = build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=3)
+    m = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", swap="continuous", cycles=3)
     wp = [M.MAV_CMD_NAV_WAYPOINT] * 4
     cyc = [M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_DELAY, M.MAV_CMD_NAV_TAKEOFF]
     assert commands(m) == [M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_NAV_TAKEOFF, *wp, *cyc, *wp, *cyc, *wp, M.MAV_CMD_NAV_LAND]
@@ -114,13 +108,13 @@ def test_ardupilot_continuous_sequence_and_params(tiny, tiny_plan):
     assert dict(m.params) == {"MIS_OPTIONS": 4.0, "DISARM_DELAY": 0.0}
     notes = " ".join(mission_notes(m, swap="continuous"))
     assert "MIS_OPTIONS=4" in notes and "DISARM_DELAY=0" in notes
-    assert_waypoints_match_route(m, tiny_plan, tiny, cycles=3)
+    assert_waypoints_match_route(m, tiny_plan, tiny_scenario, cycles=3)
 
 
-def test_px4_continuous_has_a_single_takeoff(tiny, tiny_plan):
+def test_px4_continuous_has_a_single_takeoff(tiny_scenario, tiny_plan):
     """PX4 continuous: LAND -> NAV_DELAY (frame 2) -> LAND -> next waypoint (the sequence PX4 1.16 flies);
     exactly one NAV_TAKEOFF, the first positional item."""
-    m = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=3)
+    m = build_mission(tiny_plan, tiny_scenario, 1, "px4", swap="continuous", cycles=3)
     wp = [M.MAV_CMD_NAV_WAYPOINT] * 4
     cyc = [M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_DELAY, M.MAV_CMD_NAV_LAND]
     assert commands(m) == [M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_NAV_TAKEOFF, *wp, *cyc, *wp, *cyc, *wp, M.MAV_CMD_NAV_LAND]
@@ -129,14 +123,14 @@ def test_px4_continuous_has_a_single_takeoff(tiny, tiny_plan):
     assert first_pos.command == M.MAV_CMD_NAV_TAKEOFF
     assert all(it.frame == M.MAV_FRAME_MISSION for it in m.items if it.command == M.MAV_CMD_NAV_DELAY)
     assert m.params == ()
-    assert_waypoints_match_route(m, tiny_plan, tiny, cycles=3)
+    assert_waypoints_match_route(m, tiny_plan, tiny_scenario, cycles=3)
 
 
-def test_ardupilot_zero_swap_time_gets_no_delay(tiny, tiny_plan):
+def test_ardupilot_zero_swap_time_gets_no_delay(tiny_scenario, tiny_plan):
     """ArduPilot reads NAV_DELAY 0 s as a time-of-day wait, so a zero swap time gets no delay item."""
     from dataclasses import replace
 
-    scen = tiny.replace(fleet=replace(tiny.fleet, swap_s=0.0))
+    scen = tiny_scenario.replace(fleet=replace(tiny_scenario.fleet, swap_s=0.0))
     m = build_mission(tiny_plan, scen, 1, "ardupilot", swap="continuous", cycles=2)
     assert M.MAV_CMD_NAV_DELAY not in commands(m)
     assert commands(m).count(M.MAV_CMD_NAV_TAKEOFF) == 2
@@ -177,21 +171,21 @@ def test_return_follows_the_timing_model_and_a_mismatch_warns():
     assert build_mission(plan, scen, 1, "px4").items[-1].command == M.MAV_CMD_NAV_LAND
 
 
-def test_speed_radius_and_hold_options(tiny, tiny_plan):
+def test_speed_radius_and_hold_options(tiny_scenario, tiny_plan):
     """speed_mps sets DO_CHANGE_SPEED; hold_s and acceptance radius go to every waypoint's param1/param2."""
-    m = build_mission(tiny_plan, tiny, 1, "ardupilot", speed_mps=6.0, hold_s=3.0, acceptance_radius_m=4.0)
+    m = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", speed_mps=6.0, hold_s=3.0, acceptance_radius_m=4.0)
     assert m.items[0].param2 == 6.0
     wps = [it for it in m.items if it.command == M.MAV_CMD_NAV_WAYPOINT]
     assert {(it.param1, it.param2) for it in wps} == {(3.0, 4.0)}
 
 
-def test_px4_yaw_is_nan_ardupilot_zero(tiny, tiny_plan):
+def test_px4_yaw_is_nan_ardupilot_zero(tiny_scenario, tiny_plan):
     """Positional items leave yaw to the vehicle: NaN on PX4 (0 would mean north), 0 on ArduPilot (ignored)."""
-    px4 = build_mission(tiny_plan, tiny, 1, "px4")
-    ap = build_mission(tiny_plan, tiny, 1, "ardupilot")
+    px4 = build_mission(tiny_plan, tiny_scenario, 1, "px4")
+    ap = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot")
     assert all(math.isnan(it.param4) for it in px4.items if it.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT)
     assert all(it.param4 == 0.0 for it in ap.items)
-    assert same_items(px4.items, build_mission(tiny_plan, tiny, 1, "px4").items)
+    assert same_items(px4.items, build_mission(tiny_plan, tiny_scenario, 1, "px4").items)
 
 
 @pytest.mark.parametrize(
@@ -207,31 +201,31 @@ def test_px4_yaw_is_nan_ardupilot_zero(tiny, tiny_plan):
         ({"altitude_step_m": -5.0}, "altitude_step_m must be >= 0"),
     ],
 )
-def test_bad_options_raise_mission_error(tiny, tiny_plan, kw, text):
+def test_bad_options_raise_mission_error(tiny_scenario, tiny_plan, kw, text):
     """Every bad option is a MissionError naming the option and the value."""
     with pytest.raises(MissionError, match=text):
-        build_mission(tiny_plan, tiny, 1, "px4", **kw)
+        build_mission(tiny_plan, tiny_scenario, 1, "px4", **kw)
 
 
-def test_unknown_uav_and_firmware(tiny, tiny_plan):
+def test_unknown_uav_and_firmware(tiny_scenario, tiny_plan):
     """An unknown UAV id or firmware is a MissionError, not a crash."""
     with pytest.raises(MissionError, match="no UAV 7"):
-        build_mission(tiny_plan, tiny, 7, "px4")
+        build_mission(tiny_plan, tiny_scenario, 7, "px4")
     with pytest.raises(MissionError, match="firmware must be one of"):
-        build_mission(tiny_plan, tiny, 1, "inav")
+        build_mission(tiny_plan, tiny_scenario, 1, "inav")
 
 
-def test_too_long_mission_is_refused_with_the_numbers(tiny, tiny_plan):
+def test_too_long_mission_is_refused_with_the_numbers(tiny_scenario, tiny_plan):
     """A mission over the firmware's limit is refused, naming its item count and the limit."""
     # ArduPilot: 2 + 4 + (cycles-1)*7 + 1 items + home; 94 cycles -> 659 > 650
     with pytest.raises(MissionError, match=r"has 659 items including home at seq 0, more than the 650"):
-        build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=94)
-    ok = build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=92)
+        build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", swap="continuous", cycles=94)
+    ok = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", swap="continuous", cycles=92)
     assert len(ok.wire_items()) <= MISSION_LIMITS["ardupilot"]
     # PX4: 2 + 4 + (cycles-1)*7 + 1 items (LAND, NAV_DELAY, LAND, 4 waypoints per swap); 72 cycles -> 504 > 500
     with pytest.raises(MissionError, match=r"has 504 items, more than the 500"):
-        build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=72)
-    big = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=72, max_items=1000)
+        build_mission(tiny_plan, tiny_scenario, 1, "px4", swap="continuous", cycles=72)
+    big = build_mission(tiny_plan, tiny_scenario, 1, "px4", swap="continuous", cycles=72, max_items=1000)
     assert len(big.items) == 504
 
 
@@ -281,31 +275,31 @@ def test_property_every_waypoint_matches_the_route(pc, firmware, swap, cycles):
         assert takeoffs == (cycles if firmware == "ardupilot" else 1)
 
 
-def test_check_mission_refuses_what_px4_refuses(tiny, tiny_plan):
+def test_check_mission_refuses_what_px4_refuses(tiny_scenario, tiny_plan):
     """check_mission: a PX4 DO_* item outside frame 2, or a second NAV_TAKEOFF, is a MissionError."""
     from dataclasses import replace
 
     from uavplan.mission import check_mission
 
-    m = build_mission(tiny_plan, tiny, 1, "px4", swap="continuous", cycles=2)
+    m = build_mission(tiny_plan, tiny_scenario, 1, "px4", swap="continuous", cycles=2)
     check_mission(m)
     items = list(m.items)
     items[0] = replace(items[0], frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT)
     with pytest.raises(MissionError, match="accepts only MAV_FRAME_MISSION"):
         check_mission(replace(m, items=tuple(items)))
-    ap = build_mission(tiny_plan, tiny, 1, "ardupilot", swap="continuous", cycles=2)
+    ap = build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", swap="continuous", cycles=2)
     as_px4 = replace(ap, firmware="px4", params=())
     with pytest.raises(MissionError, match="NAV_TAKEOFF after the first positional item"):
         check_mission(as_px4)
     check_mission(ap)  # ArduPilot takes off again after each landing
 
 
-def test_fractional_hold_warns_on_ardupilot(tiny, tiny_plan):
+def test_fractional_hold_warns_on_ardupilot(tiny_scenario, tiny_plan):
     """A fractional hold time warns for ArduPilot (it keeps whole seconds), not for PX4."""
     import warnings
 
     with pytest.warns(UserWarning, match="keeps whole seconds"):
-        build_mission(tiny_plan, tiny, 1, "ardupilot", hold_s=2.5)
+        build_mission(tiny_plan, tiny_scenario, 1, "ardupilot", hold_s=2.5)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        build_mission(tiny_plan, tiny, 1, "px4", hold_s=2.5)
+        build_mission(tiny_plan, tiny_scenario, 1, "px4", hold_s=2.5)

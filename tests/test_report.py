@@ -18,47 +18,35 @@ from uavplan.report import (
     report_markdown,
     write_plots,
 )
-from uavplan.scenario import load_scenario
 from uavplan.simulate import simulate
 
-from conftest import MISSIONS
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def tiny():
-    return load_scenario(MISSIONS / "tiny.toml")
+def tiny_feasible_plan(tiny_scenario):
+    return build_plan(tiny_scenario, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="hand", history=[3.0, 1.0, math.inf, 0.5])
 
 
 @pytest.fixture(scope="module")
-def good(tiny):
-    return build_plan(tiny, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="hand", history=[3.0, 1.0, math.inf, 0.5])
+def tiny_late_plan(tiny_scenario):
+    return build_plan(tiny_scenario, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # docs/MODEL.md §6 row 2: node 1 late
 
 
 @pytest.fixture(scope="module")
-def bad(tiny):
-    return build_plan(tiny, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # docs/MODEL.md §6 row 2: node 1 late
-
-
-@pytest.fixture(scope="module")
-def p15():
-    return load_scenario(MISSIONS / "paper-15.toml")
-
-
-@pytest.fixture(scope="module")
-def p15_two(p15):
+def p15_two_uav_plan(p15_scenario):
     """Two UAVs over paper-15 (hand-split), steps 12."""
-    ids = list(p15.node_ids)
+    ids = list(p15_scenario.node_ids)
     a, b = ids[::2], ids[1::2]
     r = lambda g: tuple(g[k % len(g)] for k in range(10))  # noqa: E731
-    return build_plan(p15, [(tuple(a), r(a)), (tuple(b), r(b))], seed=0, algorithm="hand", steps=12)
+    return build_plan(p15_scenario, [(tuple(a), r(a)), (tuple(b), r(b))], seed=0, algorithm="hand", steps=12)
 
 
-def test_report_data_per_uav_figures(tiny, good):
+def test_report_data_per_uav_figures(tiny_scenario, tiny_feasible_plan):
     """Per UAV: nodes, S, C, min V, slack and feasibility come from the plan and the simulation."""
-    sim = simulate(good, tiny, cycles=5)
-    d = report_data(good, tiny, sim)
+    sim = simulate(tiny_feasible_plan, tiny_scenario, cycles=5)
+    d = report_data(tiny_feasible_plan, tiny_scenario, sim)
     (u,) = d["uavs"]
     assert u["nodes"] == [1, 2, 3] and u["flight_time_s"] == pytest.approx(180.0)
     assert u["difficulty"] == pytest.approx(0.754578, abs=1e-6)
@@ -70,18 +58,18 @@ def test_report_data_per_uav_figures(tiny, good):
     assert d["failures"] == [] and d["simulation"]["violations"] == 0
 
 
-def test_report_lists_failures_of_an_infeasible_plan(tiny, bad):
+def test_report_lists_failures_of_an_infeasible_plan(tiny_scenario, tiny_late_plan):
     """An infeasible plan's report says INFEASIBLE and lists node 1's missed period with its overdue."""
-    d = report_data(bad, tiny)
+    d = report_data(tiny_late_plan, tiny_scenario)
     assert [f["node"] for f in d["failures"]] == [1]
     assert d["failures"][0]["overdue_s"] == pytest.approx(10.0)
     md = report_markdown(d)
     assert "INFEASIBLE" in md and "node 1 period" in md and "**NO**" in md
 
 
-def test_markdown_has_one_row_per_uav_and_the_fleet_figures(p15, p15_two):
+def test_markdown_has_one_row_per_uav_and_the_fleet_figures(p15_scenario, p15_two_uav_plan):
     """The Markdown has a row per UAV, the fleet's max deviation / max difficulty and the timing model."""
-    d = report_data(p15_two, p15, simulate(p15_two, p15, cycles=3))
+    d = report_data(p15_two_uav_plan, p15_scenario, simulate(p15_two_uav_plan, p15_scenario, cycles=3))
     md = report_markdown(d)
     section = md.split("## UAVs")[1].split("## Failures")[0]
     rows = [ln for ln in section.splitlines() if ln.startswith("| 1 |") or ln.startswith("| 2 |")]
@@ -91,9 +79,9 @@ def test_markdown_has_one_row_per_uav_and_the_fleet_figures(p15, p15_two):
     assert "## Timing model: paper" in md
 
 
-def test_each_plot_is_a_png(tiny, good, bad, p15, p15_two):
+def test_each_plot_is_a_png(tiny_scenario, tiny_feasible_plan, tiny_late_plan, p15_scenario, p15_two_uav_plan):
     """Every plot renders to PNG bytes, for feasible and infeasible plans, with and without history."""
-    for plan, scen in ((good, tiny), (bad, tiny), (p15_two, p15)):
+    for plan, scen in ((tiny_feasible_plan, tiny_scenario), (tiny_late_plan, tiny_scenario), (p15_two_uav_plan, p15_scenario)):
         sim = simulate(plan, scen, cycles=4)
         for png in (
             plot_allocation(plan, scen),
@@ -104,10 +92,10 @@ def test_each_plot_is_a_png(tiny, good, bad, p15, p15_two):
             assert png.startswith(PNG) and len(png) > 5000
 
 
-def test_write_plots_writes_the_four_files(tmp_path, tiny, good):
+def test_write_plots_writes_the_four_files(tmp_path, tiny_scenario, tiny_feasible_plan):
     """write_plots writes allocation/revisits/history/timelines.png and nothing else (no temp files)."""
-    sim = simulate(good, tiny, cycles=3)
-    written = write_plots(render_plots(good, tiny, sim), tmp_path / "plots")
+    sim = simulate(tiny_feasible_plan, tiny_scenario, cycles=3)
+    written = write_plots(render_plots(tiny_feasible_plan, tiny_scenario, sim), tmp_path / "plots")
     assert sorted(p.name for p in written) == sorted(PLOT_FILES)
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == sorted(PLOT_FILES)
 

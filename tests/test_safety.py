@@ -9,13 +9,14 @@ from uavplan.cli import main
 from uavplan.plan import build_plan, save_plan
 from uavplan.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
+
 DEAD = ["--connect", "udpout:127.0.0.1:9", "--timeout", "0.5"]  # nothing answers there
 
 
 def _split_plan(tmp_path: Path, uavs: int = 3) -> Path:
     """paper-15 split by hand into `uavs` UAVs: UAV 2 misses periods. Saved as tmp/plan.json."""
-    scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    scen = load_scenario(MISSIONS / "paper-15.toml")
     ids = list(scen.node_ids)
     per = len(ids) // uavs
     parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
@@ -28,7 +29,7 @@ def _split_plan(tmp_path: Path, uavs: int = 3) -> Path:
 
 
 def _tiny_copy(tmp_path: Path, extra_fleet: str = "", extra_planner: str = "") -> Path:
-    text = (ROOT / "missions" / "tiny.toml").read_text()
+    text = (MISSIONS / "tiny.toml").read_text()
     text = text.replace("[fleet]\n", "[fleet]\n" + extra_fleet, 1).replace("[planner]\n", "[planner]\n" + extra_planner, 1)
     p = tmp_path / "tiny.toml"
     p.write_text(text)
@@ -88,7 +89,7 @@ def test_plan_command_missions_of_an_infeasible_plan_are_refused_by_upload(tmp_p
     rc = main(
         [
             "plan",
-            str(ROOT / "missions" / "paper-15.toml"),
+            str(MISSIONS / "paper-15.toml"),
             "-o",
             str(tmp_path / "o"),
             "--uavs",
@@ -143,12 +144,10 @@ def test_endurance_failure_says_endurance(tmp_path, capsys):
 
 # --------------------------------------------------------------------------- Safety 3: margins
 
-FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
-
 
 def _thin_tiny(tmp_path: Path) -> Path:
     """tiny with node 3's period 210.3 s: its best route revisits node 3 every 210 s, 0.3 s of slack."""
-    text = (ROOT / "missions" / "tiny.toml").read_text().replace("period_s = 250", "period_s = 210.3")
+    text = (MISSIONS / "tiny.toml").read_text().replace("period_s = 250", "period_s = 210.3")
     p = tmp_path / "thin.toml"
     p.write_text(text)
     return p
@@ -179,10 +178,7 @@ def test_min_slack_s_is_honoured_by_planning_and_the_simulation_agrees(tmp_path,
     from uavplan.safety import plan_slack
 
     assert (
-        main(
-            ["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export", "--min-slack-s", "30", "-q"]
-            + FAST
-        )
+        main(["plan", str(MISSIONS / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export", "--min-slack-s", "30", "-q"] + FAST)
         == 0
     )
     plan, scen = load_plan(tmp_path / "o" / "plan.json")
@@ -204,7 +200,7 @@ def test_min_slack_s_makes_a_thin_plan_infeasible_and_says_why(tmp_path, capsys)
 
 def test_uavs_auto_honours_min_slack_s(tmp_path, capsys):
     """paper-15 --uavs auto: 2 UAVs suffice with no margin, a 500 s margin needs 3."""
-    base = ["plan", str(ROOT / "missions" / "paper-15.toml"), "--uavs", "auto", "--no-export", "-q", "--json"] + FAST
+    base = ["plan", str(MISSIONS / "paper-15.toml"), "--uavs", "auto", "--no-export", "-q", "--json"] + FAST
     main(base + ["-o", str(tmp_path / "a")])
     a = json.loads(capsys.readouterr().out)
     main(base + ["-o", str(tmp_path / "b"), "--min-slack-s", "500"])
@@ -215,7 +211,7 @@ def test_uavs_auto_honours_min_slack_s(tmp_path, capsys):
 
 def test_min_slack_s_bad_values_are_refused(tmp_path, capsys):
     """A negative --min-slack-s or [planner] min_slack_s is bad input (exit 2), named, nothing written."""
-    assert main(["plan", str(ROOT / "missions" / "tiny.toml"), "-o", str(tmp_path / "o"), "--min-slack-s", "-1"]) == 2
+    assert main(["plan", str(MISSIONS / "tiny.toml"), "-o", str(tmp_path / "o"), "--min-slack-s", "-1"]) == 2
     assert "min_slack_s" in capsys.readouterr().err and not (tmp_path / "o").exists()
     p = _tiny_copy(tmp_path, extra_planner="min_slack_s = -5.0\n")
     assert main(["validate", str(p)]) == 2

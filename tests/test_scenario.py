@@ -9,7 +9,8 @@ import pytest
 from uavplan.errors import ScenarioError
 from uavplan.scenario import load_scenario, scenario_from_dict
 
-from conftest import DATA, MISSIONS
+from tests.helpers import DATA, MISSIONS
+
 
 # file under tests/data -> fragments the message must contain (what, where, which value)
 BROKEN = [

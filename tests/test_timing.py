@@ -27,7 +27,8 @@ from uavplan.timing import (
     turn_angles_deg,
 )
 
-from conftest import MISSIONS
+from tests.helpers import MISSIONS
+
 
 # docs/TIMING.md, Measurements, Table 1 (means): θ -> {v: a}; v = 12 is the column measured against d/10.33.
 TABLE1 = {

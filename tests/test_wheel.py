@@ -23,7 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import MISSIONS, ROOT
+from tests.helpers import MISSIONS, ROOT
+
 
 # What a source checkout may hold that is not part of the project.
 IGNORE = shutil.ignore_patterns(

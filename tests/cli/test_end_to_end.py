@@ -17,7 +17,8 @@ import pytest
 
 from uavplan.cli import build_parser, main
 
-from conftest import MISSIONS, ROOT
+from tests.helpers import MISSIONS, ROOT
+
 
 SMALL_PLANNER = "pop_size = 40\ngenerations = 10\nworkers = 1\n"
 
@@ -50,7 +51,7 @@ def closed_port() -> int:
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def planned_workspace(tmp_path_factory):
     """A workspace planned once: 43 nodes / 3 UAVs and tiny (feasible), plus broken and edited inputs."""
     ws = tmp_path_factory.mktemp("ws")
     small_copy(MISSIONS / "paper-43.toml", ws / "s43.toml")
@@ -72,10 +73,10 @@ def planned(tmp_path_factory):
 
 
 @pytest.fixture
-def ws(planned, tmp_path):
+def ws(planned_workspace, tmp_path):
     """A private copy of the planned workspace."""
     dst = tmp_path / "ws"
-    shutil.copytree(planned, dst)
+    shutil.copytree(planned_workspace, dst)
     return dst
 
 

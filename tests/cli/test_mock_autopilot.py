@@ -21,7 +21,8 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import MISSIONS
+
 FAST = ["--timeout", "3", "--timeout-scale", "0.3"]
 
 
@@ -31,7 +32,7 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    scen = load_scenario(MISSIONS / "paper-15.toml")
     # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)

@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import os
 import stat
-from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
 
-ROOT = Path(__file__).resolve().parents[2]
-P15 = str(ROOT / "missions" / "paper-15.toml")
-TINY = str(ROOT / "missions" / "tiny.toml")
-FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
+from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
+
+P15 = str(MISSIONS / "paper-15.toml")
+TINY = str(MISSIONS / "tiny.toml")
 
 
 def test_replanning_into_a_folder_removes_the_older_plans_files(tmp_path, capsys):
@@ -66,7 +65,7 @@ def test_written_files_respect_the_umask(tmp_path, mask, mode):
 
 
 @pytest.fixture(scope="module")
-def tiny_plan(tmp_path_factory):
+def tiny_plan_folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("q")
     assert main(["plan", TINY, "-o", str(d / "o"), "-q", "--firmware", "px4"] + FAST) == 0
     return d
@@ -86,9 +85,9 @@ QUIET_RUNS = {
 
 
 @pytest.mark.parametrize("command", sorted(QUIET_RUNS))
-def test_quiet_prints_nothing_on_stdout_in_every_command(tiny_plan, tmp_path, capsys, command):
+def test_quiet_prints_nothing_on_stdout_in_every_command(tiny_plan_folder, tmp_path, capsys, command):
     """-q on a good input: exit 0, stdout empty, stderr empty, in every command (the same meaning everywhere)."""
-    argv = QUIET_RUNS[command](tiny_plan) + ["-q"]
+    argv = QUIET_RUNS[command](tiny_plan_folder) + ["-q"]
     assert main(argv) == 0
     out, err = capsys.readouterr()
     assert out == "" and err == ""

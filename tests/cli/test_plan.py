@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
 from uavplan.plan import load_plan
 
-MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
+
 P43 = str(MISSIONS / "paper-43.toml")
 TINY = str(MISSIONS / "tiny.toml")
-# Real ACIGA, tiny settings: the CLI path end to end in well under a second per plan.
-FAST = ["--pop-size", "16", "--generations", "3", "--workers", "1"]
 TOP_KEYS = {
     "scenario",
     "seed",
@@ -46,16 +44,16 @@ def plan_json(capsys, argv):
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory):
+def p43_planned(tmp_path_factory):
     """One 3-UAV plan of paper-43 written with mission files (shared by several tests)."""
     out = tmp_path_factory.mktemp("plan43")
     rc = main(["plan", P43, "-o", str(out), "--quiet"] + FAST)
     return rc, out
 
 
-def test_plan_writes_plan_json_and_missions_for_both_firmwares(planned):
+def test_plan_writes_plan_json_and_missions_for_both_firmwares(p43_planned):
     """plan.json plus each UAV's .plan/.waypoints for px4 and ardupilot and the manifests are written."""
-    rc, out = planned
+    rc, out = p43_planned
     names = {p.name for p in out.iterdir()}
     assert "plan.json" in names and {"missions-px4.json", "missions-ardupilot.json"} <= names
     for n in (1, 2, 3):
@@ -65,16 +63,18 @@ def test_plan_writes_plan_json_and_missions_for_both_firmwares(planned):
     assert len(plan.uavs) == 3 and plan.algorithm == "improved-kmeans+aciga"
 
 
-def test_plan_json_has_the_issue_keys(planned):
+def test_plan_json_has_the_issue_keys(p43_planned):
     """plan.json has the documented top-level and per-UAV keys; ids are 1..N."""
-    _, out = planned
+    _, out = p43_planned
     d = json.loads((out / "plan.json").read_text())
     assert TOP_KEYS <= set(d) and {"name", "sha256"} <= set(d["scenario"])
     assert [u["id"] for u in d["uavs"]] == [1, 2, 3]
     for u in d["uavs"]:
         assert UAV_KEYS <= set(u)
         assert set(u["max_revisit_s"]) == {str(n) for n in u["nodes"]}
-    assert len(d["history"]) >= 1 and d["max_deviation"] is None or d["max_deviation"] >= 0
+    # The improvement history has at least the first allocation; the deviation is a number >= 0 or null (inf).
+    assert len(d["history"]) >= 1
+    assert d["max_deviation"] is None or d["max_deviation"] >= 0
 
 
 def test_table_shows_each_uav_and_the_max_deviation(tmp_path, capsys):
@@ -171,9 +171,9 @@ def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
 # --------------------------------------------------------------------------- replan
 
 
-def test_replan_after_losing_uav_2(planned, tmp_path, capsys):
+def test_replan_after_losing_uav_2(p43_planned, tmp_path, capsys):
     """replan --lost 2: UAVs 1 and 3 carry all nodes, their files are written, the verdict is stated."""
-    _, src = planned
+    _, src = p43_planned
     rc = main(["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path)] + FAST)
     out, err = capsys.readouterr()
     d = json.loads((tmp_path / "plan.json").read_text())
@@ -186,9 +186,9 @@ def test_replan_after_losing_uav_2(planned, tmp_path, capsys):
     assert {"uav1-px4.plan", "uav3-ardupilot.plan"} <= names and "uav2-px4.plan" not in names
 
 
-def test_replan_json(planned, tmp_path, capsys):
+def test_replan_json(p43_planned, tmp_path, capsys):
     """replan --json prints the new plan with the replan record."""
-    _, src = planned
+    _, src = p43_planned
     rc, d = plan_json(capsys, ["replan", str(src / "plan.json"), "--lost", "3", "-o", str(tmp_path), "--no-export"] + FAST)
     assert [u["id"] for u in d["uavs"]] == [1, 2]
     assert d["allocator"]["replan"]["survivors"] == [1, 2] and rc == (0 if d["feasible"] else 1)
@@ -196,9 +196,9 @@ def test_replan_json(planned, tmp_path, capsys):
     assert set(d["allocator"]["replan"]["lost_nodes_to"]) == {str(n) for n in src_uav3}
 
 
-def test_replan_uses_the_plans_own_planner_settings(planned, tmp_path, capsys):
+def test_replan_uses_the_plans_own_planner_settings(p43_planned, tmp_path, capsys):
     """Without --pop-size/--generations, replan plans with the settings the plan was made with."""
-    _, src = planned
+    _, src = p43_planned
     rc, d = plan_json(
         capsys, ["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path), "--no-export", "--workers", "1"]
     )
@@ -215,9 +215,9 @@ def test_replan_uses_the_plans_own_planner_settings(planned, tmp_path, capsys):
         ("1,3", "cannot carry 43 nodes"),
     ],
 )
-def test_replan_bad_lost_writes_nothing(planned, tmp_path, capsys, lost, needle):
+def test_replan_bad_lost_writes_nothing(p43_planned, tmp_path, capsys, lost, needle):
     """Unknown, malformed or all-lost --lost: an error naming it, nothing written."""
-    _, src = planned
+    _, src = p43_planned
     out = tmp_path / "o"
     rc = main(["replan", str(src / "plan.json"), "--lost", lost, "-o", str(out)] + FAST)
     err = capsys.readouterr().err

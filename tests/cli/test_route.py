@@ -9,7 +9,8 @@ import pytest
 
 from uavplan.cli import main
 
-MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+from tests.helpers import MISSIONS
+
 TINY = str(MISSIONS / "tiny.toml")
 P15 = str(MISSIONS / "paper-15.toml")
 EVAL_KEYS = {

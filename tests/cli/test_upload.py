@@ -14,7 +14,7 @@ from uavplan.link import mission_differences
 from uavplan.link.mock import Failure, FailureMode, MockAutopilot
 from uavplan.mission import Mission
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import MISSIONS
 
 
 def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1, uavs: int = 3) -> Path:
@@ -23,7 +23,7 @@ def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    scen = load_scenario(MISSIONS / "paper-15.toml")
     # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)

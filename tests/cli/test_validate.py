@@ -10,7 +10,8 @@ import pytest
 
 from uavplan.cli import main
 
-from conftest import DATA, MISSIONS
+from tests.helpers import DATA, MISSIONS
+
 
 EVAL_KEYS = {
     "route",

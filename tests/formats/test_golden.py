@@ -1,7 +1,7 @@
 """Golden files: the exports of missions/tiny.toml (route 1,2,3,1) in both firmwares and all formats.
 
 Regenerate after a deliberate format change with
-    UAVPLAN_REGEN_GOLDEN=1 .venv/bin/pytest -q tests/test_formats_golden.py
+    UAVPLAN_REGEN_GOLDEN=1 .venv/bin/pytest -q tests/formats/test_golden.py
 and review the diff of tests/golden/ before committing it.
 """
 
@@ -9,16 +9,13 @@ from __future__ import annotations
 
 import os
 import re
-from pathlib import Path
 
 import pytest
 
 from uavplan.formats import export_plan
-from uavplan.plan import build_plan
-from uavplan.scenario import load_scenario
 
-ROOT = Path(__file__).resolve().parents[2]
-GOLDEN = Path(__file__).resolve().parents[1] / "golden"
+from tests.helpers import GOLDEN
+
 REGEN = os.environ.get("UAVPLAN_REGEN_GOLDEN") == "1"
 
 # name -> export options; each case exports both firmwares and all formats into one folder
@@ -60,17 +57,10 @@ def same_text(got: str, want: str, rel: float = 1e-12) -> bool:
     return True
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    scen = load_scenario(ROOT / "missions" / "tiny.toml")
-    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
-    return plan, scen
-
-
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_golden_exports(tiny, tmp_path, case):
+def test_golden_exports(tiny_plan_and_scenario, tmp_path, case):
     """Every exported file for tiny (both firmwares, all formats) equals its golden copy."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     export_plan(plan, scen, tmp_path, "both", **CASES[case])
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == EXPECTED
@@ -85,9 +75,9 @@ def test_golden_exports(tiny, tmp_path, case):
         assert same_text(got, want), f"{case}/{n} differs from its golden file (UAVPLAN_REGEN_GOLDEN=1 to regenerate)"
 
 
-def test_golden_waypoints_are_byte_exact(tiny, tmp_path):
+def test_golden_waypoints_are_byte_exact(tiny_plan_and_scenario, tmp_path):
     """The .waypoints golden files match byte for byte (positions are degE7-rounded, so no pyproj noise)."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     export_plan(plan, scen, tmp_path, "both", formats="waypoints")
     for fw in ("px4", "ardupilot"):
         n = f"uav1-{fw}.waypoints"

@@ -25,12 +25,10 @@ from pymavlink import mavutil  # noqa: E402
 
 from uavplan.formats.qgc_plan import write_plan  # noqa: E402
 from uavplan.mission import Mission, MissionItem, build_mission  # noqa: E402
-from uavplan.plan import build_plan  # noqa: E402
-from uavplan.scenario import load_scenario  # noqa: E402
+
+from tests.helpers import GOLDEN
 
 M = mavutil.mavlink
-ROOT = Path(__file__).resolve().parents[2]
-GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 AUTOPILOT = {"px4": M.MAV_AUTOPILOT_PX4, "ardupilot": M.MAV_AUTOPILOT_ARDUPILOTMEGA}
 
 
@@ -86,13 +84,6 @@ def mavsdk_import(paths: list[Path], autopilot: str) -> list[list]:
         return asyncio.run(asyncio.wait_for(run(), timeout=30))
 
 
-@pytest.fixture(scope="module")
-def tiny():
-    scen = load_scenario(ROOT / "missions" / "tiny.toml")
-    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
-    return plan, scen
-
-
 def _f32_eq(got: float, want: float) -> bool:
     if math.isnan(want):
         return math.isnan(got)
@@ -122,9 +113,9 @@ VARIANTS = [({}, "sortie"), ({"swap": "continuous", "cycles": 2}, "continuous"),
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
-def test_mavsdk_imports_our_plans_to_the_same_items(tiny, tmp_path, firmware):
+def test_mavsdk_imports_our_plans_to_the_same_items(tiny_plan_and_scenario, tmp_path, firmware):
     """MAVSDK reads our .plan files (fresh and golden) to our wire items: commands, frames, params, degE7 positions."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     missions = [build_mission(plan, scen, 1, firmware, **kw) for kw, _ in VARIANTS]
     paths = [write_plan(tmp_path / f"{name}.plan", m) for m, (_, name) in zip(missions, VARIANTS)]
     paths.append(GOLDEN / "tiny-sortie" / f"uav1-{firmware}.plan")
@@ -153,9 +144,9 @@ def _with_jump(m: Mission) -> tuple[Mission, int, int]:
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
-def test_mavsdk_do_jump_index_quirk(tiny, tmp_path, firmware):
+def test_mavsdk_do_jump_index_quirk(tiny_plan_and_scenario, tmp_path, firmware):
     """MAVSDK copies a DO_JUMP's doJumpId raw: right for ArduPilot (home shifts by one), one too high on PX4."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m, jump_seq, target_seq = _with_jump(build_mission(plan, scen, 1, firmware))
     (sdk,) = mavsdk_import([write_plan(tmp_path / "jump.plan", m)], firmware)
     jump = sdk[jump_seq]
@@ -166,9 +157,9 @@ def test_mavsdk_do_jump_index_quirk(tiny, tmp_path, firmware):
         assert jump.param1 == target_seq
 
 
-def test_mavsdk_home_follows_the_heartbeat_not_the_file(tiny, tmp_path):
+def test_mavsdk_home_follows_the_heartbeat_not_the_file(tiny_plan_and_scenario, tmp_path):
     """A PX4 .plan (firmwareType 12) imported while an ArduPilot heartbeat is seen still gets a home at seq 0."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, "px4")
     (sdk,) = mavsdk_import([write_plan(tmp_path / "px4.plan", m)], "ardupilot")
     assert len(sdk) == len(m.items) + 1 and sdk[0].frame == M.MAV_FRAME_GLOBAL_INT

@@ -20,10 +20,9 @@ from uavplan.formats.qgc_plan import dumps_plan, loads_plan, read_plan, write_pl
 from uavplan.formats.waypoints import dumps_waypoints, loads_waypoints, read_waypoints, write_waypoints
 from uavplan.mission import Mission, MissionItem, build_mission, build_missions, same_items
 from uavplan.plan import build_plan, save_plan
-from uavplan.scenario import load_scenario
+
 
 M = mavutil.mavlink
-ROOT = Path(__file__).resolve().parents[2]
 TOL_DEG = 1e-7
 VARIANTS = [
     ("px4", {}),
@@ -32,13 +31,6 @@ VARIANTS = [
     ("ardupilot", {"swap": "continuous", "cycles": 3}),
     ("px4", {"swap": "continuous", "cycles": 3, "hold_s": 1.5, "acceptance_radius_m": 2.5}),
 ]
-
-
-@pytest.fixture(scope="module")
-def tiny():
-    scen = load_scenario(ROOT / "missions" / "tiny.toml")
-    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
-    return plan, scen
 
 
 def with_jump(m: Mission) -> Mission:
@@ -55,9 +47,9 @@ def with_jump(m: Mission) -> Mission:
 
 
 @pytest.mark.parametrize("firmware, kw", VARIANTS)
-def test_plan_round_trip_is_identical(tiny, tmp_path, firmware, kw):
+def test_plan_round_trip_is_identical(tiny_plan_and_scenario, tmp_path, firmware, kw):
     """Our .plan reader reads our .plan back to the identical mission (items, home, params, UAV id)."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, firmware, **kw)
     path = write_plan(tmp_path / f"uav1-{firmware}.plan", m)
     back = read_plan(path)
@@ -67,9 +59,9 @@ def test_plan_round_trip_is_identical(tiny, tmp_path, firmware, kw):
 
 
 @pytest.mark.parametrize("firmware, kw", VARIANTS)
-def test_waypoints_round_trip_is_identical(tiny, tmp_path, firmware, kw):
+def test_waypoints_round_trip_is_identical(tiny_plan_and_scenario, tmp_path, firmware, kw):
     """Our .waypoints reader reads our .waypoints back to the identical items and home."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, firmware, **kw)
     path = write_waypoints(tmp_path / "m.waypoints", m)
     back = read_waypoints(path, firmware=firmware, uav_id=1)
@@ -78,9 +70,9 @@ def test_waypoints_round_trip_is_identical(tiny, tmp_path, firmware, kw):
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
-def test_do_jump_targets_survive_both_formats(tiny, firmware):
+def test_do_jump_targets_survive_both_formats(tiny_plan_and_scenario, firmware):
     """A DO_JUMP keeps its target: doJumpId in .plan (QGC), line index in .waypoints, wire seq inside."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = with_jump(build_mission(plan, scen, 1, firmware))
     jump_idx = next(i for i, it in enumerate(m.items) if it.command == M.MAV_CMD_DO_JUMP)
     first_wp = next(i for i, it in enumerate(m.items) if it.command == M.MAV_CMD_NAV_WAYPOINT)
@@ -95,18 +87,18 @@ def test_do_jump_targets_survive_both_formats(tiny, firmware):
     assert same_items(loads_waypoints(text, firmware=firmware).items, m.items)
 
 
-def test_jump_outside_the_mission_is_refused(tiny):
+def test_jump_outside_the_mission_is_refused(tiny_plan_and_scenario):
     """A DO_JUMP whose target is not an item of the mission cannot be written as a .plan."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, "px4")
     bad = replace(m, items=m.items + (MissionItem(seq=len(m.items), command=M.MAV_CMD_DO_JUMP, frame=2, param1=99.0),))
     with pytest.raises(MissionError, match="DO_JUMP to seq 99"):
         dumps_plan(bad)
 
 
-def test_plan_file_structure(tiny):
+def test_plan_file_structure(tiny_plan_and_scenario):
     """The .plan has QGC's structure: versions, firmwareType, vehicleType, home, 7-param SimpleItems, no home item."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     for fw, ftype in (("px4", 12), ("ardupilot", 3)):
         m = build_mission(plan, scen, 1, fw)
         d = json.loads(dumps_plan(m))
@@ -129,9 +121,9 @@ def test_plan_file_structure(tiny):
     assert json.loads(dumps_plan(m, cruise_speed_mps=12.0, hover_speed_mps=4.0))["mission"]["cruiseSpeed"] == 12.0
 
 
-def test_waypoints_file_layout(tiny):
+def test_waypoints_file_layout(tiny_plan_and_scenario):
     """.waypoints: header, home on line 0 (frame 0, AMSL), 12 tab-separated fields, >= 8 decimals, LF only."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     for fw in ("px4", "ardupilot"):
         m = build_mission(plan, scen, 1, fw)
         text = dumps_waypoints(m)
@@ -153,9 +145,9 @@ def test_waypoints_file_layout(tiny):
         )
 
 
-def test_waypoints_reader_accepts_crlf_comments_and_spaces(tiny):
+def test_waypoints_reader_accepts_crlf_comments_and_spaces(tiny_plan_and_scenario):
     """The .waypoints reader takes CRLF, # comments, blank lines and any whitespace, to the same mission."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, "ardupilot")
     text = dumps_waypoints(m)
     lines = text.splitlines()
@@ -194,9 +186,9 @@ def test_waypoints_reader_errors_name_the_line(text, msg):
         (lambda d: d["mission"]["items"][1].pop("frame"), "missing 'frame'"),
     ],
 )
-def test_plan_reader_errors(tiny, mutate, msg):
+def test_plan_reader_errors(tiny_plan_and_scenario, mutate, msg):
     """A malformed .plan is a MissionError naming what is wrong."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     d = json.loads(dumps_plan(build_mission(plan, scen, 1, "px4")))
     mutate(d)
     with pytest.raises(MissionError, match=msg):
@@ -210,9 +202,9 @@ def test_plan_reader_errors(tiny, mutate, msg):
     "home",
     [[None, None, None], [None, 8.5, 400], [47.3, None, 400], [91.0, 8.5, 400], [47.3, -181.0, 400], [47.3, 8.5, 1e400]],
 )
-def test_plan_reader_refuses_a_home_that_is_no_place(tiny, firmware, home):
+def test_plan_reader_refuses_a_home_that_is_no_place(tiny_plan_and_scenario, firmware, home):
     """plannedHomePosition needs a finite lat in -90..90 and lon in -180..180: else a MissionError naming the file."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     d = json.loads(dumps_plan(build_mission(plan, scen, 1, firmware)))
     d["mission"]["plannedHomePosition"] = home
     with pytest.raises(MissionError, match=r"bad\.plan: plannedHomePosition"):
@@ -220,9 +212,9 @@ def test_plan_reader_refuses_a_home_that_is_no_place(tiny, firmware, home):
 
 
 @pytest.mark.parametrize("param1", [None, 0, -3])
-def test_plan_reader_do_jump_without_a_target_names_the_item(tiny, param1):
+def test_plan_reader_do_jump_without_a_target_names_the_item(tiny_plan_and_scenario, param1):
     """A DO_JUMP whose param1 (target doJumpId) is null or < 1 is a MissionError naming the item, not a ValueError."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = with_jump(build_mission(plan, scen, 1, "ardupilot"))
     d = json.loads(dumps_plan(m))
     k = next(i for i, it in enumerate(d["mission"]["items"]) if it["command"] == M.MAV_CMD_DO_JUMP)
@@ -255,16 +247,16 @@ def assert_mavwp_matches(path: Path, m: Mission) -> None:
 
 
 @pytest.mark.parametrize("firmware, kw", VARIANTS)
-def test_mavwp_reads_our_waypoints(tiny, tmp_path, firmware, kw):
+def test_mavwp_reads_our_waypoints(tiny_plan_and_scenario, tmp_path, firmware, kw):
     """pymavlink's mavwp loader reads our .waypoints to the same commands, frames and coordinates (1e-7 deg)."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, firmware, **kw)
     assert_mavwp_matches(write_waypoints(tmp_path / "m.waypoints", m), m)
 
 
-def test_mavwp_ardupilot_file_is_the_wire_list(tiny, tmp_path):
+def test_mavwp_ardupilot_file_is_the_wire_list(tiny_plan_and_scenario, tmp_path):
     """For ArduPilot the file's lines are exactly the wire items (home at seq 0) an upload sends."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     m = build_mission(plan, scen, 1, "ardupilot", swap="continuous", cycles=2)
     loader = mavwp.MAVWPLoader()
     loader.load(str(write_waypoints(tmp_path / "m.waypoints", m)))
@@ -318,9 +310,9 @@ def test_property_export_round_trips_through_mavwp(tmp_path, pc, firmware, cycle
 # --------------------------------------------------------------------------- maps
 
 
-def test_geojson_fleet(tiny):
+def test_geojson_fleet(tiny_plan_and_scenario):
     """GeoJSON: base Point, node Points (id, period_s, uav, max_revisit_s), one LineString per UAV base->...->base."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     d = json.loads(dumps_geojson(plan, scen))
     assert d["type"] == "FeatureCollection"
     kinds = [f["properties"]["kind"] for f in d["features"]]
@@ -378,9 +370,9 @@ def test_kml_is_valid_xml_with_one_style_per_uav():
 # --------------------------------------------------------------------------- export folder
 
 
-def test_export_both_firmwares_into_one_folder(tiny, tmp_path):
+def test_export_both_firmwares_into_one_folder(tiny_plan_and_scenario, tmp_path):
     """Both firmwares export into one folder: per-firmware files and manifests, shared maps."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     export_plan(plan, scen, tmp_path, "px4", swap="continuous", cycles=2)
     export_plan(plan, scen, tmp_path, "ardupilot", swap="continuous", cycles=2)
     names = sorted(p.name for p in tmp_path.iterdir())
@@ -408,9 +400,9 @@ def test_export_both_firmwares_into_one_folder(tiny, tmp_path):
     assert any("MIS_OPTIONS=4" in n for n in ap["uavs"][0]["notes"])
 
 
-def test_export_sortie_manifest_has_no_params(tiny, tmp_path):
+def test_export_sortie_manifest_has_no_params(tiny_plan_and_scenario, tmp_path):
     """A sortie export needs no vehicle parameters; formats can be chosen; 'both' gives two manifests."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     paths = export_plan(plan, scen, tmp_path, "both", formats="plan")
     assert sorted(p.name for p in paths) == sorted(
         ["uav1-px4.plan", "uav1-ardupilot.plan", "missions-px4.json", "missions-ardupilot.json"]
@@ -420,9 +412,9 @@ def test_export_sortie_manifest_has_no_params(tiny, tmp_path):
         assert u["params"] == {} and list(u["files"]) == ["plan"]
 
 
-def test_failed_export_writes_nothing(tiny, tmp_path):
+def test_failed_export_writes_nothing(tiny_plan_and_scenario, tmp_path):
     """An export that fails (here: the second firmware's mission is too long) leaves the folder untouched."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     out = tmp_path / "out"
     with pytest.raises(MissionError, match="more than the 500"):
         # 84 cycles fit ArduPilot (650) but not PX4 (500): px4 is built second, nothing may be written
@@ -430,9 +422,9 @@ def test_failed_export_writes_nothing(tiny, tmp_path):
     assert not out.exists() or not any(out.iterdir())
 
 
-def test_manifest_is_written_after_its_files(tiny, tmp_path):
+def test_manifest_is_written_after_its_files(tiny_plan_and_scenario, tmp_path):
     """The returned paths list every mission file before the manifest that names it."""
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     paths = [p.name for p in export_plan(plan, scen, tmp_path, "px4")]
     assert paths.index(manifest_name("px4")) == len(paths) - 1
 
@@ -460,11 +452,11 @@ def test_read_manifest_errors(tmp_path):
 # --------------------------------------------------------------------------- CLI
 
 
-def test_cli_export(tiny, tmp_path, capsys):
+def test_cli_export(tiny_plan_and_scenario, tmp_path, capsys):
     """uavplan export writes the folder and prints items, files and required params per UAV."""
     from uavplan.cli import main
 
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     pj = save_plan(plan, tmp_path / "plan.json")
     out = tmp_path / "out"
     rc = main(["export", str(pj), "--firmware", "ardupilot", "--swap", "continuous", "--cycles", "2", "-o", str(out)])
@@ -481,11 +473,11 @@ def test_cli_export(tiny, tmp_path, capsys):
     capsys.readouterr()
 
 
-def test_cli_export_errors(tiny, tmp_path, capsys):
+def test_cli_export_errors(tiny_plan_and_scenario, tmp_path, capsys):
     """Bad input exits 2 with an error line and no traceback: missing plan, bad firmware, bad option."""
     from uavplan.cli import main
 
-    plan, scen = tiny
+    plan, scen = tiny_plan_and_scenario
     pj = save_plan(plan, tmp_path / "plan.json")
     assert main(["export", str(tmp_path / "none.json")]) == 2
     assert "error:" in capsys.readouterr().err

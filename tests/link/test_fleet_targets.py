@@ -11,7 +11,7 @@ import pytest
 from uavplan.cli import main
 from uavplan.link.mock import MockAutopilot
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import MISSIONS
 
 
 def _export(tmp_path: Path, uavs: int = 3) -> Path:
@@ -19,7 +19,7 @@ def _export(tmp_path: Path, uavs: int = 3) -> Path:
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(ROOT / "missions" / "paper-15.toml")
+    scen = load_scenario(MISSIONS / "paper-15.toml")
     # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
     ids = list(scen.node_ids)

@@ -28,6 +28,8 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
+from tests.helpers import TINY
+
 FAST = Timeouts(
     count_s=0.3,
     item_s=0.1,
@@ -131,13 +133,12 @@ def test_ardupilot_drops_waypoint_params_and_says_so():
 @pytest.mark.parametrize("swap", ["sortie", "continuous"])
 def test_builder_missions_verify(firmware, swap):
     """Missions from uavplan.mission.build_mission (tiny.toml) upload and verify on both personalities."""
-    from pathlib import Path
 
     from uavplan.mission import build_mission
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(Path(__file__).resolve().parents[2] / "missions" / "tiny.toml")
+    scen = load_scenario(TINY)
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="given")
     m = build_mission(plan, scen, 1, firmware, swap=swap, cycles=2 if swap == "continuous" else 1)
     with MockAutopilot(firmware=firmware, home=m.home) as mock, connect(mock.url) as link:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import pytest
 
@@ -20,7 +19,9 @@ from uavplan.link.mock import MockAutopilot
 from uavplan.link.storage import stored_item
 from uavplan.mission import MissionItem
 
-DATA = Path(__file__).resolve().parents[1] / "data" / "autopilots"
+from tests.helpers import DATA
+
+RECORDINGS = DATA / "autopilots"  # recorded from the real autopilots
 FIRMWARES = ("ardupilot", "px4")
 
 
@@ -45,7 +46,7 @@ def _item(d: dict) -> MissionItem:
 
 
 def _recording(fw: str) -> dict:
-    return json.loads((DATA / f"{fw}.json").read_text())
+    return json.loads((RECORDINGS / f"{fw}.json").read_text())
 
 
 def _cases():

@@ -1,0 +1,1 @@
+"""Tests of the command line (uavplan/cli): one module per command where a command has several tests."""
