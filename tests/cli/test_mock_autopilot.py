@@ -27,7 +27,7 @@ FAST = ["--timeout", "3", "--timeout-scale", "0.3"]
 
 
 def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1, uavs: int = 1) -> Path:
-    """A real export folder of paper-15 split into `uavs` UAVs (as test_link_cli builds it)."""
+    """A real export folder of paper-15 split into `uavs` UAVs (as tests/cli/test_upload.py builds it)."""
     from uavplan.formats import export_plan
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
@@ -254,7 +254,9 @@ def test_mock_autopilot_help_examples_work(tmp_path, capsys, index):
 
     faulty = "--fail" in mock_argv  # the mock withholds an ack: give the uploader's retries time
     rc_mock: list[int] = []
-    th = threading.Thread(target=lambda: rc_mock.append(main(fix(mock_argv) + ["--seconds", "8" if faulty else "3"])))
+    # The mock stops as soon as every vehicle's mission is read back; --seconds only bounds a failure.
+    limit = ["--until-verified", "--seconds", "8" if faulty else "3"]
+    th = threading.Thread(target=lambda: rc_mock.append(main(fix(mock_argv) + limit)))
     th.start()
     try:
         rc = main(fix(upload_argv) + ["--timeout", "2"] + (["--timeout-scale", "0.5"] if faulty else []))

@@ -81,6 +81,17 @@ def test_upload_download_verify_roundtrip(firmware):
     assert [it.command for it in back.items] == [it.command for it in mission.items]
 
 
+def test_mock_knows_when_its_mission_was_read_back():
+    """wait_verified: not after the upload alone, yes once the ground station downloaded it to the end."""
+    mission = make_mission("px4", 5)
+    with MockAutopilot(firmware="px4") as mock, connect(mock.url) as link:
+        assert mock.wait_verified(0) is False
+        upload_mission(link, mission.wire_items(), timeouts=FAST)
+        assert mock.completed == 1 and mock.wait_verified(0.2) is False
+        download_mission(link, timeouts=FAST)
+        assert mock.wait_verified(2.0) is True and mock.downloads == 1
+
+
 def test_ardupilot_mock_asks_with_legacy_request_and_client_answers_int():
     """ArduPilot personality asks with MISSION_REQUEST (like 4.5.6); the client still sends MISSION_ITEM_INT."""
     mission = make_mission("ardupilot", 5)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 from uavplan.cli._common import add_quiet
 from uavplan.errors import UavplanError
@@ -15,7 +16,8 @@ DESCRIPTION = """\
 Start one or more simulated vehicles that speak the MAVLink mission protocol like PX4 v1.16 or
 ArduCopter 4.5.6 (heartbeats, upload/download/clear/set-current, parameters, per-firmware
 content checks, a capacity limit). Faults can be injected to see how the uploader copes.
-Runs until Ctrl-C (or --seconds).
+Runs until Ctrl-C (or --seconds; or, with --until-verified, until every vehicle has had a
+mission uploaded and read back, as `uavplan upload` does, with --seconds as the time limit).
 
 --listen udpin:HOST:PORT waits for a ground station (connect it with udpout:HOST:PORT);
 --listen udpout:HOST:PORT sends to a ground station listening there (connect it with
@@ -59,6 +61,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random loss (default 0)")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="require MAVLink 2 signing with this key")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument(
+        "--until-verified",
+        action="store_true",
+        help="stop once every vehicle has accepted an upload and sent it back to a download (what `upload` verifies)",
+    )
     add_quiet(p)
 
 
@@ -130,9 +137,14 @@ def run(args) -> int:
             if not args.quiet:
                 sys.stdout.write(f"mock {args.firmware} vehicle sysid {m.sysid} {where}\n")
         sys.stdout.flush()
-        done = threading.Event()
         try:
-            done.wait(args.seconds)
+            if args.until_verified:
+                deadline = None if args.seconds is None else time.monotonic() + args.seconds
+                for m in mocks:
+                    if not m.wait_verified(None if deadline is None else max(0.0, deadline - time.monotonic())):
+                        break  # --seconds ran out first
+            else:
+                threading.Event().wait(args.seconds)
         except KeyboardInterrupt:
             pass
     finally:

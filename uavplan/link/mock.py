@@ -86,7 +86,7 @@ class Failure:
             raise UavplanError(f"failure {self.mode.value}: loss_pct must be in [0, 100), got {self.loss_pct}")
 
 
-# The contract the tests check (tests/test_link_faults.py): what a correct client does with each
+# The contract the tests check (tests/link/test_faults.py): what a correct client does with each
 # fault, with the client's default retry limits. "recover" = the upload verifies anyway;
 # "fail" = a clear UploadError/LinkError within bounded time, never a success.
 FAILURE_TABLE: tuple[tuple[Failure, str], ...] = (
@@ -262,6 +262,8 @@ class MockAutopilot:
         self.rejected = 0  # messages ignored for a missing or bad signature
         self.transfers = 0  # upload transfers started
         self.completed = 0  # upload transfers accepted
+        self.downloads = 0  # mission downloads the ground station closed with its MISSION_ACK
+        self._read_back = threading.Event()  # set once an accepted mission has been downloaded to the end
         self._rx: dict | None = None
         self._last_done: tuple[tuple[int, int], int] | None = None
         self._held: bytes | None = None
@@ -303,6 +305,15 @@ class MockAutopilot:
 
     def param(self, name: str) -> float:
         return self.params[name][0]
+
+    def wait_verified(self, timeout: float | None = None) -> bool:
+        """Wait until a ground station has uploaded a mission and then read it back to the end.
+
+        That is what ``upload_and_verify`` (and ``uavplan upload``) does; the download ends with the
+        station's MISSION_ACK. True when it happened, False after ``timeout`` seconds without it.
+        Lets a caller stop the vehicle as soon as its job is done instead of after a fixed time.
+        """
+        return self._read_back.wait(timeout)
 
     def start(self) -> "MockAutopilot":
         self._t0 = time.monotonic()
@@ -668,7 +679,11 @@ class MockAutopilot:
             self._send(self.mav.mission_item_encode(x=it.x_lat, y=it.y_lon, **common))
 
     def _on_mission_ack(self, msg, src) -> None:
-        pass  # end of a download; recorded in ``received``
+        # The end of a download (also recorded in ``received``).
+        if getattr(msg, "mission_type", MISSION) == MISSION:
+            self.downloads += 1
+            if self.completed:
+                self._read_back.set()
 
     # clear, current ---------------------------------------------------------------------------
     def _on_mission_clear_all(self, msg, src) -> None:
