@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from tests.helpers import PAPER15, PAPER43, TINY
+from tests.helpers import PAPER15, PAPER43, QUICK_PLANNER, TINY, once_per_run, shared_tmp
 
-# The route of docs/MODEL.md's worked example: sites 1, 2, 3 and back to 1 over K = 3 steps.
+# The route of docs/MODEL.md §6's best path 0 1 2 3 1 0: sites 1, 2, 3 and 1 again between the base visits.
 TINY_ROUTE = [((1, 2, 3), (1, 2, 3, 1))]
 
 
@@ -66,3 +66,19 @@ def p43_scenario():
     from uavplan.scenario import load_scenario
 
     return load_scenario(PAPER43)
+
+
+@pytest.fixture(scope="session")
+def p43_planned(tmp_path_factory):
+    """``(exit code, folder)`` of ``uavplan plan missions/paper-43.toml -o folder --quiet`` (3 UAVs, quick ACIGA).
+
+    Planned once per test run and shared by the xdist workers: read it, write elsewhere.
+    """
+    from uavplan.cli import main
+
+    r = once_per_run(
+        tmp_path_factory,
+        "p43-planned",
+        lambda out: {"rc": main(["plan", str(PAPER43), "-o", str(out), "--quiet"] + QUICK_PLANNER)},
+    )
+    return r["rc"], shared_tmp(tmp_path_factory) / "p43-planned"

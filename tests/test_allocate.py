@@ -1,4 +1,5 @@
-"""Balanced allocation (docs/MODEL.md §8): clustering, the improved loop, determinism, min_fleet, replan."""
+"""Allocation (docs/MODEL.md §8, §10): clustering, the improved loop, the balanced allocator on planted
+instances, determinism, min_fleet, replan."""
 
 from __future__ import annotations
 
@@ -21,14 +22,17 @@ from uavplan.allocate import (
     ordinary_kmeans,
     replan,
     size_bounds,
+    sweep_labels,
     update_weights,
 )
 from uavplan.errors import InfeasibleError, PlanError, ScenarioError
 from uavplan.evaluate import evaluate_path, evaluate_population
-from uavplan.plan import load_plan, save_plan
+from uavplan.plan import load_plan, plan_to_dict, save_plan
 from uavplan.scenario import load_scenario, scenario_from_dict
 
-from tests.helpers import MISSIONS
+from tests.helpers import MISSIONS, feasible_by_scalar, import_tool
+
+make_planted = import_tool("make_planted")
 
 
 # --------------------------------------------------------------------------- a cheap planner
@@ -443,3 +447,54 @@ def test_default_planner_is_aciga(p43_quick):
     plan = balance(scen, allocator="kmeans", workers=1)
     assert plan.algorithm in ("kmeans+aciga", "kmeans+aciga-paper")
     assert allocate._default_planner().__module__ == "uavplan.aciga"
+
+
+def _quick(scen, pop=200, gens=30):
+    return scen.replace(planner=dataclasses.replace(scen.planner, pop_size=pop, generations=gens))
+
+
+def test_sweep_gives_equal_counts_within_the_bounds():
+    """Every angular sweep splits the nodes into N runs whose sizes differ by at most one."""
+    import numpy as np
+
+    X = np.random.default_rng(0).normal(size=(53, 2)) * 1000
+    for lab in sweep_labels(X, 5, 2, 12):
+        counts = np.bincount(lab, minlength=5)
+        assert counts.max() - counts.min() <= 1 and counts.sum() == 53
+
+
+def test_balanced_finds_an_all_feasible_plan_on_a_planted_instance():
+    """On a small planted instance the balanced allocator makes every UAV feasible (judged by the scalar evaluator)."""
+    scen = _quick(make_planted.planted(40, 2, seed=2).scenario())
+    plan = balance(scen, allocator="balanced", workers=1)
+    assert plan.extra["allocator"] == "balanced" and plan.algorithm.startswith("balanced+")
+    assert all(feasible_by_scalar(scen, plan)) and plan.feasible
+    assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)
+
+
+def test_balanced_is_deterministic_for_a_seed_and_worker_count():
+    """The same seed and worker count give identical plan.json figures."""
+    scen = _quick(make_planted.planted(30, 3, seed=4).scenario(), pop=100, gens=15)
+    a, b = (plan_to_dict(balance(scen, allocator="balanced", workers=1, seed=7)) for _ in range(2))
+    for d in (a, b):
+        d.pop("runtime_s", None)
+    assert a == b
+
+
+def test_balanced_min_fleet_uses_the_balanced_allocator():
+    """--uavs auto (min_fleet) with allocator="balanced" plans every fleet size with it."""
+    from uavplan.allocate import min_fleet
+
+    scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
+    n, plan = min_fleet(scen, allocator="balanced", workers=1)
+    assert plan.algorithm.startswith("balanced+") and plan.extra["fleet_search"]["tried"][-1]["uavs"] == n
+
+
+def test_balanced_replan_covers_every_node_and_keeps_survivor_ids():
+    """replan with the balanced allocator gives the lost UAV's nodes to survivors that keep their ids."""
+    scen = _quick(make_planted.planted(36, 3, seed=5, spare=4).scenario(), pop=100, gens=15)
+    plan = balance(scen, allocator="balanced", workers=1)
+    new = replan(plan, scen, [2], allocator="balanced", workers=1, steps=scen.fleet.steps + 10)
+    assert [u.id for u in new.uavs] == [1, 3]
+    assert sorted(n for u in new.uavs for n in u.nodes) == sorted(scen.node_ids)
+    assert new.algorithm.startswith("replan+balanced+")

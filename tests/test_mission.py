@@ -22,6 +22,8 @@ from uavplan.mission import (
 from uavplan.plan import build_plan
 from uavplan.scenario import scenario_from_dict
 
+from tests.helpers import mission_of_commands
+
 
 M = mavutil.mavlink
 TOL_DEG = 1e-7
@@ -303,3 +305,24 @@ def test_fractional_hold_warns_on_ardupilot(tiny_scenario, tiny_plan):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         build_mission(tiny_plan, tiny_scenario, 1, "px4", hold_s=2.5)
+
+
+_mav = mavutil.mavlink
+T, W, L, D = (_mav.MAV_CMD_NAV_TAKEOFF, _mav.MAV_CMD_NAV_WAYPOINT, _mav.MAV_CMD_NAV_LAND, _mav.MAV_CMD_NAV_DELAY)
+
+
+@pytest.mark.parametrize(
+    "firmware, commands, want",
+    [
+        ("ardupilot", [T, W, L, D, T, W, L], {"MIS_OPTIONS": 4, "DISARM_DELAY": 0}),
+        ("ardupilot", [T, W, L, T, W, L], {"MIS_OPTIONS": 4, "DISARM_DELAY": 0}),
+        ("ardupilot", [T, W, L], {}),
+        ("ardupilot", [T, W, L, D, W, L], {}),
+        ("px4", [T, W, L, D, W, L], {}),
+    ],
+)
+def test_required_params_detects_ardupilot_land_takeoff(firmware, commands, want):
+    """required_params asks for MIS_OPTIONS 4 and DISARM_DELAY 0 exactly when an ArduPilot LAND (DELAY) TAKEOFF occurs."""
+    from uavplan.mission import required_params
+
+    assert required_params(mission_of_commands(firmware, commands)) == want

@@ -1,11 +1,14 @@
-"""Scenario loading: the validation table, node files, warnings, bundled missions."""
+"""Scenario loading: the validation table, node files (CSV, GeoJSON), warnings, lat/lon mix-ups, bundled missions."""
 
 from __future__ import annotations
 
+import json
 import warnings
+from pathlib import Path
 
 import pytest
 
+from uavplan.cli import main
 from uavplan.errors import ScenarioError
 from uavplan.scenario import load_scenario, scenario_from_dict
 
@@ -137,3 +140,115 @@ def test_paper_missions_follow_the_paper():
     p43 = load_scenario(MISSIONS / "paper-43.toml")
     assert len(p43.nodes) == 43 and p43.fleet.uavs == 3 and p43.fleet.steps == 30
     assert all(1300 <= n.period_s <= 1500 for n in p43.nodes)
+
+
+SITES = [
+    (1, "pump house", -35.3581, 149.1702, 1300),
+    (2, "north gate", -35.3544, 149.1655, 1500),
+    (3, "tank 2", -35.3610, 149.1760, 1400),
+]
+
+
+TOML = """name = "farm"
+nodes = "{nodes}"
+[base]
+lat = -35.363261
+lon = 149.165230
+[fleet]
+uavs = 1
+speed_mps = 10.0
+swap_s = 60.0
+steps = 6
+"""
+
+
+def _sites(tmp_path: Path, header: str, rows: list[str], name: str = "sites.csv") -> Path:
+    (tmp_path / name).write_text(header + "\n" + "\n".join(rows) + "\n")
+    p = tmp_path / "farm.toml"
+    p.write_text(TOML.format(nodes=name))
+    return p
+
+
+def test_csv_missing_column_says_column_missing_from_the_header(tmp_path, capsys):
+    """A header without period_s (here 'period'): exit 2, 'column missing from the header', and the likely column."""
+    p = _sites(tmp_path, "id,name,lat,lon,period", [f"{i},{n},{la},{lo},{T}" for i, n, la, lo, T in SITES])
+    assert main(["validate", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert "sites.csv" in err and "column missing from the header: period_s" in err and "'period'" in err
+
+
+def test_csv_semicolon_separated_is_read(tmp_path, capsys):
+    """A ';'-separated export (spreadsheets in many locales) reads as the same sites as the ','-separated file."""
+    rows = [f"{i};{n};{la};{lo};{T}" for i, n, la, lo, T in SITES]
+    scen = load_scenario(_sites(tmp_path, "id;name;lat;lon;period_s", rows))
+    assert [(n.id, n.name, n.lat, n.lon, n.period_s) for n in scen.nodes] == [
+        (i, n, la, lo, float(T)) for i, n, la, lo, T in SITES
+    ]
+
+
+def test_csv_semicolon_with_decimal_commas_gets_a_hint(tmp_path, capsys):
+    """'-35,3581' in a ';' file: exit 2 and a hint about the decimal comma."""
+    rows = [f"{i};{n};{str(la).replace('.', ',')};{str(lo).replace('.', ',')};{T}" for i, n, la, lo, T in SITES]
+    assert main(["validate", str(_sites(tmp_path, "id;name;lat;lon;period_s", rows))]) == 2
+    assert "decimal comma" in capsys.readouterr().err
+
+
+def test_csv_extra_columns_are_warned_about_and_ignored(tmp_path, capsys):
+    """Extra columns (elevation, notes): validate passes (exit 0) with one warning naming them."""
+    rows = [f"{i},{n},{la},{lo},{T},580,ok" for i, n, la, lo, T in SITES]
+    assert main(["validate", str(_sites(tmp_path, "id,name,lat,lon,period_s,elevation,notes", rows))]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "'elevation'" in err and "'notes'" in err and "ignoring" in err
+
+
+def test_geojson_extra_properties_are_warned_about_and_ignored(tmp_path, capsys):
+    """A GIS export with extra properties (fid, layer): validate passes with a warning naming them."""
+    feats = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [lo, la]},
+            "properties": {"id": i, "name": n, "period_s": T, "fid": i * 10, "layer": "sites"},
+        }
+        for i, n, la, lo, T in SITES
+    ]
+    (tmp_path / "sites.geojson").write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    (tmp_path / "farm.toml").write_text(TOML.format(nodes="sites.geojson"))
+    assert main(["validate", str(tmp_path / "farm.toml")]) == 0
+    err = capsys.readouterr().err
+    assert "'fid'" in err and "'layer'" in err and "ignoring" in err
+
+
+EUROPE = [(1, 47.3770, 8.5420), (2, 47.3790, 8.5460), (3, 47.3750, 8.5480)]
+
+
+def _ll_scenario(tmp_path: Path, base: tuple[float, float], sites) -> Path:
+    text = (
+        f'name = "ll"\n[base]\nlat = {base[0]}\nlon = {base[1]}\n[fleet]\nuavs = 1\nspeed_mps = 10.0\nswap_s = 30.0\nsteps = 6\n'
+    )
+    for i, la, lo in sites:
+        text += f"[[nodes]]\nid = {i}\nlat = {la}\nlon = {lo}\nperiod_s = 1500\n"
+    p = tmp_path / "ll.toml"
+    p.write_text(text)
+    return p
+
+
+def test_swapped_node_thousands_of_km_away_says_lat_lon_swapped(tmp_path, capsys):
+    """One site with lat and lon exchanged (both in range, 4000 km away): exit 2, that node, 'lat/lon swapped?'."""
+    sites = [EUROPE[0], EUROPE[1], (3, 8.5480, 47.3750)]
+    assert main(["validate", str(_ll_scenario(tmp_path, (47.3765, 8.5440), sites))]) == 2
+    err = capsys.readouterr().err
+    assert "node 3" in err and "lat/lon swapped?" in err and "[base]" not in err
+
+
+def test_swapped_base_is_pointed_at(tmp_path, capsys):
+    """The base with lat and lon exchanged: every site is far away, so the message points at [base], 'lat/lon swapped?'."""
+    assert main(["validate", str(_ll_scenario(tmp_path, (8.5440, 47.3765), EUROPE))]) == 2
+    err = capsys.readouterr().err
+    assert "[base]" in err and "lat/lon swapped?" in err and "lat = 47.3765, lon = 8.544" in err
+
+
+def test_swapped_base_out_of_range_says_lat_lon_swapped(tmp_path, capsys):
+    """A base lat of 149 (Canberra's lon): the range error adds 'lat/lon swapped?'."""
+    assert main(["validate", str(_ll_scenario(tmp_path, (149.16523, -35.363261), [(1, -35.3581, 149.1702)]))]) == 2
+    err = capsys.readouterr().err
+    assert "[base] lat must be in [-90, 90]" in err and "lat/lon swapped?" in err

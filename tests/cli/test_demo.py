@@ -6,10 +6,13 @@ import contextlib
 import io
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
+
+from tests.helpers import once_per_run, shared_tmp
 
 SMALL = ["--pop-size", "40", "--generations", "10", "--workers", "1"]
 
@@ -25,14 +28,21 @@ def run_cli(*args) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    """One demo run with no -o, from an empty working folder: (folder, exit code, stdout, stderr)."""
-    cwd = tmp_path_factory.mktemp("demo")
+def _demo_in(cwd: Path) -> dict:
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(cwd)
         code, out, err = run_cli("demo", *SMALL)
-    return cwd / "uavplan-demo", code, out, err
+    return {"code": code, "out": out, "err": err}
+
+
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory):
+    """One demo run with no -o, from an empty working folder: (folder, exit code, stdout, stderr).
+
+    Run once per test run and shared by the xdist workers (tests must not change the folder).
+    """
+    r = once_per_run(tmp_path_factory, "demo-default", _demo_in)
+    return shared_tmp(tmp_path_factory) / "demo-default" / "uavplan-demo", r["code"], r["out"], r["err"]
 
 
 def test_demo_writes_everything_into_the_default_folder(demo):

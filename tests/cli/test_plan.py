@@ -9,7 +9,7 @@ import pytest
 from uavplan.cli import main
 from uavplan.plan import load_plan
 
-from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
+from tests.helpers import MISSIONS, plan_json, QUICK_PLANNER as FAST
 
 P43 = str(MISSIONS / "paper-43.toml")
 TINY = str(MISSIONS / "tiny.toml")
@@ -36,19 +36,6 @@ UAV_KEYS = {
     "waiting_factors",
     "feasible",
 }
-
-
-def plan_json(capsys, argv):
-    rc = main(argv + ["--json"])
-    return rc, json.loads(capsys.readouterr().out)
-
-
-@pytest.fixture(scope="module")
-def p43_planned(tmp_path_factory):
-    """One 3-UAV plan of paper-43 written with mission files (shared by several tests)."""
-    out = tmp_path_factory.mktemp("plan43")
-    rc = main(["plan", P43, "-o", str(out), "--quiet"] + FAST)
-    return rc, out
 
 
 def test_plan_writes_plan_json_and_missions_for_both_firmwares(p43_planned):
@@ -169,64 +156,3 @@ def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- replan
-
-
-def test_replan_after_losing_uav_2(p43_planned, tmp_path, capsys):
-    """replan --lost 2: UAVs 1 and 3 carry all nodes, their files are written, the verdict is stated."""
-    _, src = p43_planned
-    rc = main(["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path)] + FAST)
-    out, err = capsys.readouterr()
-    d = json.loads((tmp_path / "plan.json").read_text())
-    assert [u["id"] for u in d["uavs"]] == [1, 3]
-    assert sorted(n for u in d["uavs"] for n in u["nodes"]) == list(range(1, 44))
-    assert d["allocator"]["replan"]["lost"] == [2]
-    assert "lost UAV(s) 2; survivors 1, 3" in out
-    assert ("every period can still be met" in out) if rc == 0 else ("cannot meet every period" in err and rc == 1)
-    names = {p.name for p in tmp_path.iterdir()}
-    assert {"uav1-px4.plan", "uav3-ardupilot.plan"} <= names and "uav2-px4.plan" not in names
-
-
-def test_replan_json(p43_planned, tmp_path, capsys):
-    """replan --json prints the new plan with the replan record."""
-    _, src = p43_planned
-    rc, d = plan_json(capsys, ["replan", str(src / "plan.json"), "--lost", "3", "-o", str(tmp_path), "--no-export"] + FAST)
-    assert [u["id"] for u in d["uavs"]] == [1, 2]
-    assert d["allocator"]["replan"]["survivors"] == [1, 2] and rc == (0 if d["feasible"] else 1)
-    src_uav3 = json.loads((src / "plan.json").read_text())["uavs"][2]["nodes"]
-    assert set(d["allocator"]["replan"]["lost_nodes_to"]) == {str(n) for n in src_uav3}
-
-
-def test_replan_uses_the_plans_own_planner_settings(p43_planned, tmp_path, capsys):
-    """Without --pop-size/--generations, replan plans with the settings the plan was made with."""
-    _, src = p43_planned
-    rc, d = plan_json(
-        capsys, ["replan", str(src / "plan.json"), "--lost", "2", "-o", str(tmp_path), "--no-export", "--workers", "1"]
-    )
-    assert d["allocator"]["planner"]["pop_size"] == 16 and d["allocator"]["planner"]["generations"] == 3
-
-
-@pytest.mark.parametrize(
-    "lost,needle",
-    [
-        ("7", "has no UAV 7"),
-        ("x", "is not a UAV id"),
-        ("0", "start at 1"),
-        ("1,2,3", "every UAV of the plan is lost"),
-        ("1,3", "cannot carry 43 nodes"),
-    ],
-)
-def test_replan_bad_lost_writes_nothing(p43_planned, tmp_path, capsys, lost, needle):
-    """Unknown, malformed or all-lost --lost: an error naming it, nothing written."""
-    _, src = p43_planned
-    out = tmp_path / "o"
-    rc = main(["replan", str(src / "plan.json"), "--lost", lost, "-o", str(out)] + FAST)
-    err = capsys.readouterr().err
-    assert rc in (1, 2) and needle in err and not out.exists()
-
-
-def test_replan_refuses_a_plan_that_is_not_a_plan(tmp_path, capsys):
-    """A file that is not plan.json is bad input."""
-    bad = tmp_path / "plan.json"
-    bad.write_text("{}")
-    assert main(["replan", str(bad), "--lost", "1", "-o", str(tmp_path / "o")]) == 2
-    assert "not a uavplan plan.json" in capsys.readouterr().err

@@ -1,41 +1,22 @@
-"""`uavplan upload`, `download` and `mock-autopilot` run in-process against in-process mocks."""
+"""`uavplan upload` and `download` in-process against in-process mocks: folders, files, firmwares, sysids, hints."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
+import shutil
 import socket
 from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
+from uavplan.plan import build_plan
+from uavplan.scenario import load_scenario
 from uavplan.link import mission_differences
 from uavplan.link.mock import Failure, FailureMode, MockAutopilot
 from uavplan.mission import Mission
 
-from tests.helpers import MISSIONS
-
-
-def _export(tmp_path: Path, firmware: str, swap: str = "sortie", cycles: int = 1, uavs: int = 3) -> Path:
-    """A real export folder: paper-15 split into `uavs` UAVs, missions built and written by uavplan."""
-    from uavplan.formats import export_plan
-    from uavplan.plan import build_plan
-    from uavplan.scenario import load_scenario
-
-    scen = load_scenario(MISSIONS / "paper-15.toml")
-    # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
-    scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
-    ids = list(scen.node_ids)
-    per = len(ids) // uavs
-    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
-    parts[-1] = tuple(ids[(uavs - 1) * per :])
-    longest = max(len(p) for p in parts)
-    routes = [p + p[:1] * (longest - len(p)) for p in parts]  # equal step counts: revisit the first node
-    plan = build_plan(scen, list(zip(parts, routes)), seed=0, algorithm="given", steps=longest + 2)
-    out = tmp_path / "out"
-    export_plan(plan, scen, out, firmware, formats="plan,waypoints", swap=swap, cycles=cycles)
-    return out
+from tests.helpers import export_paper15, MISSIONS
 
 
 def _missions(outdir: Path, firmware: str) -> list[Mission]:
@@ -50,7 +31,7 @@ FAST = ["--timeout", "3", "--timeout-scale", "0.3"]
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
 def test_upload_folder_one_link_per_vehicle(tmp_path, capsys, firmware):
     """Three UAVs, three mocks, three --connect: exit 0, a verified row per UAV, missions on board."""
-    out = _export(tmp_path, firmware, swap="continuous", cycles=2)
+    out = export_paper15(tmp_path, firmware, swap="continuous", cycles=2, uavs=3)
     mocks = [MockAutopilot(firmware=firmware, sysid=10 + i).start() for i in range(3)]
     try:
         argv = ["upload", str(out)] + sum((["--connect", m.url] for m in mocks), []) + FAST
@@ -68,7 +49,7 @@ def test_upload_folder_one_link_per_vehicle(tmp_path, capsys, firmware):
 
 def test_upload_shared_link_sysid_map_json(tmp_path, capsys):
     """One udpin link with two vehicles behind it, --sysid-map and --json: both verified, rows name the sysids."""
-    out = _export(tmp_path, "px4", uavs=2)
+    out = export_paper15(tmp_path, "px4", uavs=2)
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -100,7 +81,7 @@ def test_upload_shared_link_sysid_map_json(tmp_path, capsys):
 
 def test_upload_names_failing_vehicle_exit_1(tmp_path, capsys):
     """One vehicle answers with an error ack: exit 1, the table says FAILED, stderr names that UAV."""
-    out = _export(tmp_path, "px4", uavs=2)
+    out = export_paper15(tmp_path, "px4", uavs=2)
     good = MockAutopilot(firmware="px4", sysid=1).start()
     bad = MockAutopilot(firmware="px4", sysid=2, failures=[Failure(FailureMode.ERROR_ACK, at_item=3)]).start()
     try:
@@ -116,7 +97,7 @@ def test_upload_names_failing_vehicle_exit_1(tmp_path, capsys):
 
 def test_upload_no_heartbeat_exit_3(tmp_path, capsys):
     """Nobody answers on the URL: exit 3 (link failure) and the error says no heartbeat."""
-    out = _export(tmp_path, "px4", uavs=1)
+    out = export_paper15(tmp_path, "px4", uavs=1)
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     try:
@@ -140,14 +121,14 @@ def test_upload_no_heartbeat_exit_3(tmp_path, capsys):
 )
 def test_upload_bad_input_exit_2(tmp_path, capsys, argv, msg):
     """Malformed options are refused with exit 2 and a message naming the problem, before any traffic."""
-    out = _export(tmp_path, "px4", uavs=3)
+    out = export_paper15(tmp_path, "px4", uavs=3)
     assert main(["upload", str(out)] + argv) == 2
     assert msg in capsys.readouterr().err
 
 
 def test_upload_folder_with_both_firmwares_and_no_vehicle_says_so(tmp_path, capsys):
     """Both exports, nothing answering: a link failure (exit 3) that names the missing heartbeat and --firmware."""
-    out = _export(tmp_path, "both", uavs=1)
+    out = export_paper15(tmp_path, "both", uavs=1)
     assert main(["upload", str(out), "--connect", "udpout:127.0.0.1:9", "--timeout", "0.5"]) == 3
     err = capsys.readouterr().err
     assert "no heartbeat" in err and "--firmware" in err
@@ -156,7 +137,7 @@ def test_upload_folder_with_both_firmwares_and_no_vehicle_says_so(tmp_path, caps
 @pytest.mark.parametrize("ext", [".plan", ".waypoints"])
 def test_upload_single_file_then_download(tmp_path, capsys, ext):
     """Upload one mission file, download it with `uavplan download -o` into the same format, same items."""
-    out = _export(tmp_path, "ardupilot", uavs=1)
+    out = export_paper15(tmp_path, "ardupilot", uavs=1)
     src = out / f"uav1-ardupilot{ext}"
     with MockAutopilot(firmware="ardupilot", sysid=4) as mock:
         assert main(["upload", str(src), "--connect", mock.url, "--sysid-map", "1=4", "--source-system", "200"] + FAST) == 0
@@ -186,7 +167,7 @@ def test_download_bad_extension_and_signing(tmp_path, capsys):
 
 def test_signed_cli_upload(tmp_path, capsys):
     """`upload --signing-key` against a signing vehicle verifies; without the key it fails (non-zero)."""
-    out = _export(tmp_path, "px4", uavs=1)
+    out = export_paper15(tmp_path, "px4", uavs=1)
     key = tmp_path / "k.key"
     key.write_bytes(bytes(range(32)))
     with MockAutopilot(firmware="px4", signing_key=bytes(range(32))) as mock:
@@ -195,35 +176,10 @@ def test_signed_cli_upload(tmp_path, capsys):
         assert mock.completed == 1
 
 
-def test_mock_autopilot_command_runs_and_stops(capsys):
-    """`uavplan mock-autopilot --seconds` starts the vehicles, prints how to connect, stops, exit 0."""
-    rc = main(
-        [
-            "mock-autopilot",
-            "--listen",
-            "udpin:127.0.0.1:0",
-            "--firmware",
-            "ardupilot",
-            "--vehicles",
-            "2",
-            "--seconds",
-            "0.2",
-            "--fail",
-            "no-final-ack:1",
-            "--loss",
-            "5",
-        ]
-    )
-    text = capsys.readouterr().out
-    assert rc == 0
-    assert "sysid 1" in text and "sysid 2" in text and "--connect udpout:127.0.0.1:" in text
-    assert main(["mock-autopilot", "--fail", "nonsense", "--seconds", "0.1"]) == 2
-
-
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
 def test_upload_folder_with_both_firmwares_picks_the_vehicles_own(tmp_path, capsys, firmware):
     """A `plan -o out/` folder holds both exports: without --firmware, upload takes the one the heartbeat names."""
-    out = _export(tmp_path, "both", uavs=3)
+    out = export_paper15(tmp_path, "both", uavs=3)
     assert (out / "missions-px4.json").is_file() and (out / "missions-ardupilot.json").is_file()
     mocks = [MockAutopilot(firmware=firmware, sysid=30 + i).start() for i in range(3)]
     try:
@@ -236,3 +192,111 @@ def test_upload_folder_with_both_firmwares_picks_the_vehicles_own(tmp_path, caps
     finally:
         for m in mocks:
             m.stop()
+
+
+@pytest.fixture
+def tiny_export(tmp_path):
+    """A feasible 1-UAV PX4 export of tiny.toml."""
+    from uavplan.formats import export_plan
+
+    scen = load_scenario(MISSIONS / "tiny.toml")
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
+    export_plan(plan, scen, tmp_path / "m", "px4", formats="plan")
+    return tmp_path / "m"
+
+
+@pytest.fixture
+def busy_udp_port():
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    yield s.getsockname()[1]
+    s.close()
+
+
+@pytest.mark.parametrize("scheme", ["udpin", "udp"])
+def test_port_in_use_names_the_cause_and_the_fix(tiny_export, busy_udp_port, capsys, scheme):
+    """udpin:/udp: on a port another program holds ([Errno 98]): exit 3, one error, and hints naming the cause and udpout."""
+    assert main(["upload", str(tiny_export), "--connect", f"{scheme}:127.0.0.1:{busy_udp_port}", "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert err.count("error:") == 1 and "another program holds that port" in err and "udpout:" in err
+
+
+def test_no_heartbeat_on_udpout_suggests_udpin(tiny_export, busy_udp_port, capsys):
+    """udpout: to a port where nobody answers: exit 3, 'no heartbeat', and a hint to try udpin: (the other direction)."""
+    assert main(["upload", str(tiny_export), "--connect", f"udpout:127.0.0.1:{busy_udp_port}", "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert "no heartbeat" in err and "hint:" in err and "use udpin:0.0.0.0:PORT" in err
+
+
+def test_no_heartbeat_on_udpin_suggests_udpout(tiny_export, capsys):
+    """udpin: on a free port nobody sends to: exit 3 and a hint to try udpout: (the other direction)."""
+    assert main(["download", "--connect", "udpin:127.0.0.1:0", "-o", str(tiny_export / "x.plan"), "--timeout", "0.3"]) == 3
+    err = capsys.readouterr().err
+    assert "heartbeat" in err and "use udpout:VEHICLE_IP:PORT" in err
+
+
+def _nan_home_plan(tmp_path: Path) -> Path:
+    """An exported ArduPilot .plan whose plannedHomePosition is [null, null, null]."""
+    src = export_paper15(tmp_path, "ardupilot", uavs=1) / "uav1-ardupilot.plan"
+    d = json.loads(src.read_text())
+    d["mission"]["plannedHomePosition"] = [None, None, None]
+    dst = tmp_path / "nan-home.plan"
+    dst.write_text(json.dumps(d))
+    return dst
+
+
+def test_nan_home_plan_is_bad_input_not_zero_verified(tmp_path, capsys):
+    """An ArduPilot .plan with a null home is refused as bad input (exit 2) naming the file, not "all 0 verified"."""
+    path = _nan_home_plan(tmp_path)
+    with MockAutopilot(firmware="ardupilot") as mock:
+        rc = main(["upload", str(path), "--connect", mock.url] + FAST)
+        out, err = capsys.readouterr()
+        assert mock.completed == 0
+    assert rc == 2
+    assert "verified on board" not in out
+    assert "error:" in err and "nan-home.plan" in err and "plannedHomePosition" in err
+
+
+def test_px4_waypoints_file_uploads_as_px4_by_its_name(tmp_path, capsys):
+    """Our own uav1-px4.waypoints uploads to a PX4 vehicle without --firmware (the name says px4)."""
+    src = export_paper15(tmp_path, "px4", uavs=1) / "uav1-px4.waypoints"
+    with MockAutopilot(firmware="px4") as mock:
+        assert main(["upload", str(src), "--connect", mock.url] + FAST) == 0
+        from uavplan.formats import load_export
+
+        (m,) = load_export(src)
+        assert m.firmware == "px4"
+        assert mission_differences(m.wire_items(), mock.mission, "px4") == []
+    assert "all 1 mission(s) verified on board" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_unnamed_waypoints_file_takes_the_vehicles_firmware(tmp_path, capsys, firmware):
+    """A .waypoints file whose name has no firmware suffix takes the firmware of the vehicle's heartbeat."""
+    src = tmp_path / "mission.waypoints"
+    shutil.copy(export_paper15(tmp_path, firmware, uavs=1) / f"uav1-{firmware}.waypoints", src)
+    with MockAutopilot(firmware=firmware) as mock:
+        assert main(["upload", str(src), "--connect", mock.url] + FAST) == 0
+        assert mock.completed == 1
+    assert "verified on board" in capsys.readouterr().out
+
+
+def test_firmware_mismatch_advice_says_give_firmware(tmp_path, capsys):
+    """An ArduPilot-named .waypoints sent to a PX4 vehicle fails naming the fix "give --firmware px4"."""
+    src = export_paper15(tmp_path, "ardupilot", uavs=1) / "uav1-ardupilot.waypoints"
+    with MockAutopilot(firmware="px4") as mock:
+        assert main(["upload", str(src), "--connect", mock.url] + FAST) == 1
+    err = capsys.readouterr().err
+    assert "give --firmware px4" in err and "rebuild" not in err
+
+
+def test_continuous_ardupilot_waypoints_sets_params_and_ors_mis_options(tmp_path, capsys):
+    """A continuous ArduPilot .waypoints (no manifest) sets DISARM_DELAY 0 and ORs bit 2 into MIS_OPTIONS (1 -> 5)."""
+    src = tmp_path / "uav1-ardupilot.waypoints"
+    shutil.copy(export_paper15(tmp_path, "ardupilot", swap="continuous", cycles=2, uavs=1) / src.name, src)
+    with MockAutopilot(firmware="ardupilot") as mock:
+        mock.params["MIS_OPTIONS"] = (1.0, mock.params["MIS_OPTIONS"][1])
+        assert main(["upload", str(src), "--connect", mock.url] + FAST) == 0
+        assert mock.param("MIS_OPTIONS") == 5 and mock.param("DISARM_DELAY") == 0

@@ -2,33 +2,14 @@
 
 from __future__ import annotations
 
-import dataclasses
 import socket
-from pathlib import Path
 
 import pytest
 
 from uavplan.cli import main
 from uavplan.link.mock import MockAutopilot
 
-from tests.helpers import MISSIONS
-
-
-def _export(tmp_path: Path, uavs: int = 3) -> Path:
-    from uavplan.formats import export_plan
-    from uavplan.plan import build_plan
-    from uavplan.scenario import load_scenario
-
-    scen = load_scenario(MISSIONS / "paper-15.toml")
-    # Periods relaxed so that this hand-made split is feasible (upload refuses an infeasible plan's missions).
-    scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
-    ids = list(scen.node_ids)
-    per = len(ids) // uavs
-    parts = [tuple(ids[i * per : (i + 1) * per]) for i in range(uavs)]
-    plan = build_plan(scen, list(zip(parts, parts)), seed=0, algorithm="given", steps=per + 2)
-    out = tmp_path / "out"
-    export_plan(plan, scen, out, "ardupilot", formats="plan,waypoints")
-    return out
+from tests.helpers import export_paper15
 
 
 def _free_port() -> int:
@@ -45,7 +26,7 @@ def _fleet(port: int, sysids) -> list[MockAutopilot]:
 @pytest.mark.parametrize("subset, sysids", [("2", (1, 2, 3)), ("2", (1, 2, 3, 4)), ("3", (1, 2, 3)), ("1,3", (1, 2, 3))])
 def test_subset_behind_one_link_goes_to_its_own_sysid(tmp_path, capsys, subset, sysids):
     """--uav N over a shared link: UAV N's mission reaches sysid N only; the table names that sysid."""
-    out = _export(tmp_path)
+    out = export_paper15(tmp_path, "ardupilot", uavs=3)
     port = _free_port()
     mocks = _fleet(port, sysids)
     try:
@@ -65,7 +46,7 @@ def test_subset_behind_one_link_goes_to_its_own_sysid(tmp_path, capsys, subset, 
 
 def test_ambiguous_target_is_refused_before_anything_is_sent(tmp_path, capsys):
     """UAV 2 on a link with sysids 1 and 3 and no --sysid-map: refused naming both, no vehicle written."""
-    out = _export(tmp_path)
+    out = export_paper15(tmp_path, "ardupilot", uavs=3)
     port = _free_port()
     mocks = _fleet(port, (1, 3))
     try:
@@ -81,7 +62,7 @@ def test_ambiguous_target_is_refused_before_anything_is_sent(tmp_path, capsys):
 
 def test_sysid_map_settles_an_ambiguous_link(tmp_path, capsys):
     """The same link with --sysid-map 2=3: UAV 2's mission goes to sysid 3 and nowhere else."""
-    out = _export(tmp_path)
+    out = export_paper15(tmp_path, "ardupilot", uavs=3)
     port = _free_port()
     mocks = _fleet(port, (1, 3))
     try:
@@ -97,7 +78,7 @@ def test_sysid_map_settles_an_ambiguous_link(tmp_path, capsys):
 
 def test_missing_sysid_on_a_shared_link_names_what_was_heard(tmp_path, capsys):
     """UAVs 1-3 over one link with only sysids 1 and 3 there: refused before any write, heard sysids named."""
-    out = _export(tmp_path)
+    out = export_paper15(tmp_path, "ardupilot", uavs=3)
     port = _free_port()
     mocks = _fleet(port, (1, 3))
     try:
@@ -113,7 +94,7 @@ def test_missing_sysid_on_a_shared_link_names_what_was_heard(tmp_path, capsys):
 
 def test_one_vehicle_on_its_own_link_takes_the_uav_whatever_its_sysid(tmp_path, capsys):
     """A radio to one aircraft: --uav 2 to the only vehicle heard (sysid 7) goes there, and says so."""
-    out = _export(tmp_path)
+    out = export_paper15(tmp_path, "ardupilot", uavs=3)
     with MockAutopilot(firmware="ardupilot", sysid=7) as mk:
         rc = main(["upload", str(out), "--connect", mk.url, "--uav", "2", "--timeout", "5"])
         assert mk.completed == 1

@@ -28,7 +28,7 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
-from tests.helpers import TINY
+from tests.helpers import mission_of_commands, TINY
 
 FAST = Timeouts(
     count_s=0.3,
@@ -42,6 +42,7 @@ FAST = Timeouts(
     heartbeat_s=3.0,
 )
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+T, W, L, D = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_DELAY)
 
 
 def make_mission(firmware: str, n: int = 6, uav_id: int = 1, lat0: float = 47.3977419) -> Mission:
@@ -454,3 +455,47 @@ def test_any_mission_roundtrips_within_tolerance(px4_vehicle, raw):
     upload_mission(link, items, timeouts=FAST)
     got = download_mission(link, timeouts=FAST)
     assert mission_differences(items, got, "px4") == []
+
+
+class _BrokenMission(Mission):
+    """A Mission whose wire_items raises, like one with a NaN home did."""
+
+    def wire_items(self):
+        raise ValueError("broken on purpose")
+
+
+def test_fleet_job_raising_in_wire_items_is_a_failed_result_not_dropped():
+    """upload_fleet returns one result per job: a job whose mission raises before the upload is ok=False."""
+    bad = _BrokenMission(uav_id=7, firmware="ardupilot", home=(47.0, 8.0, 400.0), items=())
+    with MockAutopilot(firmware="px4", sysid=1) as mock:
+        from uavplan.link import connect
+
+        link = connect(mock.url)
+        try:
+            good = Mission(
+                uav_id=1,
+                firmware="px4",
+                home=(47.0, 8.0, 400.0),
+                items=(MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=3, x_lat=47.0, y_lon=8.0, z_m=20.0),),
+            )
+            res = upload_fleet(
+                [FleetJob(uav_id=7, link=link, mission=bad, target=1), FleetJob(uav_id=1, link=link, mission=good, target=1)]
+            )
+        finally:
+            link.close()
+    assert [(r.uav_id, r.ok) for r in res] == [(7, False), (1, True)]
+    assert "broken on purpose" in str(res[0].error)
+
+
+def test_wire_list_upload_also_sets_required_params():
+    """upload_and_verify of a bare ArduPilot wire list with a LAND -> TAKEOFF swap sets MIS_OPTIONS and DISARM_DELAY."""
+    from uavplan.link import Timeouts, connect, upload_and_verify
+
+    m = mission_of_commands("ardupilot", [T, W, L, D, T, W, L])
+    with MockAutopilot(firmware="ardupilot") as mock:
+        link = connect(mock.url)
+        try:
+            rep = upload_and_verify(link, m.wire_items(), firmware="ardupilot", timeouts=Timeouts().scaled(0.3))
+        finally:
+            link.close()
+        assert rep.verified and mock.param("MIS_OPTIONS") == 4 and mock.param("DISARM_DELAY") == 0
