@@ -12,7 +12,7 @@ import pytest
 
 from uavplan.cli import main
 
-from tests.helpers import once_per_run, shared_tmp
+from tests.helpers import MISSIONS, once_per_run, shared_tmp
 
 SMALL = ["--pop-size", "40", "--generations", "10", "--workers", "1"]
 
@@ -43,6 +43,25 @@ def demo(tmp_path_factory):
     """
     r = once_per_run(tmp_path_factory, "demo-default", _demo_in)
     return shared_tmp(tmp_path_factory) / "demo-default" / "uavplan-demo", r["code"], r["out"], r["err"]
+
+
+@pytest.fixture
+def small_bundled_mission(tmp_path, monkeypatch):
+    """The demo's bundled mission replaced by a 6-site, 3-UAV one (missions/field-6.toml, uavs = 3).
+
+    For the tests of output modes and failures, which do not depend on the 43 sites: every stage
+    still runs for real (plan, export, upload to mocks, simulation, report, plots), in about half
+    the time. The bundled paper-43 itself is run once, by ``demo``.
+    """
+    from uavplan.cli import cmd_demo
+
+    folder = tmp_path / "bundled"
+    folder.mkdir()
+    text = (MISSIONS / "field-6.toml").read_text()
+    assert "\nuavs = 1\n" in text
+    (folder / cmd_demo.DEMO_SCENARIO).write_text(text.replace("\nuavs = 1\n", "\nuavs = 3\n", 1))
+    monkeypatch.setattr(cmd_demo, "bundled_missions_dir", lambda: folder)
+    return folder
 
 
 def test_demo_writes_everything_into_the_default_folder(demo):
@@ -91,7 +110,7 @@ def test_demo_folder_is_self_contained(demo, tmp_path):
     assert sim["cycles"] == 20
 
 
-def test_demo_json_and_quiet(tmp_path):
+def test_demo_json_and_quiet(tmp_path, small_bundled_mission):
     """--json prints the summary object (timings, files); --quiet prints nothing on stdout (a failure: one stderr line)."""
     code, out, err = run_cli("demo", "-o", tmp_path / "j", "--json", *SMALL)
     s = json.loads(out)
@@ -102,7 +121,7 @@ def test_demo_json_and_quiet(tmp_path):
     assert out == "" and (code == 0 or err.strip().splitlines()[-1].startswith("FAILED: see"))
 
 
-def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch):
+def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch, small_bundled_mission):
     """A mock that answers an item with an error: the demo names the UAV, says FAILED and exits 1."""
     import uavplan.link.mock as mock
 
