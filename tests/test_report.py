@@ -35,7 +35,8 @@ def tiny_feasible_plan(tiny_scenario):
 
 @pytest.fixture(scope="module")
 def tiny_late_plan(tiny_scenario):
-    return build_plan(tiny_scenario, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")  # docs/MODEL.md §6 row 2: node 1 late
+    # docs/MODEL.md §6 row 2: node 1 late
+    return build_plan(tiny_scenario, [((1, 2, 3), (1, 3, 2, 3))], seed=0, algorithm="hand")
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""Field safety (issue 12): infeasible plans never go up silently; thin slack is warned about."""
+"""Field safety (uavplan/safety.py, and the commands that gate on it): infeasible plans never go up silently;
+thin slack is warned about."""
 
 from __future__ import annotations
 

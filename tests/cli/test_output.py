@@ -1,4 +1,4 @@
-"""Output hygiene (issue 12): no stale files beside a new plan, umask-respecting files, one -q, one 'slack'."""
+"""What the commands write and print: no stale files beside a new plan, umask-respecting files, one -q, one 'slack'."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Export folders (uavplan/formats/__init__.py): both firmwares side by side, manifests, all-or-nothing writes, loading an export back."""
+"""Export folders (uavplan/formats/__init__.py): both firmwares side by side, manifests, all-or-nothing
+writes, loading an export back."""
 
 from __future__ import annotations
 
