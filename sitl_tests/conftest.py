@@ -65,9 +65,16 @@ def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
 
 
 def _shared_plan(tmp_path_factory, name: str, scenario: str) -> Path:
-    """``uavplan plan SCENARIO`` made once for all xdist workers (a folder they share, a file lock)."""
+    """``uavplan plan SCENARIO`` made once for all xdist workers (a folder they share, a file lock).
+
+    Skips (with the reasons) when no SITL build is configured: every test that reads the plan
+    needs a vehicle, and planning paper-43 with the paper's settings takes half a minute or more.
+    """
     import fcntl
 
+    reasons = [r for r in (harness.ardupilot_skip_reason(), harness.px4_skip_reason()) if r]
+    if len(reasons) == 2:
+        pytest.skip("; ".join(reasons))
     root = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = root.parent  # shared by the workers of one run
