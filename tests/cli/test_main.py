@@ -55,6 +55,9 @@ def test_ctrl_c_during_plan_prints_one_line_and_no_worker_traceback(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # As in a terminal's foreground job: a suite started in the background (`pytest &`, nohup)
+        # passes SIGINT on ignored, and Python then never turns it into KeyboardInterrupt.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     try:
