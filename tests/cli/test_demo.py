@@ -16,6 +16,10 @@ from tests.helpers import MISSIONS, once_per_run, shared_tmp
 
 SMALL = ["--pop-size", "40", "--generations", "10", "--workers", "1"]
 
+# One xdist worker runs this module (./run test uses --dist loadgroup): the shared demo is made
+# there once, and the other worker goes on with other tests instead of waiting for it.
+pytestmark = pytest.mark.xdist_group("demo")
+
 
 def run_cli(*args) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
