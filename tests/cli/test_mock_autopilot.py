@@ -136,3 +136,9 @@ def test_mock_autopilot_command_runs_and_stops(capsys):
     assert rc == 0
     assert "sysid 1" in text and "sysid 2" in text and "--connect udpout:127.0.0.1:" in text
     assert main(["mock-autopilot", "--fail", "nonsense", "--seconds", "0.1"]) == 2
+
+
+def test_until_verified_gives_up_after_seconds_with_what_it_holds(capsys):
+    """--until-verified with nobody uploading still stops at --seconds, exit 0, saying it accepted nothing."""
+    rc = main(["mock-autopilot", "--listen", "udpin:127.0.0.1:0", "--until-verified", "--seconds", "0.2"])
+    assert rc == 0 and "sysid 1: 0 upload(s) accepted" in capsys.readouterr().out
