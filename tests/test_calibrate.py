@@ -86,7 +86,9 @@ def flown_events(model, xy, alt, speed, cycles, swap_s, rng, noise_s):
         t += takeoff
         events.append((t, seq))  # TAKEOFF reached
         seq += 1
-        t += dt[0] - takeoff
+        # The leg after a TAKEOFF item: d/v_eff + a_ss/2 + the first waypoint's overhead. (dt[0],
+        # the model's first step, is PX4's after-swap leg under the px4 preset.)
+        t += dt[0] - bt.first_s[1] + float(np.hypot(*xy[0])) / model.v_eff(speed) + model.stop_overhead(speed) / 2
         events.append((t, seq))
         for k in range(1, n):
             seq += 1
@@ -141,9 +143,10 @@ def write_tlog(path, items, events, repeat_reached=False):
     for k in range(int(end)):
         put(float(k), m.system_time_encode(int((LOG_T0 + k / SPEEDUP) * 1e6), int(k * 1000)), 1)
         put(k + 0.5, m.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0), 1)
-    for t, seq in events:
+    for i, (t, seq) in enumerate(events):
         put(t, m.mission_item_reached_encode(seq), 1)
-        if repeat_reached:
+        # PX4 repeats the last item reached about once a second, until the next one.
+        if repeat_reached and all(not (t <= t2 <= t + 1.0) for t2, _ in events[i + 1 :]):
             put(t + 1.0, m.mission_item_reached_encode(seq), 1)
     stream.sort(key=lambda e: e[0])
     for boot_s, src, msg in stream:
@@ -276,16 +279,22 @@ def _scenario(timing="copter", speed=8.0, alt=30.0):
     )
 
 
-def flown_events_from_items(items, dt, takeoff_s, px4, t0=30.0):
-    """Completion times of an exported mission's items when the flight takes the model's times."""
+def flown_events_from_items(items, dt, takeoff_s, px4, after_takeoff_s, t0=30.0):
+    """Completion times of an exported mission's items when the flight takes the model's times.
+
+    ``dt`` is the model's step times of one cycle; its first step is the leg from the ground after
+    the swap (ArduPilot: TAKEOFF + leg; PX4: the after-swap climb-and-fly). ``after_takeoff_s``
+    is the leg after a TAKEOFF item (the mission's first, on PX4)."""
     t, events, k, last = t0, [], 0, None
     for it in items:
         c = it.command
         if c == mav.MAV_CMD_NAV_TAKEOFF:
             t += takeoff_s
         elif c == mav.MAV_CMD_NAV_WAYPOINT and not (not px4 and it.seq == 0):
-            t += (dt[0] - (takeoff_s if last == mav.MAV_CMD_NAV_TAKEOFF else 0.0)) if k == 0 else dt[k]
+            t += (after_takeoff_s if last == mav.MAV_CMD_NAV_TAKEOFF else dt[0]) if k == 0 else dt[k]
             k += 1
+        elif c == mav.MAV_CMD_NAV_LAND and last == mav.MAV_CMD_NAV_DELAY:
+            pass  # PX4's second LAND after the swap, already on the ground: completes at once
         elif c in (mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH):
             t += dt[-1]
             k = 0
@@ -327,7 +336,10 @@ def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(t
     path = problem.path_from_route(route)
     dt = problem.timing.step_times(path[None, :])[0]
     assert plan.uavs[0].flight_time_s == pytest.approx(dt.sum())
-    events = flown_events_from_items(wire, dt, scen.timing.takeoff_time(scen.fleet.altitude_m), firmware == "px4")
+    takeoff_s = scen.timing.takeoff_time(scen.fleet.altitude_m)
+    plain = replace(scen, timing=replace(scen.timing, swap_climb_mps=0.0))  # first step = TAKEOFF + leg
+    after_takeoff = RouteProblem.from_scenario(plain).timing.step_times(path[None, :])[0][0] - takeoff_s
+    events = flown_events_from_items(wire, dt, takeoff_s, firmware == "px4", after_takeoff)
     rows = [(it.command, it.x_lat, it.y_lon, it.z_m, it.param1, it.param2) for it in wire]
     tlog = tmp_path / "flown.tlog"
     write_tlog(tlog, rows, events, repeat_reached=firmware == "px4")
@@ -335,9 +347,10 @@ def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(t
     kinds = [s.kind for s in res.segments]
     assert kinds.count("land") == 3 and kinds.count("leg") == 3 * (len(route) - 1) + (3 if firmware == "ardupilot" else 1)
     assert np.abs(res.prior_residuals_s).max() < 1e-3
-    # The loop as flown (take-off start to landing, plus the swap) is the planned period.
-    first_land = next(t for t, s in events if wire[s].command == mav.MAV_CMD_NAV_LAND)
-    assert first_land - 30.0 == pytest.approx(plan.uavs[0].flight_time_s, abs=1e-6)
+    # A cycle as flown after a swap (the delay's end to the next landing) is the planned flight time.
+    delay_end = next(t for t, s in events if wire[s].command == mav.MAV_CMD_NAV_DELAY)
+    lands = [t for t, s in events if wire[s].command == mav.MAV_CMD_NAV_LAND and t > delay_end + 1e-9]
+    assert lands[0] - delay_end == pytest.approx(plan.uavs[0].flight_time_s, abs=1e-6)
 
 
 def test_climb_rate_is_fitted_from_takeoffs_to_several_altitudes():

@@ -201,7 +201,13 @@ def scalar_step_times(model: CopterTiming, pos, v, h, path) -> list[float]:
             t = model.return_time(h, d, v)
         else:
             t = d / ve + c_at(k)
-            t += model.takeoff_time(h) + model.stop_overhead(v) / 2 if k == 1 else c_at(k - 1)
+            if k == 1 and model.swap_climb_mps > 0:
+                # PX4 after the swap: climbs and flies at once (docs/TIMING.md, "PX4").
+                t = model.ground_land_s + max(h / model.swap_climb_mps, d / ve) + model.swap_takeoff_const_s + c_at(k)
+            elif k == 1:
+                t += model.ground_land_s + model.takeoff_time(h) + model.stop_overhead(v) / 2
+            else:
+                t += c_at(k - 1)
         if k > 1:
             t += model.dwell_s
         out.append(t)
@@ -310,21 +316,22 @@ def test_bundled_paper_missions_use_paper_timing(name):
 
 
 def test_presets_say_where_their_numbers_come_from():
-    """'copter' is ArduCopter's measured set; 'px4' is PX4's documented defaults, marked not flight-measured."""
+    """'copter' is ArduCopter's measured set; 'px4' PX4 1.16 SIH's, measured from the flights recorded in the repository."""
     c, p = timing_from_config("copter", None, "x"), timing_from_config("px4", None, "x")
     assert c == COPTER and p == PX4
     assert c.describe()["flight_measured"] is True and "measured" in c.describe()["source"]
     d = p.describe()
-    assert d["model"] == "px4" and d["flight_measured"] is False and "NOT flight-measured" in d["source"]
-    # PX4 defaults: MPC_TKO_SPEED 1.5, MPC_Z_V_AUTO_DN 1.5, MPC_LAND_SPEED 0.7, MPC_LAND_ALT1/2 10/5, MPC_XY_VEL_MAX 12.
-    assert (d["climb_mps"], d["descent_mps"], d["land_speed_mps"], d["land_alt_low_m"], d["land_ramp_m"], d["max_speed_mps"]) == (
-        1.5,
+    assert d["model"] == "px4" and d["flight_measured"] is True and "tests/data/flights/px4" in d["source"]
+    # Kept from PX4's defaults: MPC_Z_V_AUTO_DN 1.5, MPC_LAND_SPEED 0.7, MPC_LAND_ALT1/2 10/5; the cruise cap is measured.
+    assert (d["descent_mps"], d["land_speed_mps"], d["land_alt_low_m"], d["land_ramp_m"], d["max_speed_mps"]) == (
         1.5,
         0.7,
         10.0,
         5.0,
-        12.0,
+        10.0,
     )
+    # After the swap PX4 climbs and flies at once (MPC_Z_V_AUTO_UP 3 m/s); ArduCopter takes off first.
+    assert d["swap_climb_mps"] == 3.0 and COPTER.swap_climb_mps == 0.0
     # Over the ramp the descent rate falls linearly from 1.5 to 0.7 m/s: 5/0.8·ln(1.5/0.7) s.
     assert PX4.descent_time(20.0) == pytest.approx(10 / 1.5 + 5 / 0.8 * math.log(1.5 / 0.7) + 5 / 0.7)
 
@@ -410,7 +417,7 @@ period_s = 900
     path.write_text(text)
     scen = load_scenario(path)
     assert scen.timing.name == "px4" and scen.timing.return_mode == "rtl" and scen.timing.rtl_alt_m == 40.0
-    assert not scen.timing.flight_measured
+    assert "overridden by [timing]: return, rtl_alt_m" in scen.timing.source
     path.write_text(text.replace("rtl_alt_m = 40", "rtl_altitude = 40"))
     with pytest.raises(ScenarioError, match=r"site.toml: \[timing\] unknown key\(s\) rtl_altitude"):
         load_scenario(path)
@@ -441,7 +448,8 @@ def test_summary_line_names_model_and_main_parameters():
         line.startswith("copter (flight-measured): take-off h/2.5 m/s + 3.95 s") and "land 1.5/0.5 m/s below 10 m + 4.3 s" in line
     )
     rtl = summarize(replace(PX4, return_mode="rtl").describe())
-    assert rtl.startswith("px4 (NOT flight-measured)") and "RTL at 5 m/s" in rtl
+    assert rtl.startswith("px4 (flight-measured)") and "RTL at 5 m/s" in rtl
+    assert summarize(replace(PX4, flight_measured=False).describe()).startswith("px4 (NOT flight-measured)")
 
 
 @settings(max_examples=40, deadline=None)

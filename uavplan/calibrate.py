@@ -41,6 +41,8 @@ SPEED_TOL = 0.05
 RIDGE = 1e-3
 # Take-offs to altitudes spread less than this cannot separate the climb rate from the constant.
 MIN_ALT_SPREAD_M = 5.0
+# The constants of the fit, in the order of its unknowns.
+CONSTANTS = ("takeoff_const_s", "land_const_s", "rtl_const_s", "ground_land_s", "swap_takeoff_const_s")
 
 
 class CalibrationError(UavplanError):
@@ -80,6 +82,11 @@ class MissionLog:
     home: tuple[float, float] | None = None
     clock: str = "time_boot_ms"  # or "log timestamps"
     source: str = ""
+    autopilot: str = ""  # "px4", "ardupilot" or "" (from the vehicle's HEARTBEAT)
+    # Vehicle-clock times at which the ground station commanded the vehicle during the flight
+    # (COMMAND_LONG / COMMAND_INT / MISSION_SET_CURRENT after the first item completed): the
+    # segments around them are not the autopilot's own timing and are left out.
+    interventions: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -145,6 +152,10 @@ def read_tlog(path: str | Path) -> MissionLog:
     clock: list[tuple[float, float]] = []  # (log timestamp, time_boot_ms / 1000)
     reached: list[tuple[float, int]] = []
     current: list[tuple[float, int]] = []
+    landed: list[tuple[float, int]] = []  # (log time, EXTENDED_SYS_STATE.landed_state)
+    commands: list[tuple[float, int]] = []  # (log time, sender) of COMMAND_LONG / COMMAND_INT
+    vehicle: int | None = None
+    autopilot = ""
     home = None
     try:
         while True:
@@ -182,7 +193,15 @@ def read_tlog(path: str | Path) -> MissionLog:
             if mtype == "MISSION_CURRENT":
                 current.append((ts, int(msg.seq)))
                 continue
-            if mtype == "HOME_POSITION":
+            if mtype == "HEARTBEAT" and msg.autopilot != 8 and vehicle is None:  # 8: MAV_AUTOPILOT_INVALID (a GCS)
+                vehicle = msg.get_srcSystem()
+                autopilot = {12: "px4", 3: "ardupilot"}.get(msg.autopilot, "")
+            if mtype in ("COMMAND_LONG", "COMMAND_INT", "MISSION_SET_CURRENT"):
+                commands.append((ts, msg.get_srcSystem()))
+                continue
+            if mtype == "EXTENDED_SYS_STATE":
+                landed.append((ts, int(msg.landed_state)))
+            if mtype == "HOME_POSITION" and home is None:
                 home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
             tb = getattr(msg, "time_boot_ms", None)
             if tb is not None and msg.get_srcSystem() != 255:
@@ -197,7 +216,10 @@ def read_tlog(path: str | Path) -> MissionLog:
     first_event = reached[0][0] if reached else (current[0][0] if current else math.inf)
     before = [t for t in transfers if t[0] <= first_event]
     items = (before or transfers)[-1][1]
-    raw = _dedupe(reached) if reached else _completions_from_current(current)
+    if autopilot == "px4" and reached and current:
+        raw = _px4_completions(_dedupe(reached), current, landed, items)
+    else:
+        raw = _dedupe(reached) if reached else _completions_from_current(current)
     if not raw:
         raise CalibrationError(f"{path}: no MISSION_ITEM_REACHED or MISSION_CURRENT messages: nothing to time")
     if len(clock) >= 2:
@@ -206,14 +228,31 @@ def read_tlog(path: str | Path) -> MissionLog:
         # Keep the monotone part of the boot clock (a reboot restarts it).
         keep = np.concatenate([[True], np.diff(ct[:, 1]) >= 0])
         ct = ct[keep]
-        times = np.interp([t for t, _ in raw], ct[:, 0], ct[:, 1])
-        events = tuple((float(t), s) for t, (_, s) in zip(times, raw))
+
+        def to_boot(ts_list):
+            return np.interp(ts_list, ct[:, 0], ct[:, 1]) if len(ts_list) else np.array([])
+
         clk = "time_boot_ms"
     else:
-        events = tuple((float(t), s) for t, s in raw)
+
+        def to_boot(ts_list):
+            return np.asarray(ts_list, dtype=float)
+
         clk = "log timestamps"
+    times = to_boot([t for t, _ in raw])
+    events = tuple((float(t), s) for t, (_, s) in zip(times, raw))
+    t_first = raw[0][0]
+    gcs = [t for t, src in commands if src != vehicle and t > t_first]
     ordered = tuple(items[k] for k in sorted(items))
-    return MissionLog(items=ordered, events=events, home=home, clock=clk, source=str(path))
+    return MissionLog(
+        items=ordered,
+        events=events,
+        home=home,
+        clock=clk,
+        source=str(path),
+        autopilot=autopilot,
+        interventions=tuple(float(t) for t in to_boot(gcs)),
+    )
 
 
 def _dedupe(events: list[tuple[float, int]]) -> list[tuple[float, int]]:
@@ -223,6 +262,66 @@ def _dedupe(events: list[tuple[float, int]]) -> list[tuple[float, int]]:
         if out and out[-1][1] == s:
             continue
         out.append((t, s))
+    return out
+
+
+def _px4_completions(
+    reached: list[tuple[float, int]],
+    current: list[tuple[float, int]],
+    landed: list[tuple[float, int]],
+    items: dict[int, LogItem],
+) -> list[tuple[float, int]]:
+    """PX4's item completions (measured on PX4 1.16 SIH, docs/TIMING.md "PX4").
+
+    PX4 reports a NAV_LAND "reached" when it is over the landing point and starts to descend,
+    and a NAV_DELAY never. A LAND completes at touchdown: the first EXTENDED_SYS_STATE "on
+    ground" after its "reached" (at once when it is on the ground already, as PX4's second LAND
+    after a swap), or MISSION_CURRENT moving on, whichever comes first (PX4 streams
+    MISSION_CURRENT at about 1 Hz, so it lags); without either its "reached" is dropped. A
+    NAV_DELAY completes when the next item is reported reached (PX4's second LAND, on the
+    ground, is at once) or MISSION_CURRENT moves on from it, whichever comes first. Every other
+    item completes at its MISSION_ITEM_REACHED; an RTL, never reported reached, at the first
+    "on ground" after it became the current item.
+    """
+    moved = _completions_from_current(current)
+
+    def first_after(times, t):
+        later = [x for x in times if x >= t - 1e-6]
+        return min(later) if later else None
+
+    out: list[tuple[float, int]] = []
+    for t, s in reached:
+        it = items.get(s)
+        if it is None or it.command != CMD_LAND:
+            out.append((t, s))
+            continue
+        before = [st for t1, st in landed if t1 <= t]
+        if before and before[-1] == 1:
+            out.append((t, s))  # already on the ground (PX4's second LAND after the swap): at once
+            continue
+        cands = [
+            first_after([t1 for t1, a in moved if a == s], t),
+            first_after([t1 for t1, st in landed if st == 1], t),  # 1: MAV_LANDED_STATE_ON_GROUND
+        ]
+        if any(c is not None for c in cands):
+            out.append((min(c for c in cands if c is not None), s))
+    reached_seqs = {s for _, s in reached}
+    # RTL: no "reached" at all; it completes at touchdown after it became the current item.
+    for t_cur, seq in current:
+        it = items.get(seq)
+        if it is not None and it.command == CMD_RTL and seq not in reached_seqs and all(s != seq for _, s in out):
+            down = first_after([t1 for t1, st in landed if st == 1], t_cur)
+            if down is not None:
+                out.append((down, seq))
+    for t1, a in moved:
+        it = items.get(a)
+        if it is None or it.command != CMD_DELAY or a in reached_seqs:
+            continue
+        # The delay started when the item before it completed (as far as the log says).
+        start = max((t for t, s in out if s < a and t <= t1), default=-math.inf)
+        nxt = [t for t, s in reached if s > a and start < t <= t1]
+        out.append((min(nxt) if nxt else t1, a))
+    out.sort(key=lambda e: (e[0], e[1]))
     return out
 
 
@@ -300,10 +399,25 @@ def mission_segments(
         pos = np.vstack([xy(prev_it), xy(it), xy(nxt)])
         return float(turn_angles_deg(pos, np.array(0), np.array(1), np.array(2)))
 
+    def mission_start(seq: int) -> bool:
+        """Item ``seq`` is a DO item before the mission's first nav item (PX4 reports it at arming)."""
+        it = by_seq.get(seq)
+        return (
+            it is not None
+            and it.command not in NAV_COMMANDS
+            and all(by_seq[s].command not in NAV_COMMANDS for s in by_seq if s < seq)
+        )
+
     segs: list[Segment] = []
     for (t0, a), (t1, b) in zip(log.events, log.events[1:]):
         ia, ib = by_seq.get(a), by_seq.get(b)
         if ia is None or ib is None:
+            continue
+        if any(t0 < t <= t1 for t in log.interventions):
+            continue  # the ground station commanded the vehicle in between
+        if ib.command == CMD_TAKEOFF and mission_start(a) and _next_nav(by_seq, a) == b:
+            # PX4 reports the DO_CHANGE_SPEED before the take-off as it starts the mission.
+            segs.append(Segment("takeoff", a, b, t1 - t0, alt_m=ib.z))
             continue
         nxt = _next_nav(by_seq, a)
         delay = 0.0
@@ -319,9 +433,17 @@ def mission_segments(
         elif nxt != b:
             continue  # a missed event, or not consecutive in the mission
         dur = t1 - t0
-        ground = ia.command in (CMD_LAND, CMD_DELAY)
+        # On the ground: after a LAND or NAV_DELAY, or at a DO item that follows one (PX4 reports
+        # DO items reached, e.g. a MISSION_START after the swap's second LAND).
+        prev_nav = next(
+            (by_seq[s].command for s in sorted(by_seq, reverse=True) if s < a and by_seq[s].command in NAV_COMMANDS), None
+        )
+        ground = ia.command in (CMD_LAND, CMD_DELAY) or (ia.command not in NAV_COMMANDS and prev_nav in (CMD_LAND, CMD_DELAY))
         if ib.command == CMD_TAKEOFF and ground:
             segs.append(Segment("takeoff", a, b, dur, alt_m=ib.z, hold_s=delay))
+        elif ib.command == CMD_LAND and ia.command == CMD_DELAY:
+            # PX4 continuous mission: the second LAND after the swap's delay, already on the ground.
+            segs.append(Segment("ground_land", a, b, dur))
         elif ib.command == CMD_WAYPOINT and ia.command in (CMD_TAKEOFF, CMD_WAYPOINT):
             v = speed_at(b)
             d = float(np.linalg.norm(xy(ib) - xy(ia)))
@@ -371,9 +493,10 @@ class _Params:
     """Index of the unknowns of the least-squares problem."""
 
     def __init__(self, speeds: Sequence[float], angles: Sequence[float], fit_climb: bool) -> None:
-        self.names: list[str] = ["takeoff_const_s", "land_const_s", "rtl_const_s"]
+        self.names: list[str] = list(CONSTANTS)
         if fit_climb:
             self.names.append("climb_mps")
+        self.climb = len(CONSTANTS)
         self.speeds = list(speeds)
         self.n_angles = len(angles)
         self._base = len(self.names)
@@ -412,24 +535,53 @@ def predict(model: CopterTiming, seg: Segment) -> float:
     """The model's duration of one segment (the same formulas as ``step_times``)."""
     v = seg.speed_mps
 
-    def end(c):
-        return model.stop_overhead(v) / 2 if c == "stop" else float(model.turn_overhead(c, v)) / 2
+    def end(c, share):
+        return model.stop_overhead(v) / 2 if c == "stop" else float(model.turn_overhead(c, v)) * share
 
+    f = model.turn_split
     if seg.kind == "takeoff":
         return model.takeoff_time(seg.alt_m) + seg.hold_s
     if seg.kind == "leg":
-        return seg.dist_m / model.v_eff(v) + end(seg.start) + end(seg.end) + seg.hold_s
+        return seg.dist_m / model.v_eff(v) + end(seg.start, 1.0 - f) + end(seg.end, f) + seg.hold_s
     if seg.kind == "takeoff_leg":
-        return model.takeoff_time(seg.alt_m) + seg.dist_m / model.v_eff(v) + end("stop") + end(seg.end) + seg.hold_s
+        # The second LAND before it is its own segment (ground_land).
+        return model.first_leg_time(seg.alt_m, seg.dist_m, v) - model.ground_land_s + end(seg.end, f) + seg.hold_s
     if seg.kind == "land":
         return model.land_time(seg.alt_m, seg.dist_m, v) + seg.hold_s
     if seg.kind == "rtl":
         return model.rtl_time(seg.alt_m, seg.dist_m) + seg.hold_s
+    if seg.kind == "ground_land":
+        return model.ground_land_s
     raise ValueError(f"unknown segment kind {seg.kind!r}")
 
 
-def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source: str = "") -> CalibrationResult:
-    """Least-squares fit of the overheads to measured segments; unexercised values stay at ``prior``."""
+# Grid of turn_split values tried by fit_timing(fit_split=True).
+SPLIT_GRID = tuple(round(0.05 * k, 2) for k in range(21))
+
+
+def fit_timing(
+    segments: Sequence[Segment], prior: CopterTiming = COPTER, source: str = "", fit_split: bool = False
+) -> CalibrationResult:
+    """Least-squares fit of the overheads to measured segments; unexercised values stay at ``prior``.
+
+    ``fit_split``: also choose ``turn_split`` (the share of a turn's overhead before the waypoint
+    is reported reached) from SPLIT_GRID, by the smallest residual rms. It needs legs with
+    different turns at their two ends; legs with the same turn at both ends cannot tell.
+    """
+    if fit_split:
+        best = None
+        for f in SPLIT_GRID:
+            res = fit_timing(segments, replace(prior, turn_split=f), source)
+            rms = float(np.sqrt(np.mean(res.residuals_s**2)))
+            if best is None or rms < best[0] - 1e-12:
+                best = (rms, res)
+        res = best[1]
+        return replace(
+            res,
+            prior=prior,
+            prior_predicted_s=np.array([predict(prior, s) for s in res.segments]),
+            fitted={**res.fitted, "turn_split": res.model.turn_split},
+        )
     segs = [s for s in segments if s.duration_s > 0]
     if not segs:
         raise CalibrationError("no timed segments to fit (the log needs at least two consecutive item completions)")
@@ -439,15 +591,16 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
             speeds.append(round(s.speed_mps, 2))
     speeds.sort()
     rtl_v = prior.rtl_speed_mps
-    alts = [s.alt_m for s in segs if s.kind in ("takeoff", "takeoff_leg")]
+    alts = [s.alt_m for s in segs if s.kind == "takeoff" or (s.kind == "takeoff_leg" and prior.swap_climb_mps <= 0)]
     fit_climb = bool(alts) and (max(alts) - min(alts)) >= MIN_ALT_SPREAD_M
     angles = prior.turn_angles_deg
+    split = prior.turn_split
     P = _Params(speeds, angles, fit_climb)
 
     x0 = np.zeros(len(P))
-    x0[0], x0[1], x0[2] = prior.takeoff_const_s, prior.land_const_s, prior.rtl_const_s
+    x0[: len(CONSTANTS)] = [getattr(prior, k) for k in CONSTANTS]
     if fit_climb:
-        x0[3] = 1.0 / prior.climb_mps
+        x0[P.climb] = 1.0 / prior.climb_mps
     for iv, v in enumerate(speeds):
         x0[P.ss(iv)] = prior.stop_overhead(v)
         col = prior.turn_column(v)
@@ -461,18 +614,19 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
         known = 0.0
         iv = _speed_index(speeds, s.speed_mps)
 
-        def add_end(c, weight=0.5):
+        def add_end(c, weight=0.5, share=0.5):
+            """A leg end: half of a_ss at a stop (``weight``), else ``share`` of a(θ)."""
             if c == "stop":
                 row[P.ss(iv)] += weight
             else:
                 for g, w in _angle_weights(float(c), angles):
-                    row[P.turn(iv, g)] += weight * w
+                    row[P.turn(iv, g)] += share * w
 
         def add_takeoff(h):
             nonlocal known
             row[0] += 1.0
             if fit_climb:
-                row[3] += h
+                row[P.climb] += h
             else:
                 known += h / prior.climb_mps
 
@@ -481,13 +635,18 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
             known += s.hold_s
         elif s.kind == "leg":
             known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
-            add_end(s.start)
-            add_end(s.end)
+            add_end(s.start, share=1.0 - split)
+            add_end(s.end, share=split)
+        elif s.kind == "takeoff_leg" and prior.swap_climb_mps > 0:
+            # PX4: climbs and flies at once, max(h / swap_climb, d / v_eff) + const + c(θ_end).
+            row[4] += 1.0
+            known += max(s.alt_m / prior.swap_climb_mps, s.dist_m / prior.v_eff(s.speed_mps)) + s.hold_s
+            add_end(s.end, share=split)
         elif s.kind == "takeoff_leg":
             add_takeoff(s.alt_m)
             known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
             add_end("stop")
-            add_end(s.end)
+            add_end(s.end, share=split)
         elif s.kind == "land":
             known += s.dist_m / prior.v_eff(s.speed_mps) + prior.descent_time(s.alt_m) + s.hold_s
             row[1] += 1.0
@@ -507,6 +666,8 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
                 row[P.ss(jr)] += 1.0
             else:
                 known += prior.stop_overhead(rtl_v)
+        elif s.kind == "ground_land":
+            row[3] += 1.0
         else:
             continue
         touched |= row != 0
@@ -517,7 +678,7 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
     # Ridge towards the prior: minimise |A x − r|² + RIDGE |x − x0|² (climb's unit is s/m, scaled).
     scale = np.ones(len(P))
     if fit_climb:
-        scale[3] = 40.0  # s/m -> s at a typical altitude
+        scale[P.climb] = 40.0  # s/m -> s at a typical altitude
     lam = np.sqrt(RIDGE) * np.diag(scale)
     A_aug = np.vstack([A, lam])
     r_aug = np.concatenate([r, lam @ x0])
@@ -527,13 +688,13 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
     x = np.where(touched, x, x0)
     fitted: dict[str, Any] = {}
     changes: dict[str, Any] = {}
-    for i, name in enumerate(P.names[:3]):
+    for i, name in enumerate(CONSTANTS):
         if touched[i]:
             val = max(0.0, float(x[i]))
             changes[name] = val
             fitted[name] = val
-    if fit_climb and touched[3] and x[3] > 0:
-        changes["climb_mps"] = fitted["climb_mps"] = 1.0 / float(x[3])
+    if fit_climb and touched[P.climb] and x[P.climb] > 0:
+        changes["climb_mps"] = fitted["climb_mps"] = 1.0 / float(x[P.climb])
     unexercised = [P.names[i] for i in range(len(P)) if not touched[i]]
 
     if speeds:
@@ -570,20 +731,27 @@ def fit_timing(segments: Sequence[Segment], prior: CopterTiming = COPTER, source
 
 
 def calibrate_tlog(
-    path: str | Path,
+    path: str | Path | Sequence[str | Path],
     prior: CopterTiming = COPTER,
     default_speed_mps: float = 10.0,
     base: tuple[float, float] | None = None,
+    fit_split: bool = False,
 ) -> CalibrationResult:
-    """read_tlog + mission_segments + fit_timing."""
-    log = read_tlog(path)
-    segs, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base)
-    if not segs:
-        raise CalibrationError(
-            f"{path}: {len(log.events)} item completion(s) but no two consecutive ones of a take-off, "
-            f"waypoint leg or landing: nothing to fit"
-        )
-    return fit_timing(segs, prior, source=Path(path).name)
+    """read_tlog + mission_segments + fit_timing, over one log or several (one fit of all segments)."""
+    paths = [path] if isinstance(path, (str, Path)) else list(path)
+    segs: list[Segment] = []
+    for p in paths:
+        log = read_tlog(p)
+        got, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base)
+        if not got:
+            raise CalibrationError(
+                f"{p}: {len(log.events)} item completion(s) but no two consecutive ones of a take-off, "
+                f"waypoint leg or landing: nothing to fit"
+            )
+        segs += got
+    names = [Path(p).name for p in paths]
+    source = names[0] if len(names) == 1 else f"{len(names)} logs ({', '.join(names)})"
+    return fit_timing(segs, prior, source=source, fit_split=fit_split)
 
 
 # =========================================================================== output

@@ -19,7 +19,7 @@ Two families:
   after the take-off and at the last waypoint; the landing from the last waypoint (horizontal
   leg, fast descent to ``land_alt_low_m``, then the final rate, + const), or an RTL with its
   own speed, altitude and loiter. Presets: ``"copter"`` (ArduCopter 4.5.6, measured) and
-  ``"px4"`` (PX4 parameter defaults, not flight-measured).
+  ``"px4"`` (PX4 1.16 SIH, measured).
 
 Convention (both models): a visit's time is the moment the autopilot reports the waypoint
 reached. A waypoint's turn overhead ``a(θ, v)`` is split half to the leg that arrives and half
@@ -138,26 +138,18 @@ ARDUCOPTER_TURN_OVERHEAD_S = (
 # Table 1, last row: a_ss, a leg stopped at both ends (lead-in from hover + lead-out to a stop).
 ARDUCOPTER_STOP_OVERHEAD_S = (5.14, 6.49, 7.34, 7.73)
 
-# PX4 parameter defaults (PX4-Autopilot parameter files, v1.14–v1.16):
-#   MPC_TKO_SPEED 1.5 m/s, MPC_TKO_RAMP_T 3 s, MPC_Z_V_AUTO_DN 1.5 m/s, MPC_LAND_SPEED 0.7 m/s,
-#   MPC_LAND_ALT1 10 m, MPC_LAND_ALT2 5 m (speed ramps between them), MPC_XY_VEL_MAX 12 m/s,
-#   MPC_ACC_HOR 3 m/s², MPC_JERK_AUTO 4 m/s³, MPC_XY_CRUISE 5 m/s (RTL speed),
-#   RTL_DESCEND_ALT 30 m (RTL_RETURN_ALT 60 m reduced by the 45° RTL_CONE_ANG near home),
-#   RTL_LAND_DELAY 0 s.
-# Not flight-measured. The overheads scale ArduCopter's measured Table 1 by the ratio of the
-# jerk-limited stop–start loss v/A + A/J of the two parameter sets (ArduCopter: A = 2.5 m/s²,
-# J = 1 m/s³; PX4: A = 3, J = 4), speed by speed: the shape in θ is ArduCopter's.
-_AC_A, _AC_J, _PX4_A, _PX4_J = 2.5, 1.0, 3.0, 4.0
-
-
-def _px4_scale(v: float) -> float:
-    return (v / _PX4_A + _PX4_A / _PX4_J) / (v / _AC_A + _AC_A / _AC_J)
-
-
-PX4_TURN_OVERHEAD_S = tuple(
-    tuple(round(a * _px4_scale(v), 2) for a, v in zip(row, ARDUCOPTER_TURN_SPEEDS_MPS)) for row in ARDUCOPTER_TURN_OVERHEAD_S
+# PX4 v1.16.0 SIH SITL, default parameters, flight-measured (docs/TIMING.md, "PX4"): 7 recorded
+# flights, tests/data/flights/px4/*.tlog, fitted by `uavplan calibrate` (tests/test_calibrate.py
+# reproduces these numbers from the logs). Same grid as ArduCopter's; the v = 12 column is
+# commanded 12 m/s, which SIH flies at 10 m/s (max_speed_mps).
+PX4_TURN_OVERHEAD_S = (
+    (0.58, 0.92, 0.76, 0.72),
+    (1.94, 3.10, 4.03, 4.27),
+    (4.77, 6.28, 6.82, 5.67),
+    (6.40, 8.38, 9.75, 7.95),
+    (5.40, 8.30, 9.99, 8.26),
 )
-PX4_STOP_OVERHEAD_S = tuple(round(a * _px4_scale(v), 2) for a, v in zip(ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_SPEEDS_MPS))
+PX4_STOP_OVERHEAD_S = (2.71, 4.70, 5.97, 3.27)
 
 # (P·K lookups of a (m+1)³ table are the fastest way to get the turn overhead; beyond this many
 # entries the overhead is computed from the positions instead, with the same result.)
@@ -202,7 +194,19 @@ class CopterTiming:
     rtl_alt_m: float = 15.0  # RTL_ALT
     rtl_const_s: float = 4.0
     dwell_s: float = 0.0
+    # PX4 continuous missions: the second NAV_LAND after the swap's NAV_DELAY (already on the
+    # ground), counted in the after-swap first step (docs/TIMING.md, "PX4"). ArduCopter: none.
+    ground_land_s: float = 0.0
+    # PX4: after the swap it climbs and flies to the first waypoint at once (no take-off item):
+    # that step takes ground_land_s + max(h / swap_climb_mps, d / v_eff) + swap_takeoff_const_s
+    # + c(θ) instead of takeoff(h) + d/v_eff + a_ss/2 + c(θ). 0 = off (ArduCopter: TAKEOFF item).
+    swap_climb_mps: float = 0.0
+    swap_takeoff_const_s: float = 0.0
     turn_scale: float = 1.0
+    # The share of a waypoint's turn overhead a(θ, v) that falls before the autopilot reports it
+    # reached (the arriving leg); the leaving leg gets the rest. ArduCopter: half (0.5); PX4
+    # reports a waypoint early in the turn (measured 0.2). Visit times hold this share.
+    turn_split: float = 0.5
     turn_angles_deg: tuple[float, ...] = ARDUCOPTER_TURN_ANGLES_DEG
     turn_speeds_mps: tuple[float, ...] = ARDUCOPTER_TURN_SPEEDS_MPS
     turn_overhead_s: tuple[tuple[float, ...], ...] = ARDUCOPTER_TURN_OVERHEAD_S
@@ -225,11 +229,16 @@ class CopterTiming:
             "rtl_alt_m",
             "rtl_const_s",
             "dwell_s",
+            "ground_land_s",
+            "swap_climb_mps",
+            "swap_takeoff_const_s",
             "turn_scale",
         ):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f} must be a finite number >= 0, got {v}")
+        if not (math.isfinite(self.turn_split) and 0.0 <= self.turn_split <= 1.0):
+            raise ValueError(f"turn_split must be between 0 and 1, got {self.turn_split}")
         if self.land_ramp_m > self.land_alt_low_m:
             raise ValueError(f"land_ramp_m ({self.land_ramp_m:g}) must not exceed land_alt_low_m ({self.land_alt_low_m:g})")
         if self.return_mode not in ("land", "rtl"):
@@ -280,6 +289,19 @@ class CopterTiming:
     def takeoff_time(self, altitude_m: float) -> float:
         """From the ground to ``altitude_m`` (TAKEOFF started -> reached)."""
         return altitude_m / self.climb_mps + self.takeoff_const_s
+
+    def first_leg_time(self, altitude_m: float, dist_m: float, speed_mps: float) -> float:
+        """From the ground at the base to the first waypoint, without that waypoint's own overhead:
+        the after-swap leg (PX4, ``swap_climb_mps`` > 0) or ``takeoff(h) + d/v_eff + a_ss/2``."""
+        if self.swap_climb_mps > 0:
+            climb = float(altitude_m) / self.swap_climb_mps
+            return self.ground_land_s + max(climb, dist_m / self.v_eff(speed_mps)) + self.swap_takeoff_const_s
+        return (
+            self.ground_land_s
+            + self.takeoff_time(altitude_m)
+            + dist_m / self.v_eff(speed_mps)
+            + self.stop_overhead(speed_mps) / 2
+        )
 
     def descent_time(self, altitude_m: float) -> float:
         """Vertical descent from ``altitude_m`` to the ground: fast to land_alt_low_m, then slow."""
@@ -369,6 +391,8 @@ class _BoundCopter:
         self._angles = np.asarray(model.turn_angles_deg)
         self._half_col = model.turn_column(speed_mps) / 2.0
         self.takeoff_s = model.takeoff_time(altitude_m)
+        # From the ground at the base to each node (without the node's overhead): the first step.
+        self.first_s = np.array([model.first_leg_time(altitude_m, float(dist[0, j]), speed_mps) for j in range(n)])
         # Landing (or RTL) from each possible last waypoint; includes that waypoint's departure.
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
         self._c3 = None
@@ -397,10 +421,14 @@ class _BoundCopter:
         m = self.model
         # Overhead at every interior waypoint (P, K-2); the last one is a stop before LAND/RTL.
         ov = self.half_turn_s(paths[:, :-2], paths[:, 1:-1], paths[:, 2:])
-        ov[:, -1] = self.half_stop_s
-        dt[:, :-1] += ov  # half to the arriving leg
-        dt[:, 1:-1] += ov[:, :-1]  # half to the leaving leg (the last one's is in return_s)
-        dt[:, 0] += self.takeoff_s + self.half_stop_s  # climb, then start from hover
+        if m.turn_split != 0.5:  # (at 0.5 both shares are ov itself, bit for bit)
+            arrive, leave = ov * (2.0 * m.turn_split), ov * (2.0 * (1.0 - m.turn_split))
+        else:
+            arrive, leave = ov, ov
+        arrive[:, -1] = self.half_stop_s
+        dt[:, :-1] += arrive  # turn_split of a(θ) to the arriving leg (half of a_ss at the last waypoint)
+        dt[:, 1:-1] += leave[:, :-1]  # the rest to the leaving leg (the last one's is in return_s)
+        dt[:, 0] = self.first_s[paths[:, 1]] + arrive[:, 0]  # take-off (or PX4's after-swap climb) to x_2
         dt[:, -1] = self.return_s[paths[:, -2]]
         if m.dwell_s:
             dt[:, 1:] += m.dwell_s
@@ -409,7 +437,7 @@ class _BoundCopter:
     def base_to_node_s(self) -> np.ndarray:
         # Take-off, start from hover, straight flight, and the smallest overhead any turn at the
         # node adds to its arrival: no path reaches the node sooner.
-        return self.takeoff_s + self.half_stop_s + self.leg_s[0, 1:] + float(self._half_col.min())
+        return self.first_s[1:] + 2.0 * self.model.turn_split * float(self._half_col.min())
 
     def round_trip_lower_bound_s(self) -> np.ndarray:
         """(m,) the shortest time any loop spends from its last visit of a node to its first
@@ -437,20 +465,24 @@ class _BoundCopter:
 COPTER = CopterTiming()
 PX4 = CopterTiming(
     name="px4",
-    source="PX4 v1.14-v1.16 parameter defaults; NOT flight-measured (turn overheads scaled from ArduCopter's)",
-    flight_measured=False,
-    climb_mps=1.5,  # MPC_TKO_SPEED
-    takeoff_const_s=4.0,  # MPC_TKO_RAMP_T 3 s + spool-up and acceptance (estimate)
+    source="PX4 v1.16.0 SIH SITL, default parameters, flight-measured (7 flights, tests/data/flights/px4; docs/TIMING.md)",
+    flight_measured=True,
+    climb_mps=2.89,  # TAKEOFF item: fitted over 20-60 m (MPC_Z_V_AUTO_UP 3 m/s, ramped)
+    takeoff_const_s=11.14,  # mission start (arming) -> TAKEOFF reached, beyond h / climb
     descent_mps=1.5,  # MPC_Z_V_AUTO_DN
     land_speed_mps=0.7,  # MPC_LAND_SPEED
     land_alt_low_m=10.0,  # MPC_LAND_ALT1
     land_ramp_m=5.0,  # MPC_LAND_ALT1 − MPC_LAND_ALT2
-    land_const_s=3.0,  # land detector (estimate)
-    max_speed_mps=12.0,  # MPC_XY_VEL_MAX
+    land_const_s=15.25,  # last waypoint -> touchdown detected (the NAV_DELAY starts), beyond the rest
+    max_speed_mps=10.0,  # measured cruise with 10 and 12 m/s commanded
     rtl_speed_mps=5.0,  # MPC_XY_CRUISE
     rtl_loiter_s=0.0,  # RTL_LAND_DELAY
     rtl_alt_m=30.0,  # RTL_DESCEND_ALT / cone near home
-    rtl_const_s=3.0,
+    rtl_const_s=14.47,  # one RTL flown
+    ground_land_s=0.0,  # the second LAND after the delay: reported with the delay's end
+    swap_climb_mps=3.0,  # after the swap PX4 climbs and flies at once, up to MPC_Z_V_AUTO_UP
+    swap_takeoff_const_s=7.39,
+    turn_split=0.15,  # PX4 reports a waypoint reached early in the turn
     turn_overhead_s=PX4_TURN_OVERHEAD_S,
     stop_overhead_s=PX4_STOP_OVERHEAD_S,
 )
@@ -476,7 +508,11 @@ _COPTER_KEYS: dict[str, tuple[str, str]] = {
     "rtl_alt_m": ("rtl_alt_m", "num"),
     "rtl_const_s": ("rtl_const_s", "num"),
     "dwell_s": ("dwell_s", "num"),
+    "ground_land_s": ("ground_land_s", "num"),
+    "swap_climb_mps": ("swap_climb_mps", "num"),
+    "swap_takeoff_const_s": ("swap_takeoff_const_s", "num"),
     "turn_scale": ("turn_scale", "num"),
+    "turn_split": ("turn_split", "num"),
     "turn_angles_deg": ("turn_angles_deg", "list"),
     "turn_speeds_mps": ("turn_speeds_mps", "list"),
     "turn_overhead_s": ("turn_overhead_s", "table"),

@@ -26,7 +26,9 @@ examples:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("tlog", help="telemetry log (.tlog) recorded while the mission was uploaded and flown")
+    p.add_argument(
+        "tlog", nargs="+", help="telemetry log(s) (.tlog) recorded while the mission was uploaded and flown; several: one fit"
+    )
     p.add_argument("-o", "--output", default=None, help="write the fitted [timing] table to this .toml file")
     p.add_argument(
         "--scenario",
@@ -44,6 +46,12 @@ def add_arguments(p) -> None:
         type=float,
         default=None,
         help="cruise speed (m/s) before any DO_CHANGE_SPEED (default: the scenario's, else 10)",
+    )
+    p.add_argument(
+        "--fit-split",
+        action="store_true",
+        help="also fit turn_split, the share of a turn's overhead before the waypoint is reported reached "
+        "(needs legs with different turns at their two ends; PX4 reports waypoints early)",
     )
     add_json(p)
     add_quiet(p)
@@ -77,7 +85,11 @@ def run(args) -> int:
     if speed is not None and not speed > 0:
         raise ScenarioError(f"--speed must be > 0, got {speed}")
     result = calibrate_tlog(
-        args.tlog, prior=prior or PRESETS["copter"], default_speed_mps=10.0 if speed is None else speed, base=base
+        args.tlog,
+        prior=prior or PRESETS["copter"],
+        default_speed_mps=10.0 if speed is None else speed,
+        base=base,
+        fit_split=args.fit_split,
     )
     text = timing_toml(result)
     if args.output:
