@@ -91,6 +91,21 @@ def field6_plan(tmp_path_factory) -> Path:
     return _shared_plan(tmp_path_factory, "field6", "missions/field-6.toml")
 
 
+@pytest.fixture(scope="session")
+def field6_px4_plan(tmp_path_factory) -> Path:
+    """missions/field-6.toml with [fleet] timing = "px4" (the measured PX4 table), planned: the PX4 flight test's mission."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    scen = root / "field-6-px4.toml"
+    text = (ROOT / "missions" / "field-6.toml").read_text()
+    assert 'timing = "copter"' in text
+    tmp = scen.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(text.replace('timing = "copter"', 'timing = "px4"'))
+    tmp.replace(scen)
+    return _shared_plan(tmp_path_factory, "field6-px4", str(scen))
+
+
 def plan_figures(plan_json: Path) -> dict:
     return json.loads(Path(plan_json).read_text())
 

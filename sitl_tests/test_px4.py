@@ -7,7 +7,9 @@ one xdist group and the harness holds a machine-wide lock while a PX4 runs.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl_tests import harness
@@ -78,33 +80,74 @@ def _fly_px4(v, wall_limit_s: float, stall_s: float = 150.0) -> Telemetry:
         return tel
 
 
-def test_continuous_two_cycle_flight_crosses_the_landing(px4, field6_plan, tmp_path):
-    """A 2-cycle continuous PX4 mission of field-6 flies its first cycle, lands at the base and waits
-    armed through the swap; then it flies the second cycle to the end (xfail where PX4 1.16 stays down)."""
+def _model_arrivals(plan_json) -> tuple[list[int], np.ndarray]:
+    """The plan's route and the model's arrival time at each of its waypoints in a cycle after a
+    swap (0 = the swap's delay ends), from the scenario's timing model."""
+    from uavplan.evaluate import RouteProblem
+    from uavplan.scenario import load_scenario
+
+    plan = plan_figures(plan_json)
+    route = plan["uavs"][0]["route"]
+    scen = load_scenario(Path(plan_json).parent / plan["scenario"]["path"])
+    problem = RouteProblem.from_scenario(scen)
+    dt = problem.timing.step_times(problem.path_from_route(route)[None, :])[0]
+    return route, np.cumsum(dt)[:-1]
+
+
+def test_continuous_two_cycle_flight_meets_the_px4_plan(px4, field6_px4_plan, tmp_path):
+    """A 2-cycle continuous PX4 mission of field-6, planned with the measured px4 timing: the first cycle
+    flies within 2 % of the model waypoint to waypoint; it lands and waits armed through the swap; when
+    PX4 takes off again at once, every site's flown longest revisit is within 2 % of the plan.
+
+    PX4 1.16 SIH often does not: after the swap's second LAND it waits on the ground (measured 90 s)
+    or never climbs (docs/TIMING.md, "PX4"); that is reported as an expected failure, with the numbers."""
     d = tmp_path / "fly"
     uavplan(
-        "export", str(field6_plan), "--firmware", "px4", "--swap", "continuous", "--cycles", "2", "-o", str(d), "-q", check=True
+        "export",
+        str(field6_px4_plan),
+        "--firmware",
+        "px4",
+        "--swap",
+        "continuous",
+        "--cycles",
+        "2",
+        "-o",
+        str(d),
+        "-q",
+        check=True,
     )
     v = px4()
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0
-    route = plan_figures(field6_plan)["uavs"][0]["route"]
+    plan = plan_figures(field6_px4_plan)
+    route, arrive = _model_arrivals(field6_px4_plan)
     items = file_items(d / "uav1-px4.waypoints", "px4")
     wps = [it.seq for it in items if it.command == m.MAV_CMD_NAV_WAYPOINT]
     land = [it.seq for it in items if it.command == m.MAV_CMD_NAV_LAND]
     assert len(wps) == 2 * len(route) and len(land) == 3  # swap: LAND, NAV_DELAY, LAND
-    tel = _fly_px4(v, wall_limit_s=400)
+    tel = _fly_px4(v, wall_limit_s=400, stall_s=120)
+    at = dict((s, t) for s, t in tel.reached)
     reached = [s for s, _ in tel.reached]
-    assert land[0] in reached and land[1] in reached, f"the swap landing and delay were not flown: {reached}"
+    assert all(w in at for w in wps[: len(route)]), f"the first cycle was not flown: {reached}"
+    flown_span = at[wps[len(route) - 1]] - at[wps[0]]
+    model_span = arrive[-1] - arrive[0]
+    assert abs(flown_span - model_span) <= 0.02 * model_span, f"cycle 1: flew {flown_span:.1f} s, model {model_span:.1f} s"
+    assert land[1] in reached, f"the swap landing and delay were not flown: {reached}"
     assert tel.armed or wps[len(route)] in reached, "PX4 disarmed during the swap instead of waiting armed"
-    if wps[len(route)] not in reached:
-        # Measured on PX4 1.16 SIH: after a mid-mission LAND and NAV_DELAY the vehicle sometimes
-        # stays on the ground, armed, and never climbs to the next waypoint (docs/FORMATS.md).
-        pytest.xfail(f"PX4 stayed on the ground after the swap landing (reached {reached}); known PX4 1.16 behaviour")
+    delay_end = at[land[1]]  # the second LAND completes with the delay
+    expected_first = delay_end + arrive[0]
+    if wps[len(route)] not in at or at[wps[len(route)]] > expected_first + 15.0:
+        got = f"{at[wps[len(route)]] - delay_end:.0f} s" if wps[len(route)] in at else "never"
+        pytest.xfail(
+            f"PX4 waited on the ground after the swap: first waypoint {got} after the delay, model {arrive[0]:.0f} s "
+            f"(cycle 1 flew {flown_span:.1f} s, model {model_span:.1f} s); known PX4 1.16 SIH behaviour"
+        )
     assert wps[-1] in reached, f"the second cycle was not flown to its end: {reached}"
     assert not tel.armed, "PX4 did not land and disarm at the end"
     seq_site = {seq: route[k % len(route)] for k, seq in enumerate(wps)}
     flown = revisits(tel.reached, seq_site)
-    planned = {int(k): x for k, x in plan_figures(field6_plan)["uavs"][0]["max_revisit_s"].items()}
-    # The plan is timed with the copter (ArduCopter) model; PX4's own timing is another issue.
-    # Printed for the record, not asserted here.
-    print("PX4 flown vs planned (copter model) revisits:", {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)})
+    planned = {int(k): x for k, x in plan["uavs"][0]["max_revisit_s"].items()}
+    assert set(flown) == set(route)
+    for site, got in sorted(flown.items()):
+        want = planned[site]
+        assert abs(got - want) <= 0.02 * want, f"site {site}: flew {got:.1f} s, plan {want:.1f} s"
+    print("PX4 flown vs planned (px4 model) revisits:", {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)})

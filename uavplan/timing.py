@@ -143,13 +143,13 @@ ARDUCOPTER_STOP_OVERHEAD_S = (5.14, 6.49, 7.34, 7.73)
 # reproduces these numbers from the logs). Same grid as ArduCopter's; the v = 12 column is
 # commanded 12 m/s, which SIH flies at 10 m/s (max_speed_mps).
 PX4_TURN_OVERHEAD_S = (
-    (0.58, 0.92, 0.76, 0.72),
-    (1.94, 3.10, 4.03, 4.27),
+    (0.58, 0.92, 0.75, 0.72),
+    (1.93, 3.10, 4.03, 4.27),
     (4.77, 6.28, 6.82, 5.67),
-    (6.40, 8.38, 9.75, 7.95),
+    (6.40, 8.38, 9.74, 7.95),
     (5.40, 8.30, 9.99, 8.26),
 )
-PX4_STOP_OVERHEAD_S = (2.71, 4.70, 5.97, 3.27)
+PX4_STOP_OVERHEAD_S = (2.72, 4.71, 5.97, 3.28)
 
 # (P·K lookups of a (m+1)³ table are the fastest way to get the turn overhead; beyond this many
 # entries the overhead is computed from the positions instead, with the same result.)
@@ -468,20 +468,20 @@ PX4 = CopterTiming(
     source="PX4 v1.16.0 SIH SITL, default parameters, flight-measured (7 flights, tests/data/flights/px4; docs/TIMING.md)",
     flight_measured=True,
     climb_mps=2.89,  # TAKEOFF item: fitted over 20-60 m (MPC_Z_V_AUTO_UP 3 m/s, ramped)
-    takeoff_const_s=11.14,  # mission start (arming) -> TAKEOFF reached, beyond h / climb
+    takeoff_const_s=11.13,  # mission start (arming) -> TAKEOFF reached, beyond h / climb
     descent_mps=1.5,  # MPC_Z_V_AUTO_DN
     land_speed_mps=0.7,  # MPC_LAND_SPEED
     land_alt_low_m=10.0,  # MPC_LAND_ALT1
     land_ramp_m=5.0,  # MPC_LAND_ALT1 − MPC_LAND_ALT2
-    land_const_s=15.25,  # last waypoint -> touchdown detected (the NAV_DELAY starts), beyond the rest
+    land_const_s=15.24,  # last waypoint -> touchdown detected (the NAV_DELAY starts), beyond the rest
     max_speed_mps=10.0,  # measured cruise with 10 and 12 m/s commanded
     rtl_speed_mps=5.0,  # MPC_XY_CRUISE
     rtl_loiter_s=0.0,  # RTL_LAND_DELAY
     rtl_alt_m=30.0,  # RTL_DESCEND_ALT / cone near home
-    rtl_const_s=14.47,  # one RTL flown
+    rtl_const_s=14.45,  # one RTL flown
     ground_land_s=0.0,  # the second LAND after the delay: reported with the delay's end
     swap_climb_mps=3.0,  # after the swap PX4 climbs and flies at once, up to MPC_Z_V_AUTO_UP
-    swap_takeoff_const_s=7.39,
+    swap_takeoff_const_s=7.38,
     turn_split=0.15,  # PX4 reports a waypoint reached early in the turn
     turn_overhead_s=PX4_TURN_OVERHEAD_S,
     stop_overhead_s=PX4_STOP_OVERHEAD_S,
