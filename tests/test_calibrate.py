@@ -105,12 +105,15 @@ def flown_events(model, xy, alt, speed, cycles, swap_s, rng, noise_s):
     return [(tt + rng.normal(0, noise_s), s) for tt, s in events]
 
 
-def write_tlog(path, items, events, repeat_reached=False):
-    """A .tlog as a GCS records it: timestamped MAVLink 2 packets written through pymavlink."""
+def write_tlog(path, items, events, repeat_reached=False, gcs_commands=()):
+    """A .tlog as a GCS records it: timestamped MAVLink 2 packets written through pymavlink.
+    ``gcs_commands``: boot times at which the ground station sent a COMMAND_LONG (DO_SET_MODE)."""
     path.touch()  # mavlink_connection opens an existing file as a log
     out = mavutil.mavlink_connection(str(path), write=True)
     m = out.mav
     stream = []
+    for t in gcs_commands:
+        stream.append((t, 255, m.command_long_encode(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, 4, 4, 0, 0, 0, 0)))
 
     def put(boot_s, msg, src):
         stream.append((boot_s, src, msg))
@@ -412,3 +415,24 @@ def test_take_off_is_timed_across_a_delay_without_its_own_completion(tmp_path):
     takeoffs = [s for s in res.segments if s.kind == "takeoff"]
     assert len(takeoffs) == 2 and all(s.hold_s == 20.0 for s in takeoffs)
     assert res.model.takeoff_const_s == pytest.approx(truth.takeoff_const_s, abs=0.01)
+
+
+def test_segments_with_a_ground_station_command_in_them_are_left_out(tmp_path):
+    """A COMMAND_LONG from the ground station during the flight (e.g. a mode change) drops the segment
+    it falls in, and only that one: the vehicle did not time it by itself."""
+    model = true_model()
+    clean, _, _ = synthetic_flight(tmp_path, model)
+    segs = calibrate_tlog(clean).segments
+    plane = LocalPlane(*HOME)
+    xy = route_xy()
+    lat, lon = plane.to_geo(xy[:, 0], xy[:, 1])
+    items = build_mission(list(zip(lat, lon)), 30.0, 7.0, 3)
+    events = flown_events(model, xy, 30.0, 7.0, 3, 20.0, np.random.default_rng(1), 0.05)
+    t_mid = (events[4][0] + events[5][0]) / 2
+    path = tmp_path / "commanded.tlog"
+    write_tlog(path, items, events, gcs_commands=[t_mid])
+    log = read_tlog(path)
+    assert len(log.interventions) == 1 and log.interventions[0] == pytest.approx(t_mid, abs=0.05)
+    got = calibrate_tlog(path).segments
+    assert len(got) == len(segs) - 1
+    assert (events[4][1], events[5][1]) not in {(s.seq_from, s.seq_to) for s in got}

@@ -400,7 +400,7 @@ def compact(path: Path, trace_s: float = 2.0) -> int:
     return len(out)
 
 
-def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float, nudge_after_s: float | None = None) -> dict:
+def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float) -> dict:
     """Start PX4, upload, fly in MISSION mode, record; returns a summary."""
     v = harness.start_px4()
     try:
@@ -432,33 +432,12 @@ def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float, nudg
                 rec.pump(1.0)
             end = time.monotonic() + wall_limit_s
             seen_air = False
-            nudged = []
-            cmds = {i: d["command"] for i, d in enumerate(items)}
-            ground_since = None
             while time.monotonic() < end:
                 rec.pump(0.3)
                 seen_air = seen_air or len(rec.reached) > 1
                 if seen_air and not rec.armed:
                     break
                 idle = rec.boot_s - (rec.reached[-1][1] if rec.reached else rec.boot_s)
-                stuck = (
-                    rec.current is not None
-                    and cmds.get(rec.current) == m.MAV_CMD_NAV_WAYPOINT
-                    and rec.landed_state == m.MAV_LANDED_STATE_ON_GROUND
-                    and rec.armed
-                )
-                ground_since = (ground_since or rec.boot_s) if stuck else None
-                if nudge_after_s is not None and stuck and rec.boot_s - ground_since > nudge_after_s:
-                    # On the ground, armed, with a waypoint as the current item (PX4 1.16 after the
-                    # swap): leave MISSION mode and re-enter it at once, as an operator would; PX4
-                    # checks on (re-)activation whether it must climb first. (Re-setting the same
-                    # current item does nothing; the DO_SET_MISSION_CURRENT command is unsupported;
-                    # in HOLD on the ground PX4 disarms after COM_DISARM_LAND, so no pause between.)
-                    # Segments across it are not the autopilot's own timing: calibrate drops them.
-                    nudged.append((rec.current, round(rec.boot_s, 1)))
-                    rec.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3)
-                    rec.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
-                    ground_since = None
                 if rec.reached and idle > stall_s:
                     break
             rec.pump(1.0)
@@ -468,7 +447,6 @@ def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float, nudg
         return {
             "reached": rec.reached,
             "armed_at_end": rec.armed,
-            "nudged": nudged,
             "texts": rec.texts[-8:],
             "bytes": compact(tlog),
         }
@@ -484,7 +462,6 @@ def main(argv=None) -> int:
     ap.add_argument("--route", help="fly this scenario's exported PX4 mission instead (plan + export)")
     ap.add_argument("--cycles", type=int, default=2)
     ap.add_argument("--name", help="log name for --route (default: scenario name + cycles)")
-    ap.add_argument("--nudge-after", type=float, default=None, help="re-enter MISSION mode after this long on the ground")
     ap.add_argument("--stall", type=float, default=120.0, help="stop after this long (simulated s) without an item")
     ap.add_argument("--wall", type=float, default=900.0)
     ap.add_argument("--compact", nargs="+", metavar="TLOG", help="only shrink these recorded logs (as after a flight)")
@@ -513,7 +490,7 @@ def main(argv=None) -> int:
             jobs.append((n, mission_items(FLIGHTS[n])))
     for name, items in jobs:
         t0 = time.monotonic()
-        res = fly(items, out / f"{name}.tlog", args.wall, args.stall, args.nudge_after)
+        res = fly(items, out / f"{name}.tlog", args.wall, args.stall)
         res["wall_s"] = round(time.monotonic() - t0)
         res["items"] = len(items)
         print(name, json.dumps(res), flush=True)
