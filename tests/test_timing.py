@@ -188,10 +188,12 @@ def scalar_step_times(model: CopterTiming, pos, v, h, path) -> list[float]:
             return 0.0
         return math.degrees(math.acos(max(-1.0, min(1.0, float(np.dot(u, w)) / (nu * nw)))))
 
-    def c_at(k):  # overhead charged to each leg end at interior step k
+    def c_at(k, share=0.5):  # overhead charged to a leg end at interior step k: a share of a(θ)
         if k == K - 2:
             return model.stop_overhead(v) / 2
-        return float(model.turn_overhead(theta(path[k - 1], path[k], path[k + 1]), v)) / 2
+        return float(model.turn_overhead(theta(path[k - 1], path[k], path[k + 1]), v)) * share
+
+    f = model.turn_split  # the arriving leg's share; the leaving leg gets 1 - f
 
     out = []
     for k in range(1, K):
@@ -200,14 +202,14 @@ def scalar_step_times(model: CopterTiming, pos, v, h, path) -> list[float]:
         if k == K - 1:
             t = model.return_time(h, d, v)
         else:
-            t = d / ve + c_at(k)
+            t = d / ve + c_at(k, f)
             if k == 1 and model.swap_climb_mps > 0:
                 # PX4 after the swap: climbs and flies at once (docs/TIMING.md, "PX4").
-                t = model.ground_land_s + max(h / model.swap_climb_mps, d / ve) + model.swap_takeoff_const_s + c_at(k)
+                t = model.ground_land_s + max(h / model.swap_climb_mps, d / ve) + model.swap_takeoff_const_s + c_at(k, f)
             elif k == 1:
                 t += model.ground_land_s + model.takeoff_time(h) + model.stop_overhead(v) / 2
             else:
-                t += c_at(k - 1)
+                t += c_at(k - 1, 1.0 - f)
         if k > 1:
             t += model.dwell_s
         out.append(t)
