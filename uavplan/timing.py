@@ -139,9 +139,9 @@ ARDUCOPTER_TURN_OVERHEAD_S = (
 ARDUCOPTER_STOP_OVERHEAD_S = (5.14, 6.49, 7.34, 7.73)
 
 # PX4 v1.16.0 SIH SITL, default parameters, flight-measured (docs/TIMING.md, "PX4"): 7 recorded
-# flights, tests/data/flights/px4/*.tlog, fitted by `uavplan calibrate` (tests/test_calibrate.py
-# reproduces these numbers from the logs). Same grid as ArduCopter's; the v = 12 column is
-# commanded 12 m/s, which SIH flies at 10 m/s (max_speed_mps).
+# flights, tests/data/flights/px4/*.tlog, fitted by `uavplan calibrate --fit-split`
+# (tests/test_calibrate_px4.py reproduces these numbers from the logs). Same grid as
+# ArduCopter's; the v = 12 column is 12 m/s commanded, which SIH flies at 10 m/s (max_speed_mps).
 PX4_TURN_OVERHEAD_S = (
     (0.58, 0.92, 0.75, 0.72),
     (1.93, 3.10, 4.03, 4.27),
@@ -174,7 +174,11 @@ class CopterTiming:
 
     ``v_eff = min(v, max_speed_mps)``. ``a`` and ``a_ss`` interpolate linearly in θ and in v
     over the grid; outside the speed grid the nearest column holds. ``dwell_s`` is spent at
-    each visit, after its arrival.
+    each visit, after its arrival. With ``turn_split`` f ≠ 0.5 a waypoint's a(θ) is split f to
+    the arriving leg and 1 − f to the leaving one instead of half and half. With
+    ``swap_climb_mps`` > 0 (PX4) step 1 is the after-swap climb-and-fly leg
+    ``ground_land_s + max(h / swap_climb_mps, d / v_eff) + swap_takeoff_const_s + f · a(θ_2)``
+    (``first_leg_time``).
     """
 
     name: str = "copter"
@@ -205,7 +209,7 @@ class CopterTiming:
     turn_scale: float = 1.0
     # The share of a waypoint's turn overhead a(θ, v) that falls before the autopilot reports it
     # reached (the arriving leg); the leaving leg gets the rest. ArduCopter: half (0.5); PX4
-    # reports a waypoint early in the turn (measured 0.2). Visit times hold this share.
+    # reports a waypoint early in the turn (measured 0.15). Visit times hold this share.
     turn_split: float = 0.5
     turn_angles_deg: tuple[float, ...] = ARDUCOPTER_TURN_ANGLES_DEG
     turn_speeds_mps: tuple[float, ...] = ARDUCOPTER_TURN_SPEEDS_MPS
