@@ -6,15 +6,18 @@ from several heights and distances, the battery-swap legs of a continuous missio
 NAV_DELAY -> LAND -> next waypoint) and RTL. Each flight is one mission, uploaded with plain
 pymavlink (not uavplan's client) and flown in MISSION mode; the log keeps only what calibrate
 reads (the mission transfer, MISSION_ITEM_REACHED / MISSION_CURRENT changes, the vehicle clock
-around them) plus a 1 Hz position trace, heartbeats on change and status texts, so a flight is a
-few tens of KB.
+around them) plus a position every 2 s, heartbeats and EXTENDED_SYS_STATE on change and status
+texts, so a flight is 8-26 KB.
 
     UAVPLAN_SITL_PX4=.../px4-1.16.0 .venv/bin/python tools/fly_px4_calibration.py [FLIGHT ...] [-o DIR]
     ... tools/fly_px4_calibration.py --route missions/field-6.toml --cycles 2 -o DIR  # an exported plan
 
-Flights: see ``FLIGHTS`` (``--list``). Output: ``DIR/NAME.tlog`` (default tests/data/flights/px4)
-and a one-line summary per flight. Only one PX4 SITL runs on a machine (sitl_tests/harness.py
-takes the lock).
+Flights: see ``FLIGHTS`` (``--list``); without names, every calibration flight (not the
+``probe-*`` ones: missions with MISSION_START / DO_SET_MISSION_CURRENT after the swap, which PX4
+1.16 refuses at upload). Output: ``DIR/NAME.tlog`` (default tests/data/flights/px4) and a one-line
+summary per flight. A flight ends when PX4 disarms after its last landing, or after ``--stall``
+simulated seconds without an item (the recorded swaps-* logs used 60 s, which cut their last
+swap; v* 90 s). Only one PX4 SITL runs on a machine (sitl_tests/harness.py takes the lock).
 """
 
 from __future__ import annotations
@@ -486,15 +489,25 @@ def main(argv=None) -> int:
         name = args.name or f"{Path(args.route).stem}-c{args.cycles}"
         jobs.append((name, items))
     else:
-        for n in args.flights or list(FLIGHTS):
+        unknown = [n for n in args.flights if n not in FLIGHTS]
+        if unknown:
+            print(f"unknown flight(s) {', '.join(unknown)}; --list shows them", file=sys.stderr)
+            return 2
+        for n in args.flights or [n for n in FLIGHTS if not n.startswith("probe-")]:
             jobs.append((n, mission_items(FLIGHTS[n])))
+    failed = 0
     for name, items in jobs:
         t0 = time.monotonic()
-        res = fly(items, out / f"{name}.tlog", args.wall, args.stall)
+        try:
+            res = fly(items, out / f"{name}.tlog", args.wall, args.stall)
+        except RuntimeError as exc:
+            print(f"{name}: {str(exc).splitlines()[0]}", file=sys.stderr, flush=True)
+            failed += 1
+            continue
         res["wall_s"] = round(time.monotonic() - t0)
         res["items"] = len(items)
         print(name, json.dumps(res), flush=True)
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
