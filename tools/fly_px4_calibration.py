@@ -403,7 +403,7 @@ def compact(path: Path, trace_s: float = 2.0) -> int:
     return len(out)
 
 
-def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float) -> dict:
+def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float, restart_after_s: float | None = None) -> dict:
     """Start PX4, upload, fly in MISSION mode, record; returns a summary."""
     v = harness.start_px4()
     try:
@@ -435,8 +435,31 @@ def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float) -> d
                 rec.pump(1.0)
             end = time.monotonic() + wall_limit_s
             seen_air = False
+            cmds = {i: d["command"] for i, d in enumerate(items)}
+            ground_since, restarts = None, []
             while time.monotonic() < end:
                 rec.pump(0.3)
+                stuck = (
+                    restart_after_s is not None
+                    and rec.armed
+                    and cmds.get(rec.current) == m.MAV_CMD_NAV_WAYPOINT
+                    and rec.landed_state == m.MAV_LANDED_STATE_ON_GROUND
+                )
+                ground_since = (ground_since or rec.boot_s) if stuck else None
+                if stuck and rec.boot_s - ground_since > restart_after_s:
+                    # The operator's way out (docs/TIMING.md, "PX4"): HOLD (PX4 disarms on the
+                    # ground), MISSION again, arm: the mission is activated anew and climbs first.
+                    restarts.append((rec.current, round(rec.boot_s, 1)))
+                    rec.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3)
+                    t_end = time.monotonic() + 20
+                    while rec.armed and time.monotonic() < t_end:
+                        rec.pump(0.3)
+                    rec.command(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
+                    rec.pump(0.5)
+                    rec.command(m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    rec.pump(1.0)
+                    ground_since = None
+                    continue
                 seen_air = seen_air or len(rec.reached) > 1
                 if seen_air and not rec.armed:
                     break
@@ -450,6 +473,7 @@ def fly(items: list[dict], tlog: Path, wall_limit_s: float, stall_s: float) -> d
         return {
             "reached": rec.reached,
             "armed_at_end": rec.armed,
+            "restarts": restarts,
             "texts": rec.texts[-8:],
             "bytes": compact(tlog),
         }
@@ -467,6 +491,13 @@ def main(argv=None) -> int:
     ap.add_argument("--name", help="log name for --route (default: scenario name + cycles)")
     ap.add_argument("--stall", type=float, default=120.0, help="stop after this long (simulated s) without an item")
     ap.add_argument("--wall", type=float, default=900.0)
+    ap.add_argument(
+        "--restart-after",
+        type=float,
+        default=None,
+        metavar="S",
+        help="when PX4 sits on the ground with a waypoint current for S simulated s: HOLD, MISSION, arm",
+    )
     ap.add_argument("--compact", nargs="+", metavar="TLOG", help="only shrink these recorded logs (as after a flight)")
     args = ap.parse_args(argv)
     if args.compact:
@@ -499,7 +530,7 @@ def main(argv=None) -> int:
     for name, items in jobs:
         t0 = time.monotonic()
         try:
-            res = fly(items, out / f"{name}.tlog", args.wall, args.stall)
+            res = fly(items, out / f"{name}.tlog", args.wall, args.stall, args.restart_after)
         except RuntimeError as exc:
             print(f"{name}: {str(exc).splitlines()[0]}", file=sys.stderr, flush=True)
             failed += 1
