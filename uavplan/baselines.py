@@ -13,8 +13,6 @@ All return ``uavplan.aciga.Solution`` and take randomness only from ``rng``.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from uavplan.aciga import (
@@ -27,12 +25,8 @@ from uavplan.aciga import (
     make_solution,
     polish,
 )
-from uavplan.errors import RouteError
 from uavplan.evaluate import RouteProblem, evaluate_population
 from uavplan.solvers import ALGORITHMS as ALGORITHMS  # the names ``uavplan.solve`` takes
-
-if TYPE_CHECKING:
-    from uavplan.scenario import PlannerParams
 
 EXACT_MAX_NODES = 7
 EXACT_MAX_STEPS = 10
@@ -191,45 +185,3 @@ def solve_exact(problem: RouteProblem, chunk: int = 100_000, progress: Progress 
             progress(ci + 1, n_chunks)
     assert best_path is not None  # check_solvable: some sequence covers every node
     return make_solution(problem, best_path, [best_cost], "exact", t_start)
-
-
-def solve_with(
-    problem: RouteProblem,
-    algorithm: str,
-    rng: np.random.Generator,
-    planner: PlannerParams,
-    *,
-    operators: str | None = None,
-    pop_size: int | None = None,
-    generations: int | None = None,
-    progress: Progress = None,
-) -> Solution:
-    """``uavplan.solve(problem, rng, algorithm=algorithm, planner=planner, …)`` with the checks of
-    ``uavplan route``'s flags (a ``RouteError`` naming ``--pop-size``, ``--generations`` or
-    ``--algorithm``). Kept for that command until it checks its own flags; use ``uavplan.solve``."""
-    from uavplan.solvers import solve
-
-    if algorithm not in ALGORITHMS:
-        raise RouteError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    for name, v in (("--pop-size", pop_size), ("--generations", generations)):
-        if v is not None and v < 1:
-            raise RouteError(f"{name} must be >= 1, got {v}")
-    if algorithm in ("aciga", "ga"):
-        pop = planner.pop_size if pop_size is None else pop_size
-        if pop < 4:
-            raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
-    try:
-        return solve(
-            problem,
-            rng,
-            algorithm=algorithm,
-            planner=planner,
-            operators=operators,
-            pop_size=pop_size,
-            generations=generations,
-            progress=progress,
-        )
-    except ValueError as exc:
-        if algorithm != "exact":
-            raise
-        raise RouteError(f"{exc}; use --algorithm aciga") from None

@@ -57,9 +57,18 @@ class LinkError(UavplanError):
 
 
 class UploadError(LinkError):
-    """The vehicle refused or lost a mission transfer; the message names the item and result."""
+    """The vehicle refused or lost a mission transfer; the message names the item and result.
+
+    ``partial``: whether the vehicle may hold part of the mission (some item was sent before the
+    transfer failed). Unknown counts as yes: ArduPilot stores items as they arrive.
+    """
 
     exit_code = EXIT_FAILED
+    partial: bool = True
+
+    def __init__(self, *args: object, partial: bool = True) -> None:
+        super().__init__(*args)
+        self.partial = partial
 
 
 class VerifyError(UploadError):

@@ -16,8 +16,8 @@ from uavplan.cli._common import (
     quiet_verdict,
 )
 from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
-from uavplan.baselines import solve_with
 from uavplan.evaluate import RouteProblem
+from uavplan.solvers import solve
 from uavplan.scenario import load_scenario
 from uavplan.timing import summarize
 from uavplan.cli._routes import eval_json, eval_table, parse_ids, route_verdict  # route --json repeats evaluate --json's keys
@@ -106,6 +106,17 @@ def build_problem(scen, nodes_arg: str | None, steps: int | None, objective: str
         raise ScenarioError(str(exc)) from None
 
 
+def check_settings(args, planner) -> None:
+    """--pop-size and --generations >= 1, and a population of ACIGA or the GA in groups of four (>= 4)."""
+    for flag, v in (("--pop-size", args.pop_size), ("--generations", args.generations)):
+        if v is not None and v < 1:
+            raise RouteError(f"{flag} must be >= 1, got {v}")
+    if args.algorithm in ("aciga", "ga"):
+        pop = planner.pop_size if args.pop_size is None else args.pop_size
+        if pop < 4:
+            raise RouteError(f"--pop-size must be >= 4 (groups of four), got {pop}")
+
+
 def _fmt(ids) -> str:
     ids = list(ids)
     return ", ".join(map(str, ids[:12])) + (" …" if len(ids) > 12 else "")
@@ -119,6 +130,7 @@ def run(args) -> int:
     seed = scen.planner.seed if args.seed is None else args.seed
     if args.seed is not None and args.seed < 0:
         raise RouteError(f"--seed must be >= 0, got {args.seed}")
+    check_settings(args, scen.planner)
     total = {"oaco": args.generations or 100}.get(args.algorithm, args.generations or scen.planner.generations)
     update, close = progress_callback(total, f"route ({args.algorithm})", quiet=args.quiet)
     progress = None
@@ -128,16 +140,20 @@ def run(args) -> int:
         else:
             progress = lambda done, _total: update(done)  # noqa: E731
     try:
-        sol = solve_with(
+        sol = solve(
             problem,
-            args.algorithm,
             np.random.default_rng(seed),
-            scen.planner,
+            algorithm=args.algorithm,
+            planner=scen.planner,
             operators=args.operators,
             pop_size=args.pop_size,
             generations=args.generations,
             progress=progress,
         )
+    except ValueError as exc:
+        if args.algorithm != "exact":
+            raise
+        raise RouteError(f"{exc}; use --algorithm aciga") from None
     finally:
         close()
     if args.json:

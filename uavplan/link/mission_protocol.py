@@ -135,7 +135,7 @@ def upload_mission(
             try:
                 tries.resends += _upload_attempt(link, box, items, tgt, mission_type, t, progress, tries)
             except UploadError as exc:
-                exc.partial = tries.sent_any  # type: ignore[attr-defined]
+                exc.partial = tries.sent_any
                 raise
             except _Restart as r:
                 _before_restart(r, tries, tgt, len(items), t)
@@ -160,12 +160,11 @@ def _before_restart(r: _Restart, tries: _Tries, target: tuple[int, int], n: int,
         if tries.no_space_since is None:
             tries.no_space_since = now
         if now - tries.no_space_since >= t.no_space_wait_s:
-            err = UploadError(
+            raise UploadError(
                 f"{who}: refused a mission of {n} items with {result_name(mavlink.MAV_MISSION_NO_SPACE)} "
-                f"for {now - tries.no_space_since:.1f} s: more items than it can hold (or it never finished booting)"
-            )
-            err.partial = tries.sent_any  # type: ignore[attr-defined]
-            raise err from None
+                f"for {now - tries.no_space_since:.1f} s: more items than it can hold (or it never finished booting)",
+                partial=tries.sent_any,
+            ) from None
         tries.attempts -= 1  # waiting for the vehicle to boot is not a failed attempt
         log.info("%s: NO_SPACE to the count, waiting %.2f s and retrying", who, t.no_space_backoff_s)
         time.sleep(t.no_space_backoff_s)
@@ -173,9 +172,9 @@ def _before_restart(r: _Restart, tries: _Tries, target: tuple[int, int], n: int,
     tries.reasons.append(str(r))
     if tries.attempts >= t.attempts:
         detail = "; ".join(f"attempt {i}: {x}" for i, x in enumerate(tries.reasons, 1))
-        err = UploadError(f"{who}: mission upload failed after {tries.attempts} attempts: {detail}")
-        err.partial = tries.sent_any  # type: ignore[attr-defined]
-        raise err from None
+        raise UploadError(
+            f"{who}: mission upload failed after {tries.attempts} attempts: {detail}", partial=tries.sent_any
+        ) from None
     log.info("%s: restarting the upload (%s)", who, r)
     # Let the vehicle's pending requests of the failed transfer arrive, then drop them.
     time.sleep(min(t.item_s, 0.25))

@@ -64,7 +64,7 @@ def upload_and_verify(
     try:
         rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
     except UploadError as exc:
-        if fw == "ardupilot" and getattr(exc, "partial", True):
+        if fw == "ardupilot" and exc.partial:
             # AP_Mission writes items as they arrive and does not roll back on a NACK.
             raise type(exc)(f"{exc}; ArduPilot may now hold part of this mission: upload again or clear it") from None
         raise
