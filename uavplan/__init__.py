@@ -12,6 +12,8 @@ The public API, re-exported here (modules load on first use, so ``import uavplan
 * plans: ``Plan``, ``UavRoute``, ``build_plan``, ``save_plan``, ``load_plan``
 * missions and files: ``Mission``, ``MissionItem``, ``build_mission``, ``build_missions``,
   ``export_plan``
+* the commands' workflows (``uavplan.workflow``): ``plan_scenario``, ``replan_plan``,
+  ``export_plan_file``; how their messages name choices: ``OptionNames``
 * operators: ``monte_carlo``, ``slack`` (and ``uavplan.simulate.simulate``: the name
   ``uavplan.simulate`` is the module)
 * timing models: ``PaperTiming``, ``CopterTiming``
@@ -93,6 +95,14 @@ if TYPE_CHECKING:  # what the lazy names below resolve to, spelled out for IDEs 
     from uavplan.formats import (
         export_plan as export_plan,
     )
+    from uavplan.workflow import (
+        plan_scenario as plan_scenario,
+        replan_plan as replan_plan,
+        export_plan_file as export_plan_file,
+    )
+    from uavplan.options import (
+        OptionNames as OptionNames,
+    )
     from uavplan.simulate import (
         monte_carlo as monte_carlo,
         slack as slack,
@@ -136,6 +146,10 @@ _LAZY = {
     "build_mission": "uavplan.mission",
     "build_missions": "uavplan.mission",
     "export_plan": "uavplan.formats",
+    "plan_scenario": "uavplan.workflow",
+    "replan_plan": "uavplan.workflow",
+    "export_plan_file": "uavplan.workflow",
+    "OptionNames": "uavplan.options",
     "monte_carlo": "uavplan.simulate",
     "slack": "uavplan.simulate",
     "PaperTiming": "uavplan.timing",
@@ -154,6 +168,7 @@ __all__ = [
     "MissionError",
     "MissionItem",
     "Node",
+    "OptionNames",
     "PaperTiming",
     "PathEval",
     "Plan",
@@ -178,11 +193,14 @@ __all__ = [
     "evaluate_path",
     "evaluate_population",
     "export_plan",
+    "export_plan_file",
     "load_plan",
     "load_scenario",
     "min_fleet",
     "monte_carlo",
+    "plan_scenario",
     "replan",
+    "replan_plan",
     "save_plan",
     "scenario_from_dict",
     "slack",

@@ -52,6 +52,7 @@ import numpy as np
 
 from uavplan.errors import InfeasibleError, PlanError, ScenarioError
 from uavplan.evaluate import RouteProblem, evaluate_path
+from uavplan.options import NAMES, OptionNames
 from uavplan.plan import Plan, build_plan
 from uavplan.scenario import Scenario, check_fleet_fits
 
@@ -996,6 +997,7 @@ def replan(
     planner: Planner | None = None,
     steps: int | None = None,
     allocator: str = "improved",
+    names: OptionNames = NAMES,
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
 
@@ -1015,7 +1017,8 @@ def replan(
 
     Survivors keep their ids from ``plan`` (so UAV 3 stays UAV 3 when UAV 2 is lost).
     ``plan.feasible`` says whether every period can still be met; ``plan.extra`` records the lost
-    UAVs, the kept routes and where each lost node went.
+    UAVs, the kept routes and where each lost node went. Messages name the steps choice as
+    ``names.steps`` says (the CLI: ``--steps``).
     """
     if allocator not in ("balanced", "improved"):
         raise ScenarioError(f"replan: allocator must be 'balanced' or 'improved', got {allocator!r}")
@@ -1042,7 +1045,7 @@ def replan(
     if n > M * hi:
         raise InfeasibleError(
             f"replan: {M} surviving UAV(s) cannot carry {n} nodes: with steps = {scen.fleet.steps} one UAV flies at most {hi} nodes; "
-            f"try --steps {math.ceil(n / M) + 2} or more (no scenario edit needed), or keep more UAVs flying"
+            f"try {names.steps} {math.ceil(n / M) + 2} or more (no scenario edit needed), or keep more UAVs flying"
         )
     if n < M * lo:  # pragma: no cover - survivors held >= lo nodes each before
         raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from uavplan.errors import UavplanError
+from uavplan.options import NAMES, OptionNames
 from uavplan.plan import Plan
 from uavplan.scenario import Scenario
 
@@ -39,14 +40,21 @@ class Alternative:
 
 
 def replan_alternatives(
-    old: Plan, scenario: Scenario, lost: Sequence[int], new: Plan, seed: int | None = None, allocator: str = "improved"
+    old: Plan,
+    scenario: Scenario,
+    lost: Sequence[int],
+    new: Plan,
+    seed: int | None = None,
+    allocator: str = "improved",
+    names: OptionNames = NAMES,
 ) -> list[Alternative]:
-    """The alternatives to ``new`` (the replan of ``old`` without ``lost``), each planned with ``seed`` and ``allocator``."""
+    """The alternatives to ``new`` (the replan of ``old`` without ``lost``), each planned with ``seed`` and ``allocator``
+    (an outcome that does not fit quotes ``replan``'s message, its choices named as ``names`` says)."""
     from uavplan.allocate import replan
 
     def attempt(lost_: Sequence[int], steps: int | None) -> tuple[bool, str]:
         try:
-            p = replan(old, scenario, list(lost_), seed=seed, steps=steps, allocator=allocator)
+            p = replan(old, scenario, list(lost_), seed=seed, steps=steps, allocator=allocator, names=names)
         except UavplanError as exc:
             return False, f"would not fit ({exc})"
         if p.feasible:

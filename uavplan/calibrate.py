@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from uavplan.errors import CalibrationError as CalibrationError  # defined with the others; importable from here too
+from uavplan.options import NAMES, OptionNames
 from uavplan.timing import COPTER, CopterTiming, turn_angles_deg
 
 if TYPE_CHECKING:
@@ -281,15 +282,17 @@ def mission_segments(
     log: MissionLog,
     default_speed_mps: float = 10.0,
     base: tuple[float, float] | None = None,
+    names: OptionNames = NAMES,
 ) -> tuple[list[Segment], tuple[float, float]]:
     """The timed segments of a flown mission, and the base (lat, lon) the plane is centred on.
 
     ``default_speed_mps`` is the cruise speed before any DO_CHANGE_SPEED; ``base`` (lat, lon)
-    is used when neither the log's home nor a take-off item gives one.
+    is used when neither the log's home nor a take-off item gives one (else a ``CalibrationError``
+    asking for it, by ``names.base``: the CLI says ``--scenario``).
     """
     from uavplan.geo import LocalPlane
 
-    home = _home(log, base)
+    home = _home(log, base, names)
     flown = _FlownMission({it.seq: it for it in log.items}, LocalPlane(*home), default_speed_mps)
     segs: list[Segment] = []
     for (t0, a), (t1, b) in zip(log.events, log.events[1:]):
@@ -378,7 +381,7 @@ class _FlownMission:
         return None
 
 
-def _home(log: MissionLog, base: tuple[float, float] | None) -> tuple[float, float]:
+def _home(log: MissionLog, base: tuple[float, float] | None, names: OptionNames = NAMES) -> tuple[float, float]:
     """The base: the scenario's if given, else the log's HOME_POSITION, else the take-off or
     landing position, else ArduPilot's home slot (seq 0)."""
     if base is not None:
@@ -392,7 +395,7 @@ def _home(log: MissionLog, base: tuple[float, float] | None) -> tuple[float, flo
     if items and items[0].seq == 0 and not (items[0].lat == 0 and items[0].lon == 0):
         return (items[0].lat, items[0].lon)
     raise CalibrationError(
-        f"{log.source or 'log'}: cannot tell where the base is (no home, no take-off or landing position); give --scenario"
+        f"{log.source or 'log'}: cannot tell where the base is (no home, no take-off or landing position); give {names.base}"
     )
 
 
@@ -630,10 +633,11 @@ def calibrate_tlog(
     prior: CopterTiming = COPTER,
     default_speed_mps: float = 10.0,
     base: tuple[float, float] | None = None,
+    names: OptionNames = NAMES,
 ) -> CalibrationResult:
     """read_tlog + mission_segments + fit_timing."""
     log = read_tlog(path)
-    segs, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base)
+    segs, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base, names=names)
     if not segs:
         raise CalibrationError(
             f"{path}: {len(log.events)} item completion(s) but no two consecutive ones of a take-off, "

@@ -21,6 +21,7 @@ import numpy as np
 
 from uavplan.errors import UavplanError
 from uavplan.fileio import atomic_write_json
+from uavplan.options import NAMES, OptionNames
 
 # ACIGA/allocator settings. "paper": the paper's (pop_size 1000, Max_iter1 100, as in
 # missions/paper-43.toml). "light": a quicker run for slow machines (may be less balanced).
@@ -77,11 +78,13 @@ def run_demo(
     planner: Mapping[str, Any] | None = None,
     on_stage: Callable[[int, str], None] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    names: OptionNames = NAMES,
 ) -> DemoResult:
     """Run the demo into ``outdir`` (created); ``planner`` changes the scenario's [planner] (``planner_changes``).
 
     Raises ``UavplanError`` before writing anything when ``outdir`` is a file or the bundled
-    scenario is not there (an installed wheel has no missions/ folder).
+    scenario is not there (an installed wheel has no missions/ folder). The report's warnings name
+    the choices to change as ``names`` says (``uavplan demo``: by its flags).
     """
     stage = on_stage or (lambda n, text: None)
     t_all = time.perf_counter()
@@ -123,7 +126,7 @@ def run_demo(
 
     t = time.perf_counter()
     stage(5, "writing report.md and plots")
-    data, plots = _report(plan, scen_loaded, sim, outdir)
+    data, plots = _report(plan, scen_loaded, sim, outdir, names)
     timings["report_s"] = time.perf_counter() - t
 
     timings["total_s"] = time.perf_counter() - t_all
@@ -249,11 +252,11 @@ def _simulate(plan, scen, path: Path):
     return sim
 
 
-def _report(plan, scen, sim, outdir: Path):
+def _report(plan, scen, sim, outdir: Path, names: OptionNames):
     """report.md and the plots; returns the report's data and the plot paths."""
     from uavplan.report import render_plots, report_data, report_markdown, write_plots, write_report
 
-    data = report_data(plan, scen, sim)
+    data = report_data(plan, scen, sim, names)
     write_report(outdir / "report.md", report_markdown(data))
     plots = write_plots(render_plots(plan, scen, sim), outdir / "plots")
     return data, plots

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from uavplan.fileio import atomic_write_bytes, atomic_write_text
+from uavplan.options import NAMES, OptionNames
 
 # Colour-blind-safe palette (Okabe-Ito), the same as the GeoJSON/KML export's.
 PALETTE = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000")
@@ -41,8 +42,10 @@ def _fin(v: float) -> float | None:
 # --------------------------------------------------------------------------- tables
 
 
-def report_data(plan, scenario, sim=None) -> dict[str, Any]:
-    """Every figure the report shows, as plain JSON-able values (``sim``: a ``SimulationResult``)."""
+def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[str, Any]:
+    """Every figure the report shows, as plain JSON-able values (``sim``: a ``SimulationResult``).
+
+    Its warnings name the planner's margin as ``names.min_slack_s`` says (the CLI: ``--min-slack-s``)."""
     from uavplan.simulate import slack
 
     slacks = {u.id: u.slack_s for u in sim.uavs} if sim is not None else slack(plan, scenario)
@@ -104,7 +107,7 @@ def report_data(plan, scenario, sim=None) -> dict[str, Any]:
     fleet["slack_warn_s"] = SLACK_WARN_S
     for row, s in zip(uavs, plan_slack(plan, scenario)):
         row["slack_node"] = s.node
-    warn = plan_slack_warnings(plan, scenario)
+    warn = plan_slack_warnings(plan, scenario, names=names)
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
     if sim is not None:
         out["simulation"] = {

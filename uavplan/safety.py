@@ -3,7 +3,8 @@
 A plan that misses a period or the battery endurance is still written (so it can be read and
 fixed), but its missions are marked: the export manifest records the plan's feasibility, its
 failures and each UAV's slack, and ``export``/``upload`` refuse an infeasible plan's missions
-unless the operator says ``--allow-infeasible`` (then they warn on every run).
+unless the caller allows it (``allow_infeasible``; the CLI's ``--allow-infeasible``), and then
+they warn on every run. Messages name those choices as ``names`` (an ``OptionNames``) says.
 
 *Slack* means one thing everywhere in uavplan: the largest extra delay at one battery swap a UAV
 absorbs with none of its sites going overdue (``uavplan.simulate.loop_slack_s``). The per-site
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from uavplan.errors import InfeasibleError
+from uavplan.options import NAMES, OptionNames
 
 SLACK_WARN_S = 30.0  # below this, plan/report/upload warn (a late battery is the usual field problem)
 
@@ -49,7 +51,7 @@ def _site(node: int, name: str = "") -> str:
     return f"site {node} ({name!r})" if name else f"site {node}"
 
 
-def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S) -> list[str]:
+def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S, names: OptionNames = NAMES) -> list[str]:
     """One warning per UAV whose slack is below ``threshold_s``, naming the UAV and its tightest site."""
     lines = []
     for s in slacks:
@@ -61,14 +63,16 @@ def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S
                     f"UAV {s.uav} absorbs only {s.slack_s:.1f} s of extra delay at a battery swap (below {threshold_s:g} s): "
                     f"{_site(s.node, s.node_name)} goes overdue first"
                 )
-            lines.append(what + "; have its battery ready first, or plan again with --min-slack-s (or [planner] min_slack_s)")
+            lines.append(
+                what + f"; have its battery ready first, or plan again with {names.min_slack_s} (or [planner] min_slack_s)"
+            )
     return lines
 
 
-def plan_slack_warnings(plan, scenario, threshold_s: float = SLACK_WARN_S) -> list[str]:
+def plan_slack_warnings(plan, scenario, threshold_s: float = SLACK_WARN_S, names: OptionNames = NAMES) -> list[str]:
     """``slack_warnings`` for a plan's feasible UAVs (an infeasible UAV's failures are reported already)."""
     failing = {f.uav for f in plan.failures}
-    return slack_warnings([s for s in plan_slack(plan, scenario) if s.uav not in failing], threshold_s)
+    return slack_warnings([s for s in plan_slack(plan, scenario) if s.uav not in failing], threshold_s, names)
 
 
 def _get(f: Any, key: str) -> Any:
@@ -130,25 +134,25 @@ def plan_record(plan, scenario) -> dict[str, Any]:
     }
 
 
-def _refusal(where: str, failures: Sequence[Any], action: str) -> InfeasibleError:
+def _refusal(where: str, failures: Sequence[Any], action: str, names: OptionNames) -> InfeasibleError:
     return InfeasibleError(
         f"{where}: the plan is infeasible ({failure_summary(failures)}); {action} refused: flown, these sites "
-        f"would be missed. Plan again (--uavs auto, one more UAV, more [fleet] steps, looser periods), "
-        f"or give --allow-infeasible to {action.split()[0]} it anyway"
+        f"would be missed. Plan again ({names.smallest_fleet}, one more UAV, more [fleet] steps, looser periods), "
+        f"or give {names.allow_infeasible} to {action.split()[0]} it anyway"
     )
 
 
-def _allowed_warning(where: str, failures: Sequence[Any]) -> str:
-    return f"{where}: --allow-infeasible: this plan is INFEASIBLE ({failure_summary(failures)}); its missions will miss these in the air"
+def _allowed_warning(where: str, failures: Sequence[Any], names: OptionNames) -> str:
+    return f"{where}: {names.allow_infeasible}: this plan is INFEASIBLE ({failure_summary(failures)}); its missions will miss these in the air"
 
 
-def check_plan_flyable(plan, where: str, allow_infeasible: bool, action: str = "export") -> list[str]:
+def check_plan_flyable(plan, where: str, allow_infeasible: bool, action: str = "export", names: OptionNames = NAMES) -> list[str]:
     """Raise ``InfeasibleError`` for an infeasible plan unless allowed; return the warnings to print."""
     if plan.feasible:
         return []
     if not allow_infeasible:
-        raise _refusal(where, plan.failures, action)
-    return [_allowed_warning(where, plan.failures)]
+        raise _refusal(where, plan.failures, action, names)
+    return [_allowed_warning(where, plan.failures, names)]
 
 
 def check_manifest_flyable(
@@ -157,6 +161,7 @@ def check_manifest_flyable(
     allow_infeasible: bool,
     uav_ids: Sequence[int] | None = None,
     threshold_s: float = SLACK_WARN_S,
+    names: OptionNames = NAMES,
 ) -> list[str]:
     """The upload's gate on one manifest: refuse an infeasible plan unless allowed; warn on thin slack."""
     feasible = manifest.get("feasible")
@@ -169,8 +174,8 @@ def check_manifest_flyable(
     if feasible is False:
         failures = manifest.get("failures") or []
         if not allow_infeasible:
-            raise _refusal(where, failures, "upload")
-        out.append(_allowed_warning(where, failures))
+            raise _refusal(where, failures, "upload", names)
+        out.append(_allowed_warning(where, failures, names))
     slack = manifest.get("slack") or {}
     failing = {f.get("uav") for f in manifest.get("failures") or []}
     rows = []
@@ -179,11 +184,11 @@ def check_manifest_flyable(
         if (uav_ids is not None and uav not in uav_ids) or uav in failing:
             continue
         rows.append(UavSlack(uav=uav, slack_s=float(rec["slack_s"]), node=int(rec["node"]), node_name=str(rec.get("name") or "")))
-    out += [f"{where}: {w}" for w in slack_warnings(rows, threshold_s)]
+    out += [f"{where}: {w}" for w in slack_warnings(rows, threshold_s, names)]
     return out
 
 
-def _manifest_naming(path: Path, firmware: str | None) -> tuple[Path, dict[str, Any]] | None:
+def _manifest_naming(path: Path, firmware: str | None, names: OptionNames) -> tuple[Path, dict[str, Any]] | None:
     """The export manifest beside ``path`` that lists it, if any."""
     from uavplan.formats import manifest_name, read_manifest
     from uavplan.mission import FIRMWARES
@@ -192,7 +197,7 @@ def _manifest_naming(path: Path, firmware: str | None) -> tuple[Path, dict[str, 
         mpath = path.parent / manifest_name(fw)
         if not mpath.is_file():
             continue
-        man = read_manifest(path.parent, fw)
+        man = read_manifest(path.parent, fw, names)
         for u in man.get("uavs") or []:
             if path.name in (u.get("files") or {}).values():
                 return mpath, man
@@ -204,6 +209,7 @@ def upload_gate(
     firmware: str | None,
     allow_infeasible: bool,
     uav_ids: Sequence[int] | None = None,
+    names: OptionNames = NAMES,
 ) -> list[str]:
     """Before an upload: refuse the missions of an infeasible plan unless allowed; the warnings to print.
 
@@ -214,13 +220,14 @@ def upload_gate(
 
     path = Path(source)
     if path.is_dir():
-        fw = manifest_firmware(path, firmware)
-        return check_manifest_flyable(read_manifest(path, fw), str(path / manifest_name(fw)), allow_infeasible, uav_ids)
-    found = _manifest_naming(path, firmware)
+        fw = manifest_firmware(path, firmware, names)
+        man = read_manifest(path, fw, names)
+        return check_manifest_flyable(man, str(path / manifest_name(fw)), allow_infeasible, uav_ids, names=names)
+    found = _manifest_naming(path, firmware, names)
     if found is None:
         return [f"{path}: no export manifest beside it lists this file, so its plan's feasibility and slack are not checked"]
     mpath, man = found
-    return check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids)
+    return check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids, names=names)
 
 
 __all__ = [

@@ -36,6 +36,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from uavplan.options import NAMES, OptionNames
 from uavplan.errors import SimulationError  # defined with the others; importable from here too (__all__)
 
 # A gap may exceed its period by float rounding only (same tolerance as the evaluator's).
@@ -89,10 +90,13 @@ class DelaySpec:
         return rng.exponential(self.params[0], size=shape) if self.params[0] > 0 else np.zeros(shape)
 
 
-def parse_delay_spec(text: str) -> DelaySpec:
-    """``"uniform:0:120"``, ``"exp:30"``, ``"const:20"`` (or a bare number, = const) -> ``DelaySpec``."""
+def parse_delay_spec(text: str, names: OptionNames = NAMES) -> DelaySpec:
+    """``"uniform:0:120"``, ``"exp:30"``, ``"const:20"`` (or a bare number, = const) -> ``DelaySpec``.
+
+    A ``SimulationError`` names the spec as ``names.swap_delay`` says (the CLI: ``--swap-delay-s``)."""
+    what = names.swap_delay
     if not isinstance(text, str) or not text.strip():
-        raise SimulationError("--swap-delay-s: expected const:D, uniform:A:B or exp:MEAN (seconds), got an empty value")
+        raise SimulationError(f"{what}: expected const:D, uniform:A:B or exp:MEAN (seconds), got an empty value")
     s = text.strip()
     parts = [p.strip() for p in s.split(":")]
     kind = parts[0].lower()
@@ -101,23 +105,23 @@ def parse_delay_spec(text: str) -> DelaySpec:
         kind, nums = "const", parts
     if kind not in DELAY_KINDS:
         raise SimulationError(
-            f"--swap-delay-s {s!r}: unknown distribution {parts[0]!r}; expected const:D, uniform:A:B or exp:MEAN (seconds)"
+            f"{what} {s!r}: unknown distribution {parts[0]!r}; expected const:D, uniform:A:B or exp:MEAN (seconds)"
         )
     vals = []
     for tok in nums:
         try:
             vals.append(float(tok))
         except ValueError:
-            raise SimulationError(f"--swap-delay-s {s!r}: {tok!r} is not a number") from None
+            raise SimulationError(f"{what} {s!r}: {tok!r} is not a number") from None
     want = {"const": 1, "uniform": 2, "exp": 1}[kind]
     if len(vals) != want:
         form = {"const": "const:D", "uniform": "uniform:A:B", "exp": "exp:MEAN"}[kind]
-        raise SimulationError(f"--swap-delay-s {s!r}: {kind} takes {want} number(s), as in {form}")
+        raise SimulationError(f"{what} {s!r}: {kind} takes {want} number(s), as in {form}")
     for v in vals:
         if not math.isfinite(v) or v < 0:
-            raise SimulationError(f"--swap-delay-s {s!r}: delays must be finite numbers >= 0, got {v:g}")
+            raise SimulationError(f"{what} {s!r}: delays must be finite numbers >= 0, got {v:g}")
     if kind == "uniform" and vals[1] < vals[0]:
-        raise SimulationError(f"--swap-delay-s {s!r}: uniform:A:B needs A <= B")
+        raise SimulationError(f"{what} {s!r}: uniform:A:B needs A <= B")
     return DelaySpec(kind, tuple(vals))
 
 

@@ -7,12 +7,24 @@ import shutil
 import sys
 import warnings
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, Callable, Iterator
+from typing import Any, Callable, Iterator
 
 from uavplan.fileio import to_jsonable
+from uavplan.options import OptionNames
 
-if TYPE_CHECKING:  # the link package loads pymavlink: imported where it is used
-    from uavplan.link import OptionNames
+# How the library's messages name the choices an operator makes: by this CLI's flags.
+FLAGS = OptionNames(
+    firmware="--firmware",
+    sysid_map="--sysid-map",
+    swap_delay="--swap-delay-s",
+    min_slack_s="--min-slack-s",
+    allow_infeasible="--allow-infeasible",
+    smallest_fleet="--uavs auto",
+    steps="--steps",
+    base="--scenario",
+    lost="--lost",
+    planner="command line",
+)
 
 
 QUIET_HELP = (
@@ -114,13 +126,6 @@ def load_plan_arg(path: str):
     if str(path).lower().endswith(".toml"):
         raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")
     return load_plan(path)
-
-
-def link_option_names() -> OptionNames:
-    """How the link library's messages name the choices an operator makes: by the CLI's flags."""
-    from uavplan.link import OptionNames
-
-    return OptionNames(firmware="--firmware", sysid_map="--sysid-map")
 
 
 def _scheme(url: str) -> str:

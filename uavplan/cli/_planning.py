@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 from pathlib import Path
 
+from uavplan.cli._common import print_warnings
 from uavplan.errors import ScenarioError
 from uavplan.timing import summarize
 
@@ -22,24 +22,24 @@ def add_min_slack(p) -> None:
     )
 
 
-def apply_overrides(scen, args):
-    """The scenario with --pop-size/--generations/--workers applied to [planner] (validated there)."""
-    changes = {}
-    for opt, key in (
-        ("pop_size", "pop_size"),
-        ("generations", "generations"),
-        ("workers", "workers"),
-        ("min_slack_s", "min_slack_s"),
-    ):
-        v = getattr(args, opt, None)
-        if v is not None:
-            changes[key] = v
-    if not changes:
-        return scen
-    try:
-        return scen.replace(planner=dataclasses.replace(scen.planner, **changes))
-    except ValueError as exc:
-        raise ScenarioError(f"command line: {exc}") from None
+def planner_changes(args) -> dict:
+    """The [planner] changes --pop-size/--generations/--workers/--min-slack-s ask for (validated by the library)."""
+    return {
+        opt: getattr(args, opt)
+        for opt in ("pop_size", "generations", "workers", "min_slack_s")
+        if getattr(args, opt, None) is not None
+    }
+
+
+def planner_progress(bar, caught, quiet: bool):
+    """The planner's progress callback: the warnings of the input so far go out before the first bar."""
+
+    def progress(done: int, total: int) -> None:
+        print_warnings(caught, quiet)
+        caught.clear()
+        bar(done, total)
+
+    return progress
 
 
 def check_outdir(outdir: Path) -> None:
@@ -117,41 +117,19 @@ def print_verdict(plan, out=None, err=None) -> None:
     err.write("  its missions are marked infeasible: `export` and `upload` refuse them without --allow-infeasible\n")
 
 
-def print_slack_warnings(plan, scen, err=None) -> None:
-    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S``."""
-    from uavplan.safety import plan_slack_warnings
-
+def print_slack_warnings(result, err=None) -> None:
+    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S`` (the result's warnings)."""
     err = err or sys.stderr
-    for w in plan_slack_warnings(plan, scen):
+    for w in result.warnings:
         err.write(f"warning: {w}\n")
 
 
-def prepare_files(plan, scen, firmware: str | None):
-    """Mission files in memory (nothing written); ``None`` with --no-export."""
-    if firmware is None:
-        return None
-    from uavplan.formats import prepare_export
-
-    return prepare_export(plan, scen, firmware)
-
-
-def write_all(plan, outdir: Path, export, quiet: bool = False) -> list[Path]:
-    """Mission files first (each atomic, manifests last), plan.json last of all; then the files an older
-    plan left in the folder (``uav4-*`` after a 3-UAV plan, its plots) are removed, and said so."""
-    from uavplan.formats import remove_stale
-    from uavplan.plan import save_plan
-
-    written: list[Path] = []
-    if export is not None:
-        from uavplan.formats import write_export
-
-        written += write_export(outdir, *export)
-    written.append(save_plan(plan, outdir / "plan.json"))
-    gone = remove_stale(outdir, written, plots=True)
+def print_removed(result, quiet: bool = False) -> None:
+    """Which files of an earlier plan in the output folder were removed (``uav4-*`` after a 3-UAV plan, its plots)."""
+    gone, outdir = result.removed, result.outdir
     if gone and not quiet:
         names = ", ".join(str(p.relative_to(outdir)) for p in gone[:8]) + (" …" if len(gone) > 8 else "")
         sys.stderr.write(f"removed {len(gone)} file(s) of an earlier plan from {outdir}: {names}\n")
-    return written
 
 
 def result_json(plan, outdir: Path, written: list[Path]) -> dict:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import ScenarioError
 
 NAME = "calibrate"
@@ -77,7 +77,7 @@ def run(args) -> int:
     if speed is not None and not speed > 0:
         raise ScenarioError(f"--speed must be > 0, got {speed}")
     result = calibrate_tlog(
-        args.tlog, prior=prior or PRESETS["copter"], default_speed_mps=10.0 if speed is None else speed, base=base
+        args.tlog, prior=prior or PRESETS["copter"], default_speed_mps=10.0 if speed is None else speed, base=base, names=FLAGS
     )
     text = timing_toml(result)
     if args.output:

@@ -5,7 +5,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
+from uavplan.cli._common import (
+    FLAGS,
+    ProgressBar,
+    add_json,
+    add_quiet,
+    collect_warnings,
+    print_json,
+    print_warnings,
+    quiet_verdict,
+)
 from uavplan.demo import SETTINGS, STAGES
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
@@ -84,7 +93,9 @@ def run(args) -> int:
                 sys.stderr.write(f"[{n}/{STAGES}] {text}\n")
 
         try:
-            result = run_demo(outdir, args.settings, overrides, on_stage=stage, progress=bar if bar.enabled else None)
+            result = run_demo(
+                outdir, args.settings, overrides, on_stage=stage, progress=bar if bar.enabled else None, names=FLAGS
+            )
         finally:
             bar.close()
         print_warnings(caught, quiet)

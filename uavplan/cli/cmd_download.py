@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, link_option_names, print_json
+from uavplan.cli._common import FLAGS, add_json, add_quiet, print_json
 from uavplan.errors import UavplanError
 
 NAME = "download"
@@ -61,7 +61,7 @@ def run(args) -> int:
         uav_id=args.uav,
         options=LinkOptions(signing_key=key, heartbeat_s=args.timeout),
         timeouts=replace(Timeouts(), heartbeat_s=args.timeout),
-        names=link_option_names(),
+        names=FLAGS,
     )
     if suffix == ".plan":
         write_plan(out, got.mission)

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, print_json, print_warnings
 
 NAME = "export"
 ORDER = 40
@@ -76,31 +75,35 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.formats import manifest_name, parse_firmwares, parse_formats, prepare_export, remove_stale, write_export
-    from uavplan.plan import load_plan
-    from uavplan.safety import check_plan_flyable
+    from uavplan.formats import manifest_name
+    from uavplan.workflow import export_plan_file
 
-    fws = parse_firmwares(args.firmware)
-    fmts = parse_formats(args.formats)
-    outdir = Path(args.outdir) if args.outdir else Path(args.plan).resolve().parent
-    kw = dict(
-        swap=args.swap,
-        cycles=args.cycles,
-        ret=args.ret,
-        altitude_step_m=args.altitude_step_m,
-        acceptance_radius_m=args.acceptance_radius_m,
-        hold_s=args.hold_s,
-        max_items=args.max_items,
-    )
     with collect_warnings() as caught:
-        plan, scenario = load_plan(args.plan)
-        loud = check_plan_flyable(plan, args.plan, args.allow_infeasible)
-        files, manifests = prepare_export(plan, scenario, fws, fmts, **kw)
+
+        def before_write(loud: tuple[str, ...]) -> None:
+            print_warnings(caught, args.quiet)
+            caught.clear()
+            for w in loud:  # safety warnings: printed even with --quiet
+                sys.stderr.write(f"warning: {w}\n")
+
+        result = export_plan_file(
+            args.plan,
+            args.outdir or None,
+            firmware=args.firmware,
+            formats=args.formats,
+            allow_infeasible=args.allow_infeasible,
+            before_write=before_write,
+            names=FLAGS,
+            swap=args.swap,
+            cycles=args.cycles,
+            ret=args.ret,
+            altitude_step_m=args.altitude_step_m,
+            acceptance_radius_m=args.acceptance_radius_m,
+            hold_s=args.hold_s,
+            max_items=args.max_items,
+        )
     print_warnings(caught, args.quiet)
-    for w in loud:  # safety warnings: printed even with --quiet
-        sys.stderr.write(f"warning: {w}\n")
-    written = write_export(outdir, files, manifests)
-    gone = remove_stale(outdir, written, firmwares=fws)  # uav4-* of an older 4-UAV export, same firmware
+    outdir, written, manifests, gone = result.outdir, list(result.written), result.manifests, result.removed
     if gone and not args.quiet and not args.json:
         sys.stderr.write(f"removed {len(gone)} mission file(s) of an earlier export: {', '.join(p.name for p in gone)}\n")
     if args.json:

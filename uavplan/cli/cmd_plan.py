@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 
-from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import FLAGS, ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.cli._planning import (
     add_min_slack,
-    apply_overrides,
     output_options,
-    prepare_files,
+    planner_changes,
+    planner_progress,
+    print_removed,
     print_slack_warnings,
     print_table,
     print_verdict,
     result_json,
-    write_all,
 )
 from uavplan.errors import EXIT_FAILED, EXIT_OK, ScenarioError
 
@@ -87,30 +86,29 @@ def parse_uavs(value: str | None) -> int | str | None:
 
 
 def run(args) -> int:
-    from uavplan.allocate import balance, min_fleet
-    from uavplan.scenario import check_fleet_fits, load_scenario
+    from uavplan.workflow import plan_scenario
 
     uavs = parse_uavs(args.uavs)
     outdir, firmware = output_options(args)
-    with collect_warnings() as caught:
-        scen = load_scenario(args.scenario)
-    print_warnings(caught, quiet=args.quiet)
-    scen = apply_overrides(scen, args)
-    if isinstance(uavs, int):
-        check_fleet_fits(scen, args.scenario, uavs=uavs)
     bar = ProgressBar("planning", args.quiet or args.json)
-    try:
-        if uavs == "auto":
-            n, plan = min_fleet(scen, allocator=args.allocator, seed=args.seed, progress=bar)
-        else:
-            plan = balance(
-                scen, uavs=uavs if isinstance(uavs, int) else None, allocator=args.allocator, seed=args.seed, progress=bar
+    with collect_warnings() as caught:
+        try:
+            result = plan_scenario(
+                args.scenario,
+                outdir,
+                uavs=uavs,
+                allocator=args.allocator,
+                seed=args.seed,
+                planner=planner_changes(args),
+                firmware=firmware,
+                progress=planner_progress(bar, caught, args.quiet),
+                names=FLAGS,
             )
-    finally:
-        bar.close()
-    scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
-    export = prepare_files(plan, scen_n, firmware)
-    written = write_all(plan, outdir, export, quiet=args.quiet or args.json)
+        finally:
+            bar.close()
+            print_warnings(caught, quiet=args.quiet)
+    plan, scen, written = result.plan, result.scenario, list(result.written)
+    print_removed(result, quiet=args.quiet or args.json)
     if args.json:
         print_json(result_json(plan, outdir, written))
     elif not args.quiet:
@@ -126,10 +124,12 @@ def run(args) -> int:
                 )
         print_table(plan, scen)
         print_verdict(plan)
-        print_slack_warnings(plan, scen)
-        sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
+        print_slack_warnings(result)
+        sys.stdout.write(
+            f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if result.exported else "") + "\n"
+        )
     else:
         if not plan.feasible:
             print_verdict(plan)
-        print_slack_warnings(plan, scen)  # safety warnings: printed even with --quiet
+        print_slack_warnings(result)  # safety warnings: printed even with --quiet
     return EXIT_OK if plan.feasible else EXIT_FAILED

@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 
-from uavplan.cli._common import ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import FLAGS, ProgressBar, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.cli._planning import (
     add_min_slack,
-    apply_overrides,
     output_options,
-    prepare_files,
+    planner_changes,
+    planner_progress,
+    print_removed,
     print_slack_warnings,
     print_table,
     print_verdict,
     result_json,
-    write_all,
 )
 from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
@@ -84,33 +83,31 @@ def parse_lost(value: str) -> list[int]:
 
 
 def run(args) -> int:
-    from uavplan.allocate import replan
-    from uavplan.plan import load_plan
+    from uavplan.workflow import replan_plan
 
     lost = parse_lost(args.lost)
     outdir, firmware = output_options(args)
-    with collect_warnings() as caught:
-        plan, scen = load_plan(args.plan)
-    print_warnings(caught, quiet=args.quiet)
-    ids = [u.id for u in plan.uavs]
-    unknown = [v for v in lost if v not in ids]
-    if unknown:
-        raise PlanError(f"--lost: {args.plan} has no UAV {unknown[0]} (its UAVs: {', '.join(map(str, ids))})")
-    # Unless told otherwise, replan with the planner settings the plan itself was made with.
-    recorded = (plan.extra or {}).get("planner") or {}
-    for opt in ("pop_size", "generations"):
-        if getattr(args, opt, None) is None and isinstance(recorded.get(opt), int):
-            setattr(args, opt, recorded[opt])
-    if isinstance(recorded.get("operators"), str) and recorded["operators"] != scen.planner.operators:
-        scen = scen.replace(planner=dataclasses.replace(scen.planner, operators=recorded["operators"]))
-    scen = apply_overrides(scen, args)
     bar = ProgressBar("replanning", args.quiet or args.json)
-    try:
-        new = replan(plan, scen, lost, seed=args.seed, progress=bar, steps=args.steps, allocator=args.allocator)
-    finally:
-        bar.close()
-    export = prepare_files(new, scen, firmware)
-    written = write_all(new, outdir, export, quiet=args.quiet or args.json)
+    with collect_warnings() as caught:
+        try:
+            result = replan_plan(
+                args.plan,
+                lost,
+                outdir,
+                seed=args.seed,
+                allocator=args.allocator,
+                planner=planner_changes(args),
+                steps=args.steps,
+                firmware=firmware,
+                alternatives=not args.json,
+                progress=planner_progress(bar, caught, args.quiet),
+                names=FLAGS,
+            )
+        finally:
+            bar.close()
+            print_warnings(caught, quiet=args.quiet)
+    new, scen, written = result.plan, result.scenario, list(result.written)
+    print_removed(result, quiet=args.quiet or args.json)
     if args.json:
         print_json(result_json(new, outdir, written))
     elif not args.quiet:
@@ -126,26 +123,27 @@ def run(args) -> int:
         else:
             sys.stderr.write("the surviving UAVs cannot meet every period\n")
         print_verdict(new)
-        print_slack_warnings(new, scen)
-        sys.stdout.write(f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if export else "") + "\n")
+        print_slack_warnings(result)
+        sys.stdout.write(
+            f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if result.exported else "") + "\n"
+        )
     else:
         if not new.feasible:
             print_verdict(new)
-        print_slack_warnings(new, scen)
+        print_slack_warnings(result)
     if not new.feasible and not args.json:
-        for line in replan_hints(args, plan, scen, new, lost):
+        for line in replan_hints(args, result):
             sys.stderr.write(line + "\n")
     return EXIT_OK if new.feasible else EXIT_FAILED
 
 
-def replan_hints(args, old, scen, new, lost: list[int]) -> list[str]:
-    """``hint:`` lines saying what would fit when the survivors cannot meet every period
-    (``uavplan.alternatives``: more steps, one UAV fewer lost; same settings, same seed), with the command for each."""
-    from uavplan.alternatives import replan_alternatives
-
+def replan_hints(args, result) -> list[str]:
+    """``hint:`` lines saying what would fit when the survivors cannot meet every period (the result's
+    ``alternatives``: more steps, one UAV fewer lost; same settings, same seed), with the command for each."""
+    old, lost = result.previous, list(result.lost)
     out = []
     base_cmd = f"uavplan replan {args.plan} -o {args.outdir}"
-    for alt in replan_alternatives(old, scen, lost, new, seed=args.seed, allocator=args.allocator):
+    for alt in result.alternatives:
         if alt.kind == "more_steps":
             out.append(
                 f"hint: more steps: with --steps {alt.steps} ({alt.late_sites} more, one more visit for each of UAV {alt.uav}'s "

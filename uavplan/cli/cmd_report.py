@@ -5,7 +5,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings, quiet_verdict
+from uavplan.cli._common import (
+    FLAGS,
+    add_json,
+    add_quiet,
+    collect_warnings,
+    load_plan_arg,
+    print_json,
+    print_warnings,
+    quiet_verdict,
+)
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "report"
@@ -47,7 +56,7 @@ def run(args) -> int:
     with collect_warnings() as caught:
         plan, scen = load_plan_arg(args.plan)
     sim = simulate(plan, scen, cycles=args.cycles)
-    data = report_data(plan, scen, sim)
+    data = report_data(plan, scen, sim, FLAGS)
     text = report_markdown(data)
     if out is not None:
         write_report(out, text)

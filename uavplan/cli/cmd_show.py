@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings
+from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings
 from uavplan.errors import UavplanError
 
 NAME = "show"
@@ -49,7 +49,7 @@ def run(args) -> int:
 
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")
-    spec = parse_delay_spec(args.swap_delay_s) if args.swap_delay_s is not None else None
+    spec = parse_delay_spec(args.swap_delay_s, FLAGS) if args.swap_delay_s is not None else None
     outdir = Path(args.outdir)
     if outdir.exists() and not outdir.is_dir():
         raise UavplanError(f"-o {outdir}: exists and is not a folder")

@@ -7,7 +7,16 @@ import sys
 
 import numpy as np
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, load_plan_arg, print_json, print_warnings, quiet_verdict
+from uavplan.cli._common import (
+    FLAGS,
+    add_json,
+    add_quiet,
+    collect_warnings,
+    load_plan_arg,
+    print_json,
+    print_warnings,
+    quiet_verdict,
+)
 from uavplan.errors import EXIT_FAILED, EXIT_OK
 
 NAME = "simulate"
@@ -65,7 +74,7 @@ def check_args(args):
 
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")
-    spec = parse_delay_spec(args.swap_delay_s) if args.swap_delay_s is not None else None
+    spec = parse_delay_spec(args.swap_delay_s, FLAGS) if args.swap_delay_s is not None else None
     if args.trials is not None:
         if args.trials < 1:
             raise SimulationError(f"--trials must be >= 1, got {args.trials}")

@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from uavplan.cli._common import add_json, add_quiet, link_option_names, print_json
+from uavplan.cli._common import FLAGS, add_json, add_quiet, print_json
 from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
 
 if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
@@ -181,10 +181,10 @@ def run(args) -> int:
         raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
     firmware = args.firmware
     if firmware is None and not source_decides_firmware(args.source):  # ask the first vehicle (its key read only then)
-        firmware = firmware_for_source(args.source, args.connect[0], _link_options(args), link_option_names())
-    missions = _chosen(load_export(args.source, firmware), args.uav, args.source)
+        firmware = firmware_for_source(args.source, args.connect[0], _link_options(args), FLAGS)
+    missions = _chosen(load_export(args.source, firmware, FLAGS), args.uav, args.source)
     # --verify-only writes nothing: an infeasible plan is still worth checking (its warnings still print).
-    for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions]):
+    for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions], FLAGS):
         sys.stderr.write(f"warning: {w}\n")  # safety warnings: printed even with --quiet
     extra = parse_params(args.set_params) if args.set_params else {}
     sysids = parse_sysid_map(args.sysid_map)
@@ -199,7 +199,7 @@ def run(args) -> int:
         timeouts=replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout),
         params=extra,
         verify_only=args.verify_only,
-        names=link_option_names(),
+        names=FLAGS,
         on_targets=None if (args.json or args.quiet) else _print_targets,
     )
     return _report(args, results)

@@ -22,6 +22,7 @@ from typing import Any, Iterable
 
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text
+from uavplan.options import NAMES, OptionNames
 from uavplan.mission import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
 from uavplan.formats.qgc_plan import param_value
 
@@ -221,14 +222,14 @@ def remove_stale(
     return gone
 
 
-def read_manifest(outdir: str | os.PathLike, firmware: str) -> dict[str, Any]:
+def read_manifest(outdir: str | os.PathLike, firmware: str, names: OptionNames = NAMES) -> dict[str, Any]:
     """Load ``missions-{firmware}.json`` from an export folder, checked key by key (``MissionError``
     naming the file and the key if it is absent, not UTF-8, not JSON or malformed)."""
     path = Path(outdir) / manifest_name(firmware)
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise MissionError(f"{path}: no such file (export with --firmware {firmware} first)") from None
+        raise MissionError(f"{path}: no such file (export with {names.firmware} {firmware} first)") from None
     except OSError as exc:
         raise MissionError(f"{path}: cannot read: {exc.strerror or exc}") from None
     try:
@@ -354,8 +355,9 @@ def firmware_from_name(path: str | os.PathLike) -> str | None:
     return None
 
 
-def manifest_firmware(folder: Path, firmware: str | None) -> str:
-    """The firmware whose export manifest ``folder`` holds: ``firmware`` if given, else the only one there."""
+def manifest_firmware(folder: Path, firmware: str | None, names: OptionNames = NAMES) -> str:
+    """The firmware whose export manifest ``folder`` holds: ``firmware`` if given, else the only one there
+    (a ``MissionError`` asking for ``names.firmware`` when it holds both)."""
     have = [fw for fw in FIRMWARES if (folder / manifest_name(fw)).is_file()]
     if firmware is not None:
         if firmware not in FIRMWARES:
@@ -366,19 +368,19 @@ def manifest_firmware(folder: Path, firmware: str | None) -> str:
             f"{folder}: no {manifest_name('px4')} / {manifest_name('ardupilot')} manifest (run `uavplan export` into it first)"
         )
     if len(have) > 1:
-        raise MissionError(f"{folder}: holds missions for px4 and ardupilot; choose one with --firmware")
+        raise MissionError(f"{folder}: holds missions for px4 and ardupilot; choose one with {names.firmware}")
     return have[0]
 
 
-def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
+def _load_manifest_missions(folder: Path, firmware: str | None, names: OptionNames) -> list:
     from dataclasses import replace
 
     from uavplan.formats.qgc_plan import read_plan
     from uavplan.formats.waypoints import read_waypoints
 
-    fw_req = manifest_firmware(folder, firmware)
+    fw_req = manifest_firmware(folder, firmware, names)
     mpath = folder / manifest_name(fw_req)
-    man = read_manifest(folder, fw_req)
+    man = read_manifest(folder, fw_req, names)
     fw = man.get("firmware", fw_req)
     if fw != fw_req:
         raise MissionError(f"{mpath}: missions are for {fw!r}, not {fw_req}")
@@ -404,33 +406,34 @@ def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
     return missions
 
 
-def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
+def load_export(source: str | os.PathLike, firmware: str | None = None, names: OptionNames = NAMES) -> list:
     """The ``Mission``s to upload from an export folder (its ``missions-{firmware}.json``) or one file.
 
     Folder: the manifest of ``firmware`` (or the only one there); each UAV's .plan (else
     .waypoints) with the manifest's params merged over the file's. A ``.plan`` file carries its
     firmware (``firmware``, if given, must match). A ``.waypoints`` file does not: ``firmware``
     if given, else what its name says (``uav1-px4.waypoints``, as ``export`` names it), else
-    ``MissionError`` asking for one. Raises ``MissionError`` naming the file.
+    ``MissionError`` asking for one. Raises ``MissionError`` naming the file; messages name the
+    ``firmware`` choice as ``names.firmware`` says (the CLI: ``--firmware``).
     """
     from uavplan.formats.qgc_plan import read_plan, uav_id_from_name
     from uavplan.formats.waypoints import read_waypoints
 
     path = Path(source)
     if path.is_dir():
-        return _load_manifest_missions(path, firmware)
+        return _load_manifest_missions(path, firmware, names)
     if not path.exists():
         raise MissionError(f"{path}: no such file or folder")
     suffix = path.suffix.lower()
     if suffix == ".plan":
         m = read_plan(path)
         if firmware is not None and m.firmware != firmware:
-            raise MissionError(f"{path}: is a {m.firmware} mission, not --firmware {firmware}")
+            raise MissionError(f"{path}: is a {m.firmware} mission, not {names.firmware} {firmware}")
         return [m]
     if suffix in (".waypoints", ".txt"):
         fw = firmware or firmware_from_name(path)
         if fw is None:
-            raise MissionError(f"{path}: a .waypoints file does not say its firmware; give --firmware px4 or ardupilot")
+            raise MissionError(f"{path}: a .waypoints file does not say its firmware; give {names.firmware} px4 or ardupilot")
         uav_id = uav_id_from_name(path)
         return [read_waypoints(path, firmware=fw, uav_id=1 if uav_id is None else uav_id)]
     raise MissionError(f"{path}: expected an export folder, a .plan or a .waypoints file")

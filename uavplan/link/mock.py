@@ -284,7 +284,7 @@ class MockAutopilot:
     def url(self) -> str:
         """The connection string a client uses to reach this mock (udpin mode)."""
         if self._mode != "udpin":
-            raise UavplanError("mock autopilot: in udpout mode the client listens (udpin:HOST:PORT of --listen)")
+            raise UavplanError("mock autopilot: in udpout mode the client listens (the udpin:HOST:PORT of listen)")
         host = self._sock.getsockname()[0]
         return f"udpout:{host}:{self.port}"
 

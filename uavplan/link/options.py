@@ -6,6 +6,7 @@ from dataclasses import dataclass, replace
 
 from uavplan.errors import UavplanError
 from uavplan.link import _mav
+from uavplan.options import OptionNames as OptionNames  # defined with the library's other names; importable from here too
 
 
 @dataclass(frozen=True)
@@ -49,19 +50,6 @@ class Timeouts:
 
 
 DEFAULT_TIMEOUTS = Timeouts()
-
-
-@dataclass(frozen=True)
-class OptionNames:
-    """How messages name the choices a caller can change when a vehicle or mapping does not fit.
-
-    The library's messages name its own parameters (``firmware``, ``sysid_map``); the CLI passes
-    its flags (``OptionNames(firmware="--firmware", sysid_map="--sysid-map")``), so the same
-    message tells an operator which flag to give.
-    """
-
-    firmware: str = "firmware"
-    sysid_map: str = "sysid_map"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,45 @@
+"""How the library's messages name the choices a caller can change: ``OptionNames``.
+
+A message that says what to change names the library's own parameter (``firmware px4``,
+``give base``, ``allow_infeasible=True``). A front end passes its own words instead: the CLI
+passes its flags (``uavplan.cli``: ``--firmware``, ``--scenario``, ``--allow-infeasible``), so
+the same message tells an operator which flag to give. Every function whose messages name such
+a choice takes ``names: OptionNames = NAMES``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class OptionNames:
+    """The words messages use for each choice; the defaults are the library's parameter names.
+
+    ``firmware``: the mission's firmware (``load_export``, ``upload_missions``, …).
+    ``sysid_map``: the UAV -> MAVLink system id mapping of a fleet upload.
+    ``swap_delay``: the swap-delay spec of ``simulate``/``monte_carlo`` (``parse_delay_spec``).
+    ``min_slack_s``: the planner's swap-delay margin ([planner] min_slack_s).
+    ``allow_infeasible``: what lets the missions of an infeasible plan be exported or uploaded.
+    ``smallest_fleet``: how to ask for the smallest feasible fleet (``uavplan.allocate.min_fleet``).
+    ``steps``: the steps per energy cycle of ``replan``.
+    ``base``: where calibration takes the base from when the log does not say.
+    ``lost``: the lost UAVs of ``replan_plan``.
+    ``planner``: where changes to a scenario's [planner] came from (``uavplan.workflow``).
+    """
+
+    firmware: str = "firmware"
+    sysid_map: str = "sysid_map"
+    swap_delay: str = "swap_delay"
+    min_slack_s: str = "PlannerParams.min_slack_s"
+    allow_infeasible: str = "allow_infeasible=True"
+    smallest_fleet: str = "min_fleet"
+    steps: str = "steps"
+    base: str = "base"
+    lost: str = "lost"
+    planner: str = "planner overrides"
+
+
+NAMES = OptionNames()  # the library's own words
+
+__all__ = ["NAMES", "OptionNames"]
