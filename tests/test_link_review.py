@@ -311,11 +311,11 @@ def test_load_export_is_the_library_loader_and_old_name_still_works(tmp_path):
     a, b = load_export(out, "ardupilot"), load_missions(str(out), "ardupilot")
     assert [m.uav_id for m in a] == [1, 2] and a == b
     assert all(dict(m.params) == {} for m in a)
-    with pytest.raises(MissionError, match="choose one with --firmware"):
+    with pytest.raises(MissionError, match="choose one with firmware$"):
         load_export(out)
     lone = tmp_path / "x.waypoints"
     shutil.copy(out / "uav1-px4.waypoints", lone)
-    with pytest.raises(MissionError, match="give --firmware"):
+    with pytest.raises(MissionError, match="give firmware px4"):
         load_export(lone)
     assert load_export(out / "uav2-px4.waypoints")[0].uav_id == 2
     assert not math.isnan(load_export(out / "uav1-px4.plan")[0].home[0])
