@@ -19,8 +19,8 @@ from uavplan.safety import UavSlack, slack_warnings
 from uavplan.simulate import parse_delay_spec
 from uavplan.workflow import export_plan_file, plan_scenario, replan_plan
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER15 = ROOT / "missions" / "paper-15.toml"
+from tests.helpers import PAPER15, ROOT
+
 FLAG = re.compile(r"(?<![\w-])--[a-z]")
 
 

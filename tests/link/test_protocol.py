@@ -28,6 +28,8 @@ from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.mission import Mission, MissionItem
 
+from tests.helpers import mission_of_commands, TINY
+
 FAST = Timeouts(
     count_s=0.3,
     item_s=0.1,
@@ -40,6 +42,7 @@ FAST = Timeouts(
     heartbeat_s=3.0,
 )
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+T, W, L, D = (mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_DELAY)
 
 
 def make_mission(firmware: str, n: int = 6, uav_id: int = 1, lat0: float = 47.3977419) -> Mission:
@@ -77,6 +80,17 @@ def test_upload_download_verify_roundtrip(firmware):
     assert mission_differences(mission.wire_items(), got, firmware) == []
     back = Mission.from_wire(got, firmware)
     assert [it.command for it in back.items] == [it.command for it in mission.items]
+
+
+def test_mock_knows_when_its_mission_was_read_back():
+    """wait_verified: not after the upload alone, yes once the ground station downloaded it to the end."""
+    mission = make_mission("px4", 5)
+    with MockAutopilot(firmware="px4") as mock, connect(mock.url) as link:
+        assert mock.wait_verified(0) is False
+        upload_mission(link, mission.wire_items(), timeouts=FAST)
+        assert mock.completed == 1 and mock.wait_verified(0.2) is False
+        download_mission(link, timeouts=FAST)
+        assert mock.wait_verified(2.0) is True and mock.downloads == 1
 
 
 def test_ardupilot_mock_asks_with_legacy_request_and_client_answers_int():
@@ -131,13 +145,12 @@ def test_ardupilot_drops_waypoint_params_and_says_so():
 @pytest.mark.parametrize("swap", ["sortie", "continuous"])
 def test_builder_missions_verify(firmware, swap):
     """Missions from uavplan.mission.build_mission (tiny.toml) upload and verify on both personalities."""
-    from pathlib import Path
 
     from uavplan.mission import build_mission
     from uavplan.plan import build_plan
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(Path(__file__).resolve().parents[1] / "missions" / "tiny.toml")
+    scen = load_scenario(TINY)
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="given")
     m = build_mission(plan, scen, 1, firmware, swap=swap, cycles=2 if swap == "continuous" else 1)
     with MockAutopilot(firmware=firmware, home=m.home) as mock, connect(mock.url) as link:
@@ -442,3 +455,47 @@ def test_any_mission_roundtrips_within_tolerance(px4_vehicle, raw):
     upload_mission(link, items, timeouts=FAST)
     got = download_mission(link, timeouts=FAST)
     assert mission_differences(items, got, "px4") == []
+
+
+class _BrokenMission(Mission):
+    """A Mission whose wire_items raises, like one with a NaN home did."""
+
+    def wire_items(self):
+        raise ValueError("broken on purpose")
+
+
+def test_fleet_job_raising_in_wire_items_is_a_failed_result_not_dropped():
+    """upload_fleet returns one result per job: a job whose mission raises before the upload is ok=False."""
+    bad = _BrokenMission(uav_id=7, firmware="ardupilot", home=(47.0, 8.0, 400.0), items=())
+    with MockAutopilot(firmware="px4", sysid=1) as mock:
+        from uavplan.link import connect
+
+        link = connect(mock.url)
+        try:
+            good = Mission(
+                uav_id=1,
+                firmware="px4",
+                home=(47.0, 8.0, 400.0),
+                items=(MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_TAKEOFF, frame=3, x_lat=47.0, y_lon=8.0, z_m=20.0),),
+            )
+            res = upload_fleet(
+                [FleetJob(uav_id=7, link=link, mission=bad, target=1), FleetJob(uav_id=1, link=link, mission=good, target=1)]
+            )
+        finally:
+            link.close()
+    assert [(r.uav_id, r.ok) for r in res] == [(7, False), (1, True)]
+    assert "broken on purpose" in str(res[0].error)
+
+
+def test_wire_list_upload_also_sets_required_params():
+    """upload_and_verify of a bare ArduPilot wire list with a LAND -> TAKEOFF swap sets MIS_OPTIONS and DISARM_DELAY."""
+    from uavplan.link import Timeouts, connect, upload_and_verify
+
+    m = mission_of_commands("ardupilot", [T, W, L, D, T, W, L])
+    with MockAutopilot(firmware="ardupilot") as mock:
+        link = connect(mock.url)
+        try:
+            rep = upload_and_verify(link, m.wire_items(), firmware="ardupilot", timeouts=Timeouts().scaled(0.3))
+        finally:
+            link.close()
+        assert rep.verified and mock.param("MIS_OPTIONS") == 4 and mock.param("DISARM_DELAY") == 0
