@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from uavplan.errors import CalibrationError as CalibrationError  # defined with the others; importable from here too
+from uavplan.options import NAMES, OptionNames
 from uavplan.timing import COPTER, CopterTiming, turn_angles_deg
 
 # Fitted speeds closer than this are one speed (m/s).
@@ -358,16 +359,18 @@ def mission_segments(
     log: MissionLog,
     default_speed_mps: float = 10.0,
     base: tuple[float, float] | None = None,
+    names: OptionNames = NAMES,
 ) -> tuple[list[Segment], tuple[float, float]]:
     """The timed segments of a flown mission, and the base (lat, lon) the plane is centred on.
 
     ``default_speed_mps`` is the cruise speed before any DO_CHANGE_SPEED; ``base`` (lat, lon)
-    is used when neither the log's home nor a take-off item gives one.
+    is used when neither the log's home nor a take-off item gives one (else a ``CalibrationError``
+    asking for it, by ``names.base``: the CLI says ``--scenario``).
     """
     from uavplan.geo import LocalPlane
 
     by_seq = {it.seq: it for it in log.items}
-    home = _home(log, base)
+    home = _home(log, base, names)
     plane = LocalPlane(*home)
 
     def xy(it: LogItem | None) -> np.ndarray:
@@ -462,7 +465,7 @@ def mission_segments(
     return segs, home
 
 
-def _home(log: MissionLog, base: tuple[float, float] | None) -> tuple[float, float]:
+def _home(log: MissionLog, base: tuple[float, float] | None, names: OptionNames = NAMES) -> tuple[float, float]:
     """The base: the scenario's if given, else the log's HOME_POSITION, else the take-off or
     landing position, else ArduPilot's home slot (seq 0)."""
     if base is not None:
@@ -476,7 +479,7 @@ def _home(log: MissionLog, base: tuple[float, float] | None) -> tuple[float, flo
     if items and items[0].seq == 0 and not (items[0].lat == 0 and items[0].lon == 0):
         return (items[0].lat, items[0].lon)
     raise CalibrationError(
-        f"{log.source or 'log'}: cannot tell where the base is (no home, no take-off or landing position); give --scenario"
+        f"{log.source or 'log'}: cannot tell where the base is (no home, no take-off or landing position); give {names.base}"
     )
 
 
@@ -733,21 +736,22 @@ def calibrate_tlog(
     default_speed_mps: float = 10.0,
     base: tuple[float, float] | None = None,
     fit_split: bool = False,
+    names: OptionNames = NAMES,
 ) -> CalibrationResult:
     """read_tlog + mission_segments + fit_timing, over one log or several (one fit of all segments)."""
     paths = [path] if isinstance(path, (str, Path)) else list(path)
     segs: list[Segment] = []
     for p in paths:
         log = read_tlog(p)
-        got, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base)
+        got, _ = mission_segments(log, default_speed_mps=default_speed_mps, base=base, names=names)
         if not got:
             raise CalibrationError(
                 f"{p}: {len(log.events)} item completion(s) but no two consecutive ones of a take-off, "
                 f"waypoint leg or landing: nothing to fit"
             )
         segs += got
-    names = [Path(p).name for p in paths]
-    source = names[0] if len(names) == 1 else f"{len(names)} logs ({', '.join(names)})"
+    files = [Path(p).name for p in paths]
+    source = files[0] if len(files) == 1 else f"{len(files)} logs ({', '.join(files)})"
     return fit_timing(segs, prior, source=source, fit_split=fit_split)
 
 

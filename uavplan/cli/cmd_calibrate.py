@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
+from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, print_json, print_warnings
 from uavplan.errors import ScenarioError
 
 NAME = "calibrate"
@@ -90,6 +90,7 @@ def run(args) -> int:
         default_speed_mps=10.0 if speed is None else speed,
         base=base,
         fit_split=args.fit_split,
+        names=FLAGS,
     )
     text = timing_toml(result)
     if args.output:
