@@ -27,6 +27,15 @@ fault modes (--fail MODE[:TIMES], TIMES -1 = always): no-count-answer, wrong-seq
 error-ack, drop-first-request, no-final-ack, cancel, duplicate, reorder, link-lost,
 no-space-at-boot; --loss PCT drops PCT % each way.
 
+--fly: the vehicles fly what is uploaded to them, in simulated time (--speed N times real
+time), with the timing model of --timing (default: copter for ardupilot, px4 for px4) or of a
+scenario (--timing SCENARIO.toml), and stream what a real autopilot streams (heartbeat with
+armed and mode, MISSION_CURRENT, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT, SYS_STATUS). They
+accept arm, mode and MISSION_START commands; --autostart arms and starts each mission as soon
+as it is uploaded. Faults for `uavplan watch`: --hold SYSID:S (stay S simulated seconds longer
+on the ground at the next swap), --lose SYSID:T (go silent at T simulated seconds after boot),
+--slow SYSID:F (flight items take F times as long: wind).
+
 examples (out/ from `uavplan plan scenario.toml --uavs 3 -o out/`; run each mock in its own
 terminal, then the upload below it):
   uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --vehicles 3
@@ -37,6 +46,9 @@ terminal, then the upload below it):
 
   uavplan mock-autopilot --listen udpin:127.0.0.1:14555 --firmware px4 --fail no-final-ack:1 --loss 10
   uavplan upload out/uav1-px4.plan --connect udpout:127.0.0.1:14555
+
+  uavplan mock-autopilot --fly --speed 20 --autostart --firmware ardupilot --vehicles 3 --hold 2:120
+  uavplan upload out/ --firmware ardupilot --connect udpout:127.0.0.1:14555 --connect udpout:127.0.0.1:14556 --connect udpout:127.0.0.1:14557
 """
 
 
@@ -59,7 +71,48 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random loss (default 0)")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="require MAVLink 2 signing with this key")
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument("--fly", action="store_true", help="fly uploaded missions in simulated time and stream telemetry")
+    p.add_argument("--speed", type=float, default=1.0, metavar="N", help="--fly: simulated seconds per second (default 1)")
+    p.add_argument(
+        "--timing", default=None, metavar="MODEL|SCENARIO", help="--fly: copter, px4, paper or a scenario .toml's [timing]"
+    )
+    p.add_argument("--autostart", action="store_true", help="--fly: arm and start each mission as soon as it is uploaded")
+    p.add_argument(
+        "--hold", action="append", default=[], metavar="SYSID:S", help="--fly: S s longer on the ground at the next swap"
+    )
+    p.add_argument("--lose", action="append", default=[], metavar="SYSID:T", help="--fly: go silent at T s after boot")
+    p.add_argument("--slow", action="append", default=[], metavar="SYSID:F", help="--fly: flight items take F times as long")
     add_quiet(p)
+
+
+def _per_sysid(specs: list[str], opt: str) -> dict[int, float]:
+    out: dict[int, float] = {}
+    for spec in specs:
+        a, sep, b = spec.partition(":")
+        try:
+            sid, val = int(a), float(b)
+        except ValueError:
+            raise UavplanError(f"{opt} {spec}: expected SYSID:NUMBER, e.g. {opt} 2:60") from None
+        if not sep or not 1 <= sid <= 255 or not val >= 0:
+            raise UavplanError(f"{opt} {spec}: expected SYSID (1..255):NUMBER >= 0")
+        out[sid] = val
+    return out
+
+
+def _timing(spec: str | None):
+    if spec is None:
+        return None
+    from uavplan.timing import PRESETS, PaperTiming
+
+    if spec in PRESETS:
+        return PRESETS[spec]
+    if spec == "paper":
+        return PaperTiming()
+    if spec.endswith(".toml"):
+        from uavplan.scenario import load_scenario
+
+        return load_scenario(spec).timing
+    raise UavplanError(f"--timing {spec!r}: expected copter, px4, paper or a scenario .toml file")
 
 
 def _failures(specs: list[str], loss: float):
@@ -106,22 +159,41 @@ def run(args) -> int:
     failures = _failures(args.fail, args.loss)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     home = _home(args.home)
+    fly_opts = [args.hold, args.lose, args.slow, args.autostart, args.timing, args.speed != 1.0]
+    if not args.fly and any(fly_opts):
+        raise UavplanError("--speed, --timing, --autostart, --hold, --lose and --slow need --fly")
+    if args.fly and not (args.speed > 0):
+        raise UavplanError(f"--speed must be > 0, got {args.speed}")
+    holds, loses, slows = (_per_sysid(x, o) for x, o in ((args.hold, "--hold"), (args.lose, "--lose"), (args.slow, "--slow")))
+    timing = _timing(args.timing) if args.fly else None
     mocks = []
     try:
         for i in range(args.vehicles):
             listen = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
-            mocks.append(
-                MockAutopilot(
-                    firmware=args.firmware,
-                    sysid=args.sysid + i,
-                    listen=listen,
-                    capacity=args.capacity,
-                    failures=failures,
-                    signing_key=key,
-                    seed=args.seed + i,
-                    home=home,
-                ).start()
+            kw = dict(
+                firmware=args.firmware,
+                sysid=args.sysid + i,
+                listen=listen,
+                capacity=args.capacity,
+                failures=failures,
+                signing_key=key,
+                seed=args.seed + i,
+                home=home,
             )
+            if args.fly:
+                from uavplan.link.flying import FlyingAutopilot
+
+                sid = args.sysid + i
+                fm = FlyingAutopilot(
+                    **kw, timing=timing, speed=args.speed, autostart=args.autostart, silent_after_s=loses.get(sid)
+                )
+                if sid in holds:
+                    fm.hold(holds[sid])
+                if sid in slows:
+                    fm.slow(slows[sid] or 1.0)
+                mocks.append(fm.start())
+            else:
+                mocks.append(MockAutopilot(**kw).start())
         for m in mocks:
             if mode == "udpin":
                 where = f"listening on udpin:{host}:{m.port}; connect with --connect {m.url}"

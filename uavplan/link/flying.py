@@ -1,0 +1,653 @@
+"""A mock autopilot that flies: the uploaded mission executed in simulated time.
+
+``mission_timeline`` is pure: the nominal duration of every wire item of a mission under a
+timing model (``uavplan.timing``, the one the planner uses), and whether the firmware reports
+the item with MISSION_ITEM_REACHED. ``FlyingAutopilot`` is a ``MockAutopilot`` that accepts
+arm / mode / mission-start commands, flies the stored mission item by item on that timeline at
+``speed`` times real time, and streams HEARTBEAT (armed, mode), MISSION_CURRENT,
+MISSION_ITEM_REACHED, GLOBAL_POSITION_INT, SYS_STATUS (battery drains in flight, full after a
+swap) and EXTENDED_SYS_STATE. Fault hooks: ``hold`` (stay on the ground at the next swap),
+``go_silent`` (stop sending: a lost vehicle), ``slow`` (flight items take longer: wind).
+
+What it copies from a real ArduCopter 4.5.6 SITL flying a continuous uavplan mission (recorded
+with ``tools/record_flight.py``, docs/WATCH.md "What the vehicles send"):
+
+- before arming: HEARTBEAT base_mode 89, system_status STANDBY; MISSION_CURRENT seq 0,
+  ``total`` = the index of the last item, mission_state NOT_STARTED;
+- armed in AUTO: base_mode 217 (+ SAFETY_ARMED), custom_mode 3; system_status ACTIVE in the air;
+- MISSION_ITEM_REACHED for the DO_CHANGE_SPEED at the start, the TAKEOFF, every WAYPOINT, every
+  LAND but the last, every NAV_DELAY; none for the final LAND, after which the copter disarms and
+  the mission pointer goes back to item 1 (reported reached again) with item 2 current;
+- MISSION_CURRENT follows one telemetry tick (0.1 s) after the reached item;
+- the first take-off of a flight (armed on the ground, MISSION_START) took 5.15 s longer than the
+  model's ``h / climb + const``; later take-offs (after a swap) match the model;
+- EXTENDED_SYS_STATE landed_state: 1 on the ground, 3 taking off, 2 in the air, 4 landing;
+- ``time_boot_ms`` is simulated time (10 Hz stamps); a reached item is stamped with the time of
+  the telemetry message sent just before it.
+
+PX4 (not recorded in flight here): MISSION_ITEM_REACHED for take-off, waypoints, landings and
+delays, none for an RTL; the last one is repeated about once a second for 10 s (docs/LINK.md).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from uavplan.errors import UavplanError
+from uavplan.link._mav import mavlink
+from uavplan.link.mock import MockAutopilot
+from uavplan.mission import MissionItem
+
+# ArduCopter flight modes (custom_mode) and PX4's (main_mode << 16 | sub_mode << 24).
+ARDUPILOT_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND"}
+PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED"}
+PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+ARDUPILOT_AUTO = 3
+PX4_MISSION_MODE = (4 << 16) | (4 << 24)
+
+# Measured (module docstring): the first take-off of a flight is this much slower than the model.
+ARDUPILOT_FIRST_TAKEOFF_EXTRA_S = 5.15
+PX4_REACHED_REPEAT_S = 10.0
+
+
+def mode_name(firmware: str, custom_mode: int) -> str:
+    """A flight mode's name from a HEARTBEAT's custom_mode."""
+    if firmware == "px4":
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        if main == 4:
+            return PX4_AUTO_SUB.get(sub, f"AUTO.{sub}")
+        return PX4_MAIN.get(main, f"mode {custom_mode}")
+    return ARDUPILOT_MODES.get(custom_mode, f"mode {custom_mode}")
+
+
+@dataclass(frozen=True)
+class ItemTime:
+    """One wire item of a mission as flown: its kind, nominal duration and what the vehicle reports.
+
+    ``duration_s``: from the item's start (the previous item's completion) to its own completion,
+    nominal (no first-take-off extra, no hold, no wind). ``reached``: the firmware sends
+    MISSION_ITEM_REACHED when it completes. ``lat``/``lon``/``alt_m``: where the vehicle is when it
+    completes (NaN for commands that do not move it).
+    """
+
+    seq: int
+    kind: str  # "home", "command", "takeoff", "waypoint", "land", "rtl", "delay"
+    duration_s: float
+    reached: bool
+    lat: float = math.nan
+    lon: float = math.nan
+    alt_m: float = math.nan
+    final: bool = False  # the last LAND / RTL: the flight ends (disarm)
+
+
+_NAV_KIND = {
+    mavlink.MAV_CMD_NAV_TAKEOFF: "takeoff",
+    mavlink.MAV_CMD_NAV_WAYPOINT: "waypoint",
+    mavlink.MAV_CMD_NAV_LAND: "land",
+    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl",
+    mavlink.MAV_CMD_NAV_DELAY: "delay",
+}
+
+
+def item_kind(it: MissionItem) -> str:
+    return _NAV_KIND.get(it.command, "command")
+
+
+def _default_speed(firmware: str) -> float:
+    return 5.0 if firmware == "px4" else 10.0  # MPC_XY_CRUISE / WPNAV_SPEED defaults
+
+
+def _takeoff_s(bound, timing) -> float:
+    t = getattr(bound, "takeoff_s", None)
+    return float(t) if t is not None else float(getattr(timing, "takeoff_s", 0.0))
+
+
+def mission_timeline(
+    items: list[MissionItem],
+    firmware: str,
+    timing,
+    home: tuple[float, float, float],
+    *,
+    start_seq: int | None = None,
+    start_pos: tuple[float, float] | None = None,
+    speed_mps: float | None = None,
+) -> list[ItemTime]:
+    """Nominal timing of every wire item of ``items`` from ``start_seq`` (default: the first real item).
+
+    Each flight segment (a take-off, or on PX4 the first waypoint after a swap, up to the LAND or
+    RTL that ends it) is timed as the planner times a route: ``timing.bind(positions, speed,
+    altitude).step_times([0, 1 … k, 0])`` with the base at 0, so a waypoint's completion is its
+    planned arrival. The TAKEOFF item takes ``takeoff_s``; the first waypoint the rest of the first
+    step. ``start_pos`` (lat, lon): the vehicle is already in the air there (a mission started or
+    replaced in flight): the take-off completes at once and the first leg starts from there.
+    Items before ``start_seq`` are returned with duration 0 and not reached.
+    """
+    from uavplan.geo import LocalPlane
+
+    if firmware not in ("px4", "ardupilot"):
+        raise UavplanError(f"mission timeline: firmware must be px4 or ardupilot, got {firmware!r}")
+    first = (1 if firmware == "ardupilot" else 0) if start_seq is None else int(start_seq)
+    plane = LocalPlane(home[0], home[1])
+    speed = float(speed_mps) if speed_mps else _default_speed(firmware)
+    # The speed in force at start_seq: the last DO_CHANGE_SPEED before it.
+    for it in items[:first]:
+        if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
+            speed = float(it.param2)
+    out: list[ItemTime] = []
+    for it in items[:first]:
+        out.append(ItemTime(it.seq, "home" if (firmware == "ardupilot" and it.seq == 0) else item_kind(it), 0.0, False))
+    airborne = start_pos is not None
+    cur_xy = plane.to_local(*start_pos) if start_pos is not None else (0.0, 0.0)
+    last_land = max((i for i, it in enumerate(items) if item_kind(it) in ("land", "rtl")), default=-1)
+    i = first
+    n = len(items)
+    while i < n:
+        it = items[i]
+        kind = item_kind(it)
+        if kind == "command":
+            if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
+                speed = float(it.param2)
+            out.append(ItemTime(it.seq, kind, 0.0, firmware == "ardupilot"))
+            i += 1
+            continue
+        if kind == "delay":
+            out.append(ItemTime(it.seq, kind, max(float(it.param1), 0.0), True, home[0], home[1], 0.0))
+            i += 1
+            continue
+        if kind in ("land", "rtl") and not airborne:
+            # Already on the ground (PX4's second LAND after the swap delay): completes at once.
+            out.append(ItemTime(it.seq, kind, 0.0, True, home[0], home[1], 0.0, final=(i == last_land)))
+            i += 1
+            continue
+        # A flight segment: [TAKEOFF] WAYPOINT* (LAND | RTL), with commands in between.
+        j = i
+        seg: list[int] = []
+        while j < n and item_kind(items[j]) not in ("land", "rtl"):
+            seg.append(j)
+            j += 1
+        wps = [k for k in seg if item_kind(items[k]) == "waypoint"]
+        alt = float(items[wps[0]].z_m) if wps else float(it.z_m)
+        xy = [cur_xy] + [plane.to_local(items[k].x_lat, items[k].y_lon) for k in wps]
+        pos = np.asarray(xy, dtype=float)
+        pos = np.vstack([[0.0, 0.0], pos[1:]]) if not airborne else np.vstack([[0.0, 0.0], pos])
+        # Local indices: 0 = base; when airborne the segment starts at the vehicle (index 1).
+        idx = list(range(1, len(pos)))
+        path = np.asarray([[0, *idx, 0]], dtype=np.int64)
+        bound = timing.bind(pos, speed, alt)
+        dt = np.asarray(bound.step_times(path), dtype=float)[0] if len(idx) else np.array([0.0])
+        tk = _takeoff_s(bound, timing)
+        if airborne:
+            # Drop the leg base -> vehicle (dt[0]) that the path starts with; the vehicle is there.
+            legs = list(dt[1:-1]) if len(dt) > 2 else []
+            ret = float(dt[-1])
+            first_leg_offset = 0.0
+        else:
+            legs = list(dt[:-1])
+            ret = float(dt[-1])
+            first_leg_offset = tk
+        w = 0
+        saw_takeoff = False
+        for k in seg:
+            sk = items[k]
+            kk = item_kind(sk)
+            if kk == "takeoff":
+                d = 0.0 if airborne else tk
+                saw_takeoff = True
+                out.append(ItemTime(sk.seq, kk, d, True, home[0], home[1], float(sk.z_m)))
+                airborne = True
+            elif kk == "waypoint":
+                d = float(legs[w]) if w < len(legs) else 0.0
+                if w == 0 and saw_takeoff:
+                    d -= first_leg_offset
+                w += 1
+                out.append(ItemTime(sk.seq, kk, max(d, 0.0), True, sk.x_lat, sk.y_lon, float(sk.z_m)))
+                airborne = True
+            else:
+                if sk.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and sk.param2 > 0:
+                    speed = float(sk.param2)
+                out.append(ItemTime(sk.seq, "command", 0.0, firmware == "ardupilot"))
+        if j < n:
+            end = items[j]
+            ek = item_kind(end)
+            if ek == "rtl" and hasattr(timing, "rtl_time") and wps:
+                last = plane.to_local(items[wps[-1]].x_lat, items[wps[-1]].y_lon)
+                ret = float(timing.rtl_time(alt, math.hypot(*last)))
+            final = j == last_land
+            # ArduCopter: no MISSION_ITEM_REACHED for the final LAND (it disarms); PX4: none for an RTL.
+            reached = not ((firmware == "ardupilot" and final) or (firmware == "px4" and ek == "rtl"))
+            out.append(ItemTime(end.seq, ek, ret, reached, home[0], home[1], 0.0, final=final))
+            airborne = False
+            cur_xy = (0.0, 0.0)
+            j += 1
+        i = j
+    return out
+
+
+def nominal_offsets(timeline: list[ItemTime]) -> dict[int, float]:
+    """Each item's nominal completion time from the timeline's start (cumulative durations)."""
+    t = 0.0
+    out: dict[int, float] = {}
+    for r in timeline:
+        t += r.duration_s
+        out[r.seq] = t
+    return out
+
+
+class FlyingAutopilot(MockAutopilot):
+    """A ``MockAutopilot`` that flies its stored mission in simulated time (module docstring).
+
+    ``timing``: a ``uavplan.timing`` model (default: the firmware's preset, ``copter`` for
+    ArduPilot, ``px4`` for PX4). ``speed``: simulated seconds per wall second. ``telemetry_hz``:
+    wall-clock rate of the position / status / mission-current stream. ``autostart``: arm, switch
+    to AUTO and start the mission as soon as an upload completes (unattended demos and tests).
+    ``endurance_s``: flight time that drains the battery from 100 % to 0 %.
+    """
+
+    def __init__(
+        self,
+        *args,
+        timing=None,
+        speed: float = 1.0,
+        telemetry_hz: float = 10.0,
+        autostart: bool = False,
+        endurance_s: float = 1200.0,
+        first_takeoff_extra_s: float | None = None,
+        silent_after_s: float | None = None,
+        **kw,
+    ) -> None:
+        kw.setdefault("heartbeat_hz", 2.0)
+        super().__init__(*args, **kw)
+        if not (math.isfinite(speed) and speed > 0):
+            raise UavplanError(f"flying mock: speed must be > 0, got {speed}")
+        if not (math.isfinite(endurance_s) and endurance_s > 0):
+            raise UavplanError(f"flying mock: endurance_s must be > 0, got {endurance_s}")
+        if timing is None:
+            from uavplan.timing import PRESETS
+
+            timing = PRESETS["px4" if self.firmware == "px4" else "copter"]
+        self.timing = timing
+        self.speed = float(speed)
+        self.telemetry_hz = float(telemetry_hz)
+        self.autostart = autostart
+        self.silent_after_s = silent_after_s  # go silent at this time_boot (s): a lost vehicle
+        self.endurance_s = float(endurance_s)
+        self.first_takeoff_extra_s = (
+            (ARDUPILOT_FIRST_TAKEOFF_EXTRA_S if self.firmware == "ardupilot" else 0.0)
+            if first_takeoff_extra_s is None
+            else float(first_takeoff_extra_s)
+        )
+        self._home_given = self.home is not None
+        if self.home is None:
+            self.home = (0.0, 0.0, 0.0)  # until a mission says where the base is (its TAKEOFF / LAND)
+        # flight state (guarded by self._lock)
+        self.armed = False
+        self.custom_mode = 0
+        self.running = False  # the mission is being flown
+        self.airborne = False
+        self.battery_pct = 100.0
+        self.lat, self.lon, self.rel_alt_m = self.home[0], self.home[1], 0.0
+        self.reached_log: list[tuple[int, float]] = []  # (seq, time_boot_s) of every MISSION_ITEM_REACHED sent
+        self.events: list[tuple[float, str]] = []  # (time_boot_s, what) for tests and the demo
+        self._timeline: dict[int, ItemTime] = {}
+        self._item_t = 0.0  # simulated seconds spent in the current item
+        self._from = (self.lat, self.lon, 0.0)  # where the current item started
+        self._boot_s = 0.0
+        self._last_wall: float | None = None
+        self._next_tel = 0.0
+        self._completed_seen = 0
+        self._exec_seq = -1
+        self._first_takeoff = True
+        self._hold_s = 0.0  # extra ground time at the next swap
+        self._hold_until_release = False
+        self._slow = 1.0
+        self._repeat: tuple[int, float] | None = None  # PX4: (seq, until boot_s)
+        self._next_repeat = 0.0
+        self._pending_start = False
+
+    # -- fault hooks (thread-safe) -----------------------------------------------------------
+    def hold(self, extra_s: float | None = None) -> None:
+        """Stay on the ground at the next (or current) swap: ``extra_s`` simulated seconds longer
+        than its NAV_DELAY, or until ``release()`` when None (a late battery swap)."""
+        with self._lock:
+            if extra_s is None:
+                self._hold_until_release = True
+            else:
+                self._hold_s = float(extra_s)
+
+    def release(self) -> None:
+        with self._lock:
+            self._hold_until_release = False
+            self._hold_s = 0.0
+
+    def go_silent(self) -> None:
+        """Stop sending anything (and stop listening): a vehicle lost from the link."""
+        with self._lock:
+            self._silent = True
+
+    def slow(self, factor: float) -> None:
+        """Flight items take ``factor`` times their nominal duration (head wind); 1 = nominal."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise UavplanError(f"flying mock: slow factor must be > 0, got {factor}")
+        with self._lock:
+            self._slow = float(factor)
+
+    @property
+    def boot_s(self) -> float:
+        return self._boot_s
+
+    # -- commands ------------------------------------------------------------------------------
+    def _auto_mode(self) -> int:
+        return PX4_MISSION_MODE if self.firmware == "px4" else ARDUPILOT_AUTO
+
+    def _is_auto(self) -> bool:
+        return self.custom_mode == self._auto_mode()
+
+    def _on_set_mode(self, msg, src) -> None:
+        self.custom_mode = int(msg.custom_mode)
+
+    def _on_command_long(self, msg, src) -> None:
+        cmd = msg.command
+        res = None
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 >= 0.5:
+                res = (
+                    mavlink.MAV_RESULT_ACCEPTED
+                    if len(self._store) > (1 if self.firmware == "ardupilot" else 0)
+                    else (mavlink.MAV_RESULT_FAILED)
+                )
+                if res == mavlink.MAV_RESULT_ACCEPTED:
+                    self.armed = True
+                    self.events.append((self._boot_s, "armed"))
+            elif self.airborne:
+                res = mavlink.MAV_RESULT_DENIED
+            else:
+                self.armed = False
+                self.running = False
+                res = mavlink.MAV_RESULT_ACCEPTED
+        elif cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            self.custom_mode = (
+                int(msg.param2) if self.firmware == "ardupilot" else ((int(msg.param2) << 16) | (int(msg.param3) << 24))
+            )
+            res = mavlink.MAV_RESULT_ACCEPTED
+        elif cmd == mavlink.MAV_CMD_MISSION_START:
+            if not self.armed:
+                res = mavlink.MAV_RESULT_DENIED
+            else:
+                self.custom_mode = self._auto_mode()
+                self._pending_start = True
+                res = mavlink.MAV_RESULT_ACCEPTED
+        if res is None:
+            super()._on_command_long(msg, src)
+            return
+        self._send(
+            self.mav.command_ack_encode(
+                command=cmd, result=res, progress=0, result_param2=0, target_system=src[0], target_component=src[1]
+            )
+        )
+
+    # -- telemetry ----------------------------------------------------------------------------
+    def _heartbeat(self) -> None:
+        if self._silent:
+            return
+        autopilot = mavlink.MAV_AUTOPILOT_PX4 if self.firmware == "px4" else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        base = (
+            89
+            if self.firmware == "ardupilot"
+            else (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_AUTO_ENABLED if self._is_auto() else 0))
+        )
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        self._send(
+            self.mav.heartbeat_encode(
+                type=mavlink.MAV_TYPE_QUADROTOR,
+                autopilot=autopilot,
+                base_mode=base,
+                custom_mode=self.custom_mode,
+                system_status=mavlink.MAV_STATE_ACTIVE if self.airborne else mavlink.MAV_STATE_STANDBY,
+            )
+        )
+
+    def _mission_current(self) -> None:
+        n = len(self._store)
+        if not n:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif self.running:
+            state = mavlink.MISSION_STATE_ACTIVE
+        else:
+            state = mavlink.MISSION_STATE_NOT_STARTED
+        total = n - 1 if self.firmware == "ardupilot" else n
+        self._send(
+            self.mav.mission_current_encode(
+                seq=self.current_seq, total=max(total, 0), mission_state=state, mission_mode=1 if self.running else 0
+            )
+        )
+
+    def _ms(self) -> int:
+        return int(self._boot_s * 1000.0)
+
+    def _position(self) -> None:
+        self._send(
+            self.mav.global_position_int_encode(
+                time_boot_ms=self._ms(),
+                lat=int(round(self.lat * 1e7)),
+                lon=int(round(self.lon * 1e7)),
+                alt=int(round((self.home[2] + self.rel_alt_m) * 1000)),
+                relative_alt=int(round(self.rel_alt_m * 1000)),
+                vx=0,
+                vy=0,
+                vz=0,
+                hdg=65535,
+            )
+        )
+
+    def _telemetry(self) -> None:
+        self._position()
+        sensors = mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+        self._send(
+            self.mav.sys_status_encode(
+                onboard_control_sensors_present=sensors,
+                onboard_control_sensors_enabled=sensors,
+                onboard_control_sensors_health=sensors,
+                load=0,
+                voltage_battery=int(12600 - 2000 * (1 - self.battery_pct / 100.0)),
+                current_battery=2900 if self.airborne else 0,
+                battery_remaining=int(round(self.battery_pct)),
+                drop_rate_comm=0,
+                errors_comm=0,
+                errors_count1=0,
+                errors_count2=0,
+                errors_count3=0,
+                errors_count4=0,
+            )
+        )
+        self._mission_current()
+        landed = mavlink.MAV_LANDED_STATE_ON_GROUND
+        kind = self._timeline.get(self.current_seq).kind if self.running and self.current_seq in self._timeline else ""
+        if self.airborne:
+            landed = {"takeoff": mavlink.MAV_LANDED_STATE_TAKEOFF, "land": mavlink.MAV_LANDED_STATE_LANDING}.get(
+                kind, mavlink.MAV_LANDED_STATE_IN_AIR
+            )
+        self._send(self.mav.extended_sys_state_encode(vtol_state=0, landed_state=landed))
+
+    def _reached(self, seq: int) -> None:
+        self._position()  # the stamp a ground station gives the reached item (time_boot_ms)
+        self._send(self.mav.mission_item_reached_encode(seq=seq))
+        self.reached_log.append((seq, self._ms() / 1000.0))
+        if self.firmware == "px4":
+            self._repeat = (seq, self._boot_s + PX4_REACHED_REPEAT_S)
+
+    # -- the flight ---------------------------------------------------------------------------
+    def _first_item(self) -> int:
+        return 1 if self.firmware == "ardupilot" else 0
+
+    def _build(self, start_seq: int) -> None:
+        if not self._home_given and not self.airborne:
+            for it in self._store[self._first_item() :]:
+                if item_kind(it) in ("takeoff", "land") and (it.x_lat or it.y_lon):
+                    self.home = (it.x_lat, it.y_lon, self.home[2])
+                    self.lat, self.lon = it.x_lat, it.y_lon
+                    break
+        start_pos = (self.lat, self.lon) if self.airborne else None
+        tl = mission_timeline(self._store, self.firmware, self.timing, self.home, start_seq=start_seq, start_pos=start_pos)
+        self._timeline = {r.seq: r for r in tl}
+
+    def _start(self, seq: int | None = None) -> None:
+        seq = self._first_item() if seq is None or seq < self._first_item() else seq
+        if seq >= len(self._store):
+            return
+        self.running = True
+        self.current_seq = seq
+        self._exec_seq = seq
+        self._item_t = 0.0
+        self._from = (self.lat, self.lon, self.rel_alt_m)
+        self._build(seq)
+        self.events.append((self._boot_s, f"start at {seq}"))
+        self._mission_current()
+
+    def _duration(self, r: ItemTime) -> float:
+        d = r.duration_s
+        if r.kind in ("takeoff", "waypoint", "land", "rtl"):
+            d *= self._slow
+        if r.kind == "takeoff" and self._first_takeoff and r.duration_s > 0:
+            d += self.first_takeoff_extra_s
+        if r.kind == "delay":
+            d += self._hold_s
+        return d
+
+    def _advance(self, dt: float) -> None:
+        while self.running and dt >= 0:
+            r = self._timeline.get(self.current_seq)
+            if r is None:
+                self.running = False
+                return
+            if r.kind == "delay" and self._hold_until_release:
+                self._item_t += dt
+                return
+            d = self._duration(r)
+            left = d - self._item_t
+            if dt < left:
+                self._item_t += dt
+                self._move(r, self._item_t / d if d > 0 else 1.0)
+                self._drain(dt)
+                return
+            dt -= max(left, 0.0)
+            self._drain(max(left, 0.0))
+            self._boot_s_at_complete(dt)
+            self._complete(r)
+            if dt <= 0:
+                return
+
+    def _boot_s_at_complete(self, remaining: float) -> None:
+        # The item completes `remaining` simulated seconds before the end of this tick.
+        self._complete_boot = self._boot_s - remaining
+
+    def _drain(self, dt: float) -> None:
+        if self.airborne:
+            self.battery_pct = max(0.0, self.battery_pct - 100.0 * dt / self.endurance_s)
+
+    def _move(self, r: ItemTime, f: float) -> None:
+        f = min(max(f, 0.0), 1.0)
+        lat0, lon0, alt0 = self._from
+        if r.kind == "takeoff":
+            self.airborne = True
+            self.rel_alt_m = alt0 + (r.alt_m - alt0) * f
+        elif r.kind == "waypoint":
+            self.lat = lat0 + (r.lat - lat0) * f
+            self.lon = lon0 + (r.lon - lon0) * f
+            self.rel_alt_m = alt0 + (r.alt_m - alt0) * f
+        elif r.kind in ("land", "rtl") and self.airborne:
+            # Back over the base in the first half, down in the second.
+            g = min(2 * f, 1.0)
+            self.lat = lat0 + (self.home[0] - lat0) * g
+            self.lon = lon0 + (self.home[1] - lon0) * g
+            self.rel_alt_m = alt0 * (1.0 - max(0.0, 2 * f - 1.0))
+
+    def _complete(self, r: ItemTime) -> None:
+        saved = self._boot_s
+        self._boot_s = getattr(self, "_complete_boot", saved)
+        self._move(r, 1.0)
+        if r.kind == "takeoff":
+            self._first_takeoff = False
+        if r.kind in ("land", "rtl"):
+            self.airborne = False
+            self.rel_alt_m = 0.0
+            self.lat, self.lon = self.home[0], self.home[1]
+        if r.kind == "delay":
+            self.battery_pct = 100.0  # the battery was swapped on the ground
+            self._hold_s = 0.0
+        if r.reached:
+            self._reached(r.seq)
+        self.events.append((self._boot_s, f"{r.kind} {r.seq} done"))
+        nxt = r.seq + 1
+        if r.final or nxt >= len(self._store):
+            self.running = False
+            self.armed = False
+            self._first_takeoff = True
+            self.events.append((self._boot_s, "disarmed"))
+            if self.firmware == "ardupilot":
+                # Measured: the pointer goes back to item 1 (reported reached) with item 2 current.
+                self._reached(1)
+                self.current_seq = 2 if len(self._store) > 2 else 1
+            else:
+                self.current_seq = 0
+        else:
+            self.current_seq = nxt
+        self._exec_seq = self.current_seq
+        self._item_t = 0.0
+        self._from = (self.lat, self.lon, self.rel_alt_m)
+        self._boot_s = saved
+        self._next_tel = 0.0  # MISSION_CURRENT follows at the next telemetry tick
+
+    def _tick(self, now: float) -> None:
+        super()._tick(now)
+        if self._last_wall is None:
+            self._last_wall = now
+        dt = (now - self._last_wall) * self.speed
+        self._last_wall = now
+        self._boot_s += dt
+        if self.completed != self._completed_seen:
+            self._completed_seen = self.completed
+            if self.running:
+                # A mission replaced in flight: carry on at the same item of the new one (from where the vehicle is).
+                self._start(min(max(self._exec_seq, self._first_item()), len(self._store) - 1))
+            elif self.autostart:
+                self.armed = True
+                self.custom_mode = self._auto_mode()
+                self._pending_start = True
+        if self._pending_start:
+            self._pending_start = False
+            self._start(self.current_seq if self.current_seq >= self._first_item() else None)
+        elif self.running and self.current_seq != self._exec_seq:
+            self._start(self.current_seq)  # the ground station set another current item
+        if self.running and self.armed:
+            self._advance(dt)
+        if self.silent_after_s is not None and self._boot_s >= self.silent_after_s:
+            self._silent = True
+        if self._silent:
+            return
+        if self._repeat is not None and self._boot_s >= self._next_repeat:
+            seq, until = self._repeat
+            if self._boot_s > until:
+                self._repeat = None
+            else:
+                self._send(self.mav.mission_item_reached_encode(seq=seq))
+                self._next_repeat = self._boot_s + 1.0
+        if self.telemetry_hz > 0 and now >= self._next_tel:
+            self._telemetry()
+            self._next_tel = now + 1.0 / self.telemetry_hz
+
+
+def wait_until(cond, timeout_s: float, poll_s: float = 0.02) -> bool:
+    """Poll ``cond()`` until it is true or ``timeout_s`` pass (for tests and the demo)."""
+    end = time.monotonic() + timeout_s
+    ev = threading.Event()
+    while time.monotonic() < end:
+        if cond():
+            return True
+        ev.wait(poll_s)
+    return bool(cond())
