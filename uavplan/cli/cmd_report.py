@@ -24,6 +24,7 @@ examples:
   uavplan report out/plan.json
   uavplan report out/plan.json -o out/report.md
   uavplan report out/plan.json --json
+  uavplan report out/ --flown out/watch-20260101-120000.jsonl     # flown vs planned, from a watch log
 """
 
 
@@ -31,6 +32,12 @@ def add_arguments(p) -> None:
     p.add_argument("plan", help="plan.json written by `uavplan plan`")
     p.add_argument("-o", "--output", default=None, metavar="FILE.md", help="also write the report as Markdown to this file")
     p.add_argument("--cycles", type=int, default=20, help="cycles simulated for the violation count (default 20)")
+    p.add_argument(
+        "--flown",
+        default=None,
+        metavar="LOG",
+        help="a `uavplan watch` event log: the flown-vs-planned revisit table instead (exit 1 if a site was late)",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -40,6 +47,8 @@ def run(args) -> int:
     from uavplan.report import report_data, report_markdown, write_report
     from uavplan.simulate import SimulationError, simulate
 
+    if args.flown:
+        return _flown(args)
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")
     out = Path(args.output) if args.output else None
@@ -70,3 +79,25 @@ def run(args) -> int:
 
         quiet_verdict(f"INFEASIBLE: {failure_summary(plan.failures)}")
     return code
+
+
+def _flown(args) -> int:
+    """--flown LOG: the after-action table (uavplan.ops.flown)."""
+    from uavplan.cli.cmd_simulate import load_plan_arg
+    from uavplan.ops.flown import flown_markdown, flown_table, read_event_log
+    from uavplan.report import write_report
+
+    src = Path(args.plan)
+    with collect_warnings() as caught:
+        plan, scen = load_plan_arg(str(src / "plan.json") if src.is_dir() else args.plan)
+    table = flown_table(read_event_log(args.flown), plan, scen)
+    text = flown_markdown(table)
+    if args.output:
+        write_report(Path(args.output), text)
+    if args.json:
+        print_json(table)
+    else:
+        print_warnings(caught, args.quiet)
+        if not args.quiet:
+            sys.stdout.write(text)
+    return EXIT_OK if table["ok"] else EXIT_FAILED

@@ -13,6 +13,7 @@ alone is a step, not a success. See docs/LINK.md.
 
 from uavplan.link._mav import normalize_frame, result_name
 from uavplan.link.connection import Inbox, Link, VehicleInfo, connect
+from uavplan.link.telemetry import WATCH_MESSAGES, request_telemetry
 from uavplan.link.signing import key_from_passphrase, load_signing_key, parse_signing_key
 from uavplan.link.upload import (
     DEFAULT_TIMEOUTS,
@@ -63,4 +64,7 @@ __all__ = [
     "upload_fleet",
     "upload_mission",
     "verify_mission",
+    # live operations (uavplan watch)
+    "WATCH_MESSAGES",
+    "request_telemetry",
 ]

@@ -1,0 +1,211 @@
+"""uavplan watch against the flying mock fleet (uavplan/ops, uavplan/link/flying.py): visits, alarms, replan on loss."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+from uavplan.cli import main
+from uavplan.formats import load_export, prepare_export, write_export
+from uavplan.link import FleetJob, connect, upload_fleet
+from uavplan.link.fleet import assign_targets
+from uavplan.link.flying import FlyingAutopilot
+from uavplan.ops.live import EventLog, LiveWatch, Replanner
+from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
+from uavplan.plan import save_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEED = 100.0
+
+
+@pytest.fixture(scope="module")
+def fleet_export(tmp_path_factory):
+    """missions/field-9x3.toml planned for its 3 UAVs, exported for ArduPilot: continuous, 2 cycles."""
+    from uavplan.allocate import balance
+    from uavplan.scenario import load_scenario
+
+    scen = load_scenario(ROOT / "missions" / "field-9x3.toml")
+    plan = balance(scen, seed=0)
+    assert plan.feasible
+    out = tmp_path_factory.mktemp("f9x3")
+    files, mans = prepare_export(plan, scen, "ardupilot", swap="continuous", cycles=2)
+    write_export(out, files, mans)
+    save_plan(plan, out / "plan.json")
+    return out, plan, scen
+
+
+class Fleet:
+    """Three flying mocks holding the export's missions, their links and targets."""
+
+    def __init__(self, out: Path, speed: float = SPEED, **kw) -> None:
+        self.missions = load_export(out, "ardupilot")
+        self.mocks = [
+            FlyingAutopilot(firmware="ardupilot", sysid=m.uav_id, home=m.home, speed=speed, **kw).start() for m in self.missions
+        ]
+        self.links = {mk.url: connect(mk.url) for mk in self.mocks}
+        self.targets = assign_targets([(m.uav_id, mk.url) for m, mk in zip(self.missions, self.mocks)], self.links)
+
+    def upload(self, autostart: bool = True) -> None:
+        jobs = [
+            FleetJob(m.uav_id, self.links[t.url], m, (t.sysid, t.vehicle.compid), params=dict(m.params))
+            for m, t in zip(self.missions, self.targets)
+        ]
+        assert all(r.ok for r in upload_fleet(jobs))
+
+    def mock(self, uav: int) -> FlyingAutopilot:
+        return self.mocks[[m.uav_id for m in self.missions].index(uav)]
+
+    def close(self) -> None:
+        for link in self.links.values():
+            link.close()
+        for mk in self.mocks:
+            mk.stop()
+
+
+def _watch(out: Path, fleet: Fleet, speed: float = SPEED, **cfg):
+    wp, plan, scen, man = load_watch_plan(out, "ardupilot")
+    w = Watch(wp, {t.uav_id: t.sysid for t in fleet.targets}, WatchConfig(time_scale=speed, **cfg), now=time.monotonic() * speed)
+    return w, plan, scen, man
+
+
+def test_visit_times_equal_the_vehicles_reached_stamps(fleet_export, tmp_path):
+    """Every visit the watch logs is a MISSION_ITEM_REACHED of a site's item, with the vehicle's own time_boot_ms
+    stamp (to the millisecond), and every reached waypoint of every vehicle is a visit."""
+    out, plan, scen = fleet_export
+    fleet = Fleet(out, autostart=True)
+    events: list[dict] = []
+    try:
+        w, *_ = _watch(out, fleet)
+        lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
+        fleet.upload()
+        lw.run(seconds=30, until=lambda w: w.finished())
+    finally:
+        fleet.close()
+    visits = [e for e in events if e["event"] == "visit"]
+    wp = w.plan
+    want = {
+        (m.uav_id, seq, t)
+        for m, mk in zip(fleet.missions, fleet.mocks)
+        for seq, t in mk.reached_log
+        if seq in wp.vehicles[m.uav_id].seq_site
+    }
+    got = {(e["uav"], e["seq"], e["boot_s"]) for e in visits}
+    assert got == want
+    assert all(e["source"] == "reached" for e in visits)
+    assert len(want) == sum(len(v.seq_site) for v in wp.vehicles.values())  # both cycles flown to the end
+    for e in visits:
+        assert e["site"] == wp.vehicles[e["uav"]].seq_site[e["seq"]]
+    # the gaps between a site's visits are the planned revisits (same timing model), within the watch's tick
+    for e in visits:
+        if e["gap_s"] is not None and e["site"] in plan.uav(e["uav"]).max_revisit_s:
+            assert e["gap_s"] <= plan.uav(e["uav"]).max_revisit_s[e["site"]] + 0.5
+    assert not any(e["event"] == "alarm" and e["kind"] in ("overdue", "late-swap", "lost") for e in events)
+    lines = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [x for x in lines if x["event"] == "visit"] == visits  # the log holds what was emitted
+
+
+def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_path):
+    """A vehicle held on the ground at its swap: one late-swap alarm naming the site that goes overdue first,
+    whose lead time plus the overrun so far is the UAV's slack (the extra swap delay the plan absorbs)."""
+    from uavplan.safety import plan_slack
+
+    out, plan, scen = fleet_export
+    slack = {s.uav: s for s in plan_slack(plan, scen)}
+    fleet = Fleet(out, autostart=True)
+    events: list[dict] = []
+    try:
+        fleet.mock(2).hold()  # until released
+        w, *_ = _watch(out, fleet)
+        lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
+        fleet.upload()
+        lw.run(seconds=30, until=lambda w: any(e["event"] == "alarm" and e["kind"] == "late-swap" for e in events))
+    finally:
+        fleet.close()
+    alarms = [e for e in events if e["event"] == "alarm" and e["kind"] == "late-swap"]
+    assert len(alarms) == 1
+    a = alarms[0]
+    assert a["uav"] == 2 and a["site"] == slack[2].node
+    assert a["lead_s"] + a["overrun_s"] == pytest.approx(slack[2].slack_s, abs=0.3)
+    assert f"launch UAV 2 within {a['lead_s']:.0f} s or site {slack[2].node}" in a["message"]
+
+
+def test_lost_vehicle_alarm_and_replan_reaches_the_survivors(fleet_export, tmp_path):
+    """UAV 3 goes silent: a lost alarm; with replan-on-loss (--yes) the survivors verify the new missions on board,
+    the new plan is feasible or the log says why not, and the watch follows only the survivors."""
+    import shutil
+
+    out0, plan, scen = fleet_export
+    out = tmp_path / "out"
+    shutil.copytree(out0, out)
+    save_plan(plan, out / "plan.json")  # its scenario path is relative to the folder
+    fleet = Fleet(out, autostart=True)
+    events: list[dict] = []
+    try:
+        w, plan, scen, man = _watch(out, fleet, lost_after_s=0.5)
+        rp = Replanner(
+            plan, scen, "ardupilot", out, swap="continuous", cycles=2, after_s=0.5, confirm=lambda q: True, seed=plan.seed
+        )
+        lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append, replanner=rp)
+        fleet.upload()
+        fleet.mock(3).silent_after_s = fleet.mock(3).boot_s + 120.0  # lost two minutes into the flight
+        lw.run(
+            seconds=40, until=lambda w: any(e["event"] == "replan" and e["step"] in ("done", "refused", "failed") for e in events)
+        )
+    finally:
+        fleet.close()
+    lost = [e for e in events if e["event"] == "alarm" and e["kind"] == "lost"]
+    assert [e["uav"] for e in lost] == [3]
+    steps = [e["step"] for e in events if e["event"] == "replan"]
+    planned = next(e for e in events if e["event"] == "replan" and e["step"] == "planned")
+    if planned["feasible"]:
+        assert steps[-1] == "done", steps
+        assert steps.count("uploaded") == 2
+        new = load_export(out / "replan-1", "ardupilot")
+        assert sorted(m.uav_id for m in new) == [1, 2]
+        for m in new:
+            held = fleet.mock(m.uav_id).mission
+            key = [(it.command, it.x_int, it.y_int) for it in m.wire_items()[1:]]
+            assert [(it.command, it.x_int, it.y_int) for it in held[1:]] == key  # seq 0: the vehicle's home
+        assert sorted(w.vehicles) == [1, 2]
+        assert any(e["event"] == "plan" and e["uavs"] == [1, 2] for e in events)
+    else:
+        assert steps[-1] == "refused" and "INFEASIBLE" in planned["message"]
+
+
+def test_watch_command_json_and_flown_report(fleet_export, tmp_path, capsys):
+    """`uavplan watch --json --until-done` streams visit/state events and writes the log; `report --flown` exits 0."""
+    out, plan, scen = fleet_export
+    fleet = Fleet(out, autostart=True)
+    import threading
+
+    try:
+        up = threading.Timer(2.5, fleet.upload)  # once the watch has found the vehicles
+        up.start()
+        argv = [
+            "watch",
+            str(out),
+            "--json",
+            "--until-done",
+            "--speed",
+            str(SPEED),
+            "--seconds",
+            "30",
+            "--log",
+            str(tmp_path / "w.jsonl"),
+        ]
+        for mk in fleet.mocks:
+            argv += ["--connect", mk.url]
+        rc = main(argv)
+        up.join()
+    finally:
+        fleet.close()
+    assert rc == 0
+    evs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    kinds = {e["event"] for e in evs}
+    assert {"start", "visit", "state", "stop"} <= kinds
+    assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert all(r["visits"] >= 2 and r["late_gaps"] == 0 for r in table["sites"])

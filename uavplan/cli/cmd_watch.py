@@ -1,0 +1,283 @@
+"""uavplan watch: every site's revisit clock, the vehicles' states and early alarms, live from telemetry."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from uavplan.cli._common import add_json, add_quiet
+from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
+
+NAME = "watch"
+ORDER = 75
+HELP = "watch the flying fleet: each site's revisit clock, vehicle states, alarms before a site goes overdue"
+DESCRIPTION = """\
+Follow the fleet flying an export's missions (OUT/ with plan.json and missions-{firmware}.json)
+over the same connections as `upload` (one --connect per vehicle, or one shared link; UAV n =
+sysid n unless --sysid-map says otherwise). Visits come from MISSION_ITEM_REACHED of the item
+that visits each site (or the position, when the autopilot does not report the item);
+predictions from the plan's timing model and each vehicle's progress.
+
+Shows per site: last visit, time since, period, time left, next visit and by whom, status
+(ok / soon / overdue); per vehicle: heard ago, armed, mode, item, state (flying / landing /
+swap / ground / lost), battery, lag behind the plan, next site and ETA. Alarms, each once and
+cleared when resolved: a site predicted overdue (with the lead time), a vehicle on the ground
+longer than its swap allows ("launch UAV 2 within 85 s or site 14 goes overdue"), a vehicle not
+heard for --lost-after-s, battery below --battery-low.
+
+A live table on a terminal, one line per event otherwise, --json: JSON lines (visit, alarm,
+clear, state, replan). Always an event log (--log, default OUT/watch-YYYYMMDD-HHMMSS.jsonl);
+`uavplan report OUT/plan.json --flown LOG` turns it into the flown-vs-planned table.
+
+--replan-on-loss: a vehicle lost for --replan-after-s is replanned away (as `uavplan replan
+--lost`), the survivors' missions exported into OUT/replan-N/, uploaded and verified (asked
+first unless --yes; an infeasible new plan is not uploaded unless --allow-infeasible), made
+current on the vehicles in the air, and watched. --speed N watches a simulator running N times
+faster than real time in its own seconds.
+
+Exit 0 no site went overdue while watched, 1 one did, 2 bad input, 3 link failure.
+
+examples:
+  uavplan watch out/ --connect udpin:0.0.0.0:14550
+  uavplan watch out/ --connect tcp:127.0.0.1:5760 --connect tcp:127.0.0.1:5770 --connect tcp:127.0.0.1:5780 --json
+  uavplan watch out/ --connect udpin:0.0.0.0:14550 --sysid-map 1=11,2=12,3=13 --replan-on-loss --replan-after-s 20
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("source", help="export folder with plan.json and missions-{firmware}.json")
+    p.add_argument(
+        "--connect", action="append", required=True, metavar="URL", help="pymavlink connection (repeat: one per vehicle)"
+    )
+    p.add_argument("--sysid-map", default=None, metavar="UAV=SYSID,...", help="vehicle system id of each UAV (as for upload)")
+    p.add_argument("--firmware", choices=("px4", "ardupilot"), default=None, help="which export to watch when OUT/ has both")
+    p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
+    p.add_argument(
+        "--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for each vehicle's heartbeat (default 10)"
+    )
+    p.add_argument("--source-system", type=int, default=254, metavar="SYSID", help="our MAVLink system id (default 254)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="N", help="watch a simulator running N times real time (default 1)"
+    )
+    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--until-done", action="store_true", help="stop when every vehicle is on the ground, disarmed, after flying")
+    p.add_argument(
+        "--lost-after-s", type=float, default=5.0, metavar="S", help="a vehicle not heard this long is lost (default 5)"
+    )
+    p.add_argument("--battery-low", type=float, default=25.0, metavar="PCT", help="battery alarm below this (default 25 %%)")
+    p.add_argument("--soon-s", type=float, default=60.0, metavar="S", help="a site is 'soon' with less time left (default 60)")
+    p.add_argument(
+        "--telemetry-hz", type=float, default=10.0, metavar="HZ", help="stream rate asked of the vehicles (default 10)"
+    )
+    p.add_argument("--log", default=None, metavar="FILE", help="event log (JSON lines; default OUT/watch-<UTC time>.jsonl)")
+    p.add_argument("--replan-on-loss", action="store_true", help="replan for the survivors when a vehicle is lost")
+    p.add_argument("--replan-after-s", type=float, default=30.0, metavar="S", help="lost this long before a replan (default 30)")
+    p.add_argument("--yes", action="store_true", help="upload a replan without asking")
+    p.add_argument("--allow-infeasible", action="store_true", help="upload a replan even when it misses a period (warns)")
+    add_json(p)
+    add_quiet(p)
+
+
+_TIME_FMT = "%H:%M:%S"
+
+
+def _line(e: dict) -> str | None:
+    kind = e["event"]
+    stamp = time.strftime(_TIME_FMT, time.gmtime(e.get("wall", time.time())))
+    if kind == "visit":
+        gap = "" if e.get("gap_s") is None else f", {e['gap_s']:.0f} s since the last (period {e['period_s']:.0f} s)"
+        src = "" if e.get("source") == "reached" else f" [{e.get('source')}]"
+        return f"{stamp} visit  site {e['site']} by UAV {e['uav']} (item {e['seq']}){gap}{src}"
+    if kind == "alarm":
+        return f"{stamp} ALARM  {e['message']}"
+    if kind == "clear":
+        return f"{stamp} clear  {e['message']}"
+    if kind == "state":
+        return f"{stamp} state  UAV {e['uav']}: {e['previous']} -> {e['state']}"
+    if kind == "replan":
+        return f"{stamp} replan {e.get('step')}: {e.get('message', '')}".rstrip()
+    if kind == "link-error":
+        return f"{stamp} LINK   {e['url']}: {e['message']}"
+    if kind == "plan":
+        return f"{stamp} plan   watching UAV {', '.join(map(str, e['uavs']))} ({e['source']})"
+    return None
+
+
+def _n(v, fmt: str = "{:.0f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def _tables(snap: dict):
+    from rich.console import Group
+    from rich.table import Table
+
+    colors = {"ok": "green", "soon": "yellow", "overdue": "bold red", "waiting": "dim"}
+    st = Table(title=f"sites (t = {snap['t']:.0f} s)", expand=False)
+    for c in ("site", "name", "since", "period", "left", "next in", "by", "visits", "status"):
+        st.add_column(c, justify="left" if c in ("name", "status") else "right")
+    for s in snap["sites"]:
+        st.add_row(
+            str(s["site"]),
+            s["name"],
+            _n(s["since_s"]),
+            _n(s["period_s"]),
+            _n(s["left_s"]),
+            _n(s["next_in_s"]),
+            _n(s["next_uav"], "UAV {}"),
+            str(s["visits"]),
+            f"[{colors.get(s['status'], 'white')}]{s['status']}[/]",
+        )
+    vt = Table(title="vehicles", expand=False)
+    for c in ("UAV", "sysid", "heard", "armed", "mode", "item", "state", "battery", "lag", "next", "ETA"):
+        vt.add_column(c, justify="right")
+    for v in snap["vehicles"]:
+        vt.add_row(
+            str(v["uav"]),
+            str(v["sysid"]),
+            _n(v["heard_s"], "{:.1f} s"),
+            "yes" if v["armed"] else "no",
+            v["mode"],
+            f"{_n(v['item'], '{}')}/{v['items'] - 1}",
+            ("[bold red]lost[/]" if v["state"] == "lost" else v["state"]),
+            _n(v["battery_pct"], "{} %"),
+            _n(v["lag_s"], "{:+.0f} s"),
+            _n(v["next_site"], "site {}"),
+            _n(v["eta_s"], "{:.0f} s"),
+        )
+    at = Table(title="alarms", expand=False, show_header=False)
+    at.add_column("alarm")
+    for a in snap["alarms"]:
+        at.add_row(f"[bold red]{a['message']}[/]")
+    if not snap["alarms"]:
+        at.add_row("[green]none[/]")
+    return Group(st, vt, at)
+
+
+def run(args) -> int:
+    from uavplan.cli.cmd_upload import parse_sysid_map
+    from uavplan.link import connect, load_signing_key
+    from uavplan.link.fleet import assign_targets
+    from uavplan.ops.live import EventLog, LiveWatch, Replanner
+    from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
+
+    for opt in ("timeout", "speed", "lost_after_s", "replan_after_s", "telemetry_hz"):
+        if not getattr(args, opt) > 0:
+            raise UavplanError(f"--{opt.replace('_', '-')} must be > 0, got {getattr(args, opt)}")
+    if args.seconds is not None and not args.seconds > 0:
+        raise UavplanError(f"--seconds must be > 0, got {args.seconds}")
+    if not 1 <= args.source_system <= 255:
+        raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
+    if (args.yes or args.allow_infeasible) and not args.replan_on_loss:
+        raise UavplanError("--yes and --allow-infeasible apply to --replan-on-loss; give it too")
+    config = WatchConfig(
+        lost_after_s=args.lost_after_s, battery_low_pct=args.battery_low, soon_s=args.soon_s, time_scale=args.speed
+    )
+    firmware = args.firmware
+    out = Path(args.source)
+    if firmware is None and out.is_dir():
+        have = [fw for fw in ("px4", "ardupilot") if (out / f"missions-{fw}.json").is_file()]
+        if len(have) > 1:
+            raise UavplanError(f"{out}: holds px4 and ardupilot missions; say which fleet flies with --firmware")
+    wplan, plan, scen, man = load_watch_plan(out, firmware)
+    firmware = man["firmware"]
+    uavs = sorted(wplan.vehicles)
+    urls = list(args.connect)
+    if len(urls) not in (1, len(uavs)):
+        raise UavplanError(f"--connect given {len(urls)} times for {len(uavs)} UAVs: give one per UAV, or one shared link")
+    per_url = [urls[0] if len(urls) == 1 else urls[i] for i in range(len(uavs))]
+    sysids = parse_sysid_map(args.sysid_map)
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    log_path = Path(args.log) if args.log else out / time.strftime("watch-%Y%m%d-%H%M%S.jsonl", time.gmtime())
+    if log_path.is_dir():
+        raise UavplanError(f"--log {log_path}: is a folder; give a file name")
+
+    links = {}
+    interactive = sys.stdout.isatty() and not args.json and not args.quiet
+    try:
+        for url in dict.fromkeys(urls):
+            links[url] = connect(url, source_system=args.source_system, signing_key=key)
+        targets = assign_targets(list(zip(uavs, per_url)), links, sysids, timeout_s=args.timeout)
+        if not (args.json or args.quiet):
+            for t in targets:
+                sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url}: {t.reason}\n")
+            sys.stdout.write(f"event log: {log_path}\n")
+            sys.stdout.flush()
+        clock = time.monotonic() * args.speed
+        watch = Watch(wplan, {t.uav_id: t.sysid for t in targets}, config, now=clock)
+
+        def confirm(question: str) -> bool:
+            if args.yes:
+                return True
+            if not sys.stdin.isatty():
+                sys.stderr.write(f"{question} not asked (no terminal; give --yes to upload unattended)\n")
+                return False
+            sys.stderr.write(f"{question} [y/N] ")
+            sys.stderr.flush()
+            return sys.stdin.readline().strip().lower() in ("y", "yes")
+
+        replanner = None
+        if args.replan_on_loss:
+            replanner = Replanner(
+                plan=plan,
+                scenario=scen,
+                firmware=firmware,
+                outdir=out,
+                swap=man.get("swap", "sortie"),
+                cycles=int(man.get("cycles", 1)),
+                ret=man.get("return"),
+                after_s=args.replan_after_s,
+                confirm=confirm,
+                allow_infeasible=args.allow_infeasible,
+                seed=plan.seed,
+            )
+        overdue = [False]
+        live_view = None
+
+        def emit(e: dict) -> None:
+            if e["event"] == "alarm" and e.get("kind") == "overdue":
+                overdue[0] = True
+            if args.json:
+                sys.stdout.write(json.dumps(e, allow_nan=False, default=str) + "\n")
+                sys.stdout.flush()
+            elif not args.quiet or e["event"] in ("alarm", "replan"):
+                line = _line(e)
+                if line is None:
+                    return
+                if live_view is not None:
+                    if e["event"] in ("alarm", "clear", "replan", "state"):
+                        live_view.console.print(line, highlight=False)
+                else:
+                    (sys.stderr if e["event"] == "alarm" and args.quiet else sys.stdout).write(line + "\n")
+                    sys.stdout.flush()
+
+        def done(w) -> bool:
+            return args.until_done and w.finished()
+
+        event_log = EventLog(log_path)
+        lw = LiveWatch(watch, links, targets, event_log, emit=emit, telemetry_hz=args.telemetry_hz, replanner=replanner)
+        try:
+            if interactive:
+                from rich.live import Live
+
+                with Live(_tables(watch.snapshot(clock)), refresh_per_second=4, transient=False) as live:
+                    live_view = live
+                    lw.on_tick = lambda snap: live.update(_tables(snap))
+                    lw.run(seconds=args.seconds, until=done)
+            else:
+                lw.run(seconds=args.seconds, until=done)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            event_log.close()
+        snap = watch.snapshot(time.monotonic() * args.speed)
+    finally:
+        for link in links.values():
+            link.close()
+    if not args.json and not args.quiet and not interactive:
+        sys.stdout.write(f"{'site':>5} {'visits':>6} {'since':>7} {'period':>7}  status\n")
+        for s in snap["sites"]:
+            sys.stdout.write(f"{s['site']:>5} {s['visits']:>6} {_n(s['since_s']):>7} {_n(s['period_s']):>7}  {s['status']}\n")
+        sys.stdout.write(f"event log: {log_path}\n")
+    return EXIT_FAILED if overdue[0] else EXIT_OK

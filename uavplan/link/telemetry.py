@@ -1,0 +1,49 @@
+"""Telemetry a ground station asks for: ArduPilot streams nothing on a new link until asked (measured)."""
+
+from __future__ import annotations
+
+from uavplan.link._mav import mavlink
+from uavplan.link.connection import Link
+
+# What `uavplan watch` reads (docs/WATCH.md).
+WATCH_MESSAGES = ("HEARTBEAT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT", "SYS_STATUS")
+
+
+def request_telemetry(link: Link, target: tuple[int, int], hz: float = 10.0) -> None:
+    """Ask vehicle ``target`` (sysid, compid) to stream position, status and mission progress at ``hz``.
+
+    Both ways at once: REQUEST_DATA_STREAM (ArduPilot's stream groups) and SET_MESSAGE_INTERVAL
+    per message (PX4, and ArduPilot too). Fire and forget: a vehicle that ignores it is seen as
+    not heard by the watch.
+    """
+    sysid, compid = target
+    rate = max(1, int(round(hz)))
+    link.send(
+        link.mav.request_data_stream_encode(
+            target_system=sysid,
+            target_component=compid,
+            req_stream_id=mavlink.MAV_DATA_STREAM_ALL,
+            req_message_rate=rate,
+            start_stop=1,
+        )
+    )
+    for msg_id in (
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+    ):
+        link.send(
+            link.mav.command_long_encode(
+                target_system=sysid,
+                target_component=compid,
+                command=mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                confirmation=0,
+                param1=msg_id,
+                param2=1e6 / hz,
+                param3=0,
+                param4=0,
+                param5=0,
+                param6=0,
+                param7=0,
+            )
+        )

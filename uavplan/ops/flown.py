@@ -1,0 +1,111 @@
+"""After-action review: the flown revisit times of a watch's event log against the plan."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from uavplan.errors import UavplanError
+
+
+def read_event_log(path: str | Path) -> list[dict]:
+    """The events of a `uavplan watch` log (JSON lines); ``UavplanError`` naming the file and line."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UavplanError(f"{path}: no such file (the event log `uavplan watch` writes, --log)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UavplanError(f"{path}: cannot read: {exc}") from None
+    out = []
+    for i, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            e = json.loads(line)
+        except json.JSONDecodeError as exc:
+            if i == len(text.splitlines()):
+                break  # the last line of a log cut off mid-write
+            raise UavplanError(f"{path}: line {i}: not JSON ({exc.msg})") from None
+        if not isinstance(e, dict) or "event" not in e:
+            raise UavplanError(f'{path}: line {i}: not a watch event (no "event" key)')
+        out.append(e)
+    return out
+
+
+def flown_table(events: list[dict], plan, scenario) -> dict[str, Any]:
+    """Per site: planned longest revisit (plan.json) and period vs the flown gaps between the logged visits."""
+    planned: dict[int, float] = {}
+    owner: dict[int, int] = {}
+    for u in plan.uavs:
+        for n, v in u.max_revisit_s.items():
+            planned[int(n)] = float(v)
+            owner[int(n)] = u.id
+    visits: dict[int, list[tuple[float, int]]] = {}
+    for e in events:
+        if e.get("event") == "visit" and isinstance(e.get("site"), int) and isinstance(e.get("t"), (int, float)):
+            visits.setdefault(e["site"], []).append((float(e["t"]), int(e.get("uav") or 0)))
+    rows = []
+    for n in scenario.nodes:
+        ts = sorted(visits.get(n.id, []))
+        gaps = [b[0] - a[0] for a, b in zip(ts, ts[1:])]
+        late = [g - n.period_s for g in gaps if g > n.period_s]
+        rows.append(
+            {
+                "site": n.id,
+                "name": n.name,
+                "period_s": float(n.period_s),
+                "planned_uav": owner.get(n.id),
+                "planned_max_revisit_s": planned.get(n.id),
+                "visits": len(ts),
+                "by_uavs": sorted({u for _, u in ts}),
+                "flown_max_gap_s": round(max(gaps), 2) if gaps else None,
+                "flown_mean_gap_s": round(sum(gaps) / len(gaps), 2) if gaps else None,
+                "late_gaps": len(late),
+                "worst_late_s": round(max(late), 2) if late else 0.0,
+            }
+        )
+    alarms: dict[str, int] = {}
+    for e in events:
+        if e.get("event") == "alarm":
+            alarms[str(e.get("kind"))] = alarms.get(str(e.get("kind")), 0) + 1
+    replans = [e for e in events if e.get("event") == "replan" and e.get("step") in ("done", "refused", "failed", "declined")]
+    start = next((e["t"] for e in events if e.get("event") == "start"), None)
+    stop = next((e["t"] for e in reversed(events) if e.get("event") == "stop"), None)
+    return {
+        "sites": rows,
+        "alarms": alarms,
+        "replans": [{"step": e.get("step"), "message": e.get("message")} for e in replans],
+        "watched_s": None if start is None or stop is None else round(stop - start, 1),
+        "ok": all(r["late_gaps"] == 0 for r in rows) and not alarms.get("overdue"),
+    }
+
+
+def _n(v: float | None, nd: int = 1) -> str:
+    return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
+
+
+def flown_markdown(table: dict[str, Any]) -> str:
+    """The flown-vs-planned table as Markdown."""
+    lines = [
+        "## Flown vs planned revisits",
+        "",
+        "| site | name | period (s) | planned max (s) | flown max (s) | flown mean (s) | visits | by UAV | late gaps | worst late (s) |",
+        "|---:|---|---:|---:|---:|---:|---:|---|---:|---:|",
+    ]
+    for r in table["sites"]:
+        lines.append(
+            f"| {r['site']} | {r['name']} | {_n(r['period_s'], 0)} | {_n(r['planned_max_revisit_s'])} | {_n(r['flown_max_gap_s'])} | "
+            f"{_n(r['flown_mean_gap_s'])} | {r['visits']} | {', '.join(map(str, r['by_uavs'])) or '–'} | {r['late_gaps']} | "
+            f"{_n(r['worst_late_s'])} |"
+        )
+    lines.append("")
+    if table["watched_s"] is not None:
+        lines.append(f"watched {table['watched_s']:.0f} s (watch clock)")
+    lines.append("alarms: " + (", ".join(f"{k} {v}" for k, v in sorted(table["alarms"].items())) or "none"))
+    for rp in table["replans"]:
+        lines.append(f"replan {rp['step']}: {rp['message']}")
+    lines.append("every flown revisit within its period" if table["ok"] else "SOME SITES WERE REVISITED LATE (see late gaps)")
+    return "\n".join(lines) + "\n"

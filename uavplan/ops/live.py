@@ -1,0 +1,340 @@
+"""The live loop of ``uavplan watch``: links in, the ``Watch`` fed, events out, a replan on a loss.
+
+``LiveWatch`` owns no connection: it is given open ``uavplan.link.Link`` objects and the
+``Target`` of each UAV (``uavplan.link.fleet.assign_targets``, the upload's vehicle mapping).
+One reader thread per link moves the messages the watch wants into one queue; the loop feeds
+them to the watch, ticks it ``tick_hz`` times a second, hands every event to ``emit`` and writes
+it to the event log (JSON lines, always). With a ``Replanner``, a vehicle lost for longer than
+its threshold triggers: replan for the survivors (``uavplan.allocate.replan``), export into
+``OUT/replan-N/``, ask (``confirm``), upload to the survivors and verify, make the new mission's
+first item current on the vehicles in the air, and watch the new plan. Every step is an event.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from uavplan.ops.watch import Watch, watch_plan
+
+log = logging.getLogger(__name__)
+
+
+class EventLog:
+    """Append-only JSON-lines file; each line flushed at once (a crash loses nothing written)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "a", encoding="utf-8")
+
+    def write(self, event: dict) -> None:
+        self._f.write(json.dumps(event, allow_nan=False, default=str) + "\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+@dataclass
+class Replanner:
+    """What a replan after a loss needs: the plan and scenario, export options, where to write."""
+
+    plan: object
+    scenario: object
+    firmware: str
+    outdir: Path
+    swap: str = "sortie"
+    cycles: int = 1
+    ret: str | None = None
+    after_s: float = 30.0  # wall seconds lost before replanning
+    confirm: Callable[[str], bool] = lambda text: False
+    allow_infeasible: bool = False
+    seed: int | None = None
+    done: set = field(default_factory=set)  # UAVs already replanned away
+    count: int = 0
+
+
+class LiveWatch:
+    """Run a ``Watch`` over live links (module docstring)."""
+
+    def __init__(
+        self,
+        watch: Watch,
+        links: dict,
+        targets: Sequence,
+        event_log: EventLog,
+        emit: Callable[[dict], None] = lambda e: None,
+        on_tick: Callable[[dict], None] | None = None,
+        tick_hz: float = 4.0,
+        telemetry_hz: float = 10.0,
+        replanner: Replanner | None = None,
+    ) -> None:
+        self.watch = watch
+        self.links = links
+        self.targets = {t.uav_id: t for t in targets}
+        self.log = event_log
+        self.emit = emit
+        self.on_tick = on_tick
+        self.tick_hz = tick_hz
+        self.telemetry_hz = telemetry_hz
+        self.replanner = replanner
+        self.scale = watch.config.time_scale
+        self._q: queue.Queue = queue.Queue()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._lost_since: dict[int, float] = {}
+        self._asked: set[int] = set()
+
+    def now(self) -> float:
+        return time.monotonic() * self.scale
+
+    def _event(self, e: dict) -> None:
+        e = dict(e)
+        e.setdefault("wall", round(time.time(), 3))
+        self.log.write(e)
+        self.emit(e)
+
+    def _reader(self, url: str, link) -> None:
+        from uavplan.errors import LinkError
+        from uavplan.link import WATCH_MESSAGES
+
+        box = link.inbox(None)
+        try:
+            while not self._stop.is_set():
+                try:
+                    msg = box.get(WATCH_MESSAGES, timeout=0.2)
+                except LinkError as exc:
+                    self._q.put(("error", url, str(exc), self.now()))
+                    return
+                if msg is not None:
+                    self._q.put(("msg", url, msg, self.now()))
+        finally:
+            box.close()
+
+    def request(self, uav: int | None = None) -> None:
+        from uavplan.link import request_telemetry
+
+        for t in self.targets.values():
+            if uav is None or t.uav_id == uav:
+                try:
+                    request_telemetry(self.links[t.url], (t.sysid, t.vehicle.compid), self.telemetry_hz)
+                except Exception as exc:  # noqa: BLE001 - a dead link shows as a lost vehicle
+                    log.warning("UAV %s: telemetry request failed: %s", t.uav_id, exc)
+
+    def start(self) -> None:
+        for url, link in self.links.items():
+            th = threading.Thread(target=self._reader, args=(url, link), name=f"watch {url}", daemon=True)
+            th.start()
+            self._threads.append(th)
+        self.request()
+
+    def stop(self) -> None:
+        self._stop.set()
+        for th in self._threads:
+            th.join(timeout=2.0)
+
+    def run(self, seconds: float | None = None, until: Callable[[Watch], bool] | None = None) -> None:
+        """Watch for ``seconds`` of wall time (None: until ``until(watch)`` or KeyboardInterrupt)."""
+        self.start()
+        self._event({"event": "start", "t": round(self.now(), 3), "uavs": sorted(self.targets), "source": self.watch.plan.source})
+        end = math.inf if seconds is None else time.monotonic() + seconds
+        period = 1.0 / self.tick_hz
+        next_tick = time.monotonic()
+        urls = {t.url for t in self.targets.values()}
+        try:
+            while time.monotonic() < end:
+                timeout = max(0.0, min(next_tick, end) - time.monotonic())
+                try:
+                    kind, url, msg, now = self._q.get(timeout=timeout)
+                    if kind == "msg":
+                        sid = msg.get_srcSystem()
+                        if url in urls:
+                            for e in self.watch.feed(sid, msg, now):
+                                self._event(e)
+                    else:
+                        self._event({"event": "link-error", "t": round(now, 3), "url": url, "message": msg})
+                    if time.monotonic() < next_tick:
+                        continue
+                except queue.Empty:
+                    pass
+                now = self.now()
+                for e in self.watch.tick(now):
+                    self._event(e)
+                    if e["event"] == "clear" and e.get("kind") == "lost":
+                        self.request(e.get("uav"))  # heard again: ask for its streams again
+                self._check_loss(now)
+                if self.on_tick is not None:
+                    self.on_tick(self.watch.snapshot(now))
+                next_tick = time.monotonic() + period
+                if until is not None and until(self.watch):
+                    break
+        finally:
+            self.stop()
+            self._event({"event": "stop", "t": round(self.now(), 3)})
+
+    # -- replanning ------------------------------------------------------------------------------
+    def _check_loss(self, now: float) -> None:
+        rp = self.replanner
+        if rp is None:
+            return
+        lost = [v.uav for v in self.watch.vehicles.values() if v.state == "lost"]
+        for u in list(self._lost_since):
+            if u not in lost:
+                self._lost_since.pop(u)
+        for u in lost:
+            self._lost_since.setdefault(u, time.monotonic())
+        due = [u for u, t0 in self._lost_since.items() if time.monotonic() - t0 >= rp.after_s and u not in rp.done]
+        if due and not (set(due) <= self._asked):
+            self._asked |= set(due)
+            self.replan(sorted(set(due) | rp.done))
+
+    def replan(self, lost: list[int]) -> bool:
+        """Replan without ``lost``, export, confirm, upload to the survivors, watch the new plan. True when done."""
+        from uavplan.allocate import replan
+        from uavplan.errors import UavplanError
+        from uavplan.formats import prepare_export, write_export
+        from uavplan.link import FleetJob, set_current, upload_fleet
+        from uavplan.link.flying import mission_timeline
+        from uavplan.plan import save_plan
+        from uavplan.safety import failure_summary
+
+        rp = self.replanner
+        assert rp is not None
+        t = lambda: round(self.now(), 3)  # noqa: E731
+        self._event(
+            {
+                "event": "replan",
+                "step": "start",
+                "t": t(),
+                "lost": lost,
+                "message": f"replanning without UAV {', '.join(map(str, lost))}",
+            }
+        )
+        try:
+            new = replan(rp.plan, rp.scenario, lost, seed=rp.seed)
+        except UavplanError as exc:
+            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"replan failed: {exc}"})
+            return False
+        survivors = [u.id for u in new.uavs]
+        verdict = "every period can be met" if new.feasible else f"INFEASIBLE: {failure_summary(new.failures)}"
+        self._event(
+            {
+                "event": "replan",
+                "step": "planned",
+                "t": t(),
+                "survivors": survivors,
+                "feasible": bool(new.feasible),
+                "max_deviation": None if not math.isfinite(new.max_deviation) else round(new.max_deviation, 4),
+                "message": f"new plan for UAV {', '.join(map(str, survivors))}: {verdict}",
+            }
+        )
+        rp.count += 1
+        out = rp.outdir / f"replan-{rp.count}"
+        try:
+            files, manifests = prepare_export(new, rp.scenario, rp.firmware, swap=rp.swap, cycles=rp.cycles, ret=rp.ret)
+            written = write_export(out, files, manifests)
+            written.append(save_plan(new, out / "plan.json"))
+        except (UavplanError, OSError) as exc:
+            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"export failed: {exc}"})
+            return False
+        self._event({"event": "replan", "step": "exported", "t": t(), "outdir": str(out), "files": len(written)})
+        if not new.feasible and not rp.allow_infeasible:
+            self._event(
+                {
+                    "event": "replan",
+                    "step": "refused",
+                    "t": t(),
+                    "message": f"not uploaded: the survivors cannot meet every period ({verdict}); "
+                    f"the plan is in {out} (upload it by hand, or watch with --allow-infeasible)",
+                }
+            )
+            return False
+        question = f"upload the new plan to UAV {', '.join(map(str, survivors))} ({verdict})?"
+        if not rp.confirm(question):
+            self._event(
+                {"event": "replan", "step": "declined", "t": t(), "message": f"not uploaded (declined); the plan is in {out}"}
+            )
+            return False
+        from uavplan.formats import load_export
+
+        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
+        jobs = [
+            FleetJob(
+                uav_id=m.uav_id,
+                link=self.links[self.targets[m.uav_id].url],
+                mission=m,
+                target=(self.targets[m.uav_id].sysid, self.targets[m.uav_id].vehicle.compid),
+            )
+            for m in missions
+        ]
+        results = upload_fleet(jobs)
+        bad = [r for r in results if not r.ok]
+        for r in results:
+            self._event(
+                {
+                    "event": "replan",
+                    "step": "uploaded" if r.ok else "upload-failed",
+                    "t": t(),
+                    "uav": r.uav_id,
+                    "items": r.items,
+                    "message": f"UAV {r.uav_id}: " + ("new mission verified on board" if r.ok else f"upload FAILED: {r.error}"),
+                }
+            )
+        if bad:
+            return False
+        # In the air: fly the new route from its start (a TAKEOFF in the air completes at once).
+        first = 1 if rp.firmware == "ardupilot" else 0
+        wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
+        from dataclasses import replace
+
+        vehicles = dict(wp.vehicles)
+        for m in missions:
+            v = self.watch.vehicles.get(m.uav_id)
+            if v is None or not v.armed:
+                continue
+            tg = self.targets[m.uav_id]
+            try:
+                set_current(self.links[tg.url], first, (tg.sysid, tg.vehicle.compid))
+            except UavplanError as exc:
+                self._event({"event": "replan", "step": "set-current-failed", "t": t(), "uav": m.uav_id, "message": str(exc)})
+                continue
+            self._event(
+                {
+                    "event": "replan",
+                    "step": "current",
+                    "t": t(),
+                    "uav": m.uav_id,
+                    "seq": first,
+                    "message": f"UAV {m.uav_id}: flying the new mission from item {first}",
+                }
+            )
+            if v.state in ("flying", "landing") and math.isfinite(v.lat):
+                tl = mission_timeline(
+                    list(vehicles[m.uav_id].items),
+                    m.firmware,
+                    rp.scenario.timing,
+                    m.home,
+                    start_seq=first,
+                    start_pos=(v.lat, v.lon),
+                )
+                vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=tuple(tl))
+        wp = replace(wp, vehicles=vehicles)
+        sysids = {u: self.targets[u].sysid for u in wp.vehicles}
+        for e in self.watch.replace_plan(wp, sysids, self.now()):
+            self._event(e)
+        for u in lost:
+            self.targets.pop(u, None)
+        rp.plan = new
+        rp.done |= set(lost)
+        self._event(
+            {"event": "replan", "step": "done", "t": t(), "outdir": str(out), "message": f"watching the new plan ({out})"}
+        )
+        return True

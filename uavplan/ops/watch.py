@@ -1,0 +1,660 @@
+"""The watch: per-site revisit clocks, vehicle states and early alarms from MAVLink telemetry.
+
+``Watch`` is a pure state machine: ``feed(sysid, msg, now)`` with each message a vehicle sends
+and ``tick(now)`` a few times a second; both return the events they cause (JSON-ready dicts:
+``visit``, ``alarm``, ``clear``, ``state``). ``now`` is the watch's clock in seconds (monotonic
+time times ``WatchConfig.time_scale``, so a simulator at 10x speed-up is watched in its own
+seconds); it never reads a clock, a socket or a file, so tests drive it with any clock.
+
+A visit is a MISSION_ITEM_REACHED of a mission item that visits a site, stamped with the
+vehicle's latest ``time_boot_ms`` (what the SITL tests take as the truth); when the autopilot
+reports none for that item, the closest approach within ``visit_radius_m`` while it was the
+current item, taken when the vehicle moves on. Predictions come from the plan's timing model:
+each vehicle's mission timeline (``uavplan.link.flying.mission_timeline``, the same durations
+the planner used) anchored at the last item the vehicle completed, pushed back by however long
+the current item has overrun.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from uavplan.errors import MissionError, UavplanError
+from uavplan.link._mav import mavlink
+from uavplan.link.flying import ItemTime, mission_timeline, mode_name, nominal_offsets
+from uavplan.mission import MissionItem
+
+STATES = ("waiting", "flying", "landing", "swap", "ground", "lost")
+
+
+@dataclass(frozen=True)
+class SiteInfo:
+    id: int
+    name: str
+    period_s: float
+    lat: float
+    lon: float
+
+    @property
+    def label(self) -> str:
+        return f"site {self.id} ({self.name})" if self.name else f"site {self.id}"
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    """One UAV's mission as the watch follows it."""
+
+    uav_id: int
+    firmware: str
+    items: tuple[MissionItem, ...]  # wire items (ArduPilot: home at seq 0)
+    seq_site: dict[int, int]  # wire seq of a NAV_WAYPOINT -> the site it visits
+    timeline: tuple[ItemTime, ...]
+    home: tuple[float, float, float]
+    swap_s: float
+    sortie: bool  # one cycle per mission: the operator swaps and restarts it
+
+    @property
+    def offsets(self) -> dict[int, float]:
+        return nominal_offsets(list(self.timeline))
+
+
+@dataclass(frozen=True)
+class WatchPlan:
+    """What the watch knows about a plan: its sites and each UAV's mission."""
+
+    sites: dict[int, SiteInfo]
+    vehicles: dict[int, VehiclePlan]
+    source: str = ""
+    swap: str = "sortie"
+    cycles: int = 1
+    feasible: bool = True
+
+
+@dataclass(frozen=True)
+class WatchConfig:
+    """Thresholds. ``lost_after_s`` is wall-clock seconds (a link property); the others are in the
+    watch's clock (mission seconds)."""
+
+    lost_after_s: float = 5.0
+    battery_low_pct: float = 25.0
+    soon_s: float = 60.0
+    swap_grace_s: float = 2.0
+    visit_radius_m: float = 3.0
+    time_scale: float = 1.0
+    late_tol_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        for f in ("lost_after_s", "soon_s", "swap_grace_s", "visit_radius_m", "time_scale", "late_tol_s"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0) or (f in ("time_scale", "lost_after_s") and v <= 0):
+                raise UavplanError(
+                    f"watch: {f} must be a finite number {'> 0' if f in ('time_scale', 'lost_after_s') else '>= 0'}, got {v}"
+                )
+        if not 0 <= self.battery_low_pct <= 100:
+            raise UavplanError(f"watch: battery_low_pct must be 0..100, got {self.battery_low_pct}")
+
+
+# --------------------------------------------------------------------------- building a WatchPlan
+
+
+def seq_sites(items: list[MissionItem], route: list[int], where: str) -> dict[int, int]:
+    """Wire seq of each NAV_WAYPOINT -> the site it visits: the k-th waypoint visits route[k mod len(route)]
+    (how ``uavplan.mission.build_mission`` lays out every cycle)."""
+    wps = [it.seq for it in items if it.command == mavlink.MAV_CMD_NAV_WAYPOINT and not (it.seq == 0 and _has_home(items))]
+    if not route:
+        raise MissionError(f"{where}: the plan gives this UAV no route")
+    if len(wps) % len(route):
+        raise MissionError(
+            f"{where}: the mission has {len(wps)} waypoints, not a whole number of cycles of its {len(route)}-site route; "
+            f"export the plan again (was the mission file edited?)"
+        )
+    return {seq: route[k % len(route)] for k, seq in enumerate(wps)}
+
+
+def _has_home(items) -> bool:
+    return bool(items) and items[0].seq == 0 and items[0].frame == mavlink.MAV_FRAME_GLOBAL
+
+
+def watch_plan(
+    plan, scenario, missions, *, swap: str = "sortie", cycles: int = 1, source: str = "", check_m: float = 1.0
+) -> WatchPlan:
+    """A ``WatchPlan`` from a Plan, its Scenario and the Missions flown (``uavplan.mission.Mission``).
+
+    Every waypoint must lie within ``check_m`` of the site the layout says it visits, else
+    ``MissionError``: a watch that credits visits to the wrong sites is worse than none.
+    """
+    from uavplan.geo import distance_m
+
+    sites = {n.id: SiteInfo(n.id, n.name, float(n.period_s), n.lat, n.lon) for n in scenario.nodes}
+    vehicles: dict[int, VehiclePlan] = {}
+    for m in missions:
+        where = f"UAV {m.uav_id}"
+        try:
+            route = list(plan.uav(m.uav_id).route)
+        except UavplanError:
+            raise MissionError(f"{where}: has a mission but is not in the plan ({source or 'plan.json'})") from None
+        wire = m.wire_items()
+        ss = seq_sites(wire, route, where)
+        for seq, site in ss.items():
+            it = wire[seq]
+            s = sites[site]
+            d = distance_m(it.x_lat, it.y_lon, s.lat, s.lon)
+            if d > check_m:
+                raise MissionError(
+                    f"{where}: mission item {seq} is {d:.1f} m from {s.label}, which the plan says it visits; "
+                    f"the missions do not belong to this plan.json (export it again)"
+                )
+        tl = mission_timeline(wire, m.firmware, scenario.timing, m.home)
+        vehicles[m.uav_id] = VehiclePlan(
+            uav_id=m.uav_id,
+            firmware=m.firmware,
+            items=tuple(wire),
+            seq_site=ss,
+            timeline=tuple(tl),
+            home=m.home,
+            swap_s=float(scenario.fleet.swap_s),
+            sortie=swap == "sortie",
+        )
+    return WatchPlan(sites, vehicles, source, swap, cycles, bool(plan.feasible))
+
+
+def load_watch_plan(outdir: str | Path, firmware: str | None = None):
+    """(WatchPlan, plan, scenario, manifest) from an export folder holding plan.json and a manifest."""
+    from uavplan.formats import _manifest_firmware, load_export, read_manifest
+    from uavplan.plan import load_plan
+
+    outdir = Path(outdir)
+    if not outdir.is_dir():
+        raise MissionError(f"{outdir}: not a folder (watch needs the export folder with plan.json and missions-*.json)")
+    if not (outdir / "plan.json").is_file():
+        raise MissionError(f"{outdir}: no plan.json (watch needs the plan the missions were exported from)")
+    fw = _manifest_firmware(outdir, firmware)
+    man = read_manifest(outdir, fw)
+    plan, scen = load_plan(outdir / "plan.json")
+    missions = load_export(outdir, fw)
+    wp = watch_plan(plan, scen, missions, swap=man.get("swap", "sortie"), cycles=int(man.get("cycles", 1)), source=str(outdir))
+    return wp, plan, scen, man
+
+
+# --------------------------------------------------------------------------- runtime state
+
+
+@dataclass
+class _Site:
+    info: SiteInfo
+    last_t: float | None = None
+    last_uav: int | None = None
+    last_boot: float | None = None
+    visits: int = 0
+    next_t: float | None = None
+    next_uav: int | None = None
+
+
+@dataclass
+class _Vehicle:
+    uav: int
+    sysid: int
+    plan: VehiclePlan
+    offsets: dict[int, float] = field(default_factory=dict)
+    heard: float | None = None
+    boot_s: float | None = None
+    offset: float = 0.0  # watch time - vehicle boot time
+    armed: bool = False
+    mode: str = "?"
+    cur: int | None = None
+    battery: int | None = None
+    lat: float = math.nan
+    lon: float = math.nan
+    alt_m: float = math.nan
+    anchor: tuple[int, float] | None = None  # (seq, watch time) of the last completed item
+    start_t: float | None = None  # the mission's planned start as first seen (for the lag)
+    last_reached: int | None = None
+    landed_t: float | None = None  # when it last came down (for the swap)
+    flown: bool = False
+    finished: bool = False  # disarmed after flying (the mission's end, or a landing the operator ended)
+    ended: bool = False  # the mission pointer went back to its start: the mission is over until re-armed
+    near: tuple[int, float, float, float] | None = None  # (seq, distance, watch time, boot s) closest approach
+    state: str = "waiting"
+    lag_s: float | None = None
+    next_site: int | None = None
+    next_eta: float | None = None
+
+
+def _f(x: float | None, nd: int = 1) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), nd)
+
+
+class Watch:
+    """The state machine (module docstring). ``sysids``: UAV id -> the vehicle's system id."""
+
+    def __init__(self, plan: WatchPlan, sysids: dict[int, int], config: WatchConfig | None = None, now: float = 0.0) -> None:
+        self.config = config or WatchConfig()
+        self.plan = plan
+        self.start_t = now
+        self.sites: dict[int, _Site] = {sid: _Site(info) for sid, info in plan.sites.items()}
+        self.vehicles: dict[int, _Vehicle] = {}
+        self.by_sysid: dict[int, _Vehicle] = {}
+        self.alarms: dict[tuple, dict] = {}  # active alarms by key
+        self.lost: set[int] = set()
+        self._set_vehicles(plan, sysids)
+
+    def _set_vehicles(self, plan: WatchPlan, sysids: dict[int, int]) -> None:
+        missing = sorted(set(plan.vehicles) - set(sysids))
+        if missing:
+            raise UavplanError(f"watch: no vehicle (sysid) for UAV {', '.join(map(str, missing))}")
+        old = self.vehicles
+        self.vehicles = {}
+        for uid, vp in plan.vehicles.items():
+            v = old.get(uid)
+            if v is None:
+                v = _Vehicle(uid, sysids[uid], vp, vp.offsets)
+            else:
+                v.plan, v.offsets = vp, vp.offsets
+                v.anchor, v.start_t, v.last_reached, v.near = None, None, None, None
+            self.vehicles[uid] = v
+        self.by_sysid = {v.sysid: v for v in self.vehicles.values()}
+
+    # -- input ---------------------------------------------------------------------------------
+    def feed(self, sysid: int, msg: Any, now: float) -> list[dict]:
+        """One message from vehicle ``sysid``; ``msg`` is a pymavlink message (or anything with
+        ``get_type()`` and its fields as attributes)."""
+        v = self.by_sysid.get(sysid)
+        if v is None:
+            return []
+        ev: list[dict] = []
+        v.heard = now
+        mtype = msg.get_type()
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None:
+            b = tb / 1000.0
+            if v.boot_s is None or b >= v.boot_s or b < v.boot_s - 60.0:  # a reboot resets the clock
+                v.boot_s = b
+                v.offset = now - b
+        if mtype == "HEARTBEAT":
+            if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                return ev
+            armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if armed and not v.armed:
+                v.ended = v.finished = False  # (re)armed: a new run of the mission starts from its first report
+                v.anchor, v.last_reached, v.near = None, None, None
+            if v.armed and not armed and v.flown:
+                v.landed_t = now  # disarmed after the flight: on the ground from here
+                v.finished = True
+            v.armed = armed
+            v.mode = mode_name(v.plan.firmware, msg.custom_mode)
+        elif mtype == "MISSION_ITEM_REACHED":
+            ev += self._reached(v, int(msg.seq), now)
+        elif mtype == "MISSION_CURRENT":
+            ev += self._current(v, int(msg.seq), now)
+        elif mtype == "GLOBAL_POSITION_INT":
+            v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
+            self._approach(v, now)
+        elif mtype == "SYS_STATUS":
+            v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
+        return ev
+
+    def _stamp(self, v: _Vehicle, now: float) -> tuple[float, float | None]:
+        """(watch time, vehicle boot s) of something that happens now on ``v``."""
+        if v.boot_s is None:
+            return now, None
+        return v.boot_s + v.offset, v.boot_s
+
+    def _reached(self, v: _Vehicle, seq: int, now: float) -> list[dict]:
+        if seq == v.last_reached:
+            return []  # PX4 repeats the last one about once a second
+        v.last_reached = seq
+        t, boot = self._stamp(v, now)
+        ev = []
+        r = self._item(v, seq)
+        if v.anchor is not None and seq < v.anchor[0]:
+            # ArduCopter after the final LAND: disarms, the pointer goes back to item 1 (reached again).
+            v.ended = True
+            return ev
+        if r is not None:
+            self._anchor(v, seq, t)
+            if r.kind in ("land", "rtl"):
+                v.landed_t = t
+        site = v.plan.seq_site.get(seq)
+        if site is not None:
+            ev.append(self._visit(v, site, seq, t, boot, "reached"))
+        if v.near is not None and v.near[0] == seq:
+            v.near = None
+        return ev
+
+    def _current(self, v: _Vehicle, seq: int, now: float) -> list[dict]:
+        ev: list[dict] = []
+        if seq == v.cur:
+            return ev
+        prev, v.cur = v.cur, seq
+        if prev is None:
+            return ev
+        t, boot = self._stamp(v, now)
+        # Moved on from a waypoint the autopilot did not report: count the closest approach.
+        if v.near is not None and v.near[0] == prev and prev != v.last_reached:
+            site = v.plan.seq_site.get(prev)
+            if site is not None:
+                ev.append(self._visit(v, site, prev, v.near[2], v.near[3], "position"))
+        v.near = None
+        if seq == prev + 1 and (v.anchor is None or v.anchor[0] < prev) and prev in v.offsets:
+            self._anchor(v, prev, t)  # completed without a MISSION_ITEM_REACHED (e.g. a command)
+            r = self._item(v, prev)
+            if r is not None and r.kind in ("land", "rtl"):
+                v.landed_t = t
+        return ev
+
+    def _approach(self, v: _Vehicle, now: float) -> None:
+        if v.cur is None or v.cur not in v.plan.seq_site or not v.armed:
+            return
+        s = self.plan.sites.get(v.plan.seq_site[v.cur])
+        if s is None:
+            return
+        # Small distances: an equirectangular approximation is exact to millimetres here.
+        dy = (v.lat - s.lat) * 111_320.0
+        dx = (v.lon - s.lon) * 111_320.0 * math.cos(math.radians(s.lat))
+        d = math.hypot(dx, dy)
+        if d <= self.config.visit_radius_m and (v.near is None or v.near[0] != v.cur or d < v.near[1]):
+            t, boot = self._stamp(v, now)
+            v.near = (v.cur, d, t, boot if boot is not None else math.nan)
+
+    def _item(self, v: _Vehicle, seq: int) -> ItemTime | None:
+        for r in v.plan.timeline:
+            if r.seq == seq:
+                return r
+        return None
+
+    def _anchor(self, v: _Vehicle, seq: int, t: float) -> None:
+        if seq not in v.offsets:
+            return
+        v.anchor = (seq, t)
+        v.flown = True
+        start = t - v.offsets[seq]
+        if v.start_t is None:
+            v.start_t = start
+
+    def _visit(self, v: _Vehicle, site: int, seq: int, t: float, boot: float | None, source: str) -> dict:
+        s = self.sites.get(site)
+        gap = None
+        if s is None:
+            return {"event": "visit", "t": _f(t, 3), "site": site, "uav": v.uav, "seq": seq, "source": source}
+        if s.last_t is not None:
+            gap = t - s.last_t
+            if s.last_uav == v.uav and s.last_boot is not None and boot is not None and 0 <= boot - s.last_boot < 2 * gap + 10:
+                gap = boot - s.last_boot  # the same vehicle's own clock: exact, whatever the link's latency
+        s.last_t, s.last_uav = t, v.uav
+        s.last_boot = boot if boot is not None and math.isfinite(boot) else None
+        s.visits += 1
+        late = None if gap is None else max(0.0, gap - s.info.period_s)
+        return {
+            "event": "visit",
+            "t": _f(t, 3),
+            "site": site,
+            "name": s.info.name,
+            "uav": v.uav,
+            "sysid": v.sysid,
+            "seq": seq,
+            "boot_s": None if boot is None or not math.isfinite(boot) else round(boot, 3),
+            "source": source,
+            "gap_s": _f(gap, 3),
+            "period_s": s.info.period_s,
+            "late_s": _f(late, 3),
+        }
+
+    # -- predictions ---------------------------------------------------------------------------
+    def _predictions(self, v: _Vehicle, now: float) -> list[tuple[int, int, float]]:
+        """(seq, site, predicted watch time) of the vehicle's coming visits, soonest first."""
+        if v.state == "lost" or (v.ended and v.armed):
+            return []
+        tl = v.plan.timeline
+        off = v.offsets
+        if v.armed and v.anchor is not None:
+            a_seq, a_t = v.anchor
+            cur = v.cur if v.cur is not None and v.cur > a_seq else a_seq + 1
+            exp_cur = a_t + off.get(cur, off[a_seq]) - off[a_seq]
+            over = max(0.0, now - exp_cur)
+            return [
+                (r.seq, v.plan.seq_site[r.seq], a_t + off[r.seq] - off[a_seq] + over)
+                for r in tl
+                if r.seq >= cur and r.seq in v.plan.seq_site
+            ]
+        if not v.armed and v.plan.sortie and v.flown and v.landed_t is not None:
+            # A sortie: the operator swaps the battery and restarts the mission from its start.
+            restart = max(now, v.landed_t + v.plan.swap_s)
+            return [(r.seq, v.plan.seq_site[r.seq], restart + off[r.seq]) for r in tl if r.seq in v.plan.seq_site]
+        return []
+
+    def _overrun(self, v: _Vehicle, now: float) -> float:
+        """How long the vehicle has been on the ground beyond its swap (0 when it is not on the ground for one)."""
+        if v.state != "swap" or v.landed_t is None:
+            return 0.0
+        return max(0.0, now - (v.landed_t + v.plan.swap_s))
+
+    def _state(self, v: _Vehicle, now: float) -> str:
+        if v.heard is None:
+            return "waiting"
+        if (now - v.heard) / self.config.time_scale > self.config.lost_after_s:
+            return "lost"
+        r = self._item(v, v.cur) if v.cur is not None else None
+        if v.armed and not v.ended:
+            if r is not None and r.kind == "delay":
+                return "swap"
+            if r is not None and r.kind in ("land", "rtl"):
+                on_ground = (
+                    v.anchor is not None and self._item(v, v.anchor[0]) is not None and v.alt_m == v.alt_m and v.alt_m < 0.5
+                )
+                if on_ground and r.duration_s == 0.0:
+                    return "swap"  # PX4's second LAND after the delay: on the ground, about to climb
+                return "landing"
+            if v.anchor is None and (v.alt_m != v.alt_m or v.alt_m < 0.5):
+                return "ground"
+            return "flying"
+        if v.flown and v.plan.sortie:
+            return "swap"
+        return "ground"
+
+    # -- the clock -----------------------------------------------------------------------------
+    def tick(self, now: float) -> list[dict]:
+        """Recompute states, predictions and alarms at ``now``; the events they cause."""
+        ev: list[dict] = []
+        cfg = self.config
+        for v in self.vehicles.values():
+            st = self._state(v, now)
+            if st != v.state:
+                ev.append({"event": "state", "t": _f(now, 3), "uav": v.uav, "sysid": v.sysid, "state": st, "previous": v.state})
+                v.state = st
+        # Each site's next visit: the soonest any vehicle predicts.
+        for s in self.sites.values():
+            s.next_t, s.next_uav = None, None
+        for v in self.vehicles.values():
+            preds = self._predictions(v, now)
+            seen: set[int] = set()
+            v.next_site, v.next_eta = (preds[0][1], preds[0][2] - now) if preds else (None, None)
+            for _seq, site, t in preds:
+                if site in seen:
+                    continue
+                seen.add(site)
+                s = self.sites.get(site)
+                if s is not None and (s.next_t is None or t < s.next_t):
+                    s.next_t, s.next_uav = t, v.uav
+            if v.anchor is not None and v.start_t is not None and v.armed:
+                a_seq, a_t = v.anchor
+                cur = v.cur if v.cur is not None and v.cur > a_seq else a_seq + 1
+                exp_cur = a_t + v.offsets.get(cur, v.offsets[a_seq]) - v.offsets[a_seq]
+                v.lag_s = (a_t - v.offsets[a_seq]) - v.start_t + max(0.0, now - exp_cur)
+        want: dict[tuple, dict] = {}
+        for s in self.sites.values():
+            if s.last_t is None:
+                continue
+            deadline = s.last_t + s.info.period_s
+            if now > deadline + cfg.late_tol_s:
+                want[("overdue", s.info.id)] = {
+                    "kind": "overdue",
+                    "site": s.info.id,
+                    "message": f"{s.info.label} OVERDUE: last visit {now - s.last_t:.0f} s ago, period {s.info.period_s:.0f} s",
+                }
+            elif s.next_t is None:
+                why = self._why_unserved(s.info.id)
+                want[("unserved", s.info.id)] = {
+                    "kind": "unserved",
+                    "site": s.info.id,
+                    "lead_s": _f(deadline - now),
+                    "message": f"{s.info.label}: no vehicle is due to visit it{why}; overdue in {deadline - now:.0f} s",
+                }
+            elif s.next_t > deadline + cfg.late_tol_s:
+                want[("predicted-overdue", s.info.id)] = {
+                    "kind": "predicted-overdue",
+                    "site": s.info.id,
+                    "uav": s.next_uav,
+                    "lead_s": _f(deadline - now),
+                    "late_s": _f(s.next_t - deadline),
+                    "message": f"{s.info.label} will be overdue in {deadline - now:.0f} s: UAV {s.next_uav}'s next visit "
+                    f"is {s.next_t - deadline:.0f} s after its deadline",
+                }
+        for v in self.vehicles.values():
+            if v.state == "lost":
+                want[("lost", v.uav)] = {
+                    "kind": "lost",
+                    "uav": v.uav,
+                    "message": f"UAV {v.uav} (sysid {v.sysid}) not heard for {(now - v.heard) / cfg.time_scale:.0f} s"
+                    f" (last seen: item {v.cur}, {'armed' if v.armed else 'disarmed'})",
+                }
+                continue
+            over = self._overrun(v, now)
+            if v.state == "swap" and over > cfg.swap_grace_s:
+                within, site = self._launch_within(v, now)
+                msg = f"UAV {v.uav} on the ground {over:.0f} s longer than its {v.plan.swap_s:.0f} s swap allows"
+                if site is not None:
+                    label = self.plan.sites[site].label
+                    msg += (
+                        f": launch UAV {v.uav} within {within:.0f} s or {label} goes overdue"
+                        if within > 0
+                        else f": {label} goes overdue even if it launches now ({-within:.0f} s late)"
+                    )
+                want[("late-swap", v.uav)] = {
+                    "kind": "late-swap",
+                    "uav": v.uav,
+                    "site": site,
+                    "lead_s": _f(within) if site is not None else None,
+                    "overrun_s": _f(over),
+                    "message": msg,
+                }
+            if v.battery is not None and v.armed and v.state in ("flying", "landing") and v.battery < cfg.battery_low_pct:
+                want[("battery", v.uav)] = {
+                    "kind": "battery",
+                    "uav": v.uav,
+                    "battery_pct": v.battery,
+                    "message": f"UAV {v.uav} battery {v.battery} % (below {cfg.battery_low_pct:.0f} %)",
+                }
+        for key, a in want.items():
+            if key not in self.alarms:
+                a = {"event": "alarm", "t": _f(now, 3), **a}
+                self.alarms[key] = a
+                ev.append(a)
+        for key in [k for k in self.alarms if k not in want]:
+            a = self.alarms.pop(key)
+            ev.append({"event": "clear", "t": _f(now, 3), "kind": a["kind"], "message": f"resolved: {a['message']}"} | _ids(a))
+        return ev
+
+    def _why_unserved(self, site: int) -> str:
+        lost = [v.uav for v in self.vehicles.values() if v.state == "lost" and site in v.plan.seq_site.values()]
+        if lost:
+            return f" (UAV {', '.join(map(str, lost))} lost)"
+        if not any(site in v.plan.seq_site.values() for v in self.vehicles.values()):
+            return " (no mission visits it)"
+        return " (its mission has ended)"
+
+    def _launch_within(self, v: _Vehicle, now: float) -> tuple[float, int | None]:
+        """How long the vehicle can stay down before the first of its sites goes overdue, and that site."""
+        best: tuple[float, int | None] = (math.inf, None)
+        seen: set[int] = set()
+        for _seq, site, t in self._predictions(v, now):
+            if site in seen:
+                continue
+            seen.add(site)
+            s = self.sites.get(site)
+            if s is None or s.last_t is None:
+                continue
+            room = s.last_t + s.info.period_s - t
+            if room < best[0]:
+                best = (room, site)
+        return best
+
+    def finished(self) -> bool:
+        """Every vehicle that is not lost has flown and disarmed since (the missions are over)."""
+        vs = [v for v in self.vehicles.values() if v.state != "lost"]
+        return bool(vs) and all(v.finished for v in vs)
+
+    # -- output --------------------------------------------------------------------------------
+    def snapshot(self, now: float) -> dict:
+        """Everything a table shows: sites, vehicles, active alarms (JSON-ready)."""
+        sites = []
+        for s in sorted(self.sites.values(), key=lambda s: s.info.id):
+            since = None if s.last_t is None else now - s.last_t
+            left = None if since is None else s.info.period_s - since
+            if s.last_t is None:
+                status = "waiting"
+            elif left is not None and left < -self.config.late_tol_s:
+                status = "overdue"
+            elif (left is not None and left < self.config.soon_s) or (
+                s.next_t is None or s.next_t > s.last_t + s.info.period_s + self.config.late_tol_s
+            ):
+                status = "soon"
+            else:
+                status = "ok"
+            sites.append(
+                {
+                    "site": s.info.id,
+                    "name": s.info.name,
+                    "period_s": s.info.period_s,
+                    "last_visit_t": _f(s.last_t),
+                    "since_s": _f(since),
+                    "left_s": _f(left),
+                    "next_in_s": _f(None if s.next_t is None else s.next_t - now),
+                    "next_uav": s.next_uav,
+                    "visits": s.visits,
+                    "status": status,
+                }
+            )
+        vehicles = []
+        for v in sorted(self.vehicles.values(), key=lambda v: v.uav):
+            vehicles.append(
+                {
+                    "uav": v.uav,
+                    "sysid": v.sysid,
+                    "heard_s": _f(None if v.heard is None else (now - v.heard) / self.config.time_scale),
+                    "armed": v.armed,
+                    "mode": v.mode,
+                    "item": v.cur,
+                    "items": len(v.plan.items),
+                    "state": v.state,
+                    "battery_pct": v.battery,
+                    "lag_s": _f(v.lag_s),
+                    "next_site": v.next_site,
+                    "eta_s": _f(v.next_eta),
+                }
+            )
+        return {"t": _f(now, 3), "sites": sites, "vehicles": vehicles, "alarms": [dict(a) for a in self.alarms.values()]}
+
+    def replace_plan(self, plan: WatchPlan, sysids: dict[int, int], now: float) -> list[dict]:
+        """Watch a new plan (after a replan): sites keep their last visits; vehicles not in it are dropped."""
+        self.plan = plan
+        for sid, info in plan.sites.items():
+            self.sites.setdefault(sid, _Site(info))
+        self._set_vehicles(plan, sysids)
+        for v in self.vehicles.values():
+            v.state = "waiting" if v.heard is None else v.state
+        ev = [{"event": "plan", "t": _f(now, 3), "uavs": sorted(plan.vehicles), "source": plan.source, "feasible": plan.feasible}]
+        # Alarms of vehicles no longer watched are resolved by the new plan.
+        for key in [k for k in self.alarms if k[0] in ("lost", "late-swap", "battery") and k[1] not in self.vehicles]:
+            a = self.alarms.pop(key)
+            ev.append(
+                {"event": "clear", "t": _f(now, 3), "kind": a["kind"], "message": f"resolved by the new plan: {a['message']}"}
+                | _ids(a)
+            )
+        return ev
+
+
+def _ids(a: dict) -> dict:
+    return {k: a[k] for k in ("site", "uav") if k in a}
