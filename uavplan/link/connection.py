@@ -73,13 +73,16 @@ def _parse_url(url: str) -> tuple[str, int | None]:
 class Inbox:
     """The messages one conversation wants: from ``sysid`` (and ``compid`` when given), addressed to us."""
 
-    def __init__(self, link: "Link", sysid: int | None, compid: int | None) -> None:
+    def __init__(self, link: "Link", sysid: int | None, compid: int | None, types: Iterable[str] | None = None) -> None:
         self._link = link
         self.sysid = sysid
         self.compid = compid
+        self.types = None if types is None else frozenset(types)  # only these message types (a watch)
         self._q: queue.Queue = queue.Queue()
 
     def wants(self, msg) -> bool:
+        if self.types is not None and msg.get_type() not in self.types:
+            return False
         if self.sysid is not None and msg.get_srcSystem() != self.sysid:
             return False
         if self.compid is not None and msg.get_srcComponent() != self.compid:
@@ -168,8 +171,8 @@ class Link:
             self._conn.mav.send(msg)
 
     # -- receiving ---------------------------------------------------------------------------
-    def inbox(self, sysid: int | None, compid: int | None = None) -> Inbox:
-        box = Inbox(self, sysid, compid)
+    def inbox(self, sysid: int | None, compid: int | None = None, types: Iterable[str] | None = None) -> Inbox:
+        box = Inbox(self, sysid, compid, types)
         with self._inbox_lock:
             self._inboxes.append(box)
         return box

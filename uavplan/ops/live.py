@@ -106,7 +106,7 @@ class LiveWatch:
         from uavplan.errors import LinkError
         from uavplan.link import WATCH_MESSAGES
 
-        box = link.inbox(None)
+        box = link.inbox(None, types=WATCH_MESSAGES)  # the rest never enters a queue
         try:
             while not self._stop.is_set():
                 try:
