@@ -1,0 +1,133 @@
+"""The watch state machine on its own (uavplan/ops/watch.py): messages and a clock in, events out, no sockets."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from uavplan.link._mav import mavlink
+from uavplan.link.flying import mission_timeline
+from uavplan.mission import MissionItem
+from uavplan.ops.watch import SiteInfo, VehiclePlan, Watch, WatchConfig, WatchPlan
+from uavplan.timing import COPTER
+
+HOME = (-35.363261, 149.165230, 584.0)
+SITES = {1: SiteInfo(1, "gate", 300.0, -35.3625, 149.1660), 2: SiteInfo(2, "", 300.0, -35.3620, 149.1640)}
+
+
+def _plan(firmware: str = "ardupilot") -> WatchPlan:
+    nav = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+
+    def wp(site: int) -> MissionItem:
+        s = SITES[site]
+        return MissionItem(0, mavlink.MAV_CMD_NAV_WAYPOINT, nav, x_lat=s.lat, y_lon=s.lon, z_m=20.0)
+
+    items = [
+        MissionItem(0, mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL, x_lat=HOME[0], y_lon=HOME[1], z_m=HOME[2]),
+        MissionItem(0, mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_FRAME_MISSION, param1=1, param2=8.0, param3=-1),
+        MissionItem(0, mavlink.MAV_CMD_NAV_TAKEOFF, nav, x_lat=HOME[0], y_lon=HOME[1], z_m=20.0),
+        wp(1),
+        wp(2),
+        MissionItem(0, mavlink.MAV_CMD_NAV_LAND, nav, x_lat=HOME[0], y_lon=HOME[1]),
+    ]
+    items = [MissionItem(**{**it.__dict__, "seq": i}) for i, it in enumerate(items)]
+    tl = mission_timeline(items, "ardupilot", COPTER, HOME)
+    vp = VehiclePlan(1, firmware, tuple(items), {3: 1, 4: 2}, tuple(tl), HOME, 15.0, sortie=True)
+    return WatchPlan(SITES, {1: vp}, "test")
+
+
+def msg(mtype: str, **fields):
+    return SimpleNamespace(get_type=lambda: mtype, **fields)
+
+
+def hb(armed: bool = True):
+    return msg("HEARTBEAT", autopilot=mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode=217 if armed else 89, custom_mode=3)
+
+
+def pos(lat: float, lon: float, t_ms: int, alt_m: float = 20.0):
+    return msg("GLOBAL_POSITION_INT", lat=int(lat * 1e7), lon=int(lon * 1e7), relative_alt=int(alt_m * 1000), time_boot_ms=t_ms)
+
+
+def _kinds(events, event="alarm"):
+    return [e["kind"] for e in events if e["event"] == event]
+
+
+def test_position_visit_when_the_autopilot_reports_no_item():
+    """No MISSION_ITEM_REACHED: the closest approach within the radius counts once the vehicle moves on."""
+    w = Watch(_plan(), {1: 7})
+    w.feed(7, hb(), 0.0)
+    w.feed(7, msg("MISSION_CURRENT", seq=3), 0.0)
+    w.feed(7, pos(-35.3627, 149.1659, 10_000), 10.0)  # on the way, far away
+    w.feed(7, pos(SITES[1].lat, SITES[1].lon + 1e-5, 20_000), 20.0)  # ~0.9 m from the site
+    w.feed(7, pos(SITES[1].lat, SITES[1].lon, 21_000), 21.0)  # closest
+    ev = w.feed(7, msg("MISSION_CURRENT", seq=4), 22.0)
+    visits = [e for e in ev if e["event"] == "visit"]
+    assert len(visits) == 1 and visits[0]["site"] == 1 and visits[0]["source"] == "position"
+    assert visits[0]["boot_s"] == 21.0
+
+
+def test_repeated_reached_is_one_visit():
+    """PX4 repeats the last MISSION_ITEM_REACHED about once a second: one visit."""
+    w = Watch(_plan(), {1: 1})
+    w.feed(1, hb(), 0.0)
+    w.feed(1, pos(SITES[1].lat, SITES[1].lon, 5_000), 5.0)
+    out = []
+    for t in (5.0, 6.0, 7.0):
+        out += w.feed(1, msg("MISSION_ITEM_REACHED", seq=3), t)
+    assert [e["site"] for e in out if e["event"] == "visit"] == [1]
+
+
+def test_lost_alarm_once_and_cleared_when_heard_again():
+    """Not heard for lost_after_s (wall seconds, the clock divided by time_scale): one alarm, cleared on the next message."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(lost_after_s=5.0, time_scale=10.0))
+    w.feed(1, hb(), 0.0)
+    assert "lost" not in _kinds(w.tick(40.0))  # 4 s of wall time
+    first = w.tick(60.0)
+    assert _kinds(first) == ["lost"] and "UAV 1" in first[-1]["message"]
+    assert "lost" not in _kinds(w.tick(70.0))  # once
+    w.feed(1, hb(), 80.0)
+    assert "lost" in _kinds(w.tick(80.0), "clear")
+
+
+def test_battery_alarm_in_flight_and_clear_after_swap():
+    """Battery below the threshold while flying: one alarm; full again (after the swap): cleared."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(battery_low_pct=25))
+    w.feed(1, hb(), 0.0)
+    w.feed(1, msg("MISSION_CURRENT", seq=3), 0.0)
+    w.feed(1, pos(-35.3627, 149.1659, 1000), 1.0)
+    w.feed(1, msg("SYS_STATUS", battery_remaining=20), 1.0)
+    ev = w.tick(1.0)
+    assert _kinds(ev) == ["battery"] and "20 %" in ev[-1]["message"]
+    w.feed(1, msg("SYS_STATUS", battery_remaining=100), 2.0)
+    assert _kinds(w.tick(2.0), "clear") == ["battery"]
+
+
+def test_predicted_overdue_with_lead_time():
+    """A vehicle stuck on the leg to site 2 (head wind): once its predicted arrival passes the deadline of site 2's
+    last visit, an alarm names the site and the lead time left before the deadline."""
+    w = Watch(_plan(), {1: 1})
+    w.feed(1, hb(), 0.0)
+    w.feed(1, msg("MISSION_ITEM_REACHED", seq=4), 0.0)  # site 2 visited at t = 0 (boot 0)
+    w.feed(1, msg("MISSION_CURRENT", seq=5), 0.0)
+    # the mission is a sortie: it lands, disarms and is restarted after the swap; hold it on the ground
+    w.feed(1, msg("MISSION_ITEM_REACHED", seq=5), 60.0)
+    w.feed(1, hb(armed=False), 60.0)
+    ok = w.tick(60.0)
+    assert "predicted-overdue" not in _kinds(ok)
+    # Every second on the ground beyond the 15 s swap pushes the next visit of site 2 back.
+    tl = {r.seq: r for r in w.plan.vehicles[1].timeline}
+    to_site2 = sum(tl[s].duration_s for s in (1, 2, 3, 4))
+    late_at = 300.0 - to_site2  # restart time after which site 2 is reached after its deadline
+    ev = []
+    t = 60.0
+    while t < late_at + 5:
+        w.feed(1, hb(armed=False), t)
+        ev += w.tick(t)
+        t += 1.0
+    pred = [e for e in ev if e["event"] == "alarm" and e["kind"] == "predicted-overdue"]
+    assert len(pred) == 1 and pred[0]["site"] == 2
+    assert pred[0]["t"] == pytest.approx(late_at + 0.5, abs=1.01)  # late_tol_s = 0.5
+    assert pred[0]["lead_s"] == pytest.approx(300.0 - pred[0]["t"], abs=0.1)
+    swaps = [e for e in ev if e["event"] == "alarm" and e["kind"] == "late-swap"]
+    assert len(swaps) == 1 and "launch UAV 1 within" in swaps[0]["message"]
