@@ -128,7 +128,8 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
     assert len(alarms) == 1
     a = alarms[0]
     assert a["uav"] == 2 and a["site"] == slack[2].node
-    assert a["lead_s"] + a["overrun_s"] == pytest.approx(slack[2].slack_s, abs=0.3)
+    # to 1 s: the watch maps the vehicle's stamps onto its clock through the link (a few ms x 100 speed-up)
+    assert a["lead_s"] + a["overrun_s"] == pytest.approx(slack[2].slack_s, abs=1.0)
     assert f"launch UAV 2 within {a['lead_s']:.0f} s or site {slack[2].node}" in a["message"]
 
 

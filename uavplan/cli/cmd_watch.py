@@ -114,9 +114,9 @@ def _tables(snap: dict):
     from rich.table import Table
 
     colors = {"ok": "green", "soon": "yellow", "overdue": "bold red", "waiting": "dim"}
-    st = Table(title=f"sites (t = {snap['t']:.0f} s)", expand=False)
+    st = Table(title=f"sites (seconds; watch clock {snap['t']:.0f})", expand=False)
     for c in ("site", "name", "since", "period", "left", "next in", "by", "visits", "status"):
-        st.add_column(c, justify="left" if c in ("name", "status") else "right")
+        st.add_column(c, justify="left" if c in ("name", "status") else "right", no_wrap=True)
     for s in snap["sites"]:
         st.add_row(
             str(s["site"]),
@@ -129,22 +129,22 @@ def _tables(snap: dict):
             str(s["visits"]),
             f"[{colors.get(s['status'], 'white')}]{s['status']}[/]",
         )
-    vt = Table(title="vehicles", expand=False)
-    for c in ("UAV", "sysid", "heard", "armed", "mode", "item", "state", "battery", "lag", "next", "ETA"):
-        vt.add_column(c, justify="right")
+    vt = Table(title="vehicles (heard, lag, ETA in s)", expand=False)
+    for c in ("UAV", "sys", "heard", "arm", "mode", "item", "state", "batt", "lag", "next", "ETA"):
+        vt.add_column(c, justify="right", no_wrap=True)
     for v in snap["vehicles"]:
         vt.add_row(
             str(v["uav"]),
             str(v["sysid"]),
-            _n(v["heard_s"], "{:.1f} s"),
+            _n(v["heard_s"], "{:.1f}"),
             "yes" if v["armed"] else "no",
             v["mode"],
             f"{_n(v['item'], '{}')}/{v['items'] - 1}",
             ("[bold red]lost[/]" if v["state"] == "lost" else v["state"]),
-            _n(v["battery_pct"], "{} %"),
-            _n(v["lag_s"], "{:+.0f} s"),
+            _n(v["battery_pct"], "{}%"),
+            _n(None if v["lag_s"] is None else round(v["lag_s"]) + 0, "{:+d}"),
             _n(v["next_site"], "site {}"),
-            _n(v["eta_s"], "{:.0f} s"),
+            _n(v["eta_s"], "{:.0f}"),
         )
     at = Table(title="alarms", expand=False, show_header=False)
     at.add_column("alarm")

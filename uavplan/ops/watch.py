@@ -548,9 +548,11 @@ class Watch:
                     "message": f"UAV {v.uav} battery {v.battery} % (below {cfg.battery_low_pct:.0f} %)",
                 }
         for key, a in want.items():
-            if key not in self.alarms:
+            if key in self.alarms:
+                self.alarms[key]["now"] = a["message"]  # the table shows the alarm as it stands now
+            else:
                 a = {"event": "alarm", "t": _f(now, 3), **a}
-                self.alarms[key] = a
+                self.alarms[key] = dict(a)  # a copy: the emitted event stays as it was
                 ev.append(a)
         for key in [k for k in self.alarms if k not in want]:
             a = self.alarms.pop(key)
@@ -635,7 +637,12 @@ class Watch:
                     "eta_s": _f(v.next_eta),
                 }
             )
-        return {"t": _f(now, 3), "sites": sites, "vehicles": vehicles, "alarms": [dict(a) for a in self.alarms.values()]}
+        return {
+            "t": _f(now, 3),
+            "sites": sites,
+            "vehicles": vehicles,
+            "alarms": [{**a, "message": a.get("now", a["message"])} for a in self.alarms.values()],
+        }
 
     def replace_plan(self, plan: WatchPlan, sysids: dict[int, int], now: float) -> list[dict]:
         """Watch a new plan (after a replan): sites keep their last visits; vehicles not in it are dropped."""
