@@ -163,11 +163,12 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
         done_t = max(e["t"] for e in logged() if e["event"] == "replan")
         assert _wait(lambda: {e["uav"] for e in logged() if e["event"] == "visit" and e["t"] > done_t} >= {1, 2}, 120)
     finally:
-        p.send_signal(signal.SIGINT)
+        p.send_signal(signal.SIGTERM)  # (SIGINT may be ignored: a background job's children inherit that)
         try:
             p.wait(20)
         except subprocess.TimeoutExpired:
             p.kill()
+            p.wait(10)
         reader.join(5)
         for pl in pilots:
             pl.stop.set()

@@ -37,7 +37,8 @@ first unless --yes; an infeasible new plan is not uploaded unless --allow-infeas
 current on the vehicles in the air, and watched. --speed N watches a simulator running N times
 faster than real time in its own seconds.
 
-Exit 0 no site went overdue while watched, 1 one did, 2 bad input, 3 link failure.
+Ctrl-C or SIGTERM ends the watch (the log's last event is "stop"). Exit 0 no site went
+overdue while watched, 1 one did, 2 bad input, 3 link failure.
 
 examples:
   uavplan watch out/ --connect udpin:0.0.0.0:14550
@@ -256,6 +257,18 @@ def run(args) -> int:
             return args.until_done and w.finished()
 
         event_log = EventLog(log_path)
+        # SIGTERM (a service manager, a test harness; a background job that ignores Ctrl-C) ends the
+        # watch as Ctrl-C does: the stop event logged, the links closed.
+        import signal
+        import threading
+
+        old_term = None
+        if threading.current_thread() is threading.main_thread():
+
+            def _term(signum, frame):
+                raise KeyboardInterrupt
+
+            old_term = signal.signal(signal.SIGTERM, _term)
         lw = LiveWatch(watch, links, targets, event_log, emit=emit, telemetry_hz=args.telemetry_hz, replanner=replanner)
         try:
             if interactive:
@@ -271,6 +284,8 @@ def run(args) -> int:
             pass
         finally:
             event_log.close()
+            if old_term is not None:
+                signal.signal(signal.SIGTERM, old_term)
         snap = watch.snapshot(time.monotonic() * args.speed)
     finally:
         for link in links.values():
