@@ -127,10 +127,18 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
     alarms = [e for e in events if e["event"] == "alarm" and e["kind"] == "late-swap"]
     assert len(alarms) == 1
     a = alarms[0]
-    assert a["uav"] == 2 and a["site"] == slack[2].node
-    # to 1 s: the watch maps the vehicle's stamps onto its clock through the link (a few ms x 100 speed-up)
+    # Each site's room at the swap (period - longest revisit across it): the smallest is the slack.
+    from uavplan.simulate import build_loops
+
+    loop = next(lp for lp in build_loops(plan, scen) if lp.uav == 2)
+    room = {n: loop.period_s[n] - loop.wrap_gap_s(n) for n in loop.nodes}
+    assert min(room.values()) == pytest.approx(slack[2].slack_s)
+    assert a["uav"] == 2
+    # to 1 s: the watch maps the vehicle's stamps onto its clock through the link (a few ms x 100 speed-up),
+    # so of two sites with nearly the same room either may be named
+    assert room[a["site"]] == pytest.approx(slack[2].slack_s, abs=1.0)
     assert a["lead_s"] + a["overrun_s"] == pytest.approx(slack[2].slack_s, abs=1.0)
-    assert f"launch UAV 2 within {a['lead_s']:.0f} s or site {slack[2].node}" in a["message"]
+    assert f"launch UAV 2 within {a['lead_s']:.0f} s or site {a['site']}" in a["message"]
 
 
 def test_lost_vehicle_alarm_and_replan_reaches_the_survivors(fleet_export, tmp_path):

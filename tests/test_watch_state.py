@@ -62,9 +62,26 @@ def test_position_visit_when_the_autopilot_reports_no_item():
     w.feed(7, pos(SITES[1].lat, SITES[1].lon + 1e-5, 20_000), 20.0)  # ~0.9 m from the site
     w.feed(7, pos(SITES[1].lat, SITES[1].lon, 21_000), 21.0)  # closest
     ev = w.feed(7, msg("MISSION_CURRENT", seq=4), 22.0)
+    ev += w.tick(23.0)  # it waits 2 s for a late report of the item
+    assert not [e for e in ev if e["event"] == "visit"]
+    ev += w.tick(24.5)
     visits = [e for e in ev if e["event"] == "visit"]
     assert len(visits) == 1 and visits[0]["site"] == 1 and visits[0]["source"] == "position"
     assert visits[0]["boot_s"] == 21.0
+
+
+def test_report_after_the_current_item_moved_on_is_the_visit():
+    """PX4 may advance MISSION_CURRENT before it reports the item: the report, not the approach, is the one visit."""
+    w = Watch(_plan(), {1: 7})
+    w.feed(7, hb(), 0.0)
+    w.feed(7, msg("MISSION_CURRENT", seq=3), 0.0)
+    w.feed(7, pos(SITES[1].lat, SITES[1].lon, 20_000), 20.0)
+    ev = w.feed(7, msg("MISSION_CURRENT", seq=4), 20.5)
+    w.feed(7, pos(SITES[1].lat, SITES[1].lon + 2e-5, 20_600), 20.6)
+    ev += w.feed(7, msg("MISSION_ITEM_REACHED", seq=3), 20.7)
+    ev += w.tick(30.0)
+    visits = [e for e in ev if e["event"] == "visit"]
+    assert [(e["seq"], e["source"], e["boot_s"]) for e in visits] == [(3, "reached", 20.6)]
 
 
 def test_repeated_reached_is_one_visit():

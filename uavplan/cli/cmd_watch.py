@@ -206,7 +206,9 @@ def run(args) -> int:
             sys.stdout.write(f"event log: {log_path}\n")
             sys.stdout.flush()
         clock = time.monotonic() * args.speed
-        watch = Watch(wplan, {t.uav_id: t.sysid for t in targets}, config, now=clock)
+        watch = Watch(
+            wplan, {t.uav_id: t.sysid for t in targets}, config, now=clock, compids={t.uav_id: t.vehicle.compid for t in targets}
+        )
 
         def confirm(question: str) -> bool:
             if args.yes:

@@ -25,8 +25,9 @@ with ``tools/record_flight.py``, docs/WATCH.md "What the vehicles send"):
 - ``time_boot_ms`` is simulated time (10 Hz stamps); a reached item is stamped with the time of
   the telemetry message sent just before it.
 
-PX4 (not recorded in flight here): MISSION_ITEM_REACHED for take-off, waypoints, landings and
-delays, none for an RTL; the last one is repeated about once a second for 10 s (docs/LINK.md).
+PX4 1.16 SITL flying a field-6 sortie (sitl_tests/test_watch.py): MISSION_ITEM_REACHED for the
+DO_CHANGE_SPEED (item 0), the take-off, every waypoint and the final LAND; none for an RTL
+(docs/FORMATS.md §8); the last one is repeated about once a second for 10 s.
 """
 
 from __future__ import annotations
@@ -152,7 +153,7 @@ def mission_timeline(
         if kind == "command":
             if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
                 speed = float(it.param2)
-            out.append(ItemTime(it.seq, kind, 0.0, firmware == "ardupilot"))
+            out.append(ItemTime(it.seq, kind, 0.0, True))  # both report it (recorded: ArduCopter item 1, PX4 item 0)
             i += 1
             continue
         if kind == "delay":
@@ -210,7 +211,7 @@ def mission_timeline(
             else:
                 if sk.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and sk.param2 > 0:
                     speed = float(sk.param2)
-                out.append(ItemTime(sk.seq, "command", 0.0, firmware == "ardupilot"))
+                out.append(ItemTime(sk.seq, "command", 0.0, True))
         if j < n:
             end = items[j]
             ek = item_kind(end)
@@ -282,8 +283,7 @@ class FlyingAutopilot(MockAutopilot):
             else float(first_takeoff_extra_s)
         )
         self._home_given = self.home is not None
-        if self.home is None:
-            self.home = (0.0, 0.0, 0.0)  # until a mission says where the base is (its TAKEOFF / LAND)
+        self.home: tuple[float, float, float] = self.home or (0.0, 0.0, 0.0)  # until a mission says where the base is
         # flight state (guarded by self._lock)
         self.armed = False
         self.custom_mode = 0
@@ -467,7 +467,8 @@ class FlyingAutopilot(MockAutopilot):
         )
         self._mission_current()
         landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-        kind = self._timeline.get(self.current_seq).kind if self.running and self.current_seq in self._timeline else ""
+        cur = self._timeline.get(self.current_seq) if self.running else None
+        kind = cur.kind if cur is not None else ""
         if self.airborne:
             landed = {"takeoff": mavlink.MAV_LANDED_STATE_TAKEOFF, "land": mavlink.MAV_LANDED_STATE_LANDING}.get(
                 kind, mavlink.MAV_LANDED_STATE_IN_AIR

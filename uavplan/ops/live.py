@@ -20,7 +20,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from uavplan.ops.watch import Watch, watch_plan
 
@@ -47,8 +47,8 @@ class EventLog:
 class Replanner:
     """What a replan after a loss needs: the plan and scenario, export options, where to write."""
 
-    plan: object
-    scenario: object
+    plan: Any  # uavplan.plan.Plan (ops reaches the planners only through allocate.replan)
+    scenario: Any  # uavplan.scenario.Scenario
     firmware: str
     outdir: Path
     swap: str = "sortie"

@@ -27,6 +27,9 @@ from uavplan.link._mav import mavlink
 from uavplan.link.flying import ItemTime, mission_timeline, mode_name, nominal_offsets
 from uavplan.mission import MissionItem
 
+# A position visit waits this long (wall seconds) for the autopilot's own report of the item.
+POSITION_CONFIRM_S = 2.0
+
 STATES = ("waiting", "flying", "landing", "swap", "ground", "lost")
 
 
@@ -199,6 +202,7 @@ class _Vehicle:
     sysid: int
     plan: VehiclePlan
     offsets: dict[int, float] = field(default_factory=dict)
+    compid: int = mavlink.MAV_COMP_ID_AUTOPILOT1  # only the autopilot's messages count
     heard: float | None = None
     boot_s: float | None = None
     offset: float = 0.0  # watch time - vehicle boot time
@@ -217,6 +221,7 @@ class _Vehicle:
     finished: bool = False  # disarmed after flying (the mission's end, or a landing the operator ended)
     ended: bool = False  # the mission pointer went back to its start: the mission is over until re-armed
     near: tuple[int, float, float, float] | None = None  # (seq, distance, watch time, boot s) closest approach
+    pending: tuple[int, int, float, float, float] | None = None  # (seq, site, t, boot, since) position visit to confirm
     state: str = "waiting"
     lag_s: float | None = None
     next_site: int | None = None
@@ -228,9 +233,19 @@ def _f(x: float | None, nd: int = 1) -> float | None:
 
 
 class Watch:
-    """The state machine (module docstring). ``sysids``: UAV id -> the vehicle's system id."""
+    """The state machine (module docstring). ``sysids``: UAV id -> the vehicle's system id; ``compids``:
+    UAV id -> its autopilot's component id (default 1). Messages of other components of the vehicle
+    (PX4 SITL sends heartbeats from several) are ignored."""
 
-    def __init__(self, plan: WatchPlan, sysids: dict[int, int], config: WatchConfig | None = None, now: float = 0.0) -> None:
+    def __init__(
+        self,
+        plan: WatchPlan,
+        sysids: dict[int, int],
+        config: WatchConfig | None = None,
+        now: float = 0.0,
+        compids: dict[int, int] | None = None,
+    ) -> None:
+        self._compids = dict(compids or {})
         self.config = config or WatchConfig()
         self.plan = plan
         self.start_t = now
@@ -250,7 +265,7 @@ class Watch:
         for uid, vp in plan.vehicles.items():
             v = old.get(uid)
             if v is None:
-                v = _Vehicle(uid, sysids[uid], vp, vp.offsets)
+                v = _Vehicle(uid, sysids[uid], vp, vp.offsets, self._compids.get(uid, mavlink.MAV_COMP_ID_AUTOPILOT1))
             else:
                 v.plan, v.offsets = vp, vp.offsets
                 v.anchor, v.start_t, v.last_reached, v.near = None, None, None, None
@@ -263,6 +278,9 @@ class Watch:
         ``get_type()`` and its fields as attributes)."""
         v = self.by_sysid.get(sysid)
         if v is None:
+            return []
+        comp = msg.get_srcComponent() if hasattr(msg, "get_srcComponent") else None
+        if comp is not None and comp != v.compid:
             return []
         ev: list[dict] = []
         v.heard = now
@@ -293,7 +311,7 @@ class Watch:
             v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
             self._approach(v, now)
         elif mtype == "SYS_STATUS":
-            v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)
+            v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)  # -1: not known
         return ev
 
     def _stamp(self, v: _Vehicle, now: float) -> tuple[float, float | None]:
@@ -307,7 +325,7 @@ class Watch:
             return []  # PX4 repeats the last one about once a second
         v.last_reached = seq
         t, boot = self._stamp(v, now)
-        ev = []
+        ev: list[dict] = []
         r = self._item(v, seq)
         if v.anchor is not None and seq < v.anchor[0]:
             # ArduCopter after the final LAND: disarms, the pointer goes back to item 1 (reached again).
@@ -318,6 +336,10 @@ class Watch:
             if r.kind in ("land", "rtl"):
                 v.landed_t = t
         site = v.plan.seq_site.get(seq)
+        if v.pending is not None and v.pending[0] == seq:
+            v.pending = None  # the autopilot reported it after moving on (PX4): the report is the visit
+        elif v.pending is not None:
+            ev += self._commit(v)
         if site is not None:
             ev.append(self._visit(v, site, seq, t, boot, "reached"))
         if v.near is not None and v.near[0] == seq:
@@ -332,11 +354,14 @@ class Watch:
         if prev is None:
             return ev
         t, boot = self._stamp(v, now)
-        # Moved on from a waypoint the autopilot did not report: count the closest approach.
+        # Moved on from a waypoint the autopilot has not reported: the closest approach counts, unless
+        # the report comes soon after (PX4 may advance its current item first).
         if v.near is not None and v.near[0] == prev and prev != v.last_reached:
             site = v.plan.seq_site.get(prev)
             if site is not None:
-                ev.append(self._visit(v, site, prev, v.near[2], v.near[3], "position"))
+                if v.pending is not None:
+                    ev += self._commit(v)
+                v.pending = (prev, site, v.near[2], v.near[3], now)
         v.near = None
         if seq == prev + 1 and (v.anchor is None or v.anchor[0] < prev) and prev in v.offsets:
             self._anchor(v, prev, t)  # completed without a MISSION_ITEM_REACHED (e.g. a command)
@@ -344,6 +369,14 @@ class Watch:
             if r is not None and r.kind in ("land", "rtl"):
                 v.landed_t = t
         return ev
+
+    def _commit(self, v: _Vehicle) -> list[dict]:
+        """Count a pending position visit (no report came for it)."""
+        if v.pending is None:
+            return []
+        seq, site, t, boot, _ = v.pending
+        v.pending = None
+        return [self._visit(v, site, seq, t, boot, "position")]
 
     def _approach(self, v: _Vehicle, now: float) -> None:
         if v.cur is None or v.cur not in v.plan.seq_site or not v.armed:
@@ -460,6 +493,8 @@ class Watch:
         ev: list[dict] = []
         cfg = self.config
         for v in self.vehicles.values():
+            if v.pending is not None and (now - v.pending[4]) / cfg.time_scale > POSITION_CONFIRM_S:
+                ev += self._commit(v)
             st = self._state(v, now)
             if st != v.state:
                 ev.append({"event": "state", "t": _f(now, 3), "uav": v.uav, "sysid": v.sysid, "state": st, "previous": v.state})
@@ -475,9 +510,9 @@ class Watch:
                 if site in seen:
                     continue
                 seen.add(site)
-                s = self.sites.get(site)
-                if s is not None and (s.next_t is None or t < s.next_t):
-                    s.next_t, s.next_uav = t, v.uav
+                site_state = self.sites.get(site)
+                if site_state is not None and (site_state.next_t is None or t < site_state.next_t):
+                    site_state.next_t, site_state.next_uav = t, v.uav
             if v.anchor is not None and v.start_t is not None and v.armed:
                 a_seq, a_t = v.anchor
                 cur = v.cur if v.cur is not None and v.cur > a_seq else a_seq + 1
@@ -517,16 +552,16 @@ class Watch:
                 want[("lost", v.uav)] = {
                     "kind": "lost",
                     "uav": v.uav,
-                    "message": f"UAV {v.uav} (sysid {v.sysid}) not heard for {(now - v.heard) / cfg.time_scale:.0f} s"
+                    "message": f"UAV {v.uav} (sysid {v.sysid}) not heard for {(now - (v.heard or now)) / cfg.time_scale:.0f} s"
                     f" (last seen: item {v.cur}, {'armed' if v.armed else 'disarmed'})",
                 }
                 continue
             over = self._overrun(v, now)
             if v.state == "swap" and over > cfg.swap_grace_s:
-                within, site = self._launch_within(v, now)
+                within, first = self._launch_within(v, now)
                 msg = f"UAV {v.uav} on the ground {over:.0f} s longer than its {v.plan.swap_s:.0f} s swap allows"
-                if site is not None:
-                    label = self.plan.sites[site].label
+                if first is not None:
+                    label = self.plan.sites[first].label
                     msg += (
                         f": launch UAV {v.uav} within {within:.0f} s or {label} goes overdue"
                         if within > 0
@@ -535,8 +570,8 @@ class Watch:
                 want[("late-swap", v.uav)] = {
                     "kind": "late-swap",
                     "uav": v.uav,
-                    "site": site,
-                    "lead_s": _f(within) if site is not None else None,
+                    "site": first,
+                    "lead_s": _f(within) if first is not None else None,
                     "overrun_s": _f(over),
                     "message": msg,
                 }
