@@ -202,3 +202,80 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
         n_checked += 1
     assert n_checked >= 6
     print(f"{n_checked} visits checked; lost alarm {lost[0]['t']:.0f}; replan steps {steps}; killed {killed_at:.0f}")
+
+
+@pytest.mark.xdist_group("px4")
+def test_watch_px4_one_vehicle_visits_equal_reached_stamps(px4, tmp_path):
+    """One PX4 1.16 SITL vehicle flies field-6 as a sortie under the watch (library, on PX4's one GCS link):
+    every waypoint is one visit (PX4's repeated reports de-duplicated), stamped as a plain recorder on
+    the same link stamps the vehicle's MISSION_ITEM_REACHED, and the vehicle ends landed and disarmed."""
+    from uavplan.link import connect
+    from uavplan.link.fleet import assign_targets
+    from uavplan.ops.live import EventLog, LiveWatch
+    from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
+
+    d = tmp_path / "px4"
+    uavplan("plan", "missions/field-6.toml", "--firmware", "px4", "-o", str(d), "-q", check=True)
+    v = px4()
+    up = uavplan("upload", str(d), "--connect", v.url, "--firmware", "px4", "--timeout", "30")
+    assert up.returncode == 0, up.stdout + up.stderr
+    wp, *_ = load_watch_plan(d, "px4")
+    events: list[dict] = []
+    reached: list[tuple[int, float]] = []
+    with connect(v.url) as link:
+        targets = assign_targets([(1, v.url)], {v.url: link}, timeout_s=30)
+        sid, comp = targets[0].sysid, targets[0].vehicle.compid
+        w = Watch(
+            wp,
+            {1: sid},
+            WatchConfig(time_scale=harness.PX4_SPEEDUP),
+            now=time.monotonic() * harness.PX4_SPEEDUP,
+            compids={1: comp},
+        )
+        lw = LiveWatch(w, {v.url: link}, targets, EventLog(tmp_path / "px4.jsonl"), emit=events.append)
+        box = link.inbox(sid, comp)  # the independent recorder: latest time_boot_ms, reached de-duplicated
+        stop = threading.Event()
+
+        def record() -> None:
+            boot = 0
+            while not stop.is_set():
+                msg = box.get(("MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT", "SYS_STATUS", "ATTITUDE", "SYSTEM_TIME"), 0.2)
+                if msg is None:
+                    continue
+                if msg.get_type() == "MISSION_ITEM_REACHED":
+                    if not reached or reached[-1][0] != msg.seq:
+                        reached.append((msg.seq, boot / 1000.0))
+                elif getattr(msg, "time_boot_ms", None) is not None:
+                    boot = max(boot, msg.time_boot_ms)
+
+        rec = threading.Thread(target=record, daemon=True)
+        rec.start()
+        watcher = threading.Thread(target=lambda: lw.run(seconds=400, until=lambda w: w.finished()), daemon=True)
+        watcher.start()
+
+        def cmd(command: int, *p: float) -> int | None:
+            with link.inbox(sid, types=("COMMAND_ACK",)) as acks:
+                link.send(link.mav.command_long_encode(sid, comp, command, 0, *(list(p) + [0.0] * (7 - len(p)))))
+                a = acks.get(("COMMAND_ACK",), 3.0)
+                return None if a is None else a.result
+
+        end = time.monotonic() + 120
+        while time.monotonic() < end:  # Mission mode (AUTO.MISSION), then arm: PX4 takes off and flies it
+            cmd(m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
+            if cmd(m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED:
+                break
+            time.sleep(1.0)
+        else:
+            pytest.fail("PX4 would not arm\n" + v.console_tail())
+        watcher.join(420)
+        stop.set()
+        rec.join(5)
+    visits = [e for e in events if e["event"] == "visit"]
+    seq_site = wp.vehicles[1].seq_site
+    want = [(s, t) for s, t in reached if s in seq_site]
+    print("PX4 reached:", reached)
+    assert [e["seq"] for e in visits] == [s for s, _ in want] == sorted(seq_site), repr((reached, [e["seq"] for e in visits]))
+    for e, (_, t) in zip(visits, want):
+        assert abs(e["boot_s"] - t) <= 0.15, (e, t)
+    assert w.finished(), "the vehicle did not land and disarm at the end"
+    print("PX4 visits:", [(e["seq"], e["site"], e["boot_s"]) for e in visits])
