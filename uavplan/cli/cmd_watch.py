@@ -196,6 +196,10 @@ def run(args) -> int:
 
     links = {}
     interactive = sys.stdout.isatty() and not args.json and not args.quiet
+    out_stream = sys.stdout
+    if args.json:
+        # stdout carries the JSON events only: anything a library prints goes to stderr meanwhile.
+        sys.stdout = sys.stderr
     try:
         for url in dict.fromkeys(urls):
             links[url] = connect(url, source_system=args.source_system, signing_key=key)
@@ -242,8 +246,8 @@ def run(args) -> int:
             if e["event"] == "alarm" and e.get("kind") == "overdue":
                 overdue[0] = True
             if args.json:
-                sys.stdout.write(json.dumps(e, allow_nan=False, default=str) + "\n")
-                sys.stdout.flush()
+                out_stream.write(json.dumps(e, allow_nan=False, default=str) + "\n")
+                out_stream.flush()
             elif not args.quiet or e["event"] in ("alarm", "replan"):
                 line = _line(e)
                 if line is None:
@@ -292,6 +296,7 @@ def run(args) -> int:
     finally:
         for link in links.values():
             link.close()
+        sys.stdout = out_stream
     if not args.json and not args.quiet and not interactive:
         sys.stdout.write(f"{'site':>5} {'visits':>6} {'since':>7} {'period':>7}  status\n")
         for s in snap["sites"]:

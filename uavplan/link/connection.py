@@ -323,4 +323,11 @@ def connect(
     if getattr(conn, "WIRE_PROTOCOL_VERSION", "2.0") != "2.0":  # pragma: no cover - guarded by _mav
         conn.close()
         raise LinkError(f"link {url}: pymavlink did not start in MAVLink 2 mode")
+    if hasattr(conn, "handle_eof"):
+        # pymavlink's TCP link without autoreconnect prints "EOF on TCP socket" on stdout at every read
+        # once the vehicle has closed it, in a busy loop; end the link instead (its users see LinkError).
+        def _eof() -> None:
+            raise ConnectionError("the vehicle closed the TCP connection")
+
+        conn.handle_eof = _eof
     return Link(conn, url, source_system, source_component, signing_key)
