@@ -122,6 +122,9 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
         lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
         fleet.upload()
         lw.run(seconds=30, until=lambda w: any(e["event"] == "alarm" and e["kind"] == "late-swap" for e in events))
+        # still held: sites go overdue
+        lw2 = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
+        lw2.run(seconds=30, until=lambda w: any(e["event"] == "alarm" and e["kind"] == "overdue" for e in events))
     finally:
         fleet.close()
     alarms = [e for e in events if e["event"] == "alarm" and e["kind"] == "late-swap"]
@@ -139,6 +142,10 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
     assert room[a["site"]] == pytest.approx(slack[2].slack_s, abs=1.0)
     assert a["lead_s"] + a["overrun_s"] == pytest.approx(slack[2].slack_s, abs=1.0)
     assert f"launch UAV 2 within {a['lead_s']:.0f} s or site {a['site']}" in a["message"]
+    # Held on: sites go overdue, none before the launch deadline the alarm gave (every site's deadline
+    # lies after its next visit had the UAV launched then, and that visit after the launch).
+    overdue = [e for e in events if e["event"] == "alarm" and e["kind"] == "overdue"]
+    assert overdue and overdue[0]["t"] >= a["t"] + a["lead_s"] - 1.0
 
 
 def test_lost_vehicle_alarm_and_replan_reaches_the_survivors(fleet_export, tmp_path):
