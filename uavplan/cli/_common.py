@@ -9,6 +9,7 @@ import warnings
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
+from uavplan.errors import UavplanError
 from uavplan.fileio import to_jsonable
 from uavplan.options import OptionNames
 
@@ -165,4 +166,23 @@ def link_hints(message: str, urls: list[str]) -> list[str]:
                 "hint: udpout: sends to a vehicle listening at that address; if the vehicle sends to you instead "
                 "(most telemetry radios, SITL's --out), use udpin:0.0.0.0:PORT"
             )
+    return out
+
+
+def parse_sysid_map(text: str | None) -> dict[int, int]:
+    """``1=1,2=12`` → {1: 1, 2: 12}."""
+    out: dict[int, int] = {}
+    if not text:
+        return out
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        a, sep, b = part.partition("=")
+        try:
+            uav, sysid = int(a), int(b)
+        except ValueError:
+            raise UavplanError(f"--sysid-map: expected UAV=SYSID, got {part!r}") from None
+        if not sep or not 1 <= sysid <= 255:
+            raise UavplanError(f"--sysid-map: expected UAV=SYSID with SYSID in 1..255, got {part!r}")
+        out[uav] = sysid
     return out

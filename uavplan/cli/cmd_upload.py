@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from uavplan.cli._common import FLAGS, add_json, add_quiet, print_json
+from uavplan.cli._common import FLAGS, add_json, add_quiet, parse_sysid_map, print_json
 from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
 
 if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
@@ -117,25 +117,6 @@ def _int_list(text: str, what: str) -> list[int]:
         return [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise UavplanError(f"{what}: expected comma-separated integers, got {text!r}") from None
-
-
-def parse_sysid_map(text: str | None) -> dict[int, int]:
-    """``1=1,2=12`` → {1: 1, 2: 12}."""
-    out: dict[int, int] = {}
-    if not text:
-        return out
-    for part in (p.strip() for p in text.split(",")):
-        if not part:
-            continue
-        a, sep, b = part.partition("=")
-        try:
-            uav, sysid = int(a), int(b)
-        except ValueError:
-            raise UavplanError(f"--sysid-map: expected UAV=SYSID, got {part!r}") from None
-        if not sep or not 1 <= sysid <= 255:
-            raise UavplanError(f"--sysid-map: expected UAV=SYSID with SYSID in 1..255, got {part!r}")
-        out[uav] = sysid
-    return out
 
 
 def load_missions(source: str, firmware: str | None = None) -> list[Mission]:

@@ -17,7 +17,7 @@ fleet's links; the whole fleet upload), ``connection``, ``signing``, ``options``
 options, how messages name options), ``target``, ``storage`` (what autopilots keep), ``mock``.
 """
 
-from uavplan.link._mav import normalize_frame, result_name
+from uavplan.link._mav import mavlink, normalize_frame, result_name
 from uavplan.link.connection import Inbox, Link, VehicleInfo, connect
 from uavplan.link.fleet import (
     FleetLinks,
@@ -35,6 +35,7 @@ from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Tim
 from uavplan.link.params import get_param, parse_params, set_params
 from uavplan.link.storage import storage_notes
 from uavplan.link.target import resolve_target
+from uavplan.link.telemetry import WATCH_MESSAGES, request_telemetry
 from uavplan.link.tlog import open_tlog
 from uavplan.link.upload import Downloaded, FleetJob, FleetResult, download_vehicle_mission, upload_and_verify, upload_fleet
 from uavplan.link.verify import mission_differences, verify_mission
@@ -63,6 +64,7 @@ __all__ = [
     "heard_vehicles",
     "key_from_passphrase",
     "load_signing_key",
+    "mavlink",
     "mission_differences",
     "normalize_frame",
     "open_tlog",
@@ -80,4 +82,7 @@ __all__ = [
     "upload_mission",
     "upload_missions",
     "verify_mission",
+    # live operations (uavplan watch)
+    "WATCH_MESSAGES",
+    "request_telemetry",
 ]

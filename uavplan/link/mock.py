@@ -30,7 +30,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -804,8 +804,16 @@ class MockAutopilot:
         self._param_value(name)
 
 
-def start_mocks(listen: str, vehicles: int = 1, sysid: int = 1, seed: int = 0, **options: Any) -> list[MockAutopilot]:
-    """``vehicles`` started mocks with sysids ``sysid``.. and seeds ``seed``..; ``options`` go to each ``MockAutopilot``.
+def start_mocks(
+    listen: str,
+    vehicles: int = 1,
+    sysid: int = 1,
+    seed: int = 0,
+    factory: Callable[..., MockAutopilot] | None = None,
+    **options: Any,
+) -> list[MockAutopilot]:
+    """``vehicles`` started mocks with sysids ``sysid``.. and seeds ``seed``..; ``options`` go to each ``MockAutopilot``
+    (or to ``factory``, called with the same keywords, e.g. to make flying vehicles: ``uavplan.link.flying``).
 
     ``udpin:HOST:PORT`` gives vehicle i the port PORT+i (one link each; port 0: any free ones);
     ``udpout:HOST:PORT`` makes every vehicle send to that one port (one shared link). If one
@@ -820,7 +828,7 @@ def start_mocks(listen: str, vehicles: int = 1, sysid: int = 1, seed: int = 0, *
     try:
         for i in range(vehicles):
             at = f"{mode}:{host}:{port + i if (mode == 'udpin' and port) else port}"
-            mocks.append(MockAutopilot(sysid=sysid + i, listen=at, seed=seed + i, **options).start())
+            mocks.append((factory or MockAutopilot)(sysid=sysid + i, listen=at, seed=seed + i, **options).start())
     except BaseException:
         for m in mocks:
             m.stop()
