@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 
 from uavplan.errors import RouteError
-from uavplan.evaluate import PathEval, RouteProblem, evaluate_population, population_row
+from uavplan.evaluate import PathEval, RouteProblem, SearchCosts, evaluate_population, population_row, search_costs
 from uavplan.timing import distance_matrix
 
 Progress = Callable[[int, int], None] | None
@@ -496,15 +496,52 @@ def local_search(
         if len(cand) == 0 or (budget_rows is not None and used + len(cand) > budget_rows):
             break
         used += len(cand)
-        c = evaluate_population(problem, cand).cost
-        b = int(np.argmin(c))
-        if not c[b] < cost - IMPROVE_TOL * max(1.0, abs(cost)):
+        sc = search_costs(problem, cand)
+        b = int(resolve_min(problem, sc, np.arange(len(cand))[None, :])[0])
+        if not sc.cost[b] < cost - IMPROVE_TOL * max(1.0, abs(cost)):
             break
-        path, cost = cand[b].copy(), float(c[b])
+        path, cost = cand[b].copy(), float(sc.cost[b])
     return path, cost, used
 
 
 # --------------------------------------------------------------------------- the GA
+
+
+def resolve_min(problem: RouteProblem, sc: SearchCosts, groups: np.ndarray) -> np.ndarray:
+    """Index into each row of ``groups`` (G, n) (row indices of ``sc``) of the group's cheapest member.
+
+    The same member ``np.argmin`` of the exact costs would give (the first of equal costs):
+    every member whose lower bound does not exceed the group's cheapest exact cost is made
+    exact first (a group with no exact member starts from its smallest bound), so W is only
+    computed for late paths that could win.
+    """
+    G = len(groups)
+    rows = np.arange(G)
+    while True:
+        c = sc.cost[groups]
+        ex = sc.exact[groups]
+        ec = np.where(ex, c, np.inf)
+        emin = ec.min(axis=1)
+        need = ~ex & (c <= emin[:, None])
+        noex = ~ex.any(axis=1)
+        if noex.any():
+            need[noex] = False
+            need[rows[noex], np.argmin(c[noex], axis=1)] = True
+        todo = groups[need]
+        if len(todo) == 0:
+            return np.argmin(ec, axis=1)
+        sc.resolve(problem, todo)
+
+
+def _improves(problem: RouteProblem, sc: SearchCosts, best_cost: float) -> int | None:
+    """Row of the population's first cheapest path when it beats ``best_cost`` (as ``np.argmin`` of
+    the exact costs would find it), else None; W is computed only for late paths that could."""
+    ec = sc.exact_cost()
+    thr = min(float(ec.min()), best_cost)
+    sc.resolve(problem, ~sc.exact & (sc.cost <= thr))
+    ec = sc.exact_cost()
+    b = int(np.argmin(ec))
+    return b if ec[b] < best_cost else None
 
 
 def genetic_search(
@@ -530,17 +567,22 @@ def genetic_search(
     ``islands > 1`` (beyond the paper) shuffles within equal blocks of the population only, so
     the blocks evolve as separate populations (in the same vectorised arrays) and one basin
     cannot take over the whole population; ``islands = 1`` is the paper's single shuffle.
+
+    Costs are kept as ``SearchCosts``: a late path's overdue penalty W is computed only when
+    the path could be its group's best (or the best so far); every decision is the one exact
+    costs would give, so the result is the same as evaluating every path in full.
     """
     pop = np.array(pop, dtype=np.int64)
     P, K = pop.shape
-    cost = evaluate_population(problem, pop).cost
-    b = int(np.argmin(cost))
-    best_path, best_cost = pop[b].copy(), float(cost[b])
+    sc = search_costs(problem, pop)
+    b = int(resolve_min(problem, sc, np.arange(P)[None, :])[0])
+    best_path, best_cost = sc.paths[b].copy(), float(sc.cost[b])
     history: list[float] = []
     islands = max(1, min(int(islands), P // 4))
     isl = (P // 4 // islands) * 4  # individuals per island
     G = isl * islands // 4
     garange = np.arange(G)
+    groups = np.arange(4 * G).reshape(G, 4)
     tail = np.arange(isl * islands, P)
     leg = leg_times(problem) if guided and operators == "default" else None
     for g in range(generations):
@@ -550,28 +592,31 @@ def genetic_search(
             perm = np.concatenate(
                 [(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail]
             )
-        pop = pop[perm]
-        cost = cost[perm]
-        grp = pop[: 4 * G].reshape(G, 4, K)
-        gcost = cost[: 4 * G].reshape(G, 4)
-        w = np.argmin(gcost, axis=1)
-        t0 = grp[garange, w]
-        t0_cost = gcost[garange, w]
+        sc = sc.take(perm)
+        w = resolve_min(problem, sc, groups)
+        win = groups[garange, w]
+        t0 = sc.paths[win]
         kids = offspring(t0, rng, operators, problem.m, reassign_prob, reinsert_prob, leg)  # (G, 3, K)
-        kid_cost = evaluate_population(problem, kids.reshape(-1, K)).cost.reshape(G, 3)
-        pop[: 4 * G] = np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K)
-        cost[: 4 * G] = np.concatenate([t0_cost[:, None], kid_cost], axis=1).ravel()
-        b = int(np.argmin(cost))
-        if cost[b] < best_cost:
-            best_path, best_cost = pop[b].copy(), float(cost[b])
+        kc = search_costs(problem, kids.reshape(-1, K))
+        new = SearchCosts(
+            np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K),
+            *(
+                np.concatenate([getattr(sc, f)[win][:, None], getattr(kc, f).reshape(G, 3)], axis=1).ravel()
+                for f in ("cost", "exact", "S", "C")
+            ),
+        )
+        sc.put(slice(0, 4 * G), new)
+        b = _improves(problem, sc, best_cost)
+        if b is not None:
+            best_path, best_cost = sc.paths[b].copy(), float(sc.cost[b])
         history.append(best_cost)
         if progress is not None:
             progress(g + 1, generations)
     if islands == 1:
         elites = best_path[None, :]
     else:
-        blocks = cost[: isl * islands].reshape(islands, isl)
-        elites = pop[np.argmin(blocks, axis=1) + isl * np.arange(islands)]
+        blocks = np.arange(isl * islands).reshape(islands, isl)
+        elites = sc.paths[blocks[np.arange(islands), resolve_min(problem, sc, blocks)]]
     return best_path, best_cost, history, elites
 
 

@@ -257,9 +257,22 @@ def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True
 # --------------------------------------------------------------------------- vectorised form
 
 
-def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationEval:
-    """docs/MODEL.md §2–5 for every row of ``paths`` (P, K) at once. Rows must be valid paths."""
-    paths = np.asarray(paths, dtype=np.int64)
+@dataclass(frozen=True)
+class _Core:
+    """Everything of ``evaluate_population`` but W (which only late rows need)."""
+
+    dt: np.ndarray
+    S: np.ndarray
+    R: np.ndarray
+    fK: np.ndarray
+    V: np.ndarray
+    vbar: np.ndarray
+    var: np.ndarray
+    C: np.ndarray
+    late: np.ndarray
+
+
+def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     Pn, K = paths.shape
     m = problem.m
     L = K - 2
@@ -269,28 +282,32 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
     S = t[:, -1]
     loop = S + problem.swap_s
 
-    # Group the interior visits by node, in time order: a stable sort by node keeps time order.
-    lab = paths[:, 1:-1]
-    tim = t[:, 1:-1]
-    order = np.argsort(lab, axis=1, kind="stable")
-    sl = np.take_along_axis(lab, order, axis=1)
-    st = np.take_along_axis(tim, order, axis=1)
+    # Group the interior visits by node, in time order: sorting the keys node * 2^b + step (all
+    # distinct, 2^b > L) orders by node and, within a node, by step, i.e. by time.
+    b = max(1, (L - 1).bit_length())
+    key = paths[:, 1:-1] << b
+    key |= np.arange(L)
+    key.sort(axis=1)
+    sl = key >> b
+    # Flat positions into t (P, K) of the sorted visits: step = (key & (2^b - 1)) + 1.
+    key &= (1 << b) - 1
+    key += np.arange(1, K * Pn + 1, K)[:, None]
+    st_flat = t.ravel()[key.ravel()]
     first = np.ones((Pn, L), dtype=bool)
-    first[:, 1:] = sl[:, 1:] != sl[:, :-1]
-    last = np.ones((Pn, L), dtype=bool)
-    last[:, :-1] = first[:, 1:]
+    np.not_equal(sl[:, 1:], sl[:, :-1], out=first[:, 1:])
     # Each row of a valid path has exactly m groups, so group g of row r is the (r*m + g)-th.
-    first_flat = np.flatnonzero(first.ravel())
-    last_flat = np.flatnonzero(last.ravel())
-    st_flat = st.ravel()
-    gap = np.empty_like(st)
-    gap[:, 1:] = st[:, 1:] - st[:, :-1]
-    gap_flat = gap.ravel()
+    first_flat = np.flatnonzero(first)
+    last_flat = np.empty_like(first_flat)
+    last_flat[:-1] = first_flat[1:] - 1
+    last_flat[-1:] = Pn * L - 1
+    gap_flat = np.empty(Pn * L)
+    np.subtract(st_flat[1:], st_flat[:-1], out=gap_flat[1:])
     # Wrap-around gap τ_1 + P − τ_m sits at each group's first element.
     loop_rep = np.repeat(loop, m)
-    gap_flat[first_flat] = st_flat[first_flat] + loop_rep - st_flat[last_flat]
+    tau_last = st_flat[last_flat]
+    gap_flat[first_flat] = st_flat[first_flat] + loop_rep - tau_last
     R = np.maximum.reduceat(gap_flat, first_flat).reshape(Pn, m)
-    tau_m = st_flat[last_flat].reshape(Pn, m)
+    tau_m = tau_last.reshape(Pn, m)
     fK = S[:, None] - tau_m
 
     T = problem.period_s[None, :]
@@ -300,28 +317,42 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
     denom = vbar + problem.beta * var
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
-
     late = (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1)
-    W = np.zeros(Pn)
-    if late.any():
-        W[late] = _overdue_penalty(problem, paths[late], dt[late])
+    return _Core(dt, S, R, fK, V, vbar, var, C, late)
 
+
+def _compose(problem: RouteProblem, S: np.ndarray, C: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(fly, J, cost) from S, C and W, element by element (the same numbers for any subset of rows)."""
     fly = problem.gamma1 * S + problem.gamma2 * W
     J = C + fly if problem.objective == "full" else fly
-    feasible = ~late
     cost = np.where(np.isfinite(J), J, INFEASIBLE_OFFSET + fly)
     if problem.endurance_s is not None:
         over = np.maximum(0.0, S - problem.endurance_s)
-        feasible &= over <= TIME_TOL_S
         cost = cost + problem.gamma2 * over
+    return fly, J, cost
+
+
+def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationEval:
+    """docs/MODEL.md §2–5 for every row of ``paths`` (P, K) at once. Rows must be valid paths."""
+    paths = np.asarray(paths, dtype=np.int64)
+    Pn = paths.shape[0]
+    c = _core(problem, paths)
+    late = c.late
+    W = np.zeros(Pn)
+    if late.any():
+        W[late] = _overdue_penalty(problem, paths[late], c.dt[late], c.R[late])
+    _, J, cost = _compose(problem, c.S, c.C, W)
+    feasible = ~late
+    if problem.endurance_s is not None:
+        feasible &= np.maximum(0.0, c.S - problem.endurance_s) <= TIME_TOL_S
     return PopulationEval(
-        flight_time_s=S,
-        max_revisit_s=R,
-        f_k_s=fK,
-        waiting_factors=V,
-        mean_waiting_factor=vbar,
-        variance_waiting_factor=var,
-        difficulty=C,
+        flight_time_s=c.S,
+        max_revisit_s=c.R,
+        f_k_s=c.fK,
+        waiting_factors=c.V,
+        mean_waiting_factor=c.vbar,
+        variance_waiting_factor=c.var,
+        difficulty=c.C,
         overdue_penalty=W,
         objective=J,
         feasible=feasible,
@@ -329,13 +360,135 @@ def evaluate_population(problem: RouteProblem, paths: np.ndarray) -> PopulationE
     )
 
 
-def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -> np.ndarray:
+@dataclass
+class SearchCosts:
+    """Search costs of a population, W computed lazily (for the planners' comparisons).
+
+    ``cost`` is exact where ``exact`` and a lower bound elsewhere (late rows whose W is not yet
+    computed: W is at least the sum over nodes of R − deadline, each node being that late at the
+    end of its longest gap). ``resolve`` makes rows exact; an exact cost is bit for bit
+    ``evaluate_population(...).cost``.
+    """
+
+    paths: np.ndarray
+    cost: np.ndarray
+    exact: np.ndarray
+    S: np.ndarray
+    C: np.ndarray
+
+    def take(self, idx) -> "SearchCosts":
+        return SearchCosts(self.paths[idx], self.cost[idx], self.exact[idx], self.S[idx], self.C[idx])
+
+    def put(self, idx, other: "SearchCosts") -> None:
+        self.paths[idx] = other.paths
+        self.cost[idx] = other.cost
+        self.exact[idx] = other.exact
+        self.S[idx] = other.S
+        self.C[idx] = other.C
+
+    def resolve(self, problem: RouteProblem, rows: np.ndarray) -> None:
+        """Make the given rows' costs exact (rows already exact are skipped)."""
+        rows = np.asarray(rows)
+        if rows.dtype == bool:
+            rows = np.flatnonzero(rows & ~self.exact)
+        else:
+            rows = rows[~self.exact[rows]]
+        if len(rows) == 0:
+            return
+        p = self.paths[rows]
+        W = _overdue_penalty(problem, p, problem.timing.step_times(p))
+        self.cost[rows] = _compose(problem, self.S[rows], self.C[rows], W)[2]
+        self.exact[rows] = True
+
+    def exact_cost(self) -> np.ndarray:
+        """The costs with rows not yet exact at +inf."""
+        return np.where(self.exact, self.cost, np.inf)
+
+
+# W's lower bound gives up this much per late node, far above the rounding by which W's two-cycle
+# walk and R's one-cycle gaps differ, so the bound never exceeds the computed W.
+_LOWER_BOUND_SLACK_S = 1e-7
+
+
+def search_costs(problem: RouteProblem, paths: np.ndarray) -> SearchCosts:
+    """``SearchCosts`` of ``paths`` (P, K): exact for rows that meet every period, a lower bound for the rest."""
+    paths = np.asarray(paths, dtype=np.int64)
+    c = _core(problem, paths)
+    late = c.late
+    lbw = np.zeros(len(paths))
+    if late.any():
+        lbw[late] = np.maximum(c.R[late] - problem.deadline_s[None, :] - _LOWER_BOUND_SLACK_S, 0.0).sum(axis=1)
+    cost = _compose(problem, c.S, c.C, lbw)[2]
+    return SearchCosts(paths, cost, ~late, c.S, c.C)
+
+
+# A node can be overdue only inside a gap longer than its deadline, and every gap of the two
+# cycles W walks is one of the loop's revisit gaps (R is the longest), recomputed with other
+# rounding. Nodes whose R is below the deadline by more than this margin contribute exactly 0.
+_OVERDUE_MARGIN_S = 1e-6
+
+
+def _overdue_penalty(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
     """W of docs/MODEL.md §4 for each row: 2K steps, grow, sum the overdue, then reset the visited node.
 
-    A node's waiting time at step k is t_k minus the time of its last reset, so the loop keeps
-    each node's deadline (reset time + period) instead of growing every waiting time at every
-    step: the overdue is max(0, t_k − deadline), the same numbers.
+    A node's waiting time at step k is t_k minus the time of its last reset, so its overdue is
+    max(0, t_k − deadline) with deadline = last reset time + period. Bit for bit the step loop
+    ``_overdue_penalty_loop`` (the reference the tests hold it to), computed one of two ways:
+
+    * few rows: per (row, node) pair that can be overdue (``R``, the rows' longest revisit gaps,
+      within ``_OVERDUE_MARGIN_S`` of the deadline; every pair without ``R``), the deadlines of
+      all 2K steps from one running maximum of the node's visit times and the overdue summed in
+      step order (a cumulative sum): a dozen array operations in all;
+    * many rows: the step loop with its per-step updates precomputed (one scatter per step).
     """
+    Pn, K = paths.shape
+    m = problem.m
+    durations = np.concatenate([dt, np.full((Pn, 1), problem.swap_s), dt], axis=1)  # (P, 2K-1)
+    t = np.zeros((Pn, 2 * K))
+    np.cumsum(durations, axis=1, out=t[:, 1:])
+    seq = np.concatenate([paths, paths], axis=1)  # (P, 2K): step K and K+1 are both the base
+    dl = problem.deadline_s
+    acc = np.zeros((Pn, m))
+    if Pn <= _OVERDUE_PAIRS_MAX_ROWS:
+        if R is None:
+            pr, pj = np.nonzero(np.ones((Pn, m), dtype=bool))
+        else:
+            pr, pj = np.nonzero(R > dl[None, :] - _OVERDUE_MARGIN_S)
+        if len(pr):
+            tp = t[pr]
+            # Visit (reset) times of the pair's node, -inf elsewhere; step 0 counts as a reset at t = 0.
+            vt = np.where(seq[pr] == (pj + 1)[:, None], tp, -np.inf)
+            vt[:, 0] = 0.0
+            last = np.maximum.accumulate(vt, axis=1)  # times never decrease: the latest reset
+            over = np.maximum(0.0, tp[:, 1:] - (dl[pj][:, None] + last[:, :-1]))  # (n, 2K-1)
+            acc[pr, pj] = np.cumsum(over, axis=1)[:, -1]
+        return acc.sum(axis=1)
+    # deadline = last reset time + period; column 0 is the base, whose deadline never comes.
+    period = np.concatenate([[np.inf], dl])
+    deadline = np.broadcast_to(period, (Pn, m + 1)).copy()
+    reset_at = np.ascontiguousarray((seq + (m + 1) * np.arange(Pn)[:, None]).T)  # (2K, P) flat index per step
+    reset_to = np.ascontiguousarray((period[seq] + t).T)  # (2K, P) the deadline a reset at step k sets
+    tT = np.ascontiguousarray(t.T)
+    flat = deadline.ravel()
+    dv = deadline[:, 1:]
+    tmp = np.empty((Pn, m))
+    # Until the first step at which some row's clock passes the smallest deadline nothing is overdue.
+    k0 = int(np.argmax(tT.max(axis=1) > dl.min())) if len(dl) else 2 * K
+    for k in range(1, 2 * K):
+        if k >= k0:
+            np.subtract(tT[k][:, None], dv, out=tmp)
+            np.maximum(tmp, 0.0, out=tmp)
+            acc += tmp
+        flat[reset_at[k]] = reset_to[k]
+    return acc.sum(axis=1)
+
+
+# Up to this many rows ``_overdue_penalty`` works per (row, node) pair, above it step by step.
+_OVERDUE_PAIRS_MAX_ROWS = 12
+
+
+def _overdue_penalty_loop(problem: RouteProblem, paths: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """W step by step over all nodes: the reference ``_overdue_penalty`` is held to (tests)."""
     Pn, K = paths.shape
     durations = np.concatenate([dt, np.full((Pn, 1), problem.swap_s), dt], axis=1)  # (P, 2K-1)
     seq = np.concatenate([paths, paths], axis=1)  # (P, 2K): step K and K+1 are both the base
