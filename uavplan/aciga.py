@@ -213,6 +213,13 @@ def _slide_src(idx, i, j):
 _REORDER = {"flip": _flip_src, "swap": _swap_src, "slide": _slide_src}
 
 
+def _gather_rows(rows: np.ndarray, src: np.ndarray) -> np.ndarray:
+    """``np.take_along_axis(rows, src, axis=1)`` for (n, w) arrays, as one flat gather (``src`` is modified)."""
+    n, w = rows.shape
+    src += np.arange(0, n * w, w)[:, None]
+    return rows.ravel()[src]
+
+
 def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
     """Apply one reordering mutation to every row of ``t0`` (G, K); base steps never move.
 
@@ -224,17 +231,20 @@ def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
     if L < 2 or G == 0:
         return t0.copy()
     src_op = _REORDER[op]
+    t0 = np.ascontiguousarray(t0)
     out = np.empty_like(t0)
     todo = np.arange(G)
     idx = np.arange(K)[None, :]
     for _ in range(MUTATION_RETRIES):
         i, j = _two_points(rng, len(todo), L)
-        kid = np.take_along_axis(t0[todo], src_op(idx, i[:, None], j[:, None]), axis=1)
+        par = t0 if len(todo) == G else t0[todo]
+        kid = _gather_rows(par, src_op(idx, i[:, None], j[:, None]))
         bad = equal_neighbours(kid)
+        if not bad.any():
+            out[todo] = kid
+            return out
         out[todo[~bad]] = kid[~bad]
         todo = todo[bad]
-        if len(todo) == 0:
-            return out
     out[todo] = t0[todo]
     return out
 
@@ -321,6 +331,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     """
     G, K = t0.shape
     L = K - 2
+    t0 = np.ascontiguousarray(t0)
     out = t0.copy()
     changed = np.zeros(G, dtype=bool)
     if L < 2 or G == 0:
@@ -341,8 +352,11 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
         # kept[q] = interior[q + (q >= i)] is the interior without index i.
         q = np.where(pos < j, pos, pos - 1)
         src = q + (q >= i)
-        kid = np.take_along_axis(interior[todo], np.clip(src, 0, L - 1), axis=1)
-        full = np.concatenate([np.zeros((n, 1), dtype=kid.dtype), kid, np.zeros((n, 1), dtype=kid.dtype)], axis=1)
+        np.clip(src, 0, L - 1, out=src)
+        par = t0 if n == G else t0[todo]
+        full = np.zeros((n, K), dtype=t0.dtype)
+        src += 1  # interior index -> step
+        full[:, 1:-1] = _gather_rows(par, src)
         r = np.arange(n)
         if leg is None:
             new = rng.integers(1, m + 1, size=n)
@@ -353,7 +367,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
             nxt = np.where(jj == L - 1, 0, full[r, np.minimum(jj + 2, K - 1)])
             new, _ = _near_node(rng, leg, prev, nxt)
         full[r, j[:, 0] + 1] = new
-        bad = equal_neighbours(full) | (full == t0[todo]).all(axis=1)
+        bad = equal_neighbours(full) | (full == par).all(axis=1)
         good = todo[~bad]
         out[good] = full[~bad]
         changed[good] = True
