@@ -270,10 +270,6 @@ class _Core:
     var: np.ndarray
     C: np.ndarray
     late: np.ndarray
-    gap: np.ndarray  # (P, L) revisit gaps, visits grouped by node in time order
-    gap_node: np.ndarray  # (P, L) the node of each gap
-    wrap: np.ndarray  # (P, L) bool: the gap is a node's wrap-around gap (its first visit)
-    tau_first: np.ndarray  # (P, m) first visit time per node
 
 
 def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
@@ -322,8 +318,7 @@ def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
     late = (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1)
-    tau_first = st_flat[first_flat].reshape(Pn, m)
-    return _Core(dt, S, R, fK, V, vbar, var, C, late, gap_flat.reshape(Pn, L), sl, first, tau_first)
+    return _Core(dt, S, R, fK, V, vbar, var, C, late)
 
 
 def _compose(problem: RouteProblem, S: np.ndarray, C: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -416,19 +411,11 @@ _LOWER_BOUND_SLACK_S = 1e-7
 
 
 def _overdue_lower_bound(problem: RouteProblem, c: _Core, late: np.ndarray) -> np.ndarray:
-    """A lower bound of W for the ``late`` rows: W's two-cycle walk ends each interval between two
-    resets of a node on a step where the node has waited the whole interval, so each interval
-    adds at least (its length − deadline)⁺. The intervals: every revisit gap within a cycle
-    (twice, once per cycle), the wrap-around gap between the cycles, the wait before the first
-    visit and the wait from the last visit to the end (f_K)."""
-    dl = problem.deadline_s
-    slack = _LOWER_BOUND_SLACK_S
-    g = c.gap[late]
-    over = np.maximum(g - dl[c.gap_node[late] - 1] - slack, 0.0)
-    over *= np.where(c.wrap[late], 1.0, 2.0)
-    ends = np.maximum(c.tau_first[late] - dl - slack, 0.0) + np.maximum(c.fK[late] - dl - slack, 0.0)
-    # Far below the bound's slack: the sums' rounding can never lift it above the computed W.
-    return (over.sum(axis=1) + ends.sum(axis=1)) * (1.0 - 1e-12)
+    """A lower bound of W for the ``late`` rows: the sum over nodes of (R − deadline)⁺. W's
+    two-cycle walk contains each node's longest gap and ends it on a step where the node has
+    waited the whole gap. (Tighter bounds, from more steps and gaps, cost more than the exact W
+    they save: the late paths that could win their group need it anyway.)"""
+    return np.maximum(c.R[late] - problem.deadline_s[None, :] - _LOWER_BOUND_SLACK_S, 0.0).sum(axis=1)
 
 
 def search_costs(problem: RouteProblem, paths: np.ndarray) -> SearchCosts:
