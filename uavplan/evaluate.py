@@ -285,14 +285,15 @@ def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     # Group the interior visits by node, in time order: sorting the keys node * 2^b + step (all
     # distinct, 2^b > L) orders by node and, within a node, by step, i.e. by time.
     b = max(1, (L - 1).bit_length())
-    key = paths[:, 1:-1] << b
-    key |= np.arange(L)
+    # int32 keys sort about twice as fast as int64 (a node index this large is not a UAV's share).
+    key = paths[:, 1:-1].astype(np.int32 if (m + 1) << b < 2**31 else np.int64)
+    key <<= b
+    key |= np.arange(L, dtype=key.dtype)
     key.sort(axis=1)
     sl = key >> b
     # Flat positions into t (P, K) of the sorted visits: step = (key & (2^b - 1)) + 1.
     key &= (1 << b) - 1
-    key += np.arange(1, K * Pn + 1, K)[:, None]
-    st_flat = t.ravel()[key.ravel()]
+    st_flat = t.ravel()[key + np.arange(1, K * Pn + 1, K)[:, None]].ravel()
     first = np.ones((Pn, L), dtype=bool)
     np.not_equal(sl[:, 1:], sl[:, :-1], out=first[:, 1:])
     # Each row of a valid path has exactly m groups, so group g of row r is the (r*m + g)-th.
@@ -303,17 +304,22 @@ def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     gap_flat = np.empty(Pn * L)
     np.subtract(st_flat[1:], st_flat[:-1], out=gap_flat[1:])
     # Wrap-around gap τ_1 + P − τ_m sits at each group's first element.
-    loop_rep = np.repeat(loop, m)
-    tau_last = st_flat[last_flat]
-    gap_flat[first_flat] = st_flat[first_flat] + loop_rep - tau_last
+    tau_m = st_flat[last_flat].reshape(Pn, m)
+    wrap = st_flat[first_flat].reshape(Pn, m)
+    wrap += loop[:, None]
+    wrap -= tau_m
+    gap_flat[first_flat] = wrap.ravel()
     R = np.maximum.reduceat(gap_flat, first_flat).reshape(Pn, m)
-    tau_m = tau_last.reshape(Pn, m)
     fK = S[:, None] - tau_m
 
-    T = problem.period_s[None, :]
-    V = (T - fK - problem.swap_s) / problem.t_is0[None, :]
-    vbar = V.mean(axis=1)
-    var = ((V - vbar[:, None]) ** 2).mean(axis=1)
+    # V = (T − f_K − Δ) / t_is0, V̄ and σ² as np.mean computes them (sum, then / m).
+    V = problem.period_s[None, :] - fK
+    V -= problem.swap_s
+    V /= problem.t_is0[None, :]
+    vbar = np.add.reduce(V, axis=1) / m
+    dev = V - vbar[:, None]
+    np.square(dev, out=dev)
+    var = np.add.reduce(dev, axis=1) / m
     denom = vbar + problem.beta * var
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
