@@ -272,15 +272,18 @@ def _near_node(
 
     Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
     """
-    detour = leg[prev][:, 1:] + leg[nxt][:, 1:]  # +inf where the node is prev or nxt
+    to_node = leg[:, 1:]
+    detour = to_node[prev]
+    detour += to_node[nxt]  # +inf where the node is prev or nxt
+    rows = np.arange(len(prev))
     if exclude is not None:
-        detour[np.arange(len(prev)), exclude - 1] = np.inf
+        detour[rows, exclude - 1] = np.inf
     m = detour.shape[1]
     q = max(1, min(q, m))
     best = np.argpartition(detour, q - 1, axis=1)[:, :q]
     k = rng.integers(0, q, size=len(prev))
-    pick = best[np.arange(len(prev)), k]
-    ok = np.isfinite(detour[np.arange(len(prev)), pick])
+    pick = best[rows, k]
+    ok = np.isfinite(detour[rows, pick])
     return pick + 1, ok
 
 
@@ -350,7 +353,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
         j = rng.integers(0, L, size=n)[:, None]  # where the new node goes in the result
         # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
         # kept[q] = interior[q + (q >= i)] is the interior without index i.
-        q = np.where(pos < j, pos, pos - 1)
+        q = pos - (pos >= j)
         src = q + (q >= i)
         np.clip(src, 0, L - 1, out=src)
         par = t0 if n == G else t0[todo]
@@ -596,7 +599,6 @@ def genetic_search(
     isl = (P // 4 // islands) * 4  # individuals per island
     G = isl * islands // 4
     garange = np.arange(G)
-    groups = np.arange(4 * G).reshape(G, 4)
     tail = np.arange(isl * islands, P)
     leg = leg_times(problem) if guided and operators == "default" else None
     for g in range(generations):
@@ -606,20 +608,27 @@ def genetic_search(
             perm = np.concatenate(
                 [(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail]
             )
-        sc = sc.take(perm)
-        w = resolve_min(problem, sc, groups)
-        win = groups[garange, w]
+        # Groups of four consecutive rows of the shuffled population, as indices into ``sc``.
+        grp = perm[: 4 * G].reshape(G, 4)
+        win = grp[garange, resolve_min(problem, sc, grp)]
         t0 = sc.paths[win]
         kids = offspring(t0, rng, operators, problem.m, reassign_prob, reinsert_prob, leg)  # (G, 3, K)
         kc = search_costs(problem, kids.reshape(-1, K))
-        new = SearchCosts(
-            np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K),
+        # The next population: each group's best and its three children, then the carried-over tail.
+        rest = perm[4 * G :]
+        nxt = SearchCosts(
+            np.concatenate([np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K), sc.paths[rest]]),
             *(
-                np.concatenate([getattr(sc, f)[win][:, None], getattr(kc, f).reshape(G, 3)], axis=1).ravel()
+                np.concatenate(
+                    [
+                        np.concatenate([getattr(sc, f)[win][:, None], getattr(kc, f).reshape(G, 3)], axis=1).ravel(),
+                        getattr(sc, f)[rest],
+                    ]
+                )
                 for f in ("cost", "exact", "S", "C")
             ),
         )
-        sc.put(slice(0, 4 * G), new)
+        sc = nxt
         b = _improves(problem, sc, best_cost)
         if b is not None:
             best_path, best_cost = sc.paths[b].copy(), float(sc.cost[b])

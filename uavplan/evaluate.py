@@ -382,16 +382,6 @@ class SearchCosts:
     S: np.ndarray
     C: np.ndarray
 
-    def take(self, idx) -> "SearchCosts":
-        return SearchCosts(self.paths[idx], self.cost[idx], self.exact[idx], self.S[idx], self.C[idx])
-
-    def put(self, idx, other: "SearchCosts") -> None:
-        self.paths[idx] = other.paths
-        self.cost[idx] = other.cost
-        self.exact[idx] = other.exact
-        self.S[idx] = other.S
-        self.C[idx] = other.C
-
     def resolve(self, problem: RouteProblem, rows: np.ndarray) -> None:
         """Make the given rows' costs exact (rows already exact are skipped)."""
         rows = np.asarray(rows)
