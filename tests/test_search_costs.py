@@ -17,14 +17,17 @@ from uavplan.timing import PaperTiming
 from tests.test_evaluate import random_instance
 
 
-def _ant_instance(seed: int, n: int = 200):
-    """A problem where most ant paths are late (short periods), and such paths plus their children."""
+def _ant_instance(seed: int, n: int = 200, tight: bool = True):
+    """A problem where many ant paths are late (short periods), and such paths plus their children.
+    ``tight``: one node's period is below its round trip, so every path is late."""
     rng = np.random.default_rng(seed)
     m = int(rng.integers(3, 10))
     K = int(rng.integers(m + 2, m + 9))
     pos = rng.uniform(-500, 500, size=(m + 1, 2))
     lb = 2 * np.sqrt((pos[1:] ** 2).sum(axis=1)) / 10 + 30
     period = lb * rng.uniform(1.0, 3.0, size=m)
+    if tight:
+        period[rng.integers(m)] = 0.9 * lb.min()
     pr = RouteProblem(
         node_ids=tuple(range(1, m + 1)),
         pos_xy=pos,
@@ -73,7 +76,7 @@ def test_lazy_search_costs_are_exact_or_lower_bounds_and_resolve_to_the_referenc
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([2, 4, 7]))
 def test_lazy_group_minimum_is_the_exact_argmin(seed, width):
-    pr, paths = _ant_instance(seed)
+    pr, paths = _ant_instance(seed, tight=seed % 2 == 0)
     # Duplicates make exact ties: the first of equal costs must win, as np.argmin picks it.
     paths = np.concatenate([paths, paths[::3]])
     rng = np.random.default_rng(seed)
@@ -99,7 +102,7 @@ def test_genetic_search_matches_the_eager_reference(operators):
     """The lazy GA takes every decision exact costs would: same best path, cost and history as
     a reference GA that evaluates every path in full (the algorithm before issue 13)."""
     rng = np.random.default_rng(3)
-    pr, _ = _ant_instance(11)
+    pr, _ = _ant_instance(11, tight=False)
     pop = aciga.ant_paths(pr, rng, 120)
     for islands in (1, 3):
         got = aciga.genetic_search(pr, np.random.default_rng(5), pop, 25, operators, islands=islands)
