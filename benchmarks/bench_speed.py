@@ -112,6 +112,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=2, help="rounds of interleaved runs (default 2)")
     ap.add_argument("--seeds", type=int, default=20, help="ACIGA seeds per round (default 20)")
     ap.add_argument("--only", choices=("aciga", "plan"), default=None)
+    ap.add_argument("--no-fleet", action="store_true", help="plan only: no replan, no --uavs auto")
     a = ap.parse_args()
     trees = [Path(t).resolve() for t in (a.tree or [str(ROOT)])]
     names = [t.name if t != ROOT else "this checkout" for t in trees]
