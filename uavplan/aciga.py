@@ -70,8 +70,13 @@ def check_solvable(problem: RouteProblem) -> None:
 
 
 def leg_times(problem: RouteProblem) -> np.ndarray:
-    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf."""
-    leg = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) / problem.speed_mps
+    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf.
+
+    In a design wind the timing model's ground speeds replace v: ``leg[i, j]`` is the flight
+    from i to j, which differs from j to i (every use below indexes it in the direction flown).
+    """
+    g = getattr(problem.timing, "ground_speed_mps", None)
+    leg = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) / (problem.speed_mps if g is None else g)
     # Two nodes at the same spot would give a zero leg and an infinite heuristic.
     leg = np.maximum(leg, 1e-6)
     np.fill_diagonal(leg, np.inf)
@@ -273,8 +278,8 @@ def _near_node(
     Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
     """
     to_node = leg[:, 1:]
-    detour = to_node[prev]
-    detour += to_node[nxt]  # +inf where the node is prev or nxt
+    detour = to_node[prev]  # prev -> node
+    detour += leg[1:, nxt].T  # node -> nxt; +inf where the node is prev or nxt
     rows = np.arange(len(prev))
     if exclude is not None:
         detour[rows, exclude - 1] = np.inf
@@ -461,6 +466,8 @@ def _neighbourhood(path: np.ndarray, m: int, leg: np.ndarray | None = None, wide
     steps = np.flatnonzero(counts[interior] >= 2) + 1
     if len(steps):
         nodes = np.arange(1, m + 1)
+        s: np.ndarray
+        nd: np.ndarray
         s, nd = np.meshgrid(steps, nodes, indexing="ij")
         s, nd = s.ravel(), nd.ravel()
         ok = (nd != path[s - 1]) & (nd != path[s + 1]) & (nd != path[s])
@@ -480,7 +487,7 @@ def _neighbourhood(path: np.ndarray, m: int, leg: np.ndarray | None = None, wide
         full[:, 1:-1] = body
         rows = np.arange(len(body))
         prev, nxt = full[rows, dj], full[rows, dj + 2]
-        detour = leg[prev][:, 1:] + leg[:, 1:][nxt]  # (n, m); +inf where a node equals a neighbour
+        detour = leg[prev][:, 1:] + leg[1:, nxt].T  # (n, m) prev -> node -> nxt; +inf where a node equals a neighbour
         q = min(int(wide_nodes), m)
         pick = np.argpartition(detour, q - 1, axis=1)[:, :q] + 1  # (n, q) node ids
         full = np.repeat(full, q, axis=0)
@@ -629,9 +636,9 @@ def genetic_search(
             ),
         )
         sc = nxt
-        b = _improves(problem, sc, best_cost)
-        if b is not None:
-            best_path, best_cost = sc.paths[b].copy(), float(sc.cost[b])
+        better = _improves(problem, sc, best_cost)
+        if better is not None:
+            best_path, best_cost = sc.paths[better].copy(), float(sc.cost[better])
         history.append(best_cost)
         if progress is not None:
             progress(g + 1, generations)
@@ -668,7 +675,8 @@ def polish(
 # --------------------------------------------------------------------------- public entry points
 
 
-def _check_common(pop_size: int, generations: int, operators: str) -> None:
+def check_settings(pop_size: int, generations: int, operators: str) -> None:
+    """``ValueError`` unless the GA settings are usable (shared by the planners that take them)."""
     if operators not in ("default", "paper"):
         raise ValueError(f"aciga: operators must be 'default' or 'paper', got {operators!r}")
     if int(pop_size) < 4:
@@ -737,7 +745,7 @@ def solve(
     unknown = sorted(set(kw) - _IGNORED_KW)
     if unknown:
         raise TypeError(f"solve() got unexpected keyword argument(s): {', '.join(unknown)}")
-    _check_common(pop_size, generations, operators)
+    check_settings(pop_size, generations, operators)
     t_start = time.perf_counter()
     check_solvable(problem)
     n_near = int(round(nearest_share * int(pop_size))) if operators == "default" else 0

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Sequence, cast
 
 import numpy as np
 
@@ -89,7 +89,7 @@ class RouteProblem:
             steps=fl.steps if steps is None else steps,
             speed_mps=fl.speed_mps,
             swap_s=fl.swap_s,
-            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id)),
+            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id), wind=fl.wind),
             beta=pl.beta,
             gamma1=pl.gamma1,
             gamma2=pl.gamma2,
@@ -121,7 +121,7 @@ def _fmt_ids(ids) -> str:
     return ", ".join(map(str, ids[:12])) + (" …" if len(ids) > 12 else "")
 
 
-def check_path(problem: RouteProblem, path: Sequence[int]) -> None:
+def check_path(problem: RouteProblem, path: Sequence[int] | np.ndarray) -> None:
     """Raise ``RouteError`` unless ``path`` is valid (docs/MODEL.md §2), naming the first broken rule."""
     p = [int(v) for v in path]
     K, m = problem.steps, problem.m
@@ -194,7 +194,7 @@ class PopulationEval:
 # --------------------------------------------------------------------------- scalar form
 
 
-def evaluate_path(problem: RouteProblem, path: Sequence[int], check: bool = True) -> PathEval:
+def evaluate_path(problem: RouteProblem, path: Sequence[int] | np.ndarray, check: bool = True) -> PathEval:
     """docs/MODEL.md §2–5 for one path, written step by step (the reference the vectorised form must match)."""
     if check:
         check_path(problem, path)
@@ -286,7 +286,7 @@ def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     # distinct, 2^b > L) orders by node and, within a node, by step, i.e. by time.
     b = max(1, (L - 1).bit_length())
     # int32 keys sort about twice as fast as int64 (a node index this large is not a UAV's share).
-    key = paths[:, 1:-1].astype(np.int32 if (m + 1) << b < 2**31 else np.int64)
+    key: np.ndarray = paths[:, 1:-1].astype(np.int32 if (m + 1) << b < 2**31 else np.int64)
     key <<= b
     key |= np.arange(L, dtype=key.dtype)
     key.sort(axis=1)
@@ -323,7 +323,7 @@ def _core(problem: RouteProblem, paths: np.ndarray) -> _Core:
     denom = vbar + problem.beta * var
     with np.errstate(divide="ignore"):
         C = np.where(denom > 0, m / np.where(denom > 0, denom, 1.0), np.inf)
-    late = (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1)
+    late = cast(np.ndarray, (R > problem.deadline_s[None, :] + TIME_TOL_S).any(axis=1))
     return _Core(dt, S, R, fK, V, vbar, var, C, late)
 
 

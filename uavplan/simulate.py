@@ -36,16 +36,12 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from uavplan.errors import UavplanError
+from uavplan.errors import SimulationError  # defined with the others; importable from here too (__all__)
 
 # A gap may exceed its period by float rounding only (same tolerance as the evaluator's).
 TIME_TOL_S = 1e-9
 DEFAULT_CYCLES = 20
 DELAY_KINDS = ("const", "uniform", "exp")
-
-
-class SimulationError(UavplanError):
-    """A simulation input is bad: a swap-delay spec, a cycle or trial count (CLI exit 2)."""
 
 
 # --------------------------------------------------------------------------- swap delays
@@ -168,7 +164,7 @@ def build_loops(plan, scenario) -> list[Loop]:
         path = np.asarray([[0, *(index[n] for n in u.route), 0]], dtype=np.int64)
         # Each UAV flies at its own cruise altitude (altitude_m + (id − 1) · altitude_step_m), as its
         # mission does; take-off and landing times depend on it.
-        bound = scenario.timing.bind(scenario.positions_xy(nodes), fl.speed_mps, fl.cruise_altitude_m(u.id))
+        bound = scenario.timing.bind(scenario.positions_xy(nodes), fl.speed_mps, fl.cruise_altitude_m(u.id), wind=fl.wind)
         dt = np.asarray(bound.step_times(path), dtype=float)[0]
         t = np.concatenate([[0.0], np.cumsum(dt)])
         loops.append(

@@ -3,7 +3,9 @@
 Each command lives in ``uavplan/cli/cmd_<name>.py`` and defines ``NAME``, ``HELP``,
 ``DESCRIPTION`` (with an example), ``ORDER`` (its place in ``--help``), ``add_arguments(parser)``
 and ``run(args) -> int``. The commands are discovered here, so adding one touches no other
-file. A command parses, makes one library call, prints or writes.
+file. A command parses, makes one library call, prints or writes. Commands do not import each
+other: what several share lives in ``_common.py`` (output options, JSON, progress bars, warnings),
+``_planning.py`` (plan and replan) and ``_routes.py`` (evaluate and route).
 
 Exit codes: 0 ok, 1 the plan is infeasible or a vehicle failed, 2 bad input, 3 link failure.
 """
@@ -15,6 +17,7 @@ import importlib
 import logging
 import pkgutil
 import sys
+from typing import NoReturn
 
 from uavplan.cli._common import link_hints
 from uavplan.errors import EXIT_INPUT, EXIT_LINK, LinkError, UavplanError
@@ -44,7 +47,7 @@ def _command_modules():
 class _Parser(argparse.ArgumentParser):
     """argparse that exits with our bad-input code and an ``error:`` line."""
 
-    def error(self, message: str) -> None:  # noqa: D401 - argparse API
+    def error(self, message: str) -> NoReturn:  # noqa: D401 - argparse API
         self.print_usage(sys.stderr)
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(EXIT_INPUT)

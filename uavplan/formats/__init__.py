@@ -354,7 +354,8 @@ def firmware_from_name(path: str | os.PathLike) -> str | None:
     return None
 
 
-def _manifest_firmware(folder: Path, firmware: str | None) -> str:
+def manifest_firmware(folder: Path, firmware: str | None) -> str:
+    """The firmware whose export manifest ``folder`` holds: ``firmware`` if given, else the only one there."""
     have = [fw for fw in FIRMWARES if (folder / manifest_name(fw)).is_file()]
     if firmware is not None:
         if firmware not in FIRMWARES:
@@ -375,7 +376,7 @@ def _load_manifest_missions(folder: Path, firmware: str | None) -> list:
     from uavplan.formats.qgc_plan import read_plan
     from uavplan.formats.waypoints import read_waypoints
 
-    fw_req = _manifest_firmware(folder, firmware)
+    fw_req = manifest_firmware(folder, firmware)
     mpath = folder / manifest_name(fw_req)
     man = read_manifest(folder, fw_req)
     fw = man.get("firmware", fw_req)
@@ -412,7 +413,7 @@ def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
     if given, else what its name says (``uav1-px4.waypoints``, as ``export`` names it), else
     ``MissionError`` asking for one. Raises ``MissionError`` naming the file.
     """
-    from uavplan.formats.qgc_plan import _UAV_RE, read_plan
+    from uavplan.formats.qgc_plan import read_plan, uav_id_from_name
     from uavplan.formats.waypoints import read_waypoints
 
     path = Path(source)
@@ -430,8 +431,8 @@ def load_export(source: str | os.PathLike, firmware: str | None = None) -> list:
         fw = firmware or firmware_from_name(path)
         if fw is None:
             raise MissionError(f"{path}: a .waypoints file does not say its firmware; give --firmware px4 or ardupilot")
-        mo = _UAV_RE.search(path.name)
-        return [read_waypoints(path, firmware=fw, uav_id=int(mo.group(1)) if mo else 1)]
+        uav_id = uav_id_from_name(path)
+        return [read_waypoints(path, firmware=fw, uav_id=1 if uav_id is None else uav_id)]
     raise MissionError(f"{path}: expected an export folder, a .plan or a .waypoints file")
 
 
@@ -444,6 +445,7 @@ __all__ = [
     "write_export",
     "parse_firmwares",
     "parse_formats",
+    "manifest_firmware",
     "manifest_name",
     "read_manifest",
     "remove_stale",
