@@ -91,7 +91,7 @@ def run_cli(tree: Path, args: list[str], outdir: Path) -> dict:
     )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if out.returncode not in (0, 1):  # 1 = written but some period missed
+    if out.returncode not in (0, 1) or not (outdir / "plan.json").exists():  # 1 = written but some period missed
         raise RuntimeError(f"{args}: exit {out.returncode}\n{out.stderr}")
     m = re.search(r"C_max - C_min = ([0-9.]+)", out.stdout)
     return {
@@ -156,7 +156,7 @@ def main() -> None:
                         ("plan", ["plan", mission]),
                         ("replan --lost 2", None),
                         ("plan --uavs auto", ["plan", mission, "--uavs", "auto"]),
-                    ]
+                    ][: 1 if a.no_fleet else 3]
                     for name, args in jobs:
                         outdir = Path(tmp) / f"{i}-{name.replace(' ', '_')}-{r}"
                         if args is None:  # replan the first tree's plan, so every tree starts from the same plan
