@@ -216,6 +216,16 @@ def _slide_src(idx, i, j):
 
 
 _REORDER = {"flip": _flip_src, "swap": _swap_src, "slide": _slide_src}
+_REORDER_TABLES: dict[tuple[str, int], np.ndarray] = {}
+
+
+def _reorder_table(op: str, K: int) -> np.ndarray:
+    """(K * K, K) source indices of ``op`` for every (i, j), row i * K + j: one gather per mutation."""
+    key = (op, K)
+    if key not in _REORDER_TABLES:
+        i, j = np.divmod(np.arange(K * K), K)
+        _REORDER_TABLES[key] = _REORDER[op](np.arange(K)[None, :], i[:, None], j[:, None])
+    return _REORDER_TABLES[key]
 
 
 def _gather_rows(rows: np.ndarray, src: np.ndarray) -> np.ndarray:
@@ -235,15 +245,14 @@ def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
     L = K - 2
     if L < 2 or G == 0:
         return t0.copy()
-    src_op = _REORDER[op]
+    table = _reorder_table(op, K)
     t0 = np.ascontiguousarray(t0)
     out = np.empty_like(t0)
     todo = np.arange(G)
-    idx = np.arange(K)[None, :]
     for _ in range(MUTATION_RETRIES):
         i, j = _two_points(rng, len(todo), L)
         par = t0 if len(todo) == G else t0[todo]
-        kid = _gather_rows(par, src_op(idx, i[:, None], j[:, None]))
+        kid = _gather_rows(par, table[i * K + j])
         bad = equal_neighbours(kid)
         if not bad.any():
             out[todo] = kid
@@ -328,6 +337,23 @@ def reassign(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     return out, changed
 
 
+_REINSERT_SRC: dict[int, np.ndarray] = {}
+
+
+def _reinsert_src(L: int) -> np.ndarray:
+    """(L * L, L) steps of the parent each result step takes when interior index i is deleted and a
+    node inserted at interior position j (row i * L + j; the inserted slot holds a placeholder)."""
+    if L not in _REINSERT_SRC:
+        i, j = np.divmod(np.arange(L * L), L)
+        pos = np.arange(L)[None, :]
+        # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
+        # kept[q] = interior[q + (q >= i)] is the interior without index i.
+        q = pos - (pos >= j[:, None])
+        src = q + (q >= i[:, None])
+        _REINSERT_SRC[L] = np.clip(src, 0, L - 1) + 1  # interior index -> step
+    return _REINSERT_SRC[L]
+
+
 def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Delete one repeated visit and insert a random node at a random interior step (beyond the paper).
 
@@ -347,7 +373,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     interior = t0[:, 1:-1]
     repeated = repeated_steps(interior, m)  # (G, L)
     todo = np.flatnonzero(repeated.any(axis=1))
-    pos = np.arange(L)[None, :]
+    table = _reinsert_src(L)
     for _ in range(MUTATION_RETRIES):
         if len(todo) == 0:
             break
@@ -358,13 +384,9 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
         j = rng.integers(0, L, size=n)[:, None]  # where the new node goes in the result
         # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
         # kept[q] = interior[q + (q >= i)] is the interior without index i.
-        q = pos - (pos >= j)
-        src = q + (q >= i)
-        np.clip(src, 0, L - 1, out=src)
         par = t0 if n == G else t0[todo]
         full = np.zeros((n, K), dtype=t0.dtype)
-        src += 1  # interior index -> step
-        full[:, 1:-1] = _gather_rows(par, src)
+        full[:, 1:-1] = _gather_rows(par, table[i[:, 0] * L + j[:, 0]])
         r = np.arange(n)
         if leg is None:
             new = rng.integers(1, m + 1, size=n)
