@@ -54,7 +54,8 @@ for s in range(seeds):
     cost.append(float(sol.cost))
     h.update(np.asarray(sol.path, dtype=np.int64).tobytes())
     h.update(np.float64(sol.cost).tobytes())
-print(json.dumps({"wall": wall, "cpu": cpu, "cost": cost, "digest": h.hexdigest()[:12]}))
+import uavplan
+print(json.dumps({"wall": wall, "cpu": cpu, "cost": cost, "digest": h.hexdigest()[:12], "module": uavplan.__file__}))
 """
 
 
@@ -66,6 +67,11 @@ def env_for(tree: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(tree)}
 
 
+# Children run in an empty folder: ``python -c`` and ``python -m`` put the working directory first
+# on sys.path, so run from a checkout they would import that checkout's uavplan, whatever PYTHONPATH says.
+NEUTRAL = tempfile.mkdtemp(prefix="bench_speed_")
+
+
 def run_aciga(tree: Path, seeds: int, ops: str) -> dict:
     mission = str(ROOT / "missions" / "paper-15.toml")
     out = subprocess.run(
@@ -74,6 +80,7 @@ def run_aciga(tree: Path, seeds: int, ops: str) -> dict:
         text=True,
         check=True,
         env=env_for(tree),
+        cwd=NEUTRAL,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -87,7 +94,11 @@ def run_cli(tree: Path, args: list[str], outdir: Path) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run(
-        [sys.executable, "-m", "uavplan", *args, "-o", str(outdir)], capture_output=True, text=True, env=env_for(tree)
+        [sys.executable, "-m", "uavplan", *args, "-o", str(outdir)],
+        capture_output=True,
+        text=True,
+        env=env_for(tree),
+        cwd=NEUTRAL,
     )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -124,6 +135,8 @@ def main() -> None:
             for i, t in enumerate(trees):
                 for ops in ("default", "paper"):
                     res = run_aciga(t, a.seeds, ops)
+                    if not res["module"].startswith(str(t)):
+                        raise RuntimeError(f"{t}: the child imported {res['module']}")
                     res["load"] = load()
                     rows.setdefault((i, ops), []).append(res)
                     print(
