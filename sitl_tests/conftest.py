@@ -65,9 +65,16 @@ def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
 
 
 def _shared_plan(tmp_path_factory, name: str, scenario: str) -> Path:
-    """``uavplan plan SCENARIO`` made once for all xdist workers (a folder they share, a file lock)."""
+    """``uavplan plan SCENARIO`` made once for all xdist workers (a folder they share, a file lock).
+
+    Skips (with the reasons) when no SITL build is configured: every test that reads the plan
+    needs a vehicle, and planning paper-43 with the paper's settings takes half a minute or more.
+    """
     import fcntl
 
+    reasons = [r for r in (harness.ardupilot_skip_reason(), harness.px4_skip_reason()) if r]
+    if len(reasons) == 2:
+        pytest.skip("; ".join(reasons))
     root = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = root.parent  # shared by the workers of one run
@@ -89,6 +96,21 @@ def demo_plan(tmp_path_factory) -> Path:
 def field6_plan(tmp_path_factory) -> Path:
     """missions/field-6.toml planned for its one UAV (copter timing): the flight tests' mission."""
     return _shared_plan(tmp_path_factory, "field6", "missions/field-6.toml")
+
+
+@pytest.fixture(scope="session")
+def field6_px4_plan(tmp_path_factory) -> Path:
+    """missions/field-6.toml with [fleet] timing = "px4" (the measured PX4 table), planned: the PX4 flight test's mission."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    scen = root / "field-6-px4.toml"
+    text = (ROOT / "missions" / "field-6.toml").read_text()
+    assert 'timing = "copter"' in text
+    tmp = scen.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(text.replace('timing = "copter"', 'timing = "px4"'))
+    tmp.replace(scen)
+    return _shared_plan(tmp_path_factory, "field6-px4", str(scen))
 
 
 def plan_figures(plan_json: Path) -> dict:

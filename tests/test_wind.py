@@ -416,3 +416,51 @@ def test_round_trip_lower_bound_holds_in_wind(seed):
         for j in range(1, m + 1):
             ks = [k for k in range(1, len(p) - 1) if p[k] == j]
             assert t[r, ks[0]] + t[r, -1] - t[r, ks[-1]] >= bound[j - 1] - 1e-9
+
+
+@pytest.mark.parametrize("preset", ["copter", "px4"])
+def test_the_first_leg_from_the_base_flies_in_the_wind_too(preset):
+    """The take-off leg (and PX4's climb-and-fly leg after the swap) is timed at its ground speed:
+    base -> node 1 flown into a wind from the east takes longer by exactly its leg's difference
+    (copter), or by PX4's max(climb, leg) rule."""
+    from uavplan.timing import PRESETS
+
+    model = PRESETS[preset]
+    w = Wind(6.0, 90.0)  # from the east: base -> node 1 (east) is straight into it
+    b = model.bind(POS, 8.0, 30.0, wind=w)
+    still = model.bind(POS, 8.0, 30.0)
+    assert b.leg_s[0, 1] > still.leg_s[0, 1] * 1.5
+    p = np.array([[0, 1, 2, 3, 0]])
+    first, first_still = b.step_times(p)[0, 0], still.step_times(p)[0, 0]
+    if model.swap_climb_mps > 0:
+        climb = 30.0 / model.swap_climb_mps
+        want = max(climb, b.leg_s[0, 1]) - max(climb, still.leg_s[0, 1])
+    else:
+        want = b.leg_s[0, 1] - still.leg_s[0, 1]
+    assert first - first_still == pytest.approx(want)
+    assert b.base_to_node_s()[0] - still.base_to_node_s()[0] == pytest.approx(want)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_round_trip_lower_bound_holds_in_wind_for_px4(seed):
+    """The unservable-node bound stays below every path's wrap-around gap with PX4's after-swap leg in a wind."""
+    from uavplan.timing import PX4
+
+    rng = np.random.default_rng(100 + seed)
+    m = 5
+    pos = np.vstack([[0.0, 0.0], rng.uniform(-600, 600, size=(m, 2))])
+    wind = Wind(float(rng.uniform(2, 9)), None if seed % 2 == 0 else float(rng.uniform(0, 360)))
+    b = PX4.bind(pos, float(rng.uniform(5, 10)), 30.0, wind=wind)
+    bound = b.round_trip_lower_bound_s()
+    paths = []
+    while len(paths) < 60:
+        mid = np.concatenate([rng.permutation(m) + 1, rng.integers(1, m + 1, 2)])
+        rng.shuffle(mid)
+        if (mid[1:] != mid[:-1]).all():
+            paths.append([0, *mid, 0])
+    paths = np.array(paths)
+    t = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(b.step_times(paths), axis=1)], axis=1)
+    for r, p in enumerate(paths):
+        for j in range(1, m + 1):
+            ks = [k for k in range(1, len(p) - 1) if p[k] == j]
+            assert t[r, ks[0]] + t[r, -1] - t[r, ks[-1]] >= bound[j - 1] - 1e-9
