@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 
 from uavplan.errors import RouteError
-from uavplan.evaluate import PathEval, RouteProblem, evaluate_population, population_row
+from uavplan.evaluate import PathEval, RouteProblem, SearchCosts, evaluate_population, population_row, search_costs
 from uavplan.timing import distance_matrix
 
 Progress = Callable[[int, int], None] | None
@@ -216,6 +216,23 @@ def _slide_src(idx, i, j):
 
 
 _REORDER = {"flip": _flip_src, "swap": _swap_src, "slide": _slide_src}
+_REORDER_TABLES: dict[tuple[str, int], np.ndarray] = {}
+
+
+def _reorder_table(op: str, K: int) -> np.ndarray:
+    """(K * K, K) source indices of ``op`` for every (i, j), row i * K + j: one gather per mutation."""
+    key = (op, K)
+    if key not in _REORDER_TABLES:
+        i, j = np.divmod(np.arange(K * K), K)
+        _REORDER_TABLES[key] = _REORDER[op](np.arange(K)[None, :], i[:, None], j[:, None])
+    return _REORDER_TABLES[key]
+
+
+def _gather_rows(rows: np.ndarray, src: np.ndarray) -> np.ndarray:
+    """``np.take_along_axis(rows, src, axis=1)`` for (n, w) arrays, as one flat gather (``src`` is modified)."""
+    n, w = rows.shape
+    src += np.arange(0, n * w, w)[:, None]
+    return rows.ravel()[src]
 
 
 def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
@@ -228,18 +245,20 @@ def reorder(t0: np.ndarray, rng: np.random.Generator, op: str) -> np.ndarray:
     L = K - 2
     if L < 2 or G == 0:
         return t0.copy()
-    src_op = _REORDER[op]
+    table = _reorder_table(op, K)
+    t0 = np.ascontiguousarray(t0)
     out = np.empty_like(t0)
     todo = np.arange(G)
-    idx = np.arange(K)[None, :]
     for _ in range(MUTATION_RETRIES):
         i, j = _two_points(rng, len(todo), L)
-        kid = np.take_along_axis(t0[todo], src_op(idx, i[:, None], j[:, None]), axis=1)
+        par = t0 if len(todo) == G else t0[todo]
+        kid = _gather_rows(par, table[i * K + j])
         bad = equal_neighbours(kid)
+        if not bad.any():
+            out[todo] = kid
+            return out
         out[todo[~bad]] = kid[~bad]
         todo = todo[bad]
-        if len(todo) == 0:
-            return out
     out[todo] = t0[todo]
     return out
 
@@ -267,15 +286,18 @@ def _near_node(
 
     Returns (node ids, ok): ``ok`` is False where the pick equals a neighbour (or ``exclude``).
     """
-    detour = leg[prev][:, 1:] + leg[1:, nxt].T  # prev -> node -> nxt; +inf where the node is prev or nxt
+    to_node = leg[:, 1:]
+    detour = to_node[prev]  # prev -> node
+    detour += leg[1:, nxt].T  # node -> nxt; +inf where the node is prev or nxt
+    rows = np.arange(len(prev))
     if exclude is not None:
-        detour[np.arange(len(prev)), exclude - 1] = np.inf
+        detour[rows, exclude - 1] = np.inf
     m = detour.shape[1]
     q = max(1, min(q, m))
     best = np.argpartition(detour, q - 1, axis=1)[:, :q]
     k = rng.integers(0, q, size=len(prev))
-    pick = best[np.arange(len(prev)), k]
-    ok = np.isfinite(detour[np.arange(len(prev)), pick])
+    pick = best[rows, k]
+    ok = np.isfinite(detour[rows, pick])
     return pick + 1, ok
 
 
@@ -315,6 +337,23 @@ def reassign(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     return out, changed
 
 
+_REINSERT_SRC: dict[int, np.ndarray] = {}
+
+
+def _reinsert_src(L: int) -> np.ndarray:
+    """(L * L, L) steps of the parent each result step takes when interior index i is deleted and a
+    node inserted at interior position j (row i * L + j; the inserted slot holds a placeholder)."""
+    if L not in _REINSERT_SRC:
+        i, j = np.divmod(np.arange(L * L), L)
+        pos = np.arange(L)[None, :]
+        # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
+        # kept[q] = interior[q + (q >= i)] is the interior without index i.
+        q = pos - (pos >= j[:, None])
+        src = q + (q >= i[:, None])
+        _REINSERT_SRC[L] = np.clip(src, 0, L - 1) + 1  # interior index -> step
+    return _REINSERT_SRC[L]
+
+
 def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Delete one repeated visit and insert a random node at a random interior step (beyond the paper).
 
@@ -326,6 +365,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     """
     G, K = t0.shape
     L = K - 2
+    t0 = np.ascontiguousarray(t0)
     out = t0.copy()
     changed = np.zeros(G, dtype=bool)
     if L < 2 or G == 0:
@@ -333,7 +373,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
     interior = t0[:, 1:-1]
     repeated = repeated_steps(interior, m)  # (G, L)
     todo = np.flatnonzero(repeated.any(axis=1))
-    pos = np.arange(L)[None, :]
+    table = _reinsert_src(L)
     for _ in range(MUTATION_RETRIES):
         if len(todo) == 0:
             break
@@ -344,10 +384,9 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
         j = rng.integers(0, L, size=n)[:, None]  # where the new node goes in the result
         # Result position p takes: p < j -> kept[p]; p == j -> new; p > j -> kept[p - 1], where
         # kept[q] = interior[q + (q >= i)] is the interior without index i.
-        q = np.where(pos < j, pos, pos - 1)
-        src = q + (q >= i)
-        kid = np.take_along_axis(interior[todo], np.clip(src, 0, L - 1), axis=1)
-        full = np.concatenate([np.zeros((n, 1), dtype=kid.dtype), kid, np.zeros((n, 1), dtype=kid.dtype)], axis=1)
+        par = t0 if n == G else t0[todo]
+        full = np.zeros((n, K), dtype=t0.dtype)
+        full[:, 1:-1] = _gather_rows(par, table[i[:, 0] * L + j[:, 0]])
         r = np.arange(n)
         if leg is None:
             new = rng.integers(1, m + 1, size=n)
@@ -358,7 +397,7 @@ def reinsert(t0: np.ndarray, rng: np.random.Generator, m: int, leg: np.ndarray |
             nxt = np.where(jj == L - 1, 0, full[r, np.minimum(jj + 2, K - 1)])
             new, _ = _near_node(rng, leg, prev, nxt)
         full[r, j[:, 0] + 1] = new
-        bad = equal_neighbours(full) | (full == t0[todo]).all(axis=1)
+        bad = equal_neighbours(full) | (full == par).all(axis=1)
         good = todo[~bad]
         out[good] = full[~bad]
         changed[good] = True
@@ -503,15 +542,52 @@ def local_search(
         if len(cand) == 0 or (budget_rows is not None and used + len(cand) > budget_rows):
             break
         used += len(cand)
-        c = evaluate_population(problem, cand).cost
-        b = int(np.argmin(c))
-        if not c[b] < cost - IMPROVE_TOL * max(1.0, abs(cost)):
+        sc = search_costs(problem, cand)
+        b = int(resolve_min(problem, sc, np.arange(len(cand))[None, :])[0])
+        if not sc.cost[b] < cost - IMPROVE_TOL * max(1.0, abs(cost)):
             break
-        path, cost = cand[b].copy(), float(c[b])
+        path, cost = cand[b].copy(), float(sc.cost[b])
     return path, cost, used
 
 
 # --------------------------------------------------------------------------- the GA
+
+
+def resolve_min(problem: RouteProblem, sc: SearchCosts, groups: np.ndarray) -> np.ndarray:
+    """Index into each row of ``groups`` (G, n) (row indices of ``sc``) of the group's cheapest member.
+
+    The same member ``np.argmin`` of the exact costs would give (the first of equal costs):
+    every member whose lower bound does not exceed the group's cheapest exact cost is made
+    exact first (a group with no exact member starts from its smallest bound), so W is only
+    computed for late paths that could win.
+    """
+    G = len(groups)
+    rows = np.arange(G)
+    while True:
+        c = sc.cost[groups]
+        ex = sc.exact[groups]
+        ec = np.where(ex, c, np.inf)
+        emin = ec.min(axis=1)
+        need = ~ex & (c <= emin[:, None])
+        noex = ~ex.any(axis=1)
+        if noex.any():
+            need[noex] = False
+            need[rows[noex], np.argmin(c[noex], axis=1)] = True
+        todo = groups[need]
+        if len(todo) == 0:
+            return np.argmin(ec, axis=1)
+        sc.resolve(problem, todo)
+
+
+def _improves(problem: RouteProblem, sc: SearchCosts, best_cost: float) -> int | None:
+    """Row of the population's first cheapest path when it beats ``best_cost`` (as ``np.argmin`` of
+    the exact costs would find it), else None; W is computed only for late paths that could."""
+    ec = sc.exact_cost()
+    thr = min(float(ec.min()), best_cost)
+    sc.resolve(problem, ~sc.exact & (sc.cost <= thr))
+    ec = sc.exact_cost()
+    b = int(np.argmin(ec))
+    return b if ec[b] < best_cost else None
 
 
 def genetic_search(
@@ -537,12 +613,16 @@ def genetic_search(
     ``islands > 1`` (beyond the paper) shuffles within equal blocks of the population only, so
     the blocks evolve as separate populations (in the same vectorised arrays) and one basin
     cannot take over the whole population; ``islands = 1`` is the paper's single shuffle.
+
+    Costs are kept as ``SearchCosts``: a late path's overdue penalty W is computed only when
+    the path could be its group's best (or the best so far); every decision is the one exact
+    costs would give, so the result is the same as evaluating every path in full.
     """
     pop = np.array(pop, dtype=np.int64)
     P, K = pop.shape
-    cost = evaluate_population(problem, pop).cost
-    b = int(np.argmin(cost))
-    best_path, best_cost = pop[b].copy(), float(cost[b])
+    sc = search_costs(problem, pop)
+    b = int(resolve_min(problem, sc, np.arange(P)[None, :])[0])
+    best_path, best_cost = sc.paths[b].copy(), float(sc.cost[b])
     history: list[float] = []
     islands = max(1, min(int(islands), P // 4))
     isl = (P // 4 // islands) * 4  # individuals per island
@@ -557,28 +637,38 @@ def genetic_search(
             perm = np.concatenate(
                 [(np.argsort(rng.random((islands, isl)), axis=1) + isl * np.arange(islands)[:, None]).ravel(), tail]
             )
-        pop = pop[perm]
-        cost = cost[perm]
-        grp = pop[: 4 * G].reshape(G, 4, K)
-        gcost = cost[: 4 * G].reshape(G, 4)
-        w = np.argmin(gcost, axis=1)
-        t0 = grp[garange, w]
-        t0_cost = gcost[garange, w]
+        # Groups of four consecutive rows of the shuffled population, as indices into ``sc``.
+        grp = perm[: 4 * G].reshape(G, 4)
+        win = grp[garange, resolve_min(problem, sc, grp)]
+        t0 = sc.paths[win]
         kids = offspring(t0, rng, operators, problem.m, reassign_prob, reinsert_prob, leg)  # (G, 3, K)
-        kid_cost = evaluate_population(problem, kids.reshape(-1, K)).cost.reshape(G, 3)
-        pop[: 4 * G] = np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K)
-        cost[: 4 * G] = np.concatenate([t0_cost[:, None], kid_cost], axis=1).ravel()
-        b = int(np.argmin(cost))
-        if cost[b] < best_cost:
-            best_path, best_cost = pop[b].copy(), float(cost[b])
+        kc = search_costs(problem, kids.reshape(-1, K))
+        # The next population: each group's best and its three children, then the carried-over tail.
+        rest = perm[4 * G :]
+        nxt = SearchCosts(
+            np.concatenate([np.concatenate([t0[:, None, :], kids], axis=1).reshape(-1, K), sc.paths[rest]]),
+            *(
+                np.concatenate(
+                    [
+                        np.concatenate([getattr(sc, f)[win][:, None], getattr(kc, f).reshape(G, 3)], axis=1).ravel(),
+                        getattr(sc, f)[rest],
+                    ]
+                )
+                for f in ("cost", "exact", "S", "C")
+            ),
+        )
+        sc = nxt
+        better = _improves(problem, sc, best_cost)
+        if better is not None:
+            best_path, best_cost = sc.paths[better].copy(), float(sc.cost[better])
         history.append(best_cost)
         if progress is not None:
             progress(g + 1, generations)
     if islands == 1:
         elites = best_path[None, :]
     else:
-        blocks = cost[: isl * islands].reshape(islands, isl)
-        elites = pop[np.argmin(blocks, axis=1) + isl * np.arange(islands)]
+        blocks = np.arange(isl * islands).reshape(islands, isl)
+        elites = sc.paths[blocks[np.arange(islands), resolve_min(problem, sc, blocks)]]
     return best_path, best_cost, history, elites
 
 
