@@ -4,7 +4,6 @@ model, and reports it as the recorded ArduCopter 4.5.6 SITL flight does (tests/d
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -13,9 +12,9 @@ from uavplan.link import connect, upload_and_verify
 from uavplan.link._mav import mavlink
 from uavplan.link.flying import FlyingAutopilot, mission_timeline, nominal_offsets, wait_until
 from uavplan.plan import save_plan
+from tests.helpers import DATA, MISSIONS
 
-ROOT = Path(__file__).resolve().parents[1]
-RECORDING = ROOT / "tests" / "data" / "autopilots" / "ardupilot-flight.json"
+RECORDING = DATA / "autopilots" / "ardupilot-flight.json"
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +23,7 @@ def field6(tmp_path_factory):
     from uavplan.allocate import balance
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(ROOT / "missions" / "field-6.toml")
+    scen = load_scenario(MISSIONS / "field-6.toml")
     plan = balance(scen, uavs=1, seed=0)
     out = tmp_path_factory.mktemp("field6")
     files, mans = prepare_export(plan, scen, "ardupilot", swap="continuous", cycles=2)

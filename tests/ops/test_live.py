@@ -16,8 +16,8 @@ from uavplan.link.flying import FlyingAutopilot
 from uavplan.ops.live import EventLog, LiveWatch, Replanner
 from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
 from uavplan.plan import save_plan
+from tests.helpers import MISSIONS
 
-ROOT = Path(__file__).resolve().parents[1]
 SPEED = 100.0
 
 
@@ -27,7 +27,7 @@ def fleet_export(tmp_path_factory):
     from uavplan.allocate import balance
     from uavplan.scenario import load_scenario
 
-    scen = load_scenario(ROOT / "missions" / "field-9x3.toml")
+    scen = load_scenario(MISSIONS / "field-9x3.toml")
     plan = balance(scen, seed=0)
     assert plan.feasible
     out = tmp_path_factory.mktemp("f9x3")
