@@ -25,15 +25,18 @@ Three steps, only the first touches the disk:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
 from uavplan.errors import CalibrationError as CalibrationError  # defined with the others; importable from here too
 from uavplan.options import NAMES, OptionNames
 from uavplan.timing import COPTER, CopterTiming, turn_angles_deg
+
+if TYPE_CHECKING:
+    from uavplan.geo import LocalPlane  # pyproj, imported when segments are made
 
 # Fitted speeds closer than this are one speed (m/s).
 SPEED_TOL = 0.05
@@ -141,82 +144,117 @@ def read_tlog(path: str | Path) -> MissionLog:
         conn = open_tlog(path)
     except OSError as exc:
         raise CalibrationError(f"{path}: cannot read: {exc}") from None
-    transfers: list[tuple[float, dict[int, LogItem]]] = []  # (completion log time, items)
-    cur_count: int | None = None
-    cur_items: dict[int, LogItem] = {}
-    clock: list[tuple[float, float]] = []  # (log timestamp, time_boot_ms / 1000)
-    reached: list[tuple[float, int]] = []
-    current: list[tuple[float, int]] = []
-    landed: list[tuple[float, int]] = []  # (log time, EXTENDED_SYS_STATE.landed_state)
-    commands: list[tuple[float, int]] = []  # (log time, sender) of COMMAND_LONG / COMMAND_INT
-    vehicle: int | None = None
-    autopilot = ""
-    home = None
     try:
-        while True:
-            msg = conn.recv_match()
-            if msg is None:
-                break
-            mtype = msg.get_type()
-            ts = float(getattr(msg, "_timestamp", 0.0))
-            if mtype == "BAD_DATA":
-                continue
-            if mtype == "MISSION_COUNT":
-                if getattr(msg, "mission_type", 0) == 0:
-                    cur_count, cur_items = int(msg.count), {}
-                continue
-            if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-                if getattr(msg, "mission_type", 0) != 0 or cur_count is None:
-                    continue
-                scale = 1e-7 if mtype == "MISSION_ITEM_INT" else 1.0
-                cur_items[int(msg.seq)] = LogItem(
-                    seq=int(msg.seq),
-                    command=int(msg.command),
-                    lat=float(msg.x) * scale,
-                    lon=float(msg.y) * scale,
-                    z=float(msg.z),
-                    param1=float(msg.param1),
-                    param2=float(msg.param2),
-                )
-                if len(cur_items) == cur_count and set(cur_items) == set(range(cur_count)):
-                    transfers.append((ts, dict(cur_items)))
-                    cur_count = None
-                continue
-            if mtype == "MISSION_ITEM_REACHED":
-                reached.append((ts, int(msg.seq)))
-                continue
-            if mtype == "MISSION_CURRENT":
-                current.append((ts, int(msg.seq)))
-                continue
-            if mtype == "HEARTBEAT" and msg.autopilot != 8 and vehicle is None:  # 8: MAV_AUTOPILOT_INVALID (a GCS)
-                vehicle = msg.get_srcSystem()
-                autopilot = {12: "px4", 3: "ardupilot"}.get(msg.autopilot, "")
-            if mtype in ("COMMAND_LONG", "COMMAND_INT", "MISSION_SET_CURRENT"):
-                commands.append((ts, msg.get_srcSystem()))
-                continue
-            if mtype == "EXTENDED_SYS_STATE":
-                landed.append((ts, int(msg.landed_state)))
-            if mtype == "HOME_POSITION" and home is None:
-                home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
-            tb = getattr(msg, "time_boot_ms", None)
-            if tb is not None and msg.get_srcSystem() != 255:
-                clock.append((ts, tb / 1000.0))
+        scan = _scan_log(conn)
     finally:
         conn.close()
-    if not transfers:
+    if not scan.transfers:
         raise CalibrationError(
             f"{path}: no complete mission transfer (MISSION_COUNT + every MISSION_ITEM_INT) in the log; "
             f"record the log while the mission is uploaded or downloaded"
         )
+    reached, current = scan.reached, scan.current
     first_event = reached[0][0] if reached else (current[0][0] if current else math.inf)
-    before = [t for t in transfers if t[0] <= first_event]
-    items = (before or transfers)[-1][1]
-    if autopilot == "px4" and reached and current:
-        raw = _px4_completions(_dedupe(reached), current, landed, items)
+    before = [t for t in scan.transfers if t[0] <= first_event]
+    items = (before or scan.transfers)[-1][1]
+    if scan.autopilot == "px4" and reached and current:
+        raw = _px4_completions(_dedupe(reached), current, scan.landed, items)
     else:
         raw = _dedupe(reached) if reached else _completions_from_current(current)
     if not raw:
         raise CalibrationError(f"{path}: no MISSION_ITEM_REACHED or MISSION_CURRENT messages: nothing to time")
+    to_boot, clk = _boot_clock(scan.clock)
+    times = to_boot([t for t, _ in raw])
+    events = tuple((float(t), s) for t, (_, s) in zip(times, raw))
+    t_first = raw[0][0]
+    gcs = [t for t, src in scan.commands if src != scan.vehicle and t > t_first]
+    ordered = tuple(items[k] for k in sorted(items))
+    return MissionLog(
+        items=ordered,
+        events=events,
+        home=scan.home,
+        clock=clk,
+        source=str(path),
+        autopilot=scan.autopilot,
+        interventions=tuple(float(t) for t in to_boot(gcs)),
+    )
+
+
+@dataclass
+class _LogScan:
+    """What ``read_tlog`` collects in one pass over a log, each entry with its log timestamp."""
+
+    transfers: list[tuple[float, dict[int, LogItem]]] = field(default_factory=list)  # (completion, items by seq)
+    reached: list[tuple[float, int]] = field(default_factory=list)  # MISSION_ITEM_REACHED seq
+    current: list[tuple[float, int]] = field(default_factory=list)  # MISSION_CURRENT seq
+    landed: list[tuple[float, int]] = field(default_factory=list)  # EXTENDED_SYS_STATE.landed_state
+    commands: list[tuple[float, int]] = field(default_factory=list)  # sender of COMMAND_LONG / COMMAND_INT / MISSION_SET_CURRENT
+    clock: list[tuple[float, float]] = field(default_factory=list)  # time_boot_ms / 1000
+    vehicle: int | None = None  # system id of the first HEARTBEAT that is not a ground station's
+    autopilot: str = ""  # "px4", "ardupilot" or "" (from that HEARTBEAT)
+    home: tuple[float, float] | None = None  # the first HOME_POSITION
+
+
+def _scan_log(conn: Any) -> _LogScan:
+    """Every complete mission transfer, item completion, landed state, command, boot-clock reading,
+    the vehicle and the home of a log."""
+    scan = _LogScan()
+    cur_count: int | None = None
+    cur_items: dict[int, LogItem] = {}
+    while True:
+        msg = conn.recv_match()
+        if msg is None:
+            break
+        mtype = msg.get_type()
+        ts = float(getattr(msg, "_timestamp", 0.0))
+        if mtype == "BAD_DATA":
+            continue
+        if mtype == "MISSION_COUNT":
+            if getattr(msg, "mission_type", 0) == 0:
+                cur_count, cur_items = int(msg.count), {}
+            continue
+        if mtype in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            if getattr(msg, "mission_type", 0) != 0 or cur_count is None:
+                continue
+            scale = 1e-7 if mtype == "MISSION_ITEM_INT" else 1.0
+            cur_items[int(msg.seq)] = LogItem(
+                seq=int(msg.seq),
+                command=int(msg.command),
+                lat=float(msg.x) * scale,
+                lon=float(msg.y) * scale,
+                z=float(msg.z),
+                param1=float(msg.param1),
+                param2=float(msg.param2),
+            )
+            if len(cur_items) == cur_count and set(cur_items) == set(range(cur_count)):
+                scan.transfers.append((ts, dict(cur_items)))
+                cur_count = None
+            continue
+        if mtype == "MISSION_ITEM_REACHED":
+            scan.reached.append((ts, int(msg.seq)))
+            continue
+        if mtype == "MISSION_CURRENT":
+            scan.current.append((ts, int(msg.seq)))
+            continue
+        if mtype == "HEARTBEAT" and msg.autopilot != 8 and scan.vehicle is None:  # 8: MAV_AUTOPILOT_INVALID (a GCS)
+            scan.vehicle = msg.get_srcSystem()
+            scan.autopilot = {12: "px4", 3: "ardupilot"}.get(msg.autopilot, "")
+        if mtype in ("COMMAND_LONG", "COMMAND_INT", "MISSION_SET_CURRENT"):
+            scan.commands.append((ts, msg.get_srcSystem()))
+            continue
+        if mtype == "EXTENDED_SYS_STATE":
+            scan.landed.append((ts, int(msg.landed_state)))
+        if mtype == "HOME_POSITION" and scan.home is None:
+            scan.home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None and msg.get_srcSystem() != 255:
+            scan.clock.append((ts, tb / 1000.0))
+    return scan
+
+
+def _boot_clock(clock: list[tuple[float, float]]) -> tuple[Callable[[list[float]], np.ndarray], str]:
+    """Log timestamps -> the vehicle's boot clock (interpolated between its readings), and the
+    clock's name; the log timestamps themselves when the log has fewer than two readings."""
     if len(clock) >= 2:
         ct = np.array(clock)
         ct = ct[np.argsort(ct[:, 0], kind="stable")]
@@ -224,30 +262,15 @@ def read_tlog(path: str | Path) -> MissionLog:
         keep = np.concatenate([[True], np.diff(ct[:, 1]) >= 0])
         ct = ct[keep]
 
-        def to_boot(ts_list):
+        def to_boot(ts_list: list[float]) -> np.ndarray:
             return np.interp(ts_list, ct[:, 0], ct[:, 1]) if len(ts_list) else np.array([])
 
-        clk = "time_boot_ms"
-    else:
+        return to_boot, "time_boot_ms"
 
-        def to_boot(ts_list):
-            return np.asarray(ts_list, dtype=float)
+    def as_is(ts_list: list[float]) -> np.ndarray:
+        return np.asarray(ts_list, dtype=float)
 
-        clk = "log timestamps"
-    times = to_boot([t for t, _ in raw])
-    events = tuple((float(t), s) for t, (_, s) in zip(times, raw))
-    t_first = raw[0][0]
-    gcs = [t for t, src in commands if src != vehicle and t > t_first]
-    ordered = tuple(items[k] for k in sorted(items))
-    return MissionLog(
-        items=ordered,
-        events=events,
-        home=home,
-        clock=clk,
-        source=str(path),
-        autopilot=autopilot,
-        interventions=tuple(float(t) for t in to_boot(gcs)),
-    )
+    return as_is, "log timestamps"
 
 
 def _dedupe(events: list[tuple[float, int]]) -> list[tuple[float, int]]:
@@ -369,35 +392,53 @@ def mission_segments(
     """
     from uavplan.geo import LocalPlane
 
-    by_seq = {it.seq: it for it in log.items}
     home = _home(log, base, names)
-    plane = LocalPlane(*home)
+    flown = _FlownMission({it.seq: it for it in log.items}, LocalPlane(*home), default_speed_mps)
+    segs: list[Segment] = []
+    for (t0, a), (t1, b) in zip(log.events, log.events[1:]):
+        if any(t0 < t <= t1 for t in log.interventions):
+            continue  # the ground station commanded the vehicle in between
+        seg = flown.segment(a, b, t1 - t0)
+        if seg is not None:
+            segs.append(seg)
+    return segs, home
 
-    def xy(it: LogItem | None) -> np.ndarray:
+
+class _FlownMission:
+    """A logged mission's items on the local plane: what ``mission_segments`` asks of each pair of completions."""
+
+    def __init__(self, by_seq: dict[int, LogItem], plane: LocalPlane, default_speed_mps: float) -> None:
+        self.by_seq = by_seq
+        self.plane = plane
+        self.default_speed_mps = default_speed_mps
+
+    def xy(self, it: LogItem | None) -> np.ndarray:
         if it is None or (it.lat == 0.0 and it.lon == 0.0):
             return np.zeros(2)
-        return np.array(plane.to_local(it.lat, it.lon), dtype=float)
+        return np.array(self.plane.to_local(it.lat, it.lon), dtype=float)
 
-    def speed_at(seq: int) -> float:
-        v = default_speed_mps
-        for s in sorted(by_seq):
+    def speed_at(self, seq: int) -> float:
+        """The cruise speed in force at item ``seq`` (the last DO_CHANGE_SPEED before it)."""
+        v = self.default_speed_mps
+        for s in sorted(self.by_seq):
             if s >= seq:
                 break
-            it = by_seq[s]
+            it = self.by_seq[s]
             if it.command == CMD_DO_CHANGE_SPEED and it.param2 > 0:
                 v = it.param2
         return float(v)
 
-    def turn_at(prev_it: LogItem | None, it: LogItem, next_seq: int | None) -> float | str:
+    def turn_at(self, prev_it: LogItem | None, it: LogItem, next_seq: int | None) -> float | str:
         """θ at waypoint ``it``; "stop" when it holds or the next item is not a waypoint."""
-        nxt = by_seq.get(next_seq) if next_seq is not None else None
+        nxt = self.by_seq.get(next_seq) if next_seq is not None else None
         if it.param1 > 0 or nxt is None or nxt.command != CMD_WAYPOINT:
             return "stop"
-        pos = np.vstack([xy(prev_it), xy(it), xy(nxt)])
+        pos = np.vstack([self.xy(prev_it), self.xy(it), self.xy(nxt)])
         return float(turn_angles_deg(pos, np.array(0), np.array(1), np.array(2)))
 
-    def mission_start(seq: int) -> bool:
+    def mission_start(self, seq: int) -> bool:
         """Item ``seq`` is a DO item before the mission's first nav item (PX4 reports it at arming)."""
+        by_seq = self.by_seq
         it = by_seq.get(seq)
         return (
             it is not None
@@ -405,64 +446,70 @@ def mission_segments(
             and all(by_seq[s].command not in NAV_COMMANDS for s in by_seq if s < seq)
         )
 
-    segs: list[Segment] = []
-    for (t0, a), (t1, b) in zip(log.events, log.events[1:]):
+    def on_ground(self, seq: int) -> bool:
+        """The vehicle is on the ground when item ``seq`` completes: it is a LAND or NAV_DELAY, or a
+        DO item that follows one (PX4 reports DO items reached, e.g. a MISSION_START after the swap's
+        second LAND)."""
+        by_seq = self.by_seq
+        cmd = by_seq[seq].command
+        prev_nav = next(
+            (by_seq[s].command for s in sorted(by_seq, reverse=True) if s < seq and by_seq[s].command in NAV_COMMANDS), None
+        )
+        return cmd in (CMD_LAND, CMD_DELAY) or (cmd not in NAV_COMMANDS and prev_nav in (CMD_LAND, CMD_DELAY))
+
+    def known_delay(self, a: int, b: int) -> float | None:
+        """The time known to pass between the completions of items ``a`` and ``b``: 0 when ``b`` is
+        the nav item flown after ``a``, a NAV_DELAY's when LAND ``a`` -> NAV_DELAY -> ``b`` has no
+        completion logged for the delay; None when the two are not consecutive (a missed event)."""
+        by_seq = self.by_seq
+        nxt = _next_nav(by_seq, a)
+        if nxt == b:
+            return 0.0
+        if by_seq[a].command == CMD_LAND and nxt is not None and by_seq[nxt].command == CMD_DELAY and _next_nav(by_seq, nxt) == b:
+            return max(by_seq[nxt].param1, 0.0)
+        return None
+
+    def segment(self, a: int, b: int, dur: float) -> Segment | None:
+        """The segment from the completion of item ``a`` to that of ``b`` (``dur`` s later), or None
+        when the two are not consecutive in the mission or not a kind the model times."""
+        by_seq = self.by_seq
         ia, ib = by_seq.get(a), by_seq.get(b)
         if ia is None or ib is None:
-            continue
-        if any(t0 < t <= t1 for t in log.interventions):
-            continue  # the ground station commanded the vehicle in between
-        if ib.command == CMD_TAKEOFF and mission_start(a) and _next_nav(by_seq, a) == b:
+            return None
+        if ib.command == CMD_TAKEOFF and self.mission_start(a) and _next_nav(by_seq, a) == b:
             # PX4 reports the DO_CHANGE_SPEED before the take-off as it starts the mission.
-            segs.append(Segment("takeoff", a, b, t1 - t0, alt_m=ib.z))
-            continue
-        nxt = _next_nav(by_seq, a)
-        delay = 0.0
-        if (
-            nxt != b
-            and ia.command == CMD_LAND
-            and nxt is not None
-            and by_seq[nxt].command == CMD_DELAY
-            and _next_nav(by_seq, nxt) == b
-        ):
-            # LAND -> NAV_DELAY -> b with no completion logged for the delay: its time is known.
-            delay = max(by_seq[nxt].param1, 0.0)
-        elif nxt != b:
-            continue  # a missed event, or not consecutive in the mission
-        dur = t1 - t0
-        # On the ground: after a LAND or NAV_DELAY, or at a DO item that follows one (PX4 reports
-        # DO items reached, e.g. a MISSION_START after the swap's second LAND).
-        prev_nav = next(
-            (by_seq[s].command for s in sorted(by_seq, reverse=True) if s < a and by_seq[s].command in NAV_COMMANDS), None
-        )
-        ground = ia.command in (CMD_LAND, CMD_DELAY) or (ia.command not in NAV_COMMANDS and prev_nav in (CMD_LAND, CMD_DELAY))
+            return Segment("takeoff", a, b, dur, alt_m=ib.z)
+        delay = self.known_delay(a, b)
+        if delay is None:
+            return None
+        ground = self.on_ground(a)
         if ib.command == CMD_TAKEOFF and ground:
-            segs.append(Segment("takeoff", a, b, dur, alt_m=ib.z, hold_s=delay))
-        elif ib.command == CMD_LAND and ia.command == CMD_DELAY:
+            return Segment("takeoff", a, b, dur, alt_m=ib.z, hold_s=delay)
+        if ib.command == CMD_LAND and ia.command == CMD_DELAY:
             # PX4 continuous mission: the second LAND after the swap's delay, already on the ground.
-            segs.append(Segment("ground_land", a, b, dur))
-        elif ib.command == CMD_WAYPOINT and ia.command in (CMD_TAKEOFF, CMD_WAYPOINT):
-            v = speed_at(b)
-            d = float(np.linalg.norm(xy(ib) - xy(ia)))
+            return Segment("ground_land", a, b, dur)
+        if ib.command == CMD_WAYPOINT and ia.command in (CMD_TAKEOFF, CMD_WAYPOINT):
+            v = self.speed_at(b)
+            d = float(np.linalg.norm(self.xy(ib) - self.xy(ia)))
             start: float | str = "stop"
             if ia.command == CMD_WAYPOINT:
-                start = turn_at(_prev_position_item(by_seq, a), ia, b)
-            end = turn_at(ia, ib, _next_nav(by_seq, b))
+                start = self.turn_at(_prev_position_item(by_seq, a), ia, b)
+            end = self.turn_at(ia, ib, _next_nav(by_seq, b))
             hold = ia.param1 if ia.command == CMD_WAYPOINT else 0.0
-            segs.append(Segment("leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, start=start, end=end, hold_s=hold))
-        elif ib.command == CMD_WAYPOINT and ground:
+            return Segment("leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, start=start, end=end, hold_s=hold)
+        if ib.command == CMD_WAYPOINT and ground:
             # PX4 continuous mission: after the delay it takes off by itself towards the waypoint.
-            v = speed_at(b)
-            d = float(np.linalg.norm(xy(ib)))
-            end = turn_at(None, ib, _next_nav(by_seq, b))
-            segs.append(Segment("takeoff_leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, end=end, hold_s=delay))
-        elif ib.command == CMD_LAND and ia.command == CMD_WAYPOINT:
-            d = float(np.linalg.norm(xy(ib) - xy(ia))) if not (ib.lat == 0 and ib.lon == 0) else 0.0
-            segs.append(Segment("land", a, b, dur, dist_m=d, speed_mps=speed_at(b), alt_m=ia.z, hold_s=ia.param1))
-        elif ib.command == CMD_RTL and ia.command == CMD_WAYPOINT:
-            d = float(np.linalg.norm(xy(ia)))
-            segs.append(Segment("rtl", a, b, dur, dist_m=d, speed_mps=speed_at(b), alt_m=ia.z, hold_s=ia.param1))
-    return segs, home
+            v = self.speed_at(b)
+            d = float(np.linalg.norm(self.xy(ib)))
+            end = self.turn_at(None, ib, _next_nav(by_seq, b))
+            return Segment("takeoff_leg", a, b, dur, dist_m=d, speed_mps=v, alt_m=ib.z, end=end, hold_s=delay)
+        if ib.command == CMD_LAND and ia.command == CMD_WAYPOINT:
+            d = float(np.linalg.norm(self.xy(ib) - self.xy(ia))) if not (ib.lat == 0 and ib.lon == 0) else 0.0
+            return Segment("land", a, b, dur, dist_m=d, speed_mps=self.speed_at(b), alt_m=ia.z, hold_s=ia.param1)
+        if ib.command == CMD_RTL and ia.command == CMD_WAYPOINT:
+            d = float(np.linalg.norm(self.xy(ia)))
+            return Segment("rtl", a, b, dur, dist_m=d, speed_mps=self.speed_at(b), alt_m=ia.z, hold_s=ia.param1)
+        return None
 
 
 def _home(log: MissionLog, base: tuple[float, float] | None, names: OptionNames = NAMES) -> tuple[float, float]:
@@ -494,7 +541,9 @@ class _Params:
         if fit_climb:
             self.names.append("climb_mps")
         self.climb = len(CONSTANTS)
+        self.fit_climb = fit_climb
         self.speeds = list(speeds)
+        self.angles = tuple(angles)
         self.n_angles = len(angles)
         self._base = len(self.names)
         for v in self.speeds:
@@ -566,152 +615,28 @@ def fit_timing(
     different turns at their two ends; legs with the same turn at both ends cannot tell.
     """
     if fit_split:
-        best = None
-        for f in SPLIT_GRID:
-            res = fit_timing(segments, replace(prior, turn_split=f), source)
-            rms = float(np.sqrt(np.mean(res.residuals_s**2)))
-            if best is None or rms < best[0] - 1e-12:
-                best = (rms, res)
-        assert best is not None  # SPLIT_GRID is not empty
-        res = best[1]
-        return replace(
-            res,
-            prior=prior,
-            prior_predicted_s=np.array([predict(prior, s) for s in res.segments]),
-            fitted={**res.fitted, "turn_split": res.model.turn_split},
-        )
+        return _fit_with_split(segments, prior, source)
     segs = [s for s in segments if s.duration_s > 0]
     if not segs:
         raise CalibrationError("no timed segments to fit (the log needs at least two consecutive item completions)")
-    speeds: list[float] = []
-    for s in segs:
-        if s.kind in ("leg", "takeoff_leg", "land") and _speed_index(speeds, s.speed_mps) is None:
-            speeds.append(round(s.speed_mps, 2))
-    speeds.sort()
-    rtl_v = prior.rtl_speed_mps
-    alts = [s.alt_m for s in segs if s.kind == "takeoff" or (s.kind == "takeoff_leg" and prior.swap_climb_mps <= 0)]
-    fit_climb = bool(alts) and (max(alts) - min(alts)) >= MIN_ALT_SPREAD_M
-    angles = prior.turn_angles_deg
-    split = prior.turn_split
-    P = _Params(speeds, angles, fit_climb)
-
-    x0 = np.zeros(len(P))
-    x0[: len(CONSTANTS)] = [getattr(prior, k) for k in CONSTANTS]
-    if fit_climb:
-        x0[P.climb] = 1.0 / prior.climb_mps
-    for iv, v in enumerate(speeds):
-        x0[P.ss(iv)] = prior.stop_overhead(v)
-        col = prior.turn_column(v)
-        for g in range(len(angles)):
-            x0[P.turn(iv, g)] = col[g]
+    P = _unknowns(segs, prior)
+    x0 = _prior_vector(P, prior)
 
     rows, rhs = [], []
     touched = np.zeros(len(P), dtype=bool)
     for s in segs:
-        row = np.zeros(len(P))
-        known = 0.0
-        speed_at = _speed_index(speeds, s.speed_mps)  # None: a segment with no leg at a fitted speed
-
-        def add_end(c, weight=0.5, share=0.5):
-            """A leg end: half of a_ss at a stop (``weight``), else ``share`` of a(θ)."""
-            iv = speed_at
-            assert iv is not None  # only legs end at a turn or a stop, and every leg's speed is fitted
-            if c == "stop":
-                row[P.ss(iv)] += weight
-            else:
-                for g, w in _angle_weights(float(c), angles):
-                    row[P.turn(iv, g)] += share * w
-
-        def add_takeoff(h):
-            nonlocal known
-            row[0] += 1.0
-            if fit_climb:
-                row[P.climb] += h
-            else:
-                known += h / prior.climb_mps
-
-        if s.kind == "takeoff":
-            add_takeoff(s.alt_m)
-            known += s.hold_s
-        elif s.kind == "leg":
-            known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
-            add_end(s.start, share=1.0 - split)
-            add_end(s.end, share=split)
-        elif s.kind == "takeoff_leg" and prior.swap_climb_mps > 0:
-            # PX4: climbs and flies at once, max(h / swap_climb, d / v_eff) + const + c(θ_end).
-            row[4] += 1.0
-            known += max(s.alt_m / prior.swap_climb_mps, s.dist_m / prior.v_eff(s.speed_mps)) + s.hold_s
-            add_end(s.end, share=split)
-        elif s.kind == "takeoff_leg":
-            add_takeoff(s.alt_m)
-            known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
-            add_end("stop")
-            add_end(s.end, share=split)
-        elif s.kind == "land":
-            known += s.dist_m / prior.v_eff(s.speed_mps) + prior.descent_time(s.alt_m) + s.hold_s
-            row[1] += 1.0
-            add_end("stop", 1.0)
-        elif s.kind == "rtl":
-            h = s.alt_m
-            known += (
-                max(prior.rtl_alt_m - h, 0.0) / prior.climb_mps
-                + s.dist_m / prior.v_eff(rtl_v)
-                + prior.rtl_loiter_s
-                + prior.descent_time(max(h, prior.rtl_alt_m))
-                + s.hold_s
-            )
-            row[2] += 1.0
-            jr = _speed_index(speeds, rtl_v)
-            if jr is not None:
-                row[P.ss(jr)] += 1.0
-            else:
-                known += prior.stop_overhead(rtl_v)
-        elif s.kind == "ground_land":
-            row[3] += 1.0
-        else:
+        equation = _segment_equation(P, prior, s)
+        if equation is None:
             continue
+        row, known = equation
         touched |= row != 0
         rows.append(row)
         rhs.append(s.duration_s - known)
-    A = np.array(rows)
-    r = np.array(rhs)
-    # Ridge towards the prior: minimise |A x − r|² + RIDGE |x − x0|² (climb's unit is s/m, scaled).
-    scale = np.ones(len(P))
-    if fit_climb:
-        scale[P.climb] = 40.0  # s/m -> s at a typical altitude
-    lam = np.sqrt(RIDGE) * np.diag(scale)
-    A_aug = np.vstack([A, lam])
-    r_aug = np.concatenate([r, lam @ x0])
-    x, *_ = np.linalg.lstsq(A_aug, r_aug, rcond=None)
-
+    x = _ridge_lstsq(np.array(rows), np.array(rhs), x0, P)
     # Parameters outside every segment's row stay exactly at the prior.
     x = np.where(touched, x, x0)
-    fitted: dict[str, Any] = {}
-    changes: dict[str, Any] = {}
-    for i, name in enumerate(CONSTANTS):
-        if touched[i]:
-            val = max(0.0, float(x[i]))
-            changes[name] = val
-            fitted[name] = val
-    if fit_climb and touched[P.climb] and x[P.climb] > 0:
-        changes["climb_mps"] = fitted["climb_mps"] = 1.0 / float(x[P.climb])
+    changes, fitted = _fitted_values(P, prior, x, touched)
     unexercised = [P.names[i] for i in range(len(P)) if not touched[i]]
-
-    if speeds:
-        # The prior's grid with a fitted column per flown speed inserted (or replacing one).
-        grid = {round(v, 2): (list(prior.turn_column(v)), prior.stop_overhead(v)) for v in prior.turn_speeds_mps}
-        for iv, v in enumerate(speeds):
-            fitted_col = [float(x[P.turn(iv, g)]) for g in range(len(angles))]
-            ss = max(0.0, float(x[P.ss(iv)]))
-            grid = {k: val for k, val in grid.items() if abs(k - v) > SPEED_TOL}
-            grid[round(v, 2)] = (fitted_col, ss)
-            fitted[f"a_ss(v={v:g})"] = ss
-            fitted[f"a(θ, v={v:g})"] = dict(zip([f"{a:g}" for a in angles], fitted_col))
-        order = sorted(grid)
-        changes["turn_speeds_mps"] = tuple(order)
-        changes["turn_overhead_s"] = tuple(tuple(grid[v][0][g] for v in order) for g in range(len(angles)))
-        changes["stop_overhead_s"] = tuple(grid[v][1] for v in order)
-        changes["turn_scale"] = 1.0
     if any(s.kind == "rtl" for s in segs) and not any(s.kind == "land" for s in segs):
         changes["return_mode"] = "rtl"
     elif any(s.kind == "land" for s in segs):
@@ -728,6 +653,170 @@ def fit_timing(
         fitted=fitted,
         unexercised=tuple(unexercised),
     )
+
+
+def _fit_with_split(segments: Sequence[Segment], prior: CopterTiming, source: str) -> CalibrationResult:
+    """``fit_timing(fit_split=True)``: the fit at each ``turn_split`` of SPLIT_GRID with the smallest
+    residual rms (the first of equals), reported against ``prior`` itself."""
+    best = None
+    for f in SPLIT_GRID:
+        res = fit_timing(segments, replace(prior, turn_split=f), source)
+        rms = float(np.sqrt(np.mean(res.residuals_s**2)))
+        if best is None or rms < best[0] - 1e-12:
+            best = (rms, res)
+    assert best is not None  # SPLIT_GRID is not empty
+    res = best[1]
+    return replace(
+        res,
+        prior=prior,
+        prior_predicted_s=np.array([predict(prior, s) for s in res.segments]),
+        fitted={**res.fitted, "turn_split": res.model.turn_split},
+    )
+
+
+def _unknowns(segs: Sequence[Segment], prior: CopterTiming) -> _Params:
+    """The unknowns the segments can determine: the constants, the climb rate when take-offs to
+    altitudes at least MIN_ALT_SPREAD_M apart were flown, and a_ss and a(θ) for each speed flown."""
+    speeds: list[float] = []
+    for s in segs:
+        if s.kind in ("leg", "takeoff_leg", "land") and _speed_index(speeds, s.speed_mps) is None:
+            speeds.append(round(s.speed_mps, 2))
+    speeds.sort()
+    alts = [s.alt_m for s in segs if s.kind == "takeoff" or (s.kind == "takeoff_leg" and prior.swap_climb_mps <= 0)]
+    fit_climb = bool(alts) and (max(alts) - min(alts)) >= MIN_ALT_SPREAD_M
+    return _Params(speeds, prior.turn_angles_deg, fit_climb)
+
+
+def _prior_vector(P: _Params, prior: CopterTiming) -> np.ndarray:
+    """The unknowns at the prior's values (the ridge pulls towards them)."""
+    x0 = np.zeros(len(P))
+    x0[: len(CONSTANTS)] = [getattr(prior, k) for k in CONSTANTS]
+    if P.fit_climb:
+        x0[P.climb] = 1.0 / prior.climb_mps
+    for iv, v in enumerate(P.speeds):
+        x0[P.ss(iv)] = prior.stop_overhead(v)
+        col = prior.turn_column(v)
+        for g in range(P.n_angles):
+            x0[P.turn(iv, g)] = col[g]
+    return x0
+
+
+def _segment_equation(P: _Params, prior: CopterTiming, s: Segment) -> tuple[np.ndarray, float] | None:
+    """One segment as ``row · x + known = duration``: the unknowns it exercises and the time the
+    prior fixes (flight at v_eff, climb and descent at fixed rates, holds); None for a kind the
+    fit does not use."""
+    row = np.zeros(len(P))
+    known = 0.0
+    speed_at = _speed_index(P.speeds, s.speed_mps)  # None: a segment with no leg at a fitted speed
+    split = prior.turn_split
+
+    def add_end(c: float | str, weight: float = 0.5, share: float = 0.5) -> None:
+        """A leg end: half of a_ss at a stop (``weight``), else ``share`` of a(θ)."""
+        iv = speed_at
+        assert iv is not None  # only legs end at a turn or a stop, and every leg's speed is fitted
+        if c == "stop":
+            row[P.ss(iv)] += weight
+        else:
+            for g, w in _angle_weights(float(c), P.angles):
+                row[P.turn(iv, g)] += share * w
+
+    def add_takeoff(h: float) -> None:
+        nonlocal known
+        row[0] += 1.0
+        if P.fit_climb:
+            row[P.climb] += h
+        else:
+            known += h / prior.climb_mps
+
+    if s.kind == "takeoff":
+        add_takeoff(s.alt_m)
+        known += s.hold_s
+    elif s.kind == "leg":
+        known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
+        add_end(s.start, share=1.0 - split)
+        add_end(s.end, share=split)
+    elif s.kind == "takeoff_leg" and prior.swap_climb_mps > 0:
+        # PX4: climbs and flies at once, max(h / swap_climb, d / v_eff) + const + c(θ_end).
+        row[4] += 1.0
+        known += max(s.alt_m / prior.swap_climb_mps, s.dist_m / prior.v_eff(s.speed_mps)) + s.hold_s
+        add_end(s.end, share=split)
+    elif s.kind == "takeoff_leg":
+        add_takeoff(s.alt_m)
+        known += s.dist_m / prior.v_eff(s.speed_mps) + s.hold_s
+        add_end("stop")
+        add_end(s.end, share=split)
+    elif s.kind == "land":
+        known += s.dist_m / prior.v_eff(s.speed_mps) + prior.descent_time(s.alt_m) + s.hold_s
+        row[1] += 1.0
+        add_end("stop", 1.0)
+    elif s.kind == "rtl":
+        known += _rtl_known(prior, s)
+        row[2] += 1.0
+        rtl_v = prior.rtl_speed_mps
+        jr = _speed_index(P.speeds, rtl_v)
+        if jr is not None:
+            row[P.ss(jr)] += 1.0
+        else:
+            known += prior.stop_overhead(rtl_v)
+    elif s.kind == "ground_land":
+        row[3] += 1.0
+    else:
+        return None
+    return row, known
+
+
+def _rtl_known(prior: CopterTiming, s: Segment) -> float:
+    """The part of an RTL segment the prior fixes: climb to the RTL altitude, the flight home at
+    RTL's speed, the loiter over home and the descent (plus the segment's hold)."""
+    h = s.alt_m
+    return (
+        max(prior.rtl_alt_m - h, 0.0) / prior.climb_mps
+        + s.dist_m / prior.v_eff(prior.rtl_speed_mps)
+        + prior.rtl_loiter_s
+        + prior.descent_time(max(h, prior.rtl_alt_m))
+        + s.hold_s
+    )
+
+
+def _ridge_lstsq(A: np.ndarray, r: np.ndarray, x0: np.ndarray, P: _Params) -> np.ndarray:
+    """Minimise |A x − r|² + RIDGE |x − x0|² (climb's unit is s/m, scaled)."""
+    scale = np.ones(len(P))
+    if P.fit_climb:
+        scale[P.climb] = 40.0  # s/m -> s at a typical altitude
+    lam = np.sqrt(RIDGE) * np.diag(scale)
+    A_aug = np.vstack([A, lam])
+    r_aug = np.concatenate([r, lam @ x0])
+    x, *_ = np.linalg.lstsq(A_aug, r_aug, rcond=None)
+    return x
+
+
+def _fitted_values(P: _Params, prior: CopterTiming, x: np.ndarray, touched: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The model fields the fit changes (for ``replace(prior, …)``) and the fitted values for the report."""
+    fitted: dict[str, Any] = {}
+    changes: dict[str, Any] = {}
+    for i, name in enumerate(CONSTANTS):
+        if touched[i]:
+            val = max(0.0, float(x[i]))
+            changes[name] = val
+            fitted[name] = val
+    if P.fit_climb and touched[P.climb] and x[P.climb] > 0:
+        changes["climb_mps"] = fitted["climb_mps"] = 1.0 / float(x[P.climb])
+    if P.speeds:
+        # The prior's grid with a fitted column per flown speed inserted (or replacing one).
+        grid = {round(v, 2): (list(prior.turn_column(v)), prior.stop_overhead(v)) for v in prior.turn_speeds_mps}
+        for iv, v in enumerate(P.speeds):
+            fitted_col = [float(x[P.turn(iv, g)]) for g in range(P.n_angles)]
+            ss = max(0.0, float(x[P.ss(iv)]))
+            grid = {k: val for k, val in grid.items() if abs(k - v) > SPEED_TOL}
+            grid[round(v, 2)] = (fitted_col, ss)
+            fitted[f"a_ss(v={v:g})"] = ss
+            fitted[f"a(θ, v={v:g})"] = dict(zip([f"{a:g}" for a in P.angles], fitted_col))
+        order = sorted(grid)
+        changes["turn_speeds_mps"] = tuple(order)
+        changes["turn_overhead_s"] = tuple(tuple(grid[v][0][g] for v in order) for g in range(P.n_angles))
+        changes["stop_overhead_s"] = tuple(grid[v][1] for v in order)
+        changes["turn_scale"] = 1.0
+    return changes, fitted
 
 
 def calibrate_tlog(
