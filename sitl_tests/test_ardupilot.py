@@ -147,7 +147,7 @@ def test_lossy_link_never_gives_a_false_verified(ardupilot, demo_exports):
         with harness.Gcs(v.url, 1) as g:
             got = g.download()
         on_board = compare_download(file, got, "ardupilot") == []
-        outcomes.append((p.returncode, on_board))
+        outcomes.append((p.returncode, on_board, p.stderr.strip().splitlines()[-1:] if p.returncode else []))
         assert p.returncode in (0, 1, 3), p.stderr
         if p.returncode == 0:
             assert on_board, "upload said verified but the vehicle does not hold the mission"
@@ -156,7 +156,7 @@ def test_lossy_link_never_gives_a_false_verified(ardupilot, demo_exports):
         with harness.Gcs(v.url, 1) as g:  # start the next try from an empty vehicle
             g.c.mav.mission_clear_all_send(*g.target, m.MAV_MISSION_TYPE_MISSION)
             time.sleep(0.5)
-    assert any(rc == 0 for rc, _ in outcomes), f"no upload got through 20 % loss: {outcomes}"
+    assert any(rc == 0 for rc, _, _ in outcomes), f"no upload got through 20 % loss: {outcomes}"
 
 
 def test_vehicle_killed_mid_upload_is_never_success(ardupilot, demo_exports):

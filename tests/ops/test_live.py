@@ -127,7 +127,10 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
         lw2.run(seconds=30, until=lambda w: any(e["event"] == "alarm" and e["kind"] == "overdue" for e in events))
     finally:
         fleet.close()
-    alarms = [e for e in events if e["event"] == "alarm" and e["kind"] == "late-swap"]
+    # Only UAV 2 is held. (At 100x speed a few tens of ms of scheduling delay on a loaded machine are
+    # seconds of simulated time, enough for a UAV whose own slack is that small to draw a late-swap
+    # alarm of its own; that is not what this test is about.)
+    alarms = [e for e in events if e["event"] == "alarm" and e["kind"] == "late-swap" and e["uav"] == 2]
     assert len(alarms) == 1
     a = alarms[0]
     # Each site's room at the swap (period - longest revisit across it): the smallest is the slack.
