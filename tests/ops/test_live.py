@@ -228,3 +228,25 @@ def test_watch_command_json_and_flown_report(fleet_export, tmp_path, capsys):
     assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert all(r["visits"] >= 2 and r["late_gaps"] == 0 for r in table["sites"])
+    # The same log as a plot: a PNG written where asked (and nothing when the folder is wrong).
+    png = tmp_path / "flown.png"
+    assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--plot", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"wrote {png}" in text
+    assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--plot", str(tmp_path)]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert main(["report", str(out / "plan.json"), "--plot", str(png)]) == 2
+    assert "give it with --flown LOG" in capsys.readouterr().err
+
+
+def test_flown_plot_marks_late_and_unseen_sites():
+    """plot_flown draws a table with a late site and a site seen once (no gap) without failing, as a PNG."""
+    from uavplan.ops.flown import plot_flown
+
+    rows = [
+        dict(site=1, name="", period_s=300.0, planned_max_revisit_s=250.0, flown_max_gap_s=320.0),
+        dict(site=2, name="", period_s=600.0, planned_max_revisit_s=400.0, flown_max_gap_s=None),
+        dict(site=3, name="", period_s=600.0, planned_max_revisit_s=None, flown_max_gap_s=410.0),
+    ]
+    png = plot_flown({"sites": rows})
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000

@@ -34,6 +34,7 @@ examples:
   uavplan report out/plan.json -o out/report.md
   uavplan report out/plan.json --json
   uavplan report out/ --flown out/watch-20260101-120000.jsonl     # flown vs planned, from a watch log
+  uavplan report out/ --flown out/watch.jsonl --plot out/flown.png  # and the same as a plot
 """
 
 
@@ -47,6 +48,12 @@ def add_arguments(p) -> None:
         metavar="LOG",
         help="a `uavplan watch` event log: the flown-vs-planned revisit table instead (exit 1 if a site was late)",
     )
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE.png",
+        help="with --flown: also draw the flown-vs-planned revisits per site as a PNG",
+    )
     add_json(p)
     add_quiet(p)
 
@@ -57,6 +64,8 @@ def run(args) -> int:
 
     if args.flown:
         return _flown(args)
+    if args.plot:
+        raise UavplanError("--plot draws the flown-vs-planned revisits: give it with --flown LOG")
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")
     out = Path(args.output) if args.output else None
@@ -92,20 +101,31 @@ def run(args) -> int:
 def _flown(args) -> int:
     """--flown LOG: the after-action table (uavplan.ops.flown)."""
     from uavplan.cli._common import load_plan_arg
-    from uavplan.ops.flown import flown_markdown, flown_table, read_event_log
+    from uavplan.fileio import atomic_write_bytes
+    from uavplan.ops.flown import flown_markdown, flown_table, plot_flown, read_event_log
     from uavplan.report import write_report
 
     src = Path(args.plan)
     with collect_warnings() as caught:
         plan, scen = load_plan_arg(str(src / "plan.json") if src.is_dir() else args.plan)
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None and plot.is_dir():
+        raise UavplanError(f"--plot {plot}: is a folder; give a file name such as {plot / 'flown.png'}")
     table = flown_table(read_event_log(args.flown), plan, scen)
     text = flown_markdown(table)
+    png = plot_flown(table, f"{plan.scenario_name}: flown vs planned revisits") if plot is not None else None
     if args.output:
         write_report(Path(args.output), text)
+    if png is not None and plot is not None:
+        atomic_write_bytes(plot, png)
+        table["plot"] = str(plot)
     if args.json:
         print_json(table)
     else:
         print_warnings(caught, args.quiet)
         if not args.quiet:
             sys.stdout.write(text)
+            for written in (args.output, plot):
+                if written:
+                    sys.stdout.write(f"wrote {written}\n")
     return EXIT_OK if table["ok"] else EXIT_FAILED

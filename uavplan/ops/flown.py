@@ -109,3 +109,49 @@ def flown_markdown(table: dict[str, Any]) -> str:
         lines.append(f"replan {rp['step']}: {rp['message']}")
     lines.append("every flown revisit within its period" if table["ok"] else "SOME SITES WERE REVISITED LATE (see late gaps)")
     return "\n".join(lines) + "\n"
+
+
+def plot_flown(table: dict[str, Any], title: str = "") -> bytes:
+    """PNG: per site, the planned longest revisit and the flown longest gap (bars) against the
+    period (black marks); a site whose flown gap exceeded its period is crossed in red."""
+    import numpy as np
+
+    from uavplan.report import _png, _pyplot
+
+    plt = _pyplot()
+    rows = table["sites"]
+    n = len(rows)
+    fig, ax = plt.subplots(figsize=(max(8, 0.4 * n + 2), 5))
+    x = np.arange(n)
+    nan = float("nan")
+    planned = np.array([nan if r["planned_max_revisit_s"] is None else r["planned_max_revisit_s"] for r in rows], dtype=float)
+    flown = np.array([nan if r["flown_max_gap_s"] is None else r["flown_max_gap_s"] for r in rows], dtype=float)
+    period = np.array([r["period_s"] for r in rows], dtype=float)
+    w = 0.38
+    ax.bar(x - w / 2, planned, width=w, color="#9ecae1", edgecolor="black", linewidth=0.4, label="planned longest revisit")
+    ax.bar(x + w / 2, flown, width=w, color="#3182bd", edgecolor="black", linewidth=0.4, label="flown longest gap")
+    ax.scatter(x, period, marker="_", s=250, color="black", linewidth=2, zorder=3, label="period (the limit)")
+    late = np.nan_to_num(flown, nan=0.0) > period + 1e-9
+    if late.any():
+        ax.scatter(x[late] + w / 2, flown[late], marker="x", color="red", s=60, zorder=4, label="flown late")
+    unseen = np.isnan(flown)
+    if unseen.any():
+        ax.scatter(
+            x[unseen] + w / 2,
+            np.zeros(int(unseen.sum())),
+            marker="^",
+            color="grey",
+            s=40,
+            zorder=4,
+            label="fewer than two visits logged",
+        )
+    ax.set_xticks(x)
+    ax.set_xticklabels([str(r["site"]) for r in rows], fontsize=7 if n > 30 else 9, rotation=90 if n > 30 else 0)
+    ax.set_xlabel("site")
+    ax.set_ylabel("seconds")
+    ax.set_title(title or "flown vs planned revisits")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    top = np.nanmax(np.concatenate([planned, flown, period]))
+    ax.set_ylim(0, (top if np.isfinite(top) else 1.0) * 1.12)
+    ax.grid(axis="y", alpha=0.3)
+    return _png(fig)
