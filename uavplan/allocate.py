@@ -1023,6 +1023,51 @@ def replan(
     if allocator not in ("balanced", "improved"):
         raise ScenarioError(f"replan: allocator must be 'balanced' or 'improved', got {allocator!r}")
     t0 = time.perf_counter()
+    lost, survivors, scen = _replan_fleet(plan, scenario, lost, steps, names)
+    M = len(survivors)
+    seed = _check_seed(plan.seed if seed is None else seed)
+    pl = scen.planner
+    ids = [u.id for u in survivors]
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner, ids) as engine:
+        search = _Search(engine, M, progress, 1 + 2 * pl.max_iter2 + pl.max_reweight)
+        index = {nid: j for j, nid in enumerate(scen.node_ids)}
+        alloc, omega = _assign_lost(engine, search, survivors, scen, index)
+        balanced = lambda a: bool(a.feasible.all()) and a.max_deviation < pl.epsilon  # noqa: E731
+        phase = "assign"
+        if allocator == "balanced" and not balanced(alloc):
+            phase = "balanced"
+            _replan_balanced(search, alloc, scen, seed, engine.workers, planner, ids)
+        elif allocator != "balanced" and not balanced(alloc):
+            phase = "transfer"
+            search.transfer(alloc)
+            if not balanced(search.best):
+                phase = "full"
+                search.reweight(search.best, _centroids(search.X, search.best.labels, M), omega)
+                search.transfer(search.best)
+        best = search.best
+        new_plan = _finish(scen, search, seed, "balanced" if allocator == "balanced" else "improved", t0, {})
+    # Cluster c is survivor c throughout the search, and the plan carries the survivors' ids.
+    kept = [u.id for c, u in enumerate(survivors) if best.results[c].iteration == -1]
+    lost_nodes = sorted(nid for u in plan.uavs if u.id in lost for nid in u.nodes)
+    where = {str(nid): survivors[int(best.labels[index[nid]])].id for nid in lost_nodes}
+    extra = {
+        **new_plan.extra,
+        "replan": {
+            "from_algorithm": plan.algorithm,
+            "lost": lost,
+            "survivors": [u.id for u in survivors],
+            "kept_routes": kept,
+            "lost_nodes_to": where,
+            "phase": phase,
+        },
+    }
+    return replace(new_plan, extra=extra, algorithm="replan+" + new_plan.algorithm)
+
+
+def _replan_fleet(
+    plan: Plan, scenario: Scenario, lost: Sequence[int], steps: int | None, names: OptionNames
+) -> tuple[list[int], list, Scenario]:
+    """The lost ids (sorted, checked), the surviving UAVs, and the scenario for them (their count, K)."""
     ids = [u.id for u in plan.uavs]
     lost = sorted(set(int(v) for v in lost))
     if not lost:
@@ -1049,67 +1094,49 @@ def replan(
         )
     if n < M * lo:  # pragma: no cover - survivors held >= lo nodes each before
         raise InfeasibleError(f"replan: {n} nodes cannot give each of {M} UAVs {lo} nodes")
-    seed = _check_seed(plan.seed if seed is None else seed)
+    return lost, survivors, scen
+
+
+def _assign_lost(engine: "_Engine", search: "_Search", survivors: list, scen: Scenario, index: dict[int, int]):
+    """Phase "assign": every survivor keeps its nodes (and its route when K is unchanged); the lost
+    nodes go to the nearest survivor centre, scaled by eq. 16a, capacity-aware. Returns that
+    allocation (already considered by ``search``) and the weights ω it used."""
     pl = scen.planner
-    with _Engine(scen, seed, resolve_workers(workers, scen), planner, [u.id for u in survivors]) as engine:
-        search = _Search(engine, M, progress, 1 + 2 * pl.max_iter2 + pl.max_reweight)
-        index = {nid: j for j, nid in enumerate(scen.node_ids)}
-        fixed = np.full(n, -1, dtype=np.int64)
-        kept_res = []
-        for c, u in enumerate(survivors):
-            for nid in u.nodes:
-                fixed[index[nid]] = c
-            if len(u.route) == scen.fleet.steps - 2:
-                kept_res.append(engine.keep_route(c, u.nodes, u.route))
-            else:  # --steps changed K: the survivor's own nodes are planned again
-                kept_res.append(engine.plan([(c, u.nodes)], 0)[0])
-        C = np.array([r.difficulty for r in kept_res])
-        omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)
-        centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes
-        labels = assign_capacity(search.X, centres, omega, lo, hi, fixed=fixed)
-        alloc = search.evaluate(labels)
-        search.consider(alloc)
-        search.history.append(alloc.max_deviation)
-        search.tick()
-        balanced = lambda a: bool(a.feasible.all()) and a.max_deviation < pl.epsilon  # noqa: E731
-        phase = "assign"
-        if allocator == "balanced" and not balanced(alloc):
-            phase = "balanced"
-            with _Engine(_screen_scenario(scen), seed, engine.workers, planner, [u.id for u in survivors]) as cheap:
-                bal = _Balanced(search, _Search(cheap, M, None, 0))
-                if not alloc.feasible.all():
-                    search.iteration += 1
-                    rep = bal.repair(bal.screen, bal.screen.evaluate(alloc.labels), REPAIR_ROUNDS)
-                    full = search.evaluate(rep.labels)
-                    search.consider(full)
-                    if not full.feasible.all():
-                        bal.repair(search, full, REPAIR_ROUNDS)
-                if M > 1:
-                    bal.balance(search.best, pl.max_iter2)
-                bal.stats["screen_runs"] = cheap.runs
-                search.stats.update(bal.stats)
-        elif allocator != "balanced" and not balanced(alloc):
-            phase = "transfer"
-            search.transfer(alloc)
-            if not balanced(search.best):
-                phase = "full"
-                search.reweight(search.best, _centroids(search.X, search.best.labels, M), omega)
-                search.transfer(search.best)
-        best = search.best
-        new_plan = _finish(scen, search, seed, "balanced" if allocator == "balanced" else "improved", t0, {})
-    # Cluster c is survivor c throughout the search, and the plan carries the survivors' ids.
-    kept = [u.id for c, u in enumerate(survivors) if best.results[c].iteration == -1]
-    lost_nodes = sorted(nid for u in plan.uavs if u.id in lost for nid in u.nodes)
-    where = {str(nid): survivors[int(best.labels[index[nid]])].id for nid in lost_nodes}
-    extra = {
-        **new_plan.extra,
-        "replan": {
-            "from_algorithm": plan.algorithm,
-            "lost": lost,
-            "survivors": [u.id for u in survivors],
-            "kept_routes": kept,
-            "lost_nodes_to": where,
-            "phase": phase,
-        },
-    }
-    return replace(new_plan, extra=extra, algorithm="replan+" + new_plan.algorithm)
+    M, n = len(survivors), len(scen.nodes)
+    lo, hi = size_bounds(scen.fleet.steps)
+    fixed = np.full(n, -1, dtype=np.int64)
+    kept_res = []
+    for c, u in enumerate(survivors):
+        for nid in u.nodes:
+            fixed[index[nid]] = c
+        if len(u.route) == scen.fleet.steps - 2:
+            kept_res.append(engine.keep_route(c, u.nodes, u.route))
+        else:  # --steps changed K: the survivor's own nodes are planned again
+            kept_res.append(engine.plan([(c, u.nodes)], 0)[0])
+    C = np.array([r.difficulty for r in kept_res])
+    omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)
+    centres = np.array([search.X[fixed == c].mean(axis=0) for c in range(M)])  # the survivors' own nodes
+    labels = assign_capacity(search.X, centres, omega, lo, hi, fixed=fixed)
+    alloc = search.evaluate(labels)
+    search.consider(alloc)
+    search.history.append(alloc.max_deviation)
+    search.tick()
+    return alloc, omega
+
+
+def _replan_balanced(search: "_Search", alloc, scen: Scenario, seed: int, workers: int, planner, ids: list[int]) -> None:
+    """Phase "balanced": the balanced allocator's screened repairs (when a survivor is late) and balance rounds."""
+    M = len(ids)
+    with _Engine(_screen_scenario(scen), seed, workers, planner, ids) as cheap:
+        bal = _Balanced(search, _Search(cheap, M, None, 0))
+        if not alloc.feasible.all():
+            search.iteration += 1
+            rep = bal.repair(bal.screen, bal.screen.evaluate(alloc.labels), REPAIR_ROUNDS)
+            full = search.evaluate(rep.labels)
+            search.consider(full)
+            if not full.feasible.all():
+                bal.repair(search, full, REPAIR_ROUNDS)
+        if M > 1:
+            bal.balance(search.best, scen.planner.max_iter2)
+        bal.stats["screen_runs"] = cheap.runs
+        search.stats.update(bal.stats)
