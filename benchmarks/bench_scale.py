@@ -5,6 +5,7 @@
     python benchmarks/bench_scale.py --part growth      # 43 / 100 / 200 / 500 / 1000 sites, fitted exponent
     python benchmarks/bench_scale.py --part table6      # Table VI instances, balanced vs improved / ordinary
     python benchmarks/bench_scale.py --part targets     # `uavplan plan paper-43` wall; ACIGA paper-15 K = 22, 20 seeds
+    python benchmarks/bench_scale.py --part recipe200   # missions/recipe-200.toml, 10 UAVs: balanced / improved; balanced --uavs auto
 
 Every run uses **one worker process** (``workers = 1``) and runs in its own child process, one
 at a time, so its peak memory (``ru_maxrss`` of that child) is its own. Planted instances come
@@ -40,11 +41,11 @@ GROWTH = (43, 100, 200, 500, 1000)
 
 
 def scenario_for(spec: str):
-    """'paper-43', 'recipe:<seed>' (tools/make_paper43.py) or 'planted:<sites>:<seed>[:copter]'."""
+    """'paper-43', 'recipe-200' (missions/), 'recipe:<seed>' (tools/make_paper43.py) or 'planted:<sites>:<seed>[:copter]'."""
     from uavplan.scenario import load_scenario, scenario_from_dict
 
-    if spec == "paper-43":
-        return load_scenario(ROOT / "missions" / "paper-43.toml")
+    if spec in ("paper-43", "recipe-200"):
+        return load_scenario(ROOT / "missions" / f"{spec}.toml")
     kind, *rest = spec.split(":")
     if kind == "recipe":
         import tomllib
@@ -59,14 +60,17 @@ def scenario_for(spec: str):
     return make_planted.planted(sites, max(1, sites // SITES_PER_UAV), seed=seed, timing=timing).scenario()
 
 
-def one(spec: str, allocator: str, uavs: int | None) -> dict:
-    """Plan one instance in this process (a child of the benchmark) and report its figures."""
-    from uavplan.allocate import balance
+def one(spec: str, allocator: str, uavs: int | str | None) -> dict:
+    """Plan one instance in this process (a child of the benchmark) and report its figures (``uavs="auto"``: min_fleet)."""
+    from uavplan.allocate import balance, min_fleet
     from uavplan.evaluate import RouteProblem, evaluate_path
 
     scen = scenario_for(spec)
     t0 = time.perf_counter()
-    plan = balance(scen, uavs=uavs, allocator=allocator, workers=1)
+    if uavs == "auto":
+        plan = min_fleet(scen, allocator=allocator, workers=1)[1]
+    else:
+        plan = balance(scen, uavs=uavs, allocator=allocator, workers=1)
     wall = time.perf_counter() - t0
     ok = 0
     for u in plan.uavs:
@@ -86,10 +90,11 @@ def one(spec: str, allocator: str, uavs: int | None) -> dict:
         "runs": plan.extra.get("planner_runs", 0),
         "screen_runs": plan.extra.get("screen_runs", 0),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "tried": [(t["uavs"], t["feasible"]) for t in plan.extra.get("fleet_search", {}).get("tried", [])],
     }
 
 
-def child(spec: str, allocator: str = "balanced", uavs: int | None = None) -> dict:
+def child(spec: str, allocator: str = "balanced", uavs: int | str | None = None) -> dict:
     cmd = [sys.executable, str(Path(__file__)), "--one", spec, "--allocator", allocator] + (["--uavs", str(uavs)] if uavs else [])
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     r = json.loads(out.stdout.strip().splitlines()[-1])
@@ -172,6 +177,23 @@ def part_compare(out: list[str]) -> None:
     out.append("")
 
 
+def part_recipe200(out: list[str]) -> None:
+    out += [
+        "## 200-site recipe instance (missions/recipe-200.toml, K = 30, 1 worker)",
+        "",
+        "| allocator | UAVs | UAVs feasible (scalar) | dev | C_max | wall s | full / screening runs | fleet sizes tried |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for alloc, uavs in (("balanced", 10), ("improved", 10), ("balanced", "auto")):
+        r = child("recipe-200", alloc, uavs)
+        tried = ", ".join(f"{n}: {'yes' if ok else 'no'}" for n, ok in r["tried"]) or "-"
+        out.append(
+            f"| {alloc} | {uavs} -> {r['uavs']} | {r['feasible']}/{r['uavs']} | {f(r['dev'], 4)} | {f(r['cmax'])} | "
+            f"{r['wall_s']:.1f} | {r['runs']} / {r['screen_runs']} | {tried} |"
+        )
+    out.append("")
+
+
 def part_targets(out: list[str]) -> None:
     import tempfile
 
@@ -227,11 +249,11 @@ def part_targets(out: list[str]) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--part", choices=("planted", "growth", "table6", "compare", "targets", "all"), default="all")
+    ap.add_argument("--part", choices=("planted", "growth", "table6", "compare", "targets", "recipe200", "all"), default="all")
     ap.add_argument("--seeds", type=int, default=3, help="at most this many seeds per planted size")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--allocator", default="balanced", help=argparse.SUPPRESS)
-    ap.add_argument("--uavs", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--uavs", type=lambda v: v if v == "auto" else int(v), default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
         print(json.dumps(one(args.one, args.allocator, args.uavs)))
@@ -250,6 +272,7 @@ def main() -> int:
             "table6": lambda: part_table6(out),
             "compare": lambda: part_compare(out),
             "targets": lambda: part_targets(out),
+            "recipe200": lambda: part_recipe200(out),
         }[p]()
     out.append(f"total {time.perf_counter() - t0:.0f} s; load average at end {os.getloadavg()[0]:.2f}")
     print("\n".join(out))

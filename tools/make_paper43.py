@@ -9,6 +9,10 @@ metres, spread in metres); positions are normal round each group's centre.
 
     .venv/bin/python tools/make_paper43.py > missions/paper-43.toml
     .venv/bin/python tools/make_paper43.py --seed 7   # another instance of the same recipe
+    .venv/bin/python tools/make_paper43.py --sites 200 --scale 1.5 --seed 200 --uavs 10 > missions/recipe-200.toml
+
+``--sites N --scale S`` is the recipe scaled as benchmarks/bench_allocate.py scales it: group
+sizes x N/43 (rounded, the last group takes the remainder), distances and spreads x S.
 """
 
 from __future__ import annotations
@@ -40,6 +44,34 @@ def paper43_nodes(seed: int) -> list[tuple[int, float, float, int]]:
     return [(i + 1, float(x), float(y), int(T)) for i, ((x, y), T) in enumerate(zip(pts, periods))]
 
 
+def scaled_groups(n: int, scale: float) -> tuple[tuple[int, float, float, float], ...]:
+    """GROUPS with the counts scaled to ``n`` nodes and distances and spreads x ``scale``."""
+    counts = [round(c * n / 43) for c, *_ in GROUPS]
+    counts[-1] += n - sum(counts)
+    return tuple((k, b, d * scale, s * scale) for k, (_, b, d, s) in zip(counts, GROUPS))
+
+
+def render_scaled(n: int, scale: float, seed: int, uavs: int) -> str:
+    """The recipe with ``n`` nodes (see the module docstring), ``uavs`` UAVs, K = 30, named recipe-<n>."""
+    global GROUPS
+    saved = GROUPS
+    GROUPS = scaled_groups(n, scale)
+    try:
+        text = render(seed)
+    finally:
+        GROUPS = saved
+    head = [
+        f"# {n} nodes, {uavs} UAVs, K = 30: the paper-43 recipe scaled (tools/make_paper43.py --sites {n} --scale {scale:g} "
+        f"--seed {seed} --uavs {uavs}):",
+        f"# group sizes x {n}/43, distances and spreads x {scale:g}. The benchmarks' large instance.",
+    ]
+    body = text.split("\n")[3:]  # drop render()'s comment lines and its name line
+    body = [ln for ln in body if not ln.startswith("name = ")]
+    body[0:0] = [f'name = "recipe-{n}"']
+    out = "\n".join(head + body)
+    return out.replace("\nuavs = 3\n", f"\nuavs = {uavs}\n", 1)
+
+
 def render(seed: int) -> str:
     out = [
         f"# 43 nodes, 3 UAVs, K = 30 (the paper's §5.2 setting), recipe tools/make_paper43.py seed {seed}.",
@@ -59,4 +91,8 @@ def render(seed: int) -> str:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--seed", type=int, default=43)
-    print(render(ap.parse_args().seed))
+    ap.add_argument("--sites", type=int, default=None, help="scale the recipe to this many nodes")
+    ap.add_argument("--scale", type=float, default=1.0, help="with --sites: distances and spreads x this")
+    ap.add_argument("--uavs", type=int, default=3, help="with --sites: the fleet size written")
+    a = ap.parse_args()
+    print(render(a.seed) if a.sites is None else render_scaled(a.sites, a.scale, a.seed, a.uavs))
