@@ -26,6 +26,11 @@ class OptionNames:
     ``base``: where calibration takes the base from when the log does not say.
     ``lost``: the lost UAVs of ``replan_plan``.
     ``planner``: where changes to a scenario's [planner] came from (``uavplan.workflow``).
+
+    The live watch's values (``uavplan.ops.live.run_watch`` and its ``WatchOptions``): ``connect``
+    (the vehicles' links), ``heartbeat_s``, ``source_system``, ``speed``, ``seconds``,
+    ``lost_after_s``, ``replan_after_s``, ``telemetry_hz``, ``log`` (the event log's path), ``yes``
+    (upload a replan without asking) and ``replan_on_loss``.
     """
 
     firmware: str = "firmware"
@@ -38,6 +43,17 @@ class OptionNames:
     base: str = "base"
     lost: str = "lost"
     planner: str = "planner overrides"
+    connect: str = "urls"
+    heartbeat_s: str = "heartbeat_s"
+    source_system: str = "source_system"
+    speed: str = "speed"
+    seconds: str = "seconds"
+    lost_after_s: str = "lost_after_s"
+    replan_after_s: str = "replan_after_s"
+    telemetry_hz: str = "telemetry_hz"
+    log: str = "log_path"
+    yes: str = "yes"
+    replan_on_loss: str = "replan_on_loss"
 
 
 NAMES = OptionNames()  # the library's own words

@@ -25,6 +25,17 @@ FLAGS = OptionNames(
     base="--scenario",
     lost="--lost",
     planner="command line",
+    connect="--connect",
+    heartbeat_s="--timeout",
+    source_system="--source-system",
+    speed="--speed",
+    seconds="--seconds",
+    lost_after_s="--lost-after-s",
+    replan_after_s="--replan-after-s",
+    telemetry_hz="--telemetry-hz",
+    log="--log",
+    yes="--yes",
+    replan_on_loss="--replan-on-loss",
 )
 
 

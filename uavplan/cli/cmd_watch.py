@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from uavplan.cli._common import FLAGS, add_json, add_quiet
-from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
+from uavplan.errors import EXIT_FAILED, EXIT_OK
 
 NAME = "watch"
 ORDER = 75
@@ -156,151 +157,98 @@ def _tables(snap: dict):
     return Group(st, vt, at)
 
 
+def _confirm(question: str) -> bool:
+    """Ask on the terminal before a replan is uploaded (never without one: --yes uploads unattended)."""
+    if not sys.stdin.isatty():
+        sys.stderr.write(f"{question} not asked (no terminal; give --yes to upload unattended)\n")
+        return False
+    sys.stderr.write(f"{question} [y/N] ")
+    sys.stderr.flush()
+    return sys.stdin.readline().strip().lower() in ("y", "yes")
+
+
+def _print_targets(targets, log_path: Path) -> None:
+    for t in targets:
+        sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url}: {t.reason}\n")
+    sys.stdout.write(f"event log: {log_path}\n")
+    sys.stdout.flush()
+
+
+def _print_summary(snap: dict, log_path: Path) -> None:
+    sys.stdout.write(f"{'site':>5} {'visits':>6} {'since':>7} {'period':>7}  status\n")
+    for s in snap["sites"]:
+        sys.stdout.write(f"{s['site']:>5} {s['visits']:>6} {_n(s['since_s']):>7} {_n(s['period_s']):>7}  {s['status']}\n")
+    sys.stdout.write(f"event log: {log_path}\n")
+
+
 def run(args) -> int:
     from uavplan.cli._common import parse_sysid_map
-    from uavplan.link import connect, load_signing_key
-    from uavplan.link.fleet import assign_targets
-    from uavplan.ops.live import EventLog, LiveWatch, Replanner
-    from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
+    from uavplan.ops.live import WatchOptions, run_watch
 
-    for opt in ("timeout", "speed", "lost_after_s", "replan_after_s", "telemetry_hz"):
-        if not getattr(args, opt) > 0:
-            raise UavplanError(f"--{opt.replace('_', '-')} must be > 0, got {getattr(args, opt)}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise UavplanError(f"--seconds must be > 0, got {args.seconds}")
-    if not 1 <= args.source_system <= 255:
-        raise UavplanError(f"--source-system must be 1..255, got {args.source_system}")
-    if (args.yes or args.allow_infeasible) and not args.replan_on_loss:
-        raise UavplanError("--yes and --allow-infeasible apply to --replan-on-loss; give it too")
-    config = WatchConfig(
-        lost_after_s=args.lost_after_s, battery_low_pct=args.battery_low, soon_s=args.soon_s, time_scale=args.speed
+    options = WatchOptions(
+        firmware=args.firmware,
+        signing_key_file=args.signing_key,
+        heartbeat_s=args.timeout,
+        source_system=args.source_system,
+        speed=args.speed,
+        seconds=args.seconds,
+        until_done=args.until_done,
+        lost_after_s=args.lost_after_s,
+        battery_low_pct=args.battery_low,
+        soon_s=args.soon_s,
+        telemetry_hz=args.telemetry_hz,
+        log_path=args.log,
+        replan_on_loss=args.replan_on_loss,
+        replan_after_s=args.replan_after_s,
+        yes=args.yes,
+        allow_infeasible=args.allow_infeasible,
     )
-    firmware = args.firmware
-    out = Path(args.source)
-    if firmware is None and out.is_dir():
-        have = [fw for fw in ("px4", "ardupilot") if (out / f"missions-{fw}.json").is_file()]
-        if len(have) > 1:
-            raise UavplanError(f"{out}: holds px4 and ardupilot missions; say which fleet flies with --firmware")
-    wplan, plan, scen, man = load_watch_plan(out, firmware)
-    firmware = man["firmware"]
-    uavs = sorted(wplan.vehicles)
-    urls = list(args.connect)
-    if len(urls) not in (1, len(uavs)):
-        raise UavplanError(f"--connect given {len(urls)} times for {len(uavs)} UAVs: give one per UAV, or one shared link")
-    per_url = [urls[0] if len(urls) == 1 else urls[i] for i in range(len(uavs))]
     sysids = parse_sysid_map(args.sysid_map)
-    key = load_signing_key(args.signing_key) if args.signing_key else None
-    log_path = Path(args.log) if args.log else out / time.strftime("watch-%Y%m%d-%H%M%S.jsonl", time.gmtime())
-    if log_path.is_dir():
-        raise UavplanError(f"--log {log_path}: is a folder; give a file name")
-
-    links = {}
     interactive = sys.stdout.isatty() and not args.json and not args.quiet
     out_stream = sys.stdout
+    live_view = None
+
+    def emit(e: dict) -> None:
+        if args.json:
+            out_stream.write(json.dumps(e, allow_nan=False, default=str) + "\n")
+            out_stream.flush()
+        elif not args.quiet or e["event"] in ("alarm", "replan"):
+            line = _line(e)
+            if line is None:
+                return
+            if live_view is not None:
+                if e["event"] in ("alarm", "clear", "replan", "state"):
+                    live_view.console.print(line, highlight=False)
+            else:
+                (sys.stderr if e["event"] == "alarm" and args.quiet else sys.stdout).write(line + "\n")
+                sys.stdout.flush()
+
+    @contextmanager
+    def view(snap: dict):
+        nonlocal live_view
+        from rich.live import Live
+
+        with Live(_tables(snap), refresh_per_second=4, transient=False) as live:
+            live_view = live
+            yield lambda s: live.update(_tables(s))
+
     if args.json:
         # stdout carries the JSON events only: anything a library prints goes to stderr meanwhile.
         sys.stdout = sys.stderr
     try:
-        for url in dict.fromkeys(urls):
-            links[url] = connect(url, source_system=args.source_system, signing_key=key)
-        targets = assign_targets(list(zip(uavs, per_url)), links, sysids, timeout_s=args.timeout)
-        if not (args.json or args.quiet):
-            for t in targets:
-                sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url}: {t.reason}\n")
-            sys.stdout.write(f"event log: {log_path}\n")
-            sys.stdout.flush()
-        clock = time.monotonic() * args.speed
-        watch = Watch(
-            wplan, {t.uav_id: t.sysid for t in targets}, config, now=clock, compids={t.uav_id: t.vehicle.compid for t in targets}
+        result = run_watch(
+            args.source,
+            args.connect,
+            options,
+            sysid_map=sysids,
+            confirm=_confirm,
+            emit=emit,
+            on_targets=None if (args.json or args.quiet) else _print_targets,
+            view=view if interactive else None,
+            names=FLAGS,
         )
-
-        def confirm(question: str) -> bool:
-            if args.yes:
-                return True
-            if not sys.stdin.isatty():
-                sys.stderr.write(f"{question} not asked (no terminal; give --yes to upload unattended)\n")
-                return False
-            sys.stderr.write(f"{question} [y/N] ")
-            sys.stderr.flush()
-            return sys.stdin.readline().strip().lower() in ("y", "yes")
-
-        replanner = None
-        if args.replan_on_loss:
-            replanner = Replanner(
-                plan=plan,
-                scenario=scen,
-                firmware=firmware,
-                outdir=out,
-                swap=man.get("swap", "sortie"),
-                cycles=int(man.get("cycles", 1)),
-                ret=man.get("return"),
-                after_s=args.replan_after_s,
-                confirm=confirm,
-                allow_infeasible=args.allow_infeasible,
-                seed=plan.seed,
-                names=FLAGS,
-            )
-        overdue = [False]
-        live_view = None
-
-        def emit(e: dict) -> None:
-            if e["event"] == "alarm" and e.get("kind") == "overdue":
-                overdue[0] = True
-            if args.json:
-                out_stream.write(json.dumps(e, allow_nan=False, default=str) + "\n")
-                out_stream.flush()
-            elif not args.quiet or e["event"] in ("alarm", "replan"):
-                line = _line(e)
-                if line is None:
-                    return
-                if live_view is not None:
-                    if e["event"] in ("alarm", "clear", "replan", "state"):
-                        live_view.console.print(line, highlight=False)
-                else:
-                    (sys.stderr if e["event"] == "alarm" and args.quiet else sys.stdout).write(line + "\n")
-                    sys.stdout.flush()
-
-        def done(w) -> bool:
-            return args.until_done and w.finished()
-
-        event_log = EventLog(log_path)
-        # SIGTERM (a service manager, a test harness; a background job that ignores Ctrl-C) ends the
-        # watch as Ctrl-C does: the stop event logged, the links closed.
-        import signal
-        import threading
-
-        old_term = None
-        if threading.current_thread() is threading.main_thread():
-
-            def _term(signum, frame):
-                raise KeyboardInterrupt
-
-            old_term = signal.signal(signal.SIGTERM, _term)
-        lw = LiveWatch(watch, links, targets, event_log, emit=emit, telemetry_hz=args.telemetry_hz, replanner=replanner)
-        try:
-            if interactive:
-                from rich.live import Live
-
-                with Live(_tables(watch.snapshot(clock)), refresh_per_second=4, transient=False) as live:
-                    live_view = live
-                    lw.on_tick = lambda snap: live.update(_tables(snap))
-                    lw.run(seconds=args.seconds, until=done)
-            else:
-                lw.run(seconds=args.seconds, until=done)
-        except KeyboardInterrupt:
-            pass
-        finally:
-            event_log.close()
-            if old_term is not None:
-                signal.signal(signal.SIGTERM, old_term)
-        snap = watch.snapshot(time.monotonic() * args.speed)
     finally:
-        for link in links.values():
-            link.close()
         sys.stdout = out_stream
     if not args.json and not args.quiet and not interactive:
-        sys.stdout.write(f"{'site':>5} {'visits':>6} {'since':>7} {'period':>7}  status\n")
-        for s in snap["sites"]:
-            sys.stdout.write(f"{s['site']:>5} {s['visits']:>6} {_n(s['since_s']):>7} {_n(s['period_s']):>7}  {s['status']}\n")
-        sys.stdout.write(f"event log: {log_path}\n")
-    return EXIT_FAILED if overdue[0] else EXIT_OK
+        _print_summary(result.snapshot, result.log_path)
+    return EXIT_FAILED if result.overdue else EXIT_OK

@@ -18,9 +18,10 @@ import math
 import queue
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, ContextManager, Iterator, Mapping, Sequence
 
 from uavplan.options import NAMES, OptionNames
 from uavplan.ops.watch import Watch, watch_plan
@@ -340,3 +341,215 @@ class LiveWatch:
             {"event": "replan", "step": "done", "t": t(), "outdir": str(out), "message": f"watching the new plan ({out})"}
         )
         return True
+
+
+# ------------------------------------------------------------------------------------------------
+# the whole watch: check the values, load the export, settle the vehicles, watch, summarise
+
+
+@dataclass(frozen=True)
+class WatchOptions:
+    """The values of one watch (``run_watch``); messages name each as ``OptionNames`` says.
+
+    ``heartbeat_s``: the wait for each vehicle's heartbeat; ``speed``: the simulator's time scale;
+    ``seconds``: stop after this much wall time (None: until ``until_done``, Ctrl-C or SIGTERM);
+    ``until_done``: stop once every vehicle is on the ground, disarmed, after flying; ``log_path``:
+    the event log (None: ``OUT/watch-<UTC time>.jsonl``); ``yes``: upload a replan without asking.
+    """
+
+    firmware: str | None = None
+    signing_key_file: str | Path | None = None
+    heartbeat_s: float = 10.0
+    source_system: int = 254
+    speed: float = 1.0
+    seconds: float | None = None
+    until_done: bool = False
+    lost_after_s: float = 5.0
+    battery_low_pct: float = 25.0
+    soon_s: float = 60.0
+    telemetry_hz: float = 10.0
+    log_path: str | Path | None = None
+    replan_on_loss: bool = False
+    replan_after_s: float = 30.0
+    yes: bool = False
+    allow_infeasible: bool = False
+
+
+@dataclass(frozen=True)
+class WatchResult:
+    """How a watch ended: whether a site went overdue while watched, the last snapshot, the event log."""
+
+    overdue: bool
+    snapshot: dict
+    log_path: Path
+    targets: list
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What ``run_watch`` settles before it opens a link."""
+
+    wplan: Any  # uavplan.ops.watch.WatchPlan
+    plan: Any
+    scenario: Any
+    manifest: dict
+    uav_urls: list[tuple[int, str]]
+    config: Any  # WatchConfig
+    link_options: Any  # uavplan.link.LinkOptions
+    log_path: Path
+
+
+def _check_values(o: WatchOptions, names: OptionNames) -> None:
+    """Refuse values no watch can run with, naming each as ``names`` says."""
+    from uavplan.errors import UavplanError
+
+    for opt in ("heartbeat_s", "speed", "lost_after_s", "replan_after_s", "telemetry_hz"):
+        if not getattr(o, opt) > 0:
+            raise UavplanError(f"{getattr(names, opt)} must be > 0, got {getattr(o, opt)}")
+    if o.seconds is not None and not o.seconds > 0:
+        raise UavplanError(f"{names.seconds} must be > 0, got {o.seconds}")
+    if not 1 <= o.source_system <= 255:
+        raise UavplanError(f"{names.source_system} must be 1..255, got {o.source_system}")
+    if (o.yes or o.allow_infeasible) and not o.replan_on_loss:
+        raise UavplanError(f"{names.yes} and {names.allow_infeasible} apply to {names.replan_on_loss}; give it too")
+
+
+def _setup(source: str | Path, urls: Sequence[str], o: WatchOptions, names: OptionNames) -> _Setup:
+    """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet."""
+    from uavplan.errors import UavplanError
+    from uavplan.link import LinkOptions, load_signing_key
+    from uavplan.ops.watch import WatchConfig, load_watch_plan
+
+    _check_values(o, names)
+    config = WatchConfig(lost_after_s=o.lost_after_s, battery_low_pct=o.battery_low_pct, soon_s=o.soon_s, time_scale=o.speed)
+    out = Path(source)
+    if o.firmware is None and out.is_dir():
+        have = [fw for fw in ("px4", "ardupilot") if (out / f"missions-{fw}.json").is_file()]
+        if len(have) > 1:
+            raise UavplanError(f"{out}: holds px4 and ardupilot missions; say which fleet flies with {names.firmware}")
+    wplan, plan, scen, man = load_watch_plan(out, o.firmware)
+    uavs = sorted(wplan.vehicles)
+    urls = list(urls)
+    if len(urls) not in (1, len(uavs)):
+        raise UavplanError(f"{names.connect} given {len(urls)} times for {len(uavs)} UAVs: give one per UAV, or one shared link")
+    uav_urls = [(u, urls[0] if len(urls) == 1 else urls[i]) for i, u in enumerate(uavs)]
+    key = load_signing_key(o.signing_key_file) if o.signing_key_file else None
+    log_path = Path(o.log_path) if o.log_path else out / time.strftime("watch-%Y%m%d-%H%M%S.jsonl", time.gmtime())
+    if log_path.is_dir():
+        raise UavplanError(f"{names.log} {log_path}: is a folder; give a file name")
+    link_options = LinkOptions(source_system=o.source_system, signing_key=key, heartbeat_s=o.heartbeat_s)
+    return _Setup(wplan, plan, scen, man, uav_urls, config, link_options, log_path)
+
+
+def _replanner(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable[[str], bool] | None, names: OptionNames):
+    """The ``Replanner`` of ``replan_on_loss`` (None without it); ``yes`` answers every question with yes."""
+    if not o.replan_on_loss:
+        return None
+    ask: Callable[[str], bool] = (lambda q: True) if o.yes else (confirm or (lambda q: False))
+    return Replanner(
+        plan=s.plan,
+        scenario=s.scenario,
+        firmware=s.manifest["firmware"],
+        outdir=Path(source),
+        swap=s.manifest.get("swap", "sortie"),
+        cycles=int(s.manifest.get("cycles", 1)),
+        ret=s.manifest.get("return"),
+        after_s=o.replan_after_s,
+        confirm=ask,
+        allow_infeasible=o.allow_infeasible,
+        seed=s.plan.seed,
+        names=names,
+    )
+
+
+@contextmanager
+def _sigterm_ends_watch() -> Iterator[None]:
+    """SIGTERM (a service manager, a test harness; a background job that ignores Ctrl-C) ends the watch
+    as Ctrl-C does: the stop event logged, the links closed. Only the main thread can set a handler."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+View = Callable[[dict], ContextManager[Callable[[dict], None]]]
+
+
+def run_watch(
+    source: str | Path,
+    urls: Sequence[str],
+    options: WatchOptions = WatchOptions(),
+    sysid_map: Mapping[int, int] | None = None,
+    confirm: Callable[[str], bool] | None = None,
+    emit: Callable[[dict], None] = lambda e: None,
+    on_targets: Callable[[list, Path], None] | None = None,
+    view: View | None = None,
+    names: OptionNames = NAMES,
+) -> WatchResult:
+    """Watch the fleet flying the export in ``source`` until ``options.seconds``, ``until_done``, Ctrl-C or SIGTERM.
+
+    ``urls``: one link per UAV (in UAV order) or one shared by all; each UAV's vehicle is settled as
+    the upload settles it (``uavplan.link.open_fleet``, ``sysid_map``). ``on_targets(targets,
+    log_path)`` sees the vehicles before the watch starts; ``emit`` every event (also written to
+    the event log); ``confirm`` answers a replan's upload question (None: no, unless ``yes``).
+    ``view(snapshot)``, when given, is a context manager around the watch that yields the function
+    each tick's snapshot goes to (a live table). Bad values raise ``UavplanError`` naming them as
+    ``names`` says; a link that cannot be opened or a vehicle not heard ``LinkError``.
+    """
+    from uavplan.link import open_fleet
+
+    s = _setup(source, urls, options, names)
+    replanner = _replanner(s, source, options, confirm, names)
+    overdue = [False]
+
+    def emit_and_note(e: dict) -> None:
+        if e["event"] == "alarm" and e.get("kind") == "overdue":
+            overdue[0] = True
+        emit(e)
+
+    with open_fleet(s.uav_urls, sysid_map, s.link_options, names) as fleet:
+        if on_targets is not None:
+            on_targets(fleet.targets, s.log_path)
+        clock = time.monotonic() * options.speed
+        watch = Watch(
+            s.wplan,
+            {t.uav_id: t.sysid for t in fleet.targets},
+            s.config,
+            now=clock,
+            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
+        )
+        event_log = EventLog(s.log_path)
+        lw = LiveWatch(
+            watch,
+            dict(fleet.links),
+            fleet.targets,
+            event_log,
+            emit=emit_and_note,
+            telemetry_hz=options.telemetry_hz,
+            replanner=replanner,
+        )
+        until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
+        try:
+            with _sigterm_ends_watch():
+                if view is None:
+                    lw.run(seconds=options.seconds, until=until)
+                else:
+                    with view(watch.snapshot(clock)) as on_tick:
+                        lw.on_tick = on_tick
+                        lw.run(seconds=options.seconds, until=until)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            event_log.close()
+        snap = watch.snapshot(time.monotonic() * options.speed)
+    return WatchResult(overdue=overdue[0], snapshot=snap, log_path=s.log_path, targets=list(fleet.targets))
