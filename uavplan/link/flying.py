@@ -137,96 +137,128 @@ def mission_timeline(
     speed = float(speed_mps) if speed_mps else _default_speed(firmware)
     # The speed in force at start_seq: the last DO_CHANGE_SPEED before it.
     for it in items[:first]:
-        if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
-            speed = float(it.param2)
-    out: list[ItemTime] = []
-    for it in items[:first]:
-        out.append(ItemTime(it.seq, "home" if (firmware == "ardupilot" and it.seq == 0) else item_kind(it), 0.0, False))
+        speed = _changed_speed(it, speed)
+    out = [
+        ItemTime(it.seq, "home" if (firmware == "ardupilot" and it.seq == 0) else item_kind(it), 0.0, False)
+        for it in items[:first]
+    ]
     airborne = start_pos is not None
     cur_xy = plane.to_local(*start_pos) if start_pos is not None else (0.0, 0.0)
     last_land = max((i for i, it in enumerate(items) if item_kind(it) in ("land", "rtl")), default=-1)
     i = first
     n = len(items)
     while i < n:
-        it = items[i]
-        kind = item_kind(it)
-        if kind == "command":
-            if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
-                speed = float(it.param2)
-            out.append(ItemTime(it.seq, kind, 0.0, True))  # both report it (recorded: ArduCopter item 1, PX4 item 0)
-            i += 1
-            continue
-        if kind == "delay":
-            out.append(ItemTime(it.seq, kind, max(float(it.param1), 0.0), True, home[0], home[1], 0.0))
-            i += 1
-            continue
-        if kind in ("land", "rtl") and not airborne:
-            # Already on the ground (PX4's second LAND after the swap delay): completes at once.
-            out.append(ItemTime(it.seq, kind, 0.0, True, home[0], home[1], 0.0, final=(i == last_land)))
+        kind = item_kind(items[i])
+        if kind in ("command", "delay") or (kind in ("land", "rtl") and not airborne):
+            out.append(_plain_item(items[i], kind, home, final=(i == last_land)))
+            speed = _changed_speed(items[i], speed)
             i += 1
             continue
         # A flight segment: [TAKEOFF] WAYPOINT* (LAND | RTL), with commands in between.
         j = i
-        seg: list[int] = []
         while j < n and item_kind(items[j]) not in ("land", "rtl"):
-            seg.append(j)
             j += 1
-        wps = [k for k in seg if item_kind(items[k]) == "waypoint"]
-        alt = float(items[wps[0]].z_m) if wps else float(it.z_m)
-        xy = [cur_xy] + [plane.to_local(items[k].x_lat, items[k].y_lon) for k in wps]
-        pos = np.asarray(xy, dtype=float)
-        pos = np.vstack([[0.0, 0.0], pos[1:]]) if not airborne else np.vstack([[0.0, 0.0], pos])
-        # Local indices: 0 = base; when airborne the segment starts at the vehicle (index 1).
-        idx = list(range(1, len(pos)))
-        path = np.asarray([[0, *idx, 0]], dtype=np.int64)
-        bound = timing.bind(pos, speed, alt)
-        dt = np.asarray(bound.step_times(path), dtype=float)[0] if len(idx) else np.array([0.0])
-        tk = _takeoff_s(bound, timing)
-        if airborne:
-            # Drop the leg base -> vehicle (dt[0]) that the path starts with; the vehicle is there.
-            legs = list(dt[1:-1]) if len(dt) > 2 else []
-            ret = float(dt[-1])
-            first_leg_offset = 0.0
-        else:
-            legs = list(dt[:-1])
-            ret = float(dt[-1])
-            first_leg_offset = tk
-        w = 0
-        saw_takeoff = False
-        for k in seg:
-            sk = items[k]
-            kk = item_kind(sk)
-            if kk == "takeoff":
-                d = 0.0 if airborne else tk
-                saw_takeoff = True
-                out.append(ItemTime(sk.seq, kk, d, True, home[0], home[1], float(sk.z_m)))
-                airborne = True
-            elif kk == "waypoint":
-                d = float(legs[w]) if w < len(legs) else 0.0
-                if w == 0 and saw_takeoff:
-                    d -= first_leg_offset
-                w += 1
-                out.append(ItemTime(sk.seq, kk, max(d, 0.0), True, sk.x_lat, sk.y_lon, float(sk.z_m)))
-                airborne = True
-            else:
-                if sk.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and sk.param2 > 0:
-                    speed = float(sk.param2)
-                out.append(ItemTime(sk.seq, "command", 0.0, True))
+        seg = items[i:j]
+        wps = [it for it in seg if item_kind(it) == "waypoint"]
+        alt = float(wps[0].z_m) if wps else float(items[i].z_m)
+        legs, ret, first_leg_offset, tk = _segment_times(wps, alt, plane, cur_xy, airborne, speed, timing)
+        out += _segment_rows(seg, legs, tk, first_leg_offset, airborne, home)
+        for it in seg:
+            speed = _changed_speed(it, speed)
         if j < n:
-            end = items[j]
-            ek = item_kind(end)
-            if ek == "rtl" and hasattr(timing, "rtl_time") and wps:
-                last = plane.to_local(items[wps[-1]].x_lat, items[wps[-1]].y_lon)
-                ret = float(timing.rtl_time(alt, math.hypot(*last)))
-            final = j == last_land
-            # ArduCopter: no MISSION_ITEM_REACHED for the final LAND (it disarms); PX4: none for an RTL.
-            reached = not ((firmware == "ardupilot" and final) or (firmware == "px4" and ek == "rtl"))
-            out.append(ItemTime(end.seq, ek, ret, reached, home[0], home[1], 0.0, final=final))
+            last_wp = plane.to_local(wps[-1].x_lat, wps[-1].y_lon) if wps else None
+            out.append(_segment_end(items[j], firmware, timing, alt, last_wp, ret, j == last_land, home))
             airborne = False
             cur_xy = (0.0, 0.0)
             j += 1
         i = j
     return out
+
+
+def _changed_speed(it: MissionItem, speed: float) -> float:
+    """The speed in force after ``it``: a DO_CHANGE_SPEED with a positive speed sets it."""
+    return float(it.param2) if it.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0 else speed
+
+
+def _plain_item(it: MissionItem, kind: str, home: tuple[float, float, float], final: bool) -> ItemTime:
+    """A command, a NAV_DELAY, or a LAND / RTL on the ground: an item outside any flight segment."""
+    if kind == "command":
+        return ItemTime(it.seq, kind, 0.0, True)  # both report it (recorded: ArduCopter item 1, PX4 item 0)
+    if kind == "delay":
+        return ItemTime(it.seq, kind, max(float(it.param1), 0.0), True, home[0], home[1], 0.0)
+    # Already on the ground (PX4's second LAND after the swap delay): completes at once.
+    return ItemTime(it.seq, kind, 0.0, True, home[0], home[1], 0.0, final=final)
+
+
+def _segment_times(
+    wps: list[MissionItem], alt: float, plane, cur_xy: tuple[float, float], airborne: bool, speed: float, timing
+) -> tuple[list[float], float, float, float]:
+    """(legs, return, first-leg offset, take-off time) of one flight segment through ``wps``.
+
+    Timed as the planner times a route: ``timing.bind(positions, speed, alt).step_times([0, 1 … k, 0])``
+    with the base at 0; when ``airborne`` the route starts at the vehicle (``cur_xy``, local index 1)
+    and the leg base -> vehicle is dropped. On the ground the first leg includes the take-off.
+    """
+    xy = [cur_xy] + [plane.to_local(w.x_lat, w.y_lon) for w in wps]
+    pos = np.asarray(xy, dtype=float)
+    pos = np.vstack([[0.0, 0.0], pos[1:]]) if not airborne else np.vstack([[0.0, 0.0], pos])
+    idx = list(range(1, len(pos)))
+    path = np.asarray([[0, *idx, 0]], dtype=np.int64)
+    bound = timing.bind(pos, speed, alt)
+    dt = np.asarray(bound.step_times(path), dtype=float)[0] if len(idx) else np.array([0.0])
+    tk = _takeoff_s(bound, timing)
+    if airborne:
+        return (list(dt[1:-1]) if len(dt) > 2 else []), float(dt[-1]), 0.0, tk
+    return list(dt[:-1]), float(dt[-1]), tk, tk
+
+
+def _segment_rows(
+    seg: list[MissionItem],
+    legs: list[float],
+    tk: float,
+    first_leg_offset: float,
+    airborne: bool,
+    home: tuple[float, float, float],
+) -> list[ItemTime]:
+    """The rows of a flight segment's items before its LAND / RTL: take-off, waypoints (one leg each), commands."""
+    out: list[ItemTime] = []
+    w = 0
+    saw_takeoff = False
+    for sk in seg:
+        kk = item_kind(sk)
+        if kk == "takeoff":
+            out.append(ItemTime(sk.seq, kk, 0.0 if airborne else tk, True, home[0], home[1], float(sk.z_m)))
+            saw_takeoff = True
+            airborne = True
+        elif kk == "waypoint":
+            d = float(legs[w]) if w < len(legs) else 0.0
+            if w == 0 and saw_takeoff:
+                d -= first_leg_offset
+            w += 1
+            out.append(ItemTime(sk.seq, kk, max(d, 0.0), True, sk.x_lat, sk.y_lon, float(sk.z_m)))
+            airborne = True
+        else:
+            out.append(ItemTime(sk.seq, "command", 0.0, True))
+    return out
+
+
+def _segment_end(
+    end: MissionItem,
+    firmware: str,
+    timing,
+    alt: float,
+    last_wp: tuple[float, float] | None,
+    ret: float,
+    final: bool,
+    home: tuple[float, float, float],
+) -> ItemTime:
+    """The LAND / RTL that ends a flight segment: the return leg (an RTL timed by ``timing.rtl_time`` when it has one)."""
+    ek = item_kind(end)
+    if ek == "rtl" and hasattr(timing, "rtl_time") and last_wp is not None:
+        ret = float(timing.rtl_time(alt, math.hypot(*last_wp)))
+    # ArduCopter: no MISSION_ITEM_REACHED for the final LAND (it disarms); PX4: none for an RTL.
+    reached = not ((firmware == "ardupilot" and final) or (firmware == "px4" and ek == "rtl"))
+    return ItemTime(end.seq, ek, ret, reached, home[0], home[1], 0.0, final=final)
 
 
 def nominal_offsets(timeline: list[ItemTime]) -> dict[int, float]:

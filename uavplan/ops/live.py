@@ -201,134 +201,120 @@ class LiveWatch:
 
     def replan(self, lost: list[int]) -> bool:
         """Replan without ``lost``, export, confirm, upload to the survivors, watch the new plan. True when done."""
+        rp = self.replanner
+        assert rp is not None
+        self._step("start", lost=lost, message=f"replanning without UAV {', '.join(map(str, lost))}")
+        planned = self._new_plan(lost)
+        if planned is None:
+            return False
+        new, verdict = planned
+        rp.count += 1
+        out = rp.outdir / f"replan-{rp.count}"
+        if not (self._export(new, out) and self._may_upload(new, out, verdict)):
+            return False
+        missions = self._upload(out)
+        if missions is None:
+            return False
+        self._switch_to(new, out, missions, lost)
+        return True
+
+    def _step(self, step: str, **fields) -> None:
+        """One replan event: ``step`` and the watch clock first, then ``fields`` in the order given."""
+        self._event({"event": "replan", "step": step, "t": round(self.now(), 3), **fields})
+
+    def _new_plan(self, lost: list[int]):
+        """(the plan for the survivors, its verdict), or None when the replan fails (a "failed" event)."""
         from uavplan.allocate import replan
         from uavplan.errors import UavplanError
-        from uavplan.formats import prepare_export, write_export
-        from uavplan.link import FleetJob, set_current, upload_fleet
-        from uavplan.link.flying import mission_timeline
-        from uavplan.plan import save_plan
         from uavplan.safety import failure_summary
 
         rp = self.replanner
         assert rp is not None
-        t = lambda: round(self.now(), 3)  # noqa: E731
-        self._event(
-            {
-                "event": "replan",
-                "step": "start",
-                "t": t(),
-                "lost": lost,
-                "message": f"replanning without UAV {', '.join(map(str, lost))}",
-            }
-        )
         try:
             new = replan(rp.plan, rp.scenario, lost, seed=rp.seed)
         except UavplanError as exc:
-            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"replan failed: {exc}"})
-            return False
+            self._step("failed", message=f"replan failed: {exc}")
+            return None
         survivors = [u.id for u in new.uavs]
         verdict = "every period can be met" if new.feasible else f"INFEASIBLE: {failure_summary(new.failures)}"
-        self._event(
-            {
-                "event": "replan",
-                "step": "planned",
-                "t": t(),
-                "survivors": survivors,
-                "feasible": bool(new.feasible),
-                "max_deviation": None if not math.isfinite(new.max_deviation) else round(new.max_deviation, 4),
-                "message": f"new plan for UAV {', '.join(map(str, survivors))}: {verdict}",
-            }
+        self._step(
+            "planned",
+            survivors=survivors,
+            feasible=bool(new.feasible),
+            max_deviation=None if not math.isfinite(new.max_deviation) else round(new.max_deviation, 4),
+            message=f"new plan for UAV {', '.join(map(str, survivors))}: {verdict}",
         )
-        rp.count += 1
-        out = rp.outdir / f"replan-{rp.count}"
+        return new, verdict
+
+    def _export(self, new, out: Path) -> bool:
+        """The survivors' missions and plan.json written into ``out``; False (a "failed" event) when that fails."""
+        from uavplan.errors import UavplanError
+        from uavplan.formats import prepare_export, write_export
+        from uavplan.plan import save_plan
+
+        rp = self.replanner
+        assert rp is not None
         try:
             files, manifests = prepare_export(new, rp.scenario, rp.firmware, swap=rp.swap, cycles=rp.cycles, ret=rp.ret)
             written = write_export(out, files, manifests)
             written.append(save_plan(new, out / "plan.json"))
         except (UavplanError, OSError) as exc:
-            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"export failed: {exc}"})
+            self._step("failed", message=f"export failed: {exc}")
             return False
-        self._event({"event": "replan", "step": "exported", "t": t(), "outdir": str(out), "files": len(written)})
-        if not new.feasible and not rp.allow_infeasible:
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "refused",
-                    "t": t(),
-                    "message": f"not uploaded: the survivors cannot meet every period ({verdict}); "
-                    f"the plan is in {out} (upload it by hand, or watch with {rp.names.allow_infeasible})",
-                }
-            )
-            return False
-        question = f"upload the new plan to UAV {', '.join(map(str, survivors))} ({verdict})?"
-        if not rp.confirm(question):
-            self._event(
-                {"event": "replan", "step": "declined", "t": t(), "message": f"not uploaded (declined); the plan is in {out}"}
-            )
-            return False
-        from uavplan.formats import load_export
+        self._step("exported", outdir=str(out), files=len(written))
+        return True
 
-        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
-        jobs = [
-            FleetJob(
-                uav_id=m.uav_id,
-                link=self.links[self.targets[m.uav_id].url],
-                mission=m,
-                target=(self.targets[m.uav_id].sysid, self.targets[m.uav_id].vehicle.compid),
+    def _may_upload(self, new, out: Path, verdict: str) -> bool:
+        """Whether the new plan goes to the vehicles: feasible (or allowed anyway) and confirmed."""
+        rp = self.replanner
+        assert rp is not None
+        if not new.feasible and not rp.allow_infeasible:
+            self._step(
+                "refused",
+                message=f"not uploaded: the survivors cannot meet every period ({verdict}); "
+                f"the plan is in {out} (upload it by hand, or watch with {rp.names.allow_infeasible})",
             )
-            for m in missions
-        ]
-        results = upload_fleet(jobs)
-        bad = [r for r in results if not r.ok]
-        for r in results:
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "uploaded" if r.ok else "upload-failed",
-                    "t": t(),
-                    "uav": r.uav_id,
-                    "items": r.items,
-                    "message": f"UAV {r.uav_id}: " + ("new mission verified on board" if r.ok else f"upload FAILED: {r.error}"),
-                }
-            )
-        if bad:
             return False
-        # In the air: fly the new route from its start (a TAKEOFF in the air completes at once).
-        first = 1 if rp.firmware == "ardupilot" else 0
-        wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
+        survivors = [u.id for u in new.uavs]
+        if not rp.confirm(f"upload the new plan to UAV {', '.join(map(str, survivors))} ({verdict})?"):
+            self._step("declined", message=f"not uploaded (declined); the plan is in {out}")
+            return False
+        return True
+
+    def _upload(self, out: Path) -> list | None:
+        """Upload and verify ``out``'s missions on the survivors' vehicles; their missions, or None when one fails."""
+        from uavplan.formats import load_export
+        from uavplan.link import FleetJob, upload_fleet
+
+        rp = self.replanner
+        assert rp is not None
+        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
+        jobs = []
+        for m in missions:
+            tg = self.targets[m.uav_id]
+            jobs.append(FleetJob(uav_id=m.uav_id, link=self.links[tg.url], mission=m, target=(tg.sysid, tg.vehicle.compid)))
+        results = upload_fleet(jobs)
+        for r in results:
+            self._step(
+                "uploaded" if r.ok else "upload-failed",
+                uav=r.uav_id,
+                items=r.items,
+                message=f"UAV {r.uav_id}: " + ("new mission verified on board" if r.ok else f"upload FAILED: {r.error}"),
+            )
+        return None if any(not r.ok for r in results) else missions
+
+    def _switch_to(self, new, out: Path, missions: list, lost: list[int]) -> None:
+        """Fly the new missions from their start on the vehicles in the air, and watch the new plan."""
         from dataclasses import replace
 
+        rp = self.replanner
+        assert rp is not None
+        wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
         vehicles = dict(wp.vehicles)
         for m in missions:
-            v = self.watch.vehicles.get(m.uav_id)
-            if v is None or not v.armed:
-                continue
-            tg = self.targets[m.uav_id]
-            try:
-                set_current(self.links[tg.url], first, (tg.sysid, tg.vehicle.compid))
-            except UavplanError as exc:
-                self._event({"event": "replan", "step": "set-current-failed", "t": t(), "uav": m.uav_id, "message": str(exc)})
-                continue
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "current",
-                    "t": t(),
-                    "uav": m.uav_id,
-                    "seq": first,
-                    "message": f"UAV {m.uav_id}: flying the new mission from item {first}",
-                }
-            )
-            if v.state in ("flying", "landing") and math.isfinite(v.lat):
-                tl = mission_timeline(
-                    list(vehicles[m.uav_id].items),
-                    m.firmware,
-                    rp.scenario.timing,
-                    m.home,
-                    start_seq=first,
-                    start_pos=(v.lat, v.lon),
-                )
-                vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=tuple(tl))
+            timeline = self._restart_in_air(m, vehicles[m.uav_id])
+            if timeline is not None:
+                vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=timeline)
         wp = replace(wp, vehicles=vehicles)
         sysids = {u: self.targets[u].sysid for u in wp.vehicles}
         for e in self.watch.replace_plan(wp, sysids, self.now()):
@@ -337,10 +323,36 @@ class LiveWatch:
             self.targets.pop(u, None)
         rp.plan = new
         rp.done |= set(lost)
-        self._event(
-            {"event": "replan", "step": "done", "t": t(), "outdir": str(out), "message": f"watching the new plan ({out})"}
+        self._step("done", outdir=str(out), message=f"watching the new plan ({out})")
+
+    def _restart_in_air(self, m, vplan) -> tuple | None:
+        """Make ``m``'s first item current on its vehicle when armed (a TAKEOFF in the air completes at once).
+
+        Returns the new timeline from where the vehicle is when it flies (None: keep the plan's).
+        """
+        from uavplan.errors import UavplanError
+        from uavplan.link import set_current
+        from uavplan.link.flying import mission_timeline
+
+        rp = self.replanner
+        assert rp is not None
+        first = 1 if rp.firmware == "ardupilot" else 0
+        v = self.watch.vehicles.get(m.uav_id)
+        if v is None or not v.armed:
+            return None
+        tg = self.targets[m.uav_id]
+        try:
+            set_current(self.links[tg.url], first, (tg.sysid, tg.vehicle.compid))
+        except UavplanError as exc:
+            self._step("set-current-failed", uav=m.uav_id, message=str(exc))
+            return None
+        self._step("current", uav=m.uav_id, seq=first, message=f"UAV {m.uav_id}: flying the new mission from item {first}")
+        if not (v.state in ("flying", "landing") and math.isfinite(v.lat)):
+            return None
+        tl = mission_timeline(
+            list(vplan.items), m.firmware, rp.scenario.timing, m.home, start_seq=first, start_pos=(v.lat, v.lon)
         )
-        return True
+        return tuple(tl)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -490,16 +490,25 @@ class Watch:
     # -- the clock -----------------------------------------------------------------------------
     def tick(self, now: float) -> list[dict]:
         """Recompute states, predictions and alarms at ``now``; the events they cause."""
+        ev = self._update_states(now)
+        self._update_predictions(now)
+        want = self._site_alarms(now) | self._vehicle_alarms(now)
+        return ev + self._raise_and_clear(want, now)
+
+    def _update_states(self, now: float) -> list[dict]:
+        """Commit position visits held long enough, and each vehicle's state; the events of the changes."""
         ev: list[dict] = []
-        cfg = self.config
         for v in self.vehicles.values():
-            if v.pending is not None and (now - v.pending[4]) / cfg.time_scale > POSITION_CONFIRM_S:
+            if v.pending is not None and (now - v.pending[4]) / self.config.time_scale > POSITION_CONFIRM_S:
                 ev += self._commit(v)
             st = self._state(v, now)
             if st != v.state:
                 ev.append({"event": "state", "t": _f(now, 3), "uav": v.uav, "sysid": v.sysid, "state": st, "previous": v.state})
                 v.state = st
-        # Each site's next visit: the soonest any vehicle predicts.
+        return ev
+
+    def _update_predictions(self, now: float) -> None:
+        """Each site's next visit (the soonest any vehicle predicts), each vehicle's next site, ETA and lag."""
         for s in self.sites.values():
             s.next_t, s.next_uav = None, None
         for v in self.vehicles.values():
@@ -518,12 +527,16 @@ class Watch:
                 cur = v.cur if v.cur is not None and v.cur > a_seq else a_seq + 1
                 exp_cur = a_t + v.offsets.get(cur, v.offsets[a_seq]) - v.offsets[a_seq]
                 v.lag_s = (a_t - v.offsets[a_seq]) - v.start_t + max(0.0, now - exp_cur)
+
+    def _site_alarms(self, now: float) -> dict[tuple, dict]:
+        """The site alarms that stand at ``now``: overdue, unserved, predicted overdue (by key)."""
         want: dict[tuple, dict] = {}
+        tol = self.config.late_tol_s
         for s in self.sites.values():
             if s.last_t is None:
                 continue
             deadline = s.last_t + s.info.period_s
-            if now > deadline + cfg.late_tol_s:
+            if now > deadline + tol:
                 want[("overdue", s.info.id)] = {
                     "kind": "overdue",
                     "site": s.info.id,
@@ -537,7 +550,7 @@ class Watch:
                     "lead_s": _f(deadline - now),
                     "message": f"{s.info.label}: no vehicle is due to visit it{why}; overdue in {deadline - now:.0f} s",
                 }
-            elif s.next_t > deadline + cfg.late_tol_s:
+            elif s.next_t > deadline + tol:
                 want[("predicted-overdue", s.info.id)] = {
                     "kind": "predicted-overdue",
                     "site": s.info.id,
@@ -547,6 +560,12 @@ class Watch:
                     "message": f"{s.info.label} will be overdue in {deadline - now:.0f} s: UAV {s.next_uav}'s next visit "
                     f"is {s.next_t - deadline:.0f} s after its deadline",
                 }
+        return want
+
+    def _vehicle_alarms(self, now: float) -> dict[tuple, dict]:
+        """The vehicle alarms that stand at ``now``: lost, late swap, low battery (by key)."""
+        want: dict[tuple, dict] = {}
+        cfg = self.config
         for v in self.vehicles.values():
             if v.state == "lost":
                 want[("lost", v.uav)] = {
@@ -558,23 +577,7 @@ class Watch:
                 continue
             over = self._overrun(v, now)
             if v.state == "swap" and over > cfg.swap_grace_s:
-                within, first = self._launch_within(v, now)
-                msg = f"UAV {v.uav} on the ground {over:.0f} s longer than its {v.plan.swap_s:.0f} s swap allows"
-                if first is not None:
-                    label = self.plan.sites[first].label
-                    msg += (
-                        f": launch UAV {v.uav} within {within:.0f} s or {label} goes overdue"
-                        if within > 0
-                        else f": {label} goes overdue even if it launches now ({-within:.0f} s late)"
-                    )
-                want[("late-swap", v.uav)] = {
-                    "kind": "late-swap",
-                    "uav": v.uav,
-                    "site": first,
-                    "lead_s": _f(within) if first is not None else None,
-                    "overrun_s": _f(over),
-                    "message": msg,
-                }
+                want[("late-swap", v.uav)] = self._late_swap_alarm(v, now, over)
             if v.battery is not None and v.armed and v.state in ("flying", "landing") and v.battery < cfg.battery_low_pct:
                 want[("battery", v.uav)] = {
                     "kind": "battery",
@@ -582,6 +585,31 @@ class Watch:
                     "battery_pct": v.battery,
                     "message": f"UAV {v.uav} battery {v.battery} % (below {cfg.battery_low_pct:.0f} %)",
                 }
+        return want
+
+    def _late_swap_alarm(self, v: _Vehicle, now: float, over: float) -> dict:
+        """A vehicle ``over`` seconds past its swap: how long it may still wait before a site goes overdue."""
+        within, first = self._launch_within(v, now)
+        msg = f"UAV {v.uav} on the ground {over:.0f} s longer than its {v.plan.swap_s:.0f} s swap allows"
+        if first is not None:
+            label = self.plan.sites[first].label
+            msg += (
+                f": launch UAV {v.uav} within {within:.0f} s or {label} goes overdue"
+                if within > 0
+                else f": {label} goes overdue even if it launches now ({-within:.0f} s late)"
+            )
+        return {
+            "kind": "late-swap",
+            "uav": v.uav,
+            "site": first,
+            "lead_s": _f(within) if first is not None else None,
+            "overrun_s": _f(over),
+            "message": msg,
+        }
+
+    def _raise_and_clear(self, want: dict[tuple, dict], now: float) -> list[dict]:
+        """An alarm event for each new alarm in ``want``, a clear for each standing one no longer in it."""
+        ev: list[dict] = []
         for key, a in want.items():
             if key in self.alarms:
                 self.alarms[key]["now"] = a["message"]  # the table shows the alarm as it stands now
