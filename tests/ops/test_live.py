@@ -225,3 +225,30 @@ def test_watch_command_json_and_flown_report(fleet_export, tmp_path, capsys):
     assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert all(r["visits"] >= 2 and r["late_gaps"] == 0 for r in table["sites"])
+
+
+def test_run_watch_names_its_parameters_and_the_cli_its_flags(fleet_export, tmp_path, capsys):
+    """The library's refusals name run_watch's own values; the same refusal from `uavplan watch` names the flag."""
+    from uavplan.errors import UavplanError
+    from uavplan.ops.live import WatchOptions, run_watch
+
+    out, *_ = fleet_export
+    cases = [
+        (WatchOptions(heartbeat_s=0), "heartbeat_s must be > 0, got 0", ["--timeout", "0"], "--timeout must be > 0, got 0.0"),
+        (
+            WatchOptions(yes=True),
+            "yes and allow_infeasible=True apply to replan_on_loss",
+            ["--yes"],
+            "--yes and --allow-infeasible",
+        ),
+        (WatchOptions(log_path=tmp_path), f"log_path {tmp_path}: is a folder", ["--log", str(tmp_path)], f"--log {tmp_path}: is"),
+    ]
+    for options, lib_text, argv, cli_text in cases:
+        with pytest.raises(UavplanError, match=lib_text.replace("(", r"\(")) as exc:
+            run_watch(out, ["udpin:127.0.0.1:9"], options)
+        assert "--" not in str(exc.value)
+        assert main(["watch", str(out), "--connect", "udpin:127.0.0.1:9", *argv]) == 2
+        assert cli_text in capsys.readouterr().err
+    with pytest.raises(UavplanError, match=r"^urls given 2 times for 3 UAVs"):
+        run_watch(out, ["udpin:127.0.0.1:9", "udpin:127.0.0.1:10"])
+    assert not list(out.glob("watch-*.jsonl"))  # nothing opened, nothing written
