@@ -217,7 +217,8 @@ def write_report(path: str | Path, text: str) -> Path:
 # --------------------------------------------------------------------------- plots
 
 
-def _pyplot():
+def pyplot_agg():
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -226,8 +227,9 @@ def _pyplot():
     return plt
 
 
-def _png(fig) -> bytes:
-    plt = _pyplot()
+def figure_png(fig) -> bytes:
+    """A figure as PNG bytes (closed afterwards)."""
+    plt = pyplot_agg()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -251,7 +253,7 @@ def allocation_figure(plan, scenario, sim=None):
     arrows along every leg and, up to ``ALLOC_STEP_NUMBERS_MAX`` sites, the step number at each
     leg's middle; sites that miss their period (in the plan, or in ``sim``) ringed in red.
     """
-    plt = _pyplot()
+    plt = pyplot_agg()
     n_nodes = sum(len(u.nodes) for u in plan.uavs)
     side = 9 if n_nodes <= 60 else min(18, 9 + (n_nodes - 60) / 20)
     fig, ax = plt.subplots(figsize=(side, side * 8 / 9))
@@ -366,12 +368,12 @@ def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:
 
 def plot_allocation(plan, scenario, sim=None) -> bytes:
     """Map of the plan: sites coloured by UAV with their periods, routes with their visiting order, the base."""
-    return _png(allocation_figure(plan, scenario, sim))
+    return figure_png(allocation_figure(plan, scenario, sim))
 
 
 def plot_revisits(plan, scenario, sim=None) -> bytes:
     """Longest revisit (bars) vs period (black marks) per node, grouped by UAV (paper Fig. 6(b), 9(b,c))."""
-    plt = _pyplot()
+    plt = pyplot_agg()
     order = [(u.id, nid) for u in plan.uavs for nid in u.nodes]
     n = len(order)
     fig, ax = plt.subplots(figsize=(max(8, 0.26 * n + 2), 5))
@@ -397,12 +399,12 @@ def plot_revisits(plan, scenario, sim=None) -> bytes:
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_ylim(0, max(R.max(), T.max()) * 1.12)
     ax.grid(axis="y", alpha=0.3)
-    return _png(fig)
+    return figure_png(fig)
 
 
 def plot_history(plan) -> bytes:
     """Maximum deviation over the allocator's iterations (paper Figure 10)."""
-    plt = _pyplot()
+    plt = pyplot_agg()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     h = np.array(plan.history, dtype=float)
     if len(h) == 0:
@@ -442,7 +444,7 @@ def plot_history(plan) -> bytes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     ax.set_title(f"{plan.scenario_name}: balancing history ({plan.algorithm})")
-    return _png(fig)
+    return figure_png(fig)
 
 
 TIMELINE_LEGEND_MAX = 15  # sites per UAV named in a legend; above, only the tightest few are labelled on their line
@@ -456,7 +458,7 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
     else the ``TIMELINE_TIGHTEST`` closest to their period are labelled at their peak. Violations
     are marked with a red x where the site went overdue.
     """
-    plt = _pyplot()
+    plt = pyplot_agg()
     N = len(plan.uavs)
     fig, axes = plt.subplots(N, 1, figsize=(11, 2.6 * N + 0.8), squeeze=False)
     cmap = plt.get_cmap("viridis")
@@ -563,7 +565,7 @@ def _mark_violations(ax, viol, scenario) -> None:
 
 def plot_timelines(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES) -> bytes:
     """Per UAV: each site's waiting time / period over the first ``cycles_shown`` cycles of ``sim``."""
-    return _png(timelines_figure(plan, scenario, sim, cycles_shown))
+    return figure_png(timelines_figure(plan, scenario, sim, cycles_shown))
 
 
 def render_plots(plan, scenario, sim) -> dict[str, bytes]:

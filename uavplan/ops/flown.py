@@ -116,9 +116,9 @@ def plot_flown(table: dict[str, Any], title: str = "") -> bytes:
     period (black marks); a site whose flown gap exceeded its period is crossed in red."""
     import numpy as np
 
-    from uavplan.report import _png, _pyplot
+    from uavplan.report import figure_png, pyplot_agg
 
-    plt = _pyplot()
+    plt = pyplot_agg()
     rows = table["sites"]
     n = len(rows)
     fig, ax = plt.subplots(figsize=(max(8, 0.4 * n + 2), 5))
@@ -154,4 +154,4 @@ def plot_flown(table: dict[str, Any], title: str = "") -> bytes:
     top = np.nanmax(np.concatenate([planned, flown, period]))
     ax.set_ylim(0, (top if np.isfinite(top) else 1.0) * 1.12)
     ax.grid(axis="y", alpha=0.3)
-    return _png(fig)
+    return figure_png(fig)

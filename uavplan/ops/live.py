@@ -18,9 +18,10 @@ import math
 import queue
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, ContextManager, Iterator, Mapping, Sequence
 
 from uavplan.options import NAMES, OptionNames
 from uavplan.ops.watch import Watch, watch_plan
@@ -200,134 +201,120 @@ class LiveWatch:
 
     def replan(self, lost: list[int]) -> bool:
         """Replan without ``lost``, export, confirm, upload to the survivors, watch the new plan. True when done."""
+        rp = self.replanner
+        assert rp is not None
+        self._step("start", lost=lost, message=f"replanning without UAV {', '.join(map(str, lost))}")
+        planned = self._new_plan(lost)
+        if planned is None:
+            return False
+        new, verdict = planned
+        rp.count += 1
+        out = rp.outdir / f"replan-{rp.count}"
+        if not (self._export(new, out) and self._may_upload(new, out, verdict)):
+            return False
+        missions = self._upload(out)
+        if missions is None:
+            return False
+        self._switch_to(new, out, missions, lost)
+        return True
+
+    def _step(self, step: str, **fields) -> None:
+        """One replan event: ``step`` and the watch clock first, then ``fields`` in the order given."""
+        self._event({"event": "replan", "step": step, "t": round(self.now(), 3), **fields})
+
+    def _new_plan(self, lost: list[int]):
+        """(the plan for the survivors, its verdict), or None when the replan fails (a "failed" event)."""
         from uavplan.allocate import replan
         from uavplan.errors import UavplanError
-        from uavplan.formats import prepare_export, write_export
-        from uavplan.link import FleetJob, set_current, upload_fleet
-        from uavplan.link.flying import mission_timeline
-        from uavplan.plan import save_plan
         from uavplan.safety import failure_summary
 
         rp = self.replanner
         assert rp is not None
-        t = lambda: round(self.now(), 3)  # noqa: E731
-        self._event(
-            {
-                "event": "replan",
-                "step": "start",
-                "t": t(),
-                "lost": lost,
-                "message": f"replanning without UAV {', '.join(map(str, lost))}",
-            }
-        )
         try:
             new = replan(rp.plan, rp.scenario, lost, seed=rp.seed)
         except UavplanError as exc:
-            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"replan failed: {exc}"})
-            return False
+            self._step("failed", message=f"replan failed: {exc}")
+            return None
         survivors = [u.id for u in new.uavs]
         verdict = "every period can be met" if new.feasible else f"INFEASIBLE: {failure_summary(new.failures)}"
-        self._event(
-            {
-                "event": "replan",
-                "step": "planned",
-                "t": t(),
-                "survivors": survivors,
-                "feasible": bool(new.feasible),
-                "max_deviation": None if not math.isfinite(new.max_deviation) else round(new.max_deviation, 4),
-                "message": f"new plan for UAV {', '.join(map(str, survivors))}: {verdict}",
-            }
+        self._step(
+            "planned",
+            survivors=survivors,
+            feasible=bool(new.feasible),
+            max_deviation=None if not math.isfinite(new.max_deviation) else round(new.max_deviation, 4),
+            message=f"new plan for UAV {', '.join(map(str, survivors))}: {verdict}",
         )
-        rp.count += 1
-        out = rp.outdir / f"replan-{rp.count}"
+        return new, verdict
+
+    def _export(self, new, out: Path) -> bool:
+        """The survivors' missions and plan.json written into ``out``; False (a "failed" event) when that fails."""
+        from uavplan.errors import UavplanError
+        from uavplan.formats import prepare_export, write_export
+        from uavplan.plan import save_plan
+
+        rp = self.replanner
+        assert rp is not None
         try:
             files, manifests = prepare_export(new, rp.scenario, rp.firmware, swap=rp.swap, cycles=rp.cycles, ret=rp.ret)
             written = write_export(out, files, manifests)
             written.append(save_plan(new, out / "plan.json"))
         except (UavplanError, OSError) as exc:
-            self._event({"event": "replan", "step": "failed", "t": t(), "message": f"export failed: {exc}"})
+            self._step("failed", message=f"export failed: {exc}")
             return False
-        self._event({"event": "replan", "step": "exported", "t": t(), "outdir": str(out), "files": len(written)})
-        if not new.feasible and not rp.allow_infeasible:
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "refused",
-                    "t": t(),
-                    "message": f"not uploaded: the survivors cannot meet every period ({verdict}); "
-                    f"the plan is in {out} (upload it by hand, or watch with {rp.names.allow_infeasible})",
-                }
-            )
-            return False
-        question = f"upload the new plan to UAV {', '.join(map(str, survivors))} ({verdict})?"
-        if not rp.confirm(question):
-            self._event(
-                {"event": "replan", "step": "declined", "t": t(), "message": f"not uploaded (declined); the plan is in {out}"}
-            )
-            return False
-        from uavplan.formats import load_export
+        self._step("exported", outdir=str(out), files=len(written))
+        return True
 
-        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
-        jobs = [
-            FleetJob(
-                uav_id=m.uav_id,
-                link=self.links[self.targets[m.uav_id].url],
-                mission=m,
-                target=(self.targets[m.uav_id].sysid, self.targets[m.uav_id].vehicle.compid),
+    def _may_upload(self, new, out: Path, verdict: str) -> bool:
+        """Whether the new plan goes to the vehicles: feasible (or allowed anyway) and confirmed."""
+        rp = self.replanner
+        assert rp is not None
+        if not new.feasible and not rp.allow_infeasible:
+            self._step(
+                "refused",
+                message=f"not uploaded: the survivors cannot meet every period ({verdict}); "
+                f"the plan is in {out} (upload it by hand, or watch with {rp.names.allow_infeasible})",
             )
-            for m in missions
-        ]
-        results = upload_fleet(jobs)
-        bad = [r for r in results if not r.ok]
-        for r in results:
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "uploaded" if r.ok else "upload-failed",
-                    "t": t(),
-                    "uav": r.uav_id,
-                    "items": r.items,
-                    "message": f"UAV {r.uav_id}: " + ("new mission verified on board" if r.ok else f"upload FAILED: {r.error}"),
-                }
-            )
-        if bad:
             return False
-        # In the air: fly the new route from its start (a TAKEOFF in the air completes at once).
-        first = 1 if rp.firmware == "ardupilot" else 0
-        wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
+        survivors = [u.id for u in new.uavs]
+        if not rp.confirm(f"upload the new plan to UAV {', '.join(map(str, survivors))} ({verdict})?"):
+            self._step("declined", message=f"not uploaded (declined); the plan is in {out}")
+            return False
+        return True
+
+    def _upload(self, out: Path) -> list | None:
+        """Upload and verify ``out``'s missions on the survivors' vehicles; their missions, or None when one fails."""
+        from uavplan.formats import load_export
+        from uavplan.link import FleetJob, upload_fleet
+
+        rp = self.replanner
+        assert rp is not None
+        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
+        jobs = []
+        for m in missions:
+            tg = self.targets[m.uav_id]
+            jobs.append(FleetJob(uav_id=m.uav_id, link=self.links[tg.url], mission=m, target=(tg.sysid, tg.vehicle.compid)))
+        results = upload_fleet(jobs)
+        for r in results:
+            self._step(
+                "uploaded" if r.ok else "upload-failed",
+                uav=r.uav_id,
+                items=r.items,
+                message=f"UAV {r.uav_id}: " + ("new mission verified on board" if r.ok else f"upload FAILED: {r.error}"),
+            )
+        return None if any(not r.ok for r in results) else missions
+
+    def _switch_to(self, new, out: Path, missions: list, lost: list[int]) -> None:
+        """Fly the new missions from their start on the vehicles in the air, and watch the new plan."""
         from dataclasses import replace
 
+        rp = self.replanner
+        assert rp is not None
+        wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
         vehicles = dict(wp.vehicles)
         for m in missions:
-            v = self.watch.vehicles.get(m.uav_id)
-            if v is None or not v.armed:
-                continue
-            tg = self.targets[m.uav_id]
-            try:
-                set_current(self.links[tg.url], first, (tg.sysid, tg.vehicle.compid))
-            except UavplanError as exc:
-                self._event({"event": "replan", "step": "set-current-failed", "t": t(), "uav": m.uav_id, "message": str(exc)})
-                continue
-            self._event(
-                {
-                    "event": "replan",
-                    "step": "current",
-                    "t": t(),
-                    "uav": m.uav_id,
-                    "seq": first,
-                    "message": f"UAV {m.uav_id}: flying the new mission from item {first}",
-                }
-            )
-            if v.state in ("flying", "landing") and math.isfinite(v.lat):
-                tl = mission_timeline(
-                    list(vehicles[m.uav_id].items),
-                    m.firmware,
-                    rp.scenario.timing,
-                    m.home,
-                    start_seq=first,
-                    start_pos=(v.lat, v.lon),
-                )
-                vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=tuple(tl))
+            timeline = self._restart_in_air(m, vehicles[m.uav_id])
+            if timeline is not None:
+                vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=timeline)
         wp = replace(wp, vehicles=vehicles)
         sysids = {u: self.targets[u].sysid for u in wp.vehicles}
         for e in self.watch.replace_plan(wp, sysids, self.now()):
@@ -336,7 +323,245 @@ class LiveWatch:
             self.targets.pop(u, None)
         rp.plan = new
         rp.done |= set(lost)
-        self._event(
-            {"event": "replan", "step": "done", "t": t(), "outdir": str(out), "message": f"watching the new plan ({out})"}
+        self._step("done", outdir=str(out), message=f"watching the new plan ({out})")
+
+    def _restart_in_air(self, m, vplan) -> tuple | None:
+        """Make ``m``'s first item current on its vehicle when armed (a TAKEOFF in the air completes at once).
+
+        Returns the new timeline from where the vehicle is when it flies (None: keep the plan's).
+        """
+        from uavplan.errors import UavplanError
+        from uavplan.link import set_current
+        from uavplan.link.flying import mission_timeline
+
+        rp = self.replanner
+        assert rp is not None
+        first = 1 if rp.firmware == "ardupilot" else 0
+        v = self.watch.vehicles.get(m.uav_id)
+        if v is None or not v.armed:
+            return None
+        tg = self.targets[m.uav_id]
+        try:
+            set_current(self.links[tg.url], first, (tg.sysid, tg.vehicle.compid))
+        except UavplanError as exc:
+            self._step("set-current-failed", uav=m.uav_id, message=str(exc))
+            return None
+        self._step("current", uav=m.uav_id, seq=first, message=f"UAV {m.uav_id}: flying the new mission from item {first}")
+        if not (v.state in ("flying", "landing") and math.isfinite(v.lat)):
+            return None
+        tl = mission_timeline(
+            list(vplan.items), m.firmware, rp.scenario.timing, m.home, start_seq=first, start_pos=(v.lat, v.lon)
         )
-        return True
+        return tuple(tl)
+
+
+# ------------------------------------------------------------------------------------------------
+# the whole watch: check the values, load the export, settle the vehicles, watch, summarise
+
+
+@dataclass(frozen=True)
+class WatchOptions:
+    """The values of one watch (``run_watch``); messages name each as ``OptionNames`` says.
+
+    ``heartbeat_s``: the wait for each vehicle's heartbeat; ``speed``: the simulator's time scale;
+    ``seconds``: stop after this much wall time (None: until ``until_done``, Ctrl-C or SIGTERM);
+    ``until_done``: stop once every vehicle is on the ground, disarmed, after flying; ``log_path``:
+    the event log (None: ``OUT/watch-<UTC time>.jsonl``); ``yes``: upload a replan without asking.
+    """
+
+    firmware: str | None = None
+    signing_key_file: str | Path | None = None
+    heartbeat_s: float = 10.0
+    source_system: int = 254
+    speed: float = 1.0
+    seconds: float | None = None
+    until_done: bool = False
+    lost_after_s: float = 5.0
+    battery_low_pct: float = 25.0
+    soon_s: float = 60.0
+    telemetry_hz: float = 10.0
+    log_path: str | Path | None = None
+    replan_on_loss: bool = False
+    replan_after_s: float = 30.0
+    yes: bool = False
+    allow_infeasible: bool = False
+
+
+@dataclass(frozen=True)
+class WatchResult:
+    """How a watch ended: whether a site went overdue while watched, the last snapshot, the event log."""
+
+    overdue: bool
+    snapshot: dict
+    log_path: Path
+    targets: list
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What ``run_watch`` settles before it opens a link."""
+
+    wplan: Any  # uavplan.ops.watch.WatchPlan
+    plan: Any
+    scenario: Any
+    manifest: dict
+    uav_urls: list[tuple[int, str]]
+    config: Any  # WatchConfig
+    link_options: Any  # uavplan.link.LinkOptions
+    log_path: Path
+
+
+def _check_values(o: WatchOptions, names: OptionNames) -> None:
+    """Refuse values no watch can run with, naming each as ``names`` says."""
+    from uavplan.errors import UavplanError
+
+    for opt in ("heartbeat_s", "speed", "lost_after_s", "replan_after_s", "telemetry_hz"):
+        if not getattr(o, opt) > 0:
+            raise UavplanError(f"{getattr(names, opt)} must be > 0, got {getattr(o, opt)}")
+    if o.seconds is not None and not o.seconds > 0:
+        raise UavplanError(f"{names.seconds} must be > 0, got {o.seconds}")
+    if not 1 <= o.source_system <= 255:
+        raise UavplanError(f"{names.source_system} must be 1..255, got {o.source_system}")
+    if (o.yes or o.allow_infeasible) and not o.replan_on_loss:
+        raise UavplanError(f"{names.yes} and {names.allow_infeasible} apply to {names.replan_on_loss}; give it too")
+
+
+def _setup(source: str | Path, urls: Sequence[str], o: WatchOptions, names: OptionNames) -> _Setup:
+    """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet."""
+    from uavplan.errors import UavplanError
+    from uavplan.link import LinkOptions, load_signing_key
+    from uavplan.ops.watch import WatchConfig, load_watch_plan
+
+    _check_values(o, names)
+    config = WatchConfig(lost_after_s=o.lost_after_s, battery_low_pct=o.battery_low_pct, soon_s=o.soon_s, time_scale=o.speed)
+    out = Path(source)
+    if o.firmware is None and out.is_dir():
+        have = [fw for fw in ("px4", "ardupilot") if (out / f"missions-{fw}.json").is_file()]
+        if len(have) > 1:
+            raise UavplanError(f"{out}: holds px4 and ardupilot missions; say which fleet flies with {names.firmware}")
+    wplan, plan, scen, man = load_watch_plan(out, o.firmware)
+    uavs = sorted(wplan.vehicles)
+    urls = list(urls)
+    if len(urls) not in (1, len(uavs)):
+        raise UavplanError(f"{names.connect} given {len(urls)} times for {len(uavs)} UAVs: give one per UAV, or one shared link")
+    uav_urls = [(u, urls[0] if len(urls) == 1 else urls[i]) for i, u in enumerate(uavs)]
+    key = load_signing_key(o.signing_key_file) if o.signing_key_file else None
+    log_path = Path(o.log_path) if o.log_path else out / time.strftime("watch-%Y%m%d-%H%M%S.jsonl", time.gmtime())
+    if log_path.is_dir():
+        raise UavplanError(f"{names.log} {log_path}: is a folder; give a file name")
+    link_options = LinkOptions(source_system=o.source_system, signing_key=key, heartbeat_s=o.heartbeat_s)
+    return _Setup(wplan, plan, scen, man, uav_urls, config, link_options, log_path)
+
+
+def _replanner(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable[[str], bool] | None, names: OptionNames):
+    """The ``Replanner`` of ``replan_on_loss`` (None without it); ``yes`` answers every question with yes."""
+    if not o.replan_on_loss:
+        return None
+    ask: Callable[[str], bool] = (lambda q: True) if o.yes else (confirm or (lambda q: False))
+    return Replanner(
+        plan=s.plan,
+        scenario=s.scenario,
+        firmware=s.manifest["firmware"],
+        outdir=Path(source),
+        swap=s.manifest.get("swap", "sortie"),
+        cycles=int(s.manifest.get("cycles", 1)),
+        ret=s.manifest.get("return"),
+        after_s=o.replan_after_s,
+        confirm=ask,
+        allow_infeasible=o.allow_infeasible,
+        seed=s.plan.seed,
+        names=names,
+    )
+
+
+@contextmanager
+def _sigterm_ends_watch() -> Iterator[None]:
+    """SIGTERM (a service manager, a test harness; a background job that ignores Ctrl-C) ends the watch
+    as Ctrl-C does: the stop event logged, the links closed. Only the main thread can set a handler."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+View = Callable[[dict], ContextManager[Callable[[dict], None]]]
+
+
+def run_watch(
+    source: str | Path,
+    urls: Sequence[str],
+    options: WatchOptions = WatchOptions(),
+    sysid_map: Mapping[int, int] | None = None,
+    confirm: Callable[[str], bool] | None = None,
+    emit: Callable[[dict], None] = lambda e: None,
+    on_targets: Callable[[list, Path], None] | None = None,
+    view: View | None = None,
+    names: OptionNames = NAMES,
+) -> WatchResult:
+    """Watch the fleet flying the export in ``source`` until ``options.seconds``, ``until_done``, Ctrl-C or SIGTERM.
+
+    ``urls``: one link per UAV (in UAV order) or one shared by all; each UAV's vehicle is settled as
+    the upload settles it (``uavplan.link.open_fleet``, ``sysid_map``). ``on_targets(targets,
+    log_path)`` sees the vehicles before the watch starts; ``emit`` every event (also written to
+    the event log); ``confirm`` answers a replan's upload question (None: no, unless ``yes``).
+    ``view(snapshot)``, when given, is a context manager around the watch that yields the function
+    each tick's snapshot goes to (a live table). Bad values raise ``UavplanError`` naming them as
+    ``names`` says; a link that cannot be opened or a vehicle not heard ``LinkError``.
+    """
+    from uavplan.link import open_fleet
+
+    s = _setup(source, urls, options, names)
+    replanner = _replanner(s, source, options, confirm, names)
+    overdue = [False]
+
+    def emit_and_note(e: dict) -> None:
+        if e["event"] == "alarm" and e.get("kind") == "overdue":
+            overdue[0] = True
+        emit(e)
+
+    with open_fleet(s.uav_urls, sysid_map, s.link_options, names) as fleet:
+        if on_targets is not None:
+            on_targets(fleet.targets, s.log_path)
+        clock = time.monotonic() * options.speed
+        watch = Watch(
+            s.wplan,
+            {t.uav_id: t.sysid for t in fleet.targets},
+            s.config,
+            now=clock,
+            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
+        )
+        event_log = EventLog(s.log_path)
+        lw = LiveWatch(
+            watch,
+            dict(fleet.links),
+            fleet.targets,
+            event_log,
+            emit=emit_and_note,
+            telemetry_hz=options.telemetry_hz,
+            replanner=replanner,
+        )
+        until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
+        try:
+            with _sigterm_ends_watch():
+                if view is None:
+                    lw.run(seconds=options.seconds, until=until)
+                else:
+                    with view(watch.snapshot(clock)) as on_tick:
+                        lw.on_tick = on_tick
+                        lw.run(seconds=options.seconds, until=until)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            event_log.close()
+        snap = watch.snapshot(time.monotonic() * options.speed)
+    return WatchResult(overdue=overdue[0], snapshot=snap, log_path=s.log_path, targets=list(fleet.targets))
