@@ -39,6 +39,25 @@ def uavplan(*args: str, check: bool = False, timeout: float = 300.0) -> subproce
     return p
 
 
+def export_continuous(plan_json: Path, out: Path, firmware: str, cycles: int) -> Path:
+    """``plan_json`` exported for ``firmware`` as a continuous mission of ``cycles`` cycles into ``out``."""
+    uavplan(
+        "export",
+        str(plan_json),
+        "--firmware",
+        firmware,
+        "--swap",
+        "continuous",
+        "--cycles",
+        str(cycles),
+        "-o",
+        str(out),
+        "-q",
+        check=True,
+    )
+    return out
+
+
 def export_styles(plan_json: Path, out: Path, firmware: str) -> dict[str, Path]:
     """Every export style of ``plan_json`` for ``firmware``, one folder each."""
     dirs = {}

@@ -439,33 +439,11 @@ class Gcs:
                 raise RuntimeError(f"{self.url}: upload stalled")
             if msg.get_type() == "MISSION_ACK":
                 return msg.type
-            d = items[msg.seq]
-            self.c.mav.mission_item_int_send(
-                *self.target,
-                msg.seq,
-                d["frame"],
-                d["command"],
-                0,
-                d["autocontinue"],
-                d["param1"],
-                d["param2"],
-                d["param3"],
-                d["param4"],
-                d["x"],
-                d["y"],
-                d["z"],
-                m.MAV_MISSION_TYPE_MISSION,
-            )
+            self._send_item(msg.seq, items[msg.seq])
         raise RuntimeError(f"{self.url}: upload did not end")
 
-    def write_item(self, seq: int, **changes) -> int:
-        """Change one stored item behind the uploader's back (partial write of one item)."""
-        items = self.download()
-        d = dict(items[seq], **changes)
-        self.c.mav.mission_write_partial_list_send(*self.target, seq, seq, m.MAV_MISSION_TYPE_MISSION)
-        req = self._recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 3.0)
-        if req is None:
-            raise RuntimeError(f"{self.url}: no request after MISSION_WRITE_PARTIAL_LIST")
+    def _send_item(self, seq: int, d: dict) -> None:
+        """One MISSION_ITEM_INT of the mission, from an ``item_dict``."""
         self.c.mav.mission_item_int_send(
             *self.target,
             seq,
@@ -482,6 +460,16 @@ class Gcs:
             d["z"],
             m.MAV_MISSION_TYPE_MISSION,
         )
+
+    def write_item(self, seq: int, **changes) -> int:
+        """Change one stored item behind the uploader's back (partial write of one item)."""
+        items = self.download()
+        d = dict(items[seq], **changes)
+        self.c.mav.mission_write_partial_list_send(*self.target, seq, seq, m.MAV_MISSION_TYPE_MISSION)
+        req = self._recv(["MISSION_REQUEST", "MISSION_REQUEST_INT"], 3.0)
+        if req is None:
+            raise RuntimeError(f"{self.url}: no request after MISSION_WRITE_PARTIAL_LIST")
+        self._send_item(seq, d)
         ack = self._recv("MISSION_ACK", 3.0)
         return -1 if ack is None else ack.type
 

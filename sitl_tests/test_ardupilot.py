@@ -14,7 +14,7 @@ import pytest
 
 from sitl_tests import harness
 from sitl_tests.checks import Telemetry, command, compare_download, file_items, m, revisits
-from sitl_tests.conftest import STYLES, export_styles, plan_figures, uavplan
+from sitl_tests.conftest import STYLES, export_continuous, export_styles, plan_figures, uavplan
 from sitl_tests.relay import MavlinkTcpRelay
 from uavplan.link.mock import MockAutopilot
 
@@ -221,20 +221,7 @@ def test_continuous_three_cycle_flight_meets_the_plan(ardupilot, field6_plan, tm
     """A 3-cycle continuous mission of field-6 flies to its end; each site's flown longest revisit is
     within 2 % of the plan's max_revisit_s and within its period."""
     d = tmp_path / "fly"
-    uavplan(
-        "export",
-        str(field6_plan),
-        "--firmware",
-        "ardupilot",
-        "--swap",
-        "continuous",
-        "--cycles",
-        "3",
-        "-o",
-        str(d),
-        "-q",
-        check=True,
-    )
+    export_continuous(field6_plan, d, "ardupilot", 3)
     v = ardupilot(sysid=1)
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0
     plan = plan_figures(field6_plan)

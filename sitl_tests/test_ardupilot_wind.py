@@ -16,7 +16,7 @@ import pytest
 
 from sitl_tests import harness
 from sitl_tests.checks import file_items, m, revisits
-from sitl_tests.conftest import ROOT, plan_figures, uavplan
+from sitl_tests.conftest import ROOT, export_continuous, plan_figures, uavplan
 from sitl_tests.test_ardupilot import _fly_ardupilot, _periods
 
 pytestmark = [pytest.mark.sitl, pytest.mark.filterwarnings("ignore:.*of the 8 m/s cruise speed:UserWarning")]
@@ -41,20 +41,7 @@ def test_plan_for_a_wind_holds_in_that_wind(ardupilot, tmp_path, wind_mps, from_
     plan = plan_figures(plan_json)
     assert plan["wind"] == {"wind_mps": wind_mps, "wind_from_deg": from_deg}
     d = tmp_path / "fly"
-    uavplan(
-        "export",
-        str(plan_json),
-        "--firmware",
-        "ardupilot",
-        "--swap",
-        "continuous",
-        "--cycles",
-        "2",
-        "-o",
-        str(d),
-        "-q",
-        check=True,
-    )
+    export_continuous(plan_json, d, "ardupilot", 2)
     params = {"SIM_WIND_SPD": wind_mps, "SIM_WIND_DIR": from_deg, "SIM_WIND_TURB": 0, "SIM_WIND_T": 1}
     v = ardupilot(sysid=1, params=params)
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0

@@ -14,7 +14,7 @@ import pytest
 
 from sitl_tests import harness
 from sitl_tests.checks import Telemetry, command, compare_download, file_items, m, revisits
-from sitl_tests.conftest import STYLES, export_styles, plan_figures, uavplan
+from sitl_tests.conftest import STYLES, export_continuous, export_styles, plan_figures, uavplan
 from uavplan.link.mock import MockAutopilot
 
 pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("px4")]
@@ -102,20 +102,7 @@ def test_continuous_two_cycle_flight_meets_the_px4_plan(px4, field6_px4_plan, tm
     PX4 1.16 SIH often does not: after the swap's second LAND it waits on the ground (measured 90 s)
     or never climbs (docs/TIMING.md, "PX4"); that is reported as an expected failure, with the numbers."""
     d = tmp_path / "fly"
-    uavplan(
-        "export",
-        str(field6_px4_plan),
-        "--firmware",
-        "px4",
-        "--swap",
-        "continuous",
-        "--cycles",
-        "2",
-        "-o",
-        str(d),
-        "-q",
-        check=True,
-    )
+    export_continuous(field6_px4_plan, d, "px4", 2)
     v = px4()
     assert uavplan("upload", str(d), "--connect", v.url, "--timeout", "30").returncode == 0
     plan = plan_figures(field6_px4_plan)

@@ -22,7 +22,7 @@ import pytest
 
 from sitl_tests import harness
 from sitl_tests.checks import Telemetry, command, compare_download, file_items, m
-from sitl_tests.conftest import ROOT, uavplan
+from sitl_tests.conftest import ROOT, export_continuous, uavplan
 
 pytestmark = pytest.mark.sitl
 
@@ -121,20 +121,7 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
     d = tmp_path / "fleet"
     # plan.json beside the missions (watch reads both); the missions continuous, 2 cycles
     uavplan("plan", "missions/field-9x3.toml", "--firmware", "ardupilot", "-o", str(d), "-q", check=True)
-    uavplan(
-        "export",
-        str(d / "plan.json"),
-        "--firmware",
-        "ardupilot",
-        "--swap",
-        "continuous",
-        "--cycles",
-        "2",
-        "-o",
-        str(d),
-        "-q",
-        check=True,
-    )
+    export_continuous(d / "plan.json", d, "ardupilot", 2)
     vs = [ardupilot(sysid=n) for n in (1, 2, 3)]
     connect = [a for v in vs for a in ("--connect", v.url)]
     up = uavplan("upload", str(d), "--firmware", "ardupilot", "--timeout", "30", *connect)

@@ -391,6 +391,22 @@ def test_local_search_insertions_use_the_direction_flown():
     assert (0, 1, 4, 3, 4, 2, 0) not in rows  # 1 -> 4 -> 3 costs 120 (the reverse legs would say 2)
 
 
+def _assert_no_wrap_gap_below(b, bound, rng, m: int) -> None:
+    """On 60 random paths over m nodes (each visited, two of them twice), every node's wrap-around gap >= its bound."""
+    paths = []
+    while len(paths) < 60:
+        mid = np.concatenate([rng.permutation(m) + 1, rng.integers(1, m + 1, 2)])
+        rng.shuffle(mid)
+        if (mid[1:] != mid[:-1]).all():
+            paths.append([0, *mid, 0])
+    paths = np.array(paths)
+    t = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(b.step_times(paths), axis=1)], axis=1)
+    for r, p in enumerate(paths):
+        for j in range(1, m + 1):
+            ks = [k for k in range(1, len(p) - 1) if p[k] == j]
+            assert t[r, ks[0]] + t[r, -1] - t[r, ks[-1]] >= bound[j - 1] - 1e-9
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_round_trip_lower_bound_holds_in_wind(seed):
     """No path's wrap-around gap (without the swap) is below round_trip_lower_bound_s in a wind either
@@ -404,18 +420,7 @@ def test_round_trip_lower_bound_holds_in_wind(seed):
     model = replace(COPTER, return_mode="rtl") if seed % 2 else COPTER
     b = model.bind(pos, float(rng.uniform(5, 11)), 30.0, wind=wind)
     bound = b.round_trip_lower_bound_s()
-    paths = []
-    while len(paths) < 60:
-        mid = np.concatenate([rng.permutation(m) + 1, rng.integers(1, m + 1, 2)])
-        rng.shuffle(mid)
-        if (mid[1:] != mid[:-1]).all():
-            paths.append([0, *mid, 0])
-    paths = np.array(paths)
-    t = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(b.step_times(paths), axis=1)], axis=1)
-    for r, p in enumerate(paths):
-        for j in range(1, m + 1):
-            ks = [k for k in range(1, len(p) - 1) if p[k] == j]
-            assert t[r, ks[0]] + t[r, -1] - t[r, ks[-1]] >= bound[j - 1] - 1e-9
+    _assert_no_wrap_gap_below(b, bound, rng, m)
 
 
 @pytest.mark.parametrize("preset", ["copter", "px4"])
@@ -452,15 +457,4 @@ def test_round_trip_lower_bound_holds_in_wind_for_px4(seed):
     wind = Wind(float(rng.uniform(2, 9)), None if seed % 2 == 0 else float(rng.uniform(0, 360)))
     b = PX4.bind(pos, float(rng.uniform(5, 10)), 30.0, wind=wind)
     bound = b.round_trip_lower_bound_s()
-    paths = []
-    while len(paths) < 60:
-        mid = np.concatenate([rng.permutation(m) + 1, rng.integers(1, m + 1, 2)])
-        rng.shuffle(mid)
-        if (mid[1:] != mid[:-1]).all():
-            paths.append([0, *mid, 0])
-    paths = np.array(paths)
-    t = np.concatenate([np.zeros((len(paths), 1)), np.cumsum(b.step_times(paths), axis=1)], axis=1)
-    for r, p in enumerate(paths):
-        for j in range(1, m + 1):
-            ks = [k for k in range(1, len(p) - 1) if p[k] == j]
-            assert t[r, ks[0]] + t[r, -1] - t[r, ks[-1]] >= bound[j - 1] - 1e-9
+    _assert_no_wrap_gap_below(b, bound, rng, m)
