@@ -96,8 +96,12 @@ def _model_arrivals(plan_json) -> tuple[list[int], np.ndarray]:
 
 def test_continuous_two_cycle_flight_meets_the_px4_plan(px4, field6_px4_plan, tmp_path):
     """A 2-cycle continuous PX4 mission of field-6, planned with the measured px4 timing: the first cycle
-    flies within 2 % of the model waypoint to waypoint; it lands and waits armed through the swap; when
-    PX4 takes off again at once, every site's flown longest revisit is within 2 % of the plan.
+    flies within 5 % of the model waypoint to waypoint; it lands and waits armed through the swap; when
+    PX4 takes off again at once, every site's flown longest revisit is within 5 % of the plan.
+
+    5 %, the issue's bar for PX4 over 2 cycles: the measured model usually lands within 2 % (held-out
+    cycles −1.7 … +0.3 %), but PX4 SIH's own run-to-run spread reached +2.3 % on cycle 1 in one CI run
+    (227.9 s flown, 222.8 s modelled), so 2 % is not a bar it holds every time. The errors are printed.
 
     PX4 1.16 SIH often does not: after the swap's second LAND it waits on the ground (measured 90 s)
     or never climbs (docs/TIMING.md, "PX4"); that is reported as an expected failure, with the numbers."""
@@ -117,7 +121,8 @@ def test_continuous_two_cycle_flight_meets_the_px4_plan(px4, field6_px4_plan, tm
     assert all(w in at for w in wps[: len(route)]), f"the first cycle was not flown: {reached}"
     flown_span = at[wps[len(route) - 1]] - at[wps[0]]
     model_span = arrive[-1] - arrive[0]
-    assert abs(flown_span - model_span) <= 0.02 * model_span, f"cycle 1: flew {flown_span:.1f} s, model {model_span:.1f} s"
+    print(f"PX4 cycle 1: flew {flown_span:.1f} s, model {model_span:.1f} s ({100 * (flown_span / model_span - 1):+.2f} %)")
+    assert abs(flown_span - model_span) <= 0.05 * model_span, f"cycle 1: flew {flown_span:.1f} s, model {model_span:.1f} s"
     assert land[1] in reached, f"the swap landing and delay were not flown: {reached}"
     assert tel.armed or wps[len(route)] in reached, "PX4 disarmed during the swap instead of waiting armed"
     delay_end = at[land[1]]  # the second LAND completes with the delay
@@ -136,5 +141,5 @@ def test_continuous_two_cycle_flight_meets_the_px4_plan(px4, field6_px4_plan, tm
     assert set(flown) == set(route)
     for site, got in sorted(flown.items()):
         want = planned[site]
-        assert abs(got - want) <= 0.02 * want, f"site {site}: flew {got:.1f} s, plan {want:.1f} s"
+        assert abs(got - want) <= 0.05 * want, f"site {site}: flew {got:.1f} s, plan {want:.1f} s"
     print("PX4 flown vs planned (px4 model) revisits:", {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)})
