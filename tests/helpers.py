@@ -20,6 +20,20 @@ MISSIONS = ROOT / "missions"  # the bundled scenarios
 TINY = MISSIONS / "tiny.toml"  # 3 sites, 1 UAV: docs/MODEL.md's worked example
 PAPER15 = MISSIONS / "paper-15.toml"
 PAPER43 = MISSIONS / "paper-43.toml"
+# The keys of `uavplan evaluate --json` and of each route in `uavplan route --json` (docs/MODEL.md).
+EVAL_KEYS = {
+    "route",
+    "flight_time_s",
+    "loop_period_s",
+    "max_revisit_s",
+    "waiting_factors",
+    "mean_waiting_factor",
+    "variance_waiting_factor",
+    "difficulty",
+    "overdue_penalty",
+    "objective",
+    "feasible",
+}
 DATA = Path(__file__).resolve().parent / "data"  # bad and good input files, autopilot recordings
 GOLDEN = Path(__file__).resolve().parent / "golden"  # expected exports (UAVPLAN_REGEN_GOLDEN=1 rewrites them)
 

@@ -8,21 +8,7 @@ import pytest
 
 from uavplan.cli import main
 
-from tests.helpers import MISSIONS
-
-EVAL_KEYS = {
-    "route",
-    "flight_time_s",
-    "loop_period_s",
-    "max_revisit_s",
-    "waiting_factors",
-    "mean_waiting_factor",
-    "variance_waiting_factor",
-    "difficulty",
-    "overdue_penalty",
-    "objective",
-    "feasible",
-}
+from tests.helpers import EVAL_KEYS, MISSIONS
 
 
 def test_evaluate_json_has_exactly_the_documented_keys_and_spec_values(capsys):

@@ -9,23 +9,10 @@ import pytest
 
 from uavplan.cli import main
 
-from tests.helpers import MISSIONS
+from tests.helpers import EVAL_KEYS, MISSIONS
 
 TINY = str(MISSIONS / "tiny.toml")
 P15 = str(MISSIONS / "paper-15.toml")
-EVAL_KEYS = {
-    "route",
-    "flight_time_s",
-    "loop_period_s",
-    "max_revisit_s",
-    "waiting_factors",
-    "mean_waiting_factor",
-    "variance_waiting_factor",
-    "difficulty",
-    "overdue_penalty",
-    "objective",
-    "feasible",
-}
 FAST = ["--pop-size", "40", "--generations", "5"]
 
 
