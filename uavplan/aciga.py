@@ -27,6 +27,7 @@ from typing import Callable
 
 import numpy as np
 
+from uavplan import kernels
 from uavplan.errors import RouteError
 from uavplan.evaluate import PathEval, RouteProblem, SearchCosts, evaluate_population, population_row, search_costs
 from uavplan.timing import distance_matrix
@@ -421,6 +422,9 @@ def offspring(
     child (both change the set of nodes visited twice); rows where the new operator cannot
     apply keep their paper child.
     """
+    k = kernels.get(m)
+    if k is not None and t0.shape[1] >= 4 and len(t0) and (operators != "default" or leg is not None):
+        return _offspring_kernels(k, t0, rng, operators, m, reassign_prob, reinsert_prob, leg)
     t1 = reorder(t0, rng, "flip")
     if operators != "default":
         return np.stack([t1, reorder(t0, rng, "swap"), reorder(t0, rng, "slide")], axis=1)
@@ -438,6 +442,81 @@ def offspring(
             child[~use] = reorder(t0[~use], rng, paper_op)
         children.append(child)
     return np.stack([t1, *children], axis=1)
+
+
+def _reorder_kernels(k, t0: np.ndarray, rows: np.ndarray, rng: np.random.Generator, op: int, out: np.ndarray) -> None:
+    """``reorder`` of the rows ``rows`` of ``t0`` into the same rows of ``out``, with the kernels."""
+    L = t0.shape[1] - 2
+    todo = rows
+    for _ in range(MUTATION_RETRIES):
+        n = len(todo)
+        a = rng.integers(1, L + 1, size=n)  # the draws of _two_points
+        b = rng.integers(1, L, size=n)
+        todo = k.reorder_try(t0, out, todo, a, b, op)
+        if len(todo) == 0:
+            return
+    out[todo] = t0[todo]
+
+
+def _offspring_kernels(
+    k,
+    t0: np.ndarray,
+    rng: np.random.Generator,
+    operators: str,
+    m: int,
+    reassign_prob: float,
+    reinsert_prob: float,
+    leg: np.ndarray | None,
+) -> np.ndarray:
+    """``offspring`` with the compiled kernels (``uavplan._kernels``): the same random draws in
+    the same order and sizes, the same ``np.argpartition`` for the guided picks, so the same
+    children bit for bit (tests/test_kernels.py); K >= 4, and ``leg`` with the default operators."""
+    G, K = t0.shape
+    L = K - 2
+    t0 = np.ascontiguousarray(t0, dtype=np.int64)
+    rows = np.arange(G)
+    t1 = np.empty_like(t0)
+    _reorder_kernels(k, t0, rows, rng, k.FLIP, t1)
+    if operators != "default":
+        t2 = np.empty_like(t0)
+        _reorder_kernels(k, t0, rows, rng, k.SWAP, t2)
+        t3 = np.empty_like(t0)
+        _reorder_kernels(k, t0, rows, rng, k.SLIDE, t3)
+        return np.stack([t1, t2, t3], axis=1)
+    assert leg is not None
+    q = max(1, min(GUIDE_NODES, m))
+    children = [t1]
+    for paper_op, prob in ((k.SWAP, reassign_prob), (k.SLIDE, reinsert_prob)):
+        use = rng.random(G) < prob
+        child = np.empty_like(t0)
+        changed = np.zeros(G, dtype=bool)
+        idx = np.flatnonzero(use)
+        if len(idx) and paper_op == k.SWAP:  # reassign
+            keys = rng.random((len(idx), L))
+            pos, rep, detour = k.reassign_a(t0, idx, keys, m, leg)
+            best = np.argpartition(detour, q - 1, axis=1)[:, :q]
+            pick = rng.integers(0, q, size=len(idx))
+            k.reassign_c(t0, idx, pos, rep, detour, best, pick, child, changed)
+        elif len(idx):  # reinsert
+            if L not in _REINSERT_SRC:
+                _reinsert_src(L)
+            table = _REINSERT_SRC[L]
+            todo = k.reinsert_rows(t0, idx, m)
+            for _ in range(MUTATION_RETRIES):
+                if len(todo) == 0:
+                    break
+                n = len(todo)
+                keys = rng.random((n, L))
+                j = rng.integers(0, L, size=n)
+                full, detour = k.reinsert_a(t0, todo, keys, j, table, m, leg)
+                best = np.argpartition(detour, q - 1, axis=1)[:, :q]
+                pick = rng.integers(0, q, size=n)
+                todo = k.reinsert_c(t0, todo, full, j, best, pick, child, changed)
+        rest = np.flatnonzero(~changed)  # the new operator did not apply: the paper child
+        if len(rest):
+            _reorder_kernels(k, t0, rest, rng, paper_op, child)
+        children.append(child)
+    return np.stack(children, axis=1)
 
 
 # --------------------------------------------------------------------------- local search
@@ -657,6 +736,10 @@ def genetic_search(
                 for f in ("cost", "exact", "S", "C")
             ),
         )
+        if sc.dt is not None and kc.dt is not None:
+            nxt.dt = np.concatenate(
+                [np.concatenate([sc.dt[win][:, None, :], kc.dt.reshape(G, 3, K - 1)], axis=1).reshape(-1, K - 1), sc.dt[rest]]
+            )
         sc = nxt
         better = _improves(problem, sc, best_cost)
         if better is not None:

@@ -17,6 +17,7 @@ from typing import Sequence, cast
 
 import numpy as np
 
+from uavplan import kernels
 from uavplan.errors import RouteError
 from uavplan.timing import BoundTiming
 
@@ -381,10 +382,27 @@ class SearchCosts:
     exact: np.ndarray
     S: np.ndarray
     C: np.ndarray
+    dt: np.ndarray | None = None  # (P, K-1) the step times, kept by the compiled kernels for ``resolve``
 
     def resolve(self, problem: RouteProblem, rows: np.ndarray) -> None:
         """Make the given rows' costs exact (rows already exact are skipped)."""
         rows = np.asarray(rows)
+        k = kernels.get(problem.m)
+        if k is not None and self.dt is not None:
+            if rows.dtype == bool:
+                rows = np.flatnonzero(rows)
+            if len(rows):
+                k.resolve(
+                    self.paths,
+                    self.dt,
+                    rows.astype(np.int64, copy=False),
+                    self.cost,
+                    self.exact,
+                    self.S,
+                    self.C,
+                    *_kernel_compose_args(problem),
+                )
+            return
         if rows.dtype == bool:
             rows = np.flatnonzero(rows & ~self.exact)
         else:
@@ -417,6 +435,27 @@ def _overdue_lower_bound(problem: RouteProblem, c: _Core, late: np.ndarray) -> n
 def search_costs(problem: RouteProblem, paths: np.ndarray) -> SearchCosts:
     """``SearchCosts`` of ``paths`` (P, K): exact for rows that meet every period, a lower bound for the rest."""
     paths = np.asarray(paths, dtype=np.int64)
+    k = kernels.get(problem.m)
+    if k is not None and len(paths):
+        paths = np.ascontiguousarray(paths)
+        dt = np.ascontiguousarray(problem.timing.step_times(paths), dtype=float)
+        cost, exact, S, C = k.search_costs(
+            paths,
+            dt,
+            np.asarray(problem.period_s, dtype=float),
+            problem.deadline_s,
+            problem.t_is0,
+            float(problem.swap_s),
+            float(problem.beta),
+            float(problem.gamma1),
+            float(problem.gamma2),
+            problem.objective == "full",
+            _endurance(problem),
+            TIME_TOL_S,
+            _LOWER_BOUND_SLACK_S,
+            INFEASIBLE_OFFSET,
+        )
+        return SearchCosts(paths, cost, exact, S, C, dt)
     c = _core(problem, paths)
     late = c.late
     lbw = np.zeros(len(paths))
@@ -424,6 +463,23 @@ def search_costs(problem: RouteProblem, paths: np.ndarray) -> SearchCosts:
         lbw[late] = _overdue_lower_bound(problem, c, late)
     cost = _compose(problem, c.S, c.C, lbw)[2]
     return SearchCosts(paths, cost, ~late, c.S, c.C)
+
+
+def _endurance(problem: RouteProblem) -> float:
+    return float("nan") if problem.endurance_s is None else float(problem.endurance_s)
+
+
+def _kernel_compose_args(problem: RouteProblem) -> tuple:
+    """The problem's figures ``_kernels.resolve`` takes after the arrays."""
+    return (
+        float(problem.swap_s),
+        problem.deadline_s,
+        float(problem.gamma1),
+        float(problem.gamma2),
+        problem.objective == "full",
+        _endurance(problem),
+        INFEASIBLE_OFFSET,
+    )
 
 
 # A node can be overdue only inside a gap longer than its deadline, and every gap of the two

@@ -2,7 +2,8 @@
 
 Each command lives in ``uavplan/cli/cmd_<name>.py`` and defines ``NAME``, ``HELP``,
 ``DESCRIPTION`` (with an example), ``ORDER`` (its place in ``--help``), ``add_arguments(parser)``
-and ``run(args) -> int``. The commands are discovered here, so adding one touches no other
+and ``run(args) -> int``; ``PLANS = True`` marks the commands that run the planners (they run in
+``kernels.for_command``: the compiled kernels once compiled, see uavplan/kernels.py). The commands are discovered here, so adding one touches no other
 file. A command parses, makes one library call, prints or writes. Commands do not import each
 other: what several share lives in ``_common.py`` (output options, JSON, progress bars, warnings),
 ``_planning.py`` (plan and replan) and ``_routes.py`` (evaluate and route).
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.set_defaults(_run=mod.run, _plans=getattr(mod, "PLANS", False))
     return parser
 
 
@@ -102,7 +103,13 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(getattr(args, "connect", None), str):
         urls = [args.connect]
     try:
-        code = int(args._run(args) or 0)
+        if args._plans:
+            from uavplan import kernels
+
+            with kernels.for_command():
+                code = int(args._run(args) or 0)
+        else:
+            code = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe (`uavplan validate … | head -3`) shows up here, not at exit
     except UavplanError as exc:
         sys.stderr.write(f"error: {exc}\n")

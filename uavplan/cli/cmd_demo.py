@@ -20,6 +20,7 @@ from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "demo"
 ORDER = 1
+PLANS = True  # runs the planners: kernels.for_command (uavplan/cli/__init__.py)
 HELP = "run the whole workflow on the bundled 43-node mission: plan, export, upload to mock autopilots, verify, simulate, report"
 DESCRIPTION = """\
 No arguments needed. Plans the bundled missions/paper-43.toml (43 nodes, 3 UAVs, K = 30) with

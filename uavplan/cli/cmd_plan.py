@@ -20,6 +20,7 @@ from uavplan.errors import EXIT_FAILED, EXIT_OK, ScenarioError
 
 NAME = "plan"
 ORDER = 30
+PLANS = True  # runs the planners: kernels.for_command (uavplan/cli/__init__.py)
 HELP = "allocate the nodes to the UAVs (balanced) and plan each UAV's path; writes plan.json and missions"
 DESCRIPTION = """\
 Split the scenario's nodes among the UAVs so that their difficulty levels are as equal as

@@ -20,6 +20,7 @@ from uavplan.errors import EXIT_FAILED, EXIT_OK, PlanError
 
 NAME = "replan"
 ORDER = 31
+PLANS = True  # runs the planners: kernels.for_command (uavplan/cli/__init__.py)
 HELP = "rebalance a plan after losing UAVs: the lost UAVs' nodes go to the survivors"
 DESCRIPTION = """\
 Read a plan.json (re-evaluated against its scenario), drop the --lost UAVs and give their

@@ -24,6 +24,7 @@ from uavplan.cli._routes import eval_json, eval_table, parse_ids, route_verdict 
 
 NAME = "route"
 ORDER = 25
+PLANS = True  # runs the planners: kernels.for_command (uavplan/cli/__init__.py)
 HELP = "plan one UAV's looping path (ACIGA, or a baseline) over all nodes or a subset"
 DESCRIPTION = """\
 Plan the looping path of one UAV over all of a scenario's nodes (or the subset --nodes names)

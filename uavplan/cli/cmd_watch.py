@@ -13,6 +13,7 @@ from uavplan.errors import EXIT_FAILED, EXIT_OK
 
 NAME = "watch"
 ORDER = 75
+PLANS = True  # runs the planners: kernels.for_command (uavplan/cli/__init__.py)
 HELP = "watch the flying fleet: each site's revisit clock, vehicle states, alarms before a site goes overdue"
 DESCRIPTION = """\
 Follow the fleet flying an export's missions (OUT/ with plan.json and missions-{firmware}.json)

@@ -1,0 +1,210 @@
+"""Whether the planners use their compiled kernels (``uavplan._kernels``, numba) or the numpy code.
+
+The numpy code is the reference; the kernels compute the same numbers bit for bit
+(tests/test_kernels.py) in a fraction of the time, and are used by default. The environment
+variable ``UAVPLAN_KERNELS`` chooses (read at the first call):
+
+* unset or ``auto``: the kernels. A library call compiles them at its first use if numba's
+  on-disk cache does not hold them yet (some seconds, once per install); the planning commands
+  (``uavplan plan``, ``replan``, ``route``, ``watch``) never wait for that: until the kernels are
+  compiled they run the numpy code and compile the kernels in a background process
+  (``python -m uavplan.kernels``, at the lowest priority), so the first plan after an install
+  is no slower than before and the next ones are faster (``for_command``);
+* ``1``: the kernels, compiled in this process if need be;
+* ``0``: the numpy code.
+
+Without numba the numpy code runs whatever the variable says. Problems with more than
+``MAX_NODES`` nodes run the numpy code.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+from types import ModuleType
+from typing import Iterator
+
+ENV = "UAVPLAN_KERNELS"
+# The kernels sum over a UAV's nodes as numpy does for up to 128 terms (one pairwise block);
+# problems with more nodes run the numpy code.
+MAX_NODES = 128
+# A background compilation that has not finished after this long is taken for dead.
+WARM_STALE_S = 900.0
+
+_loaded: list[ModuleType | None] = []
+
+
+def _mode() -> str:
+    return os.environ.get(ENV, "auto").strip().lower() or "auto"
+
+
+def _import() -> ModuleType | None:
+    try:
+        from uavplan import _kernels
+    except ImportError:  # numba not installed: the numpy code
+        return None
+    return _kernels
+
+
+def get(m: int) -> ModuleType | None:
+    """The kernel module for a problem of ``m`` nodes, or None when the numpy code is to run."""
+    if m > MAX_NODES:
+        return None
+    if not _loaded:
+        _loaded.append(None if _mode() == "0" else _import())
+    return _loaded[0]
+
+
+def set_enabled(on: bool) -> None:
+    """Use the kernels (when numba is there) or the numpy code from now on (tests compare both)."""
+    _loaded[:] = [_import() if on else None]
+
+
+@contextmanager
+def forced(on: bool) -> Iterator[None]:
+    """``set_enabled(on)`` for the duration of a ``with`` block."""
+    saved = list(_loaded)
+    set_enabled(on)
+    try:
+        yield
+    finally:
+        _loaded[:] = saved
+
+
+# --------------------------------------------------------------------------- compiled or not
+
+
+def _source() -> Path:
+    spec = importlib.util.find_spec("uavplan._kernels")
+    assert spec is not None and spec.origin is not None
+    return Path(spec.origin)
+
+
+def _marker() -> Path | None:
+    """The file that says numba's cache holds the kernels compiled from this very source (its path,
+    size and time stamp, as numba keys its cache) by this numba and Python; None without numba."""
+    try:
+        from importlib.metadata import version
+
+        nb = version("numba")
+    except Exception:  # not installed
+        return None
+    src = _source()
+    st = src.stat()
+    key = f"{src}|{st.st_size}|{st.st_mtime_ns}|{nb}|{sys.version_info[:3]}|{sys.executable}"
+    import hashlib
+
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "uavplan"
+    return base / f"kernels-{digest}.ready"
+
+
+def compiled() -> bool:
+    """True when the kernels can be loaded from numba's cache without compiling."""
+    mk = _marker()
+    return mk is not None and mk.exists()
+
+
+def warm() -> None:
+    """Compile every kernel (numba caches them on disk) by running the code paths that call them."""
+    import numpy as np
+
+    from uavplan import aciga, evaluate
+    from uavplan.timing import PaperTiming
+
+    k = _import()
+    if k is None:
+        return
+    pos = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 400.0], [-200.0, -100.0]])
+    pr = evaluate.RouteProblem(
+        node_ids=(1, 2, 3),
+        pos_xy=pos,
+        period_s=np.array([120.0, 400.0, 400.0]),
+        steps=8,
+        speed_mps=10.0,
+        swap_s=10.0,
+        timing=PaperTiming().bind(pos, 10.0, 0.0),
+    )
+    paths = np.array([[0, 1, 2, 1, 3, 1, 2, 0], [0, 2, 1, 3, 1, 2, 1, 0], [0, 3, 1, 2, 1, 3, 1, 0]], dtype=np.int64)
+    with forced(True):
+        sc = evaluate.search_costs(pr, paths)
+        sc.resolve(pr, np.arange(len(paths)))
+        leg = aciga.leg_times(pr)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            aciga._offspring_kernels(k, paths, rng, "default", pr.m, 1.0, 1.0, leg)
+        aciga._offspring_kernels(k, paths, rng, "paper", pr.m, 0.5, 0.5, None)
+
+
+def _start_warm(mk: Path) -> None:
+    """Start ``python -m uavplan.kernels`` detached, unless one is already running."""
+    lock = mk.with_suffix(".lock")
+    try:
+        mk.parent.mkdir(parents=True, exist_ok=True)
+        if lock.exists() and time.time() - lock.stat().st_mtime > WARM_STALE_S:
+            lock.unlink(missing_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        os.close(fd)
+        subprocess.Popen(
+            [sys.executable, "-m", "uavplan.kernels", str(mk)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            close_fds=True,  # the same session (and so scheduler group) as the command: the low priority holds
+            env={**os.environ, ENV: "1"},
+        )
+    except OSError:  # already compiling, or nowhere to write: the numpy code this time
+        pass
+
+
+@contextmanager
+def for_command() -> Iterator[None]:
+    """What a planning command runs in: the kernels when they are compiled; else (``auto``) the
+    numpy code, for this command and its worker processes, while a background process compiles
+    them for the next command."""
+    mk = _marker() if _mode() == "auto" else None
+    if mk is None or mk.exists():
+        yield
+        return
+    saved, env = list(_loaded), os.environ.get(ENV)
+    _loaded[:] = [None]
+    os.environ[ENV] = "0"
+    _start_warm(mk)
+    try:
+        yield
+    finally:
+        _loaded[:] = saved
+        if env is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = env
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m uavplan.kernels [MARKER]``: compile the kernels, then write the marker file."""
+    mk = Path(argv[0]) if argv else _marker()
+    try:
+        warm()
+        if mk is not None:
+            mk.parent.mkdir(parents=True, exist_ok=True)
+            mk.write_text("numba cache of uavplan._kernels is warm\n")
+    finally:
+        if mk is not None:
+            mk.with_suffix(".lock").unlink(missing_ok=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import signal
+
+    try:
+        os.nice(19)  # the lowest priority: the planning command that started it comes first
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # outlive the terminal of the command
+    except (OSError, AttributeError, ValueError):
+        pass
+    sys.exit(_main(sys.argv[1:]))
