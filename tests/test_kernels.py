@@ -73,6 +73,31 @@ def test_search_costs_and_resolve_equal_the_numpy_code(seed):
         assert got.cost.tobytes() == evaluate_population(pr, paths).cost.tobytes()
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([2, 4, 7]))
+def test_group_minima_and_the_best_so_far_equal_the_numpy_code(seed, width):
+    pr, paths = _ant_instance(seed, n=120, tight=seed % 2 == 0)
+    paths = np.concatenate([paths, paths[::3]])  # exact ties: the first of equal costs wins
+    rng = np.random.default_rng(seed)
+    n = len(paths) // width * width
+    groups = rng.permutation(len(paths))[:n].reshape(-1, width)
+    ref = evaluate_population(pr, paths).cost
+
+    def run():
+        sc = search_costs(pr, paths)
+        w = aciga.resolve_min(pr, sc, groups)
+        chosen = sc.exact.copy()
+        # The best so far: the population's best, above it, and exactly at it.
+        best = [aciga._improves(pr, sc, b) for b in (np.inf, float(ref.min()) + 1e-6, float(ref.min()))]
+        return w, chosen, best, sc.cost[sc.exact], sc.exact
+
+    (w0, ch0, b0, c0, e0), (w1, ch1, b1, c1, e1) = _both(run)
+    assert np.array_equal(w0, w1) and np.array_equal(w1, np.argmin(ref[groups], axis=1))
+    assert np.array_equal(ch0, ch1)  # the same rows resolved: W only where the numpy code computes it
+    assert b0 == b1 and b1[0] == int(np.argmin(ref)) and b1[2] is None
+    assert np.array_equal(e0, e1) and c0.tobytes() == c1.tobytes()
+
+
 def test_search_costs_with_turn_dependent_timing_equal_the_numpy_code(p15_scenario):
     pr = RouteProblem.from_scenario(p15_scenario, steps=22)
     pr = RouteProblem(**{**_fields(pr), "timing": CopterTiming().bind(pr.pos_xy, pr.speed_mps, 40.0)})

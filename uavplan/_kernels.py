@@ -163,6 +163,22 @@ def _overdue_row(path, dtr, swap, deadline, t2, dl_last, acc):  # pragma: no cov
 
 
 @njit(cache=True)
+def _resolve_row(
+    r, paths, dt, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset, t2, dl_last, acc
+):  # pragma: no cover
+    """Row r's W, then its exact cost (``_compose``), in place."""
+    W = _overdue_row(paths[r], dt[r], swap, deadline, t2, dl_last, acc)
+    fly = gamma1 * S[r] + gamma2 * W
+    J = C[r] + fly if full else fly
+    c = J if np.isfinite(J) else offset + fly
+    if not np.isnan(endurance):
+        over = S[r] - endurance
+        c = c + gamma2 * (over if over > 0.0 else 0.0)
+    cost[r] = c
+    exact[r] = True
+
+
+@njit(cache=True)
 def resolve(paths, dt, rows, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset):  # pragma: no cover
     """``SearchCosts.resolve`` for the given rows (in place): W, then the exact cost."""
     K = paths.shape[1]
@@ -172,17 +188,108 @@ def resolve(paths, dt, rows, cost, exact, S, C, swap, deadline, gamma1, gamma2, 
     acc = np.empty(m)
     for i in range(len(rows)):
         r = rows[i]
-        if exact[r]:
-            continue
-        W = _overdue_row(paths[r], dt[r], swap, deadline, t2, dl_last, acc)
-        fly = gamma1 * S[r] + gamma2 * W
-        J = C[r] + fly if full else fly
-        c = J if np.isfinite(J) else offset + fly
-        if not np.isnan(endurance):
-            over = S[r] - endurance
-            c = c + gamma2 * (over if over > 0.0 else 0.0)
-        cost[r] = c
-        exact[r] = True
+        if not exact[r]:
+            _resolve_row(
+                r, paths, dt, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset, t2, dl_last, acc
+            )
+
+
+@njit(cache=True)
+def resolve_min(
+    groups, paths, dt, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset
+):  # pragma: no cover
+    """``aciga.resolve_min``: per group (row of ``groups``) the index of its cheapest member, as
+    ``np.argmin`` of the exact costs; members that could be cheapest are resolved first, round by
+    round as the numpy code does (rows in place)."""
+    G, n = groups.shape
+    K = paths.shape[1]
+    m = len(deadline)
+    t2 = np.empty(2 * K)
+    dl_last = np.empty(m)
+    acc = np.empty(m)
+    out = np.empty(G, dtype=np.int64)
+    for g in range(G):
+        while True:
+            emin = np.inf
+            anyex = False
+            for i in range(n):
+                r = groups[g, i]
+                if exact[r]:
+                    anyex = True
+                    if cost[r] < emin:
+                        emin = cost[r]
+            todo = False
+            if not anyex:  # no exact member: the smallest bound first
+                b = 0
+                for i in range(1, n):
+                    if cost[groups[g, i]] < cost[groups[g, b]]:
+                        b = i
+                r = groups[g, b]
+                _resolve_row(
+                    r, paths, dt, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset, t2, dl_last, acc
+                )
+                todo = True
+            else:
+                for i in range(n):
+                    r = groups[g, i]
+                    if not exact[r] and cost[r] <= emin:
+                        _resolve_row(
+                            r,
+                            paths,
+                            dt,
+                            cost,
+                            exact,
+                            S,
+                            C,
+                            swap,
+                            deadline,
+                            gamma1,
+                            gamma2,
+                            full,
+                            endurance,
+                            offset,
+                            t2,
+                            dl_last,
+                            acc,
+                        )
+                        todo = True
+            if not todo:
+                break
+        b = -1
+        best = np.inf
+        for i in range(n):
+            r = groups[g, i]
+            if exact[r] and (b < 0 or cost[r] < best):
+                b = i
+                best = cost[r]
+        out[g] = b
+    return out
+
+
+@njit(cache=True)
+def improves(
+    paths, dt, cost, exact, S, C, best_cost, swap, deadline, gamma1, gamma2, full, endurance, offset
+):  # pragma: no cover
+    """``aciga._improves``: the first row of least exact cost when it is below ``best_cost``, else -1."""
+    P, K = paths.shape
+    m = len(deadline)
+    thr = best_cost
+    for r in range(P):
+        if exact[r] and cost[r] < thr:
+            thr = cost[r]
+    t2 = np.empty(2 * K)
+    dl_last = np.empty(m)
+    acc = np.empty(m)
+    for r in range(P):
+        if not exact[r] and cost[r] <= thr:
+            _resolve_row(
+                r, paths, dt, cost, exact, S, C, swap, deadline, gamma1, gamma2, full, endurance, offset, t2, dl_last, acc
+            )
+    b = -1
+    for r in range(P):
+        if exact[r] and (b < 0 or cost[r] < cost[b]):
+            b = r
+    return b if b >= 0 and cost[b] < best_cost else -1
 
 
 # --------------------------------------------------------------------------- mutations (aciga)

@@ -29,7 +29,15 @@ import numpy as np
 
 from uavplan import kernels
 from uavplan.errors import RouteError
-from uavplan.evaluate import PathEval, RouteProblem, SearchCosts, evaluate_population, population_row, search_costs
+from uavplan.evaluate import (
+    PathEval,
+    RouteProblem,
+    SearchCosts,
+    evaluate_population,
+    kernel_compose_args,
+    population_row,
+    search_costs,
+)
 from uavplan.timing import distance_matrix
 
 Progress = Callable[[int, int], None] | None
@@ -640,6 +648,10 @@ def resolve_min(problem: RouteProblem, sc: SearchCosts, groups: np.ndarray) -> n
     exact first (a group with no exact member starts from its smallest bound), so W is only
     computed for late paths that could win.
     """
+    k = kernels.get(problem.m)
+    if k is not None and sc.dt is not None:
+        groups = np.ascontiguousarray(groups, dtype=np.int64)
+        return k.resolve_min(groups, sc.paths, sc.dt, sc.cost, sc.exact, sc.S, sc.C, *kernel_compose_args(problem))
     G = len(groups)
     rows = np.arange(G)
     while True:
@@ -661,6 +673,10 @@ def resolve_min(problem: RouteProblem, sc: SearchCosts, groups: np.ndarray) -> n
 def _improves(problem: RouteProblem, sc: SearchCosts, best_cost: float) -> int | None:
     """Row of the population's first cheapest path when it beats ``best_cost`` (as ``np.argmin`` of
     the exact costs would find it), else None; W is computed only for late paths that could."""
+    k = kernels.get(problem.m)
+    if k is not None and sc.dt is not None:
+        b = int(k.improves(sc.paths, sc.dt, sc.cost, sc.exact, sc.S, sc.C, float(best_cost), *kernel_compose_args(problem)))
+        return b if b >= 0 else None
     ec = sc.exact_cost()
     thr = min(float(ec.min()), best_cost)
     sc.resolve(problem, ~sc.exact & (sc.cost <= thr))

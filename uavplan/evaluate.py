@@ -400,7 +400,7 @@ class SearchCosts:
                     self.exact,
                     self.S,
                     self.C,
-                    *_kernel_compose_args(problem),
+                    *kernel_compose_args(problem),
                 )
             return
         if rows.dtype == bool:
@@ -469,7 +469,7 @@ def _endurance(problem: RouteProblem) -> float:
     return float("nan") if problem.endurance_s is None else float(problem.endurance_s)
 
 
-def _kernel_compose_args(problem: RouteProblem) -> tuple:
+def kernel_compose_args(problem: RouteProblem) -> tuple:
     """The problem's figures ``_kernels.resolve`` takes after the arrays."""
     return (
         float(problem.swap_s),

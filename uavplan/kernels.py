@@ -133,6 +133,8 @@ def warm() -> None:
     paths = np.array([[0, 1, 2, 1, 3, 1, 2, 0], [0, 2, 1, 3, 1, 2, 1, 0], [0, 3, 1, 2, 1, 3, 1, 0]], dtype=np.int64)
     with forced(True):
         sc = evaluate.search_costs(pr, paths)
+        aciga.resolve_min(pr, sc, np.arange(len(paths))[None, :])
+        aciga._improves(pr, sc, 1e300)
         sc.resolve(pr, np.arange(len(paths)))
         leg = aciga.leg_times(pr)
         rng = np.random.default_rng(0)
