@@ -151,7 +151,7 @@ def test_the_environment_variable_and_the_node_limit_choose_the_numpy_code():
 
 
 def test_a_planning_command_runs_the_numpy_code_until_the_kernels_are_compiled(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(kernels, "_marker_dir", lambda src: tmp_path)
     monkeypatch.delenv(kernels.ENV, raising=False)
     started = []
     monkeypatch.setattr(kernels, "_start_warm", started.append)

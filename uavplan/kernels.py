@@ -100,8 +100,18 @@ def _marker() -> Path | None:
     import hashlib
 
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "uavplan"
-    return base / f"kernels-{digest}.ready"
+    return _marker_dir(src) / f"uavplan-kernels-{digest}.ready"
+
+
+def _marker_dir(src: Path) -> Path:
+    """Where numba keeps the cache (so that removing it removes the marker too): NUMBA_CACHE_DIR,
+    else the ``__pycache__`` beside the source when it can be written, else the user's cache."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    tree = src.parent / "__pycache__"
+    if os.access(tree if tree.exists() else src.parent, os.W_OK):
+        return tree
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "uavplan"
 
 
 def compiled() -> bool:
@@ -120,17 +130,18 @@ def warm() -> None:
     k = _import()
     if k is None:
         return
-    pos = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 400.0], [-200.0, -100.0]])
+    # Four nodes: more than aciga.GUIDE_NODES, so the guided picks' arrays have the layout of real runs.
+    pos = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 400.0], [-200.0, -100.0], [100.0, -300.0]])
     pr = evaluate.RouteProblem(
-        node_ids=(1, 2, 3),
+        node_ids=(1, 2, 3, 4),
         pos_xy=pos,
-        period_s=np.array([120.0, 400.0, 400.0]),
+        period_s=np.array([120.0, 400.0, 400.0, 400.0]),
         steps=8,
         speed_mps=10.0,
         swap_s=10.0,
         timing=PaperTiming().bind(pos, 10.0, 0.0),
     )
-    paths = np.array([[0, 1, 2, 1, 3, 1, 2, 0], [0, 2, 1, 3, 1, 2, 1, 0], [0, 3, 1, 2, 1, 3, 1, 0]], dtype=np.int64)
+    paths = np.array([[0, 1, 2, 1, 3, 4, 2, 0], [0, 2, 1, 3, 1, 4, 1, 0], [0, 3, 1, 2, 4, 3, 1, 0]], dtype=np.int64)
     with forced(True):
         sc = evaluate.search_costs(pr, paths)
         aciga.resolve_min(pr, sc, np.arange(len(paths))[None, :])
