@@ -98,6 +98,15 @@ def test_group_minima_and_the_best_so_far_equal_the_numpy_code(seed, width):
     assert np.array_equal(e0, e1) and c0.tobytes() == c1.tobytes()
 
 
+def test_invalid_paths_raise_instead_of_reading_out_of_bounds(tiny_problem):
+    with kernels.forced(True):
+        for bad in ([0, 1, 2, 1, 2, 0], [0, 1, 0, 2, 3, 0]):  # node 3 missing; the base inside
+            with pytest.raises(ValueError, match="search_costs"):
+                search_costs(tiny_problem, np.array([bad], dtype=np.int64))
+        with pytest.raises(IndexError):  # an unknown node: the step times' gather refuses it first
+            search_costs(tiny_problem, np.array([[0, 1, 2, 9, 3, 0]], dtype=np.int64))
+
+
 def test_search_costs_with_turn_dependent_timing_equal_the_numpy_code(p15_scenario):
     pr = RouteProblem.from_scenario(p15_scenario, steps=22)
     pr = RouteProblem(**{**_fields(pr), "timing": CopterTiming().bind(pr.pos_xy, pr.speed_mps, 40.0)})

@@ -90,6 +90,8 @@ def search_costs(
         seen[:] = False
         for k in range(1, K - 1):
             j = paths[r, k]
+            if j < 1 or j > m:
+                raise ValueError("search_costs: an interior step holds the base or an unknown node")
             tk = t[k]
             if seen[j]:
                 g = tk - last[j]
@@ -102,6 +104,8 @@ def search_costs(
             last[j] = tk
         late = False
         for j in range(m):
+            if not seen[j + 1]:
+                raise ValueError("search_costs: a path does not visit every node")
             wrap = (first[j + 1] + loop) - last[j + 1]
             if wrap > R[j + 1]:
                 R[j + 1] = wrap
