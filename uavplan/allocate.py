@@ -241,6 +241,15 @@ def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
     )
 
 
+def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
+    """Worker entry point: a warm-started route for one share (``uavplan.warm``). Module-level so it pickles."""
+    from uavplan.warm import warm_solve
+
+    problem, start = job
+    path, ev = warm_solve(problem, start)
+    return (tuple(problem.route_from_path(path)), float(ev.difficulty), bool(ev.feasible), "warm", float(ev.overdue_penalty))
+
+
 def _default_planner() -> Planner:
     from uavplan import aciga  # looked up at call time: the allocator does not depend on one planner
 
@@ -285,6 +294,7 @@ class _Engine:
         self.per_uav = scen.fleet.altitude_step_m > 0
         self.cache: dict[tuple[int, tuple[int, ...]], ClusterResult] = {}
         self.runs = 0
+        self.warm_runs = 0
         self._pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> "_Engine":
@@ -315,12 +325,21 @@ class _Engine:
         self.cache[key] = res
         return res
 
-    def plan(self, items: Sequence[tuple[int, Sequence[int]]], iteration: int) -> list[ClusterResult]:
-        """Results for (cluster index, node set) pairs; the uncached ones are planned in one parallel batch."""
+    def objective(self, c: int, res: ClusterResult) -> float:
+        """The planner's objective J of a cached result's route (docs/MODEL.md §5)."""
+        problem = self.problem(c, res.nodes)
+        return float(evaluate_path(problem, problem.path_from_route(res.route), check=False).objective)
+
+    def plan(self, items: Sequence[tuple[int, Sequence[int]]], iteration: int, over_warm: bool = False) -> list[ClusterResult]:
+        """Results for (cluster index, node set) pairs; the uncached ones are planned in one parallel batch.
+
+        ``over_warm``: node sets whose cached route is warm-started are planned too, and the route
+        with the lower objective J is kept."""
         keys = [self._key(c, nodes) for c, nodes in items]
         todo: dict[tuple[int, tuple[int, ...]], int] = {}
         for (c, _), k in zip(items, keys):
-            if k not in self.cache and k not in todo:
+            cached = self.cache.get(k)
+            if (cached is None or (over_warm and cached.algorithm == "warm")) and k not in todo:
                 todo[k] = c
         if todo:
             # Largest shares first: workers pull jobs in order, so this shortens the batch's makespan.
@@ -335,13 +354,35 @@ class _Engine:
                 )
                 for k in order
             ]
-            if self.workers > 1 and len(jobs) > 1:
-                if self._pool is None:
-                    self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_sigint)
-                outs = list(self._pool.map(_plan_one, jobs))
-            else:
-                outs = [_plan_one(j) for j in jobs]
+            outs = self._map(_plan_one, jobs)
             self.runs += len(jobs)
+            for k, (route, C, feas, alg, W) in zip(order, outs):
+                res = ClusterResult(k[1], route, C, feas, alg, iteration, W)
+                old = self.cache.get(k)
+                if old is None or self.objective(todo[k], res) < self.objective(todo[k], old):
+                    self.cache[k] = res
+        return [self.cache[k] for k in keys]
+
+    def _map(self, fn, jobs: list) -> list:
+        if self.workers > 1 and len(jobs) > 1:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_sigint)
+            return list(self._pool.map(fn, jobs))
+        return [fn(j) for j in jobs]
+
+    def warm(self, items: Sequence[tuple[int, Sequence[int], Sequence[int]]], iteration: int) -> list[ClusterResult]:
+        """Results for (cluster index, node set, start route) triples: a node set already planned is read
+        from the cache, the others get a warm-started route (``uavplan.warm``) from their start route,
+        in one parallel batch (the first start listed for a node set is the one used)."""
+        keys = [self._key(c, nodes) for c, nodes, _ in items]
+        todo: dict[tuple[int, tuple[int, ...]], tuple[int, tuple[int, ...]]] = {}
+        for (c, _, start), k in zip(items, keys):
+            if k not in self.cache and k not in todo:
+                todo[k] = (c, tuple(int(v) for v in start))
+        if todo:
+            order = list(todo)
+            outs = self._map(_warm_one, [(self.problem(todo[k][0], k[1]), todo[k][1]) for k in order])
+            self.warm_runs += len(order)
             for k, (route, C, feas, alg, W) in zip(order, outs):
                 self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration, W)
         return [self.cache[k] for k in keys]
@@ -419,6 +460,11 @@ class _Search:
         """The best allocation considered so far (the search considers one before anything reads it)."""
         assert self._best is not None, "no allocation considered yet"
         return self._best
+
+    def restart(self, alloc: _Alloc) -> None:
+        """Make ``alloc`` the best so far: the cached routes of its shares changed (``_Balanced.finish``),
+        so allocations ranked before it by their older routes no longer stand."""
+        self._best = alloc
 
     def consider(self, alloc: _Alloc) -> None:
         if self._best is None or alloc.key < self._best.key:
@@ -543,8 +589,8 @@ SWEEP_ROTATIONS = 4  # equal-count angular sweeps tried, rotations spread over o
 KMEANS_SCREEN_MAX = 5000  # nodes x UAVs up to which capacity-aware K-means is also screened
 REPAIR_ROUNDS = 30  # repair rounds (each may apply one move per late UAV)
 REPAIR_NEIGHBOURS = 3  # receivers tried per late UAV: the nearest by centroid
-BALANCE_CONFIRM = 2  # screened balance moves planned in full together ...
-BALANCE_CHUNKS = 3  # ... and at most this many such batches per round, until one move is kept
+REFINE_ROUNDS = 30  # refine rounds (each keeps at most one move)
+REFINE_BORDER = 3  # the first pair's wide moves: single moves of this many border nodes, exchanges of two
 
 
 def _late_key(a: _Alloc) -> tuple[int, float, float, float]:
@@ -591,14 +637,20 @@ class _Balanced:
        (late count, overdue W) and no feasible UAV becomes late.
     3. **Full plan**: every share is planned with the full planner (the scenario's settings);
        if some UAV is still late, the repair runs again with the full planner.
-    4. **Balance** (the paper's transfer rounds, docs/MODEL.md §8 step 3): candidate moves
-       between the hardest and the easiest UAVs are screened with the cheap planner and only those
-       it expects to lower the deviation are planned in full, best first, ``BALANCE_CONFIRM`` at a
-       time (at most ``BALANCE_CHUNKS`` batches a round); a move is kept by the paper's rule (no feasible
-       UAV becomes infeasible; the maximum deviation falls, or fewer UAVs are late).
+    4. **Refine** (the paper's transfer rule, docs/MODEL.md §8 step 3, judged on warm-started
+       routes): candidate moves between the hardest and the easiest UAVs (``_pairs``: the
+       transfer moves, and for the first pair single moves of border nodes and exchanges) give
+       each changed share a route warm-started from its current one (``uavplan.warm``: about
+       1/50 of a full planner run), so every candidate's figures are exact; a move is kept by the
+       paper's rule (no feasible UAV becomes infeasible; the maximum deviation falls, or fewer
+       UAVs are late), the best of the first pair that has one, one move a round.
+    5. **Polish**: every share whose route is warm-started is planned by the full planner as well
+       and the route with the lower objective J is kept; then step 4 again.
 
-    Every figure of the returned plan comes from the full planner; the screening planner only
-    decides which candidates are worth a full run. Results are cached per node set in both.
+    Every figure of the returned plan is the evaluator's on the returned routes. A share's route
+    is the full planner's, or a warm start's where that is lower by J (step 5), or, for a share
+    changed by step 4's second pass, a warm start's; the screening planner only ranks starts
+    and repairs. Results are cached per node set.
     """
 
     def __init__(self, full: _Search, screen: _Search) -> None:
@@ -609,11 +661,9 @@ class _Balanced:
             "start_candidates": 0,
             "repair_moves": 0,
             "repair_rounds": 0,
-            "balance_rounds": 0,
-            "balance_kept": 0,
-            "reweight_screened": 0,
-            "reweight_kept": 0,
             "screen_runs": 0,
+            "refine_rounds": 0,
+            "refine_kept": 0,
         }
 
     def _eval(self, search: _Search, labels_list: list[np.ndarray]) -> list[_Alloc]:
@@ -700,43 +750,75 @@ class _Balanced:
             search.consider(alloc)
         return alloc
 
-    def balance(self, alloc: _Alloc, rounds: int) -> _Alloc:
-        """The paper's transfer rounds, each candidate screened and the best few planned in full."""
-        full, screen = self.full, self.screen
+    def _refine_candidates(self, alloc: _Alloc, hard: int, easy: int, first: bool) -> list[np.ndarray]:
+        """Moves between ``hard`` and ``easy``: the paper's transfer moves (``transfer_nodes`` nodes,
+        then one, both directions) and, for the first pair, single moves of the donor's
+        ``REFINE_BORDER`` nodes nearest the receiver and exchanges of border nodes."""
+        full = self.full
+        out: list[np.ndarray] = []
+
+        def add(lab: np.ndarray | None) -> None:
+            if lab is not None and not np.array_equal(lab, alloc.labels) and not any(np.array_equal(lab, c) for c in out):
+                out.append(lab)
+
+        for size in dict.fromkeys((full.pl.transfer_nodes, 1)):
+            for lab in full._candidates(alloc, hard, easy, size, True):
+                add(lab)
+        if not first:
+            return out
+        labels = alloc.labels
+        counts = np.bincount(labels, minlength=self.N)
+        border = {}
+        for a, b in ((hard, easy), (easy, hard)):
+            ma, mb = np.flatnonzero(labels == a), np.flatnonzero(labels == b)
+            if not len(ma) or not len(mb):
+                return out
+            # distance of each of a's nodes to b's nearest node
+            d = np.sqrt(((self.X[ma][:, None, :] - self.X[mb][None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+            border[a] = ma[np.lexsort((ma, d))[:REFINE_BORDER]]
+        for a, b in ((hard, easy), (easy, hard)):
+            if counts[a] > self.lo and counts[b] < self.hi:
+                for v in border[a]:
+                    lab = labels.copy()
+                    lab[v] = b
+                    add(lab)
+        for u in border[hard][:2]:
+            for v in border[easy][:2]:
+                lab = labels.copy()
+                lab[u], lab[v] = easy, hard
+                add(lab)
+        return out
+
+    def refine(self, alloc: _Alloc, rounds: int) -> _Alloc:
+        """Balance by warm-started routes: the paper's transfer rule (no feasible UAV becomes late;
+        the maximum deviation falls, or fewer UAVs are late), each candidate's changed shares given
+        a warm-started route from their current ones (``uavplan.warm``), so every candidate's figures
+        are exact; pairs tried in ``_pairs`` order, the first pair with a kept move ends the round."""
+        full = self.full
         for _ in range(rounds):
-            self.stats["balance_rounds"] += 1
+            self.stats["refine_rounds"] += 1
             full.iteration += 1
-            screen.iteration += 1
-            cands: list[np.ndarray] = []
-            sizes = tuple(dict.fromkeys((full.pl.transfer_nodes, 1)))
-            for i, (h, e) in enumerate(full._pairs(alloc)):
-                for size in sizes:
-                    for lab in full._candidates(alloc, h, e, size, True):
-                        if not any(np.array_equal(lab, c) for c in cands):
-                            cands.append(lab)
-            if not cands:
-                break
-            cur = screen.evaluate(alloc.labels)  # the screening planner's view of the current allocation
-            scr = self._eval(screen, cands)
-            ok: list[tuple[float, int, np.ndarray]] = []
-            for lab, sc in zip(cands, scr):
-                if (cur.feasible & ~sc.feasible).any():
-                    continue
-                # Judge the move on the clusters it changes: full figures elsewhere, screened ones where it moves.
-                changed = [c for c in range(self.N) if not np.array_equal(lab == c, alloc.labels == c)]
-                C = alloc.C.copy()
-                with np.errstate(invalid="ignore"):
-                    shift = alloc.C[changed] - cur.C[changed]  # how far the screen's C sits from the full planner's
-                shift = shift[np.isfinite(shift)]
-                C[changed] = sc.C[changed] + (float(shift.mean()) if len(shift) else 0.0)
-                dev = math.inf if np.isinf(C).any() else float(C.max() - C.min())
-                ok.append((dev, len(ok), lab))
-            ok.sort(key=lambda t: (t[0], t[1]))
-            # Only moves the screen expects to help are worth a full run; the best first, in chunks.
-            promising = [lab for dev, _, lab in ok if dev < alloc.max_deviation or not alloc.feasible.all()]
             kept = None
-            for k in range(0, min(len(promising), BALANCE_CONFIRM * BALANCE_CHUNKS), BALANCE_CONFIRM):
-                for cand in self._eval(full, promising[k : k + BALANCE_CONFIRM]):
+            pairs = full._pairs(alloc)
+            # The narrow moves of every pair, the first pair's wide moves first; then the others' wide moves.
+            tries = [(h, e, i == 0) for i, (h, e) in enumerate(pairs)] + [(h, e, True) for h, e in pairs[1:]]
+            for h, e, wide in tries:
+                cands = self._refine_candidates(alloc, h, e, wide)
+                if not cands:
+                    continue
+                items: list[tuple[int, tuple[int, ...], tuple[int, ...]]] = []
+                slots: list[tuple[np.ndarray, list[int], int]] = []
+                for lab in cands:
+                    sets = _sets(self.ids, lab, self.N)
+                    changed = [c for c in range(self.N) if sets[c] != alloc.results[c].nodes]
+                    slots.append((lab, changed, len(items)))
+                    items += [(c, sets[c], alloc.results[c].route) for c in changed]
+                res = full.engine.warm(items, full.iteration)
+                for lab, changed, at in slots:
+                    results = list(alloc.results)
+                    for j, c in enumerate(changed):
+                        results[c] = res[at + j]
+                    cand = _Alloc(lab.copy(), tuple(results))
                     full.consider(cand)
                     if (alloc.feasible & ~cand.feasible).any():
                         continue
@@ -751,51 +833,22 @@ class _Balanced:
             if kept is None:
                 break
             alloc = kept
-            self.stats["balance_kept"] += 1
+            self.stats["refine_kept"] += 1
         return alloc
 
-    def reweight(self, alloc: _Alloc) -> _Alloc:
-        """The paper's ε loop (docs/MODEL.md §8 step 2), screened: eq. (16c) weights and eq. (16a)
-        re-clustering from ``alloc``'s centroids, each allocation planned by the screening planner;
-        the ``BALANCE_CONFIRM`` allocations it ranks best (all feasible, then the estimated
-        deviation) are planned in full, and the best of them replaces ``alloc`` if it ranks better."""
-        full, screen, pl = self.full, self.screen, self.full.pl
-        omega = np.full(self.N, pl.omega0)
-        centres = self._centres(alloc.labels)
-        cur = screen.evaluate(alloc.labels)
-        seen: list[_Alloc] = []
-        for _ in range(pl.max_reweight):
-            if cur.max_deviation < pl.epsilon:
-                break
-            new = update_weights(omega, cur.C, pl.p, OMEGA_FLOOR * pl.omega0)
-            if np.array_equal(new, omega):
-                break
-            omega = new
-            screen.iteration += 1
-            self.stats["reweight_screened"] += 1
-            labels = assign_capacity(self.X, centres, omega, self.lo, self.hi)
-            centres = _centroids(self.X, labels, self.N)
-            cur = screen.evaluate(labels)
-            seen.append(cur)
-        seen = [a for a in seen if a.feasible.all()]
-        seen.sort(key=lambda a: a.key)
-        top: list[np.ndarray] = []
-        for a in seen:
-            if not any(np.array_equal(a.labels, t) for t in top):
-                top.append(a.labels)
-            if len(top) == BALANCE_CONFIRM:
-                break
-        if not top:
+    def finish(self, alloc: _Alloc) -> _Alloc:
+        """Refine, polish, refine: ``refine`` rounds; then every share whose route is warm-started is
+        also planned by the full planner and the route with the lower objective J kept; then
+        ``refine`` again from there (the polish moves C, so a move may pay again)."""
+        full = self.full
+        alloc = self.refine(alloc, REFINE_ROUNDS)
+        if not any(r.algorithm == "warm" for r in alloc.results):
             return alloc
         full.iteration += 1
-        best = alloc
-        for cand in self._eval(full, top):
-            full.consider(cand)
-            if cand.key < best.key:
-                best = cand
-        if best is not alloc:
-            self.stats["reweight_kept"] += 1
-        return best
+        res = full.engine.plan(list(enumerate(_sets(self.ids, alloc.labels, self.N))), full.iteration, over_warm=True)
+        alloc = _Alloc(alloc.labels, tuple(res))
+        full.restart(alloc)
+        return self.refine(alloc, REFINE_ROUNDS)
 
     def run(self, rng: np.random.Generator) -> _Alloc:
         full, screen = self.full, self.screen
@@ -809,12 +862,9 @@ class _Balanced:
             falloc = self.repair(full, falloc, REPAIR_ROUNDS)
         full.tick()
         if self.N > 1:
-            self.balance(full.best, full.pl.max_iter2)
-            if full.best.feasible.all() and full.best.max_deviation >= full.pl.epsilon:
-                before = full.best
-                if self.reweight(before) is not before:
-                    self.balance(full.best, full.pl.max_iter2)
+            self.finish(full.best)
         self.stats["screen_runs"] = screen.engine.runs
+        self.stats["warm_runs"] = full.engine.warm_runs
         full.stats.update(self.stats)
         return full.best
 
@@ -828,13 +878,13 @@ def _screen_scenario(scen: Scenario) -> Scenario:
 
 def _total_ticks(pl, allocator: str) -> int:
     if allocator == "balanced":
-        return 2 + pl.max_iter2
+        return 2 + 2 * REFINE_ROUNDS
     return 1 + (pl.max_reweight + pl.max_iter2 if allocator == "improved" else 0)
 
 
 def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: float, extra: dict[str, Any]) -> Plan:
     best = search.best
-    alg = next((r.algorithm for r in best.results if r.algorithm != "kept"), "aciga")
+    alg = next((r.algorithm for r in best.results if r.algorithm not in ("kept", "warm")), "aciga")
     name = {"improved": "improved-kmeans", "kmeans": "kmeans", "balanced": "balanced"}[allocator] + "+" + alg
     if not search.history or search.history[-1] != best.max_deviation:
         search.history.append(best.max_deviation)  # the last entry is always the plan's own
@@ -1137,6 +1187,6 @@ def _replan_balanced(search: "_Search", alloc, scen: Scenario, seed: int, worker
             if not full.feasible.all():
                 bal.repair(search, full, REPAIR_ROUNDS)
         if M > 1:
-            bal.balance(search.best, scen.planner.max_iter2)
+            bal.finish(search.best)
         bal.stats["screen_runs"] = cheap.runs
         search.stats.update(bal.stats)
