@@ -4,11 +4,12 @@
 
 * ``allocator="kmeans"``: ordinary K-means (seeded k-means++ on the nodes' plane positions) and
   one planner run (ACIGA by default) per cluster. The baseline of the paper's Figure 8 / Table VI.
-* ``allocator="balanced"``: feasibility first (``_Balanced``, docs/MODEL.md §10): equal-count
-  angular sectors (and, on small instances, capacity-aware K-means) screened by a cheap planner,
-  screened repairs that move sites from late UAVs to their nearest UAVs, the full planner on the
-  result, then the paper's transfer rounds with each candidate screened before a full run.
-* ``allocator="improved"`` (default): the improved K-means of docs/MODEL.md §8. From the ordinary
+* ``allocator="balanced"`` (default): feasibility first (``_Balanced``, docs/MODEL.md §10):
+  equal-count angular sectors (and, on small instances, capacity-aware K-means) screened by a
+  cheap planner, screened repairs that move sites from late UAVs to their nearest UAVs, the full
+  planner on the result, then the paper's transfer rule with each candidate judged on
+  warm-started routes (``uavplan.warm``), and a polish by the full planner.
+* ``allocator="improved"``: the improved K-means of docs/MODEL.md §8, as published. From the ordinary
   clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
   ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
   scaled distance of eq. (16a) ``d* = d / ω_n`` (one K-means step from the current centres), and
@@ -433,6 +434,9 @@ class _Search:
         self.iteration = 0
         self.history: list[float] = []
         self._best: _Alloc | None = None
+        # How the best allocation is chosen: ``_Alloc.key`` for the paper's allocators; the balanced
+        # allocator ranks fewer late UAVs first (``_fleet_key``).
+        self.rank: Callable[[_Alloc], tuple] = lambda a: a.key
         self.progress = progress
         self.total = total
         self.done = 0
@@ -461,13 +465,8 @@ class _Search:
         assert self._best is not None, "no allocation considered yet"
         return self._best
 
-    def restart(self, alloc: _Alloc) -> None:
-        """Make ``alloc`` the best so far: the cached routes of its shares changed (``_Balanced.finish``),
-        so allocations ranked before it by their older routes no longer stand."""
-        self._best = alloc
-
     def consider(self, alloc: _Alloc) -> None:
-        if self._best is None or alloc.key < self._best.key:
+        if self._best is None or self.rank(alloc) < self.rank(self._best):
             self._best = alloc
 
     def reweight(self, alloc: _Alloc, centres: np.ndarray, omega: np.ndarray) -> _Alloc:
@@ -593,6 +592,11 @@ REFINE_ROUNDS = 30  # refine rounds (each keeps at most one move)
 REFINE_BORDER = 3  # the first pair's wide moves: single moves of this many border nodes, exchanges of two
 
 
+def _fleet_key(a: _Alloc) -> tuple[int, float, float]:
+    """The balanced allocator's ranking (smaller is better): UAVs missing periods, then §5's figures."""
+    return (int((~a.feasible).sum()), a.max_deviation, float(a.C.max()))
+
+
 def _late_key(a: _Alloc) -> tuple[int, float, float, float]:
     """Repair ranking (smaller is better): UAVs missing periods, their total overdue W, then §5's figures."""
     late = ~a.feasible
@@ -655,6 +659,7 @@ class _Balanced:
 
     def __init__(self, full: _Search, screen: _Search) -> None:
         self.full, self.screen = full, screen
+        full.rank = screen.rank = _fleet_key
         self.N, self.X, self.ids = full.N, full.X, full.ids
         self.lo, self.hi = full.lo, full.hi
         self.stats = {
@@ -814,6 +819,13 @@ class _Balanced:
                     slots.append((lab, changed, len(items)))
                     items += [(c, sets[c], alloc.results[c].route) for c in changed]
                 res = full.engine.warm(items, full.iteration)
+                if not alloc.feasible.all():
+                    # A UAV is late: a share the warm start leaves late gets a full planner run as well
+                    # (the lower J kept), since meeting every period comes first.
+                    late = [(c, nodes) for (c, nodes, _), r in zip(items, res) if not r.feasible]
+                    if late:
+                        full.engine.plan(late, full.iteration, over_warm=True)
+                        res = full.engine.warm(items, full.iteration)
                 for lab, changed, at in slots:
                     results = list(alloc.results)
                     for j, c in enumerate(changed):
@@ -847,7 +859,7 @@ class _Balanced:
         full.iteration += 1
         res = full.engine.plan(list(enumerate(_sets(self.ids, alloc.labels, self.N))), full.iteration, over_warm=True)
         alloc = _Alloc(alloc.labels, tuple(res))
-        full.restart(alloc)
+        full.consider(alloc)
         return self.refine(alloc, REFINE_ROUNDS)
 
     def run(self, rng: np.random.Generator) -> _Alloc:
@@ -924,7 +936,7 @@ def balance(
     scenario: Scenario,
     *,
     uavs: int | None = None,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -932,9 +944,9 @@ def balance(
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
-    ``allocator``: ``"improved"`` (default, docs/MODEL.md §8, as published), ``"balanced"`` (the
-    feasibility-first allocator, ``_Balanced``, docs/MODEL.md §10) or ``"kmeans"`` (the ordinary
-    baseline). ``seed``
+    ``allocator``: ``"balanced"`` (default: the feasibility-first allocator, ``_Balanced``,
+    docs/MODEL.md §10), ``"improved"`` (docs/MODEL.md §8, as published) or ``"kmeans"`` (the
+    ordinary baseline). ``seed``
     defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
     in-process). ``planner(problem, rng, params)`` plans one cluster (default
     ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
@@ -991,7 +1003,7 @@ def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
 def min_fleet(
     scenario: Scenario,
     *,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     seed: int | None = None,
     workers: int | None = None,
     progress: Progress | None = None,
@@ -1046,14 +1058,14 @@ def replan(
     progress: Progress | None = None,
     planner: Planner | None = None,
     steps: int | None = None,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     names: OptionNames = NAMES,
 ) -> Plan:
     """Rebalance the nodes of the ``lost`` UAVs over the survivors.
 
-    ``allocator="improved"`` (default) follows the assignment below with the paper's transfer
-    rounds and improved loop (the phases below); ``"balanced"`` with the balanced allocator's
-    screened repair and balance rounds (``_Balanced``, phase "balanced").
+    ``allocator="balanced"`` (default) follows the assignment below with the balanced allocator's
+    screened repair, refine and polish (``_Balanced``, phase "balanced"); ``"improved"`` with the
+    paper's transfer rounds and improved loop (the phases below).
 
     ``steps`` (K) replaces the plan's for the new plan (more steps let a UAV revisit its tightest
     nodes); the survivors' routes are then planned again rather than kept.

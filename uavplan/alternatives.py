@@ -45,7 +45,7 @@ def replan_alternatives(
     lost: Sequence[int],
     new: Plan,
     seed: int | None = None,
-    allocator: str = "improved",
+    allocator: str = "balanced",
     names: OptionNames = NAMES,
 ) -> list[Alternative]:
     """The alternatives to ``new`` (the replan of ``old`` without ``lost``), each planned with ``seed`` and ``allocator``

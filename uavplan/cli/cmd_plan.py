@@ -30,10 +30,10 @@ see `uavplan export`). Prints one line per UAV: its nodes, flight time S, diffic
 worst revisit against that node's period, and whether it meets every period; then the
 maximum deviation C_max - C_min and C_max.
 
-  --allocator improved   improved K-means as published: ω-weighted re-clustering + transfer rounds (default)
-  --allocator balanced   feasibility first: angular-sector starts screened by a cheap planner,
-                         repairs from late UAVs to their neighbours, then the paper's transfer
-                         rounds (docs/MODEL.md §10); best when shares are tight or sector-shaped
+  --allocator balanced   feasibility first (default): angular-sector starts screened by a cheap
+                         planner, repairs from late UAVs to their neighbours, then the paper's
+                         transfer rule on warm-started routes (docs/MODEL.md §10)
+  --allocator improved   improved K-means as published: ω-weighted re-clustering + transfer rounds
   --allocator kmeans     ordinary K-means on positions (the paper's baseline)
   --uavs auto            the smallest fleet that gives a feasible plan
 
@@ -54,9 +54,9 @@ def add_arguments(p) -> None:
     p.add_argument("--uavs", default=None, help="fleet size N, or 'auto' for the smallest feasible fleet (default: [fleet] uavs)")
     p.add_argument(
         "--allocator",
-        choices=("improved", "balanced", "kmeans"),
-        default="improved",
-        help="allocation method (default: improved)",
+        choices=("balanced", "improved", "kmeans"),
+        default="balanced",
+        help="allocation method (default: balanced)",
     )
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [planner] seed)")
     p.add_argument(

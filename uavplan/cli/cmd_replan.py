@@ -24,8 +24,9 @@ HELP = "rebalance a plan after losing UAVs: the lost UAVs' nodes go to the survi
 DESCRIPTION = """\
 Read a plan.json (re-evaluated against its scenario), drop the --lost UAVs and give their
 nodes to the survivors, keeping the survivors' own nodes and routes where that stays balanced
-(maximum deviation below ε and every period met); otherwise the improved K-means loop
-rebalances the survivors fully. Survivors keep their UAV ids (losing UAV 2 of 1..3 leaves
+(maximum deviation below ε and every period met); otherwise the allocator rebalances the
+survivors (--allocator: balanced, the default, repairs late survivors and moves sites on
+warm-started routes; improved runs the paper's K-means loop). Survivors keep their UAV ids (losing UAV 2 of 1..3 leaves
 UAVs 1 and 3). Writes OUTDIR/plan.json and the missions; states whether every period can
 still be met: exit 0 yes, 1 no (the plan is still written, the failures listed), 2 bad input.
 
@@ -42,9 +43,9 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the plan's seed)")
     p.add_argument(
         "--allocator",
-        choices=("improved", "balanced"),
-        default="improved",
-        help="improved: the paper's transfer rounds and loop (default); balanced: screened repairs and transfers",
+        choices=("balanced", "improved"),
+        default="balanced",
+        help="balanced: screened repairs and warm-started transfers (default); improved: the paper's transfer rounds and loop",
     )
     p.add_argument("--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none)")
     p.add_argument(
