@@ -5,7 +5,7 @@ the route it had before, minus the sites that left, plus the ones that came. ``w
 that old route into a valid K-step path of the new share (docs/MODEL.md §2) and ``warm_solve``
 improves it by ACIGA's local search (``aciga.local_search``: a narrow, then a wide descent).
 
-On the paper-43 recipe with K = 30 such a route costs about 1/50 of a full ACIGA run and is
+On the paper-43 recipe with K = 30 such a route costs 1/20 to 1/100 of a full ACIGA run's time and is
 better by the planner's own objective J in most cases measured (benchmarks/RESULTS-scale.md §7):
 a full run at the paper's settings does not converge on a 15-site share with 28 steps, while a
 descent from a neighbouring optimum starts close to one. Deterministic: no random numbers.

@@ -47,7 +47,7 @@ def test_plan_writes_plan_json_and_missions_for_both_firmwares(p43_planned):
         assert {f"uav{n}-px4.plan", f"uav{n}-ardupilot.waypoints"} <= names
     plan, _ = load_plan(out / "plan.json")
     assert rc == (0 if plan.feasible else 1)
-    assert len(plan.uavs) == 3 and plan.algorithm == "improved-kmeans+aciga"
+    assert len(plan.uavs) == 3 and plan.algorithm == "balanced+aciga"
 
 
 def test_plan_json_has_the_issue_keys(p43_planned):
@@ -140,7 +140,7 @@ def test_progress_bar_on_a_terminal(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     main(["plan", P43, "-o", str(tmp_path / "a"), "--no-export"] + FAST)
     err = capsys.readouterr().err
-    assert "planning: 100%" in err and "| 31/31 [" in err  # tqdm's bar, ended complete
+    assert "planning: 100%" in err and "| 62/62 [" in err  # tqdm's bar (balanced: 2 + 2 x 30 refine rounds), ended complete
     main(["plan", P43, "-o", str(tmp_path / "b"), "--no-export", "--quiet"] + FAST)
     assert "planning:" not in capsys.readouterr().err
 
