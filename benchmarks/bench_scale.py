@@ -89,6 +89,7 @@ def one(spec: str, allocator: str, uavs: int | str | None) -> dict:
         "cmax": fin(plan.max_difficulty),
         "runs": plan.extra.get("planner_runs", 0),
         "screen_runs": plan.extra.get("screen_runs", 0),
+        "warm_runs": plan.extra.get("warm_runs", 0),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "tried": [(t["uavs"], t["feasible"]) for t in plan.extra.get("fleet_search", {}).get("tried", [])],
     }
@@ -110,7 +111,7 @@ def part_planted(out: list[str], seeds_cap: int) -> None:
     out += [
         "## Planted instances (balanced allocator, 1 worker)",
         "",
-        "| sites | UAVs | K | seed | UAVs feasible (scalar) | wall s | full / screening planner runs | dev | peak MB |",
+        "| sites | UAVs | K | seed | UAVs feasible (scalar) | wall s | full / warm / screening planner runs | dev | peak MB |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for sites, seeds in PLANTED:
@@ -118,7 +119,7 @@ def part_planted(out: list[str], seeds_cap: int) -> None:
             r = child(f"planted:{sites}:{seed}")
             out.append(
                 f"| {sites} | {r['uavs']} | {r['steps']} | {seed} | {r['feasible']}/{r['uavs']} | {r['wall_s']:.1f} | "
-                f"{r['runs']} / {r['screen_runs']} | {f(r['dev'])} | {r['peak_mb']:.0f} |"
+                f"{r['runs']} / {r['warm_runs']} / {r['screen_runs']} | {f(r['dev'])} | {r['peak_mb']:.0f} |"
             )
     out.append("")
 
@@ -127,19 +128,25 @@ def part_growth(out: list[str]) -> None:
     out += [
         "## Cost growth (balanced allocator, 1 worker; 43 = missions/paper-43.toml, the rest planted seed 0)",
         "",
-        "| sites | UAVs | wall s | full planner runs | screening runs | peak MB | UAVs feasible |",
-        "|---|---|---|---|---|---|---|",
+        "| sites | UAVs | wall s | full planner runs | warm runs | screening runs | peak MB | UAVs feasible |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     rows = []
     for n in GROWTH:
         r = child("paper-43" if n == 43 else f"planted:{n}:0")
         rows.append(r)
         out.append(
-            f"| {n} | {r['uavs']} | {r['wall_s']:.1f} | {r['runs']} | {r['screen_runs']} | {r['peak_mb']:.0f} | {r['feasible']}/{r['uavs']} |"
+            f"| {n} | {r['uavs']} | {r['wall_s']:.1f} | {r['runs']} | {r['warm_runs']} | {r['screen_runs']} | {r['peak_mb']:.0f} | "
+            f"{r['feasible']}/{r['uavs']} |"
         )
     for which, sel in (("all rows", rows), ("planted rows only", [r for r in rows if r["spec"] != "paper-43"])):
         x = np.log([r["sites"] for r in sel])
-        for key, label in (("wall_s", "wall time"), ("runs", "full planner runs"), ("peak_mb", "peak memory")):
+        for key, label in (
+            ("wall_s", "wall time"),
+            ("runs", "full planner runs"),
+            ("warm_runs", "warm runs"),
+            ("peak_mb", "peak memory"),
+        ):
             y = np.log([max(r[key], 1e-9) for r in sel])
             out.append(
                 f"\nfitted exponent of {label} vs sites (least squares on log-log, {which}): **{np.polyfit(x, y, 1)[0]:.2f}**"
@@ -151,14 +158,15 @@ def part_table6(out: list[str]) -> None:
     out += [
         "## Table VI instances: balanced (1 worker)",
         "",
-        "| instance | UAVs | balanced dev | balanced C_max | feasible | wall s | full / screening runs |",
+        "| instance | UAVs | balanced dev | balanced C_max | feasible | wall s | full / warm / screening runs |",
         "|---|---|---|---|---|---|---|",
     ]
     for spec in ("paper-43", "recipe:1", "recipe:2", "recipe:3", "recipe:4"):
         for N in (3, 6, 10):
             r = child(spec, "balanced", N)
             out.append(
-                f"| {spec} | {N} | {f(r['dev'], 4)} | {f(r['cmax'])} | {r['feasible']}/{N} | {r['wall_s']:.1f} | {r['runs']} / {r['screen_runs']} |"
+                f"| {spec} | {N} | {f(r['dev'], 4)} | {f(r['cmax'])} | {r['feasible']}/{N} | {r['wall_s']:.1f} | "
+                f"{r['runs']} / {r['warm_runs']} / {r['screen_runs']} |"
             )
     out.append("")
 
@@ -181,7 +189,7 @@ def part_recipe200(out: list[str]) -> None:
     out += [
         "## 200-site recipe instance (missions/recipe-200.toml, K = 30, 1 worker)",
         "",
-        "| allocator | UAVs | UAVs feasible (scalar) | dev | C_max | wall s | full / screening runs | fleet sizes tried |",
+        "| allocator | UAVs | UAVs feasible (scalar) | dev | C_max | wall s | full / warm / screening runs | fleet sizes tried |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for alloc, uavs in (("balanced", 10), ("improved", 10), ("balanced", "auto")):
@@ -189,7 +197,7 @@ def part_recipe200(out: list[str]) -> None:
         tried = ", ".join(f"{n}: {'yes' if ok else 'no'}" for n, ok in r["tried"]) or "-"
         out.append(
             f"| {alloc} | {uavs} -> {r['uavs']} | {r['feasible']}/{r['uavs']} | {f(r['dev'], 4)} | {f(r['cmax'])} | "
-            f"{r['wall_s']:.1f} | {r['runs']} / {r['screen_runs']} | {tried} |"
+            f"{r['wall_s']:.1f} | {r['runs']} / {r['warm_runs']} / {r['screen_runs']} | {tried} |"
         )
     out.append("")
 
@@ -198,7 +206,7 @@ def part_targets(out: list[str]) -> None:
     import tempfile
 
     out += ["## Targets", ""]
-    for alloc in ("improved", "balanced"):
+    for alloc, workers in (("balanced", None), ("balanced", "1"), ("improved", None), ("improved", "1")):
         walls = []
         for _ in range(3):
             with tempfile.TemporaryDirectory() as d:
@@ -212,18 +220,18 @@ def part_targets(out: list[str]) -> None:
                         str(ROOT / "missions" / "paper-43.toml"),
                         "-o",
                         d,
-                        "--workers",
-                        "1",
                         "--allocator",
                         alloc,
                         "-q",
-                    ],
+                    ]
+                    + (["--workers", workers] if workers else []),
                     check=False,
                     env={**os.environ, "PYTHONPATH": str(ROOT)},
                 )
                 walls.append(time.perf_counter() - t0)
         out += [
-            f"`uavplan plan missions/paper-43.toml -o DIR --workers 1 --allocator {alloc}` (export included), 3 runs: "
+            f"`uavplan plan missions/paper-43.toml -o DIR --allocator {alloc}{' --workers ' + workers if workers else ''}` "
+            f"(export included{'' if workers else ', all cores'}), 3 runs: "
             f"{', '.join(f'{w:.1f}' for w in walls)} s wall (median {statistics.median(walls):.1f} s)",
             "",
         ]

@@ -498,3 +498,54 @@ def test_balanced_replan_covers_every_node_and_keeps_survivor_ids():
     assert [u.id for u in new.uavs] == [1, 3]
     assert sorted(n for u in new.uavs for n in u.nodes) == sorted(scen.node_ids)
     assert new.algorithm.startswith("replan+balanced+")
+
+
+def test_balanced_is_the_default_allocator_of_balance_min_fleet_and_replan():
+    """Without ``allocator`` every entry point uses the balanced allocator (docs/MODEL.md §10)."""
+    from uavplan.allocate import min_fleet
+
+    scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
+    plan = balance(scen, workers=1)
+    assert plan.extra["allocator"] == "balanced" and plan.algorithm.startswith("balanced+")
+    assert min_fleet(scen, workers=1)[1].algorithm.startswith("balanced+")
+    big = scen.replace(fleet=dataclasses.replace(scen.fleet, steps=scen.fleet.steps + 12))
+    assert replan(balance(big, workers=1), big, [2], workers=1).algorithm.startswith("replan+balanced+")
+
+
+def test_balanced_refine_only_lowers_the_deviation_and_keeps_the_evaluators_figures(p43_quick):
+    """The refine and polish steps start from the full plan of the repaired start (history[0]) and
+    return nothing worse; the plan's figures are the evaluator's on its routes, warm-started or not."""
+    from uavplan.evaluate import RouteProblem
+
+    plan = balance(_quick(p43_quick, pop=100, gens=20), workers=1)
+    assert plan.feasible and plan.extra["warm_runs"] > 0 and plan.extra["refine_rounds"] > 0
+    assert plan.max_deviation <= plan.history[0]
+    for u in plan.uavs:
+        problem = RouteProblem.from_scenario(p43_quick, u.nodes, steps=plan.steps, uav_id=u.id)
+        ev = evaluate_path(problem, problem.path_from_route(u.route))
+        assert ev.difficulty == pytest.approx(u.difficulty, rel=1e-12) and ev.feasible == u.feasible
+
+
+def test_balanced_gives_the_same_plan_for_any_worker_count():
+    """Warm starts and full runs in worker processes give the same plan as in-process."""
+    scen = _quick(make_planted.planted(30, 3, seed=4).scenario(), pop=100, gens=15)
+    a, b = (plan_to_dict(balance(scen, workers=w, seed=3)) for w in (1, 2))
+    for d in (a, b):
+        d.pop("runtime_s", None)
+        d.get("allocator", {}).pop("workers", None)
+    assert a == b
+
+
+def test_a_share_the_warm_start_cannot_route_is_planned_in_full(monkeypatch):
+    """When a warm start finds no valid path the allocator plans that share with the full planner."""
+    import uavplan.warm
+
+    def no_path(problem, start, budget_rows=0):
+        raise ValueError("no valid path")
+
+    monkeypatch.setattr(uavplan.warm, "warm_solve", no_path)
+    scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
+    plan = balance(scen, workers=1)
+    assert plan.extra["warm_runs"] > 0
+    assert plan.extra["planner_runs"] > 2  # the two starting shares and at least one candidate share
+    assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)

@@ -242,12 +242,16 @@ def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
     )
 
 
-def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
-    """Worker entry point: a warm-started route for one share (``uavplan.warm``). Module-level so it pickles."""
+def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float] | None:
+    """Worker entry point: a warm-started route for one share (``uavplan.warm``), or None when the
+    warm start finds no valid path (the share is then planned in full). Module-level so it pickles."""
     from uavplan.warm import warm_solve
 
     problem, start = job
-    path, ev = warm_solve(problem, start)
+    try:
+        path, ev = warm_solve(problem, start)
+    except ValueError:
+        return None
     return (tuple(problem.route_from_path(path)), float(ev.difficulty), bool(ev.feasible), "warm", float(ev.overdue_penalty))
 
 
@@ -384,8 +388,11 @@ class _Engine:
             order = list(todo)
             outs = self._map(_warm_one, [(self.problem(todo[k][0], k[1]), todo[k][1]) for k in order])
             self.warm_runs += len(order)
-            for k, (route, C, feas, alg, W) in zip(order, outs):
-                self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration, W)
+            for k, out in zip(order, outs):
+                if out is not None:
+                    route, C, feas, alg, W = out
+                    self.cache[k] = ClusterResult(k[1], route, C, feas, alg, iteration, W)
+            self.plan([(todo[k][0], k[1]) for k, out in zip(order, outs) if out is None], iteration)
         return [self.cache[k] for k in keys]
 
 

@@ -1,7 +1,7 @@
 """The whole workflow on bundled data, from a site list to verified missions on (mock) board.
 
 ``run_demo`` plans the bundled ``missions/paper-43.toml`` (43 nodes, 3 UAVs, K = 30) with the
-improved K-means and ACIGA, exports every mission format for PX4 and ArduPilot, starts one
+default (balanced) allocator and ACIGA, exports every mission format for PX4 and ArduPilot, starts one
 in-process mock autopilot per UAV and firmware on 127.0.0.1, uploads and verifies every UAV's
 mission, simulates 20 cycles and writes the report and the plots; ``summary.json`` records what
 it did and how long each step took. It prints nothing: the stages are announced through

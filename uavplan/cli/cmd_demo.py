@@ -23,7 +23,7 @@ ORDER = 1
 HELP = "run the whole workflow on the bundled 43-node mission: plan, export, upload to mock autopilots, verify, simulate, report"
 DESCRIPTION = """\
 No arguments needed. Plans the bundled missions/paper-43.toml (43 nodes, 3 UAVs, K = 30) with
-the improved K-means and ACIGA, exports every mission format for PX4 and ArduPilot, starts one
+the default (balanced) allocator and ACIGA, exports every mission format for PX4 and ArduPilot, starts one
 in-process mock autopilot per UAV and firmware on 127.0.0.1, uploads and verifies every UAV's
 mission, simulates 20 cycles, and writes the report and the plots. Prints a summary and where
 everything is. Takes well under a minute on 2 cores with the default --settings paper.
