@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 SITES_PER_UAV = 20
-PLANTED = ((40, (0, 1, 2)), (200, (0, 1, 2)), (500, (0, 1)), (1000, (0,)))
+PLANTED = ((40, (0, 1, 2, "0:copter")), (200, (0, 1, 2, "0:copter")), (500, (0, 1, 2)), (1000, (0, 1, 2)))
 GROWTH = (43, 100, 200, 500, 1000)
 
 
@@ -255,10 +255,68 @@ def part_targets(out: list[str]) -> None:
     ]
 
 
+def part_warm(out: list[str]) -> None:
+    """Warm start against a full and a screening ACIGA run on shares one site away from a plan's shares."""
+    from uavplan import aciga
+    from uavplan.allocate import balance, cluster_entropy
+    from uavplan.evaluate import RouteProblem
+    from uavplan.warm import warm_solve
+
+    out += [
+        "## Warm start against full and screening runs (recipe-1, 3 UAVs, improved K-means' plan, K = 30)",
+        "",
+        "Each share of the plan takes single sites (the 3 of each other share nearest it): each new",
+        "share is planned by a full ACIGA run (pop 1000 x 100), a screening run (pop 200 x 30) and a warm start",
+        "from the share's route before the move.",
+        "",
+    ]
+    scen = scenario_for("recipe:1")
+    plan = balance(scen, uavs=3, allocator="improved", workers=1)
+    X = {n.id: np.array(scen.positions_xy((n.id,))[1]) for n in scen.nodes}
+    rows = []
+    for a in plan.uavs:
+        for b in plan.uavs:
+            if a.id == b.id:
+                continue
+            near = sorted(b.nodes, key=lambda v: (min(np.hypot(*(X[v] - X[w])) for w in a.nodes), v))[:3]
+            for v in near:
+                nodes = tuple(sorted(a.nodes + (v,)))
+                pr = RouteProblem.from_scenario(scen, nodes, steps=plan.steps)
+                figs, times = [], []
+                for pop, gens in ((1000, 100), (200, 30)):
+                    rng = np.random.default_rng(np.random.SeedSequence(cluster_entropy(0, 0, nodes)))
+                    t0 = time.perf_counter()
+                    sol = aciga.solve(pr, rng, pop_size=pop, generations=gens)
+                    times.append(time.perf_counter() - t0)
+                    figs.append(sol.eval)
+                t0 = time.perf_counter()
+                _, ev = warm_solve(pr, a.route)
+                times.append(time.perf_counter() - t0)
+                rows.append((figs[0], figs[1], ev, times))
+    fullJ = np.array([r[0].objective for r in rows])
+    warmJ = np.array([r[2].objective for r in rows])
+    dC_screen = np.array([r[1].difficulty - r[0].difficulty for r in rows])
+    dC_warm = np.array([r[2].difficulty - r[0].difficulty for r in rows])
+    out += [
+        f"- shares compared: {len(rows)}; warm J lower than the full run's on {int((warmJ < fullJ).sum())}, equal on "
+        f"{int((warmJ == fullJ).sum())}; warm J / full J: median {np.median(warmJ / fullJ):.4f}, range "
+        f"{(warmJ / fullJ).min():.4f}..{(warmJ / fullJ).max():.4f}",
+        f"- C of the screening run minus the full run's: median {np.median(dC_screen):+.4f}, range {dC_screen.min():+.4f}..{dC_screen.max():+.4f}",
+        f"- C of the warm start minus the full run's: median {np.median(dC_warm):+.4f}, range {dC_warm.min():+.4f}..{dC_warm.max():+.4f}",
+        f"- feasible: full {sum(r[0].feasible for r in rows)}, screening {sum(r[1].feasible for r in rows)}, warm {sum(r[2].feasible for r in rows)}",
+        "- median seconds per share: full {:.3f}, screening {:.3f}, warm {:.3f}".format(
+            *(statistics.median(r[3][i] for r in rows) for i in range(3))
+        ),
+        "",
+    ]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--part", choices=("planted", "growth", "table6", "compare", "targets", "recipe200", "all"), default="all")
-    ap.add_argument("--seeds", type=int, default=3, help="at most this many seeds per planted size")
+    ap.add_argument(
+        "--part", choices=("planted", "growth", "table6", "compare", "targets", "recipe200", "warm", "all"), default="all"
+    )
+    ap.add_argument("--seeds", type=int, default=4, help="at most this many seeds (or seed:timing) per planted size")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--allocator", default="balanced", help=argparse.SUPPRESS)
     ap.add_argument("--uavs", type=lambda v: v if v == "auto" else int(v), default=None, help=argparse.SUPPRESS)
@@ -281,6 +339,7 @@ def main() -> int:
             "compare": lambda: part_compare(out),
             "targets": lambda: part_targets(out),
             "recipe200": lambda: part_recipe200(out),
+            "warm": lambda: part_warm(out),
         }[p]()
     out.append(f"total {time.perf_counter() - t0:.0f} s; load average at end {os.getloadavg()[0]:.2f}")
     print("\n".join(out))

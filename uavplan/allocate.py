@@ -652,8 +652,8 @@ class _Balanced:
        routes): candidate moves between the hardest and the easiest UAVs (``_pairs``: the
        transfer moves, and for the first pair single moves of border nodes and exchanges) give
        each changed share a route warm-started from its current one (``uavplan.warm``: about
-       1/50 of a full planner run), so every candidate's figures are exact; a move is kept by the
-       paper's rule (no feasible UAV becomes infeasible; the maximum deviation falls, or fewer
+       1/37 of a full planner run's time), so every candidate's figures are exact; a move is kept
+       by the paper's rule (no feasible UAV becomes infeasible; the maximum deviation falls, or fewer
        UAVs are late), the best of the first pair that has one, one move a round.
     5. **Polish**: every share whose route is warm-started is planned by the full planner as well
        and the route with the lower objective J is kept; then step 4 again.

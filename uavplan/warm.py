@@ -5,10 +5,11 @@ the route it had before, minus the sites that left, plus the ones that came. ``w
 that old route into a valid K-step path of the new share (docs/MODEL.md §2) and ``warm_solve``
 improves it by ACIGA's local search (``aciga.local_search``: a narrow, then a wide descent).
 
-On the paper-43 recipe with K = 30 such a route costs 1/20 to 1/100 of a full ACIGA run's time and is
-better by the planner's own objective J in most cases measured (benchmarks/RESULTS-scale.md §7):
-a full run at the paper's settings does not converge on a 15-site share with 28 steps, while a
-descent from a neighbouring optimum starts close to one. Deterministic: no random numbers.
+On recipe-1 of the paper-43 recipe with K = 30, for 18 shares one site away from a plan's
+shares (benchmarks/RESULTS-scale.md §7), such a route took 1/37 of a full ACIGA run's time, its
+objective J was within −5.3 … +1.6 % of the full run's (median equal) and its difficulty C within
+−0.20 … +0.08 (median equal), where a screening run (pop 200 × 30) was off by up to +1.23 in C
+and missed a period on 5 of the 18. Deterministic: no random numbers.
 """
 
 from __future__ import annotations
