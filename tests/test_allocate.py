@@ -549,3 +549,27 @@ def test_a_share_the_warm_start_cannot_route_is_planned_in_full(monkeypatch):
     assert plan.extra["warm_runs"] > 0
     assert plan.extra["planner_runs"] > 2  # the two starting shares and at least one candidate share
     assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)
+
+
+def test_ctrl_c_silences_only_the_pool_managers_invalid_state_error(monkeypatch):
+    """After Ctrl-C, Python 3.11's pool manager thread may raise InvalidStateError on a future that
+    was already cancelled; that one exception is dropped, every other thread exception still reaches
+    the previous hook."""
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    seen = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: seen.append(args.exc_type))
+    allocate._quiet_pool_manager()
+    allocate._quiet_pool_manager()  # installing twice wraps once
+
+    class _ExecutorManagerThread(threading.Thread):  # the name concurrent.futures.process gives its thread
+        pass
+
+    def args(exc, thread):
+        return SimpleNamespace(exc_type=type(exc), exc_value=exc, exc_traceback=None, thread=thread)
+
+    threading.excepthook(args(InvalidStateError("CANCELLED"), _ExecutorManagerThread()))
+    threading.excepthook(args(RuntimeError("boom"), _ExecutorManagerThread()))
+    threading.excepthook(args(InvalidStateError("CANCELLED"), threading.Thread()))
+    assert seen == [RuntimeError, InvalidStateError]

@@ -273,6 +273,30 @@ def resolve_workers(workers: int | None, scen: Scenario) -> int:
     return max(1, w)
 
 
+def _quiet_pool_manager() -> None:
+    """Keep a stopped pool's manager thread from printing a traceback on Ctrl-C.
+
+    Python 3.11's ``ProcessPoolExecutor`` marks every pending future broken when its workers are
+    terminated; a future that Ctrl-C already cancelled (``Executor.map`` cancels the rest) raises
+    ``InvalidStateError`` in that thread, which Python prints (later versions ignore it). This
+    hook drops exactly that exception from the pool's manager thread and passes on every other.
+    """
+    import threading
+    from concurrent.futures import InvalidStateError
+
+    previous = threading.excepthook
+    if getattr(previous, "_uavplan_quiet", False):
+        return
+
+    def hook(args) -> None:
+        if isinstance(args.exc_value, InvalidStateError) and type(args.thread).__name__ == "_ExecutorManagerThread":
+            return
+        previous(args)
+
+    hook._uavplan_quiet = True  # type: ignore[attr-defined]
+    threading.excepthook = hook
+
+
 def _ignore_sigint() -> None:
     """Planner workers ignore Ctrl-C: the parent stops them, so the terminal shows one line, no worker tracebacks."""
     import signal
@@ -308,6 +332,7 @@ class _Engine:
     def __exit__(self, exc_type, *exc) -> None:
         if self._pool is not None:
             if exc_type is not None and not issubclass(exc_type, Exception):  # Ctrl-C: stop now, not after the batch
+                _quiet_pool_manager()
                 for proc in list(getattr(self._pool, "_processes", {}).values()):
                     proc.terminate()
                 self._pool.shutdown(wait=False, cancel_futures=True)
