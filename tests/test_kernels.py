@@ -146,8 +146,13 @@ def test_aciga_returns_the_same_path_cost_and_history(p15_problem, operators):
 
 
 def test_the_environment_variable_and_the_node_limit_choose_the_numpy_code():
-    code = "from uavplan import kernels; print(kernels.get(5) is None, kernels.get(kernels.MAX_NODES + 1) is None)"
-    for value, want in (("0", "True True"), ("1", "False True"), ("auto", "False True")):
+    """0: never the kernels; 1: from the first call; auto: the numpy code for the first LOAD_AFTER_S of
+    planning (a small problem never pays the ~0.75 s load), then the kernels; never above MAX_NODES."""
+    code = (
+        "import time; from uavplan import kernels; first = kernels.get(5) is None; "
+        "time.sleep(kernels.LOAD_AFTER_S + 0.05); print(first, kernels.get(5) is None, kernels.get(kernels.MAX_NODES + 1) is None)"
+    )
+    for value, want in (("0", "True True True"), ("1", "False False True"), ("auto", "True False True")):
         out = subprocess.run(
             [sys.executable, "-c", code],
             capture_output=True,
@@ -157,6 +162,14 @@ def test_the_environment_variable_and_the_node_limit_choose_the_numpy_code():
             env={**os.environ, kernels.ENV: value},
         )
         assert out.stdout.split() == want.split(), value
+
+
+def test_the_ready_marker_does_not_depend_on_the_interpreters_name(monkeypatch):
+    """A venv's bin/python and bin/python3 (the console script's) are one interpreter sharing numba's
+    cache: both find the same marker, so `uavplan plan` uses the kernels `python -m uavplan` compiled."""
+    mk = kernels._marker()
+    monkeypatch.setattr(sys, "executable", sys.executable + "3.11")
+    assert kernels._marker() == mk
 
 
 def test_a_planning_command_runs_the_numpy_code_until_the_kernels_are_compiled(tmp_path, monkeypatch):

@@ -4,7 +4,13 @@ The numpy code is the reference; the kernels compute the same numbers bit for bi
 (tests/test_kernels.py) in a fraction of the time, and are used by default. The environment
 variable ``UAVPLAN_KERNELS`` chooses (read at the first call):
 
-* unset or ``auto``: the kernels. A library call compiles them at its first use if numba's
+* unset or ``auto``: the kernels, once the process has planned for ``LOAD_AFTER_S`` with the
+  numpy code. Loading them from numba's cache costs about 0.75 s per process (measured on the
+  2-core machine of benchmarks/RESULTS-aciga.md, "Small problems"), more than they save on a
+  small problem: ``uavplan route missions/paper-15.toml`` plans in less than that and never
+  loads them, while a larger plan switches after that long and keeps nearly all of their
+  speed-up (the rent-or-buy rule: at most the load cost is spent before buying). The results
+  are the same bit for bit either way. A library call compiles them at that point if numba's
   on-disk cache does not hold them yet (some seconds, once per install); the planning commands
   (``uavplan plan``, ``replan``, ``route``, ``watch``) never wait for that: until the kernels are
   compiled they run the numpy code and compile the kernels in a background process
@@ -33,10 +39,14 @@ ENV = "UAVPLAN_KERNELS"
 # The kernels sum over a UAV's nodes as numpy does for up to 128 terms (one pairwise block);
 # problems with more nodes run the numpy code.
 MAX_NODES = 128
+# In ``auto`` mode the kernels are loaded once the process has been planning this long (seconds since
+# its first call of ``get``): about what loading them from numba's cache costs on a 2-core machine.
+LOAD_AFTER_S = 0.75
 # A background compilation that has not finished after this long is taken for dead.
 WARM_STALE_S = 900.0
 
 _loaded: list[ModuleType | None] = []
+_first_call: list[float] = []  # perf_counter() of the process's first ``get`` (auto mode)
 
 
 def _mode() -> str:
@@ -56,7 +66,14 @@ def get(m: int) -> ModuleType | None:
     if m > MAX_NODES:
         return None
     if not _loaded:
-        _loaded.append(None if _mode() == "0" else _import())
+        mode = _mode()
+        if mode == "auto":
+            now = time.perf_counter()
+            if not _first_call:
+                _first_call.append(now)
+            if now - _first_call[0] < LOAD_AFTER_S:
+                return None  # not worth loading yet: the numpy code, same numbers
+        _loaded.append(None if mode == "0" else _import())
     return _loaded[0]
 
 
@@ -96,7 +113,9 @@ def _marker() -> Path | None:
         return None
     src = _source()
     st = src.stat()
-    key = f"{src}|{st.st_size}|{st.st_mtime_ns}|{nb}|{sys.version_info[:3]}|{sys.executable}"
+    # Not the interpreter's path: a venv's bin/python and bin/python3 (the console scripts' one) are
+    # the same interpreter and share numba's cache, so they share the marker too.
+    key = f"{src}|{st.st_size}|{st.st_mtime_ns}|{nb}|{sys.version_info[:3]}|{sys.implementation.cache_tag}"
     import hashlib
 
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]

@@ -154,8 +154,10 @@ def test_demo_without_bundled_missions_is_a_clear_error(tmp_path, monkeypatch):
     assert not (tmp_path / "out").exists()
 
 
-def test_run_demo_is_a_library_call_that_prints_nothing(tmp_path, capsys):
-    """uavplan.demo.run_demo writes the demo's files and prints nothing; its stages come through on_stage, 1 to 5 in order."""
+def test_run_demo_is_a_library_call_that_prints_nothing(tmp_path, capsys, small_bundled_mission):
+    """uavplan.demo.run_demo writes the demo's files and prints nothing; its stages come through on_stage, 1 to 5 in order.
+
+    On the small bundled mission: every stage runs for real, and the 43 sites are the ``demo`` fixture's."""
     from uavplan.demo import STAGES, run_demo
 
     stages = []

@@ -341,8 +341,10 @@ def test_bad_input(capsys, ws, case):
 
 
 def _run(*args) -> subprocess.CompletedProcess:
+    # The timeout is a hang guard only: the slowest of these (replan) takes ~7 s alone and was seen
+    # past 60 s on a loaded machine before its hints had a budget.
     return subprocess.run(
-        [sys.executable, "-m", "uavplan.cli", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=60
+        [sys.executable, "-m", "uavplan.cli", *map(str, args)], capture_output=True, text=True, cwd=ROOT, timeout=600
     )
 
 

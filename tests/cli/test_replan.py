@@ -104,3 +104,20 @@ def test_replan_refuses_a_plan_that_is_not_a_plan(tmp_path, capsys):
     bad.write_text("{}")
     assert main(["replan", str(bad), "--lost", "1", "-o", str(tmp_path / "o")]) == 2
     assert "not a uavplan plan.json" in capsys.readouterr().err
+
+
+def test_the_more_steps_hint_costs_at_most_one_planner_run_per_survivor(p15_three, tmp_path):
+    """The more-steps check keeps the replan's shares and routes each again (warm start, then at most one
+    planner run): never a whole replan. What it reports is true of the plan it made: same shares, the new K."""
+    from uavplan.alternatives import reroute_shares
+    from uavplan.workflow import replan_plan
+
+    res = replan_plan(p15_three, [2, 3], tmp_path / "r", firmware=None, alternatives=True)
+    new = res.plan
+    assert not new.feasible
+    alt = next(a for a in res.alternatives if a.kind == "more_steps")
+    assert alt.planner_runs <= len(new.uavs)
+    checked, runs = reroute_shares(new, res.scenario, alt.steps, new.seed)
+    assert runs == alt.planner_runs and checked.steps == alt.steps
+    assert [u.nodes for u in checked.uavs] == [u.nodes for u in new.uavs]
+    assert checked.feasible == alt.feasible and alt.outcome.startswith("would meet" if alt.feasible else "would still")

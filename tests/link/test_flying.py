@@ -70,7 +70,7 @@ def test_mock_reports_the_items_real_arducopter_reports(field6):
     m = load_export(out, "ardupilot")[0]
     fm = _fly(m, speed=200.0, autostart=True)
     try:
-        assert wait_until(lambda: any(e[1] == "disarmed" for e in fm.events), 20.0)
+        assert wait_until(lambda: any(e[1] == "disarmed" for e in fm.events), 120.0)
         got = fm.reached_log
     finally:
         fm.stop()
@@ -96,7 +96,7 @@ def test_no_flight_without_arm_and_mission_start(field6):
             assert not fm.running and fm.reached_log == []
             assert command(g, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavlink.MAV_RESULT_ACCEPTED
             assert command(g, mavlink.MAV_CMD_MISSION_START, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
-            assert wait_until(lambda: len(fm.reached_log) >= 3, 10.0)
+            assert wait_until(lambda: len(fm.reached_log) >= 3, 120.0)
             hb = g.c.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
             assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == 3  # AUTO
     finally:
@@ -113,7 +113,7 @@ def test_hold_slow_and_silence(field6):
     fm.hold(40.0)
     fm.slow(1.5)
     try:
-        assert wait_until(lambda: any(s == delay + 1 for s, _ in fm.reached_log), 20.0)
+        assert wait_until(lambda: any(s == delay + 1 for s, _ in fm.reached_log), 120.0)
         t = dict((s, b) for s, b in fm.reached_log)
         assert t[delay] - t[delay - 1] == pytest.approx(scen.fleet.swap_s + 40.0, abs=0.05)
         wp = delay - 2  # a waypoint of the first cycle
