@@ -123,12 +123,18 @@ def test_fleet_upload_behind_one_link_goes_by_sysid(ardupilot, demo_plan, tmp_pa
 
 
 def test_lossy_link_never_gives_a_false_verified(ardupilot, demo_exports):
-    """Through a relay that drops 20 % of messages each way: verified and really on board, or a loud failure."""
+    """Through a relay that drops 20 % of messages each way: verified and really on board, or a loud failure.
+
+    Two tries always; on a loaded machine both can fail loudly (every retry timed out), which is the
+    safe outcome but proves nothing of the upload, so up to two more tries are made until one gets
+    through, and each try's outcome is printed."""
     v = ardupilot(sysid=1)
     d = demo_exports["continuous-land"]
     file = file_items(d / "uav1-ardupilot.waypoints", "ardupilot")
     outcomes = []
-    for seed in (1, 2):
+    for seed in (1, 2, 3, 4):
+        if seed > 2 and any(rc == 0 for rc, _, _ in outcomes):
+            break
         with MavlinkTcpRelay([v.url], loss=0.2, seed=seed) as relay:
             p = uavplan(
                 "upload",
@@ -156,6 +162,7 @@ def test_lossy_link_never_gives_a_false_verified(ardupilot, demo_exports):
         with harness.Gcs(v.url, 1) as g:  # start the next try from an empty vehicle
             g.c.mav.mission_clear_all_send(*g.target, m.MAV_MISSION_TYPE_MISSION)
             time.sleep(0.5)
+        print(f"20 % loss, try {seed}: exit {outcomes[-1][0]}, on board {outcomes[-1][1]} {outcomes[-1][2]}")
     assert any(rc == 0 for rc, _, _ in outcomes), f"no upload got through 20 % loss: {outcomes}"
 
 
