@@ -117,3 +117,53 @@ def test_library_mapping_errors_name_the_parameter_and_the_cli_its_flag(tmp_path
     out = export_paper15(tmp_path, "ardupilot", uavs=3)
     assert main(["upload", str(out), "--connect", url, "--uav", "1,2", "--sysid-map", "1=5,2=5"]) == 2
     assert capsys.readouterr().err.strip().endswith("fix --sysid-map")
+
+
+def _holds(mk: MockAutopilot, out, uav: int) -> bool:
+    """Whether the mock holds UAV ``uav``'s ArduPilot mission of the export (items after seq 0, the home)."""
+    from uavplan.formats import load_export
+
+    want = next(m for m in load_export(out, "ardupilot") if m.uav_id == uav).wire_items()[1:]
+    got = mk.mission[1:]
+    return [(it.command, it.x_int, it.y_int) for it in got] == [(it.command, it.x_int, it.y_int) for it in want]
+
+
+def test_links_given_out_of_order_still_send_each_uav_to_its_own_sysid(tmp_path, capsys):
+    """Field trial: two links given in the other order (UAV 1's --connect reaches sysid 2). The sysids match the
+    UAV ids, so UAV n goes to sysid n whatever the order, the table says where each was heard, and a warning says the
+    links were out of order."""
+    out = export_paper15(tmp_path, "ardupilot", uavs=2)
+    with MockAutopilot(firmware="ardupilot", sysid=1) as v1, MockAutopilot(firmware="ardupilot", sysid=2) as v2:
+        url1, url2 = v1.url, v2.url
+        rc = main(["upload", str(out), "--connect", url2, "--connect", url1, "--timeout", "5"])
+        held = (_holds(v1, out, 1), _holds(v2, out, 2))
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert held == (True, True)
+    assert f"UAV 1 -> sysid 1 (ardupilot) on {url1}" in cap.out and f"UAV 2 -> sysid 2 (ardupilot) on {url2}" in cap.out
+    assert cap.err.count("warning: ") == 2 and "out of UAV order" in cap.err
+
+
+def test_radios_with_other_sysids_map_in_link_order_with_a_warning(tmp_path, capsys):
+    """Two radios, one aircraft each, sysids 7 and 8 (neither is a UAV id): the own-link rule, in link order, and a
+    warning for each UAV that it goes to a vehicle whose sysid is not its id."""
+    out = export_paper15(tmp_path, "ardupilot", uavs=2)
+    with MockAutopilot(firmware="ardupilot", sysid=7) as a, MockAutopilot(firmware="ardupilot", sysid=8) as b:
+        rc = main(["upload", str(out), "--connect", a.url, "--connect", b.url, "--timeout", "5", "-q"])
+        held = (_holds(a, out, 1), _holds(b, out, 2))
+    err = capsys.readouterr().err
+    assert rc == 0 and held == (True, True)
+    assert "warning: UAV 1 -> sysid 7" in err and "warning: UAV 2 -> sysid 8" in err and "SYSID_THISMAV" in err
+
+
+def test_another_uavs_aircraft_is_never_taken_by_the_own_link_rule(tmp_path, capsys):
+    """UAV 1's link holds sysid 2 (UAV 2's aircraft) and UAV 2's link sysid 9. Before, each link's only vehicle took
+    its UAV: both aircraft would have flown the wrong route. Now sysid 2 is UAV 2's, and UAV 1 (whose sysid is heard
+    nowhere) is refused before anything is written."""
+    out = export_paper15(tmp_path, "ardupilot", uavs=2)
+    with MockAutopilot(firmware="ardupilot", sysid=2) as a, MockAutopilot(firmware="ardupilot", sysid=9) as b:
+        rc = main(["upload", str(out), "--connect", a.url, "--connect", b.url, "--timeout", "3"])
+        transfers = a.transfers + b.transfers
+    err = capsys.readouterr().err
+    assert rc == 3 and transfers == 0, err
+    assert "UAV 1: no vehicle with sysid 1" in err

@@ -145,10 +145,17 @@ def _chosen(missions: list[Mission], uavs: str | None, source: str) -> list[Miss
     return [m for m in missions if m.uav_id in want]
 
 
-def _print_targets(targets: list[Target]) -> None:
-    for t in targets:
-        sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n")
-    sys.stdout.flush()
+def _print_targets(targets: list[Target], table: bool) -> None:
+    """The UAV -> vehicle lines (unless --json or --quiet), and a warning for every UAV that does not go to its own
+    sysid or goes over another link than given (always: a safety warning, printed even with --quiet)."""
+    from uavplan.link import mapping_warnings
+
+    if table:
+        for t in targets:
+            sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} ({t.vehicle.firmware or 'autopilot'}) on {t.url}: {t.reason}\n")
+        sys.stdout.flush()
+    for w in mapping_warnings(targets):
+        sys.stderr.write(f"warning: {w}\n")
 
 
 def run(args) -> int:
@@ -181,7 +188,7 @@ def run(args) -> int:
         params=extra,
         verify_only=args.verify_only,
         names=FLAGS,
-        on_targets=None if (args.json or args.quiet) else _print_targets,
+        on_targets=lambda targets: _print_targets(targets, not (args.json or args.quiet)),
     )
     return _report(args, results)
 

@@ -168,11 +168,18 @@ def _confirm(question: str) -> bool:
     return sys.stdin.readline().strip().lower() in ("y", "yes")
 
 
-def _print_targets(targets, log_path: Path) -> None:
-    for t in targets:
-        sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url}: {t.reason}\n")
-    sys.stdout.write(f"event log: {log_path}\n")
-    sys.stdout.flush()
+def _print_targets(targets, log_path: Path, table: bool) -> None:
+    """The UAV -> vehicle lines and the log's path (unless --json or --quiet); a warning for every UAV not on its
+    own sysid or link (always, on stderr)."""
+    from uavplan.link import mapping_warnings
+
+    if table:
+        for t in targets:
+            sys.stdout.write(f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url}: {t.reason}\n")
+        sys.stdout.write(f"event log: {log_path}\n")
+        sys.stdout.flush()
+    for w in mapping_warnings(targets):
+        sys.stderr.write(f"warning: {w}\n")
 
 
 def _print_summary(snap: dict, log_path: Path) -> None:
@@ -244,7 +251,7 @@ def run(args) -> int:
             sysid_map=sysids,
             confirm=_confirm,
             emit=emit,
-            on_targets=None if (args.json or args.quiet) else _print_targets,
+            on_targets=lambda targets, log_path: _print_targets(targets, log_path, not (args.json or args.quiet)),
             view=view if interactive else None,
             names=FLAGS,
         )

@@ -3,9 +3,15 @@
 The rule, settled before anything is written to any vehicle:
 
 - ``sysid_map`` (``{2: 12}``; the CLI's ``--sysid-map 2=12``) decides where it names a UAV;
-- otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded;
-- except on a link that carries exactly one UAV's mission and exactly one vehicle: that
-  vehicle is the target whatever its sysid (a radio to one aircraft).
+- otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded, and whatever the order
+  of the links: a vehicle with sysid n heard on another of the links given is UAV n's (links
+  given in the wrong order cannot swap two missions when the sysids say which is which);
+- only when no vehicle with sysid n is heard on any link: on a link that carries exactly one
+  UAV's mission and exactly one vehicle, that vehicle is the target whatever its sysid (a radio
+  to one aircraft), unless another UAV's sysid rule already took it.
+
+Every UAV n sent to a vehicle whose sysid is not n, or over a link other than the one given for
+it, is said by ``mapping_warnings`` (the CLI prints it as a warning).
 
 A target that was not heard, or a link of its own with several vehicles and none of them sysid n,
 is refused with the sysids that were heard, so the operator can fix the mapping. Messages name
@@ -21,7 +27,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -94,12 +100,49 @@ def assign_targets(
         if uav in sysid_map:
             _claim(mapped, url, sysid_map[uav], uav, names)
     heard = _listen(uav_urls, links, sysid_map, per_url, timeout_s, settle_s)
+    # Where each sysid was heard, over all links: UAV n's vehicle may be on another link than the one given.
+    where: dict[int, list[str]] = {}
+    for url, vs in heard.items():
+        for v in vs:
+            where.setdefault(v.sysid, []).append(url)
+    by_rule = {uav for uav, _ in uav_urls if uav not in sysid_map and where.get(uav)}
     out: list[Target] = []
     taken: dict[tuple[str, int], int] = {}
     for uav, url in uav_urls:
-        target = _pick(uav, url, heard[url], sysid_map, per_url[url] == 1, names)
-        _claim(taken, url, target.sysid, uav, names)
+        if uav in by_rule and url not in where[uav]:
+            others = where[uav]
+            if len(others) > 1:
+                raise UavplanError(
+                    f"UAV {uav}: sysid {uav} is not on {url}, the link given for it, but on {len(others)} other links "
+                    f"({', '.join(others)}); say which with {names.sysid_map} or give the links in UAV order"
+                )
+            target = _pick(uav, others[0], heard[others[0]], sysid_map, False, names)
+            target = replace(
+                target, reason=f"UAV {uav} = sysid {uav}, heard on {others[0]} (not on {url}, the link given for it)"
+            )
+        else:
+            # The own-link rule only for a vehicle no other UAV's sysid rule claims.
+            free = [v for v in heard[url] if not (v.sysid in by_rule and v.sysid != uav)]
+            own = per_url[url] == 1 and uav not in by_rule
+            target = _pick(uav, url, free if own else heard[url], sysid_map, own, names)
+        _claim(taken, target.url, target.sysid, uav, names)
         out.append(target)
+    return out
+
+
+def mapping_warnings(targets: Sequence[Target]) -> list[str]:
+    """One line for each UAV that goes to a vehicle whose sysid is not its id, or over another link than the one
+    given for it: what an operator must confirm before flying (an aircraft with another UAV's sysid would fly,
+    and be watched as, the wrong route)."""
+    out = []
+    for t in targets:
+        if t.sysid != t.uav_id:
+            out.append(
+                f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url} ({t.reason}), not sysid {t.uav_id}: make sure that vehicle is "
+                f"UAV {t.uav_id}'s aircraft, or give it sysid {t.uav_id} (SYSID_THISMAV / MAV_SYS_ID)"
+            )
+        elif "not on" in t.reason:
+            out.append(f"UAV {t.uav_id} -> sysid {t.sysid}: {t.reason.split(', ', 1)[1]}; the links were given out of UAV order")
     return out
 
 
