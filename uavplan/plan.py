@@ -216,16 +216,22 @@ def failure_dict(f: Failure) -> dict[str, Any]:
     return d
 
 
+def relative_to_folder(p: str, folder: str | Path) -> str:
+    """``p`` relative to ``folder`` (as plan.json and the export manifests record the scenario); absolute
+    when no relative path exists (another drive on Windows); "" stays "" (a scenario made in memory)."""
+    if not p:
+        return p
+    try:
+        return os.path.relpath(Path(p).resolve(), Path(folder).resolve())
+    except ValueError:  # other drive on Windows
+        return str(Path(p).resolve())
+
+
 def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, Any]:
     """The plan.json object. ``plan_path`` (where it will be written) makes the scenario path relative."""
 
     def rel(p: str) -> str:
-        if not p or plan_path is None:
-            return p
-        try:
-            return os.path.relpath(Path(p).resolve(), Path(plan_path).resolve().parent)
-        except ValueError:  # other drive on Windows
-            return str(Path(p).resolve())
+        return p if plan_path is None else relative_to_folder(p, Path(plan_path).resolve().parent)
 
     scenario: dict[str, Any] = {"name": plan.scenario_name, "sha256": plan.scenario_hash, "path": rel(plan.scenario_path)}
     if plan.scenario_files:
@@ -445,6 +451,41 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
     )
 
 
+def _load_recorded_scenario(path: Path, sc: dict[str, Any]):
+    """The scenario ``sc`` (a plan.json's "scenario" object) names, its path relative to ``path``'s folder."""
+    from uavplan.scenario import load_scenario
+
+    spath = Path(sc["path"])
+    if not spath.is_absolute():
+        spath = path.parent / spath
+    try:
+        found = bool(sc["path"]) and spath.is_file()
+    except (OSError, ValueError):  # a NUL byte or an over-long name
+        found = False
+    if not found:
+        raise PlanError(
+            f"{path}: its scenario file {sc['path']!r} is not found (looked for {spath}); "
+            f"put it back, or move the two together as they were"
+        )
+    try:
+        return load_scenario(spath)
+    except ScenarioError as exc:
+        raise PlanError(f"{path}: its scenario does not load: {exc}") from None
+
+
+def check_scenario_unchanged(path: str | Path, sc: dict[str, Any]):
+    """Load the scenario a plan (or an export manifest) at ``path`` records and refuse it if it changed.
+
+    ``sc`` is a plan.json's "scenario" object: "path" (relative to ``path``'s folder), "sha256" (the
+    values hash) and "files" (each file's path and hash). Raises ``PlanError``, as ``load_plan`` does,
+    when the file is not found, does not load, or changed since the plan was made; returns the scenario.
+    """
+    path = Path(path)
+    scenario = _load_recorded_scenario(path, sc)
+    _check_scenario_hash(path, sc, scenario)
+    return scenario
+
+
 def _wind_text(w: dict[str, Any] | None) -> str:
     if not w:
         return "no wind"
@@ -459,8 +500,6 @@ def load_plan(path: str | Path, scenario=None):
     key), the scenario changed since planning (hash), or any recorded figure differs from the
     re-evaluation.
     """
-    from uavplan.scenario import load_scenario
-
     path = Path(path)
     data = read_plan_json(path)
     sc = data["scenario"]
@@ -469,19 +508,7 @@ def load_plan(path: str | Path, scenario=None):
     algorithm = data["algorithm"]
     steps = data["steps"]
     if scenario is None:
-        spath = Path(sc["path"])
-        if not spath.is_absolute():
-            spath = path.parent / spath
-        try:
-            found = bool(sc["path"]) and spath.is_file()
-        except (OSError, ValueError):  # a NUL byte or an over-long name
-            found = False
-        if not found:
-            raise PlanError(f"{path}: its scenario file {sc['path']!r} is not found (looked for {spath})")
-        try:
-            scenario = load_scenario(spath)
-        except ScenarioError as exc:
-            raise PlanError(f"{path}: its scenario does not load: {exc}") from None
+        scenario = _load_recorded_scenario(path, sc)
     _check_scenario_hash(path, sc, scenario)
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")

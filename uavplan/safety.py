@@ -10,7 +10,8 @@ they warn on every run. Messages name those choices as ``names`` (an ``OptionNam
 absorbs with none of its sites going overdue (``uavplan.simulate.loop_slack_s``). The per-site
 ``period − longest revisit`` is called the site's *margin*.
 
-Everything here is pure except ``upload_gate``, which reads the export manifest.
+Everything here is pure except ``upload_gate`` and ``check_manifest_scenario``, which read the export
+manifest and the scenario it records.
 """
 
 from __future__ import annotations
@@ -188,6 +189,40 @@ def check_manifest_flyable(
     return out
 
 
+def check_manifest_scenario(manifest: Mapping[str, Any], where: str | os.PathLike) -> list[str]:
+    """Refuse an export whose scenario changed since its plan was made; the warnings to print.
+
+    ``where`` is the manifest's path. Its scenario is found as plan.json finds its own
+    (``scenario_path``, relative to the manifest's folder) and checked as ``load_plan`` checks a
+    plan's (``uavplan.plan.check_scenario_unchanged``: the same ``PlanError``, also when the file
+    is gone). A manifest written before it recorded the path is checked through the plan.json
+    beside it, if that is the plan it was exported from; otherwise it is not checked (a warning).
+    """
+    from uavplan.errors import PlanError
+    from uavplan.plan import check_scenario_unchanged, read_plan_json
+
+    mpath = Path(where)
+    rec = manifest.get("scenario_sha256")
+    if manifest.get("scenario_path"):
+        sc = {"path": manifest["scenario_path"], "sha256": rec, "files": manifest.get("scenario_files") or []}
+        check_scenario_unchanged(mpath, sc)
+        return []
+    beside = mpath.parent / "plan.json"
+    if rec and beside.is_file():  # an older export: the plan.json it was exported from (same folder) names the scenario
+        try:
+            psc = read_plan_json(beside)["scenario"]
+        except PlanError:
+            psc = None
+        if psc and psc.get("path"):
+            files = psc.get("files", []) if psc.get("sha256") == rec else []  # another plan's file hashes would mislead
+            check_scenario_unchanged(mpath, {"path": psc["path"], "sha256": rec, "files": files})
+            return []
+    return [
+        f"{mpath}: does not record where its scenario is (written by an older uavplan, or a scenario made in memory), "
+        f"so whether it changed since planning is not checked; export it again to have it checked"
+    ]
+
+
 def _manifest_naming(path: Path, firmware: str | None, names: OptionNames) -> tuple[Path, dict[str, Any]] | None:
     """The export manifest beside ``path`` that lists it, if any."""
     from uavplan.formats import manifest_name, read_manifest
@@ -211,10 +246,11 @@ def upload_gate(
     uav_ids: Sequence[int] | None = None,
     names: OptionNames = NAMES,
 ) -> list[str]:
-    """Before an upload: refuse the missions of an infeasible plan unless allowed; the warnings to print.
+    """Before an upload: refuse the missions of a stale plan (its scenario changed since planning:
+    ``PlanError``, no override) or of an infeasible one unless allowed; the warnings to print.
 
     ``source`` is an export folder (its ``missions-{firmware}.json``) or one mission file (the
-    manifest beside it that lists it, if any).
+    manifest beside it that lists it, if any; without one there is nothing to check).
     """
     from uavplan.formats import manifest_firmware, manifest_name, read_manifest
 
@@ -222,18 +258,21 @@ def upload_gate(
     if path.is_dir():
         fw = manifest_firmware(path, firmware, names)
         man = read_manifest(path, fw, names)
-        return check_manifest_flyable(man, str(path / manifest_name(fw)), allow_infeasible, uav_ids, names=names)
-    found = _manifest_naming(path, firmware, names)
-    if found is None:
-        return [f"{path}: no export manifest beside it lists this file, so its plan's feasibility and slack are not checked"]
-    mpath, man = found
-    return check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids, names=names)
+        mpath = path / manifest_name(fw)
+    else:
+        found = _manifest_naming(path, firmware, names)
+        if found is None:
+            return [f"{path}: no export manifest beside it lists this file, so its plan's feasibility and slack are not checked"]
+        mpath, man = found
+    stale = check_manifest_scenario(man, mpath)
+    return stale + check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids, names=names)
 
 
 __all__ = [
     "SLACK_WARN_S",
     "UavSlack",
     "check_manifest_flyable",
+    "check_manifest_scenario",
     "check_plan_flyable",
     "failure_kinds",
     "failure_summary",

@@ -313,3 +313,121 @@ def test_continuous_ardupilot_waypoints_sets_params_and_ors_mis_options(tmp_path
         mock.params["MIS_OPTIONS"] = (1.0, mock.params["MIS_OPTIONS"][1])
         assert main(["upload", str(src), "--connect", mock.url] + FAST) == 0
         assert mock.param("MIS_OPTIONS") == 5 and mock.param("DISARM_DELAY") == 0
+
+
+# --------------------------------------------------------------------------- a stale plan (issue 22)
+
+
+def _tiny_project(tmp_path: Path) -> Path:
+    """tmp/proj/tiny.toml and, as `uavplan plan tiny.toml -o out --firmware ardupilot` lays them out,
+    proj/out/plan.json and its ArduPilot export (route 1,2,3,1). Returns proj/out."""
+    from uavplan.formats import export_plan
+    from uavplan.plan import save_plan
+
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    shutil.copy(MISSIONS / "tiny.toml", proj / "tiny.toml")
+    scen = load_scenario(proj / "tiny.toml")
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
+    out = proj / "out"
+    save_plan(plan, out / "plan.json")
+    export_plan(plan, scen, out, "ardupilot", formats="plan,waypoints")
+    return out
+
+
+def _edit_swap_s(scenario: Path, old: str = "swap_s = 30.0", new: str = "swap_s = 45.0") -> None:
+    text = scenario.read_text()
+    assert old in text
+    scenario.write_text(text.replace(old, new, 1))
+
+
+def _upload_to_mock(capsys, source: Path, *extra: str) -> tuple[int, str, str, MockAutopilot, list]:
+    """`upload SOURCE --firmware ardupilot --uav 1` to a fresh mock: (rc, out, err, mock, its store before)."""
+    capsys.readouterr()
+    with MockAutopilot(firmware="ardupilot") as mock:
+        before = mock.mission
+        rc = main(["upload", str(source), "--firmware", "ardupilot", "--uav", "1", "--connect", mock.url, *extra] + FAST)
+    out, err = capsys.readouterr()
+    return rc, out, err, mock, before
+
+
+def _nothing_sent(mock: MockAutopilot, before: list) -> bool:
+    return mock.transfers == 0 and mock.count("MISSION_COUNT") == 0 and mock.count("PARAM_SET") == 0 and mock.mission == before
+
+
+def test_upload_of_the_unedited_export_verifies(tmp_path, capsys):
+    """The export of tiny (plan.json and manifest recording ../tiny.toml) uploads and verifies as before."""
+    out = _tiny_project(tmp_path)
+    man = json.loads((out / "missions-ardupilot.json").read_text())
+    assert man["scenario_path"] == "../tiny.toml" and [f["path"] for f in man["scenario_files"]] == ["../tiny.toml"]
+    rc, text, err, mock, _ = _upload_to_mock(capsys, out)
+    assert rc == 0 and "all 1 mission(s) verified on board" in text and "warning" not in err
+    assert mock.completed == 1
+
+
+def test_upload_refuses_an_export_whose_scenario_changed(tmp_path, capsys):
+    """swap_s edited after planning: exit 2, the same 'changed since this plan was made' as report/export,
+    naming the scenario; no traceback, nothing sent, the vehicle's mission left alone."""
+    out = _tiny_project(tmp_path)
+    _edit_swap_s(out.parent / "tiny.toml")
+    rc, text, err, mock, before = _upload_to_mock(capsys, out)
+    assert rc == 2
+    assert err.count("error:") == 1 and "tiny.toml' changed since this plan was made" in err and "plan again" in err
+    assert "missions-ardupilot.json" in err and "Traceback" not in err and "verified on board" not in text
+    assert _nothing_sent(mock, before)
+    assert main(["report", str(out / "plan.json"), "-q"]) == 2  # report refuses it the same way
+
+
+def test_upload_refuses_one_file_of_an_export_whose_scenario_changed(tmp_path, capsys):
+    """A mission file named directly is checked through the manifest beside it that lists it; with --verify-only too."""
+    out = _tiny_project(tmp_path)
+    _edit_swap_s(out.parent / "tiny.toml")
+    for extra in ((), ("--verify-only",)):
+        rc, _, err, mock, before = _upload_to_mock(capsys, out / "uav1-ardupilot.plan", *extra)
+        assert rc == 2 and "changed since this plan was made" in err and _nothing_sent(mock, before)
+
+
+def test_upload_of_an_export_whose_scenario_is_gone_says_where_it_looked(tmp_path, capsys):
+    """The scenario file was moved away: exit 2 naming the path it looked for and the fix; nothing sent."""
+    out = _tiny_project(tmp_path)
+    (out.parent / "tiny.toml").rename(tmp_path / "elsewhere.toml")
+    rc, _, err, mock, before = _upload_to_mock(capsys, out)
+    assert rc == 2 and "its scenario file '../tiny.toml' is not found" in err and str(out / ".." / "tiny.toml") in err
+    assert "put it back" in err and "Traceback" not in err and _nothing_sent(mock, before)
+
+
+def test_upload_checks_the_scenario_relative_to_the_export_and_ignores_comments(tmp_path, capsys):
+    """A project copied elsewhere checks its own copy of the scenario; a comment-only edit is no change."""
+    out = _tiny_project(tmp_path)
+    shutil.copytree(out.parent, tmp_path / "field")
+    _edit_swap_s(out.parent / "tiny.toml")  # the original, not the field copy
+    scen = tmp_path / "field" / "tiny.toml"
+    scen.write_text("# checked on the field laptop\n" + scen.read_text())
+    rc, text, _, _, _ = _upload_to_mock(capsys, tmp_path / "field" / "out")
+    assert rc == 0 and "verified on board" in text
+
+
+def test_upload_of_an_older_manifest_checks_the_plan_json_beside_it(tmp_path, capsys):
+    """A manifest written before it recorded the scenario's path: the plan.json beside it names the scenario
+    (refused once edited); with no plan.json either, a warning that nothing was checked, and the upload goes ahead."""
+    out = _tiny_project(tmp_path)
+    mpath = out / "missions-ardupilot.json"
+    man = json.loads(mpath.read_text())
+    del man["scenario_path"], man["scenario_files"]
+    mpath.write_text(json.dumps(man))
+    _edit_swap_s(out.parent / "tiny.toml")
+    rc, _, err, mock, before = _upload_to_mock(capsys, out)
+    assert rc == 2 and "tiny.toml' changed since this plan was made" in err and _nothing_sent(mock, before)
+    (out / "plan.json").unlink()
+    rc, text, err, _, _ = _upload_to_mock(capsys, out)
+    assert rc == 0 and "verified on board" in text
+    assert "warning:" in err and "does not record where its scenario is" in err
+
+
+def test_upload_of_a_lone_mission_file_is_not_checked_against_any_scenario(tmp_path, capsys):
+    """A .plan copied out of its export folder has no manifest: it uploads as before, with the usual warning."""
+    out = _tiny_project(tmp_path)
+    _edit_swap_s(out.parent / "tiny.toml")
+    shutil.copy(out / "uav1-ardupilot.plan", tmp_path / "lone.plan")
+    rc, text, err, _, _ = _upload_to_mock(capsys, tmp_path / "lone.plan")
+    assert rc == 0 and "verified on board" in text and "no export manifest beside it lists this file" in err

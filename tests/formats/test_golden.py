@@ -39,15 +39,22 @@ _NUM = re.compile(r"-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
 
 
 _HASH = re.compile(r'"scenario_sha256": "[0-9a-f]*"')
+_SCENARIO_FILES = re.compile(r'"scenario_path": "[^"]*",\n  "scenario_files": \[[^\]]*\]')
+
+
+def _masked(text: str) -> str:
+    text = _HASH.sub('"scenario_sha256": "…"', text)
+    return _SCENARIO_FILES.sub('"scenario_path": "…", "scenario_files": […]', text)
 
 
 def same_text(got: str, want: str, rel: float = 1e-12) -> bool:
     """Equal text, numbers compared with a tiny relative tolerance (last-bit pyproj differences).
 
     The scenario file's hash in the manifests is masked: editing a comment in tiny.toml must not
-    break the format's golden files.
+    break the format's golden files. So are its path and its files' hashes (the path is relative to
+    wherever the test exported; the golden copies say where tiny.toml is from tests/golden/CASE).
     """
-    got, want = _HASH.sub('"scenario_sha256": "…"', got), _HASH.sub('"scenario_sha256": "…"', want)
+    got, want = _masked(got), _masked(want)
     gs, ws = _NUM.split(got), _NUM.split(want)
     if gs != ws:
         return False

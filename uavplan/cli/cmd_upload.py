@@ -6,7 +6,7 @@ import sys
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-from uavplan.cli._common import FLAGS, add_json, add_quiet, parse_sysid_map, print_json
+from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, parse_sysid_map, print_json, print_warnings
 from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanError, UploadError
 
 if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
@@ -27,11 +27,13 @@ those the manifest lists and --set-params (set exactly) are set and read back be
 
 One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
 vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
-The manifest records the plan's feasibility: the missions of an infeasible plan are refused
+The manifest records the plan's scenario: if it changed since planning (or is gone) the missions
+are refused (exit 2, nothing sent; plan and export again), as report and export refuse the plan.
+It records the plan's feasibility: the missions of an infeasible plan are refused
 (exit 1, nothing sent) unless --allow-infeasible is given, which warns on every run; a UAV whose
 slack is below 30 s is warned about, naming the site that goes overdue first.
-Exit 0 all verified, 1 an infeasible plan refused or a vehicle refused or lost its mission (named), 2 bad input,
-3 link failure (URL cannot be opened, no heartbeat within --timeout).
+Exit 0 all verified, 1 an infeasible plan refused or a vehicle refused or lost its mission (named), 2 bad input
+(a stale plan too), 3 link failure (URL cannot be opened, no heartbeat within --timeout).
 
 examples:
   uavplan upload out/ --connect udpin:127.0.0.1:14550
@@ -165,7 +167,15 @@ def run(args) -> int:
         firmware = firmware_for_source(args.source, args.connect[0], _link_options(args), FLAGS)
     missions = _chosen(load_export(args.source, firmware, FLAGS), args.uav, args.source)
     # --verify-only writes nothing: an infeasible plan is still worth checking (its warnings still print).
-    for w in upload_gate(args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions], FLAGS):
+    # A stale plan (its scenario edited since planning) is refused either way: a PlanError, exit 2.
+    with collect_warnings() as caught:  # what loading the plan's scenario warns about
+        try:
+            loud = upload_gate(
+                args.source, firmware, args.allow_infeasible or args.verify_only, [m.uav_id for m in missions], FLAGS
+            )
+        finally:
+            print_warnings(caught, args.quiet)
+    for w in loud:
         sys.stderr.write(f"warning: {w}\n")  # safety warnings: printed even with --quiet
     extra = parse_params(args.set_params) if args.set_params else {}
     sysids = parse_sysid_map(args.sysid_map)

@@ -95,6 +95,10 @@ def prepare_export(
     from uavplan.safety import plan_record
 
     record = plan_record(plan, scenario)  # feasibility, failures, slack: what `upload` checks
+    source: dict[str, Any] = {}  # where the scenario is, to refuse a stale plan's upload (write_export makes it relative)
+    if plan.scenario_path:
+        source["scenario_path"] = str(Path(plan.scenario_path).resolve())
+        source["scenario_files"] = [{"path": str(Path(f).resolve()), "sha256": h} for f, h in plan.scenario_files]
     for fw in fws:
         missions = build_missions(plan, scenario, fw, **mission_kw)
         uavs = []
@@ -127,6 +131,7 @@ def prepare_export(
             "return": ret,
             "scenario": scenario.name,
             "scenario_sha256": scenario.source_hash,
+            **source,
             "seed": plan.seed,
             "algorithm": plan.algorithm,
             "items_counted": "on the wire (ArduPilot: including home at seq 0)",
@@ -159,7 +164,14 @@ def export_plan(
 
 
 def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: dict[str, dict[str, Any]]) -> list[Path]:
-    """Write what ``prepare_export`` built: every file atomically, each manifest last."""
+    """Write what ``prepare_export`` built: every file atomically, each manifest last.
+
+    A manifest's scenario paths are written relative to ``outdir`` (as plan.json records its
+    scenario's, relative to itself): an export folder moved together with its scenario still
+    finds it.
+    """
+    from uavplan.plan import relative_to_folder
+
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise MissionError(f"{outdir}: exists and is not a folder")
@@ -167,6 +179,11 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
     for name, text in files.items():
         written.append(atomic_write_text(outdir / name, text))
     for fw, man in manifests.items():
+        if man.get("scenario_path"):
+            man = dict(man, scenario_path=relative_to_folder(man["scenario_path"], outdir))
+            man["scenario_files"] = [
+                {"path": relative_to_folder(f["path"], outdir), "sha256": f["sha256"]} for f in man.get("scenario_files", [])
+            ]
         text = json.dumps(man, indent=2, allow_nan=False) + "\n"
         written.append(atomic_write_text(outdir / manifest_name(fw), text))
     return written
@@ -259,6 +276,8 @@ _MAN_KEYS = {
     "return",
     "scenario",
     "scenario_sha256",
+    "scenario_path",
+    "scenario_files",
     "seed",
     "algorithm",
     "items_counted",
@@ -285,8 +304,16 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
         c.fail("swap", "sortie or continuous", data["swap"])
     c.int_(data, "cycles", "cycles", lo=1)
     c.int_(data, "seed", "seed", lo=0)
-    for k in ("return", "scenario", "scenario_sha256", "algorithm", "items_counted"):
+    for k in ("return", "scenario", "scenario_sha256", "scenario_path", "algorithm", "items_counted"):
         c.type_(data, k, k, str, "a string")
+    sfiles = data.get("scenario_files", [])
+    if not isinstance(sfiles, list):
+        c.fail("scenario_files", "a list of {path, sha256}", sfiles)
+    for i, f in enumerate(sfiles):
+        c.keys(f, f"scenario_files[{i}]", {"path", "sha256"}, ("path", "sha256"))
+        for k in ("path", "sha256"):
+            if not isinstance(f[k], str) or not f[k]:
+                c.fail(f"scenario_files[{i}].{k}", "a non-empty string", f[k])
     c.type_(data, "feasible", "feasible", bool, "true or false")
     c.num(data, "min_slack_s", "min_slack_s", lo=0.0)
     fails = data.get("failures", [])
@@ -392,6 +419,9 @@ def _load_manifest_missions(folder: Path, firmware: str | None, names: OptionNam
         uid = u["id"]  # read_manifest checked every key
         files = u["files"]
         params = {k: float(v) for k, v in (u.get("params") or {}).items()}
+        name = files.get("plan") or files.get("waypoints")
+        if name and not (folder / name).is_file():  # say which manifest names it: the file alone says little
+            raise MissionError(f"{mpath}: UAV {uid}'s file {name!r} is not in {folder}; export again")
         if files.get("plan"):
             m = read_plan(folder / files["plan"], uav_id=uid)
         elif files.get("waypoints"):
