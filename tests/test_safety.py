@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from uavplan.cli import main
 from uavplan.plan import build_plan, save_plan
 from uavplan.scenario import load_scenario
@@ -217,3 +219,29 @@ def test_min_slack_s_bad_values_are_refused(tmp_path, capsys):
     p = _tiny_copy(tmp_path, extra_planner="min_slack_s = -5.0\n")
     assert main(["validate", str(p)]) == 2
     assert "min_slack_s" in capsys.readouterr().err
+
+
+def test_swap_spread_is_the_default_min_slack_and_the_warning_bar(tmp_path, tiny_plan, tiny_scenario):
+    """[fleet] swap_spread_s: the crew's delay spread. Planned for by default (min_slack_s), unless [planner]
+    min_slack_s says otherwise; a UAV whose slack is below it is warned about, naming the spread."""
+    import dataclasses
+
+    from uavplan.errors import ScenarioError
+    from uavplan.safety import plan_slack_warnings
+    from uavplan.scenario import load_scenario
+
+    text = (MISSIONS / "tiny.toml").read_text()
+    assert "\n[fleet]\n" in text and "min_slack_s" not in text
+    (tmp_path / "s.toml").write_text(text.replace("\n[fleet]\n", "\n[fleet]\nswap_spread_s = 120\n", 1))
+    assert load_scenario(tmp_path / "s.toml").planner.min_slack_s == 120.0
+    spread_text = text.replace("\n[fleet]\n", "\n[fleet]\nswap_spread_s = 120\n", 1)
+    (tmp_path / "t.toml").write_text(spread_text.replace("\n[planner]\n", "\n[planner]\nmin_slack_s = 10\n", 1))
+    assert load_scenario(tmp_path / "t.toml").planner.min_slack_s == 10.0
+    (tmp_path / "bad.toml").write_text(text.replace("\n[fleet]\n", "\n[fleet]\nswap_spread_s = -5\n", 1))
+    with pytest.raises(ScenarioError, match="swap_spread_s"):
+        load_scenario(tmp_path / "bad.toml")
+    # tiny's one UAV absorbs 40 s: silent at the 30 s bar, warned about below a 60 s spread
+    assert plan_slack_warnings(tiny_plan, tiny_scenario) == []
+    spread = tiny_scenario.replace(fleet=dataclasses.replace(tiny_scenario.fleet, swap_spread_s=60.0))
+    (w,) = plan_slack_warnings(tiny_plan, spread)
+    assert "absorbs only 40.0 s" in w and "below 60 s, the crew's swap spread [fleet] swap_spread_s" in w

@@ -344,3 +344,26 @@ def test_to_dict_has_the_cli_keys(tiny_scenario, tiny_plan):
     assert set(d["max_revisit_s"]) == {"1", "2", "3"}
     assert d["uavs"][0]["id"] == 1 and d["uavs"][0]["slack_s"] == pytest.approx(40.0)
     assert {"node", "uav", "time_s", "overdue_s"} <= set(d["violations"][0])
+
+
+def test_a_failed_run_names_the_min_slack_that_would_hold_it(tiny_scenario, tiny_plan):
+    """Field trial: swap delays beyond the slack (40 s on tiny) fail the run; the result says the smallest margin that
+    would have held (the largest delay drawn), and a run of that delay does hold once the slack covers it."""
+    from uavplan.simulate import simulate
+
+    late = simulate(tiny_plan, tiny_scenario, cycles=4, swap_delay=55.0)
+    assert not late.ok and late.needed_slack_s() == 55.0
+    assert simulate(tiny_plan, tiny_scenario, cycles=4, swap_delay=39.0).ok  # within its 40 s slack
+    assert simulate(tiny_plan, tiny_scenario, cycles=4).needed_slack_s() is None  # no violation, nothing needed
+
+
+def test_simulate_cli_failed_line_names_min_slack_s_and_the_value(tmp_path, capsys, tiny_plan, tiny_scenario):
+    """The FAILED line names --min-slack-s with a value that covers every delay drawn (here const:55 -> 55)."""
+    from uavplan.cli import main
+    from uavplan.plan import save_plan
+
+    path = save_plan(tiny_plan, tmp_path / "plan.json")
+    assert main(["simulate", str(path), "--cycles", "4", "--swap-delay-s", "const:55"]) == 1
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("FAILED:"))
+    assert "--min-slack-s 55 " in line and "swap_spread_s" in line

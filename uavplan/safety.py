@@ -52,8 +52,11 @@ def _site(node: int, name: str = "") -> str:
     return f"site {node} ({name!r})" if name else f"site {node}"
 
 
-def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S, names: OptionNames = NAMES) -> list[str]:
-    """One warning per UAV whose slack is below ``threshold_s``, naming the UAV and its tightest site."""
+def slack_warnings(
+    slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S, names: OptionNames = NAMES, bar: str = ""
+) -> list[str]:
+    """One warning per UAV whose slack is below ``threshold_s``, naming the UAV and its tightest site
+    (``bar`` says where the threshold comes from, e.g. the crew's swap spread)."""
     lines = []
     for s in slacks:
         if s.slack_s < threshold_s:
@@ -61,7 +64,7 @@ def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S
                 what = f"UAV {s.uav} has no slack ({s.slack_s:.1f} s): {_site(s.node, s.node_name)} is overdue even with an on-time swap"
             else:
                 what = (
-                    f"UAV {s.uav} absorbs only {s.slack_s:.1f} s of extra delay at a battery swap (below {threshold_s:g} s): "
+                    f"UAV {s.uav} absorbs only {s.slack_s:.1f} s of extra delay at a battery swap (below {threshold_s:g} s{bar}): "
                     f"{_site(s.node, s.node_name)} goes overdue first"
                 )
             lines.append(
@@ -70,10 +73,21 @@ def slack_warnings(slacks: Iterable[UavSlack], threshold_s: float = SLACK_WARN_S
     return lines
 
 
+def spread_bar(scenario, threshold_s: float = SLACK_WARN_S) -> tuple[float, str]:
+    """The slack warnings' threshold for ``scenario`` and where it comes from: ``threshold_s``, or the crew's swap
+    spread (``[fleet] swap_spread_s``) when that is larger."""
+    spread = getattr(scenario.fleet, "swap_spread_s", None)
+    if spread is not None and spread > threshold_s:
+        return float(spread), ", the crew's swap spread [fleet] swap_spread_s"
+    return threshold_s, ""
+
+
 def plan_slack_warnings(plan, scenario, threshold_s: float = SLACK_WARN_S, names: OptionNames = NAMES) -> list[str]:
-    """``slack_warnings`` for a plan's feasible UAVs (an infeasible UAV's failures are reported already)."""
+    """``slack_warnings`` for a plan's feasible UAVs (an infeasible UAV's failures are reported already), below
+    ``threshold_s`` or the scenario's swap spread, whichever is larger."""
     failing = {f.uav for f in plan.failures}
-    return slack_warnings([s for s in plan_slack(plan, scenario) if s.uav not in failing], threshold_s, names)
+    bar_s, bar = spread_bar(scenario, threshold_s)
+    return slack_warnings([s for s in plan_slack(plan, scenario) if s.uav not in failing], bar_s, names, bar)
 
 
 def _get(f: Any, key: str) -> Any:

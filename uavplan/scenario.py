@@ -75,6 +75,9 @@ class Fleet:
     altitude_step_m: float = 0.0
     wind_mps: float = 0.0  # design wind at the cruise altitude (docs/TIMING.md, Wind)
     wind_from_deg: float | None = None  # where it blows from, degrees true; None = any direction (worst case)
+    # The crew's battery-swap delay spread: how much later than swap_s a swap may end in the field. When
+    # given, it is the default [planner] min_slack_s (every UAV absorbs it) and the slack warnings' bar.
+    swap_spread_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.uavs <= 0:
@@ -89,6 +92,8 @@ class Fleet:
             raise ValueError(f"fleet: altitude_m must be > 0, got {self.altitude_m}")
         if self.endurance_s is not None and not self.endurance_s > 0:
             raise ValueError(f"fleet: endurance_s must be > 0, got {self.endurance_s}")
+        if self.swap_spread_s is not None and not (math.isfinite(self.swap_spread_s) and self.swap_spread_s >= 0):
+            raise ValueError(f"fleet: swap_spread_s must be a finite number of seconds >= 0, got {self.swap_spread_s}")
         if not self.altitude_step_m >= 0:
             raise ValueError(f"fleet: altitude_step_m must be >= 0, got {self.altitude_step_m}")
         if not (math.isfinite(self.wind_mps) and self.wind_mps >= 0):
@@ -240,6 +245,7 @@ _FLEET_KEYS = {
     "altitude_step_m": float,
     "wind_mps": float,
     "wind_from_deg": float,
+    "swap_spread_s": float,
 }
 _FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
 _NODE_KEYS = {"id": int, "x_m": float, "y_m": float, "lat": float, "lon": float, "period_s": float, "name": str}
@@ -464,6 +470,8 @@ def scenario_from_dict(
 
     ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
     pvals = _table(data.get("planner", {}), ptypes, f"{where}: [planner]")
+    if fleet.swap_spread_s is not None and "min_slack_s" not in pvals:
+        pvals["min_slack_s"] = fleet.swap_spread_s  # plan for the crew's spread unless told otherwise
     planner = _construct(PlannerParams, pvals, where)
 
     timing_table = data.get("timing", {})

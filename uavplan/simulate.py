@@ -251,6 +251,19 @@ class SimulationResult:
     def ok(self) -> bool:
         return not self.violations
 
+    def needed_slack_s(self) -> float | None:
+        """The slack that would have kept every violation of this run away: the largest swap delay drawn for a
+        UAV with a violation, when every such UAV's own slack is below it (its swaps caused them). None when some
+        violation happens with no delay to blame (the plan misses the period on its own)."""
+        need = 0.0
+        for uid in sorted({v.uav for v in self.violations}):
+            u = self.uav(uid)
+            worst = max(u.swap_delays_s, default=0.0)
+            if worst <= 0 or u.slack_s < 0 or worst <= u.slack_s:
+                return None
+            need = max(need, worst)
+        return need or None
+
     def uav(self, uav_id: int) -> UavSim:
         for u in self.uavs:
             if u.id == uav_id:

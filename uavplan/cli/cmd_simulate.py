@@ -114,6 +114,12 @@ def run(args) -> int:
         if sim.ok
         else f"{len(sim.violations)} violation(s): the plan does not hold over {args.cycles} cycles{delay}"
     )
+    need = None if sim.ok else sim.needed_slack_s()
+    if need is not None:
+        verdict += (
+            f"; plan again with {FLAGS.min_slack_s} {math.ceil(need)} (every UAV then absorbs the largest swap delay "
+            f"drawn here, {need:.1f} s), or set [fleet] swap_spread_s to the crew's spread"
+        )
     if not args.quiet:
         sys.stdout.write(f"{'ok' if sim.ok else 'FAILED'}: {verdict}\n")
     elif not sim.ok:
