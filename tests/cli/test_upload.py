@@ -431,3 +431,25 @@ def test_upload_of_a_lone_mission_file_is_not_checked_against_any_scenario(tmp_p
     shutil.copy(out / "uav1-ardupilot.plan", tmp_path / "lone.plan")
     rc, text, err, _, _ = _upload_to_mock(capsys, tmp_path / "lone.plan")
     assert rc == 0 and "verified on board" in text and "no export manifest beside it lists this file" in err
+
+
+def test_udpin_on_an_ardupilot_sitl_tcp_port_suggests_tcp(tiny_export, capsys):
+    """Field trial: `--connect udpin:127.0.0.1:5760` (ArduPilot SITL's TCP port) hears nothing; the first hint is
+    tcp:127.0.0.1:5760, not udpout."""
+    assert main(["download", "--connect", "udpin:127.0.0.1:5770", "-o", str(tiny_export / "x.plan"), "--timeout", "0.3"]) == 3
+    hints = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("hint:")]
+    assert hints and "connect with tcp:127.0.0.1:5770" in hints[0]
+
+
+def test_no_heartbeat_on_tcp_says_another_program_may_hold_the_link(tiny_export, capsys):
+    """A TCP server that accepts but sends no heartbeat (a port held by another program's link, or not MAVLink):
+    the hint names the likely holder and SITL's spare ports."""
+    import socket
+
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        port = srv.getsockname()[1]
+        rc = main(["download", "--connect", f"tcp:127.0.0.1:{port}", "-o", str(tiny_export / "x.plan"), "--timeout", "0.5"])
+    err = capsys.readouterr().err
+    assert rc == 3 and "another program may hold the vehicle's link" in err

@@ -168,8 +168,16 @@ def link_hints(message: str, urls: list[str]) -> list[str]:
         return out
     if "heartbeat" in text or not text:
         if "udpin" in schemes or "udp" in schemes:
+            sitl = [u for u in urls if _scheme(u) in ("udpin", "udp") and _sitl_tcp_port(u)]
+            if sitl:
+                host_port = sitl[0].split(":", 1)[1]
+                out.append(
+                    f"hint: port {host_port.rsplit(':', 1)[1]} is an ArduPilot SITL TCP port (5760 + 10·I, SERIAL1/2 at +2/+3): "
+                    f"connect with tcp:{host_port}"
+                )
             out.append(
-                "hint: udpin: waits for a vehicle that sends to this port; if the vehicle listens instead, use "
+                "hint: udpin: waits for a vehicle that sends to this port; if the vehicle is a TCP server (ArduPilot SITL, "
+                "many Wi-Fi bridges, mavlink-router's TCP port) use tcp:HOST:PORT, if it listens on UDP use "
                 "udpout:VEHICLE_IP:PORT (and check the port, and that no ground station takes its packets)"
             )
         if "udpout" in schemes:
@@ -177,7 +185,22 @@ def link_hints(message: str, urls: list[str]) -> list[str]:
                 "hint: udpout: sends to a vehicle listening at that address; if the vehicle sends to you instead "
                 "(most telemetry radios, SITL's --out), use udpin:0.0.0.0:PORT"
             )
+        if "tcp" in schemes and "heartbeat" in text:
+            out.append(
+                "hint: the TCP connection opened but no heartbeat came: another program may hold the vehicle's link "
+                "(ArduPilot SITL serves one client per port: close MAVProxy or QGroundControl, or use SERIAL1/2 at "
+                "port + 2 / + 3), or the port is not a MAVLink one"
+            )
     return out
+
+
+def _sitl_tcp_port(url: str) -> bool:
+    """Whether ``url``'s port is one of ArduPilot SITL's TCP ports (5760 + 10·I, + 2, + 3) for I < 40."""
+    try:
+        port = int(url.rsplit(":", 1)[1])
+    except (ValueError, IndexError):
+        return False
+    return 5760 <= port < 6160 and (port - 5760) % 10 in (0, 2, 3)
 
 
 def parse_sysid_map(text: str | None) -> dict[int, int]:
