@@ -361,6 +361,8 @@ def test_min_fleet_finds_one_uav_for_tiny():
         "feasible": True,
         "max_deviation": 0.0,
         "max_difficulty": plan.max_difficulty,
+        "late_uavs": 0,
+        "why": "",
     }
 
 
@@ -368,9 +370,13 @@ def test_min_fleet_tries_upward_and_stops_at_the_first_feasible():
     """Eight ring nodes, K = 6: N from ceil(8/4) = 2 upward; the first feasible N is reported."""
     scen = ring_scenario([700] * 8, radius=800.0)
     n, plan = min_fleet(scen, planner=quick_planner, allocator="improved", workers=1)
-    tried = plan.extra["fleet_search"]["tried"]
+    fs = plan.extra["fleet_search"]
+    tried = fs["tried"]
     assert tried[0]["uavs"] == 2 and [t["uavs"] for t in tried] == list(range(2, n + 1))
     assert plan.feasible and all(not t["feasible"] for t in tried[:-1])
+    # why each smaller size was passed over: the bound's reason, and each infeasible size's first failure
+    assert fs["below_lower_bound"] == "fewer than 2 UAVs cannot carry 8 nodes with steps = 6 (at most 4 nodes each)"
+    assert all(t["late_uavs"] >= 1 and t["why"].startswith("UAV ") for t in tried[:-1])
 
 
 def test_min_fleet_says_when_no_fleet_can():

@@ -55,6 +55,7 @@ from uavplan.errors import InfeasibleError, PlanError, ScenarioError
 from uavplan.evaluate import RouteProblem, evaluate_path
 from uavplan.options import NAMES, OptionNames
 from uavplan.plan import Plan, build_plan
+from uavplan.safety import failure_summary
 from uavplan.scenario import Scenario, check_fleet_fits
 
 ALLOCATORS = ("balanced", "improved", "kmeans")
@@ -1066,14 +1067,21 @@ def min_fleet(
                 "feasible": plan.feasible,
                 "max_deviation": _fin(plan.max_deviation),
                 "max_difficulty": _fin(plan.max_difficulty),
+                "late_uavs": len({f.uav for f in plan.failures}),
+                "why": "" if plan.feasible else failure_summary(plan.failures, limit=1),
             }
         )
         if plan.feasible:
             break
     assert plan is not None  # lo <= hi: at least one size was tried
-    return n, replace(
-        plan, extra={**plan.extra, "fleet_search": {"lower_bound": lo, "upper_bound": hi, "tried": tried, "found": plan.feasible}}
+    K = scenario.fleet.steps
+    below = (
+        f"fewer than {lo} UAVs cannot carry {len(scenario.nodes)} nodes with steps = {K} (at most {K - 2} nodes each)"
+        if lo > 1
+        else ""
     )
+    search = {"lower_bound": lo, "upper_bound": hi, "below_lower_bound": below, "tried": tried, "found": plan.feasible}
+    return n, replace(plan, extra={**plan.extra, "fleet_search": search})
 
 
 def _fin(v: float) -> float | None:

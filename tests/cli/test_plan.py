@@ -156,3 +156,11 @@ def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- replan
+
+
+def test_uavs_auto_says_why_each_smaller_size_was_passed_over(tmp_path, capsys):
+    """--uavs auto on paper-15 with a quick planner: 1 UAV is infeasible, and the output says why (its first failure)."""
+    rc = main(["plan", str(MISSIONS / "paper-15.toml"), "-o", str(tmp_path), "--uavs", "auto", "--no-export"] + FAST)
+    out = capsys.readouterr().out
+    assert rc == 0 and "smallest feasible fleet: 2 UAV(s) (tried 1 no, 2 ok)" in out
+    assert "  1 UAV: infeasible (1 late): UAV 1: site " in out

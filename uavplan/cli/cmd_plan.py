@@ -123,6 +123,8 @@ def run(args) -> int:
                     f"no fleet of {fs.get('lower_bound')}..{fs.get('upper_bound')} UAVs meets every period (tried {tried}); "
                     f"showing the plan for {len(plan.uavs)}\n"
                 )
+            for line in fleet_search_lines(fs):
+                sys.stdout.write(line + "\n")
         print_table(plan, scen)
         print_verdict(plan)
         print_slack_warnings(result)
@@ -134,3 +136,16 @@ def run(args) -> int:
             print_verdict(plan)
         print_slack_warnings(result)  # safety warnings: printed even with --quiet
     return EXIT_OK if plan.feasible else EXIT_FAILED
+
+
+def fleet_search_lines(fs: dict) -> list[str]:
+    """Why each smaller size was passed over: the lower bound's reason, and each infeasible size's first failure."""
+    out = []
+    if fs.get("below_lower_bound"):
+        out.append(f"  below {fs['lower_bound']} UAVs: not tried, {fs['below_lower_bound']}")
+    for t in fs.get("tried", []):
+        if not t["feasible"]:
+            late = t.get("late_uavs")
+            size = f"{t['uavs']} UAV" + ("s" if t["uavs"] != 1 else "")
+            out.append(f"  {size}: infeasible" + (f" ({late} late)" if late else "") + (f": {t['why']}" if t.get("why") else ""))
+    return out
