@@ -252,3 +252,29 @@ def test_swapped_base_out_of_range_says_lat_lon_swapped(tmp_path, capsys):
     assert main(["validate", str(_ll_scenario(tmp_path, (149.16523, -35.363261), [(1, -35.3581, 149.1702)]))]) == 2
     err = capsys.readouterr().err
     assert "[base] lat must be in [-90, 90]" in err and "lat/lon swapped?" in err
+
+
+def test_every_bad_csv_row_is_reported_in_one_run(tmp_path):
+    """Field trial: a CSV with several bad rows was fixed one row per run. Every bad row is now named at once
+    (its line, the column and the value), parse errors and validation errors alike, each on a line of its own."""
+    from uavplan.errors import ScenarioError
+
+    (tmp_path / "sites.csv").write_text(
+        "id,period_s,x_m,y_m\n1,900,100,0\n2,nine hundred,200,0\n3,900,300,0\n4,-5,400,0\n5,900,5.5.5,0\n1,900,600,0\n"
+    )
+    (tmp_path / "s.toml").write_text(
+        'nodes = "sites.csv"\n[base]\nlat = -35.36\nlon = 149.16\n[fleet]\nuavs = 1\nspeed_mps = 10\nswap_s = 60\nsteps = 8\n'
+    )
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path / "s.toml")
+    text = str(exc.value)
+    assert "line 3: period_s must be a number, got 'nine hundred'" in text
+    assert "line 6: x_m must be a number, got '5.5.5'" in text
+    assert text.count("\n") >= 2  # both parse errors, each on its own line
+    # the file's rows that parse are then validated together: a negative period and a duplicate id, both named
+    (tmp_path / "sites.csv").write_text("id,period_s,x_m,y_m\n1,900,100,0\n2,900,200,0\n4,-5,400,0\n1,900,600,0\n")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path / "s.toml")
+    text = str(exc.value)
+    assert "line 4 (node 4): period_s must be > 0, got -5" in text and "line 5 (node 1): duplicate node id 1" in text
+    assert "2 bad rows in all" in text

@@ -15,9 +15,10 @@ import json
 import math
 import tomllib
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -338,34 +339,70 @@ def _raw_nodes_from_csv(path: Path) -> list[dict[str, Any]]:
             stacklevel=5,
         )
     out = []
+    bad = _BadRows()
     for lineno, row in enumerate(reader, start=2):
-        rec: dict[str, Any] = {"_where": f"{path}: line {lineno}"}
-        for k, v in row.items():
-            if k is None:
-                raise ScenarioError(
-                    f"{path}: line {lineno}: more fields than the header's {len(cols)} columns "
-                    f"(a '{delim}' inside a value? quote it, or add a column name to the header)"
-                )
-            if k not in _NODE_KEYS:
-                continue  # an extra column, warned about once above
-            v = (v or "").strip()
-            if v == "":
-                continue
-            if _NODE_KEYS[k] is str:
-                rec[k] = v
-                continue
-            try:
-                num = float(v)
-            except ValueError:
-                comma = " (a decimal comma? write numbers with a point: 47.5)" if "," in v and delim != "," else ""
-                raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}{comma}") from None
-            if _NODE_KEYS[k] is int:
-                if not num.is_integer():
-                    raise ScenarioError(f"{path}: line {lineno}: {k} must be an integer, got {v!r}")
-                num = int(num)
-            rec[k] = num
-        out.append(rec)
+        with bad.row():
+            out.append(_csv_record(path, lineno, row, cols, delim))
+    bad.raise_if_any()
     return out
+
+
+class _BadRows:
+    """Collects one ``ScenarioError`` per bad row, so that a file's every bad row is reported in one run."""
+
+    LIMIT = 20  # rows listed; the rest are counted
+
+    def __init__(self) -> None:
+        self.errors: list[str] = []
+
+    @contextmanager
+    def row(self) -> Iterator[None]:
+        try:
+            yield
+        except ScenarioError as exc:
+            if str(exc) not in self.errors:  # e.g. a [base] far from every site: said once, not per row
+                self.errors.append(str(exc))
+
+    def raise_if_any(self) -> None:
+        """One error: as it is. Several: the first, then the others each on a line of its own."""
+        if not self.errors:
+            return
+        shown = self.errors[: self.LIMIT]
+        more = len(self.errors) - len(shown)
+        text = "\n  ".join(shown) + (f"\n  … and {more} more bad row(s)" if more else "")
+        if len(self.errors) > 1:
+            text += f"\n  ({len(self.errors)} bad rows in all: fix them and load it again)"
+        raise ScenarioError(text)
+
+
+def _csv_record(path: Path, lineno: int, row: dict, cols: list[str], delim: str) -> dict[str, Any]:
+    """One CSV row as a node record (numbers parsed), or the ``ScenarioError`` naming its line."""
+    rec: dict[str, Any] = {"_where": f"{path}: line {lineno}"}
+    for k, v in row.items():
+        if k is None:
+            raise ScenarioError(
+                f"{path}: line {lineno}: more fields than the header's {len(cols)} columns "
+                f"(a '{delim}' inside a value? quote it, or add a column name to the header)"
+            )
+        if k not in _NODE_KEYS:
+            continue  # an extra column, warned about once above
+        v = (v or "").strip()
+        if v == "":
+            continue
+        if _NODE_KEYS[k] is str:
+            rec[k] = v
+            continue
+        try:
+            num = float(v)
+        except ValueError:
+            comma = " (a decimal comma? write numbers with a point: 47.5)" if "," in v and delim != "," else ""
+            raise ScenarioError(f"{path}: line {lineno}: {k} must be a number, got {v!r}{comma}") from None
+        if _NODE_KEYS[k] is int:
+            if not num.is_integer():
+                raise ScenarioError(f"{path}: line {lineno}: {k} must be an integer, got {v!r}")
+            num = int(num)
+        rec[k] = num
+    return rec
 
 
 def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
@@ -591,35 +628,44 @@ def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str)
         and -90 <= r["lat"] <= 90
         and -180 <= r["lon"] <= 180
     ]
+    bad = _BadRows()
     for rec in raw_nodes:
-        rwhere = rec.pop("_where")
-        if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
-            rwhere = f"{rwhere} (node {rec['id']})"
-        v = _table(rec, _NODE_KEYS, rwhere, required=("id", "period_s"))
-        if v["period_s"] <= 0:
-            raise ScenarioError(f"{rwhere}: period_s must be > 0, got {v['period_s']:g}")
-        if v["id"] <= 0:
-            raise ScenarioError(f"{rwhere}: id must be a positive integer, got {v['id']}")
-        if v["id"] in seen:
-            raise ScenarioError(f"{rwhere}: duplicate node id {v['id']} (first at {seen[v['id']]})")
-        seen[v["id"]] = rwhere
-        x, y, lat, lon = _node_position(v, rwhere, plane)
-        _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where)
-        try:
-            nodes.append(
-                Node(
-                    id=v["id"],
-                    x_m=float(x),
-                    y_m=float(y),
-                    lat=float(lat),
-                    lon=float(lon),
-                    period_s=v["period_s"],
-                    name=v.get("name", ""),
-                )
-            )
-        except ValueError as exc:
-            raise ScenarioError(f"{rwhere}: {exc}") from None
+        with bad.row():
+            node = _node_from_record(rec, seen, plane, base, raw_nodes_ll, where)
+            nodes.append(node)
+    bad.raise_if_any()
     return tuple(nodes)
+
+
+def _node_from_record(
+    rec: dict[str, Any], seen: dict[int, str], plane: LocalPlane, base: Base, raw_nodes_ll: list, where: str
+) -> Node:
+    """One node record validated into a ``Node`` (its id noted in ``seen``), or the ``ScenarioError`` naming it."""
+    rwhere = rec.pop("_where")
+    if "id" in rec and isinstance(rec["id"], int) and not isinstance(rec["id"], bool):
+        rwhere = f"{rwhere} (node {rec['id']})"
+    v = _table(rec, _NODE_KEYS, rwhere, required=("id", "period_s"))
+    if v["period_s"] <= 0:
+        raise ScenarioError(f"{rwhere}: period_s must be > 0, got {v['period_s']:g}")
+    if v["id"] <= 0:
+        raise ScenarioError(f"{rwhere}: id must be a positive integer, got {v['id']}")
+    if v["id"] in seen:
+        raise ScenarioError(f"{rwhere}: duplicate node id {v['id']} (first at {seen[v['id']]})")
+    seen[v["id"]] = rwhere
+    x, y, lat, lon = _node_position(v, rwhere, plane)
+    _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where)
+    try:
+        return Node(
+            id=v["id"],
+            x_m=float(x),
+            y_m=float(y),
+            lat=float(lat),
+            lon=float(lon),
+            period_s=v["period_s"],
+            name=v.get("name", ""),
+        )
+    except ValueError as exc:
+        raise ScenarioError(f"{rwhere}: {exc}") from None
 
 
 def _node_position(v: dict[str, Any], rwhere: str, plane: LocalPlane) -> tuple[float, float, float, float]:
