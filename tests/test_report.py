@@ -190,3 +190,19 @@ def test_both_plots_stay_readable_at_200_sites():
     for ax in tfig.axes:
         assert ax.get_legend() is None and len([t for t in ax.texts if t.get_gid() == "site"]) == 3
     assert plot_allocation(plan, scen, sim).startswith(b"\x89PNG") and plot_timelines(plan, scen, sim).startswith(b"\x89PNG")
+
+
+def test_timeline_lines_of_one_uav_can_be_told_apart():
+    """Field trial: the timeline colours could not be told apart. Within a panel no two site lines share both colour and
+    line style (up to 40 sites), and sites next to each other differ in colour."""
+    scen = _scenario(12, 2, names=True, period_s=450.0)
+    plan = _plan(scen, 2)
+    fig = timelines_figure(plan, scen, simulate(plan, scen, cycles=2))
+    for ax, u in zip(fig.axes, plan.uavs):
+        lines = [ln for ln in ax.get_lines() if ln.get_label().startswith("panel")]
+        styles = [(ln.get_color(), ln.get_linestyle()) for ln in lines]
+        assert len(lines) == len(u.nodes) and len(set(styles)) == len(styles)
+        assert all(a[0] != b[0] for a, b in zip(styles, styles[1:]))
+    from uavplan.report import timeline_style
+
+    assert len({timeline_style(j) for j in range(40)}) == 40

@@ -449,6 +449,18 @@ def plot_history(plan) -> bytes:
 
 TIMELINE_LEGEND_MAX = 15  # sites per UAV named in a legend; above, only the tightest few are labelled on their line
 TIMELINE_TIGHTEST = 3
+# Site lines of one panel: 10 qualitative colours (matplotlib's tab10) times 4 line styles, so that
+# no two of up to 40 sites look alike, and sites next to each other in a route differ in colour.
+# (A continuous colour map made neighbouring sites' lines indistinguishable.)
+TIMELINE_STYLES = ("-", "--", ":", "-.")
+
+
+def timeline_style(j: int) -> tuple[str, str]:
+    """(colour, line style) of the ``j``-th site line of a timeline panel."""
+    plt = pyplot_agg()
+    colours = plt.get_cmap("tab10").colors
+    col = colours[j % len(colours)]
+    return "#%02x%02x%02x" % tuple(round(255 * c) for c in col[:3]), TIMELINE_STYLES[(j // len(colours)) % len(TIMELINE_STYLES)]
 
 
 def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
@@ -461,9 +473,8 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
     plt = pyplot_agg()
     N = len(plan.uavs)
     fig, axes = plt.subplots(N, 1, figsize=(11, 2.6 * N + 0.8), squeeze=False)
-    cmap = plt.get_cmap("viridis")
     for ax, u in zip(axes[:, 0], plan.uavs):
-        _timeline_panel(ax, u, scenario, sim, cycles_shown, cmap)
+        _timeline_panel(ax, u, scenario, sim, cycles_shown)
     axes[-1, 0].set_xlabel(
         "time since the start of the mission (s); grey: battery swap; red dashed: the period "
         "(red band: overdue, x: a site goes overdue)"
@@ -477,7 +488,7 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
     return fig
 
 
-def _timeline_panel(ax, u, scenario, sim, cycles_shown: int, cmap) -> None:
+def _timeline_panel(ax, u, scenario, sim, cycles_shown: int) -> None:
     """UAV ``u``'s panel: a waiting-time line per site, the swaps in grey, the period line and its violations."""
     from uavplan.simulate import waiting_curve
 
@@ -489,8 +500,8 @@ def _timeline_panel(ax, u, scenario, sim, cycles_shown: int, cmap) -> None:
         T = sim.period_s[nid]
         xs, ys = waiting_curve(sim.visits[nid], us.horizon_s)
         keep = xs <= end + 1e-9
-        col = cmap(j / max(1, len(u.nodes) - 1))
-        ax.plot(xs[keep], ys[keep] / T, lw=0.9, color=col, alpha=0.85, label=_site_label(scenario, nid))
+        col, ls = timeline_style(j)
+        ax.plot(xs[keep], ys[keep] / T, lw=1.1, ls=ls, color=col, alpha=0.9, label=_site_label(scenario, nid))
         if keep.any():
             i = int(np.argmax(ys[keep]))
             peaks.append((float(ys[keep][i] / T), float(xs[keep][i]), nid, col))
