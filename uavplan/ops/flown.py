@@ -43,6 +43,7 @@ def flown_table(events: list[dict], plan, scenario) -> dict[str, Any]:
         for n, v in u.max_revisit_s.items():
             planned[int(n)] = float(v)
             owner[int(n)] = u.id
+    ground = _ground_spans(events)
     visits: dict[int, list[tuple[float, int]]] = {}
     for e in events:
         if e.get("event") == "visit" and isinstance(e.get("site"), int) and isinstance(e.get("t"), (int, float)):
@@ -52,6 +53,12 @@ def flown_table(events: list[dict], plan, scenario) -> dict[str, Any]:
         ts = sorted(visits.get(n.id, []))
         gaps = [b[0] - a[0] for a, b in zip(ts, ts[1:])]
         late = [g - n.period_s for g in gaps if g > n.period_s]
+        # A late gap across a ground wait (a slow battery swap, a held vehicle) of the UAV that ended it, or in flight.
+        across = [
+            b[0] - a[0] - n.period_s
+            for a, b in zip(ts, ts[1:])
+            if b[0] - a[0] > n.period_s and _overlaps(ground.get(b[1], ()), a[0], b[0])
+        ]
         rows.append(
             {
                 "site": n.id,
@@ -65,6 +72,8 @@ def flown_table(events: list[dict], plan, scenario) -> dict[str, Any]:
                 "flown_mean_gap_s": round(sum(gaps) / len(gaps), 2) if gaps else None,
                 "late_gaps": len(late),
                 "worst_late_s": round(max(late), 2) if late else 0.0,
+                "late_across_ground": len(across),
+                "late_in_flight": len(late) - len(across),
             }
         )
     alarms: dict[str, int] = {}
@@ -83,6 +92,31 @@ def flown_table(events: list[dict], plan, scenario) -> dict[str, Any]:
     }
 
 
+GROUND_STATES = ("swap", "ground")  # the watch's vehicle states on the ground between sorties
+
+
+def _ground_spans(events: list[dict]) -> dict[int, list[tuple[float, float]]]:
+    """Per UAV, the (start, end) watch times it spent on the ground between sorties, from its state events."""
+    spans: dict[int, list[tuple[float, float]]] = {}
+    since: dict[int, float] = {}
+    end = max((float(e["t"]) for e in events if isinstance(e.get("t"), (int, float))), default=0.0)
+    for e in events:
+        if e.get("event") != "state" or not isinstance(e.get("uav"), int) or not isinstance(e.get("t"), (int, float)):
+            continue
+        u, t = e["uav"], float(e["t"])
+        if e.get("state") in GROUND_STATES:
+            since.setdefault(u, t)
+        elif u in since:
+            spans.setdefault(u, []).append((since.pop(u), t))
+    for u, t in since.items():
+        spans.setdefault(u, []).append((t, end))
+    return spans
+
+
+def _overlaps(spans, a: float, b: float) -> bool:
+    return any(s < b and e > a for s, e in spans)
+
+
 def _n(v: float | None, nd: int = 1) -> str:
     return "–" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{nd}f}"
 
@@ -92,14 +126,16 @@ def flown_markdown(table: dict[str, Any]) -> str:
     lines = [
         "## Flown vs planned revisits",
         "",
-        "| site | name | period (s) | planned max (s) | flown max (s) | flown mean (s) | visits | by UAV | late gaps | worst late (s) |",
+        "| site | name | period (s) | planned max (s) | flown max (s) | flown mean (s) | visits | by UAV | late gaps "
+        "(across a ground wait / in flight) | worst late (s) |",
         "|---:|---|---:|---:|---:|---:|---:|---|---:|---:|",
     ]
     for r in table["sites"]:
+        split = f" ({r['late_across_ground']} / {r['late_in_flight']})" if r["late_gaps"] else ""
         lines.append(
             f"| {r['site']} | {r['name']} | {_n(r['period_s'], 0)} | {_n(r['planned_max_revisit_s'])} | {_n(r['flown_max_gap_s'])} | "
-            f"{_n(r['flown_mean_gap_s'])} | {r['visits']} | {', '.join(map(str, r['by_uavs'])) or '–'} | {r['late_gaps']} | "
-            f"{_n(r['worst_late_s'])} |"
+            f"{_n(r['flown_mean_gap_s'])} | {r['visits']} | {', '.join(map(str, r['by_uavs'])) or '–'} | "
+            f"{r['late_gaps']}{split} | {_n(r['worst_late_s'])} |"
         )
     lines.append("")
     if table["watched_s"] is not None:
@@ -107,6 +143,13 @@ def flown_markdown(table: dict[str, Any]) -> str:
     lines.append("alarms: " + (", ".join(f"{k} {v}" for k, v in sorted(table["alarms"].items())) or "none"))
     for rp in table["replans"]:
         lines.append(f"replan {rp['step']}: {rp['message']}")
+    ground = sum(r["late_across_ground"] for r in table["sites"])
+    flight = sum(r["late_in_flight"] for r in table["sites"])
+    if ground or flight:
+        lines.append(
+            f"late gaps: {ground} across a ground wait (a swap or hold took longer than planned: the crew's side), "
+            f"{flight} in flight (slower legs than the timing model: wind, speed, the model)"
+        )
     lines.append("every flown revisit within its period" if table["ok"] else "SOME SITES WERE REVISITED LATE (see late gaps)")
     return "\n".join(lines) + "\n"
 
