@@ -100,7 +100,8 @@ def _write(plan: Plan, scenario: Scenario, outdir: Path, firmware: Iterable[str]
     export = None if firmware is None else prepare_export(plan, scenario, tuple(firmware))
     written: list[Path] = []
     if export is not None:
-        written += write_export(outdir, *export)
+        files, manifests = export
+        written += write_export(outdir, files, with_plan_path(manifests, outdir / "plan.json"))
     written.append(save_plan(plan, outdir / "plan.json"))
     return written, remove_stale(outdir, written, plots=True)
 
@@ -234,6 +235,12 @@ def replan_plan(
     )
 
 
+def with_plan_path(manifests: dict[str, dict[str, Any]], plan_json: Path) -> dict[str, dict[str, Any]]:
+    """The manifests with ``plan_path``, where the plan.json the missions come from is (``write_export`` makes it
+    relative to the export folder, as it does the scenario's)."""
+    return {fw: {**man, "plan_path": str(plan_json.resolve())} for fw, man in manifests.items()}
+
+
 def export_plan_file(
     plan: str | Path,
     outdir: str | Path | None = None,
@@ -265,6 +272,7 @@ def export_plan_file(
     p, scenario = load_plan(plan)
     loud = tuple(check_plan_flyable(p, str(plan), allow_infeasible, names=names))
     files, manifests = prepare_export(p, scenario, fws, fmts, **mission_kw)
+    manifests = with_plan_path(manifests, Path(plan))  # an export folder elsewhere still finds its plan (watch)
     if before_write is not None:
         before_write(loud)
     written = write_export(out, files, manifests)

@@ -148,3 +148,38 @@ def test_predicted_overdue_with_lead_time():
     assert pred[0]["lead_s"] == pytest.approx(300.0 - pred[0]["t"], abs=0.1)
     swaps = [e for e in ev if e["event"] == "alarm" and e["kind"] == "late-swap"]
     assert len(swaps) == 1 and "launch UAV 1 within" in swaps[0]["message"]
+
+
+def test_an_export_folder_elsewhere_is_watchable(tmp_path, tiny_plan, tiny_scenario):
+    """Field trial: `export … -o out/sitl/` left plan.json behind and copying it in broke the scenario's relative
+    path. The manifest now records where the plan is, so the folder is watchable as it is; a missing or different
+    plan is refused, naming it."""
+    import json
+    import shutil
+
+    from uavplan.errors import MissionError
+    from uavplan.ops.watch import load_watch_plan
+    from uavplan.plan import save_plan
+    from uavplan.workflow import export_plan_file
+
+    shutil.copy(tiny_scenario.source, tmp_path / "tiny.toml")
+    from uavplan.scenario import load_scenario
+
+    scen = load_scenario(tmp_path / "tiny.toml")
+    from uavplan.plan import build_plan
+
+    plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
+    save_plan(plan, tmp_path / "out" / "plan.json")
+    export_plan_file(tmp_path / "out" / "plan.json", tmp_path / "out" / "sitl", firmware="ardupilot", swap="continuous")
+    man = json.loads((tmp_path / "out" / "sitl" / "missions-ardupilot.json").read_text())
+    assert man["plan_path"] == "../plan.json"
+    wp, got, _, _ = load_watch_plan(tmp_path / "out" / "sitl", "ardupilot")
+    assert [u.route for u in got.uavs] == [u.route for u in plan.uavs] and wp.vehicles[1].seq_site
+    # another plan in its place: refused
+    other = build_plan(scen, [((1, 2, 3), (1, 3, 2, 1))], seed=0, algorithm="manual")
+    save_plan(other, tmp_path / "out" / "plan.json")
+    with pytest.raises(MissionError, match="were not exported from"):
+        load_watch_plan(tmp_path / "out" / "sitl", "ardupilot")
+    (tmp_path / "out" / "plan.json").unlink()
+    with pytest.raises(MissionError, match="is not there"):
+        load_watch_plan(tmp_path / "out" / "sitl", "ardupilot")

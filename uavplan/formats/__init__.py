@@ -179,6 +179,8 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
     for name, text in files.items():
         written.append(atomic_write_text(outdir / name, text))
     for fw, man in manifests.items():
+        if man.get("plan_path"):
+            man = dict(man, plan_path=relative_to_folder(man["plan_path"], outdir))
         if man.get("scenario_path"):
             man = dict(man, scenario_path=relative_to_folder(man["scenario_path"], outdir))
             man["scenario_files"] = [
@@ -278,6 +280,7 @@ _MAN_KEYS = {
     "scenario_sha256",
     "scenario_path",
     "scenario_files",
+    "plan_path",
     "seed",
     "algorithm",
     "items_counted",
@@ -304,7 +307,7 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
         c.fail("swap", "sortie or continuous", data["swap"])
     c.int_(data, "cycles", "cycles", lo=1)
     c.int_(data, "seed", "seed", lo=0)
-    for k in ("return", "scenario", "scenario_sha256", "scenario_path", "algorithm", "items_counted"):
+    for k in ("return", "scenario", "scenario_sha256", "scenario_path", "plan_path", "algorithm", "items_counted"):
         c.type_(data, k, k, str, "a string")
     sfiles = data.get("scenario_files", [])
     if not isinstance(sfiles, list):

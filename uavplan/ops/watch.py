@@ -166,20 +166,49 @@ def watch_plan(
 
 def load_watch_plan(outdir: str | Path, firmware: str | None = None):
     """(WatchPlan, plan, scenario, manifest) from an export folder holding plan.json and a manifest."""
-    from uavplan.formats import load_export, manifest_firmware, read_manifest
+    from uavplan.formats import load_export, manifest_firmware, manifest_name, read_manifest
     from uavplan.plan import load_plan
 
     outdir = Path(outdir)
     if not outdir.is_dir():
         raise MissionError(f"{outdir}: not a folder (watch needs the export folder with plan.json and missions-*.json)")
-    if not (outdir / "plan.json").is_file():
-        raise MissionError(f"{outdir}: no plan.json (watch needs the plan the missions were exported from)")
     fw = manifest_firmware(outdir, firmware)
     man = read_manifest(outdir, fw)
-    plan, scen = load_plan(outdir / "plan.json")
+    plan_json = _plan_of_export(outdir, man)
+    plan, scen = load_plan(plan_json)
+    _check_exported_from(plan, man, plan_json, outdir / manifest_name(fw))
     missions = load_export(outdir, fw)
     wp = watch_plan(plan, scen, missions, swap=man.get("swap", "sortie"), cycles=int(man.get("cycles", 1)), source=str(outdir))
     return wp, plan, scen, man
+
+
+def _plan_of_export(outdir: Path, man: dict) -> Path:
+    """The plan.json the export's missions come from: the one in the folder, else where the manifest says
+    (``plan_path``, relative to the folder: ``export … -o elsewhere/`` records it)."""
+    here = outdir / "plan.json"
+    if here.is_file():
+        return here
+    rec = man.get("plan_path")
+    if not rec:
+        raise MissionError(
+            f"{outdir}: no plan.json, and its manifest does not say where its plan is (an export of an older uavplan); "
+            f"export again (`uavplan export PLAN.json -o {outdir}`) or copy the plan.json into the folder"
+        )
+    path = (outdir / rec).resolve()
+    if not path.is_file():
+        raise MissionError(f"{outdir}: its plan {rec!r} is not there (looked for {path}); put it back, or export again")
+    return path
+
+
+def _check_exported_from(plan, man: dict, plan_json: Path, mpath: Path) -> None:
+    """Refuse a plan whose routes are not the manifest's: the visits would be credited to the wrong sites."""
+    routes = {u.id: list(u.route) for u in plan.uavs}
+    for u in man.get("uavs", []):
+        if "route" in u and routes.get(u["id"]) != list(u["route"]):
+            raise MissionError(
+                f"{mpath}: UAV {u['id']}'s missions were not exported from {plan_json} (their routes differ); "
+                f"export that plan again, or watch the folder of the plan they came from"
+            )
 
 
 # --------------------------------------------------------------------------- runtime state
