@@ -167,3 +167,73 @@ def test_another_uavs_aircraft_is_never_taken_by_the_own_link_rule(tmp_path, cap
     err = capsys.readouterr().err
     assert rc == 3 and transfers == 0, err
     assert "UAV 1: no vehicle with sysid 1" in err
+
+
+def test_upload_records_which_vehicle_holds_which_mission(tmp_path, capsys):
+    """Field trial: links given in the wrong order. The export folder records each verified vehicle (uav, sysid, compid,
+    link, reason, items, the digest of the items sent): UAV 1 -> sysid 1 on the link it was heard on. A --uav 2 upload
+    rewrites UAV 2's entry only; --verify-only refreshes the entries it checks; a failed check removes its UAV."""
+    import json
+
+    from uavplan.formats import load_export
+    from uavplan.formats.vehicles import mission_sha256, read_vehicles, recorded_sysids
+
+    out = export_paper15(tmp_path, "ardupilot", uavs=2)
+    missions = {m.uav_id: m for m in load_export(out, "ardupilot")}
+    path = out / "vehicles-ardupilot.json"
+    with MockAutopilot(firmware="ardupilot", sysid=1) as v1, MockAutopilot(firmware="ardupilot", sysid=2) as v2:
+        assert main(["upload", str(out), "--connect", v2.url, "--connect", v1.url, "--timeout", "5", "-q"]) == 0
+        rec = json.loads(path.read_text())
+        assert rec["format"] == "uavplan-vehicles" and rec["version"] == 1 and rec["firmware"] == "ardupilot"
+        assert rec["updated_utc"].endswith("Z")
+        first = {e["uav"]: e for e in rec["vehicles"]}
+        assert [(e["uav"], e["sysid"], e["compid"], e["url"]) for e in rec["vehicles"]] == [(1, 1, 1, v1.url), (2, 2, 1, v2.url)]
+        for u, e in first.items():
+            assert e["verified"] is True and e["checked"] == "upload" and e["time_utc"].endswith("Z")
+            assert e["items"] == len(missions[u].wire_items())
+            assert e["mission_sha256"] == mission_sha256(missions[u].wire_items())
+            assert "not on" in e["reason"]  # heard on the other link than the one given
+        assert first[1]["mission_sha256"] != first[2]["mission_sha256"]
+
+        # UAV 2 alone: its entry is rewritten, UAV 1's kept as it was
+        assert main(["upload", str(out), "--connect", v2.url, "--uav", "2", "--timeout", "5", "-q"]) == 0
+        again = {e["uav"]: e for e in read_vehicles(out, "ardupilot")["vehicles"]}
+        assert again[1] == first[1]
+        assert again[2]["sysid"] == 2 and again[2]["url"] == v2.url and again[2]["reason"] == "UAV 2 = sysid 2"
+
+        # --verify-only refreshes what it checked
+        assert main(["upload", str(out), "--connect", v1.url, "--connect", v2.url, "--verify-only", "--timeout", "5", "-q"]) == 0
+        assert {e["uav"]: e["checked"] for e in read_vehicles(out, "ardupilot")["vehicles"]} == {
+            1: "verify-only",
+            2: "verify-only",
+        }
+
+        # a vehicle found holding something else is no longer recorded as UAV 1's
+        v1.set_mission(missions[2].wire_items())
+        assert main(["upload", str(out), "--connect", v1.url, "--uav", "1", "--verify-only", "--timeout", "5", "-q"]) == 1
+    assert recorded_sysids(read_vehicles(out, "ardupilot")) == {2: 2}
+    capsys.readouterr()
+
+
+def test_recorded_mapping_is_followed_and_names_its_reason():
+    """assign_targets with a recorded mapping: the recorded sysid on whichever link it is heard, the reason given;
+    sysid_map still wins; a recorded sysid heard nowhere is refused (never the own-link rule)."""
+    from uavplan.errors import LinkError
+    from uavplan.link import assign_targets, connect
+
+    with MockAutopilot(firmware="ardupilot", sysid=7) as a, MockAutopilot(firmware="ardupilot", sysid=8) as b:
+        links = {a.url: connect(a.url), b.url: connect(b.url)}
+        try:
+            # the links in the other order: without the record, the own-link rule would send UAV 1 to sysid 8
+            plain = assign_targets([(1, b.url), (2, a.url)], links, timeout_s=5, settle_s=0.3)
+            assert [(t.uav_id, t.sysid) for t in plain] == [(1, 8), (2, 7)]
+            ts = assign_targets([(1, b.url), (2, a.url)], links, recorded={1: 7, 2: 8}, recorded_reason="as uploaded (x)")
+            assert [(t.uav_id, t.sysid, t.url) for t in ts] == [(1, 7, a.url), (2, 8, b.url)]
+            assert ts[0].reason == f"as uploaded (x), heard on {a.url} (not on {b.url}, the link given for it)"
+            ts = assign_targets([(1, a.url), (2, b.url)], links, {1: 7}, recorded={1: 8, 2: 8}, recorded_reason="rec")
+            assert [(t.sysid, t.reason) for t in ts] == [(7, "sysid_map"), (8, "rec")]
+            with pytest.raises(LinkError, match=r"UAV 1: no vehicle with sysid 9 \(rec\) on any link given"):
+                assign_targets([(1, a.url)], links, recorded={1: 9}, recorded_reason="rec", timeout_s=1, settle_s=0.3)
+        finally:
+            for link in links.values():
+                link.close()

@@ -225,6 +225,9 @@ def test_watch_command_json_and_flown_report(fleet_export, tmp_path, capsys):
     evs = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     kinds = {e["event"] for e in evs}
     assert {"start", "visit", "state", "stop"} <= kinds
+    # Uploaded after the watch started: a vehicle empty at the start check is checked again when it starts flying.
+    last_check = {e["uav"]: e["ok"] for e in evs if e["event"] == "mission-check"}
+    assert last_check == {1: True, 2: True, 3: True}
     assert main(["report", str(out), "--flown", str(tmp_path / "w.jsonl"), "--json"]) == 0
     table = json.loads(capsys.readouterr().out)
     assert all(r["visits"] >= 2 and r["late_gaps"] == 0 for r in table["sites"])
@@ -277,3 +280,106 @@ def test_run_watch_names_its_parameters_and_the_cli_its_flags(fleet_export, tmp_
     with pytest.raises(UavplanError, match=r"^urls given 2 times for 3 UAVs"):
         run_watch(out, ["udpin:127.0.0.1:9", "udpin:127.0.0.1:10"])
     assert not list(out.glob("watch-*.jsonl"))  # nothing opened, nothing written
+
+
+def _own_copy(fleet_export, tmp_path) -> Path:
+    """The module's plan exported again (with its plan.json) into ``tmp_path/out``: a test that uploads from it
+    writes its vehicle record there, not beside the other tests' missions."""
+    _, plan, scen = fleet_export
+    out = tmp_path / "out"
+    files, mans = prepare_export(plan, scen, "ardupilot", swap="continuous", cycles=2)
+    write_export(out, files, mans)
+    save_plan(plan, out / "plan.json")
+    return out
+
+
+def test_watch_reaches_the_vehicles_the_upload_recorded(fleet_export, tmp_path):
+    """Three vehicles with sysids 11-13 behind one link, uploaded with --sysid-map 1=11,2=12,3=13: the upload
+    records it, and a watch given no sysid map reaches them through the record (before: UAV 1 = sysid 1, not
+    heard), saying so in each target's reason; every vehicle holds its mission and its visits count."""
+    import socket
+
+    from uavplan.formats.vehicles import read_vehicles, recorded_sysids
+    from uavplan.ops.live import WatchOptions, run_watch
+
+    out = _own_copy(fleet_export, tmp_path)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    url = f"udpin:127.0.0.1:{port}"
+    missions = load_export(out, "ardupilot")
+    mocks = [
+        FlyingAutopilot(
+            firmware="ardupilot",
+            sysid=10 + m.uav_id,
+            home=m.home,
+            speed=SPEED / 4,
+            autostart=True,
+            listen=f"udpout:127.0.0.1:{port}",
+        ).start()
+        for m in missions
+    ]
+    events: list[dict] = []
+    seen: list = []
+    try:
+        assert main(["upload", str(out), "--connect", url, "--sysid-map", "1=11,2=12,3=13", "--timeout", "5", "-q"]) == 0
+        assert recorded_sysids(read_vehicles(out, "ardupilot")) == {1: 11, 2: 12, 3: 13}
+        result = run_watch(
+            out,
+            [url],
+            WatchOptions(speed=SPEED / 4, seconds=6, heartbeat_s=5, log_path=tmp_path / "w.jsonl"),
+            emit=events.append,
+            on_targets=lambda targets, log: seen.extend(targets),
+        )
+    finally:
+        for mk in mocks:
+            mk.stop()
+    assert [(t.uav_id, t.sysid, t.reason) for t in seen] == [
+        (u, 10 + u, "as uploaded (vehicles-ardupilot.json)") for u in (1, 2, 3)
+    ]
+    checks = [e for e in events if e["event"] == "mission-check"]
+    assert [(e["uav"], e["sysid"], e["ok"]) for e in checks] == [(1, 11, True), (2, 12, True), (3, 13, True)]
+    visits = [e for e in events if e["event"] == "visit"]
+    assert {e["uav"] for e in visits} == {1, 2, 3}
+    assert all(e["sysid"] == 10 + e["uav"] for e in visits)
+    assert not any(e["event"] == "alarm" and e["kind"] == "wrong-mission" for e in events)
+    assert [t.sysid for t in result.targets] == [11, 12, 13]
+
+
+def test_a_vehicle_holding_another_uavs_mission_is_never_credited(fleet_export, tmp_path):
+    """Sysid 1 holds UAV 2's mission (uploaded to it by hand, verified): the watch's check at its start raises a
+    wrong-mission alarm for UAV 1 naming its sysid, whose mission it holds and the fix, and credits none of its
+    visits; UAVs 2 and 3 hold theirs and every one of their reached site items is a visit."""
+    fleet = Fleet(fleet_export[0], autostart=True)
+    events: list[dict] = []
+    by_uav = {m.uav_id: m for m in fleet.missions}
+    try:
+        jobs = [
+            FleetJob(t.uav_id, fleet.links[t.url], by_uav[2 if t.uav_id == 1 else t.uav_id], (t.sysid, t.vehicle.compid))
+            for t in fleet.targets
+        ]
+        assert all(r.ok for r in upload_fleet(jobs))
+        w, *_ = _watch(fleet_export[0], fleet)
+        lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
+        lw.run(seconds=30, until=lambda w: w.finished())
+    finally:
+        fleet.close()
+    wrong = [e for e in events if e["event"] == "alarm" and e["kind"] == "wrong-mission"]
+    assert [e["uav"] for e in wrong] == [1], wrong
+    msg = wrong[0]["message"]
+    assert "UAV 1 (sysid 1" in msg and "holds UAV 2's mission, not UAV 1's" in msg
+    assert "upload the export again" in msg and "order of urls" in msg and "sysid_map" in msg
+    checks = {e["uav"]: e["ok"] for e in events if e["event"] == "mission-check"}
+    assert checks == {1: False, 2: True, 3: True}
+    visits = [e for e in events if e["event"] == "visit"]
+    assert not [e for e in visits if e["uav"] == 1]
+    assert len(fleet.mock(1).reached_log) > 5  # it did fly (UAV 2's route), reporting items
+    want = {
+        (m.uav_id, seq, t)
+        for m, mk in zip(fleet.missions, fleet.mocks)
+        if m.uav_id != 1
+        for seq, t in mk.reached_log
+        if seq in w.plan.vehicles[m.uav_id].seq_site
+    }
+    assert {(e["uav"], e["seq"], e["boot_s"]) for e in visits} == want and want
+    assert w.snapshot(w.start_t)["vehicles"][0]["mission_ok"] is False

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from uavplan.cli._common import FLAGS, add_json, add_quiet, collect_warnings, parse_sysid_map, print_json, print_warnings
@@ -27,6 +28,9 @@ those the manifest lists and --set-params (set exactly) are set and read back be
 
 One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
 vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
+From an export folder, the vehicles that verified their mission are recorded in it
+(vehicles-{firmware}.json: UAV, sysid, link, why, items, digest), and `uavplan watch` reaches
+the same vehicles through it; --verify-only refreshes the record too.
 The manifest records the plan's scenario: if it changed since planning (or is gone) the missions
 are refused (exit 2, nothing sent; plan and export again), as report and export refuse the plan.
 It records the plan's feasibility: the missions of an infeasible plan are refused
@@ -189,17 +193,22 @@ def run(args) -> int:
     urls = list(args.connect)
     if len(urls) not in (1, len(missions)):
         raise UavplanError(f"--connect given {len(urls)} times for {len(missions)} UAVs: give one per UAV, or one shared link")
-    results = upload_missions(
-        missions,
-        [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))],
-        sysids,
-        options=_link_options(args),
-        timeouts=replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout),
-        params=extra,
-        verify_only=args.verify_only,
-        names=FLAGS,
-        on_targets=lambda targets: _print_targets(targets, not (args.json or args.quiet)),
-    )
+    with collect_warnings() as caught:  # a vehicle record that cannot be written
+        try:
+            results = upload_missions(
+                missions,
+                [urls[0] if len(urls) == 1 else urls[i] for i in range(len(missions))],
+                sysids,
+                options=_link_options(args),
+                timeouts=replace(Timeouts(retries=args.retries).scaled(args.timeout_scale), heartbeat_s=args.timeout),
+                params=extra,
+                verify_only=args.verify_only,
+                names=FLAGS,
+                on_targets=lambda targets: _print_targets(targets, not (args.json or args.quiet)),
+                record_dir=args.source if Path(args.source).is_dir() else None,  # vehicles-{firmware}.json, for watch
+            )
+        finally:
+            print_warnings(caught)  # printed even with --quiet: watch relies on the record
     return _report(args, results)
 
 

@@ -18,7 +18,11 @@ HELP = "watch the flying fleet: each site's revisit clock, vehicle states, alarm
 DESCRIPTION = """\
 Follow the fleet flying an export's missions (OUT/ with plan.json and missions-{firmware}.json)
 over the same connections as `upload` (one --connect per vehicle, or one shared link; UAV n =
-sysid n unless --sysid-map says otherwise). Visits come from MISSION_ITEM_REACHED of the item
+sysid n unless --sysid-map says otherwise; without --sysid-map, each UAV goes to the vehicle
+its upload recorded in OUT/vehicles-{firmware}.json). First each vehicle's mission is
+downloaded and compared with its UAV's: one that holds another (or none) raises a
+wrong-mission alarm and none of its visits count until it is checked again (when it starts
+flying, or after a replan's verified upload). Visits come from MISSION_ITEM_REACHED of the item
 that visits each site (or the position, when the autopilot does not report the item);
 predictions from the plan's timing model and each vehicle's progress.
 
@@ -101,6 +105,8 @@ def _line(e: dict) -> str | None:
         return f"{stamp} state  UAV {e['uav']}: {e['previous']} -> {e['state']}"
     if kind == "replan":
         return f"{stamp} replan {e.get('step')}: {e.get('message', '')}".rstrip()
+    if kind == "mission-check":
+        return f"{stamp} check  {e['message']}"
     if kind == "link-error":
         return f"{stamp} LINK   {e['url']}: {e['message']}"
     if kind == "plan":
@@ -143,7 +149,13 @@ def _tables(snap: dict):
             "yes" if v["armed"] else "no",
             v["mode"],
             f"{_n(v['item'], '{}')}/{v['items'] - 1}",
-            ("[bold red]lost[/]" if v["state"] == "lost" else v["state"]),
+            (
+                "[bold red]lost[/]"
+                if v["state"] == "lost"
+                else v["state"]
+                if v.get("mission_ok", True)
+                else "[bold red]wrong mission[/]"
+            ),
             _n(v["battery_pct"], "{}%"),
             _n(None if v["lag_s"] is None else round(v["lag_s"]) + 0, "{:+d}"),
             _n(v["next_site"], "site {}"),

@@ -7,6 +7,8 @@ atomically. ``export_plan`` writes one folder per plan (layout in docs/FORMATS.m
     uav{n}-{firmware}.waypoints   Mission Planner / MAVProxy, per UAV and firmware
     fleet.geojson, fleet.kml      the whole fleet on a map (firmware-independent)
     missions-{firmware}.json      manifest: files, item counts, required vehicle params, notes
+    vehicles-{firmware}.json      written by an upload, not the export: which vehicle holds which
+                                  UAV's mission (``uavplan.formats.vehicles``)
 
 Everything is built and checked in memory first; only then is anything written, and each
 manifest last, so a failed export writes nothing and a manifest never names a missing file.

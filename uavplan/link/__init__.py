@@ -13,7 +13,7 @@ alone is a step, not a success. See docs/LINK.md.
 Where things live: ``mission_protocol`` (upload, download, clear, set-current), ``verify``
 (compare what the vehicle holds), ``params`` (read and set parameters), ``upload`` (the whole
 job for one vehicle and for a fleet), ``fleet`` (which vehicle gets which UAV's mission; open a
-fleet's links; the whole fleet upload), ``connection``, ``signing``, ``options`` (timeouts, link
+fleet's links; the whole fleet upload and its vehicle record), ``connection``, ``signing``, ``options`` (timeouts, link
 options, how messages name options), ``target``, ``storage`` (what autopilots keep), ``mock``.
 """
 
@@ -27,6 +27,7 @@ from uavplan.link.fleet import (
     heard_vehicles,
     mapping_warnings,
     open_fleet,
+    record_fleet,
     source_decides_firmware,
     upload_missions,
 )
@@ -73,6 +74,7 @@ __all__ = [
     "open_fleet",
     "parse_params",
     "parse_signing_key",
+    "record_fleet",
     "resolve_target",
     "result_name",
     "set_current",

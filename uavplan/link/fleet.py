@@ -3,6 +3,9 @@
 The rule, settled before anything is written to any vehicle:
 
 - ``sysid_map`` (``{2: 12}``; the CLI's ``--sysid-map 2=12``) decides where it names a UAV;
+- otherwise a ``recorded`` mapping (the vehicles an upload verified, ``uavplan.formats.vehicles``;
+  ``uavplan watch`` passes it when no sysid map is given) decides where it names a UAV: UAV n
+  goes to its recorded sysid, heard on any of the links given, and nowhere else;
 - otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded, and whatever the order
   of the links: a vehicle with sysid n heard on another of the links given is UAV n's (links
   given in the wrong order cannot swap two missions when the sysids say which is which);
@@ -25,13 +28,14 @@ needs first); ``upload_missions`` is the whole fleet upload on top of it, and
 from __future__ import annotations
 
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
-from uavplan.errors import LinkError, UavplanError
+from uavplan.errors import LinkError, UavplanError, VerifyError
 from uavplan.link.connection import Link, VehicleInfo, connect
 from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.upload import FleetJob, FleetResult, upload_fleet
@@ -85,13 +89,22 @@ def assign_targets(
     timeout_s: float = 10.0,
     settle_s: float = SETTLE_S,
     names: OptionNames = NAMES,
+    recorded: Mapping[int, int] | None = None,
+    recorded_reason: str = "as uploaded",
 ) -> list[Target]:
     """The vehicle of each (uav_id, url), by the rule in this module's docstring.
+
+    ``recorded`` (UAV id -> sysid, e.g. ``uavplan.formats.vehicles.recorded_sysids`` of the upload's
+    record) applies to the UAVs ``sysid_map`` does not name; its targets give ``recorded_reason`` as
+    their reason. Without it the rule is the one above, unchanged.
 
     Raises ``LinkError`` when a link hears no vehicle or the UAV's sysid is not among those
     heard, ``UavplanError`` when two UAVs would go to one vehicle or the target is ambiguous.
     """
     sysid_map = dict(sysid_map or {})
+    recorded = {u: s for u, s in (recorded or {}).items() if u not in sysid_map}
+    # The sysid each UAV not in sysid_map looks for on every link: its recorded one, else its own id.
+    want = {uav: recorded.get(uav, uav) for uav, _ in uav_urls if uav not in sysid_map}
     per_url: dict[str, int] = {}
     for _, url in uav_urls:
         per_url[url] = per_url.get(url, 0) + 1
@@ -99,32 +112,32 @@ def assign_targets(
     for uav, url in uav_urls:  # a mapping that sends two UAVs to one vehicle is refused before any wait
         if uav in sysid_map:
             _claim(mapped, url, sysid_map[uav], uav, names)
-    heard = _listen(uav_urls, links, sysid_map, per_url, timeout_s, settle_s)
+    heard = _listen(uav_urls, links, sysid_map, per_url, timeout_s, settle_s, want)
     # Where each sysid was heard, over all links: UAV n's vehicle may be on another link than the one given.
     where: dict[int, list[str]] = {}
     for url, vs in heard.items():
         for v in vs:
             where.setdefault(v.sysid, []).append(url)
-    by_rule = {uav for uav, _ in uav_urls if uav not in sysid_map and where.get(uav)}
+    by_rule = {uav for uav in want if where.get(want[uav])}
+    ruled = {want[u] for u in by_rule}
     out: list[Target] = []
     taken: dict[tuple[str, int], int] = {}
     for uav, url in uav_urls:
-        if uav in by_rule and url not in where[uav]:
-            others = where[uav]
+        if uav in by_rule and url not in where[want[uav]]:
+            others = where[want[uav]]
             if len(others) > 1:
                 raise UavplanError(
-                    f"UAV {uav}: sysid {uav} is not on {url}, the link given for it, but on {len(others)} other links "
+                    f"UAV {uav}: sysid {want[uav]} is not on {url}, the link given for it, but on {len(others)} other links "
                     f"({', '.join(others)}); say which with {names.sysid_map} or give the links in UAV order"
                 )
-            target = _pick(uav, others[0], heard[others[0]], sysid_map, False, names)
-            target = replace(
-                target, reason=f"UAV {uav} = sysid {uav}, heard on {others[0]} (not on {url}, the link given for it)"
-            )
+            target = _pick(uav, others[0], heard[others[0]], sysid_map, False, names, recorded, recorded_reason)
+            why = recorded_reason if uav in recorded else f"UAV {uav} = sysid {uav}"
+            target = replace(target, reason=f"{why}, heard on {others[0]} (not on {url}, the link given for it)")
         else:
-            # The own-link rule only for a vehicle no other UAV's sysid rule claims.
-            free = [v for v in heard[url] if not (v.sysid in by_rule and v.sysid != uav)]
-            own = per_url[url] == 1 and uav not in by_rule
-            target = _pick(uav, url, free if own else heard[url], sysid_map, own, names)
+            # The own-link rule only for a vehicle no other UAV's sysid rule claims, and never for a recorded UAV.
+            free = [v for v in heard[url] if not (v.sysid in ruled and v.sysid != want.get(uav, uav))]
+            own = per_url[url] == 1 and uav not in by_rule and uav not in recorded
+            target = _pick(uav, url, free if own else heard[url], sysid_map, own, names, recorded, recorded_reason)
         _claim(taken, target.url, target.sysid, uav, names)
         out.append(target)
     return out
@@ -160,6 +173,7 @@ def _listen(
     per_url: Mapping[str, int],
     timeout_s: float,
     settle_s: float,
+    want: Mapping[int, int],
 ) -> dict[str, list[VehicleInfo]]:
     """The vehicles heard on each link, all links at once.
 
@@ -174,7 +188,7 @@ def _listen(
         elif per_url[url] == 1:
             settle[url] = True
         else:
-            wanted.setdefault(url, set()).add(uav)
+            wanted.setdefault(url, set()).add(want[uav])
 
     def listen(url: str) -> list[VehicleInfo]:
         if settle.get(url):
@@ -192,12 +206,21 @@ def _listen(
 
 
 def _pick(
-    uav: int, url: str, vs: Sequence[VehicleInfo], sysid_map: Mapping[int, int], own_link: bool, names: OptionNames
+    uav: int,
+    url: str,
+    vs: Sequence[VehicleInfo],
+    sysid_map: Mapping[int, int],
+    own_link: bool,
+    names: OptionNames,
+    recorded: Mapping[int, int],
+    recorded_reason: str,
 ) -> Target:
     """UAV ``uav``'s vehicle among ``vs`` (those heard on ``url``), or the error that says how to fix the mapping."""
     by_id = {v.sysid: v for v in vs}
     if uav in sysid_map:
         want, reason = sysid_map[uav], names.sysid_map
+    elif uav in recorded:
+        want, reason = recorded[uav], recorded_reason
     elif own_link and len(vs) == 1:
         want, reason = vs[0].sysid, "the only vehicle on its link"
     else:
@@ -208,6 +231,11 @@ def _pick(
         raise UavplanError(
             f"UAV {uav}: {len(vs)} vehicles on {url} (sysids heard: {_heard_text(vs)}) and none is sysid {uav}; "
             f"say which one with {names.sysid_map} {uav}=SYSID"
+        )
+    if uav in recorded:
+        raise LinkError(
+            f"UAV {uav}: no vehicle with sysid {want} ({reason}) on any link given; sysids heard on {url}: {_heard_text(vs)}; "
+            f"check the vehicle is on, or say which vehicle is UAV {uav} with {names.sysid_map} (then upload again)"
         )
     raise LinkError(
         f"UAV {uav}: no vehicle with sysid {want} ({reason}) on {url}; sysids heard there: {_heard_text(vs)}; "
@@ -234,18 +262,30 @@ def open_fleet(
     options: LinkOptions = LinkOptions(),
     names: OptionNames = NAMES,
     settle_s: float = SETTLE_S,
+    recorded: Mapping[int, int] | None = None,
+    recorded_reason: str = "as uploaded",
 ) -> Iterator[FleetLinks]:
     """Open one link per distinct URL and settle every UAV's vehicle (``assign_targets``); the links close on exit.
 
     ``uav_urls`` pairs each UAV id with the URL of its link (several UAVs may share one). Every
-    target is settled before the caller writes anything to any vehicle. ``LinkError`` names a
+    target is settled before the caller writes anything to any vehicle. ``recorded`` and
+    ``recorded_reason``: the mapping an upload recorded (``assign_targets``). ``LinkError`` names a
     URL that cannot be opened or a vehicle that is not heard.
     """
     links: dict[str, Link] = {}
     try:
         for url in dict.fromkeys(u for _, u in uav_urls):
             links[url] = connect(url, source_system=options.source_system, signing_key=options.signing_key)
-        targets = assign_targets(uav_urls, links, sysid_map, timeout_s=options.heartbeat_s, settle_s=settle_s, names=names)
+        targets = assign_targets(
+            uav_urls,
+            links,
+            sysid_map,
+            timeout_s=options.heartbeat_s,
+            settle_s=settle_s,
+            names=names,
+            recorded=recorded,
+            recorded_reason=recorded_reason,
+        )
         yield FleetLinks(links, targets)
     finally:
         for link in links.values():
@@ -262,12 +302,17 @@ def upload_missions(
     verify_only: bool = False,
     names: OptionNames = NAMES,
     on_targets: Callable[[list[Target]], None] | None = None,
+    record_dir: str | Path | None = None,
 ) -> list[FleetResult]:
     """Upload (or with ``verify_only`` only read back and compare) each UAV's mission on its own vehicle, all at once.
 
     ``urls[i]`` is the link of ``missions[i]``'s UAV. The targets are settled first (``open_fleet``;
     ``on_targets`` sees them before anything is written), then ``upload_fleet`` runs with
     ``params`` set exactly on every vehicle. Returns one result per mission, in order, with its URL.
+
+    ``record_dir`` (the export folder the missions came from): the vehicles that verified their
+    mission are recorded there (``record_fleet``: ``vehicles-{firmware}.json``), so ``uavplan watch``
+    reaches the same vehicles; a record that cannot be written is a warning (the missions are on board).
     """
     if len(urls) != len(missions):
         raise UavplanError(f"upload_missions: {len(urls)} URLs for {len(missions)} missions; give one URL per mission")
@@ -290,7 +335,49 @@ def upload_missions(
         raise RuntimeError(f"upload_fleet returned {len(results)} results for {len(jobs)} vehicles")
     if any(r.uav_id != job.uav_id for job, r in zip(jobs, results)):  # results come in job order
         raise RuntimeError("upload_fleet results are not in the order of the jobs")
+    if record_dir is not None:
+        try:
+            record_fleet(record_dir, missions, fleet.targets, results, "verify-only" if verify_only else "upload")
+        except OSError as exc:
+            warnings.warn(
+                f"{record_dir}: could not record which vehicle holds which mission ({exc}); "
+                f"watch will not know this mapping: give it {names.sysid_map}",
+                UserWarning,
+                stacklevel=2,
+            )
     return results
+
+
+def record_fleet(
+    folder: str | Path,
+    missions: Sequence[Mission],
+    targets: Sequence[Target],
+    results: Sequence[FleetResult],
+    checked: str = "upload",
+) -> Path | None:
+    """Record in ``folder`` (``uavplan.formats.vehicles.update_vehicles``, one file per firmware) each vehicle whose
+    result is verified: its UAV, sysid, compid, link, the target's reason, the item count and the digest of the items
+    read back intact. A UAV whose upload failed, or whose vehicle was read back holding something else, is removed
+    from the record (a ``verify-only`` check that could not read the vehicle leaves its entry); the other UAVs'
+    entries are kept.
+
+    ``missions``, ``targets`` and ``results`` are in the same order (as ``upload_missions`` has them). Returns the
+    record's path (None when nothing was recorded).
+    """
+    from uavplan.formats.vehicles import update_vehicles, vehicle_entry
+
+    by_fw: dict[str, tuple[list[dict], list[int]]] = {}
+    for m, t, r in zip(missions, targets, results):
+        entries, drop = by_fw.setdefault(m.firmware, ([], []))
+        if r.ok and r.report is not None and r.report.verified:
+            entries.append(vehicle_entry(m.uav_id, t.sysid, t.vehicle.compid, t.url, t.reason, m.wire_items(), checked))
+        elif checked == "upload" or isinstance(r.error, VerifyError):
+            drop.append(m.uav_id)  # its vehicle may hold part of a mission, or holds another one
+        # else: a check that wrote nothing and could not read the vehicle: its entry stays as it was
+    path = None
+    for fw, (entries, drop) in by_fw.items():
+        path = update_vehicles(folder, fw, entries, drop) or path
+    return path
 
 
 # ----------------------------------------------------------------------------------------------

@@ -4,7 +4,10 @@
 ``Target`` of each UAV (``uavplan.link.fleet.assign_targets``, the upload's vehicle mapping).
 One reader thread per link moves the messages the watch wants into one queue; the loop feeds
 them to the watch, ticks it ``tick_hz`` times a second, hands every event to ``emit`` and writes
-it to the event log (JSON lines, always). With a ``Replanner``, a vehicle lost for longer than
+it to the event log (JSON lines, always). Before the first message is fed, every vehicle's mission
+is downloaded and compared with its UAV's (``check_missions``): a vehicle holding another is not
+trusted (a ``wrong-mission`` alarm, none of its visits credited) until a later check passes (when
+it starts flying, or after a replan's verified upload). With a ``Replanner``, a vehicle lost for longer than
 its threshold triggers: replan for the survivors (``uavplan.allocate.replan``), export into
 ``OUT/replan-N/``, ask (``confirm``), upload to the survivors and verify, make the new mission's
 first item current on the vehicles in the air, and watch the new plan. Every step is an event.
@@ -23,10 +26,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, ContextManager, Iterator, Mapping, Sequence
 
+from uavplan.link import Timeouts, mavlink
 from uavplan.options import NAMES, OptionNames
 from uavplan.ops.watch import Watch, watch_plan
 
 log = logging.getLogger(__name__)
+
+# The mission check's download: the protocol's timeouts, two whole tries (the watch's loop waits for it).
+_CHECK_TIMEOUTS = Timeouts(attempts=2)
 
 
 class EventLog:
@@ -79,6 +86,8 @@ class LiveWatch:
         tick_hz: float = 4.0,
         telemetry_hz: float = 10.0,
         replanner: Replanner | None = None,
+        check_missions: bool = True,
+        names: OptionNames = NAMES,
     ) -> None:
         self.watch = watch
         self.links = links
@@ -95,6 +104,10 @@ class LiveWatch:
         self._threads: list[threading.Thread] = []
         self._lost_since: dict[int, float] = {}
         self._asked: set[int] = set()
+        self.check = check_missions
+        self.names = names
+        self.check_timeouts = _CHECK_TIMEOUTS
+        self._rechecked: set[int] = set()  # untrusted UAVs checked again since they last landed
 
     def now(self) -> float:
         return time.monotonic() * self.scale
@@ -132,6 +145,91 @@ class LiveWatch:
                 except Exception as exc:  # noqa: BLE001 - a dead link shows as a lost vehicle
                     log.warning("UAV %s: telemetry request failed: %s", t.uav_id, exc)
 
+    # -- does each vehicle hold its UAV's mission? ------------------------------------------------
+    def check_missions(self, uavs: Sequence[int] | None = None) -> list[int]:
+        """Download the mission of each vehicle (``uavs``: every one watched), all at once, and compare it with its
+        UAV's mission as upload's verify does (``uavplan.link.mission_differences``). A vehicle that holds it is
+        trusted; one that holds another (or none, or cannot be read) is not (``Watch.distrust``: a ``wrong-mission``
+        alarm, its visits not credited). A ``mission-check`` event for each. Returns the UAVs not trusted."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        todo = [u for u in (sorted(self.targets) if uavs is None else uavs) if u in self.targets and u in self.watch.vehicles]
+        if not todo:
+            return []
+        with ThreadPoolExecutor(max_workers=len(todo)) as pool:
+            found = list(pool.map(self._held, todo))
+        bad = []
+        for u, (problem, n) in zip(todo, found):
+            t = self.targets[u]
+            if problem is None:
+                self.watch.trust(u)
+            else:
+                self.watch.distrust(u, problem)
+                bad.append(u)
+            self._event(
+                {
+                    "event": "mission-check",
+                    "t": round(self.now(), 3),
+                    "uav": u,
+                    "sysid": t.sysid,
+                    "ok": problem is None,
+                    "items": n,
+                    "message": problem or f"UAV {u} (sysid {t.sysid}) holds UAV {u}'s mission ({n} items)",
+                }
+            )
+        return bad
+
+    def _held(self, uav: int) -> tuple[str | None, int]:
+        """(None, items) when UAV ``uav``'s vehicle holds its mission, else (what is wrong and the fix, items held)."""
+        from uavplan.errors import UavplanError
+        from uavplan.link import download_mission, mission_differences
+
+        t = self.targets[uav]
+        vp = self.watch.vehicles[uav].plan
+        who = f"UAV {uav} (sysid {t.sysid} on {t.url})"
+        fix = (
+            f"its visits are not credited; upload the export again (uavplan upload) and check the order of "
+            f"{self.names.connect} and {self.names.sysid_map}"
+        )
+        try:
+            got = download_mission(self.links[t.url], (t.sysid, t.vehicle.compid), timeouts=self.check_timeouts)
+        except UavplanError as exc:
+            return f"{who}: its mission could not be read ({exc}), so it is not known to hold UAV {uav}'s; {fix}", 0
+        diffs = mission_differences(list(vp.items), got, vp.firmware, limit=3)
+        if not diffs:
+            return None, len(got)
+        if len(got) <= (1 if vp.firmware == "ardupilot" else 0):  # ArduPilot: only its home
+            what = "holds no mission"
+        else:
+            whose = [
+                o
+                for o, op in sorted(self.watch.plan.vehicles.items())
+                if o != uav and not mission_differences(list(op.items), got, op.firmware, limit=1)
+            ]
+            what = f"holds UAV {whose[0]}'s mission" if whose else "holds another mission"
+        return f"{who} {what}, not UAV {uav}'s ({' | '.join(diffs)}); {fix}", len(got)
+
+    def _recheck_before(self, sysid: int, msg) -> None:
+        """Check a vehicle that was not trusted again when it starts flying (arms, reaches an item, moves on to another
+        item), once per flight, before the message that says so is fed: a mission uploaded after the watch started
+        is then credited from its first item."""
+        v = self.watch.by_sysid.get(sysid)
+        if not self.check or v is None or v.problem is None or v.uav in self._rechecked:
+            return
+        if hasattr(msg, "get_srcComponent") and msg.get_srcComponent() != v.compid:
+            return
+        mtype = msg.get_type()
+        armed = (
+            mtype == "HEARTBEAT"
+            and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            and bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            and not v.armed
+        )
+        moved = mtype == "MISSION_CURRENT" and v.cur is not None and int(msg.seq) != v.cur
+        if armed or moved or mtype == "MISSION_ITEM_REACHED":
+            self._rechecked.add(v.uav)
+            self.check_missions([v.uav])
+
     def start(self) -> None:
         for url, link in self.links.items():
             th = threading.Thread(target=self._reader, args=(url, link), name=f"watch {url}", daemon=True)
@@ -148,6 +246,11 @@ class LiveWatch:
         """Watch for ``seconds`` of wall time (None: until ``until(watch)`` or KeyboardInterrupt)."""
         self.start()
         self._event({"event": "start", "t": round(self.now(), 3), "uavs": sorted(self.targets), "source": self.watch.plan.source})
+        if self.check:
+            # Before any message is fed (the readers queue them meanwhile): no visit of a vehicle holding
+            # another UAV's mission is ever credited.
+            self._rechecked.clear()
+            self.check_missions()
         end = math.inf if seconds is None else time.monotonic() + seconds
         period = 1.0 / self.tick_hz
         next_tick = time.monotonic()
@@ -160,8 +263,13 @@ class LiveWatch:
                     if kind == "msg":
                         sid = msg.get_srcSystem()
                         if url in urls:
+                            self._recheck_before(sid, msg)
+                            v = self.watch.by_sysid.get(sid)
+                            was_armed = v is not None and v.armed
                             for e in self.watch.feed(sid, msg, now):
                                 self._event(e)
+                            if v is not None and was_armed and not v.armed:
+                                self._rechecked.discard(v.uav)  # landed: its next flight is checked again
                     else:
                         self._event({"event": "link-error", "t": round(now, 3), "url": url, "message": msg})
                     if time.monotonic() < next_tick:
@@ -294,6 +402,12 @@ class LiveWatch:
             tg = self.targets[m.uav_id]
             jobs.append(FleetJob(uav_id=m.uav_id, link=self.links[tg.url], mission=m, target=(tg.sysid, tg.vehicle.compid)))
         results = upload_fleet(jobs)
+        try:  # out/replan-N/vehicles-{firmware}.json: a later `uavplan watch OUT/replan-N` reaches the same vehicles
+            from uavplan.link.fleet import record_fleet
+
+            record_fleet(out, missions, [self.targets[m.uav_id] for m in missions], results)
+        except OSError as exc:
+            log.warning("%s: could not record the vehicles: %s", out, exc)
         for r in results:
             self._step(
                 "uploaded" if r.ok else "upload-failed",
@@ -319,6 +433,20 @@ class LiveWatch:
         sysids = {u: self.targets[u].sysid for u in wp.vehicles}
         for e in self.watch.replace_plan(wp, sysids, self.now()):
             self._event(e)
+        for m in missions:  # verified on board by the upload: its visits count from here
+            self.watch.trust(m.uav_id)
+            self._rechecked.discard(m.uav_id)
+            self._event(
+                {
+                    "event": "mission-check",
+                    "t": round(self.now(), 3),
+                    "uav": m.uav_id,
+                    "sysid": self.targets[m.uav_id].sysid,
+                    "ok": True,
+                    "items": len(m.wire_items()),
+                    "message": f"UAV {m.uav_id} holds the new mission (verified by the upload)",
+                }
+            )
         for u in lost:
             self.targets.pop(u, None)
         rp.plan = new
@@ -409,6 +537,8 @@ class _Setup:
     config: Any  # WatchConfig
     link_options: Any  # uavplan.link.LinkOptions
     log_path: Path
+    recorded: dict[int, int] = field(default_factory=dict)  # the upload's UAV -> sysid (vehicles-{firmware}.json)
+    recorded_reason: str = "as uploaded"
 
 
 def _check_values(o: WatchOptions, names: OptionNames) -> None:
@@ -426,8 +556,15 @@ def _check_values(o: WatchOptions, names: OptionNames) -> None:
         raise UavplanError(f"{names.yes} and {names.allow_infeasible} apply to {names.replan_on_loss}; give it too")
 
 
-def _setup(source: str | Path, urls: Sequence[str], o: WatchOptions, names: OptionNames) -> _Setup:
-    """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet."""
+def _setup(
+    source: str | Path, urls: Sequence[str], o: WatchOptions, names: OptionNames, sysid_map: Mapping[int, int] | None = None
+) -> _Setup:
+    """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet.
+
+    Without ``sysid_map``, the vehicle record the upload wrote beside the manifest (``vehicles-{firmware}.json``,
+    ``uavplan.formats.vehicles``) says which sysid each UAV it names went to."""
+    from uavplan.formats.vehicles import read_vehicles, recorded_sysids, vehicles_name
+
     from uavplan.errors import UavplanError
     from uavplan.link import LinkOptions, load_signing_key
     from uavplan.ops.watch import WatchConfig, load_watch_plan
@@ -450,7 +587,13 @@ def _setup(source: str | Path, urls: Sequence[str], o: WatchOptions, names: Opti
     if log_path.is_dir():
         raise UavplanError(f"{names.log} {log_path}: is a folder; give a file name")
     link_options = LinkOptions(source_system=o.source_system, signing_key=key, heartbeat_s=o.heartbeat_s)
-    return _Setup(wplan, plan, scen, man, uav_urls, config, link_options, log_path)
+    recorded: dict[int, int] = {}
+    fw = man["firmware"]
+    if not sysid_map:  # an explicit mapping wins: the record is not read
+        recorded = {u: sid for u, sid in recorded_sysids(read_vehicles(out, fw)).items() if u in wplan.vehicles}
+    return _Setup(
+        wplan, plan, scen, man, uav_urls, config, link_options, log_path, recorded, f"as uploaded ({vehicles_name(fw)})"
+    )
 
 
 def _replanner(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable[[str], bool] | None, names: OptionNames):
@@ -511,7 +654,11 @@ def run_watch(
     """Watch the fleet flying the export in ``source`` until ``options.seconds``, ``until_done``, Ctrl-C or SIGTERM.
 
     ``urls``: one link per UAV (in UAV order) or one shared by all; each UAV's vehicle is settled as
-    the upload settles it (``uavplan.link.open_fleet``, ``sysid_map``). ``on_targets(targets,
+    the upload settles it (``uavplan.link.open_fleet``, ``sysid_map``); without ``sysid_map``, as the
+    upload recorded it (``vehicles-{firmware}.json`` in ``source``, the targets' reason "as uploaded
+    (vehicles-….json)") for the UAVs it names. Before any visit is credited, each vehicle's mission is
+    downloaded and compared with its UAV's (``LiveWatch.check_missions``: a ``wrong-mission`` alarm and
+    no visits credited for one that holds another). ``on_targets(targets,
     log_path)`` sees the vehicles before the watch starts; ``emit`` every event (also written to
     the event log); ``confirm`` answers a replan's upload question (None: no, unless ``yes``).
     ``view(snapshot)``, when given, is a context manager around the watch that yields the function
@@ -520,7 +667,7 @@ def run_watch(
     """
     from uavplan.link import open_fleet
 
-    s = _setup(source, urls, options, names)
+    s = _setup(source, urls, options, names, sysid_map)
     replanner = _replanner(s, source, options, confirm, names)
     overdue = [False]
 
@@ -529,7 +676,9 @@ def run_watch(
             overdue[0] = True
         emit(e)
 
-    with open_fleet(s.uav_urls, sysid_map, s.link_options, names) as fleet:
+    with open_fleet(
+        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
+    ) as fleet:
         if on_targets is not None:
             on_targets(fleet.targets, s.log_path)
         clock = time.monotonic() * options.speed
@@ -549,6 +698,7 @@ def run_watch(
             emit=emit_and_note,
             telemetry_hz=options.telemetry_hz,
             replanner=replanner,
+            names=names,
         )
         until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
         try:

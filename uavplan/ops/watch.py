@@ -13,6 +13,10 @@ current item, taken when the vehicle moves on. Predictions come from the plan's 
 each vehicle's mission timeline (``uavplan.link.flying.mission_timeline``, the same durations
 the planner used) anchored at the last item the vehicle completed, pushed back by however long
 the current item has overrun.
+
+A vehicle not known to hold its UAV's mission (``distrust``: the live loop's download at the start
+found another) raises a ``wrong-mission`` alarm; none of its visits are credited and it predicts
+none, until ``trust``.
 """
 
 from __future__ import annotations
@@ -226,6 +230,8 @@ class _Vehicle:
     lag_s: float | None = None
     next_site: int | None = None
     next_eta: float | None = None
+    problem: str | None = None  # why the vehicle is not known to hold its mission (None: trusted, its visits count)
+    uncredited: int = 0  # its visits not credited while it was not trusted
 
 
 def _f(x: float | None, nd: int = 1) -> float | None:
@@ -340,8 +346,10 @@ class Watch:
             v.pending = None  # the autopilot reported it after moving on (PX4): the report is the visit
         elif v.pending is not None:
             ev += self._commit(v)
-        if site is not None:
+        if site is not None and v.problem is None:
             ev.append(self._visit(v, site, seq, t, boot, "reached"))
+        elif site is not None:
+            v.uncredited += 1  # a vehicle that does not hold its UAV's mission visits other sites than these
         if v.near is not None and v.near[0] == seq:
             v.near = None
         return ev
@@ -376,6 +384,9 @@ class Watch:
             return []
         seq, site, t, boot, _ = v.pending
         v.pending = None
+        if v.problem is not None:
+            v.uncredited += 1
+            return []
         return [self._visit(v, site, seq, t, boot, "position")]
 
     def _approach(self, v: _Vehicle, now: float) -> None:
@@ -438,7 +449,7 @@ class Watch:
     # -- predictions ---------------------------------------------------------------------------
     def _predictions(self, v: _Vehicle, now: float) -> list[tuple[int, int, float]]:
         """(seq, site, predicted watch time) of the vehicle's coming visits, soonest first."""
-        if v.state == "lost" or (v.ended and v.armed):
+        if v.state == "lost" or (v.ended and v.armed) or v.problem is not None:
             return []
         tl = v.plan.timeline
         off = v.offsets
@@ -567,6 +578,8 @@ class Watch:
         want: dict[tuple, dict] = {}
         cfg = self.config
         for v in self.vehicles.values():
+            if v.problem is not None:
+                want[("wrong-mission", v.uav)] = {"kind": "wrong-mission", "uav": v.uav, "sysid": v.sysid, "message": v.problem}
             if v.state == "lost":
                 want[("lost", v.uav)] = {
                     "kind": "lost",
@@ -626,6 +639,9 @@ class Watch:
         lost = [v.uav for v in self.vehicles.values() if v.state == "lost" and site in v.plan.seq_site.values()]
         if lost:
             return f" (UAV {', '.join(map(str, lost))} lost)"
+        wrong = [v.uav for v in self.vehicles.values() if v.problem is not None and site in v.plan.seq_site.values()]
+        if wrong:
+            return f" (UAV {', '.join(map(str, wrong))} does not hold its mission)"
         if not any(site in v.plan.seq_site.values() for v in self.vehicles.values()):
             return " (no mission visits it)"
         return " (its mission has ended)"
@@ -645,6 +661,19 @@ class Watch:
             if room < best[0]:
                 best = (room, site)
         return best
+
+    def distrust(self, uav: int, problem: str) -> None:
+        """UAV ``uav``'s vehicle is not known to hold its mission (``problem`` says why, and is the ``wrong-mission``
+        alarm's message, raised at the next tick): its visits are not credited and it predicts none, until ``trust``."""
+        self.vehicles[uav].problem = problem
+
+    def trust(self, uav: int) -> None:
+        """UAV ``uav``'s vehicle holds its mission (a check passed): its visits count again; the alarm clears."""
+        self.vehicles[uav].problem = None
+
+    def trusted(self, uav: int) -> bool:
+        """Whether UAV ``uav``'s visits are credited (every vehicle is, until ``distrust``)."""
+        return self.vehicles[uav].problem is None
 
     def finished(self) -> bool:
         """Every vehicle that is not lost has flown and disarmed since (the missions are over)."""
@@ -698,6 +727,7 @@ class Watch:
                     "lag_s": _f(v.lag_s),
                     "next_site": v.next_site,
                     "eta_s": _f(v.next_eta),
+                    "mission_ok": v.problem is None,
                 }
             )
         return {
@@ -717,7 +747,9 @@ class Watch:
             v.state = "waiting" if v.heard is None else v.state
         ev = [{"event": "plan", "t": _f(now, 3), "uavs": sorted(plan.vehicles), "source": plan.source, "feasible": plan.feasible}]
         # Alarms of vehicles no longer watched are resolved by the new plan.
-        for key in [k for k in self.alarms if k[0] in ("lost", "late-swap", "battery") and k[1] not in self.vehicles]:
+        for key in [
+            k for k in self.alarms if k[0] in ("lost", "late-swap", "battery", "wrong-mission") and k[1] not in self.vehicles
+        ]:
             a = self.alarms.pop(key)
             ev.append(
                 {"event": "clear", "t": _f(now, 3), "kind": a["kind"], "message": f"resolved by the new plan: {a['message']}"}
