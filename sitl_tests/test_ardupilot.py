@@ -105,6 +105,34 @@ def test_fleet_each_route_on_its_own_vehicle(ardupilot, demo_plan, tmp_path):
             assert same == (k == n), f"vehicle sysid {n} holds UAV {k}'s route: {same}"
 
 
+def test_links_given_out_of_order_reach_each_uavs_own_vehicle(ardupilot, demo_plan, tmp_path):
+    """Field trial on real vehicles: the --connect given out of UAV order (the links of sysids 3, 1, 2). UAV n's route
+    still lands on sysid n only, a warning says the links were out of order, the upload's record pairs n with n, and a
+    watch with the links in that same wrong order checks that each vehicle holds its own UAV's mission."""
+    import json
+
+    d = tmp_path / "fleet"
+    uavplan("export", str(demo_plan), "--firmware", "ardupilot", "-o", str(d), "-q", check=True)
+    vs = {n: ardupilot(sysid=n) for n in (1, 2, 3)}
+    links = []
+    for n in (3, 1, 2):
+        links += ["--connect", vs[n].url]
+    p = uavplan("upload", str(d), "--firmware", "ardupilot", "--timeout", "30", *links)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "out of UAV order" in p.stderr, p.stderr
+    files = {n: file_items(d / f"uav{n}-ardupilot.waypoints", "ardupilot") for n in (1, 2, 3)}
+    for n, v in vs.items():
+        with harness.Gcs(v.url, n) as g:
+            got = g.download()
+        for k in (1, 2, 3):
+            assert (compare_download(files[k], got, "ardupilot") == []) == (k == n), f"sysid {n} holds UAV {k}'s route"
+    rec = json.loads((d / "vehicles-ardupilot.json").read_text())
+    assert sorted((e["uav"], e["sysid"], e["url"]) for e in rec["vehicles"]) == [(n, n, vs[n].url) for n in (1, 2, 3)]
+    w = uavplan("watch", str(d), "--firmware", "ardupilot", "--seconds", "3", "--json", "--timeout", "30", *links)
+    checks = [e for e in map(json.loads, w.stdout.splitlines()) if e.get("event") == "mission-check"]
+    assert sorted((e["uav"], e["sysid"], e["ok"]) for e in checks) == [(n, n, True) for n in (1, 2, 3)], w.stdout + w.stderr
+
+
 def test_fleet_upload_behind_one_link_goes_by_sysid(ardupilot, demo_plan, tmp_path):
     """--uav 2 over one shared link with vehicles 1-3 behind it: UAV 2's mission lands on sysid 2 only."""
     d = tmp_path / "fleet"
