@@ -308,8 +308,9 @@ class _Engine:
     """Plans node sets with the planner, in worker processes, caching one result per node set.
 
     Cluster ``c`` is flown by UAV ``uav_ids[c]``. When UAVs cruise at different altitudes
-    (``altitude_step_m`` > 0) a share's figures depend on which UAV flies it, so the cache key
-    and the seed then include the UAV id; otherwise one result serves every UAV.
+    (``altitude_step_m`` > 0) or fly from pads of their own, a share's figures depend on which UAV
+    flies it, so the cache key and the seed then include the UAV id; otherwise one result serves
+    every UAV.
     """
 
     def __init__(self, scen: Scenario, seed: int, workers: int, planner: Planner | None, uav_ids: Sequence[int]) -> None:
@@ -320,7 +321,7 @@ class _Engine:
         self.params = scen.planner
         self.steps = scen.fleet.steps
         self.uav_ids = [int(v) for v in uav_ids]
-        self.per_uav = scen.fleet.altitude_step_m > 0
+        self.per_uav = scen.fleet.altitude_step > 0 or scen.pad_layout != "base"
         self.cache: dict[tuple[int, tuple[int, ...]], ClusterResult] = {}
         self.runs = 0
         self.warm_runs = 0

@@ -33,7 +33,7 @@ class RouteProblem:
     """One UAV's planning problem (docs/MODEL.md §2). ``node_ids[j-1]`` is local index j."""
 
     node_ids: tuple[int, ...]
-    pos_xy: np.ndarray  # (m+1, 2), row 0 = base
+    pos_xy: np.ndarray  # (m+1, 2), row 0 = where the UAV takes off and lands (its pad; the base at (0, 0) without one)
     period_s: np.ndarray  # (m,)
     steps: int  # K
     speed_mps: float
@@ -77,11 +77,12 @@ class RouteProblem:
     ) -> "RouteProblem":
         """The problem of one UAV flying ``node_ids`` (default: all nodes) of a ``Scenario``.
 
-        ``uav_id`` (1-based) times the flight at that UAV's cruise altitude (UAVs sharing a base
-        are stacked by ``altitude_step_m``); without it, at the fleet's ``altitude_m``.
+        ``uav_id`` (1-based) times the flight from that UAV's pad (row 0 of ``pos_xy`` is the pad,
+        docs/MODEL.md §1) at its cruise altitude (``altitude_m + (n - 1) * altitude_step_m``); without
+        it, from the base at the fleet's ``altitude_m``.
         """
         ids = tuple(scen.node_ids if node_ids is None else node_ids)
-        pos = scen.positions_xy(ids)
+        pos = scen.positions_xy(ids, uav_id=uav_id)
         fl, pl = scen.fleet, scen.planner
         return cls(
             node_ids=ids,

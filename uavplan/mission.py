@@ -78,8 +78,8 @@ FIRMWARES = ("px4", "ardupilot")
 class Mission:
     """One vehicle's mission in the internal form (``items`` has no home slot).
 
-    ``home`` is (lat, lon, alt_amsl_m) of the base. ``params`` are vehicle parameters the mission
-    relies on (ArduPilot continuous swap legs need ``MIS_OPTIONS=4`` and ``DISARM_DELAY=0``).
+    ``home`` is (lat, lon, alt_amsl_m) of the UAV's pad (the base without pads; the base's AMSL
+    altitude). ``params`` are vehicle parameters the mission relies on (ArduPilot continuous swap legs need ``MIS_OPTIONS=4`` and ``DISARM_DELAY=0``).
     """
 
     uav_id: int
@@ -236,7 +236,8 @@ def build_mission(
     """The mission UAV ``uav_id`` of ``plan`` flies on ``firmware`` ("px4" or "ardupilot").
 
     One cycle: DO_CHANGE_SPEED to ``speed_mps`` (default: the fleet's, so flown legs match the
-    planned ones), NAV_TAKEOFF at the base to the UAV's cruise altitude, one NAV_WAYPOINT per
+    planned ones), NAV_TAKEOFF at the UAV's pad (``Scenario.pad_geo``: the base without pads) to its
+    cruise altitude, one NAV_WAYPOINT per
     interior step of its route in route order, then the battery-swap leg:
 
     - ``swap="sortie"`` (one cycle): NAV_LAND at the base, or NAV_RETURN_TO_LAUNCH (``ret="rtl"``);
@@ -273,7 +274,7 @@ def build_mission(
     radius = _finite("acceptance_radius_m", acceptance_radius_m, positive=True, where=where)
     hold = _finite("hold_s", hold_s, where=where)
     speed = _finite("speed_mps", scenario.fleet.speed_mps if speed_mps is None else speed_mps, positive=True, where=where)
-    step = _finite("altitude_step_m", scenario.fleet.altitude_step_m if altitude_step_m is None else altitude_step_m, where=where)
+    step = _finite("altitude_step_m", scenario.fleet.altitude_step if altitude_step_m is None else altitude_step_m, where=where)
     _warn_untimed(scenario, firmware, speed, step, hold, where)
     try:
         uav = plan.uav(uav_id)
@@ -281,12 +282,17 @@ def build_mission(
         raise MissionError(str(exc)) from None
     alt = cruise_altitude_m(scenario, uav_id, step)
     base = scenario.base
+    # The UAV's own pad (the base itself without pads): it takes off, lands and is armed there, so its
+    # home (and with it ArduPilot's and PX4's RTL) is the pad, as the planner timed it.
+    pad_lat, pad_lon = scenario.pad_geo(uav_id)
+    if (pad_lat, pad_lon) != (base.lat, base.lon):  # home exactly where the LAND item puts it (degE7)
+        pad_lat, pad_lon = degE7(pad_lat), degE7(pad_lon)
     px4 = firmware == "px4"
     # Yaw (param4) of positional items: NaN = "keep the vehicle's yaw mode" (MAVLink; what QGC
     # writes for PX4, where 0 would mean "face north"). ArduCopter ignores it and reads back 0.
     yaw = math.nan if px4 else 0.0
-    takeoff = _nav(mavlink.MAV_CMD_NAV_TAKEOFF, base.lat, base.lon, alt, yaw)
-    land = _nav(mavlink.MAV_CMD_NAV_LAND, base.lat, base.lon, 0.0, yaw)
+    takeoff = _nav(mavlink.MAV_CMD_NAV_TAKEOFF, pad_lat, pad_lon, alt, yaw)
+    land = _nav(mavlink.MAV_CMD_NAV_LAND, pad_lat, pad_lon, 0.0, yaw)
     waypoints = [
         _nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, yaw, param1=hold, param2=radius)
         for node in map(scenario.node, uav.route)
@@ -309,7 +315,7 @@ def build_mission(
     if swap == "continuous" and cycles > 1 and not px4:
         params = (("MIS_OPTIONS", 4.0), ("DISARM_DELAY", 0.0))
     mission = Mission(
-        uav_id=uav_id, firmware=firmware, home=(base.lat, base.lon, base.alt_amsl_m), items=_renumber(items), params=params
+        uav_id=uav_id, firmware=firmware, home=(pad_lat, pad_lon, base.alt_amsl_m), items=_renumber(items), params=params
     )
     check_mission(mission, max_items=max_items)
     return mission
@@ -324,9 +330,9 @@ def _warn_untimed(scenario, firmware: str, speed: float, step: float, hold: floa
                 f"the plan was timed at: revisit times will not hold",
                 stacklevel=3,
             )
-        if step != scenario.fleet.altitude_step_m:
+        if step != scenario.fleet.altitude_step:
             warnings.warn(
-                f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step_m:g} m "
+                f"{where}: altitude step {step:g} m differs from the scenario's {scenario.fleet.altitude_step:g} m "
                 f"the plan was timed with (climb and descent times change)",
                 stacklevel=3,
             )

@@ -94,6 +94,11 @@ class Plan:
     min_slack_s: float = 0.0  # [planner] min_slack_s / --min-slack-s the plan was made (and is checked) with
     scenario_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) per file the scenario was loaded from
     wind: dict[str, Any] | None = None  # the design wind ([fleet] wind_mps, wind_from_deg); None = calm
+    # The fleet's pads and altitudes (Scenario.layout_record) and each UAV's pad and cruise altitude; None / empty
+    # when every UAV flies from the base (timing "paper", one UAV): such plans stay as they were written before.
+    layout: dict[str, Any] | None = None
+    pads: dict[int, dict[str, float]] = field(default_factory=dict)
+    cruise_altitudes_m: dict[int, float] = field(default_factory=dict)
 
     @property
     def max_difficulty(self) -> float:
@@ -182,6 +187,8 @@ def build_plan(
     missing = sorted(all_ids - set(seen))
     if missing:
         raise PlanError(f"node(s) {', '.join(map(str, missing))} are assigned to no UAV")
+    layout = scen.layout_record() if scen.has_layout() else None
+    padded = scen.pad_layout != "base"
     return Plan(
         scenario_name=scen.name,
         scenario_hash=scen.source_hash,
@@ -198,6 +205,9 @@ def build_plan(
         min_slack_s=float(scen.planner.min_slack_s),
         scenario_files=tuple(scen.source_files),
         wind=None if scen.fleet.wind.calm else scen.fleet.wind.describe(),
+        layout=layout,
+        pads={n: scen.pad_record(n) for n in ids} if padded else {},
+        cruise_altitudes_m={n: scen.fleet.cruise_altitude_m(n) for n in ids} if layout else {},
     )
 
 
@@ -268,11 +278,18 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
                 "waiting_factors": {str(k): v for k, v in u.waiting_factors.items()},
                 "feasible": u.feasible,
             }
+            | ({"cruise_altitude_m": plan.cruise_altitudes_m[u.id]} if u.id in plan.cruise_altitudes_m else {})
+            | ({"pad": dict(plan.pads[u.id])} if u.id in plan.pads else {})
             for u in plan.uavs
         ],
     }
+    after_timing = {}
     if plan.wind:  # only a windy plan has the key: calm plans stay byte for byte as before
-        out = {k: out[k] for k in list(out)[: list(out).index("timing") + 1]} | {"wind": dict(plan.wind)} | out
+        after_timing["wind"] = dict(plan.wind)
+    if plan.layout:  # only a plan whose UAVs have pads of their own or a default altitude step
+        after_timing["layout"] = dict(plan.layout)
+    if after_timing:
+        out = {k: out[k] for k in list(out)[: list(out).index("timing") + 1]} | after_timing | out
     return out
 
 
@@ -327,6 +344,7 @@ _TOP = {
     "steps",
     "timing",
     "wind",
+    "layout",
     "max_deviation",
     "max_difficulty",
     "min_slack_s",
@@ -352,7 +370,10 @@ _UAV = {
     "max_revisit_s",
     "waiting_factors",
     "feasible",
+    "cruise_altitude_m",
+    "pad",
 }
+_PAD = {"lat", "lon", "east_m", "north_m"}
 _UAV_REQUIRED = ("id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty")
 
 
@@ -385,6 +406,12 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         d = w["wind_from_deg"]
         if d != "any" and not (is_num(d) and 0 <= d <= 360):
             c.fail("wind.wind_from_deg", 'degrees in [0, 360] or "any"', d)
+    if "layout" in data:
+        lay = c.keys(data["layout"], "layout", {"uavs", "pads", "altitude_step_m"}, ("uavs", "pads", "altitude_step_m"))
+        c.int_(lay, "uavs", "layout.uavs", lo=1)
+        if lay["pads"] not in ("ring", "scenario", "base"):
+            c.fail("layout.pads", '"ring", "scenario" or "base"', lay["pads"])
+        c.num(lay, "altitude_step_m", "layout.altitude_step_m", lo=0.0)
     for k in ("max_deviation", "max_difficulty"):
         c.num(data, k, k, null=True)
     c.num(data, "min_slack_s", "min_slack_s", lo=0.0)
@@ -418,6 +445,11 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         c.num_map(u, "max_revisit_s", f"{key}.max_revisit_s")
         c.num_map(u, "waiting_factors", f"{key}.waiting_factors")
         c.type_(u, "feasible", f"{key}.feasible", bool, "true or false")
+        c.num(u, "cruise_altitude_m", f"{key}.cruise_altitude_m")
+        if "pad" in u:
+            c.keys(u["pad"], f"{key}.pad", _PAD, tuple(sorted(_PAD)))
+            for k in sorted(_PAD):
+                c.num(u["pad"], k, f"{key}.pad.{k}")
 
 
 def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
@@ -493,6 +525,47 @@ def _wind_text(w: dict[str, Any] | None) -> str:
     return f"a {w.get('wind_mps')} m/s wind {d}"
 
 
+def _with_recorded_layout(path: Path, data: dict[str, Any], scenario):
+    """The scenario laid out as the plan was: its "layout" fleet size (a plan for another number of UAVs than
+    [fleet] uavs, a replan's survivors), checked against each UAV's recorded pad. A plan without "layout" was
+    made for one point and one altitude: refused when its scenario now gives its UAVs pads of their own."""
+    from dataclasses import replace
+
+    lay = data.get("layout")
+    n_uavs = len(data["uavs"])
+    if lay is None:
+        one = scenario.replace(fleet=replace(scenario.fleet, layout_uavs=1))
+        if (n_uavs > 1 and scenario.has_layout()) or one.has_layout():
+            raise PlanError(
+                f"{path}: the plan has no key 'layout': it was made before UAVs took off from pads of their own "
+                f"([base] pads, or the default ring) and at a default altitude step, so its figures are not its "
+                f"scenario's; plan again"
+            )
+        return one
+    scenario = scenario.replace(fleet=replace(scenario.fleet, layout_uavs=int(lay["uavs"])))
+    want = scenario.layout_record()
+    if lay["pads"] != want["pads"] or abs(float(lay["altitude_step_m"]) - want["altitude_step_m"]) > 1e-9:
+        raise PlanError(
+            f"{path}: key 'layout': the plan was made with pads {lay['pads']!r} and an altitude step of "
+            f"{lay['altitude_step_m']:g} m, its scenario gives {want['pads']!r} and {want['altitude_step_m']:g} m; plan again"
+        )
+    for i, u in enumerate(data["uavs"]):
+        rec = u.get("pad")
+        if want["pads"] == "base":
+            continue
+        try:
+            e, n = scenario.pad_xy(int(u["id"]))
+        except ScenarioError as exc:
+            raise PlanError(f"{path}: key 'uavs[{i}].pad': {exc}") from None
+        if rec is None or abs(rec["east_m"] - e) > 1e-6 or abs(rec["north_m"] - n) > 1e-6:
+            got = "none" if rec is None else f"[{rec['east_m']:g}, {rec['north_m']:g}]"
+            raise PlanError(
+                f"{path}: key 'uavs[{i}].pad': UAV {u['id']}'s recorded pad {got} is not its scenario's "
+                f"[{e:g}, {n:g}] (east, north m from the base); plan again"
+            )
+    return scenario
+
+
 def load_plan(path: str | Path, scenario=None):
     """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
 
@@ -518,6 +591,7 @@ def load_plan(path: str | Path, scenario=None):
             f"{path}: key 'wind': the plan was made for {_wind_text(data.get('wind'))}, its scenario says "
             f"{_wind_text(want_wind)} ([fleet] wind_mps, wind_from_deg); plan again"
         )
+    scenario = _with_recorded_layout(path, data, scenario)
     margin = float(data.get("min_slack_s", 0.0))
     if margin != scenario.planner.min_slack_s:  # made with --min-slack-s: checked with it too
         from dataclasses import replace

@@ -101,13 +101,13 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         }
         for f in plan.failures
     ]
-    from uavplan.safety import SLACK_WARN_S, plan_slack, plan_slack_warnings
+    from uavplan.safety import SLACK_WARN_S, plan_safety_warnings, plan_slack
 
     fleet["min_slack_s"] = float(getattr(plan, "min_slack_s", 0.0))
     fleet["slack_warn_s"] = SLACK_WARN_S
     for row, s in zip(uavs, plan_slack(plan, scenario)):
         row["slack_node"] = s.node
-    warn = plan_slack_warnings(plan, scenario, names=names)
+    warn = plan_safety_warnings(plan, scenario, names=names)
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
     if sim is not None:
         out["simulation"] = {
@@ -266,8 +266,10 @@ def allocation_figure(plan, scenario, sim=None):
     named_late = set(sorted(late, key=lambda n: -ratio[n])[: ALLOC_LABELS_MAX // 2])  # the worst, when there are many
     for u in plan.uavs:
         c = uav_colour(u.id)
-        xy = scenario.positions_xy(u.route)
-        _draw_route(ax, np.vstack([[0.0, 0.0], xy[1:], [0.0, 0.0]]), c, numbers)
+        xy = scenario.positions_xy(u.route, uav_id=u.id)  # row 0: the UAV's pad (the base without pads)
+        _draw_route(ax, np.vstack([xy, xy[:1]]), c, numbers)
+        if scenario.pad_layout != "base":
+            ax.scatter([xy[0, 0]], [xy[0, 1]], marker="^", s=70, color=c, edgecolor="black", linewidth=1.0, zorder=7)
         _draw_sites(ax, u, scenario, c, n_nodes, {nid for nid in u.nodes if labels or nid in named_late})
     if late:
         lp = scenario.positions_xy(sorted(late))[1:]

@@ -31,15 +31,40 @@ MAX_NODE_DISTANCE_M = 50_000.0
 MIN_NODE_DISTANCE_M = 1.0
 WARN_ALTITUDE_M = 120.0
 WARN_PERIOD_S = 60.0
+# Landing pads (docs/MODEL.md §1, "Pads"): UAV n takes off from and lands on pad n - 1, an offset from the base.
+MIN_PAD_SPACING_M = 5.0  # two pads closer than this are refused
+MAX_PAD_DISTANCE_M = 200.0  # a pad farther from the base is refused (a likely unit mistake)
+DEFAULT_PAD_SPACING_M = 10.0  # neighbours on the default ring: the landing check's separation (uavplan.safety)
+DEFAULT_PAD_RADIUS_M = 5.0  # the default ring's smallest radius
+DEFAULT_ALTITUDE_STEP_M = 5.0  # [fleet] altitude_step_m of a fleet of 2 or more when not given (not under timing "paper")
+
+
+def default_pad_ring(n: int) -> tuple[tuple[float, float], ...]:
+    """The default pads of an ``n``-UAV fleet: (east, north) offsets in metres on a circle round the base.
+
+    Radius ``r = max(5 m, 10 m / (2 sin(pi / n)))``, so neighbouring pads are at least 10 m apart
+    (exactly 10 m from 6 UAVs up; 2 UAVs: 10 m across); UAV 1 due north, the others clockwise at
+    ``360° / n`` steps. A fleet of one has no ring: it flies from the base itself.
+    """
+    if n < 2:
+        return ((0.0, 0.0),) * max(n, 0)
+    r = max(DEFAULT_PAD_RADIUS_M, DEFAULT_PAD_SPACING_M / (2.0 * math.sin(math.pi / n)))
+    a = 2.0 * math.pi * np.arange(n) / n  # clockwise from north
+    return tuple((float(r * math.sin(t)), float(r * math.cos(t))) for t in a)
 
 
 @dataclass(frozen=True)
 class Base:
-    """Home, take-off, landing and battery-swap point."""
+    """The base: the origin of the plane, the battery-swap point, and where the pads are measured from.
+
+    ``pads`` are the scenario's explicit landing pads, (east, north) metres from the base, UAV n on
+    pad n - 1; ``None`` when not given (then ``Scenario.pad_xy`` lays out the default ring).
+    """
 
     lat: float
     lon: float
     alt_amsl_m: float = 0.0
+    pads: tuple[tuple[float, float], ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -72,14 +97,21 @@ class Fleet:
     altitude_m: float = 40.0
     endurance_s: float | None = None
     timing: str | None = None
-    altitude_step_m: float = 0.0
+    # UAV n cruises at altitude_m + (n - 1) * step. None = not given: DEFAULT_ALTITUDE_STEP_M for a fleet of 2 or
+    # more (0 for one UAV and under timing "paper", the paper's model); ``altitude_step`` is the value in force.
+    altitude_step_m: float | None = None
     wind_mps: float = 0.0  # design wind at the cruise altitude (docs/TIMING.md, Wind)
     wind_from_deg: float | None = None  # where it blows from, degrees true; None = any direction (worst case)
     # The crew's battery-swap delay spread: how much later than swap_s a swap may end in the field. When
     # given, it is the default [planner] min_slack_s (every UAV absorbs it) and the slack warnings' bar.
     swap_spread_s: float | None = None
+    # The fleet size the default pads and altitude step are laid out for, when it is not ``uavs``: a plan
+    # records it (plan.json "layout") so that a replan's survivors keep their pads and altitudes.
+    layout_uavs: int | None = None
 
     def __post_init__(self) -> None:
+        if self.layout_uavs is not None and self.layout_uavs <= 0:
+            raise ValueError(f"fleet: layout_uavs must be > 0, got {self.layout_uavs}")
         if self.uavs <= 0:
             raise ValueError(f"fleet: uavs must be > 0, got {self.uavs}")
         if not self.speed_mps > 0:
@@ -94,7 +126,7 @@ class Fleet:
             raise ValueError(f"fleet: endurance_s must be > 0, got {self.endurance_s}")
         if self.swap_spread_s is not None and not (math.isfinite(self.swap_spread_s) and self.swap_spread_s >= 0):
             raise ValueError(f"fleet: swap_spread_s must be a finite number of seconds >= 0, got {self.swap_spread_s}")
-        if not self.altitude_step_m >= 0:
+        if self.altitude_step_m is not None and not self.altitude_step_m >= 0:
             raise ValueError(f"fleet: altitude_step_m must be >= 0, got {self.altitude_step_m}")
         if not (math.isfinite(self.wind_mps) and self.wind_mps >= 0):
             raise ValueError(f"fleet: wind_mps must be >= 0 (a wind speed in m/s), got {self.wind_mps}")
@@ -109,11 +141,29 @@ class Fleet:
         """The design wind the timing model flies every UAV in (calm by default)."""
         return Wind(self.wind_mps, self.wind_from_deg)
 
+    @property
+    def paper(self) -> bool:
+        """``timing = "paper"``: the paper's model, one base point and one altitude unless given."""
+        return self.timing == "paper"
+
+    @property
+    def layout_size(self) -> int:
+        """How many UAVs the default pads and altitude step are laid out for."""
+        return self.uavs if self.layout_uavs is None else self.layout_uavs
+
+    @property
+    def altitude_step(self) -> float:
+        """The altitude step in force: ``altitude_step_m`` if given, else DEFAULT_ALTITUDE_STEP_M for a fleet of 2 or
+        more (not under timing "paper"), else 0."""
+        if self.altitude_step_m is not None:
+            return float(self.altitude_step_m)
+        return DEFAULT_ALTITUDE_STEP_M if (self.layout_size >= 2 and not self.paper) else 0.0
+
     def cruise_altitude_m(self, uav_id: int | None = None, altitude_step_m: float | None = None) -> float:
         """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step (1-based ids)."""
         if uav_id is None:
             return float(self.altitude_m)
-        step = self.altitude_step_m if altitude_step_m is None else altitude_step_m
+        step = self.altitude_step if altitude_step_m is None else altitude_step_m
         return float(self.altitude_m) + (uav_id - 1) * float(step)
 
 
@@ -201,13 +251,64 @@ class Scenario:
                 return n
         raise KeyError(node_id)
 
-    def positions_xy(self, node_ids=None) -> np.ndarray:
-        """(m+1, 2) array: row 0 the base (0, 0), then the named nodes (all nodes by default)."""
+    def positions_xy(self, node_ids=None, uav_id: int | None = None) -> np.ndarray:
+        """(m+1, 2) array: row 0 the base (0, 0), or UAV ``uav_id``'s pad, then the named nodes (all by default)."""
         nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
         out = np.zeros((len(nodes) + 1, 2))
+        if uav_id is not None:
+            out[0] = self.pad_xy(uav_id)
         for j, n in enumerate(nodes, start=1):
             out[j] = (n.x_m, n.y_m)
         return out
+
+    @property
+    def pad_layout(self) -> str:
+        """Where the UAVs take off and land: "scenario" ([base] pads), "ring" (the default ring) or "base" (one point)."""
+        if self.base.pads is not None:
+            return "scenario"
+        if self.fleet.layout_size >= 2 and not self.fleet.paper:
+            return "ring"
+        return "base"
+
+    def pad_xy(self, uav_id: int) -> tuple[float, float]:
+        """UAV ``uav_id``'s pad, (east, north) metres on the base plane (docs/MODEL.md §1, "Pads")."""
+        layout = self.pad_layout
+        if layout == "base":
+            return (0.0, 0.0)
+        pads = self.base.pads if layout == "scenario" else default_pad_ring(self.fleet.layout_size)
+        assert pads is not None
+        if not 1 <= uav_id <= len(pads):
+            what = "[base] pads gives" if layout == "scenario" else f"the default ring of {len(pads)} has"
+            raise ScenarioError(
+                f"{self.source or self.name}: UAV {uav_id} has no landing pad: {what} {len(pads)} pad(s) for UAVs 1 to {len(pads)}"
+            )
+        e, n = pads[uav_id - 1]
+        return (float(e), float(n))
+
+    def pad_geo(self, uav_id: int) -> tuple[float, float]:
+        """UAV ``uav_id``'s pad as (lat, lon): the base itself when it has no pad of its own."""
+        e, n = self.pad_xy(uav_id)
+        if e == 0.0 and n == 0.0:
+            return (self.base.lat, self.base.lon)
+        lat, lon = self.plane.to_geo(e, n)
+        return (float(lat), float(lon))
+
+    def pad_record(self, uav_id: int) -> dict[str, float]:
+        """UAV ``uav_id``'s pad as plan.json and the export manifests record it: lat/lon (rounded to 1e-7°, as its
+        missions' take-off, landing and home) and the offset from the base in metres."""
+        east, north = self.pad_xy(uav_id)
+        lat, lon = self.pad_geo(uav_id)
+        return {"lat": round(lat * 1e7) / 1e7, "lon": round(lon * 1e7) / 1e7, "east_m": east, "north_m": north}
+
+    def layout_record(self) -> dict[str, Any]:
+        """What plan.json records under "layout": the fleet size the pads and altitudes are laid out for, the pads'
+        source ("ring", "scenario", "base") and the altitude step in force."""
+        return {"uavs": self.fleet.layout_size, "pads": self.pad_layout, "altitude_step_m": self.fleet.altitude_step}
+
+    def has_layout(self) -> bool:
+        """True when the UAVs have pads of their own or a default altitude step (what plans made before
+        per-UAV pads did not have: plan.json then records "layout")."""
+        return self.pad_layout != "base" or (self.fleet.altitude_step_m is None and self.fleet.altitude_step > 0)
 
     def periods(self, node_ids=None) -> np.ndarray:
         nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
@@ -233,7 +334,7 @@ def _plane(lat: float, lon: float) -> LocalPlane:
 # --------------------------------------------------------------------------- parsing helpers
 
 _TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing"}
-_BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}
+_BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}  # and pads (``_pads_from``)
 _FLEET_KEYS = {
     "uavs": int,
     "speed_mps": float,
@@ -520,12 +621,60 @@ def _check_top_level(data: dict[str, Any], where: str) -> None:
 
 
 def _base_from(table: Any, where: str) -> Base:
-    b = _table(table, _BASE_KEYS, f"{where}: [base]", required=("lat", "lon"))
+    pads = None
+    if isinstance(table, dict) and "pads" in table:
+        pads = _pads_from(table["pads"], where)
+        table = {k: v for k, v in table.items() if k != "pads"}
+    b = _table(table, {**_BASE_KEYS, "pads": list}, f"{where}: [base]", required=("lat", "lon"))
     if not -90 <= b["lat"] <= 90:
         raise ScenarioError(f"{where}: [base] lat must be in [-90, 90], got {b['lat']}{_swapped_range_hint(b['lat'], b['lon'])}")
     if not -180 <= b["lon"] <= 180:
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
-    return Base(**b)
+    return Base(**b, pads=pads)
+
+
+def _pads_from(raw: Any, where: str) -> tuple[tuple[float, float], ...]:
+    """``[base] pads = [[east_m, north_m], …]``: finite offsets within MAX_PAD_DISTANCE_M of the base, no two
+    closer than MIN_PAD_SPACING_M. Pad k (1-based) is UAV k's."""
+    w = f"{where}: [base] pads"
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError(f"{w} must be a non-empty list of [east_m, north_m] offsets from the base, got {raw!r}")
+    pads: list[tuple[float, float]] = []
+    for k, p in enumerate(raw, start=1):
+        ok = isinstance(p, list) and len(p) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)
+        if not ok:
+            raise ScenarioError(f"{w}: pad {k} must be [east_m, north_m] (two numbers, metres from the base), got {p!r}")
+        e, n = float(p[0]), float(p[1])
+        if not (math.isfinite(e) and math.isfinite(n)):
+            raise ScenarioError(f"{w}: pad {k} = {p!r}: east_m and north_m must be finite")
+        d = math.hypot(e, n)
+        if d > MAX_PAD_DISTANCE_M:
+            raise ScenarioError(
+                f"{w}: pad {k} = [{e:g}, {n:g}] is {d:.1f} m from the base, more than {MAX_PAD_DISTANCE_M:g} m "
+                f"(pads are offsets in metres east and north of the base: a unit mistake?)"
+            )
+        pads.append((e, n))
+    xy = np.asarray(pads)
+    dist = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    dist[np.tril_indices(len(pads))] = np.inf
+    i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    if dist[i, j] < MIN_PAD_SPACING_M:
+        raise ScenarioError(
+            f"{w}: pad {i + 1} = [{pads[i][0]:g}, {pads[i][1]:g}] and pad {j + 1} = [{pads[j][0]:g}, {pads[j][1]:g}] are "
+            f"{dist[i, j]:.2f} m apart, closer than {MIN_PAD_SPACING_M:g} m"
+        )
+    return tuple(pads)
+
+
+def check_pads(scen: Scenario, where: str, uavs: int | None = None) -> None:
+    """Every UAV of a fleet of ``uavs`` (default: the scenario's) has a pad of its own."""
+    n = scen.fleet.uavs if uavs is None else uavs
+    pads = scen.base.pads
+    if pads is not None and len(pads) < n:
+        raise ScenarioError(
+            f"{where}: [base] pads gives {len(pads)} pad(s) for {n} UAVs: each UAV takes off and lands on its own pad "
+            f"(UAV n on pad n); add {n - len(pads)} more, or fly fewer UAVs"
+        )
 
 
 def _fleet_from(raw_fleet: Any, where: str) -> Fleet:
@@ -726,6 +875,7 @@ def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None =
     n = len(scen.nodes)
     uavs = scen.fleet.uavs if uavs is None else uavs
     steps = scen.fleet.steps if steps is None else steps
+    check_pads(scen, where, uavs)
     if uavs > n:
         raise ScenarioError(f"{where}: more UAVs ({uavs}) than nodes ({n}); every UAV needs at least one node")
     if steps > 3 and 2 * uavs > n:
@@ -768,6 +918,14 @@ def _warn_odd(scen: Scenario, where: str) -> None:
     if scen.fleet.altitude_m > WARN_ALTITUDE_M:
         warnings.warn(
             f"{where}: [fleet] altitude_m = {scen.fleet.altitude_m:g} m is above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",
+            UserWarning,
+            stacklevel=3,
+        )
+    top = scen.fleet.cruise_altitude_m(scen.fleet.uavs)
+    if scen.fleet.uavs > 1 and scen.fleet.altitude_m <= WARN_ALTITUDE_M < top:
+        warnings.warn(
+            f"{where}: [fleet] UAV {scen.fleet.uavs} cruises at {top:g} m (altitude_m {scen.fleet.altitude_m:g} + "
+            f"{scen.fleet.uavs - 1} x altitude_step_m {scen.fleet.altitude_step:g}), above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",
             UserWarning,
             stacklevel=3,
         )

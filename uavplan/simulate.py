@@ -166,9 +166,10 @@ def build_loops(plan, scenario) -> list[Loop]:
         nodes = tuple(u.nodes)
         index = {nid: j for j, nid in enumerate(nodes, start=1)}
         path = np.asarray([[0, *(index[n] for n in u.route), 0]], dtype=np.int64)
-        # Each UAV flies at its own cruise altitude (altitude_m + (id − 1) · altitude_step_m), as its
-        # mission does; take-off and landing times depend on it.
-        bound = scenario.timing.bind(scenario.positions_xy(nodes), fl.speed_mps, fl.cruise_altitude_m(u.id), wind=fl.wind)
+        # Each UAV flies from its own pad at its own cruise altitude (altitude_m + (id − 1) · altitude_step_m),
+        # as its mission does and as the planner timed it (RouteProblem.from_scenario).
+        pos = scenario.positions_xy(nodes, uav_id=u.id)
+        bound = scenario.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(u.id), wind=fl.wind)
         dt = np.asarray(bound.step_times(path), dtype=float)[0]
         t = np.concatenate([[0.0], np.cumsum(dt)])
         loops.append(

@@ -141,7 +141,7 @@ def plan_scenario(
     before anything is written.
     """
     from uavplan.allocate import balance, min_fleet
-    from uavplan.safety import plan_slack_warnings
+    from uavplan.safety import plan_safety_warnings
     from uavplan.scenario import check_fleet_fits, load_scenario
 
     outdir = Path(outdir)
@@ -165,7 +165,7 @@ def plan_scenario(
         written=tuple(written),
         exported=fws is not None,
         removed=tuple(removed),
-        warnings=tuple(plan_slack_warnings(plan, scen, names=names)),
+        warnings=tuple(plan_safety_warnings(plan, scen_n, names=names)),
     )
 
 
@@ -194,7 +194,7 @@ def replan_plan(
     """
     from uavplan.allocate import replan
     from uavplan.plan import load_plan
-    from uavplan.safety import plan_slack_warnings
+    from uavplan.safety import plan_safety_warnings
 
     outdir = Path(outdir)
     _check_outdir(outdir)
@@ -227,7 +227,7 @@ def replan_plan(
         written=tuple(written),
         exported=fws is not None,
         removed=tuple(removed),
-        warnings=tuple(plan_slack_warnings(new, scen, names=names)),
+        warnings=tuple(plan_safety_warnings(new, scen, names=names)),
         previous=old,
         lost=tuple(lost),
         alternatives=tuple(alts),

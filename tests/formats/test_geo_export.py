@@ -62,7 +62,9 @@ def test_kml_is_valid_xml_with_one_style_per_uav():
     lines = root.findall(".//k:LineString", ns)
     assert len(lines) == 2
     pts = lines[1].find("k:coordinates", ns).text.split()
-    assert len(pts) == 4  # base, 2 nodes, base
+    assert len(pts) == 4  # pad, 2 nodes, pad
     assert pts[1].endswith(",45") and pts[0].endswith(",0")  # UAV 2 cruises at 40 (default) + 5 m
     placemarks = root.findall(".//k:Placemark", ns)
-    assert len(placemarks) == 1 + 4 + 2
+    assert len(placemarks) == 1 + 4 + 2 + 2  # base, nodes, a pad per UAV (the default ring), routes
+    pad2 = next(p for p in placemarks if p.find("k:name", ns).text == "pad 2")
+    assert pad2.find("k:Point/k:coordinates", ns).text == pts[0]  # UAV 2's route starts and ends on its pad

@@ -23,6 +23,7 @@ period (and the endurance), 1 when it does not, 2 for bad input.
 examples:
   uavplan evaluate missions/tiny.toml --route 1,2,3,1
   uavplan evaluate missions/tiny.toml --route 1,3,2,3 --json
+  uavplan evaluate missions/field-9x3.toml --route 1,2,3 --steps 5 --uav 2   # from UAV 2's pad, at its altitude
 """
 
 
@@ -31,6 +32,13 @@ def add_arguments(p) -> None:
     p.add_argument("--route", required=True, help="interior steps as node ids, comma-separated, e.g. 1,2,3,1")
     p.add_argument(
         "--steps", type=int, default=None, help="K, steps per energy cycle incl. the base at both ends (default: the scenario's)"
+    )
+    p.add_argument(
+        "--uav",
+        type=int,
+        default=None,
+        metavar="N",
+        help="time the route as UAV N flies it: from its pad, at its cruise altitude (default: from the base, at altitude_m)",
     )
     add_json(p)
     add_quiet(p)
@@ -51,8 +59,10 @@ def run(args) -> int:
             f"--route has {len(route)} interior steps but steps = {steps} needs {steps - 2} "
             f"(give --steps {len(route) + 2} to evaluate it as is)"
         )
+    if args.uav is not None and args.uav < 1:
+        raise ScenarioError(f"--uav must be a UAV number >= 1, got {args.uav}")
     try:
-        problem = RouteProblem.from_scenario(scen, nodes, steps=steps)
+        problem = RouteProblem.from_scenario(scen, nodes, steps=steps, uav_id=args.uav)
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
     path = problem.path_from_route(route).tolist()

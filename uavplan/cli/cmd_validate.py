@@ -47,6 +47,17 @@ def summary(scen) -> dict:
         },
         "timing": scen.timing.describe(),
         **({} if scen.fleet.wind.calm else {"wind": scen.fleet.wind.describe()}),
+        **(
+            {}
+            if not scen.has_layout()
+            else {
+                "layout": scen.layout_record(),
+                "pads": [
+                    {"uav": n, "cruise_altitude_m": scen.fleet.cruise_altitude_m(n), **scen.pad_record(n)}
+                    for n in range(1, scen.fleet.uavs + 1)
+                ],
+            }
+        ),
         "nodes": len(scen.nodes),
         "node_distance_m": {"min": float(d.min()), "max": float(d.max())},
         "period_s": {"min": min(periods), "max": max(periods)},
@@ -78,6 +89,9 @@ def run(args) -> int:
         f"periods {s['period_s']['min']:g}-{s['period_s']['max']:g} s\n"
     )
     out.write(f"  timing    {summarize(s['timing'])}\n")
+    for p in s.get("pads", []):
+        where = "the base" if s["layout"]["pads"] == "base" else f"pad {p['east_m']:+.1f} m E, {p['north_m']:+.1f} m N"
+        out.write(f"  UAV {p['uav']:<5} {where} ({p['lat']:.7f}, {p['lon']:.7f}), cruise {p['cruise_altitude_m']:g} m\n")
     if not scen.fleet.wind.calm:
         out.write(f"  wind      {scen.fleet.wind.summary()} at cruise altitude (legs timed at their ground speeds)\n")
     per_uav = math.ceil(s["nodes"] / f["uavs"])

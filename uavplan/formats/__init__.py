@@ -122,6 +122,8 @@ def prepare_export(
                     "notes": mission_notes(m, swap=swap, ret=ret),
                 }
             )
+            if scenario.pad_layout != "base":  # where to put this aircraft (a plan without pads: as before)
+                uavs[-1]["pad"] = scenario.pad_record(m.uav_id)
         manifests[fw] = {
             "format": MANIFEST_FORMAT,
             "version": MANIFEST_VERSION,
@@ -287,7 +289,8 @@ _MAN_KEYS = {
     "slack",
     "uavs",
 }
-_MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes"}
+_MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes", "pad"}
+_PAD_KEYS = {"lat", "lon", "east_m", "north_m"}
 
 
 def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
@@ -367,6 +370,10 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
         c.int_(u, "items", f"{key}.items", lo=0)
         c.num(u, "cruise_altitude_m", f"{key}.cruise_altitude_m")
         c.num(u, "flight_time_s", f"{key}.flight_time_s")
+        if "pad" in u:
+            c.keys(u["pad"], f"{key}.pad", _PAD_KEYS, tuple(sorted(_PAD_KEYS)))
+            for k in sorted(_PAD_KEYS):
+                c.num(u["pad"], k, f"{key}.pad.{k}")
         if "route" in u and not (isinstance(u["route"], list) and all(is_int(x) for x in u["route"])):
             c.fail(f"{key}.route", "a list of node ids", u["route"])
         if "notes" in u and not (isinstance(u["notes"], list) and all(isinstance(x, str) for x in u["notes"])):

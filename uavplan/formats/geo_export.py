@@ -60,10 +60,20 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
         if u:
             props["colour"] = uav_colour(u.id)
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [n.lon, n.lat]}, "properties": props})
+    padded = scenario.pad_layout != "base"
     for u in plan.uavs:
-        coords = [[base.lon, base.lat]]
+        pad_lat, pad_lon = scenario.pad_geo(u.id)  # the base itself without pads
+        if padded:
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": [pad_lon, pad_lat]},
+                    "properties": {"kind": "pad", "name": f"pad {u.id}", "uav": u.id, "colour": uav_colour(u.id)},
+                }
+            )
+        coords = [[pad_lon, pad_lat]]
         coords += [[scenario.node(nid).lon, scenario.node(nid).lat] for nid in u.route]
-        coords.append([base.lon, base.lat])
+        coords.append([pad_lon, pad_lat])
         feats.append(
             {
                 "type": "Feature",
@@ -161,16 +171,23 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
         ET.SubElement(pt, q("coordinates")).text = f"{_fmt(n.lon)},{_fmt(n.lat)},0"
     routes = ET.SubElement(doc, q("Folder"))
     ET.SubElement(routes, q("name")).text = "routes"
+    if scenario.pad_layout != "base":
+        for u in plan.uavs:
+            pad_lat, pad_lon = scenario.pad_geo(u.id)
+            pm = placemark(doc, f"pad {u.id}", f"uav{u.id}", f"UAV {u.id} takes off and lands here")
+            pt = ET.SubElement(pm, q("Point"))
+            ET.SubElement(pt, q("coordinates")).text = f"{_fmt(pad_lon)},{_fmt(pad_lat)},0"
     for u in plan.uavs:
         alt = cruise_altitude_m(scenario, u.id, altitude_step_m)
+        pad_lat, pad_lon = scenario.pad_geo(u.id)
         desc = f"flight time {u.flight_time_s:.1f} s; difficulty {u.difficulty:.6g}; route {' '.join(map(str, u.route))}"
         pm = placemark(routes, f"UAV {u.id} route", f"uav{u.id}", desc)
         ls = ET.SubElement(pm, q("LineString"))
         ET.SubElement(ls, q("tessellate")).text = "1"
         ET.SubElement(ls, q("altitudeMode")).text = "relativeToGround"
-        pts = [(base.lon, base.lat, 0.0)]
+        pts = [(pad_lon, pad_lat, 0.0)]
         pts += [(scenario.node(nid).lon, scenario.node(nid).lat, alt) for nid in u.route]
-        pts.append((base.lon, base.lat, 0.0))
+        pts.append((pad_lon, pad_lat, 0.0))
         ET.SubElement(ls, q("coordinates")).text = " ".join(f"{_fmt(x)},{_fmt(y)},{z:g}" for x, y, z in pts)
     ET.indent(kml, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(kml, encoding="unicode") + "\n"
