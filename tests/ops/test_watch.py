@@ -183,3 +183,99 @@ def test_an_export_folder_elsewhere_is_watchable(tmp_path, tiny_plan, tiny_scena
     (tmp_path / "out" / "plan.json").unlink()
     with pytest.raises(MissionError, match="is not there"):
         load_watch_plan(tmp_path / "out" / "sitl", "ardupilot")
+
+
+def test_a_battery_that_reads_0_percent_throughout_is_no_battery_data_said_once():
+    """Field trial: "battery 0 %" was raised at every take-off and "resolved" at 0 %. A battery that never changes
+    from 0 % is no data: one no-battery-data alarm, standing, and no battery alarm at all."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(battery_low_pct=25))
+    events = []
+    for k in range(3):  # three flights, each landing in between
+        t0 = 100.0 * k
+        events += w.feed(1, hb(), t0)
+        events += w.feed(1, msg("MISSION_CURRENT", seq=3), t0)
+        events += w.feed(1, pos(-35.3627, 149.1659, int(t0 * 1000) + 1000), t0 + 1.0)
+        events += w.feed(1, msg("SYS_STATUS", battery_remaining=0), t0 + 1.0)
+        events += w.tick(t0 + 2.0)
+        events += w.feed(1, hb(armed=False), t0 + 50.0)
+        events += w.tick(t0 + 51.0)
+    assert _kinds(events) == ["no-battery-data"] and not _kinds(events, "clear")
+
+
+def test_a_low_battery_alarm_stands_until_the_swap_not_the_landing():
+    """A real low battery: raised in flight, still standing after the landing, cleared once a fresh battery reads."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(battery_low_pct=25))
+    w.feed(1, hb(), 0.0)
+    w.feed(1, msg("MISSION_CURRENT", seq=3), 0.0)
+    w.feed(1, pos(-35.3627, 149.1659, 1000), 1.0)
+    w.feed(1, msg("SYS_STATUS", battery_remaining=30), 1.0)
+    w.feed(1, msg("SYS_STATUS", battery_remaining=22), 5.0)
+    assert _kinds(w.tick(5.0)) == ["battery"]
+    w.feed(1, hb(armed=False), 40.0)
+    assert not _kinds(w.tick(41.0), "clear")  # landed: still low
+    w.feed(1, msg("SYS_STATUS", battery_remaining=100), 60.0)
+    assert _kinds(w.tick(60.0), "clear") == ["battery"]
+
+
+def _flown_and_landed(w: Watch, landed_at: float) -> list[dict]:
+    ev = w.feed(1, hb(), 0.0)
+    ev += w.feed(1, msg("MISSION_CURRENT", seq=3), 0.0)
+    ev += w.feed(1, pos(SITES[1].lat, SITES[1].lon, 10_000), 10.0)
+    ev += w.feed(1, msg("MISSION_ITEM_REACHED", seq=3), 10.0)
+    ev += w.feed(1, pos(SITES[2].lat, SITES[2].lon, 20_000), 20.0)
+    ev += w.feed(1, msg("MISSION_ITEM_REACHED", seq=4), 20.0)
+    ev += w.feed(1, pos(HOME[0], HOME[1], int(landed_at * 1000), alt_m=0.0), landed_at)
+    ev += w.feed(1, hb(armed=False), landed_at)
+    return ev + w.tick(landed_at)
+
+
+def test_a_take_off_a_few_seconds_late_raises_no_late_swap_alarm():
+    """Field trial: a late-swap alarm was raised and cleared within 5 s (ArduCopter spins up for a few seconds after
+    its swap). The overrun must stand late_swap_confirm_s (10 s) before the alarm is raised; a longer one is raised."""
+    quick = Watch(_plan(), {1: 1}, WatchConfig(swap_grace_s=2.0, late_swap_confirm_s=10.0, lost_after_s=1000.0))
+    ev = _flown_and_landed(quick, 50.0)
+    for t in (66.0, 68.0, 70.0, 72.0):  # the swap (15 s) ends at 65: 3 .. 7 s over, then it takes off
+        ev += quick.tick(t)
+    ev += quick.feed(1, hb(), 72.5)
+    ev += quick.tick(73.0)
+    assert "late-swap" not in _kinds(ev)
+    slow = Watch(_plan(), {1: 1}, WatchConfig(swap_grace_s=2.0, late_swap_confirm_s=10.0, lost_after_s=1000.0))
+    ev = _flown_and_landed(slow, 50.0)
+    for t in range(66, 90, 2):
+        ev += slow.tick(float(t))
+    raised = [e for e in ev if e["event"] == "alarm" and e["kind"] == "late-swap"]
+    assert len(raised) == 1 and raised[0]["t"] >= 67.0 + 10.0
+
+
+def test_the_end_of_a_mission_is_one_alarm_per_uav_not_one_per_site():
+    """Field trial: 29 "no vehicle is due to visit it" alarms, one per site, when a mission ended. Now one
+    mission-ending alarm for the UAV, naming how many of its sites get no more visits and the first to go overdue."""
+    plan = _plan()
+    vp = plan.vehicles[1]
+    cont = WatchPlan(plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t")
+    w = Watch(cont, {1: 1}, WatchConfig(lost_after_s=1000.0))
+    ev = _flown_and_landed(w, 50.0)
+    ev += w.tick(60.0)
+    kinds = _kinds(ev)
+    assert kinds.count("mission-ending") == 1 and "unserved" not in kinds, kinds
+    a = next(e for e in ev if e["event"] == "alarm" and e["kind"] == "mission-ending")
+    assert a["uav"] == 1 and sorted(a["sites"]) == [1, 2] and a["site"] == 1 and "2 of its sites" in a["message"]
+
+
+def test_the_end_of_watch_summary_names_sites_time_left_and_a_verdict(capsys):
+    """Field trial: "soon" for a site visited 21 s ago with a 1500 s period, no names, no time left, no verdict.
+    A site no vehicle is due to visit is "no visit due"; the summary has names, time left and a verdict line."""
+    from uavplan.cli.cmd_watch import _print_summary
+
+    plan = _plan()
+    vp = plan.vehicles[1]
+    cont = WatchPlan(plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t")
+    w = Watch(cont, {1: 1}, WatchConfig(lost_after_s=1000.0))
+    _flown_and_landed(w, 50.0)
+    snap = w.snapshot(71.0)
+    assert {s["site"]: s["status"] for s in snap["sites"]} == {1: "no visit due", 2: "no visit due"}
+    _print_summary(snap, "log.jsonl", overdue=False)
+    out = capsys.readouterr().out
+    row = next(ln for ln in out.splitlines() if ln.split()[:2] == ["1", "gate"])
+    assert row.split()[2:] == ["1", "61", "300", "239", "no", "visit", "due"], row  # visited at 10 s, period 300 s
+    assert "verdict: every visited site was revisited within its period while watched" in out

@@ -68,7 +68,13 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--speed", type=float, default=1.0, metavar="N", help="watch a simulator running N times real time (default 1)"
     )
-    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of wall-clock time, whatever --speed (default: Ctrl-C)",
+    )
     p.add_argument("--until-done", action="store_true", help="stop when every vehicle is on the ground, disarmed, after flying")
     p.add_argument(
         "--lost-after-s", type=float, default=5.0, metavar="S", help="a vehicle not heard this long is lost (default 5)"
@@ -96,7 +102,8 @@ def _line(e: dict) -> str | None:
     if kind == "visit":
         gap = "" if e.get("gap_s") is None else f", {e['gap_s']:.0f} s since the last (period {e['period_s']:.0f} s)"
         src = "" if e.get("source") == "reached" else f" [{e.get('source')}]"
-        return f"{stamp} visit  site {e['site']} by UAV {e['uav']} (item {e['seq']}){gap}{src}"
+        name = f" ({e['name']})" if e.get("name") else ""
+        return f"{stamp} visit  site {e['site']}{name} by UAV {e['uav']} (item {e['seq']}){gap}{src}"
     if kind == "alarm":
         return f"{stamp} ALARM  {e['message']}"
     if kind == "clear":
@@ -122,7 +129,14 @@ def _tables(snap: dict):
     from rich.console import Group
     from rich.table import Table
 
-    colors = {"ok": "green", "soon": "yellow", "overdue": "bold red", "waiting": "dim"}
+    colors = {
+        "ok": "green",
+        "soon": "yellow",
+        "will be late": "yellow",
+        "no visit due": "magenta",
+        "overdue": "bold red",
+        "waiting": "dim",
+    }
     st = Table(title=f"sites (seconds; watch clock {snap['t']:.0f})", expand=False)
     for c in ("site", "name", "since", "period", "left", "next in", "by", "visits", "status"):
         st.add_column(c, justify="left" if c in ("name", "status") else "right", no_wrap=True)
@@ -194,10 +208,26 @@ def _print_targets(targets, log_path: Path, table: bool) -> None:
         sys.stderr.write(f"warning: {w}\n")
 
 
-def _print_summary(snap: dict, log_path: Path) -> None:
-    sys.stdout.write(f"{'site':>5} {'visits':>6} {'since':>7} {'period':>7}  status\n")
+def _print_summary(snap: dict, log_path: Path, overdue: bool) -> None:
+    """The end-of-watch table: per site its name, visits, time since the last, period, time left and status;
+    then a verdict line."""
+    sys.stdout.write(f"{'site':>5} {'name':<12} {'visits':>6} {'since':>7} {'period':>7} {'left':>7}  status\n")
     for s in snap["sites"]:
-        sys.stdout.write(f"{s['site']:>5} {s['visits']:>6} {_n(s['since_s']):>7} {_n(s['period_s']):>7}  {s['status']}\n")
+        sys.stdout.write(
+            f"{s['site']:>5} {(s.get('name') or '')[:12]:<12} {s['visits']:>6} {_n(s['since_s']):>7} {_n(s['period_s']):>7} "
+            f"{_n(s['left_s']):>7}  {s['status']}\n"
+        )
+    late = [s for s in snap["sites"] if s["status"] == "overdue"]
+    unseen = [s for s in snap["sites"] if s["visits"] == 0]
+    if overdue or late:
+        names = ", ".join(str(s["site"]) for s in late) or "see the log"
+        sys.stdout.write(f"verdict: SOME SITES WENT OVERDUE while watched ({names})\n")
+    else:
+        sys.stdout.write(
+            "verdict: every visited site was revisited within its period while watched"
+            + (f"; {len(unseen)} site(s) never visited" if unseen else "")
+            + "\n"
+        )
     sys.stdout.write(f"event log: {log_path}\n")
 
 
@@ -270,5 +300,5 @@ def run(args) -> int:
     finally:
         sys.stdout = out_stream
     if not args.json and not args.quiet and not interactive:
-        _print_summary(result.snapshot, result.log_path)
+        _print_summary(result.snapshot, result.log_path, result.overdue)
     return EXIT_FAILED if result.overdue else EXIT_OK

@@ -92,9 +92,24 @@ class WatchConfig:
     visit_radius_m: float = 3.0
     time_scale: float = 1.0
     late_tol_s: float = 0.5
+    # A late swap is raised only once it has stood this long (mission seconds): ArduCopter's take-off after
+    # NAV_DELAY spends a few seconds on the ground spinning up, which raised and cleared the alarm within 5 s.
+    late_swap_confirm_s: float = 10.0
+    # A vehicle whose battery reading has not changed after this long armed reports no real battery data
+    # (SITL without a battery monitor reads 0 %): one "no battery data" alarm, never "battery 0 %" per take-off.
+    battery_static_s: float = 120.0
 
     def __post_init__(self) -> None:
-        for f in ("lost_after_s", "soon_s", "swap_grace_s", "visit_radius_m", "time_scale", "late_tol_s"):
+        for f in (
+            "lost_after_s",
+            "soon_s",
+            "swap_grace_s",
+            "visit_radius_m",
+            "time_scale",
+            "late_tol_s",
+            "late_swap_confirm_s",
+            "battery_static_s",
+        ):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0) or (f in ("time_scale", "lost_after_s") and v <= 0):
                 raise UavplanError(
@@ -243,6 +258,11 @@ class _Vehicle:
     mode: str = "?"
     cur: int | None = None
     battery: int | None = None
+    battery_first: int | None = None  # the first reading: a battery that never leaves it gives no data
+    battery_changed: bool = False
+    armed_s: float = 0.0  # mission seconds armed so far (for the battery's no-data test)
+    armed_since: float | None = None
+    late_since: float | None = None  # when the swap overrun first passed the grace (for the hysteresis)
     lat: float = math.nan
     lon: float = math.nan
     alt_m: float = math.nan
@@ -336,6 +356,11 @@ class Watch:
             if v.armed and not armed and v.flown:
                 v.landed_t = now  # disarmed after the flight: on the ground from here
                 v.finished = True
+            if armed and v.armed_since is None:
+                v.armed_since = now
+            elif not armed and v.armed_since is not None:
+                v.armed_s += now - v.armed_since
+                v.armed_since = None
             v.armed = armed
             v.mode = mode_name(v.plan.firmware, msg.custom_mode)
         elif mtype == "MISSION_ITEM_REACHED":
@@ -347,6 +372,11 @@ class Watch:
             self._approach(v, now)
         elif mtype == "SYS_STATUS":
             v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)  # -1: not known
+            if v.battery is not None:
+                if v.battery_first is None:
+                    v.battery_first = v.battery
+                elif v.battery != v.battery_first:
+                    v.battery_changed = True
         return ev
 
     def _stamp(self, v: _Vehicle, now: float) -> tuple[float, float | None]:
@@ -572,6 +602,7 @@ class Watch:
         """The site alarms that stand at ``now``: overdue, unserved, predicted overdue (by key)."""
         want: dict[tuple, dict] = {}
         tol = self.config.late_tol_s
+        ending: dict[int, list[tuple[float, _Site]]] = {}  # UAV -> its sites left unserved by the end of its mission
         for s in self.sites.values():
             if s.last_t is None:
                 continue
@@ -582,6 +613,8 @@ class Watch:
                     "site": s.info.id,
                     "message": f"{s.info.label} OVERDUE: last visit {now - s.last_t:.0f} s ago, period {s.info.period_s:.0f} s",
                 }
+            elif s.next_t is None and (owner := self._ended_owner(s.info.id)) is not None:
+                ending.setdefault(owner, []).append((deadline - now, s))
             elif s.next_t is None:
                 why = self._why_unserved(s.info.id)
                 want[("unserved", s.info.id)] = {
@@ -600,7 +633,26 @@ class Watch:
                     "message": f"{s.info.label} will be overdue in {deadline - now:.0f} s: UAV {s.next_uav}'s next visit "
                     f"is {s.next_t - deadline:.0f} s after its deadline",
                 }
+        for uav, rows in ending.items():  # one alarm per UAV whose mission has ended, not one per site
+            rows.sort(key=lambda r: (r[0], r[1].info.id))
+            lead, first = rows[0]
+            want[("mission-ending", uav)] = {
+                "kind": "mission-ending",
+                "uav": uav,
+                "site": first.info.id,
+                "sites": [r[1].info.id for r in rows],
+                "lead_s": _f(lead),
+                "message": f"UAV {uav}'s mission has ended: {len(rows)} of its sites get no more visits; "
+                f"{first.info.label} goes overdue first, in {lead:.0f} s (upload the next cycles, or restart its mission)",
+            }
         return want
+
+    def _ended_owner(self, site: int) -> int | None:
+        """The UAV whose mission visits ``site`` and has ended (heard, holding its mission, not lost), else None."""
+        for v in self.vehicles.values():
+            if site in v.plan.seq_site.values():
+                return v.uav if v.state != "lost" and v.problem is None and v.heard is not None else None
+        return None
 
     def _vehicle_alarms(self, now: float) -> dict[tuple, dict]:
         """The vehicle alarms that stand at ``now``: lost, late swap, low battery (by key)."""
@@ -618,9 +670,36 @@ class Watch:
                 }
                 continue
             over = self._overrun(v, now)
-            if v.state == "swap" and over > cfg.swap_grace_s:
+            late = v.state == "swap" and over > cfg.swap_grace_s
+            if not late:
+                v.late_since = None
+            elif v.late_since is None:
+                v.late_since = now
+            if late and (("late-swap", v.uav) in self.alarms or now - (v.late_since or now) >= cfg.late_swap_confirm_s):
                 want[("late-swap", v.uav)] = self._late_swap_alarm(v, now, over)
-            if v.battery is not None and v.armed and v.state in ("flying", "landing") and v.battery < cfg.battery_low_pct:
+            armed_s = v.armed_s + (now - v.armed_since if v.armed_since is not None else 0.0)
+            # A battery that has never changed and reads 0 % (no monitor: ArduPilot SITL) or has stood still for
+            # battery_static_s armed gives no data: said once, and never "battery 0 %" at each take-off.
+            static = (
+                v.battery is not None
+                and not v.battery_changed
+                and armed_s > 0
+                and (v.battery == 0 or armed_s >= cfg.battery_static_s)
+            )
+            if static:
+                want[("no-battery-data", v.uav)] = {
+                    "kind": "no-battery-data",
+                    "uav": v.uav,
+                    "message": f"UAV {v.uav}: no battery data (its battery has read {v.battery} % since it was first heard, "
+                    f"{armed_s:.0f} s armed); watch its battery on the ground station",
+                }
+            elif (
+                v.battery is not None
+                and v.battery < cfg.battery_low_pct
+                and ((v.armed and v.state in ("flying", "landing")) or ("battery", v.uav) in self.alarms)
+            ):
+                # Raised in flight; it stands until the battery reads above the threshold again (a swap), not
+                # merely until the landing.
                 want[("battery", v.uav)] = {
                     "kind": "battery",
                     "uav": v.uav,
@@ -720,10 +799,12 @@ class Watch:
                 status = "waiting"
             elif left is not None and left < -self.config.late_tol_s:
                 status = "overdue"
-            elif (left is not None and left < self.config.soon_s) or (
-                s.next_t is None or s.next_t > s.last_t + s.info.period_s + self.config.late_tol_s
-            ):
-                status = "soon"
+            elif left is not None and left < self.config.soon_s:
+                status = "soon"  # its deadline is near
+            elif s.next_t is None:
+                status = "no visit due"  # no vehicle is due to visit it (its mission ended, or its UAV is lost)
+            elif s.next_t > s.last_t + s.info.period_s + self.config.late_tol_s:
+                status = "will be late"  # the next visit is predicted after its deadline
             else:
                 status = "ok"
             sites.append(
@@ -777,7 +858,10 @@ class Watch:
         ev = [{"event": "plan", "t": _f(now, 3), "uavs": sorted(plan.vehicles), "source": plan.source, "feasible": plan.feasible}]
         # Alarms of vehicles no longer watched are resolved by the new plan.
         for key in [
-            k for k in self.alarms if k[0] in ("lost", "late-swap", "battery", "wrong-mission") and k[1] not in self.vehicles
+            k
+            for k in self.alarms
+            if k[0] in ("lost", "late-swap", "battery", "no-battery-data", "wrong-mission", "mission-ending")
+            and k[1] not in self.vehicles
         ]:
             a = self.alarms.pop(key)
             ev.append(
