@@ -184,7 +184,10 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
         if e["event"] != "visit":
             continue
         stamps = [t for s, t in reached[e["uav"]] if s == e["seq"]]
-        assert stamps, f"watch saw UAV {e['uav']} reach item {e['seq']}, the vehicle's own link did not: {reached[e['uav']]}"
+        assert stamps, (
+            f"watch saw UAV {e['uav']} reach item {e['seq']} ({e}), the vehicle's own link did not: {reached[e['uav']]}; "
+            f"the watch's events of UAV {e['uav']}: {[x for x in events if x.get('uav') == e['uav'] and x['event'] != 'state']}"
+        )
         assert min(abs(t - e["boot_s"]) for t in stamps) <= 0.15, (e, stamps)
         n_checked += 1
     assert n_checked >= 6

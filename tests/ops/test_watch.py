@@ -279,3 +279,29 @@ def test_the_end_of_watch_summary_names_sites_time_left_and_a_verdict(capsys):
     row = next(ln for ln in out.splitlines() if ln.split()[:2] == ["1", "gate"])
     assert row.split()[2:] == ["1", "61", "300", "239", "no", "visit", "due"], row  # visited at 10 s, period 300 s
     assert "verdict: every visited site was revisited within its period while watched" in out
+
+
+def test_after_a_replan_in_the_air_old_reports_are_never_credited_to_the_new_missions_sites():
+    """SITL: the replan's upload blocks the loop while the vehicle still flies the old mission; its queued
+    MISSION_ITEM_REACHED / MISSION_CURRENT, numbered as the old mission, were credited to the new mission's sites
+    (a position visit of the wrong site). Until the vehicle reports an item at or below the new mission's first
+    waypoint, nothing is credited; then visits count again."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(lost_after_s=1000.0))
+    w.feed(1, hb(), 0.0)
+    w.feed(1, msg("MISSION_CURRENT", seq=3), 0.0)
+    plan = _plan()
+    swapped = {3: 2, 4: 1}  # the new mission visits the sites in the other order
+    vp = plan.vehicles[1]
+    new = WatchPlan(plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, swapped, vp.timeline, HOME, 15.0, sortie=True)}, "n")
+    w.replace_plan(new, {1: 1}, 10.0, restarted={1: 1})
+    ev = w.feed(1, msg("MISSION_ITEM_REACHED", seq=4), 11.0)  # the old mission's item 4 (site 2): queued, stale
+    ev += w.feed(1, msg("MISSION_CURRENT", seq=4), 11.0)
+    ev += w.feed(1, pos(SITES[1].lat, SITES[1].lon, 11_500), 11.5)  # over site 1 = the new seq 4's site
+    ev += w.feed(1, pos(SITES[1].lat, SITES[1].lon + 3e-4, 12_000), 12.0)
+    ev += w.tick(15.0)
+    assert not [e for e in ev if e["event"] == "visit"], ev
+    ev = w.feed(1, msg("MISSION_CURRENT", seq=1), 16.0)  # restarted: the new numbering from here
+    ev += w.feed(1, msg("MISSION_CURRENT", seq=3), 20.0)
+    ev += w.feed(1, pos(SITES[2].lat, SITES[2].lon, 30_000), 30.0)
+    ev += w.feed(1, msg("MISSION_ITEM_REACHED", seq=3), 30.0)
+    assert [(e["site"], e["seq"]) for e in ev if e["event"] == "visit"] == [(2, 3)]

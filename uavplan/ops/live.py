@@ -425,13 +425,14 @@ class LiveWatch:
         assert rp is not None
         wp = watch_plan(new, rp.scenario, missions, swap=rp.swap, cycles=rp.cycles, source=str(out))
         vehicles = dict(wp.vehicles)
+        restarted: dict[int, int] = {}
         for m in missions:
-            timeline = self._restart_in_air(m, vehicles[m.uav_id])
+            timeline = self._restart_in_air(m, vehicles[m.uav_id], restarted)
             if timeline is not None:
                 vehicles[m.uav_id] = replace(vehicles[m.uav_id], timeline=timeline)
         wp = replace(wp, vehicles=vehicles)
         sysids = {u: self.targets[u].sysid for u in wp.vehicles}
-        for e in self.watch.replace_plan(wp, sysids, self.now()):
+        for e in self.watch.replace_plan(wp, sysids, self.now(), restarted=restarted):
             self._event(e)
         for m in missions:  # verified on board by the upload: its visits count from here
             self.watch.trust(m.uav_id)
@@ -453,8 +454,9 @@ class LiveWatch:
         rp.done |= set(lost)
         self._step("done", outdir=str(out), message=f"watching the new plan ({out})")
 
-    def _restart_in_air(self, m, vplan) -> tuple | None:
-        """Make ``m``'s first item current on its vehicle when armed (a TAKEOFF in the air completes at once).
+    def _restart_in_air(self, m, vplan, restarted: dict[int, int]) -> tuple | None:
+        """Make ``m``'s first item current on its vehicle when armed (a TAKEOFF in the air completes at once);
+        ``restarted[uav]`` is then that item.
 
         Returns the new timeline from where the vehicle is when it flies (None: keep the plan's).
         """
@@ -474,6 +476,7 @@ class LiveWatch:
         except UavplanError as exc:
             self._step("set-current-failed", uav=m.uav_id, message=str(exc))
             return None
+        restarted[m.uav_id] = first
         self._step("current", uav=m.uav_id, seq=first, message=f"UAV {m.uav_id}: flying the new mission from item {first}")
         if not (v.state in ("flying", "landing") and math.isfinite(v.lat)):
             return None

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 from uavplan.errors import MissionError, UavplanError
 from uavplan.link import mavlink
@@ -273,6 +273,10 @@ class _Vehicle:
     flown: bool = False
     finished: bool = False  # disarmed after flying (the mission's end, or a landing the operator ended)
     ended: bool = False  # the mission pointer went back to its start: the mission is over until re-armed
+    # After a replan switched it to a new mission in the air: the highest item seq that shows it flies the new
+    # one from its start. Until a MISSION_CURRENT or MISSION_ITEM_REACHED at or below it, its reports may still be
+    # the old mission's (queued while the replan uploaded), numbered differently: none of them is credited.
+    await_start: int | None = None
     near: tuple[int, float, float, float] | None = None  # (seq, distance, watch time, boot s) closest approach
     pending: tuple[int, int, float, float, float] | None = None  # (seq, site, t, boot, since) position visit to confirm
     state: str = "waiting"
@@ -363,13 +367,18 @@ class Watch:
                 v.armed_since = None
             v.armed = armed
             v.mode = mode_name(v.plan.firmware, msg.custom_mode)
+        elif mtype in ("MISSION_ITEM_REACHED", "MISSION_CURRENT") and v.await_start is not None and int(msg.seq) > v.await_start:
+            pass  # the old mission's numbering, or not yet restarted: never credited to the new mission's sites
         elif mtype == "MISSION_ITEM_REACHED":
+            v.await_start = None
             ev += self._reached(v, int(msg.seq), now)
         elif mtype == "MISSION_CURRENT":
+            v.await_start = None
             ev += self._current(v, int(msg.seq), now)
         elif mtype == "GLOBAL_POSITION_INT":
             v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
-            self._approach(v, now)
+            if v.await_start is None:
+                self._approach(v, now)
         elif mtype == "SYS_STATUS":
             v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)  # -1: not known
             if v.battery is not None:
@@ -847,12 +856,25 @@ class Watch:
             "alarms": [{**a, "message": a.get("now", a["message"])} for a in self.alarms.values()],
         }
 
-    def replace_plan(self, plan: WatchPlan, sysids: dict[int, int], now: float) -> list[dict]:
-        """Watch a new plan (after a replan): sites keep their last visits; vehicles not in it are dropped."""
+    def replace_plan(
+        self, plan: WatchPlan, sysids: dict[int, int], now: float, restarted: Mapping[int, int] | None = None
+    ) -> list[dict]:
+        """Watch a new plan (after a replan): sites keep their last visits; vehicles not in it are dropped.
+
+        ``restarted``: UAV -> the item it was told to fly the new mission from, in the air. Until that vehicle
+        reports an item at or below the new mission's first waypoint, its reports are not credited (they may be the
+        old mission's, queued meanwhile and numbered differently), and its current item is unknown."""
         self.plan = plan
         for sid, info in plan.sites.items():
             self.sites.setdefault(sid, _Site(info))
         self._set_vehicles(plan, sysids)
+        for uav, start in (restarted or {}).items():
+            v = self.vehicles.get(uav)
+            if v is None:
+                continue
+            wps = [seq for seq in v.plan.seq_site]
+            v.await_start = max(start, min(wps)) if wps else start
+            v.cur, v.near, v.pending = None, None, None
         for v in self.vehicles.values():
             v.state = "waiting" if v.heard is None else v.state
         ev = [{"event": "plan", "t": _f(now, 3), "uavs": sorted(plan.vehicles), "source": plan.source, "feasible": plan.feasible}]
