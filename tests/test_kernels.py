@@ -192,3 +192,17 @@ def test_a_planning_command_runs_the_numpy_code_until_the_kernels_are_compiled(t
         with kernels.for_command():
             assert kernels.get(5) is _kernels
         assert started == [mk]
+
+
+def test_preload_loads_the_compiled_kernels_at_once_in_auto_mode(monkeypatch):
+    """A caller about to start worker processes loads the kernels first (the forked workers inherit them; paper-43
+    with two workers: 6.4 s with the lazy rule alone, 4.0 s so); only from numba's cache, never compiling there."""
+    monkeypatch.delenv(kernels.ENV, raising=False)
+    with kernels.forced(False):
+        kernels._loaded.clear()
+        monkeypatch.setattr(kernels, "compiled", lambda: False)
+        kernels.preload()
+        assert kernels._loaded == []  # not compiled: nothing loaded (the lazy rule decides later)
+        monkeypatch.setattr(kernels, "compiled", lambda: True)
+        kernels.preload()
+        assert kernels._loaded == [_kernels] and kernels.get(5) is _kernels

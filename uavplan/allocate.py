@@ -398,6 +398,9 @@ class _Engine:
     def _map(self, fn, jobs: list) -> list:
         if self.workers > 1 and len(jobs) > 1:
             if self._pool is None:
+                from uavplan import kernels
+
+                kernels.preload()  # loaded once here, inherited by the forked workers
                 self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_sigint)
             return list(self._pool.map(fn, jobs))
         return [fn(j) for j in jobs]

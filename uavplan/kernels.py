@@ -77,6 +77,15 @@ def get(m: int) -> ModuleType | None:
     return _loaded[0]
 
 
+def preload() -> None:
+    """In ``auto`` mode, load the kernels now if numba's cache holds them: for a caller about to run many planner
+    runs or to start worker processes, which then inherit them (forked) instead of each paying the load after
+    its own ``LOAD_AFTER_S`` of numpy code. (paper-43, two workers: 6.4 s with the lazy rule alone, 4.6 s
+    with the kernels from the start.)"""
+    if not _loaded and _mode() == "auto" and compiled():
+        _loaded.append(_import())
+
+
 def set_enabled(on: bool) -> None:
     """Use the kernels (when numba is there) or the numpy code from now on (tests compare both)."""
     _loaded[:] = [_import() if on else None]
