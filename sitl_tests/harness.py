@@ -377,15 +377,21 @@ class Gcs:
     def __init__(self, url: str, sysid: int, compid: int = 1, source_system: int = 245) -> None:
         self.url = url
         self.target = (sysid, compid)
-        self.c = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            self.c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            hb = self.c.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
-            if hb is not None and hb.get_srcSystem() == sysid and hb.autopilot != m.MAV_AUTOPILOT_INVALID:
-                self.target = (sysid, hb.get_srcComponent())
-                return
-        raise RuntimeError(f"{url}: no heartbeat from sysid {sysid}")
+        # Two tries of 30 s, each on a new connection: a TCP port of ArduPilot SITL that another client had just
+        # left was seen (rarely, on a loaded machine) to send nothing to the next one.
+        for attempt in range(2):
+            self.c = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                self.c.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                hb = self.c.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+                if hb is not None and hb.get_srcSystem() == sysid and hb.autopilot != m.MAV_AUTOPILOT_INVALID:
+                    self.target = (sysid, hb.get_srcComponent())
+                    return
+            self.c.close()
+            if attempt == 0:
+                print(f"{url}: no heartbeat from sysid {sysid} in 30 s; connecting again")
+        raise RuntimeError(f"{url}: no heartbeat from sysid {sysid} in two tries of 30 s")
 
     def close(self) -> None:
         self.c.close()

@@ -174,7 +174,9 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
     assert ("uploaded", 1) in steps and ("uploaded", 2) in steps and steps[-1][0] == "done", steps
     new = d / "replan-1"
     for n, v in ((1, vs[0]), (2, vs[1])):
-        with harness.Gcs(v.url, n) as g:
+        # SERIAL2: a link nobody used, read by the plain client (serial 0 was the watch's: a new client there was
+        # seen to get no heartbeat for 30 s after the watch had ended, in 1 of 3 runs)
+        with harness.Gcs(v.extra_urls[-1], n) as g:
             got = g.download()
         assert compare_download(file_items(new / f"uav{n}-ardupilot.waypoints", "ardupilot"), got, "ardupilot") == []
     # visits == reached stamps of the plain listener (another link: within one 10 Hz tick)

@@ -163,9 +163,11 @@ def test_lost_vehicle_alarm_and_replan_reaches_the_survivors(fleet_export, tmp_p
     fleet = Fleet(out, autostart=True)
     events: list[dict] = []
     try:
-        w, plan, scen, man = _watch(out, fleet, lost_after_s=0.5)
+        # 2 s of wall time (not 0.5): a host that stalls the other vehicles' links for half a second must not make
+        # them "lost" (issue 21: no verdict may hang on 0.5 s of scheduling delay)
+        w, plan, scen, man = _watch(out, fleet, lost_after_s=2.0)
         rp = Replanner(
-            plan, scen, "ardupilot", out, swap="continuous", cycles=2, after_s=0.5, confirm=lambda q: True, seed=plan.seed
+            plan, scen, "ardupilot", out, swap="continuous", cycles=2, after_s=2.0, confirm=lambda q: True, seed=plan.seed
         )
         lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append, replanner=rp)
         fleet.upload()

@@ -252,7 +252,9 @@ def test_the_end_of_a_mission_is_one_alarm_per_uav_not_one_per_site():
     mission-ending alarm for the UAV, naming how many of its sites get no more visits and the first to go overdue."""
     plan = _plan()
     vp = plan.vehicles[1]
-    cont = WatchPlan(plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t")
+    cont = WatchPlan(
+        plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t"
+    )
     w = Watch(cont, {1: 1}, WatchConfig(lost_after_s=1000.0))
     ev = _flown_and_landed(w, 50.0)
     ev += w.tick(60.0)
@@ -269,7 +271,9 @@ def test_the_end_of_watch_summary_names_sites_time_left_and_a_verdict(capsys):
 
     plan = _plan()
     vp = plan.vehicles[1]
-    cont = WatchPlan(plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t")
+    cont = WatchPlan(
+        plan.sites, {1: VehiclePlan(1, vp.firmware, vp.items, vp.seq_site, vp.timeline, HOME, 15.0, sortie=False)}, "t"
+    )
     w = Watch(cont, {1: 1}, WatchConfig(lost_after_s=1000.0))
     _flown_and_landed(w, 50.0)
     snap = w.snapshot(71.0)
@@ -305,3 +309,18 @@ def test_after_a_replan_in_the_air_old_reports_are_never_credited_to_the_new_mis
     ev += w.feed(1, pos(SITES[2].lat, SITES[2].lon, 30_000), 30.0)
     ev += w.feed(1, msg("MISSION_ITEM_REACHED", seq=3), 30.0)
     assert [(e["site"], e["seq"]) for e in ev if e["event"] == "visit"] == [(2, 3)]
+
+
+def test_a_late_message_does_not_move_the_vehicles_clock():
+    """The watch maps vehicle stamps onto its clock by the smallest (arrival - stamp) of the last 2 s of wall time:
+    a message held up 0.5 s by a busy host (50 s at 100x) leaves visit times where they were."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(time_scale=100.0, lost_after_s=1000.0))
+    w.feed(1, hb(), 0.0)
+    w.feed(1, msg("MISSION_CURRENT", seq=3), 0.0)
+    for k in range(1, 20):  # 10 Hz of wall time, on time: arrival == stamp
+        w.feed(1, pos(-35.3627, 149.1659, k * 10_000), k * 10.0)
+    # the next message arrives 0.5 s of wall time late (50 mission seconds), then the reached item comes on time
+    w.feed(1, pos(SITES[1].lat, SITES[1].lon, 200_000), 250.0)
+    ev = w.feed(1, msg("MISSION_ITEM_REACHED", seq=3), 250.0)
+    (visit,) = [e for e in ev if e["event"] == "visit"]
+    assert visit["boot_s"] == 200.0 and visit["t"] == pytest.approx(200.0)

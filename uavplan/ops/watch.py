@@ -22,6 +22,7 @@ none, until ``trust``.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -78,6 +79,9 @@ class WatchPlan:
     swap: str = "sortie"
     cycles: int = 1
     feasible: bool = True
+
+
+OFFSET_WINDOW_S = 2.0  # wall seconds of messages over which the vehicle clock's offset is the smallest seen
 
 
 @dataclass(frozen=True)
@@ -253,7 +257,8 @@ class _Vehicle:
     compid: int = mavlink.MAV_COMP_ID_AUTOPILOT1  # only the autopilot's messages count
     heard: float | None = None
     boot_s: float | None = None
-    offset: float = 0.0  # watch time - vehicle boot time
+    offset: float = 0.0  # watch time - vehicle boot time (the smallest seen lately: see Watch._offset)
+    offsets_seen: deque = field(default_factory=deque)  # (watch time, watch time - boot time) of recent messages
     armed: bool = False
     mode: str = "?"
     cur: int | None = None
@@ -347,9 +352,12 @@ class Watch:
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None:
             b = tb / 1000.0
-            if v.boot_s is None or b >= v.boot_s or b < v.boot_s - 60.0:  # a reboot resets the clock
+            if v.boot_s is not None and b < v.boot_s - 60.0:  # a reboot resets the clock
+                v.offsets_seen.clear()
+                v.boot_s = None
+            if v.boot_s is None or b >= v.boot_s:
                 v.boot_s = b
-                v.offset = now - b
+                v.offset = self._offset(v, now - b, now)
         if mtype == "HEARTBEAT":
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
                 return ev
@@ -387,6 +395,18 @@ class Watch:
                 elif v.battery != v.battery_first:
                     v.battery_changed = True
         return ev
+
+    def _offset(self, v: _Vehicle, cand: float, now: float) -> float:
+        """Watch time - vehicle boot time, as the smallest (arrival - stamp) over the last ``OFFSET_WINDOW_S`` of
+        wall time: a message delayed on the link or by a busy host only ever arrives late, so the least delayed
+        one is the best estimate (a stall of 10 ms at 100x speed was a second of error), while the window still
+        follows a simulator that runs slower than its nominal speed."""
+        seen = v.offsets_seen
+        seen.append((now, cand))
+        horizon = now - OFFSET_WINDOW_S * self.config.time_scale
+        while seen and seen[0][0] < horizon:
+            seen.popleft()
+        return min(c for _, c in seen)
 
     def _stamp(self, v: _Vehicle, now: float) -> tuple[float, float | None]:
         """(watch time, vehicle boot s) of something that happens now on ``v``."""
