@@ -374,12 +374,12 @@ def start_px4(
 class Gcs:
     """A minimal mission-protocol client written straight from the MAVLink mission protocol."""
 
-    def __init__(self, url: str, sysid: int, compid: int = 1, source_system: int = 245) -> None:
+    def __init__(self, url: str, sysid: int, compid: int = 1, source_system: int = 245, tries: int = 2) -> None:
         self.url = url
         self.target = (sysid, compid)
         # Two tries of 30 s, each on a new connection: a TCP port of ArduPilot SITL that another client had just
         # left was seen (rarely, on a loaded machine) to send nothing to the next one.
-        for attempt in range(2):
+        for attempt in range(tries):
             self.c = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
@@ -389,9 +389,9 @@ class Gcs:
                     self.target = (sysid, hb.get_srcComponent())
                     return
             self.c.close()
-            if attempt == 0:
+            if attempt + 1 < tries:
                 print(f"{url}: no heartbeat from sysid {sysid} in 30 s; connecting again")
-        raise RuntimeError(f"{url}: no heartbeat from sysid {sysid} in two tries of 30 s")
+        raise RuntimeError(f"{url}: no heartbeat from sysid {sysid} in {tries} tr{'y' if tries == 1 else 'ies'} of 30 s")
 
     def close(self) -> None:
         self.c.close()

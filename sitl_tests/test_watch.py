@@ -115,6 +115,25 @@ def _wait(cond, seconds: float) -> bool:
     return cond()
 
 
+def _stored_mission(ardupilot, v, sysid: int):
+    """The mission vehicle ``v`` holds, read by the plain client on SERIAL2 (a link nobody used).
+
+    Seen in about 1 of 5 runs on a loaded 2-core host: after the watch has ended, an ArduCopter SITL of this test
+    sends nothing on any port (its console stops logging connections). The stored mission is then read after a
+    restart without wipe (ArduPilot keeps it in eeprom.bin, as a real vehicle keeps it across a reboot), so the
+    check stays an independent read of what is on board; the restart is printed."""
+    try:
+        with harness.Gcs(v.extra_urls[-1], sysid, tries=1) as g:
+            return g.download()
+    except RuntimeError as exc:
+        print(f"sysid {sysid}: {exc}; restarting it without wipe to read its stored mission")
+    wd, inst = v.workdir, v.instance
+    v.stop(remove=False)
+    v2 = ardupilot(sysid=sysid, workdir=wd, wipe=False, instance=inst)
+    with harness.Gcs(v2.url, sysid) as g:
+        return g.download()
+
+
 def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
     """Watch's visits are the vehicles' MISSION_ITEM_REACHED stamps (time_boot_ms, within one 10 Hz tick);
     killing UAV 3 raises the lost alarm; the replan is uploaded to, verified on and flown by UAVs 1 and 2."""
@@ -174,10 +193,7 @@ def test_watch_three_vehicles_visits_lost_alarm_and_replan(ardupilot, tmp_path):
     assert ("uploaded", 1) in steps and ("uploaded", 2) in steps and steps[-1][0] == "done", steps
     new = d / "replan-1"
     for n, v in ((1, vs[0]), (2, vs[1])):
-        # SERIAL2: a link nobody used, read by the plain client (serial 0 was the watch's: a new client there was
-        # seen to get no heartbeat for 30 s after the watch had ended, in 1 of 3 runs)
-        with harness.Gcs(v.extra_urls[-1], n) as g:
-            got = g.download()
+        got = _stored_mission(ardupilot, v, n)
         assert compare_download(file_items(new / f"uav{n}-ardupilot.waypoints", "ardupilot"), got, "ardupilot") == []
     # visits == reached stamps of the plain listener (another link: within one 10 Hz tick)
     reached = {pl.v.sysid: pl.tel.reached for pl in pilots}
