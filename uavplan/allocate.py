@@ -56,7 +56,7 @@ from uavplan.evaluate import RouteProblem, evaluate_path
 from uavplan.options import NAMES, OptionNames
 from uavplan.plan import Plan, build_plan
 from uavplan.safety import failure_summary
-from uavplan.scenario import Scenario, check_fleet_fits
+from uavplan.scenario import Scenario, check_fleet_fits, min_steps
 
 ALLOCATORS = ("balanced", "improved", "kmeans")
 KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
@@ -1086,6 +1086,64 @@ def min_fleet(
     )
     search = {"lower_bound": lo, "upper_bound": hi, "below_lower_bound": below, "tried": tried, "found": plan.feasible}
     return n, replace(plan, extra={**plan.extra, "fleet_search": search})
+
+
+def least_steps(
+    scenario: Scenario,
+    *,
+    uavs: int | None = None,
+    allocator: str = "balanced",
+    seed: int | None = None,
+    workers: int | None = None,
+    progress: Progress | None = None,
+    planner: Planner | None = None,
+    max_steps: int | None = None,
+) -> tuple[int, Plan]:
+    """The least steps per cycle K with a feasible plan for ``uavs`` UAVs, and that plan (``plan --steps auto``).
+
+    Starts at the least K that holds the largest share once (``scenario.min_steps``) and plans the
+    whole fleet at each K tried. A plan that misses periods is tried again with as many more steps
+    as its worst UAV has late sites (one more visit for each), up to ``max_steps`` (default: room
+    for every site of the largest share three times). More steps cannot help a cycle over the
+    endurance, so the search stops at the first plan whose only misses are endurance ones. When no
+    K gives a feasible plan, returns the last K tried and its (infeasible) plan: check
+    ``plan.feasible``. ``plan.extra["steps_search"]`` lists each attempt (``tried``), the bounds
+    and whether a feasible K was ``found``.
+    """
+    N = scenario.fleet.uavs if uavs is None else int(uavs)
+    n = len(scenario.nodes)
+    lo = min_steps(n, N)
+    share = math.ceil(n / max(1, N))
+    hi = 3 * share + 2 if max_steps is None else max(lo, int(max_steps))
+    tried = []
+    K = lo
+    while True:
+        scen = scenario.replace(fleet=replace(scenario.fleet, steps=K))
+        plan = balance(scen, uavs=N, allocator=allocator, seed=seed, workers=workers, progress=progress, planner=planner)
+        late: dict[int, set[int]] = {}
+        for f in plan.failures:
+            if f.node is not None:
+                late.setdefault(f.uav, set()).add(f.node)
+        tried.append(
+            {
+                "steps": K,
+                "feasible": plan.feasible,
+                "max_deviation": _fin(plan.max_deviation),
+                "late_uavs": len({f.uav for f in plan.failures}),
+                "why": "" if plan.feasible else failure_summary(plan.failures, limit=1),
+            }
+        )
+        if plan.feasible or not late or K >= hi:
+            break
+        K = min(hi, K + max(len(v) for v in late.values()))
+    search = {
+        "lower_bound": lo,
+        "upper_bound": hi,
+        "tried": tried,
+        "found": plan.feasible,
+        "endurance": not plan.feasible and not late,
+    }
+    return K, replace(plan, extra={**plan.extra, "steps_search": search})
 
 
 def _fin(v: float) -> float | None:

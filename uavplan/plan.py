@@ -483,8 +483,9 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
     )
 
 
-def _load_recorded_scenario(path: Path, sc: dict[str, Any]):
-    """The scenario ``sc`` (a plan.json's "scenario" object) names, its path relative to ``path``'s folder."""
+def _load_recorded_scenario(path: Path, sc: dict[str, Any], uavs: int | None = None, steps: int | None = None):
+    """The scenario ``sc`` (a plan.json's "scenario" object) names, its path relative to ``path``'s folder; its fleet
+    rules checked for the plan's ``uavs`` and ``steps`` when given (a plan made with ``--uavs``/``--steps``)."""
     from uavplan.scenario import load_scenario
 
     spath = Path(sc["path"])
@@ -500,7 +501,7 @@ def _load_recorded_scenario(path: Path, sc: dict[str, Any]):
             f"put it back, or move the two together as they were"
         )
     try:
-        return load_scenario(spath)
+        return load_scenario(spath, uavs=uavs, steps=steps)
     except ScenarioError as exc:
         raise PlanError(f"{path}: its scenario does not load: {exc}") from None
 
@@ -581,7 +582,7 @@ def load_plan(path: str | Path, scenario=None):
     algorithm = data["algorithm"]
     steps = data["steps"]
     if scenario is None:
-        scenario = _load_recorded_scenario(path, sc)
+        scenario = _load_recorded_scenario(path, sc, uavs=len(uavs) or None, steps=steps)
     _check_scenario_hash(path, sc, scenario)
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")

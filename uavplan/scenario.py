@@ -16,7 +16,7 @@ import math
 import tomllib
 import warnings
 from contextlib import contextmanager
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
@@ -25,6 +25,7 @@ import numpy as np
 
 from uavplan.errors import ScenarioError
 from uavplan.geo import LocalPlane
+from uavplan.options import NAMES, OptionNames
 from uavplan.timing import TimingModel, timing_from_config
 from uavplan.wind import Wind, wind_check
 
@@ -317,8 +318,6 @@ class Scenario:
 
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
-        from dataclasses import replace
-
         return replace(self, **changes)
 
 
@@ -550,8 +549,15 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
 # --------------------------------------------------------------------------- loading
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (and the node file it names)."""
+def load_scenario(
+    path: str | Path, *, uavs: int | None = None, steps: int | str | None = None, names: OptionNames = NAMES
+) -> Scenario:
+    """Read and validate a scenario TOML file (and the node file it names).
+
+    ``uavs``: the fleet size the fleet's rules are checked for (``plan --uavs N``; [fleet] uavs
+    itself is kept). ``steps`` replaces [fleet] steps before those checks (``plan --steps``), and
+    ``"auto"`` puts the least that holds the largest share (``min_steps``). ``names``: the words
+    messages use for those choices. The scenario's hash stays the file's."""
     path = Path(path)
     try:
         raw_bytes = path.read_bytes()
@@ -583,7 +589,16 @@ def load_scenario(path: str | Path) -> Scenario:
             legacy.update(node_bytes)
             files.append((str(node_path), hashlib.sha256(node_bytes).hexdigest()))
     combined = hashlib.sha256("".join(h for _, h in files).encode()).hexdigest()
-    scen = scenario_from_dict(data, where=str(path), base_dir=path.parent, source=str(path), source_hash=combined)
+    scen = scenario_from_dict(
+        data,
+        where=str(path),
+        base_dir=path.parent,
+        source=str(path),
+        source_hash=combined,
+        uavs=uavs,
+        steps=steps,
+        names=names,
+    )
     return scen.replace(source_files=tuple(files), legacy_hash=legacy.hexdigest())
 
 
@@ -598,13 +613,24 @@ def scenario_from_dict(
     base_dir: str | Path = ".",
     source: str = "",
     source_hash: str = "",
+    uavs: int | None = None,
+    steps: int | str | None = None,
+    names: OptionNames = NAMES,
 ) -> Scenario:
-    """Validate a scenario given as the parsed TOML dictionary."""
+    """Validate a scenario given as the parsed TOML dictionary (``uavs``, ``steps``: as ``load_scenario``'s)."""
     _check_top_level(data, where)
     name = _typed(data.get("name", Path(where).stem), str, where, "name")
     base = _base_from(data["base"], where)
 
     fleet = _fleet_from(data["fleet"], where)
+    steps_label = "[fleet] steps"
+    if steps is not None and steps != "auto":
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 3:
+            raise ScenarioError(
+                f"{names.steps} must be a whole number >= 3 (the base at both ends and at least one node) or 'auto', got {steps!r}"
+            )
+        fleet = replace(fleet, steps=steps)
+        steps_label = names.steps
 
     ptypes = {fl.name: type(fl.default) for fl in fields(PlannerParams)}
     pvals = _table(data.get("planner", {}), ptypes, f"{where}: [planner]")
@@ -632,7 +658,9 @@ def scenario_from_dict(
         source=source,
         source_hash=source_hash,
     )
-    check_fleet_fits(scen, where)
+    if steps == "auto":
+        scen = scen.replace(fleet=replace(fleet, steps=min_steps(len(scen.nodes), fleet.uavs if uavs is None else uavs)))
+    check_fleet_fits(scen, where, uavs=uavs, steps_label=steps_label, names=names)
     _warn_odd(scen, where)
     return scen
 
@@ -916,7 +944,20 @@ def _base_odd_one_out(base: Base, points: list[tuple[float, float]]) -> str | No
     return msg + "; check [base] lat and lon"
 
 
-def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None = None, steps: int | None = None) -> None:
+def min_steps(n_nodes: int, uavs: int) -> int:
+    """The least steps per cycle that holds ``n_nodes`` nodes over ``uavs`` UAVs: the largest share once, the base at
+    both ends. Only a lower bound: a site whose period is shorter than a cycle needs more visits (``plan --steps auto``)."""
+    return max(3, math.ceil(n_nodes / max(1, uavs)) + 2)
+
+
+def check_fleet_fits(
+    scen: Scenario,
+    where: str = "scenario",
+    uavs: int | None = None,
+    steps: int | None = None,
+    steps_label: str = "[fleet] steps",
+    names: OptionNames = NAMES,
+) -> None:
     """The scenario-level rules that depend on the fleet: UAV count, steps, unservable nodes."""
     n = len(scen.nodes)
     uavs = scen.fleet.uavs if uavs is None else uavs
@@ -932,8 +973,10 @@ def check_fleet_fits(scen: Scenario, where: str = "scenario", uavs: int | None =
     share = math.ceil(n / uavs)
     if share + 2 > steps:
         raise ScenarioError(
-            f"{where}: [fleet] steps = {steps} is too small: {n} nodes over {uavs} UAV(s) gives a UAV "
-            f"{share} nodes, which needs steps >= {share + 2} (base at both ends)"
+            f"{where}: {steps_label} = {steps} is too small: {n} nodes over {uavs} UAV(s) gives a UAV "
+            f"{share} nodes, which needs steps >= {share + 2} (base at both ends, each node once). That is the least "
+            f"that fits, not always one that meets the periods (a site due more often than a cycle takes needs more "
+            f"visits): {names.steps_search} finds the least steps that meets every period"
         )
     bad = unservable_nodes(scen)
     if bad:

@@ -122,6 +122,7 @@ def plan_scenario(
     outdir: str | Path,
     *,
     uavs: int | str | None = None,
+    steps: int | str | None = None,
     allocator: str = "balanced",
     seed: int | None = None,
     planner: Mapping[str, Any] | None = None,
@@ -132,7 +133,9 @@ def plan_scenario(
     """Plan the scenario file ``scenario`` for its fleet and write the plan into ``outdir``.
 
     ``uavs``: the fleet size (default: [fleet] uavs), or ``"auto"`` for the smallest fleet with a
-    feasible plan (``uavplan.allocate.min_fleet``). ``allocator``: "improved", "balanced" or
+    feasible plan (``uavplan.allocate.min_fleet``). ``steps``: the steps per energy cycle K (default:
+    [fleet] steps; the plan records it), or ``"auto"`` for the least K with a feasible plan
+    (``uavplan.allocate.least_steps``; not with ``uavs="auto"``). ``allocator``: "improved", "balanced" or
     "kmeans" (``uavplan.allocate.balance``). ``seed``: default [planner] seed. ``planner``:
     changes to [planner] (``pop_size``, ``generations``, ``workers``, ``min_slack_s``).
     ``firmware``: the firmwares to export missions for (``None``: plan.json only).
@@ -141,20 +144,31 @@ def plan_scenario(
     refuse its missions without ``allow_infeasible``). Bad input raises a ``UavplanError``
     before anything is written.
     """
-    from uavplan.allocate import balance, min_fleet
+    from uavplan.allocate import balance, least_steps, min_fleet
     from uavplan.safety import plan_safety_warnings
-    from uavplan.scenario import check_fleet_fits, load_scenario
+    from uavplan.scenario import load_scenario
 
     outdir = Path(outdir)
     _check_outdir(outdir)
     fws = _firmwares(firmware)
     if isinstance(uavs, str) and uavs != "auto":
         raise ScenarioError(f"uavs must be a whole number or 'auto', got {uavs!r}")
-    scen = with_planner(load_scenario(scenario), planner, names)
-    if isinstance(uavs, int):
-        check_fleet_fits(scen, str(scenario), uavs=uavs)
+    if isinstance(steps, str) and steps != "auto":
+        raise ScenarioError(f"{names.steps} must be a whole number or 'auto', got {steps!r}")
+    if uavs == "auto" and steps == "auto":
+        raise ScenarioError(
+            f"{names.smallest_fleet} and {names.steps} auto cannot be searched together: fix one of them (a fleet size, or "
+            f"the scenario's steps) and search the other"
+        )
+    scen = with_planner(
+        load_scenario(scenario, uavs=uavs if isinstance(uavs, int) else None, steps=steps, names=names), planner, names
+    )
     if uavs == "auto":
         _, plan = min_fleet(scen, allocator=allocator, seed=seed, progress=progress)
+    elif steps == "auto":
+        _, plan = least_steps(
+            scen, uavs=uavs if isinstance(uavs, int) else None, allocator=allocator, seed=seed, progress=progress
+        )
     else:
         plan = balance(scen, uavs=uavs if isinstance(uavs, int) else None, allocator=allocator, seed=seed, progress=progress)
     scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))

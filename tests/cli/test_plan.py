@@ -158,6 +158,69 @@ def test_missing_scenario_and_file_as_outdir(tmp_path, capsys):
 # --------------------------------------------------------------------------- replan
 
 
+def _tiny(tmp_path, steps: int, period1: int = 150):
+    """tiny.toml with site 1 due every ``period1`` s and ``steps`` per cycle: at 150 s a cycle visiting it once
+    (K = 5, 170 s) is late, one more visit (K = 6) meets it."""
+    text = (MISSIONS / "tiny.toml").read_text()
+    text = text.replace("period_s = 200", f"period_s = {period1}", 1).replace("steps = 6", f"steps = {steps}", 1)
+    path = tmp_path / "tiny-k.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_steps_too_small_names_the_minimum_and_the_search_that_finds_a_value_that_works(tmp_path, capsys):
+    """Second field trial, low item: 'needs steps >= 5' alone sent the operator to K = 5, which is late here. The
+    message says that bound only holds each site once and points to --steps auto, which finds K = 6."""
+    scen = _tiny(tmp_path, steps=4)
+    out = tmp_path / "out"
+    assert main(["plan", scen, "-o", str(out)] + FAST) == 2
+    err = capsys.readouterr().err
+    assert "[fleet] steps = 4 is too small" in err and "needs steps >= 5" in err and "--steps auto" in err
+    assert not out.exists()
+    # the bound alone is not a value that works ...
+    assert main(["plan", scen, "-o", str(out), "--steps", "5", "--no-export"] + FAST) == 1
+    err = capsys.readouterr().err
+    assert "`--steps auto` searches up from steps = 5" in err
+    # ... the search is
+    assert main(["plan", scen, "-o", str(out), "--steps", "auto", "--no-export"] + FAST) == 0
+    text = capsys.readouterr().out
+    assert "fewest steps that meet every period: 6 (tried 5 no, 6 ok)" in text
+    assert "  5 steps: infeasible (1 late): UAV 1: site 1: longest revisit 170.0 s > period 150.0 s" in text
+    plan, _ = load_plan(out / "plan.json")
+    assert plan.steps == 6 and plan.feasible and plan.uavs[0].route.count(1) == 2
+    search = json.loads((out / "plan.json").read_text())["allocator"]["steps_search"]
+    assert [t["steps"] for t in search["tried"]] == [5, 6] and search["found"] is True
+
+
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (["--steps", "2"], "--steps must be >= 3"),
+        (["--steps", "many"], "--steps must be a whole number or 'auto'"),
+        (["--steps", "4"], "--steps = 4 is too small"),
+        (["--steps", "auto", "--uavs", "auto"], "cannot be searched together"),
+    ],
+)
+def test_bad_steps_exit_2_and_write_nothing(tmp_path, capsys, extra, needle):
+    out = tmp_path / "out"
+    assert main(["plan", _tiny(tmp_path, steps=6), "-o", str(out)] + FAST + extra) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and not out.exists()
+
+
+def test_uavs_override_is_checked_against_the_fleet_it_asks_for(tmp_path, capsys):
+    """A scenario whose own fleet does not fit its steps still plans for the --uavs it is given (the load checked
+    [fleet] uavs before)."""
+    text = (MISSIONS / "paper-15.toml").read_text().replace("steps = 22", "steps = 12", 1)
+    scen = tmp_path / "p15.toml"
+    scen.write_text(text)
+    assert main(["plan", str(scen), "-o", str(tmp_path / "a"), "--no-export"] + FAST) == 2
+    assert "[fleet] steps = 12 is too small: 15 nodes over 1 UAV(s)" in capsys.readouterr().err
+    assert main(["plan", str(scen), "-o", str(tmp_path / "b"), "--no-export", "--uavs", "2"] + FAST) in (0, 1)
+    plan, _ = load_plan(tmp_path / "b" / "plan.json")
+    assert len(plan.uavs) == 2 and plan.steps == 12
+
+
 def test_uavs_auto_says_why_each_smaller_size_was_passed_over(tmp_path, capsys):
     """--uavs auto on paper-15 with a quick planner: 1 UAV is infeasible, and the output says why (its first failure)."""
     rc = main(["plan", str(MISSIONS / "paper-15.toml"), "-o", str(tmp_path), "--uavs", "auto", "--no-export"] + FAST)

@@ -22,6 +22,7 @@ FLAGS = OptionNames(
     allow_infeasible="--allow-infeasible",
     smallest_fleet="--uavs auto",
     steps="--steps",
+    steps_search="`uavplan plan --steps auto`",
     base="--scenario",
     lost="--lost",
     planner="command line",

@@ -37,6 +37,8 @@ maximum deviation C_max - C_min and C_max.
   --allocator improved   improved K-means as published: ω-weighted re-clustering + transfer rounds
   --allocator kmeans     ordinary K-means on positions (the paper's baseline)
   --uavs auto            the smallest fleet that gives a feasible plan
+  --steps auto           the fewest steps per cycle that give a feasible plan: from the least that
+                         holds the largest share once, adding as many as the worst UAV has late sites
 
 Clusters are planned in parallel (--workers, default [planner] workers, 0 = all cores); the
 plan is the same for any worker count. Exit 0 when every period is met, 1 when not (the plan
@@ -46,6 +48,7 @@ examples:
   uavplan plan missions/paper-43.toml -o out/
   uavplan plan missions/paper-43.toml -o out/ --uavs 6 --allocator kmeans --seed 3
   uavplan plan missions/paper-43.toml -o out/ --uavs auto --firmware px4 --json
+  uavplan plan missions/tiny.toml -o out/ --steps auto
 """
 
 
@@ -53,6 +56,12 @@ def add_arguments(p) -> None:
     p.add_argument("scenario", help="scenario .toml file")
     p.add_argument("-o", "--outdir", required=True, help="folder for plan.json and the mission files")
     p.add_argument("--uavs", default=None, help="fleet size N, or 'auto' for the smallest feasible fleet (default: [fleet] uavs)")
+    p.add_argument(
+        "--steps",
+        default=None,
+        help="K, steps per energy cycle incl. the base at both ends, or 'auto' for the fewest that meet every period "
+        "(default: [fleet] steps)",
+    )
     p.add_argument(
         "--allocator",
         choices=("balanced", "improved", "kmeans"),
@@ -86,10 +95,25 @@ def parse_uavs(value: str | None) -> int | str | None:
     return n
 
 
+def parse_steps(value: str | None) -> int | str | None:
+    if value is None:
+        return None
+    if value.strip().lower() == "auto":
+        return "auto"
+    try:
+        k = int(value)
+    except ValueError:
+        raise ScenarioError(f"--steps must be a whole number or 'auto', got {value!r}") from None
+    if k < 3:
+        raise ScenarioError(f"--steps must be >= 3 (the base at both ends and at least one node), got {k}")
+    return k
+
+
 def run(args) -> int:
     from uavplan.workflow import plan_scenario
 
     uavs = parse_uavs(args.uavs)
+    steps = parse_steps(args.steps)
     outdir, firmware = output_options(args)
     bar = ProgressBar("planning", args.quiet or args.json)
     with collect_warnings() as caught:
@@ -98,6 +122,7 @@ def run(args) -> int:
                 args.scenario,
                 outdir,
                 uavs=uavs,
+                steps=steps,
                 allocator=args.allocator,
                 seed=args.seed,
                 planner=planner_changes(args),
@@ -125,8 +150,29 @@ def run(args) -> int:
                 )
             for line in fleet_search_lines(fs):
                 sys.stdout.write(line + "\n")
+        if steps == "auto":
+            ss = plan.extra.get("steps_search", {})
+            tried = ", ".join(f"{t['steps']} {'ok' if t['feasible'] else 'no'}" for t in ss.get("tried", []))
+            if plan.feasible:
+                sys.stdout.write(f"fewest steps that meet every period: {plan.steps} (tried {tried})\n")
+            else:
+                why = (
+                    "more steps cannot shorten a cycle that is over the endurance"
+                    if ss.get("endurance")
+                    else f"searched {ss.get('lower_bound')}..{ss.get('upper_bound')}"
+                )
+                sys.stderr.write(
+                    f"no steps per cycle meets every period ({why}; tried {tried}); showing the plan for {plan.steps}\n"
+                )
+            for line in steps_search_lines(ss):
+                sys.stdout.write(line + "\n")
         print_table(plan, scen)
         print_verdict(plan)
+        if not plan.feasible and uavs != "auto" and steps != "auto" and any(f.node is not None for f in plan.failures):
+            sys.stderr.write(
+                f"  hint: late sites need more visits per cycle or more UAVs: `--steps auto` searches up from steps "
+                f"= {plan.steps}, `--uavs auto` the fleet size\n"
+            )
         print_slack_warnings(result)
         sys.stdout.write(
             f"wrote {outdir / 'plan.json'}" + (f" and {len(written) - 1} mission file(s)" if result.exported else "") + "\n"
@@ -148,4 +194,21 @@ def fleet_search_lines(fs: dict) -> list[str]:
             late = t.get("late_uavs")
             size = f"{t['uavs']} UAV" + ("s" if t["uavs"] != 1 else "")
             out.append(f"  {size}: infeasible" + (f" ({late} late)" if late else "") + (f": {t['why']}" if t.get("why") else ""))
+    return out
+
+
+def steps_search_lines(ss: dict) -> list[str]:
+    """Why each step count was passed over: below the least that holds the largest share, and each infeasible try's
+    first failure."""
+    out = []
+    if ss.get("lower_bound", 3) > 3:
+        out.append(f"  below {ss['lower_bound']} steps: not tried, the largest share does not fit once")
+    for t in ss.get("tried", []):
+        if not t["feasible"]:
+            late = t.get("late_uavs")
+            out.append(
+                f"  {t['steps']} steps: infeasible"
+                + (f" ({late} late)" if late else "")
+                + (f": {t['why']}" if t.get("why") else "")
+            )
     return out
