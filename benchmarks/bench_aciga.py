@@ -34,10 +34,10 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from uavplan import aciga, baselines  # noqa: E402
-from uavplan.evaluate import RouteProblem, evaluate_population  # noqa: E402
-from uavplan.scenario import load_scenario  # noqa: E402
-from uavplan.timing import PaperTiming  # noqa: E402
+from uavplan.planning import aciga, baselines  # noqa: E402
+from uavplan.model.evaluate import RouteProblem, evaluate_population  # noqa: E402
+from uavplan.model.scenario import load_scenario  # noqa: E402
+from uavplan.model.timing import PaperTiming  # noqa: E402
 
 PAPER_TABLE_IV = {"flight-time": (1046, 5.56, 48), "full": (1065, 6.54, 54)}
 PAPER_TABLE_V = {

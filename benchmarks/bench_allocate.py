@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import make_paper43  # noqa: E402
-from uavplan.allocate import balance, resolve_workers  # noqa: E402
-from uavplan.scenario import load_scenario, scenario_from_dict  # noqa: E402
+from uavplan.planning.allocate import balance, resolve_workers  # noqa: E402
+from uavplan.model.scenario import load_scenario, scenario_from_dict  # noqa: E402
 
 PAPER_TABLE_VI = {3: (6.6327, 0.1486), 6: (3.4628, 0.0750), 10: (4.2047, 0.3674)}
 FLEETS = (3, 6, 10)

@@ -11,7 +11,7 @@ Every run uses **one worker process** (``workers = 1``) and runs in its own chil
 at a time, so its peak memory (``ru_maxrss`` of that child) is its own. Planted instances come
 from ``tools/make_planted.py`` (one angular sector per UAV, K = share + 3, every planted period
 met with >= 8 % to spare; 20 sites per UAV). Each returned route is re-checked with the scalar
-evaluator (``uavplan.evaluate.evaluate_path``), not with the plan's own flag.
+evaluator (``uavplan.model.evaluate.evaluate_path``), not with the plan's own flag.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ GROWTH = (43, 100, 200, 500, 1000)
 
 def scenario_for(spec: str):
     """'paper-43', 'recipe-200' (missions/), 'recipe:<seed>' (tools/make_paper43.py) or 'planted:<sites>:<seed>[:copter]'."""
-    from uavplan.scenario import load_scenario, scenario_from_dict
+    from uavplan.model.scenario import load_scenario, scenario_from_dict
 
     if spec in ("paper-43", "recipe-200"):
         return load_scenario(ROOT / "missions" / f"{spec}.toml")
@@ -62,8 +62,8 @@ def scenario_for(spec: str):
 
 def one(spec: str, allocator: str, uavs: int | str | None) -> dict:
     """Plan one instance in this process (a child of the benchmark) and report its figures (``uavs="auto"``: min_fleet)."""
-    from uavplan.allocate import balance, min_fleet
-    from uavplan.evaluate import RouteProblem, evaluate_path
+    from uavplan.planning.allocate import balance, min_fleet
+    from uavplan.model.evaluate import RouteProblem, evaluate_path
 
     scen = scenario_for(spec)
     t0 = time.perf_counter()
@@ -235,9 +235,9 @@ def part_targets(out: list[str]) -> None:
             f"{', '.join(f'{w:.1f}' for w in walls)} s wall (median {statistics.median(walls):.1f} s)",
             "",
         ]
-    from uavplan import aciga
-    from uavplan.evaluate import RouteProblem
-    from uavplan.scenario import load_scenario
+    from uavplan.planning import aciga
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.model.scenario import load_scenario
 
     prob = RouteProblem.from_scenario(load_scenario(ROOT / "missions" / "paper-15.toml"), steps=22)
     ts, cs, J, feas = [], [], [], 0
@@ -257,10 +257,10 @@ def part_targets(out: list[str]) -> None:
 
 def part_warm(out: list[str]) -> None:
     """Warm start against a full and a screening ACIGA run on shares one site away from a plan's shares."""
-    from uavplan import aciga
-    from uavplan.allocate import balance, cluster_entropy
-    from uavplan.evaluate import RouteProblem
-    from uavplan.warm import warm_solve
+    from uavplan.planning import aciga
+    from uavplan.planning.allocate import balance, cluster_entropy
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.planning.warm import warm_solve
 
     out += [
         "## Warm start against full and screening runs (recipe-1, 3 UAVs, improved K-means' plan, K = 30)",

@@ -40,9 +40,14 @@ ROOT = Path(__file__).resolve().parent.parent
 ACIGA_CHILD = r"""
 import hashlib, json, sys, time
 import numpy as np
-from uavplan import aciga
-from uavplan.evaluate import RouteProblem
-from uavplan.scenario import load_scenario
+try:  # the layout of docs/ARCHITECTURE.md; an older tree (before the subpackages) has the flat modules
+    from uavplan.planning import aciga
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.model.scenario import load_scenario
+except ImportError:
+    from uavplan import aciga
+    from uavplan.evaluate import RouteProblem
+    from uavplan.scenario import load_scenario
 mission, seeds, ops = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 prob = RouteProblem.from_scenario(load_scenario(mission), steps=22)
 wall, cpu, cost, h = [], [], [], hashlib.sha1()

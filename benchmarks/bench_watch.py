@@ -103,10 +103,10 @@ def _free_port() -> int:
 def _prepare(tmp: Path) -> Path:
     import random
 
-    from uavplan.allocate import balance
-    from uavplan.formats import prepare_export, write_export
-    from uavplan.plan import save_plan
-    from uavplan.scenario import load_scenario
+    from uavplan.planning.allocate import balance
+    from uavplan.missions.formats import prepare_export, write_export
+    from uavplan.planning.plan import save_plan
+    from uavplan.model.scenario import load_scenario
 
     rnd = random.Random(0)
     text = SCENARIO

@@ -12,7 +12,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil, mavwp  # noqa: E402
 
 from uavplan.link.storage import stored_item  # noqa: E402
-from uavplan.mission import POSITIONAL_COMMANDS, MissionItem  # noqa: E402
+from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem  # noqa: E402
 
 m = mavutil.mavlink
 

@@ -62,7 +62,7 @@ def test_tampered_item_is_reported_by_verify_only(ardupilot, demo_exports):
 @pytest.mark.parametrize("style", [s[0] for s in STYLES])
 def test_mock_download_equals_real_download(ardupilot, demo_exports, style):
     """The mock's ArduPilot personality returns, item for item, what the real vehicle returns for the same upload."""
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, connect, upload_and_verify
 
     v = ardupilot(sysid=1)
@@ -281,7 +281,7 @@ def test_continuous_three_cycle_flight_meets_the_plan(ardupilot, field6_plan, tm
 
 
 def _periods(path: str) -> dict[int, float]:
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
     from sitl_tests.conftest import ROOT
 
     scen = load_scenario(ROOT / path)

@@ -74,8 +74,8 @@ def test_plan_for_a_wind_holds_in_that_wind(ardupilot, tmp_path, wind_mps, from_
 
 
 def _calm_revisits(route, nodes) -> dict[int, float]:
-    from uavplan.evaluate import RouteProblem, evaluate_path
-    from uavplan.scenario import load_scenario
+    from uavplan.model.evaluate import RouteProblem, evaluate_path
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(ROOT / "missions" / "field-6.toml")
     pr = RouteProblem.from_scenario(scen, node_ids=nodes, uav_id=1)

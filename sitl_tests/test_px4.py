@@ -29,7 +29,7 @@ def demo_exports(demo_plan, tmp_path_factory):
 def test_demo_plan_uploads_verified_in_every_style(px4, demo_exports, style):
     """`uavplan upload` of the demo plan exits 0 on a real PX4, a plain download equals the file,
     and the mock's PX4 personality returns the same items as the vehicle."""
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, connect, upload_and_verify
 
     v = px4()
@@ -83,8 +83,8 @@ def _fly_px4(v, wall_limit_s: float, stall_s: float = 150.0) -> Telemetry:
 def _model_arrivals(plan_json) -> tuple[list[int], np.ndarray]:
     """The plan's route and the model's arrival time at each of its waypoints in a cycle after a
     swap (0 = the swap's delay ends), from the scenario's timing model."""
-    from uavplan.evaluate import RouteProblem
-    from uavplan.scenario import load_scenario
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.model.scenario import load_scenario
 
     plan = plan_figures(plan_json)
     route = plan["uavs"][0]["route"]

@@ -38,9 +38,9 @@ from uavplan.link import (  # noqa: E402
     set_current,
     upload_fleet,
 )
-from uavplan.mission import build_mission  # noqa: E402
-from uavplan.plan import build_plan  # noqa: E402
-from uavplan.scenario import load_scenario  # noqa: E402
+from uavplan.missions.items import build_mission  # noqa: E402
+from uavplan.planning.plan import build_plan  # noqa: E402
+from uavplan.model.scenario import load_scenario  # noqa: E402
 
 pytestmark = pytest.mark.sitl
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ TINY_ROUTE = [((1, 2, 3), (1, 2, 3, 1))]
 @pytest.fixture(scope="session")
 def tiny_scenario():
     """missions/tiny.toml loaded (a ``Scenario``)."""
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     return load_scenario(TINY)
 
@@ -25,7 +25,7 @@ def tiny_scenario():
 @pytest.fixture(scope="session")
 def tiny_problem(tiny_scenario):
     """The ``RouteProblem`` of tiny.toml's one UAV (the evaluator's and solvers' input)."""
-    from uavplan.evaluate import RouteProblem
+    from uavplan.model.evaluate import RouteProblem
 
     return RouteProblem.from_scenario(tiny_scenario)
 
@@ -33,7 +33,7 @@ def tiny_problem(tiny_scenario):
 @pytest.fixture(scope="session")
 def tiny_plan(tiny_scenario):
     """A ``Plan`` of tiny.toml flying the worked example's route 1, 2, 3, 1 (made by hand, seed 0)."""
-    from uavplan.plan import build_plan
+    from uavplan.planning.plan import build_plan
 
     return build_plan(tiny_scenario, TINY_ROUTE, seed=0, algorithm="manual")
 
@@ -47,7 +47,7 @@ def tiny_plan_and_scenario(tiny_plan, tiny_scenario):
 @pytest.fixture(scope="session")
 def p15_scenario():
     """missions/paper-15.toml loaded (a ``Scenario``)."""
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     return load_scenario(PAPER15)
 
@@ -55,7 +55,7 @@ def p15_scenario():
 @pytest.fixture(scope="session")
 def p15_problem(p15_scenario):
     """The ``RouteProblem`` of all 15 sites of paper-15 for one UAV over K = 22 steps."""
-    from uavplan.evaluate import RouteProblem
+    from uavplan.model.evaluate import RouteProblem
 
     return RouteProblem.from_scenario(p15_scenario, steps=22)
 
@@ -63,7 +63,7 @@ def p15_problem(p15_scenario):
 @pytest.fixture(scope="session")
 def p43_scenario():
     """missions/paper-43.toml loaded (a ``Scenario``): the demo's 43 sites."""
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     return load_scenario(PAPER43)
 

@@ -85,9 +85,9 @@ def export_paper15(tmp_path: Path, firmware: str, uavs: int, swap: str = "sortie
     """
     import dataclasses
 
-    from uavplan.formats import export_plan
-    from uavplan.plan import build_plan
-    from uavplan.scenario import load_scenario
+    from uavplan.missions.formats import export_plan
+    from uavplan.planning.plan import build_plan
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(PAPER15)
     scen = scen.replace(nodes=tuple(dataclasses.replace(n, period_s=3 * n.period_s) for n in scen.nodes))
@@ -106,7 +106,7 @@ def export_paper15(tmp_path: Path, firmware: str, uavs: int, swap: str = "sortie
 def mission_of_commands(firmware: str, commands: list[int]) -> Any:
     """A one-UAV ``Mission`` of these MAV_CMD numbers in order, all at one place (a NAV_DELAY waits 15 s)."""
     from uavplan.link._mav import mavlink
-    from uavplan.mission import Mission, MissionItem
+    from uavplan.missions.items import Mission, MissionItem
 
     items = tuple(
         MissionItem(
@@ -139,7 +139,7 @@ def with_jump(m: Any) -> Any:
 
     from pymavlink import mavutil
 
-    from uavplan.mission import MissionItem
+    from uavplan.missions.items import MissionItem
 
     M = mavutil.mavlink
     off = 1 if m.firmware == "ardupilot" else 0
@@ -170,7 +170,7 @@ def import_tool(name: str) -> Any:
 
 def feasible_by_scalar(scen: Any, plan: Any) -> list[bool]:
     """Each UAV's route of ``plan`` judged feasible by the scalar evaluator (not the plan's own verdict)."""
-    from uavplan.evaluate import RouteProblem, evaluate_path
+    from uavplan.model.evaluate import RouteProblem, evaluate_path
 
     out = []
     for u in plan.uavs:

@@ -8,11 +8,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from uavplan import aciga, baselines
+from uavplan.planning import aciga, baselines
 from uavplan.errors import RouteError
-from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
-from uavplan.scenario import PlannerParams, load_scenario
-from uavplan.timing import PaperTiming
+from uavplan.model.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
+from uavplan.model.scenario import PlannerParams, load_scenario
+from uavplan.model.timing import PaperTiming
 
 from tests.helpers import MISSIONS
 

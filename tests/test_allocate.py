@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavplan import allocate
-from uavplan.allocate import (
+from uavplan.planning import allocate
+from uavplan.planning.allocate import (
     assign_capacity,
     balance,
     cluster_entropy,
@@ -26,9 +26,9 @@ from uavplan.allocate import (
     update_weights,
 )
 from uavplan.errors import InfeasibleError, PlanError, ScenarioError
-from uavplan.evaluate import evaluate_path, evaluate_population
-from uavplan.plan import load_plan, plan_to_dict, save_plan
-from uavplan.scenario import load_scenario, scenario_from_dict
+from uavplan.model.evaluate import evaluate_path, evaluate_population
+from uavplan.planning.plan import load_plan, plan_to_dict, save_plan
+from uavplan.model.scenario import load_scenario, scenario_from_dict
 
 from tests.helpers import MISSIONS, feasible_by_scalar, import_tool
 
@@ -264,7 +264,7 @@ def test_ordinary_kmeans_overloads_one_uav_on_paper43(p43_quick):
 def test_stacked_altitudes_plan_each_share_for_the_uav_that_flies_it(p43_quick):
     """With altitude_step_m > 0 the allocator's figures are the plan's (each UAV timed at its altitude)."""
     fleet = dataclasses.replace(p43_quick.fleet, altitude_step_m=30.0, timing="copter")
-    from uavplan.timing import timing_from_config
+    from uavplan.model.timing import timing_from_config
 
     scen = p43_quick.replace(fleet=fleet, timing=timing_from_config("copter", {}, "test"))
     plan = balance(small(scen, max_reweight=2, max_iter2=2), planner=quick_planner, allocator="improved", workers=1)
@@ -448,11 +448,11 @@ def test_a_saved_plan_reloads_and_re_evaluates(p43_quick, plan3, tmp_path):
 
 
 def test_default_planner_is_aciga(p43_quick):
-    """Without planner=, each cluster is planned by uavplan.aciga.solve_params (algorithm name shows it)."""
+    """Without planner=, each cluster is planned by uavplan.planning.aciga.solve_params (algorithm name shows it)."""
     scen = small(p43_quick, max_reweight=1, max_iter2=1, pop_size=8, generations=2)
     plan = balance(scen, allocator="kmeans", workers=1)
     assert plan.algorithm in ("kmeans+aciga", "kmeans+aciga-paper")
-    assert allocate._default_planner().__module__ == "uavplan.aciga"
+    assert allocate._default_planner().__module__ == "uavplan.planning.aciga"
 
 
 def _quick(scen, pop=200, gens=30):
@@ -489,7 +489,7 @@ def test_balanced_is_deterministic_for_a_seed_and_worker_count():
 
 def test_balanced_min_fleet_uses_the_balanced_allocator():
     """--uavs auto (min_fleet) with allocator="balanced" plans every fleet size with it."""
-    from uavplan.allocate import min_fleet
+    from uavplan.planning.allocate import min_fleet
 
     scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
     n, plan = min_fleet(scen, allocator="balanced", workers=1)
@@ -508,7 +508,7 @@ def test_balanced_replan_covers_every_node_and_keeps_survivor_ids():
 
 def test_balanced_is_the_default_allocator_of_balance_min_fleet_and_replan():
     """Without ``allocator`` every entry point uses the balanced allocator (docs/MODEL.md §10)."""
-    from uavplan.allocate import min_fleet
+    from uavplan.planning.allocate import min_fleet
 
     scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
     plan = balance(scen, workers=1)
@@ -521,7 +521,7 @@ def test_balanced_is_the_default_allocator_of_balance_min_fleet_and_replan():
 def test_balanced_refine_only_lowers_the_deviation_and_keeps_the_evaluators_figures(p43_quick):
     """The refine and polish steps start from the full plan of the repaired start (history[0]) and
     return nothing worse; the plan's figures are the evaluator's on its routes, warm-started or not."""
-    from uavplan.evaluate import RouteProblem
+    from uavplan.model.evaluate import RouteProblem
 
     plan = balance(_quick(p43_quick, pop=100, gens=20), workers=1)
     assert plan.feasible and plan.extra["warm_runs"] > 0 and plan.extra["refine_rounds"] > 0
@@ -544,12 +544,12 @@ def test_balanced_gives_the_same_plan_for_any_worker_count():
 
 def test_a_share_the_warm_start_cannot_route_is_planned_in_full(monkeypatch):
     """When a warm start finds no valid path the allocator plans that share with the full planner."""
-    import uavplan.warm
+    import uavplan.planning.warm
 
     def no_path(problem, start, budget_rows=0):
         raise ValueError("no valid path")
 
-    monkeypatch.setattr(uavplan.warm, "warm_solve", no_path)
+    monkeypatch.setattr(uavplan.planning.warm, "warm_solve", no_path)
     scen = _quick(make_planted.planted(24, 2, seed=6).scenario(), pop=100, gens=15)
     plan = balance(scen, workers=1)
     assert plan.extra["warm_runs"] > 0

@@ -56,8 +56,8 @@ def test_every_error_is_defined_in_errors_py():
     assert {c.__module__ for c in mine} == {"uavplan.errors"}, [f"{c.__module__}.{c.__name__}" for c in mine]
     assert all(getattr(uavplan, c.__name__) is c for c in mine)
     # Still importable from where they were first defined.
-    from uavplan.calibrate import CalibrationError
-    from uavplan.simulate import SimulationError
+    from uavplan.ops.calibrate import CalibrationError
+    from uavplan.analysis.simulate import SimulationError
 
     assert CalibrationError is uavplan.CalibrationError and SimulationError is uavplan.SimulationError
 

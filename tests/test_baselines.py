@@ -7,9 +7,9 @@ import itertools
 import numpy as np
 import pytest
 
-from uavplan import aciga, baselines
-from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
-from uavplan.timing import PaperTiming
+from uavplan.planning import aciga, baselines
+from uavplan.model.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population, is_valid_population
+from uavplan.model.timing import PaperTiming
 
 
 def make_problem(seed, m, steps, objective="full"):

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from uavplan.calibrate import (
+from uavplan.ops.calibrate import (
     CalibrationError,
     calibrate_tlog,
     fit_timing,
@@ -19,9 +19,9 @@ from uavplan.calibrate import (
     read_tlog,
 )
 from uavplan.cli import main
-from uavplan.geo import LocalPlane
+from uavplan.model.geo import LocalPlane
 from uavplan.link._mav import mavutil
-from uavplan.timing import COPTER, PX4, timing_from_config
+from uavplan.model.timing import COPTER, PX4, timing_from_config
 
 mav = mavutil.mavlink
 HOME = (-35.363261, 149.165230)
@@ -270,7 +270,7 @@ def test_fit_needs_segments():
 
 
 def _scenario(timing="copter", speed=8.0, alt=30.0):
-    from uavplan.scenario import scenario_from_dict
+    from uavplan.model.scenario import scenario_from_dict
 
     nodes = [(1, 250.0, 120.0), (2, 420.0, -60.0), (3, 640.0, 80.0), (4, 300.0, -300.0)]
     return scenario_from_dict(
@@ -320,9 +320,9 @@ def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(t
     The exporter's DO_CHANGE_SPEED, take-off altitude and LAND at the base are what the model assumes,
     and calibrate reads the exporter's mission the way step_times times the planned path.
     """
-    from uavplan.evaluate import RouteProblem
-    from uavplan.mission import build_mission
-    from uavplan.plan import build_plan
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.missions.items import build_mission
+    from uavplan.planning.plan import build_plan
 
     scen = _scenario(timing)
     route = (1, 2, 3, 2, 4)  # node 3 is a reversal (2 -> 3 -> 2)
@@ -358,7 +358,7 @@ def test_exported_continuous_mission_is_timed_by_the_model_segment_for_segment(t
 
 def test_climb_rate_is_fitted_from_takeoffs_to_several_altitudes():
     """docs/TIMING.md Table 2's take-offs (20/40/60 m) give climb 2.5 m/s and the 3.95 s constant."""
-    from uavplan.calibrate import Segment
+    from uavplan.ops.calibrate import Segment
 
     segs = [Segment("takeoff", 0, 1, d, alt_m=h) for h, d in ((20, 11.94), (40, 19.95), (60, 27.95))]
     res = fit_timing(segs, prior=replace(COPTER, climb_mps=2.0, takeoff_const_s=2.0))

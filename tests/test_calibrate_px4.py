@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavplan.calibrate import calibrate_tlog, mission_segments, predict, read_tlog
-from uavplan.timing import ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_OVERHEAD_S, PX4
+from uavplan.ops.calibrate import calibrate_tlog, mission_segments, predict, read_tlog
+from uavplan.model.timing import ARDUCOPTER_STOP_OVERHEAD_S, ARDUCOPTER_TURN_OVERHEAD_S, PX4
 
 DATA = Path(__file__).parent / "data" / "flights" / "px4"
 LOGS = sorted(DATA.glob("*.tlog"))
@@ -134,8 +134,8 @@ def test_px4_waited_on_the_ground_after_the_swap_in_the_heldout_flight():
 def test_px4_preset_predicts_every_revisit_when_px4_takes_off_after_the_swap():
     """heldout/field6-px4-c2-d: PX4 climbed at once after the swap (32.3 s, model 31.4 s); every
     site's flown longest revisit is within 1 % of the px4-timed plan's (flown +0.03 ... +0.49 %)."""
-    from uavplan.evaluate import RouteProblem, evaluate_path
-    from uavplan.scenario import scenario_from_dict
+    from uavplan.model.evaluate import RouteProblem, evaluate_path
+    from uavplan.model.scenario import scenario_from_dict
 
     import tomllib
 

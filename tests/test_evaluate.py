@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from uavplan.errors import RouteError
-from uavplan.evaluate import (
+from uavplan.model.evaluate import (
     RouteProblem,
     check_path,
     evaluate_path,
@@ -19,7 +19,7 @@ from uavplan.evaluate import (
     is_valid_population,
     population_row,
 )
-from uavplan.timing import PaperTiming
+from uavplan.model.timing import PaperTiming
 
 SPEC_ROWS = [
     # path, S, R, f_K, V, V̄, σ², C, W, J

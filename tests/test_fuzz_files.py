@@ -95,8 +95,8 @@ def test_fuzz_plan_json_report_and_export(p15_workspace, tmp_path, capsys):
 
 def test_fuzz_manifest_load_and_upload_gate(p15_workspace, tmp_path):
     """RUNS randomly mutated manifests: reading the export and the upload's gate raise a named UavplanError or pass."""
-    from uavplan.formats import load_export
-    from uavplan.safety import upload_gate
+    from uavplan.missions.formats import load_export
+    from uavplan.missions.gates import upload_gate
 
     folder = tmp_path / "m"
     shutil.copytree(p15_workspace / "out", folder)

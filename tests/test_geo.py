@@ -7,7 +7,7 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavplan.geo import LocalPlane
+from uavplan.model.geo import LocalPlane
 
 
 @settings(max_examples=60, deadline=None)

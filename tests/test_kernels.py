@@ -15,9 +15,11 @@ from hypothesis import strategies as st
 
 pytest.importorskip("numba")
 
-from uavplan import _kernels, aciga, kernels  # noqa: E402
-from uavplan.evaluate import RouteProblem, evaluate_population, search_costs  # noqa: E402
-from uavplan.timing import CopterTiming  # noqa: E402
+from uavplan import _kernels, kernels  # noqa: E402
+
+from uavplan.planning import aciga, compile_kernels  # noqa: E402
+from uavplan.model.evaluate import RouteProblem, evaluate_population, search_costs  # noqa: E402
+from uavplan.model.timing import CopterTiming  # noqa: E402
 
 from tests.helpers import ROOT  # noqa: E402
 from tests.test_evaluate import random_instance  # noqa: E402
@@ -176,22 +178,22 @@ def test_a_planning_command_runs_the_numpy_code_until_the_kernels_are_compiled(t
     monkeypatch.setattr(kernels, "_marker_dir", lambda src: tmp_path)
     monkeypatch.delenv(kernels.ENV, raising=False)
     started = []
-    monkeypatch.setattr(kernels, "_start_warm", started.append)
+    monkeypatch.setattr(kernels, "_start_warm", lambda mk, compiler: started.append((mk, compiler)))
     mk = kernels._marker()
     assert mk is not None and not mk.exists() and mk.is_relative_to(tmp_path)
     with kernels.forced(True):
-        with kernels.for_command():
+        with kernels.for_command(compile_kernels.MODULE):
             assert kernels.get(5) is None
             assert os.environ[kernels.ENV] == "0"  # worker processes inherit it
-        assert started == [mk]
+        assert started == [(mk, compile_kernels.MODULE)]
         assert kernels.ENV not in os.environ
         assert kernels.get(5) is _kernels
-        assert kernels._main([str(mk)]) == 0  # what the background process runs
+        assert compile_kernels.main([str(mk)]) == 0  # what the background process runs
         assert mk.exists() and not mk.with_suffix(".lock").exists()
         assert kernels.compiled()
-        with kernels.for_command():
+        with kernels.for_command(compile_kernels.MODULE):
             assert kernels.get(5) is _kernels
-        assert started == [mk]
+        assert started == [(mk, compile_kernels.MODULE)]
 
 
 def test_preload_loads_the_compiled_kernels_at_once_in_auto_mode(monkeypatch):

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 
 from uavplan.errors import MissionError
-from uavplan.mission import (
+from uavplan.missions.items import (
     MISSION_LIMITS,
     Mission,
     build_mission,
@@ -19,8 +19,8 @@ from uavplan.mission import (
     mission_notes,
     same_items,
 )
-from uavplan.plan import build_plan
-from uavplan.scenario import scenario_from_dict
+from uavplan.planning.plan import build_plan
+from uavplan.model.scenario import scenario_from_dict
 
 from tests.helpers import mission_of_commands
 
@@ -161,7 +161,7 @@ def test_altitude_step_separates_uavs():
 
 def test_return_follows_the_timing_model_and_a_mismatch_warns():
     """Without --return the mission ends as the copter model times it (RTL here); LAND against an RTL model warns."""
-    from uavplan.timing import timing_from_config
+    from uavplan.model.timing import timing_from_config
 
     plan, scen = two_uav_plan()
     rtl = scen.replace(timing=timing_from_config("copter", {"return": "rtl"}, "t"))
@@ -281,7 +281,7 @@ def test_check_mission_refuses_what_px4_refuses(tiny_scenario, tiny_plan):
     """check_mission: a PX4 DO_* item outside frame 2, or a second NAV_TAKEOFF, is a MissionError."""
     from dataclasses import replace
 
-    from uavplan.mission import check_mission
+    from uavplan.missions.items import check_mission
 
     m = build_mission(tiny_plan, tiny_scenario, 1, "px4", swap="continuous", cycles=2)
     check_mission(m)
@@ -323,6 +323,6 @@ T, W, L, D = (_mav.MAV_CMD_NAV_TAKEOFF, _mav.MAV_CMD_NAV_WAYPOINT, _mav.MAV_CMD_
 )
 def test_required_params_detects_ardupilot_land_takeoff(firmware, commands, want):
     """required_params asks for MIS_OPTIONS 4 and DISARM_DELAY 0 exactly when an ArduPilot LAND (DELAY) TAKEOFF occurs."""
-    from uavplan.mission import required_params
+    from uavplan.missions.items import required_params
 
     assert required_params(mission_of_commands(firmware, commands)) == want

@@ -10,14 +10,14 @@ from pathlib import Path
 import pytest
 
 import uavplan
-from uavplan.calibrate import MissionLog, mission_segments
+from uavplan.ops.calibrate import MissionLog, mission_segments
 from uavplan.cli import main
 from uavplan.cli._common import FLAGS
 from uavplan.errors import CalibrationError, InfeasibleError, MissionError, PlanError, ScenarioError, SimulationError
-from uavplan.formats import load_export, read_manifest
-from uavplan.safety import UavSlack, slack_warnings
-from uavplan.simulate import parse_delay_spec
-from uavplan.workflow import export_plan_file, plan_scenario, replan_plan
+from uavplan.missions.formats import load_export, read_manifest
+from uavplan.analysis.safety import UavSlack, slack_warnings
+from uavplan.analysis.simulate import parse_delay_spec
+from uavplan.ops.workflow import export_plan_file, plan_scenario, replan_plan
 
 from tests.helpers import PAPER15, ROOT
 

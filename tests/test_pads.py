@@ -1,6 +1,6 @@
 """Landing pads and altitude separation (docs/MODEL.md §1 "Pads"): UAV n takes off from and lands on its own
 pad, every figure is timed from it, the missions fly to it, and plan/report warn about crossing routes at one
-altitude and close landings (uavplan.safety)."""
+altitude and close landings (uavplan.analysis.safety)."""
 
 from __future__ import annotations
 
@@ -15,16 +15,16 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from uavplan.errors import PlanError, ScenarioError
-from uavplan.evaluate import RouteProblem, evaluate_path
-from uavplan.formats.qgc_plan import dumps_plan
-from uavplan.formats.waypoints import dumps_waypoints
-from uavplan.mission import build_mission, degE7
-from uavplan.plan import build_plan, load_plan, plan_to_dict, save_plan
-from uavplan.report import report_data
-from uavplan.safety import conflict_warnings, landing_clashes, plan_safety_warnings, route_crossings, segment_crossings
-from uavplan.scenario import DEFAULT_ALTITUDE_STEP_M, default_pad_ring, load_scenario
-from uavplan.simulate import simulate
-from uavplan.timing import COPTER
+from uavplan.model.evaluate import RouteProblem, evaluate_path
+from uavplan.missions.formats.qgc_plan import dumps_plan
+from uavplan.missions.formats.waypoints import dumps_waypoints
+from uavplan.missions.items import build_mission, degE7
+from uavplan.planning.plan import build_plan, load_plan, plan_to_dict, save_plan
+from uavplan.analysis.report import report_data
+from uavplan.analysis.safety import conflict_warnings, landing_clashes, plan_safety_warnings, route_crossings, segment_crossings
+from uavplan.model.scenario import DEFAULT_ALTITUDE_STEP_M, default_pad_ring, load_scenario
+from uavplan.analysis.simulate import simulate
+from uavplan.model.timing import COPTER
 
 from tests.helpers import MISSIONS
 
@@ -111,7 +111,7 @@ def test_bad_pads_are_refused_naming_the_file_the_pad_and_the_value(tmp_path, pa
 
 
 def test_a_plan_for_more_uavs_than_pads_is_refused(tmp_path):
-    from uavplan.scenario import check_fleet_fits
+    from uavplan.model.scenario import check_fleet_fits
 
     more = SITES + SITES.replace("id = ", "id = 1").replace("y_m = ", "y_m = -")
     scen = load_scenario(_write(tmp_path, "pads = [[0, 20], [20, 0]]", sites=more))
@@ -299,7 +299,7 @@ def test_missions_take_off_land_and_home_at_the_pad(tmp_path, firmware, swap, re
 
 
 def test_export_manifest_records_each_pad(tmp_path):
-    from uavplan.formats import export_plan, read_manifest
+    from uavplan.missions.formats import export_plan, read_manifest
 
     scen = load_scenario(_write(tmp_path))
     plan = build_plan(scen, CROSSING_ROUTES, seed=0, algorithm="hand")

@@ -1,4 +1,4 @@
-"""Loading a plan.json against its scenario (uavplan/plan.py): which edits of the scenario's files refuse it, naming the file."""
+"""Loading a plan.json against its scenario (uavplan/planning/plan.py): which edits of the scenario's files refuse it, naming the file."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 
 from uavplan.cli import main
-from uavplan.plan import build_plan, save_plan
-from uavplan.scenario import load_scenario
+from uavplan.planning.plan import build_plan, save_plan
+from uavplan.model.scenario import load_scenario
 
 from tests.helpers import DATA
 

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from uavplan.plan import build_plan
-from uavplan.report import (
+from uavplan.planning.plan import build_plan
+from uavplan.analysis.report import (
     PLOT_FILES,
     allocation_figure,
     plot_allocation,
@@ -21,8 +21,8 @@ from uavplan.report import (
     timelines_figure,
     write_plots,
 )
-from uavplan.scenario import scenario_from_dict
-from uavplan.simulate import simulate
+from uavplan.model.scenario import scenario_from_dict
+from uavplan.analysis.simulate import simulate
 
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -106,11 +106,11 @@ def test_write_plots_writes_the_four_files(tmp_path, tiny_scenario, tiny_feasibl
 
 
 def test_import_does_not_select_a_matplotlib_backend():
-    """Importing uavplan.report does not import matplotlib (the backend is chosen inside the plot functions)."""
+    """Importing uavplan.analysis.report does not import matplotlib (the backend is chosen inside the plot functions)."""
     import subprocess
     import sys
 
-    code = "import sys, uavplan.report, uavplan.simulate; print('matplotlib' in sys.modules)"
+    code = "import sys, uavplan.analysis.report, uavplan.analysis.simulate; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -203,6 +203,6 @@ def test_timeline_lines_of_one_uav_can_be_told_apart():
         styles = [(ln.get_color(), ln.get_linestyle()) for ln in lines]
         assert len(lines) == len(u.nodes) and len(set(styles)) == len(styles)
         assert all(a[0] != b[0] for a, b in zip(styles, styles[1:]))
-    from uavplan.report import timeline_style
+    from uavplan.analysis.report import timeline_style
 
     assert len({timeline_style(j) for j in range(40)}) == 40

@@ -1,4 +1,4 @@
-"""Field safety (uavplan/safety.py, and the commands that gate on it): infeasible plans never go up silently;
+"""Field safety (uavplan/analysis/safety.py, and the commands that gate on it): infeasible plans never go up silently;
 thin slack is warned about."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from uavplan.cli import main
-from uavplan.plan import build_plan, save_plan
-from uavplan.scenario import load_scenario
+from uavplan.planning.plan import build_plan, save_plan
+from uavplan.model.scenario import load_scenario
 
 from tests.helpers import MISSIONS, QUICK_PLANNER as FAST
 
@@ -133,7 +133,7 @@ def test_upload_allow_infeasible_uploads_with_a_warning(tmp_path, capsys):
 def test_endurance_failure_says_endurance(tmp_path, capsys):
     """A plan that only exceeds the battery endurance says 'endurance' in the verdict and the refusal, not 'periods'."""
     from uavplan.cli.cmd_plan import print_verdict
-    from uavplan.plan import load_plan
+    from uavplan.planning.plan import load_plan
 
     path = _endurance_plan(tmp_path)
     plan, _ = load_plan(path)
@@ -177,8 +177,8 @@ def test_report_and_upload_warn_on_thin_slack(tmp_path, capsys):
 
 def test_min_slack_s_is_honoured_by_planning_and_the_simulation_agrees(tmp_path, capsys):
     """--min-slack-s 30: a feasible plan whose every UAV absorbs a 29 s late swap with no violation in 20 cycles."""
-    from uavplan.plan import load_plan
-    from uavplan.safety import plan_slack
+    from uavplan.planning.plan import load_plan
+    from uavplan.analysis.safety import plan_slack
 
     assert (
         main(["plan", str(MISSIONS / "tiny.toml"), "-o", str(tmp_path / "o"), "--no-export", "--min-slack-s", "30", "-q"] + FAST)
@@ -227,8 +227,8 @@ def test_swap_spread_is_the_default_min_slack_and_the_warning_bar(tmp_path, tiny
     import dataclasses
 
     from uavplan.errors import ScenarioError
-    from uavplan.safety import plan_slack_warnings
-    from uavplan.scenario import load_scenario
+    from uavplan.analysis.safety import plan_slack_warnings
+    from uavplan.model.scenario import load_scenario
 
     text = (MISSIONS / "tiny.toml").read_text()
     assert "\n[fleet]\n" in text and "min_slack_s" not in text

@@ -10,7 +10,7 @@ import pytest
 
 from uavplan.cli import main
 from uavplan.errors import ScenarioError
-from uavplan.scenario import load_scenario, scenario_from_dict
+from uavplan.model.scenario import load_scenario, scenario_from_dict
 
 from tests.helpers import DATA, MISSIONS
 

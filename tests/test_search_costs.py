@@ -10,9 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uavplan import aciga, evaluate
-from uavplan.evaluate import RouteProblem, evaluate_population, search_costs
-from uavplan.timing import PaperTiming
+from uavplan.planning import aciga
+
+from uavplan.model import evaluate
+from uavplan.model.evaluate import RouteProblem, evaluate_population, search_costs
+from uavplan.model.timing import PaperTiming
 
 from tests.test_evaluate import random_instance
 

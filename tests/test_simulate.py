@@ -8,9 +8,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from uavplan.evaluate import RouteProblem, evaluate_path
-from uavplan.plan import build_plan
-from uavplan.simulate import (
+from uavplan.model.evaluate import RouteProblem, evaluate_path
+from uavplan.planning.plan import build_plan
+from uavplan.analysis.simulate import (
     DelaySpec,
     SimulationError,
     build_loops,
@@ -20,7 +20,7 @@ from uavplan.simulate import (
     slack,
     waiting_curve,
 )
-from uavplan.timing import COPTER, PX4
+from uavplan.model.timing import COPTER, PX4
 
 
 def hand_routes(scen, n_uavs: int, steps: int | None = None):
@@ -349,7 +349,7 @@ def test_to_dict_has_the_cli_keys(tiny_scenario, tiny_plan):
 def test_a_failed_run_names_the_min_slack_that_would_hold_it(tiny_scenario, tiny_plan):
     """Field trial: swap delays beyond the slack (40 s on tiny) fail the run; the result says the smallest margin that
     would have held (the largest delay drawn), and a run of that delay does hold once the slack covers it."""
-    from uavplan.simulate import simulate
+    from uavplan.analysis.simulate import simulate
 
     late = simulate(tiny_plan, tiny_scenario, cycles=4, swap_delay=55.0)
     assert not late.ok and late.needed_slack_s() == 55.0
@@ -360,7 +360,7 @@ def test_a_failed_run_names_the_min_slack_that_would_hold_it(tiny_scenario, tiny
 def test_simulate_cli_failed_line_names_min_slack_s_and_the_value(tmp_path, capsys, tiny_plan, tiny_scenario):
     """The FAILED line names --min-slack-s with a value that covers every delay drawn (here const:55 -> 55)."""
     from uavplan.cli import main
-    from uavplan.plan import save_plan
+    from uavplan.planning.plan import save_plan
 
     path = save_plan(tiny_plan, tmp_path / "plan.json")
     assert main(["simulate", str(path), "--cycles", "4", "--swap-delay-s", "const:55"]) == 1

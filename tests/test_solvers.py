@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import uavplan
-from uavplan import aciga, baselines
+from uavplan.planning import aciga, baselines
 from uavplan.errors import RouteError
-from uavplan.evaluate import RouteProblem
-from uavplan.scenario import load_scenario
+from uavplan.model.evaluate import RouteProblem
+from uavplan.model.scenario import load_scenario
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 

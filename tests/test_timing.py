@@ -12,11 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import uavplan.timing as timing_mod
+import uavplan.model.timing as timing_mod
 from uavplan.errors import ScenarioError
-from uavplan.evaluate import RouteProblem, evaluate_path, evaluate_population
-from uavplan.scenario import load_scenario, scenario_from_dict
-from uavplan.timing import (
+from uavplan.model.evaluate import RouteProblem, evaluate_path, evaluate_population
+from uavplan.model.scenario import load_scenario, scenario_from_dict
+from uavplan.model.timing import (
     COPTER,
     DEFAULT_TIMING,
     PX4,
@@ -443,7 +443,7 @@ def test_short_loop_period_matches_the_flown_one():
 
 def test_summary_line_names_model_and_main_parameters():
     """summarize(describe()) is one line naming the model, whether it is measured, and its return mode."""
-    from uavplan.timing import summarize
+    from uavplan.model.timing import summarize
 
     assert summarize(PaperTiming().describe()) == "paper (distance / speed)"
     assert summarize(PaperTiming(takeoff_s=5).describe()) == "paper (distance / speed, takeoff_s 5 s)"

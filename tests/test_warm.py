@@ -1,10 +1,10 @@
-"""Warm-started routes (uavplan/warm.py, docs/MODEL.md §10 step 4): a share's route from a neighbouring share's."""
+"""Warm-started routes (uavplan/planning/warm.py, docs/MODEL.md §10 step 4): a share's route from a neighbouring share's."""
 
 import numpy as np
 import pytest
 
-from uavplan.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population
-from uavplan.warm import warm_path, warm_solve
+from uavplan.model.evaluate import RouteProblem, check_path, evaluate_path, evaluate_population
+from uavplan.planning.warm import warm_path, warm_solve
 
 SHARE = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 

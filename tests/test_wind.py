@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavplan.aciga import _near_node, leg_times
+from uavplan.planning.aciga import _near_node, leg_times
 from uavplan.cli import main
 from uavplan.errors import ScenarioError
-from uavplan.evaluate import RouteProblem, evaluate_path, evaluate_population
-from uavplan.plan import load_plan
-from uavplan.scenario import load_scenario, scenario_from_dict
-from uavplan.timing import COPTER, PaperTiming
-from uavplan.wind import CALM, Wind, ground_speed, ground_speed_matrix, wind_check
+from uavplan.model.evaluate import RouteProblem, evaluate_path, evaluate_population
+from uavplan.planning.plan import load_plan
+from uavplan.model.scenario import load_scenario, scenario_from_dict
+from uavplan.model.timing import COPTER, PaperTiming
+from uavplan.model.wind import CALM, Wind, ground_speed, ground_speed_matrix, wind_check
 
 # The winds below are strong on purpose: their "x % of the cruise speed" warning is expected.
 pytestmark = pytest.mark.filterwarnings("ignore:.*of the 8 m/s cruise speed:UserWarning")
@@ -314,7 +314,7 @@ def test_plan_json_records_the_wind_and_calm_plans_do_not(tmp_path):
     plan, scen = load_plan(tmp_path / "w" / "plan.json")
     assert plan.wind == data["wind"] and scen.fleet.wind == Wind(6.0, 180.0)
     # Its figures are the windy model's: a calm re-evaluation of the same route is shorter.
-    from uavplan.evaluate import RouteProblem as RP
+    from uavplan.model.evaluate import RouteProblem as RP
 
     route = data["uavs"][0]["route"]
     calm = load_scenario(FIELD6)
@@ -368,7 +368,7 @@ def test_oblique_airflow_raises_the_airspeed_limit_as_measured():
 
 
 def test_oblique_gain_is_a_timing_key_recorded_only_when_changed():
-    from uavplan.timing import PX4, timing_from_config
+    from uavplan.model.timing import PX4, timing_from_config
 
     assert "wind_oblique_gain" not in COPTER.describe() and PX4.wind_oblique_gain == 0.0
     m = timing_from_config("copter", {"wind_oblique_gain": 0.0}, "site.toml")
@@ -379,7 +379,7 @@ def test_oblique_gain_is_a_timing_key_recorded_only_when_changed():
 
 def test_local_search_insertions_use_the_direction_flown():
     """The wide neighbourhood inserts, between prev and next, the node with the cheapest prev -> node -> next."""
-    from uavplan.aciga import _neighbourhood
+    from uavplan.planning.aciga import _neighbourhood
 
     leg = np.full((5, 5), 100.0)
     np.fill_diagonal(leg, np.inf)
@@ -428,7 +428,7 @@ def test_the_first_leg_from_the_base_flies_in_the_wind_too(preset):
     """The take-off leg (and PX4's climb-and-fly leg after the swap) is timed at its ground speed:
     base -> node 1 flown into a wind from the east takes longer by exactly its leg's difference
     (copter), or by PX4's max(climb, leg) rule."""
-    from uavplan.timing import PRESETS
+    from uavplan.model.timing import PRESETS
 
     model = PRESETS[preset]
     w = Wind(6.0, 90.0)  # from the east: base -> node 1 (east) is straight into it
@@ -449,7 +449,7 @@ def test_the_first_leg_from_the_base_flies_in_the_wind_too(preset):
 @pytest.mark.parametrize("seed", range(4))
 def test_round_trip_lower_bound_holds_in_wind_for_px4(seed):
     """The unservable-node bound stays below every path's wrap-around gap with PX4's after-swap leg in a wind."""
-    from uavplan.timing import PX4
+    from uavplan.model.timing import PX4
 
     rng = np.random.default_rng(100 + seed)
     m = 5

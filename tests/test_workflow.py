@@ -1,4 +1,4 @@
-"""uavplan.workflow: what `plan`, `replan` and `export` do, one library call each, printing nothing."""
+"""uavplan.ops.workflow: what `plan`, `replan` and `export` do, one library call each, printing nothing."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from uavplan.workflow import export_plan_file, plan_scenario, replan_plan
+from uavplan.ops.workflow import export_plan_file, plan_scenario, replan_plan
 
 from tests.helpers import PAPER15, TINY
 

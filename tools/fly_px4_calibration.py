@@ -40,7 +40,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from sitl_tests import harness  # noqa: E402
 from sitl_tests.harness import HOME, m  # noqa: E402
-from uavplan.geo import LocalPlane  # noqa: E402
+from uavplan.model.geo import LocalPlane  # noqa: E402
 
 OUT = ROOT / "tests" / "data" / "flights" / "px4"
 NAN = float("nan")

@@ -33,8 +33,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from uavplan.evaluate import RouteProblem, evaluate_path  # noqa: E402
-from uavplan.scenario import Scenario, scenario_from_dict  # noqa: E402
+from uavplan.model.evaluate import RouteProblem, evaluate_path  # noqa: E402
+from uavplan.model.scenario import Scenario, scenario_from_dict  # noqa: E402
 
 BASE = (-35.363261, 149.165230)  # the Canberra Model Aircraft Club field, ArduPilot SITL's home
 MIN_FROM_BASE_M = 300.0
@@ -55,7 +55,7 @@ class Planted:
 
     @property
     def assignments(self) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
-        """(nodes, route) per UAV, as ``uavplan.plan.build_plan`` takes them."""
+        """(nodes, route) per UAV, as ``uavplan.planning.plan.build_plan`` takes them."""
         return [(tuple(sorted(set(r))), r) for r in self.routes]
 
 

@@ -31,9 +31,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from sitl_tests import harness  # noqa: E402
 from sitl_tests.harness import HOME, Gcs, m  # noqa: E402
-from uavplan.mission import build_mission  # noqa: E402
-from uavplan.plan import build_plan  # noqa: E402
-from uavplan.scenario import load_scenario  # noqa: E402
+from uavplan.missions.items import build_mission  # noqa: E402
+from uavplan.planning.plan import build_plan  # noqa: E402
+from uavplan.model.scenario import load_scenario  # noqa: E402
 
 OUT = ROOT / "tests" / "data" / "autopilots"
 NAN = float("nan")

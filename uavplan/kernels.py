@@ -14,7 +14,7 @@ variable ``UAVPLAN_KERNELS`` chooses (read at the first call):
   on-disk cache does not hold them yet (some seconds, once per install); the planning commands
   (``uavplan plan``, ``replan``, ``route``, ``watch``) never wait for that: until the kernels are
   compiled they run the numpy code and compile the kernels in a background process
-  (``python -m uavplan.kernels``, at the lowest priority), so the first plan after an install
+  (``python -m uavplan.planning.compile_kernels``, at the lowest priority), so the first plan after an install
   is no slower than before and the next ones are faster (``for_command``);
 * ``1``: the kernels, compiled in this process if need be;
 * ``0``: the numpy code.
@@ -33,7 +33,7 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
-from typing import Iterator
+from typing import Callable, Iterator
 
 ENV = "UAVPLAN_KERNELS"
 # The kernels sum over a UAV's nodes as numpy does for up to 128 terms (one pairwise block);
@@ -148,42 +148,8 @@ def compiled() -> bool:
     return mk is not None and mk.exists()
 
 
-def warm() -> None:
-    """Compile every kernel (numba caches them on disk) by running the code paths that call them."""
-    import numpy as np
-
-    from uavplan import aciga, evaluate
-    from uavplan.timing import PaperTiming
-
-    k = _import()
-    if k is None:
-        return
-    # Four nodes: more than aciga.GUIDE_NODES, so the guided picks' arrays have the layout of real runs.
-    pos = np.array([[0.0, 0.0], [300.0, 0.0], [0.0, 400.0], [-200.0, -100.0], [100.0, -300.0]])
-    pr = evaluate.RouteProblem(
-        node_ids=(1, 2, 3, 4),
-        pos_xy=pos,
-        period_s=np.array([120.0, 400.0, 400.0, 400.0]),
-        steps=8,
-        speed_mps=10.0,
-        swap_s=10.0,
-        timing=PaperTiming().bind(pos, 10.0, 0.0),
-    )
-    paths = np.array([[0, 1, 2, 1, 3, 4, 2, 0], [0, 2, 1, 3, 1, 4, 1, 0], [0, 3, 1, 2, 4, 3, 1, 0]], dtype=np.int64)
-    with forced(True):
-        sc = evaluate.search_costs(pr, paths)
-        aciga.resolve_min(pr, sc, np.arange(len(paths))[None, :])
-        aciga._improves(pr, sc, 1e300)
-        sc.resolve(pr, np.arange(len(paths)))
-        leg = aciga.leg_times(pr)
-        rng = np.random.default_rng(0)
-        for _ in range(3):
-            aciga._offspring_kernels(k, paths, rng, "default", pr.m, 1.0, 1.0, leg)
-        aciga._offspring_kernels(k, paths, rng, "paper", pr.m, 0.5, 0.5, None)
-
-
-def _start_warm(mk: Path) -> None:
-    """Start ``python -m uavplan.kernels`` detached, unless one is already running."""
+def _start_warm(mk: Path, compiler: str) -> None:
+    """Start ``python -m COMPILER MARKER`` detached, unless one is already running."""
     lock = mk.with_suffix(".lock")
     try:
         mk.parent.mkdir(parents=True, exist_ok=True)
@@ -192,7 +158,7 @@ def _start_warm(mk: Path) -> None:
         fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         os.close(fd)
         subprocess.Popen(
-            [sys.executable, "-m", "uavplan.kernels", str(mk)],
+            [sys.executable, "-m", compiler, str(mk)],
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
@@ -204,10 +170,11 @@ def _start_warm(mk: Path) -> None:
 
 
 @contextmanager
-def for_command() -> Iterator[None]:
+def for_command(compiler: str) -> Iterator[None]:
     """What a planning command runs in: the kernels when they are compiled; else (``auto``) the
-    numpy code, for this command and its worker processes, while a background process compiles
-    them for the next command."""
+    numpy code, for this command and its worker processes, while a background process
+    (``python -m COMPILER MARKER``: the module that runs every kernel once, and calls
+    ``compile_and_mark``) compiles them for the next command."""
     mk = _marker() if _mode() == "auto" else None
     if mk is None or mk.exists():
         yield
@@ -215,7 +182,7 @@ def for_command() -> Iterator[None]:
     saved, env = list(_loaded), os.environ.get(ENV)
     _loaded[:] = [None]
     os.environ[ENV] = "0"
-    _start_warm(mk)
+    _start_warm(mk, compiler)
     try:
         yield
     finally:
@@ -226,11 +193,13 @@ def for_command() -> Iterator[None]:
             os.environ[ENV] = env
 
 
-def _main(argv: list[str]) -> int:
-    """``python -m uavplan.kernels [MARKER]``: compile the kernels, then write the marker file."""
+def compile_and_mark(warm: Callable[[], None], argv: list[str]) -> int:
+    """What ``python -m COMPILER [MARKER]`` runs: ``warm()`` (which runs every kernel once, so numba caches
+    them on disk), then the marker file is written."""
     mk = Path(argv[0]) if argv else _marker()
     try:
-        warm()
+        if _import() is not None:
+            warm()
         if mk is not None:
             mk.parent.mkdir(parents=True, exist_ok=True)
             mk.write_text("numba cache of uavplan._kernels is warm\n")
@@ -238,14 +207,3 @@ def _main(argv: list[str]) -> int:
         if mk is not None:
             mk.with_suffix(".lock").unlink(missing_ok=True)
     return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import signal
-
-    try:
-        os.nice(19)  # the lowest priority: the planning command that started it comes first
-        signal.signal(signal.SIGHUP, signal.SIG_IGN)  # outlive the terminal of the command
-    except (OSError, AttributeError, ValueError):
-        pass
-    sys.exit(_main(sys.argv[1:]))

@@ -21,12 +21,12 @@ class OptionNames:
     ``swap_delay``: the swap-delay spec of ``simulate``/``monte_carlo`` (``parse_delay_spec``).
     ``min_slack_s``: the planner's swap-delay margin ([planner] min_slack_s).
     ``allow_infeasible``: what lets the missions of an infeasible plan be exported or uploaded.
-    ``smallest_fleet``: how to ask for the smallest feasible fleet (``uavplan.allocate.min_fleet``).
+    ``smallest_fleet``: how to ask for the smallest feasible fleet (``uavplan.planning.allocate.min_fleet``).
     ``steps``: the steps per energy cycle of ``replan`` and ``plan_scenario``.
-    ``steps_search``: how to ask for the fewest steps that meet every period (``uavplan.allocate.least_steps``).
+    ``steps_search``: how to ask for the fewest steps that meet every period (``uavplan.planning.allocate.least_steps``).
     ``base``: where calibration takes the base from when the log does not say.
     ``lost``: the lost UAVs of ``replan_plan``.
-    ``planner``: where changes to a scenario's [planner] came from (``uavplan.workflow``).
+    ``planner``: where changes to a scenario's [planner] came from (``uavplan.ops.workflow``).
 
     The live watch's values (``uavplan.ops.live.run_watch`` and its ``WatchOptions``): ``connect``
     (the vehicles' links), ``heartbeat_s``, ``source_system``, ``speed``, ``seconds``,
@@ -41,7 +41,7 @@ class OptionNames:
     allow_infeasible: str = "allow_infeasible=True"
     smallest_fleet: str = "min_fleet"
     steps: str = "steps"
-    steps_search: str = "uavplan.allocate.least_steps"
+    steps_search: str = "uavplan.planning.allocate.least_steps"
     base: str = "base"
     lost: str = "lost"
     planner: str = "planner overrides"

@@ -57,14 +57,14 @@ def small_bundled_mission(tmp_path, monkeypatch):
     still runs for real (plan, export, upload to mocks, simulation, report, plots), in about half
     the time. The bundled paper-43 itself is run once, by ``demo``.
     """
-    import uavplan.demo
+    import uavplan.ops.demo
 
     folder = tmp_path / "bundled"
     folder.mkdir()
     text = (MISSIONS / "field-6.toml").read_text()
     assert "\nuavs = 1\n" in text
-    (folder / uavplan.demo.DEMO_SCENARIO).write_text(text.replace("\nuavs = 1\n", "\nuavs = 3\n", 1))
-    monkeypatch.setattr(uavplan.demo, "bundled_missions_dir", lambda: folder)
+    (folder / uavplan.ops.demo.DEMO_SCENARIO).write_text(text.replace("\nuavs = 1\n", "\nuavs = 3\n", 1))
+    monkeypatch.setattr(uavplan.ops.demo, "bundled_missions_dir", lambda: folder)
     return folder
 
 
@@ -146,19 +146,19 @@ def test_demo_reports_a_vehicle_that_refuses_its_mission(tmp_path, monkeypatch, 
 
 def test_demo_without_bundled_missions_is_a_clear_error(tmp_path, monkeypatch):
     """When missions/ is not there (an installed wheel), exit 2 with a message saying why, and write nothing."""
-    import uavplan.demo
+    import uavplan.ops.demo
 
-    monkeypatch.setattr(uavplan.demo, "bundled_missions_dir", lambda: tmp_path / "no-missions")
+    monkeypatch.setattr(uavplan.ops.demo, "bundled_missions_dir", lambda: tmp_path / "no-missions")
     code, out, err = run_cli("demo", "-o", tmp_path / "out", *SMALL)
     assert code == 2 and "paper-43.toml" in err and "source checkout" in err
     assert not (tmp_path / "out").exists()
 
 
 def test_run_demo_is_a_library_call_that_prints_nothing(tmp_path, capsys, small_bundled_mission):
-    """uavplan.demo.run_demo writes the demo's files and prints nothing; its stages come through on_stage, 1 to 5 in order.
+    """uavplan.ops.demo.run_demo writes the demo's files and prints nothing; its stages come through on_stage, 1 to 5 in order.
 
     On the small bundled mission: every stage runs for real, and the 43 sites are the ``demo`` fixture's."""
-    from uavplan.demo import STAGES, run_demo
+    from uavplan.ops.demo import STAGES, run_demo
 
     stages = []
     result = run_demo(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from uavplan.plan import save_plan
+from uavplan.planning.plan import save_plan
 
 
 def test_cli_export(tiny_plan_and_scenario, tmp_path, capsys):

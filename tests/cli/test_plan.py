@@ -7,7 +7,7 @@ import json
 import pytest
 
 from uavplan.cli import main
-from uavplan.plan import load_plan
+from uavplan.planning.plan import load_plan
 
 from tests.helpers import MISSIONS, plan_json, QUICK_PLANNER as FAST
 

@@ -109,8 +109,8 @@ def test_replan_refuses_a_plan_that_is_not_a_plan(tmp_path, capsys):
 def test_the_more_steps_hint_costs_at_most_one_planner_run_per_survivor(p15_three, tmp_path):
     """The more-steps check keeps the replan's shares and routes each again (warm start, then at most one
     planner run): never a whole replan. What it reports is true of the plan it made: same shares, the new K."""
-    from uavplan.alternatives import reroute_shares
-    from uavplan.workflow import replan_plan
+    from uavplan.planning.alternatives import reroute_shares
+    from uavplan.ops.workflow import replan_plan
 
     res = replan_plan(p15_three, [2, 3], tmp_path / "r", firmware=None, alternatives=True)
     new = res.plan

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 
 from uavplan.cli import main
-from uavplan.plan import build_plan
-from uavplan.scenario import load_scenario
+from uavplan.planning.plan import build_plan
+from uavplan.model.scenario import load_scenario
 from uavplan.link import mission_differences
 from uavplan.link.mock import Failure, FailureMode, MockAutopilot
-from uavplan.mission import Mission
+from uavplan.missions.items import Mission
 
 from tests.helpers import export_paper15, MISSIONS
 
@@ -146,8 +146,8 @@ def test_upload_single_file_then_download(tmp_path, capsys, ext):
         dst = tmp_path / f"back{ext}"
         assert main(["download", "--connect", mock.url, "--sysid", "4", "-o", str(dst), "--timeout", "3"]) == 0
         assert f"to {dst}" in capsys.readouterr().out
-    from uavplan.formats.qgc_plan import read_plan
-    from uavplan.formats.waypoints import read_waypoints
+    from uavplan.missions.formats.qgc_plan import read_plan
+    from uavplan.missions.formats.waypoints import read_waypoints
 
     read = read_plan if ext == ".plan" else read_waypoints
     sent, back = read(src), read(dst)
@@ -197,7 +197,7 @@ def test_upload_folder_with_both_firmwares_picks_the_vehicles_own(tmp_path, caps
 @pytest.fixture
 def tiny_export(tmp_path):
     """A feasible 1-UAV PX4 export of tiny.toml."""
-    from uavplan.formats import export_plan
+    from uavplan.missions.formats import export_plan
 
     scen = load_scenario(MISSIONS / "tiny.toml")
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
@@ -264,7 +264,7 @@ def test_px4_waypoints_file_uploads_as_px4_by_its_name(tmp_path, capsys):
     src = export_paper15(tmp_path, "px4", uavs=1) / "uav1-px4.waypoints"
     with MockAutopilot(firmware="px4") as mock:
         assert main(["upload", str(src), "--connect", mock.url] + FAST) == 0
-        from uavplan.formats import load_export
+        from uavplan.missions.formats import load_export
 
         (m,) = load_export(src)
         assert m.firmware == "px4"
@@ -295,7 +295,7 @@ def test_firmware_mismatch_advice_says_give_firmware(tmp_path, capsys):
 def test_library_firmware_advice_names_the_parameter_not_the_flag(tmp_path):
     """upload_and_verify called from Python says "give firmware px4" (its parameter), never a CLI flag; nothing is written."""
     from uavplan.errors import UploadError
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, connect, upload_and_verify
 
     (mission,) = load_export(export_paper15(tmp_path, "ardupilot", uavs=1), "ardupilot")
@@ -321,8 +321,8 @@ def test_continuous_ardupilot_waypoints_sets_params_and_ors_mis_options(tmp_path
 def _tiny_project(tmp_path: Path) -> Path:
     """tmp/proj/tiny.toml and, as `uavplan plan tiny.toml -o out --firmware ardupilot` lays them out,
     proj/out/plan.json and its ArduPilot export (route 1,2,3,1). Returns proj/out."""
-    from uavplan.formats import export_plan
-    from uavplan.plan import save_plan
+    from uavplan.missions.formats import export_plan
+    from uavplan.planning.plan import save_plan
 
     proj = tmp_path / "proj"
     proj.mkdir()

@@ -1,4 +1,4 @@
-"""Export folders (uavplan/formats/__init__.py): both firmwares side by side, manifests, all-or-nothing
+"""Export folders (uavplan/missions/formats/__init__.py): both firmwares side by side, manifests, all-or-nothing
 writes, loading an export back."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import shutil
 import pytest
 
 from uavplan.errors import MissionError
-from uavplan.formats import export_plan, manifest_name, parse_firmwares, parse_formats, read_manifest
-from uavplan.formats.qgc_plan import read_plan
-from uavplan.formats.waypoints import read_waypoints
-from uavplan.mission import same_items
+from uavplan.missions.formats import export_plan, manifest_name, parse_firmwares, parse_formats, read_manifest
+from uavplan.missions.formats.qgc_plan import read_plan
+from uavplan.missions.formats.waypoints import read_waypoints
+from uavplan.missions.items import same_items
 
 from tests.helpers import export_paper15
 
@@ -97,10 +97,10 @@ def test_read_manifest_errors(tmp_path):
 
 
 def test_load_export_is_the_library_loader_and_old_name_still_works(tmp_path):
-    """uavplan.formats.load_export loads a folder (cmd_upload.load_missions is the same) and refuses ambiguity."""
+    """uavplan.missions.formats.load_export loads a folder (cmd_upload.load_missions is the same) and refuses ambiguity."""
     from uavplan.cli.cmd_upload import load_missions
     from uavplan.errors import MissionError
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
 
     out = export_paper15(tmp_path, "both", uavs=2)
     a, b = load_export(out, "ardupilot"), load_missions(str(out), "ardupilot")

@@ -1,4 +1,4 @@
-"""The map exports (uavplan/formats/geo_export.py): the fleet GeoJSON and KML."""
+"""The map exports (uavplan/missions/formats/geo_export.py): the fleet GeoJSON and KML."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from uavplan.formats.geo_export import dumps_geojson, dumps_kml
-from uavplan.plan import build_plan
+from uavplan.missions.formats.geo_export import dumps_geojson, dumps_kml
+from uavplan.planning.plan import build_plan
 
 
 def test_geojson_fleet(tiny_plan_and_scenario):
@@ -36,7 +36,7 @@ def test_geojson_fleet(tiny_plan_and_scenario):
 
 def test_kml_is_valid_xml_with_one_style_per_uav():
     """KML parses as XML, has one style colour per UAV, node Placemarks and one route LineString per UAV."""
-    from uavplan.scenario import scenario_from_dict
+    from uavplan.model.scenario import scenario_from_dict
 
     scen = scenario_from_dict(
         {

@@ -12,7 +12,7 @@ import re
 
 import pytest
 
-from uavplan.formats import export_plan
+from uavplan.missions.formats import export_plan
 
 from tests.helpers import GOLDEN
 

@@ -1,4 +1,4 @@
-"""QGroundControl .plan files (uavplan/formats/qgc_plan.py): round trips, structure, and what the reader refuses."""
+"""QGroundControl .plan files (uavplan/missions/formats/qgc_plan.py): round trips, structure, and what the reader refuses."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from pymavlink import mavutil
 
 from uavplan.errors import MissionError
-from uavplan.formats.qgc_plan import dumps_plan, loads_plan, read_plan, write_plan
-from uavplan.mission import build_mission, same_items
+from uavplan.missions.formats.qgc_plan import dumps_plan, loads_plan, read_plan, write_plan
+from uavplan.missions.items import build_mission, same_items
 
 from tests.helpers import VARIANTS, with_jump
 

@@ -23,8 +23,8 @@ mavsdk_asyncio = pytest.importorskip("mavsdk.asyncio")
 
 from pymavlink import mavutil  # noqa: E402
 
-from uavplan.formats.qgc_plan import write_plan  # noqa: E402
-from uavplan.mission import Mission, MissionItem, build_mission  # noqa: E402
+from uavplan.missions.formats.qgc_plan import write_plan  # noqa: E402
+from uavplan.missions.items import Mission, MissionItem, build_mission  # noqa: E402
 
 from tests.helpers import GOLDEN
 

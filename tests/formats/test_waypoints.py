@@ -1,4 +1,4 @@
-"""Mission Planner .waypoints files (uavplan/formats/waypoints.py): round trips through our reader and
+"""Mission Planner .waypoints files (uavplan/missions/formats/waypoints.py): round trips through our reader and
 pymavlink's mavwp, the layout, reader robustness, DO_JUMP targets in both file formats."""
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from hypothesis import strategies as st
 from pymavlink import mavutil, mavwp
 
 from uavplan.errors import MissionError
-from uavplan.formats import export_plan
-from uavplan.formats.qgc_plan import dumps_plan, loads_plan, read_plan
-from uavplan.formats.waypoints import dumps_waypoints, loads_waypoints, read_waypoints, write_waypoints
-from uavplan.mission import Mission, MissionItem, build_mission, build_missions, same_items
-from uavplan.plan import build_plan
+from uavplan.missions.formats import export_plan
+from uavplan.missions.formats.qgc_plan import dumps_plan, loads_plan, read_plan
+from uavplan.missions.formats.waypoints import dumps_waypoints, loads_waypoints, read_waypoints, write_waypoints
+from uavplan.missions.items import Mission, MissionItem, build_mission, build_missions, same_items
+from uavplan.planning.plan import build_plan
 
 from tests.helpers import VARIANTS, with_jump
 
@@ -164,7 +164,7 @@ def test_mavwp_ardupilot_file_is_the_wire_list(tiny_plan_and_scenario, tmp_path)
 
 @st.composite
 def scenarios_and_plans(draw):
-    from uavplan.scenario import scenario_from_dict
+    from uavplan.model.scenario import scenario_from_dict
 
     n = draw(st.integers(1, 4))
     coord = st.floats(-1500, 1500, allow_nan=False).filter(lambda v: abs(v) > 5)

@@ -10,7 +10,7 @@ from uavplan.errors import LinkError, UploadError
 from uavplan.link import Timeouts, connect, download_mission, mission_differences, upload_and_verify
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import FAILURE_TABLE, Failure, FailureMode, MockAutopilot
-from uavplan.mission import Mission, MissionItem
+from uavplan.missions.items import Mission, MissionItem
 
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 # Short timeouts keep the suite fast; the retry limits are the protocol's (5 retries).

@@ -121,7 +121,7 @@ def test_library_mapping_errors_name_the_parameter_and_the_cli_its_flag(tmp_path
 
 def _holds(mk: MockAutopilot, out, uav: int) -> bool:
     """Whether the mock holds UAV ``uav``'s ArduPilot mission of the export (items after seq 0, the home)."""
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
 
     want = next(m for m in load_export(out, "ardupilot") if m.uav_id == uav).wire_items()[1:]
     got = mk.mission[1:]
@@ -175,8 +175,8 @@ def test_upload_records_which_vehicle_holds_which_mission(tmp_path, capsys):
     rewrites UAV 2's entry only; --verify-only refreshes the entries it checks; a failed check removes its UAV."""
     import json
 
-    from uavplan.formats import load_export
-    from uavplan.formats.vehicles import mission_sha256, read_vehicles, recorded_sysids
+    from uavplan.missions.formats import load_export
+    from uavplan.missions.formats.vehicles import mission_sha256, read_vehicles, recorded_sysids
 
     out = export_paper15(tmp_path, "ardupilot", uavs=2)
     missions = {m.uav_id: m for m in load_export(out, "ardupilot")}

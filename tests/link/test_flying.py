@@ -7,11 +7,11 @@ import json
 
 import pytest
 
-from uavplan.formats import load_export, prepare_export, write_export
+from uavplan.missions.formats import load_export, prepare_export, write_export
 from uavplan.link import connect, upload_and_verify
 from uavplan.link._mav import mavlink
 from uavplan.link.flying import FlyingAutopilot, mission_timeline, nominal_offsets, wait_until
-from uavplan.plan import save_plan
+from uavplan.planning.plan import save_plan
 from tests.helpers import DATA, MISSIONS
 
 RECORDING = DATA / "autopilots" / "ardupilot-flight.json"
@@ -20,8 +20,8 @@ RECORDING = DATA / "autopilots" / "ardupilot-flight.json"
 @pytest.fixture(scope="module")
 def field6(tmp_path_factory):
     """missions/field-6.toml planned (its own seed) and exported as the recorded flight was: continuous, 2 cycles."""
-    from uavplan.allocate import balance
-    from uavplan.scenario import load_scenario
+    from uavplan.planning.allocate import balance
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(MISSIONS / "field-6.toml")
     plan = balance(scen, uavs=1, seed=0)
@@ -41,7 +41,7 @@ def _fly(mission, **kw) -> FlyingAutopilot:
 
 def test_timeline_waypoints_complete_at_the_planned_arrivals(field6):
     """Every waypoint of the first cycle completes at the planner's arrival time (build_loops), the landing at S."""
-    from uavplan.simulate import build_loops
+    from uavplan.analysis.simulate import build_loops
 
     plan, scen, out = field6
     loop = build_loops(plan, scen)[0]

@@ -14,7 +14,7 @@ from mavsdk.plugins.mission_raw import mission_raw as mr  # noqa: E402
 from uavplan.link import Timeouts, connect, download_mission, mission_differences, upload_and_verify  # noqa: E402
 from uavplan.link._mav import mavlink  # noqa: E402
 from uavplan.link.mock import MockAutopilot  # noqa: E402
-from uavplan.mission import Mission, MissionItem  # noqa: E402
+from uavplan.missions.items import Mission, MissionItem  # noqa: E402
 
 FAST = Timeouts(count_s=0.3, item_s=0.1, ack_s=0.3, attempts=2, param_s=0.2, heartbeat_s=3.0)
 REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT

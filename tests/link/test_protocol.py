@@ -26,7 +26,7 @@ from uavplan.link import (
 )
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
-from uavplan.mission import Mission, MissionItem
+from uavplan.missions.items import Mission, MissionItem
 
 from tests.helpers import mission_of_commands, TINY
 
@@ -144,11 +144,11 @@ def test_ardupilot_drops_waypoint_params_and_says_so():
 
 @pytest.mark.parametrize("swap", ["sortie", "continuous"])
 def test_builder_missions_verify(firmware, swap):
-    """Missions from uavplan.mission.build_mission (tiny.toml) upload and verify on both personalities."""
+    """Missions from uavplan.missions.items.build_mission (tiny.toml) upload and verify on both personalities."""
 
-    from uavplan.mission import build_mission
-    from uavplan.plan import build_plan
-    from uavplan.scenario import load_scenario
+    from uavplan.missions.items import build_mission
+    from uavplan.planning.plan import build_plan
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(TINY)
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="given")

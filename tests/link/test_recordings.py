@@ -17,7 +17,7 @@ from uavplan.link import _mav  # noqa: F401  (MAVLink 2 before any connection)
 from uavplan.link import Timeouts, connect, download_mission, mission_differences, upload_mission
 from uavplan.link.mock import MockAutopilot
 from uavplan.link.storage import stored_item
-from uavplan.mission import MissionItem
+from uavplan.missions.items import MissionItem
 
 from tests.helpers import DATA
 

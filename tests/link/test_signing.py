@@ -9,7 +9,7 @@ from uavplan.errors import LinkError, UavplanError, UploadError
 from uavplan.link import Timeouts, connect, load_signing_key, mission_differences, parse_signing_key, upload_and_verify
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
-from uavplan.mission import Mission, MissionItem
+from uavplan.missions.items import Mission, MissionItem
 
 KEY = bytes(range(32))
 OTHER = bytes(reversed(range(32)))

@@ -9,13 +9,13 @@ from pathlib import Path
 import pytest
 
 from uavplan.cli import main
-from uavplan.formats import load_export, prepare_export, write_export
+from uavplan.missions.formats import load_export, prepare_export, write_export
 from uavplan.link import FleetJob, connect, upload_fleet
 from uavplan.link.fleet import assign_targets
 from uavplan.link.flying import FlyingAutopilot
 from uavplan.ops.live import EventLog, LiveWatch, Replanner
 from uavplan.ops.watch import Watch, WatchConfig, load_watch_plan
-from uavplan.plan import save_plan
+from uavplan.planning.plan import save_plan
 from tests.helpers import MISSIONS
 
 SPEED = 100.0
@@ -24,8 +24,8 @@ SPEED = 100.0
 @pytest.fixture(scope="module")
 def fleet_export(tmp_path_factory):
     """missions/field-9x3.toml planned for its 3 UAVs, exported for ArduPilot: continuous, 2 cycles."""
-    from uavplan.allocate import balance
-    from uavplan.scenario import load_scenario
+    from uavplan.planning.allocate import balance
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(MISSIONS / "field-9x3.toml")
     plan = balance(scen, seed=0)
@@ -110,7 +110,7 @@ def test_visit_times_equal_the_vehicles_reached_stamps(fleet_export, tmp_path):
 def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_path):
     """A vehicle held on the ground at its swap: one late-swap alarm naming the site that goes overdue first,
     whose lead time plus the overrun so far is the UAV's slack (the extra swap delay the plan absorbs)."""
-    from uavplan.safety import plan_slack
+    from uavplan.analysis.safety import plan_slack
 
     out, plan, scen = fleet_export
     slack = {s.uav: s for s in plan_slack(plan, scen)}
@@ -134,7 +134,7 @@ def test_late_swap_alarm_gives_the_lead_time_the_plan_allows(fleet_export, tmp_p
     assert len(alarms) == 1
     a = alarms[0]
     # Each site's room at the swap (period - longest revisit across it): the smallest is the slack.
-    from uavplan.simulate import build_loops
+    from uavplan.analysis.simulate import build_loops
 
     loop = next(lp for lp in build_loops(plan, scen) if lp.uav == 2)
     room = {n: loop.period_s[n] - loop.wrap_gap_s(n) for n in loop.nodes}
@@ -301,7 +301,7 @@ def test_watch_reaches_the_vehicles_the_upload_recorded(fleet_export, tmp_path):
     heard), saying so in each target's reason; every vehicle holds its mission and its visits count."""
     import socket
 
-    from uavplan.formats.vehicles import read_vehicles, recorded_sysids
+    from uavplan.missions.formats.vehicles import read_vehicles, recorded_sysids
     from uavplan.ops.live import WatchOptions, run_watch
 
     out = _own_copy(fleet_export, tmp_path)

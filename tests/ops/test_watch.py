@@ -8,9 +8,9 @@ import pytest
 
 from uavplan.link._mav import mavlink
 from uavplan.link.flying import mission_timeline
-from uavplan.mission import MissionItem
+from uavplan.missions.items import MissionItem
 from uavplan.ops.watch import SiteInfo, VehiclePlan, Watch, WatchConfig, WatchPlan
-from uavplan.timing import COPTER
+from uavplan.model.timing import COPTER
 
 HOME = (-35.363261, 149.165230, 584.0)
 SITES = {1: SiteInfo(1, "gate", 300.0, -35.3625, 149.1660), 2: SiteInfo(2, "", 300.0, -35.3620, 149.1640)}
@@ -159,14 +159,14 @@ def test_an_export_folder_elsewhere_is_watchable(tmp_path, tiny_plan, tiny_scena
 
     from uavplan.errors import MissionError
     from uavplan.ops.watch import load_watch_plan
-    from uavplan.plan import save_plan
-    from uavplan.workflow import export_plan_file
+    from uavplan.planning.plan import save_plan
+    from uavplan.ops.workflow import export_plan_file
 
     shutil.copy(tiny_scenario.source, tmp_path / "tiny.toml")
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(tmp_path / "tiny.toml")
-    from uavplan.plan import build_plan
+    from uavplan.planning.plan import build_plan
 
     plan = build_plan(scen, [((1, 2, 3), (1, 2, 3, 1))], seed=0, algorithm="manual")
     save_plan(plan, tmp_path / "out" / "plan.json")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from uavplan.plan import build_plan
+from uavplan.planning.plan import build_plan
 
 from tests.helpers import feasible_by_scalar, import_tool
 

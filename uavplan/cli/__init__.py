@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         if args._plans:
             from uavplan import kernels
 
-            with kernels.for_command():
+            with kernels.for_command("uavplan.planning.compile_kernels"):
                 code = int(args._run(args) or 0)
         else:
             code = int(args._run(args) or 0)

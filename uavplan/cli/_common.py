@@ -134,7 +134,7 @@ class ProgressBar:
 def load_plan_arg(path: str):
     """``load_plan`` with a hint for the usual mix-up: a scenario .toml given where a plan.json is expected."""
     from uavplan.errors import PlanError
-    from uavplan.plan import load_plan
+    from uavplan.planning.plan import load_plan
 
     if str(path).lower().endswith(".toml"):
         raise PlanError(f"{path}: is a scenario; this command takes the plan.json that `uavplan plan SCENARIO -o OUT/` writes")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from uavplan.cli._common import print_warnings
 from uavplan.errors import ScenarioError
-from uavplan.timing import summarize
+from uavplan.model.timing import summarize
 
 
 def add_min_slack(p) -> None:
@@ -96,7 +96,7 @@ def print_verdict(plan, out=None, err=None) -> None:
     if plan.feasible:
         out.write(f"every period is met by {len(plan.uavs)} UAV(s)\n")
         return
-    from uavplan.safety import failure_kinds, failure_text
+    from uavplan.planning.failures import failure_kinds, failure_text
 
     bad = sorted({f.uav for f in plan.failures})
     heads = []
@@ -118,7 +118,7 @@ def print_verdict(plan, out=None, err=None) -> None:
 
 
 def print_slack_warnings(result, err=None) -> None:
-    """A ``warning:`` line per UAV whose slack is below ``uavplan.safety.SLACK_WARN_S`` (the result's warnings)."""
+    """A ``warning:`` line per UAV whose slack is below ``uavplan.analysis.safety.SLACK_WARN_S`` (the result's warnings)."""
     err = err or sys.stderr
     for w in result.warnings:
         err.write(f"warning: {w}\n")
@@ -133,7 +133,7 @@ def print_removed(result, quiet: bool = False) -> None:
 
 
 def result_json(plan, outdir: Path, written: list[Path]) -> dict:
-    from uavplan.plan import plan_to_dict
+    from uavplan.planning.plan import plan_to_dict
 
     d = plan_to_dict(plan, outdir / "plan.json")
     d["outdir"] = str(outdir)
@@ -152,6 +152,6 @@ def output_options(args) -> tuple[Path, str | None]:
         raise ScenarioError(f"--seed must be >= 0, got {args.seed}")
     if args.no_export:
         return outdir, None
-    from uavplan.formats import parse_firmwares
+    from uavplan.missions.formats import parse_firmwares
 
     return outdir, ",".join(parse_firmwares(args.firmware))

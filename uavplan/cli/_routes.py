@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from uavplan.errors import RouteError
-from uavplan.evaluate import PathEval, RouteProblem
+from uavplan.model.evaluate import PathEval, RouteProblem
 
 
 def parse_ids(text: str, what: str) -> list[int]:

@@ -58,9 +58,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.calibrate import calibrate_tlog, format_report, timing_toml
+    from uavplan.ops.calibrate import calibrate_tlog, format_report, timing_toml
     from uavplan.fileio import atomic_write_text
-    from uavplan.timing import PRESETS, CopterTiming
+    from uavplan.model.timing import PRESETS, CopterTiming
 
     if args.quiet and not args.output and not args.json:
         raise ScenarioError("calibrate --quiet prints nothing: give -o FILE.toml for the fitted [timing] table (or drop -q)")
@@ -69,7 +69,7 @@ def run(args) -> int:
     speed = args.speed
     with collect_warnings() as caught:
         if args.scenario:
-            from uavplan.scenario import load_scenario
+            from uavplan.model.scenario import load_scenario
 
             scen = load_scenario(args.scenario)
             base = (scen.base.lat, scen.base.lon)

@@ -15,7 +15,7 @@ from uavplan.cli._common import (
     print_warnings,
     quiet_verdict,
 )
-from uavplan.demo import SETTINGS, STAGES
+from uavplan.ops.demo import SETTINGS, STAGES
 from uavplan.errors import EXIT_FAILED, EXIT_OK, UavplanError
 
 NAME = "demo"
@@ -64,8 +64,8 @@ def add_arguments(p) -> None:
 
 def planner_overrides(args) -> dict:
     """[planner] changes from --settings, --pop-size, --generations, --workers; checked before any work."""
-    from uavplan.demo import planner_changes
-    from uavplan.scenario import PlannerParams
+    from uavplan.ops.demo import planner_changes
+    from uavplan.model.scenario import PlannerParams
 
     out = planner_changes(args.settings, pop_size=args.pop_size, generations=args.generations, workers=args.workers)
     try:
@@ -76,7 +76,7 @@ def planner_overrides(args) -> dict:
 
 
 def run(args) -> int:
-    from uavplan.demo import bundled_scenario, run_demo
+    from uavplan.ops.demo import bundled_scenario, run_demo
 
     outdir = Path(args.outdir)
     if outdir.exists() and not outdir.is_dir():

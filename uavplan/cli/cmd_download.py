@@ -43,8 +43,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.formats.qgc_plan import write_plan
-    from uavplan.formats.waypoints import write_waypoints
+    from uavplan.missions.formats.qgc_plan import write_plan
+    from uavplan.missions.formats.waypoints import write_waypoints
     from uavplan.link import LinkOptions, Timeouts, download_vehicle_mission, load_signing_key
 
     out = Path(args.output)

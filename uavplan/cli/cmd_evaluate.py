@@ -7,9 +7,9 @@ import sys
 from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings, quiet_verdict
 from uavplan.cli._routes import eval_json, eval_table, parse_ids, route_verdict
 from uavplan.errors import EXIT_FAILED, EXIT_OK, RouteError, ScenarioError
-from uavplan.evaluate import RouteProblem, check_path, evaluate_path
-from uavplan.scenario import load_scenario
-from uavplan.timing import summarize
+from uavplan.model.evaluate import RouteProblem, check_path, evaluate_path
+from uavplan.model.scenario import load_scenario
+from uavplan.model.timing import summarize
 
 NAME = "evaluate"
 ORDER = 20

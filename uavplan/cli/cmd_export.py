@@ -75,8 +75,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.formats import manifest_name
-    from uavplan.workflow import export_plan_file
+    from uavplan.missions.formats import manifest_name
+    from uavplan.ops.workflow import export_plan_file
 
     with collect_warnings() as caught:
 

@@ -109,14 +109,14 @@ def _per_sysid(specs: list[str], opt: str) -> dict[int, float]:
 def _timing(spec: str | None):
     if spec is None:
         return None
-    from uavplan.timing import PRESETS, PaperTiming
+    from uavplan.model.timing import PRESETS, PaperTiming
 
     if spec in PRESETS:
         return PRESETS[spec]
     if spec == "paper":
         return PaperTiming()
     if spec.endswith(".toml"):
-        from uavplan.scenario import load_scenario
+        from uavplan.model.scenario import load_scenario
 
         return load_scenario(spec).timing
     raise UavplanError(f"--timing {spec!r}: expected copter, px4, paper or a scenario .toml file")

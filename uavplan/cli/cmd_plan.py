@@ -110,7 +110,7 @@ def parse_steps(value: str | None) -> int | str | None:
 
 
 def run(args) -> int:
-    from uavplan.workflow import plan_scenario
+    from uavplan.ops.workflow import plan_scenario
 
     uavs = parse_uavs(args.uavs)
     steps = parse_steps(args.steps)

@@ -85,7 +85,7 @@ def parse_lost(value: str) -> list[int]:
 
 
 def run(args) -> int:
-    from uavplan.workflow import replan_plan
+    from uavplan.ops.workflow import replan_plan
 
     lost = parse_lost(args.lost)
     outdir, firmware = output_options(args)

@@ -59,8 +59,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from uavplan.report import report_data, report_markdown, write_report
-    from uavplan.simulate import SimulationError, simulate
+    from uavplan.analysis.report import report_data, report_markdown, write_report
+    from uavplan.analysis.simulate import SimulationError, simulate
 
     if args.flown:
         return _flown(args)
@@ -92,7 +92,7 @@ def run(args) -> int:
         if out is not None:
             sys.stdout.write(f"\nwrote {out}\n")
     elif not plan.feasible:
-        from uavplan.safety import failure_summary
+        from uavplan.planning.failures import failure_summary
 
         quiet_verdict(f"INFEASIBLE: {failure_summary(plan.failures)}")
     return code
@@ -103,7 +103,7 @@ def _flown(args) -> int:
     from uavplan.cli._common import load_plan_arg
     from uavplan.fileio import atomic_write_bytes
     from uavplan.ops.flown import flown_markdown, flown_table, plot_flown, read_event_log
-    from uavplan.report import write_report
+    from uavplan.analysis.report import write_report
 
     src = Path(args.plan)
     with collect_warnings() as caught:

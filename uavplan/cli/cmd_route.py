@@ -16,10 +16,10 @@ from uavplan.cli._common import (
     quiet_verdict,
 )
 from uavplan.errors import EXIT_FAILED, RouteError, ScenarioError
-from uavplan.evaluate import RouteProblem
-from uavplan.solvers import solve
-from uavplan.scenario import load_scenario
-from uavplan.timing import summarize
+from uavplan.model.evaluate import RouteProblem
+from uavplan.planning.solvers import solve
+from uavplan.model.scenario import load_scenario
+from uavplan.model.timing import summarize
 from uavplan.cli._routes import eval_json, eval_table, parse_ids, route_verdict  # route --json repeats evaluate --json's keys
 
 NAME = "route"

@@ -44,8 +44,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from uavplan.report import render_plots, write_plots
-    from uavplan.simulate import SimulationError, parse_delay_spec, simulate
+    from uavplan.analysis.report import render_plots, write_plots
+    from uavplan.analysis.simulate import SimulationError, parse_delay_spec, simulate
 
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")

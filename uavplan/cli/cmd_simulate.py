@@ -70,7 +70,7 @@ def add_arguments(p) -> None:
 
 def check_args(args):
     """Validate the options before any work; returns the parsed delay spec (or None)."""
-    from uavplan.simulate import SimulationError, parse_delay_spec
+    from uavplan.analysis.simulate import SimulationError, parse_delay_spec
 
     if args.cycles < 1:
         raise SimulationError(f"--cycles must be >= 1, got {args.cycles}")
@@ -88,7 +88,7 @@ def _s(v: float) -> str:
 
 
 def run(args) -> int:
-    from uavplan.simulate import monte_carlo, simulate
+    from uavplan.analysis.simulate import monte_carlo, simulate
 
     spec = check_args(args)
     with collect_warnings() as caught:

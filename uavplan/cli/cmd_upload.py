@@ -12,7 +12,7 @@ from uavplan.errors import EXIT_FAILED, EXIT_LINK, EXIT_OK, LinkError, UavplanEr
 
 if TYPE_CHECKING:  # imported when run: `uavplan --help` does not load pymavlink
     from uavplan.link import FleetResult, LinkOptions, Target
-    from uavplan.mission import Mission
+    from uavplan.missions.items import Mission
 
 NAME = "upload"
 ORDER = 70
@@ -126,8 +126,8 @@ def _int_list(text: str, what: str) -> list[int]:
 
 
 def load_missions(source: str, firmware: str | None = None) -> list[Mission]:
-    """The Missions to upload (kept for callers of the old name): ``uavplan.formats.load_export``."""
-    from uavplan.formats import load_export
+    """The Missions to upload (kept for callers of the old name): ``uavplan.missions.formats.load_export``."""
+    from uavplan.missions.formats import load_export
 
     return load_export(source, firmware)
 
@@ -165,9 +165,9 @@ def _print_targets(targets: list[Target], table: bool) -> None:
 
 
 def run(args) -> int:
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, firmware_for_source, parse_params, source_decides_firmware, upload_missions
-    from uavplan.safety import upload_gate
+    from uavplan.missions.gates import upload_gate
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")

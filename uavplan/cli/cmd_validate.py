@@ -6,8 +6,8 @@ import math
 import sys
 
 from uavplan.cli._common import add_json, add_quiet, collect_warnings, print_json, print_warnings
-from uavplan.scenario import load_scenario
-from uavplan.timing import summarize
+from uavplan.model.scenario import load_scenario
+from uavplan.model.timing import summarize
 
 NAME = "validate"
 ORDER = 10

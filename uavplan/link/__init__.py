@@ -4,7 +4,7 @@ Typical use::
 
     from uavplan.link import connect, upload_and_verify
     with connect("udpin:127.0.0.1:14550") as link:
-        report = upload_and_verify(link, mission)          # a uavplan.mission.Mission
+        report = upload_and_verify(link, mission)          # a uavplan.missions.items.Mission
         assert report.verified
 
 ``upload_and_verify`` is the only call that reports a mission as on board; ``upload_mission``

@@ -1,7 +1,7 @@
 """pymavlink set up for MAVLink 2, plus the protocol constants and names the link layer shares.
 
 pymavlink picks its wire version when ``mavutil`` is first imported (``MAVLINK20`` in the
-environment). ``uavplan.mission`` may have imported it already in MAVLink 1 mode, so this module
+environment). ``uavplan.missions.items`` may have imported it already in MAVLink 1 mode, so this module
 sets the variable and, if needed, reloads the dialect: every connection opened afterwards speaks
 MAVLink 2 (required for signing, MISSION_ITEM_INT extensions and mission_type).
 """
@@ -158,7 +158,7 @@ def item_from_msg(msg):
 
     Raises ``ValueError`` (from ``MissionItem``) for a position out of range.
     """
-    from uavplan.mission import MissionItem
+    from uavplan.missions.items import MissionItem
 
     if msg.get_type() == "MISSION_ITEM_INT":
         lat, lon = msg.x / 1e7, msg.y / 1e7

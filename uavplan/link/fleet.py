@@ -3,7 +3,7 @@
 The rule, settled before anything is written to any vehicle:
 
 - ``sysid_map`` (``{2: 12}``; the CLI's ``--sysid-map 2=12``) decides where it names a UAV;
-- otherwise a ``recorded`` mapping (the vehicles an upload verified, ``uavplan.formats.vehicles``;
+- otherwise a ``recorded`` mapping (the vehicles an upload verified, ``uavplan.missions.formats.vehicles``;
   ``uavplan watch`` passes it when no sysid map is given) decides where it names a UAV: UAV n
   goes to its recorded sysid, heard on any of the links given, and nowhere else;
 - otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded, and whatever the order
@@ -39,7 +39,7 @@ from uavplan.errors import LinkError, UavplanError, VerifyError
 from uavplan.link.connection import Link, VehicleInfo, connect
 from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.upload import FleetJob, FleetResult, upload_fleet
-from uavplan.mission import Mission
+from uavplan.missions.items import Mission
 
 # Autopilots send HEARTBEAT at 1 Hz: after the first one, listen this long for the others.
 SETTLE_S = 1.2
@@ -94,7 +94,7 @@ def assign_targets(
 ) -> list[Target]:
     """The vehicle of each (uav_id, url), by the rule in this module's docstring.
 
-    ``recorded`` (UAV id -> sysid, e.g. ``uavplan.formats.vehicles.recorded_sysids`` of the upload's
+    ``recorded`` (UAV id -> sysid, e.g. ``uavplan.missions.formats.vehicles.recorded_sysids`` of the upload's
     record) applies to the UAVs ``sysid_map`` does not name; its targets give ``recorded_reason`` as
     their reason. Without it the rule is the one above, unchanged.
 
@@ -355,7 +355,7 @@ def record_fleet(
     results: Sequence[FleetResult],
     checked: str = "upload",
 ) -> Path | None:
-    """Record in ``folder`` (``uavplan.formats.vehicles.update_vehicles``, one file per firmware) each vehicle whose
+    """Record in ``folder`` (``uavplan.missions.formats.vehicles.update_vehicles``, one file per firmware) each vehicle whose
     result is verified: its UAV, sysid, compid, link, the target's reason, the item count and the digest of the items
     read back intact. A UAV whose upload failed, or whose vehicle was read back holding something else, is removed
     from the record (a ``verify-only`` check that could not read the vehicle leaves its entry); the other UAVs'
@@ -364,7 +364,7 @@ def record_fleet(
     ``missions``, ``targets`` and ``results`` are in the same order (as ``upload_missions`` has them). Returns the
     record's path (None when nothing was recorded).
     """
-    from uavplan.formats.vehicles import update_vehicles, vehicle_entry
+    from uavplan.missions.formats.vehicles import update_vehicles, vehicle_entry
 
     by_fw: dict[str, tuple[list[dict], list[int]]] = {}
     for m, t, r in zip(missions, targets, results):
@@ -387,7 +387,7 @@ def record_fleet(
 def source_decides_firmware(source: str | Path) -> bool:
     """Whether an export source says its firmware itself: a folder with one firmware's manifest, a .plan,
     or a .waypoints named ``…-px4`` / ``…-ardupilot``."""
-    from uavplan.formats import firmware_from_name, manifest_name
+    from uavplan.missions.formats import firmware_from_name, manifest_name
 
     src = Path(source)
     if src.is_dir():

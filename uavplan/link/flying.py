@@ -1,7 +1,7 @@
 """A mock autopilot that flies: the uploaded mission executed in simulated time.
 
 ``mission_timeline`` is pure: the nominal duration of every wire item of a mission under a
-timing model (``uavplan.timing``, the one the planner uses), and whether the firmware reports
+timing model (``uavplan.model.timing``, the one the planner uses), and whether the firmware reports
 the item with MISSION_ITEM_REACHED. ``FlyingAutopilot`` is a ``MockAutopilot`` that accepts
 arm / mode / mission-start commands, flies the stored mission item by item on that timeline at
 ``speed`` times real time, and streams HEARTBEAT (armed, mode), MISSION_CURRENT,
@@ -42,7 +42,7 @@ import numpy as np
 from uavplan.errors import UavplanError
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
-from uavplan.mission import MissionItem
+from uavplan.missions.items import MissionItem
 
 # ArduCopter flight modes (custom_mode) and PX4's (main_mode << 16 | sub_mode << 24).
 ARDUPILOT_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND"}
@@ -128,7 +128,7 @@ def mission_timeline(
     replaced in flight): the take-off completes at once and the first leg starts from there.
     Items before ``start_seq`` are returned with duration 0 and not reached.
     """
-    from uavplan.geo import LocalPlane
+    from uavplan.model.geo import LocalPlane
 
     if firmware not in ("px4", "ardupilot"):
         raise UavplanError(f"mission timeline: firmware must be px4 or ardupilot, got {firmware!r}")
@@ -274,7 +274,7 @@ def nominal_offsets(timeline: list[ItemTime]) -> dict[int, float]:
 class FlyingAutopilot(MockAutopilot):
     """A ``MockAutopilot`` that flies its stored mission in simulated time (module docstring).
 
-    ``timing``: a ``uavplan.timing`` model (default: the firmware's preset, ``copter`` for
+    ``timing``: a ``uavplan.model.timing`` model (default: the firmware's preset, ``copter`` for
     ArduPilot, ``px4`` for PX4). ``speed``: simulated seconds per wall second. ``telemetry_hz``:
     wall-clock rate of the position / status / mission-current stream. ``autostart``: arm, switch
     to AUTO and start the mission as soon as an upload completes (unattended demos and tests).
@@ -300,7 +300,7 @@ class FlyingAutopilot(MockAutopilot):
         if not (math.isfinite(endurance_s) and endurance_s > 0):
             raise UavplanError(f"flying mock: endurance_s must be > 0, got {endurance_s}")
         if timing is None:
-            from uavplan.timing import PRESETS
+            from uavplan.model.timing import PRESETS
 
             timing = PRESETS["px4" if self.firmware == "px4" else "copter"]
         self.timing = timing

@@ -29,7 +29,7 @@ from uavplan.link._mav import command_name, mavlink, result_name, result_text
 from uavplan.link.connection import Inbox, Link
 from uavplan.link.options import DEFAULT_TIMEOUTS, Timeouts
 from uavplan.link.target import TargetSpec, silence_note, target_pair, vehicle_label
-from uavplan.mission import MissionItem
+from uavplan.missions.items import MissionItem
 
 log = logging.getLogger(__name__)
 

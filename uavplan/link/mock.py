@@ -44,7 +44,7 @@ from uavplan.link._mav import (
     param_id_str,
 )
 from uavplan.link.storage import stored_item
-from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
+from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +111,7 @@ FAILURE_TABLE: tuple[tuple[Failure, str], ...] = (
 )
 
 # PX4 (mavlink_mission.cpp): these commands must use MAV_FRAME_MISSION. Deliberately the mock's
-# own copy, not uavplan.mission.MISSION_FRAME_COMMANDS: the mock stands for the autopilot, so a
+# own copy, not uavplan.missions.items.MISSION_FRAME_COMMANDS: the mock stands for the autopilot, so a
 # mistake in the builder's rule list must show up as a rejected upload here, not be shared.
 PX4_MISSION_FRAME_COMMANDS = frozenset(
     {

@@ -21,7 +21,7 @@ import struct
 from dataclasses import dataclass, field, replace
 
 from uavplan.link._mav import mavlink
-from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
+from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
 __all__ = ["Keeps", "KEEPS", "stored_item", "stored_frame", "storage_notes"]
 

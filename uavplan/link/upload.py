@@ -21,7 +21,7 @@ from uavplan.link.params import BITMASK_PARAMS, get_param, set_params
 from uavplan.link.storage import storage_notes
 from uavplan.link.target import TargetSpec, resolve_target, vehicle_label
 from uavplan.link.verify import mission_differences, verify_mission
-from uavplan.mission import Mission, MissionItem, required_params
+from uavplan.missions.items import Mission, MissionItem, required_params
 
 NAMES = OptionNames()
 
@@ -44,7 +44,7 @@ def upload_and_verify(
     not what the mission says (an operator's "is the right mission still on board?").
 
     ``mission`` is a ``Mission`` (its ``wire_items()`` and ``params`` are used) or a wire list.
-    Parameters set: ``uavplan.mission.required_params(mission)`` (an ArduPilot LAND → TAKEOFF
+    Parameters set: ``uavplan.missions.items.required_params(mission)`` (an ArduPilot LAND → TAKEOFF
     swap needs MIS_OPTIONS bit 2 and DISARM_DELAY=0 even when no manifest says so), updated by
     ``mission.params``; on ArduPilot the bitmask MIS_OPTIONS is read first and the mission's
     bits ORed in (a vehicle holding 1 ends with 5), then ``params`` (explicit, set exactly).

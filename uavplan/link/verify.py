@@ -8,7 +8,7 @@ from typing import Sequence
 from uavplan.errors import VerifyError
 from uavplan.link._mav import command_name, f32, normalize_frame
 from uavplan.link.storage import stored_item
-from uavplan.mission import POSITIONAL_COMMANDS, MissionItem
+from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
 
 def values_close(a: float, b: float, tol: float) -> bool:

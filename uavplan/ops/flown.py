@@ -159,7 +159,7 @@ def plot_flown(table: dict[str, Any], title: str = "") -> bytes:
     period (black marks); a site whose flown gap exceeded its period is crossed in red."""
     import numpy as np
 
-    from uavplan.report import figure_png, pyplot_agg
+    from uavplan.analysis.report import figure_png, pyplot_agg
 
     plt = pyplot_agg()
     rows = table["sites"]

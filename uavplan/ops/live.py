@@ -8,7 +8,7 @@ it to the event log (JSON lines, always). Before the first message is fed, every
 is downloaded and compared with its UAV's (``check_missions``): a vehicle holding another is not
 trusted (a ``wrong-mission`` alarm, none of its visits credited) until a later check passes (when
 it starts flying, or after a replan's verified upload). With a ``Replanner``, a vehicle lost for longer than
-its threshold triggers: replan for the survivors (``uavplan.allocate.replan``), export into
+its threshold triggers: replan for the survivors (``uavplan.planning.allocate.replan``), export into
 ``OUT/replan-N/``, ask (``confirm``), upload to the survivors and verify, make the new mission's
 first item current on the vehicles in the air, and watch the new plan. Every step is an event.
 """
@@ -56,8 +56,8 @@ class EventLog:
 class Replanner:
     """What a replan after a loss needs: the plan and scenario, export options, where to write."""
 
-    plan: Any  # uavplan.plan.Plan (ops reaches the planners only through allocate.replan)
-    scenario: Any  # uavplan.scenario.Scenario
+    plan: Any  # uavplan.planning.plan.Plan (ops reaches the planners only through allocate.replan)
+    scenario: Any  # uavplan.model.scenario.Scenario
     firmware: str
     outdir: Path
     swap: str = "sortie"
@@ -332,9 +332,9 @@ class LiveWatch:
 
     def _new_plan(self, lost: list[int]):
         """(the plan for the survivors, its verdict), or None when the replan fails (a "failed" event)."""
-        from uavplan.allocate import replan
+        from uavplan.planning.allocate import replan
         from uavplan.errors import UavplanError
-        from uavplan.safety import failure_summary
+        from uavplan.planning.failures import failure_summary
 
         rp = self.replanner
         assert rp is not None
@@ -357,8 +357,8 @@ class LiveWatch:
     def _export(self, new, out: Path) -> bool:
         """The survivors' missions and plan.json written into ``out``; False (a "failed" event) when that fails."""
         from uavplan.errors import UavplanError
-        from uavplan.formats import prepare_export, write_export
-        from uavplan.plan import save_plan
+        from uavplan.missions.formats import prepare_export, write_export
+        from uavplan.planning.plan import save_plan
 
         rp = self.replanner
         assert rp is not None
@@ -391,7 +391,7 @@ class LiveWatch:
 
     def _upload(self, out: Path) -> list | None:
         """Upload and verify ``out``'s missions on the survivors' vehicles; their missions, or None when one fails."""
-        from uavplan.formats import load_export
+        from uavplan.missions.formats import load_export
         from uavplan.link import FleetJob, upload_fleet
 
         rp = self.replanner
@@ -565,8 +565,8 @@ def _setup(
     """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet.
 
     Without ``sysid_map``, the vehicle record the upload wrote beside the manifest (``vehicles-{firmware}.json``,
-    ``uavplan.formats.vehicles``) says which sysid each UAV it names went to."""
-    from uavplan.formats.vehicles import read_vehicles, recorded_sysids, vehicles_name
+    ``uavplan.missions.formats.vehicles``) says which sysid each UAV it names went to."""
+    from uavplan.missions.formats.vehicles import read_vehicles, recorded_sysids, vehicles_name
 
     from uavplan.errors import UavplanError
     from uavplan.link import LinkOptions, load_signing_key

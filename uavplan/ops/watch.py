@@ -30,7 +30,7 @@ from typing import Any, Mapping
 from uavplan.errors import MissionError, UavplanError
 from uavplan.link import mavlink
 from uavplan.link.flying import ItemTime, mission_timeline, mode_name, nominal_offsets
-from uavplan.mission import MissionItem
+from uavplan.missions.items import MissionItem
 
 # A position visit waits this long (wall seconds) for the autopilot's own report of the item.
 POSITION_CONFIRM_S = 2.0
@@ -128,7 +128,7 @@ class WatchConfig:
 
 def seq_sites(items: list[MissionItem], route: list[int], where: str) -> dict[int, int]:
     """Wire seq of each NAV_WAYPOINT -> the site it visits: the k-th waypoint visits route[k mod len(route)]
-    (how ``uavplan.mission.build_mission`` lays out every cycle)."""
+    (how ``uavplan.missions.items.build_mission`` lays out every cycle)."""
     wps = [it.seq for it in items if it.command == mavlink.MAV_CMD_NAV_WAYPOINT and not (it.seq == 0 and _has_home(items))]
     if not route:
         raise MissionError(f"{where}: the plan gives this UAV no route")
@@ -147,12 +147,12 @@ def _has_home(items) -> bool:
 def watch_plan(
     plan, scenario, missions, *, swap: str = "sortie", cycles: int = 1, source: str = "", check_m: float = 1.0
 ) -> WatchPlan:
-    """A ``WatchPlan`` from a Plan, its Scenario and the Missions flown (``uavplan.mission.Mission``).
+    """A ``WatchPlan`` from a Plan, its Scenario and the Missions flown (``uavplan.missions.items.Mission``).
 
     Every waypoint must lie within ``check_m`` of the site the layout says it visits, else
     ``MissionError``: a watch that credits visits to the wrong sites is worse than none.
     """
-    from uavplan.geo import distance_m
+    from uavplan.model.geo import distance_m
 
     sites = {n.id: SiteInfo(n.id, n.name, float(n.period_s), n.lat, n.lon) for n in scenario.nodes}
     vehicles: dict[int, VehiclePlan] = {}
@@ -189,8 +189,8 @@ def watch_plan(
 
 def load_watch_plan(outdir: str | Path, firmware: str | None = None):
     """(WatchPlan, plan, scenario, manifest) from an export folder holding plan.json and a manifest."""
-    from uavplan.formats import load_export, manifest_firmware, manifest_name, read_manifest
-    from uavplan.plan import load_plan
+    from uavplan.missions.formats import load_export, manifest_firmware, manifest_name, read_manifest
+    from uavplan.planning.plan import load_plan
 
     outdir = Path(outdir)
     if not outdir.is_dir():

@@ -18,8 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
-from uavplan.aciga import equal_neighbours, leg_times, local_search
-from uavplan.evaluate import PathEval, RouteProblem, evaluate_path, evaluate_population
+from uavplan.planning.aciga import equal_neighbours, leg_times, local_search
+from uavplan.model.evaluate import PathEval, RouteProblem, evaluate_path, evaluate_population
 
 WARM_BUDGET_ROWS = 20000  # evaluated paths per warm solve (a full ACIGA run at the paper's settings: ~115 000)
 WARM_WIDE_NODES = 4  # the wide descent's insertions per slot (as ACIGA's polish)

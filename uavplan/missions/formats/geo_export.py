@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from uavplan.fileio import atomic_write_text
-from uavplan.mission import cruise_altitude_m
+from uavplan.missions.items import cruise_altitude_m
 
 # Colour-blind-safe palette (Okabe-Ito), RGB hex; repeats beyond 8 UAVs.
 PALETTE = ("0072B2", "E69F00", "009E73", "D55E00", "CC79A7", "56B4E9", "F0E442", "000000")

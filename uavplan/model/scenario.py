@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 
 from uavplan.errors import ScenarioError
-from uavplan.geo import LocalPlane
+from uavplan.model.geo import LocalPlane
 from uavplan.options import NAMES, OptionNames
-from uavplan.timing import TimingModel, timing_from_config
-from uavplan.wind import Wind, wind_check
+from uavplan.model.timing import TimingModel, timing_from_config
+from uavplan.model.wind import Wind, wind_check
 
 MAX_NODE_DISTANCE_M = 50_000.0
 MIN_NODE_DISTANCE_M = 1.0
@@ -36,7 +36,7 @@ WARN_PERIOD_S = 60.0
 # Landing pads (docs/MODEL.md §1, "Pads"): UAV n takes off from and lands on pad n - 1, an offset from the base.
 MIN_PAD_SPACING_M = 5.0  # two pads closer than this are refused
 MAX_PAD_DISTANCE_M = 200.0  # a pad farther from the base is refused (a likely unit mistake)
-DEFAULT_PAD_SPACING_M = 10.0  # neighbours on the default ring: the landing check's separation (uavplan.safety)
+DEFAULT_PAD_SPACING_M = 10.0  # neighbours on the default ring: the landing check's separation (uavplan.analysis.safety)
 DEFAULT_PAD_RADIUS_M = 5.0  # the default ring's smallest radius
 DEFAULT_ALTITUDE_STEP_M = 5.0  # [fleet] altitude_step_m of a fleet of 2 or more when not given (not under timing "paper")
 
@@ -908,7 +908,7 @@ def _swapped_range_hint(lat: float, lon: float) -> str:
 
 def _swapped_node_hint(base: Base, lat: float, lon: float) -> str:
     """'; lat/lon swapped? …' when this site, with lat and lon exchanged, lies within the distance limit."""
-    from uavplan.geo import distance_m
+    from uavplan.model.geo import distance_m
 
     if -90 <= lon <= 90 and -180 <= lat <= 180:
         d = distance_m(base.lat, base.lon, lon, lat)
@@ -919,7 +919,7 @@ def _swapped_node_hint(base: Base, lat: float, lon: float) -> str:
 
 def _base_odd_one_out(base: Base, points: list[tuple[float, float]]) -> str | None:
     """A message pointing at [base] when most sites are far from it but close to each other (a swapped or mistyped base)."""
-    from uavplan.geo import distance_m
+    from uavplan.model.geo import distance_m
 
     if not points:
         return None

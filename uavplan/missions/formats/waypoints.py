@@ -21,7 +21,7 @@ from pathlib import Path
 
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text, read_text
-from uavplan.mission import FIRMWARES, Mission, MissionItem, mavlink
+from uavplan.missions.items import FIRMWARES, Mission, MissionItem, mavlink
 
 HEADER = "QGC WPL 110"
 

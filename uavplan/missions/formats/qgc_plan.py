@@ -23,7 +23,7 @@ from typing import Any
 
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text, read_text
-from uavplan.mission import FIRMWARES, POSITIONAL_COMMANDS, Mission, MissionItem, mavlink
+from uavplan.missions.items import FIRMWARES, POSITIONAL_COMMANDS, Mission, MissionItem, mavlink
 
 FIRMWARE_TYPE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
 FIRMWARE_OF_TYPE = {v: k for k, v in FIRMWARE_TYPE.items()}

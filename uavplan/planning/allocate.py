@@ -8,7 +8,7 @@
   equal-count angular sectors (and, on small instances, capacity-aware K-means) screened by a
   cheap planner, screened repairs that move sites from late UAVs to their nearest UAVs, the full
   planner on the result, then the paper's transfer rule with each candidate judged on
-  warm-started routes (``uavplan.warm``), and a polish by the full planner.
+  warm-started routes (``uavplan.planning.warm``), and a polish by the full planner.
 * ``allocator="improved"``: the improved K-means of docs/MODEL.md §8, as published. From the ordinary
   clustering, while ``C_max − C_min ≥ ε``, update the weights by eq. (16c)
   ``ω_n ← ω_n + p (1/C_n − mean(1/C))`` (``1/C = 0`` for ``C = +∞``), re-cluster with the
@@ -52,11 +52,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from uavplan.errors import InfeasibleError, PlanError, ScenarioError
-from uavplan.evaluate import RouteProblem, evaluate_path
+from uavplan.model.evaluate import RouteProblem, evaluate_path
 from uavplan.options import NAMES, OptionNames
-from uavplan.plan import Plan, build_plan
-from uavplan.safety import failure_summary
-from uavplan.scenario import Scenario, check_fleet_fits, min_steps
+from uavplan.planning.plan import Plan, build_plan
+from uavplan.planning.failures import failure_summary
+from uavplan.model.scenario import Scenario, check_fleet_fits, min_steps
 
 ALLOCATORS = ("balanced", "improved", "kmeans")
 KMEANS_INITS = 10  # k-means++ restarts for the ordinary clustering; the lowest inertia wins
@@ -244,9 +244,9 @@ def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
 
 
 def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float] | None:
-    """Worker entry point: a warm-started route for one share (``uavplan.warm``), or None when the
+    """Worker entry point: a warm-started route for one share (``uavplan.planning.warm``), or None when the
     warm start finds no valid path (the share is then planned in full). Module-level so it pickles."""
-    from uavplan.warm import warm_solve
+    from uavplan.planning.warm import warm_solve
 
     problem, start = job
     try:
@@ -257,7 +257,7 @@ def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float] | None:
 
 
 def _default_planner() -> Planner:
-    from uavplan import aciga  # looked up at call time: the allocator does not depend on one planner
+    from uavplan.planning import aciga  # looked up at call time: the allocator does not depend on one planner
 
     return aciga.solve_params
 
@@ -407,7 +407,7 @@ class _Engine:
 
     def warm(self, items: Sequence[tuple[int, Sequence[int], Sequence[int]]], iteration: int) -> list[ClusterResult]:
         """Results for (cluster index, node set, start route) triples: a node set already planned is read
-        from the cache, the others get a warm-started route (``uavplan.warm``) from their start route,
+        from the cache, the others get a warm-started route (``uavplan.planning.warm``) from their start route,
         in one parallel batch (the first start listed for a node set is the one used)."""
         keys = [self._key(c, nodes) for c, nodes, _ in items]
         todo: dict[tuple[int, tuple[int, ...]], tuple[int, tuple[int, ...]]] = {}
@@ -681,7 +681,7 @@ class _Balanced:
     4. **Refine** (the paper's transfer rule, docs/MODEL.md §8 step 3, judged on warm-started
        routes): candidate moves between the hardest and the easiest UAVs (``_pairs``: the
        transfer moves, and for the first pair single moves of border nodes and exchanges) give
-       each changed share a route warm-started from its current one (``uavplan.warm``: about
+       each changed share a route warm-started from its current one (``uavplan.planning.warm``: about
        1/37 of a full planner run's time), so every candidate's figures are exact; a move is kept
        by the paper's rule (no feasible UAV becomes infeasible; the maximum deviation falls, or fewer
        UAVs are late), the best of the first pair that has one, one move a round.
@@ -834,7 +834,7 @@ class _Balanced:
     def refine(self, alloc: _Alloc, rounds: int) -> _Alloc:
         """Balance by warm-started routes: the paper's transfer rule (no feasible UAV becomes late;
         the maximum deviation falls, or fewer UAVs are late), each candidate's changed shares given
-        a warm-started route from their current ones (``uavplan.warm``), so every candidate's figures
+        a warm-started route from their current ones (``uavplan.planning.warm``), so every candidate's figures
         are exact; pairs tried in ``_pairs`` order, the first pair with a kept move ends the round."""
         full = self.full
         for _ in range(rounds):
@@ -986,7 +986,7 @@ def balance(
     ordinary baseline). ``seed``
     defaults to ``[planner] seed``; ``workers`` to ``[planner] workers`` (0 = all cores, 1 =
     in-process). ``planner(problem, rng, params)`` plans one cluster (default
-    ``uavplan.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
+    ``uavplan.planning.aciga.solve_params``). The returned plan may be infeasible: ``plan.feasible`` and
     ``plan.failures`` say which UAVs miss which periods by how much. Raises ``ScenarioError`` when no
     partition can exist (too many UAVs for the nodes, or too few for ``K − 2`` nodes each).
     """

@@ -7,7 +7,7 @@
 * ``solve_exact``: every valid path of a tiny instance (≤ 7 nodes, K ≤ 10), evaluated in
   vectorised chunks; the true optimum of the search cost.
 
-All return ``uavplan.aciga.Solution`` and take randomness only from ``rng``.
+All return ``uavplan.planning.aciga.Solution`` and take randomness only from ``rng``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from __future__ import annotations
 import time
 import numpy as np
 
-from uavplan.aciga import (
+from uavplan.planning.aciga import (
     Progress,
     Solution,
     ant_paths,
@@ -25,8 +25,7 @@ from uavplan.aciga import (
     make_solution,
     polish,
 )
-from uavplan.evaluate import RouteProblem, evaluate_population
-from uavplan.solvers import ALGORITHMS as ALGORITHMS  # the names ``uavplan.solve`` takes
+from uavplan.model.evaluate import RouteProblem, evaluate_population
 
 EXACT_MAX_NODES = 7
 EXACT_MAX_STEPS = 10

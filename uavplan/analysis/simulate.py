@@ -1,7 +1,7 @@
 """An event simulation of the whole fleet flying its loops: observed revisits, violations, slack.
 
 This is a second, independent computation of what a plan promises. It does not call
-``uavplan.evaluate``: it takes each UAV's step durations from the scenario's timing model
+``uavplan.model.evaluate``: it takes each UAV's step durations from the scenario's timing model
 (``scenario.timing.bind(...).step_times``, so copter take-off/turn/landing overheads are
 honoured exactly as the planner saw them), lays the cycles end to end with the battery swap
 between them, and collects every visit as an event on an absolute clock.

@@ -48,8 +48,8 @@ class DemoResult:
 
 
 def bundled_missions_dir() -> Path:
-    """The repository's missions/ folder (uavplan/demo.py -> ../missions)."""
-    return Path(__file__).resolve().parents[1] / "missions"
+    """The repository's missions/ folder (uavplan/ops/demo.py -> ../../missions)."""
+    return Path(__file__).resolve().parents[2] / "missions"
 
 
 def bundled_scenario() -> Path:
@@ -108,7 +108,7 @@ def run_demo(
 
     t = time.perf_counter()
     stage(2, "exporting .plan, .waypoints, .geojson, .kml for PX4 and ArduPilot")
-    from uavplan.formats import export_plan
+    from uavplan.missions.formats import export_plan
 
     export_dir = outdir / "missions"
     written = export_plan(plan, scen_loaded, export_dir, "both")
@@ -170,7 +170,7 @@ def _summary(scen, settings: str, plan, data, sim, uploads, timings, outdir: Pat
 
 def _copy_scenario(src: Path, outdir: Path, planner: Mapping[str, Any]):
     """The bundled scenario, checked, then copied into ``outdir`` and loaded from there, with ``planner`` applied."""
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     load_scenario(src)  # checked before anything is written
     outdir.mkdir(parents=True, exist_ok=True)
@@ -187,8 +187,8 @@ def _copy_scenario(src: Path, outdir: Path, planner: Mapping[str, Any]):
 
 def _plan(scen, outdir: Path, progress: Callable[[int, int], None] | None):
     """Balance the fleet, save plan.json and read it back, as an operator's next command would."""
-    from uavplan.allocate import balance
-    from uavplan.plan import load_plan, save_plan
+    from uavplan.planning.allocate import balance
+    from uavplan.planning.plan import load_plan, save_plan
 
     plan = balance(scen, progress=progress)
     plan_path = save_plan(plan, outdir / "plan.json")
@@ -202,7 +202,7 @@ def upload_to_mocks(export_dir: Path, firmwares: Sequence[str] = FIRMWARES) -> l
     One row per UAV and firmware (``verified``, ``error``, ``seconds``, …). A failure that is not
     a ``UavplanError`` is a bug and is raised with its traceback.
     """
-    from uavplan.formats import load_export
+    from uavplan.missions.formats import load_export
     from uavplan.link import FleetJob, connect, upload_fleet
     from uavplan.link.mock import MockAutopilot
 
@@ -243,7 +243,7 @@ def upload_to_mocks(export_dir: Path, firmwares: Sequence[str] = FIRMWARES) -> l
 
 def _simulate(plan, scen, path: Path):
     """DEMO_CYCLES cycles of the plan (seeded by the plan's seed), written as ``uavplan simulate --json`` would."""
-    from uavplan.simulate import simulate
+    from uavplan.analysis.simulate import simulate
 
     sim = simulate(plan, scen, cycles=DEMO_CYCLES, rng=np.random.default_rng(plan.seed))
     out = sim.to_dict()
@@ -254,7 +254,7 @@ def _simulate(plan, scen, path: Path):
 
 def _report(plan, scen, sim, outdir: Path, names: OptionNames):
     """report.md and the plots; returns the report's data and the plot paths."""
-    from uavplan.report import render_plots, report_data, report_markdown, write_plots, write_report
+    from uavplan.analysis.report import render_plots, report_data, report_markdown, write_plots, write_report
 
     data = report_data(plan, scen, sim, names)
     write_report(outdir / "report.md", report_markdown(data))

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from uavplan.errors import PlanError, ScenarioError, UavplanError
-from uavplan.evaluate import PathEval, RouteProblem, check_path, evaluate_path
+from uavplan.model.evaluate import PathEval, RouteProblem, check_path, evaluate_path
 from uavplan.fileio import atomic_write_text
 from uavplan.jsoncheck import Schema, is_num
 
@@ -486,7 +486,7 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
 def _load_recorded_scenario(path: Path, sc: dict[str, Any], uavs: int | None = None, steps: int | None = None):
     """The scenario ``sc`` (a plan.json's "scenario" object) names, its path relative to ``path``'s folder; its fleet
     rules checked for the plan's ``uavs`` and ``steps`` when given (a plan made with ``--uavs``/``--steps``)."""
-    from uavplan.scenario import load_scenario
+    from uavplan.model.scenario import load_scenario
 
     spath = Path(sc["path"])
     if not spath.is_absolute():

@@ -29,7 +29,7 @@ import numpy as np
 
 from uavplan import kernels
 from uavplan.errors import RouteError
-from uavplan.evaluate import (
+from uavplan.model.evaluate import (
     PathEval,
     RouteProblem,
     SearchCosts,
@@ -38,7 +38,7 @@ from uavplan.evaluate import (
     population_row,
     search_costs,
 )
-from uavplan.timing import distance_matrix
+from uavplan.model.timing import distance_matrix
 
 Progress = Callable[[int, int], None] | None
 

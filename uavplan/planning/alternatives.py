@@ -5,7 +5,7 @@ changes an operator can make without editing the scenario, and says what each gi
 
 - more steps per cycle, as many more as the worst UAV has late sites (one more visit each).
   This one is a quick check within a budget: each survivor keeps the share the replan gave it
-  and is routed again with the new step count, from its own route (``uavplan.warm``, no random
+  and is routed again with the new step count, from its own route (``uavplan.planning.warm``, no random
   numbers); a share the warm start leaves late gets one planner run with the plan's settings.
   So it costs at most one planner run per survivor, not a whole replan: a replan at 19 more
   steps cost 20 s on paper-43 where the plain replan took 8 s. What it proves is that *these
@@ -25,8 +25,8 @@ import numpy as np
 
 from uavplan.errors import UavplanError
 from uavplan.options import NAMES, OptionNames
-from uavplan.plan import Plan, build_plan
-from uavplan.scenario import Scenario
+from uavplan.planning.plan import Plan, build_plan
+from uavplan.model.scenario import Scenario
 
 
 # The planner runs of the more-steps check draw from their own seed stream, apart from the allocator's iterations.
@@ -58,10 +58,10 @@ def reroute_shares(new: Plan, scenario: Scenario, steps: int, seed: int) -> tupl
     """``new``'s shares, each routed again with ``steps`` steps per cycle: warm-started from its own
     route, then (if still late) one run of the plan's planner, the better by J kept. Returns the
     plan so made and the number of planner runs."""
-    from uavplan.aciga import solve_params
-    from uavplan.allocate import cluster_entropy
-    from uavplan.evaluate import RouteProblem, evaluate_path
-    from uavplan.warm import warm_solve
+    from uavplan.planning.aciga import solve_params
+    from uavplan.planning.allocate import cluster_entropy
+    from uavplan.model.evaluate import RouteProblem, evaluate_path
+    from uavplan.planning.warm import warm_solve
 
     scen = scenario.replace(fleet=replace(scenario.fleet, steps=steps, uavs=len(new.uavs)))
     runs = 0
@@ -95,7 +95,7 @@ def replan_alternatives(
 ) -> list[Alternative]:
     """The alternatives to ``new`` (the replan of ``old`` without ``lost``), each planned with ``seed`` and ``allocator``
     (an outcome that does not fit quotes ``replan``'s message, its choices named as ``names`` says)."""
-    from uavplan.allocate import replan
+    from uavplan.planning.allocate import replan
 
     seed_ = old.seed if seed is None else seed
 

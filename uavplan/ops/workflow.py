@@ -4,7 +4,7 @@
   every UAV's mission files beside it;
 * ``replan_plan``: a plan.json and the UAVs it lost -> the survivors' plan, written the same
   way, planned with the settings the plan itself was made with unless told otherwise;
-* ``export_plan_file``: a plan.json -> its mission and map files (``uavplan.formats.export_plan``
+* ``export_plan_file``: a plan.json -> its mission and map files (``uavplan.missions.formats.export_plan``
   with the safety gate: an infeasible plan's missions only with ``allow_infeasible``).
 
 Each returns a result object holding what it did (the plan, the files written, the files of an
@@ -24,9 +24,9 @@ from uavplan.errors import PlanError, ScenarioError
 from uavplan.options import NAMES, OptionNames
 
 if TYPE_CHECKING:
-    from uavplan.alternatives import Alternative
-    from uavplan.plan import Plan
-    from uavplan.scenario import Scenario
+    from uavplan.planning.alternatives import Alternative
+    from uavplan.planning.plan import Plan
+    from uavplan.model.scenario import Scenario
 
 Progress = Callable[[int, int], None]
 BOTH = ("px4", "ardupilot")
@@ -94,8 +94,8 @@ def _write(plan: Plan, scenario: Scenario, outdir: Path, firmware: Iterable[str]
     """Mission files first (each atomic, manifests last), plan.json last of all; then the files an
     older plan left in the folder (``uav4-*`` after a 3-UAV plan, its plots) are removed.
     Returns (written, removed). Everything is built in memory before the first file is written."""
-    from uavplan.formats import prepare_export, remove_stale, write_export
-    from uavplan.plan import save_plan
+    from uavplan.missions.formats import prepare_export, remove_stale, write_export
+    from uavplan.planning.plan import save_plan
 
     export = None if firmware is None else prepare_export(plan, scenario, tuple(firmware))
     written: list[Path] = []
@@ -112,7 +112,7 @@ def _check_outdir(outdir: Path) -> None:
 
 
 def _firmwares(firmware: str | Iterable[str] | None) -> tuple[str, ...] | None:
-    from uavplan.formats import parse_firmwares
+    from uavplan.missions.formats import parse_firmwares
 
     return None if firmware is None else parse_firmwares(firmware)
 
@@ -133,10 +133,10 @@ def plan_scenario(
     """Plan the scenario file ``scenario`` for its fleet and write the plan into ``outdir``.
 
     ``uavs``: the fleet size (default: [fleet] uavs), or ``"auto"`` for the smallest fleet with a
-    feasible plan (``uavplan.allocate.min_fleet``). ``steps``: the steps per energy cycle K (default:
+    feasible plan (``uavplan.planning.allocate.min_fleet``). ``steps``: the steps per energy cycle K (default:
     [fleet] steps; the plan records it), or ``"auto"`` for the least K with a feasible plan
-    (``uavplan.allocate.least_steps``; not with ``uavs="auto"``). ``allocator``: "improved", "balanced" or
-    "kmeans" (``uavplan.allocate.balance``). ``seed``: default [planner] seed. ``planner``:
+    (``uavplan.planning.allocate.least_steps``; not with ``uavs="auto"``). ``allocator``: "improved", "balanced" or
+    "kmeans" (``uavplan.planning.allocate.balance``). ``seed``: default [planner] seed. ``planner``:
     changes to [planner] (``pop_size``, ``generations``, ``workers``, ``min_slack_s``).
     ``firmware``: the firmwares to export missions for (``None``: plan.json only).
 
@@ -144,9 +144,9 @@ def plan_scenario(
     refuse its missions without ``allow_infeasible``). Bad input raises a ``UavplanError``
     before anything is written.
     """
-    from uavplan.allocate import balance, least_steps, min_fleet
-    from uavplan.safety import plan_safety_warnings
-    from uavplan.scenario import load_scenario
+    from uavplan.planning.allocate import balance, least_steps, min_fleet
+    from uavplan.analysis.safety import plan_safety_warnings
+    from uavplan.model.scenario import load_scenario
 
     outdir = Path(outdir)
     _check_outdir(outdir)
@@ -199,17 +199,17 @@ def replan_plan(
     names: OptionNames = NAMES,
 ) -> ReplanResult:
     """Read the plan.json ``plan`` (checked against its scenario), drop the ``lost`` UAVs and give
-    their nodes to the survivors (``uavplan.allocate.replan``); write the new plan into ``outdir``.
+    their nodes to the survivors (``uavplan.planning.allocate.replan``); write the new plan into ``outdir``.
 
     Unless ``planner`` says otherwise, the new plan is made with the planner settings the plan
     itself records (``pop_size``, ``generations``, ``operators``); ``seed`` defaults to the
     plan's. ``steps`` replaces the plan's steps per energy cycle. With ``alternatives``, a plan
-    whose survivors miss a period comes with what would fit (``uavplan.alternatives``: more
+    whose survivors miss a period comes with what would fit (``uavplan.planning.alternatives``: more
     steps, one UAV fewer lost), each planned with the same settings and seed.
     """
-    from uavplan.allocate import replan
-    from uavplan.plan import load_plan
-    from uavplan.safety import plan_safety_warnings
+    from uavplan.planning.allocate import replan
+    from uavplan.planning.plan import load_plan
+    from uavplan.analysis.safety import plan_safety_warnings
 
     outdir = Path(outdir)
     _check_outdir(outdir)
@@ -232,7 +232,7 @@ def replan_plan(
     written, removed = _write(new, scen, outdir, fws)
     alts: list[Alternative] = []
     if alternatives and not new.feasible:
-        from uavplan.alternatives import replan_alternatives
+        from uavplan.planning.alternatives import replan_alternatives
 
         alts = replan_alternatives(old, scen, list(lost), new, seed=seed, allocator=allocator, names=names)
     return ReplanResult(
@@ -269,16 +269,16 @@ def export_plan_file(
     """Write the missions and maps of the plan.json ``plan`` into ``outdir`` (default: its folder).
 
     ``firmware``: "px4", "ardupilot", "both" or a list; ``formats``: any of plan, waypoints,
-    geojson, kml (default all); ``mission_kw`` go to ``uavplan.mission.build_mission`` (swap,
+    geojson, kml (default all); ``mission_kw`` go to ``uavplan.missions.items.build_mission`` (swap,
     cycles, ret, altitude_step_m, acceptance_radius_m, hold_s, max_items). The missions of an
     infeasible plan raise ``InfeasibleError`` unless ``allow_infeasible`` (then a safety warning
     says so). Everything is built in memory first; ``before_write(warnings)``, if given, is called
     then, before the first file is written. Mission files of an earlier export of the same
     firmware(s) that this one did not write (``uav4-*`` after a 3-UAV plan) are removed.
     """
-    from uavplan.formats import FORMATS, parse_firmwares, parse_formats, prepare_export, remove_stale, write_export
-    from uavplan.plan import load_plan
-    from uavplan.safety import check_plan_flyable
+    from uavplan.missions.formats import FORMATS, parse_firmwares, parse_formats, prepare_export, remove_stale, write_export
+    from uavplan.planning.plan import load_plan
+    from uavplan.missions.gates import check_plan_flyable
 
     fws = parse_firmwares(firmware)
     fmts = parse_formats(FORMATS if formats is None else formats)

@@ -36,7 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from uavplan.errors import ScenarioError
-from uavplan.wind import CALM, Wind, ground_speed_matrix
+from uavplan.model.wind import CALM, Wind, ground_speed_matrix
 
 
 class BoundTiming(Protocol):

@@ -19,7 +19,7 @@ import numpy as np
 
 from uavplan import kernels
 from uavplan.errors import RouteError
-from uavplan.timing import BoundTiming
+from uavplan.model.timing import BoundTiming
 
 # Paths whose difficulty is +inf rank after every finite one (docs/MODEL.md §3 fix): their search cost is
 # offset by this much, and ordered among themselves by flight time and overdue penalty.

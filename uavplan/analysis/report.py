@@ -46,7 +46,7 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
     """Every figure the report shows, as plain JSON-able values (``sim``: a ``SimulationResult``).
 
     Its warnings name the planner's margin as ``names.min_slack_s`` says (the CLI: ``--min-slack-s``)."""
-    from uavplan.simulate import slack
+    from uavplan.analysis.simulate import slack
 
     slacks = {u.id: u.slack_s for u in sim.uavs} if sim is not None else slack(plan, scenario)
     uavs = []
@@ -101,7 +101,7 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         }
         for f in plan.failures
     ]
-    from uavplan.safety import SLACK_WARN_S, plan_safety_warnings, plan_slack
+    from uavplan.analysis.safety import SLACK_WARN_S, plan_safety_warnings, plan_slack
 
     fleet["min_slack_s"] = float(getattr(plan, "min_slack_s", 0.0))
     fleet["slack_warn_s"] = SLACK_WARN_S
@@ -492,7 +492,7 @@ def timelines_figure(plan, scenario, sim, cycles_shown: int = TIMELINE_CYCLES):
 
 def _timeline_panel(ax, u, scenario, sim, cycles_shown: int) -> None:
     """UAV ``u``'s panel: a waiting-time line per site, the swaps in grey, the period line and its violations."""
-    from uavplan.simulate import waiting_curve
+    from uavplan.analysis.simulate import waiting_curve
 
     us = sim.uav(u.id)
     k = min(cycles_shown, sim.cycles)

@@ -8,7 +8,7 @@ atomically. ``export_plan`` writes one folder per plan (layout in docs/FORMATS.m
     fleet.geojson, fleet.kml      the whole fleet on a map (firmware-independent)
     missions-{firmware}.json      manifest: files, item counts, required vehicle params, notes
     vehicles-{firmware}.json      written by an upload, not the export: which vehicle holds which
-                                  UAV's mission (``uavplan.formats.vehicles``)
+                                  UAV's mission (``uavplan.missions.formats.vehicles``)
 
 Everything is built and checked in memory first; only then is anything written, and each
 manifest last, so a failed export writes nothing and a manifest never names a missing file.
@@ -25,8 +25,8 @@ from typing import Any, Iterable
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text
 from uavplan.options import NAMES, OptionNames
-from uavplan.mission import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
-from uavplan.formats.qgc_plan import param_value
+from uavplan.missions.items import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
+from uavplan.missions.formats.qgc_plan import param_value
 
 FORMATS = ("plan", "waypoints", "geojson", "kml")
 MANIFEST_FORMAT = "uavplan-missions"
@@ -79,13 +79,13 @@ def prepare_export(
 ) -> tuple[dict[str, str], dict[str, dict[str, Any]]]:
     """Everything ``export_plan`` writes, in memory: ({file name: text}, {firmware: manifest}).
 
-    ``mission_kw`` go to ``uavplan.mission.build_mission`` (swap, cycles, ret,
+    ``mission_kw`` go to ``uavplan.missions.items.build_mission`` (swap, cycles, ret,
     acceptance_radius_m, hold_s, altitude_step_m, speed_mps, max_items). Raises
     ``MissionError`` before anything is written.
     """
-    from uavplan.formats.geo_export import dumps_geojson, dumps_kml
-    from uavplan.formats.qgc_plan import dumps_plan
-    from uavplan.formats.waypoints import dumps_waypoints
+    from uavplan.missions.formats.geo_export import dumps_geojson, dumps_kml
+    from uavplan.missions.formats.qgc_plan import dumps_plan
+    from uavplan.missions.formats.waypoints import dumps_waypoints
 
     fws = parse_firmwares(firmware)
     fmts = parse_formats(formats)
@@ -94,7 +94,7 @@ def prepare_export(
     step = mission_kw.get("altitude_step_m")
     files: dict[str, str] = {}
     manifests: dict[str, dict[str, Any]] = {}
-    from uavplan.safety import plan_record
+    from uavplan.analysis.safety import plan_record
 
     record = plan_record(plan, scenario)  # feasibility, failures, slack: what `upload` checks
     source: dict[str, Any] = {}  # where the scenario is, to refuse a stale plan's upload (write_export makes it relative)
@@ -174,7 +174,7 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
     scenario's, relative to itself): an export folder moved together with its scenario still
     finds it.
     """
-    from uavplan.plan import relative_to_folder
+    from uavplan.planning.plan import relative_to_folder
 
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
@@ -414,8 +414,8 @@ def manifest_firmware(folder: Path, firmware: str | None, names: OptionNames = N
 def _load_manifest_missions(folder: Path, firmware: str | None, names: OptionNames) -> list:
     from dataclasses import replace
 
-    from uavplan.formats.qgc_plan import read_plan
-    from uavplan.formats.waypoints import read_waypoints
+    from uavplan.missions.formats.qgc_plan import read_plan
+    from uavplan.missions.formats.waypoints import read_waypoints
 
     fw_req = manifest_firmware(folder, firmware, names)
     mpath = folder / manifest_name(fw_req)
@@ -458,8 +458,8 @@ def load_export(source: str | os.PathLike, firmware: str | None = None, names: O
     ``MissionError`` asking for one. Raises ``MissionError`` naming the file; messages name the
     ``firmware`` choice as ``names.firmware`` says (the CLI: ``--firmware``).
     """
-    from uavplan.formats.qgc_plan import read_plan, uav_id_from_name
-    from uavplan.formats.waypoints import read_waypoints
+    from uavplan.missions.formats.qgc_plan import read_plan, uav_id_from_name
+    from uavplan.missions.formats.waypoints import read_waypoints
 
     path = Path(source)
     if path.is_dir():

@@ -33,10 +33,10 @@ import numpy as np
 
 from uavplan.errors import CalibrationError as CalibrationError  # defined with the others; importable from here too
 from uavplan.options import NAMES, OptionNames
-from uavplan.timing import COPTER, CopterTiming, turn_angles_deg
+from uavplan.model.timing import COPTER, CopterTiming, turn_angles_deg
 
 if TYPE_CHECKING:
-    from uavplan.geo import LocalPlane  # pyproj, imported when segments are made
+    from uavplan.model.geo import LocalPlane  # pyproj, imported when segments are made
 
 # Fitted speeds closer than this are one speed (m/s).
 SPEED_TOL = 0.05
@@ -390,7 +390,7 @@ def mission_segments(
     is used when neither the log's home nor a take-off item gives one (else a ``CalibrationError``
     asking for it, by ``names.base``: the CLI says ``--scenario``).
     """
-    from uavplan.geo import LocalPlane
+    from uavplan.model.geo import LocalPlane
 
     home = _home(log, base, names)
     flown = _FlownMission({it.seq: it for it in log.items}, LocalPlane(*home), default_speed_mps)

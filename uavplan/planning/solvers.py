@@ -2,14 +2,14 @@
 
 ``algorithm`` picks the planner (docs/MODEL.md §7 and the paper's Table V):
 
-* ``"aciga"`` (the default): ``uavplan.aciga.solve``, the paper's planner;
-* ``"ga"``: ``uavplan.baselines.solve_ga``, the GA without the ant colony;
-* ``"oaco"``: ``uavplan.baselines.solve_oaco``, the overdue-aware ant colony;
-* ``"exact"``: ``uavplan.baselines.solve_exact``, every valid path of a tiny instance.
+* ``"aciga"`` (the default): ``uavplan.planning.aciga.solve``, the paper's planner;
+* ``"ga"``: ``uavplan.planning.baselines.solve_ga``, the GA without the ant colony;
+* ``"oaco"``: ``uavplan.planning.baselines.solve_oaco``, the overdue-aware ant colony;
+* ``"exact"``: ``uavplan.planning.baselines.solve_exact``, every valid path of a tiny instance.
 
 Settings not given come from ``planner`` (a ``PlannerParams``, e.g. ``scenario.planner``) when
 one is passed, else from each algorithm's own defaults; so ``solve(problem, rng)`` is exactly
-``uavplan.aciga.solve(problem, rng)``. Every planner returns a ``uavplan.aciga.Solution``.
+``uavplan.planning.aciga.solve(problem, rng)``. Every planner returns a ``uavplan.planning.aciga.Solution``.
 """
 
 from __future__ import annotations
@@ -18,12 +18,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from uavplan.aciga import Progress, Solution
+from uavplan.planning import aciga, baselines
+from uavplan.planning.aciga import Progress, Solution
 from uavplan.errors import RouteError
-from uavplan.evaluate import RouteProblem
+from uavplan.model.evaluate import RouteProblem
 
 if TYPE_CHECKING:
-    from uavplan.scenario import PlannerParams
+    from uavplan.model.scenario import PlannerParams
 
 ALGORITHMS = ("aciga", "ga", "oaco", "exact")
 
@@ -55,8 +56,6 @@ def solve(
     An unknown algorithm, or a missing ``rng``, is a ``RouteError`` naming the value; bad
     settings raise the algorithm's own ``ValueError`` (or ``TypeError`` for an unknown option).
     """
-    from uavplan import aciga, baselines
-
     if algorithm not in ALGORITHMS:
         raise RouteError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     if algorithm == "exact":
