@@ -63,13 +63,15 @@ def test_mock_autopilot_help_has_example_pairs():
     assert len(_example_pairs()) == text.count("uavplan mock-autopilot ") >= 2
 
 
-@pytest.mark.parametrize("index", range(3))
+@pytest.mark.parametrize("index", range(len(_example_pairs())))
 def test_mock_autopilot_help_examples_work(tmp_path, capsys, index):
     """Each mock-autopilot example pair of the help text, run as written (ports moved), uploads a 3-UAV plan: exit 0."""
     pairs = _example_pairs()
     if index >= len(pairs):
         pytest.skip("fewer example pairs")
     mock_argv, upload_argv = pairs[index]
+    if "--listen" not in mock_argv:  # the default, written out so that its port can be moved
+        mock_argv = mock_argv + ["--listen", "udpin:127.0.0.1:14555"]
     out = export_paper15(tmp_path, "both", uavs=3)
     text = " ".join(mock_argv + upload_argv)
     ports = sorted({int(p) for p in re.findall(r"127\.0\.0\.1:(\d+)", text)})
@@ -142,3 +144,28 @@ def test_until_verified_gives_up_after_seconds_with_what_it_holds(capsys):
     """--until-verified with nobody uploading still stops at --seconds, exit 0, saying it accepted nothing."""
     rc = main(["mock-autopilot", "--listen", "udpin:127.0.0.1:0", "--until-verified", "--seconds", "0.2"])
     assert rc == 0 and "sysid 1: 0 upload(s) accepted" in capsys.readouterr().out
+
+
+def test_reboot_on_swap_options(capsys):
+    """--reboot-on-swap [--reboot-s S] runs with --fly (exit 0); without --fly, --reboot-s without it, or a
+    negative --reboot-s are bad input (exit 2) naming the option; the factory passes them to each vehicle."""
+    from types import SimpleNamespace
+
+    from uavplan.cli.cmd_mock_autopilot import _flying_factory
+
+    base = ["mock-autopilot", "--listen", "udpin:127.0.0.1:0", "--seconds", "0.1"]
+    assert main(base + ["--fly", "--reboot-on-swap", "--reboot-s", "5"]) == 0
+    capsys.readouterr()
+    assert main(base + ["--reboot-on-swap"]) == 2
+    assert "--reboot-on-swap need --fly" in capsys.readouterr().err
+    assert main(base + ["--fly", "--reboot-s", "5"]) == 2
+    assert "--reboot-s needs --reboot-on-swap" in capsys.readouterr().err
+    assert main(base + ["--fly", "--reboot-on-swap", "--reboot-s", "-1"]) == 2
+    assert "--reboot-s must be >= 0" in capsys.readouterr().err
+    for given, want in ((None, 20.0), (7.5, 7.5)):
+        args = SimpleNamespace(speed=50.0, autostart=False, reboot_on_swap=True, reboot_s=given)
+        fm = _flying_factory(args, None, {}, {}, {})(sysid=1, firmware="px4", listen="udpin:127.0.0.1:0", seed=0)
+        try:
+            assert fm.reboot_on_swap and fm.reboot_s == want
+        finally:
+            fm.stop()

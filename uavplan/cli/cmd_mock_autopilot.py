@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -36,7 +37,12 @@ armed and mode, MISSION_CURRENT, MISSION_ITEM_REACHED, GLOBAL_POSITION_INT, SYS_
 accept arm, mode and MISSION_START commands; --autostart arms and starts each mission as soon
 as it is uploaded. Faults for `uavplan watch`: --hold SYSID:S (stay S simulated seconds longer
 on the ground at the next swap), --lose SYSID:T (go silent at T simulated seconds after boot),
---slow SYSID:F (flight items take F times as long: wind).
+--slow SYSID:F (flight items take F times as long: wind). --reboot-on-swap: at the end of a
+mission run (the disarm after its final LAND) the battery is swapped as on a real vehicle, a
+power cycle: 2 simulated seconds more on the ground, then silent for --reboot-s S simulated
+seconds (default 20; commands unheard), then a fresh boot: disarmed, time_boot_ms from 0,
+STABILIZE on ArduPilot, MISSION_CURRENT 0, battery full, the mission still on board, ready to
+be armed and started again (what `uavplan patrol` expects between sorties).
 
 examples (out/ from `uavplan plan scenario.toml --uavs 3 -o out/`; run each mock in its own
 terminal, then the upload below it):
@@ -51,6 +57,9 @@ terminal, then the upload below it):
 
   uavplan mock-autopilot --fly --speed 20 --autostart --firmware ardupilot --vehicles 3 --hold 2:120
   uavplan upload out/ --firmware ardupilot --connect udpout:127.0.0.1:14555 --connect udpout:127.0.0.1:14556 --connect udpout:127.0.0.1:14557
+
+  uavplan mock-autopilot --fly --speed 20 --reboot-on-swap --reboot-s 30 --firmware px4
+  uavplan upload out/uav1-px4.plan --connect udpout:127.0.0.1:14555
 """
 
 
@@ -89,6 +98,18 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--lose", action="append", default=[], metavar="SYSID:T", help="--fly: go silent at T s after boot")
     p.add_argument("--slow", action="append", default=[], metavar="SYSID:F", help="--fly: flight items take F times as long")
+    p.add_argument(
+        "--reboot-on-swap",
+        action="store_true",
+        help="--fly: the battery swap at the end of a mission run is a power cycle (silent, then a fresh boot, mission kept)",
+    )
+    p.add_argument(
+        "--reboot-s",
+        type=float,
+        default=None,
+        metavar="S",
+        help="--reboot-on-swap: simulated seconds the vehicle is without power (default 20)",
+    )
     add_quiet(p)
 
 
@@ -158,7 +179,15 @@ def _flying_factory(args, timing, holds: dict, loses: dict, slows: dict):
 
     def make(**kw):
         sid = kw["sysid"]
-        fm = FlyingAutopilot(**kw, timing=timing, speed=args.speed, autostart=args.autostart, silent_after_s=loses.get(sid))
+        fm = FlyingAutopilot(
+            **kw,
+            timing=timing,
+            speed=args.speed,
+            autostart=args.autostart,
+            silent_after_s=loses.get(sid),
+            reboot_on_swap=args.reboot_on_swap,
+            **({} if args.reboot_s is None else {"reboot_s": args.reboot_s}),
+        )
         if sid in holds:
             fm.hold(holds[sid])
         if sid in slows:
@@ -182,11 +211,16 @@ def run(args) -> int:
     failures = _failures(args.fail, args.loss)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     home = _home(args.home)
-    fly_opts = [args.hold, args.lose, args.slow, args.autostart, args.timing, args.speed != 1.0]
+    fly_opts = [args.hold, args.lose, args.slow, args.autostart, args.timing, args.speed != 1.0, args.reboot_on_swap]
     if not args.fly and any(fly_opts):
-        raise UavplanError("--speed, --timing, --autostart, --hold, --lose and --slow need --fly")
+        raise UavplanError("--speed, --timing, --autostart, --hold, --lose, --slow and --reboot-on-swap need --fly")
     if args.fly and not (args.speed > 0):
         raise UavplanError(f"--speed must be > 0, got {args.speed}")
+    if args.reboot_s is not None:
+        if not args.reboot_on_swap:
+            raise UavplanError("--reboot-s needs --reboot-on-swap")
+        if not (math.isfinite(args.reboot_s) and args.reboot_s >= 0):
+            raise UavplanError(f"--reboot-s must be >= 0 simulated seconds, got {args.reboot_s}")
     holds, loses, slows = (_per_sysid(x, o) for x, o in ((args.hold, "--hold"), (args.lose, "--lose"), (args.slow, "--slow")))
     factory = _flying_factory(args, _timing(args.timing), holds, loses, slows) if args.fly else None
     mocks = start_mocks(

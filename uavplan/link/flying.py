@@ -28,6 +28,24 @@ with ``tools/record_flight.py``, docs/WATCH.md "What the vehicles send"):
 PX4 1.16 SITL flying a field-6 sortie (sitl_tests/test_watch.py): MISSION_ITEM_REACHED for the
 DO_CHANGE_SPEED (item 0), the take-off, every waypoint and the final LAND; none for an RTL
 (docs/FORMATS.md §8); the last one is repeated about once a second for 10 s.
+
+``reboot_on_swap``: the battery swap after a sortie as a power cycle. This is modelled on what a
+power cycle of a real vehicle does, not recorded from one (no SITL flight of it was recorded).
+When a mission run ends (the disarm after its final LAND / RTL; the swap landings inside a
+continuous mission do not count) the vehicle stays on the ground ``swap_after_s`` (default 2)
+vehicle seconds, still sending (the battery comes out then whatever the ground station does
+meanwhile: an arm in those seconds is lost with the power); then for ``reboot_s`` (default 20)
+vehicle seconds it sends nothing and hears nothing (commands, uploads, downloads; a transfer
+under way is lost); then it boots: ``time_boot_ms`` from 0 again (counting in simulated time),
+disarmed, custom_mode 0 (ArduCopter boots in STABILIZE; for PX4 the mock keeps the 0 it has
+always started with, not a recorded PX4 boot mode), MISSION_CURRENT seq 0 (mission_state not
+started), battery 100 %, MAVLink packet sequence from 0, the stored mission and the parameters
+unchanged, the next take-off again a first one (``first_takeoff_extra_s``). It then takes arm /
+mode / MISSION_START / set-current as before and flies the mission again from its start; the end
+of that run is another power cycle. ``rebooted`` counts the power cycles, ``boot_count`` the
+boots; ``reached_log`` and ``events`` keep their entries across boots, stamped with the
+time_boot of the boot they happened in. Fault hooks (hold, slow, go_silent) survive a reboot;
+``silent_after_s`` is a time_boot, so it counts in whichever boot reaches it first.
 """
 
 from __future__ import annotations
@@ -54,6 +72,8 @@ PX4_MISSION_MODE = (4 << 16) | (4 << 24)
 # Measured (module docstring): the first take-off of a flight is this much slower than the model.
 ARDUPILOT_FIRST_TAKEOFF_EXTRA_S = 5.15
 PX4_REACHED_REPEAT_S = 10.0
+# Modelled, not recorded (reboot_on_swap): vehicle seconds on the ground after the final disarm before the battery comes out.
+SWAP_AFTER_S = 2.0
 
 
 def mode_name(firmware: str, custom_mode: int) -> str:
@@ -279,6 +299,11 @@ class FlyingAutopilot(MockAutopilot):
     wall-clock rate of the position / status / mission-current stream. ``autostart``: arm, switch
     to AUTO and start the mission as soon as an upload completes (unattended demos and tests).
     ``endurance_s``: flight time that drains the battery from 100 % to 0 %.
+    ``reboot_on_swap``: when a mission run ends (the disarm after its final LAND / RTL) the battery
+    is swapped as on a real vehicle, a power cycle: ``swap_after_s`` vehicle seconds more on the
+    ground (still sending), then ``reboot_s`` vehicle seconds with nothing sent and nothing heard,
+    then a fresh boot (module docstring). ``rebooted`` counts the power cycles, ``boot_count`` the
+    boots (1 + rebooted), ``powered`` is False while the battery is out.
     """
 
     def __init__(
@@ -291,6 +316,9 @@ class FlyingAutopilot(MockAutopilot):
         endurance_s: float = 1200.0,
         first_takeoff_extra_s: float | None = None,
         silent_after_s: float | None = None,
+        reboot_on_swap: bool = False,
+        reboot_s: float = 20.0,
+        swap_after_s: float = SWAP_AFTER_S,
         **kw,
     ) -> None:
         kw.setdefault("heartbeat_hz", 2.0)
@@ -299,6 +327,9 @@ class FlyingAutopilot(MockAutopilot):
             raise UavplanError(f"flying mock: speed must be > 0, got {speed}")
         if not (math.isfinite(endurance_s) and endurance_s > 0):
             raise UavplanError(f"flying mock: endurance_s must be > 0, got {endurance_s}")
+        for name, val in (("reboot_s", reboot_s), ("swap_after_s", swap_after_s)):
+            if not (math.isfinite(val) and val >= 0):
+                raise UavplanError(f"flying mock: {name} must be >= 0, got {val}")
         if timing is None:
             from uavplan.model.timing import PRESETS
 
@@ -340,6 +371,14 @@ class FlyingAutopilot(MockAutopilot):
         self._repeat: tuple[int, float] | None = None  # PX4: (seq, until boot_s)
         self._next_repeat = 0.0
         self._pending_start = False
+        # battery swap as a power cycle (reboot_on_swap; module docstring)
+        self.reboot_on_swap = bool(reboot_on_swap)
+        self.reboot_s = float(reboot_s)  # vehicle seconds without power
+        self.swap_after_s = float(swap_after_s)  # vehicle seconds on the ground, still sending, before the battery comes out
+        self.rebooted = 0  # power cycles completed
+        self.boot_count = 1  # boots so far, this one included
+        self._swap_at: float | None = None  # time_boot (s) the battery comes out, once the mission run has ended
+        self._off_left: float | None = None  # vehicle seconds until the vehicle boots again (None: powered)
 
     # -- fault hooks (thread-safe) -----------------------------------------------------------
     def hold(self, extra_s: float | None = None) -> None:
@@ -371,6 +410,11 @@ class FlyingAutopilot(MockAutopilot):
     @property
     def boot_s(self) -> float:
         return self._boot_s
+
+    @property
+    def powered(self) -> bool:
+        """False while the battery is out (reboot_on_swap): the vehicle sends nothing and hears nothing."""
+        return self._off_left is None
 
     # -- commands ------------------------------------------------------------------------------
     def _auto_mode(self) -> int:
@@ -622,6 +666,8 @@ class FlyingAutopilot(MockAutopilot):
             self.armed = False
             self._first_takeoff = True
             self.events.append((self._boot_s, "disarmed"))
+            if self.reboot_on_swap and not self.airborne:
+                self._swap_at = self._boot_s + self.swap_after_s  # the operator swaps the battery
             if self.firmware == "ardupilot":
                 # Measured: the pointer goes back to item 1 (reported reached) with item 2 current.
                 self._reached(1)
@@ -636,13 +682,77 @@ class FlyingAutopilot(MockAutopilot):
         self._boot_s = saved
         self._next_tel = 0.0  # MISSION_CURRENT follows at the next telemetry tick
 
+    # -- the battery swap as a power cycle (reboot_on_swap) -------------------------------------
+    def _emit(self, buf: bytes) -> None:
+        if self._off_left is not None:
+            return  # no power: nothing goes out
+        super()._emit(buf)
+
+    def _on_datagram(self, data: bytes, addr) -> None:
+        if self._off_left is not None:
+            return  # no power: nothing is heard (commands, uploads, downloads)
+        super()._on_datagram(data, addr)
+
+    def _power_off(self) -> None:
+        """The battery comes out: the vehicle stops at once; what is stored on board (mission, parameters) stays."""
+        self.events.append((self._boot_s, "battery out"))
+        self._swap_at = None
+        self._off_left = self.reboot_s
+        self.armed = False
+        self.running = False
+        self.airborne = False
+        self._pending_start = False
+        self._repeat = None
+        self._rx = None  # a transfer under way is lost
+        self._last_done = None
+        self._held = None
+
+    def _power_on(self, since_boot_s: float) -> None:
+        """A fresh boot ``since_boot_s`` vehicle seconds ago: disarmed, a new clock, the mission pointer reset, full battery."""
+        self._off_left = None
+        self._boot_s = max(since_boot_s, 0.0)
+        self.rebooted += 1
+        self.boot_count += 1
+        self.armed = False
+        self.running = False
+        self.airborne = False
+        # ArduCopter boots in STABILIZE (custom_mode 0). PX4: custom_mode 0, what this mock has always
+        # assumed for a fresh PX4 vehicle (__init__); not recorded from a real PX4 boot.
+        self.custom_mode = 0
+        # Both report MISSION_CURRENT seq 0 after a boot (ArduPilot: no current nav command yet).
+        self.current_seq = 0
+        self._exec_seq = -1
+        self.battery_pct = 100.0
+        self.lat, self.lon, self.rel_alt_m = self.home[0], self.home[1], 0.0
+        self._from = (self.lat, self.lon, 0.0)
+        self._item_t = 0.0
+        self._first_takeoff = True
+        self._repeat = None
+        self._next_repeat = 0.0
+        self._next_tel = 0.0  # telemetry at once
+        self._t0 = time.monotonic()  # "at boot" faults (NO_SPACE_AT_BOOT) count from this boot
+        self.mav.seq = 0  # a new MAVLink packet sequence
+        self.events.append((self._boot_s, f"booted (boot {self.boot_count})"))
+
     def _tick(self, now: float) -> None:
         super()._tick(now)
         if self._last_wall is None:
             self._last_wall = now
         dt = (now - self._last_wall) * self.speed
         self._last_wall = now
-        self._boot_s += dt
+        if self._off_left is None:
+            self._boot_s += dt
+            if self._swap_at is not None and self._boot_s >= self._swap_at:
+                over = self._boot_s - self._swap_at
+                self._boot_s = self._swap_at
+                self._power_off()
+                self._off_left = self.reboot_s - over  # part of the silence has passed in this tick
+        else:
+            self._off_left -= dt
+        if self._off_left is not None:
+            if self._off_left > 0:
+                return  # the battery is out
+            self._power_on(-self._off_left)
         if self.completed != self._completed_seen:
             self._completed_seen = self.completed
             if self.running:
