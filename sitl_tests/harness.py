@@ -182,12 +182,15 @@ def start_ardupilot(
     home: tuple[float, float, float] = HOME,
     params: dict[str, float] | None = None,
     timeout_s: float = 60.0,
+    same_ports: bool = False,
 ) -> SitlVehicle:
     """Start ArduCopter SITL and wait for its first heartbeat on SERIAL0.
 
     ``wipe=False`` with the same ``workdir`` restarts a vehicle that keeps its stored parameters
     and mission (eeprom.bin), as a real vehicle does across a reboot. ``params`` go into an extra
-    defaults file (e.g. SIM_WIND_SPD).
+    defaults file (e.g. SIM_WIND_SPD). ``same_ports``: use ``instance`` even when its ports look
+    taken: a vehicle restarted after a kill, whose old connections are still closing (ArduPilot
+    binds with SO_REUSEADDR), keeps the ports its ground stations reconnect to.
     """
     binary, defaults = ardupilot_binary(), ardupilot_defaults()
     if binary is None or defaults is None:
@@ -196,7 +199,9 @@ def start_ardupilot(
     wd = Path(tempfile.mkdtemp(prefix=f"uavplan-ap{sysid}-")) if workdir is None else Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
     inst = (
-        _pick_instance(0 if instance is None else instance)
+        instance
+        if same_ports and instance is not None
+        else _pick_instance(0 if instance is None else instance)
         if instance is None or not all(_tcp_free(5760 + 10 * instance + k) for k in range(4))
         else instance
     )
@@ -295,11 +300,15 @@ def start_px4(
     home: tuple[float, float, float] = HOME,
     timeout_s: float = 90.0,
     lock_timeout_s: float = 900.0,
+    gcs_listening: bool = False,
 ) -> SitlVehicle:
     """Start PX4 SITL (SIH quadrotor) and wait for its heartbeat on ``udpin:127.0.0.1:14550``.
 
     PX4's ports are fixed, so only one instance runs on a machine: a file lock serialises the
     tests (and other processes using this harness), and the GCS port is checked free first.
+    ``gcs_listening``: a ground station already listens on that port (a vehicle restarted under
+    it, with the same ``workdir``: PX4 keeps its parameters and mission there); neither the port
+    check nor the heartbeat wait is done, the ground station sees the vehicle come back.
     """
     folder = px4_folder()
     if folder is None:
@@ -320,7 +329,7 @@ def start_px4(
     wd = Path(tempfile.mkdtemp(prefix="uavplan-px4-")) if workdir is None else Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
     for _ in range(50):
-        if _udp_free(PX4_GCS_PORT) and _udp_free(18570):
+        if (gcs_listening or _udp_free(PX4_GCS_PORT)) and _udp_free(18570):
             break
         time.sleep(0.2)
     else:
@@ -346,6 +355,8 @@ def start_px4(
         cmd, cwd=wd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, start_new_session=True
     )
     v = SitlVehicle("px4", 1, f"udpin:127.0.0.1:{PX4_GCS_PORT}", wd, proc, 0, _log=log, _lock=lock, _own_dir=own)
+    if gcs_listening:
+        return v
     try:
         c = mavutil.mavlink_connection(v.url, source_system=254)
         try:

@@ -345,7 +345,8 @@ def test_describe_names_every_parameter_and_round_trips_through_the_table():
     d = model.describe()
     assert d["model"] == "copter" and d["return"] == "rtl" and d["climb_mps"] == 3.0
     # wind_oblique_gain (docs/TIMING.md, Wind) is recorded only when it differs from the preset's.
-    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS} - {"wind_oblique_gain"}
+    # restart_s (docs/PATROL.md) only when given: plans without it stay as they were.
+    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS} - {"wind_oblique_gain", "restart_s"}
     table = {k: v for k, v in d.items() if k != "model"}
     assert timing_from_config("copter", table, "x") == model
 
@@ -478,3 +479,33 @@ def test_round_trip_lower_bound_holds_for_every_path(seed):
     np.testing.assert_allclose(
         paper.round_trip_lower_bound_s(), paper.step_times(np.array([[0, j, 0] for j in range(1, pr.m + 1)])).sum(axis=1)
     )
+
+
+def test_restart_s_adds_to_every_swap_the_model_times(tmp_path):
+    """[timing] restart_s (a swap that power-cycles the vehicle, docs/PATROL.md): the evaluator, the simulation and the
+    watch time each swap as swap_s + restart_s, and plan.json records it; without it nothing changes."""
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.model.scenario import load_scenario
+
+    text = (MISSIONS / "field-6.toml").read_text()
+    plain = tmp_path / "plain.toml"
+    plain.write_text(text)
+    slow = tmp_path / "slow.toml"
+    slow.write_text(text.replace('timing = "copter"', 'timing = "copter"\n\n[timing]\nrestart_s = 45', 1))
+    a, b = load_scenario(plain), load_scenario(slow)
+    assert a.swap_total_s == a.fleet.swap_s and b.swap_total_s == b.fleet.swap_s + 45
+    pa, pb = RouteProblem.from_scenario(a), RouteProblem.from_scenario(b)
+    assert pb.swap_s == pa.swap_s + 45
+    route = [1, 2, 3, 4, 5, 6, 1]
+    from uavplan.model.evaluate import evaluate_path
+
+    ea, eb = evaluate_path(pa, pa.path_from_route(route)), evaluate_path(pb, pb.path_from_route(route))
+    assert eb.flight_time_s == pytest.approx(ea.flight_time_s)  # the flight is the same ...
+    assert eb.loop_period_s == pytest.approx(ea.loop_period_s + 45)  # ... the loop, S + Δ, is longer
+    assert max(eb.max_revisit_s) == pytest.approx(max(ea.max_revisit_s) + 45)  # and so the gap across the swap
+    assert "restart_s" not in a.timing.describe() and b.timing.describe()["restart_s"] == 45
+    with pytest.raises(Exception, match="restart_s"):
+        load_scenario_text = slow.read_text().replace("restart_s = 45", "restart_s = -1")
+        bad = tmp_path / "bad.toml"
+        bad.write_text(load_scenario_text)
+        load_scenario(bad)

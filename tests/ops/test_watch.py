@@ -267,7 +267,7 @@ def test_the_end_of_a_mission_is_one_alarm_per_uav_not_one_per_site():
 def test_the_end_of_watch_summary_names_sites_time_left_and_a_verdict(capsys):
     """Field trial: "soon" for a site visited 21 s ago with a 1500 s period, no names, no time left, no verdict.
     A site no vehicle is due to visit is "no visit due"; the summary has names, time left and a verdict line."""
-    from uavplan.cli.cmd_watch import _print_summary
+    from uavplan.cli.cmd_watch import print_summary
 
     plan = _plan()
     vp = plan.vehicles[1]
@@ -278,7 +278,7 @@ def test_the_end_of_watch_summary_names_sites_time_left_and_a_verdict(capsys):
     _flown_and_landed(w, 50.0)
     snap = w.snapshot(71.0)
     assert {s["site"]: s["status"] for s in snap["sites"]} == {1: "no visit due", 2: "no visit due"}
-    _print_summary(snap, "log.jsonl", overdue=False)
+    print_summary(snap, "log.jsonl", overdue=False)
     out = capsys.readouterr().out
     row = next(ln for ln in out.splitlines() if ln.split()[:2] == ["1", "gate"])
     assert row.split()[2:] == ["1", "61", "300", "239", "no", "visit", "due"], row  # visited at 10 s, period 300 s

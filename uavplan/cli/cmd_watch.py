@@ -54,6 +54,21 @@ examples:
 
 
 def add_arguments(p) -> None:
+    add_watch_arguments(p)
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of wall-clock time, whatever --speed (default: Ctrl-C)",
+    )
+    p.add_argument("--until-done", action="store_true", help="stop when every vehicle is on the ground, disarmed, after flying")
+    add_json(p)
+    add_quiet(p)
+
+
+def add_watch_arguments(p, patrol: bool = False) -> None:
+    """The options ``watch`` and ``patrol`` share."""
     p.add_argument("source", help="export folder with plan.json and missions-{firmware}.json")
     p.add_argument(
         "--connect", action="append", required=True, metavar="URL", help="pymavlink connection (repeat: one per vehicle)"
@@ -69,14 +84,6 @@ def add_arguments(p) -> None:
         "--speed", type=float, default=1.0, metavar="N", help="watch a simulator running N times real time (default 1)"
     )
     p.add_argument(
-        "--seconds",
-        type=float,
-        default=None,
-        metavar="S",
-        help="stop after S seconds of wall-clock time, whatever --speed (default: Ctrl-C)",
-    )
-    p.add_argument("--until-done", action="store_true", help="stop when every vehicle is on the ground, disarmed, after flying")
-    p.add_argument(
         "--lost-after-s", type=float, default=5.0, metavar="S", help="a vehicle not heard this long is lost (default 5)"
     )
     p.add_argument("--battery-low", type=float, default=25.0, metavar="PCT", help="battery alarm below this (default 25 %%)")
@@ -84,19 +91,32 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--telemetry-hz", type=float, default=10.0, metavar="HZ", help="stream rate asked of the vehicles (default 10)"
     )
-    p.add_argument("--log", default=None, metavar="FILE", help="event log (JSON lines; default OUT/watch-<UTC time>.jsonl)")
+    p.add_argument(
+        "--log",
+        default=None,
+        metavar="FILE",
+        help=f"event log (JSON lines; default OUT/{'patrol' if patrol else 'watch'}-<UTC time>.jsonl)",
+    )
     p.add_argument("--replan-on-loss", action="store_true", help="replan for the survivors when a vehicle is lost")
     p.add_argument("--replan-after-s", type=float, default=30.0, metavar="S", help="lost this long before a replan (default 30)")
-    p.add_argument("--yes", action="store_true", help="upload a replan without asking")
-    p.add_argument("--allow-infeasible", action="store_true", help="upload a replan even when it misses a period (warns)")
-    add_json(p)
-    add_quiet(p)
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="launch the fleet and upload a replan without asking" if patrol else "upload a replan without asking",
+    )
+    p.add_argument(
+        "--allow-infeasible",
+        action="store_true",
+        help="fly (and upload a replan of) a plan that misses a period (warns)"
+        if patrol
+        else "upload a replan even when it misses a period (warns)",
+    )
 
 
 _TIME_FMT = "%H:%M:%S"
 
 
-def _line(e: dict) -> str | None:
+def event_line(e: dict) -> str | None:
     kind = e["event"]
     stamp = time.strftime(_TIME_FMT, time.gmtime(e.get("wall", time.time())))
     if kind == "visit":
@@ -184,7 +204,7 @@ def _tables(snap: dict):
     return Group(st, vt, at)
 
 
-def _confirm(question: str) -> bool:
+def confirm_replan_question(question: str) -> bool:
     """Ask on the terminal before a replan is uploaded (never without one: --yes uploads unattended)."""
     if not sys.stdin.isatty():
         sys.stderr.write(f"{question} not asked (no terminal; give --yes to upload unattended)\n")
@@ -194,7 +214,7 @@ def _confirm(question: str) -> bool:
     return sys.stdin.readline().strip().lower() in ("y", "yes")
 
 
-def _print_targets(targets, log_path: Path, table: bool) -> None:
+def print_targets(targets, log_path: Path, table: bool) -> None:
     """The UAV -> vehicle lines and the log's path (unless --json or --quiet); a warning for every UAV not on its
     own sysid or link (always, on stderr)."""
     from uavplan.link import mapping_warnings
@@ -208,7 +228,7 @@ def _print_targets(targets, log_path: Path, table: bool) -> None:
         sys.stderr.write(f"warning: {w}\n")
 
 
-def _print_summary(snap: dict, log_path: Path, overdue: bool) -> None:
+def print_summary(snap: dict, log_path: Path, overdue: bool) -> None:
     """The end-of-watch table: per site its name, visits, time since the last, period, time left and status;
     then a verdict line."""
     sys.stdout.write(f"{'site':>5} {'name':<12} {'visits':>6} {'since':>7} {'period':>7} {'left':>7}  status\n")
@@ -231,18 +251,18 @@ def _print_summary(snap: dict, log_path: Path, overdue: bool) -> None:
     sys.stdout.write(f"event log: {log_path}\n")
 
 
-def run(args) -> int:
-    from uavplan.cli._common import parse_sysid_map
-    from uavplan.ops.live import WatchOptions, run_watch
+def watch_options(args):
+    """The ``WatchOptions`` of ``watch``'s (and ``patrol``'s) arguments."""
+    from uavplan.ops.live import WatchOptions
 
-    options = WatchOptions(
+    return WatchOptions(
         firmware=args.firmware,
         signing_key_file=args.signing_key,
         heartbeat_s=args.timeout,
         source_system=args.source_system,
         speed=args.speed,
-        seconds=args.seconds,
-        until_done=args.until_done,
+        seconds=getattr(args, "seconds", None),
+        until_done=getattr(args, "until_done", False),
         lost_after_s=args.lost_after_s,
         battery_low_pct=args.battery_low,
         soon_s=args.soon_s,
@@ -253,6 +273,13 @@ def run(args) -> int:
         yes=args.yes,
         allow_infeasible=args.allow_infeasible,
     )
+
+
+def run(args) -> int:
+    from uavplan.cli._common import parse_sysid_map
+    from uavplan.ops.live import run_watch
+
+    options = watch_options(args)
     sysids = parse_sysid_map(args.sysid_map)
     interactive = sys.stdout.isatty() and not args.json and not args.quiet
     out_stream = sys.stdout
@@ -263,7 +290,7 @@ def run(args) -> int:
             out_stream.write(json.dumps(e, allow_nan=False, default=str) + "\n")
             out_stream.flush()
         elif not args.quiet or e["event"] in ("alarm", "replan"):
-            line = _line(e)
+            line = event_line(e)
             if line is None:
                 return
             if live_view is not None:
@@ -291,14 +318,14 @@ def run(args) -> int:
             args.connect,
             options,
             sysid_map=sysids,
-            confirm=_confirm,
+            confirm=confirm_replan_question,
             emit=emit,
-            on_targets=lambda targets, log_path: _print_targets(targets, log_path, not (args.json or args.quiet)),
+            on_targets=lambda targets, log_path: print_targets(targets, log_path, not (args.json or args.quiet)),
             view=view if interactive else None,
             names=FLAGS,
         )
     finally:
         sys.stdout = out_stream
     if not args.json and not args.quiet and not interactive:
-        _print_summary(result.snapshot, result.log_path, result.overdue)
+        print_summary(result.snapshot, result.log_path, result.overdue)
     return EXIT_FAILED if result.overdue else EXIT_OK

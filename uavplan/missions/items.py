@@ -309,7 +309,7 @@ def build_mission(
         if c == cycles - 1:
             items.append(final_leg)
             break
-        items += _swap_leg(land, takeoff, float(scenario.fleet.swap_s), px4)
+        items += _swap_leg(land, takeoff, float(scenario.swap_total_s), px4)
 
     params: tuple[tuple[str, float], ...] = ()
     if swap == "continuous" and cycles > 1 and not px4:

@@ -90,7 +90,7 @@ class RouteProblem:
             period_s=scen.periods(ids),
             steps=fl.steps if steps is None else steps,
             speed_mps=fl.speed_mps,
-            swap_s=fl.swap_s,
+            swap_s=scen.swap_total_s,
             timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id), wind=fl.wind),
             beta=pl.beta,
             gamma1=pl.gamma1,

@@ -312,6 +312,11 @@ class Scenario:
         per-UAV pads did not have: plan.json then records "layout")."""
         return self.pad_layout != "base" or (self.fleet.altitude_step_m is None and self.fleet.altitude_step > 0)
 
+    @property
+    def swap_total_s(self) -> float:
+        """The swap Δ the model times: [fleet] swap_s, plus [timing] restart_s when a swap power-cycles the vehicle."""
+        return float(self.fleet.swap_s) + float(getattr(self.timing, "restart_s", 0.0) or 0.0)
+
     def periods(self, node_ids=None) -> np.ndarray:
         nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
         return np.array([n.period_s for n in nodes], dtype=float)
@@ -984,7 +989,7 @@ def check_fleet_fits(
         more = f" (and {len(bad) - 1} more node(s))" if len(bad) > 1 else ""
         raise ScenarioError(
             f"{where}: node {node.id} can never be served: its period_s is {node.period_s:g} s but the shortest "
-            f"possible revisit (out, back and the {scen.fleet.swap_s:g} s battery swap) is {need:.1f} s{more}"
+            f"possible revisit (out, back and the {scen.swap_total_s:g} s battery swap) is {need:.1f} s{more}"
         )
 
 
@@ -996,7 +1001,7 @@ def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
     """
     pos = scen.positions_xy()
     bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m, wind=scen.fleet.wind)
-    need = np.asarray(bound.round_trip_lower_bound_s(), dtype=np.float64) + scen.fleet.swap_s
+    need = np.asarray(bound.round_trip_lower_bound_s(), dtype=np.float64) + scen.swap_total_s
     return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
 
 

@@ -235,6 +235,11 @@ class CopterTiming:
     # In a wind (docs/TIMING.md, Wind): the highest airspeed with the airflow φ off the nose is
     # max_speed_mps · (1 + k sin²2φ); k measured on ArduCopter SITL's quad, 0 = the same all round.
     wind_oblique_gain: float = 0.12
+    # A battery swap that power-cycles the vehicle (``uavplan patrol``): from the new battery to the next take-off,
+    # the reboot, its pre-arm checks and the patrol's commands. Added to every swap Δ the model times
+    # (``Scenario.swap_total_s``). Measured on SITL (docs/PATROL.md): ArduCopter 4.5.6 42-52 s from a restart to
+    # an accepted arm, PX4 1.16 SIH about 4 s. 0 = a swap that does not reboot it (a hot swap, a dock).
+    restart_s: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("turn_angles_deg", "turn_speeds_mps", "stop_overhead_s"):
@@ -257,6 +262,7 @@ class CopterTiming:
             "swap_climb_mps",
             "swap_takeoff_const_s",
             "turn_scale",
+            "restart_s",
         ):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
@@ -384,6 +390,8 @@ class CopterTiming:
                 continue
             if f.name == "wind_oblique_gain" and preset is not None and self.wind_oblique_gain == preset.wind_oblique_gain:
                 continue  # recorded only when it differs from the preset's (calm plans stay as they were)
+            if f.name == "restart_s" and not self.restart_s:
+                continue  # recorded only when given (plans without it stay as they were)
             v = getattr(self, f.name)
             key = "return" if f.name == "return_mode" else f.name
             d[key] = [list(r) for r in v] if f.name == "turn_overhead_s" else (list(v) if isinstance(v, tuple) else v)
@@ -622,6 +630,7 @@ _COPTER_KEYS: dict[str, tuple[str, str]] = {
     "turn_overhead_s": ("turn_overhead_s", "table"),
     "stop_overhead_s": ("stop_overhead_s", "list"),
     "wind_oblique_gain": ("wind_oblique_gain", "num"),
+    "restart_s": ("restart_s", "num"),
     "source": ("source", "str"),
     "flight_measured": ("flight_measured", "bool"),
 }

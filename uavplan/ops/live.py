@@ -108,6 +108,14 @@ class LiveWatch:
         self.names = names
         self.check_timeouts = _CHECK_TIMEOUTS
         self._rechecked: set[int] = set()  # untrusted UAVs checked again since they last landed
+        # What acts on the fleet (``uavplan.ops.patrol``): ``actor.tick(self, now)`` after each watch tick, in the loop's
+        # thread. ``reopen(url)`` opens a link again after it failed (a vehicle that rebooted closes its TCP port):
+        # tried every ``reopen_every_s`` in the background until it works or the loop stops.
+        self.actor: Any = None
+        self.reopen: Callable[[str], Any] | None = None
+        self.reopen_every_s = 2.0
+        self._reopening: set[str] = set()
+        self._lock = threading.Lock()  # the event log and emit, written from the loop and the reopen threads
 
     def now(self) -> float:
         return time.monotonic() * self.scale
@@ -115,8 +123,51 @@ class LiveWatch:
     def _event(self, e: dict) -> None:
         e = dict(e)
         e.setdefault("wall", round(time.time(), 3))
-        self.log.write(e)
-        self.emit(e)
+        with self._lock:
+            self.log.write(e)
+            self.emit(e)
+
+    def event(self, e: dict) -> None:
+        """Log and emit an event of the actor's (``t``: the watch clock, unless given)."""
+        self._event({"event": e["event"], "t": round(self.now(), 3), **{k: v for k, v in e.items() if k != "event"}})
+
+    def _start_reader(self, url: str, link) -> None:
+        th = threading.Thread(target=self._reader, args=(url, link), name=f"watch {url}", daemon=True)
+        th.start()
+        self._threads.append(th)
+
+    def _reopen_later(self, url: str) -> None:
+        """Open ``url`` again in the background (``reopen``), then read it and ask for its telemetry again."""
+        if self.reopen is None or url in self._reopening or self._stop.is_set():
+            return
+        self._reopening.add(url)
+
+        def work() -> None:
+            from uavplan.errors import UavplanError
+
+            try:
+                while not self._stop.wait(self.reopen_every_s):
+                    try:
+                        link = self.reopen(url)  # type: ignore[misc]
+                    except UavplanError:
+                        continue
+                    old = self.links.get(url)
+                    self.links[url] = link
+                    if old is not None:
+                        try:
+                            old.close()
+                        except Exception:  # noqa: BLE001 - already dead
+                            pass
+                    self._start_reader(url, link)
+                    for t in self.targets.values():
+                        if t.url == url:
+                            self.request(t.uav_id)
+                    self.event({"event": "link-reopened", "url": url, "message": f"{url}: connected again"})
+                    return
+            finally:
+                self._reopening.discard(url)
+
+        threading.Thread(target=work, name=f"reopen {url}", daemon=True).start()
 
     def _reader(self, url: str, link) -> None:
         from uavplan.errors import LinkError
@@ -232,9 +283,7 @@ class LiveWatch:
 
     def start(self) -> None:
         for url, link in self.links.items():
-            th = threading.Thread(target=self._reader, args=(url, link), name=f"watch {url}", daemon=True)
-            th.start()
-            self._threads.append(th)
+            self._start_reader(url, link)
         self.request()
 
     def stop(self) -> None:
@@ -272,6 +321,7 @@ class LiveWatch:
                                 self._rechecked.discard(v.uav)  # landed: its next flight is checked again
                     else:
                         self._event({"event": "link-error", "t": round(now, 3), "url": url, "message": msg})
+                        self._reopen_later(url)
                     if time.monotonic() < next_tick:
                         continue
                 except queue.Empty:
@@ -282,6 +332,8 @@ class LiveWatch:
                     if e["event"] == "clear" and e.get("kind") == "lost":
                         self.request(e.get("uav"))  # heard again: ask for its streams again
                 self._check_loss(now)
+                if self.actor is not None:
+                    self.actor.tick(self, now)
                 if self.on_tick is not None:
                     self.on_tick(self.watch.snapshot(now))
                 next_tick = time.monotonic() + period
@@ -544,8 +596,9 @@ class _Setup:
     recorded_reason: str = "as uploaded"
 
 
-def _check_values(o: WatchOptions, names: OptionNames) -> None:
-    """Refuse values no watch can run with, naming each as ``names`` says."""
+def _check_values(o: WatchOptions, names: OptionNames, patrol: bool = False) -> None:
+    """Refuse values no watch can run with, naming each as ``names`` says (a patrol's ``yes`` and
+    ``allow_infeasible`` are its own: they launch the fleet and fly an infeasible plan)."""
     from uavplan.errors import UavplanError
 
     for opt in ("heartbeat_s", "speed", "lost_after_s", "replan_after_s", "telemetry_hz"):
@@ -555,12 +608,17 @@ def _check_values(o: WatchOptions, names: OptionNames) -> None:
         raise UavplanError(f"{names.seconds} must be > 0, got {o.seconds}")
     if not 1 <= o.source_system <= 255:
         raise UavplanError(f"{names.source_system} must be 1..255, got {o.source_system}")
-    if (o.yes or o.allow_infeasible) and not o.replan_on_loss:
+    if (o.yes or o.allow_infeasible) and not o.replan_on_loss and not patrol:
         raise UavplanError(f"{names.yes} and {names.allow_infeasible} apply to {names.replan_on_loss}; give it too")
 
 
-def _setup(
-    source: str | Path, urls: Sequence[str], o: WatchOptions, names: OptionNames, sysid_map: Mapping[int, int] | None = None
+def watch_setup(
+    source: str | Path,
+    urls: Sequence[str],
+    o: WatchOptions,
+    names: OptionNames,
+    sysid_map: Mapping[int, int] | None = None,
+    log_prefix: str = "watch",
 ) -> _Setup:
     """Check the values, load the export's watch plan and pair each UAV with its link; nothing opened yet.
 
@@ -572,7 +630,7 @@ def _setup(
     from uavplan.link import LinkOptions, load_signing_key
     from uavplan.ops.watch import WatchConfig, load_watch_plan
 
-    _check_values(o, names)
+    _check_values(o, names, patrol=log_prefix == "patrol")
     config = WatchConfig(lost_after_s=o.lost_after_s, battery_low_pct=o.battery_low_pct, soon_s=o.soon_s, time_scale=o.speed)
     out = Path(source)
     if o.firmware is None and out.is_dir():
@@ -586,7 +644,7 @@ def _setup(
         raise UavplanError(f"{names.connect} given {len(urls)} times for {len(uavs)} UAVs: give one per UAV, or one shared link")
     uav_urls = [(u, urls[0] if len(urls) == 1 else urls[i]) for i, u in enumerate(uavs)]
     key = load_signing_key(o.signing_key_file) if o.signing_key_file else None
-    log_path = Path(o.log_path) if o.log_path else out / time.strftime("watch-%Y%m%d-%H%M%S.jsonl", time.gmtime())
+    log_path = Path(o.log_path) if o.log_path else out / time.strftime(f"{log_prefix}-%Y%m%d-%H%M%S.jsonl", time.gmtime())
     if log_path.is_dir():
         raise UavplanError(f"{names.log} {log_path}: is a folder; give a file name")
     link_options = LinkOptions(source_system=o.source_system, signing_key=key, heartbeat_s=o.heartbeat_s)
@@ -599,7 +657,7 @@ def _setup(
     )
 
 
-def _replanner(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable[[str], bool] | None, names: OptionNames):
+def replanner_for(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable[[str], bool] | None, names: OptionNames):
     """The ``Replanner`` of ``replan_on_loss`` (None without it); ``yes`` answers every question with yes."""
     if not o.replan_on_loss:
         return None
@@ -621,7 +679,7 @@ def _replanner(s: _Setup, source: str | Path, o: WatchOptions, confirm: Callable
 
 
 @contextmanager
-def _sigterm_ends_watch() -> Iterator[None]:
+def sigterm_ends_watch() -> Iterator[None]:
     """SIGTERM (a service manager, a test harness; a background job that ignores Ctrl-C) ends the watch
     as Ctrl-C does: the stop event logged, the links closed. Only the main thread can set a handler."""
     import signal
@@ -670,8 +728,8 @@ def run_watch(
     """
     from uavplan.link import open_fleet
 
-    s = _setup(source, urls, options, names, sysid_map)
-    replanner = _replanner(s, source, options, confirm, names)
+    s = watch_setup(source, urls, options, names, sysid_map)
+    replanner = replanner_for(s, source, options, confirm, names)
     overdue = [False]
 
     def emit_and_note(e: dict) -> None:
@@ -705,7 +763,7 @@ def run_watch(
         )
         until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
         try:
-            with _sigterm_ends_watch():
+            with sigterm_ends_watch():
                 if view is None:
                     lw.run(seconds=options.seconds, until=until)
                 else:

@@ -181,7 +181,7 @@ def watch_plan(
             seq_site=ss,
             timeline=tuple(tl),
             home=m.home,
-            swap_s=float(scenario.fleet.swap_s),
+            swap_s=float(scenario.swap_total_s),
             sortie=swap == "sortie",
         )
     return WatchPlan(sites, vehicles, source, swap, cycles, bool(plan.feasible))
@@ -288,6 +288,10 @@ class _Vehicle:
     lag_s: float | None = None
     next_site: int | None = None
     next_eta: float | None = None
+    # Silent on the ground until then (watch time): a battery swap that power-cycles it (``Watch.expect_silence``).
+    quiet_until: float | None = None
+    repeats: bool = False  # its sortie is flown again after each swap (``Watch.repeat``: a patrol relaunches it)
+    closing: bool = False  # its last sortie by design (a patrol's last cycle, or a stop): its sites' end is no alarm
     problem: str | None = None  # why the vehicle is not known to hold its mission (None: trusted, its visits count)
     uncredited: int = 0  # its visits not credited while it was not trusted
 
@@ -537,20 +541,32 @@ class Watch:
     # -- predictions ---------------------------------------------------------------------------
     def _predictions(self, v: _Vehicle, now: float) -> list[tuple[int, int, float]]:
         """(seq, site, predicted watch time) of the vehicle's coming visits, soonest first."""
-        if v.state == "lost" or (v.ended and v.armed) or v.problem is not None:
+        if v.state == "lost" or v.problem is not None:
             return []
         tl = v.plan.timeline
+        if v.ended and v.armed:
+            if not (v.repeats and v.plan.sortie):
+                return []
+            # The sortie is over but it is still armed (about to disarm): the next sortie after the swap.
+            return [
+                (r.seq, v.plan.seq_site[r.seq], now + v.plan.swap_s + v.offsets[r.seq]) for r in tl if r.seq in v.plan.seq_site
+            ]
         off = v.offsets
         if v.armed and v.anchor is not None:
             a_seq, a_t = v.anchor
             cur = v.cur if v.cur is not None and v.cur > a_seq else a_seq + 1
             exp_cur = a_t + off.get(cur, off[a_seq]) - off[a_seq]
             over = max(0.0, now - exp_cur)
-            return [
+            out = [
                 (r.seq, v.plan.seq_site[r.seq], a_t + off[r.seq] - off[a_seq] + over)
                 for r in tl
                 if r.seq >= cur and r.seq in v.plan.seq_site
             ]
+            if v.repeats and v.plan.sortie and tl:
+                # Relaunched after the swap: the next sortie's visits follow this one's landing and the swap.
+                restart = a_t + off[tl[-1].seq] - off[a_seq] + over + v.plan.swap_s
+                out += [(r.seq, v.plan.seq_site[r.seq], restart + off[r.seq]) for r in tl if r.seq in v.plan.seq_site]
+            return out
         if not v.armed and v.plan.sortie and v.flown and v.landed_t is not None:
             # A sortie: the operator swaps the battery and restarts the mission from its start.
             restart = max(now, v.landed_t + v.plan.swap_s)
@@ -567,6 +583,8 @@ class Watch:
         if v.heard is None:
             return "waiting"
         if (now - v.heard) / self.config.time_scale > self.config.lost_after_s:
+            if v.quiet_until is not None and now <= v.quiet_until and not v.armed:
+                return "swap"  # a swap that power-cycles it: silent on the ground, not lost (until quiet_until)
             return "lost"
         r = self._item(v, v.cur) if v.cur is not None else None
         if v.armed and not v.ended:
@@ -642,6 +660,8 @@ class Watch:
                     "site": s.info.id,
                     "message": f"{s.info.label} OVERDUE: last visit {now - s.last_t:.0f} s ago, period {s.info.period_s:.0f} s",
                 }
+            elif s.next_t is None and self._closing(s.info.id):
+                continue  # the patrol ends this UAV's service on purpose (its last sortie): no alarm for it
             elif s.next_t is None and (owner := self._ended_owner(s.info.id)) is not None:
                 ending.setdefault(owner, []).append((deadline - now, s))
             elif s.next_t is None:
@@ -675,6 +695,10 @@ class Watch:
                 f"{first.info.label} goes overdue first, in {lead:.0f} s (upload the next cycles, or restart its mission)",
             }
         return want
+
+    def _closing(self, site: int) -> bool:
+        """The UAV whose mission visits ``site`` flies its last sortie by design (``Watch.repeat(closing=True)``)."""
+        return any(v.closing and site in v.plan.seq_site.values() for v in self.vehicles.values())
 
     def _ended_owner(self, site: int) -> int | None:
         """The UAV whose mission visits ``site`` and has ended (heard, holding its mission, not lost), else None."""
@@ -798,6 +822,19 @@ class Watch:
             if room < best[0]:
                 best = (room, site)
         return best
+
+    def repeat(self, uav: int, on: bool = True, closing: bool = False) -> None:
+        """UAV ``uav``'s sortie mission is flown again after each swap (``on``: a patrol relaunches it), so its
+        predictions go on into the next sortie and the end of a sortie is not "its mission has ended". ``closing``:
+        this sortie is its last by design (the patrol's last cycle, or a stop), so the end of its sites' service
+        raises no alarm (an overdue site still does)."""
+        v = self.vehicles[uav]
+        v.repeats, v.closing = on, closing
+
+    def expect_silence(self, uav: int, until: float | None) -> None:
+        """UAV ``uav`` may be silent on the ground until watch time ``until`` (None: no more) without being lost: its
+        battery is being swapped, which powers it off. Past ``until`` a silent vehicle is lost as any other."""
+        self.vehicles[uav].quiet_until = until
 
     def distrust(self, uav: int, problem: str) -> None:
         """UAV ``uav``'s vehicle is not known to hold its mission (``problem`` says why, and is the ``wrong-mission``

@@ -1,0 +1,529 @@
+"""``uavplan patrol``: the watch, plus the actions that keep a sortie patrol flying (docs/PATROL.md).
+
+Each UAV's mission is one sortie: take-off, its sites, LAND. After each sortie the battery is swapped,
+and on a real vehicle that is a power cycle: the vehicle goes silent, boots again disarmed, and its
+mission's current item is reset. ``Patrol`` is the part of the loop that acts. ``LiveWatch`` calls
+``Patrol.tick`` after every watch tick, in the loop's own thread, so the watch's clocks, alarms and
+event log are the same as ``uavplan watch``'s. Each UAV goes through these phases:
+
+- ``launch``: the vehicle must be heard, have a position, and have a battery of at least
+  ``min_battery_pct`` (a battery that reports nothing is said once and not held against it: the
+  autopilot's own pre-arm checks still apply). Its mission is downloaded and compared with its
+  UAV's. If it is missing or different, it is uploaded and verified; a vehicle whose mission is
+  not verified is never armed. Then the firmware's start sequence runs, each command acknowledged
+  (``uavplan.link.commands.start_sortie``). A refusal is retried ``launch_tries`` times,
+  ``launch_retry_s`` apart, then raised as a ``launch-failed`` alarm and retried every
+  ``launch_retry_s`` after that, never skipped silently;
+- ``flying``: until the vehicle has flown and disarmed on the ground;
+- ``swap``: the battery swap. ``manual``: the operator says so (``swapped(uav)``), or a power cycle
+  (a new boot, after silence) with the battery back at ``min_battery_pct`` counts as one. ``auto``
+  (docks, SITL): ``swap_wait_s`` of watch time on the ground, and the vehicle heard again after a
+  reboot. The watch does not call a vehicle lost while it is silent on the ground for
+  ``swap_silence_s``; after that it does, and ``--replan-on-loss`` works as in ``watch``;
+- ``done``: its ``cycles`` sorties are flown, or the patrol is stopping (``stop()``: no new
+  sortie starts; a flying UAV finishes its sortie).
+
+Every step is an event: ``sortie`` (``uav``, ``cycle``, ``phase``: ``launched``, ``landed``,
+``swapped``, ``rebooted``) and ``action`` (``uav``, ``command``, ``result``, ``ok``).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from uavplan.errors import UavplanError
+
+SWAP_MODES = ("manual", "auto")
+
+
+@dataclass(frozen=True)
+class PatrolSettings:
+    """How the patrol acts. Times are watch seconds (mission time, ``--speed`` applied) unless said."""
+
+    swap: str = "manual"  # "manual" or "auto"
+    swap_wait_s: float = 0.0  # auto: on the ground this long before the next sortie
+    min_battery_pct: float = 90.0
+    cycles: int | None = None  # sorties per UAV; None: until stopped
+    launch_tries: int = 3
+    launch_retry_s: float = 5.0  # wall seconds between launch attempts
+    # A launch refused this long (watch seconds) and launch_tries times is alarmed: ArduCopter refuses to arm for
+    # about 40 s after a reboot while its EKF settles (docs/PATROL.md), which is no fault.
+    launch_alarm_s: float = 90.0
+    swap_silence_s: float = 300.0  # silent on the ground this long during a swap before it is lost
+    upload_missing: bool = True  # upload (and verify) a mission that is gone or different before a launch
+
+    def __post_init__(self) -> None:
+        if self.swap not in SWAP_MODES:
+            raise UavplanError(f"patrol: swap must be one of {', '.join(SWAP_MODES)}, got {self.swap!r}")
+        for name in ("swap_wait_s", "launch_retry_s", "swap_silence_s", "launch_alarm_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise UavplanError(f"patrol: {name} must be a finite number >= 0, got {v}")
+        if not 0 <= self.min_battery_pct <= 100:
+            raise UavplanError(f"patrol: min_battery_pct must be 0..100, got {self.min_battery_pct}")
+        if self.cycles is not None and self.cycles < 1:
+            raise UavplanError(f"patrol: cycles must be >= 1, got {self.cycles}")
+        if self.launch_tries < 1:
+            raise UavplanError(f"patrol: launch_tries must be >= 1, got {self.launch_tries}")
+
+
+@dataclass
+class _Uav:
+    uav: int
+    phase: str = "launch"
+    cycle: int = 0  # sorties launched
+    tries: int = 0  # launch attempts since the last success
+    next_try: float = 0.0  # wall time of the next launch attempt
+    landed_t: float | None = None  # watch time it came down
+    boot_s: float | None = None  # its boot clock when last seen (a drop is a reboot)
+    silent_since: float | None = None
+    rebooted: bool = False  # a power cycle since it landed
+    swapped: bool = False  # the operator said so
+    seen_armed: bool = False  # reported armed since this sortie's launch (until then, "disarmed" is the old report)
+    why: str = ""  # what holds it (the last refusal)
+    refused_since: float | None = None  # watch time of the first refusal of this launch
+    alarmed: bool = False
+    events: list[dict] = field(default_factory=list)
+
+
+class Patrol:
+    """The actor of a patrol's ``LiveWatch`` (module docstring).
+
+    ``uavs``: the UAV ids it flies. A vehicle whose mission is gone or different gets the mission the
+    watch follows for its UAV now (after a replan, the new plan's; never an older one):
+    ``upload(link, target, items, firmware)`` uploads and verifies those wire items (returns whether
+    verified). ``start(link, target, firmware)`` runs the firmware's start sequence (a list of
+    ``CommandResult``). Both default to ``uavplan.link``'s.
+    """
+
+    def __init__(
+        self,
+        settings: PatrolSettings,
+        uavs,
+        firmware: str,
+        upload: Callable[..., bool] | None = None,
+        start: Callable[..., list] | None = None,
+    ) -> None:
+        self.s = settings
+        self.firmware = firmware
+        self.uavs = {u: _Uav(u) for u in sorted(uavs)}
+        self._upload = upload or _upload_and_verify
+        self._start = start or _start_sortie
+        self._swapped: set[int] = set()
+        self._lock = threading.Lock()
+        self.stopping = False
+
+    # -- from other threads ---------------------------------------------------------------------
+    def swapped(self, uav: int) -> bool:
+        """The operator says UAV ``uav``'s battery is swapped. False when it is not waiting for a swap."""
+        u = self.uavs.get(uav)
+        if u is None or u.phase != "swap":
+            return False
+        with self._lock:
+            self._swapped.add(uav)
+        return True
+
+    def stop(self) -> None:
+        """Start no new sortie; the ones in the air finish."""
+        self.stopping = True
+
+    def waiting_for_swap(self) -> list[int]:
+        return [u.uav for u in self.uavs.values() if u.phase == "swap"]
+
+    def done(self) -> bool:
+        return all(u.phase == "done" for u in self.uavs.values())
+
+    # -- the loop --------------------------------------------------------------------------------
+    def tick(self, lw, now: float) -> None:
+        for u in self.uavs.values():
+            v = lw.watch.vehicles.get(u.uav)
+            if v is None or u.uav not in lw.targets:
+                u.phase = "done"  # replanned away
+                continue
+            if self.stopping and not v.closing:
+                lw.watch.repeat(u.uav, False, closing=True)  # its sortie in the air is its last
+            self._note_boot(lw, u, v, now)
+            if u.phase == "launch":
+                self._launch(lw, u, v, now)
+            elif u.phase == "flying":
+                u.seen_armed = u.seen_armed or v.armed
+                if u.seen_armed and v.flown and not v.armed and v.finished:
+                    # (a power cycle seen before the disarm's heartbeat, a quick one, still counts: reset at launch)
+                    u.phase, u.landed_t, u.swapped = "swap", now, False
+                    with self._lock:
+                        self._swapped.discard(u.uav)
+                    lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "landed"})
+                    if self._last_sortie(u):
+                        self._finish(lw, u)
+                    else:
+                        lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
+                elif u.seen_armed and v.state == "swap" and v.quiet_until is None and not self._last_sortie(u):
+                    # Down at the end of its sortie, the disarm not heard yet: a quick battery swap may cut it off.
+                    lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
+            elif u.phase == "swap":
+                self._swap(lw, u, v, now)
+
+    def _last_sortie(self, u: _Uav) -> bool:
+        return self.stopping or (self.s.cycles is not None and u.cycle >= self.s.cycles)
+
+    def _finish(self, lw, u: _Uav) -> None:
+        u.phase = "done"
+        lw.watch.expect_silence(u.uav, None)
+        lw.watch.repeat(u.uav, False, closing=True)
+
+    def _note_boot(self, lw, u: _Uav, v, now: float) -> None:
+        """A power cycle: silence, then a boot clock that starts again."""
+        if v.heard is not None and (now - v.heard) / lw.scale > 2.0:
+            u.silent_since = u.silent_since or v.heard
+        b = v.boot_s
+        if b is not None and u.boot_s is not None and b < u.boot_s - 5.0:
+            u.rebooted = True
+            lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "rebooted", "boot_s": round(b, 1)})
+            u.silent_since = None
+        if b is not None:
+            u.boot_s = b
+
+    def _swap(self, lw, u: _Uav, v, now: float) -> None:
+        if self._last_sortie(u):
+            self._finish(lw, u)
+            return
+        heard_now = v.heard is not None and (now - v.heard) / lw.scale < 2.0
+        with self._lock:
+            told = u.uav in self._swapped
+        if self.s.swap == "manual":
+            full = v.battery is not None and v.battery >= self.s.min_battery_pct
+            ok = told or (u.rebooted and full and heard_now)
+        else:
+            ok = u.landed_t is not None and now - u.landed_t >= self.s.swap_wait_s and heard_now
+        if not ok:
+            return
+        how = "operator" if told else ("power cycle" if u.rebooted else "wait")
+        lw.event(
+            {
+                "event": "sortie",
+                "uav": u.uav,
+                "cycle": u.cycle,
+                "phase": "swapped",
+                "by": how,
+                "ground_s": round((now - (u.landed_t or now)) / 1.0, 1),
+            }
+        )
+        lw.watch.expect_silence(u.uav, None)
+        u.phase, u.tries, u.next_try = "launch", 0, 0.0
+
+    def _launch(self, lw, u: _Uav, v, now: float) -> None:
+        if self._last_sortie(u) and u.cycle > 0:
+            self._finish(lw, u)
+            return
+        if self.stopping:
+            self._finish(lw, u)
+            return
+        if time.monotonic() < u.next_try:
+            return
+        problem = self._preflight(lw, u, v, now)
+        if problem is None:
+            problem = self._mission_ready(lw, u)
+        if problem is None:
+            t = lw.targets[u.uav]
+            results = self._start(lw.links[t.url], (t.sysid, t.vehicle.compid), self.firmware)
+            for r in results:
+                lw.event({"event": "action", "uav": u.uav, "command": r.command, "result": r.text, "ok": r.accepted})
+            if results and all(r.accepted for r in results):
+                u.cycle += 1
+                last = self._last_sortie(u)
+                lw.watch.repeat(u.uav, not last, closing=last)
+                u.phase, u.tries, u.why, u.seen_armed, u.rebooted = "flying", 0, "", False, False
+                u.refused_since = None
+                lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "launched"})
+                if u.alarmed:
+                    lw.event({"event": "clear", "kind": "launch-failed", "uav": u.uav, "message": f"UAV {u.uav} launched"})
+                    u.alarmed = False
+                return
+            problem = results[-1].text if results else "no start command was sent"
+        u.tries += 1
+        u.why = problem
+        u.refused_since = now if u.refused_since is None else u.refused_since
+        u.next_try = time.monotonic() + self.s.launch_retry_s
+        if u.tries >= self.s.launch_tries and now - u.refused_since >= self.s.launch_alarm_s and not u.alarmed:
+            u.alarmed = True
+            lw.event(
+                {
+                    "event": "alarm",
+                    "kind": "launch-failed",
+                    "uav": u.uav,
+                    "message": f"UAV {u.uav} will not launch after {u.tries} tries: {problem}; still trying every "
+                    f"{self.s.launch_retry_s:g} s",
+                }
+            )
+
+    def _preflight(self, lw, u: _Uav, v, now: float) -> str | None:
+        """Why UAV ``u`` may not launch now (None: it may)."""
+        if v.heard is None or (now - v.heard) / lw.scale > 2.0:
+            return f"UAV {u.uav} not heard"
+        if not (math.isfinite(v.lat) and math.isfinite(v.lon)) or (v.lat == 0.0 and v.lon == 0.0):
+            return f"UAV {u.uav} has no position yet (no GPS fix or no home)"
+        if v.armed:
+            return f"UAV {u.uav} is armed already"
+        if v.battery is not None and v.battery_changed and v.battery < self.s.min_battery_pct:
+            return f"UAV {u.uav} battery {v.battery} % is below {self.s.min_battery_pct:g} %"
+        if v.battery is not None and v.battery_first is not None and v.battery == v.battery_first and v.battery > 0:
+            if v.battery < self.s.min_battery_pct:
+                return f"UAV {u.uav} battery {v.battery} % is below {self.s.min_battery_pct:g} %"
+        return None
+
+    def _mission_ready(self, lw, u: _Uav) -> str | None:
+        """None when the vehicle holds its UAV's mission (checked now; uploaded and verified first when it does not)."""
+        bad = lw.check_missions([u.uav])
+        if not bad:
+            return None
+        if not self.s.upload_missing:
+            return f"UAV {u.uav}'s vehicle does not hold its mission"
+        t = lw.targets[u.uav]
+        vp = lw.watch.vehicles[u.uav].plan  # the mission the watch follows for it now
+        ok = self._upload(lw.links[t.url], (t.sysid, t.vehicle.compid), list(vp.items), vp.firmware)
+        lw.event({"event": "action", "uav": u.uav, "command": "upload", "result": "verified" if ok else "not verified", "ok": ok})
+        if not ok or lw.check_missions([u.uav]):
+            return f"UAV {u.uav}'s mission could not be put on board and verified"
+        return None
+
+    def table(self) -> list[dict]:
+        """One row per UAV: phase, sorties, what holds it."""
+        return [{"uav": u.uav, "phase": u.phase, "cycle": u.cycle, "why": u.why} for u in self.uavs.values()]
+
+
+def _upload_and_verify(link, target, items, firmware: str) -> bool:
+    from uavplan.link import upload_and_verify
+
+    try:
+        return bool(upload_and_verify(link, items, target=target, firmware=firmware).verified)
+    except UavplanError:
+        return False
+
+
+def _start_sortie(link, target, firmware: str) -> list:
+    from uavplan.link.commands import start_sortie
+
+    return start_sortie(link, target, firmware)
+
+
+__all__ = ["Patrol", "PatrolSettings", "SWAP_MODES"]
+
+
+# --------------------------------------------------------------------------- the whole patrol
+
+STOP_ACTIONS = ("hold", "rtl", "land", "leave")
+
+
+@dataclass(frozen=True)
+class PatrolResult:
+    """How a patrol ended: the watch's result, each UAV's sorties, what was done at the stop."""
+
+    overdue: bool
+    snapshot: dict
+    log_path: Any
+    targets: list
+    sorties: dict[int, int]
+    stop_action: str
+    launched: bool  # the operator confirmed the launch (or --yes)
+
+
+def run_patrol(
+    source,
+    urls,
+    options,
+    settings: PatrolSettings,
+    sysid_map=None,
+    confirm_launch: Callable[[list[dict]], bool] | None = None,
+    confirm: Callable[[str], bool] | None = None,
+    emit: Callable[[dict], None] = lambda e: None,
+    on_targets: Callable[[list, Any], None] | None = None,
+    on_patrol: Callable[[Patrol], None] | None = None,
+    ask_stop: Callable[[], str] | None = None,
+    until_wall: float | None = None,
+    view=None,
+    names=None,
+) -> PatrolResult:
+    """Fly the export in ``source`` as a patrol (module docstring) until every UAV has flown ``settings.cycles``
+    sorties, ``until_wall`` (epoch seconds: no new sortie after it), ``options.seconds``, Ctrl-C or SIGTERM.
+
+    ``options`` is a ``WatchOptions`` (links, speed, alarms, log, replan on loss) and the vehicles are settled as
+    ``run_watch`` settles them. The export must pass the upload's gate (``uavplan.missions.gates.upload_gate``:
+    not stale, not infeasible unless ``options.allow_infeasible``). ``confirm_launch(rows)`` sees one row per UAV
+    (its vehicle, whether it holds its mission, battery, position, what will happen) once every vehicle has been
+    heard, and answers whether to launch the fleet (None: launch only with ``options.yes``). ``on_patrol(patrol)``
+    gets the actor (an operator's terminal calls ``patrol.swapped(uav)`` and ``patrol.stop()`` from another
+    thread). At Ctrl-C, ``ask_stop()`` says what the UAVs in the air do: one of ``STOP_ACTIONS`` (default
+    "leave"); a vehicle armed on the ground with no sortie running is disarmed whatever the answer.
+    """
+    from uavplan.link import open_fleet
+    from uavplan.missions.gates import upload_gate
+    from uavplan.ops.live import EventLog, LiveWatch, replanner_for, watch_setup, sigterm_ends_watch
+    from uavplan.ops.watch import Watch
+    from uavplan.options import NAMES
+
+    names = names or NAMES
+    s = watch_setup(source, urls, options, names, sysid_map, log_prefix="patrol")
+    fw = s.manifest["firmware"]
+    if s.manifest.get("swap", "sortie") != "sortie":
+        raise UavplanError(
+            f"{source}: its missions are {s.manifest.get('swap')!r} exports; a patrol flies sortie missions (one cycle, "
+            f"ending with LAND): export the plan again as sorties (swap 'sortie', the default)"
+        )
+    gate_warnings = upload_gate(source, fw, options.allow_infeasible, names=names)
+    replanner = replanner_for(s, source, options, confirm, names)
+    patrol = Patrol(settings, s.wplan.vehicles, fw)
+    overdue = [False]
+    asked: dict[str, bool] = {"launch": False, "ok": False}
+    since = time.monotonic()
+
+    def emit_and_note(e: dict) -> None:
+        if e["event"] == "alarm" and e.get("kind") == "overdue":
+            overdue[0] = True
+        emit(e)
+
+    with open_fleet(
+        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
+    ) as fleet:
+        if on_targets is not None:
+            on_targets(fleet.targets, s.log_path)
+        clock = time.monotonic() * options.speed
+        watch = Watch(
+            s.wplan,
+            {t.uav_id: t.sysid for t in fleet.targets},
+            s.config,
+            now=clock,
+            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
+        )
+        event_log = EventLog(s.log_path)
+        lw = LiveWatch(
+            watch,
+            dict(fleet.links),
+            fleet.targets,
+            event_log,
+            emit=emit_and_note,
+            telemetry_hz=options.telemetry_hz,
+            replanner=replanner,
+            names=names,
+        )
+        for w in gate_warnings:
+            lw.event({"event": "warning", "message": w})
+
+        def reopen(url: str):
+            from uavplan.link import connect
+
+            return connect(url, source_system=s.link_options.source_system, signing_key=s.link_options.signing_key)
+
+        lw.reopen = reopen
+
+        class _Gate:
+            """Holds the patrol until the operator confirms the launch, then hands each tick to it."""
+
+            def tick(self, lw_, now: float) -> None:
+                if until_wall is not None and time.time() >= until_wall and not patrol.stopping:
+                    patrol.stop()
+                    lw_.event({"event": "patrol", "message": "the stop time (until) has come: no new sortie starts"})
+                if not asked["launch"]:
+                    heard = all(v.heard is not None for v in watch.vehicles.values())
+                    if not heard and time.monotonic() - since < max(10.0, options.heartbeat_s):
+                        return
+                    asked["launch"] = True
+                    rows = _launch_rows(patrol, lw_, settings)
+                    ok = options.yes or (confirm_launch is not None and confirm_launch(rows))
+                    asked["ok"] = ok
+                    lw_.event({"event": "patrol", "message": "launch confirmed" if ok else "launch not confirmed", "ok": ok})
+                    if not ok:
+                        patrol.stop()
+                        for u in patrol.uavs.values():
+                            u.phase = "done"
+                        return
+                patrol.tick(lw_, now)
+
+        lw.actor = _Gate()
+        if on_patrol is not None:
+            on_patrol(patrol)
+        stop_action = "none"
+
+        def until(w) -> bool:
+            return asked["launch"] and patrol.done()
+
+        try:
+            with sigterm_ends_watch():
+                try:
+                    if view is None:
+                        lw.run(seconds=options.seconds, until=until)
+                    else:
+                        with view(watch.snapshot(clock)) as on_tick:
+                            lw.on_tick = on_tick
+                            lw.run(seconds=options.seconds, until=until)
+                except KeyboardInterrupt:
+                    stop_action = (ask_stop() if ask_stop is not None else "leave") or "leave"
+                stop_action = _at_stop(lw, patrol, fw, stop_action)
+        finally:
+            event_log.close()
+        snap = watch.snapshot(time.monotonic() * options.speed)
+    return PatrolResult(
+        overdue=overdue[0],
+        snapshot=snap,
+        log_path=s.log_path,
+        targets=list(fleet.targets),
+        sorties={u.uav: u.cycle for u in patrol.uavs.values()},
+        stop_action=stop_action,
+        launched=asked["ok"],
+    )
+
+
+def _launch_rows(patrol: Patrol, lw, settings: PatrolSettings) -> list[dict]:
+    """What the operator confirms: per UAV its vehicle, mission, battery, position and what will happen."""
+    lw.check_missions()
+    rows = []
+    now = lw.now()
+    for uid, u in patrol.uavs.items():
+        t = lw.targets[uid]
+        v = lw.watch.vehicles[uid]
+        problem = patrol._preflight(lw, u, v, now)
+        sorties = "until stopped" if settings.cycles is None else f"{settings.cycles} sortie(s)"
+        rows.append(
+            {
+                "uav": uid,
+                "sysid": t.sysid,
+                "url": t.url,
+                "mission": "holds its mission" if v.problem is None else "mission missing or different: uploaded first",
+                "battery_pct": v.battery,
+                "position": None if not math.isfinite(v.lat) else (round(v.lat, 6), round(v.lon, 6)),
+                "ready": problem is None,
+                "problem": problem or "",
+                "plan": f"{sorties}, swap {settings.swap}"
+                + (f" ({settings.swap_wait_s:g} s on the ground)" if settings.swap == "auto" else ""),
+            }
+        )
+    return rows
+
+
+def _at_stop(lw, patrol: Patrol, firmware: str, action: str) -> str:
+    """The stop's action for the UAVs in the air, and a disarm for any vehicle armed on the ground (never left so)."""
+    from uavplan.link.commands import arm, set_mode
+
+    if action not in STOP_ACTIONS and action != "none":
+        action = "leave"
+    mode = {"hold": "HOLD" if firmware == "px4" else "LOITER", "rtl": "RTL", "land": "LAND"}.get(action)
+    for uid, v in lw.watch.vehicles.items():
+        t = lw.targets.get(uid)
+        if t is None or t.url not in lw.links:
+            continue
+        target = (t.sysid, t.vehicle.compid)
+        link = lw.links[t.url]
+        in_air = v.armed and v.state in ("flying", "landing")
+        try:
+            if in_air and mode is not None:
+                r = set_mode(link, target, firmware, mode)
+                lw.event({"event": "action", "uav": uid, "command": r.command, "result": r.text, "ok": r.accepted})
+            elif v.armed and not in_air and v.state in ("ground", "swap"):
+                r = arm(link, target, False)
+                lw.event({"event": "action", "uav": uid, "command": r.command, "result": r.text, "ok": r.accepted})
+        except UavplanError as exc:
+            lw.event({"event": "action", "uav": uid, "command": action, "result": str(exc), "ok": False})
+    return action
