@@ -29,7 +29,10 @@ pytestmark = pytest.mark.sitl
 
 SPEED = 10.0  # harness.AP_SPEEDUP: the patrol's clock runs at the simulators' speed
 SWAP_S = 15.0
-RESTART_S = 75.0  # reboot + EKF + arming, measured 42-52 s of simulated time (docs/PATROL.md), with room
+# Reboot + EKF + arming, measured 42-52 s of simulated time (docs/PATROL.md). The patrol's clock is wall time x 10,
+# and a loaded CI host runs SITL slower than 10x (one run: +12..+23 s on every revisit, the arm refused past the
+# wait): the room here keeps the vehicle ready before the wait ends down to about 3.5x.
+RESTART_S = 150.0
 SORTIES = 3
 # What a relaunch itself adds between the landing the patrol sees and the take-off the model times: its commands
 # and ArduCopter's take-off from an armed-on-the-ground start, 5.15 s slower than one inside a mission
@@ -41,6 +44,7 @@ LAUNCH_S = 6.5
 def _scenario(tmp: Path) -> Path:
     text = (ROOT / "missions" / "field-6.toml").read_text()
     text = text.replace("uavs = 1", "uavs = 2", 1).replace("steps = 9", "steps = 6", 1)
+    text = text.replace("period_s = 320", "period_s = 420", 1)  # the gate, with the longer swap
     text = text.replace('timing = "copter"', f'timing = "copter"\n\n[timing]\nrestart_s = {RESTART_S:g}', 1)
     path = tmp / "field-6-patrol.toml"
     path.write_text(text)

@@ -216,3 +216,24 @@ def test_the_package_itself_imports_no_old_path():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-3000:]
+
+
+def test_no_module_of_the_package_imports_an_old_module_path():
+    """Inside uavplan, every import names the new path (the old ones are aliases for users, uavplan/_moved.py):
+    read from the source, so a function-local import of an old path is found too."""
+    from uavplan._moved import MOVED, SPLIT, new_name
+
+    old = []
+    for m, path in MODULES.items():
+        if m == "uavplan._moved":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            for n in names:
+                if n in MOVED or n in SPLIT or (new_name(n) is not None and n not in MODULES):
+                    old.append(f"{m}:{node.lineno} imports {n}")
+    assert old == []

@@ -104,7 +104,9 @@ def test_a_vehicle_without_its_mission_gets_it_uploaded_and_verified_before_it_i
     fleet = Fleet(out)
     fleet.mocks[1]._store = fleet.mocks[1]._store[:1]  # only ArduPilot's home left: the mission is gone
     try:
-        res = run_patrol(out, fleet.urls, _options(tmp_path), PatrolSettings(swap="auto", cycles=1, min_battery_pct=0))
+        res = run_patrol(
+            out, fleet.urls, _options(tmp_path), PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=1, min_battery_pct=0)
+        )
     finally:
         fleet.close()
     assert res.sorties == {1: 1, 2: 1, 3: 1}
@@ -138,7 +140,7 @@ def test_a_refused_launch_is_retried_then_alarmed_and_never_skipped(sortie_expor
     monkeypatch.setattr(patrol_mod, "_start_sortie", start)
     out, _, _ = sortie_export
     fleet = Fleet(out)
-    settings = PatrolSettings(swap="auto", cycles=1, min_battery_pct=0, launch_retry_s=0.3, launch_alarm_s=60.0)
+    settings = PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=1, min_battery_pct=0, launch_retry_s=0.3, launch_alarm_s=60.0)
     try:
         res = run_patrol(out, fleet.urls, _options(tmp_path, seconds=8.0), settings)
     finally:
@@ -158,7 +160,7 @@ def test_no_vehicle_is_armed_without_the_launch_confirmed(sortie_export, tmp_pat
             out,
             fleet.urls,
             _options(tmp_path, yes=False, seconds=10.0),
-            PatrolSettings(swap="auto", cycles=1, min_battery_pct=0),
+            PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=1, min_battery_pct=0),
             confirm_launch=lambda rows: seen.append(rows) or False,
         )
         armed = [mk.armed for mk in fleet.mocks]
@@ -188,7 +190,7 @@ def test_a_stale_export_is_refused_before_any_link(tmp_path):
     save_plan(plan, out / "plan.json")
     scen_path.write_text(scen_path.read_text().replace("swap_s = ", "swap_s = 1", 1))
     with pytest.raises(PlanError, match="changed since"):
-        run_patrol(out, ["udpout:127.0.0.1:9"], _options(tmp_path), PatrolSettings(swap="auto", cycles=1))
+        run_patrol(out, ["udpout:127.0.0.1:9"], _options(tmp_path), PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=1))
 
 
 def test_patrol_command_flies_and_prints_json_events(sortie_export, tmp_path, capsys):
@@ -196,7 +198,20 @@ def test_patrol_command_flies_and_prints_json_events(sortie_export, tmp_path, ca
 
     out, _, _ = sortie_export
     fleet = Fleet(out)
-    args = ["patrol", str(out), "--speed", str(SPEED), "--swap", "auto", "--cycles", "1", "--min-battery-pct", "0"]
+    args = [
+        "patrol",
+        str(out),
+        "--speed",
+        str(SPEED),
+        "--swap",
+        "auto",
+        "--swap-wait-s",
+        "10",
+        "--cycles",
+        "1",
+        "--min-battery-pct",
+        "0",
+    ]
     args += ["--yes", "--json", "--log", str(tmp_path / "p.jsonl"), "--seconds", "120"]
     for u in fleet.urls:
         args += ["--connect", u]
@@ -254,3 +269,46 @@ def test_a_vehicle_that_does_not_come_back_from_its_swap_is_lost(sortie_export, 
     assert res.sorties == {1: 1, 2: 1, 3: 1}
     lost = {e["uav"] for e in _events(res.log_path) if e["event"] == "alarm" and e.get("kind") == "lost"}
     assert lost == {1, 2, 3}
+
+
+def test_preflight_holds_a_launch_for_each_missing_condition():
+    """What holds a launch: not heard, no 3D fix (when the vehicle reports GPS_RAW_INT), no position, armed already,
+    a battery below the minimum; a battery that never reported a change at 0 % (no monitor) does not."""
+    from types import SimpleNamespace
+
+    from uavplan.ops.patrol import Patrol, _Uav
+
+    p = Patrol(PatrolSettings(min_battery_pct=90), [1], "ardupilot")
+    lw = SimpleNamespace(scale=1.0)
+    ok = dict(heard=100.0, gps_fix=3, lat=-35.36, lon=149.16, armed=False, battery=95, battery_changed=False, battery_first=95)
+
+    def why(**change):
+        return p._preflight(lw, _Uav(1), SimpleNamespace(**{**ok, **change}), 100.5)
+
+    assert why() is None
+    assert "not heard" in why(heard=90.0)
+    assert "3D GPS fix" in why(gps_fix=2)
+    assert why(gps_fix=None) is None  # no GPS_RAW_INT: the position and the autopilot's own checks decide
+    assert "no position" in why(lat=float("nan"))
+    assert "armed already" in why(armed=True)
+    assert "below 90" in why(battery=70, battery_changed=True)
+    assert "below 90" in why(battery=70, battery_first=70)
+    assert why(battery=0, battery_first=0) is None  # reads 0 % and never changes: no battery data
+
+
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (["--swap", "auto"], "--swap auto needs --swap-wait-s"),
+        (["--cycles", "0"], "--cycles must be >= 1"),
+        (["--until", "25:00"], "--until must be a UTC time of day"),
+        (["--swap", "manual", "--min-battery-pct", "200"], "min_battery_pct must be 0..100"),
+    ],
+)
+def test_bad_patrol_options_exit_2_before_any_link(sortie_export, capsys, extra, needle):
+    from uavplan.cli import main
+
+    out, _, _ = sortie_export
+    assert main(["patrol", str(out), "--connect", "udpout:127.0.0.1:9", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and "Traceback" not in err

@@ -60,7 +60,11 @@ def add_arguments(p) -> None:
         help="manual: confirm each swap at the terminal (or a power cycle); auto: --swap-wait-s on the ground (default manual)",
     )
     p.add_argument(
-        "--swap-wait-s", type=float, default=0.0, metavar="S", help="--swap auto: vehicle seconds on the ground (default 0)"
+        "--swap-wait-s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="--swap auto: vehicle seconds on the ground before the next sortie (needed with --swap auto)",
     )
     p.add_argument(
         "--swap-silence-s",
@@ -115,6 +119,14 @@ def run(args) -> int:
     from uavplan.ops.patrol import STOP_ACTIONS, PatrolSettings, run_patrol
 
     options = watch_options(args)
+    if args.swap == "auto" and not args.swap_wait_s > 0:
+        raise UavplanError(
+            f"--swap auto needs --swap-wait-s S > 0, the seconds on the ground its dock or crew takes (got "
+            f"{args.swap_wait_s:g}); without it a UAV would be relaunched at once on the battery it landed with"
+        )
+    for flag, v in (("--cycles", args.cycles),):
+        if v is not None and v < 1:
+            raise UavplanError(f"{flag} must be >= 1, got {v}")
     settings = PatrolSettings(
         swap=args.swap,
         swap_wait_s=args.swap_wait_s,
@@ -141,43 +153,47 @@ def run(args) -> int:
                 (sys.stderr if e["event"] == "alarm" and args.quiet else out_stream).write(line + "\n")
                 out_stream.flush()
 
+    term = _Terminal() if tty else None
+
     def confirm_launch(rows: list[dict]) -> bool:
         err = sys.stderr
         _launch_table(rows, err)
-        if not tty:
+        if term is None:
             err.write("launch not confirmed: no terminal to ask on (give --yes to launch unattended)\n")
             return False
-        err.write(f"launch {len(rows)} UAV(s)? [y/N] ")
-        err.flush()
-        return sys.stdin.readline().strip().lower() in ("y", "yes")
+        return term.ask(f"launch {len(rows)} UAV(s)? [y/N] ") in ("y", "yes")
 
     def on_patrol(patrol) -> None:
-        if not tty or args.swap != "manual":
+        if term is None:
             return
 
-        def read() -> None:
-            for line in sys.stdin:
-                word = line.strip().lower()
-                if word in ("q", "quit", "stop"):
-                    patrol.stop()
-                    sys.stderr.write("no new sortie starts; the UAVs in the air finish theirs (Ctrl-C for more)\n")
-                elif word.isdigit():
-                    if not patrol.swapped(int(word)):
-                        waiting = ", ".join(map(str, patrol.waiting_for_swap())) or "none"
-                        sys.stderr.write(f"UAV {word} is not waiting for a battery swap (waiting: {waiting})\n")
+        def command(word: str) -> None:
+            if word in ("q", "quit", "stop"):
+                patrol.stop()
+                sys.stderr.write("no new sortie starts; the UAVs in the air finish theirs (Ctrl-C for more)\n")
+            elif word.isdigit() and args.swap == "manual":
+                if not patrol.swapped(int(word)):
+                    waiting = ", ".join(map(str, patrol.waiting_for_swap())) or "none"
+                    sys.stderr.write(f"UAV {word} is not waiting for a battery swap (waiting: {waiting})\n")
+            elif word:
+                sys.stderr.write("type a UAV's number once its battery is swapped, or q to start no new sortie\n")
 
-        threading.Thread(target=read, name="patrol terminal", daemon=True).start()
+        term.on_command = command
 
     def ask_stop() -> str:
-        if not tty:
+        if term is None:
             return "leave"
-        sys.stderr.write(f"\nstop: what do the UAVs in the air do? [{'/'.join(STOP_ACTIONS)}] (default leave) ")
-        sys.stderr.flush()
         try:
-            word = sys.stdin.readline().strip().lower()
+            word = term.ask(f"\nstop: what do the UAVs in the air do? [{'/'.join(STOP_ACTIONS)}] (default leave) ")
         except KeyboardInterrupt:
             return "leave"
         return word if word in STOP_ACTIONS else "leave"
+
+    def confirm_replan(question: str) -> bool:
+        if term is None:
+            sys.stderr.write(f"{question} not asked (no terminal; give --yes to upload unattended)\n")
+            return False
+        return term.ask(f"{question} [y/N] ") in ("y", "yes")
 
     if args.json:
         sys.stdout = sys.stderr  # stdout carries the JSON events only
@@ -189,7 +205,7 @@ def run(args) -> int:
             settings,
             sysid_map=sysids,
             confirm_launch=confirm_launch,
-            confirm=_confirm_replan,
+            confirm=confirm_replan,
             emit=emit,
             on_targets=lambda targets, log_path: print_targets(targets, log_path, not (args.json or args.quiet)),
             on_patrol=on_patrol,
@@ -207,10 +223,38 @@ def run(args) -> int:
     return EXIT_FAILED if (result.overdue or short or not result.launched) else EXIT_OK
 
 
-def _confirm_replan(question: str) -> bool:
-    from uavplan.cli.cmd_watch import confirm_replan_question
+class _Terminal:
+    """One reader of the terminal for the whole patrol: a line typed while a question is open answers it; any other
+    line is a command (a UAV's number: its battery is swapped; q: no new sortie). Two readers of one stdin would
+    each take some of the operator's lines."""
 
-    return confirm_replan_question(question)
+    def __init__(self) -> None:
+        import queue
+
+        self.answers: queue.Queue = queue.Queue()
+        self.asking = threading.Event()
+        self.on_command = lambda word: None
+        threading.Thread(target=self._read, name="patrol terminal", daemon=True).start()
+
+    def _read(self) -> None:
+        for line in sys.stdin:
+            word = line.strip().lower()
+            if self.asking.is_set():
+                self.answers.put(word)
+            else:
+                self.on_command(word)
+        self.answers.put("")  # end of input: every open question gets no
+
+    def ask(self, prompt: str) -> str:
+        while not self.answers.empty():
+            self.answers.get_nowait()
+        self.asking.set()
+        try:
+            sys.stderr.write(prompt)
+            sys.stderr.flush()
+            return self.answers.get()
+        finally:
+            self.asking.clear()
 
 
 def _patrol_line(e: dict) -> str | None:

@@ -64,21 +64,30 @@ def command(
     busy_s: float = 10.0,
     rejected_pause_s: float = 1.0,
     name: str | None = None,
+    total_s: float = 30.0,
 ) -> CommandResult:
-    """Send COMMAND_LONG ``cmd`` with ``params`` (up to 7) to ``target`` and wait for its COMMAND_ACK (module docstring)."""
+    """Send COMMAND_LONG ``cmd`` with ``params`` (up to 7) to ``target`` and wait for its COMMAND_ACK (module docstring).
+
+    Never longer than ``total_s`` in all (a vehicle answering IN_PROGRESS forever); a link that fails is no answer."""
     p = [float(x) for x in params] + [0.0] * (7 - len(params))
     label = name or command_name(cmd)
     t0 = time.monotonic()
     sent = 0
     result: int | None = None
+    end = t0 + total_s
     with link.inbox(target[0], target[1], types=("COMMAND_ACK",)) as box:
         box.drain()
-        while sent < tries:
-            link.send(
-                link.mav.command_long_encode(target[0], target[1], cmd, min(sent, 255), p[0], p[1], p[2], p[3], p[4], p[5], p[6])
-            )
+        while sent < tries and time.monotonic() < end:
+            try:
+                link.send(
+                    link.mav.command_long_encode(
+                        target[0], target[1], cmd, min(sent, 255), p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+                    )
+                )
+            except LinkError:
+                return CommandResult(label, None, sent + 1, time.monotonic() - t0)
             sent += 1
-            deadline = time.monotonic() + ack_s
+            deadline = min(end, time.monotonic() + ack_s)
             while True:
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -93,7 +102,7 @@ def command(
                     continue
                 result = int(msg.result)
                 if result == mavlink.MAV_RESULT_IN_PROGRESS:
-                    deadline = time.monotonic() + busy_s
+                    deadline = min(end, time.monotonic() + busy_s)
                     continue
                 break
             if result is None:

@@ -6,7 +6,8 @@ from uavplan.link._mav import mavlink
 from uavplan.link.connection import Link
 
 # What `uavplan watch` reads (docs/WATCH.md).
-WATCH_MESSAGES = ("HEARTBEAT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT", "SYS_STATUS")
+WATCH_MESSAGES = ("HEARTBEAT", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "GLOBAL_POSITION_INT", "SYS_STATUS", "GPS_RAW_INT")
+GPS_HZ = 1.0  # GPS_RAW_INT (the fix a patrol checks before a launch): once a second is enough
 
 
 def request_telemetry(link: Link, target: tuple[int, int], hz: float = 10.0) -> None:
@@ -27,10 +28,11 @@ def request_telemetry(link: Link, target: tuple[int, int], hz: float = 10.0) -> 
             start_stop=1,
         )
     )
-    for msg_id in (
-        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-        mavlink.MAVLINK_MSG_ID_SYS_STATUS,
-        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT,
+    for msg_id, rate_hz in (
+        (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, hz),
+        (mavlink.MAVLINK_MSG_ID_SYS_STATUS, hz),
+        (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, hz),
+        (mavlink.MAVLINK_MSG_ID_GPS_RAW_INT, min(hz, GPS_HZ)),
     ):
         link.send(
             link.mav.command_long_encode(
@@ -39,7 +41,7 @@ def request_telemetry(link: Link, target: tuple[int, int], hz: float = 10.0) -> 
                 command=mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                 confirmation=0,
                 param1=msg_id,
-                param2=1e6 / hz,
+                param2=1e6 / rate_hz,
                 param3=0,
                 param4=0,
                 param5=0,

@@ -131,6 +131,18 @@ class LiveWatch:
         """Log and emit an event of the actor's (``t``: the watch clock, unless given)."""
         self._event({"event": e["event"], "t": round(self.now(), 3), **{k: v for k, v in e.items() if k != "event"}})
 
+    def feed_pending(self) -> None:
+        """Feed the watch the messages still queued (after the loop ended), so that what follows sees the freshest
+        state; their events are logged."""
+        while True:
+            try:
+                kind, url, msg, now = self._q.get_nowait()
+            except queue.Empty:
+                return
+            if kind == "msg":
+                for e in self.watch.feed(msg.get_srcSystem(), msg, now):
+                    self._event(e)
+
     def _start_reader(self, url: str, link) -> None:
         th = threading.Thread(target=self._reader, args=(url, link), name=f"watch {url}", daemon=True)
         th.start()
@@ -158,6 +170,7 @@ class LiveWatch:
                             old.close()
                         except Exception:  # noqa: BLE001 - already dead
                             pass
+                    self._reopening.discard(url)  # before its reader starts: a failure of the new link reopens it again
                     self._start_reader(url, link)
                     for t in self.targets.values():
                         if t.url == url:

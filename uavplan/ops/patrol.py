@@ -49,7 +49,7 @@ class PatrolSettings:
     min_battery_pct: float = 90.0
     cycles: int | None = None  # sorties per UAV; None: until stopped
     launch_tries: int = 3
-    launch_retry_s: float = 5.0  # wall seconds between launch attempts
+    launch_retry_s: float = 5.0  # between launch attempts (watch seconds: 0.5 s of wall time at --speed 10)
     # A launch refused this long (watch seconds) and launch_tries times is alarmed: ArduCopter refuses to arm for
     # about 40 s after a reboot while its EKF settles (docs/PATROL.md), which is no fault.
     launch_alarm_s: float = 90.0
@@ -69,6 +69,11 @@ class PatrolSettings:
             raise UavplanError(f"patrol: cycles must be >= 1, got {self.cycles}")
         if self.launch_tries < 1:
             raise UavplanError(f"patrol: launch_tries must be >= 1, got {self.launch_tries}")
+        if self.swap == "auto" and not self.swap_wait_s > 0:
+            raise UavplanError(
+                "patrol: swap 'auto' needs swap_wait_s > 0, the time on the ground its dock or crew takes "
+                "(without it a UAV would be relaunched at once on the battery it landed with)"
+            )
 
 
 @dataclass
@@ -77,13 +82,16 @@ class _Uav:
     phase: str = "launch"
     cycle: int = 0  # sorties launched
     tries: int = 0  # launch attempts since the last success
-    next_try: float = 0.0  # wall time of the next launch attempt
+    next_try: float = 0.0  # watch time of the next launch attempt
     landed_t: float | None = None  # watch time it came down
     boot_s: float | None = None  # its boot clock when last seen (a drop is a reboot)
-    silent_since: float | None = None
-    rebooted: bool = False  # a power cycle since it landed
+    rebooted: bool = False  # a power cycle since it came down at the end of its sortie
     swapped: bool = False  # the operator said so
     seen_armed: bool = False  # reported armed since this sortie's launch (until then, "disarmed" is the old report)
+    seen_air: bool = False  # seen flying since this sortie's launch (an arm that never took off is no sortie)
+    down_t: float | None = None  # when it was first seen down at the end of this sortie (a reboot after it is a swap)
+    last_seq: int = -1  # the highest mission item it reported reached in this sortie
+    arming: float | None = None  # wall time until which an unanswered arm may still show as armed
     why: str = ""  # what holds it (the last refusal)
     refused_since: float | None = None  # watch time of the first refusal of this launch
     alarmed: bool = False
@@ -149,23 +157,73 @@ class Patrol:
             self._note_boot(lw, u, v, now)
             if u.phase == "launch":
                 self._launch(lw, u, v, now)
+            elif u.phase == "arming":
+                self._arming(lw, u, v, now)
             elif u.phase == "flying":
-                u.seen_armed = u.seen_armed or v.armed
-                if u.seen_armed and v.flown and not v.armed and v.finished:
-                    # (a power cycle seen before the disarm's heartbeat, a quick one, still counts: reset at launch)
-                    u.phase, u.landed_t, u.swapped = "swap", now, False
-                    with self._lock:
-                        self._swapped.discard(u.uav)
-                    lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "landed"})
-                    if self._last_sortie(u):
-                        self._finish(lw, u)
-                    else:
-                        lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
-                elif u.seen_armed and v.state == "swap" and v.quiet_until is None and not self._last_sortie(u):
-                    # Down at the end of its sortie, the disarm not heard yet: a quick battery swap may cut it off.
-                    lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
+                self._flying(lw, u, v, now)
             elif u.phase == "swap":
                 self._swap(lw, u, v, now)
+
+    def _flying(self, lw, u: _Uav, v, now: float) -> None:
+        u.seen_armed = u.seen_armed or v.armed
+        u.seen_air = u.seen_air or (v.armed and v.state in ("flying", "landing"))
+        if v.last_reached is not None:
+            u.last_seq = max(u.last_seq, int(v.last_reached))
+        if u.seen_armed and not v.armed and not u.seen_air:
+            # Armed, then disarmed without taking off (a pre-flight failsafe, a disarm timeout): no sortie was flown.
+            u.cycle -= 1
+            lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle + 1, "phase": "aborted"})
+            self._refused(lw, u, now, f"UAV {u.uav} disarmed on the ground without taking off")
+            u.phase = "launch"
+            return
+        down = u.seen_air and (v.state == "swap" or (not v.armed and v.flown))
+        if down and u.down_t is None:
+            u.down_t = now
+            if not self._last_sortie(u):
+                # Down at the end of its sortie: a battery swap may cut it off before its disarm is heard.
+                lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
+        if u.seen_air and v.flown and not v.armed and v.finished:
+            with self._lock:
+                self._swapped.discard(u.uav)  # a confirmation typed before it landed is not this swap's
+            u.landed_t, u.swapped = now, False
+            last = max(v.plan.seq_site) if v.plan.seq_site else -1
+            complete = u.last_seq >= last
+            u.phase = "swap"
+            lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "landed", "complete": complete})
+            if not complete:
+                lw.event(
+                    {
+                        "event": "alarm",
+                        "kind": "sortie-incomplete",
+                        "uav": u.uav,
+                        "message": f"UAV {u.uav} landed before the end of its sortie {u.cycle} (last item reached "
+                        f"{u.last_seq}, its last site's item is {last}): check it before it flies again",
+                    }
+                )
+            if self._last_sortie(u):
+                self._finish(lw, u)
+            else:
+                lw.watch.expect_silence(u.uav, now + self.s.swap_silence_s)
+
+    def _arming(self, lw, u: _Uav, v, now: float) -> None:
+        """An arm went unanswered: the vehicle may still be taking off (PX4 climbs as soon as it is armed)."""
+        if v.armed:
+            self._launched(lw, u)
+        elif time.monotonic() > (u.arming or 0.0):
+            u.phase = "launch"
+            self._refused(lw, u, now, f"UAV {u.uav} did not answer the arm command and is not armed")
+
+    def _launched(self, lw, u: _Uav) -> None:
+        u.cycle += 1
+        u.phase, u.tries, u.why, u.refused_since = "flying", 0, "", None
+        u.seen_armed = u.seen_air = u.rebooted = False
+        u.down_t, u.last_seq, u.arming = None, -1, None
+        last = self._last_sortie(u)
+        lw.watch.repeat(u.uav, not last, closing=last)
+        lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "launched"})
+        if u.alarmed:
+            lw.event({"event": "clear", "kind": "launch-failed", "uav": u.uav, "message": f"UAV {u.uav} launched"})
+            u.alarmed = False
 
     def _last_sortie(self, u: _Uav) -> bool:
         return self.stopping or (self.s.cycles is not None and u.cycle >= self.s.cycles)
@@ -176,14 +234,23 @@ class Patrol:
         lw.watch.repeat(u.uav, False, closing=True)
 
     def _note_boot(self, lw, u: _Uav, v, now: float) -> None:
-        """A power cycle: silence, then a boot clock that starts again."""
-        if v.heard is not None and (now - v.heard) / lw.scale > 2.0:
-            u.silent_since = u.silent_since or v.heard
+        """A power cycle: a boot clock that starts again. It is a battery swap only once the UAV was down at the end
+        of its sortie; a reboot in the air is an alarm."""
         b = v.boot_s
         if b is not None and u.boot_s is not None and b < u.boot_s - 5.0:
-            u.rebooted = True
+            after_landing = u.phase == "swap" or (u.phase == "flying" and u.down_t is not None)
+            u.rebooted = u.rebooted or after_landing
             lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "rebooted", "boot_s": round(b, 1)})
-            u.silent_since = None
+            if u.phase == "flying" and not after_landing:
+                lw.event(
+                    {
+                        "event": "alarm",
+                        "kind": "rebooted-in-flight",
+                        "uav": u.uav,
+                        "message": f"UAV {u.uav} rebooted during its sortie {u.cycle} (its boot clock started again): "
+                        f"check it; the patrol does not count this as a battery swap",
+                    }
+                )
         if b is not None:
             u.boot_s = b
 
@@ -222,32 +289,41 @@ class Patrol:
         if self.stopping:
             self._finish(lw, u)
             return
-        if time.monotonic() < u.next_try:
+        if now < u.next_try:
             return
         problem = self._preflight(lw, u, v, now)
         if problem is None:
             problem = self._mission_ready(lw, u)
         if problem is None:
             t = lw.targets[u.uav]
-            results = self._start(lw.links[t.url], (t.sysid, t.vehicle.compid), self.firmware)
+            link, target = lw.links[t.url], (t.sysid, t.vehicle.compid)
+            results = self._start(link, target, self.firmware)
             for r in results:
                 lw.event({"event": "action", "uav": u.uav, "command": r.command, "result": r.text, "ok": r.accepted})
             if results and all(r.accepted for r in results):
-                u.cycle += 1
-                last = self._last_sortie(u)
-                lw.watch.repeat(u.uav, not last, closing=last)
-                u.phase, u.tries, u.why, u.seen_armed, u.rebooted = "flying", 0, "", False, False
-                u.refused_since = None
-                lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "launched"})
-                if u.alarmed:
-                    lw.event({"event": "clear", "kind": "launch-failed", "uav": u.uav, "message": f"UAV {u.uav} launched"})
-                    u.alarmed = False
+                self._launched(lw, u)
                 return
             problem = results[-1].text if results else "no start command was sent"
+            armed = [r for r in results if r.command == "arm"]
+            if armed and armed[-1].result is None:
+                # No answer to the arm: it may be armed and climbing (PX4 takes off on it). Watch before trying again.
+                u.phase, u.arming = "arming", time.monotonic() + 3.0
+                return
+            if armed and armed[-1].accepted:
+                # Armed, but the sequence failed after it (ArduCopter: AUTO or MISSION_START refused): never leave it
+                # armed on the ground.
+                from uavplan.link.commands import arm
+
+                r = arm(link, target, False)
+                lw.event({"event": "action", "uav": u.uav, "command": r.command, "result": r.text, "ok": r.accepted})
+        self._refused(lw, u, now, problem)
+
+    def _refused(self, lw, u: _Uav, now: float, problem: str) -> None:
+        """A launch attempt failed: tried again after launch_retry_s, alarmed once it has failed long enough."""
         u.tries += 1
         u.why = problem
         u.refused_since = now if u.refused_since is None else u.refused_since
-        u.next_try = time.monotonic() + self.s.launch_retry_s
+        u.next_try = now + self.s.launch_retry_s
         if u.tries >= self.s.launch_tries and now - u.refused_since >= self.s.launch_alarm_s and not u.alarmed:
             u.alarmed = True
             lw.event(
@@ -264,6 +340,8 @@ class Patrol:
         """Why UAV ``u`` may not launch now (None: it may)."""
         if v.heard is None or (now - v.heard) / lw.scale > 2.0:
             return f"UAV {u.uav} not heard"
+        if v.gps_fix is not None and v.gps_fix < 3:
+            return f"UAV {u.uav} has no 3D GPS fix (GPS_RAW_INT fix_type {v.gps_fix})"
         if not (math.isfinite(v.lat) and math.isfinite(v.lon)) or (v.lat == 0.0 and v.lon == 0.0):
             return f"UAV {u.uav} has no position yet (no GPS fix or no home)"
         if v.armed:
@@ -445,7 +523,7 @@ def run_patrol(
         lw.actor = _Gate()
         if on_patrol is not None:
             on_patrol(patrol)
-        stop_action = "none"
+        stop_action = "leave"
 
         def until(w) -> bool:
             return asked["launch"] and patrol.done()
@@ -461,9 +539,16 @@ def run_patrol(
                             lw.run(seconds=options.seconds, until=until)
                 except KeyboardInterrupt:
                     stop_action = (ask_stop() if ask_stop is not None else "leave") or "leave"
-                stop_action = _at_stop(lw, patrol, fw, stop_action)
+                finally:
+                    # Whatever ended it (the end, Ctrl-C, an error): the stop's action, and no vehicle left armed on
+                    # the ground; from the freshest state (the messages still queued fed first).
+                    lw.feed_pending()
+                    stop_action = _at_stop(lw, patrol, fw, stop_action)
         finally:
             event_log.close()
+            for url, link in lw.links.items():
+                if link is not fleet.links.get(url):
+                    link.close()  # links opened again after a reboot (the fleet closes its own)
         snap = watch.snapshot(time.monotonic() * options.speed)
     return PatrolResult(
         overdue=overdue[0],
@@ -507,7 +592,7 @@ def _at_stop(lw, patrol: Patrol, firmware: str, action: str) -> str:
     """The stop's action for the UAVs in the air, and a disarm for any vehicle armed on the ground (never left so)."""
     from uavplan.link.commands import arm, set_mode
 
-    if action not in STOP_ACTIONS and action != "none":
+    if action not in STOP_ACTIONS:
         action = "leave"
     mode = {"hold": "HOLD" if firmware == "px4" else "LOITER", "rtl": "RTL", "land": "LAND"}.get(action)
     for uid, v in lw.watch.vehicles.items():
@@ -516,12 +601,15 @@ def _at_stop(lw, patrol: Patrol, firmware: str, action: str) -> str:
             continue
         target = (t.sysid, t.vehicle.compid)
         link = lw.links[t.url]
-        in_air = v.armed and v.state in ("flying", "landing")
+        u = patrol.uavs.get(uid)
+        in_air = v.armed and (
+            v.state in ("flying", "landing") or (u is not None and u.phase in ("flying", "arming") and u.seen_air)
+        )
         try:
             if in_air and mode is not None:
                 r = set_mode(link, target, firmware, mode)
                 lw.event({"event": "action", "uav": uid, "command": r.command, "result": r.text, "ok": r.accepted})
-            elif v.armed and not in_air and v.state in ("ground", "swap"):
+            elif v.armed and not in_air:
                 r = arm(link, target, False)
                 lw.event({"event": "action", "uav": uid, "command": r.command, "result": r.text, "ok": r.accepted})
         except UavplanError as exc:

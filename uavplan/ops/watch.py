@@ -263,6 +263,7 @@ class _Vehicle:
     mode: str = "?"
     cur: int | None = None
     battery: int | None = None
+    gps_fix: int | None = None  # GPS_RAW_INT fix_type (3 = 3D); None until the vehicle reports one
     battery_first: int | None = None  # the first reading: a battery that never leaves it gives no data
     battery_changed: bool = False
     armed_s: float = 0.0  # mission seconds armed so far (for the battery's no-data test)
@@ -391,6 +392,8 @@ class Watch:
             v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
             if v.await_start is None:
                 self._approach(v, now)
+        elif mtype == "GPS_RAW_INT":
+            v.gps_fix = int(msg.fix_type)
         elif mtype == "SYS_STATUS":
             v.battery = None if msg.battery_remaining < 0 else int(msg.battery_remaining)  # -1: not known
             if v.battery is not None:
@@ -583,7 +586,7 @@ class Watch:
         if v.heard is None:
             return "waiting"
         if (now - v.heard) / self.config.time_scale > self.config.lost_after_s:
-            if v.quiet_until is not None and now <= v.quiet_until and not v.armed:
+            if v.quiet_until is not None and now <= v.quiet_until and (not v.armed or v.state == "swap"):
                 return "swap"  # a swap that power-cycles it: silent on the ground, not lost (until quiet_until)
             return "lost"
         r = self._item(v, v.cur) if v.cur is not None else None

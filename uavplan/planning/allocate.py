@@ -1104,7 +1104,8 @@ def least_steps(
     Starts at the least K that holds the largest share once (``scenario.min_steps``) and plans the
     whole fleet at each K tried. A plan that misses periods is tried again with as many more steps
     as its worst UAV has late sites (one more visit for each), up to ``max_steps`` (default: room
-    for every site of the largest share three times). More steps cannot help a cycle over the
+    for every site of the largest share three times); when that jump finds a feasible K, the ones
+    it jumped over are tried downwards, so the K returned is the least that worked. More steps cannot help a cycle over the
     endurance, so the search stops at the first plan whose only misses are endurance ones. When no
     K gives a feasible plan, returns the last K tried and its (infeasible) plan: check
     ``plan.feasible``. ``plan.extra["steps_search"]`` lists each attempt (``tried``), the bounds
@@ -1136,6 +1137,26 @@ def least_steps(
         if plan.feasible or not late or K >= hi:
             break
         K = min(hi, K + max(len(v) for v in late.values()))
+    below = int(tried[-2]["steps"]) if len(tried) > 1 else K  # type: ignore[arg-type]
+    if plan.feasible and K - below > 1:
+        # The jump may have passed a smaller K that also works: try those below it, down to the last infeasible one.
+        best_K, best = K, plan
+        for k in range(K - 1, below, -1):
+            scen = scenario.replace(fleet=replace(scenario.fleet, steps=k))
+            p = balance(scen, uavs=N, allocator=allocator, seed=seed, workers=workers, progress=progress, planner=planner)
+            tried.append(
+                {
+                    "steps": k,
+                    "feasible": p.feasible,
+                    "max_deviation": _fin(p.max_deviation),
+                    "late_uavs": len({f.uav for f in p.failures}),
+                    "why": "" if p.feasible else failure_summary(p.failures, limit=1),
+                }
+            )
+            if not p.feasible:
+                break
+            best_K, best = k, p
+        K, plan = best_K, best
     search = {
         "lower_bound": lo,
         "upper_bound": hi,
