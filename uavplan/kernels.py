@@ -207,3 +207,11 @@ def compile_and_mark(warm: Callable[[], None], argv: list[str]) -> int:
         if mk is not None:
             mk.with_suffix(".lock").unlink(missing_ok=True)
     return 0
+
+
+if __name__ == "__main__":  # pragma: no cover - the old entry point, moved with the routine that calls the planners
+    sys.stderr.write(
+        "error: the kernels are compiled by `python -m uavplan.planning.compile_kernels` now "
+        "(this module sits below the planners and does not call them: docs/ARCHITECTURE.md)\n"
+    )
+    sys.exit(2)
