@@ -200,7 +200,7 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
     refused = [e for e in events if e["event"] == "action" and not e["ok"] and e["command"] != "arm"]
     assert not refused, diag
     alarms = {e.get("kind") for e in events if e["event"] == "alarm"}
-    assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission"}, diag
+    assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission", "sortie-incomplete", "rebooted-in-flight"}, diag
     # flown revisits against the plan
     owner = {n: u["id"] for u in plan["uavs"] for n in u["nodes"]}
     planned = {int(k): float(x) for u in plan["uavs"] for k, x in u["max_revisit_s"].items()}
@@ -300,7 +300,7 @@ def test_patrol_flies_every_px4_sortie_through_power_cycles(px4, tmp_path):
         assert len([c for c, ph in sorties if ph == "rebooted"]) == SORTIES - 1, diag
         assert rc == 0, diag
         alarms = {e.get("kind") for e in events if e["event"] == "alarm"}
-        assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission"}, diag
+        assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission", "sortie-incomplete", "rebooted-in-flight"}, diag
         return events, diag
 
     planned = {int(k): float(x) for k, x in plan["uavs"][0]["max_revisit_s"].items()}

@@ -88,7 +88,16 @@ def test_every_uav_flies_its_sorties_and_is_launched_again_after_each_swap(sorti
         assert [a["command"] for a in acts] == ["mode GUIDED", "current item 1", "arm", "mode AUTO", "mission start"] * 2
         assert all(a["ok"] for a in acts)
     kinds = {e.get("kind") for e in ev if e["event"] == "alarm"}
-    assert not kinds & {"lost", "mission-ending", "unserved", "overdue", "launch-failed", "wrong-mission"}, kinds
+    assert not kinds & {
+        "lost",
+        "mission-ending",
+        "unserved",
+        "overdue",
+        "launch-failed",
+        "wrong-mission",
+        "sortie-incomplete",
+        "rebooted-in-flight",
+    }, kinds
     # every sortie's visits were credited: each site visited twice (once per sortie)
     visits = [e for e in ev if e["event"] == "visit"]
     per_site: dict[int, int] = {}
