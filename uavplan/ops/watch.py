@@ -767,6 +767,8 @@ class Watch:
     def _late_swap_alarm(self, v: _Vehicle, now: float, over: float) -> dict:
         """A vehicle ``over`` seconds past its swap: how long it may still wait before a site goes overdue."""
         within, first = self._launch_within(v, now)
+        if math.isfinite(within):
+            within = round(within, 1)  # the message says what lead_s records (195.46 read "195" beside 195.5)
         msg = f"UAV {v.uav} on the ground {over:.0f} s longer than its {v.plan.swap_s:.0f} s swap allows"
         if first is not None:
             label = self.plan.sites[first].label
