@@ -217,7 +217,10 @@ def test_reboot_on_swap_comes_back_as_a_fresh_boot(sorties, firmware):
             assert command(g, start, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
             # every waypoint reported reached again, on the wire (the hang guard fails the test otherwise)
             _record(g, lambda got: {r.seq for r in _of(got, "MISSION_ITEM_REACHED")} >= set(wps), 30.0)
-            assert [s for s, _ in fm.reached_log[n:]][: len(wps) + 2] == [s for s, _ in fm.reached_log[: len(wps) + 2]]
+            again = [s for s, _ in fm.reached_log[n:]]
+            # every waypoint again, in the first run's order (CI run 24: under load the reports around the take-off
+            # came in another order, so the order is checked on the waypoints only)
+            assert [s for s in again if s in wps][: len(wps)] == list(wps), again
             assert wait_until(lambda: fm.rebooted == 2, 30.0)  # and the next swap is a power cycle again
         kinds = [e for _, e in fm.events]
         assert kinds.count("battery out") == 2 and kinds.count("booted (boot 3)") == 1
