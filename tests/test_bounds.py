@@ -76,8 +76,19 @@ def test_window_bound_by_hand_on_a_line():
     assert fb.window_reach_m == pytest.approx(1500.0)
     assert fb.window_forest_m == pytest.approx(1900.0)
     assert fb.argument == "window" and fb.min_uavs == 2
-    assert "the 3 sites due within 150 s" in fb.text and "1 UAV fly at most 1 500 m" in fb.text
+    assert "the 3 sites due within 150 s" in fb.text and "one UAV flies at most 1 500 m in it" in fb.text
     assert "1 900 m of the shortest spanning tree" in fb.text
+
+
+def test_window_bound_of_three_clusters():
+    """Three pairs of sites 10 m apart, about 1.4 km from one another; deadlines 1000 − 950 = 50 s, 500 m each.
+    MST: 10 + 10 + 10 + 1407.2 (A–C) + 1414.2 (B–C). Two UAVs (1000 m) < the 2-part forest, 30 + 1407.2 m;
+    three (1500 m) ≥ 30 m. So 3."""
+    sites = [(-1000.0, 0.0), (-990.0, 0.0), (1000.0, 0.0), (1010.0, 0.0), (0.0, 1000.0), (0.0, 1010.0)]
+    fb = fleet_lower_bound(make_scenario([(x, y, 1000.0) for x, y in sites], slack=950.0))
+    assert fb.window == 3 and fb.min_uavs == 3 and fb.argument == "window"
+    assert fb.window_forest_m == pytest.approx(30.0 + math.hypot(990.0, 1000.0))
+    assert "2 UAVs fly at most 2 × 500 m in it, less than the 1 437 m of the shortest spanning forest in 2 parts" in fb.text
 
 
 def test_mst_and_forest_by_hand():

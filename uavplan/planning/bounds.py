@@ -212,13 +212,17 @@ def fleet_lower_bound(scen: Scenario) -> FleetBound:
         "capacity": f"capacity: {n} sites, at most {per} per UAV with steps = {K}",
         "visit-rate": (
             f"visit rate: keeping every site within its period takes {load:.2f} UAVs' worth of time, flying to each "
-            f"visit from its nearest site or pad at {v:g} m/s and swapping {swap:g} s after every {per} visits"
+            f"visit from its nearest site or pad at {v:g} m/s and one {swap:g} s swap per {per} visits"
         ),
         "window": (
             f"window bound: the {s_best} sites due within {_fmt_s(tau_best)} s are all visited in any {_fmt_s(tau_best)} s; "
-            f"{min_uavs - 1} UAV{'s' if min_uavs - 1 != 1 else ''} fly at most {_fmt_m((min_uavs - 1) * reach)} m in it "
-            f"({_fmt_m(reach)} m each), less than the {_fmt_m(forest_best)} m of the shortest "
-            f"{'spanning tree' if min_uavs == 2 else f'spanning forest in {min_uavs - 1} parts'} joining them"
+            + (
+                f"one UAV flies at most {_fmt_m(reach)} m in it, less than the {_fmt_m(forest_best)} m of the shortest "
+                "spanning tree joining them"
+                if min_uavs == 2
+                else f"{min_uavs - 1} UAVs fly at most {min_uavs - 1} × {_fmt_m(reach)} m in it, less than the "
+                f"{_fmt_m(forest_best)} m of the shortest spanning forest in {min_uavs - 1} parts joining them"
+            )
         ),
     }[argument]
     if min_uavs <= 1:
