@@ -74,7 +74,7 @@ def one(spec: str, allocator: str, uavs: int | str | None) -> dict:
     wall = time.perf_counter() - t0
     ok = 0
     for u in plan.uavs:
-        pr = RouteProblem.from_scenario(scen, u.nodes, steps=plan.steps, uav_id=u.id)
+        pr = RouteProblem.from_scenario(scen, u.nodes, steps=len(u.route) + 2, uav_id=u.id)
         ok += bool(evaluate_path(pr, pr.path_from_route(u.route)).feasible)
     fin = lambda v: v if math.isfinite(v) else None  # noqa: E731
     return {

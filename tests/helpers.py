@@ -174,6 +174,6 @@ def feasible_by_scalar(scen: Any, plan: Any) -> list[bool]:
 
     out = []
     for u in plan.uavs:
-        pr = RouteProblem.from_scenario(scen, u.nodes, steps=plan.steps, uav_id=u.id)
+        pr = RouteProblem.from_scenario(scen, u.nodes, steps=len(u.route) + 2, uav_id=u.id)
         out.append(evaluate_path(pr, pr.path_from_route(u.route)).feasible)
     return out

@@ -102,9 +102,15 @@ def small(scen, **kw):
     return scen.replace(planner=dataclasses.replace(scen.planner, **base))
 
 
+def fixed(scen):
+    """The scenario under the paper's one K for every UAV ([fleet] steps_mode = "fixed")."""
+    return scen.replace(fleet=dataclasses.replace(scen.fleet, steps_mode="fixed"))
+
+
 @pytest.fixture(scope="module")
 def p43_quick():
-    return small(load_scenario(MISSIONS / "paper-43.toml"))
+    """paper-43 as the paper plans it (one K for every UAV): the paper's allocators are tested on it."""
+    return fixed(small(load_scenario(MISSIONS / "paper-43.toml")))
 
 
 def ring_scenario(periods, radius=1000.0, steps=6, swap=30.0):
@@ -123,7 +129,7 @@ def ring_scenario(periods, radius=1000.0, steps=6, swap=30.0):
         {
             "name": "ring",
             "base": {"lat": -35.363261, "lon": 149.165230},
-            "fleet": {"uavs": 2, "speed_mps": 10.0, "swap_s": swap, "steps": steps, "timing": "paper"},
+            "fleet": {"uavs": 2, "speed_mps": 10.0, "swap_s": swap, "steps": steps, "timing": "paper", "steps_mode": "fixed"},
             "planner": {"seed": 0},
             "nodes": nodes,
         }
@@ -163,7 +169,7 @@ def test_every_balanced_plan_partitions_the_nodes_with_no_empty_or_overfull_uav(
         {
             "name": "random",
             "base": {"lat": -35.363261, "lon": 149.165230},
-            "fleet": {"uavs": N, "speed_mps": 10.0, "swap_s": 30.0, "steps": steps, "timing": "paper"},
+            "fleet": {"uavs": N, "speed_mps": 10.0, "swap_s": 30.0, "steps": steps, "timing": "paper", "steps_mode": "fixed"},
             "planner": {"seed": seed, "max_reweight": 3, "max_iter2": 2},
             "nodes": [{"id": i + 1, "x_m": float(x), "y_m": float(y), "period_s": 5000} for i, (x, y) in enumerate(pts)],
         }
@@ -414,7 +420,7 @@ def test_replan_keeps_a_survivors_route_when_its_nodes_are_unchanged():
         {
             "name": "three-pairs",
             "base": {"lat": -35.363261, "lon": 149.165230},
-            "fleet": {"uavs": 3, "speed_mps": 10.0, "swap_s": 30.0, "steps": 8, "timing": "paper"},
+            "fleet": {"uavs": 3, "speed_mps": 10.0, "swap_s": 30.0, "steps": 8, "timing": "paper", "steps_mode": "fixed"},
             "planner": {"seed": 0, "max_reweight": 2, "max_iter2": 1, "epsilon": 100.0},
             "nodes": [{"id": i + 1, "x_m": x, "y_m": y, "period_s": 3000} for i, (x, y) in enumerate(pts)],
         }
@@ -527,7 +533,7 @@ def test_balanced_refine_only_lowers_the_deviation_and_keeps_the_evaluators_figu
     assert plan.feasible and plan.extra["warm_runs"] > 0 and plan.extra["refine_rounds"] > 0
     assert plan.max_deviation <= plan.history[0]
     for u in plan.uavs:
-        problem = RouteProblem.from_scenario(p43_quick, u.nodes, steps=plan.steps, uav_id=u.id)
+        problem = RouteProblem.from_scenario(p43_quick, u.nodes, steps=len(u.route) + 2, uav_id=u.id)
         ev = evaluate_path(problem, problem.path_from_route(u.route))
         assert ev.difficulty == pytest.approx(u.difficulty, rel=1e-12) and ev.feasible == u.feasible
 

@@ -106,6 +106,8 @@ def test_plan_command_missions_of_an_infeasible_plan_are_refused_by_upload(tmp_p
             "--firmware",
             "px4",
             "-q",
+            "--steps-mode",
+            "fixed",  # one UAV over 15 sites at the paper's K = 22 misses periods (with its own K it would not)
         ]
     )
     assert rc == 1
@@ -158,14 +160,23 @@ def _thin_tiny(tmp_path: Path) -> Path:
 
 def test_plan_warns_on_thin_slack_naming_uav_and_site(tmp_path, capsys):
     """A feasible plan with 0.3 s of slack: `plan` still exits 0 but warns, naming the UAV and the site (also with -q)."""
-    assert main(["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--no-export", "-q"] + FAST) == 0
+    assert (
+        main(["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--no-export", "-q", "--steps-mode", "fixed"] + FAST)
+        == 0
+    )
     err = capsys.readouterr().err
     assert "warning: UAV 1 absorbs only 0.3 s" in err and "site 3" in err and "--min-slack-s" in err
 
 
 def test_report_and_upload_warn_on_thin_slack(tmp_path, capsys):
     """report and upload warn about the same UAV and site (upload from what the manifest records)."""
-    assert main(["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--firmware", "px4", "-q"] + FAST) == 0
+    assert (
+        main(
+            ["plan", str(_thin_tiny(tmp_path)), "-o", str(tmp_path / "o"), "--firmware", "px4", "-q", "--steps-mode", "fixed"]
+            + FAST
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["report", str(tmp_path / "o" / "plan.json"), "-q"]) == 0
     err = capsys.readouterr().err
@@ -202,8 +213,18 @@ def test_min_slack_s_makes_a_thin_plan_infeasible_and_says_why(tmp_path, capsys)
 
 
 def test_uavs_auto_honours_min_slack_s(tmp_path, capsys):
-    """paper-15 --uavs auto: 2 UAVs suffice with no margin, a 500 s margin needs 3."""
-    base = ["plan", str(MISSIONS / "paper-15.toml"), "--uavs", "auto", "--no-export", "-q", "--json"] + FAST
+    """paper-15 --uavs auto (the paper's one K): 2 UAVs suffice with no margin, a 500 s margin needs 3."""
+    base = [
+        "plan",
+        str(MISSIONS / "paper-15.toml"),
+        "--uavs",
+        "auto",
+        "--no-export",
+        "-q",
+        "--json",
+        "--steps-mode",
+        "fixed",
+    ] + FAST
     main(base + ["-o", str(tmp_path / "a")])
     a = json.loads(capsys.readouterr().out)
     main(base + ["-o", str(tmp_path / "b"), "--min-slack-s", "500"])

@@ -50,7 +50,7 @@ def _copter(scen, model=COPTER):
 def _evaluator_R(plan, scen):
     out = {}
     for u in plan.uavs:
-        prob = RouteProblem.from_scenario(scen, u.nodes, steps=plan.steps, uav_id=u.id)
+        prob = RouteProblem.from_scenario(scen, u.nodes, steps=len(u.route) + 2, uav_id=u.id)
         ev = evaluate_path(prob, prob.path_from_route(u.route))
         out.update(dict(zip(u.nodes, ev.max_revisit_s)))
     return out

@@ -318,7 +318,7 @@ def test_plan_json_records_the_wind_and_calm_plans_do_not(tmp_path):
 
     route = data["uavs"][0]["route"]
     calm = load_scenario(FIELD6)
-    pr = RP.from_scenario(calm, node_ids=data["uavs"][0]["nodes"], uav_id=1)
+    pr = RP.from_scenario(calm, node_ids=data["uavs"][0]["nodes"], steps=len(route) + 2, uav_id=1)
     assert evaluate_path(pr, pr.path_from_route(route)).flight_time_s < data["uavs"][0]["flight_time_s"] - 5.0
     assert main(["plan", str(FIELD6), "-o", str(tmp_path / "c")] + args) == 0
     assert "wind" not in json.loads((tmp_path / "c" / "plan.json").read_text())

@@ -23,6 +23,7 @@ class OptionNames:
     ``allow_infeasible``: what lets the missions of an infeasible plan be exported or uploaded.
     ``smallest_fleet``: how to ask for the smallest feasible fleet (``uavplan.planning.allocate.min_fleet``).
     ``steps``: the steps per energy cycle of ``replan`` and ``plan_scenario``.
+    ``steps_mode``: each UAV's own steps per cycle, or the paper's fixed K ([fleet] steps_mode).
     ``steps_search``: how to ask for the fewest steps that meet every period (``uavplan.planning.allocate.least_steps``).
     ``base``: where calibration takes the base from when the log does not say.
     ``lost``: the lost UAVs of ``replan_plan``.
@@ -42,6 +43,7 @@ class OptionNames:
     smallest_fleet: str = "min_fleet"
     steps: str = "steps"
     steps_search: str = "uavplan.planning.allocate.least_steps"
+    steps_mode: str = "steps_mode"
     base: str = "base"
     lost: str = "lost"
     planner: str = "planner overrides"

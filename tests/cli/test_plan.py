@@ -222,8 +222,12 @@ def test_uavs_override_is_checked_against_the_fleet_it_asks_for(tmp_path, capsys
 
 
 def test_uavs_auto_says_why_each_smaller_size_was_passed_over(tmp_path, capsys):
-    """--uavs auto on paper-15 with a quick planner: 1 UAV is infeasible, and the output says why (its first failure)."""
-    rc = main(["plan", str(MISSIONS / "paper-15.toml"), "-o", str(tmp_path), "--uavs", "auto", "--no-export"] + FAST)
+    """--uavs auto on paper-15 with a quick planner, the paper's one K: 1 UAV is infeasible, and the output says why (its
+    first failure). With each UAV its own K, one UAV is enough (test_uavs_auto_per_uav_steps_...)."""
+    rc = main(
+        ["plan", str(MISSIONS / "paper-15.toml"), "-o", str(tmp_path), "--uavs", "auto", "--no-export", "--steps-mode", "fixed"]
+        + FAST
+    )
     out = capsys.readouterr().out
     assert rc == 0 and "smallest feasible fleet: 2 UAV(s) (tried 1 no, 2 ok)" in out
     assert "  1 UAV: infeasible (1 late): UAV 1: site " in out

@@ -13,9 +13,21 @@ from tests.helpers import MISSIONS, plan_json, QUICK_PLANNER as FAST
 
 @pytest.fixture(scope="module")
 def p15_three(tmp_path_factory):
-    """paper-15 planned for 3 UAVs (feasible at K = 22)."""
+    """paper-15 planned for 3 UAVs as the paper plans (one K = 22 for every UAV; replans keep the plan's mode)."""
     d = tmp_path_factory.mktemp("r15")
-    assert main(["plan", str(MISSIONS / "paper-15.toml"), "-o", str(d / "o"), "--uavs", "3", "--no-export", "-q"] + FAST) == 0
+    argv = [
+        "plan",
+        str(MISSIONS / "paper-15.toml"),
+        "-o",
+        str(d / "o"),
+        "--uavs",
+        "3",
+        "--no-export",
+        "-q",
+        "--steps-mode",
+        "fixed",
+    ]
+    assert main(argv + FAST) == 0
     return d / "o" / "plan.json"
 
 

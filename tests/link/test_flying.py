@@ -23,7 +23,7 @@ def field6(tmp_path_factory):
     from uavplan.planning.allocate import balance
     from uavplan.model.scenario import load_scenario
 
-    scen = load_scenario(MISSIONS / "field-6.toml")
+    scen = load_scenario(MISSIONS / "field-6.toml", steps_mode="fixed")  # the recorded flight flew K = 9
     plan = balance(scen, uavs=1, seed=0)
     out = tmp_path_factory.mktemp("field6")
     files, mans = prepare_export(plan, scen, "ardupilot", swap="continuous", cycles=2)

@@ -65,6 +65,8 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
             "slack_s": slacks[u.id],
             "feasible": u.feasible,
         }
+        if plan.steps_mode == "per-uav":  # each UAV's own K (docs/MODEL.md §2); fixed-K reports are unchanged
+            row["steps"] = u.steps
         if sim is not None:
             row["violations"] = sum(1 for v in sim.violations if v.uav == u.id)
         uavs.append(row)
@@ -76,6 +78,7 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         "uavs": len(plan.uavs),
         "nodes": sum(len(u.nodes) for u in plan.uavs),
         "steps": plan.steps,
+        **({"steps_mode": plan.steps_mode} if plan.steps_mode != "fixed" else {}),
         "speed_mps": scenario.fleet.speed_mps,
         "swap_s": scenario.fleet.swap_s,
         "max_deviation": _fin(plan.max_deviation),
@@ -156,7 +159,7 @@ def report_markdown(data: dict[str, Any]) -> str:
     L += [
         "| fleet | value |",
         "|---|---|",
-        f"| UAVs / nodes / steps K | {fl['uavs']} / {fl['nodes']} / {fl['steps']} |",
+        f"| UAVs / nodes / steps K | {fl['uavs']} / {fl['nodes']} / {_steps_cell(data)} |",
         f"| speed / swap time | {fl['speed_mps']:g} m/s / {fl['swap_s']:g} s |",
         f"| max deviation C_max − C_min | {_f(fl['max_deviation'], '.4f')} |",
         f"| max difficulty C_max | {_f(fl['max_difficulty'], '.4f')} |",
@@ -177,19 +180,22 @@ def report_markdown(data: dict[str, Any]) -> str:
             f"{sim['violations']} violation(s), worst revisit/period {sim['worst_revisit_ratio']:.3f} |"
         )
     L += ["", "## UAVs", ""]
+    per_uav = fl.get("steps_mode") == "per-uav"
     L += [
-        "| UAV | nodes | S (s) | loop (s) | C | min V | slack (s) | feasible | node ids |",
-        "|---:|---:|---:|---:|---:|---:|---:|:---:|---|",
+        f"| UAV | nodes |{' K |' if per_uav else ''} S (s) | loop (s) | C | min V | slack (s) | feasible | node ids |",
+        f"|---:|---:|{'---:|' if per_uav else ''}---:|---:|---:|---:|---:|:---:|---|",
     ]
     for u in data["uavs"]:
+        k_cell = f" {u['steps']} |" if per_uav else ""
         L.append(
-            f"| {u['id']} | {u['n_nodes']} | {_f(u['flight_time_s'])} | {_f(u['loop_period_s'])} | "
+            f"| {u['id']} | {u['n_nodes']} |{k_cell} {_f(u['flight_time_s'])} | {_f(u['loop_period_s'])} | "
             f"{_f(u['difficulty'], '.4f')} | {_f(u['min_waiting_factor'], '.3f')} | {_f(u['slack_s'])} | "
             f"{'yes' if u['feasible'] else '**NO**'} | {_ids(u['nodes'])} |"
         )
     L += [
         "",
-        "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (docs/MODEL.md §3); "
+        ("K: the UAV's steps per energy cycle, the base at both ends (its own, at most the fleet's); " if per_uav else "")
+        + "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (docs/MODEL.md §3); "
         "min V: the smallest waiting factor; slack: the largest extra delay at a battery swap the UAV "
         "absorbs with no node overdue (negative: already overdue).",
         "",
@@ -208,6 +214,13 @@ def report_markdown(data: dict[str, Any]) -> str:
     L += ["", f"## Timing model: {fl['timing_model']}", ""]
     L += _timing_lines(fl["timing"])
     return "\n".join(L) + "\n"
+
+
+def _steps_cell(data: dict[str, Any]) -> str:
+    fl = data["fleet"]
+    if fl.get("steps_mode") != "per-uav":
+        return str(fl["steps"])
+    return f"at most {fl['steps']}, per UAV ({', '.join(str(u['steps']) for u in data['uavs'])})"
 
 
 def write_report(path: str | Path, text: str) -> Path:

@@ -23,6 +23,7 @@ FLAGS = OptionNames(
     smallest_fleet="--uavs auto",
     steps="--steps",
     steps_search="`uavplan plan --steps auto`",
+    steps_mode="--steps-mode",
     base="--scenario",
     lost="--lost",
     planner="command line",

@@ -65,13 +65,15 @@ def worst_revisit(u, scen) -> tuple[int, float, float]:
 
 def print_table(plan, scen, out=None) -> None:
     out = out or sys.stdout
-    rows = [("UAV", "nodes", "S (s)", "C", "worst revisit / period", "feasible")]
+    per_uav = plan.steps_mode == "per-uav"  # each UAV's own K (a fixed-K plan prints as before)
+    rows = [("UAV", "nodes", *(("K",) if per_uav else ()), "S (s)", "C", "worst revisit / period", "feasible")]
     for u in plan.uavs:
         nid, R, T = worst_revisit(u, scen)
         rows.append(
             (
                 str(u.id),
                 str(len(u.nodes)),
+                *((str(u.steps),) if per_uav else ()),
                 f"{u.flight_time_s:.1f}",
                 _fmt(u.difficulty, 4),
                 f"{R:.0f} / {T:.0f} s (node {nid})",

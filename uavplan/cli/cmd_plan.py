@@ -68,6 +68,13 @@ def add_arguments(p) -> None:
         default="balanced",
         help="allocation method (default: balanced)",
     )
+    p.add_argument(
+        "--steps-mode",
+        choices=("per-uav", "fixed"),
+        default=None,
+        help="per-uav: each UAV flies its own steps per cycle, at most --steps; fixed: every UAV flies exactly "
+        "--steps, as in the paper (default: [fleet] steps_mode, per-uav)",
+    )
     p.add_argument("--seed", type=int, default=None, help="random seed (default: [planner] seed)")
     p.add_argument(
         "--workers", type=int, default=None, help="worker processes (0 = all cores, 1 = none; default: [planner] workers)"
@@ -123,6 +130,7 @@ def run(args) -> int:
                 outdir,
                 uavs=uavs,
                 steps=steps,
+                steps_mode=args.steps_mode,
                 allocator=args.allocator,
                 seed=args.seed,
                 planner=planner_changes(args),

@@ -39,6 +39,7 @@ MAX_PAD_DISTANCE_M = 200.0  # a pad farther from the base is refused (a likely u
 DEFAULT_PAD_SPACING_M = 10.0  # neighbours on the default ring: the landing check's separation (uavplan.analysis.safety)
 DEFAULT_PAD_RADIUS_M = 5.0  # the default ring's smallest radius
 DEFAULT_ALTITUDE_STEP_M = 5.0  # [fleet] altitude_step_m of a fleet of 2 or more when not given (not under timing "paper")
+STEPS_MODES = ("per-uav", "fixed")  # [fleet] steps_mode: each UAV's own K (at most steps), or the paper's one K
 
 
 def default_pad_ring(n: int) -> tuple[tuple[float, float], ...]:
@@ -110,8 +111,13 @@ class Fleet:
     # The fleet size the default pads and altitude step are laid out for, when it is not ``uavs``: a plan
     # records it (plan.json "layout") so that a replan's survivors keep their pads and altitudes.
     layout_uavs: int | None = None
+    # "per-uav" (default): ``steps`` is the most steps a UAV's cycle may have, and each UAV's K is chosen
+    # (at least its nodes + 2); "fixed": every UAV flies exactly ``steps``, as in the paper (docs/MODEL.md §2).
+    steps_mode: str = "per-uav"
 
     def __post_init__(self) -> None:
+        if self.steps_mode not in STEPS_MODES:
+            raise ValueError(f'fleet: steps_mode must be "per-uav" or "fixed", got {self.steps_mode!r}')
         if self.layout_uavs is not None and self.layout_uavs <= 0:
             raise ValueError(f"fleet: layout_uavs must be > 0, got {self.layout_uavs}")
         if self.uavs <= 0:
@@ -137,6 +143,11 @@ class Fleet:
                 f'fleet: wind_from_deg must be in [0, 360] (degrees true the wind blows from, 270 = west) or "any", '
                 f"got {self.wind_from_deg}"
             )
+
+    @property
+    def per_uav_steps(self) -> bool:
+        """Each UAV's steps per cycle is its own (at most ``steps``), not the fleet's fixed K."""
+        return self.steps_mode == "per-uav"
 
     @property
     def wind(self) -> Wind:
@@ -352,6 +363,7 @@ _FLEET_KEYS = {
     "wind_mps": float,
     "wind_from_deg": float,
     "swap_spread_s": float,
+    "steps_mode": str,
 }
 _FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
 _NODE_KEYS = {"id": int, "x_m": float, "y_m": float, "lat": float, "lon": float, "period_s": float, "name": str}
@@ -555,14 +567,20 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
 
 
 def load_scenario(
-    path: str | Path, *, uavs: int | None = None, steps: int | str | None = None, names: OptionNames = NAMES
+    path: str | Path,
+    *,
+    uavs: int | None = None,
+    steps: int | str | None = None,
+    names: OptionNames = NAMES,
+    steps_mode: str | None = None,
 ) -> Scenario:
     """Read and validate a scenario TOML file (and the node file it names).
 
     ``uavs``: the fleet size the fleet's rules are checked for (``plan --uavs N``; [fleet] uavs
     itself is kept). ``steps`` replaces [fleet] steps before those checks (``plan --steps``), and
     ``"auto"`` puts the least that holds the largest share (``min_steps``). ``names``: the words
-    messages use for those choices. The scenario's hash stays the file's."""
+    messages use for those choices. ``steps_mode`` replaces [fleet] steps_mode (``plan --steps-mode``).
+    The scenario's hash stays the file's."""
     path = Path(path)
     try:
         raw_bytes = path.read_bytes()
@@ -603,6 +621,7 @@ def load_scenario(
         uavs=uavs,
         steps=steps,
         names=names,
+        steps_mode=steps_mode,
     )
     return scen.replace(source_files=tuple(files), legacy_hash=legacy.hexdigest())
 
@@ -621,13 +640,19 @@ def scenario_from_dict(
     uavs: int | None = None,
     steps: int | str | None = None,
     names: OptionNames = NAMES,
+    steps_mode: str | None = None,
 ) -> Scenario:
-    """Validate a scenario given as the parsed TOML dictionary (``uavs``, ``steps``: as ``load_scenario``'s)."""
+    """Validate a scenario given as the parsed TOML dictionary (``uavs``, ``steps``, ``steps_mode``: as
+    ``load_scenario``'s)."""
     _check_top_level(data, where)
     name = _typed(data.get("name", Path(where).stem), str, where, "name")
     base = _base_from(data["base"], where)
 
     fleet = _fleet_from(data["fleet"], where)
+    if steps_mode is not None:
+        if steps_mode not in STEPS_MODES:
+            raise ScenarioError(f"{names.steps_mode} must be one of {', '.join(STEPS_MODES)}, got {steps_mode!r}")
+        fleet = replace(fleet, steps_mode=steps_mode)
     steps_label = "[fleet] steps"
     if steps is not None and steps != "auto":
         if isinstance(steps, bool) or not isinstance(steps, int) or steps < 3:
@@ -970,7 +995,7 @@ def check_fleet_fits(
     check_pads(scen, where, uavs)
     if uavs > n:
         raise ScenarioError(f"{where}: more UAVs ({uavs}) than nodes ({n}); every UAV needs at least one node")
-    if steps > 3 and 2 * uavs > n:
+    if steps > 3 and 2 * uavs > n and not scen.fleet.per_uav_steps:
         raise ScenarioError(
             f"{where}: {uavs} UAV{'s need' if uavs > 1 else ' needs'} at least {2 * uavs} nodes with steps = {steps}: a UAV with one node "
             f"cannot fill {steps - 2} interior steps without visiting it twice in a row (there are {n} nodes)"

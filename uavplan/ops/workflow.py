@@ -129,13 +129,15 @@ def plan_scenario(
     firmware: str | Iterable[str] | None = BOTH,
     progress: Progress | None = None,
     names: OptionNames = NAMES,
+    steps_mode: str | None = None,
 ) -> PlanResult:
     """Plan the scenario file ``scenario`` for its fleet and write the plan into ``outdir``.
 
     ``uavs``: the fleet size (default: [fleet] uavs), or ``"auto"`` for the smallest fleet with a
     feasible plan (``uavplan.planning.allocate.min_fleet``). ``steps``: the steps per energy cycle K (default:
     [fleet] steps; the plan records it), or ``"auto"`` for the least K with a feasible plan
-    (``uavplan.planning.allocate.least_steps``; not with ``uavs="auto"``). ``allocator``: "improved", "balanced" or
+    (``uavplan.planning.allocate.least_steps``; not with ``uavs="auto"``). ``steps_mode``: "per-uav" (each UAV's
+    own K, at most ``steps``) or "fixed" (the paper's one K), default [fleet] steps_mode. ``allocator``: "improved", "balanced" or
     "kmeans" (``uavplan.planning.allocate.balance``). ``seed``: default [planner] seed. ``planner``:
     changes to [planner] (``pop_size``, ``generations``, ``workers``, ``min_slack_s``).
     ``firmware``: the firmwares to export missions for (``None``: plan.json only).
@@ -161,7 +163,9 @@ def plan_scenario(
             f"the scenario's steps) and search the other"
         )
     scen = with_planner(
-        load_scenario(scenario, uavs=uavs if isinstance(uavs, int) else None, steps=steps, names=names), planner, names
+        load_scenario(scenario, uavs=uavs if isinstance(uavs, int) else None, steps=steps, names=names, steps_mode=steps_mode),
+        planner,
+        names,
     )
     if uavs == "auto":
         _, plan = min_fleet(scen, allocator=allocator, seed=seed, progress=progress)

@@ -52,7 +52,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from uavplan.errors import InfeasibleError, PlanError, ScenarioError
-from uavplan.model.evaluate import RouteProblem, evaluate_path
+from uavplan.model.evaluate import TIME_TOL_S, PathEval, RouteProblem, evaluate_path
 from uavplan.options import NAMES, OptionNames
 from uavplan.planning.plan import Plan, build_plan
 from uavplan.planning.failures import failure_summary
@@ -65,6 +65,8 @@ IMPROVE_TOL = 1e-9  # a transfer must lower the maximum deviation by more than t
 OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
 TRANSFER_PAIRS = 3  # (hard, easy) cluster pairs a transfer round may try, most promising first
 
+_REPLANNED = ("warm", "pyvrp")  # routes the polish plans again with the full planner, keeping the lower J
+
 Progress = Callable[[int, int], None]
 Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .path, .eval, .algorithm
 
@@ -72,15 +74,16 @@ Planner = Callable[..., Any]  # planner(problem, rng, params) -> object with .pa
 # --------------------------------------------------------------------------- cluster sizes
 
 
-def size_bounds(steps: int) -> tuple[int, int]:
-    """(min, max) nodes one UAV can fly in a path of ``steps`` steps (docs/MODEL.md §2)."""
+def size_bounds(steps: int, per_uav: bool = False) -> tuple[int, int]:
+    """(min, max) nodes one UAV can fly in a path of ``steps`` steps (docs/MODEL.md §2); with per-UAV steps
+    (``per_uav``, ``steps`` the most a UAV may fly) one node is enough: that UAV flies K = 3."""
     cap = steps - 2
-    return (1 if steps == 3 else 2), cap
+    return (1 if steps == 3 or per_uav else 2), cap
 
 
 def _check_fleet(scen: Scenario, uavs: int, where: str) -> None:
     check_fleet_fits(scen, where, uavs=uavs)
-    lo, _ = size_bounds(scen.fleet.steps)
+    lo, _ = size_bounds(scen.fleet.steps, scen.fleet.per_uav_steps)
     n = len(scen.nodes)
     if n < lo * uavs:
         raise ScenarioError(
@@ -228,29 +231,74 @@ def cluster_entropy(seed: int, iteration: int, nodes: Sequence[int], uav_id: int
     return [int(seed), int(iteration), len(ids), *ids] + ([] if uav_id is None else [int(uav_id)])
 
 
+def step_ladder(
+    problem: RouteProblem, solve: Callable[[RouteProblem], tuple[np.ndarray, PathEval]]
+) -> tuple[RouteProblem, np.ndarray, PathEval]:
+    """One share's own steps per cycle (``[fleet] steps_mode = "per-uav"``, docs/MODEL.md §2): the fewest K
+    at which ``solve`` meets every period, with ``problem.steps`` the most allowed.
+
+    Starts at one visit each (K = m + 2; K = 3 for one node). After a route that misses periods, K
+    grows by as many steps as it has late sites (one more visit for each), up to ``problem.steps``.
+    More steps cannot shorten the endurance, so a route late only on it ends the climb. When no K
+    meets every period, the route with the least overdue penalty W is returned (on a tie, the
+    larger K). ``solve(problem) -> (path, eval)`` is deterministic for the caller's generator, so
+    the ladder is too. Returns the problem at the K chosen, its path and evaluation.
+    """
+    k_max = problem.steps
+    K = 3 if problem.m == 1 else problem.m + 2
+    best: tuple[tuple[float, int], RouteProblem, np.ndarray, PathEval] | None = None
+    while True:
+        p = problem if K == k_max else replace(problem, steps=K)
+        path, ev = solve(p)
+        if ev.feasible:
+            return p, path, ev
+        key = (float(ev.overdue_penalty), -K)
+        if best is None or key < best[0]:
+            best = (key, p, path, ev)
+        late = int((np.asarray(ev.max_revisit_s) > p.deadline_s + TIME_TOL_S).sum())
+        if K >= k_max or late == 0 or problem.m == 1:
+            break
+        K = min(k_max, K + late)
+    return best[1], best[2], best[3]
+
+
 def _plan_one(job) -> tuple[tuple[int, ...], float, bool, str, float]:
-    """Worker entry point: run the planner for one cluster. Module-level so it pickles."""
-    planner, problem, params, entropy = job
+    """Worker entry point: run the planner for one cluster (at each K of ``step_ladder`` when the
+    fleet's steps are per UAV). Module-level so it pickles."""
+    planner, problem, params, entropy, per_uav = job
     rng = np.random.default_rng(np.random.SeedSequence(entropy))
-    sol = planner(problem, rng, params)
-    ev = sol.eval
+    algorithm: list[str] = []
+
+    def solve(p: RouteProblem) -> tuple[np.ndarray, PathEval]:
+        sol = planner(p, rng, params)
+        algorithm.append(str(getattr(sol, "algorithm", "") or getattr(planner, "__name__", "planner")))
+        return np.asarray(sol.path), sol.eval
+
+    if per_uav:
+        problem, path, ev = step_ladder(problem, solve)
+    else:
+        path, ev = solve(problem)
     return (
-        tuple(problem.route_from_path(sol.path)),
+        tuple(problem.route_from_path(path)),
         float(ev.difficulty),
         bool(ev.feasible),
-        str(getattr(sol, "algorithm", "") or getattr(planner, "__name__", "planner")),
+        algorithm[-1],
         float(ev.overdue_penalty),
     )
 
 
 def _warm_one(job) -> tuple[tuple[int, ...], float, bool, str, float] | None:
-    """Worker entry point: a warm-started route for one share (``uavplan.planning.warm``), or None when the
-    warm start finds no valid path (the share is then planned in full). Module-level so it pickles."""
+    """Worker entry point: a warm-started route for one share (``uavplan.planning.warm``; at each K of
+    ``step_ladder`` when the fleet's steps are per UAV), or None when the warm start finds no valid path
+    (the share is then planned in full). Module-level so it pickles."""
     from uavplan.planning.warm import warm_solve
 
-    problem, start = job
+    problem, start, per_uav = job
     try:
-        path, ev = warm_solve(problem, start)
+        if per_uav:
+            problem, path, ev = step_ladder(problem, lambda p: warm_solve(p, start))
+        else:
+            path, ev = warm_solve(problem, start)
     except ValueError:
         return None
     return (tuple(problem.route_from_path(path)), float(ev.difficulty), bool(ev.feasible), "warm", float(ev.overdue_penalty))
@@ -321,6 +369,7 @@ class _Engine:
         self.planner = planner if planner is not None else _default_planner()
         self.params = scen.planner
         self.steps = scen.fleet.steps
+        self.per_uav_steps = scen.fleet.per_uav_steps
         self.uav_ids = [int(v) for v in uav_ids]
         self.per_uav = scen.fleet.altitude_step > 0 or scen.pad_layout != "base"
         self.cache: dict[tuple[int, tuple[int, ...]], ClusterResult] = {}
@@ -345,21 +394,27 @@ class _Engine:
     def _key(self, c: int, nodes: Sequence[int]) -> tuple[int, tuple[int, ...]]:
         return (self.uav_ids[c] if self.per_uav else 0, tuple(sorted(int(v) for v in nodes)))
 
-    def problem(self, c: int, nodes: Sequence[int]) -> RouteProblem:
-        return RouteProblem.from_scenario(self.scen, tuple(sorted(nodes)), steps=self.steps, uav_id=self.uav_ids[c])
+    def problem(self, c: int, nodes: Sequence[int], steps: int | None = None) -> RouteProblem:
+        """Cluster ``c``'s problem over ``nodes`` at ``steps`` (default the fleet's K: with per-UAV steps, the most
+        a share may fly, which ``step_ladder`` lowers)."""
+        K = self.steps if steps is None else steps
+        return RouteProblem.from_scenario(self.scen, tuple(sorted(nodes)), steps=K, uav_id=self.uav_ids[c])
 
-    def keep_route(self, c: int, nodes: Sequence[int], route: Sequence[int]) -> ClusterResult:
-        """Put cluster ``c``'s existing route into the cache (replanning keeps survivors' routes)."""
+    def keep_route(self, c: int, nodes: Sequence[int], route: Sequence[int], algorithm: str = "kept") -> ClusterResult:
+        """Put cluster ``c``'s existing route into the cache (replanning keeps survivors' routes; the PyVRP seed's
+        loops enter as ``algorithm="pyvrp"``, which the polish plans again as it does warm starts)."""
         key = self._key(c, nodes)
-        problem = self.problem(c, key[1])
+        problem = self.problem(c, key[1], len(route) + 2)
         ev = evaluate_path(problem, problem.path_from_route(route))
-        res = ClusterResult(key[1], tuple(route), float(ev.difficulty), bool(ev.feasible), "kept", -1, float(ev.overdue_penalty))
+        res = ClusterResult(
+            key[1], tuple(route), float(ev.difficulty), bool(ev.feasible), algorithm, -1, float(ev.overdue_penalty)
+        )
         self.cache[key] = res
         return res
 
     def objective(self, c: int, res: ClusterResult) -> float:
         """The planner's objective J of a cached result's route (docs/MODEL.md §5)."""
-        problem = self.problem(c, res.nodes)
+        problem = self.problem(c, res.nodes, len(res.route) + 2)
         return float(evaluate_path(problem, problem.path_from_route(res.route), check=False).objective)
 
     def plan(self, items: Sequence[tuple[int, Sequence[int]]], iteration: int, over_warm: bool = False) -> list[ClusterResult]:
@@ -371,7 +426,7 @@ class _Engine:
         todo: dict[tuple[int, tuple[int, ...]], int] = {}
         for (c, _), k in zip(items, keys):
             cached = self.cache.get(k)
-            if (cached is None or (over_warm and cached.algorithm == "warm")) and k not in todo:
+            if (cached is None or (over_warm and cached.algorithm in _REPLANNED)) and k not in todo:
                 todo[k] = c
         if todo:
             # Largest shares first: workers pull jobs in order, so this shortens the batch's makespan.
@@ -383,6 +438,7 @@ class _Engine:
                     self.problem(todo[k], k[1]),
                     self.params,
                     cluster_entropy(self.seed, iteration, k[1], k[0] or None),
+                    self.per_uav_steps,
                 )
                 for k in order
             ]
@@ -416,7 +472,7 @@ class _Engine:
                 todo[k] = (c, tuple(int(v) for v in start))
         if todo:
             order = list(todo)
-            outs = self._map(_warm_one, [(self.problem(todo[k][0], k[1]), todo[k][1]) for k in order])
+            outs = self._map(_warm_one, [(self.problem(todo[k][0], k[1]), todo[k][1], self.per_uav_steps) for k in order])
             self.warm_runs += len(order)
             for k, out in zip(order, outs):
                 if out is not None:
@@ -466,7 +522,7 @@ class _Search:
         self.N = N
         self.ids = np.array(scen.node_ids)
         self.X = scen.positions_xy()[1:]
-        self.lo, self.hi = size_bounds(scen.fleet.steps)
+        self.lo, self.hi = size_bounds(scen.fleet.steps, scen.fleet.per_uav_steps)
         self.pl = scen.planner
         self.iteration = 0
         self.history: list[float] = []
@@ -694,8 +750,9 @@ class _Balanced:
     and repairs. Results are cached per node set.
     """
 
-    def __init__(self, full: _Search, screen: _Search) -> None:
+    def __init__(self, full: _Search, screen: _Search, seed_shares=None) -> None:
         self.full, self.screen = full, screen
+        self.seed_shares = seed_shares  # PyVRP's loops (``uavplan.planning.vrp``), or None
         full.rank = screen.rank = _fleet_key
         self.N, self.X, self.ids = full.N, full.X, full.ids
         self.lo, self.hi = full.lo, full.hi
@@ -717,6 +774,19 @@ class _Balanced:
         cands = sweep_labels(self.X, self.N, self.lo, self.hi)
         if len(self.X) * self.N <= KMEANS_SCREEN_MAX:
             cands.append(ordinary_kmeans(self.X, self.N, self.lo, self.hi, rng)[0])
+        if self.seed_shares is not None:
+            from uavplan.planning.vrp import vrp_labels, vrp_orders
+
+            lab = vrp_labels(self.full.engine.scen, self.seed_shares, self.N, self.lo, self.hi)
+            if lab is not None:
+                orders = vrp_orders(self.seed_shares, self.N)
+                if orders is not None:  # PyVRP's own loops (loop c is cluster c): both planners start from them as they are
+                    sets = _sets(self.ids, lab, self.N)
+                    for c, order in enumerate(orders):
+                        for search in (self.full, self.screen):
+                            search.engine.keep_route(c, sets[c], order, algorithm="pyvrp")
+                cands.append(lab)
+                self.stats["pyvrp_seed"] = 1
         self.stats["start_candidates"] = len(cands)
         allocs = self._eval(self.screen, cands)
         return min(allocs, key=_late_key)
@@ -891,7 +961,7 @@ class _Balanced:
         ``refine`` again from there (the polish moves C, so a move may pay again)."""
         full = self.full
         alloc = self.refine(alloc, REFINE_ROUNDS)
-        if not any(r.algorithm == "warm" for r in alloc.results):
+        if not any(r.algorithm in _REPLANNED for r in alloc.results):
             return alloc
         full.iteration += 1
         res = full.engine.plan(list(enumerate(_sets(self.ids, alloc.labels, self.N))), full.iteration, over_warm=True)
@@ -978,6 +1048,7 @@ def balance(
     workers: int | None = None,
     progress: Progress | None = None,
     planner: Planner | None = None,
+    _seed_shares: Any = None,
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
@@ -1001,12 +1072,17 @@ def balance(
     seed = _check_seed(scen.planner.seed if seed is None else seed)
     if allocator == "balanced":
         w = resolve_workers(workers, scen)
+        shares = _seed_shares
+        if shares is None and scen.fleet.per_uav_steps and N > 1:
+            from uavplan.planning.vrp import vrp_shares
+
+            shares = vrp_shares(scen, vehicles=N, seed=seed)
         with (
             _Engine(scen, seed, w, planner, range(1, N + 1)) as engine,
             _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap,
         ):
             search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
-            _Balanced(search, _Search(cheap, N, None, 0)).run(np.random.default_rng(seed))
+            _Balanced(search, _Search(cheap, N, None, 0), shares).run(np.random.default_rng(seed))
             return _finish(scen, search, seed, allocator, t0, {})
     with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
@@ -1032,7 +1108,7 @@ def _check_seed(seed) -> int:
 
 def fleet_bounds(scenario: Scenario) -> tuple[int, int]:
     """(lower, upper) fleet sizes worth trying: ``ceil(n / (K − 2))`` .. ``n // min_size``."""
-    lo, hi = size_bounds(scenario.fleet.steps)
+    lo, hi = size_bounds(scenario.fleet.steps, scenario.fleet.per_uav_steps)
     n = len(scenario.nodes)
     return max(1, math.ceil(n / hi)), max(1, n // lo)
 
@@ -1061,10 +1137,25 @@ def min_fleet(
         raise ScenarioError(
             f"{scenario.source or scenario.name}: no fleet size fits {len(scenario.nodes)} nodes with steps = {scenario.fleet.steps}"
         )
+    vrp = None
+    if allocator == "balanced" and scenario.fleet.per_uav_steps:
+        from uavplan.planning.vrp import vrp_shares
+
+        vrp = vrp_shares(scenario, seed=_check_seed(scenario.planner.seed if seed is None else seed))
     tried = []
     plan = None
     for n in range(lo, hi + 1):
-        plan = balance(scenario, uavs=n, allocator=allocator, seed=seed, workers=workers, progress=progress, planner=planner)
+        shares = vrp if vrp is not None and vrp.uavs == n else None
+        plan = balance(
+            scenario,
+            uavs=n,
+            allocator=allocator,
+            seed=seed,
+            workers=workers,
+            progress=progress,
+            planner=planner,
+            _seed_shares=shares,
+        )
         tried.append(
             {
                 "uavs": n,
@@ -1085,6 +1176,8 @@ def min_fleet(
         else ""
     )
     search = {"lower_bound": lo, "upper_bound": hi, "below_lower_bound": below, "tried": tried, "found": plan.feasible}
+    if vrp is not None:  # PyVRP's single-visit fleet: the seed of that size's search
+        search["pyvrp"] = {"uavs": vrp.uavs, "feasible": vrp.feasible, "loop_limit_s": vrp.limit_s}
     return n, replace(plan, extra={**plan.extra, "fleet_search": search})
 
 
@@ -1270,7 +1363,7 @@ def _replan_fleet(
     if K != scenario.fleet.steps:
         scenario = scenario.replace(fleet=replace(scenario.fleet, steps=K))
     scen = scenario.replace(fleet=replace(scenario.fleet, uavs=M))
-    lo, hi = size_bounds(scen.fleet.steps)
+    lo, hi = size_bounds(scen.fleet.steps, scen.fleet.per_uav_steps)
     n = len(scen.nodes)
     if n > M * hi:
         raise InfeasibleError(
@@ -1288,15 +1381,15 @@ def _assign_lost(engine: "_Engine", search: "_Search", survivors: list, scen: Sc
     allocation (already considered by ``search``) and the weights ω it used."""
     pl = scen.planner
     M, n = len(survivors), len(scen.nodes)
-    lo, hi = size_bounds(scen.fleet.steps)
+    lo, hi = size_bounds(scen.fleet.steps, scen.fleet.per_uav_steps)
     fixed = np.full(n, -1, dtype=np.int64)
     kept_res = []
     for c, u in enumerate(survivors):
         for nid in u.nodes:
             fixed[index[nid]] = c
-        if len(u.route) == scen.fleet.steps - 2:
+        if len(u.route) == scen.fleet.steps - 2 or (scen.fleet.per_uav_steps and len(u.route) <= scen.fleet.steps - 2):
             kept_res.append(engine.keep_route(c, u.nodes, u.route))
-        else:  # --steps changed K: the survivor's own nodes are planned again
+        else:  # --steps changed K (below this route's, when per UAV): the survivor's own nodes are planned again
             kept_res.append(engine.plan([(c, u.nodes)], 0)[0])
     C = np.array([r.difficulty for r in kept_res])
     omega = update_weights(np.full(M, pl.omega0), C, pl.p, OMEGA_FLOOR * pl.omega0)

@@ -63,22 +63,33 @@ def reroute_shares(new: Plan, scenario: Scenario, steps: int, seed: int) -> tupl
     from uavplan.model.evaluate import RouteProblem, evaluate_path
     from uavplan.planning.warm import warm_solve
 
+    from uavplan.planning.allocate import step_ladder
+
     scen = scenario.replace(fleet=replace(scenario.fleet, steps=steps, uavs=len(new.uavs)))
     runs = 0
     shares = []
     for u in new.uavs:
         problem = RouteProblem.from_scenario(scen, tuple(sorted(u.nodes)), steps=steps, uav_id=u.id)
-        try:
-            path, ev = warm_solve(problem, u.route)
-        except ValueError:  # no valid path from it: the planner alone
-            path, ev = None, None
-        if ev is None or not ev.feasible:
-            rng = np.random.default_rng(np.random.SeedSequence(cluster_entropy(seed, REROUTE_ITERATION, problem.node_ids, u.id)))
-            sol = solve_params(problem, rng, scen.planner)
-            runs += 1
-            if ev is None or evaluate_path(problem, sol.path, check=False).objective < ev.objective:
-                path = sol.path
-        assert path is not None
+        rng = np.random.default_rng(np.random.SeedSequence(cluster_entropy(seed, REROUTE_ITERATION, problem.node_ids, u.id)))
+
+        def solve(p, route=u.route, rng=rng):
+            nonlocal runs
+            try:
+                path, ev = warm_solve(p, route)
+            except ValueError:  # no valid path from it: the planner alone
+                path, ev = None, None
+            if ev is None or not ev.feasible:
+                sol = solve_params(p, rng, scen.planner)
+                runs += 1
+                if ev is None or evaluate_path(p, sol.path, check=False).objective < ev.objective:
+                    path, ev = np.asarray(sol.path), evaluate_path(p, sol.path, check=False)
+            assert path is not None and ev is not None
+            return path, ev
+
+        if scen.fleet.per_uav_steps:  # each share its own K, at most ``steps``
+            problem, path, _ = step_ladder(problem, solve)
+        else:
+            path, _ = solve(problem)
         shares.append((problem.node_ids, problem.route_from_path([int(v) for v in path])))
     plan = build_plan(scen, shares, seed=seed, algorithm="reroute", steps=steps, uav_ids=[u.id for u in new.uavs])
     return plan, runs

@@ -41,6 +41,7 @@ class UavRoute:
     max_revisit_s: dict[int, float]
     waiting_factors: dict[int, float]
     feasible: bool
+    steps: int = 0  # this UAV's steps per cycle K (len(route) + 2)
 
     @classmethod
     def from_eval(cls, uav_id: int, problem: RouteProblem, ev: PathEval) -> "UavRoute":
@@ -59,6 +60,7 @@ class UavRoute:
             max_revisit_s=dict(zip(ids, ev.max_revisit_s)),
             waiting_factors=dict(zip(ids, ev.waiting_factors)),
             feasible=ev.feasible,
+            steps=problem.steps,
         )
 
 
@@ -88,7 +90,7 @@ class Plan:
     history: tuple[float, ...] = ()
     runtime_s: float = 0.0
     timing: dict[str, Any] = field(default_factory=dict)
-    steps: int = 0
+    steps: int = 0  # K: every UAV's (steps_mode "fixed"), or the most a UAV may fly ("per-uav": each UavRoute.steps)
     failures: tuple[Failure, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # allocator details (iterations, workers, …)
     min_slack_s: float = 0.0  # [planner] min_slack_s / --min-slack-s the plan was made (and is checked) with
@@ -99,6 +101,7 @@ class Plan:
     layout: dict[str, Any] | None = None
     pads: dict[int, dict[str, float]] = field(default_factory=dict)
     cruise_altitudes_m: dict[int, float] = field(default_factory=dict)
+    steps_mode: str = "fixed"  # [fleet] steps_mode the plan was made with
 
     @property
     def max_difficulty(self) -> float:
@@ -155,11 +158,14 @@ def build_plan(
     """Evaluate each UAV's (nodes, route) against ``scen`` and assemble a ``Plan``.
 
     UAV ids are ``uav_ids`` (default 1..N in the order given; a replanned fleet keeps its
-    survivors' ids, so UAV 3 stays UAV 3). Each UAV is timed at its own cruise altitude. Raises
+    survivors' ids, so UAV 3 stays UAV 3). Each UAV is timed at its own cruise altitude. Under
+    ``[fleet] steps_mode = "per-uav"`` each UAV's K is its route's length + 2, at most ``steps``
+    (default [fleet] steps); under "fixed" every route has ``steps`` − 2 interior steps. Raises
     ``PlanError`` unless the node sets partition the scenario's nodes and every route is a
     valid path over its set.
     """
     K = scen.fleet.steps if steps is None else steps
+    per_uav = scen.fleet.per_uav_steps
     ids = list(range(1, len(assignments) + 1)) if uav_ids is None else [int(v) for v in uav_ids]
     if len(ids) != len(assignments):
         raise PlanError(f"plan: {len(assignments)} UAV route(s) but {len(ids)} UAV id(s)")
@@ -177,7 +183,13 @@ def build_plan(
             if nid in seen:
                 raise PlanError(f"node {nid} is assigned to UAV {seen[nid]} and UAV {n}")
             seen[nid] = n
-        problem = RouteProblem.from_scenario(scen, tuple(nodes), steps=K, uav_id=n)
+        Kn = len(route) + 2 if per_uav else K
+        if Kn > K:
+            raise PlanError(f"UAV {n}: its route has {len(route)} steps, more than steps = {K} allows ({K - 2} at most)")
+        try:
+            problem = RouteProblem.from_scenario(scen, tuple(nodes), steps=Kn, uav_id=n)
+        except ValueError as exc:
+            raise PlanError(f"UAV {n}: {exc}") from None
         path = problem.path_from_route(route)
         try:
             check_path(problem, path)
@@ -208,6 +220,7 @@ def build_plan(
         layout=layout,
         pads={n: scen.pad_record(n) for n in ids} if padded else {},
         cruise_altitudes_m={n: scen.fleet.cruise_altitude_m(n) for n in ids} if layout else {},
+        steps_mode=scen.fleet.steps_mode,
     )
 
 
@@ -280,6 +293,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
             }
             | ({"cruise_altitude_m": plan.cruise_altitudes_m[u.id]} if u.id in plan.cruise_altitudes_m else {})
             | ({"pad": dict(plan.pads[u.id])} if u.id in plan.pads else {})
+            | ({"steps": u.steps} if plan.steps_mode == "per-uav" else {})
             for u in plan.uavs
         ],
     }
@@ -288,6 +302,8 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
         after_timing["wind"] = dict(plan.wind)
     if plan.layout:  # only a plan whose UAVs have pads of their own or a default altitude step
         after_timing["layout"] = dict(plan.layout)
+    if plan.steps_mode != "fixed":  # a fixed-K plan (the paper's) stays byte for byte as before
+        out = {k: out[k] for k in list(out)[: list(out).index("steps") + 1]} | {"steps_mode": plan.steps_mode} | out
     if after_timing:
         out = {k: out[k] for k in list(out)[: list(out).index("timing") + 1]} | after_timing | out
     return out
@@ -342,6 +358,7 @@ _TOP = {
     "seed",
     "algorithm",
     "steps",
+    "steps_mode",
     "timing",
     "wind",
     "layout",
@@ -353,6 +370,7 @@ _TOP = {
     "history",
     "runtime_s",
     "allocator",
+    "bounds",
     "uavs",
 }
 _TOP_REQUIRED = ("scenario", "seed", "algorithm", "steps", "uavs")
@@ -372,6 +390,9 @@ _UAV = {
     "feasible",
     "cruise_altitude_m",
     "pad",
+    "steps",
+    "loop_lower_s",
+    "loop_tsp_s",
 }
 _PAD = {"lat", "lon", "east_m", "north_m"}
 _UAV_REQUIRED = ("id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty")
@@ -399,6 +420,10 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
     c.int_(data, "seed", "seed", lo=0)
     c.type_(data, "algorithm", "algorithm", str, "a string")
     c.int_(data, "steps", "steps", lo=3)
+    if "steps_mode" in data and data["steps_mode"] not in ("per-uav", "fixed"):
+        c.fail("steps_mode", '"per-uav" or "fixed"', data["steps_mode"])
+    if "bounds" in data:
+        c.type_(data, "bounds", "bounds", dict, "an object")
     c.type_(data, "timing", "timing", dict, "an object")
     if "wind" in data:
         w = c.keys(data["wind"], "wind", {"wind_mps", "wind_from_deg"}, ("wind_mps", "wind_from_deg"))
@@ -446,6 +471,9 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         c.num_map(u, "waiting_factors", f"{key}.waiting_factors")
         c.type_(u, "feasible", f"{key}.feasible", bool, "true or false")
         c.num(u, "cruise_altitude_m", f"{key}.cruise_altitude_m")
+        c.int_(u, "steps", f"{key}.steps", lo=3)
+        for k in ("loop_lower_s", "loop_tsp_s"):
+            c.num(u, k, f"{key}.{k}", lo=0.0)
         if "pad" in u:
             c.keys(u["pad"], f"{key}.pad", _PAD, tuple(sorted(_PAD)))
             for k in sorted(_PAD):
@@ -483,7 +511,9 @@ def _check_scenario_hash(path: Path, sc: dict[str, Any], scenario) -> None:
     )
 
 
-def _load_recorded_scenario(path: Path, sc: dict[str, Any], uavs: int | None = None, steps: int | None = None):
+def _load_recorded_scenario(
+    path: Path, sc: dict[str, Any], uavs: int | None = None, steps: int | None = None, steps_mode: str | None = None
+):
     """The scenario ``sc`` (a plan.json's "scenario" object) names, its path relative to ``path``'s folder; its fleet
     rules checked for the plan's ``uavs`` and ``steps`` when given (a plan made with ``--uavs``/``--steps``)."""
     from uavplan.model.scenario import load_scenario
@@ -501,7 +531,7 @@ def _load_recorded_scenario(path: Path, sc: dict[str, Any], uavs: int | None = N
             f"put it back, or move the two together as they were"
         )
     try:
-        return load_scenario(spath, uavs=uavs, steps=steps)
+        return load_scenario(spath, uavs=uavs, steps=steps, steps_mode=steps_mode)
     except ScenarioError as exc:
         raise PlanError(f"{path}: its scenario does not load: {exc}") from None
 
@@ -581,9 +611,14 @@ def load_plan(path: str | Path, scenario=None):
     seed = data["seed"]
     algorithm = data["algorithm"]
     steps = data["steps"]
+    steps_mode = data.get("steps_mode", "fixed")  # plans made before per-UAV steps flew one K
     if scenario is None:
-        scenario = _load_recorded_scenario(path, sc, uavs=len(uavs) or None, steps=steps)
+        scenario = _load_recorded_scenario(path, sc, uavs=len(uavs) or None, steps=steps, steps_mode=steps_mode)
     _check_scenario_hash(path, sc, scenario)
+    if scenario.fleet.steps_mode != steps_mode:
+        from dataclasses import replace
+
+        scenario = scenario.replace(fleet=replace(scenario.fleet, steps_mode=steps_mode))
     if sc.get("name") != scenario.name:
         raise PlanError(f"{path}: plan is for scenario {sc.get('name')!r}, not {scenario.name!r}")
     want_wind = None if scenario.fleet.wind.calm else scenario.fleet.wind.describe()
@@ -622,6 +657,11 @@ def load_plan(path: str | Path, scenario=None):
             f"{'feasible' if plan.feasible else 'infeasible'} against the scenario (was the plan edited?)"
         )
     for u_json, u in zip(uavs, plan.uavs):
+        if "steps" in u_json and u_json["steps"] != u.steps:
+            raise PlanError(
+                f"{path}: UAV {u.id}: recorded steps {u_json['steps']} but its route of {len(u.route)} steps flies "
+                f"K = {u.steps} (was the plan edited?)"
+            )
         for key in ("flight_time_s", "difficulty", "overdue_penalty"):
             rec = u_json.get(key)
             val = getattr(u, key)
