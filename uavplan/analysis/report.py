@@ -89,6 +89,8 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         "timing_model": timing.get("model", "?"),
         "timing": timing,
     }
+    if plan.bounds:  # docs/MODEL.md §11
+        fleet["lower_bound"] = {k: plan.bounds[k] for k in ("min_uavs", "argument", "text", "optimal_fleet")}
     if not scenario.fleet.wind.calm:  # the design wind (docs/TIMING.md, Wind); calm reports are unchanged
         fleet["wind"] = scenario.fleet.wind.describe()
     failures = [
@@ -171,6 +173,15 @@ def report_markdown(data: dict[str, Any]) -> str:
         w = fl["wind"]
         d = "any direction (worst case per leg)" if w["wind_from_deg"] == "any" else f"from {w['wind_from_deg']:g}°"
         L.append(f"| design wind | {w['wind_mps']:g} m/s {d} |")
+    if fl.get("lower_bound"):
+        lb = fl["lower_bound"]
+        if lb["optimal_fleet"]:
+            verdict = "this fleet is the smallest possible"
+        elif fl["uavs"] > lb["min_uavs"]:
+            verdict = f"this fleet is {fl['uavs'] - lb['min_uavs']} above it"
+        else:
+            verdict = "this fleet is at the bound but misses periods"
+        L.append(f"| lower bound on the fleet | {lb['min_uavs']} UAV(s), {lb['argument']}: {verdict} |")
     if fl.get("min_slack_s"):
         L.append(f"| min_slack_s (asked for) | {fl['min_slack_s']:g} s |")
     sim = data.get("simulation")

@@ -118,6 +118,7 @@ def parse_steps(value: str | None) -> int | str | None:
 
 def run(args) -> int:
     from uavplan.ops.workflow import plan_scenario
+    from uavplan.planning.bounds import fleet_verdict
 
     uavs = parse_uavs(args.uavs)
     steps = parse_steps(args.steps)
@@ -158,6 +159,9 @@ def run(args) -> int:
                 )
             for line in fleet_search_lines(fs):
                 sys.stdout.write(line + "\n")
+            verdict = fleet_verdict(plan)
+            if verdict:
+                sys.stdout.write(f"lower bound: {verdict}\n")
         if steps == "auto":
             ss = plan.extra.get("steps_search", {})
             tried = ", ".join(f"{t['steps']} {'ok' if t['feasible'] else 'no'}" for t in ss.get("tried", []))

@@ -147,6 +147,7 @@ def plan_scenario(
     before anything is written.
     """
     from uavplan.planning.allocate import balance, least_steps, min_fleet
+    from uavplan.planning.bounds import with_bounds
     from uavplan.analysis.safety import plan_safety_warnings
     from uavplan.model.scenario import load_scenario
 
@@ -176,6 +177,7 @@ def plan_scenario(
     else:
         plan = balance(scen, uavs=uavs if isinstance(uavs, int) else None, allocator=allocator, seed=seed, progress=progress)
     scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
+    plan = with_bounds(plan, scen_n)  # docs/MODEL.md §11: the fleet's and each loop's lower bounds
     written, removed = _write(plan, scen_n, outdir, fws)
     return PlanResult(
         plan=plan,
@@ -212,6 +214,7 @@ def replan_plan(
     steps, one UAV fewer lost), each planned with the same settings and seed.
     """
     from uavplan.planning.allocate import replan
+    from uavplan.planning.bounds import with_bounds
     from uavplan.planning.plan import load_plan
     from uavplan.analysis.safety import plan_safety_warnings
 
@@ -233,6 +236,7 @@ def replan_plan(
         scen = scen.replace(planner=dataclasses.replace(scen.planner, operators=recorded["operators"]))
     scen = with_planner(scen, changes, names)
     new = replan(old, scen, list(lost), seed=seed, progress=progress, steps=steps, allocator=allocator, names=names)
+    new = with_bounds(new, scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(new.uavs))))
     written, removed = _write(new, scen, outdir, fws)
     alts: list[Alternative] = []
     if alternatives and not new.feasible:

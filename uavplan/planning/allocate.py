@@ -1130,7 +1130,15 @@ def min_fleet(
     and its (infeasible) plan: check ``plan.feasible``. ``plan.extra["fleet_search"]`` lists each
     attempt (``tried``), the bounds and whether a feasible size was ``found``.
     """
+    from uavplan.planning.bounds import fleet_lower_bound
+
     lo, hi = fleet_bounds(scenario)
+    try:
+        proved = fleet_lower_bound(scenario)  # docs/MODEL.md §11: no size below it can be feasible
+    except ValueError:  # a period within min_slack_s: nothing to prove; the search itself says what fails
+        proved = None
+    if proved is not None:
+        lo = max(lo, min(proved.min_uavs, hi))
     if max_uavs is not None:
         hi = min(hi, int(max_uavs))
     if hi < lo:
@@ -1170,12 +1178,21 @@ def min_fleet(
             break
     assert plan is not None  # lo <= hi: at least one size was tried
     K = scenario.fleet.steps
-    below = (
-        f"fewer than {lo} UAVs cannot carry {len(scenario.nodes)} nodes with steps = {K} (at most {K - 2} nodes each)"
-        if lo > 1
-        else ""
-    )
-    search = {"lower_bound": lo, "upper_bound": hi, "below_lower_bound": below, "tried": tried, "found": plan.feasible}
+    below = ""
+    if lo > 1:
+        below = (
+            proved.text  # "no plan with fewer than N UAVs exists (window bound: …)"
+            if proved is not None and proved.min_uavs >= lo and proved.argument != "capacity"
+            else f"fewer than {lo} UAVs cannot carry {len(scenario.nodes)} nodes with steps = {K} (at most {K - 2} nodes each)"
+        )
+    search = {
+        "lower_bound": lo,
+        "lower_bound_argument": proved.argument if proved is not None and proved.min_uavs >= lo else "capacity",
+        "upper_bound": hi,
+        "below_lower_bound": below,
+        "tried": tried,
+        "found": plan.feasible,
+    }
     if vrp is not None:  # PyVRP's single-visit fleet: the seed of that size's search
         search["pyvrp"] = {"uavs": vrp.uavs, "feasible": vrp.feasible, "loop_limit_s": vrp.limit_s}
     return n, replace(plan, extra={**plan.extra, "fleet_search": search})

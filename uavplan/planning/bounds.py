@@ -444,3 +444,39 @@ def loop_bounds(
         optimal=bool(length - hk <= OPTIMAL_RTOL * length),
         method=method,
     )
+
+
+def with_bounds(plan, scen: Scenario, seed: int | None = None):
+    """``plan`` with its lower bounds (plan.json "bounds" and each UAV's "loop_lower_s", "loop_tsp_s"): the
+    fleet's (``fleet_lower_bound`` for the plan's K) and, per UAV, the best single tour over its sites and the
+    Held–Karp bound under it, from the UAV's pad. ``seed`` defaults to the plan's. Pure: a new Plan."""
+    from dataclasses import replace
+
+    try:
+        fleet = fleet_lower_bound(scen.replace(fleet=replace(scen.fleet, steps=plan.steps)))
+    except ValueError:  # a period within min_slack_s: no bound to give (the plan's failures say why)
+        return plan
+    loops = {}
+    for u in plan.uavs:
+        lb = loop_bounds(scen, u.nodes, uav_id=u.id, seed=plan.seed if seed is None else seed)
+        loops[u.id] = {"loop_lower_s": lb.lower_s, "loop_tsp_s": lb.tour_s}
+    n = len(plan.uavs)
+    bounds = {
+        "min_uavs": fleet.min_uavs,
+        "argument": fleet.argument,
+        "text": fleet.text,
+        "optimal_fleet": bool(plan.feasible and n == fleet.min_uavs),
+        "fleet": fleet.as_dict(),
+    }
+    return replace(plan, bounds=bounds, loop_bounds=loops)
+
+
+def fleet_verdict(plan) -> str | None:
+    """One line on the plan's fleet against its lower bound ("… optimal: equals the lower bound"), or None."""
+    b = plan.bounds
+    if not b:
+        return None
+    n = len(plan.uavs)
+    if plan.feasible and n == b["min_uavs"]:
+        return f"{n} UAV(s): optimal, it equals the lower bound ({b['text'].split('(', 1)[-1].rstrip(')')})"
+    return f"{n} UAV(s); {b['text']}"

@@ -102,6 +102,10 @@ class Plan:
     pads: dict[int, dict[str, float]] = field(default_factory=dict)
     cruise_altitudes_m: dict[int, float] = field(default_factory=dict)
     steps_mode: str = "fixed"  # [fleet] steps_mode the plan was made with
+    # Lower bounds (docs/MODEL.md §11, ``uavplan.planning.bounds.with_bounds``): the fleet's ("min_uavs", "argument",
+    # "text", …) and each UAV's single tour ("loop_lower_s", "loop_tsp_s", "tsp_optimal"); None / empty when not computed.
+    bounds: dict[str, Any] | None = None
+    loop_bounds: dict[int, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def max_difficulty(self) -> float:
@@ -275,6 +279,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
         "history": [_num(h) for h in plan.history],
         "runtime_s": plan.runtime_s,
         "allocator": plan.extra,
+        **({"bounds": plan.bounds} if plan.bounds is not None else {}),
         "uavs": [
             {
                 "id": u.id,
@@ -294,6 +299,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
             | ({"cruise_altitude_m": plan.cruise_altitudes_m[u.id]} if u.id in plan.cruise_altitudes_m else {})
             | ({"pad": dict(plan.pads[u.id])} if u.id in plan.pads else {})
             | ({"steps": u.steps} if plan.steps_mode == "per-uav" else {})
+            | {k: v for k, v in plan.loop_bounds.get(u.id, {}).items() if k in ("loop_lower_s", "loop_tsp_s")}
             for u in plan.uavs
         ],
     }
@@ -656,6 +662,15 @@ def load_plan(path: str | Path, scenario=None):
             f"{path}: key 'feasible': recorded {str(data['feasible']).lower()} but its routes are "
             f"{'feasible' if plan.feasible else 'infeasible'} against the scenario (was the plan edited?)"
         )
+    loops = {
+        int(u["id"]): {k: float(u[k]) for k in ("loop_lower_s", "loop_tsp_s") if k in u}
+        for u in uavs
+        if "loop_lower_s" in u or "loop_tsp_s" in u
+    }
+    if "bounds" in data or loops:  # figures of the scenario (checked by its hash), carried as recorded
+        from dataclasses import replace as _replace
+
+        plan = _replace(plan, bounds=data.get("bounds"), loop_bounds=loops)
     for u_json, u in zip(uavs, plan.uavs):
         if "steps" in u_json and u_json["steps"] != u.steps:
             raise PlanError(
