@@ -189,3 +189,16 @@ def test_plan_cli_prints_each_k_and_the_bound(tmp_path, capsys):
     assert data["bounds"]["min_uavs"] == 2 and data["bounds"]["optimal_fleet"] is True
     for u in data["uavs"]:
         assert u["loop_lower_s"] <= u["loop_tsp_s"] + 1e-9 <= u["flight_time_s"] + 1e-6 or len(u["route"]) > len(u["nodes"])
+
+
+def test_evaluate_takes_a_route_shorter_than_steps_allows_as_its_own_k(tmp_path, capsys):
+    """`uavplan evaluate` under per-UAV steps: a route of fewer than steps - 2 interior steps is flown with K = its
+    length + 2; under "fixed" it is refused, naming the --steps that evaluates it."""
+    text = (MISSIONS / "tiny.toml").read_text()
+    assert main(["evaluate", str(MISSIONS / "tiny.toml"), "--route", "1,2,3", "--json"]) in (0, 1)
+    out = json.loads(capsys.readouterr().out)
+    assert out["route"] == [1, 2, 3] and out["max_revisit_s"]["1"] == pytest.approx(out["loop_period_s"])
+    fixed = tmp_path / "tiny-fixed.toml"
+    fixed.write_text(text.replace("[fleet]\n", '[fleet]\nsteps_mode = "fixed"\n', 1))
+    assert main(["evaluate", str(fixed), "--route", "1,2,3"]) == 2
+    assert "give --steps 5" in capsys.readouterr().err

@@ -52,7 +52,7 @@ def test_evaluate_reports_infinite_difficulty_as_null(tmp_path, capsys):
     [
         ("1,2,9,1", "node 9 is not in scenario"),
         ("1,1,2,3", "twice in a row"),
-        ("1,2,3", "needs 4"),
+        ("1,2,3,1,2", "needs 4"),  # at most steps - 2 = 4 interior steps (fewer: the route's own K)
         ("1,x,3,1", "item 2 must be a node id"),
     ],
 )

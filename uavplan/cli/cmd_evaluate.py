@@ -16,8 +16,9 @@ ORDER = 20
 HELP = "evaluate one UAV's route: flight time, revisits, waiting factors, difficulty, penalty"
 DESCRIPTION = """\
 Evaluate one UAV's looping route over the nodes it names. The route lists the interior steps
-(node ids; the base is implied at both ends); its node set is that UAV's share, and its length
-must be steps - 2 (--steps overrides the scenario's K). Exit 0 when the route meets every
+(node ids; the base is implied at both ends); its node set is that UAV's share. Its length is at
+most steps - 2 under [fleet] steps_mode = "per-uav" (the default: the route's own K is its length
++ 2), exactly steps - 2 under "fixed" (--steps overrides the scenario's K). Exit 0 when the route meets every
 period (and the endurance), 1 when it does not, 2 for bad input.
 
 examples:
@@ -54,6 +55,8 @@ def run(args) -> int:
     in_route = set(route)
     nodes = tuple(i for i in scen.node_ids if i in in_route)  # the route's node set, in scenario order
     steps = args.steps if args.steps is not None else scen.fleet.steps
+    if args.steps is None and scen.fleet.per_uav_steps and len(route) + 2 <= steps:
+        steps = len(route) + 2  # each UAV its own K (docs/MODEL.md §2): a route of up to steps - 2 is flown as it is
     if steps != len(route) + 2:
         raise RouteError(
             f"--route has {len(route)} interior steps but steps = {steps} needs {steps - 2} "
