@@ -97,8 +97,9 @@ def vrp_shares(scen, vehicles: int | None = None, seed: int = 0) -> VrpShares | 
     """PyVRP's single-visit loops over all of ``scen``'s nodes: the fewest vehicles it finds
     (``vehicles=None``, ``pyvrp.minimise_fleet``), or at most ``vehicles`` of them.
 
-    None when no loop can meet the limit at all (the tightest deadline is shorter than a swap) or
-    PyVRP finds no solution within its limits. ``feasible`` says whether every loop passed the
+    None when no single-visit fleet exists under this formulation: the tightest deadline is shorter
+    than a swap, or some site's out-and-back flight alone is longer than the loop limit (then
+    PyVRP is not run at all), or PyVRP returns no loops. ``feasible`` says whether every loop passed the
     evaluator; the routes are returned either way (a seed that misses is still a good start).
     """
     from uavplan.planning.aciga import leg_times
@@ -112,6 +113,11 @@ def vrp_shares(scen, vehicles: int | None = None, seed: int = 0) -> VrpShares | 
     if scen.fleet.endurance_s is not None:
         limit = min(limit, float(scen.fleet.endurance_s))
     if not limit > 0:
+        return None
+    out_back = leg[0, 1:] + leg[1:, 0]
+    if float(out_back.max()) > limit:
+        # Some site cannot be flown out and back within the tightest deadline: no single-visit fleet exists under this
+        # formulation (sites due at very different periods, as on planted instances), so PyVRP is not asked at all.
         return None
     seed = int(seed) % (2**31)
     with warnings.catch_warnings():
@@ -136,8 +142,10 @@ def _solve(scen, ids, leg, cap, limit, vehicles, seed) -> VrpShares | None:
         routes = _routes(res, ids)
         if not routes or sum(map(len, routes)) != n:
             return best
+        if not res.is_feasible():  # PyVRP found no loops within its own limits: a start, never a better limit
+            return VrpShares(tuple(routes), False, limit, tuple(range(len(routes))))
         late, worst = _late(scen, routes)
-        shares = VrpShares(tuple(routes), res.is_feasible() and not late, limit, tuple(late))
+        shares = VrpShares(tuple(routes), not late, limit, tuple(late))
         if best is None or (shares.feasible and not best.feasible):
             best = shares
         if shares.feasible or not late:
