@@ -202,3 +202,17 @@ def test_evaluate_takes_a_route_shorter_than_steps_allows_as_its_own_k(tmp_path,
     fixed.write_text(text.replace("[fleet]\n", '[fleet]\nsteps_mode = "fixed"\n', 1))
     assert main(["evaluate", str(fixed), "--route", "1,2,3"]) == 2
     assert "give --steps 5" in capsys.readouterr().err
+
+
+def test_the_fleet_search_goes_down_from_pyvrps_fleet_and_screens_smaller_sizes():
+    """Two clusters 2 km east and west: no bound rules out one UAV, PyVRP needs two (one loop over both is ~800 s
+    against 670 s). The search tries PyVRP's 2 first, then 1 by the screening planner, and answers 2."""
+    nodes = [(2000 + dx, dy, 700) for dx, dy in ((0, 0), (60, 40), (-40, 70))]
+    nodes += [(-2000 + dx, dy, 700) for dx, dy in ((0, 0), (50, -60), (-70, 30))]
+    scen = _scen(nodes, steps=10, uavs=1)
+    n, plan = min_fleet(scen, workers=1)
+    fs = plan.extra["fleet_search"]
+    assert n == 2 and plan.feasible and fs["lower_bound"] == 1 and fs["pyvrp"]["uavs"] == 2
+    assert fs["order"] == "down from PyVRP's fleet"
+    assert [(t["uavs"], t["feasible"], t.get("screened", False)) for t in fs["tried"]] == [(2, True, False), (1, False, True)]
+    assert "not_tried_below" not in fs  # 1 is the lower bound itself

@@ -205,7 +205,16 @@ def fleet_search_lines(fs: dict) -> list[str]:
         if not t["feasible"]:
             late = t.get("late_uavs")
             size = f"{t['uavs']} UAV" + ("s" if t["uavs"] != 1 else "")
-            out.append(f"  {size}: infeasible" + (f" ({late} late)" if late else "") + (f": {t['why']}" if t.get("why") else ""))
+            how = " by the screening planner" if t.get("screened") else ""
+            out.append(
+                f"  {size}: infeasible{how}" + (f" ({late} late)" if late else "") + (f": {t['why']}" if t.get("why") else "")
+            )
+    if fs.get("not_tried_below"):
+        k = fs["not_tried_below"]
+        out.append(
+            f"  below {k} UAVs: not tried, {k} already missed periods (searched down from PyVRP's fleet of "
+            f"{fs.get('pyvrp', {}).get('uavs', '?')}; the lower bound is {fs['lower_bound']})"
+        )
     return out
 
 

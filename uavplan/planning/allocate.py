@@ -65,6 +65,7 @@ IMPROVE_TOL = 1e-9  # a transfer must lower the maximum deviation by more than t
 OMEGA_FLOOR = 1e-3  # ω never drops below this fraction of ω0 (eq. 16a divides by it)
 TRANSFER_PAIRS = 3  # (hard, easy) cluster pairs a transfer round may try, most promising first
 
+LADDER_RUNGS = 3  # planner runs at most per share under per-UAV steps (step_ladder)
 _REPLANNED = ("warm", "pyvrp")  # routes the polish plans again with the full planner, keeping the lower J
 
 Progress = Callable[[int, int], None]
@@ -238,8 +239,10 @@ def step_ladder(
     at which ``solve`` meets every period, with ``problem.steps`` the most allowed.
 
     Starts at one visit each (K = m + 2; K = 3 for one node). After a route that misses periods, K
-    grows by as many steps as it has late sites (one more visit for each), up to ``problem.steps``.
-    More steps cannot shorten the endurance, so a route late only on it ends the climb. When no K
+    grows by as many steps as it has late sites (one more visit for each); a third try, if that is
+    still late, takes ``problem.steps`` itself (at most ``LADDER_RUNGS`` planner runs a share: a share
+    no K can make feasible costs three runs, not one per step). More steps cannot shorten the
+    endurance, so a route late only on it ends the climb. When no K
     meets every period, the route with the least overdue penalty W is returned (on a tie, the
     larger K). ``solve(problem) -> (path, eval)`` is deterministic for the caller's generator, so
     the ladder is too. Returns the problem at the K chosen, its path and evaluation.
@@ -247,6 +250,7 @@ def step_ladder(
     k_max = problem.steps
     K = 3 if problem.m == 1 else problem.m + 2
     best: tuple[tuple[float, int], RouteProblem, np.ndarray, PathEval] | None = None
+    rungs = 0
     while True:
         p = problem if K == k_max else replace(problem, steps=K)
         path, ev = solve(p)
@@ -256,9 +260,10 @@ def step_ladder(
         if best is None or key < best[0]:
             best = (key, p, path, ev)
         late = int((np.asarray(ev.max_revisit_s) > p.deadline_s + TIME_TOL_S).sum())
+        rungs += 1
         if K >= k_max or late == 0 or problem.m == 1:
             break
-        K = min(k_max, K + late)
+        K = min(k_max, K + late) if rungs < LADDER_RUNGS - 1 else k_max
     return best[1], best[2], best[3]
 
 
@@ -969,10 +974,14 @@ class _Balanced:
         full.consider(alloc)
         return self.refine(alloc, REFINE_ROUNDS)
 
-    def run(self, rng: np.random.Generator) -> _Alloc:
+    def run(self, rng: np.random.Generator, probe: bool = False) -> _Alloc | None:
+        """The search; ``probe``: stop after the screened start and repair when they leave a UAV late (None)."""
         full, screen = self.full, self.screen
         alloc = self.start(rng)
         alloc = self.repair(screen, alloc, REPAIR_ROUNDS)
+        if probe and not alloc.feasible.all():
+            screen.consider(alloc)
+            return None
         full.tick()
         falloc = full.evaluate(alloc.labels)
         full.consider(falloc)
@@ -1049,6 +1058,7 @@ def balance(
     progress: Progress | None = None,
     planner: Planner | None = None,
     _seed_shares: Any = None,
+    _probe: bool = False,
 ) -> Plan:
     """Split the scenario's nodes over ``uavs`` UAVs (default: ``[fleet] uavs``) and plan each UAV's path.
 
@@ -1082,7 +1092,11 @@ def balance(
             _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap,
         ):
             search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
-            _Balanced(search, _Search(cheap, N, None, 0), shares).run(np.random.default_rng(seed))
+            screen = _Search(cheap, N, None, 0)
+            if _Balanced(search, screen, shares).run(np.random.default_rng(seed), probe=_probe) is None:
+                # ``_probe`` (min_fleet's sizes below a feasible one): the screened search left a UAV late, so the full
+                # search is not run; the plan is the screening planner's (its figures are exact for its routes).
+                return _finish(scen, screen, seed, allocator, t0, {"screened": True})
             return _finish(scen, search, seed, allocator, t0, {})
     with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
@@ -1125,8 +1139,12 @@ def min_fleet(
 ) -> tuple[int, Plan]:
     """The smallest fleet size with a feasible plan, and that plan (for ``--uavs auto``).
 
-    Tries N from the lower bound ``ceil(n / (K − 2))`` upward (to ``max_uavs``, default the most
-    UAVs the nodes can fill). When no size gives a feasible plan, returns the largest size tried
+    The lower bound is the larger of ``ceil(n / (K − 2))`` and the proved bound of
+    ``uavplan.planning.bounds.fleet_lower_bound`` (docs/MODEL.md §11). Under per-UAV steps with the
+    balanced allocator, PyVRP's single-visit fleet (``uavplan.planning.vrp``) is asked first: when
+    it is feasible and above the bound, its size is tried first (from its loops) and then smaller
+    sizes downwards until one misses periods (``not_tried_below``). Otherwise it tries N from the
+    lower bound upward (to ``max_uavs``, default the most UAVs the nodes can fill). When no size gives a feasible plan, returns the largest size tried
     and its (infeasible) plan: check ``plan.feasible``. ``plan.extra["fleet_search"]`` lists each
     attempt (``tried``), the bounds and whether a feasible size was ``found``.
     """
@@ -1150,9 +1168,15 @@ def min_fleet(
         from uavplan.planning.vrp import vrp_shares
 
         vrp = vrp_shares(scenario, seed=_check_seed(scenario.planner.seed if seed is None else seed))
+    # With PyVRP's feasible single-visit fleet N_vrp above the bound, its size is tried first (its loops are a
+    # feasible start), then smaller sizes downwards until one fails: searching upwards from the bound would plan every
+    # hopeless size in full first (recipe-200 at K = 40: 6 and 7 before 8, 12 minutes). Otherwise upwards from the bound.
+    down = vrp is not None and vrp.feasible and lo < vrp.uavs <= hi
+    order = list(range(vrp.uavs, lo - 1, -1)) if down and vrp is not None else list(range(lo, hi + 1))
     tried = []
     plan = None
-    for n in range(lo, hi + 1):
+    best = None
+    for n in order:
         shares = vrp if vrp is not None and vrp.uavs == n else None
         plan = balance(
             scenario,
@@ -1163,6 +1187,7 @@ def min_fleet(
             progress=progress,
             planner=planner,
             _seed_shares=shares,
+            _probe=down and n < order[0],  # below PyVRP's feasible fleet: screened first, in full only if that works
         )
         tried.append(
             {
@@ -1173,9 +1198,16 @@ def min_fleet(
                 "late_uavs": len({f.uav for f in plan.failures}),
                 "why": "" if plan.feasible else failure_summary(plan.failures, limit=1),
             }
+            | ({"screened": True} if plan.extra.get("screened") else {})
         )
-        if plan.feasible:
+        if down:
+            if not plan.feasible:
+                break
+            best = (n, plan)
+        elif plan.feasible:
             break
+    if down and best is not None:
+        n, plan = best
     assert plan is not None  # lo <= hi: at least one size was tried
     K = scenario.fleet.steps
     below = ""
@@ -1192,7 +1224,11 @@ def min_fleet(
         "below_lower_bound": below,
         "tried": tried,
         "found": plan.feasible,
+        "order": "down from PyVRP's fleet" if down else "up from the lower bound",
     }
+    last = int(tried[-1]["uavs"])  # type: ignore[arg-type]
+    if down and not tried[-1]["feasible"] and last > lo:
+        search["not_tried_below"] = last  # a smaller fleet than a failed one was not searched
     if vrp is not None:  # PyVRP's single-visit fleet: the seed of that size's search
         search["pyvrp"] = {"uavs": vrp.uavs, "feasible": vrp.feasible, "loop_limit_s": vrp.limit_s}
     return n, replace(plan, extra={**plan.extra, "fleet_search": search})
