@@ -11,6 +11,10 @@ how many UAVs meet every period, wall time. Then 200 nodes / 10 UAVs (the same r
 counts x 200/43, distances and spreads x 1.5), improved K-means, wall time and peak
 memory (ru_maxrss of this process and of its worker processes).
 
+Every scenario is loaded with ``steps_mode="fixed"`` (the paper's one K for every UAV, as Table VI
+has it; the default since 2790408 is "per-uav"), so these figures stay those of
+benchmarks/RESULTS-allocate.md.
+
 Targets (issue 4): improved deviation <= 0.2 x ordinary and <= 0.5 at every fleet size (the
 paper: 0.1486, 0.0750, 0.3674); every UAV feasible on paper-43 with 3 UAVs; a 43-node / 3-UAV
 plan in <= 20 s wall on 2 cores; 200 nodes / 10 UAVs in <= 120 s and <= 1 GB.
@@ -51,8 +55,8 @@ LARGE_SCALE = 1.5
 
 def instance(seed: int):
     if seed == 43:
-        return load_scenario(ROOT / "missions" / "paper-43.toml")
-    return scenario_from_dict(tomllib.loads(make_paper43.render(seed)), where=f"recipe seed {seed}")
+        return load_scenario(ROOT / "missions" / "paper-43.toml", steps_mode="fixed")
+    return scenario_from_dict(tomllib.loads(make_paper43.render(seed)), where=f"recipe seed {seed}", steps_mode="fixed")
 
 
 def large_instance(n: int = 200, seed: int = 200, scale: float = LARGE_SCALE):
@@ -69,7 +73,7 @@ def large_instance(n: int = 200, seed: int = 200, scale: float = LARGE_SCALE):
     data = tomllib.loads(text)
     data["name"] = f"recipe-{n}"
     data["fleet"]["uavs"] = 10
-    return scenario_from_dict(data, where=f"recipe {n} nodes")
+    return scenario_from_dict(data, where=f"recipe {n} nodes", steps_mode="fixed")
 
 
 def with_aciga(scen, pop: int, gens: int):
