@@ -167,7 +167,8 @@ def part_fleet(out: list[str], specs, workers: int) -> None:
         log(f"PyVRP peer {spec} ...")
         r = peer(scen)
         log(f"  -> {r}")
-        vs = "yes" if n <= r["loops"] else "no"
+        valid = r["covered"] and r["pyvrp_feasible"] and r["ok"] == r["loops"]
+        vs = ("yes" if n <= r["loops"] else f"no ({n} > {r['loops']})") + ("" if valid else "; PyVRP's loops no valid plan")
         out.append(
             f"| {spec} | {len(scen.nodes)} | {scen.fleet.steps} | {lb.min_uavs} ({lb.argument}) | {n} | {ok}/{len(plan.uavs)} | "
             f"{wall:.1f} | {r['fleet']} / {r['loops']} | {r['ok']}/{r['loops']}{'' if r['covered'] else ' (sites left out)'} | "
