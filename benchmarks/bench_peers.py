@@ -1,6 +1,6 @@
 """Our planner against peers and bounds: fleet size vs PyVRP, monotonicity in K, loops vs TSP tours, balance.
 
-    python benchmarks/bench_peers.py                  # every part (about 30-40 min on 2 busy cores)
+    python benchmarks/bench_peers.py                  # every part (about 1 h serially on 2 busy cores: fleet 13 min, steps 16, balance 27)
     python benchmarks/bench_peers.py --quick          # paper-43 only in fleet/steps/loops; 3 + 1 random instances
     python benchmarks/bench_peers.py --only fleet     # fleet | steps | loops | balance
     python benchmarks/bench_peers.py --only balance --budget 900   # stop starting random instances after 900 s
