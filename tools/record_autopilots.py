@@ -3,8 +3,12 @@
 Starts each SITL build named by the environment (``UAVPLAN_SITL_ARDUPILOT``,
 ``UAVPLAN_SITL_PX4``; see docs/LINK.md, "SITL tests"), uploads with plain pymavlink (not
 uavplan's client) a probe mission that sets every parameter slot of every command uavplan
-writes to a distinct value, then each export style of a small plan, downloads each one again and
-writes what was sent and what came back to ``tests/data/autopilots/FIRMWARE.json``.
+writes to a distinct value, the site actions (hold, gimbal, camera, video, heading; ACTIONS), then
+each export style of a small plan, downloads each one again and writes what was sent and what
+came back to ``tests/data/autopilots/FIRMWARE.json``. A site action the vehicle refuses is
+recorded alone as a ``refused-COMMAND`` case with the vehicle's MISSION_ACK (recorded so:
+ArduCopter 4.5.6 refuses NaN in any parameter but the yaw of a waypoint, takeoff or land, with
+INVALID_PARAMn; PX4 1.16 refuses CONDITION_YAW, MAV_MISSION_UNSUPPORTED).
 
 Those recordings are the ground truth of ``uavplan.link.storage`` (what verify expects back)
 and of the mock autopilot's personalities: tests/link/test_recordings.py holds both to them.
@@ -72,6 +76,57 @@ PROBE = [
     (J, MIS, (3, -1, 0, 0), False),
     (J, MIS, (3, 2, 7, 9), False),
 ]
+# Site actions (issue 26): what uavplan will write at a site visit, every slot distinct, frames as
+# uavplan writes them (MAV_FRAME_MISSION for commands, relative altitude for positional ones), NaN
+# where MAVLink allows "no change". A 5th element gives params 5-7 (x, y, z) of a command. These are
+# uploaded one by one first: a command a firmware refuses is recorded alone as a "refused-N" case
+# (its MISSION_ACK), the accepted ones together as the "actions" case.
+LT, GMP, MNT = m.MAV_CMD_NAV_LOITER_TIME, m.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, m.MAV_CMD_DO_MOUNT_CONTROL
+ISC, DGC, VSC, VXC, CY = (
+    m.MAV_CMD_IMAGE_START_CAPTURE,
+    m.MAV_CMD_DO_DIGICAM_CONTROL,
+    m.MAV_CMD_VIDEO_START_CAPTURE,
+    m.MAV_CMD_VIDEO_STOP_CAPTURE,
+    m.MAV_CMD_CONDITION_YAW,
+)
+ACTIONS = [
+    (W, REL, (10, 0, 0, 270), True),  # a 10 s hold facing west
+    (W, REL, (12.5, 0, 0, -90.5), True),
+    (W, REL, (0, 0, 0, 360), True),
+    (W, REL, (0, 0, 0, 725.25), True),
+    (W, REL, (0, 0, 0, -0.5), True),
+    (W, REL, (0, 0, 0, 123.4), True),
+    (LT, REL, (12.5, 1, 3.5, 45), True),  # time, heading required, radius, xtrack/yaw
+    (LT, REL, (10, 0, 0, NAN), True),
+    (LT, REL, (7.25, 2.5, -2, -1), True),
+    (LT, REL, (5, 0, 0, 0), True),
+    (GMP, MIS, (-45.5, 30.25, 5.5, 10.5), False, (32, 0, 0)),  # pitch, yaw, rates; flags, -, gimbal id
+    (GMP, MIS, (-90, NAN, NAN, NAN), False, (0, 0, 1)),  # NaN: no change
+    (GMP, MIS, (-30, 120, 0, 0), False, (16, 7, 2)),
+    (GMP, MIS, (-100.75, -170.5, 0, 0), False, (0, 0, 0)),
+    (MNT, MIS, (-45.5, 2.5, 30.25, 7), False, (3, 4, 2)),  # pitch, roll, yaw, alt; lat, lon, mount mode
+    (MNT, MIS, (-90, 0, 0, 0), False, (0, 0, 0)),
+    (MNT, MIS, (NAN, 0, NAN, 0), False),
+    (ISC, MIS, (0, 0, 1, 0), False),  # id, interval, total, sequence: one photo
+    (ISC, MIS, (1, 2.5, 3, 4), False, (5, 6, 7)),
+    (ISC, MIS, (0, NAN, 1, NAN), False, (0, 0, NAN)),
+    (ISC, MIS, (1.5, 0.75, 2.5, 3.5), False),  # fractions where the slot is a count
+    (DGC, MIS, (1, 2, -1, 3), False, (1, 5, 6)),  # session, zoom pos, zoom step, focus; shoot, cmd id, shot id
+    (DGC, MIS, (0, 0, 0, 0), False, (1, 0, 0)),
+    (DGC, MIS, (1.5, 2.5, -1.5, 3.5), False, (1, 2, 0.5)),
+    (VSC, MIS, (1, 2.5, 3, 4), False, (5, 6, 7)),  # stream id, status frequency, reserved
+    (VSC, MIS, (0, 0, NAN, NAN), False),
+    (VSC, MIS, (1.5, 0, 0, 0), False),
+    (VXC, MIS, (1, 2, 3, 4), False, (5, 6, 7)),  # stream id, reserved
+    (VXC, MIS, (0, NAN, NAN, NAN), False),
+    (VXC, MIS, (2.5, 0, 0, 0), False),
+    (CY, MIS, (90.5, 15.25, -1, 0), False, (5, 6, 7)),  # angle, rate, direction, relative
+    (CY, MIS, (270, 0, 0, 1), False),
+    (CY, MIS, (45, 10, 1, 1), False),
+    (CY, MIS, (30.5, 5.5, 0.5, 0.5), False),
+    (CY, MIS, (-20, 0, 0, 0), False),
+    (CY, MIS, (400, NAN, 0, 0), False),
+]
 # ArduPilot takes commands in any frame (it reads frame 0 back for them): probe that too.
 PROBE_ARDUPILOT_ONLY = [
     (S, GLOB, (1, 7, -1, 0), False),
@@ -98,8 +153,24 @@ def encode(v):
     return v
 
 
-def item(seq, command, frame, p, positional, z=40.0, dlat=0.0):
+def item(seq, command, frame, p, positional, xyz=None, z=40.0, dlat=0.0):
+    """One MISSION_ITEM_INT field dict; ``xyz``: params 5-7 of a command without a position."""
     lat, lon = HOME[0] + dlat, HOME[1] + 0.0004 * (seq % 5)
+    if xyz is not None:
+        return dict(
+            seq=seq,
+            frame=frame,
+            command=command,
+            current=0,
+            autocontinue=1,
+            param1=float(p[0]),
+            param2=float(p[1]),
+            param3=float(p[2]),
+            param4=float(p[3]),
+            x=int(xyz[0]),
+            y=int(xyz[1]),
+            z=float(xyz[2]),
+        )
     return dict(
         seq=seq,
         frame=frame,
@@ -121,12 +192,23 @@ def probe_items(firmware: str) -> list[dict]:
     out = []
     if firmware == "ardupilot":  # seq 0 is home: the vehicle replaces it
         out.append(item(0, W, GLOB, (0, 0, 0, 0), True, z=HOME[2]))
-    for command, frame, p, positional in rows:
-        out.append(item(len(out), command, frame, p, positional, dlat=0.0005 * (len(out) % 7)))
+    for command, frame, p, positional, *xyz in rows:
+        out.append(item(len(out), command, frame, p, positional, *xyz, dlat=0.0005 * (len(out) % 7)))
     # DO_JUMP targets must be real items (ArduPilot: not home, not past the end).
     for d in out:
         if d["command"] == J:
             d["param1"] = 3.0
+    return out
+
+
+def actions_items(firmware: str, rows=None) -> list[dict]:
+    """A takeoff, then the site actions (``rows``, default all of ACTIONS) after it."""
+    out = []
+    if firmware == "ardupilot":
+        out.append(item(0, W, GLOB, (0, 0, 0, 0), True, z=HOME[2]))
+    out.append(item(len(out), T, REL, (0, 0, 0, 0), True))
+    for command, frame, p, positional, *xyz in ACTIONS if rows is None else rows:
+        out.append(item(len(out), command, frame, p, positional, *xyz, dlat=0.0005 * (len(out) % 7)))
     return out
 
 
@@ -155,6 +237,16 @@ def style_items(firmware: str, swap: str, cycles: int, ret: str) -> list[dict]:
     return out
 
 
+def upload(g, sent: list[dict]) -> int:
+    ack = None
+    for _ in range(20):  # ArduPilot answers NO_SPACE until it is ready after boot
+        ack = g.upload(sent)
+        if ack != m.MAV_MISSION_NO_SPACE:
+            break
+        time.sleep(0.5)
+    return ack
+
+
 def record(firmware: str) -> dict:
     if firmware == "ardupilot":
         v = harness.start_ardupilot(sysid=1)
@@ -170,13 +262,21 @@ def record(firmware: str) -> dict:
             cases_in = [("probe", probe_items(firmware))] + [
                 (name, style_items(firmware, swap, cycles, ret)) for name, swap, cycles, ret in STYLES
             ]
+            # Each site action alone first: a refused one is its own case, the rest make "actions".
+            accepted = []
+            for row in ACTIONS:
+                sent = actions_items(firmware, [row])
+                ack = upload(g, sent)
+                if ack == 0:
+                    accepted.append(row)
+                    continue
+                name = f"refused-{row[0]}"
+                k = sum(1 for c in cases_in if c[0].startswith(name))
+                cases_in.append((name if k == 0 else f"{name}-{k + 1}", sent))
+            cases_in.insert(1, ("actions", actions_items(firmware, accepted)))
             for name, sent in cases_in:
-                ack = None
-                for _ in range(20):  # ArduPilot answers NO_SPACE until it is ready after boot
-                    ack = g.upload(sent)
-                    if ack != m.MAV_MISSION_NO_SPACE:
-                        break
-                    time.sleep(0.5)
+                g.upload([])  # a refusal must not be judged against the previous case's mission
+                ack = upload(g, sent)
                 got = g.download()
                 cases.append(dict(name=name, ack=ack, sent=sent, received=got))
                 print(f"{firmware} {name}: ack {ack}, sent {len(sent)}, received {len(got)}")

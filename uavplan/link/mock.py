@@ -8,11 +8,12 @@ Personalities (the autopilot facts of docs/FORMATS.md §8):
 
 - ``ardupilot`` (as ArduCopter 4.5.6): asks for items with the legacy MISSION_REQUEST, seq 0 is
   home and is replaced by the vehicle's home, DO_JUMP to 0 or past the end → MAV_MISSION_ERROR,
-  the upload is not atomic (a NACK leaves the items received so far), frames come back as the
-  non-INT numbers, MIS_OPTIONS / DISARM_DELAY parameters.
+  the upload is not atomic (a NACK leaves the items received so far), NaN in a parameter
+  (other than the yaw of a waypoint, takeoff or land) → MAV_MISSION_INVALID_PARAMn, frames come
+  back as the non-INT numbers, MIS_OPTIONS / DISARM_DELAY parameters.
 - ``px4`` (as PX4 v1.16): MISSION_REQUEST_INT, no home slot, navigation commands accept frames
   0/3/5/6 only, DO_JUMP / DO_CHANGE_SPEED / NAV_DELAY / RTL … must use MAV_FRAME_MISSION, the
-  upload is atomic; a NAV_TAKEOFF after the first positional item is accepted (real PX4 refuses
+  upload is atomic; CONDITION_YAW → MAV_MISSION_UNSUPPORTED; a NAV_TAKEOFF after the first positional item is accepted (real PX4 refuses
   to arm later) and noted in ``warnings``; integer parameters are encoded bytewise.
 
 Faults are injected with ``Failure`` values (``FailureMode`` + knobs); every message received is
@@ -43,7 +44,7 @@ from uavplan.link._mav import (
     mavlink,
     param_id_str,
 )
-from uavplan.link.storage import stored_item
+from uavplan.link.storage import stored_item, upload_refusal
 from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
 log = logging.getLogger(__name__)
@@ -608,6 +609,9 @@ class MockAutopilot:
         self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
 
     def _check_item(self, it: MissionItem, count: int) -> int:
+        refused = upload_refusal(it, self.firmware)  # recorded: ArduPilot and NaN, PX4 and CONDITION_YAW
+        if refused is not None:
+            return refused
         if self.firmware == "px4":
             if it.command in PX4_MISSION_FRAME_COMMANDS:
                 if it.frame != mavlink.MAV_FRAME_MISSION:

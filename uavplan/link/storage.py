@@ -20,10 +20,12 @@ import math
 import struct
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from uavplan.link._mav import mavlink
 from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
-__all__ = ["Keeps", "KEEPS", "stored_item", "stored_frame", "storage_notes"]
+__all__ = ["Keeps", "KEEPS", "stored_item", "stored_frame", "storage_notes", "upload_refusal"]
 
 # INT and non-INT twins of the global frames (the INT-ness only says how MISSION_ITEM encodes
 # x/y). ArduPilot answers with the non-INT numbers, PX4 with the INT ones (both recorded).
@@ -39,17 +41,27 @@ _TO_INT = {v: k for k, v in _TO_PLAIN.items()}
 class Keeps:
     """How one firmware stores one command.
 
-    ``dropped``: parameter slots (1-4) read back as 0. ``whole``: slots read back truncated to
-    an integer (ArduPilot stores them as uint16). ``constant``: slots that read back as a fixed
-    value whatever was sent. ``uint16``: slots stored as an unsigned 16-bit integer (PX4's
-    DO_JUMP repeat count: -1 reads back 65535). ``frame``: the frame read back when it does not
-    depend on what was sent (ArduPilot: 0 for every command without a position).
+    Slots are the parameters 1-7 (5, 6, 7 are x, y, z of a command without a position).
+    ``dropped``: slots read back as 0. ``whole``: slots read back truncated to an integer and
+    clamped to 0..65535 (ArduPilot stores them as unsigned integers). ``trunc``: slots truncated
+    towards zero, sign kept (ArduPilot's int8/int16 fields: gimbal angles, yaw direction).
+    ``constant``: slots that read back as a fixed value whatever was sent. ``uint16``: slots stored
+    as an unsigned 16-bit integer (PX4's DO_JUMP repeat count: -1 reads back 65535). ``flag``:
+    slots stored as a yes/no, read back 1 when sent > 0, else 0 (NaN reads 0). ``sign``: slots of
+    which only the sign is kept, read back -1 when sent < 0, else 1 (ArduPilot's loiter direction).
+    ``yaw``: a heading stored by PX4 as float32 radians wrapped to [0, 2π) (-90.5 reads back 269.5).
+    ``frame``: the frame read back when it does not depend on what was sent (ArduPilot: 0 for
+    every command without a position).
     """
 
     dropped: tuple[int, ...] = ()
     whole: tuple[int, ...] = ()
+    trunc: tuple[int, ...] = ()
     constant: dict[int, float] = field(default_factory=dict)
     uint16: tuple[int, ...] = ()
+    flag: tuple[int, ...] = ()
+    sign: tuple[int, ...] = ()
+    yaw: tuple[int, ...] = ()
     frame: int | None = None
 
 
@@ -64,17 +76,106 @@ KEEPS: dict[str, dict[int, Keeps]] = {
         mavlink.MAV_CMD_NAV_DELAY: Keeps(frame=_AP_CMD_FRAME),
         mavlink.MAV_CMD_DO_CHANGE_SPEED: Keeps(dropped=(4,), frame=_AP_CMD_FRAME),
         mavlink.MAV_CMD_DO_JUMP: Keeps(dropped=(3, 4), frame=_AP_CMD_FRAME),
+        # Site actions (issue 26). NaN in any of their parameters is refused (upload_refusal).
+        mavlink.MAV_CMD_NAV_LOITER_TIME: Keeps(dropped=(2,), whole=(1,), sign=(3,), flag=(4,)),
+        mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: Keeps(dropped=(6,), trunc=(1, 2, 3, 4), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_DO_MOUNT_CONTROL: Keeps(dropped=(4, 5, 6, 7), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_IMAGE_START_CAPTURE: Keeps(dropped=(5, 6, 7), whole=(1, 3, 4), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_DO_DIGICAM_CONTROL: Keeps(dropped=(7,), whole=(1, 2, 4), trunc=(3,), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_VIDEO_START_CAPTURE: Keeps(dropped=(2, 3, 4, 5, 6, 7), whole=(1,), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_VIDEO_STOP_CAPTURE: Keeps(dropped=(2, 3, 4, 5, 6, 7), whole=(1,), frame=_AP_CMD_FRAME),
+        mavlink.MAV_CMD_CONDITION_YAW: Keeps(dropped=(5, 6, 7), trunc=(3,), whole=(4,), frame=_AP_CMD_FRAME),
     },
     "px4": {
-        mavlink.MAV_CMD_NAV_WAYPOINT: Keeps(dropped=(3,)),
-        mavlink.MAV_CMD_NAV_TAKEOFF: Keeps(dropped=(1, 2, 3)),
-        mavlink.MAV_CMD_NAV_LAND: Keeps(dropped=(1, 3)),
+        mavlink.MAV_CMD_NAV_WAYPOINT: Keeps(dropped=(3,), yaw=(4,)),
+        mavlink.MAV_CMD_NAV_TAKEOFF: Keeps(dropped=(1, 2, 3), yaw=(4,)),
+        mavlink.MAV_CMD_NAV_LAND: Keeps(dropped=(1, 3), yaw=(4,)),
         mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH: Keeps(),
         mavlink.MAV_CMD_NAV_DELAY: Keeps(),
         mavlink.MAV_CMD_DO_CHANGE_SPEED: Keeps(),
         mavlink.MAV_CMD_DO_JUMP: Keeps(uint16=(2,)),
+        # Site actions (issue 26): gimbal, mount, camera and video commands are kept as sent (NaN
+        # too); CONDITION_YAW is refused (upload_refusal): the heading is the waypoint's param4.
+        mavlink.MAV_CMD_NAV_LOITER_TIME: Keeps(flag=(2, 4)),
+        mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: Keeps(),
+        mavlink.MAV_CMD_DO_MOUNT_CONTROL: Keeps(),
+        mavlink.MAV_CMD_IMAGE_START_CAPTURE: Keeps(),
+        mavlink.MAV_CMD_DO_DIGICAM_CONTROL: Keeps(),
+        mavlink.MAV_CMD_VIDEO_START_CAPTURE: Keeps(),
+        mavlink.MAV_CMD_VIDEO_STOP_CAPTURE: Keeps(),
     },
 }
+
+# ArduCopter 4.5.6 refuses an item with NaN (or an infinity) in a parameter, answering
+# MAV_MISSION_INVALID_PARAM<n> for the first such slot, except in these slots (recorded: the
+# yaw of NAV_WAYPOINT, NAV_TAKEOFF and NAV_LAND may be NaN). This is AP_Mission's
+# sanity_check_params; the recording shows it for every site action.
+_AP_NAN_ALLOWED: dict[int, tuple[int, ...]] = {
+    mavlink.MAV_CMD_NAV_WAYPOINT: (4,),
+    mavlink.MAV_CMD_NAV_TAKEOFF: (4,),
+    mavlink.MAV_CMD_NAV_LAND: (4,),
+}
+# PX4 v1.16 answers MAV_MISSION_UNSUPPORTED to these commands in a mission (recorded).
+_PX4_UNSUPPORTED = frozenset({mavlink.MAV_CMD_CONDITION_YAW})
+_INVALID_PARAM = {
+    1: mavlink.MAV_MISSION_INVALID_PARAM1,
+    2: mavlink.MAV_MISSION_INVALID_PARAM2,
+    3: mavlink.MAV_MISSION_INVALID_PARAM3,
+    4: mavlink.MAV_MISSION_INVALID_PARAM4,
+}
+
+
+def upload_refusal(it: MissionItem, firmware: str) -> int | None:
+    """The MISSION_ACK error a vehicle answers to ``it`` for its parameters or command, None when it takes it.
+
+    Only what was recorded: ArduPilot refuses NaN outside the yaw slot of NAV_WAYPOINT /
+    NAV_TAKEOFF / NAV_LAND (INVALID_PARAM1..4), PX4 refuses CONDITION_YAW (UNSUPPORTED). Frame
+    rules and DO_JUMP targets are the mock's own.
+    """
+    if firmware == "ardupilot":
+        allowed = _AP_NAN_ALLOWED.get(it.command, ())
+        for slot in (1, 2, 3, 4):
+            v = float(getattr(it, f"param{slot}"))
+            if math.isinf(v) or (math.isnan(v) and slot not in allowed):
+                return _INVALID_PARAM[slot]
+        return None
+    if firmware == "px4" and it.command in _PX4_UNSUPPORTED:
+        return mavlink.MAV_MISSION_UNSUPPORTED
+    return None
+
+
+def _px4_yaw(v: float) -> float:
+    """PX4's heading round trip: float32 degrees → radians, wrap_2pi, → degrees (matrix::wrap)."""
+    if not math.isfinite(v):
+        return v
+    f = np.float32
+    x = f(v) * (f(math.pi) / f(180.0))
+    lo, hi = f(0.0), f(2.0 * math.pi)
+    if not lo <= x < hi:
+        x = f(x - (hi - lo) * np.floor((x - lo) * (f(1.0) / (hi - lo))))
+    return float(f(x * (f(180.0) / f(math.pi))))
+
+
+def _slot_value(v: float, slot: int, k: Keeps) -> float:
+    if slot in k.dropped:
+        return 0.0
+    if slot in k.constant:
+        return k.constant[slot]
+    if slot in k.flag:
+        return 1.0 if v > 0 else 0.0
+    if slot in k.sign:
+        return -1.0 if v < 0 else 1.0
+    if not math.isfinite(v):
+        return v
+    if slot in k.whole:
+        return float(min(max(int(v), 0), 65535))
+    if slot in k.trunc:
+        return float(int(v))
+    if slot in k.uint16:
+        return float(int(v) & 0xFFFF)
+    if slot in k.yaw:
+        return _px4_yaw(v)
+    return v
 
 
 def _f32(v: float) -> float:
@@ -106,21 +207,14 @@ def stored_item(it: MissionItem, firmware: str, as_int: bool = True) -> MissionI
     ArduPilot's seq 0 (home) is not modelled here: the vehicle replaces it with its own home.
     """
     k = KEEPS.get(firmware, {}).get(it.command, Keeps())
-    vals: list[float] = []
-    for slot in (1, 2, 3, 4):
-        v = float(getattr(it, f"param{slot}"))
-        if slot in k.dropped:
-            v = 0.0
-        elif slot in k.constant:
-            v = k.constant[slot]
-        elif slot in k.whole and math.isfinite(v):
-            v = float(min(max(int(v), 0), 65535))
-        elif slot in k.uint16 and math.isfinite(v):
-            v = float(int(v) & 0xFFFF)
-        vals.append(_f32(v))
-    p1, p2, p3, p4 = vals
+    p1, p2, p3, p4 = (_f32(_slot_value(float(getattr(it, f"param{slot}")), slot, k)) for slot in (1, 2, 3, 4))
+    x, y, z = it.x_lat, it.y_lon, it.z_m
+    if it.command not in POSITIONAL_COMMANDS:  # x, y, z are params 5-7 of a command
+        x = 0.0 if 5 in k.dropped else x
+        y = 0.0 if 6 in k.dropped else y
+        z = 0.0 if 7 in k.dropped else z
     frame = stored_frame(it.frame, it.command, firmware, as_int)
-    return replace(it, frame=frame, z_m=_f32(it.z_m), param1=p1, param2=p2, param3=p3, param4=p4)
+    return replace(it, frame=frame, x_lat=x, y_lon=y, z_m=_f32(z), param1=p1, param2=p2, param3=p3, param4=p4)
 
 
 def _same(a: float, b: float) -> bool:
@@ -140,21 +234,39 @@ def storage_notes(sent, firmware: str) -> tuple[str, ...]:
         if k is None:
             continue
         st = stored_item(it, firmware)
-        for slot in (1, 2, 3, 4):
-            a, b = _f32(float(getattr(it, f"param{slot}"))), getattr(st, f"param{slot}")
+        slots = (1, 2, 3, 4) if it.command in POSITIONAL_COMMANDS else (1, 2, 3, 4, 5, 6, 7)
+        for slot in slots:
+            a, b = _slot_of(it, slot), _slot_of(st, slot)
+            a = a if slot in (5, 6) else _f32(a)
             if not _same(a, b):
-                how = (
-                    "0"
-                    if slot in k.dropped
-                    else f"{k.constant[slot]:g}"
-                    if slot in k.constant
-                    else "a whole number"
-                    if slot in k.whole
-                    else "an unsigned 16-bit number"
-                )
-                seen.setdefault((it.command, slot), [how, 0])[1] += 1
+                seen.setdefault((it.command, slot), [_how(k, slot), 0])[1] += 1
     out = []
     for (cmd, slot), (how, n) in sorted(seen.items()):
         cname = mavlink.enums["MAV_CMD"][cmd].name if cmd in mavlink.enums["MAV_CMD"] else f"MAV_CMD {cmd}"
         out.append(f"{name} does not keep param{slot} of {cname} as sent ({n} item(s)); it reads back {how}")
     return tuple(out)
+
+
+def _slot_of(it: MissionItem, slot: int) -> float:
+    """Parameter ``slot`` (1-7) of a command: 5, 6 are x, y as MISSION_ITEM_INT carries them, 7 is z."""
+    if slot <= 4:
+        return float(getattr(it, f"param{slot}"))
+    return float(it.x_int if slot == 5 else it.y_int if slot == 6 else it.z_m)
+
+
+def _how(k: Keeps, slot: int) -> str:
+    if slot in k.dropped:
+        return "0"
+    if slot in k.constant:
+        return f"{k.constant[slot]:g}"
+    if slot in k.flag:
+        return "1 when it was > 0, else 0"
+    if slot in k.sign:
+        return "only its sign (-1 or 1)"
+    if slot in k.whole:
+        return "a whole number (0..65535)"
+    if slot in k.trunc:
+        return "a whole number (towards zero)"
+    if slot in k.yaw:
+        return "the heading wrapped to [0, 360)"
+    return "an unsigned 16-bit number"
