@@ -48,7 +48,7 @@ KEEP = {
     "CAMERA_TRIGGER": ("seq",),
     "MOUNT_STATUS": ("pointing_a", "pointing_b", "pointing_c"),
     "GIMBAL_DEVICE_ATTITUDE_STATUS": ("q",),
-    "COMMAND_LONG": ("command", "param1", "param2", "param3", "param5"),
+    "COMMAND_LONG": ("command", "target_system", "target_component", "param1", "param2", "param3", "param5"),
     "STATUSTEXT": ("text",),
     "GLOBAL_POSITION_INT": ("lat", "lon", "relative_alt", "hdg", "vx", "vy"),
 }
@@ -88,7 +88,10 @@ def _site(k: int) -> tuple[int, int]:
 def mission(firmware: str) -> list[dict]:
     rows: list[tuple] = []  # (command, frame, p1..p4, x, y, z)
 
-    def nav(cmd, k, p1=0.0, p4=0.0):
+    # Yaw as uavplan writes it: NaN on PX4 (keep the yaw mode; 0 would mean "face north"), 0 on ArduPilot.
+    free = math.nan if firmware == "px4" else 0.0
+
+    def nav(cmd, k, p1=0.0, p4=free):
         x, y = _site(k)
         rows.append((cmd, REL, p1, 0.0, 0.0, p4, x, y, ALT))
 
@@ -97,7 +100,7 @@ def mission(firmware: str) -> list[dict]:
 
     if firmware == "ardupilot":
         rows.append((W, 0, 0, 0, 0, 0, int(HOME[0] * 1e7), int(HOME[1] * 1e7), HOME[2]))  # home slot
-    rows.append((T, REL, 0, 0, 0, 0, int(HOME[0] * 1e7), int(HOME[1] * 1e7), ALT))
+    rows.append((T, REL, 0, 0, 0, free, int(HOME[0] * 1e7), int(HOME[1] * 1e7), ALT))
     nav(W, 0, p1=10)  # site A
     do(MNT, -45, 0, 0, 0, 0, 0, m.MAV_MOUNT_MODE_MAVLINK_TARGETING)
     do(ISC, 0, 0, 1, 0)
@@ -115,7 +118,7 @@ def mission(firmware: str) -> list[dict]:
         nav(W, 3, p1=0, p4=90)  # PX4 refuses CONDITION_YAW (recorded): the heading is the waypoint's yaw
     do(MNT, -60, 0, 0, 0, 0, 0, m.MAV_MOUNT_MODE_MAVLINK_TARGETING)
     do(ISC, 0, 0, 1, 0)
-    nav(LT, 3, p1=10)
+    nav(LT, 3, p1=10, p4=0.0)  # param4 of LOITER_TIME is the exit-xtrack flag, not a yaw
     rows.append((R, MIS, 0, 0, 0, 0, 0, 0, 0.0))
     return [
         dict(seq=i, frame=r[1], command=r[0], current=0, autocontinue=1, param1=float(r[2]), param2=float(r[3]))

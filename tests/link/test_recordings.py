@@ -199,3 +199,90 @@ def test_upload_notes_name_what_the_vehicle_changes_of_the_site_actions():
 
 def _case(fw: str, name: str) -> dict:
     return next(c for c in _recording(fw)["cases"] if c["name"] == name)
+
+
+# -- site actions flown on SITL (tools/fly_site_actions.py) ---------------------------------------
+_NAV = {
+    mavlink.MAV_CMD_NAV_WAYPOINT,
+    mavlink.MAV_CMD_NAV_TAKEOFF,
+    mavlink.MAV_CMD_NAV_LOITER_TIME,
+    mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+}
+
+
+def _flight(fw: str) -> dict:
+    return json.loads((RECORDINGS / f"{fw}-actions-flight.json").read_text())
+
+
+def _near_m(pos: dict, item: dict) -> float:
+    dn = (pos["lat"] - item["x"]) * 1e-7 * 111_320.0
+    de = (pos["lon"] - item["y"]) * 1e-7 * 111_320.0 * math.cos(math.radians(-35.363261))
+    return math.hypot(dn, de)
+
+
+def _reached(rec: dict) -> list[int]:
+    """MISSION_ITEM_REACHED seqs in order, repeats (PX4 sends the last one every second) removed."""
+    out: list[int] = []
+    for e in rec["events"]:
+        if e["type"] == "MISSION_ITEM_REACHED" and (not out or out[-1] != e["seq"]):
+            out.append(e["seq"])
+    return out
+
+
+@pytest.mark.parametrize("fw", FIRMWARES)
+def test_site_action_flights_mission_current_shows_only_nav_items(fw):
+    """MISSION_CURRENT never names a DO item: it jumps from one NAV item to the next (both firmwares)."""
+    rec = _flight(fw)
+    nav = {d["seq"] for d in rec["mission"] if d["command"] in _NAV}
+    seqs = [e["seq"] for e in rec["events"] if e["type"] == "MISSION_CURRENT"]
+    assert set(seqs) <= nav | {0} and len(set(seqs)) >= 6
+
+
+def test_ardupilot_flight_one_camera_feedback_per_photo_visit():
+    """ArduCopter with a servo camera (CAM1_TYPE 1) sends one CAMERA_FEEDBACK per site, at the site; a second
+    photo command at the same site (site C: IMAGE_START_CAPTURE then DO_DIGICAM_CONTROL) gives no second
+    photo; no CAMERA_IMAGE_CAPTURED is sent."""
+    rec = _flight("ardupilot")
+    assert rec["params"]["CAM1_TYPE"] == 1
+    sites = [d for d in rec["mission"] if d["command"] == mavlink.MAV_CMD_NAV_WAYPOINT and d["seq"] > 0]
+    pos = [e for e in rec["events"] if e["type"] == "GLOBAL_POSITION_INT"]
+    fb = [e for e in rec["events"] if e["type"] == "CAMERA_FEEDBACK"]
+    assert [e["img_idx"] for e in fb] == [1, 2, 3, 4]
+    near = []
+    for e in fb:
+        p = [q for q in pos if q["t"] <= e["t"]][-1]
+        d = min(sites, key=lambda s: _near_m(p, s))
+        assert _near_m(p, d) < 1.0
+        near.append(d["seq"])
+    assert near == [s["seq"] for s in sites]
+    assert not [e for e in rec["events"] if e["type"] == "CAMERA_IMAGE_CAPTURED"]
+
+
+def test_ardupilot_flight_reached_comes_after_the_hold_and_a_do_item_can_hide_it():
+    """ArduCopter sends MISSION_ITEM_REACHED for a waypoint when its hold ends (about 12 s after coming
+    within 1 m for a 10 s hold, 2 s for hold 0), and also for DO items it verifies itself (DO_MOUNT_CONTROL,
+    CONDITION_YAW): one completed in the same loop replaces the waypoint's seq (2 → 3, 8 → 9)."""
+    rec = _flight("ardupilot")
+    assert _reached(rec) == [1, 3, 5, 9, 12, 13, 14, 16, 17]
+    by_seq = {h["seq"]: h for h in rec["summary"]["holds"]}
+    for seq in (2, 5, 8):
+        assert by_seq[seq]["hold_s"] == 10.0 and 11.5 <= by_seq[seq]["arrival_to_reached_s"] <= 12.5
+        assert by_seq[seq]["reached_to_next_s"] <= 0.2
+    assert 1.5 <= by_seq[12]["arrival_to_reached_s"] <= 2.5  # hold 0
+    assert 9.5 <= by_seq[16]["arrival_to_reached_s"] <= 10.2  # LOITER_TIME 10 s at the same place
+
+
+def test_px4_flight_camera_items_become_commands_and_reached_names_the_last_do_item():
+    """PX4 SIH has no camera: each IMAGE_START_CAPTURE goes out as one COMMAND_LONG DO_DIGICAM_CONTROL (shutter)
+    to the camera component (100), no camera message comes back; MISSION_ITEM_REACHED, sent when the hold
+    ends, names the last DO item after the waypoint (3, 6, 10, 13), not the waypoint."""
+    rec = _flight("px4")
+    cmds = [e for e in rec["events"] if e["type"] == "COMMAND_LONG"]
+    to_camera = [e for e in cmds if e["command"] == mavlink.MAV_CMD_DO_DIGICAM_CONTROL and e["target_component"] == 100]
+    n_isc = sum(1 for d in rec["mission"] if d["command"] == mavlink.MAV_CMD_IMAGE_START_CAPTURE)
+    assert len(to_camera) == n_isc == 3 and all(e["param5"] == 1.0 for e in to_camera)
+    assert not [e for e in rec["events"] if e["type"] in ("CAMERA_FEEDBACK", "CAMERA_IMAGE_CAPTURED")]
+    assert _reached(rec) == [0, 3, 6, 10, 13, 14]
+    for h in rec["summary"]["holds"]:
+        if h["command"] == mavlink.MAV_CMD_NAV_WAYPOINT and h["hold_s"] == 10.0:
+            assert 9.0 <= h["arrival_to_reached_s"] <= 10.0
