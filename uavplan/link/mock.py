@@ -13,8 +13,9 @@ Personalities (the autopilot facts of docs/FORMATS.md §8):
   back as the non-INT numbers, MIS_OPTIONS / DISARM_DELAY parameters.
 - ``px4`` (as PX4 v1.16): MISSION_REQUEST_INT, no home slot, navigation commands accept frames
   0/3/5/6 only, DO_JUMP / DO_CHANGE_SPEED / NAV_DELAY / RTL … must use MAV_FRAME_MISSION, the
-  upload is atomic; CONDITION_YAW → MAV_MISSION_UNSUPPORTED; a NAV_TAKEOFF after the first positional item is accepted (real PX4 refuses
-  to arm later) and noted in ``warnings``; integer parameters are encoded bytewise.
+  upload is atomic; CONDITION_YAW → MAV_MISSION_UNSUPPORTED; a NAV_TAKEOFF after the first
+  positional item is accepted (real PX4 refuses to arm later) and noted in ``warnings``; integer
+  parameters are encoded bytewise.
 
 Faults are injected with ``Failure`` values (``FailureMode`` + knobs); every message received is
 recorded in ``received`` for assertions. With a signing key it signs what it sends and ignores
