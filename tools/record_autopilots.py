@@ -80,7 +80,11 @@ PROBE = [
 # uavplan writes them (MAV_FRAME_MISSION for commands, relative altitude for positional ones), NaN
 # where MAVLink allows "no change". A 5th element gives params 5-7 (x, y, z) of a command. These are
 # uploaded one by one first: a command a firmware refuses is recorded alone as a "refused-N" case
-# (its MISSION_ACK), the accepted ones together as the "actions" case.
+# (its MISSION_ACK), the accepted ones together as the "actions" case. Recorded so: ArduCopter 4.5.6
+# refuses every row with a NaN here (INVALID_PARAMn for the first NaN slot: LOITER_TIME param4,
+# GIMBAL_MANAGER_PITCHYAW param2, MOUNT_CONTROL param1, IMAGE_START_CAPTURE param2,
+# VIDEO_START_CAPTURE param3, VIDEO_STOP_CAPTURE param2, CONDITION_YAW param2) and takes the rest;
+# PX4 1.16 takes every row (NaN kept) except CONDITION_YAW (MAV_MISSION_UNSUPPORTED, any params).
 LT, GMP, MNT = m.MAV_CMD_NAV_LOITER_TIME, m.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, m.MAV_CMD_DO_MOUNT_CONTROL
 ISC, DGC, VSC, VXC, CY = (
     m.MAV_CMD_IMAGE_START_CAPTURE,
