@@ -216,3 +216,16 @@ def test_the_fleet_search_goes_down_from_pyvrps_fleet_and_screens_smaller_sizes(
     assert fs["order"] == "down from PyVRP's fleet"
     assert [(t["uavs"], t["feasible"], t.get("screened", False)) for t in fs["tried"]] == [(2, True, False), (1, False, True)]
     assert "not_tried_below" not in fs  # 1 is the lower bound itself
+
+
+def test_an_edited_bound_in_plan_json_is_refused(tmp_path, capsys):
+    """plan.json "bounds" is checked on load against the scenario: a plan cannot claim an optimal fleet it has not."""
+    assert main(["plan", str(MISSIONS / "paper-43.toml"), "-o", str(tmp_path / "o"), "--uavs", "3", "--no-export", "-q"]) == 0
+    path = tmp_path / "o" / "plan.json"
+    data = json.loads(path.read_text())
+    assert data["bounds"]["min_uavs"] == 2 and data["bounds"]["optimal_fleet"] is False
+    load_plan(path)
+    data["bounds"]["optimal_fleet"] = True
+    path.write_text(json.dumps(data))
+    with pytest.raises(PlanError, match="key 'bounds'"):
+        load_plan(path)

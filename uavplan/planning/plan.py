@@ -603,6 +603,24 @@ def _with_recorded_layout(path: Path, data: dict[str, Any], scenario):
     return scenario
 
 
+def _check_bounds(path: Path, bounds: dict[str, Any], plan: Plan, scenario) -> None:
+    """A recorded fleet bound must be the scenario's (recomputed: 10 ms) and its "optimal_fleet" the plan's own."""
+    from dataclasses import replace
+
+    from uavplan.planning.bounds import fleet_lower_bound
+
+    try:
+        want = fleet_lower_bound(scenario.replace(fleet=replace(scenario.fleet, steps=plan.steps))).min_uavs
+    except ValueError:
+        want = None
+    optimal = bool(plan.feasible and want is not None and len(plan.uavs) == want)
+    if bounds.get("min_uavs") != want or bounds.get("optimal_fleet") != optimal:
+        raise PlanError(
+            f"{path}: key 'bounds': recorded min_uavs {bounds.get('min_uavs')!r} (optimal_fleet {bounds.get('optimal_fleet')!r}) "
+            f"but the scenario gives {want!r} ({str(optimal).lower()}); was the plan edited? plan again"
+        )
+
+
 def load_plan(path: str | Path, scenario=None):
     """Load plan.json, load (or take) its scenario, re-evaluate every route, and check they match.
 
@@ -670,7 +688,10 @@ def load_plan(path: str | Path, scenario=None):
     if "bounds" in data or loops:  # figures of the scenario (checked by its hash), carried as recorded
         from dataclasses import replace as _replace
 
-        plan = _replace(plan, bounds=data.get("bounds"), loop_bounds=loops)
+        bounds = data.get("bounds")
+        if bounds is not None:
+            _check_bounds(path, bounds, plan, scenario)
+        plan = _replace(plan, bounds=bounds, loop_bounds=loops)
     for u_json, u in zip(uavs, plan.uavs):
         if "steps" in u_json and u_json["steps"] != u.steps:
             raise PlanError(
