@@ -78,6 +78,6 @@ def _calm_revisits(route, nodes) -> dict[int, float]:
     from uavplan.model.scenario import load_scenario
 
     scen = load_scenario(ROOT / "missions" / "field-6.toml")
-    pr = RouteProblem.from_scenario(scen, node_ids=nodes, uav_id=1)
+    pr = RouteProblem.from_scenario(scen, node_ids=nodes, steps=len(route) + 2, uav_id=1)  # the route's own K
     ev = evaluate_path(pr, pr.path_from_route(route))
     return dict(zip(pr.node_ids, ev.max_revisit_s))
