@@ -714,6 +714,52 @@ def sigterm_ends_watch() -> Iterator[None]:
 View = Callable[[dict], ContextManager[Callable[[dict], None]]]
 
 
+@contextmanager
+def live_fleet(
+    s,
+    sysid_map: Mapping[int, int] | None,
+    options,
+    names: OptionNames,
+    emit: Callable[[dict], None],
+    replanner,
+    on_targets: Callable[[list, Path], None] | None = None,
+) -> Iterator[tuple[Any, Watch, "LiveWatch", float]]:
+    """What a watch and a patrol share once ``watch_setup`` (``s``) is done: the fleet's links opened and settled
+    (``uavplan.link.open_fleet``), ``on_targets(targets, log_path)`` told, the ``Watch`` on the vehicles' clock
+    (``options.speed``), the event log and the ``LiveWatch`` that feeds them; yields ``(fleet, watch, live, clock)``.
+    The event log is closed and the links with it on the way out, whatever ends the block."""
+    from uavplan.link import open_fleet
+
+    with open_fleet(
+        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
+    ) as fleet:
+        if on_targets is not None:
+            on_targets(fleet.targets, s.log_path)
+        clock = time.monotonic() * options.speed
+        watch = Watch(
+            s.wplan,
+            {t.uav_id: t.sysid for t in fleet.targets},
+            s.config,
+            now=clock,
+            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
+        )
+        event_log = EventLog(s.log_path)
+        try:
+            lw = LiveWatch(
+                watch,
+                dict(fleet.links),
+                fleet.targets,
+                event_log,
+                emit=emit,
+                telemetry_hz=options.telemetry_hz,
+                replanner=replanner,
+                names=names,
+            )
+            yield fleet, watch, lw, clock
+        finally:
+            event_log.close()
+
+
 def run_watch(
     source: str | Path,
     urls: Sequence[str],
@@ -739,8 +785,6 @@ def run_watch(
     each tick's snapshot goes to (a live table). Bad values raise ``UavplanError`` naming them as
     ``names`` says; a link that cannot be opened or a vehicle not heard ``LinkError``.
     """
-    from uavplan.link import open_fleet
-
     s = watch_setup(source, urls, options, names, sysid_map)
     replanner = replanner_for(s, source, options, confirm, names)
     overdue = [False]
@@ -750,30 +794,7 @@ def run_watch(
             overdue[0] = True
         emit(e)
 
-    with open_fleet(
-        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
-    ) as fleet:
-        if on_targets is not None:
-            on_targets(fleet.targets, s.log_path)
-        clock = time.monotonic() * options.speed
-        watch = Watch(
-            s.wplan,
-            {t.uav_id: t.sysid for t in fleet.targets},
-            s.config,
-            now=clock,
-            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
-        )
-        event_log = EventLog(s.log_path)
-        lw = LiveWatch(
-            watch,
-            dict(fleet.links),
-            fleet.targets,
-            event_log,
-            emit=emit_and_note,
-            telemetry_hz=options.telemetry_hz,
-            replanner=replanner,
-            names=names,
-        )
+    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets) as (fleet, watch, lw, clock):
         until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
         try:
             with sigterm_ends_watch():
@@ -785,7 +806,5 @@ def run_watch(
                         lw.run(seconds=options.seconds, until=until)
         except KeyboardInterrupt:
             pass
-        finally:
-            event_log.close()
         snap = watch.snapshot(time.monotonic() * options.speed)
     return WatchResult(overdue=overdue[0], snapshot=snap, log_path=s.log_path, targets=list(fleet.targets))

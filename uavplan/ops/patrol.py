@@ -437,10 +437,8 @@ def run_patrol(
     thread). At Ctrl-C, ``ask_stop()`` says what the UAVs in the air do: one of ``STOP_ACTIONS`` (default
     "leave"); a vehicle armed on the ground with no sortie running is disarmed whatever the answer.
     """
-    from uavplan.link import open_fleet
     from uavplan.missions.gates import upload_gate
-    from uavplan.ops.live import EventLog, LiveWatch, replanner_for, watch_setup, sigterm_ends_watch
-    from uavplan.ops.watch import Watch
+    from uavplan.ops.live import live_fleet, replanner_for, sigterm_ends_watch, watch_setup
     from uavplan.options import NAMES
 
     names = names or NAMES
@@ -463,30 +461,7 @@ def run_patrol(
             overdue[0] = True
         emit(e)
 
-    with open_fleet(
-        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
-    ) as fleet:
-        if on_targets is not None:
-            on_targets(fleet.targets, s.log_path)
-        clock = time.monotonic() * options.speed
-        watch = Watch(
-            s.wplan,
-            {t.uav_id: t.sysid for t in fleet.targets},
-            s.config,
-            now=clock,
-            compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
-        )
-        event_log = EventLog(s.log_path)
-        lw = LiveWatch(
-            watch,
-            dict(fleet.links),
-            fleet.targets,
-            event_log,
-            emit=emit_and_note,
-            telemetry_hz=options.telemetry_hz,
-            replanner=replanner,
-            names=names,
-        )
+    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets) as (fleet, watch, lw, clock):
         for w in gate_warnings:
             lw.event({"event": "warning", "message": w})
 
@@ -545,7 +520,6 @@ def run_patrol(
                     lw.feed_pending()
                     stop_action = _at_stop(lw, patrol, fw, stop_action)
         finally:
-            event_log.close()
             for url, link in lw.links.items():
                 if link is not fleet.links.get(url):
                     link.close()  # links opened again after a reboot (the fleet closes its own)
