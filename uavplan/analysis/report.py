@@ -114,6 +114,8 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         row["slack_node"] = s.node
     warn = plan_safety_warnings(plan, scenario, names=names)
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
+    if scenario.has_site_actions:  # issue 26: what the patrol does at each site; reports without actions unchanged
+        out["sites"], fleet["photos_per_hour"] = site_rows(plan, scenario)
     if sim is not None:
         out["simulation"] = {
             "cycles": sim.cycles,
@@ -122,6 +124,51 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
             "worst_revisit_ratio": max(sim.max_revisit_s[n] / sim.period_s[n] for n in sim.period_s),
         }
     return out
+
+
+def site_rows(plan, scenario) -> tuple[list[dict[str, Any]], float]:
+    """One row per site (its UAV, period, longest revisit, visits per loop, dwell and action), and the fleet's
+    photos per hour: the sum over sites of photos x visits per loop / loop period."""
+    rows: list[dict[str, Any]] = []
+    per_hour = 0.0
+    for u in plan.uavs:
+        for nid in u.nodes:
+            n = scenario.node(nid)
+            visits = sum(1 for r in u.route if r == nid)
+            acts = scenario.site_action_record(n)
+            photos = n.photo_count
+            rate = photos * visits / u.loop_period_s * 3600.0 if u.loop_period_s > 0 and math.isfinite(u.loop_period_s) else 0.0
+            per_hour += rate
+            rows.append(
+                {
+                    "id": nid,
+                    "name": n.name,
+                    "uav": u.id,
+                    "period_s": n.period_s,
+                    "max_revisit_s": _fin(u.max_revisit_s[nid]),
+                    "visits_per_loop": visits,
+                    "dwell_s": acts.get("dwell_s", n.hold_s(float(getattr(scenario.timing, "dwell_s", 0.0) or 0.0))),
+                    "action": n.action_kind,
+                    "photos": photos,
+                    "gimbal_pitch_deg": n.gimbal_pitch_deg,
+                    "heading_deg": acts.get("heading_deg"),
+                    "photos_per_hour": rate,
+                }
+            )
+    rows.sort(key=lambda r: r["id"])
+    return rows, per_hour
+
+
+def _site_action_cell(r: dict[str, Any]) -> str:
+    a = r["action"]
+    if a == "photo" and r["photos"] > 1:
+        a = f"photo x{r['photos']}"
+    extra = []
+    if r.get("gimbal_pitch_deg") is not None:
+        extra.append(f"gimbal {r['gimbal_pitch_deg']:g}°")
+    if r.get("heading_deg") is not None:
+        extra.append(f"heading {r['heading_deg']:g}°")
+    return a + (f" ({', '.join(extra)})" if extra else "")
 
 
 def _f(v, fmt: str = ".1f") -> str:
@@ -184,6 +231,8 @@ def report_markdown(data: dict[str, Any]) -> str:
         L.append(f"| lower bound on the fleet | {lb['min_uavs']} UAV(s), {lb['argument']}: {verdict} |")
     if fl.get("min_slack_s"):
         L.append(f"| min_slack_s (asked for) | {fl['min_slack_s']:g} s |")
+    if "photos_per_hour" in fl:
+        L.append(f"| photos per hour (fleet) | {fl['photos_per_hour']:.1f} |")
     sim = data.get("simulation")
     if sim:
         L.append(
@@ -209,6 +258,27 @@ def report_markdown(data: dict[str, Any]) -> str:
         + "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (docs/MODEL.md §3); "
         "min V: the smallest waiting factor; slack: the largest extra delay at a battery swap the UAV "
         "absorbs with no node overdue (negative: already overdue).",
+    ]
+    if data.get("sites"):
+        L += [
+            "",
+            "## Sites",
+            "",
+            "| site | UAV | period (s) | longest revisit (s) | visits / loop | dwell (s) | action | photos / h |",
+            "|---:|---:|---:|---:|---:|---:|---|---:|",
+        ]
+        for r in data["sites"]:
+            label = f"{r['id']} ({r['name']})" if r["name"] else str(r["id"])
+            L.append(
+                f"| {label} | {r['uav']} | {r['period_s']:g} | {_f(r['max_revisit_s'])} | {r['visits_per_loop']} | "
+                f"{r['dwell_s']:g} | {_site_action_cell(r)} | {r['photos_per_hour']:.1f} |"
+            )
+        L += [
+            "",
+            "dwell: the hover at each visit, after the arrival (a visit counts at arrival, docs/MODEL.md §2); "
+            "photos / h: photos x visits per loop / loop period.",
+        ]
+    L += [
         "",
         "## Failures",
         "",
@@ -258,6 +328,16 @@ def figure_png(fig) -> bytes:
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+def _site_action_short(scenario, nid: int) -> str:
+    """A site's dwell and action for a map label ("10s photo"), "" for a site without actions."""
+    n = scenario.node(nid)
+    if not n.has_actions:
+        return ""
+    dwell = n.hold_s(float(getattr(scenario.timing, "dwell_s", 0.0) or 0.0))
+    act = "" if n.action_kind == "none" else " " + n.action_kind + (f"x{n.photo_count}" if n.photo_count > 1 else "")
+    return f"{dwell:g}s{act}"
 
 
 def _site_label(scenario, nid: int) -> str:
@@ -314,10 +394,15 @@ def allocation_figure(plan, scenario, sim=None):
     ax.grid(alpha=0.3)
     dev = _f(plan.max_deviation, ".3f")
     what = "labels: site: period" if labels else f"only the {len(named_late)} worst failing sites labelled"
+    if scenario.has_site_actions and labels:
+        what += ", dwell and action"
+    photos = ""
+    if scenario.has_site_actions:
+        photos = f", {site_rows(plan, scenario)[1]:.0f} photos per hour"
     order = "arrows and numbers: visiting order" if numbers else "arrows: visiting order"
     ax.set_title(
         f"{plan.scenario_name}: allocation and routes ({what}; {order})\n"
-        f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}"
+        f"max deviation C_max − C_min = {dev}, C_max = {_f(plan.max_difficulty, '.3f')}{photos}"
     )
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2, fontsize=8, framealpha=0.9)
     return fig
@@ -381,8 +466,10 @@ def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:
             continue
         T = scenario.node(nid).period_s
         name = _site_label(scenario, nid)
+        acts = _site_action_short(scenario, nid)  # issue 26: dwell and action ("" without actions)
         ax.annotate(
-            f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s",
+            (f"{name}\n{T:g}s" if not small else f"{name}: {T:g}s")
+            + (f"\n{acts}" if acts and not small else f" {acts}" if acts else ""),
             (x, y),
             xytext=(4, 4),
             textcoords="offset points",

@@ -160,7 +160,6 @@ class Loop:
 
 def build_loops(plan, scenario) -> list[Loop]:
     """Each UAV's loop: step durations from ``scenario.timing`` (the same model the planner used), at its cruise altitude."""
-    fl = scenario.fleet
     loops = []
     for u in plan.uavs:
         nodes = tuple(u.nodes)
@@ -168,8 +167,7 @@ def build_loops(plan, scenario) -> list[Loop]:
         path = np.asarray([[0, *(index[n] for n in u.route), 0]], dtype=np.int64)
         # Each UAV flies from its own pad at its own cruise altitude (altitude_m + (id − 1) · altitude_step_m),
         # as its mission does and as the planner timed it (RouteProblem.from_scenario).
-        pos = scenario.positions_xy(nodes, uav_id=u.id)
-        bound = scenario.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(u.id), wind=fl.wind)
+        bound = scenario.bind_timing(nodes, uav_id=u.id)
         dt = np.asarray(bound.step_times(path), dtype=float)[0]
         t = np.concatenate([[0.0], np.cumsum(dt)])
         loops.append(

@@ -6,7 +6,9 @@ the item with MISSION_ITEM_REACHED. ``FlyingAutopilot`` is a ``MockAutopilot`` t
 arm / mode / mission-start commands, flies the stored mission item by item on that timeline at
 ``speed`` times real time, and streams HEARTBEAT (armed, mode), MISSION_CURRENT,
 MISSION_ITEM_REACHED, GLOBAL_POSITION_INT, SYS_STATUS (battery drains in flight, full after a
-swap) and EXTENDED_SYS_STATE. Fault hooks: ``hold`` (stay on the ground at the next swap),
+swap), EXTENDED_SYS_STATE and, for ArduPilot, a CAMERA_FEEDBACK per photo of a site's
+IMAGE_START_CAPTURE (as ArduCopter with CAM1_TYPE 1). A waypoint's hold is hovered at the site.
+Fault hooks: ``hold`` (stay on the ground at the next swap),
 ``go_silent`` (stop sending: a lost vehicle), ``slow`` (flight items take longer: wind).
 
 What it copies from a real ArduCopter 4.5.6 SITL flying a continuous uavplan mission (recorded
@@ -53,14 +55,14 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from uavplan.errors import UavplanError
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
-from uavplan.missions.items import MissionItem
+from uavplan.missions.items import SITE_ACTION_COMMANDS, MissionItem
 
 # ArduCopter flight modes (custom_mode) and PX4's (main_mode << 16 | sub_mode << 24).
 ARDUPILOT_MODES = {0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 9: "LAND"}
@@ -91,7 +93,8 @@ class ItemTime:
     """One wire item of a mission as flown: its kind, nominal duration and what the vehicle reports.
 
     ``duration_s``: from the item's start (the previous item's completion) to its own completion,
-    nominal (no first-take-off extra, no hold, no wind). ``reached``: the firmware sends
+    nominal (no first-take-off extra, no wind); a waypoint's includes its hold (``hold_s``: it completes,
+    and is reported, when the hold ends). ``reached``: the firmware sends
     MISSION_ITEM_REACHED when it completes. ``lat``/``lon``/``alt_m``: where the vehicle is when it
     completes (NaN for commands that do not move it).
     """
@@ -104,6 +107,7 @@ class ItemTime:
     lon: float = math.nan
     alt_m: float = math.nan
     final: bool = False  # the last LAND / RTL: the flight ends (disarm)
+    hold_s: float = 0.0  # a waypoint's time at the site after its arrival, inside duration_s (its hold, a turn to a heading)
 
 
 _NAV_KIND = {
@@ -117,6 +121,52 @@ _NAV_KIND = {
 
 def item_kind(it: MissionItem) -> str:
     return _NAV_KIND.get(it.command, "command")
+
+
+# ArduCopter sends MISSION_ITEM_REACHED for the DO items it verifies itself, and only the last one of a loop goes
+# out: one of these after a waypoint replaces the waypoint's report (docs/LINK.md, "Site actions on real autopilots").
+_AP_VERIFIED = frozenset({mavlink.MAV_CMD_CONDITION_YAW, mavlink.MAV_CMD_DO_MOUNT_CONTROL})
+
+
+def _is_home(it: MissionItem, firmware: str) -> bool:
+    return firmware == "ardupilot" and it.seq == 0
+
+
+def report_waypoints(items: list[MissionItem], firmware: str) -> dict[int, int]:
+    """Wire seq -> the NAV_WAYPOINT it reports: each waypoint itself, and every item after it up to the next NAV
+    item (its site's DO items, and the next site's gimbal). MISSION_ITEM_REACHED comes at the end of the hold
+    and may name such a DO item (PX4 always the last one after the waypoint; ArduCopter a CONDITION_YAW or
+    DO_MOUNT_CONTROL), so anything counting visits takes it as the waypoint's."""
+    out: dict[int, int] = {}
+    wp: int | None = None
+    for it in items:
+        kind = item_kind(it)
+        if kind == "waypoint" and not _is_home(it, firmware):
+            wp = it.seq
+            out[it.seq] = it.seq
+        elif kind != "command":
+            wp = None
+        elif wp is not None:
+            out[it.seq] = wp
+    return out
+
+
+def waypoint_holds(items: list[MissionItem], firmware: str, timing=None) -> dict[int, float]:
+    """Wire seq of each NAV_WAYPOINT -> its time at the site after the arrival: the hold (param1; ArduCopter keeps
+    whole seconds), plus under the "copter" timing the turn to a heading when a CONDITION_YAW follows it."""
+    from uavplan.model.scenario import HEADING_YAW_S
+
+    yaw = HEADING_YAW_S.get(getattr(timing, "name", ""), 0.0)
+    by_seq = {it.seq: it for it in items}
+    out: dict[int, float] = {}
+    for seq, wp in report_waypoints(items, firmware).items():
+        it = by_seq[seq]
+        if seq == wp:
+            h = max(float(it.param1), 0.0) if math.isfinite(it.param1) else 0.0
+            out[wp] = float(int(h)) if firmware == "ardupilot" else h
+        elif it.command == mavlink.MAV_CMD_CONDITION_YAW and yaw:
+            out[wp] += yaw
+    return out
 
 
 def _default_speed(firmware: str) -> float:
@@ -143,7 +193,10 @@ def mission_timeline(
     Each flight segment (a take-off, or on PX4 the first waypoint after a swap, up to the LAND or
     RTL that ends it) is timed as the planner times a route: ``timing.bind(positions, speed,
     altitude).step_times([0, 1 … k, 0])`` with the base at 0, so a waypoint's completion is its
-    planned arrival. The TAKEOFF item takes ``takeoff_s``; the first waypoint the rest of the first
+    planned arrival plus its hold: each waypoint's hold (param1; ArduCopter whole seconds, and under
+    "copter" 4.5 s more for a CONDITION_YAW after it) is bound as the site's dwell, a stop, as the
+    planner times a site's ``dwell_s``, and DO items take 0 s. Which item reports a waypoint with
+    site actions follows the autopilots (``_site_reports``). The TAKEOFF item takes ``takeoff_s``; the first waypoint the rest of the first
     step. ``start_pos`` (lat, lon): the vehicle is already in the air there (a mission started or
     replaced in flight): the take-off completes at once and the first leg starts from there.
     Items before ``start_seq`` are returned with duration 0 and not reached.
@@ -165,6 +218,7 @@ def mission_timeline(
     airborne = start_pos is not None
     cur_xy = plane.to_local(*start_pos) if start_pos is not None else (0.0, 0.0)
     last_land = max((i for i, it in enumerate(items) if item_kind(it) in ("land", "rtl")), default=-1)
+    holds = waypoint_holds(items, firmware, timing)
     i = first
     n = len(items)
     while i < n:
@@ -181,8 +235,9 @@ def mission_timeline(
         seg = items[i:j]
         wps = [it for it in seg if item_kind(it) == "waypoint"]
         alt = float(wps[0].z_m) if wps else float(items[i].z_m)
-        legs, ret, first_leg_offset, tk = _segment_times(wps, alt, plane, cur_xy, airborne, speed, timing)
-        out += _segment_rows(seg, legs, tk, first_leg_offset, airborne, home)
+        wp_holds = [holds.get(w.seq, 0.0) for w in wps]
+        legs, ret, first_leg_offset, tk = _segment_times(wps, alt, plane, cur_xy, airborne, speed, timing, wp_holds)
+        out += _segment_rows(seg, legs, tk, first_leg_offset, airborne, home, dict(zip((w.seq for w in wps), wp_holds)))
         for it in seg:
             speed = _changed_speed(it, speed)
         if j < n:
@@ -192,6 +247,36 @@ def mission_timeline(
             cur_xy = (0.0, 0.0)
             j += 1
         i = j
+    return _site_reports(out, items, firmware)
+
+
+def _site_reports(rows: list[ItemTime], items: list[MissionItem], firmware: str) -> list[ItemTime]:
+    """Which item each waypoint (or take-off) followed by site actions is reported as (docs/LINK.md, "Site actions
+    on real autopilots"): PX4 names the last DO item after it; ArduCopter the last CONDITION_YAW / DO_MOUNT_CONTROL
+    after it, else the NAV item itself. The other DO items after it are not reported."""
+    by_seq = {r.seq: k for k, r in enumerate(rows)}
+    cmd = {it.seq: it.command for it in items}
+    # Each NAV item (a take-off too: the first site's gimbal follows it) and the DO items after it up to the next one.
+    groups: dict[int, list[int]] = {}
+    nav: int | None = None
+    for it in items:
+        if item_kind(it) != "command":
+            nav = None if _is_home(it, firmware) else it.seq
+        elif nav is not None:
+            groups.setdefault(nav, []).append(it.seq)
+    out = list(rows)
+    for wp, after in groups.items():
+        if not any(cmd[s] in SITE_ACTION_COMMANDS for s in after) or wp not in by_seq:
+            continue
+        if firmware == "px4":
+            named: int | None = after[-1]
+        else:
+            verified = [s for s in after if cmd[s] in _AP_VERIFIED]
+            named = verified[-1] if verified else None
+        for s in [wp, *after]:
+            k = by_seq.get(s)
+            if k is not None and out[k].reached != (s == named or (named is None and s == wp)):
+                out[k] = replace(out[k], reached=(s == named or (named is None and s == wp)))
     return out
 
 
@@ -211,7 +296,14 @@ def _plain_item(it: MissionItem, kind: str, home: tuple[float, float, float], fi
 
 
 def _segment_times(
-    wps: list[MissionItem], alt: float, plane, cur_xy: tuple[float, float], airborne: bool, speed: float, timing
+    wps: list[MissionItem],
+    alt: float,
+    plane,
+    cur_xy: tuple[float, float],
+    airborne: bool,
+    speed: float,
+    timing,
+    holds: list[float] | None = None,
 ) -> tuple[list[float], float, float, float]:
     """(legs, return, first-leg offset, take-off time) of one flight segment through ``wps``.
 
@@ -224,8 +316,19 @@ def _segment_times(
     pos = np.vstack([[0.0, 0.0], pos[1:]]) if not airborne else np.vstack([[0.0, 0.0], pos])
     idx = list(range(1, len(pos)))
     path = np.asarray([[0, *idx, 0]], dtype=np.int64)
-    bound = timing.bind(pos, speed, alt)
+    dwell = None
+    if holds and any(h > 0 for h in holds):
+        # Each waypoint's hold (and heading turn) as the planner times a site's dwell: spent after the arrival, a
+        # stop. step_times puts it on the leg leaving the waypoint; a waypoint completes at the end of its hold.
+        dwell = np.zeros(len(pos))
+        dwell[len(pos) - len(holds) :] = holds
+        bound = timing.bind(pos, speed, alt, dwell_s=dwell, stop=dwell > 0)
+    else:
+        bound = timing.bind(pos, speed, alt)
     dt = np.asarray(bound.step_times(path), dtype=float)[0] if len(idx) else np.array([0.0])
+    if dwell is not None:
+        p = path[0]
+        dt = dt - dwell[p[:-1]] + dwell[p[1:]]  # each hold moved onto the leg that arrives there
     tk = _takeoff_s(bound, timing)
     if airborne:
         return (list(dt[1:-1]) if len(dt) > 2 else []), float(dt[-1]), 0.0, tk
@@ -239,8 +342,10 @@ def _segment_rows(
     first_leg_offset: float,
     airborne: bool,
     home: tuple[float, float, float],
+    holds: dict[int, float] | None = None,
 ) -> list[ItemTime]:
-    """The rows of a flight segment's items before its LAND / RTL: take-off, waypoints (one leg each), commands."""
+    """The rows of a flight segment's items before its LAND / RTL: take-off, waypoints (one leg and its hold each),
+    commands."""
     out: list[ItemTime] = []
     w = 0
     saw_takeoff = False
@@ -255,7 +360,8 @@ def _segment_rows(
             if w == 0 and saw_takeoff:
                 d -= first_leg_offset
             w += 1
-            out.append(ItemTime(sk.seq, kk, max(d, 0.0), True, sk.x_lat, sk.y_lon, float(sk.z_m)))
+            h = (holds or {}).get(sk.seq, 0.0)
+            out.append(ItemTime(sk.seq, kk, max(d, 0.0), True, sk.x_lat, sk.y_lon, float(sk.z_m), hold_s=min(h, max(d, 0.0))))
             airborne = True
         else:
             out.append(ItemTime(sk.seq, "command", 0.0, True))
@@ -379,6 +485,10 @@ class FlyingAutopilot(MockAutopilot):
         self.boot_count = 1  # boots so far, this one included
         self._swap_at: float | None = None  # time_boot (s) the battery comes out, once the mission run has ended
         self._off_left: float | None = None  # vehicle seconds until the vehicle boots again (None: powered)
+        # the camera (ArduPilot personality, CAM1_TYPE 1): CAMERA_FEEDBACK per photo
+        self.photos_taken = 0  # img_idx of the last photo
+        self.photo_log: list[tuple[int, float, float, float]] = []  # (img_idx, time_boot_s, lat, lon)
+        self._photos_due: list[float] = []  # time_boot_s of photos still to take (an interval capture)
 
     # -- fault hooks (thread-safe) -----------------------------------------------------------
     def hold(self, extra_s: float | None = None) -> None:
@@ -589,7 +699,7 @@ class FlyingAutopilot(MockAutopilot):
     def _duration(self, r: ItemTime) -> float:
         d = r.duration_s
         if r.kind in ("takeoff", "waypoint", "land", "rtl"):
-            d *= self._slow
+            d = (d - r.hold_s) * self._slow + r.hold_s  # a wind slows the flight, not the hover
         if r.kind == "takeoff" and self._first_takeoff and r.duration_s > 0:
             d += self.first_takeoff_extra_s
         if r.kind == "delay":
@@ -609,7 +719,8 @@ class FlyingAutopilot(MockAutopilot):
             left = d - self._item_t
             if dt < left:
                 self._item_t += dt
-                self._move(r, self._item_t / d if d > 0 else 1.0)
+                fly = d - r.hold_s  # a waypoint with a hold: flies there, then hovers until the hold ends
+                self._move(r, self._item_t / fly if fly > 0 else 1.0)
                 self._drain(dt)
                 return
             dt -= max(left, 0.0)
@@ -659,6 +770,8 @@ class FlyingAutopilot(MockAutopilot):
             self._hold_s = 0.0
         if r.reached:
             self._reached(r.seq)
+        if r.kind == "command" and self.firmware == "ardupilot" and r.seq < len(self._store):
+            self._camera(self._store[r.seq])
         self.events.append((self._boot_s, f"{r.kind} {r.seq} done"))
         nxt = r.seq + 1
         if r.final or nxt >= len(self._store):
@@ -681,6 +794,45 @@ class FlyingAutopilot(MockAutopilot):
         self._from = (self.lat, self.lon, self.rel_alt_m)
         self._boot_s = saved
         self._next_tel = 0.0  # MISSION_CURRENT follows at the next telemetry tick
+
+    def _camera(self, it: MissionItem) -> None:
+        """ArduCopter with a camera (CAM1_TYPE 1, measured): one CAMERA_FEEDBACK per photo, img_idx counting up.
+        IMAGE_START_CAPTURE takes param3 photos param2 s apart (the first at once); DO_DIGICAM_CONTROL with
+        shutter (x) 1 takes one."""
+        if it.command == mavlink.MAV_CMD_IMAGE_START_CAPTURE:
+            n = max(int(it.param3), 1) if math.isfinite(it.param3) else 1
+            gap = max(float(it.param2), 0.0) if math.isfinite(it.param2) else 0.0
+        elif it.command == mavlink.MAV_CMD_DO_DIGICAM_CONTROL and int(it.x_lat) == 1:
+            n, gap = 1, 0.0
+        else:
+            return
+        self._photos_due += [self._boot_s + k * gap for k in range(n)]
+        self._shoot()
+
+    def _shoot(self) -> None:
+        """Send the CAMERA_FEEDBACK of every photo due by now."""
+        while self._photos_due and self._photos_due[0] <= self._boot_s + 1e-9:
+            self._photos_due.pop(0)
+            self.photos_taken += 1
+            self._send(
+                self.mav.camera_feedback_encode(
+                    time_usec=int(self._boot_s * 1e6),
+                    target_system=0,  # as ArduCopter sends it (a broadcast)
+                    cam_idx=0,
+                    img_idx=self.photos_taken,
+                    lat=int(round(self.lat * 1e7)),
+                    lng=int(round(self.lon * 1e7)),
+                    alt_msl=float(self.home[2] + self.rel_alt_m),
+                    alt_rel=float(self.rel_alt_m),
+                    roll=0.0,
+                    pitch=0.0,
+                    yaw=0.0,
+                    foc_len=0.0,
+                    flags=0,
+                    completed_captures=self.photos_taken,
+                )
+            )
+            self.photo_log.append((self.photos_taken, self._boot_s, self.lat, self.lon))
 
     # -- the battery swap as a power cycle (reboot_on_swap) -------------------------------------
     def _emit(self, buf: bytes) -> None:
@@ -769,6 +921,8 @@ class FlyingAutopilot(MockAutopilot):
             self._start(self.current_seq)  # the ground station set another current item
         if self.running and self.armed:
             self._advance(dt)
+        if self._photos_due and not self._silent:
+            self._shoot()
         if self.silent_after_s is not None and self._boot_s >= self.silent_after_s:
             self._silent = True
         if self._silent:

@@ -293,10 +293,9 @@ def build_mission(
     yaw = math.nan if px4 else 0.0
     takeoff = _nav(mavlink.MAV_CMD_NAV_TAKEOFF, pad_lat, pad_lon, alt, yaw)
     land = _nav(mavlink.MAV_CMD_NAV_LAND, pad_lat, pad_lon, 0.0, yaw)
-    waypoints = [
-        _nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, yaw, param1=hold, param2=radius)
-        for node in map(scenario.node, uav.route)
-    ]
+    waypoints: list[MissionItem] = []
+    for node in map(scenario.node, uav.route):
+        waypoints += site_items(node, firmware, alt, hold=hold, radius=radius, yaw=yaw, where=where)
     final_leg = _cmd(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) if ret == "rtl" else land
 
     items: list[MissionItem] = [
@@ -319,6 +318,73 @@ def build_mission(
     )
     check_mission(mission, max_items=max_items)
     return mission
+
+
+# The DO items a site's actions write (issue 26), both firmwares; the watch and the flying mock credit a
+# MISSION_ITEM_REACHED naming one of them to the waypoint before it (docs/LINK.md, "Site actions on real autopilots").
+SITE_ACTION_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_DO_MOUNT_CONTROL,
+        mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+        mavlink.MAV_CMD_VIDEO_START_CAPTURE,
+        mavlink.MAV_CMD_VIDEO_STOP_CAPTURE,
+        mavlink.MAV_CMD_IMAGE_START_CAPTURE,
+        mavlink.MAV_CMD_DO_DIGICAM_CONTROL,
+        mavlink.MAV_CMD_CONDITION_YAW,
+    }
+)
+
+
+def site_items(
+    node, firmware: str, alt: float, *, hold: float = 0.0, radius: float = 2.0, yaw: float | None = None, where: str = ""
+) -> list[MissionItem]:
+    """The items of one visit of ``node`` (a ``Scenario`` node) on ``firmware`` (docs/FORMATS.md, "Site actions").
+
+    A site without actions: one NAV_WAYPOINT (hold ``hold``). With actions, in this order:
+    ``[gimbal] [video start] NAV_WAYPOINT(hold = dwell, PX4: yaw = heading) [ArduPilot: CONDITION_YAW heading]
+    [photo] [video stop]``. The gimbal (ArduPilot DO_MOUNT_CONTROL pitch, 0, 0; PX4
+    DO_GIMBAL_MANAGER_PITCHYAW pitch, NaN, NaN, NaN) runs when the previous item finishes, so it is set on the
+    way in; the items after the waypoint run at the end of its hold on both firmwares (measured). Only values
+    each autopilot keeps: ArduPilot refuses NaN in these commands' params 1-4, PX4 refuses CONDITION_YAW.
+    """
+    px4 = firmware == "px4"
+    if yaw is None:
+        yaw = math.nan if px4 else 0.0
+    if not getattr(node, "has_actions", False):
+        return [_nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, yaw, param1=hold, param2=radius)]
+    dwell = node.hold_s(hold)
+    if not px4 and not float(dwell).is_integer():
+        warnings.warn(
+            f"{where}: site {node.id} dwell_s {dwell:g} s: ArduCopter keeps whole seconds of a waypoint's hold time "
+            f"(it will hold {int(dwell)} s)",
+            stacklevel=3,
+        )
+    heading = node.heading_deg
+    wp_yaw = float(heading) if (px4 and heading is not None) else yaw
+    before: list[MissionItem] = []
+    after: list[MissionItem] = []
+    if node.gimbal_pitch_deg is not None:
+        pitch = float(node.gimbal_pitch_deg)
+        if px4:
+            before.append(
+                _cmd(mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, param1=pitch, param2=math.nan, param3=math.nan, param4=math.nan)
+            )
+        else:
+            before.append(_cmd(mavlink.MAV_CMD_DO_MOUNT_CONTROL, param1=pitch, param2=0.0, param3=0.0))
+    action = node.action_kind
+    if action == "video":
+        before.append(_cmd(mavlink.MAV_CMD_VIDEO_START_CAPTURE))
+    if heading is not None and not px4:
+        # param2 0: the default rate; param3 0: the shorter way; param4 0: an absolute heading.
+        after.append(_cmd(mavlink.MAV_CMD_CONDITION_YAW, param1=float(heading)))
+    if action == "photo":
+        n = node.photo_count
+        # param1 0: all cameras; param2 interval (s) between shots; param3 how many; param4 0: no sequence number.
+        after.append(_cmd(mavlink.MAV_CMD_IMAGE_START_CAPTURE, param2=1.0 if n > 1 else 0.0, param3=float(n)))
+    if action == "video":
+        after.append(_cmd(mavlink.MAV_CMD_VIDEO_STOP_CAPTURE))
+    wp = _nav(mavlink.MAV_CMD_NAV_WAYPOINT, node.lat, node.lon, alt, wp_yaw, param1=dwell, param2=radius)
+    return [*before, wp, *after]
 
 
 def _warn_untimed(scenario, firmware: str, speed: float, step: float, hold: float, where: str) -> None:

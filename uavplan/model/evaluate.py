@@ -91,7 +91,7 @@ class RouteProblem:
             steps=fl.steps if steps is None else steps,
             speed_mps=fl.speed_mps,
             swap_s=scen.swap_total_s,
-            timing=scen.timing.bind(pos, fl.speed_mps, fl.cruise_altitude_m(uav_id), wind=fl.wind),
+            timing=scen.bind_timing(ids, uav_id=uav_id),
             beta=pl.beta,
             gamma1=pl.gamma1,
             gamma2=pl.gamma2,

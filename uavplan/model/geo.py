@@ -43,6 +43,14 @@ def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     return float(d)
 
 
+def bearing_deg(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Initial geodesic bearing (WGS84) from point 1 to point 2, degrees true in [0, 360)."""
+    from pyproj import Geod
+
+    az, _, _ = Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)
+    return float(az) % 360.0
+
+
 def _same_kind(v, like):
     if np.ndim(like) == 0:
         return float(v)

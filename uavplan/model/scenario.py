@@ -56,6 +56,21 @@ def default_pad_ring(n: int) -> tuple[tuple[float, float], ...]:
     return tuple((float(r * math.sin(t)), float(r * math.cos(t))) for t in a)
 
 
+def _face_problem(face_lat: float | None, face_lon: float | None, heading_deg: float | None) -> str:
+    """What is wrong with a point to face ("" when nothing): both or neither of face_lat/face_lon, not with heading_deg."""
+    if (face_lat is None) != (face_lon is None):
+        return f"give both face_lat and face_lon (the point to face), got only {'face_lat' if face_lon is None else 'face_lon'}"
+    if face_lat is None or face_lon is None:
+        return ""
+    if heading_deg is not None:
+        return f"give heading_deg ({heading_deg:g}) or a point to face (face_lat/face_lon), not both"
+    if not (math.isfinite(face_lat) and -90 <= face_lat <= 90):
+        return f"face_lat must be in [-90, 90], got {face_lat:g}"
+    if not (math.isfinite(face_lon) and -180 <= face_lon <= 180):
+        return f"face_lon must be in [-180, 180], got {face_lon:g}"
+    return ""
+
+
 @dataclass(frozen=True)
 class Base:
     """The base: the origin of the plane, the battery-swap point, and where the pads are measured from.
@@ -81,12 +96,85 @@ class Node:
     lon: float
     period_s: float
     name: str = ""
+    # What the patrol does at the site (issue 26; docs/MODEL.md §2, docs/FORMATS.md): None = not given (neither
+    # here nor as a [fleet] default). ``dwell_s`` replaces [timing] dwell_s for this site.
+    dwell_s: float | None = None
+    action: str | None = None  # "none" | "photo" | "video"
+    photos: int | None = None  # shots per visit, only with action "photo" (default 1)
+    gimbal_pitch_deg: float | None = None  # -90 (straight down) … +30
+    heading_deg: float | None = None  # the nose's heading at the site, degrees true, 0 <= h < 360
 
     def __post_init__(self) -> None:
         if self.id <= 0:
             raise ValueError(f"node {self.id}: id must be a positive integer, got {self.id}")
         if not (self.period_s > 0 and math.isfinite(self.period_s)):
             raise ValueError(f"node {self.id}: period_s must be > 0, got {self.period_s}")
+        problem = site_action_problem(self.dwell_s, self.action, self.photos, self.gimbal_pitch_deg, self.heading_deg)
+        if problem:
+            raise ValueError(f"node {self.id}: {problem}")
+
+    @property
+    def has_actions(self) -> bool:
+        """The site has any of the per-site keys (dwell, action, gimbal, heading): its mission items and timing follow them."""
+        return (
+            self.dwell_s is not None
+            or (self.action not in (None, "none"))
+            or self.gimbal_pitch_deg is not None
+            or self.heading_deg is not None
+        )
+
+    @property
+    def action_kind(self) -> str:
+        """ "none", "photo" or "video"."""
+        return self.action or "none"
+
+    @property
+    def photo_count(self) -> int:
+        """Photos taken at each visit (0 unless the action is "photo")."""
+        if self.action != "photo":
+            return 0
+        return 1 if self.photos is None else int(self.photos)
+
+    def hold_s(self, default: float = 0.0) -> float:
+        """The hover at each visit: the site's own (or [fleet]) dwell_s, else ``default`` ([timing] dwell_s)."""
+        return float(default if self.dwell_s is None else self.dwell_s)
+
+
+SITE_ACTIONS = ("none", "photo", "video")
+SITE_ACTION_KEYS = ("dwell_s", "action", "photos", "gimbal_pitch_deg", "heading_deg")
+GIMBAL_PITCH_RANGE_DEG = (-90.0, 30.0)
+# The "copter" timing's worst-case turn to a site's heading: 180° at 40°/s (ArduCopter measured 90° in 2.25 s,
+# docs/LINK.md "Site actions on real autopilots"); CONDITION_YAW runs after the hold, so it adds to it. PX4 turns
+# to a waypoint's yaw on the leg: 0.
+HEADING_YAW_S = {"copter": 4.5}
+
+
+def site_action_problem(
+    dwell_s: float | None,
+    action: str | None,
+    photos: int | None,
+    gimbal_pitch_deg: float | None,
+    heading_deg: float | None,
+    photos_need_photo: bool = True,
+) -> str:
+    """What is wrong with a site's action values ("" when nothing): each message names the key and the value.
+    ``photos_need_photo``: photos without action "photo" is refused (not for the [fleet] defaults, which give the
+    photo sites' count)."""
+    if dwell_s is not None and not (math.isfinite(dwell_s) and dwell_s >= 0):
+        return f"dwell_s must be a finite number of seconds >= 0, got {dwell_s:g}"
+    if action is not None and action not in SITE_ACTIONS:
+        return f"action must be one of {', '.join(repr(a) for a in SITE_ACTIONS)}, got {action!r}"
+    if photos is not None:
+        if isinstance(photos, bool) or not isinstance(photos, int) or photos < 1:
+            return f"photos must be a whole number >= 1, got {photos!r}"
+        if action != "photo" and photos_need_photo:
+            return f'photos = {photos} needs action = "photo" (the action is {action or "none"!r})'
+    lo, hi = GIMBAL_PITCH_RANGE_DEG
+    if gimbal_pitch_deg is not None and not (math.isfinite(gimbal_pitch_deg) and lo <= gimbal_pitch_deg <= hi):
+        return f"gimbal_pitch_deg must be in [{lo:g}, {hi:+g}] degrees (-90 = straight down), got {gimbal_pitch_deg:g}"
+    if heading_deg is not None and not (math.isfinite(heading_deg) and 0 <= heading_deg < 360):
+        return f"heading_deg must be in [0, 360) degrees true, got {heading_deg:g}"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -114,8 +202,24 @@ class Fleet:
     # "per-uav" (default): ``steps`` is the most steps a UAV's cycle may have, and each UAV's K is chosen
     # (at least its nodes + 2); "fixed": every UAV flies exactly ``steps``, as in the paper (docs/MODEL.md §2).
     steps_mode: str = "per-uav"
+    # Defaults of the per-site actions (issue 26) for every site that does not give its own; None = not given.
+    dwell_s: float | None = None
+    action: str | None = None
+    photos: int | None = None
+    gimbal_pitch_deg: float | None = None
+    heading_deg: float | None = None
+    face_lat: float | None = None  # a point every site faces (its heading: the bearing from the site to it)
+    face_lon: float | None = None
 
     def __post_init__(self) -> None:
+        problem = site_action_problem(
+            self.dwell_s, self.action, self.photos, self.gimbal_pitch_deg, self.heading_deg, photos_need_photo=False
+        )
+        if problem:
+            raise ValueError(f"fleet: {problem}")
+        face = _face_problem(self.face_lat, self.face_lon, self.heading_deg)
+        if face:
+            raise ValueError(f"fleet: {face}")
         if self.steps_mode not in STEPS_MODES:
             raise ValueError(f'fleet: steps_mode must be "per-uav" or "fixed", got {self.steps_mode!r}')
         if self.layout_uavs is not None and self.layout_uavs <= 0:
@@ -332,6 +436,63 @@ class Scenario:
         nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
         return np.array([n.period_s for n in nodes], dtype=float)
 
+    @property
+    def has_site_actions(self) -> bool:
+        """Some site has its own (or a [fleet]) dwell, action, gimbal or heading (issue 26)."""
+        return any(n.has_actions for n in self.nodes)
+
+    def heading_yaw_s(self) -> float:
+        """The time the timing model adds to a site's hold for its heading (HEADING_YAW_S: "copter" 4.5 s, else 0)."""
+        return float(HEADING_YAW_S.get(self.timing.name, 0.0))
+
+    def site_hold_s(self, node: Node) -> float:
+        """A site's time at each visit after its arrival (docs/MODEL.md §2): its dwell (else [timing] dwell_s), plus
+        the turn to its heading under the "copter" timing."""
+        yaw = self.heading_yaw_s() if node.heading_deg is not None else 0.0
+        return node.hold_s(float(getattr(self.timing, "dwell_s", 0.0) or 0.0)) + yaw
+
+    def site_action_record(self, node: Node) -> dict[str, Any]:
+        """A site's actions as the exports and the report write them (issue 26): dwell_s (its hover; the heading turn
+        is not in it), action, photos (with "photo"), gimbal_pitch_deg and heading_deg when given; {} without actions."""
+        if not node.has_actions:
+            return {}
+        out: dict[str, Any] = {
+            "dwell_s": node.hold_s(float(getattr(self.timing, "dwell_s", 0.0) or 0.0)),
+            "action": node.action_kind,
+        }
+        if node.action_kind == "photo":
+            out["photos"] = node.photo_count
+        if node.gimbal_pitch_deg is not None:
+            out["gimbal_pitch_deg"] = node.gimbal_pitch_deg
+        if node.heading_deg is not None:
+            out["heading_deg"] = round(float(node.heading_deg), 3)
+        return out
+
+    def dwell_rows(self, node_ids=None) -> tuple[np.ndarray, np.ndarray] | None:
+        """(dwell, stop) per row of ``positions_xy(node_ids)`` for ``TimingModel.bind`` (row 0, the pad, 0 and
+        False): each site's hold (``site_hold_s``), and whether it is a stop (a site of its own with a hold > 0).
+        None when none of these sites has actions: the model then times [timing] dwell_s as it always has."""
+        nodes = self.nodes if node_ids is None else [self.node(i) for i in node_ids]
+        if not any(n.has_actions for n in nodes):
+            return None
+        dwell = np.zeros(len(nodes) + 1)
+        stop = np.zeros(len(nodes) + 1, dtype=bool)
+        for j, n in enumerate(nodes, start=1):
+            dwell[j] = self.site_hold_s(n)
+            stop[j] = n.has_actions and dwell[j] > 0
+        return dwell, stop
+
+    def bind_timing(self, node_ids=None, uav_id: int | None = None, altitude_m: float | None = None):
+        """The scenario's timing bound to these sites (row 0: UAV ``uav_id``'s pad, else the base) at the fleet's
+        speed and wind, at ``altitude_m`` (default: that UAV's cruise altitude), with each site's dwell."""
+        fl = self.fleet
+        pos = self.positions_xy(node_ids, uav_id=uav_id)
+        alt = fl.cruise_altitude_m(uav_id) if altitude_m is None else altitude_m
+        rows = self.dwell_rows(node_ids)
+        if rows is None:
+            return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind)
+        return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind, dwell_s=rows[0], stop=rows[1])
+
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
         return replace(self, **changes)
@@ -364,9 +525,33 @@ _FLEET_KEYS = {
     "wind_from_deg": float,
     "swap_spread_s": float,
     "steps_mode": str,
+    "dwell_s": float,
+    "action": str,
+    "photos": int,
+    "gimbal_pitch_deg": float,
+    "heading_deg": float,
+    "face_lat": float,
+    "face_lon": float,
 }
 _FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
-_NODE_KEYS = {"id": int, "x_m": float, "y_m": float, "lat": float, "lon": float, "period_s": float, "name": str}
+_NODE_KEYS = {
+    "id": int,
+    "x_m": float,
+    "y_m": float,
+    "lat": float,
+    "lon": float,
+    "period_s": float,
+    "name": str,
+    # site actions (issue 26)
+    "dwell_s": float,
+    "action": str,
+    "photos": int,
+    "gimbal_pitch_deg": float,
+    "heading_deg": float,
+    "face_lat": float,
+    "face_lon": float,
+}
+_SITE_KEYS = ("dwell_s", "action", "photos", "gimbal_pitch_deg", "heading_deg", "face_lat", "face_lon")
 
 
 def _typed(value: Any, kind: type, where: str, key: str) -> Any:
@@ -522,6 +707,9 @@ def _csv_record(path: Path, lineno: int, row: dict, cols: list[str], delim: str)
     return rec
 
 
+_GEOJSON_PROPS = frozenset({"id", "period_s", "name", *_SITE_KEYS})
+
+
 def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -549,14 +737,14 @@ def _raw_nodes_from_geojson(path: Path) -> list[dict[str, Any]]:
         props = feat.get("properties") or {}
         if not isinstance(props, dict):
             raise ScenarioError(f"{where}: properties must be an object, got {props!r}")
-        extra.update(set(props) - {"id", "period_s", "name"})
-        props = {k: v for k, v in props.items() if k in ("id", "period_s", "name")}
+        extra.update(set(props) - _GEOJSON_PROPS)
+        props = {k: v for k, v in props.items() if k in _GEOJSON_PROPS}
         rec = {"_where": where, "lon": coords[0], "lat": coords[1], **props}
         out.append(rec)
     if extra:  # GIS exports carry many properties: read what uavplan needs, say what it ignores
         warnings.warn(
             f"{path}: ignoring propert{'y' if len(extra) == 1 else 'ies'} {', '.join(repr(k) for k in sorted(extra))} "
-            f"(uavplan reads id, period_s, name)",
+            f"(uavplan reads {', '.join(sorted(_GEOJSON_PROPS))})",
             UserWarning,
             stacklevel=5,
         )
@@ -682,7 +870,7 @@ def scenario_from_dict(
         base=base,
         fleet=fleet,
         planner=planner,
-        nodes=_nodes_from_records(raw_nodes, base, where),
+        nodes=_nodes_from_records(raw_nodes, base, where, fleet),
         timing=timing,
         timing_table=dict(timing_table),
         source=source,
@@ -820,7 +1008,7 @@ def _raw_node_records(raw: Any, where: str, base_dir: Path) -> list[dict[str, An
     return raw_nodes
 
 
-def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str) -> tuple[Node, ...]:
+def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str, fleet: Fleet | None = None) -> tuple[Node, ...]:
     """Validate each node record (ids unique, one position, within reach of the base) into a ``Node``."""
     plane = _plane(base.lat, base.lon)
     nodes = []
@@ -838,14 +1026,20 @@ def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str)
     bad = _BadRows()
     for rec in raw_nodes:
         with bad.row():
-            node = _node_from_record(rec, seen, plane, base, raw_nodes_ll, where)
+            node = _node_from_record(rec, seen, plane, base, raw_nodes_ll, where, fleet)
             nodes.append(node)
     bad.raise_if_any()
     return tuple(nodes)
 
 
 def _node_from_record(
-    rec: dict[str, Any], seen: dict[int, str], plane: LocalPlane, base: Base, raw_nodes_ll: list, where: str
+    rec: dict[str, Any],
+    seen: dict[int, str],
+    plane: LocalPlane,
+    base: Base,
+    raw_nodes_ll: list,
+    where: str,
+    fleet: Fleet | None = None,
 ) -> Node:
     """One node record validated into a ``Node`` (its id noted in ``seen``), or the ``ScenarioError`` naming it."""
     rwhere = rec.pop("_where")
@@ -861,6 +1055,7 @@ def _node_from_record(
     seen[v["id"]] = rwhere
     x, y, lat, lon = _node_position(v, rwhere, plane)
     _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where)
+    actions = _site_actions(v, fleet, float(lat), float(lon), rwhere)
     try:
         return Node(
             id=v["id"],
@@ -870,9 +1065,51 @@ def _node_from_record(
             lon=float(lon),
             period_s=v["period_s"],
             name=v.get("name", ""),
+            **actions,
         )
     except ValueError as exc:
         raise ScenarioError(f"{rwhere}: {exc}") from None
+
+
+def _site_actions(v: dict[str, Any], fleet: Fleet | None, lat: float, lon: float, rwhere: str) -> dict[str, Any]:
+    """The site's action values (issue 26): its own, else the [fleet] defaults; a point to face becomes its heading.
+
+    Refuses a bad value naming the key and the value (``ScenarioError`` with ``rwhere``)."""
+    from uavplan.model.geo import bearing_deg, distance_m
+
+    out: dict[str, Any] = {}
+    for k in SITE_ACTION_KEYS:
+        if k in v:
+            out[k] = v[k]
+        elif fleet is not None and getattr(fleet, k) is not None and not (k == "heading_deg" and "face_lat" in v):
+            out[k] = getattr(fleet, k)
+    own_face = "face_lat" in v or "face_lon" in v
+    face = (v.get("face_lat"), v.get("face_lon")) if own_face else (None, None)
+    if own_face and "heading_deg" in v:
+        raise ScenarioError(f"{rwhere}: give heading_deg ({v['heading_deg']:g}) or a point to face (face_lat/face_lon), not both")
+    problem = _face_problem(face[0], face[1], None)
+    if problem:
+        raise ScenarioError(f"{rwhere}: {problem}")
+    if not own_face and "heading_deg" not in v and fleet is not None and fleet.face_lat is not None:
+        face = (fleet.face_lat, fleet.face_lon)
+    if face[0] is not None and face[1] is not None:
+        if distance_m(lat, lon, face[0], face[1]) < MIN_NODE_DISTANCE_M:
+            raise ScenarioError(
+                f"{rwhere}: the point to face (face_lat {face[0]:g}, face_lon {face[1]:g}) is the site itself: no heading to it"
+            )
+        out["heading_deg"] = float(bearing_deg(lat, lon, face[0], face[1])) % 360.0
+    if "photos" in v and out.get("action") != "photo":
+        raise ScenarioError(
+            f'{rwhere}: photos = {v["photos"]} needs action = "photo" (the action is {out.get("action") or "none"!r})'
+        )
+    if "photos" not in v and out.get("action") != "photo":
+        out.pop("photos", None)  # a [fleet] photos default applies only to the photo sites
+    problem = site_action_problem(
+        out.get("dwell_s"), out.get("action"), out.get("photos"), out.get("gimbal_pitch_deg"), out.get("heading_deg")
+    )
+    if problem:
+        raise ScenarioError(f"{rwhere}: {problem}")
+    return out
 
 
 def _node_position(v: dict[str, Any], rwhere: str, plane: LocalPlane) -> tuple[float, float, float, float]:
@@ -1024,8 +1261,7 @@ def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:
     Every loop flies out to a node and back with a swap in between, so its wrap-around gap is at
     least out + back + Δ, timed by the scenario's model.
     """
-    pos = scen.positions_xy()
-    bound = scen.timing.bind(pos, scen.fleet.speed_mps, scen.fleet.altitude_m, wind=scen.fleet.wind)
+    bound = scen.bind_timing(altitude_m=scen.fleet.altitude_m)
     need = np.asarray(bound.round_trip_lower_bound_s(), dtype=np.float64) + scen.swap_total_s
     return [(nd, float(need[j])) for j, nd in enumerate(scen.nodes) if nd.period_s < need[j] - 1e-9]
 

@@ -60,7 +60,15 @@ class TimingModel(Protocol):
     @property
     def name(self) -> str: ...
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float, wind: Wind | None = None) -> BoundTiming: ...
+    def bind(
+        self,
+        pos_xy: np.ndarray,
+        speed_mps: float,
+        altitude_m: float,
+        wind: Wind | None = None,
+        dwell_s: np.ndarray | None = None,
+        stop: np.ndarray | None = None,
+    ) -> BoundTiming: ...
 
     def describe(self) -> dict[str, Any]: ...
 
@@ -94,9 +102,19 @@ class PaperTiming:
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"timing: {f} must be a finite number >= 0, got {v}")
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 0.0, wind: Wind | None = None) -> "_BoundPaper":
-        """``wind`` (docs/TIMING.md, Wind): the speed is flown as an airspeed, legs take d / ground speed."""
-        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps), wind or CALM)
+    def bind(
+        self,
+        pos_xy: np.ndarray,
+        speed_mps: float,
+        altitude_m: float = 0.0,
+        wind: Wind | None = None,
+        dwell_s: np.ndarray | None = None,
+        stop: np.ndarray | None = None,
+    ) -> "_BoundPaper":
+        """``wind`` (docs/TIMING.md, Wind): the speed is flown as an airspeed, legs take d / ground speed.
+        ``dwell_s``: each row's dwell (row 0, the base, 0), replacing ``self.dwell_s`` (per-site dwell, issue 26);
+        ``stop`` is ignored (the paper's model has no turns)."""
+        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps), wind or CALM, dwell_s)
 
     def describe(self) -> dict[str, Any]:
         d = asdict(self)
@@ -105,7 +123,9 @@ class PaperTiming:
 
 
 class _BoundPaper:
-    def __init__(self, model: PaperTiming, pos_xy: np.ndarray, speed_mps: float, wind: Wind = CALM) -> None:
+    def __init__(
+        self, model: PaperTiming, pos_xy: np.ndarray, speed_mps: float, wind: Wind = CALM, dwell_s: np.ndarray | None = None
+    ) -> None:
         self.model = model
         self.wind = wind
         self.ground_speed_mps = None if wind.calm else ground_speed_matrix(pos_xy, speed_mps, speed_mps, wind, hold="air")
@@ -113,14 +133,17 @@ class _BoundPaper:
         self._leg_flat = self.leg_s.ravel()
         # Departing a node costs the dwell there; departing the base costs nothing extra.
         self._depart_extra = np.full(len(pos_xy), model.dwell_s)
+        if dwell_s is not None:
+            self._depart_extra = _dwell_rows(dwell_s, len(pos_xy))
         self._depart_extra[0] = 0.0
+        self._any_dwell = bool(np.any(self._depart_extra))
 
     def step_times(self, paths: np.ndarray) -> np.ndarray:
         a = paths[:, :-1]
         b = paths[:, 1:]
         dt = self._leg_flat[a * len(self.leg_s) + b]  # leg_s[a, b], as one flat gather (twice as fast)
         m = self.model
-        if m.dwell_s:
+        if self._any_dwell:
             dt = dt + self._depart_extra[a]
         if m.takeoff_s:
             dt[:, 0] += m.takeoff_s
@@ -135,7 +158,7 @@ class _BoundPaper:
         """(m,) the shortest time any loop spends from its last visit of a node to its first
         (excluding the swap): out and back, here exactly ``step_times([0, j, 0]).sum()``."""
         m = self.model
-        return self.leg_s[0, 1:] + self.leg_s[1:, 0] + m.takeoff_s + m.landing_s + m.dwell_s
+        return self.leg_s[0, 1:] + self.leg_s[1:, 0] + m.takeoff_s + m.landing_s + self._depart_extra[1:]
 
 
 # =========================================================================== copter
@@ -378,9 +401,23 @@ class CopterTiming:
 
     # ---- protocol
 
-    def bind(self, pos_xy: np.ndarray, speed_mps: float, altitude_m: float = 40.0, wind: Wind | None = None) -> "_BoundCopter":
-        """``wind`` (docs/TIMING.md, Wind): horizontal legs at the ground speed the vehicle holds in it."""
-        return _BoundCopter(self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m), wind or CALM)
+    def bind(
+        self,
+        pos_xy: np.ndarray,
+        speed_mps: float,
+        altitude_m: float = 40.0,
+        wind: Wind | None = None,
+        dwell_s: np.ndarray | None = None,
+        stop: np.ndarray | None = None,
+    ) -> "_BoundCopter":
+        """``wind`` (docs/TIMING.md, Wind): horizontal legs at the ground speed the vehicle holds in it.
+
+        ``dwell_s`` (issue 26): each row's time after its arrival (row 0, the pad, 0), replacing
+        ``self.dwell_s``; ``stop``: the rows where the vehicle holds, whose turn overhead on arriving and on
+        leaving is ``a_ss(v)/2`` each (default: the rows with a dwell > 0)."""
+        return _BoundCopter(
+            self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m), wind or CALM, dwell_s, stop
+        )
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"model": self.name}
@@ -417,7 +454,16 @@ def turn_angles_deg(pos_xy: np.ndarray, prev: np.ndarray, cur: np.ndarray, nxt: 
 class _BoundCopter:
     """A ``CopterTiming`` for one geometry, speed and altitude: lookup tables, then gathers."""
 
-    def __init__(self, model: CopterTiming, pos_xy: np.ndarray, speed_mps: float, altitude_m: float, wind: Wind = CALM) -> None:
+    def __init__(
+        self,
+        model: CopterTiming,
+        pos_xy: np.ndarray,
+        speed_mps: float,
+        altitude_m: float,
+        wind: Wind = CALM,
+        dwell_s: np.ndarray | None = None,
+        stop: np.ndarray | None = None,
+    ) -> None:
         self.model = model
         self.pos_xy = pos_xy
         self.speed_mps = speed_mps
@@ -442,6 +488,17 @@ class _BoundCopter:
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
         if not wind.calm:
             _apply_wind(self, model, wind)
+        # Per-row dwell and stops (issue 26); None = every node dwells model.dwell_s with no stop (as before).
+        self.dwell: np.ndarray | None = None
+        self.stop: np.ndarray | None = None
+        if dwell_s is not None:
+            self.dwell = _dwell_rows(dwell_s, n)
+            self.dwell[0] = 0.0
+            st = self.dwell > 0 if stop is None else np.asarray(stop, dtype=bool).reshape(-1).copy()
+            if st.shape != (n,):
+                raise ValueError(f"timing: stop must have one flag per row ({n}), got {st.shape}")
+            st[0] = False
+            self.stop = st if st.any() else None
         self._c3 = None
         if n**3 <= TURN_TABLE_MAX_ENTRIES:
             # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on.
@@ -472,19 +529,28 @@ class _BoundCopter:
             arrive, leave = ov * (2.0 * m.turn_split), ov * (2.0 * (1.0 - m.turn_split))
         else:
             arrive, leave = ov, ov
+        if self.stop is not None:  # a held site is a stop: a_ss/2 on arriving and on leaving, whatever the turn
+            held = self.stop[paths[:, 1:-1]]
+            arrive = np.where(held, self.half_stop_s, arrive)
+            leave = np.where(held, self.half_stop_s, leave)
         arrive[:, -1] = self.half_stop_s
         dt[:, :-1] += arrive  # turn_split of a(θ) to the arriving leg (half of a_ss at the last waypoint)
         dt[:, 1:-1] += leave[:, :-1]  # the rest to the leaving leg (the last one's is in return_s)
         dt[:, 0] = self.first_s[paths[:, 1]] + arrive[:, 0]  # take-off (or PX4's after-swap climb) to x_2
         dt[:, -1] = self.return_s[paths[:, -2]]
-        if m.dwell_s:
+        if self.dwell is not None:
+            dt[:, 1:] += self.dwell[paths[:, 1:-1]]
+        elif m.dwell_s:
             dt[:, 1:] += m.dwell_s
         return dt
 
     def base_to_node_s(self) -> np.ndarray:
         # Take-off, start from hover, straight flight, and the smallest overhead any turn at the
         # node adds to its arrival: no path reaches the node sooner.
-        return self.first_s[1:] + 2.0 * self.model.turn_split * float(self._half_col.min())
+        first = self.first_s[1:] + 2.0 * self.model.turn_split * float(self._half_col.min())
+        if self.stop is not None:  # a held site is reached with a stop, whatever the turn
+            first = np.where(self.stop[1:], self.first_s[1:] + self.half_stop_s, first)
+        return first
 
     def round_trip_lower_bound_s(self) -> np.ndarray:
         """(m,) the shortest time any loop spends from its last visit of a node to its first
@@ -516,7 +582,8 @@ class _BoundCopter:
         if m.return_mode == "rtl":
             v_rtl, v_fast = self._return_ground_speeds()
             back = back - d / v_rtl + d / v_fast
-        return first + m.dwell_s + back
+        dwell = m.dwell_s if self.dwell is None else self.dwell[1:]
+        return first + dwell + back
 
     def _return_ground_speeds(self) -> tuple[np.ndarray, np.ndarray]:
         """(m,) ground speeds of the flight home from each node: at RTL's speed, and the faster of that
@@ -532,6 +599,16 @@ class _BoundCopter:
             v_rtl = self._rtl_ground_mps[1:]
             v_fast = np.maximum(self._fast_rtl_ground_mps[1:], self._fast_ground_mps[1:, 0])
         return v_rtl, v_fast
+
+
+def _dwell_rows(dwell_s, n: int) -> np.ndarray:
+    """A per-row dwell array (n,), finite and >= 0 (``bind(dwell_s=…)``)."""
+    d = np.asarray(dwell_s, dtype=float).reshape(-1).copy()
+    if d.shape != (n,):
+        raise ValueError(f"timing: dwell_s must have one value per row ({n}), got {d.shape}")
+    if not np.all(np.isfinite(d) & (d >= 0)):
+        raise ValueError(f"timing: dwell_s must be finite numbers >= 0, got {d.tolist()}")
+    return d
 
 
 def _first_steps(b: "_BoundCopter", leg_s: np.ndarray) -> np.ndarray:

@@ -157,6 +157,7 @@ def read_tlog(path: str | Path) -> MissionLog:
     first_event = reached[0][0] if reached else (current[0][0] if current else math.inf)
     before = [t for t in scan.transfers if t[0] <= first_event]
     items = (before or scan.transfers)[-1][1]
+    reached = _as_waypoints(reached, items)
     if scan.autopilot == "px4" and reached and current:
         raw = _px4_completions(_dedupe(reached), current, scan.landed, items)
     else:
@@ -353,6 +354,24 @@ def _completions_from_current(current: list[tuple[float, int]]) -> list[tuple[fl
 
 
 # =========================================================================== segments (pure)
+
+
+def _as_waypoints(reached: list[tuple[float, int]], by_seq: dict[int, LogItem]) -> list[tuple[float, int]]:
+    """MISSION_ITEM_REACHED of a site's DO item (a gimbal, camera or heading item between a waypoint and the next
+    NAV item) as its waypoint's: both autopilots report the waypoint so at the end of its hold (docs/LINK.md,
+    "Site actions on real autopilots")."""
+    from uavplan.missions.items import SITE_ACTION_COMMANDS
+
+    def wp_of(seq: int) -> int:
+        it = by_seq.get(seq)
+        if it is None or it.command not in SITE_ACTION_COMMANDS:
+            return seq
+        s = seq - 1
+        while s in by_seq and by_seq[s].command not in NAV_COMMANDS:
+            s -= 1
+        return s if s in by_seq and by_seq[s].command == CMD_WAYPOINT else seq
+
+    return [(t, wp_of(s)) for t, s in reached]
 
 
 def _next_nav(by_seq: dict[int, LogItem], seq: int) -> int | None:

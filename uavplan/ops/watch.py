@@ -24,12 +24,13 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Mapping
 
 from uavplan.errors import MissionError, UavplanError
 from uavplan.link import mavlink
-from uavplan.link.flying import ItemTime, mission_timeline, mode_name, nominal_offsets
+from uavplan.link.flying import ItemTime, mission_timeline, mode_name, nominal_offsets, report_waypoints, waypoint_holds
 from uavplan.missions.items import MissionItem
 
 # A position visit waits this long (wall seconds) for the autopilot's own report of the item.
@@ -63,10 +64,26 @@ class VehiclePlan:
     home: tuple[float, float, float]
     swap_s: float
     sortie: bool  # one cycle per mission: the operator swaps and restarts it
+    # wire seq of a NAV_WAYPOINT -> its time at the site after the arrival (hold, heading turn); None: from the items
+    holds: dict[int, float] | None = None
 
     @property
     def offsets(self) -> dict[int, float]:
         return nominal_offsets(list(self.timeline))
+
+    @cached_property
+    def seq_wp(self) -> dict[int, int]:
+        """Wire seq -> the NAV_WAYPOINT a MISSION_ITEM_REACHED of it reports (``report_waypoints``): a waypoint's
+        DO items up to the next NAV item count as the waypoint."""
+        return report_waypoints(list(self.items), self.firmware)
+
+    @cached_property
+    def _holds(self) -> dict[int, float]:
+        return waypoint_holds(list(self.items), self.firmware) if self.holds is None else dict(self.holds)
+
+    def hold_s(self, seq: int) -> float:
+        """A waypoint's time at its site between the arrival (the visit) and its report (0 for other items)."""
+        return float(self._holds.get(seq, 0.0))
 
 
 @dataclass(frozen=True)
@@ -128,7 +145,8 @@ class WatchConfig:
 
 def seq_sites(items: list[MissionItem], route: list[int], where: str) -> dict[int, int]:
     """Wire seq of each NAV_WAYPOINT -> the site it visits: the k-th waypoint visits route[k mod len(route)]
-    (how ``uavplan.missions.items.build_mission`` lays out every cycle)."""
+    (how ``uavplan.missions.items.build_mission`` lays out every cycle). A report of any seq after a waypoint up
+    to the next NAV item (a site's DO items, issue 26) is credited to that waypoint's site: ``VehiclePlan.seq_wp``."""
     wps = [it.seq for it in items if it.command == mavlink.MAV_CMD_NAV_WAYPOINT and not (it.seq == 0 and _has_home(items))]
     if not route:
         raise MissionError(f"{where}: the plan gives this UAV no route")
@@ -175,6 +193,7 @@ def watch_plan(
                 )
         tl = mission_timeline(wire, m.firmware, scenario.timing, m.home)
         vehicles[m.uav_id] = VehiclePlan(
+            holds=waypoint_holds(wire, m.firmware, scenario.timing),
             uav_id=m.uav_id,
             firmware=m.firmware,
             items=tuple(wire),
@@ -427,6 +446,9 @@ class Watch:
         v.last_reached = seq
         t, boot = self._stamp(v, now)
         ev: list[dict] = []
+        # A site's DO item reported at the end of its hold (PX4: the last one after the waypoint; ArduCopter: a
+        # CONDITION_YAW or DO_MOUNT_CONTROL) is the waypoint's report.
+        seq = v.plan.seq_wp.get(seq, seq)
         r = self._item(v, seq)
         if v.anchor is not None and seq < v.anchor[0]:
             # ArduCopter after the final LAND: disarms, the pointer goes back to item 1 (reached again).
@@ -442,7 +464,8 @@ class Watch:
         elif v.pending is not None:
             ev += self._commit(v)
         if site is not None and v.problem is None:
-            ev.append(self._visit(v, site, seq, t, boot, "reached"))
+            hold = v.plan.hold_s(seq)  # reported when the hold ends; the visit is the arrival
+            ev.append(self._visit(v, site, seq, t - hold, None if boot is None else boot - hold, "reached"))
         elif site is not None:
             v.uncredited += 1  # a vehicle that does not hold its UAV's mission visits other sites than these
         if v.near is not None and v.near[0] == seq:
@@ -552,7 +575,9 @@ class Watch:
                 return []
             # The sortie is over but it is still armed (about to disarm): the next sortie after the swap.
             return [
-                (r.seq, v.plan.seq_site[r.seq], now + v.plan.swap_s + v.offsets[r.seq]) for r in tl if r.seq in v.plan.seq_site
+                (r.seq, v.plan.seq_site[r.seq], now + v.plan.swap_s + v.offsets[r.seq] - v.plan.hold_s(r.seq))
+                for r in tl
+                if r.seq in v.plan.seq_site
             ]
         off = v.offsets
         if v.armed and v.anchor is not None:
@@ -561,19 +586,27 @@ class Watch:
             exp_cur = a_t + off.get(cur, off[a_seq]) - off[a_seq]
             over = max(0.0, now - exp_cur)
             out = [
-                (r.seq, v.plan.seq_site[r.seq], a_t + off[r.seq] - off[a_seq] + over)
+                (r.seq, v.plan.seq_site[r.seq], a_t + off[r.seq] - v.plan.hold_s(r.seq) - off[a_seq] + over)
                 for r in tl
                 if r.seq >= cur and r.seq in v.plan.seq_site
             ]
             if v.repeats and v.plan.sortie and tl:
                 # Relaunched after the swap: the next sortie's visits follow this one's landing and the swap.
                 restart = a_t + off[tl[-1].seq] - off[a_seq] + over + v.plan.swap_s
-                out += [(r.seq, v.plan.seq_site[r.seq], restart + off[r.seq]) for r in tl if r.seq in v.plan.seq_site]
+                out += [
+                    (r.seq, v.plan.seq_site[r.seq], restart + off[r.seq] - v.plan.hold_s(r.seq))
+                    for r in tl
+                    if r.seq in v.plan.seq_site
+                ]
             return out
         if not v.armed and v.plan.sortie and v.flown and v.landed_t is not None:
             # A sortie: the operator swaps the battery and restarts the mission from its start.
             restart = max(now, v.landed_t + v.plan.swap_s)
-            return [(r.seq, v.plan.seq_site[r.seq], restart + off[r.seq]) for r in tl if r.seq in v.plan.seq_site]
+            return [
+                (r.seq, v.plan.seq_site[r.seq], restart + off[r.seq] - v.plan.hold_s(r.seq))
+                for r in tl
+                if r.seq in v.plan.seq_site
+            ]
         return []
 
     def _overrun(self, v: _Vehicle, now: float) -> float:

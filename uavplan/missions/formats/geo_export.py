@@ -36,6 +36,26 @@ def _owner(plan) -> dict[int, Any]:
     return {nid: u for u in plan.uavs for nid in u.nodes}
 
 
+def site_action_props(node, scenario) -> dict[str, Any]:
+    """A site's actions as GeoJSON/KML properties (``Scenario.site_action_record``); empty without actions."""
+    return scenario.site_action_record(node)
+
+
+def site_action_text(node, scenario) -> str:
+    """A site's actions in words: "dwell 10 s, photo x2, gimbal -90°, heading 90°" ("" without actions)."""
+    a = site_action_props(node, scenario)
+    if not a:
+        return ""
+    parts = [f"dwell {a['dwell_s']:g} s"]
+    if a["action"] != "none":
+        parts.append(a["action"] + (f" x{a['photos']}" if a.get("photos", 1) > 1 else ""))
+    if "gimbal_pitch_deg" in a:
+        parts.append(f"gimbal {a['gimbal_pitch_deg']:g}°")
+    if "heading_deg" in a:
+        parts.append(f"heading {a['heading_deg']:g}°")
+    return ", ".join(parts)
+
+
 def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[str, Any]:
     """The FeatureCollection as a dict (see ``dumps_geojson``)."""
     base = scenario.base
@@ -59,6 +79,7 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
         }
         if u:
             props["colour"] = uav_colour(u.id)
+        props.update(site_action_props(n, scenario))
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [n.lon, n.lat]}, "properties": props})
     padded = scenario.pad_layout != "base"
     for u in plan.uavs:
@@ -162,9 +183,12 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
         if u:
             R = u.max_revisit_s[n.id]
             desc += f"; UAV {u.id}; longest revisit {R:.1f} s" if math.isfinite(R) else f"; UAV {u.id}"
+        acts = site_action_props(n, scenario)
+        if acts:
+            desc += "; " + site_action_text(n, scenario)
         pm = placemark(nodes_folder, n.name or f"node {n.id}", f"uav{u.id}" if u else "base", desc)
         ed = ET.SubElement(pm, q("ExtendedData"))
-        for key, val in (("id", n.id), ("period_s", n.period_s), ("uav", u.id if u else "")):
+        for key, val in (("id", n.id), ("period_s", n.period_s), ("uav", u.id if u else ""), *acts.items()):
             d = ET.SubElement(ed, q("Data"), name=key)
             ET.SubElement(d, q("value")).text = str(val)
         pt = ET.SubElement(pm, q("Point"))

@@ -1,0 +1,185 @@
+"""Site actions (issue 26) flown on the live vehicles: a small scenario with ``dwell_s = 10`` and
+``action = "photo"`` at every site, planned, exported, uploaded by uavplan and flown.
+
+ArduCopter 4.5.6 (camera ``CAM1_TYPE 1``, a servo shutter on ``SERVO11_FUNCTION 10``, docs/LINK.md "Site
+actions on real autopilots"): a continuous 2-cycle mission; each site's flown longest revisit, from the
+MISSION_ITEM_REACHED stamps on the vehicle's clock, within 2 % of the plan; one CAMERA_FEEDBACK per visit,
+taken at the site. PX4 1.16 SIH (no camera): one cycle; the flown arrivals (report − hold), site to site,
+within 2 % of the model's.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl_tests.checks import Telemetry, command, file_items, m, revisits
+from sitl_tests.conftest import export_continuous, plan_figures, uavplan
+
+pytestmark = [pytest.mark.sitl]
+
+SCENARIO = """
+name = "actions-3"
+
+[base]
+lat = -35.363261
+lon = 149.165230
+alt_amsl_m = 584.0
+
+[fleet]
+uavs = 1
+speed_mps = 8.0
+swap_s = 15.0
+steps = 5
+altitude_m = 20.0
+timing = "{timing}"
+dwell_s = 10.0
+action = "photo"
+
+[planner]
+seed = 0
+pop_size = 100
+generations = 20
+
+[[nodes]]
+id = 1
+x_m = 90.0
+y_m = 20.0
+period_s = 600
+
+[[nodes]]
+id = 2
+x_m = 120.0
+y_m = 130.0
+period_s = 600
+
+[[nodes]]
+id = 3
+x_m = -20.0
+y_m = 100.0
+period_s = 600
+"""
+
+CAMERA = {"CAM1_TYPE": 1, "SERVO11_FUNCTION": 10}
+
+
+class _CamTelemetry(Telemetry):
+    """Telemetry that also keeps every CAMERA_FEEDBACK (img_idx, lat, lon)."""
+
+    def __init__(self, gcs) -> None:
+        super().__init__(gcs)
+        self.photos: list[tuple[int, float, float]] = []
+
+    def on(self, msg) -> None:
+        if msg.get_type() == "CAMERA_FEEDBACK":
+            self.photos.append((int(msg.img_idx), msg.lat / 1e7, msg.lng / 1e7))
+            return
+        super().on(msg)
+
+
+def _planned(tmp_path: Path, timing: str) -> tuple[Path, Path]:
+    scen = tmp_path / f"actions-{timing}.toml"
+    scen.write_text(SCENARIO.format(timing=timing))
+    out = tmp_path / "plan"
+    uavplan("plan", str(scen), "-o", str(out), "-q", check=True, timeout=300)
+    return scen, out / "plan.json"
+
+
+def test_ardupilot_two_cycles_with_dwell_and_photo_meet_the_plan(ardupilot, tmp_path):
+    from uavplan.model.geo import distance_m
+    from uavplan.model.scenario import load_scenario
+    from sitl_tests import harness
+
+    scen_path, plan_json = _planned(tmp_path, "copter")
+    scen = load_scenario(scen_path)
+    d = tmp_path / "fly"
+    export_continuous(plan_json, d, "ardupilot", 2)
+    v = ardupilot(sysid=1, params=CAMERA)
+    up = uavplan("upload", str(d), "--connect", v.url, "--timeout", "30")
+    assert up.returncode == 0, up.stdout + up.stderr
+    plan = plan_figures(plan_json)
+    route = plan["uavs"][0]["route"]
+    items = file_items(d / "uav1-ardupilot.waypoints", "ardupilot")
+    wps = [it.seq for it in items[1:] if it.command == m.MAV_CMD_NAV_WAYPOINT]
+    assert len(wps) == 2 * len(route)
+    cams = [it.seq for it in items if it.command == m.MAV_CMD_IMAGE_START_CAPTURE]
+    assert len(cams) == len(wps) and all(c == w + 1 for c, w in zip(cams, wps))
+    assert all(items[w].param1 == 10 for w in wps)
+    seq_site = {seq: route[k % len(route)] for k, seq in enumerate(wps)}
+    with harness.Gcs(v.url, v.sysid) as g:
+        tel = _CamTelemetry(g)
+        tel.request_streams(10)
+        tel.arm(lambda: g.c.set_mode("GUIDED"), 60, "ArduCopter")
+        g.c.set_mode("AUTO")
+        tel.pump(0.5)
+        assert command(g, m.MAV_CMD_MISSION_START, 0, 0) == m.MAV_RESULT_ACCEPTED
+        tel.follow(400)
+    reached = [s for s, _ in tel.reached]
+    assert wps[-1] in reached, f"the mission did not reach its last waypoint: reached {reached}"
+    assert not tel.armed, "the vehicle did not land and disarm at the end"
+    flown = revisits(tel.reached, seq_site)
+    planned = {int(k): x for k, x in plan["uavs"][0]["max_revisit_s"].items()}
+    assert set(flown) == set(route)
+    errs = {s: 100 * (flown[s] / planned[s] - 1) for s in flown}
+    print(
+        "ArduCopter flown vs planned revisits (s, %):",
+        {s: (round(flown[s], 2), round(planned[s], 2), round(errs[s], 2)) for s in flown},
+    )
+    for site, got in sorted(flown.items()):
+        want = planned[site]
+        assert abs(got - want) <= 0.02 * want, f"site {site}: flew {got:.1f} s, plan {want:.1f} s"
+    # one CAMERA_FEEDBACK per visit, img_idx 1, 2, 3 …, each at its site
+    print("photos:", tel.photos)
+    assert [p[0] for p in tel.photos] == list(range(1, len(wps) + 1)), tel.photos
+    for (_, lat, lon), w in zip(tel.photos, wps):
+        n = scen.node(seq_site[w])
+        assert distance_m(lat, lon, n.lat, n.lon) < 2.0, (
+            f"photo of site {n.id} taken {distance_m(lat, lon, n.lat, n.lon):.1f} m away"
+        )
+
+
+@pytest.mark.xdist_group("px4")
+def test_px4_one_cycle_with_dwell_and_photo_meets_the_model(px4, tmp_path):
+    from uavplan.link.flying import report_waypoints
+    from uavplan.missions.formats import load_export
+    from uavplan.model.evaluate import RouteProblem
+    from uavplan.model.scenario import load_scenario
+    from sitl_tests.test_px4 import _fly_px4
+
+    scen_path, plan_json = _planned(tmp_path, "px4")
+    scen = load_scenario(scen_path)
+    d = tmp_path / "fly"
+    uavplan("export", str(plan_json), "--firmware", "px4", "--swap", "sortie", "-o", str(d), "-q", check=True)
+    plan = plan_figures(plan_json)
+    route = plan["uavs"][0]["route"]
+    mission = load_export(d, "px4")[0]
+    wire = mission.wire_items()
+    wps = [it.seq for it in wire if it.command == m.MAV_CMD_NAV_WAYPOINT]
+    assert len(wps) == len(route)
+    to_wp = report_waypoints(wire, "px4")
+    problem = RouteProblem.from_scenario(scen)
+    dt = problem.timing.step_times(problem.path_from_route(route)[None, :])[0]
+    arrive = np.cumsum(dt)[:-1]  # the model's arrival at each site of the cycle
+    model_span = float(arrive[-1] - arrive[0])
+    v = px4()
+    up = uavplan("upload", str(d), "--connect", v.url, "--timeout", "30")
+    assert up.returncode == 0, up.stdout + up.stderr
+    tel = _fly_px4(v, wall_limit_s=300, stall_s=120)
+    v.stop(remove=False)
+    at: dict[int, float] = {}
+    for seq, t in tel.reached:
+        w = to_wp.get(seq)
+        if w is not None and w not in at:
+            at[w] = t - float(wire[w].param1)  # reported at the end of the hold: the visit is the arrival
+    assert all(w in at for w in wps), f"not every site was reported: {tel.reached}"
+    flown = np.array([at[w] for w in wps])
+    span = float(flown[-1] - flown[0])
+    err = 100 * (span / model_span - 1)
+    legs = np.diff(flown) - np.diff(arrive)
+    print(
+        f"PX4 one cycle: first to last site flew {span:.1f} s, model {model_span:.1f} s ({err:+.2f} %); leg errors {np.round(legs, 2)}"
+    )
+    assert math.isfinite(span) and abs(span - model_span) <= 0.02 * model_span
