@@ -3,14 +3,15 @@
 
 ArduCopter 4.5.6 (camera ``CAM1_TYPE 1``, a servo shutter on ``SERVO11_FUNCTION 10``, docs/LINK.md "Site
 actions on real autopilots"): a continuous 2-cycle mission; each site's flown longest revisit, from the
-MISSION_ITEM_REACHED stamps on the vehicle's clock, within 2 % of the plan; one CAMERA_FEEDBACK per visit,
-taken at the site. PX4 1.16 SIH (no camera): one cycle; the flown arrivals (report − hold), site to site,
+MISSION_ITEM_REACHED stamps on the vehicle's clock and from uavplan's watch fed the same messages (its visits
+at report − hold), within 2 % of the plan; one CAMERA_FEEDBACK per visit, taken at the site. PX4 1.16 SIH (no camera): one cycle; the flown arrivals (report − hold), site to site,
 within 2 % of the model's.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -67,13 +68,19 @@ CAMERA = {"CAM1_TYPE": 1, "SERVO11_FUNCTION": 10}
 
 
 class _CamTelemetry(Telemetry):
-    """Telemetry that also keeps every CAMERA_FEEDBACK (img_idx, lat, lon)."""
+    """Telemetry that also keeps every CAMERA_FEEDBACK (img_idx, lat, lon) and feeds every message to ``watch``
+    (uavplan's watch state machine, as ``uavplan watch`` runs it), keeping its events."""
 
-    def __init__(self, gcs) -> None:
+    def __init__(self, gcs, watch=None) -> None:
         super().__init__(gcs)
         self.photos: list[tuple[int, float, float]] = []
+        self.watch = watch
+        self.events: list[dict] = []
 
     def on(self, msg) -> None:
+        if self.watch is not None:  # the watch's clock: wall time x the simulator's speed-up, as ``uavplan watch --speed``
+            now = time.monotonic() * self.watch.config.time_scale
+            self.events += self.watch.feed(msg.get_srcSystem(), msg, now)
         if msg.get_type() == "CAMERA_FEEDBACK":
             self.photos.append((int(msg.img_idx), msg.lat / 1e7, msg.lng / 1e7))
             return
@@ -109,8 +116,14 @@ def test_ardupilot_two_cycles_with_dwell_and_photo_meet_the_plan(ardupilot, tmp_
     assert len(cams) == len(wps) and all(c == w + 1 for c, w in zip(cams, wps))
     assert all(items[w].param1 == 10 for w in wps)
     seq_site = {seq: route[k % len(route)] for k, seq in enumerate(wps)}
+    from uavplan.missions.formats import load_export
+    from uavplan.ops.watch import Watch, WatchConfig, watch_plan
+    from uavplan.planning.plan import load_plan
+
+    wplan = watch_plan(load_plan(plan_json, scen)[0], scen, load_export(d, "ardupilot"), swap="continuous", cycles=2)
     with harness.Gcs(v.url, v.sysid) as g:
-        tel = _CamTelemetry(g)
+        speed = float(harness.AP_SPEEDUP)
+        tel = _CamTelemetry(g, Watch(wplan, {1: v.sysid}, WatchConfig(time_scale=speed), now=time.monotonic() * speed))
         tel.request_streams(10)
         tel.arm(lambda: g.c.set_mode("GUIDED"), 60, "ArduCopter")
         g.c.set_mode("AUTO")
@@ -131,6 +144,19 @@ def test_ardupilot_two_cycles_with_dwell_and_photo_meet_the_plan(ardupilot, tmp_
     for site, got in sorted(flown.items()):
         want = planned[site]
         assert abs(got - want) <= 0.02 * want, f"site {site}: flew {got:.1f} s, plan {want:.1f} s"
+    # the watch: one visit per waypoint, at the report minus the 10 s hold (the arrival), and the same revisits
+    visits = [e for e in tel.events if e["event"] == "visit"]
+    assert [e["site"] for e in visits] == [seq_site[w] for w in wps], visits
+    at = dict(tel.reached)
+    for e in visits:
+        assert e["boot_s"] == pytest.approx(at[e["seq"]] - 10.0, abs=0.01), e
+    watched: dict[int, float] = {}
+    for e in visits:
+        if e["gap_s"] is not None:
+            watched[e["site"]] = max(watched.get(e["site"], 0.0), e["gap_s"])
+    print("watch revisits (s):", {k: round(x, 2) for k, x in watched.items()})
+    for site, got in watched.items():
+        assert abs(got - planned[site]) <= 0.02 * planned[site], f"watch: site {site} {got:.1f} s, plan {planned[site]:.1f} s"
     # one CAMERA_FEEDBACK per visit, img_idx 1, 2, 3 …, each at its site
     print("photos:", tel.photos)
     assert [p[0] for p in tel.photos] == list(range(1, len(wps) + 1)), tel.photos

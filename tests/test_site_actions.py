@@ -446,3 +446,20 @@ def test_report_lists_dwell_and_action_per_site_and_the_photos_per_hour():
     assert plot_allocation(plan, s)[:4] == b"\x89PNG"
     plain = report_data(_plan(_scen()), _scen())
     assert "sites" not in plain and "photos_per_hour" not in plain["fleet"]
+
+
+def test_calibrate_takes_a_do_item_report_as_its_waypoints():
+    from uavplan.ops.calibrate import LogItem, _as_waypoints
+
+    cmds = [
+        C.MAV_CMD_NAV_TAKEOFF,
+        C.MAV_CMD_NAV_WAYPOINT,
+        C.MAV_CMD_IMAGE_START_CAPTURE,
+        C.MAV_CMD_DO_MOUNT_CONTROL,
+        C.MAV_CMD_NAV_WAYPOINT,
+        C.MAV_CMD_DO_CHANGE_SPEED,
+        C.MAV_CMD_NAV_LAND,
+    ]
+    by_seq = {k: LogItem(k, c, 0.0, 0.0, 20.0) for k, c in enumerate(cmds)}
+    got = _as_waypoints([(1.0, 0), (12.0, 3), (30.0, 4), (31.0, 5), (50.0, 6)], by_seq)
+    assert got == [(1.0, 0), (12.0, 1), (30.0, 4), (31.0, 5), (50.0, 6)]  # only site-action items are re-read
