@@ -336,7 +336,7 @@ def _site_action_short(scenario, nid: int) -> str:
     if not n.has_actions:
         return ""
     dwell = n.hold_s(float(getattr(scenario.timing, "dwell_s", 0.0) or 0.0))
-    act = "" if n.action_kind == "none" else " " + n.action_kind + (f"x{n.photo_count}" if n.photo_count > 1 else "")
+    act = "" if n.action_kind == "none" else " " + n.action_kind + (f" x{n.photo_count}" if n.photo_count > 1 else "")
     return f"{dwell:g}s{act}"
 
 
