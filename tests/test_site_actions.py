@@ -147,7 +147,9 @@ def test_a_10_s_dwell_adds_10_s_and_the_stop_overheads_to_that_sites_departure(t
     f = bt.model.turn_split
     assert b[0] == pytest.approx(a[0])
     assert b[1] - a[1] == pytest.approx(bt.half_stop_s - 2 * f * turn)
-    assert b[2] - a[2] == pytest.approx(10.0 + bt.half_stop_s - 2 * (1 - f) * turn)
+    # and the model's settle after a hold (PX4: 0.5 s measured; ArduCopter: none)
+    assert b[2] - a[2] == pytest.approx(10.0 + bt.model.hold_settle_s + bt.half_stop_s - 2 * (1 - f) * turn)
+    assert bt.model.hold_settle_s == (0.5 if timing == "px4" else 0.0)
     assert b[3] == pytest.approx(a[3])
 
 

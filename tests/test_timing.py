@@ -345,8 +345,9 @@ def test_describe_names_every_parameter_and_round_trips_through_the_table():
     d = model.describe()
     assert d["model"] == "copter" and d["return"] == "rtl" and d["climb_mps"] == 3.0
     # wind_oblique_gain (docs/TIMING.md, Wind) is recorded only when it differs from the preset's.
-    # restart_s (docs/PATROL.md) only when given: plans without it stay as they were.
-    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS} - {"wind_oblique_gain", "restart_s"}
+    # restart_s (docs/PATROL.md) only when given: plans without it stay as they were; hold_settle_s (a site's hold,
+    # issue 26) as wind_oblique_gain.
+    assert set(d) == {"model", *timing_mod.COPTER_TABLE_KEYS} - {"wind_oblique_gain", "restart_s", "hold_settle_s"}
     table = {k: v for k, v in d.items() if k != "model"}
     assert timing_from_config("copter", table, "x") == model
 

@@ -217,6 +217,9 @@ def test_reboot_on_swap_comes_back_as_a_fresh_boot(sorties, firmware):
             assert command(g, start, 0, 0) == mavlink.MAV_RESULT_ACCEPTED
             # every waypoint reported reached again, on the wire (the hang guard fails the test otherwise)
             _record(g, lambda got: {r.seq for r in _of(got, "MISSION_ITEM_REACHED")} >= set(wps), 30.0)
+            # the mock logs a report just after it sends it (CI run 27: the last one read from the log before it was
+            # logged): wait for the log to hold what the wire did
+            assert wait_until(lambda: set(wps) <= {s for s, _ in fm.reached_log[n:]}, 10.0)
             again = [s for s, _ in fm.reached_log[n:]]
             # every waypoint again, in the first run's order (CI run 24: under load the reports around the take-off
             # came in another order, so the order is checked on the waypoints only)

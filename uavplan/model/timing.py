@@ -238,6 +238,11 @@ class CopterTiming:
     rtl_alt_m: float = 15.0  # RTL_ALT
     rtl_const_s: float = 4.0
     dwell_s: float = 0.0
+    # A site held by its own dwell (issue 26) is left this much later than arrival + dwell: PX4 1.16 SIH flew each
+    # leg after a 10 s hold 0.2-0.8 s slower than the stop overheads give (6 legs, mean 0.51 s; docs/TIMING.md,
+    # "Holds at a site"); ArduCopter none (−0.2 … −0.5 % over its 2-cycle flights). Recorded in a plan only when it
+    # differs from the preset's, so plans stay as they were.
+    hold_settle_s: float = 0.0
     # PX4 continuous missions: the second NAV_LAND after the swap's NAV_DELAY (already on the
     # ground), counted in the after-swap first step (docs/TIMING.md, "PX4"). ArduCopter: none.
     ground_land_s: float = 0.0
@@ -281,6 +286,7 @@ class CopterTiming:
             "rtl_alt_m",
             "rtl_const_s",
             "dwell_s",
+            "hold_settle_s",
             "ground_land_s",
             "swap_climb_mps",
             "swap_takeoff_const_s",
@@ -425,8 +431,14 @@ class CopterTiming:
         for f in fields(self):
             if f.name == "name":
                 continue
-            if f.name == "wind_oblique_gain" and preset is not None and self.wind_oblique_gain == preset.wind_oblique_gain:
-                continue  # recorded only when it differs from the preset's (calm plans stay as they were)
+            if (
+                f.name in ("wind_oblique_gain", "hold_settle_s")
+                and preset is not None
+                and getattr(self, f.name) == getattr(preset, f.name)
+            ):
+                continue  # recorded only when it differs from the preset's (plans without it stay as they were)
+            if f.name == "hold_settle_s" and preset is None and not self.hold_settle_s:
+                continue
             if f.name == "restart_s" and not self.restart_s:
                 continue  # recorded only when given (plans without it stay as they were)
             v = getattr(self, f.name)
@@ -499,6 +511,8 @@ class _BoundCopter:
                 raise ValueError(f"timing: stop must have one flag per row ({n}), got {st.shape}")
             st[0] = False
             self.stop = st if st.any() else None
+            if self.stop is not None and model.hold_settle_s:
+                self.dwell = self.dwell + np.where(self.stop, model.hold_settle_s, 0.0)
         self._c3 = None
         if n**3 <= TURN_TABLE_MAX_ENTRIES:
             # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on.
@@ -674,6 +688,7 @@ PX4 = CopterTiming(
     turn_overhead_s=PX4_TURN_OVERHEAD_S,
     stop_overhead_s=PX4_STOP_OVERHEAD_S,
     wind_oblique_gain=0.0,  # not measured: the same airspeed limit all round
+    hold_settle_s=0.5,  # after a site's hold, before the next leg starts (6 legs measured, mean 0.51 s)
 )
 PRESETS: dict[str, CopterTiming] = {"copter": COPTER, "px4": PX4}
 
@@ -707,6 +722,7 @@ _COPTER_KEYS: dict[str, tuple[str, str]] = {
     "turn_overhead_s": ("turn_overhead_s", "table"),
     "stop_overhead_s": ("stop_overhead_s", "list"),
     "wind_oblique_gain": ("wind_oblique_gain", "num"),
+    "hold_settle_s": ("hold_settle_s", "num"),
     "restart_s": ("restart_s", "num"),
     "source": ("source", "str"),
     "flight_measured": ("flight_measured", "bool"),
