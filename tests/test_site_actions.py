@@ -394,6 +394,38 @@ def test_watch_credits_a_do_seq_report_to_the_site_at_report_minus_hold():
     assert visits[0]["boot_s"] == pytest.approx(100.0 - 10.0)
 
 
+def test_watch_counts_one_visit_when_arducopter_reports_a_waypoint_and_then_its_heading_turn():
+    """ArduCopter reports a site's waypoint at the end of its hold, and its CONDITION_YAW again after the turn to the
+    heading: one visit, at the waypoint's report minus its own hold (the turn is not subtracted from it)."""
+    from types import SimpleNamespace
+
+    from uavplan.missions.items import build_mission
+    from uavplan.ops.watch import Watch, watch_plan
+
+    s = _action_scen("copter")
+    plan = _plan(s)
+    m = build_mission(plan, s, 1, "ardupilot")
+    wp_plan = watch_plan(plan, s, [m])
+    w = Watch(wp_plan, {1: 1})
+    wire = m.wire_items()
+    site1 = [it.seq for it in wire if it.command == C.MAV_CMD_NAV_WAYPOINT and it.seq > 0]
+    wp1 = next(q for k, q in enumerate(site1) if plan.uavs[0].route[k] == 1)
+    yaw = next(it.seq for it in wire if it.seq > wp1 and it.command == C.MAV_CMD_CONDITION_YAW)
+
+    def msg(mtype, **f):
+        return SimpleNamespace(get_type=lambda: mtype, **f)
+
+    hb = msg("HEARTBEAT", autopilot=C.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode=217, custom_mode=3, system_status=4)
+    w.feed(1, hb, 0.0)
+    w.feed(1, msg("GLOBAL_POSITION_INT", lat=0, lon=0, relative_alt=0, time_boot_ms=100_000), 0.0)
+    ev = w.feed(1, msg("MISSION_ITEM_REACHED", seq=wp1), 0.0)
+    w.feed(1, msg("GLOBAL_POSITION_INT", lat=0, lon=0, relative_alt=0, time_boot_ms=102_500), 0.0)
+    ev += w.feed(1, msg("MISSION_ITEM_REACHED", seq=yaw), 0.0)
+    visits = [e for e in ev if e["event"] == "visit"]
+    assert len(visits) == 1 and visits[0]["site"] == 1 and visits[0]["seq"] == wp1
+    assert visits[0]["boot_s"] == pytest.approx(100.0 - 10.0)
+
+
 def test_flying_mock_hovers_and_sends_one_camera_feedback_per_visit():
     from uavplan.link import connect, upload_and_verify
     from uavplan.link.flying import FlyingAutopilot, wait_until

@@ -82,8 +82,17 @@ class VehiclePlan:
         return waypoint_holds(list(self.items), self.firmware) if self.holds is None else dict(self.holds)
 
     def hold_s(self, seq: int) -> float:
-        """A waypoint's time at its site between the arrival (the visit) and its report (0 for other items)."""
+        """A waypoint's time at its site between the arrival (the visit) and its last report (0 for other items):
+        its hold, and the turn to a heading when one follows (ArduCopter's CONDITION_YAW runs after the hold)."""
         return float(self._holds.get(seq, 0.0))
+
+    def plain_hold_s(self, seq: int) -> float:
+        """A waypoint's own hold (param1, as its firmware keeps it): the time between its arrival and its own report."""
+        it = next((i for i in self.items if i.seq == seq), None)
+        if it is None or not math.isfinite(it.param1):
+            return 0.0
+        h = max(float(it.param1), 0.0)
+        return float(int(h)) if self.firmware == "ardupilot" else h
 
 
 @dataclass(frozen=True)
@@ -441,14 +450,16 @@ class Watch:
         return v.boot_s + v.offset, v.boot_s
 
     def _reached(self, v: _Vehicle, seq: int, now: float) -> list[dict]:
+        # A site's DO item reported at the end of its hold (PX4: the last one after the waypoint; ArduCopter: a
+        # CONDITION_YAW or DO_MOUNT_CONTROL) is the waypoint's report. ArduCopter can report both the waypoint and,
+        # after the turn to a heading, its CONDITION_YAW: one visit, so repeats are judged on the waypoint.
+        raw = seq
+        seq = v.plan.seq_wp.get(seq, seq)
         if seq == v.last_reached:
             return []  # PX4 repeats the last one about once a second
         v.last_reached = seq
         t, boot = self._stamp(v, now)
         ev: list[dict] = []
-        # A site's DO item reported at the end of its hold (PX4: the last one after the waypoint; ArduCopter: a
-        # CONDITION_YAW or DO_MOUNT_CONTROL) is the waypoint's report.
-        seq = v.plan.seq_wp.get(seq, seq)
         r = self._item(v, seq)
         if v.anchor is not None and seq < v.anchor[0]:
             # ArduCopter after the final LAND: disarms, the pointer goes back to item 1 (reached again).
@@ -464,7 +475,9 @@ class Watch:
         elif v.pending is not None:
             ev += self._commit(v)
         if site is not None and v.problem is None:
-            hold = v.plan.hold_s(seq)  # reported when the hold ends; the visit is the arrival
+            # reported when the hold ends (the waypoint itself) or after the turn to its heading too (a DO item after
+            # it): the visit is the arrival
+            hold = v.plan.hold_s(seq) if raw != seq else v.plan.plain_hold_s(seq)
             ev.append(self._visit(v, site, seq, t - hold, None if boot is None else boot - hold, "reached"))
         elif site is not None:
             v.uncredited += 1  # a vehicle that does not hold its UAV's mission visits other sites than these
