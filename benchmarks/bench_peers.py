@@ -115,18 +115,11 @@ def peer(scen) -> dict:
     from pyvrp import minimise_fleet
     from pyvrp.stop import MaxRuntime
 
-    from uavplan.planning.aciga import leg_times
-    from uavplan.planning.vrp import _model, _routes
+    from uavplan.planning.vrp import _model, _routes, formulation
 
     t0 = time.perf_counter()
-    ids = tuple(scen.node_ids)
+    ids, leg, cap, limit = formulation(scen)
     n = len(ids)
-    base = RouteProblem.from_scenario(scen, ids, steps=n + 2)
-    leg = leg_times(base)
-    cap = scen.fleet.steps - 2
-    limit = float(base.deadline_s.min()) - float(base.swap_s)
-    if scen.fleet.endurance_s is not None:
-        limit = min(limit, float(scen.fleet.endurance_s))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         data = _model(leg, cap, limit, n).data()

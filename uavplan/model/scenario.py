@@ -512,6 +512,16 @@ def _plane(lat: float, lon: float) -> LocalPlane:
 
 _TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing"}
 _BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}  # and pads (``_pads_from``)
+# A site's actions (issue 26): per node, and as [fleet] defaults.
+_SITE_TYPES: dict[str, type] = {
+    "dwell_s": float,
+    "action": str,
+    "photos": int,
+    "gimbal_pitch_deg": float,
+    "heading_deg": float,
+    "face_lat": float,
+    "face_lon": float,
+}
 _FLEET_KEYS = {
     "uavs": int,
     "speed_mps": float,
@@ -525,13 +535,7 @@ _FLEET_KEYS = {
     "wind_from_deg": float,
     "swap_spread_s": float,
     "steps_mode": str,
-    "dwell_s": float,
-    "action": str,
-    "photos": int,
-    "gimbal_pitch_deg": float,
-    "heading_deg": float,
-    "face_lat": float,
-    "face_lon": float,
+    **_SITE_TYPES,  # a site's actions, as the fleet's defaults
 }
 _FLEET_REQUIRED = ("uavs", "speed_mps", "swap_s", "steps")
 _NODE_KEYS = {
@@ -542,16 +546,9 @@ _NODE_KEYS = {
     "lon": float,
     "period_s": float,
     "name": str,
-    # site actions (issue 26)
-    "dwell_s": float,
-    "action": str,
-    "photos": int,
-    "gimbal_pitch_deg": float,
-    "heading_deg": float,
-    "face_lat": float,
-    "face_lon": float,
+    **_SITE_TYPES,  # site actions (issue 26)
 }
-_SITE_KEYS = ("dwell_s", "action", "photos", "gimbal_pitch_deg", "heading_deg", "face_lat", "face_lon")
+_SITE_KEYS = tuple(_SITE_TYPES)
 
 
 def _typed(value: Any, kind: type, where: str, key: str) -> Any:

@@ -93,6 +93,19 @@ def _late(scen, routes: list[tuple[int, ...]]) -> tuple[list[int], float]:
     return late, worst
 
 
+def formulation(scen) -> tuple[tuple[int, ...], np.ndarray, int, float]:
+    """The single-visit instance of ``scen``: (node ids, plain leg times (base at 0), sites per loop K − 2, the
+    loop-duration limit min(T_i − min_slack_s) − Δ, capped by the endurance)."""
+    from uavplan.planning.aciga import leg_times
+
+    ids = tuple(scen.node_ids)
+    base = RouteProblem.from_scenario(scen, ids, steps=len(ids) + 2)
+    limit = float(base.deadline_s.min()) - float(base.swap_s)
+    if scen.fleet.endurance_s is not None:
+        limit = min(limit, float(scen.fleet.endurance_s))
+    return ids, leg_times(base), scen.fleet.steps - 2, limit
+
+
 def vrp_shares(scen, vehicles: int | None = None, seed: int = 0) -> VrpShares | None:
     """PyVRP's single-visit loops over all of ``scen``'s nodes: the fewest vehicles it finds
     (``vehicles=None``, ``pyvrp.minimise_fleet``), or at most ``vehicles`` of them.
@@ -102,16 +115,7 @@ def vrp_shares(scen, vehicles: int | None = None, seed: int = 0) -> VrpShares | 
     PyVRP is not run at all), or PyVRP returns no loops. ``feasible`` says whether every loop passed the
     evaluator; the routes are returned either way (a seed that misses is still a good start).
     """
-    from uavplan.planning.aciga import leg_times
-
-    ids = tuple(scen.node_ids)
-    n = len(ids)
-    base = RouteProblem.from_scenario(scen, ids, steps=n + 2)
-    leg = leg_times(base)
-    cap = scen.fleet.steps - 2
-    limit = float(base.deadline_s.min()) - float(base.swap_s)
-    if scen.fleet.endurance_s is not None:
-        limit = min(limit, float(scen.fleet.endurance_s))
+    ids, leg, cap, limit = formulation(scen)
     if not limit > 0:
         return None
     out_back = leg[0, 1:] + leg[1:, 0]
