@@ -17,6 +17,7 @@ import tomllib
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
+from functools import lru_cache
 from pathlib import Path
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from uavplan.errors import ScenarioError
+from uavplan.model.airspace import Airspace, AirspaceGeometry, LegGeometry, airspace_from_dict, route_legs
 from uavplan.model.geo import LocalPlane
 from uavplan.options import NAMES, OptionNames
 from uavplan.model.timing import TimingModel, timing_from_config
@@ -353,6 +355,7 @@ class Scenario:
     source_hash: str = ""  # sha256 of what was loaded: the scenario's values (not its comments) and any node file
     source_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) of the scenario file's values and of its node file
     legacy_hash: str = ""  # sha256 of the files' bytes, as plans made before the values hash recorded it
+    airspace: Airspace | None = None  # keep-out zones, the keep-in area, rally points (issue 25); None = none given
 
     @property
     def plane(self) -> LocalPlane:
@@ -489,9 +492,63 @@ class Scenario:
         pos = self.positions_xy(node_ids, uav_id=uav_id)
         alt = fl.cruise_altitude_m(uav_id) if altitude_m is None else altitude_m
         rows = self.dwell_rows(node_ids)
+        legs = self.legs_for(node_ids, uav_id)
         if rows is None:
-            return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind)
-        return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind, dwell_s=rows[0], stop=rows[1])
+            if legs is None:
+                return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind)
+            return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind, legs=legs)
+        return self.timing.bind(pos, fl.speed_mps, alt, wind=fl.wind, dwell_s=rows[0], stop=rows[1], legs=legs)
+
+    @property
+    def has_zones(self) -> bool:
+        """The scenario has zones its legs fly around (issue 25)."""
+        return self.airspace is not None and bool(self.airspace.zones)
+
+    def airspace_geometry(self) -> AirspaceGeometry | None:
+        """The zones on the scenario's plane (None without zones)."""
+        if not self.has_zones:
+            return None
+        assert self.airspace is not None
+        return _geometry(self.airspace, self.base.lat, self.base.lon)
+
+    def leg_points(self) -> tuple[np.ndarray, dict[int, int]]:
+        """The points legs join, (n, 2): row 0 the base, then each pad of the layout, then the sites in file order;
+        and each UAV's row of its pad (the base's row 0 when the UAVs share it)."""
+        layout = self.pad_layout
+        pads = [] if layout == "base" else list(range(1, self.fleet.layout_size + 1))
+        if layout == "scenario" and self.base.pads is not None:
+            pads = list(range(1, len(self.base.pads) + 1))
+        pts = [(0.0, 0.0)] + [self.pad_xy(u) for u in pads] + [(n.x_m, n.y_m) for n in self.nodes]
+        return np.asarray(pts, dtype=float), {u: k for k, u in enumerate(pads, start=1)}
+
+    def legs(self) -> LegGeometry | None:
+        """Every leg between the base, the pads and the sites as flown around the zones, timed by the scenario's
+        model at the fleet's speed and wind (None without zones: every leg is straight)."""
+        if not self.has_zones:
+            return None
+        pts, _ = self.leg_points()
+        return _legs(
+            self.airspace,
+            self.base.lat,
+            self.base.lon,
+            pts.tobytes(),
+            self.timing,  # type: ignore[arg-type]  # every timing model is a frozen dataclass
+            self.fleet.speed_mps,
+            self.fleet.wind,
+        )
+
+    def leg_rows(self, node_ids=None, uav_id: int | None = None) -> np.ndarray:
+        """The rows of ``legs()`` that ``positions_xy(node_ids, uav_id)`` holds, in its order."""
+        _, pad_rows = self.leg_points()
+        index = {n.id: k for k, n in enumerate(self.nodes, start=1 + len(pad_rows))}
+        ids = self.node_ids if node_ids is None else node_ids
+        row0 = 0 if uav_id is None else pad_rows.get(uav_id, 0)
+        return np.asarray([row0] + [index[i] for i in ids], dtype=np.int64)
+
+    def legs_for(self, node_ids=None, uav_id: int | None = None) -> LegGeometry | None:
+        """``legs()`` for the rows of ``positions_xy(node_ids, uav_id)`` (None without zones)."""
+        legs = self.legs()
+        return None if legs is None else legs.sub(self.leg_rows(node_ids, uav_id))
 
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
@@ -499,6 +556,19 @@ class Scenario:
 
 
 _PLANES: dict[tuple[float, float], LocalPlane] = {}
+
+
+@lru_cache(maxsize=8)
+def _geometry(airspace: Airspace, lat: float, lon: float) -> AirspaceGeometry:
+    return AirspaceGeometry(airspace, _plane(lat, lon))
+
+
+@lru_cache(maxsize=8)
+def _legs(airspace, lat: float, lon: float, pts: bytes, timing, speed_mps: float, wind: Wind) -> LegGeometry:
+    """The legs among ``pts`` (the bytes of an (n, 2) float array) around the zones: one routing per scenario,
+    speed, wind and timing model, shared by every UAV and every evaluation."""
+    turn, seg = timing.leg_functions(speed_mps, wind)
+    return route_legs(_geometry(airspace, lat, lon), np.frombuffer(pts, dtype=float).reshape(-1, 2), turn_s=turn, seg_s=seg)
 
 
 def _plane(lat: float, lon: float) -> LocalPlane:
@@ -510,7 +580,7 @@ def _plane(lat: float, lon: float) -> LocalPlane:
 
 # --------------------------------------------------------------------------- parsing helpers
 
-_TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing"}
+_TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing", "airspace", "zones", "rally"}
 _BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}  # and pads (``_pads_from``)
 # A site's actions (issue 26): per node, and as [fleet] defaults.
 _SITE_TYPES: dict[str, type] = {
@@ -796,6 +866,15 @@ def load_scenario(
         else:
             legacy.update(node_bytes)
             files.append((str(node_path), hashlib.sha256(node_bytes).hexdigest()))
+    zones_ref = data.get("zones")
+    if isinstance(zones_ref, str):
+        zone_path = path.parent / zones_ref
+        try:
+            zone_bytes = zone_path.read_bytes()
+        except (OSError, ValueError):
+            pass  # reported properly by scenario_from_dict
+        else:
+            files.append((str(zone_path), hashlib.sha256(zone_bytes).hexdigest()))
     combined = hashlib.sha256("".join(h for _, h in files).encode()).hexdigest()
     scen = scenario_from_dict(
         data,
@@ -862,6 +941,7 @@ def scenario_from_dict(
         raise ScenarioError(f"{where}: {refusal}")
 
     raw_nodes = _raw_node_records(data["nodes"], where, Path(base_dir))
+    airspace = airspace_from_dict(data, where, Path(base_dir), _plane(base.lat, base.lon))
     scen = Scenario(
         name=name,
         base=base,
@@ -872,7 +952,9 @@ def scenario_from_dict(
         timing_table=dict(timing_table),
         source=source,
         source_hash=source_hash,
+        airspace=airspace,
     )
+    check_airspace(scen, where)
     if steps == "auto":
         scen = scen.replace(fleet=replace(fleet, steps=min_steps(len(scen.nodes), fleet.uavs if uavs is None else uavs)))
     check_fleet_fits(scen, where, uavs=uavs, steps_label=steps_label, names=names)
@@ -1206,6 +1288,46 @@ def _base_odd_one_out(base: Base, points: list[tuple[float, float]]) -> str | No
         if d <= MAX_NODE_DISTANCE_M:
             return msg + f"; exchanged ([base] lat = {base.lon}, lon = {base.lat}) it is {d / 1000:.1f} km from them"
     return msg + "; check [base] lat and lon"
+
+
+def check_airspace(scen: Scenario, where: str) -> None:
+    """The base, every pad, site and rally point clear of the keep-out zones (with their margins) and inside the
+    keep-in area; every site reachable from the base around the zones (issue 25)."""
+    geom = scen.airspace_geometry()
+    if geom is None:
+        return
+    assert scen.airspace is not None
+    points: list[tuple[str, float, float, str]] = [("the base", 0.0, 0.0, "move the base")]
+    pts, pad_rows = scen.leg_points()
+    for u, row in pad_rows.items():
+        points.append((f"UAV {u}'s landing pad", float(pts[row, 0]), float(pts[row, 1]), "move the pad ([base] pads)"))
+    for n in scen.nodes:
+        label = f"node {n.id}" + (f" ({n.name})" if n.name else "")
+        points.append((label, n.x_m, n.y_m, "move the site"))
+    plane = scen.plane
+    for k, r in enumerate(scen.airspace.rally, start=1):
+        x, y = plane.to_local(r.lat, r.lon)
+        points.append((f"rally point {k}" + (f" ({r.name})" if r.name else ""), float(x), float(y), "move the rally point"))
+    for label, x, y, fix in points:
+        bad = geom.conflict(x, y)
+        if bad is not None:
+            zone, why = bad
+            more = f", or reduce its margin_m ({zone.margin_m:g} m)" if "margin" in why else ""
+            raise ScenarioError(f"{where}: {label} {why} ({zone.where}); {fix}{more}")
+    legs = scen.legs()
+    assert legs is not None
+    _, pad_rows = scen.leg_points()
+    first_site = 1 + len(pad_rows)
+    out = legs.length[0, first_site:]
+    for miss in np.flatnonzero(~np.isfinite(out)).tolist():
+        node = scen.nodes[miss]
+        raise ScenarioError(
+            f"{where}: node {node.id}{f' ({node.name})' if node.name else ''} cannot be reached from the base: every path to it "
+            f"crosses a keep-out zone or leaves the keep-in area (with their margins); move the site, or reduce margin_m"
+        )
+    for u, row in pad_rows.items():
+        if not np.all(np.isfinite(legs.length[row, first_site:])):
+            raise ScenarioError(f"{where}: UAV {u}'s landing pad cannot reach every site around the zones; move the pad")
 
 
 def min_steps(n_nodes: int, uavs: int) -> int:

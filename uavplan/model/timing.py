@@ -36,7 +36,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from uavplan.errors import ScenarioError
-from uavplan.model.wind import CALM, Wind, ground_speed_matrix
+from uavplan.model.airspace import LegGeometry, SegFn, TurnFn
+from uavplan.model.wind import CALM, Wind, ground_speed, ground_speed_matrix
 
 
 class BoundTiming(Protocol):
@@ -68,9 +69,12 @@ class TimingModel(Protocol):
         wind: Wind | None = None,
         dwell_s: np.ndarray | None = None,
         stop: np.ndarray | None = None,
+        legs: LegGeometry | None = None,
     ) -> BoundTiming: ...
 
     def describe(self) -> dict[str, Any]: ...
+
+    def leg_functions(self, speed_mps: float, wind: Wind | None = None) -> tuple[TurnFn | None, SegFn | None]: ...
 
 
 def distance_matrix(pos_xy: np.ndarray) -> np.ndarray:
@@ -110,11 +114,28 @@ class PaperTiming:
         wind: Wind | None = None,
         dwell_s: np.ndarray | None = None,
         stop: np.ndarray | None = None,
+        legs: LegGeometry | None = None,
     ) -> "_BoundPaper":
         """``wind`` (docs/TIMING.md, Wind): the speed is flown as an airspeed, legs take d / ground speed.
         ``dwell_s``: each row's dwell (row 0, the base, 0), replacing ``self.dwell_s`` (per-site dwell, issue 26);
-        ``stop`` is ignored (the paper's model has no turns)."""
-        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps), wind or CALM, dwell_s)
+        ``stop`` is ignored (the paper's model has no turns). ``legs`` (issue 25): the legs as flown around the
+        scenario's zones (their lengths, and in a wind their segments' times), from ``leg_functions``."""
+        return _BoundPaper(self, np.asarray(pos_xy, dtype=float), float(speed_mps), wind or CALM, dwell_s, legs)
+
+    def leg_functions(self, speed_mps: float, wind: Wind | None = None) -> tuple[TurnFn | None, SegFn | None]:
+        """How a leg around the zones is timed (``airspace.route_legs``): no turn overhead at its corners (the
+        paper's model has none), and in a wind each segment at the ground speed its airspeed gives."""
+        w = wind or CALM
+        if w.calm:
+            return None, None
+        v = float(speed_mps)
+
+        def seg(vec: np.ndarray) -> np.ndarray:
+            d = np.sqrt((np.asarray(vec) ** 2).sum(axis=-1))
+            u = np.where(d[..., None] > 0, vec / np.where(d > 0, d, 1.0)[..., None], 0.0)
+            return d / ground_speed(u, v, v, w, hold="air")
+
+        return None, seg
 
     def describe(self) -> dict[str, Any]:
         d = asdict(self)
@@ -124,12 +145,33 @@ class PaperTiming:
 
 class _BoundPaper:
     def __init__(
-        self, model: PaperTiming, pos_xy: np.ndarray, speed_mps: float, wind: Wind = CALM, dwell_s: np.ndarray | None = None
+        self,
+        model: PaperTiming,
+        pos_xy: np.ndarray,
+        speed_mps: float,
+        wind: Wind = CALM,
+        dwell_s: np.ndarray | None = None,
+        legs: LegGeometry | None = None,
     ) -> None:
         self.model = model
         self.wind = wind
-        self.ground_speed_mps = None if wind.calm else ground_speed_matrix(pos_xy, speed_mps, speed_mps, wind, hold="air")
-        self.leg_s = distance_matrix(pos_xy) / (speed_mps if self.ground_speed_mps is None else self.ground_speed_mps)
+        self.legs = legs
+        if legs is None:
+            self.dist = distance_matrix(pos_xy)
+            self.ground_speed_mps = None if wind.calm else ground_speed_matrix(pos_xy, speed_mps, speed_mps, wind, hold="air")
+            self.leg_s = self.dist / (speed_mps if self.ground_speed_mps is None else self.ground_speed_mps)
+        else:
+            _check_legs(legs, len(pos_xy))
+            self.dist = legs.length
+            if wind.calm:
+                self.ground_speed_mps = None
+                self.leg_s = legs.length / speed_mps
+            else:
+                if legs.air_s is None:
+                    raise ValueError("timing: legs around zones in a wind need their segment times (route_legs seg_s)")
+                self.leg_s = legs.air_s.copy()
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    self.ground_speed_mps = np.where(self.leg_s > 0, legs.length / self.leg_s, speed_mps)
         self._leg_flat = self.leg_s.ravel()
         # Departing a node costs the dwell there; departing the base costs nothing extra.
         self._depart_extra = np.full(len(pos_xy), model.dwell_s)
@@ -415,15 +457,39 @@ class CopterTiming:
         wind: Wind | None = None,
         dwell_s: np.ndarray | None = None,
         stop: np.ndarray | None = None,
+        legs: LegGeometry | None = None,
     ) -> "_BoundCopter":
         """``wind`` (docs/TIMING.md, Wind): horizontal legs at the ground speed the vehicle holds in it.
 
         ``dwell_s`` (issue 26): each row's time after its arrival (row 0, the pad, 0), replacing
         ``self.dwell_s``; ``stop``: the rows where the vehicle holds, whose turn overhead on arriving and on
-        leaving is ``a_ss(v)/2`` each (default: the rows with a dwell > 0)."""
+        leaving is ``a_ss(v)/2`` each (default: the rows with a dwell > 0). ``legs`` (issue 25): the legs as
+        flown around the scenario's zones, from ``airspace.route_legs`` with ``leg_functions`` (docs/MODEL.md §12):
+        a leg's length is its path's, each of its corners adds its full turn overhead, and a site's turn is
+        between the course the leg arrives on and the one the next leaves on."""
         return _BoundCopter(
-            self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m), wind or CALM, dwell_s, stop
+            self, np.asarray(pos_xy, dtype=float), float(speed_mps), float(altitude_m), wind or CALM, dwell_s, stop, legs
         )
+
+    def leg_functions(self, speed_mps: float, wind: Wind | None = None) -> tuple[TurnFn | None, SegFn | None]:
+        """How a leg around the zones is timed (``airspace.route_legs``): each corner is a waypoint flown through,
+        its full turn overhead ``a(θ, v)``; in a wind each segment at the ground speed the vehicle holds on it."""
+        w = wind or CALM
+        v = float(speed_mps)
+
+        def turn(theta: np.ndarray) -> np.ndarray:
+            return np.asarray(self.turn_overhead(theta, v), dtype=float)
+
+        if w.calm:
+            return turn, None
+        vmax, k = self.max_speed_mps, self.wind_oblique_gain
+
+        def seg(vec: np.ndarray) -> np.ndarray:
+            d = np.sqrt((np.asarray(vec) ** 2).sum(axis=-1))
+            u = np.where(d[..., None] > 0, vec / np.where(d > 0, d, 1.0)[..., None], 0.0)
+            return d / ground_speed(u, v, vmax, w, hold="ground", oblique_gain=k)
+
+        return turn, seg
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"model": self.name}
@@ -475,14 +541,20 @@ class _BoundCopter:
         wind: Wind = CALM,
         dwell_s: np.ndarray | None = None,
         stop: np.ndarray | None = None,
+        legs: LegGeometry | None = None,
     ) -> None:
         self.model = model
         self.pos_xy = pos_xy
         self.speed_mps = speed_mps
         self.altitude_m = altitude_m
         self.wind = wind
+        self.legs = legs
         n = len(pos_xy)
-        dist = distance_matrix(pos_xy)
+        if legs is not None:
+            _check_legs(legs, n)
+            if not wind.calm and legs.air_s is None:
+                raise ValueError("timing: legs around zones in a wind need their segment times (route_legs seg_s)")
+        dist = distance_matrix(pos_xy) if legs is None else legs.length
         self.dist = dist
         self.leg_s = dist / model.v_eff(speed_mps)
         self.ground_speed_mps: np.ndarray | None = None  # per-leg ground speeds, set only in a wind
@@ -500,6 +572,11 @@ class _BoundCopter:
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
         if not wind.calm:
             _apply_wind(self, model, wind)
+        if legs is not None and legs.detour.any():
+            # A leg around a zone: its corners' turns, on the leg, the take-off's first leg and the landing's.
+            self.leg_s = self.leg_s + legs.corner_s
+            self.first_s = self.first_s + legs.corner_s[0]
+            self.return_s = self.return_s + legs.corner_s[:, 0]
         # Per-row dwell and stops (issue 26); None = every node dwells model.dwell_s with no stop (as before).
         self.dwell: np.ndarray | None = None
         self.stop: np.ndarray | None = None
@@ -515,11 +592,15 @@ class _BoundCopter:
                 self.dwell = self.dwell + np.where(self.stop, model.hold_settle_s, 0.0)
         self._c3 = None
         if n**3 <= TURN_TABLE_MAX_ENTRIES:
-            # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on.
-            diff = pos_xy[None, :, :] - pos_xy[:, None, :]  # [i, j] = pos[j] − pos[i]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                unit = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
-            cos = np.einsum("ijd,jkd->ijk", unit, unit)
+            # cos θ[i, j, k] = u(i→j) · u(j→k) for unit vectors u; a zero-length leg is straight on. Around zones
+            # the course arriving at j (from the leg's last corner) and the one leaving it (to the next's first).
+            if legs is None:
+                diff = pos_xy[None, :, :] - pos_xy[:, None, :]  # [i, j] = pos[j] − pos[i]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    unit = np.where(dist[..., None] > 0, diff / dist[..., None], 0.0)
+                cos = np.einsum("ijd,jkd->ijk", unit, unit)
+            else:
+                cos = np.einsum("ijd,jkd->ijk", legs.arr, legs.dep)
             zero = (dist[:, :, None] == 0) | (dist[None, :, :] == 0)
             cos[zero] = 1.0
             self._c3 = self._half_turn(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
@@ -531,6 +612,11 @@ class _BoundCopter:
         """``c(θ, v) = a(θ, v)/2`` at waypoint ``cur`` flown from ``prev`` towards ``nxt``."""
         if self._c3 is not None:
             return self._c3[prev, cur, nxt]
+        if self.legs is not None:
+            u, w = self.legs.arr[prev, cur], self.legs.dep[cur, nxt]
+            ok = ((u**2).sum(axis=-1) > 0) & ((w**2).sum(axis=-1) > 0)
+            cos = np.where(ok, (u * w).sum(axis=-1), 1.0)
+            return self._half_turn(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
         return self._half_turn(turn_angles_deg(self.pos_xy, prev, cur, nxt))
 
     def step_times(self, paths: np.ndarray) -> np.ndarray:
@@ -615,6 +701,13 @@ class _BoundCopter:
         return v_rtl, v_fast
 
 
+def _check_legs(legs: LegGeometry, n: int) -> None:
+    if legs.length.shape != (n, n):
+        raise ValueError(f"timing: legs must be for the {n} rows bound, got {legs.length.shape}")
+    if not np.all(np.isfinite(legs.length)):
+        raise ValueError("timing: a leg has no path around the zones (infinite length)")
+
+
 def _dwell_rows(dwell_s, n: int) -> np.ndarray:
     """A per-row dwell array (n,), finite and >= 0 (``bind(dwell_s=…)``)."""
     d = np.asarray(dwell_s, dtype=float).reshape(-1).copy()
@@ -644,6 +737,13 @@ def _apply_wind(b: "_BoundCopter", model: CopterTiming, wind: Wind) -> None:
     """
     k = model.wind_oblique_gain
     g = ground_speed_matrix(b.pos_xy, b.speed_mps, model.max_speed_mps, wind, hold="ground", oblique_gain=k)
+    detour = None
+    if b.legs is not None and b.legs.detour.any():
+        # Around a zone: the leg's flight time over its segments, each at its own ground speed (route_legs seg_s).
+        assert b.legs.air_s is not None
+        detour = b.legs.detour
+        with np.errstate(invalid="ignore", divide="ignore"):
+            g = np.where(detour, b.dist / np.where(b.legs.air_s > 0, b.legs.air_s, 1.0), g)
     b.ground_speed_mps = g
     b.leg_s = b.dist / g
     b.first_s = np.concatenate(([b.first_s[0]], _first_steps(b, b.leg_s[0, 1:])))
@@ -653,6 +753,8 @@ def _apply_wind(b: "_BoundCopter", model: CopterTiming, wind: Wind) -> None:
     fast_air = model.max_speed_mps * (1.0 + k)
     b._fast_ground_mps = ground_speed_matrix(b.pos_xy, b.speed_mps, fast_air, wind, "ground")
     b._fast_ground_mps = np.minimum(b._fast_ground_mps, model.v_eff(b.speed_mps))
+    if detour is not None:  # a leg of several courses: no faster than the still-air cruise (a bound, not a time)
+        b._fast_ground_mps = np.where(detour, model.v_eff(b.speed_mps), b._fast_ground_mps)
     b._fast_rtl_ground_mps = np.minimum(
         ground_speed_matrix(b.pos_xy, model.rtl_speed_mps, fast_air, wind, "ground")[:, 0], model.v_eff(model.rtl_speed_mps)
     )
