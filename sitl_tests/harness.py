@@ -421,11 +421,13 @@ class Gcs:
                 return msg
         return None
 
-    def download(self) -> list[dict]:
-        """Every mission item the vehicle holds, as MISSION_ITEM_INT field dicts (x/y in degE7)."""
+    def download(self, mission_type: int = m.MAV_MISSION_TYPE_MISSION) -> list[dict]:
+        """Every item of ``mission_type`` the vehicle holds (the mission, its fence or its rally points), as
+        MISSION_ITEM_INT field dicts (x/y in degE7)."""
+        mt = mission_type
         for _attempt in range(5):
-            self.c.mav.mission_request_list_send(*self.target, m.MAV_MISSION_TYPE_MISSION)
-            cnt = self._recv("MISSION_COUNT", 2.0)
+            self.c.mav.mission_request_list_send(*self.target, mt)
+            cnt = self._recv("MISSION_COUNT", 2.0, lambda msg: getattr(msg, "mission_type", 0) == mt)
             if cnt is None:
                 continue
             items: list[dict] = []
@@ -433,8 +435,8 @@ class Gcs:
             for seq in range(cnt.count):
                 it = None
                 for _ in range(6):
-                    self.c.mav.mission_request_int_send(*self.target, seq, m.MAV_MISSION_TYPE_MISSION)
-                    it = self._recv("MISSION_ITEM_INT", 1.0, lambda msg, s=seq: msg.seq == s)
+                    self.c.mav.mission_request_int_send(*self.target, seq, mt)
+                    it = self._recv("MISSION_ITEM_INT", 1.0, lambda msg, s=seq: msg.seq == s and msg.mission_type == mt)
                     if it is not None:
                         break
                 if it is None:
@@ -442,24 +444,27 @@ class Gcs:
                     break
                 items.append(item_dict(it))
             if ok:
-                self.c.mav.mission_ack_send(*self.target, m.MAV_MISSION_ACCEPTED, m.MAV_MISSION_TYPE_MISSION)
+                self.c.mav.mission_ack_send(*self.target, m.MAV_MISSION_ACCEPTED, mt)
                 return items
         raise RuntimeError(f"{self.url}: download failed")
 
-    def upload(self, items: list[dict]) -> int:
-        """Upload items (field dicts, x/y in degE7); returns the final MISSION_ACK type."""
-        self.c.mav.mission_count_send(*self.target, len(items), m.MAV_MISSION_TYPE_MISSION)
+    def upload(self, items: list[dict], mission_type: int = m.MAV_MISSION_TYPE_MISSION) -> int:
+        """Upload items of ``mission_type`` (field dicts, x/y in degE7); returns the final MISSION_ACK type."""
+        mt = mission_type
+        self.c.mav.mission_count_send(*self.target, len(items), mt)
         end = time.monotonic() + 30
         while time.monotonic() < end:
-            msg = self._recv(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 2.0)
+            msg = self._recv(
+                ["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 2.0, lambda x: getattr(x, "mission_type", 0) == mt
+            )
             if msg is None:
                 raise RuntimeError(f"{self.url}: upload stalled")
             if msg.get_type() == "MISSION_ACK":
                 return msg.type
-            self._send_item(msg.seq, items[msg.seq])
+            self._send_item(msg.seq, items[msg.seq], mt)
         raise RuntimeError(f"{self.url}: upload did not end")
 
-    def _send_item(self, seq: int, d: dict) -> None:
+    def _send_item(self, seq: int, d: dict, mission_type: int = m.MAV_MISSION_TYPE_MISSION) -> None:
         """One MISSION_ITEM_INT of the mission, from an ``item_dict``."""
         self.c.mav.mission_item_int_send(
             *self.target,
@@ -475,7 +480,7 @@ class Gcs:
             d["x"],
             d["y"],
             d["z"],
-            m.MAV_MISSION_TYPE_MISSION,
+            mission_type,
         )
 
     def write_item(self, seq: int, **changes) -> int:

@@ -38,6 +38,12 @@ class InfeasibleError(UavplanError):
     exit_code = EXIT_FAILED
 
 
+class AirspaceError(UavplanError):
+    """A mission would fly into a keep-out zone (or out of the keep-in area) of the fence it goes up with."""
+
+    exit_code = EXIT_FAILED
+
+
 class SimulationError(UavplanError):
     """A simulation input is bad: a swap-delay spec, a cycle or trial count (CLI exit 2)."""
 

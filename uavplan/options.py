@@ -32,7 +32,8 @@ class OptionNames:
     The live watch's values (``uavplan.ops.live.run_watch`` and its ``WatchOptions``): ``connect``
     (the vehicles' links), ``heartbeat_s``, ``source_system``, ``speed``, ``seconds``,
     ``lost_after_s``, ``replan_after_s``, ``telemetry_hz``, ``log`` (the event log's path), ``yes``
-    (upload a replan without asking) and ``replan_on_loss``.
+    (upload a replan without asking) and ``replan_on_loss``. ``enable_fence``: what turns the uploaded
+    geofence on (``upload_missions``).
     """
 
     firmware: str = "firmware"
@@ -58,6 +59,7 @@ class OptionNames:
     log: str = "log_path"
     yes: str = "yes"
     replan_on_loss: str = "replan_on_loss"
+    enable_fence: str = "enable_fence=True"
 
 
 NAMES = OptionNames()  # the library's own words

@@ -38,6 +38,7 @@ FLAGS = OptionNames(
     log="--log",
     yes="--yes",
     replan_on_loss="--replan-on-loss",
+    enable_fence="--enable-fence",
 )
 
 

@@ -36,6 +36,14 @@ are refused (exit 2, nothing sent; plan and export again), as report and export 
 It records the plan's feasibility: the missions of an infeasible plan are refused
 (exit 1, nothing sent) unless --allow-infeasible is given, which warns on every run; a UAV whose
 slack is below 30 s is warned about, naming the site that goes overdue first.
+When the plan's scenario has zones or rally points, each vehicle first gets the fence (the zones as
+drawn) and the rally points, each read back and compared item by item, then its mission; a mission
+with a leg into a keep-out zone (or out of the keep-in area) is refused before anything is written
+(exit 1). --enable-fence then turns the fence on (ArduPilot: FENCE_ENABLE=1 and FENCE_TYPE bit 4;
+PX4: GF_ACTION=2, hold, when it was 0 or 1); the summary says whether it is on, as the vehicle's
+parameters say (PX4 enforces a stored fence unless GF_ACTION is 0 or 1, flag or not). A scenario
+without zones or rally points sends and clears nothing of them; a fence or rally points the vehicle
+holds anyway are warned about.
 Exit 0 all verified, 1 an infeasible plan refused or a vehicle refused or lost its mission (named), 2 bad input
 (a stale plan too), 3 link failure (URL cannot be opened, no heartbeat within --timeout).
 
@@ -45,6 +53,7 @@ examples:
   uavplan upload out/ --connect udpin:0.0.0.0:14550 --sysid-map 1=11,2=12 --set-params MIS_OPTIONS=4,DISARM_DELAY=0
   uavplan upload out/uav1-px4.plan --connect tcp:127.0.0.1:5760 --signing-key fleet.key
   uavplan upload out/ --connect tcp:127.0.0.1:5760 --verify-only      # is the right mission still on board?
+  uavplan upload out/ --connect tcp:127.0.0.1:5760 --enable-fence     # the zones as the vehicle's fence, on
 """
 
 
@@ -110,6 +119,12 @@ def add_arguments(p) -> None:
         "exit 1 naming every item that differs",
     )
     p.add_argument(
+        "--enable-fence",
+        action="store_true",
+        help="turn the uploaded fence on (ArduPilot FENCE_ENABLE=1 with FENCE_TYPE bit 4; PX4 GF_ACTION=2 when it is "
+        "0 or 1); with --verify-only: fail unless it is on. Needs zones in the plan's scenario",
+    )
+    p.add_argument(
         "--allow-infeasible",
         action="store_true",
         help="upload the missions of a plan the manifest records as infeasible (refused without it; warns)",
@@ -167,7 +182,7 @@ def _print_targets(targets: list[Target], table: bool) -> None:
 def run(args) -> int:
     from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, firmware_for_source, parse_params, source_decides_firmware, upload_missions
-    from uavplan.missions.gates import upload_gate
+    from uavplan.missions.gates import export_airspace, upload_gate
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
@@ -188,6 +203,12 @@ def run(args) -> int:
             print_warnings(caught, args.quiet)
     for w in loud:
         sys.stderr.write(f"warning: {w}\n")  # safety warnings: printed even with --quiet
+    airspace = export_airspace(args.source, firmware, FLAGS)  # the fence and rally points, from the checked scenario
+    if args.enable_fence and (airspace is None or not airspace.zones):
+        raise UavplanError(
+            f"--enable-fence: {args.source}: the plan's scenario has no zones, so there is no fence to turn on "
+            f"(add [[zones]] to the scenario, plan and export again, or drop --enable-fence)"
+        )
     extra = parse_params(args.set_params) if args.set_params else {}
     sysids = parse_sysid_map(args.sysid_map)
     urls = list(args.connect)
@@ -206,10 +227,25 @@ def run(args) -> int:
                 names=FLAGS,
                 on_targets=lambda targets: _print_targets(targets, not (args.json or args.quiet)),
                 record_dir=args.source if Path(args.source).is_dir() else None,  # vehicles-{firmware}.json, for watch
+                airspace=airspace,
+                enable_fence=args.enable_fence,
             )
         finally:
             print_warnings(caught)  # printed even with --quiet: watch relies on the record
     return _report(args, results)
+
+
+def _fence_row(rep) -> dict | None:
+    """The JSON of a vehicle's fence: None when the plan sends none (and the vehicle holds none of another job's)."""
+    if rep is None or (rep.fence_items is None and not rep.fence_warnings):
+        return None
+    return {
+        "items": rep.fence_items,
+        "rally_points": rep.rally_points,
+        "on": rep.fence_on,
+        "state": rep.fence_text or None,
+        "warnings": list(rep.fence_warnings),
+    }
 
 
 def _report(args, results: list[FleetResult]) -> int:
@@ -225,6 +261,7 @@ def _report(args, results: list[FleetResult]) -> int:
             "seconds": round(r.seconds, 3),
             "params": dict(r.report.params) if r.report else {},
             "error": None if r.ok else str(r.error),
+            "fence": _fence_row(r.report),
         }
         for r in results
     ]
@@ -242,6 +279,17 @@ def _report(args, results: list[FleetResult]) -> int:
                 out.write(f"all {len(rows)} vehicle(s) hold their mission (read back; nothing written)\n")
             else:
                 out.write(f"all {len(rows)} mission(s) verified on board\n")
+    for r in results:
+        rep = r.report
+        if rep is None:
+            continue
+        if rep.fence_items is not None and not (args.json or args.quiet):
+            sys.stdout.write(
+                f"UAV {r.uav_id}: fence {rep.fence_items} item(s), {rep.rally_points} rally point(s) read back intact; "
+                f"fence {rep.fence_text}\n"
+            )
+        for w in rep.fence_warnings:
+            sys.stderr.write(f"warning: UAV {r.uav_id}: {w}\n")  # safety: printed even with --quiet or --json
     for r in failed:
         sys.stderr.write(f"error: UAV {r.uav_id}: {r.error}\n")
     if not failed:

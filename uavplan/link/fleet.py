@@ -35,11 +35,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
-from uavplan.errors import LinkError, UavplanError, VerifyError
+from uavplan.errors import AirspaceError, LinkError, UavplanError, VerifyError
 from uavplan.link.connection import Link, VehicleInfo, connect
 from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.upload import FleetJob, FleetResult, upload_fleet
+from uavplan.missions.gates import leg_crossings
 from uavplan.missions.items import Mission
+from uavplan.model.airspace import Airspace
 
 # Autopilots send HEARTBEAT at 1 Hz: after the first one, listen this long for the others.
 SETTLE_S = 1.2
@@ -303,6 +305,8 @@ def upload_missions(
     names: OptionNames = NAMES,
     on_targets: Callable[[list[Target]], None] | None = None,
     record_dir: str | Path | None = None,
+    airspace: Airspace | None = None,
+    enable_fence: bool = False,
 ) -> list[FleetResult]:
     """Upload (or with ``verify_only`` only read back and compare) each UAV's mission on its own vehicle, all at once.
 
@@ -313,9 +317,25 @@ def upload_missions(
     ``record_dir`` (the export folder the missions came from): the vehicles that verified their
     mission are recorded there (``record_fleet``: ``vehicles-{firmware}.json``), so ``uavplan watch``
     reaches the same vehicles; a record that cannot be written is a warning (the missions are on board).
+
+    ``airspace`` (the scenario's, ``uavplan.missions.gates.export_airspace``): its fence and rally points go to every
+    vehicle with its mission, and ``enable_fence`` turns the fence on (``upload_and_verify``). Before any link is
+    opened, every mission's legs are checked against the zones: one that enters a keep-out zone or leaves the
+    keep-in area refuses the whole upload (``AirspaceError``, nothing written to any vehicle).
     """
     if len(urls) != len(missions):
         raise UavplanError(f"upload_missions: {len(urls)} URLs for {len(missions)} missions; give one URL per mission")
+    if enable_fence and (airspace is None or not airspace.zones):
+        raise UavplanError(f"{names.enable_fence}: the plan's scenario has no zones, so there is no fence to turn on")
+    if not verify_only:
+        bad = [f"UAV {m.uav_id}: {c}" for m in missions for c in leg_crossings(m, airspace)]
+        if bad:
+            raise AirspaceError(
+                "refused (nothing written to any vehicle): "
+                + "; ".join(bad)
+                + ". The fence goes up with these missions and the vehicles would meet it in flight (PX4 holds inside the "
+                "zone, ArduPilot takes its fence action); plan and export again (uavplan routes legs around the zones)"
+            )
     with open_fleet([(m.uav_id, url) for m, url in zip(missions, urls)], sysid_map, options, names) as fleet:
         if on_targets is not None:
             on_targets(fleet.targets)
@@ -327,6 +347,8 @@ def upload_missions(
                 target=(t.sysid, t.vehicle.compid),
                 params=dict(params or {}),
                 verify_only=verify_only,
+                airspace=airspace,
+                enable_fence=enable_fence,
             )
             for m, t in zip(missions, fleet.targets)
         ]

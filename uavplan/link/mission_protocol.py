@@ -34,6 +34,8 @@ from uavplan.missions.items import MissionItem
 log = logging.getLogger(__name__)
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 _REQUESTS = ("MISSION_REQUEST_INT", "MISSION_REQUEST")
 # Silence (not even a heartbeat, sent at 1 Hz) longer than this means the link is gone.
 LINK_LOST_S = 2.5
@@ -56,6 +58,13 @@ class UploadReport:
     firmware: str | None = None
     params: tuple[tuple[str, float], ...] = ()
     notes: tuple[str, ...] = ()
+    # The airspace (issue 25): fence items and rally points sent and read back intact (None: the plan has no
+    # airspace, nothing was sent), and the fence's state as read from the vehicle's parameters.
+    fence_items: int | None = None
+    rally_points: int | None = None
+    fence_on: bool | None = None
+    fence_text: str = ""
+    fence_warnings: tuple[str, ...] = ()  # what an operator must hear: another job's fence left on board, a limit cut
 
 
 class _Restart(Exception):
@@ -357,6 +366,25 @@ def _download_attempt(
         if progress is not None:
             progress(seq + 1, count)
     return count
+
+
+def count_items(link: Link, target: TargetSpec = None, mission_type: int = MISSION, timeouts: Timeouts = DEFAULT_TIMEOUTS) -> int:
+    """How many items of ``mission_type`` the vehicle holds: its MISSION_COUNT to a MISSION_REQUEST_LIST (with
+    ``timeouts.retries`` resends), the transfer then closed with a MISSION_ACK. ``UploadError`` when no count came."""
+    t = timeouts
+    tgt = target_pair(link, target, t.heartbeat_s)
+    with link.inbox(tgt[0], tgt[1]) as box:
+        box.drain()
+        try:
+            n = _download_count(link, box, tgt, mission_type, t)
+        except _Restart as r:
+            raise UploadError(f"{vehicle_label(tgt)}: {r}") from None
+        link.send(
+            link.mav.mission_ack_encode(
+                target_system=tgt[0], target_component=tgt[1], type=mavlink.MAV_MISSION_ACCEPTED, mission_type=mission_type
+            )
+        )
+    return n
 
 
 def _download_count(link: Link, box: Inbox, target: tuple[int, int], mission_type: int, t: Timeouts) -> int:

@@ -11,6 +11,10 @@ Personalities (the autopilot facts of docs/FORMATS.md §8):
   the upload is not atomic (a NACK leaves the items received so far), NaN in a parameter
   (other than the yaw of a waypoint, takeoff or land) → MAV_MISSION_INVALID_PARAMn, frames come
   back as the non-INT numbers, MIS_OPTIONS / DISARM_DELAY parameters.
+- both: the fence and the rally points (MISSION_TYPE_FENCE / RALLY) are lists of their own, uploaded
+  whole (a transfer that fails leaves the old list) and read back as each firmware keeps them
+  (``storage``, recorded by tools/record_fence.py); the fence parameters (ArduPilot FENCE_ENABLE,
+  FENCE_TYPE, FENCE_RADIUS, FENCE_ALT_MAX; PX4 GF_ACTION) start at the real defaults.
 - ``px4`` (as PX4 v1.16): MISSION_REQUEST_INT, no home slot, navigation commands accept frames
   0/3/5/6 only, DO_JUMP / DO_CHANGE_SPEED / NAV_DELAY / RTL … must use MAV_FRAME_MISSION, the
   upload is atomic; CONDITION_YAW → MAV_MISSION_UNSUPPORTED; a NAV_TAKEOFF after the first
@@ -51,6 +55,20 @@ from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 log = logging.getLogger(__name__)
 
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+RALLY = mavlink.MAV_MISSION_TYPE_RALLY
+# What each list takes (issue 25): fence items in the fence, rally points in the rally list; anything else in
+# either is refused with MAV_MISSION_UNSUPPORTED (as both firmwares refuse an unknown command).
+_FENCE_COMMANDS = frozenset(
+    {
+        mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_RETURN_POINT,
+    }
+)
+_TAKES = {FENCE: _FENCE_COMMANDS, RALLY: frozenset({mavlink.MAV_CMD_NAV_RALLY_POINT})}
 
 
 class FailureMode(enum.Enum):
@@ -141,6 +159,12 @@ DEFAULT_PARAMS = {
         "MIS_RESTART": (0.0, mavlink.MAV_PARAM_TYPE_INT8),
         "WPNAV_SPEED": (1000.0, mavlink.MAV_PARAM_TYPE_REAL32),
         "RTL_ALT": (1500.0, mavlink.MAV_PARAM_TYPE_INT32),
+        # The fence (ArduCopter 4.5.6 defaults, read from SITL; tools/record_fence.py)
+        "FENCE_ENABLE": (0.0, mavlink.MAV_PARAM_TYPE_INT8),
+        "FENCE_TYPE": (7.0, mavlink.MAV_PARAM_TYPE_INT8),
+        "FENCE_ACTION": (1.0, mavlink.MAV_PARAM_TYPE_INT8),
+        "FENCE_RADIUS": (150.0, mavlink.MAV_PARAM_TYPE_REAL32),
+        "FENCE_ALT_MAX": (100.0, mavlink.MAV_PARAM_TYPE_REAL32),
     },
     "px4": {
         "MIS_TAKEOFF_ALT": (2.5, mavlink.MAV_PARAM_TYPE_REAL32),
@@ -149,6 +173,7 @@ DEFAULT_PARAMS = {
         "NAV_ACC_RAD": (10.0, mavlink.MAV_PARAM_TYPE_REAL32),
         "RTL_RETURN_ALT": (30.0, mavlink.MAV_PARAM_TYPE_REAL32),
         "NAV_DLL_ACT": (0.0, mavlink.MAV_PARAM_TYPE_INT32),
+        "GF_ACTION": (2.0, mavlink.MAV_PARAM_TYPE_INT32),  # PX4 1.16's default: hold at a breach
     },
 }
 
@@ -261,6 +286,7 @@ class MockAutopilot:
         # state
         self.params: dict[str, tuple[float, int]] = dict(DEFAULT_PARAMS[firmware])
         self._store: list[MissionItem] = self._empty_store()
+        self._lists: dict[int, list[MissionItem]] = {FENCE: [], RALLY: []}  # the fence and the rally points
         self.current_seq = 0
         self.received: list[Received] = []
         self.warnings: list[str] = []
@@ -270,7 +296,7 @@ class MockAutopilot:
         self.downloads = 0  # mission downloads the ground station closed with its MISSION_ACK
         self._read_back = threading.Event()  # set once an accepted mission has been downloaded to the end
         self._rx: dict | None = None
-        self._last_done: tuple[tuple[int, int], int] | None = None
+        self._last_done: tuple[tuple[int, int], int, int] | None = None  # (src, count, mission type)
         self._held: bytes | None = None
         self._held_t = 0.0
         self._silent = False
@@ -297,6 +323,23 @@ class MockAutopilot:
         """The stored mission as a download returns it (wire form)."""
         with self._lock:
             return [self._download_item(i) for i in range(len(self._store))]
+
+    @property
+    def fence(self) -> list[MissionItem]:
+        """The stored fence as a download returns it."""
+        with self._lock:
+            return [self._download_item(i, mt=FENCE) for i in range(len(self._lists[FENCE]))]
+
+    @property
+    def rally(self) -> list[MissionItem]:
+        """The stored rally points as a download returns them."""
+        with self._lock:
+            return [self._download_item(i, mt=RALLY) for i in range(len(self._lists[RALLY]))]
+
+    def set_list(self, mission_type: int, items: list[MissionItem]) -> None:
+        """Preload the fence (``FENCE``) or the rally points (``RALLY``), e.g. a stale fence of another job."""
+        with self._lock:
+            self._lists[mission_type] = [replace(it, seq=i, mission_type=mission_type) for i, it in enumerate(items)]
 
     def set_mission(self, items: list[MissionItem]) -> None:
         """Preload the store (wire form), e.g. to check that a failed upload leaves it alone."""
@@ -494,31 +537,37 @@ class MockAutopilot:
     # upload ---------------------------------------------------------------------------------
     def _on_mission_count(self, msg, src) -> None:
         mt = getattr(msg, "mission_type", MISSION)
-        if mt != MISSION:
-            # Fence / rally: hold nothing, accept an empty list (MAVSDK may send one).
-            self._ack(src, mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_UNSUPPORTED, mt)
+        if mt not in (MISSION, FENCE, RALLY):
+            self._ack(src, mavlink.MAV_MISSION_UNSUPPORTED, mt)
             return
         if self._active(FailureMode.NO_COUNT_ANSWER):
             return
         boot = self._active(FailureMode.NO_SPACE_AT_BOOT, consume=False)
         if boot is not None and time.monotonic() - self._t0 < boot.duration_s:
-            self._ack(src, mavlink.MAV_MISSION_NO_SPACE)
+            self._ack(src, mavlink.MAV_MISSION_NO_SPACE, mt)
             return
         if msg.count > self.capacity:
-            self._ack(src, mavlink.MAV_MISSION_NO_SPACE)
+            self._ack(src, mavlink.MAV_MISSION_NO_SPACE, mt)
             return
-        self.transfers += 1
         self._last_done = None
-        if msg.count == 0:
-            self._store = self._empty_store()
-            self._rx = None
-            self.completed += 1
-            self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
-            return
-        if self.firmware == "ardupilot":
-            # Not atomic: items are written as they arrive, the old mission is cut to the new count.
-            self._store = self._store[: msg.count]
-        self._rx = {"src": src, "count": msg.count, "expected": 0, "items": [], "retries": 0, "t": time.monotonic()}
+        if mt != MISSION:
+            if msg.count == 0:
+                self._lists[mt] = []
+                self._rx = None
+                self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)
+                return
+        else:
+            self.transfers += 1
+            if msg.count == 0:
+                self._store = self._empty_store()
+                self._rx = None
+                self.completed += 1
+                self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
+                return
+            if self.firmware == "ardupilot":
+                # Not atomic: items are written as they arrive, the old mission is cut to the new count.
+                self._store = self._store[: msg.count]
+        self._rx = {"src": src, "count": msg.count, "expected": 0, "items": [], "retries": 0, "t": time.monotonic(), "mt": mt}
         if self._active(FailureMode.DROP_FIRST_REQUEST):
             return
         self._ask(0)
@@ -528,9 +577,9 @@ class MockAutopilot:
         assert rx is not None  # asked only while a transfer is under way
         rx["t"] = time.monotonic()
         if self._active(FailureMode.WRONG_SEQUENCE):
-            self._request(rx["src"], rx["count"] + 3)
+            self._request(rx["src"], rx["count"] + 3, rx["mt"])
             return
-        self._request(rx["src"], seq)
+        self._request(rx["src"], seq, rx["mt"])
 
     def _tick(self, now: float) -> None:
         rx = self._rx
@@ -540,7 +589,7 @@ class MockAutopilot:
             rx["retries"] += 1
             if rx["retries"] > self.max_retries:
                 self._rx = None
-                self._ack(rx["src"], mavlink.MAV_MISSION_OPERATION_CANCELLED)
+                self._ack(rx["src"], mavlink.MAV_MISSION_OPERATION_CANCELLED, rx["mt"])
                 return
             self._ask(rx["expected"])
 
@@ -551,21 +600,20 @@ class MockAutopilot:
         self._on_item(msg, src)
 
     def _on_item(self, msg, src) -> None:
-        if getattr(msg, "mission_type", MISSION) != MISSION:
-            return
+        mt = getattr(msg, "mission_type", MISSION)
         rx = self._rx
-        if rx is None or rx["src"] != src:
+        if rx is None or rx["src"] != src or rx["mt"] != mt:
             # A repeat of the last item after the transfer ended: the final ack was lost; ack again.
-            if self._last_done is not None and self._last_done[0] == src and msg.seq == self._last_done[1] - 1:
-                if self._active(FailureMode.NO_FINAL_ACK, consume=False) is None:
-                    self._ack(src, mavlink.MAV_MISSION_ACCEPTED)
+            if self._last_done is not None and self._last_done[0] == src and self._last_done[2] == mt:
+                if msg.seq == self._last_done[1] - 1 and self._active(FailureMode.NO_FINAL_ACK, consume=False) is None:
+                    self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)
             return
         if msg.seq != rx["expected"]:
             return  # a duplicate or an item from the future: our retry timer asks again
         seq = msg.seq
         try:
             item = item_from_msg(msg)
-            code = self._check_item(item, rx["count"])
+            code = self._check_item(item, rx["count"]) if mt == MISSION else self._check_listed(item, mt)
         except ValueError:
             code = mavlink.MAV_MISSION_INVALID_PARAM5_X
         if code == mavlink.MAV_MISSION_ACCEPTED:
@@ -576,9 +624,9 @@ class MockAutopilot:
             code = mavlink.MAV_MISSION_OPERATION_CANCELLED
         if code != mavlink.MAV_MISSION_ACCEPTED:
             self._rx = None
-            self._ack(src, code)
+            self._ack(src, code, mt)
             return
-        if self.firmware == "ardupilot":
+        if self.firmware == "ardupilot" and mt == MISSION:
             # Written as it arrives (no rollback); what a download returns is storage.stored_item.
             if seq == 0:  # the vehicle's home replaces whatever was sent for seq 0
                 item = self._home_item()
@@ -598,12 +646,19 @@ class MockAutopilot:
             return
         # complete
         self._rx = None
+        if mt != MISSION:  # the fence and the rally points: the new list replaces the old one whole
+            self._lists[mt] = list(rx["items"])
+            self._last_done = (src, rx["count"], mt)
+            if self._active(FailureMode.NO_FINAL_ACK):
+                return
+            self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)
+            return
         if self.firmware == "px4":
             self._store = list(rx["items"])  # atomic switch to the new mission
             self._px4_warnings(self._store)
         self.current_seq = 0
         self.completed += 1
-        self._last_done = (src, rx["count"])
+        self._last_done = (src, rx["count"], MISSION)
         self._mission_current()
         if self._active(FailureMode.NO_FINAL_ACK):
             return
@@ -637,6 +692,27 @@ class MockAutopilot:
                 return mavlink.MAV_MISSION_ERROR
         return mavlink.MAV_MISSION_ACCEPTED
 
+    def _check_listed(self, it: MissionItem, mt: int) -> int:
+        """A fence or rally item: only its own commands; a polygon vertex needs param1 >= 3 (its polygon's corner
+        count), a circle a radius > 0."""
+        if it.command not in _TAKES[mt]:
+            return mavlink.MAV_MISSION_UNSUPPORTED
+        if (
+            it.command
+            in (
+                mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+            )
+            and not it.param1 >= 3
+        ):
+            return mavlink.MAV_MISSION_INVALID_PARAM1
+        if (
+            it.command in (mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION)
+            and not it.param1 > 0
+        ):
+            return mavlink.MAV_MISSION_INVALID_PARAM1
+        return mavlink.MAV_MISSION_ACCEPTED
+
     def _px4_warnings(self, items: list[MissionItem]) -> None:
         seen_pos = False
         for it in items:
@@ -658,7 +734,13 @@ class MockAutopilot:
             seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt
         )
 
-    def _download_item(self, seq: int, as_int: bool = True) -> MissionItem:
+    def _list(self, mt: int) -> list[MissionItem] | None:
+        return self._store if mt == MISSION else self._lists.get(mt)
+
+    def _download_item(self, seq: int, as_int: bool = True, mt: int = MISSION) -> MissionItem:
+        if mt != MISSION:
+            it = stored_item(self._lists[mt][seq], self.firmware, as_int)
+            return replace(it, seq=seq, current=0, mission_type=mt)
         it = self._store[seq]
         if not (self.firmware == "ardupilot" and seq == 0):  # home is the vehicle's own
             it = stored_item(it, self.firmware, as_int)  # what the real firmware keeps (recorded)
@@ -666,7 +748,8 @@ class MockAutopilot:
 
     def _on_mission_request_list(self, msg, src) -> None:
         mt = getattr(msg, "mission_type", MISSION)
-        n = len(self._store) if mt == MISSION else 0
+        store = self._list(mt)
+        n = 0 if store is None else len(store)
         self._send(self.mav.mission_count_encode(target_system=src[0], target_component=src[1], count=n, mission_type=mt))
 
     def _on_mission_request_int(self, msg, src) -> None:
@@ -677,11 +760,12 @@ class MockAutopilot:
 
     def _send_item(self, msg, src, as_int: bool) -> None:
         mt = getattr(msg, "mission_type", MISSION)
-        if mt != MISSION or not 0 <= msg.seq < len(self._store):
+        store = self._list(mt)
+        if store is None or not 0 <= msg.seq < len(store):
             self._ack(src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mt)
             return
-        it = self._download_item(msg.seq, as_int)
-        common = item_fields(it, src, MISSION)
+        it = self._download_item(msg.seq, as_int, mt)
+        common = item_fields(it, src, mt)
         if as_int:
             self._send(self.mav.mission_item_int_encode(x=it.x_int, y=it.y_int, **common))
         else:
@@ -699,6 +783,13 @@ class MockAutopilot:
         mt = getattr(msg, "mission_type", MISSION)
         if mt == MISSION:
             self._store = self._empty_store()
+            self._rx = None
+            self.current_seq = 0
+        elif mt in self._lists:
+            self._lists[mt] = []
+        elif mt == mavlink.MAV_MISSION_TYPE_ALL:
+            self._store = self._empty_store()
+            self._lists = {FENCE: [], RALLY: []}
             self._rx = None
             self.current_seq = 0
         self._ack(src, mavlink.MAV_MISSION_ACCEPTED, mt)

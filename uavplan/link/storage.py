@@ -25,7 +25,16 @@ import numpy as np
 from uavplan.link._mav import mavlink
 from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
-__all__ = ["Keeps", "KEEPS", "stored_item", "stored_frame", "storage_notes", "upload_refusal"]
+__all__ = [
+    "Keeps",
+    "KEEPS",
+    "LOCATED_COMMANDS",
+    "has_home_slot",
+    "stored_item",
+    "stored_frame",
+    "storage_notes",
+    "upload_refusal",
+]
 
 # INT and non-INT twins of the global frames (the INT-ness only says how MISSION_ITEM encodes
 # x/y). ArduPilot answers with the non-INT numbers, PX4 with the INT ones (both recorded).
@@ -51,7 +60,10 @@ class Keeps:
     which only the sign is kept, read back -1 when sent < 0, else 1 (ArduPilot's loiter direction).
     ``yaw``: a heading stored by PX4 as float32 radians wrapped to [0, 2π) (-90.5 reads back 269.5).
     ``frame``: the frame read back when it does not depend on what was sent (ArduPilot: 0 for
-    every command without a position).
+    every command without a position and for fence items; PX4: fence items, given by the non-INT
+    number and read back as its INT twin to MISSION_REQUEST_INT). ``autocontinue``: the autocontinue
+    flag read back whatever was sent (both firmwares: 0 for fence items; ArduPilot: 0 for rally points).
+    Slot 7 (z) of a fence or rally item is its altitude; the same rules apply to it.
     """
 
     dropped: tuple[int, ...] = ()
@@ -63,9 +75,21 @@ class Keeps:
     sign: tuple[int, ...] = ()
     yaw: tuple[int, ...] = ()
     frame: int | None = None
+    autocontinue: int | None = None
 
 
 _AP_CMD_FRAME = 0  # MAV_FRAME_GLOBAL: what ArduCopter reads back for commands without a position
+_FENCE_CMDS = (
+    mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+)
+_AP_FENCE = Keeps(dropped=(2, 3, 4, 7), frame=mavlink.MAV_FRAME_GLOBAL, autocontinue=0)
+_PX4_FENCE = Keeps(dropped=(2, 3, 4), frame=mavlink.MAV_FRAME_GLOBAL, autocontinue=0)
+# Fence and rally items carry a position in x/y (like a waypoint) though they are not mission NAV commands:
+# their frame says how to read the altitude, so verify compares it.
+LOCATED_COMMANDS = frozenset(_FENCE_CMDS + (mavlink.MAV_CMD_NAV_RALLY_POINT,))
 
 KEEPS: dict[str, dict[int, Keeps]] = {
     "ardupilot": {
@@ -85,6 +109,11 @@ KEEPS: dict[str, dict[int, Keeps]] = {
         mavlink.MAV_CMD_VIDEO_START_CAPTURE: Keeps(dropped=(2, 3, 4, 5, 6, 7), whole=(1,), frame=_AP_CMD_FRAME),
         mavlink.MAV_CMD_VIDEO_STOP_CAPTURE: Keeps(dropped=(2, 3, 4, 5, 6, 7), whole=(1,), frame=_AP_CMD_FRAME),
         mavlink.MAV_CMD_CONDITION_YAW: Keeps(dropped=(5, 6, 7), trunc=(3,), whole=(4,), frame=_AP_CMD_FRAME),
+        # Fence and rally (issue 25; tools/record_fence.py): AC_PolyFence keeps a vertex's position and the
+        # circle's radius (float32), no altitude; a rally point is its position and whole metres (int16) in
+        # its own frame.
+        **{cmd: _AP_FENCE for cmd in _FENCE_CMDS},
+        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(2, 3, 4), trunc=(7,), autocontinue=0),
     },
     "px4": {
         mavlink.MAV_CMD_NAV_WAYPOINT: Keeps(dropped=(3,), yaw=(4,)),
@@ -103,6 +132,10 @@ KEEPS: dict[str, dict[int, Keeps]] = {
         mavlink.MAV_CMD_DO_DIGICAM_CONTROL: Keeps(),
         mavlink.MAV_CMD_VIDEO_START_CAPTURE: Keeps(),
         mavlink.MAV_CMD_VIDEO_STOP_CAPTURE: Keeps(),
+        # Fence and rally (issue 25; recorded): a fence item keeps its position, param1 and altitude, in
+        # MAV_FRAME_GLOBAL(_INT) whatever frame was sent; a rally point keeps its position, altitude and frame.
+        **{cmd: _PX4_FENCE for cmd in _FENCE_CMDS},
+        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(2, 3, 4)),
     },
 }
 
@@ -196,6 +229,9 @@ def stored_frame(frame: int, command: int, firmware: str, as_int: bool = True) -
         if k is not None and k.frame is not None:
             return k.frame
         return _TO_PLAIN.get(frame, frame)
+    k = KEEPS.get(firmware, {}).get(command)
+    if k is not None and k.frame is not None:
+        frame = k.frame
     if command in POSITIONAL_COMMANDS or frame in _TO_INT or frame in _TO_PLAIN:
         return _TO_INT.get(frame, frame) if as_int else _TO_PLAIN.get(frame, frame)
     return frame
@@ -209,12 +245,20 @@ def stored_item(it: MissionItem, firmware: str, as_int: bool = True) -> MissionI
     k = KEEPS.get(firmware, {}).get(it.command, Keeps())
     p1, p2, p3, p4 = (_f32(_slot_value(float(getattr(it, f"param{slot}")), slot, k)) for slot in (1, 2, 3, 4))
     x, y, z = it.x_lat, it.y_lon, it.z_m
-    if it.command not in POSITIONAL_COMMANDS:  # x, y, z are params 5-7 of a command
+    if it.command not in POSITIONAL_COMMANDS:  # x, y, z are params 5-7 of a command (a fence or rally item's position)
         x = 0.0 if 5 in k.dropped else x
         y = 0.0 if 6 in k.dropped else y
-        z = 0.0 if 7 in k.dropped else z
+        z = _slot_value(float(z), 7, k)
     frame = stored_frame(it.frame, it.command, firmware, as_int)
-    return replace(it, frame=frame, x_lat=x, y_lon=y, z_m=_f32(z), param1=p1, param2=p2, param3=p3, param4=p4)
+    auto = it.autocontinue if k.autocontinue is None else k.autocontinue
+    return replace(it, frame=frame, x_lat=x, y_lon=y, z_m=_f32(z), param1=p1, param2=p2, param3=p3, param4=p4, autocontinue=auto)
+
+
+def has_home_slot(items, firmware: str) -> bool:
+    """Whether seq 0 of ``items`` is ArduPilot's home (the vehicle's own): a mission on ArduPilot, never a fence or
+    rally list (their ``mission_type``), never on PX4."""
+    items = list(items)
+    return firmware == "ardupilot" and (not items or items[0].mission_type == mavlink.MAV_MISSION_TYPE_MISSION)
 
 
 def _same(a: float, b: float) -> bool:
@@ -224,9 +268,10 @@ def _same(a: float, b: float) -> bool:
 def storage_notes(sent, firmware: str) -> tuple[str, ...]:
     """One line per (command, parameter) the vehicle does not keep as sent, with a count.
 
-    ArduPilot's home slot (seq 0) is skipped. Float32 rounding is not worth a note.
+    ArduPilot's home slot (seq 0 of a mission; a fence or rally list has none) is skipped. Float32
+    rounding is not worth a note.
     """
-    first = 1 if firmware == "ardupilot" else 0
+    first = 1 if has_home_slot(sent, firmware) else 0
     name = {"ardupilot": "ArduPilot", "px4": "PX4"}.get(firmware, firmware)
     seen: dict[tuple[int, int], list] = {}
     for it in list(sent)[first:]:

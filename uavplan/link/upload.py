@@ -12,16 +12,27 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Sequence
 
-from uavplan.errors import UavplanError, UploadError, VerifyError
+from uavplan.errors import AirspaceError, UavplanError, UploadError, VerifyError
 from uavplan.link._mav import f32
 from uavplan.link.connection import Link, VehicleInfo, connect
-from uavplan.link.mission_protocol import Progress, UploadReport, download_mission, upload_mission
+from uavplan.link.fence import enable_params, fence_state, limit_warnings, stored_counts
+from uavplan.link.mission_protocol import (
+    FENCE,
+    RALLY,
+    Progress,
+    UploadReport,
+    download_mission,
+    upload_mission,
+)
 from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.params import BITMASK_PARAMS, get_param, set_params
 from uavplan.link.storage import storage_notes
 from uavplan.link.target import TargetSpec, resolve_target, vehicle_label
 from uavplan.link.verify import mission_differences, verify_mission
+from uavplan.missions.fence import fence_items, rally_items
+from uavplan.missions.gates import leg_crossings
 from uavplan.missions.items import Mission, MissionItem, required_params
+from uavplan.model.airspace import Airspace
 
 NAMES = OptionNames()
 
@@ -36,6 +47,8 @@ def upload_and_verify(
     progress: Progress | None = None,
     verify_only: bool = False,
     names: OptionNames = NAMES,
+    airspace: Airspace | None = None,
+    enable_fence: bool = False,
 ) -> UploadReport:
     """Set the mission's parameters (and ``params``), upload, download and compare.
 
@@ -51,16 +64,45 @@ def upload_and_verify(
     The firmware the vehicle's heartbeat reports must match the mission's. Returns a report with
     ``verified=True``, or raises: there is no "uploaded but unverified" success. ``names``
     says how messages name the ``firmware`` choice (the CLI: ``--firmware``).
+
+    ``airspace`` (the scenario's ``Airspace``, issue 25): its fence and rally points
+    (``uavplan.missions.fence``) go up first, as MISSION_TYPE_FENCE and MISSION_TYPE_RALLY, each
+    replacing the vehicle's list whole (an airspace without zones clears the vehicle's fence, one
+    without rally points its rally points), and each is read back and compared item by item as
+    the firmware keeps it; then the mission. A mission with a leg into a keep-out zone or out of
+    the keep-in area (``uavplan.missions.gates.leg_crossings``) is refused with ``AirspaceError``
+    before anything is written. ``enable_fence`` then turns the fence on (``uavplan.link.fence``);
+    the report says whether it is on as read from the vehicle's parameters. Without an airspace
+    nothing of the fence or rally points is sent or cleared, as before issue 25; the report notes
+    a fence or rally points the vehicle holds anyway (another job's).
     """
     t = timeouts
     start = time.monotonic()
     info = resolve_target(link, target, t.heartbeat_s)
     tgt = (info.sysid, info.compid)
     items, fw = _items_for(mission, firmware, info, names)
+    who = vehicle_label(tgt)
+    fence, rally = fence_items(airspace), rally_items(airspace)
+    if enable_fence and not fence:
+        raise UavplanError(f"{who}: {names.enable_fence}: the plan's scenario has no zones, so there is no fence to turn on")
+    crossing = leg_crossings(mission if isinstance(mission, Mission) else Mission.from_wire(items, fw), airspace)
     want_params = _params_for(link, tgt, mission, items, fw, params, t)
     if verify_only:
-        return _verify_on_board(link, items, tgt, fw, want_params, t, start)
+        return _verify_on_board(link, items, tgt, fw, want_params, t, start, airspace, enable_fence, crossing)
+    if crossing:
+        raise AirspaceError(
+            f"{who}: refused (nothing written): " + "; ".join(crossing) + ". The fence goes up with this mission and the "
+            "vehicle would meet it in flight (PX4 holds inside the zone, ArduPilot takes its fence action); plan and "
+            "export again (uavplan routes legs around the zones) or move the waypoints"
+        )
     set_vals = set_params(link, want_params, tgt, fw, t) if want_params else {}
+    if airspace is not None:
+        for what, lst in (("fence", fence), ("rally point list", rally)):
+            _upload_list(link, lst, tgt, fw, t, what)
+    if enable_fence:
+        set_vals.update(set_params(link, enable_params(link, tgt, fw, t), tgt, fw, t))
+    # Read before the mission goes up: the mission's read-back is the last word of the job.
+    extra = _fence_report(link, tgt, fw, t, airspace, fence, rally, items)
     try:
         rep = upload_mission(link, items, tgt, timeouts=t, progress=progress)
     except UploadError as exc:
@@ -69,15 +111,66 @@ def upload_and_verify(
             raise type(exc)(f"{exc}; ArduPilot may now hold part of this mission: upload again or clear it") from None
         raise
     got = download_mission(link, tgt, timeouts=t)
-    verify_mission(items, got, fw, who=vehicle_label(tgt))
+    verify_mission(items, got, fw, who=who)
     return replace(
         rep,
         verified=True,
         seconds=time.monotonic() - start,
         firmware=fw,
         params=tuple(sorted(set_vals.items())),
-        notes=storage_notes(items, fw),
+        notes=storage_notes(items, fw) + storage_notes(fence, fw) + storage_notes(rally, fw) + extra.pop("notes"),
+        **extra,
     )
+
+
+def _upload_list(link: Link, items: list[MissionItem], tgt: tuple[int, int], fw: str, t: Timeouts, what: str) -> None:
+    """Upload the fence or the rally points (an empty list clears the vehicle's), read them back and compare."""
+    mt = items[0].mission_type if items else (FENCE if what == "fence" else RALLY)
+    try:
+        upload_mission(link, items, tgt, mission_type=mt, timeouts=t)  # none: a count of 0 clears the list (recorded)
+    except UploadError as exc:
+        raise type(exc)(f"{exc} (uploading the {what}; the mission was not sent)", partial=exc.partial) from None
+    got = download_mission(link, tgt, mission_type=mt, timeouts=t)
+    if items:
+        verify_mission(items, got, fw, who=vehicle_label(tgt))
+    elif got:
+        raise VerifyError(f"{vehicle_label(tgt)}: the {what} was cleared but the vehicle still holds {len(got)} item(s)")
+
+
+def _fence_report(
+    link: Link,
+    tgt: tuple[int, int],
+    fw: str,
+    t: Timeouts,
+    airspace: Airspace | None,
+    fence: list[MissionItem],
+    rally: list[MissionItem],
+    items: list[MissionItem],
+) -> dict:
+    """The report's airspace fields: what was verified and the fence's state as read back (with a warning when an
+    ArduPilot's home circle or ceiling, also on, cuts the mission); without an airspace, a warning on any fence or
+    rally points the vehicle holds anyway (another job's), else nothing."""
+    if airspace is None:
+        nf, nr = stored_counts(link, tgt, t)
+        held = [f"{n} fence item(s)" for n in (nf,) if n] + [f"{n} rally point(s)" for n in (nr,) if n]
+        if not held:
+            return {"notes": ()}
+        return {
+            "notes": (),
+            "fence_warnings": (
+                f"the vehicle holds {' and '.join(held)} that this plan did not send (its scenario has no zones or rally "
+                f"points); left as they were: another job's fence may stop this mission, its rally points draw a return",
+            ),
+        }
+    state = fence_state(link, tgt, fw, t) if fence else None
+    return {
+        "notes": (),
+        "fence_items": len(fence),
+        "rally_points": len(rally),
+        "fence_on": None if state is None else state.on,
+        "fence_text": "no fence (the scenario has no zones)" if state is None else state.text,
+        "fence_warnings": () if state is None else limit_warnings(state, items, fw),
+    }
 
 
 def _items_for(
@@ -134,9 +227,19 @@ def _params_for(
 
 
 def _verify_on_board(
-    link: Link, items: list[MissionItem], tgt: tuple[int, int], fw: str, want_params: dict[str, float], t: Timeouts, start: float
+    link: Link,
+    items: list[MissionItem],
+    tgt: tuple[int, int],
+    fw: str,
+    want_params: dict[str, float],
+    t: Timeouts,
+    start: float,
+    airspace: Airspace | None = None,
+    enable_fence: bool = False,
+    crossing: Sequence[str] = (),
 ) -> UploadReport:
-    """Read the vehicle's parameters and mission and compare them with what the mission needs."""
+    """Read the vehicle's parameters, mission (and with an airspace its fence and rally points) and compare them with
+    what the plan needs."""
     problems: list[str] = []
     have_params: dict[str, float] = {}
     for name, want in sorted(want_params.items()):
@@ -145,7 +248,19 @@ def _verify_on_board(
         ok = (int(have) & int(want)) == int(want) if name in BITMASK_PARAMS else f32(have) == f32(want)
         if not ok:
             problems.append(f"parameter {name} is {have:g}, the mission needs {want:g}")
-    got = download_mission(link, tgt, timeouts=t)
+    fence, rally = fence_items(airspace), rally_items(airspace)
+    if airspace is not None:
+        for what, lst, mt in (("fence", fence, FENCE), ("rally points", rally, RALLY)):
+            held = download_mission(link, tgt, mission_type=mt, timeouts=t)
+            if lst:
+                problems += mission_differences(lst, held, fw)
+            elif held:
+                problems.append(f"the plan has no {what} but the vehicle holds {len(held)} item(s)")
+    problems += [f"{c} (the uploaded fence would stop it)" for c in crossing]
+    extra = _fence_report(link, tgt, fw, t, airspace, fence, rally, items)
+    if enable_fence and extra.get("fence_on") is False:
+        problems.append(f"the fence is {extra['fence_text']}")
+    got = download_mission(link, tgt, timeouts=t)  # last: the mission's read-back ends the job
     problems += mission_differences(items, got, fw)
     if problems:
         raise VerifyError(f"{vehicle_label(tgt)}: the vehicle does not hold this mission: " + " | ".join(problems))
@@ -159,7 +274,8 @@ def _verify_on_board(
         seconds=time.monotonic() - start,
         firmware=fw,
         params=tuple(sorted(have_params.items())),
-        notes=storage_notes(items, fw),
+        notes=storage_notes(items, fw) + extra.pop("notes"),
+        **extra,
     )
 
 
@@ -216,6 +332,8 @@ class FleetJob:
     firmware: str | None = None
     params: dict[str, float] = field(default_factory=dict)
     verify_only: bool = False
+    airspace: Airspace | None = None  # the scenario's: its fence and rally points go up with the mission
+    enable_fence: bool = False
 
 
 @dataclass(frozen=True)
@@ -255,7 +373,16 @@ def upload_fleet(
             sysid = job.target if isinstance(job.target, int) else (job.target[0] if job.target else None)
             n = len(job.mission.wire_items()) if isinstance(job.mission, Mission) else len(job.mission)
             rep = upload_and_verify(
-                job.link, job.mission, job.target, job.firmware, job.params, timeouts, verify_only=job.verify_only, names=names
+                job.link,
+                job.mission,
+                job.target,
+                job.firmware,
+                job.params,
+                timeouts,
+                verify_only=job.verify_only,
+                names=names,
+                airspace=job.airspace,
+                enable_fence=job.enable_fence,
             )
             results[i] = FleetResult(job.uav_id, rep.sysid, n, True, time.monotonic() - start, report=rep, url=url)
         except BaseException as exc:  # noqa: BLE001 - reported per vehicle; bugs keep their type

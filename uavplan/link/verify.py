@@ -7,7 +7,7 @@ from typing import Sequence
 
 from uavplan.errors import VerifyError
 from uavplan.link._mav import command_name, f32, normalize_frame
-from uavplan.link.storage import stored_item
+from uavplan.link.storage import LOCATED_COMMANDS, has_home_slot, stored_item
 from uavplan.missions.items import POSITIONAL_COMMANDS, MissionItem
 
 
@@ -29,18 +29,23 @@ def mission_differences(
     four parameters (float32 precision) and autocontinue. Frames are compared for items with a
     position, modulo the INT/non-INT numbering (6 ≡ 3, 5 ≡ 0); for a command without a position
     the frame carries no meaning and ArduPilot reads back 0 whatever was sent. ArduPilot's home
-    slot (seq 0) is skipped: the vehicle replaces it with its own home.
+    slot (seq 0 of a mission) is skipped: the vehicle replaces it with its own home.
+
+    Fence and rally lists (``mission_type`` FENCE / RALLY, issue 25) are compared the same way, as
+    each firmware keeps them (recorded: tests/data/autopilots/*-fence.json); they have no home slot,
+    and their frame is compared (it says whether a rally point's altitude is above home or sea level).
     """
     diffs: list[str] = []
+    what = {1: "fence item", 2: "rally point"}.get(sent[0].mission_type if sent else 0, "item")
     if len(sent) != len(received):
-        diffs.append(f"item count: sent {len(sent)}, vehicle holds {len(received)}")
+        diffs.append(f"{what} count: sent {len(sent)}, vehicle holds {len(received)}")
         return diffs
-    first = 1 if firmware == "ardupilot" else 0
+    first = 1 if has_home_slot(sent, firmware) else 0
     for i in range(first, len(sent)):
         kept = stored_item(sent[i], firmware)
         fields = _item_differences(sent[i], kept, received[i])
         if fields:
-            diffs.append(f"item {i} ({command_name(kept.command)}): " + "; ".join(fields))
+            diffs.append(f"{what} {i} ({command_name(kept.command)}): " + "; ".join(fields))
             if len(diffs) >= limit:
                 diffs.append("…")
                 break
@@ -52,7 +57,9 @@ def _item_differences(sent: MissionItem, a: MissionItem, b: MissionItem) -> list
     fields: list[str] = []
     if a.command != b.command:
         fields.append(f"command {command_name(a.command)} != {command_name(b.command)}")
-    elif a.command in POSITIONAL_COMMANDS and normalize_frame(a.frame) != normalize_frame(b.frame):
+    elif (a.command in POSITIONAL_COMMANDS or a.command in LOCATED_COMMANDS) and normalize_frame(a.frame) != normalize_frame(
+        b.frame
+    ):
         fields.append(f"frame {sent.frame} != {b.frame}")
     for name in ("param1", "param2", "param3", "param4"):
         va, vb = f32(getattr(a, name)), f32(getattr(b, name))
@@ -75,4 +82,5 @@ def verify_mission(sent: Sequence[MissionItem], received: Sequence[MissionItem],
     """Raise ``VerifyError`` listing the differences when the vehicle's mission is not what was sent."""
     diffs = mission_differences(sent, received, firmware)
     if diffs:
-        raise VerifyError(f"{who}: the mission read back differs from the one sent: " + " | ".join(diffs))
+        what = {1: "fence", 2: "rally point list"}.get(sent[0].mission_type if sent else 0, "mission")
+        raise VerifyError(f"{who}: the {what} read back differs from the one sent: " + " | ".join(diffs))

@@ -6,11 +6,15 @@ the missions of a stale plan: an export whose scenario changed since its plan wa
 (no override). Thin slack warns. Messages name those choices as ``names`` (an ``OptionNames``) says.
 
 ``check_plan_flyable`` is pure; ``check_manifest_scenario`` and ``upload_gate`` read the export
-manifest and the scenario it records.
+manifest and the scenario it records; ``export_airspace`` gives that scenario's airspace (the source
+of the fence and rally points an upload sends, issue 25), and ``leg_crossings`` says which legs of a
+mission fly into a keep-out zone or out of the keep-in area as drawn (PX4 1.16 checks only that each
+waypoint is inside its geofence, not the legs between them: measured, docs/LINK.md).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -152,4 +156,118 @@ def upload_gate(
     return stale + check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids, names=names)
 
 
-__all__ = ["check_manifest_flyable", "check_manifest_scenario", "check_plan_flyable", "upload_gate"]
+def _manifest_of(source: str | os.PathLike, firmware: str | None, names: OptionNames) -> tuple[Path, dict[str, Any]] | None:
+    path = Path(source)
+    if path.is_dir():
+        fw = manifest_firmware(path, firmware, names)
+        return path / manifest_name(fw), read_manifest(path, fw, names)
+    return _manifest_naming(path, firmware, names)
+
+
+def export_airspace(source: str | os.PathLike, firmware: str | None, names: OptionNames = NAMES):
+    """The airspace (``uavplan.model.airspace.Airspace``) of the scenario an export was planned from, or None.
+
+    None when the export's manifest records no scenario (an older export, a mission file without a manifest)
+    or the scenario has neither zones nor rally points. The scenario is loaded and checked unchanged as
+    ``upload_gate`` checks it (a ``PlanError`` when it changed or is gone).
+    """
+    found = _manifest_of(source, firmware, names)
+    if found is None:
+        return None
+    mpath, man = found
+    if not man.get("scenario_path"):
+        return None
+    sc = {"path": man["scenario_path"], "sha256": man.get("scenario_sha256"), "files": man.get("scenario_files") or []}
+    airspace = check_scenario_unchanged(mpath, sc).airspace
+    return None if airspace is None or airspace.empty else airspace
+
+
+def _mission_path(mission) -> list[tuple[int, float, float]]:
+    """The positions ``mission`` (a ``Mission``) flies through, in order, as (wire seq, lat, lon): its home first
+    (where it takes off), then every positional item (a take-off or landing at 0, 0 stays where the vehicle is),
+    home again at each RETURN_TO_LAUNCH; a DO_JUMP adds the jump back to its target's next position."""
+    from uavplan.missions.items import POSITIONAL_COMMANDS, mavlink
+
+    first = 1 if mission.firmware == "ardupilot" else 0  # wire seq of items[0]
+    home = mission.home
+    known_home = not (home[0] == 0.0 and home[1] == 0.0)
+    path: list[tuple[int, float, float]] = [(0 if first else -1, home[0], home[1])] if known_home else []
+    positions: dict[int, tuple[float, float]] = {}
+    for k, it in enumerate(mission.items):
+        seq = k + first
+        if it.command in POSITIONAL_COMMANDS and not (it.x_lat == 0.0 and it.y_lon == 0.0):
+            positions[k] = (it.x_lat, it.y_lon)
+            path.append((seq, it.x_lat, it.y_lon))
+        elif it.command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH and known_home:
+            path.append((seq, home[0], home[1]))
+        elif it.command == mavlink.MAV_CMD_DO_JUMP:
+            target = int(it.param1) - first  # a jump back: to the first position at or after its target
+            nxt = min((j for j in positions if j >= target), default=None)
+            if nxt is not None:
+                path.append((nxt + first, *positions[nxt]))
+    return path
+
+
+def leg_crossings(mission, airspace, limit: int = 5) -> list[str]:
+    """The legs of ``mission`` (a ``Mission``) whose straight line enters a keep-out zone of ``airspace`` or leaves its
+    keep-in area, the zones as drawn (no margin: the fence the vehicle enforces). One line per leg, at most
+    ``limit``, naming the items (wire seq, as a ground station numbers them), the zone and how far the leg runs
+    inside it. Empty when every leg stays clear, or when ``airspace`` is None or has no zones.
+    """
+    if airspace is None or not airspace.zones:
+        return []
+    from shapely.geometry import LineString, Point, Polygon
+
+    from uavplan.model.geo import LocalPlane
+
+    path = _mission_path(mission)
+    if len(path) < 2:
+        return []
+    lat0, lon0 = path[0][1], path[0][2]
+    plane = LocalPlane(lat0, lon0)
+
+    def xy(lat: float, lon: float) -> tuple[float, float]:
+        x, y = plane.to_local(lat, lon)
+        return float(x), float(y)
+
+    shapes = []
+    for z in airspace.zones:
+        if z.circle is not None:
+            cx, cy = xy(z.circle[0], z.circle[1])
+            shapes.append((z, Point(cx, cy).buffer(z.circle[2], quad_segs=64)))
+        else:
+            shapes.append((z, Polygon([xy(a, b) for a, b in z.polygon])))
+    out: list[str] = []
+    for (s0, a0, b0), (s1, a1, b1) in zip(path, path[1:]):
+        p0, p1 = xy(a0, b0), xy(a1, b1)
+        if math.dist(p0, p1) < 1e-6:
+            continue
+        leg = LineString([p0, p1])
+        for z, shape in shapes:
+            if z.kind == "keep-in":
+                outside = leg.difference(shape).length
+                if outside > 0.01:
+                    out.append(f"{_leg_name(s0, s1)} leaves keep-in zone {z.name!r} for {outside:.0f} m")
+            else:
+                inside = leg.intersection(shape).length
+                if inside > 0.01:
+                    out.append(f"{_leg_name(s0, s1)} crosses keep-out zone {z.name!r} ({inside:.0f} m inside it)")
+        if len(out) >= limit:
+            return out[:limit] + ["…"]
+    return out
+
+
+def _leg_name(s0: int, s1: int) -> str:
+    frm = "home" if s0 <= 0 else f"item {s0}"
+    to = "home" if s1 <= 0 else f"item {s1}"
+    return f"the leg from {frm} to {to}"
+
+
+__all__ = [
+    "check_manifest_flyable",
+    "check_manifest_scenario",
+    "check_plan_flyable",
+    "export_airspace",
+    "leg_crossings",
+    "upload_gate",
+]
