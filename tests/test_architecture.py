@@ -166,7 +166,8 @@ def test_the_graph_sees_function_local_imports_and_circles(tmp_path, monkeypatch
             tree_edges |= {f"{node.module}.{n.name}" for n in node.names}
     assert tree_edges == {"uavplan.model.scenario"} and "uavplan.model.scenario" in MODULES
     monkeypatch.setitem(GRAPH, "uavplan.model.geo", GRAPH["uavplan.model.geo"] | {"uavplan.model.scenario"})
-    assert ["uavplan.model.geo", "uavplan.model.scenario"] in _cycles()
+    # The circle found holds both ends (and whatever lies between them: scenario -> timing -> airspace -> geo).
+    assert any({"uavplan.model.geo", "uavplan.model.scenario"} <= set(c) for c in _cycles())
 
 
 @pytest.mark.parametrize("old", sorted(__import__("uavplan._moved", fromlist=["MOVED"]).MOVED))

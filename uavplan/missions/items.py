@@ -293,9 +293,19 @@ def build_mission(
     yaw = math.nan if px4 else 0.0
     takeoff = _nav(mavlink.MAV_CMD_NAV_TAKEOFF, pad_lat, pad_lon, alt, yaw)
     land = _nav(mavlink.MAV_CMD_NAV_LAND, pad_lat, pad_lon, 0.0, yaw)
+    # Around the zones (issue 25) a leg flies through its corners: passing waypoints (no hold), never visits.
+    corners = scenario.route_corners(uav.route, uav_id) if getattr(scenario, "has_zones", False) else None
+
+    def passing(k: int) -> list[MissionItem]:
+        if not corners:
+            return []
+        return [_nav(mavlink.MAV_CMD_NAV_WAYPOINT, la, lo, alt, yaw, param2=radius) for la, lo in corners[k]]
+
     waypoints: list[MissionItem] = []
-    for node in map(scenario.node, uav.route):
+    for k, node in enumerate(map(scenario.node, uav.route)):
+        waypoints += passing(k)
         waypoints += site_items(node, firmware, alt, hold=hold, radius=radius, yaw=yaw, where=where)
+    waypoints += passing(len(uav.route))  # the way home
     final_leg = _cmd(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) if ret == "rtl" else land
 
     items: list[MissionItem] = [

@@ -615,7 +615,11 @@ class LegGeometry:
     and last corner of a leg that turns (-1 when straight); ``dep``/``arr`` unit vectors of the course the leg
     leaves row i on and arrives at row j on; ``corner_s`` the turn overhead of its corners (full a(θ, v) at
     each, as the timing model gives it); ``air_s`` (in a wind) its horizontal flight time at each segment's
-    ground speed. ``next_hop[b, x]``: the corner after corner x on the shortest path from x to corner b."""
+    ground speed. ``next_hop[b, x]``: the corner after corner x on the shortest path from x to corner b.
+    ``last_len``, ``last_turn_s`` and ``last_air`` (0 for a straight leg): the length of the leg's last segment,
+    the overhead of its last corner and that segment's time in a wind (a leg home stops at its last corner and
+    lands from there). ``first_len`` and ``first_air`` likewise for its first segment (a take-off climbs, then flies
+    it)."""
 
     length: np.ndarray
     first: np.ndarray
@@ -626,6 +630,11 @@ class LegGeometry:
     air_s: np.ndarray | None
     corners: np.ndarray
     next_hop: np.ndarray
+    last_len: np.ndarray
+    last_turn_s: np.ndarray
+    last_air: np.ndarray | None
+    first_len: np.ndarray
+    first_air: np.ndarray | None
 
     @property
     def detour(self) -> np.ndarray:
@@ -645,6 +654,11 @@ class LegGeometry:
             air_s=None if self.air_s is None else self.air_s[ix],
             corners=self.corners,
             next_hop=self.next_hop,
+            last_len=self.last_len[ix],
+            last_turn_s=self.last_turn_s[ix],
+            last_air=None if self.last_air is None else self.last_air[ix],
+            first_len=self.first_len[ix],
+            first_air=None if self.first_air is None else self.first_air[ix],
         )
 
     def corner_path(self, i: int, j: int) -> np.ndarray:
@@ -697,9 +711,16 @@ def route_legs(
         air_s = np.where(direct, seg_s(diff), np.inf)
         np.fill_diagonal(air_s, 0.0)
     next_hop = np.full((c, c), -1, dtype=np.int64)
+    last_len = np.zeros((n, n))
+    last_turn = np.zeros((n, n))
+    last_air = None if seg_s is None else np.zeros((n, n))
+    first_len = np.zeros((n, n))
+    first_air = None if seg_s is None else np.zeros((n, n))
     blocked_pairs = ~direct
     if c == 0 or not blocked_pairs.any():
-        return LegGeometry(length, first, last, dep, arr, corner_s, air_s, C, next_hop)
+        return LegGeometry(
+            length, first, last, dep, arr, corner_s, air_s, C, next_hop, last_len, last_turn, last_air, first_len, first_air
+        )
 
     # Point -> corner: tangent at the corner and clear.
     pi, ci = np.nonzero(_tangent(P[:, None, :], C[None, :, :], Cp[None, :, :], Cn[None, :, :]))
@@ -754,14 +775,23 @@ def route_legs(
     one = fa == lb
     after_a = np.where(one[:, None], P[jj], C[np.where(one, fa, next_hop[lb, fa])])
     before_b = np.where(one[:, None], P[ii], C[np.where(one, lb, pen[lb, fa])])
+    last_len[ii, jj] = np.hypot(*(P[jj] - C[lb]).T)
+    first_len[ii, jj] = np.hypot(*(C[fa] - P[ii]).T)
     if turn_s is not None:
         th_a = _angle_deg(C[fa] - P[ii], after_a - C[fa])
         th_b = _angle_deg(C[lb] - before_b, P[jj] - C[lb])
-        corner_s[ii, jj] = np.where(one, turn_s(th_a), turn_s(th_a) + inner_s[lb, fa] + turn_s(th_b))
-    if seg_s is not None and air_s is not None:
-        air_s[ii, jj] = seg_s(C[fa] - P[ii]) + inner_air[lb, fa] + seg_s(P[jj] - C[lb])
+        t_a, t_b = turn_s(th_a), turn_s(th_b)
+        corner_s[ii, jj] = np.where(one, t_a, t_a + inner_s[lb, fa] + t_b)
+        last_turn[ii, jj] = np.where(one, t_a, t_b)
+    if seg_s is not None and air_s is not None and last_air is not None and first_air is not None:
+        head, tail = seg_s(C[fa] - P[ii]), seg_s(P[jj] - C[lb])
+        air_s[ii, jj] = head + inner_air[lb, fa] + tail
+        last_air[ii, jj] = tail
+        first_air[ii, jj] = head
     del hops
-    return LegGeometry(length, first, last, dep, arr, corner_s, air_s, C, next_hop)
+    return LegGeometry(
+        length, first, last, dep, arr, corner_s, air_s, C, next_hop, last_len, last_turn, last_air, first_len, first_air
+    )
 
 
 def _tree_tables(C: np.ndarray, next_hop: np.ndarray, turn_s: TurnFn | None, seg_s: SegFn | None):

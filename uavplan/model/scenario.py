@@ -550,6 +550,24 @@ class Scenario:
         legs = self.legs()
         return None if legs is None else legs.sub(self.leg_rows(node_ids, uav_id))
 
+    def route_corners(self, route: Sequence[int], uav_id: int | None = None) -> list[list[tuple[float, float]]]:
+        """The corners (lat, lon) each leg of a loop turns at around the zones: leg k flies from the pad (k = 0) or
+        site route[k-1] to site route[k], the last one back to the pad; ``len(route) + 1`` lists, all empty without
+        zones. The missions fly them as passing waypoints (issue 25)."""
+        route = list(route)
+        out: list[list[tuple[float, float]]] = [[] for _ in range(len(route) + 1)]
+        legs = self.legs_for(route, uav_id) if route else None
+        if legs is None or not legs.detour.any():
+            return out
+        rows = [0, *range(1, len(route) + 1), 0]
+        plane = self.plane
+        for k in range(len(route) + 1):
+            xy = legs.corner_path(rows[k], rows[k + 1])
+            if len(xy):
+                lat, lon = plane.to_geo(xy[:, 0], xy[:, 1])
+                out[k] = [(float(a), float(b)) for a, b in zip(np.atleast_1d(lat), np.atleast_1d(lon))]
+        return out
+
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
         return replace(self, **changes)

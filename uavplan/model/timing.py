@@ -572,11 +572,38 @@ class _BoundCopter:
         self.return_s = np.array([model.return_time(altitude_m, float(dist[j, 0]), speed_mps) for j in range(n)])
         if not wind.calm:
             _apply_wind(self, model, wind)
+        # Legs home around a zone (issue 25): the last site is flown through (a turn, not a stop), the vehicle stops
+        # at the leg's last corner and lands from there. None: every leg home is straight.
+        self._home_detour: np.ndarray | None = None
         if legs is not None and legs.detour.any():
-            # A leg around a zone: its corners' turns, on the leg, the take-off's first leg and the landing's.
+            # A leg around a zone: its corners' turns, on the leg and on the take-off's first leg.
             self.leg_s = self.leg_s + legs.corner_s
-            self.first_s = self.first_s + legs.corner_s[0]
-            self.return_s = self.return_s + legs.corner_s[:, 0]
+            out = legs.detour[0].copy()
+            out[0] = False
+            if out.any():
+                # The take-off (or PX4's after-swap climb) flies to the leg's first corner, then on through the rest.
+                head = legs.first_len[0]
+                if wind.calm or legs.first_air is None or legs.air_s is None:
+                    rest = (dist[0] - head) / model.v_eff(speed_mps)
+                    start = np.array([model.first_leg_time(altitude_m, float(d), speed_mps) for d in head])
+                else:
+                    rest = legs.air_s[0] - legs.first_air[0]
+                    start = _first_steps(self, legs.first_air[0])
+                self.first_s = np.where(out, start + rest + legs.corner_s[0], self.first_s)
+            home = legs.detour[:, 0].copy()
+            home[0] = False
+            if home.any():
+                self._home_detour = home
+                tail = legs.last_len[:, 0]
+                if wind.calm or legs.last_air is None or legs.air_s is None:
+                    to_corner = (dist[:, 0] - tail) / model.v_eff(speed_mps)
+                else:
+                    to_corner = legs.air_s[:, 0] - legs.last_air[:, 0]
+                back = np.array([model.return_time(altitude_m, float(d), speed_mps) for d in tail])
+                if not wind.calm and model.return_mode == "land" and legs.last_air is not None:
+                    back = back + legs.last_air[:, 0] - tail / model.v_eff(speed_mps)
+                via = to_corner + legs.corner_s[:, 0] - legs.last_turn_s[:, 0] + self.half_stop_s + back
+                self.return_s = np.where(home, via, self.return_s)
         # Per-row dwell and stops (issue 26); None = every node dwells model.dwell_s with no stop (as before).
         self.dwell: np.ndarray | None = None
         self.stop: np.ndarray | None = None
@@ -633,11 +660,25 @@ class _BoundCopter:
             held = self.stop[paths[:, 1:-1]]
             arrive = np.where(held, self.half_stop_s, arrive)
             leave = np.where(held, self.half_stop_s, leave)
-        arrive[:, -1] = self.half_stop_s
+        last = paths[:, -2]
+        home_turn = None
+        if self._home_detour is not None and self._home_detour[last].any():
+            # The way home turns at a zone's corner: the last site is a turn towards it (a stop if held there).
+            via = self._home_detour[last]
+            h = self.half_turn_s(paths[:, -3], last, np.zeros_like(last))
+            h_in, h_out = (h, h) if m.turn_split == 0.5 else (h * (2.0 * m.turn_split), h * (2.0 * (1.0 - m.turn_split)))
+            if self.stop is not None:
+                held = self.stop[last]
+                h_in = np.where(held, self.half_stop_s, h_in)
+                h_out = np.where(held, self.half_stop_s, h_out)
+            arrive[:, -1] = np.where(via, h_in, self.half_stop_s)
+            home_turn = np.where(via, h_out, 0.0)
+        else:
+            arrive[:, -1] = self.half_stop_s
         dt[:, :-1] += arrive  # turn_split of a(θ) to the arriving leg (half of a_ss at the last waypoint)
         dt[:, 1:-1] += leave[:, :-1]  # the rest to the leaving leg (the last one's is in return_s)
         dt[:, 0] = self.first_s[paths[:, 1]] + arrive[:, 0]  # take-off (or PX4's after-swap climb) to x_2
-        dt[:, -1] = self.return_s[paths[:, -2]]
+        dt[:, -1] = self.return_s[last] if home_turn is None else self.return_s[last] + home_turn
         if self.dwell is not None:
             dt[:, 1:] += self.dwell[paths[:, 1:-1]]
         elif m.dwell_s:

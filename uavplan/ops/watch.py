@@ -152,19 +152,61 @@ class WatchConfig:
 # --------------------------------------------------------------------------- building a WatchPlan
 
 
-def seq_sites(items: list[MissionItem], route: list[int], where: str) -> dict[int, int]:
-    """Wire seq of each NAV_WAYPOINT -> the site it visits: the k-th waypoint visits route[k mod len(route)]
-    (how ``uavplan.missions.items.build_mission`` lays out every cycle). A report of any seq after a waypoint up
-    to the next NAV item (a site's DO items, issue 26) is credited to that waypoint's site: ``VehiclePlan.seq_wp``."""
+def seq_sites(items: list[MissionItem], route: list[int], where: str, corners: list[int] | None = None) -> dict[int, int]:
+    """Wire seq of each NAV_WAYPOINT that visits a site -> that site: each cycle's waypoints visit route[0],
+    route[1], … in order (how ``uavplan.missions.items.build_mission`` lays out every cycle). ``corners[k]``
+    (issue 25): how many passing waypoints (a leg's corners around a zone) come before route[k], the last entry
+    those on the way home; they are never visits. A report of any seq after a waypoint up to the next NAV item (a
+    site's DO items, issue 26) is credited to that waypoint's site: ``VehiclePlan.seq_wp``."""
     wps = [it.seq for it in items if it.command == mavlink.MAV_CMD_NAV_WAYPOINT and not (it.seq == 0 and _has_home(items))]
     if not route:
         raise MissionError(f"{where}: the plan gives this UAV no route")
-    if len(wps) % len(route):
+    cycle: list[int | None] = []
+    for k in range(len(route) + 1):
+        cycle += [None] * (corners[k] if corners else 0)
+        if k < len(route):
+            cycle.append(route[k])
+    if len(wps) % len(cycle):
+        passing = len(cycle) - len(route)
+        what = (
+            f"{len(cycle)} waypoints ({len(route)} sites and {passing} passing corners)"
+            if passing
+            else f"{len(route)}-site route"
+        )
         raise MissionError(
-            f"{where}: the mission has {len(wps)} waypoints, not a whole number of cycles of its {len(route)}-site route; "
+            f"{where}: the mission has {len(wps)} waypoints, not a whole number of cycles of its {what}; "
             f"export the plan again (was the mission file edited?)"
         )
-    return {seq: route[k % len(route)] for k, seq in enumerate(wps)}
+    out: dict[int, int] = {}
+    for k, seq in enumerate(wps):
+        site = cycle[k % len(cycle)]
+        if site is not None:
+            out[seq] = site
+    return out
+
+
+def _check_corners(
+    wire: list[MissionItem], ss: dict[int, int], legs: list[list[tuple[float, float]]], where: str, check_m: float
+) -> None:
+    """Every passing waypoint lies within ``check_m`` of the corner the plan's legs turn at (issue 25): a mission whose
+    corners are not these flies another path than the one planned around the zones."""
+    from uavplan.model.geo import distance_m
+
+    expected = [c for leg in legs for c in leg]
+    passing = [
+        it
+        for it in wire
+        if it.command == mavlink.MAV_CMD_NAV_WAYPOINT and it.seq not in ss and not (it.seq == 0 and _has_home(wire))
+    ]
+    # Each cycle's passing waypoints in order: the corners of leg 0 (before the first site) … and those home.
+    for k, it in enumerate(passing):
+        lat, lon = expected[k % len(expected)]
+        d = distance_m(it.x_lat, it.y_lon, lat, lon)
+        if d > check_m:
+            raise MissionError(
+                f"{where}: mission item {it.seq} is {d:.1f} m from the zone corner the plan's legs turn at; "
+                f"the missions do not fly this plan's path around the zones (export it again)"
+            )
 
 
 def _has_home(items) -> bool:
@@ -190,7 +232,8 @@ def watch_plan(
         except UavplanError:
             raise MissionError(f"{where}: has a mission but is not in the plan ({source or 'plan.json'})") from None
         wire = m.wire_items()
-        ss = seq_sites(wire, route, where)
+        legs = scenario.route_corners(route, m.uav_id) if getattr(scenario, "has_zones", False) else None
+        ss = seq_sites(wire, route, where, corners=[len(c) for c in legs] if legs else None)
         for seq, site in ss.items():
             it = wire[seq]
             s = sites[site]
@@ -200,6 +243,8 @@ def watch_plan(
                     f"{where}: mission item {seq} is {d:.1f} m from {s.label}, which the plan says it visits; "
                     f"the missions do not belong to this plan.json (export it again)"
                 )
+        if legs:
+            _check_corners(wire, ss, legs, where, check_m)
         tl = mission_timeline(wire, m.firmware, scenario.timing, m.home)
         vehicles[m.uav_id] = VehiclePlan(
             holds=waypoint_holds(wire, m.firmware, scenario.timing),
