@@ -404,3 +404,46 @@ def test_a_mission_that_does_not_turn_at_the_plans_corners_is_refused_by_the_wat
     stripped = replace(m, items=tuple(it for it in m.items if it is not corner))
     with pytest.raises(MissionError, match="passing corners"):
         watch_plan(plan, scen, [stripped])
+
+
+def test_plan_says_how_its_legs_meet_the_zones(tmp_path, capsys):
+    from uavplan.cli import main
+
+    rc = main(["plan", str(FIELD_ZONES), "-o", str(tmp_path / "out"), "--workers", "1"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    line = next(ln for ln in out.splitlines() if ln.startswith("airspace: "))
+    scen = load_scenario(FIELD_ZONES)
+    from uavplan.planning.plan import load_plan
+
+    plan, _ = load_plan(tmp_path / "out" / "plan.json")
+    d = scen.route_detours(plan.uav(1).route, 1)
+    assert d["around"] >= 1 and d["extra_m"] > 0
+    assert f"{d['around']:.0f} of {d['legs']:.0f} legs fly around a zone through {d['corners']:.0f} corner(s)" in line
+    assert line.startswith("airspace: 2 keep-out zone(s), a keep-in area; ")
+
+
+def test_the_crossing_check_sees_the_path_flown_through_the_corners():
+    """uavplan.analysis.safety checks two UAVs' legs for crossings at one altitude: around zones a leg is its
+    polyline through the corners, not the straight line the zone is in the way of."""
+    from uavplan.analysis.safety import _route_points, segment_crossings
+
+    scen = load_scenario(FIELD_ZONES)
+    plan = _plan(scen)
+    u = plan.uav(1)
+    pts, names = _route_points(u, scen)
+    corners = scen.legs_for(list(u.route), 1)
+    rows = [0, *range(1, len(u.route) + 1), 0]
+    want = [scen.positions_xy(list(u.route), uav_id=1)[0]]
+    for k in range(len(rows) - 1):
+        want += list(corners.corner_path(rows[k], rows[k + 1]))
+        want.append(scen.positions_xy(list(u.route), uav_id=1)[rows[k + 1]])
+    assert pts == pytest.approx(np.asarray(want))
+    assert sum("zone corner" in n for n in names) == sum(map(len, scen.route_corners(list(u.route), 1)))
+    # A short probe through a corner crosses the flown polyline and not the straight legs the check used to see.
+    k = next(k for k in range(len(rows) - 1) if len(corners.corner_path(rows[k], rows[k + 1])))
+    c = corners.corner_path(rows[k], rows[k + 1])[0]
+    probe = np.array([[c[0] - 2.0, c[1] - 2.0], [c[0] + 2.0, c[1] + 2.0]])
+    straight = np.vstack([scen.positions_xy(list(u.route), uav_id=1), scen.positions_xy(list(u.route), uav_id=1)[:1]])
+    assert segment_crossings(pts, probe).any()
+    assert not segment_crossings(straight, probe).any()

@@ -123,7 +123,20 @@ def _route_points(plan_uav, scenario) -> tuple[np.ndarray, list[str]]:
     xy = scenario.positions_xy(list(plan_uav.route), uav_id=plan_uav.id)
     pts = np.vstack([xy, xy[:1]])
     pad = f"pad {plan_uav.id}" if scenario.pad_layout != "base" else "the base"
-    return pts, [pad] + [f"site {nid}" for nid in plan_uav.route] + [pad]
+    names = [pad] + [f"site {nid}" for nid in plan_uav.route] + [pad]
+    legs = scenario.legs_for(list(plan_uav.route), plan_uav.id) if getattr(scenario, "has_zones", False) else None
+    if legs is None or not legs.detour.any():
+        return pts, names
+    # Around zones (issue 25) a leg is the polyline through its corners: each corner is a point of its own.
+    rows = [0, *range(1, len(plan_uav.route) + 1), 0]
+    out_pts, out_names = [pts[0]], [names[0]]
+    for k in range(len(rows) - 1):
+        for c in legs.corner_path(rows[k], rows[k + 1]):
+            out_pts.append(c)
+            out_names.append(f"a zone corner ({names[k]} -> {names[k + 1]})")
+        out_pts.append(pts[k + 1])
+        out_names.append(names[k + 1])
+    return np.asarray(out_pts), out_names
 
 
 def segment_crossings(a: np.ndarray, b: np.ndarray, tol_m: float = 1e-6) -> np.ndarray:

@@ -90,6 +90,26 @@ def print_table(plan, scen, out=None) -> None:
         f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"
     )
     out.write(f"timing: {summarize(plan.timing)}\n")
+    if getattr(scen, "has_zones", False):
+        out.write(f"airspace: {airspace_line(plan, scen)}\n")
+
+
+def airspace_line(plan, scen) -> str:
+    """The zones and how the plan's loops meet them, in one line (issue 25)."""
+    a = scen.airspace
+    kinds = [z.kind for z in a.zones]
+    zones = f"{kinds.count('keep-out')} keep-out zone(s)" + (", a keep-in area" if "keep-in" in kinds else "")
+    legs = around = corners = 0.0
+    extra = 0.0
+    for u in plan.uavs:
+        d = scen.route_detours(u.route, u.id)
+        legs, around, corners, extra = legs + d["legs"], around + d["around"], corners + d["corners"], extra + d["extra_m"]
+    if not around:
+        return f"{zones}; every leg of the plan is straight and clear of them"
+    return (
+        f"{zones}; {around:.0f} of {legs:.0f} legs fly around a zone through {corners:.0f} corner(s), "
+        f"{extra:.0f} m longer than straight lines (the times above are the paths flown)"
+    )
 
 
 def print_verdict(plan, out=None, err=None) -> None:

@@ -568,6 +568,24 @@ class Scenario:
                 out[k] = [(float(a), float(b)) for a, b in zip(np.atleast_1d(lat), np.atleast_1d(lon))]
         return out
 
+    def route_detours(self, route: Sequence[int], uav_id: int | None = None) -> dict[str, float]:
+        """How a loop meets the zones: its legs (out, between sites, home), how many fly around a zone, their
+        corners, and the metres those add to the straight lines (all 0 without zones)."""
+        route = list(route)
+        out = {"legs": float(len(route) + 1), "around": 0.0, "corners": 0.0, "extra_m": 0.0}
+        legs = self.legs_for(route, uav_id) if route else None
+        if legs is None:
+            return out
+        rows = np.asarray([0, *range(1, len(route) + 1), 0])
+        a, b = rows[:-1], rows[1:]
+        pos = self.positions_xy(route, uav_id=uav_id)
+        straight = np.hypot(*(pos[b] - pos[a]).T)
+        around = legs.detour[a, b]
+        out["around"] = float(around.sum())
+        out["corners"] = float(sum(len(legs.corner_path(int(i), int(j))) for i, j in zip(a[around], b[around])))
+        out["extra_m"] = float((legs.length[a, b] - straight)[around].sum())
+        return out
+
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
         return replace(self, **changes)

@@ -79,13 +79,16 @@ def check_solvable(problem: RouteProblem) -> None:
 
 
 def leg_times(problem: RouteProblem) -> np.ndarray:
-    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf.
+    """(m+1, m+1) plain leg times d_ij / v for the ant heuristic; the diagonal is +inf (around zones, d_ij is the
+    length of the path flown).
 
     In a design wind the timing model's ground speeds replace v: ``leg[i, j]`` is the flight
     from i to j, which differs from j to i (every use below indexes it in the direction flown).
     """
     g = getattr(problem.timing, "ground_speed_mps", None)
-    leg = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) / (problem.speed_mps if g is None else g)
+    legs = getattr(problem.timing, "legs", None)  # around zones (issue 25): each leg's path length
+    dist = distance_matrix(np.asarray(problem.pos_xy, dtype=float)) if legs is None else legs.length
+    leg = dist / (problem.speed_mps if g is None else g)
     # Two nodes at the same spot would give a zero leg and an infinite heuristic.
     leg = np.maximum(leg, 1e-6)
     np.fill_diagonal(leg, np.inf)
