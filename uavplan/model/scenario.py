@@ -550,6 +550,42 @@ class Scenario:
         legs = self.legs()
         return None if legs is None else legs.sub(self.leg_rows(node_ids, uav_id))
 
+    def route_corners(self, route: Sequence[int], uav_id: int | None = None) -> list[list[tuple[float, float]]]:
+        """The corners (lat, lon) each leg of a loop turns at around the zones: leg k flies from the pad (k = 0) or
+        site route[k-1] to site route[k], the last one back to the pad; ``len(route) + 1`` lists, all empty without
+        zones. The missions fly them as passing waypoints (issue 25)."""
+        route = list(route)
+        out: list[list[tuple[float, float]]] = [[] for _ in range(len(route) + 1)]
+        legs = self.legs_for(route, uav_id) if route else None
+        if legs is None or not legs.detour.any():
+            return out
+        rows = [0, *range(1, len(route) + 1), 0]
+        plane = self.plane
+        for k in range(len(route) + 1):
+            xy = legs.corner_path(rows[k], rows[k + 1])
+            if len(xy):
+                lat, lon = plane.to_geo(xy[:, 0], xy[:, 1])
+                out[k] = [(float(a), float(b)) for a, b in zip(np.atleast_1d(lat), np.atleast_1d(lon))]
+        return out
+
+    def route_detours(self, route: Sequence[int], uav_id: int | None = None) -> dict[str, float]:
+        """How a loop meets the zones: its legs (out, between sites, home), how many fly around a zone, their
+        corners, and the metres those add to the straight lines (all 0 without zones)."""
+        route = list(route)
+        out = {"legs": float(len(route) + 1), "around": 0.0, "corners": 0.0, "extra_m": 0.0}
+        legs = self.legs_for(route, uav_id) if route else None
+        if legs is None:
+            return out
+        rows = np.asarray([0, *range(1, len(route) + 1), 0])
+        a, b = rows[:-1], rows[1:]
+        pos = self.positions_xy(route, uav_id=uav_id)
+        straight = np.hypot(*(pos[b] - pos[a]).T)
+        around = legs.detour[a, b]
+        out["around"] = float(around.sum())
+        out["corners"] = float(sum(len(legs.corner_path(int(i), int(j))) for i, j in zip(a[around], b[around])))
+        out["extra_m"] = float((legs.length[a, b] - straight)[around].sum())
+        return out
+
     def replace(self, **changes) -> "Scenario":
         """A copy with fields changed (``fleet``/``planner`` take dataclass values)."""
         return replace(self, **changes)
