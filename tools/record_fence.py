@@ -178,9 +178,26 @@ def said(tel: Telemetry, v, since: int, seconds: float) -> tuple[list[str], list
     return [s.strip() for s in tel.statustext], lines[-20:], len(text)
 
 
-def checks_missions(plane: LocalPlane, firmware: str) -> dict[str, list[dict]]:
-    """A mission with a waypoint inside the keep-out zone "substation" (x -20…110 m, y 120…240 m), and one whose
-    straight leg from (60, 60) to (60, 300) crosses it with every waypoint outside."""
+def around_and_through(scen, plane: LocalPlane) -> dict[str, list[tuple[float, float]]]:
+    """Waypoints (east, north metres from the base) near the keep-out zone "substation": ``inside`` has one at its
+    centre, ``crossing`` flies straight across it (from 60 m south of it to 60 m north, both outside), ``around``
+    passes it on the east, 50 m clear, and comes back on the west."""
+    z = next(z for z in scen.airspace.zones if z.name == "substation")
+    xy = [tuple(float(v) for v in plane.to_local(a, b)) for a, b in z.polygon]
+    xs, ys = [p[0] for p in xy], [p[1] for p in xy]
+    cx, cy = sum(xs) / len(xs), sum(ys) / len(ys)
+    south, north = (cx, min(ys) - 60), (cx, max(ys) + 60)
+    east, west = max(xs) + 50, min(xs) - 50
+    return {
+        "inside": [south, (cx, cy), north],
+        "crossing": [south, north],
+        "around": [south, (east, min(ys) - 20), (east, max(ys) + 20), north, (west, max(ys) + 20), (west, min(ys) - 20)],
+    }
+
+
+def checks_missions(scen, plane: LocalPlane, firmware: str) -> dict[str, list[dict]]:
+    """A mission with a waypoint inside the keep-out zone "substation", and one whose straight leg crosses it with
+    every waypoint outside (``around_and_through``)."""
 
     def wp(seq, cmd, e, n, z=30.0):
         lat, lon = plane.to_geo(e, n)
@@ -209,7 +226,8 @@ def checks_missions(plane: LocalPlane, firmware: str) -> dict[str, list[dict]]:
         out.append(wp(len(out), m.MAV_CMD_NAV_LAND, 0, 0, 0.0))
         return out
 
-    return {"inside": mission([(60, 60), (60, 180), (60, 300)]), "crossing": mission([(60, 60), (60, 300)])}
+    pts = around_and_through(scen, plane)
+    return {"inside": mission(pts["inside"]), "crossing": mission(pts["crossing"])}
 
 
 def record(firmware: str) -> dict:
@@ -268,7 +286,7 @@ def record(firmware: str) -> dict:
             time.sleep(1.0)
             params_after = {n: param(g, n, bytewise) for n in PARAMS[firmware]}
             bits_after = geofence_bits(g)
-            for name, rows in checks_missions(plane, firmware).items():
+            for name, rows in checks_missions(scen, plane, firmware).items():
                 ack = upload(g, rows, MISSION)
                 text, console, pos = said(tel, v, pos, 3.0)
                 arm = None

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 # Explicit re-exports (``X as X``): IDEs, mypy and ruff follow them.
 from uavplan.errors import (
     CalibrationError as CalibrationError,
+    AirspaceError as AirspaceError,
     InfeasibleError as InfeasibleError,
     LinkError as LinkError,
     MissionError as MissionError,
@@ -170,6 +171,7 @@ __all__ = [
     "CalibrationError",
     "CopterTiming",
     "Fleet",
+    "AirspaceError",
     "InfeasibleError",
     "LinkError",
     "Mission",

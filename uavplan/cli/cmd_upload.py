@@ -284,9 +284,10 @@ def _report(args, results: list[FleetResult]) -> int:
         if rep is None:
             continue
         if rep.fence_items is not None and not (args.json or args.quiet):
+            hint = " (--enable-fence turns it on)" if rep.fence_on is False else ""
             sys.stdout.write(
                 f"UAV {r.uav_id}: fence {rep.fence_items} item(s), {rep.rally_points} rally point(s) read back intact; "
-                f"fence {rep.fence_text}\n"
+                f"fence {rep.fence_text}{hint}\n"
             )
         for w in rep.fence_warnings:
             sys.stderr.write(f"warning: UAV {r.uav_id}: {w}\n")  # safety: printed even with --quiet or --json

@@ -71,7 +71,7 @@ def fence_state(link: Link, tgt: tuple[int, int], firmware: str, t: Timeouts) ->
             parts.append(f"a {a:g} m ceiling")
         what = ", ".join(parts) or "nothing"
         if enable != 1:
-            return FenceState(False, f"off (FENCE_ENABLE {enable}; --enable-fence turns it on)", tuple(params))
+            return FenceState(False, f"off (FENCE_ENABLE {enable})", tuple(params))
         if not ftype & AP_POLYGON_BIT:
             return FenceState(
                 False,
@@ -84,7 +84,7 @@ def fence_state(link: Link, tgt: tuple[int, int], firmware: str, t: Timeouts) ->
     params = [("GF_ACTION", float(action))]
     if action in PX4_ENFORCING:
         return FenceState(True, f"on (GF_ACTION {action}: {name} at a breach)", tuple(params))
-    return FenceState(False, f"off (GF_ACTION {action}: {name}; --enable-fence sets 2, hold)", tuple(params))
+    return FenceState(False, f"off (GF_ACTION {action}: {name})", tuple(params))
 
 
 def stored_counts(link: Link, tgt: tuple[int, int], t: Timeouts) -> tuple[int | None, int | None]:
@@ -119,7 +119,7 @@ def limit_warnings(state: FenceState, items, firmware: str) -> tuple[str, ...]:
             out.append(
                 f"FENCE_TYPE {int(p['FENCE_TYPE'])} also keeps the vehicle within FENCE_RADIUS {p['FENCE_RADIUS']:g} m of home, "
                 f"but item {far.seq} is {d:.0f} m away: the fence will stop the mission there (raise FENCE_RADIUS, or "
-                f"--set-params FENCE_TYPE={int(p['FENCE_TYPE']) & ~AP_CIRCLE_BIT})"
+                f"set FENCE_TYPE={int(p['FENCE_TYPE']) & ~AP_CIRCLE_BIT})"
             )
     rel = [it for it in located if it.frame in (3, 6)]
     if "FENCE_ALT_MAX" in p and rel:

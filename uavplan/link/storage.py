@@ -113,7 +113,7 @@ KEEPS: dict[str, dict[int, Keeps]] = {
         # circle's radius (float32), no altitude; a rally point is its position and whole metres (int16) in
         # its own frame.
         **{cmd: _AP_FENCE for cmd in _FENCE_CMDS},
-        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(2, 3, 4), trunc=(7,), autocontinue=0),
+        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(1, 2, 3, 4), trunc=(7,), autocontinue=0),
     },
     "px4": {
         mavlink.MAV_CMD_NAV_WAYPOINT: Keeps(dropped=(3,), yaw=(4,)),
@@ -135,7 +135,7 @@ KEEPS: dict[str, dict[int, Keeps]] = {
         # Fence and rally (issue 25; recorded): a fence item keeps its position, param1 and altitude, in
         # MAV_FRAME_GLOBAL(_INT) whatever frame was sent; a rally point keeps its position, altitude and frame.
         **{cmd: _PX4_FENCE for cmd in _FENCE_CMDS},
-        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(2, 3, 4)),
+        mavlink.MAV_CMD_NAV_RALLY_POINT: Keeps(dropped=(1, 2, 3, 4)),
     },
 }
 
