@@ -6,10 +6,14 @@ docs/LINK.md, "SITL tests") and, with plain pymavlink (not uavplan's client):
 - uploads the fence and rally points of missions/field-zones.toml as uavplan writes them
   (``uavplan.missions.fence``), then probes with every parameter slot, the altitude and the frame
   varied, and reads each list back (MISSION_TYPE_FENCE / MISSION_TYPE_RALLY);
-- uploads one rally point in each global frame (0, 3, 5, 6) and keeps what the vehicle's console
-  or STATUSTEXT says about it for a few seconds (PX4 warns "RTL: unsupported MAV_FRAME" for some);
+- uploads one rally point in each global frame (0, 3, 5, 6), each after a few seconds without any, and keeps
+  what the vehicle says about it (STATUSTEXT; its console too, which PX4 writes late) for four seconds (PX4
+  warns "RTL: unsupported MAV_FRAME" for some);
 - reads the fence parameters and their types (ArduPilot FENCE_*, PX4 GF_*) and SYS_STATUS's geofence
   bits, then enables the fence as ``uavplan upload --enable-fence`` does and reads them again;
+- uploads the field's areas in three orders (as the scenario lists them, a circle first, circles last as uavplan
+  writes them) with a mission whose waypoint is inside the keep-out zone, and records what the vehicle says
+  of each fence and whether it then lets that mission arm (PX4 1.16 misreads a polygon after a circle);
 - with that fence on board, uploads a mission with a waypoint inside the keep-out zone "substation"
   and one whose straight leg crosses it (waypoints outside), and records the upload's MISSION_ACK, what
   the vehicle says, and whether it then arms (PX4 in Mission mode; disarmed again at once).
@@ -242,7 +246,7 @@ def record(firmware: str) -> dict:
     else:
         v = harness.start_px4()
         version = "PX4 v1.16.0 SITL (SIH quadrotor)"
-    cases, frames, checks = [], [], []
+    cases, frames, checks, orders = [], [], [], []
     try:
         time.sleep(2.0)
         with Gcs(v.url, v.sysid) as g:
@@ -266,11 +270,51 @@ def record(firmware: str) -> dict:
             pos = len(v.console.read_text(errors="replace"))
             for fr in (3, 6, 0, 5):
                 row = dict(rally[0], frame=fr)
-                ack = upload(g, [row], RALLY)
+                upload(g, [], RALLY)  # none stored for a while: what the vehicle says next is of this frame only
                 text, console, pos = said(tel, v, pos, 3.0)
+                ack = upload(g, [row], RALLY)
+                text, console, pos = said(tel, v, pos, 4.0)
                 got = g.download(RALLY)
                 frames.append(dict(frame=fr, ack=ack, sent=[row], received=got, statustext=text, console=console))
                 print(f"{firmware} rally frame {fr}: ack {ack}, said {sorted(set(text))}")
+            # The order of the areas: the zones as the scenario lists them (the circle between two polygons), a
+            # circle first, and uavplan's order (circles last); each with a mission whose waypoint is in the substation.
+            orders = []
+            assert [r["command"] for r in fence] == [PV_OUT] * 5 + [PV_IN] * 4 + [C_OUT], "the field's fence changed"
+            subst, club, mast = fence[0:5], fence[5:9], fence[9:10]  # uavplan's order: polygons, then circles
+            inside = checks_missions(scen, plane, firmware)["inside"]
+            for name, rows in (
+                ("zone-order", subst + mast + club),
+                ("circle-first", mast + subst),
+                ("circles-last", subst + club + mast),
+            ):
+                upload(g, [], MISSION)  # no mission: the fence's own messages first
+                upload(g, rally, RALLY)  # in frame 3 (the frame cases leave one PX4 complains about)
+                tel.pump(2.0)
+                tel.statustext.clear()
+                ack = upload(g, renumber(rows), FENCE)
+                tel.pump(4.0)
+                fence_said = [s.strip() for s in tel.statustext]
+                upload(g, inside, MISSION)
+                text, _, pos = said(tel, v, pos, 3.0)
+                arm = None
+                if firmware == "px4":
+                    command(g, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4)
+                    arm = command(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    if arm == m.MAV_RESULT_ACCEPTED:
+                        command(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
+                    tel.pump(2.0)
+                orders.append(
+                    dict(
+                        name=name,
+                        ack=ack,
+                        commands=[r["command"] for r in rows],
+                        fence_said=fence_said,
+                        inside_said=text,
+                        inside_arm_result=arm,
+                    )
+                )
+                print(f"{firmware} fence order {name}: said {fence_said}; inside mission: {text}, arm {arm}")
             # The field's fence and rally point on board, then the fence enabled as upload --enable-fence does.
             upload(g, fence, FENCE)
             upload(g, rally, RALLY)
@@ -287,6 +331,8 @@ def record(firmware: str) -> dict:
             params_after = {n: param(g, n, bytewise) for n in PARAMS[firmware]}
             bits_after = geofence_bits(g)
             for name, rows in checks_missions(scen, plane, firmware).items():
+                upload(g, [], MISSION)
+                tel.pump(1.0)
                 ack = upload(g, rows, MISSION)
                 text, console, pos = said(tel, v, pos, 3.0)
                 arm = None
@@ -319,6 +365,7 @@ def record(firmware: str) -> dict:
         params_enabled=params_after,
         geofence_status_enabled=bits_after,
         mission_checks=checks,
+        fence_orders=orders,
     )
 
 

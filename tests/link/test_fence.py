@@ -171,9 +171,32 @@ def test_px4_takes_rally_points_in_uavplans_frame_and_complains_of_the_int_frame
     assert RALLY_FRAME == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
     by_frame = {f["frame"]: f for f in _recording("px4")["rally_frames"]}
     for fr, f in by_frame.items():
-        complains = any("unsupported MAV_FRAME" in ln for ln in f["console"])
+        complains = any("unsupported MAV_FRAME" in ln for ln in f["statustext"])
         assert complains == (fr in (5, 6)), (fr, f["console"])
     assert all(f["ack"] == 0 for f in by_frame.values())
+
+
+def test_fence_items_put_circles_last_because_px4_discards_areas_after_a_circle(scen):
+    """PX4 1.16 given field-zones' areas in the scenario's order (polygon, circle, polygon) reports "Geofence invalid,
+    doesn't contain Home position" (home is inside the keep-in area and outside both keep-out zones) and discards
+    areas; with the circle last, uavplan's order, it says nothing; in every order it still refuses the mission with a
+    waypoint in the substation. ArduPilot indexes the fence in every order (recorded)."""
+    kinds = [it.command for it in fence_items(scen.airspace)]
+    circles = [
+        k
+        for k, c in enumerate(kinds)
+        if c in (mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION)
+    ]
+    assert circles and circles == list(range(len(kinds) - len(circles), len(kinds)))
+    px4 = {o["name"]: o for o in _recording("px4")["fence_orders"]}
+    assert px4["circles-last"]["commands"] == kinds
+    home_msgs = {name: sum("doesn't contain Home" in s for s in o["fence_said"]) for name, o in px4.items()}
+    assert home_msgs["zone-order"] >= 1 and home_msgs["circles-last"] == 0, home_msgs
+    for o in px4.values():
+        assert o["ack"] == 0 and o["inside_arm_result"] != 0
+        assert any("Geofence violation for waypoint" in s for s in o["inside_said"])
+    ap = _recording("ardupilot")["fence_orders"]
+    assert all(o["ack"] == 0 and "Fence Indexed OK" in o["fence_said"] for o in ap)
 
 
 def test_px4_checks_waypoints_against_its_fence_not_legs_so_uavplan_checks_the_legs(scen):

@@ -5,7 +5,8 @@ From a scenario's airspace (``uavplan.model.airspace``), for both firmwares:
 
 * a polygon zone: one MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION (keep-out) or ..._INCLUSION (keep-in) item per
   corner, param1 = the polygon's corner count (how the receiver groups consecutive vertices into polygons);
-* a circle zone: one MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION / ..._INCLUSION item, param1 = the radius (m);
+* a circle zone: one MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION / ..._INCLUSION item, param1 = the radius (m), after
+  every polygon (PX4 1.16 discards areas when a polygon follows a circle; ``fence_items``);
 * a rally point: one MAV_CMD_NAV_RALLY_POINT item at its altitude above home.
 
 The fence is the zones as drawn, without the planning margin: the margin keeps the routes away from the fence,
@@ -38,11 +39,20 @@ FENCE_COMMANDS = frozenset(
 
 
 def fence_items(airspace) -> list[MissionItem]:
-    """The fence items of ``airspace`` (an ``Airspace`` or None), in zone order, seq from 0 (mission_type FENCE)."""
+    """The fence items of ``airspace`` (an ``Airspace`` or None), seq from 0 (mission_type FENCE): the polygons in zone
+    order, then the circles in zone order.
+
+    Circles go last because PX4 1.16 does not load a polygon that follows a circle as it loads the same polygon
+    placed before it (measured, tools/record_fence.py): with field-zones' areas in the scenario's order (keep-out
+    polygon, keep-out circle, keep-in polygon) it reports "Geofence invalid, doesn't contain Home position" three
+    times and discards what it judged so; with the circle last it loads them without a word. ArduPilot takes
+    either order.
+    """
     out: list[MissionItem] = []
     if airspace is None:
         return out
-    for z in airspace.zones:
+    zones = [z for z in airspace.zones if z.circle is None] + [z for z in airspace.zones if z.circle is not None]
+    for z in zones:
         keep_in = z.kind == "keep-in"
         if z.circle is not None:
             lat, lon, r = z.circle
