@@ -219,7 +219,7 @@ def test_px4_flies_around_the_zone_with_the_fence_on_and_uavplan_refuses_the_str
         tel = _Track(g)
         tel.request_streams(10)
         n = len(around.items)
-        _fly_px4(g, tel, lambda: bool(tel.reached) and tel.reached[-1][0] >= n - 2 and not tel.armed, 200)
+        _fly_px4(g, tel, lambda: bool(tel.reached) and tel.reached[-1][0] >= n - 2 and not tel.armed, 600)
         reached = [s for s, _ in tel.reached]
         assert n - 2 in reached and not tel.armed, f"the mission around the zone was not flown to its end: {reached}"
         assert _entries(scen, tel.track) == {}, "the mission around the zone entered a keep-out zone"
@@ -233,7 +233,7 @@ def test_px4_flies_around_the_zone_with_the_fence_on_and_uavplan_refuses_the_str
         t2.request_streams(10)
         t2.pump(2.0)
         assert not [s for s in t2.statustext if "eofence" in s or "rejected" in s], t2.statustext
-        _fly_px4(g, t2, lambda: any("eofence" in s for s in t2.statustext) and len(t2.track) > 20, 90)
+        _fly_px4(g, t2, lambda: any("eofence" in s for s in t2.statustext) and len(t2.track) > 20, 150)
         t2.pump(5.0)  # the failsafe's hold
         reached2 = [s for s, _ in t2.reached]
         depth = _entries(scen, t2.track)

@@ -307,6 +307,23 @@ def test_a_mission_whose_leg_crosses_a_keep_out_zone_is_refused_before_anything_
         assert mock.count("MISSION_COUNT") == 0 and mock.fence == [] and mock.count("PARAM_SET") == 0
 
 
+def test_a_fleet_upload_with_one_crossing_mission_writes_to_no_vehicle(scen):
+    """upload_missions checks every mission's legs before any link is opened: UAV 2's leg through the substation
+    refuses the whole upload (naming UAV 2), and neither vehicle received anything of a transfer."""
+    from uavplan.link import upload_missions
+
+    good = _mission(scen, "px4", _pts(scen, "around"))
+    bad = replace(_mission(scen, "px4", _pts(scen, "crossing")), uav_id=2)
+    mocks = [MockAutopilot(firmware="px4", sysid=n, home=HOME).start() for n in (1, 2)]
+    try:
+        with pytest.raises(AirspaceError, match="nothing written to any vehicle.*UAV 2: the leg from item 1 to item 2"):
+            upload_missions([good, bad], [mocks[0].url, mocks[1].url], timeouts=T, airspace=scen.airspace)
+        assert all(mk.count("MISSION_COUNT") == 0 and mk.count("PARAM_SET") == 0 for mk in mocks)
+    finally:
+        for mk in mocks:
+            mk.stop()
+
+
 def test_no_airspace_sends_and_clears_nothing_and_names_another_jobs_fence(scen):
     """Without an airspace nothing of the fence or rally points is sent or cleared (as before issue 25); a fence the
     vehicle holds anyway is named in a warning, left as it was; a clean vehicle gives no warning at all."""
