@@ -115,7 +115,7 @@ def _launch_table(rows: list[dict], out) -> None:
 
 def run(args) -> int:
     from uavplan.cli._common import parse_sysid_map
-    from uavplan.cli.cmd_watch import event_line, print_summary, print_targets, watch_options
+    from uavplan.cli.cmd_watch import event_line, print_summary, print_targets, print_web, watch_options
     from uavplan.ops.patrol import STOP_ACTIONS, PatrolSettings, run_patrol
 
     options = watch_options(args)
@@ -212,6 +212,7 @@ def run(args) -> int:
             ask_stop=ask_stop,
             until_wall=until_wall,
             names=FLAGS,
+            on_web=lambda url: print_web(url, args.bind),
         )
     finally:
         sys.stdout = out_stream

@@ -111,6 +111,47 @@ def add_watch_arguments(p, patrol: bool = False) -> None:
         if patrol
         else "upload a replan even when it misses a period (warns)",
     )
+    add_web_arguments(p, live=True)
+
+
+WEB_PORT = 8765  # --web without a port
+
+
+def add_web_arguments(p, live: bool) -> None:
+    """--web [PORT] (live) or --port (serve), --bind, --tiles: the operator's map (uavplan.ops.webmap)."""
+    if live:
+        p.add_argument(
+            "--web",
+            nargs="?",
+            type=int,
+            const=WEB_PORT,
+            default=None,
+            metavar="PORT",
+            help=f"serve the live map on 127.0.0.1:PORT (default {WEB_PORT}; 0: any free port) while watching",
+        )
+    else:
+        p.add_argument("--port", type=int, default=WEB_PORT, metavar="PORT", help=f"port (default {WEB_PORT}; 0: any free port)")
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="ADDR",
+        help="address to serve the map on (default 127.0.0.1, this machine only); any other needs the access token it prints",
+    )
+    p.add_argument(
+        "--tiles",
+        default=None,
+        metavar="URL-TEMPLATE",
+        help="a tile layer under the map, e.g. http://127.0.0.1:8080/{z}/{x}/{y}.png (default: none, a plain background)",
+    )
+
+
+def print_web(url: str, bind: str) -> None:
+    """The map's address (and, off loopback, that it carries the access token)."""
+    from uavplan.ops.webmap import is_loopback
+
+    note = "" if is_loopback(bind) else " (the access token is part of the address: share it only with who may see the map)"
+    sys.stderr.write(f"map: {url}{note}\n")
+    sys.stderr.flush()
 
 
 _TIME_FMT = "%H:%M:%S"
@@ -272,6 +313,9 @@ def watch_options(args):
         replan_after_s=args.replan_after_s,
         yes=args.yes,
         allow_infeasible=args.allow_infeasible,
+        web_port=args.web,
+        web_bind=args.bind,
+        web_tiles=args.tiles,
     )
 
 
@@ -323,6 +367,7 @@ def run(args) -> int:
             on_targets=lambda targets, log_path: print_targets(targets, log_path, not (args.json or args.quiet)),
             view=view if interactive else None,
             names=FLAGS,
+            on_web=lambda url: print_web(url, args.bind),
         )
     finally:
         sys.stdout = out_stream

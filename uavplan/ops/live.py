@@ -115,6 +115,10 @@ class LiveWatch:
         self.reopen: Callable[[str], Any] | None = None
         self.reopen_every_s = 2.0
         self._reopening: set[str] = set()
+        # Each tick's snapshot also goes to these (the operator's map), after ``on_tick``.
+        self.observers: list[Callable[[dict], None]] = []
+        # Told the new plan after a replan's switch (the map redraws its routes).
+        self.on_new_plan: Callable[[Any], None] | None = None
         self._lock = threading.Lock()  # the event log and emit, written from the loop and the reopen threads
 
     def now(self) -> float:
@@ -347,8 +351,12 @@ class LiveWatch:
                 self._check_loss(now)
                 if self.actor is not None:
                     self.actor.tick(self, now)
-                if self.on_tick is not None:
-                    self.on_tick(self.watch.snapshot(now))
+                if self.on_tick is not None or self.observers:
+                    snap = self.watch.snapshot(now)
+                    if self.on_tick is not None:
+                        self.on_tick(snap)
+                    for obs in self.observers:
+                        obs(snap)
                 next_tick = time.monotonic() + period
                 if until is not None and until(self.watch):
                     break
@@ -499,6 +507,8 @@ class LiveWatch:
         sysids = {u: self.targets[u].sysid for u in wp.vehicles}
         for e in self.watch.replace_plan(wp, sysids, self.now(), restarted=restarted):
             self._event(e)
+        if self.on_new_plan is not None:
+            self.on_new_plan(new)
         for m in missions:  # verified on board by the upload: its visits count from here
             self.watch.trust(m.uav_id)
             self._rechecked.discard(m.uav_id)
@@ -581,6 +591,11 @@ class WatchOptions:
     replan_after_s: float = 30.0
     yes: bool = False
     allow_infeasible: bool = False
+    # The operator's map (issue 28; uavplan.ops.webmap): served on web_bind:web_port while watching (None: no map;
+    # 0: any free port); web_tiles a tile URL template.
+    web_port: int | None = None
+    web_bind: str = "127.0.0.1"
+    web_tiles: str | None = None
 
 
 @dataclass(frozen=True)
@@ -723,6 +738,7 @@ def live_fleet(
     emit: Callable[[dict], None],
     replanner,
     on_targets: Callable[[list, Path], None] | None = None,
+    on_web: Callable[[str], None] | None = None,
 ) -> Iterator[tuple[Any, Watch, "LiveWatch", float]]:
     """What a watch and a patrol share once ``watch_setup`` (``s``) is done: the fleet's links opened and settled
     (``uavplan.link.open_fleet``), ``on_targets(targets, log_path)`` told, the ``Watch`` on the vehicles' clock
@@ -744,20 +760,49 @@ def live_fleet(
             compids={t.uav_id: t.vehicle.compid for t in fleet.targets},
         )
         event_log = EventLog(s.log_path)
+        web = None
         try:
+            if getattr(options, "web_port", None) is not None:
+                web = _start_map(s, options, on_web)
+
+            def emit_all(e: dict) -> None:
+                if web is not None:
+                    web.event(e)
+                emit(e)
+
             lw = LiveWatch(
                 watch,
                 dict(fleet.links),
                 fleet.targets,
                 event_log,
-                emit=emit,
+                emit=emit_all if web is not None else emit,
                 telemetry_hz=options.telemetry_hz,
                 replanner=replanner,
                 names=names,
             )
+            if web is not None:
+                from uavplan.ops.webmap import map_data
+
+                lw.observers.append(web.update)
+                server = web
+                lw.on_new_plan = lambda plan: server.set_map(map_data(plan, s.scenario))
             yield fleet, watch, lw, clock
         finally:
+            if web is not None:
+                web.stop()
             event_log.close()
+
+
+def _start_map(s, options, on_web: Callable[[str], None] | None):
+    """The operator's map of the watched plan, served live (``uavplan.ops.webmap``); its URL to ``on_web``."""
+    from uavplan.ops.webmap import MapServer, map_data
+
+    web = MapServer(
+        map_data(s.plan, s.scenario), host=options.web_bind, port=int(options.web_port), tiles=options.web_tiles, live=True
+    ).start()
+    if on_web is not None:
+        on_web(web.url)
+    return web
 
 
 def run_watch(
@@ -770,6 +815,7 @@ def run_watch(
     on_targets: Callable[[list, Path], None] | None = None,
     view: View | None = None,
     names: OptionNames = NAMES,
+    on_web: Callable[[str], None] | None = None,
 ) -> WatchResult:
     """Watch the fleet flying the export in ``source`` until ``options.seconds``, ``until_done``, Ctrl-C or SIGTERM.
 
@@ -782,7 +828,8 @@ def run_watch(
     log_path)`` sees the vehicles before the watch starts; ``emit`` every event (also written to
     the event log); ``confirm`` answers a replan's upload question (None: no, unless ``yes``).
     ``view(snapshot)``, when given, is a context manager around the watch that yields the function
-    each tick's snapshot goes to (a live table). Bad values raise ``UavplanError`` naming them as
+    each tick's snapshot goes to (a live table). With ``options.web_port`` the operator's map is served while it
+    runs (``uavplan.ops.webmap``), its URL told to ``on_web``. Bad values raise ``UavplanError`` naming them as
     ``names`` says; a link that cannot be opened or a vehicle not heard ``LinkError``.
     """
     s = watch_setup(source, urls, options, names, sysid_map)
@@ -794,7 +841,7 @@ def run_watch(
             overdue[0] = True
         emit(e)
 
-    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets) as (fleet, watch, lw, clock):
+    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets, on_web) as (fleet, watch, lw, clock):
         until = (lambda w: w.finished()) if options.until_done else (lambda w: False)
         try:
             with sigterm_ends_watch():

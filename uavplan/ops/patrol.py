@@ -424,6 +424,7 @@ def run_patrol(
     until_wall: float | None = None,
     view=None,
     names=None,
+    on_web: Callable[[str], None] | None = None,
 ) -> PatrolResult:
     """Fly the export in ``source`` as a patrol (module docstring) until every UAV has flown ``settings.cycles``
     sorties, ``until_wall`` (epoch seconds: no new sortie after it), ``options.seconds``, Ctrl-C or SIGTERM.
@@ -461,7 +462,7 @@ def run_patrol(
             overdue[0] = True
         emit(e)
 
-    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets) as (fleet, watch, lw, clock):
+    with live_fleet(s, sysid_map, options, names, emit_and_note, replanner, on_targets, on_web) as (fleet, watch, lw, clock):
         for w in gate_warnings:
             lw.event({"event": "warning", "message": w})
 

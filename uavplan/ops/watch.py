@@ -345,6 +345,7 @@ class _Vehicle:
     lat: float = math.nan
     lon: float = math.nan
     alt_m: float = math.nan
+    heading_deg: float = math.nan  # GLOBAL_POSITION_INT hdg
     anchor: tuple[int, float] | None = None  # (seq, watch time) of the last completed item
     start_t: float | None = None  # the mission's planned start as first seen (for the lag)
     last_reached: int | None = None
@@ -463,6 +464,8 @@ class Watch:
             ev += self._current(v, int(msg.seq), now)
         elif mtype == "GLOBAL_POSITION_INT":
             v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
+            hdg = getattr(msg, "hdg", 65535)
+            v.heading_deg = hdg / 100.0 if hdg != 65535 else math.nan  # UINT16_MAX: not known
             if v.await_start is None:
                 self._approach(v, now)
         elif mtype == "GPS_RAW_INT":
@@ -1000,6 +1003,11 @@ class Watch:
                     "next_site": v.next_site,
                     "eta_s": _f(v.next_eta),
                     "mission_ok": v.problem is None,
+                    # Where it is (GLOBAL_POSITION_INT; None until heard): the operator's map (uavplan.ops.webmap).
+                    "lat": None if math.isnan(v.lat) else round(v.lat, 7),
+                    "lon": None if math.isnan(v.lon) else round(v.lon, 7),
+                    "alt_m": _f(None if math.isnan(v.alt_m) else v.alt_m),
+                    "heading_deg": _f(None if math.isnan(v.heading_deg) else v.heading_deg),
                 }
             )
         return {
