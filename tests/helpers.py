@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import json
 import os
 import shutil
@@ -177,3 +178,18 @@ def feasible_by_scalar(scen: Any, plan: Any) -> list[bool]:
         pr = RouteProblem.from_scenario(scen, u.nodes, steps=len(u.route) + 2, uav_id=u.id)
         out.append(evaluate_path(pr, pr.path_from_route(u.route)).feasible)
     return out
+
+
+FIELD_ZONES = MISSIONS / "field-zones.toml"  # a keep-out polygon and circle, a keep-in area, a rally point
+# A route over field-zones' six sites whose legs 3->6, 6->5 and 4->1 fly around the zones (1, 2 and 2 corners).
+FIELD_ZONES_ROUTE = (1, 2, 3, 6, 5, 4, 1)
+
+
+@functools.lru_cache(maxsize=1)
+def field_zones_plan() -> tuple[Any, Any]:
+    """``(plan, scenario)``: field-zones.toml flying ``FIELD_ZONES_ROUTE`` (made by hand, seed 0; feasible)."""
+    from uavplan.model.scenario import load_scenario
+    from uavplan.planning.plan import build_plan
+
+    scen = load_scenario(FIELD_ZONES)
+    return build_plan(scen, [((1, 2, 3, 4, 5, 6), FIELD_ZONES_ROUTE)], seed=0, algorithm="manual"), scen

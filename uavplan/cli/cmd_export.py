@@ -13,7 +13,9 @@ DESCRIPTION = """\
 Turn a plan.json into the missions the autopilots fly and the files ground stations open:
 uav{n}-{firmware}.plan (QGroundControl), uav{n}-{firmware}.waypoints (Mission Planner,
 MAVProxy), fleet.geojson and fleet.kml (maps), and missions-{firmware}.json (a manifest: files,
-item counts, vehicle parameters the mission needs). A mission is one energy cycle: set speed,
+item counts, vehicle parameters the mission needs). A scenario with zones or rally points puts
+them in every .plan (geoFence, rallyPoints) and, for ArduPilot, into fence.waypoints and
+rally.waypoints (MAVProxy `fence load`, Mission Planner's plan screen). A mission is one energy cycle: set speed,
 take off, fly the route, land (or RTL) at the base. --swap continuous --cycles N strings N cycles
 together with a landing and a NAV_DELAY of the swap time between them (SITL, unattended runs);
 on ArduPilot that needs MIS_OPTIONS=4 and DISARM_DELAY=0 (the export says so).
@@ -123,5 +125,8 @@ def run(args) -> int:
     maps = [w.name for w in written if w.suffix in (".geojson", ".kml")]
     if maps:
         out.write("maps: " + ", ".join(maps) + "\n")
+    shared = [w.name for w in written if w.name in ("fence.waypoints", "rally.waypoints")]
+    if shared:
+        out.write("fence and rally points (MAVProxy, Mission Planner): " + ", ".join(shared) + "\n")
     out.write(f"wrote {len(written)} file(s) to {outdir}\n")
     return 0

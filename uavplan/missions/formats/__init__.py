@@ -5,6 +5,8 @@ atomically. ``export_plan`` writes one folder per plan (layout in docs/FORMATS.m
 
     uav{n}-{firmware}.plan        QGroundControl, per UAV and firmware
     uav{n}-{firmware}.waypoints   Mission Planner / MAVProxy, per UAV and firmware
+    fence.waypoints, rally.waypoints  the scenario's fence and rally points for MAVProxy / Mission
+                                  Planner, with the ArduPilot .waypoints (only when it has them)
     fleet.geojson, fleet.kml      the whole fleet on a map (firmware-independent)
     missions-{firmware}.json      manifest: files, item counts, required vehicle params, notes
     vehicles-{firmware}.json      written by an upload, not the export: which vehicle holds which
@@ -83,6 +85,8 @@ def prepare_export(
     acceptance_radius_m, hold_s, altitude_step_m, speed_mps, max_items). Raises
     ``MissionError`` before anything is written.
     """
+    from uavplan.missions.fence import fence_items, rally_items
+    from uavplan.missions.formats.fence_files import FENCE_FILE, RALLY_FILE, dumps_items
     from uavplan.missions.formats.geo_export import dumps_geojson, dumps_kml
     from uavplan.missions.formats.qgc_plan import dumps_plan
     from uavplan.missions.formats.waypoints import dumps_waypoints
@@ -97,6 +101,8 @@ def prepare_export(
     from uavplan.analysis.safety import plan_record
 
     record = plan_record(plan, scenario)  # feasibility, failures, slack: what `upload` checks
+    airspace = scenario.airspace  # None without [[zones]] / [[rally]]: every file as before
+    fence, rally = fence_items(airspace), rally_items(airspace)
     source: dict[str, Any] = {}  # where the scenario is, to refuse a stale plan's upload (write_export makes it relative)
     if plan.scenario_path:
         source["scenario_path"] = str(Path(plan.scenario_path).resolve())
@@ -108,7 +114,7 @@ def prepare_export(
             names: dict[str, str] = {}
             if "plan" in fmts:
                 names["plan"] = f"uav{m.uav_id}-{fw}.plan"
-                files[names["plan"]] = dumps_plan(m)
+                files[names["plan"]] = dumps_plan(m, airspace=airspace)
             if "waypoints" in fmts:
                 names["waypoints"] = f"uav{m.uav_id}-{fw}.waypoints"
                 files[names["waypoints"]] = dumps_waypoints(m)
@@ -126,6 +132,12 @@ def prepare_export(
             )
             if scenario.pad_layout != "base":  # where to put this aircraft (a plan without pads: as before)
                 uavs[-1]["pad"] = scenario.pad_record(m.uav_id)
+        shared: dict[str, str] = {}  # one fence and one rally file per folder: every UAV shares the airspace
+        if fw == "ardupilot" and "waypoints" in fmts:
+            for kind, name, items in (("fence", FENCE_FILE, fence), ("rally", RALLY_FILE, rally)):
+                if items:
+                    shared[kind] = name
+                    files[name] = dumps_items(items)
         manifests[fw] = {
             "format": MANIFEST_FORMAT,
             "version": MANIFEST_VERSION,
@@ -142,6 +154,13 @@ def prepare_export(
             **record,
             "uavs": uavs,
         }
+        if airspace is not None and not airspace.empty:
+            manifests[fw]["airspace"] = {
+                "zones": len(airspace.zones),
+                "rally_points": len(airspace.rally),
+                "fence_items": len(fence),
+                "files": shared,
+            }
     if "geojson" in fmts:
         files["fleet.geojson"] = dumps_geojson(plan, scenario, step)
     if "kml" in fmts:
@@ -195,7 +214,10 @@ def write_export(outdir: str | os.PathLike, files: dict[str, str], manifests: di
     return written
 
 
-_GENERATED = re.compile(r"^(uav\d+-(px4|ardupilot)\.(plan|waypoints)|missions-(px4|ardupilot)\.json|fleet\.(geojson|kml))$")
+_GENERATED = re.compile(
+    r"^(uav\d+-(px4|ardupilot)\.(plan|waypoints)|missions-(px4|ardupilot)\.json|fleet\.(geojson|kml)|(fence|rally)\.waypoints)$"
+)
+_ARDUPILOT_ONLY = ("fence.waypoints", "rally.waypoints")  # written with the ArduPilot missions only
 _PLOTS = ("allocation.png", "revisits.png", "history.png", "timelines.png")
 
 
@@ -205,9 +227,10 @@ def stale_files(
     """Files uavplan generated in ``outdir`` earlier that this run did not write: they belong to an older plan.
 
     Only uavplan's own names count (``uav{n}-{fw}.plan/.waypoints``, ``missions-{fw}.json``,
-    ``fleet.geojson/.kml``; with ``plots``, the four PNGs in ``outdir/plots``). ``firmwares``
-    limits them to those firmwares' mission files and manifests (an export of one firmware leaves
-    the other's files and the maps alone).
+    ``fleet.geojson/.kml``, ``fence.waypoints``/``rally.waypoints``; with ``plots``, the four PNGs
+    in ``outdir/plots``). ``firmwares`` limits them to those firmwares' mission files and manifests
+    (an export of one firmware leaves the other's files and the maps alone); the fence and rally
+    files count as ArduPilot's, so an ArduPilot export of a plan without zones removes an older one.
     """
     outdir = Path(outdir)
     keep = {Path(w).resolve() for w in written}
@@ -218,7 +241,7 @@ def stale_files(
             m = _GENERATED.match(p.name)
             if not m or not p.is_file() or p.resolve() in keep:
                 continue
-            fw = m.group(2) or m.group(4)
+            fw = m.group(2) or m.group(4) or ("ardupilot" if p.name in _ARDUPILOT_ONLY else None)
             if fws is not None and (fw is None or fw not in fws):
                 continue
             out.append(p)
@@ -293,7 +316,9 @@ _MAN_KEYS = {
     "min_slack_s",
     "slack",
     "uavs",
+    "airspace",
 }
+_MAN_AIRSPACE_KEYS = {"zones", "rally_points", "fence_items", "files"}
 _MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes", "pad"}
 _PAD_KEYS = {"lat", "lon", "east_m", "north_m"}
 
@@ -352,6 +377,16 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
         c.num(rec, "slack_s", f"{key}.slack_s")
         c.int_(rec, "node", f"{key}.node", lo=1)
         c.type_(rec, "name", f"{key}.name", str, "a string")
+    if "airspace" in data:
+        a = data["airspace"]
+        c.keys(a, "airspace", _MAN_AIRSPACE_KEYS, tuple(sorted(_MAN_AIRSPACE_KEYS)))
+        for k in ("zones", "rally_points", "fence_items"):
+            c.int_(a, k, f"airspace.{k}", lo=0)
+        if not isinstance(a["files"], dict) or set(a["files"]) - {"fence", "rally"}:
+            c.fail("airspace.files", "an object with fence and/or rally file names", a["files"])
+        for kind, name in a["files"].items():
+            if not isinstance(name, str) or not name or Path(name).name != name or name in (".", ".."):
+                c.fail(f"airspace.files.{kind}", "a file name in the export folder (no folders)", name)
     uavs = data["uavs"]
     if not isinstance(uavs, list) or not uavs:
         c.fail("uavs", "a non-empty list of UAV objects", uavs)
@@ -473,6 +508,10 @@ def load_export(source: str | os.PathLike, firmware: str | None = None, names: O
             raise MissionError(f"{path}: is a {m.firmware} mission, not {names.firmware} {firmware}")
         return [m]
     if suffix in (".waypoints", ".txt"):
+        if path.name.lower() in _ARDUPILOT_ONLY:
+            raise MissionError(
+                f"{path}: is an export's {path.stem} file, not a mission; give the export folder (or a uav{{n}}-… file)"
+            )
         fw = firmware or firmware_from_name(path)
         if fw is None:
             raise MissionError(f"{path}: a .waypoints file does not say its firmware; give {names.firmware} px4 or ardupilot")

@@ -2,11 +2,19 @@
 
 Layout as QGroundControl 4.x writes it (its PlanMasterController / MissionController, and what
 MAVSDK's importer requires): ``fileType "Plan"``, ``version 1``, and the three objects
-``mission`` (version 2), ``geoFence`` and ``rallyPoints`` (both version 2, empty here). The
+``mission`` (version 2), ``geoFence`` and ``rallyPoints`` (both version 2). The
 home position lives in ``mission.plannedHomePosition`` ([lat, lon, AMSL m]) and never among the
 items, whatever the firmware. Each item is a ``SimpleItem`` with 7 params (lat/lon/alt are
 params 5..7; NaN is written as null); ``doJumpId`` is the item's 1-based position and a DO_JUMP's
 param1 names its target's doJumpId (QGC's convention), not a MAVLink sequence number.
+
+With a scenario's airspace (``plan_dict(..., airspace=...)``), ``geoFence`` holds its zones as drawn
+(no planning margin) as QGC 4.x saves them: ``polygons`` ``{"inclusion", "polygon": [[lat, lon], …],
+"version": 1}`` and ``circles`` ``{"circle": {"center": [lat, lon], "radius": m}, "inclusion",
+"version": 1}``, inclusion for the keep-in area, exclusion for keep-out zones; ``rallyPoints.points``
+holds ``[lat, lon, alt above home]`` per rally point. Positions are rounded to 1e-7° as the fence and
+rally items are (``uavplan.missions.fence``), so the file and an upload hold the same numbers.
+``loads_plan_airspace`` reads them back as those items. Without an airspace both stay empty.
 
 A top-level ``uavplan`` object keeps what QGC has no place for (UAV id, required vehicle
 parameters); QGC and MAVSDK ignore it.
@@ -23,7 +31,7 @@ from typing import Any
 
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text, read_text
-from uavplan.missions.items import FIRMWARES, POSITIONAL_COMMANDS, Mission, MissionItem, mavlink
+from uavplan.missions.items import FIRMWARES, POSITIONAL_COMMANDS, Mission, MissionItem, degE7, mavlink
 
 FIRMWARE_TYPE = {"px4": mavlink.MAV_AUTOPILOT_PX4, "ardupilot": mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA}
 FIRMWARE_OF_TYPE = {v: k for k, v in FIRMWARE_TYPE.items()}
@@ -58,8 +66,10 @@ def plan_dict(
     mission: Mission,
     cruise_speed_mps: float | None = None,
     hover_speed_mps: float | None = None,
+    airspace=None,
 ) -> dict[str, Any]:
-    """The .plan JSON object for ``mission`` (speeds default to its DO_CHANGE_SPEED)."""
+    """The .plan JSON object for ``mission`` (speeds default to its DO_CHANGE_SPEED); ``airspace`` (an
+    ``uavplan.model.airspace.Airspace`` or None) fills ``geoFence`` and ``rallyPoints``."""
     speed = _speed_of(mission)
     cruise = cruise_speed_mps if cruise_speed_mps is not None else (speed or DEFAULT_CRUISE_SPEED_MPS)
     hover = hover_speed_mps if hover_speed_mps is not None else (speed or DEFAULT_HOVER_SPEED_MPS)
@@ -96,7 +106,7 @@ def plan_dict(
     lat, lon, alt = mission.home
     out: dict[str, Any] = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": geofence_dict(airspace),
         "groundStation": "uavplan",
         "mission": {
             "cruiseSpeed": cruise,
@@ -108,13 +118,50 @@ def plan_dict(
             "vehicleType": VEHICLE_TYPE,
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": rally_dict(airspace),
         # [name, value] pairs, not an object: the keys are sorted on output and order matters
         # (the link sets them in this order).
         "uavplan": {"uav_id": mission.uav_id, "params": [[k, param_value(v)] for k, v in mission.params]},
         "version": 1,
     }
     return out
+
+
+GEOFENCE_VERSION = 2  # GeoFenceController: QGC ignores version 1 fences and refuses others
+RALLY_VERSION = 2  # RallyPointController
+FENCE_SHAPE_VERSION = 1  # QGCFencePolygon / QGCFenceCircle
+
+
+def geofence_dict(airspace) -> dict[str, Any]:
+    """The .plan ``geoFence`` object of ``airspace`` (None: the empty fence every plan carries)."""
+    polygons: list[dict[str, Any]] = []
+    circles: list[dict[str, Any]] = []
+    for z in airspace.zones if airspace is not None else ():
+        inclusion = z.kind == "keep-in"
+        if z.circle is not None:
+            lat, lon, r = z.circle
+            circles.append(
+                {
+                    "circle": {"center": [degE7(lat), degE7(lon)], "radius": float(r)},
+                    "inclusion": inclusion,
+                    "version": FENCE_SHAPE_VERSION,
+                }
+            )
+        else:
+            polygons.append(
+                {
+                    "inclusion": inclusion,
+                    "polygon": [[degE7(lat), degE7(lon)] for lat, lon in z.polygon],
+                    "version": FENCE_SHAPE_VERSION,
+                }
+            )
+    return {"circles": circles, "polygons": polygons, "version": GEOFENCE_VERSION}
+
+
+def rally_dict(airspace) -> dict[str, Any]:
+    """The .plan ``rallyPoints`` object of ``airspace``: [lat, lon, alt above home] per point."""
+    points = [[degE7(r.lat), degE7(r.lon), float(r.alt_m)] for r in (airspace.rally if airspace is not None else ())]
+    return {"points": points, "version": RALLY_VERSION}
 
 
 def param_value(v: float) -> float | int:
@@ -126,9 +173,11 @@ def dumps_plan(
     mission: Mission,
     cruise_speed_mps: float | None = None,
     hover_speed_mps: float | None = None,
+    airspace=None,
 ) -> str:
-    """``mission`` as .plan text (4-space indented JSON with sorted keys, as QGC writes it)."""
-    d = plan_dict(mission, cruise_speed_mps=cruise_speed_mps, hover_speed_mps=hover_speed_mps)
+    """``mission`` as .plan text (4-space indented JSON with sorted keys, as QGC writes it); ``airspace``
+    as for ``plan_dict``."""
+    d = plan_dict(mission, cruise_speed_mps=cruise_speed_mps, hover_speed_mps=hover_speed_mps, airspace=airspace)
     return json.dumps(d, indent=4, sort_keys=True, allow_nan=False) + "\n"
 
 
@@ -259,6 +308,112 @@ def _simple_item(obj: Any, i: int, off: int, source: str) -> MissionItem:
         raise MissionError(f"{where}: {exc}") from None
 
 
+def loads_plan_airspace(text: str, source: str = ".plan") -> tuple[list[MissionItem], list[MissionItem]]:
+    """The fence and rally points of .plan text as MAVLink items: (fence, rally), seq from 0.
+
+    The fence items are those ``uavplan.missions.fence.fence_items`` makes, polygons first (in file
+    order), then circles: QGC keeps them in two lists, so a mix of both comes back grouped by shape.
+    A plan without a fence or rally points gives empty lists. Raises ``MissionError`` naming the file
+    and the key that is malformed.
+    """
+    from uavplan.missions.fence import FENCE, FENCE_FRAME, RALLY, RALLY_FRAME
+
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionError(f"{source}: not valid JSON: {exc}") from None
+    if not isinstance(d, dict) or d.get("fileType") != "Plan":
+        raise MissionError(f'{source}: not a QGroundControl plan (fileType must be "Plan")')
+    fence: list[MissionItem] = []
+    gf = d.get("geoFence", {"version": GEOFENCE_VERSION, "polygons": [], "circles": []})
+    if not isinstance(gf, dict):
+        raise MissionError(f"{source}: geoFence must be an object, got {gf!r}")
+    if gf.get("version") != GEOFENCE_VERSION:
+        raise MissionError(
+            f"{source}: geoFence version {gf.get('version')!r} is not supported (expected {GEOFENCE_VERSION}, as "
+            f"QGroundControl 4 saves it; QGC ignores older fences too): draw the fence again and save the plan"
+        )
+
+    def point(v: Any, where: str, n: int) -> list[float]:
+        if not isinstance(v, list) or len(v) < n:
+            raise MissionError(f"{where}: expected [lat, lon{', alt' if n == 3 else ''}], got {v!r}")
+        vals = [_num(x, where) for x in v[:n]]
+        if not all(math.isfinite(x) for x in vals) or not (-90 <= vals[0] <= 90 and -180 <= vals[1] <= 180):
+            raise MissionError(f"{where}: latitude in -90..90 and longitude in -180..180 expected, got {v!r}")
+        return vals
+
+    def inclusion(obj: dict[str, Any], where: str) -> bool:
+        inc = obj.get("inclusion")
+        if not isinstance(inc, bool):
+            raise MissionError(f"{where}: inclusion must be true or false, got {inc!r}")
+        return inc
+
+    def add(cmd: int, lat: float, lon: float, p1: float) -> None:
+        fence.append(
+            MissionItem(
+                seq=len(fence),
+                command=cmd,
+                frame=FENCE_FRAME,
+                param1=p1,
+                x_lat=degE7(lat),
+                y_lon=degE7(lon),
+                mission_type=FENCE,
+            )
+        )
+
+    for key in ("polygons", "circles"):
+        if not isinstance(gf.get(key, []), list):
+            raise MissionError(f"{source}: geoFence.{key} must be a list, got {gf.get(key)!r}")
+    for k, poly in enumerate(gf.get("polygons", [])):
+        where = f"{source}: geoFence.polygons[{k}]"
+        if not isinstance(poly, dict):
+            raise MissionError(f"{where}: must be an object, got {poly!r}")
+        inc = inclusion(poly, where)
+        corners = poly.get("polygon")
+        if not isinstance(corners, list) or len(corners) < 3:
+            raise MissionError(f"{where}: polygon must list at least 3 [lat, lon] corners, got {corners!r}")
+        cmd = mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION if inc else mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+        for c, v in enumerate(corners):
+            lat, lon = point(v, f"{where}.polygon[{c}]", 2)
+            add(cmd, lat, lon, float(len(corners)))
+    for k, circ in enumerate(gf.get("circles", [])):
+        where = f"{source}: geoFence.circles[{k}]"
+        if not isinstance(circ, dict) or not isinstance(circ.get("circle"), dict):
+            raise MissionError(f'{where}: must be {{"circle": {{"center": [lat, lon], "radius": m}}, "inclusion": …}}')
+        inc = inclusion(circ, where)
+        lat, lon = point(circ["circle"].get("center"), f"{where}.circle.center", 2)
+        r = _num(circ["circle"].get("radius"), f"{where}.circle.radius")
+        if not (math.isfinite(r) and r > 0):
+            raise MissionError(f"{where}: circle.radius must be a number of metres > 0, got {circ['circle'].get('radius')!r}")
+        add(mavlink.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if inc else mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, lat, lon, r)
+    rp = d.get("rallyPoints", {"version": RALLY_VERSION, "points": []})
+    if not isinstance(rp, dict) or rp.get("version") != RALLY_VERSION or not isinstance(rp.get("points", []), list):
+        raise MissionError(
+            f'{source}: rallyPoints must be {{"points": [[lat, lon, alt], …], "version": {RALLY_VERSION}}}, got {rp!r}'
+        )
+    rally = []
+    for k, v in enumerate(rp.get("points", [])):
+        lat, lon, alt = point(v, f"{source}: rallyPoints.points[{k}]", 3)
+        rally.append(
+            MissionItem(
+                seq=k,
+                command=mavlink.MAV_CMD_NAV_RALLY_POINT,
+                frame=RALLY_FRAME,
+                x_lat=degE7(lat),
+                y_lon=degE7(lon),
+                z_m=alt,
+                mission_type=RALLY,
+            )
+        )
+    return fence, rally
+
+
+def read_plan_airspace(path: str | os.PathLike) -> tuple[list[MissionItem], list[MissionItem]]:
+    """The fence and rally items of a .plan file (see ``loads_plan_airspace``)."""
+    path = Path(path)
+    return loads_plan_airspace(read_text(path, MissionError), source=str(path))
+
+
 _UAV_RE = re.compile(r"uav(\d+)", re.IGNORECASE)
 
 
@@ -277,4 +432,15 @@ def read_plan(path: str | os.PathLike, uav_id: int | None = None) -> Mission:
     return loads_plan(text, uav_id=uav_id, source=str(path))
 
 
-__all__ = ["dumps_plan", "loads_plan", "read_plan", "write_plan", "plan_dict", "FIRMWARES"]
+__all__ = [
+    "dumps_plan",
+    "loads_plan",
+    "loads_plan_airspace",
+    "read_plan",
+    "read_plan_airspace",
+    "write_plan",
+    "plan_dict",
+    "geofence_dict",
+    "rally_dict",
+    "FIRMWARES",
+]
