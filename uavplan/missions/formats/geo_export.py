@@ -5,6 +5,18 @@ id, period_s, the UAV that serves it and its longest revisit, and every UAV's ro
 LineString base -> route steps -> base with its flight time and difficulty level. KML (Google
 Earth) shows the same: one style colour per UAV, routes drawn at the UAV's cruise altitude
 above ground.
+
+With an airspace (issue 25) both also hold the zones and rally points, and the routes pass
+through the corners their legs turn at around the zones (``uavplan.analysis.paths``):
+
+* each zone a Polygon with the properties ``kind``, ``name`` and ``margin_m``, the ones a scenario's
+  ``zones = "file.geojson"`` / ``"file.kml"`` reads, so the zones of an export load back as a
+  scenario's zones file (fleet.kml as it is; from fleet.geojson, its Polygon features). Corners in
+  the scenario's order, the ring closed. A circle becomes the regular ``CIRCLE_SIDES``-gon around
+  it (outside it for a keep-out zone, inside it for the keep-in area, so the polygon read back errs
+  on the safe side) with ``radius_m`` and ``circle`` ({lat, lon, radius_m}) properties;
+* each rally point a Point, ``kind`` "rally", with its altitude above home;
+* KML styles: keep-out zones red, filled translucent; the keep-in area a green outline.
 """
 
 from __future__ import annotations
@@ -16,11 +28,15 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+from uavplan.analysis.paths import route_legs_geo
 from uavplan.fileio import atomic_write_text
 from uavplan.missions.items import cruise_altitude_m
 
 # Colour-blind-safe palette (Okabe-Ito), RGB hex; repeats beyond 8 UAVs.
 PALETTE = ("0072B2", "E69F00", "009E73", "D55E00", "CC79A7", "56B4E9", "F0E442", "000000")
+
+
+CIRCLE_SIDES = 64  # a circular zone on the map: this regular polygon
 
 
 def uav_colour(uav_id: int) -> str:
@@ -54,6 +70,68 @@ def site_action_text(node, scenario) -> str:
     if "heading_deg" in a:
         parts.append(f"heading {a['heading_deg']:g}°")
     return ", ".join(parts)
+
+
+def zone_ring(zone, plane) -> list[tuple[float, float]]:
+    """A zone's corners as (lat, lon), open ring: a polygon's own, a circle's ``CIRCLE_SIDES``-gon (around it for
+    a keep-out zone, inside it for the keep-in area)."""
+    if zone.circle is None:
+        return [(float(a), float(b)) for a, b in zone.polygon]
+    lat, lon, r = zone.circle
+    cx, cy = plane.to_local(lat, lon)
+    R = r / math.cos(math.pi / CIRCLE_SIDES) if zone.kind == "keep-out" else r
+    out = []
+    for k in range(CIRCLE_SIDES):
+        a = 2 * math.pi * k / CIRCLE_SIDES
+        la, lo = plane.to_geo(float(cx) + R * math.cos(a), float(cy) + R * math.sin(a))
+        out.append((float(la), float(lo)))
+    return out
+
+
+def zone_props(zone) -> dict[str, Any]:
+    """A zone's GeoJSON / KML properties: kind, name, margin_m (and radius_m, circle for a circle)."""
+    props: dict[str, Any] = {"kind": zone.kind, "name": zone.name, "margin_m": zone.margin_m}
+    if zone.circle is not None:
+        lat, lon, r = zone.circle
+        props["radius_m"] = r
+        props["circle"] = {"lat": lat, "lon": lon, "radius_m": r}
+    return props
+
+
+def rally_name(k: int, r) -> str:
+    return r.name or f"rally point {k}"
+
+
+def airspace_features(scenario) -> list[dict[str, Any]]:
+    """The zones (Polygon features) and rally points (Point features) of ``scenario`` ([] without an airspace)."""
+    air = scenario.airspace
+    if air is None:
+        return []
+    feats: list[dict[str, Any]] = []
+    for z in air.zones:
+        ring = [[lon, lat] for lat, lon in zone_ring(z, scenario.plane)]
+        feats.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]},
+                "properties": zone_props(z),
+            }
+        )
+    for k, r in enumerate(air.rally, start=1):
+        feats.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [r.lon, r.lat]},
+                "properties": {"kind": "rally", "name": rally_name(k, r), "alt_m": r.alt_m},
+            }
+        )
+    return feats
+
+
+def _route_geo(scenario, u) -> list[tuple[float, float]]:
+    """UAV ``u``'s closed route as flown, (lat, lon): pad, sites and the corners between them, pad."""
+    legs = route_legs_geo(scenario, u.id, u.route)
+    return [legs[0][0]] + [p for leg in legs for p in leg[1:]]
 
 
 def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[str, Any]:
@@ -92,9 +170,7 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
                     "properties": {"kind": "pad", "name": f"pad {u.id}", "uav": u.id, "colour": uav_colour(u.id)},
                 }
             )
-        coords = [[pad_lon, pad_lat]]
-        coords += [[scenario.node(nid).lon, scenario.node(nid).lat] for nid in u.route]
-        coords.append([pad_lon, pad_lat])
+        coords = [[lon, lat] for lat, lon in _route_geo(scenario, u)]
         feats.append(
             {
                 "type": "Feature",
@@ -112,6 +188,9 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
                 },
             }
         )
+        if scenario.has_zones:  # where the route turns around the zones (plans without zones: as before)
+            feats[-1]["properties"]["corners"] = len(coords) - len(u.route) - 2
+    feats += airspace_features(scenario)
     return {
         "type": "FeatureCollection",
         "name": scenario.name,
@@ -155,6 +234,19 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
     ic = ET.SubElement(base_style, q("IconStyle"))
     ET.SubElement(ic, q("color")).text = "ff0000ff"
     ET.SubElement(ic, q("scale")).text = "1.3"
+    air = scenario.airspace
+    if air is not None:
+        for kind, line, fill in (("keep-out", "ff0000ff", "4d0000ff"), ("keep-in", "ff00a000", None)):
+            st = ET.SubElement(doc, q("Style"), id=kind)
+            ls = ET.SubElement(st, q("LineStyle"))
+            ET.SubElement(ls, q("color")).text = line
+            ET.SubElement(ls, q("width")).text = "2"
+            ps = ET.SubElement(st, q("PolyStyle"))
+            ET.SubElement(ps, q("color")).text = fill or "00000000"
+            ET.SubElement(ps, q("fill")).text = "1" if fill else "0"
+        st = ET.SubElement(doc, q("Style"), id="rally")
+        ic = ET.SubElement(st, q("IconStyle"))
+        ET.SubElement(ic, q("color")).text = "ff00a000"
     for u in plan.uavs:
         st = ET.SubElement(doc, q("Style"), id=f"uav{u.id}")
         ls = ET.SubElement(st, q("LineStyle"))
@@ -203,18 +295,50 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
             ET.SubElement(pt, q("coordinates")).text = f"{_fmt(pad_lon)},{_fmt(pad_lat)},0"
     for u in plan.uavs:
         alt = cruise_altitude_m(scenario, u.id, altitude_step_m)
-        pad_lat, pad_lon = scenario.pad_geo(u.id)
         desc = f"flight time {u.flight_time_s:.1f} s; difficulty {u.difficulty:.6g}; route {' '.join(map(str, u.route))}"
         pm = placemark(routes, f"UAV {u.id} route", f"uav{u.id}", desc)
         ls = ET.SubElement(pm, q("LineString"))
         ET.SubElement(ls, q("tessellate")).text = "1"
         ET.SubElement(ls, q("altitudeMode")).text = "relativeToGround"
-        pts = [(pad_lon, pad_lat, 0.0)]
-        pts += [(scenario.node(nid).lon, scenario.node(nid).lat, alt) for nid in u.route]
-        pts.append((pad_lon, pad_lat, 0.0))
+        path = _route_geo(scenario, u)
+        pts = [(lon, lat, 0.0 if k in (0, len(path) - 1) else alt) for k, (lat, lon) in enumerate(path)]
         ET.SubElement(ls, q("coordinates")).text = " ".join(f"{_fmt(x)},{_fmt(y)},{z:g}" for x, y, z in pts)
+    if air is not None:
+        _kml_airspace(doc, q, placemark, scenario)
     ET.indent(kml, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(kml, encoding="unicode") + "\n"
+
+
+def _kml_airspace(doc, q, placemark, scenario) -> None:
+    """The zones (Polygon Placemarks: name, ExtendedData kind and margin_m, as a KML zones file gives them) and
+    rally points of ``scenario`` in a folder "airspace"."""
+    air = scenario.airspace
+    folder = ET.SubElement(doc, q("Folder"))
+    ET.SubElement(folder, q("name")).text = "airspace"
+    for z in air.zones:
+        what = f"radius {z.circle[2]:g} m, " if z.circle is not None else ""
+        desc = f"{z.kind} zone, {what}margin {z.margin_m:g} m (the fence is the zone as drawn; routes keep the margin)"
+        pm = placemark(folder, z.name, z.kind, desc)
+        ed = ET.SubElement(pm, q("ExtendedData"))
+        props = zone_props(z)
+        props.pop("circle", None)
+        props.pop("name")  # the Placemark's name
+        for key, val in props.items():
+            d = ET.SubElement(ed, q("Data"), name=key)
+            ET.SubElement(d, q("value")).text = str(val)
+        poly = ET.SubElement(pm, q("Polygon"))
+        ET.SubElement(poly, q("tessellate")).text = "1"
+        ring = zone_ring(z, scenario.plane)
+        lr = ET.SubElement(ET.SubElement(poly, q("outerBoundaryIs")), q("LinearRing"))
+        ET.SubElement(lr, q("coordinates")).text = " ".join(f"{_fmt(lon)},{_fmt(lat)},0" for lat, lon in ring + ring[:1])
+    for k, r in enumerate(air.rally, start=1):
+        pm = placemark(folder, rally_name(k, r), "rally", f"rally point, {r.alt_m:g} m above home")
+        ed = ET.SubElement(pm, q("ExtendedData"))
+        for key, val in (("kind", "rally"), ("alt_m", r.alt_m)):
+            d = ET.SubElement(ed, q("Data"), name=key)
+            ET.SubElement(d, q("value")).text = str(val)
+        pt = ET.SubElement(pm, q("Point"))
+        ET.SubElement(pt, q("coordinates")).text = f"{_fmt(r.lon)},{_fmt(r.lat)},0"
 
 
 def write_kml(path: str | os.PathLike, plan, scenario, altitude_step_m: float | None = None) -> Path:
