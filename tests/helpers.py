@@ -181,7 +181,7 @@ def feasible_by_scalar(scen: Any, plan: Any) -> list[bool]:
 
 
 FIELD_ZONES = MISSIONS / "field-zones.toml"  # a keep-out polygon and circle, a keep-in area, a rally point
-# A route over field-zones' six sites whose legs 3->6, 6->5 and 4->1 fly around the zones (1, 2 and 2 corners).
+# A feasible route over field-zones' six sites with legs that fly around the zones (the tests count them from legs_for).
 FIELD_ZONES_ROUTE = (1, 2, 3, 6, 5, 4, 1)
 
 

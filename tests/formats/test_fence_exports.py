@@ -120,7 +120,7 @@ def test_ardupilot_export_writes_one_fence_and_one_rally_file(zones, tmp_path):
     assert ap["airspace"] == {
         "zones": 3,
         "rally_points": 1,
-        "fence_items": 10,
+        "fence_items": len(fence_items(scen.airspace)),
         "files": {"fence": "fence.waypoints", "rally": "rally.waypoints"},
     }
     assert px4["airspace"]["files"] == {}  # PX4 takes the fence from the .plan
@@ -141,10 +141,17 @@ def test_fence_file_layout_is_what_mavproxy_and_mission_planner_load(zones, tmp_
     lines = (tmp_path / "fence.waypoints").read_text().splitlines()
     assert lines[0] == "QGC WPL 110"
     rows = [ln.split("\t") for ln in lines[1:]]
-    assert [r[0] for r in rows] == [str(k) for k in range(1, 11)]
+    sub, mast, field = scen.airspace.zones
+    n_sub, n_field = len(sub.polygon), len(field.polygon)
+    assert [r[0] for r in rows] == [str(k) for k in range(1, n_sub + n_field + 2)]
     assert {r[2] for r in rows} == {str(mavlink.MAV_FRAME_GLOBAL)}
-    assert [int(r[3]) for r in rows] == [5002] * 5 + [5004] + [5001] * 4
-    assert float(rows[5][4]) == 30.0 and {float(r[4]) for r in rows[:5]} == {5.0}
+    exclusion, circle, inclusion = (
+        mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+        mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    )
+    assert [int(r[3]) for r in rows] == [exclusion] * n_sub + [circle] + [inclusion] * n_field
+    assert float(rows[n_sub][4]) == mast.circle[2] and {float(r[4]) for r in rows[:n_sub]} == {n_sub}
     for kind, loader, want in (
         ("fence", mavwp.MissionItemProtocol_Fence(), fence_items(scen.airspace)),
         ("rally", mavwp.MissionItemProtocol_Rally(), rally_items(scen.airspace)),

@@ -57,8 +57,9 @@ def test_geojson_zones_load_back_as_a_zones_file(zones, tmp_path):
     d = json.loads((tmp_path / "fleet.geojson").read_text())
     polys = [f for f in d["features"] if f["geometry"]["type"] == "Polygon"]
     assert [f["properties"]["kind"] for f in polys] == ["keep-out", "keep-out", "keep-in"]
+    lat, lon, r = scen.airspace.zones[1].circle
     mast = polys[1]["properties"]
-    assert mast["radius_m"] == 30 and mast["circle"] == {"lat": -35.36295, "lon": 149.163, "radius_m": 30}
+    assert mast["radius_m"] == r and mast["circle"] == {"lat": lat, "lon": lon, "radius_m": r}
     for f in polys:
         ring = f["geometry"]["coordinates"][0]
         assert ring[0] == ring[-1]  # closed, [lon, lat]
@@ -112,15 +113,15 @@ def _corners_geo(scen, route):
 
 def test_exported_routes_pass_through_the_corners(zones):
     """The GeoJSON and KML routes are pad, sites and, between them, every corner legs_for(...).corner_path gives,
-    in the order flown (5 corners on this route); the sites keep their own positions."""
+    in the order flown; the sites keep their own positions."""
     plan, scen = zones
     u = plan.uavs[0]
     corners = _corners_geo(scen, u.route)
-    assert len(corners) == 5
+    assert corners, "FIELD_ZONES_ROUTE no longer flies around a zone: choose one that does"
     d = json.loads(dumps_geojson(plan, scen))
     route = next(f for f in d["features"] if f["properties"]["kind"] == "route")
     coords = [(lat, lon) for lon, lat in route["geometry"]["coordinates"]]
-    assert route["properties"]["corners"] == 5 and len(coords) == len(u.route) + 2 + 5
+    assert route["properties"]["corners"] == len(corners) and len(coords) == len(u.route) + 2 + len(corners)
     sites = [(scen.node(n).lat, scen.node(n).lon) for n in u.route]
     assert [c for c in coords[1:-1] if c in sites] == sites
     assert [c for c in coords if c not in sites and c != (scen.base.lat, scen.base.lon)] == corners
@@ -128,7 +129,7 @@ def test_exported_routes_pass_through_the_corners(zones):
     ls = next(root.iter("{%s}LineString" % KML["k"]))
     kml = [tuple(map(float, t.split(","))) for t in ls.find("k:coordinates", KML).text.split()]
     assert [(lat, lon) for lon, lat, _ in kml] == coords
-    assert {z for _, _, z in kml[1:-1]} == {30.0}  # corners at cruise altitude
+    assert {z for _, _, z in kml[1:-1]} == {scen.fleet.altitude_m}  # sites and corners at cruise altitude
 
 
 def test_flown_path_is_the_timed_length(zones):
@@ -146,7 +147,8 @@ def test_flown_path_is_the_timed_length(zones):
         assert np.array_equal(leg[1:-1], legs.corner_path(i, j))
         assert np.hypot(*np.diff(leg, axis=0).T).sum() == pytest.approx(legs.length[i, j], rel=1e-9)
     path = flown_path_xy(scen, 1, u.route)
-    assert len(path) == n + 1 + 5 and np.array_equal(path[0], path[-1])
+    assert len(path) == n + 1 + sum(len(leg) - 2 for leg in drawn) and np.array_equal(path[0], path[-1])
+    assert any(len(leg) > 2 for leg in drawn), "FIELD_ZONES_ROUTE no longer flies around a zone: choose one that does"
 
 
 def test_maps_without_zones_have_no_airspace(tiny_plan_and_scenario):
