@@ -49,6 +49,27 @@ def route_legs_geo(scenario, uav_id: int, route) -> list[list[tuple[float, float
     return out
 
 
+def zone_outlines(scenario) -> list[tuple[Any, np.ndarray, list[np.ndarray]]]:
+    """Per zone of ``scenario`` (none without zones): the zone, its outline as drawn ((k, 2) on the plane; a
+    circle as a circle) and the rings of its margin, the outline the routes keep to (a keep-out zone grown by its
+    margin, the keep-in area shrunk by its: the obstacles ``AirspaceGeometry`` routes around)."""
+    from uavplan.model.airspace import MITRE_LIMIT, zone_polygon_xy
+
+    geom = scenario.airspace_geometry()
+    if geom is None:
+        return []
+    import shapely
+
+    out = []
+    for z, drawn in geom.shapes:
+        routed = shapely.Polygon(zone_polygon_xy(z, scenario.plane))
+        grown = routed.buffer(z.margin_m if z.kind == "keep-out" else -z.margin_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+        parts = [] if grown.is_empty or z.margin_m <= 0 else list(getattr(grown, "geoms", [grown]))
+        rings = [np.asarray(g.exterior.coords)[:-1] for g in parts]
+        out.append((z, np.asarray(drawn.exterior.coords)[:-1], rings))
+    return out
+
+
 def detour_summary(plan, scenario) -> dict[str, Any] | None:
     """What the airspace does to ``plan`` (None when the scenario has no zones and no rally points): the zones
     and rally points, and over one energy cycle of every UAV the legs that fly around a zone, their extra
@@ -86,4 +107,4 @@ def detour_summary(plan, scenario) -> dict[str, Any] | None:
     }
 
 
-__all__ = ["detour_summary", "flown_path_xy", "route_legs_geo", "route_legs_xy"]
+__all__ = ["detour_summary", "flown_path_xy", "route_legs_geo", "route_legs_xy", "zone_outlines"]

@@ -6,7 +6,10 @@ import of uavplan) and return PNG bytes; ``write_plots`` writes them atomically 
 
 Figures (the paper's numbering):
 
-* ``allocation.png``: the nodes coloured by UAV, every route, the base, each node's period;
+* ``allocation.png``: the nodes coloured by UAV, every route, the base, each node's period; with an
+  airspace (issue 25) the keep-out zones (filled red, their margin dashed), the keep-in area (green
+  outline, its margin dashed inside), the rally points (green triangles) and each route along the
+  corners its legs turn at around the zones (``uavplan.analysis.paths``);
 * ``revisits.png``: longest revisit vs period per node (paper Figures 6(b), 9(b, c));
 * ``history.png``: the maximum deviation C_max − C_min over the allocator's iterations (Figure 10);
 * ``timelines.png``: per UAV, each node's waiting time over the simulated time, as a fraction of
@@ -116,6 +119,11 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
     if scenario.has_site_actions:  # issue 26: what the patrol does at each site; reports without actions unchanged
         out["sites"], fleet["photos_per_hour"] = site_rows(plan, scenario)
+    from uavplan.analysis.paths import detour_summary
+
+    air = detour_summary(plan, scenario)  # issue 25; reports without zones or rally points unchanged
+    if air is not None:
+        fleet["airspace"] = air
     if sim is not None:
         out["simulation"] = {
             "cycles": sim.cycles,
@@ -233,6 +241,8 @@ def report_markdown(data: dict[str, Any]) -> str:
         L.append(f"| min_slack_s (asked for) | {fl['min_slack_s']:g} s |")
     if "photos_per_hour" in fl:
         L.append(f"| photos per hour (fleet) | {fl['photos_per_hour']:.1f} |")
+    if fl.get("airspace"):
+        L.append(f"| airspace | {airspace_text(fl['airspace'])} |")
     sim = data.get("simulation")
     if sim:
         L.append(
@@ -295,6 +305,29 @@ def report_markdown(data: dict[str, Any]) -> str:
     L += ["", f"## Timing model: {fl['timing_model']}", ""]
     L += _timing_lines(fl["timing"])
     return "\n".join(L) + "\n"
+
+
+def airspace_text(a: dict[str, Any]) -> str:
+    """The airspace row of the report: "3 zones (2 keep-out, 1 keep-in), 1 rally point; 1 of the 8 legs of a cycle
+    flies around a zone, 24 m longer (+3.2 % on that leg)"."""
+
+    def n(k: int, what: str) -> str:
+        return f"{k} {what}{'s' if k != 1 else ''}"
+
+    parts = [f"{n(a['zones'], 'zone')} ({a['keep_out']} keep-out, {1 if a['keep_in'] else 0} keep-in)"]
+    if a["rally_points"]:
+        parts[0] += f", {n(a['rally_points'], 'rally point')}"
+    if not a["zones"]:
+        return parts[0]
+    k, legs = a["detour_legs"], a["legs"]
+    if not k:
+        return parts[0] + f"; all {legs} legs of a cycle fly straight"
+    verb = "flies" if k == 1 else "fly"
+    those = "that leg" if k == 1 else "those legs"
+    return (
+        parts[0]
+        + f"; {k} of the {legs} legs of a cycle {verb} around a zone, {a['extra_m']:.0f} m longer (+{a['extra_pct']:.1f} % on {those})"
+    )
 
 
 def _steps_cell(data: dict[str, Any]) -> str:
@@ -368,10 +401,13 @@ def allocation_figure(plan, scenario, sim=None):
         late |= {v.node for v in sim.violations}
     ratio = {nid: u.max_revisit_s[nid] / scenario.node(nid).period_s for u in plan.uavs for nid in u.nodes}
     named_late = set(sorted(late, key=lambda n: -ratio[n])[: ALLOC_LABELS_MAX // 2])  # the worst, when there are many
+    from uavplan.analysis.paths import route_legs_xy
+
+    _draw_airspace(ax, scenario)
     for u in plan.uavs:
         c = uav_colour(u.id)
         xy = scenario.positions_xy(u.route, uav_id=u.id)  # row 0: the UAV's pad (the base without pads)
-        _draw_route(ax, np.vstack([xy, xy[:1]]), c, numbers)
+        _draw_route(ax, route_legs_xy(scenario, u.id, u.route), c, numbers)
         if scenario.pad_layout != "base":
             ax.scatter([xy[0, 0]], [xy[0, 1]], marker="^", s=70, color=c, edgecolor="black", linewidth=1.0, zorder=7)
         _draw_sites(ax, u, scenario, c, n_nodes, {nid for nid in u.nodes if labels or nid in named_late})
@@ -408,13 +444,29 @@ def allocation_figure(plan, scenario, sim=None):
     return fig
 
 
-def _draw_route(ax, path: np.ndarray, c, numbers: bool) -> None:
-    """One UAV's closed route ``path`` (base, sites, base): its legs, an arrow on each and, with ``numbers``, the step numbers."""
-    ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1)
-    # visiting order: an arrow at the middle of every leg, and the leg's step number
-    d = path[1:] - path[:-1]
-    at = path[:-1] + 0.6 * d  # an arrowhead of fixed size at 60 % of the leg, its number at 35 %
-    unit = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+def along(leg: np.ndarray, f: float) -> tuple[np.ndarray, np.ndarray]:
+    """The point a fraction ``f`` of the way along the polyline ``leg`` (k, 2), and the unit course there."""
+    d = np.diff(leg, axis=0)
+    seg = np.hypot(d[:, 0], d[:, 1])
+    total = float(seg.sum())
+    if total <= 0:
+        return leg[0].copy(), np.zeros(2)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    k = min(int(np.searchsorted(cum, f * total, side="right")) - 1, len(seg) - 1)
+    while seg[k] <= 0 and k > 0:
+        k -= 1
+    t = (f * total - cum[k]) / seg[k] if seg[k] > 0 else 0.0
+    return leg[k] + t * d[k], d[k] / max(float(seg[k]), 1e-9)
+
+
+def _draw_route(ax, legs: list[np.ndarray], c, numbers: bool) -> None:
+    """One UAV's closed route as flown, ``legs`` (each from its start through its corners to its end): its path, an
+    arrow on each leg and, with ``numbers``, the step numbers."""
+    path = np.vstack([legs[0][:1]] + [leg[1:] for leg in legs])
+    ax.plot(path[:, 0], path[:, 1], "-", color=c, lw=1.2, alpha=0.55, zorder=1, gid="route")
+    # visiting order: an arrowhead of fixed size at 60 % of every leg's length, its step number at 35 %
+    at, unit = (np.array(v) for v in zip(*(along(leg, 0.6) for leg in legs)))
+    mid = np.array([along(leg, 0.35)[0] for leg in legs])
     ax.quiver(
         at[:, 0],
         at[:, 1],
@@ -432,7 +484,7 @@ def _draw_route(ax, path: np.ndarray, c, numbers: bool) -> None:
         zorder=2,
     )
     if numbers:
-        for k, (mx, my) in enumerate(path[:-1] + 0.35 * d, start=1):
+        for k, (mx, my) in enumerate(mid, start=1):
             ax.text(
                 mx,
                 my,
@@ -445,6 +497,83 @@ def _draw_route(ax, path: np.ndarray, c, numbers: bool) -> None:
                 bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec=c, lw=0.5, alpha=0.85),
                 gid="step",
             )
+
+
+ZONE_RED = "#D62728"
+ZONE_GREEN = "#2CA02C"
+
+
+def _draw_airspace(ax, scenario) -> None:
+    """The zones as drawn (keep-out filled translucent red, the keep-in area a green outline), each one's margin
+    as the dashed outline the routes keep to, and the rally points as triangles; nothing without an airspace."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    from uavplan.analysis.paths import zone_outlines
+
+    air = scenario.airspace
+    if air is None:
+        return
+    seen: set[str] = set()
+
+    def once(label: str) -> str:
+        if label in seen:
+            return "_nolegend_"
+        seen.add(label)
+        return label
+
+    for z, drawn, margins in zone_outlines(scenario):
+        out = z.kind == "keep-out"
+        colour = ZONE_RED if out else ZONE_GREEN
+        ax.add_patch(
+            PolygonPatch(
+                drawn,
+                closed=True,
+                facecolor=colour if out else "none",
+                alpha=0.25 if out else 1.0,
+                edgecolor="none" if out else colour,
+                lw=1.6,
+                zorder=0,
+                label=once("keep-out zone" if out else "keep-in area"),
+                gid="zone",
+            )
+        )
+        if out:  # a crisp edge over the translucent fill
+            ax.add_patch(PolygonPatch(drawn, closed=True, facecolor="none", edgecolor=colour, lw=1.2, zorder=0))
+        for ring in margins:
+            ax.add_patch(
+                PolygonPatch(
+                    ring,
+                    closed=True,
+                    facecolor="none",
+                    edgecolor=colour,
+                    lw=0.9,
+                    ls="--",
+                    zorder=0,
+                    label=once("zone margin (the routes keep outside it)"),
+                    gid="margin",
+                )
+            )
+        if out:  # the name in the middle of a keep-out zone, in the top left corner of the keep-in area
+            (cx, cy), ha, va = drawn.mean(axis=0), "center", "center"
+        else:
+            (cx, cy), ha, va = (drawn[:, 0].min(), drawn[:, 1].max()), "left", "bottom"
+        ax.text(cx, cy, z.name, fontsize=7, color=colour, ha=ha, va=va, zorder=0, gid="zone-name")
+    if air.rally:
+        plane = scenario.plane
+        pts = np.array([plane.to_local(r.lat, r.lon) for r in air.rally], dtype=float)
+        ax.scatter(
+            pts[:, 0],
+            pts[:, 1],
+            marker="v",
+            s=90,
+            facecolor="white",
+            edgecolor=ZONE_GREEN,
+            linewidth=1.8,
+            zorder=6,
+            label=f"rally point{'s' if len(pts) > 1 else ''}",
+            gid="rally",
+        )
+    ax.autoscale_view()
 
 
 def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:

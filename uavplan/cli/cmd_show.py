@@ -13,7 +13,9 @@ ORDER = 56
 HELP = "draw a plan as PNG plots: allocation map, longest revisit vs period, balancing history, timelines"
 DESCRIPTION = """\
 Write four PNG plots of a plan into a folder (no display needed):
-  allocation.png  nodes coloured by UAV, every route, the base, each node's period
+  allocation.png  nodes coloured by UAV, every route, the base, each node's period; with
+                  zones, the keep-out zones (red) and keep-in area (green) with their
+                  margins dashed, the rally points, and the routes along their corners
   revisits.png    longest revisit vs period per node (the paper's Figures 6(b), 9(b,c))
   history.png     max deviation C_max - C_min over the allocator's iterations (Figure 10)
   timelines.png   per UAV, each node's waiting time / period over the first simulated cycles
