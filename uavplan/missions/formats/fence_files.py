@@ -29,7 +29,7 @@ from pathlib import Path
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text, read_text
 from uavplan.missions.fence import FENCE, FENCE_COMMANDS, RALLY
-from uavplan.missions.formats.waypoints import HEADER, _line
+from uavplan.missions.formats.waypoints import HEADER, item_line
 from uavplan.missions.items import MissionItem, mavlink
 
 FENCE_FILE = "fence.waypoints"
@@ -42,7 +42,7 @@ def dumps_items(items: list[MissionItem]) -> str:
     """Fence or rally ``items`` as QGC WPL 110 text, numbered from 1, without a home line (LF line ends)."""
     lines = [HEADER]
     for k, it in enumerate(items, start=1):
-        lines.append(_line(k, it, current=0))
+        lines.append(item_line(k, it, current=0))
     return "\n".join(lines) + "\n"
 
 

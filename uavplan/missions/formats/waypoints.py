@@ -39,7 +39,8 @@ def _fmt_deg(v: float) -> str:
     return s if float(s) == v else f"{v:.12f}"
 
 
-def _line(index: int, it: MissionItem, current: int) -> str:
+def item_line(index: int, it: MissionItem, current: int) -> str:
+    """One QGC WPL 110 line: ``index``, ``current`` and the 10 fields of ``it``, tab-separated."""
     fields = [
         str(index),
         str(current),
@@ -66,14 +67,14 @@ def dumps_waypoints(mission: Mission) -> str:
     """``mission`` as QGC WPL 110 text with home on line 0 (LF line ends)."""
     lat, lon, alt = mission.home
     home = MissionItem(seq=0, command=mavlink.MAV_CMD_NAV_WAYPOINT, frame=mavlink.MAV_FRAME_GLOBAL, x_lat=lat, y_lon=lon, z_m=alt)
-    lines = [HEADER, _line(0, home, current=1)]  # Mission Planner marks home current
+    lines = [HEADER, item_line(0, home, current=1)]  # Mission Planner marks home current
     shift = _jump_shift(mission.firmware)
     for i, it in enumerate(mission.items, start=1):
         if it.command == mavlink.MAV_CMD_DO_JUMP:
             from dataclasses import replace
 
             it = replace(it, param1=float(it.param1 + shift))
-        lines.append(_line(i, it, current=it.current))
+        lines.append(item_line(i, it, current=it.current))
     return "\n".join(lines) + "\n"
 
 
@@ -176,4 +177,4 @@ def read_waypoints(path: str | os.PathLike, firmware: str = "ardupilot", uav_id:
     return loads_waypoints(text, firmware=firmware, uav_id=uav_id, source=str(path))
 
 
-__all__ = ["dumps_waypoints", "loads_waypoints", "read_waypoints", "write_waypoints", "HEADER"]
+__all__ = ["dumps_waypoints", "item_line", "loads_waypoints", "read_waypoints", "write_waypoints", "HEADER"]
