@@ -17,7 +17,7 @@ from uavplan.missions.formats.fence_files import dumps_items, loads_items, read_
 from uavplan.missions.formats.qgc_plan import dumps_plan, loads_plan, loads_plan_airspace, read_plan_airspace
 from uavplan.missions.items import build_mission, degE7, mavlink, same_items
 
-from tests.helpers import field_zones_plan
+from tests.helpers import GOLDEN, field_zones_plan
 
 
 @pytest.fixture(scope="module")
@@ -72,13 +72,14 @@ def test_plan_fence_reads_back_as_the_fence_items(zones, tmp_path):
     ]
 
 
-def test_plan_without_zones_is_unchanged(tiny_plan_and_scenario):
-    """A scenario without zones writes the empty geoFence and rallyPoints, byte for byte as before."""
+def test_plan_without_zones_is_unchanged(tiny_plan_and_scenario, tmp_path):
+    """A scenario without zones writes the empty geoFence and rallyPoints: the export's .plan is the golden copy
+    made before the airspace existed, byte for byte."""
     plan, scen = tiny_plan_and_scenario
     assert scen.airspace is None
-    m = build_mission(plan, scen, 1, "px4")
-    text = dumps_plan(m, airspace=scen.airspace)
-    assert text == dumps_plan(m)
+    export_plan(plan, scen, tmp_path, "px4", formats="plan")
+    text = (tmp_path / "uav1-px4.plan").read_text()
+    assert text == (GOLDEN / "tiny-sortie" / "uav1-px4.plan").read_text()
     d = json.loads(text)
     assert d["geoFence"] == {"circles": [], "polygons": [], "version": 2}
     assert d["rallyPoints"] == {"points": [], "version": 2}
