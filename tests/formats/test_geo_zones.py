@@ -101,6 +101,7 @@ def test_rally_points_and_zone_styles(zones):
 
 
 def _corners_geo(scen, route):
+    """Every corner of the closed route from legs_for(...).corner_path, converted here (lat, lon), in order."""
     legs = scen.legs_for(route, uav_id=1)
     n = len(route) + 1
     out = []
@@ -124,12 +125,28 @@ def test_exported_routes_pass_through_the_corners(zones):
     assert route["properties"]["corners"] == len(corners) and len(coords) == len(u.route) + 2 + len(corners)
     sites = [(scen.node(n).lat, scen.node(n).lon) for n in u.route]
     assert [c for c in coords[1:-1] if c in sites] == sites
-    assert [c for c in coords if c not in sites and c != (scen.base.lat, scen.base.lon)] == corners
+    others = [c for c in coords if c not in sites and c != (scen.base.lat, scen.base.lon)]
+    assert len(others) == len(corners) and np.allclose(others, corners, rtol=0, atol=1e-12)
     root = ET.fromstring(dumps_kml(plan, scen))
     ls = next(root.iter("{%s}LineString" % KML["k"]))
     kml = [tuple(map(float, t.split(","))) for t in ls.find("k:coordinates", KML).text.split()]
     assert [(lat, lon) for lon, lat, _ in kml] == coords
     assert {z for _, _, z in kml[1:-1]} == {scen.fleet.altitude_m}  # sites and corners at cruise altitude
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_map_route_is_the_mission_route(zones, firmware):
+    """The map shows what the vehicle flies: the route's points after the pad are, to the 1e-7° a mission item
+    holds, the mission's waypoints in order (the sites and the passing waypoints at the corners)."""
+    from uavplan.missions.items import build_mission, degE7, mavlink
+
+    plan, scen = zones
+    m = build_mission(plan, scen, 1, firmware)
+    wps = [(it.x_lat, it.y_lon) for it in m.items if it.command == mavlink.MAV_CMD_NAV_WAYPOINT]
+    d = json.loads(dumps_geojson(plan, scen))
+    route = next(f for f in d["features"] if f["properties"]["kind"] == "route")
+    coords = [(degE7(lat), degE7(lon)) for lon, lat in route["geometry"]["coordinates"]]
+    assert wps == coords[1:-1]
 
 
 def test_flown_path_is_the_timed_length(zones):

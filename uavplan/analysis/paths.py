@@ -35,18 +35,12 @@ def flown_path_xy(scenario, uav_id: int, route) -> np.ndarray:
 
 def route_legs_geo(scenario, uav_id: int, route) -> list[list[tuple[float, float]]]:
     """``route_legs_xy`` as (lat, lon) pairs: the ends are the pad's and the sites' own positions (not converted
-    back from the plane), the corners ``scenario.plane.to_geo`` of theirs."""
+    back from the plane), the corners ``Scenario.route_corners``' (the ones the missions fly as passing
+    waypoints)."""
     pad = scenario.pad_geo(uav_id)
     ends = [pad] + [(scenario.node(nid).lat, scenario.node(nid).lon) for nid in route] + [pad]
-    out = []
-    for k, leg in enumerate(route_legs_xy(scenario, uav_id, route)):
-        pts = [ends[k]]
-        for x, y in leg[1:-1]:
-            lat, lon = scenario.plane.to_geo(float(x), float(y))
-            pts.append((float(lat), float(lon)))
-        pts.append(ends[k + 1])
-        out.append(pts)
-    return out
+    corners = scenario.route_corners(route, uav_id) if scenario.has_zones else [[] for _ in ends[1:]]
+    return [[ends[k], *corners[k], ends[k + 1]] for k in range(len(ends) - 1)]
 
 
 def zone_outlines(scenario) -> list[tuple[Any, np.ndarray, list[np.ndarray]]]:
