@@ -223,3 +223,30 @@ def test_cli_export_removes_an_old_fence_file(zones, tiny_plan_and_scenario, tmp
     assert main(["export", str(tmp_path / "plan.json"), "--firmware", "ardupilot", "-o", str(tmp_path)]) == 0
     assert not (tmp_path / "fence.waypoints").exists()
     assert "fence.waypoints" in capsys.readouterr().err
+
+
+def test_rally_points_without_zones(tmp_path):
+    """Rally points alone: the .plan's rallyPoints and rally.waypoints carry them, no fence file, an empty
+    geoFence; the maps show the point and the report says there are no zones."""
+    import tomllib
+
+    from uavplan.analysis.report import report_data, report_markdown
+    from uavplan.model.scenario import scenario_from_dict
+    from uavplan.planning.plan import build_plan
+
+    from tests.helpers import FIELD_ZONES
+
+    data = tomllib.loads(FIELD_ZONES.read_text())
+    del data["zones"], data["airspace"]
+    scen = scenario_from_dict(data)
+    assert not scen.has_zones and len(scen.airspace.rally) == 1
+    plan = build_plan(scen, [((1, 2, 3, 4, 5, 6), (1, 2, 3, 4, 5, 6, 1))], seed=0, algorithm="manual")
+    names = {p.name for p in export_plan(plan, scen, tmp_path, "ardupilot")}
+    assert "rally.waypoints" in names and "fence.waypoints" not in names
+    assert read_manifest(tmp_path, "ardupilot")["airspace"]["files"] == {"rally": "rally.waypoints"}
+    fence, rally = read_plan_airspace(tmp_path / "uav1-ardupilot.plan")
+    assert fence == [] and len(rally) == 1
+    geo = json.loads((tmp_path / "fleet.geojson").read_text())
+    assert [f["properties"]["kind"] for f in geo["features"]].count("rally") == 1
+    row = next(ln for ln in report_markdown(report_data(plan, scen)).splitlines() if ln.startswith("| airspace |"))
+    assert row == "| airspace | no zones, 1 rally point |"

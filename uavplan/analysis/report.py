@@ -314,19 +314,18 @@ def airspace_text(a: dict[str, Any]) -> str:
     def n(k: int, what: str) -> str:
         return f"{k} {what}{'s' if k != 1 else ''}"
 
-    parts = [f"{n(a['zones'], 'zone')} ({a['keep_out']} keep-out, {1 if a['keep_in'] else 0} keep-in)"]
+    head = f"{n(a['zones'], 'zone')} ({a['keep_out']} keep-out, {1 if a['keep_in'] else 0} keep-in)" if a["zones"] else "no zones"
     if a["rally_points"]:
-        parts[0] += f", {n(a['rally_points'], 'rally point')}"
+        head += f", {n(a['rally_points'], 'rally point')}"
     if not a["zones"]:
-        return parts[0]
+        return head
     k, legs = a["detour_legs"], a["legs"]
     if not k:
-        return parts[0] + f"; all {legs} legs of a cycle fly straight"
+        return head + f"; all {legs} legs of a cycle fly straight"
     verb = "flies" if k == 1 else "fly"
     those = "that leg" if k == 1 else "those legs"
-    return (
-        parts[0]
-        + f"; {k} of the {legs} legs of a cycle {verb} around a zone, {a['extra_m']:.0f} m longer (+{a['extra_pct']:.1f} % on {those})"
+    return head + (
+        f"; {k} of the {legs} legs of a cycle {verb} around a zone, {a['extra_m']:.0f} m longer (+{a['extra_pct']:.1f} % on {those})"
     )
 
 
