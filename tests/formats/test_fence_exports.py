@@ -250,3 +250,38 @@ def test_rally_points_without_zones(tmp_path):
     assert [f["properties"]["kind"] for f in geo["features"]].count("rally") == 1
     row = next(ln for ln in report_markdown(report_data(plan, scen)).splitlines() if ln.startswith("| airspace |"))
     assert row == "| airspace | no zones, 1 rally point |"
+
+
+def test_fuzz_plan_fence_and_manifest_airspace(zones, tmp_path):
+    """Damaged .plan fences and manifest airspace records are one MissionError naming the file, never a crash."""
+    import random
+
+    from tests.test_fuzz_files import _mutate
+
+    plan, scen = zones
+    export_plan(plan, scen, tmp_path, "ardupilot")
+    docs = {
+        "uav1-ardupilot.plan": json.loads((tmp_path / "uav1-ardupilot.plan").read_text()),
+        "missions-ardupilot.json": json.loads((tmp_path / "missions-ardupilot.json").read_text()),
+    }
+    # the edits aim at the airspace: the .plan keeps only what its reader reads, the manifest's airspace is edited alone
+    docs["uav1-ardupilot.plan"] = {k: docs["uav1-ardupilot.plan"][k] for k in ("fileType", "geoFence", "rallyPoints")}
+    man = docs["missions-ardupilot.json"]
+    rng = random.Random(25)
+    for run in range(120):
+        name = "uav1-ardupilot.plan" if run % 2 else "missions-ardupilot.json"
+        bad = tmp_path / "bad" / name
+        bad.parent.mkdir(exist_ok=True)
+        if name.endswith(".plan"):
+            raw = _mutate(docs[name], rng)
+        else:
+            raw = _mutate({"airspace": man["airspace"]}, rng)
+            try:
+                raw = json.dumps({**man, **json.loads(raw)}).encode()
+            except (ValueError, TypeError):
+                pass  # damaged bytes: written as they are
+        bad.write_bytes(raw)
+        try:
+            read_plan_airspace(bad) if name.endswith(".plan") else read_manifest(bad.parent, "ardupilot")
+        except MissionError as exc:
+            assert str(bad) in str(exc)
