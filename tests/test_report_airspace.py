@@ -124,3 +124,20 @@ def test_plots_and_report_without_zones_are_unchanged(tiny_plan_and_scenario):
     assert np.allclose(np.column_stack(line.get_data()), np.vstack([sites, sites[:1]]))
     assert detour_summary(plan, scen) is None
     assert "airspace" not in report_markdown(report_data(plan, scen))
+
+
+def test_no_plotted_route_crosses_a_dashed_margin(zones, zones_figure):
+    """The picture tells the truth: the route drawn stays outside every keep-out zone's dashed margin and inside
+    the keep-in area's (to a millimetre: the corners sit 0.5 m beyond the margin)."""
+    import shapely
+
+    plan, scen = zones
+    ax = zones_figure.axes[0]
+    (line,) = [ln for ln in ax.lines if ln.get_gid() == "route"]
+    route = shapely.LineString(np.column_stack(line.get_data()))
+    for z, m in zip(scen.airspace.zones, _patches(ax, "margin")):
+        margin = shapely.Polygon(m.get_xy())
+        if z.kind == "keep-out":
+            assert not route.intersects(margin.buffer(-1e-3)), z.name
+        else:
+            assert margin.buffer(1e-3).covers(route), z.name

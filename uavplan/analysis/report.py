@@ -548,7 +548,7 @@ def _draw_airspace(ax, scenario) -> None:
                     lw=0.9,
                     ls="--",
                     zorder=0,
-                    label=once("zone margin (the routes keep outside it)"),
+                    label=once("zone margin (no route crosses it)"),
                     gid="margin",
                 )
             )
