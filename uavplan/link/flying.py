@@ -491,6 +491,16 @@ class FlyingAutopilot(MockAutopilot):
         self._photos_due: list[float] = []  # time_boot_s of photos still to take (an interval capture)
 
     # -- fault hooks (thread-safe) -----------------------------------------------------------
+    def start_mission(self) -> None:
+        """Arm, switch to AUTO and start the stored mission, as a ground station's arm and MISSION_START do (what
+        ``autostart`` does after an upload, at a moment of the caller's choosing)."""
+        if len(self._store) <= (1 if self.firmware == "ardupilot" else 0):
+            raise UavplanError("flying mock: no mission to start")
+        self.armed = True
+        self.events.append((self._boot_s, "armed"))
+        self.custom_mode = self._auto_mode()
+        self._pending_start = True
+
     def hold(self, extra_s: float | None = None) -> None:
         """Stay on the ground at the next (or current) swap: ``extra_s`` simulated seconds longer
         than its NAV_DELAY, or until ``release()`` when None (a late battery swap)."""

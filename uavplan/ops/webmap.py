@@ -125,9 +125,10 @@ def map_data(plan, scenario) -> dict[str, Any]:
 
 
 def site_status(site: dict[str, Any]) -> str:
-    """A watch snapshot's site (``Watch.snapshot``) as the map colours it: "overdue" past its period since its last
-    visit; "due" from DUE_FRACTION of it, or waiting for its first visit; "unserved" when no vehicle will visit it
-    (its UAV lost or its mission ended) and it is not yet overdue; else "ok"."""
+    """A watch snapshot's site (``Watch.snapshot``) as the map colours it, by its clock: "overdue" past its period
+    since its last visit; "due" from DUE_FRACTION of it, or while it waits for its first visit; "unserved" when it
+    has not been visited and no vehicle is due to visit it; else "ok". (A visited site no vehicle is due to visit
+    again keeps its clock's colour: the watch's ``unserved`` and ``mission-ending`` alarms say so.)"""
     watch = site.get("status")
     if watch == "overdue":
         return "overdue"
@@ -136,8 +137,6 @@ def site_status(site: dict[str, Any]) -> str:
         return "unserved" if site.get("next_uav") is None and watch == "no visit due" else "due"
     if since is not None and period > 0 and since > period:
         return "overdue"
-    if watch == "no visit due":
-        return "unserved"
     if since is not None and period > 0 and since >= DUE_FRACTION * period:
         return "due"
     return "ok"
@@ -175,7 +174,7 @@ class MapServer:
             raise UavplanError(f"web: port must be a whole number 0-65535, got {port!r}")
         if tiles is not None and not ("{z}" in tiles and "{x}" in tiles and "{y}" in tiles):
             raise UavplanError(
-                f"web: --tiles must be a URL template with {{z}}, {{x}} and {{y}} (e.g. http://127.0.0.1:8080/{{z}}/{{x}}/{{y}}.png), "
+                f"web: tiles must be a URL template with {{z}}, {{x}} and {{y}} (e.g. http://127.0.0.1:8080/{{z}}/{{x}}/{{y}}.png), "
                 f"got {tiles!r}"
             )
         self.host = host
