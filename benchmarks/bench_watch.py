@@ -13,11 +13,13 @@ the wall time. Two loads:
 
 - ``watch streams``: what the mocks send, at 10 Hz each: GLOBAL_POSITION_INT, SYS_STATUS,
   MISSION_CURRENT, EXTENDED_SYS_STATE, plus heartbeats and the mission events (~42 msg/s per vehicle);
+- ``watch streams + the map``: the same, with the map served and its event stream read by another process;
 - ``+ full ArduPilot set``: a second process adds, for each of the 10 sysids, the 26 other
   messages ArduCopter 4.5.6 SITL streamed at 10 Hz when asked for MAV_DATA_STREAM_ALL
   (tools/record_flight.py: ATTITUDE, VFR_HUD, RAW_IMU, ...): ~300 msg/s per vehicle, 3000 in all.
 
-Target (issue 16): under 10 % of one core. The script prints the load average before and after;
+Target (issue 16): under 10 % of one core. A third load serves the operator's map as ``--web`` does, with one
+page's event stream open (issue 28's target: at most 5 % of one core more than the watch alone). The script prints the load average before and after;
 the machine is shared, so the figures are an upper bound.
 """
 
@@ -122,7 +124,9 @@ def _prepare(tmp: Path) -> Path:
     return out
 
 
-def _measure(out: Path, port: int, seconds: float) -> dict:
+def _measure(out: Path, port: int, seconds: float, web: bool = False) -> dict:
+    """The watch's CPU share; ``web``: with the operator's map served (issue 28) and a page's event stream read by
+    another process (curl, as a browser would: each tick's state as a server-sent event)."""
     from uavplan.link import connect
     from uavplan.link.fleet import assign_targets
     from uavplan.ops.live import EventLog, LiveWatch
@@ -141,10 +145,31 @@ def _measure(out: Path, port: int, seconds: float) -> dict:
             nonlocal events
             events += 1
 
-        lw = LiveWatch(w, {url: link}, targets, EventLog(out / "bench-watch.jsonl"), emit=emit)
+        server = reader = None
+        if web:
+            from uavplan.ops.webmap import MapServer, map_data
+            from uavplan.planning.plan import load_plan
+
+            plan, scen = load_plan(out / "plan.json")
+            server = MapServer(map_data(plan, scen), live=True).start()
+
+        def emit_all(e):
+            emit(e)
+            if server is not None:
+                server.event(e)
+
+        lw = LiveWatch(w, {url: link}, targets, EventLog(out / "bench-watch.jsonl"), emit=emit_all)
+        if server is not None:
+            lw.observers.append(server.update)
+            reader = subprocess.Popen(["curl", "-sN", server.url + "events"], stdout=subprocess.DEVNULL)
         c0, t0 = time.process_time(), time.monotonic()
         lw.run(seconds=seconds)
         cpu, wall = time.process_time() - c0, time.monotonic() - t0
+        if reader is not None:
+            reader.terminate()
+            reader.wait(10)
+        if server is not None:
+            server.stop()
         # Messages per second on the link (all types), counted over one second after the run.
         box = link.inbox(None)  # for the message count only
         time.sleep(1.0)
@@ -198,6 +223,7 @@ def main() -> int:
                 print(up.stdout, up.stderr)
                 return 1
             rows = [("watch streams", _measure(out, port, a.seconds))]
+            rows.append(("watch streams + the map (--web) with a page open", _measure(out, port, a.seconds, web=True)))
             gen = subprocess.Popen(
                 [sys.executable, "-c", GENERATOR, str(port), ",".join(EXTRA), "10", str(a.seconds + 10)], env=env
             )
