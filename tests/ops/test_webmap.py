@@ -341,3 +341,16 @@ def test_a_flying_mocks_visit_turns_its_site_from_due_to_ok_within_2_s(browser, 
     finally:
         mock.stop()
         done.wait(timeout=60)
+
+
+def test_serve_command_serves_and_refuses_a_missing_plan(tmp_path, capsys):
+    from uavplan.cli import main
+
+    rc = main(["serve", str(tmp_path / "nowhere"), "--port", "0", "--seconds", "0.2"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err and "nowhere" in err
+    (tmp_path / "out").mkdir()
+    assert main(["plan", str(MISSIONS / "tiny.toml"), "-o", str(tmp_path / "out"), "--workers", "1", "-q"]) == 0
+    rc = main(["serve", str(tmp_path / "out"), "--port", "0", "--seconds", "0.3"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "map: http://127.0.0.1:" in err
