@@ -447,3 +447,14 @@ def test_the_crossing_check_sees_the_path_flown_through_the_corners():
     straight = np.vstack([scen.positions_xy(list(u.route), uav_id=1), scen.positions_xy(list(u.route), uav_id=1)[:1]])
     assert segment_crossings(pts, probe).any()
     assert not segment_crossings(straight, probe).any()
+
+
+def test_validate_summarises_the_airspace(capsys):
+    from uavplan.cli import main
+
+    assert main(["validate", str(FIELD_ZONES)]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("airspace"))
+    assert "2 keep-out zone(s), keep-in 'club field', margin 15 m, 1 rally point(s)" in line
+    assert main(["validate", str(FIELD_ZONES), "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)["airspace"]
+    assert a["keep_out"] == ["substation", "mast"] and a["legs_around_zones"]["around"] > 0

@@ -58,11 +58,28 @@ def summary(scen) -> dict:
                 ],
             }
         ),
+        **({} if scen.airspace is None else {"airspace": _airspace_summary(scen)}),
         "nodes": len(scen.nodes),
         "node_distance_m": {"min": float(d.min()), "max": float(d.max())},
         "period_s": {"min": min(periods), "max": max(periods)},
         "seed": scen.planner.seed,
     }
+
+
+def _airspace_summary(scen) -> dict:
+    """The zones, rally points and how many of the legs between the base and the sites fly round a zone."""
+    a = scen.airspace
+    legs = scen.legs()
+    out = {
+        "margin_m": a.margin_m,
+        "keep_out": [z.name for z in a.keep_out],
+        "keep_in": None if a.keep_in is None else a.keep_in.name,
+        "rally_points": len(a.rally),
+    }
+    if legs is not None:
+        n = len(legs.length)
+        out["legs_around_zones"] = {"around": int(legs.detour.sum()), "of": n * (n - 1), "corners": len(legs.corners)}
+    return out
 
 
 def run(args) -> int:
@@ -94,6 +111,12 @@ def run(args) -> int:
         out.write(f"  UAV {p['uav']:<5} {where} ({p['lat']:.7f}, {p['lon']:.7f}), cruise {p['cruise_altitude_m']:g} m\n")
     if not scen.fleet.wind.calm:
         out.write(f"  wind      {scen.fleet.wind.summary()} at cruise altitude (legs timed at their ground speeds)\n")
+    if "airspace" in s:
+        a = s["airspace"]
+        zones = f"{len(a['keep_out'])} keep-out zone(s)" + (f", keep-in {a['keep_in']!r}" if a["keep_in"] else "")
+        legs = a.get("legs_around_zones")
+        around = f"; {legs['around']} of {legs['of']} possible legs fly round a zone" if legs else ""
+        out.write(f"  airspace  {zones}, margin {a['margin_m']:g} m, {a['rally_points']} rally point(s){around}\n")
     per_uav = math.ceil(s["nodes"] / f["uavs"])
     out.write(f"  share     up to {per_uav} node(s) per UAV of {f['steps'] - 2} interior steps\n")
     return 0

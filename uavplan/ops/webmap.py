@@ -23,6 +23,7 @@ import ipaddress
 import json
 import math
 import secrets
+import socket
 import threading
 import time
 from collections import deque
@@ -189,7 +190,8 @@ class MapServer:
         self._cond = threading.Condition()
         self._closed = False
         try:
-            self._httpd = ThreadingHTTPServer((host, port), _handler(self))
+            cls = _Server6 if ":" in host else ThreadingHTTPServer
+            self._httpd = cls((host, port), _handler(self))
         except OSError as exc:
             raise UavplanError(f"web: cannot listen on {host}:{port}: {exc.strerror or exc}") from None
         self._httpd.daemon_threads = True
@@ -289,6 +291,10 @@ class MapServer:
     @property
     def closed(self) -> bool:
         return self._closed
+
+
+class _Server6(ThreadingHTTPServer):
+    address_family = socket.AF_INET6
 
 
 def is_loopback(host: str) -> bool:
