@@ -71,44 +71,14 @@ def _events(path: Path) -> list[dict]:
 
 
 def test_every_uav_flies_its_sorties_and_is_launched_again_after_each_swap(sortie_export, tmp_path):
-    """… and `patrol --web` serves the live map meanwhile: the page's state shows the three vehicles flying and
-    sites visited (ok)."""
-    import threading
-    import urllib.request
-
     out, plan, _ = sortie_export
     fleet = Fleet(out)
-    urls: list[str] = []
-    seen: list[dict] = []
-    stop = threading.Event()
-
-    def poll() -> None:
-        while not stop.is_set():
-            if urls:
-                try:
-                    with urllib.request.urlopen(urls[0] + "state.json", timeout=5) as r:
-                        seen.append(json.loads(r.read()))
-                except OSError:
-                    pass
-            stop.wait(0.5)
-
-    th = threading.Thread(target=poll, daemon=True)
-    th.start()
     try:
         res = run_patrol(
-            out,
-            fleet.urls,
-            _options(tmp_path, web_port=0),
-            PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=2, min_battery_pct=0),
-            on_web=urls.append,
+            out, fleet.urls, _options(tmp_path), PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=2, min_battery_pct=0)
         )
     finally:
-        stop.set()
         fleet.close()
-    assert urls and urls[0].startswith("http://127.0.0.1:")
-    assert seen and all(st["kind"] == "live" for st in seen)
-    assert any({v["uav"] for v in st["vehicles"] if v["state"] == "flying"} == {1, 2, 3} for st in seen)
-    assert any(s["status"] == "ok" for st in seen for s in st["sites"])
     assert res.launched and res.sorties == {1: 2, 2: 2, 3: 2}
     ev = _events(res.log_path)
     for u in (1, 2, 3):
@@ -135,6 +105,47 @@ def test_every_uav_flies_its_sorties_and_is_launched_again_after_each_swap(sorti
         per_site[e["site"]] = per_site.get(e["site"], 0) + 1
     assert set(per_site) == {n.id for n in sortie_export[2].nodes} and min(per_site.values()) >= 2
     assert not res.overdue
+
+
+def test_patrol_web_serves_the_live_map_while_it_flies(sortie_export, tmp_path):
+    """`patrol --web`: while the patrol flies, the map's state shows the three vehicles flying and sites visited."""
+    import threading
+    import urllib.request
+
+    out, plan, _ = sortie_export
+    fleet = Fleet(out)
+    urls: list[str] = []
+    seen: list[dict] = []
+    stop = threading.Event()
+
+    def poll() -> None:
+        while not stop.is_set():
+            if urls:
+                try:
+                    with urllib.request.urlopen(urls[0] + "state.json", timeout=5) as r:
+                        seen.append(json.loads(r.read()))
+                except OSError:
+                    pass
+            stop.wait(0.5)
+
+    th = threading.Thread(target=poll, daemon=True)
+    th.start()
+    try:
+        res = run_patrol(
+            out,
+            fleet.urls,
+            _options(tmp_path, web_port=0),
+            PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=1, min_battery_pct=0),
+            on_web=urls.append,
+        )
+    finally:
+        stop.set()
+        fleet.close()
+    assert res.launched
+    assert urls and urls[0].startswith("http://127.0.0.1:")
+    assert seen and all(st["kind"] == "live" for st in seen)
+    assert any({v["uav"] for v in st["vehicles"] if v["state"] == "flying"} == {1, 2, 3} for st in seen)
+    assert any(s["status"] == "ok" for st in seen for s in st["sites"])
 
 
 def test_a_vehicle_without_its_mission_gets_it_uploaded_and_verified_before_it_is_armed(sortie_export, tmp_path):
