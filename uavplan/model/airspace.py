@@ -701,8 +701,8 @@ def route_legs(
     diff = P[None, :, :] - P[:, None, :]
     length = np.where(direct, np.sqrt((diff**2).sum(axis=-1)), np.inf)
     units = _units(diff)
-    first = np.full((n, n), -1, dtype=np.int64)
-    last = np.full((n, n), -1, dtype=np.int64)
+    first = np.full((n, n), -1, dtype=np.int32)
+    last = np.full((n, n), -1, dtype=np.int32)
     dep = units.copy()
     arr = units.copy()
     corner_s = np.zeros((n, n))

@@ -599,7 +599,7 @@ def _geometry(airspace: Airspace, lat: float, lon: float) -> AirspaceGeometry:
     return AirspaceGeometry(airspace, _plane(lat, lon))
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=4)  # (n, n) arrays: about 100 MB each for 1000 sites
 def _legs(airspace, lat: float, lon: float, pts: bytes, timing, speed_mps: float, wind: Wind) -> LegGeometry:
     """The legs among ``pts`` (the bytes of an (n, 2) float array) around the zones: one routing per scenario,
     speed, wind and timing model, shared by every UAV and every evaluation."""
