@@ -296,7 +296,7 @@ def test_a_flying_mocks_visit_turns_its_site_from_due_to_ok_within_2_s(browser, 
     write_export(out, files, mans)
     save_plan(plan, out / "plan.json")
     (m,) = load_export(out, "ardupilot")
-    speed = 5.0  # slow enough for the page to see each site waiting first
+    speed = 10.0  # the first site at about 4 s of wall time
     mock = FlyingAutopilot(firmware="ardupilot", sysid=1, home=m.home, speed=speed, autostart=False).start()
     urls: list[str] = []
     visits: list[tuple[float, int]] = []
@@ -311,7 +311,7 @@ def test_a_flying_mocks_visit_turns_its_site_from_due_to_ok_within_2_s(browser, 
             run_watch(
                 out,
                 [mock.url],
-                WatchOptions(speed=speed, seconds=40, heartbeat_s=5, web_port=0, log_path=tmp_path / "w.jsonl"),
+                WatchOptions(speed=speed, seconds=25, heartbeat_s=5, web_port=0, log_path=tmp_path / "w.jsonl"),
                 emit=emit,
                 on_web=urls.append,
             )
