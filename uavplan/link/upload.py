@@ -118,7 +118,7 @@ def upload_and_verify(
         seconds=time.monotonic() - start,
         firmware=fw,
         params=tuple(sorted(set_vals.items())),
-        notes=storage_notes(items, fw) + storage_notes(fence, fw) + storage_notes(rally, fw) + extra.pop("notes"),
+        notes=storage_notes(items, fw) + storage_notes(fence, fw) + storage_notes(rally, fw),
         **extra,
     )
 
@@ -154,9 +154,8 @@ def _fence_report(
         nf, nr = stored_counts(link, tgt, t)
         held = [f"{n} fence item(s)" for n in (nf,) if n] + [f"{n} rally point(s)" for n in (nr,) if n]
         if not held:
-            return {"notes": ()}
+            return {}
         return {
-            "notes": (),
             "fence_warnings": (
                 f"the vehicle holds {' and '.join(held)} that this plan did not send (its scenario has no zones or rally "
                 f"points); left as they were: another job's fence may stop this mission, its rally points draw a return",
@@ -164,7 +163,6 @@ def _fence_report(
         }
     state = fence_state(link, tgt, fw, t) if fence else None
     return {
-        "notes": (),
         "fence_items": len(fence),
         "rally_points": len(rally),
         "fence_on": None if state is None else state.on,
@@ -274,7 +272,7 @@ def _verify_on_board(
         seconds=time.monotonic() - start,
         firmware=fw,
         params=tuple(sorted(have_params.items())),
-        notes=storage_notes(items, fw) + extra.pop("notes"),
+        notes=storage_notes(items, fw),
         **extra,
     )
 
