@@ -151,8 +151,9 @@ def test_fence_file_layout_is_what_mavproxy_and_mission_planner_load(zones, tmp_
         mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
         mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     )
-    assert [int(r[3]) for r in rows] == [exclusion] * n_sub + [circle] + [inclusion] * n_field
-    assert float(rows[n_sub][4]) == mast.circle[2] and {float(r[4]) for r in rows[:n_sub]} == {n_sub}
+    # Polygons first, circles after them (PX4 1.16 drops areas when a polygon follows a circle: recorded, docs/LINK.md)
+    assert [int(r[3]) for r in rows] == [exclusion] * n_sub + [inclusion] * n_field + [circle]
+    assert float(rows[-1][4]) == mast.circle[2] and {float(r[4]) for r in rows[:n_sub]} == {n_sub}
     for kind, loader, want in (
         ("fence", mavwp.MissionItemProtocol_Fence(), fence_items(scen.airspace)),
         ("rally", mavwp.MissionItemProtocol_Rally(), rally_items(scen.airspace)),
