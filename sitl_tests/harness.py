@@ -28,6 +28,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -160,14 +161,47 @@ class SitlVehicle:
             fcntl.flock(self._lock, fcntl.LOCK_UN)
             self._lock.close()
             self._lock = None
+        if remove and self.kind == "ardupilot":
+            _release(self.instance)  # its final stop (a restart stops with remove=False and keeps the instance)
         if remove and self._own_dir:
             shutil.rmtree(self.workdir, ignore_errors=True)
 
 
+# ArduPilot instance numbers this process holds (an open, flock'ed file each, in one folder every test process on the
+# machine shares). A vehicle restarted after a kill (a power cycle, a lost vehicle brought back) keeps its instance
+# and its ports; without the reservation another test process could pick that instance while its ports are free
+# between the kill and the restart, and two vehicles would then answer on one port (seen: CI of issue 25's merge).
+_RESERVED: dict[int, Any] = {}
+
+
+def _reserve(i: int) -> bool:
+    """Hold ArduPilot instance ``i`` for this process (False: another process, or a vehicle of this one, holds it)."""
+    if i in _RESERVED:
+        return False
+    d = Path(tempfile.gettempdir()) / "uavplan-sitl-instances"
+    d.mkdir(exist_ok=True)
+    f = open(d / f"ardupilot-{i}.lock", "w")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return False
+    _RESERVED[i] = f
+    return True
+
+
+def _release(i: int) -> None:
+    f = _RESERVED.pop(i, None)
+    if f is not None:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
+
+
 def _pick_instance(first: int = 0) -> int:
-    """The lowest ArduPilot instance number >= first whose TCP ports (5760 + 10 I ... +3) are all free."""
+    """The lowest ArduPilot instance number >= first whose TCP ports (5760 + 10 I ... +3) are all free and that no test
+    process holds (``_reserve``); it is then held by this one until its vehicle's final ``stop``."""
     for i in range(first, first + 40):
-        if all(_tcp_free(5760 + 10 * i + k) for k in range(4)):
+        if all(_tcp_free(5760 + 10 * i + k) for k in range(4)) and _reserve(i):
             return i
     raise RuntimeError("no free ArduPilot SITL instance (TCP ports 5760 + 10*I are all taken)")
 
@@ -198,13 +232,18 @@ def start_ardupilot(
     own = workdir is None
     wd = Path(tempfile.mkdtemp(prefix=f"uavplan-ap{sysid}-")) if workdir is None else Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
-    inst = (
-        instance
-        if same_ports and instance is not None
-        else _pick_instance(0 if instance is None else instance)
-        if instance is None or not all(_tcp_free(5760 + 10 * instance + k) for k in range(4))
-        else instance
-    )
+    if same_ports and instance is not None:
+        inst = instance  # a restart: the instance (and its reservation, when this process holds it) stays
+        if inst not in _RESERVED:
+            _reserve(inst)
+    elif (
+        instance is not None
+        and all(_tcp_free(5760 + 10 * instance + k) for k in range(4))
+        and (instance in _RESERVED or _reserve(instance))
+    ):
+        inst = instance  # free, and held by this process already (a vehicle of its own, stopped) or now
+    else:
+        inst = _pick_instance(0 if instance is None else instance)
     defaults_arg = str(defaults.resolve())
     if params:
         extra = wd / "extra.parm"

@@ -354,3 +354,11 @@ def test_serve_command_serves_and_refuses_a_missing_plan(tmp_path, capsys):
     rc = main(["serve", str(tmp_path / "out"), "--port", "0", "--seconds", "0.3"])
     err = capsys.readouterr().err
     assert rc == 0 and "map: http://127.0.0.1:" in err
+
+
+def test_a_value_not_yet_known_is_null_not_a_broken_state(paper43):
+    plan, scen = paper43
+    with MapServer(map_data(plan, scen), live=True) as web:
+        web.update({"t": 1.0, "sites": [], "vehicles": [{"uav": 1, "state": "ground", "lag_s": float("nan")}], "alarms": []})
+        code, body, _ = _get(web.url + "state.json")
+        assert code == 200 and json.loads(body)["vehicles"][0]["lag_s"] is None

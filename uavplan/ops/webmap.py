@@ -293,6 +293,24 @@ class MapServer:
         return self._closed
 
 
+def state_json(state: dict[str, Any]) -> str:
+    """The state as strict JSON: a NaN or an infinity anywhere (a value not yet known) becomes null."""
+    try:
+        return json.dumps(state, allow_nan=False, default=str)
+    except ValueError:
+        return json.dumps(_finite(state), allow_nan=False, default=str)
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    return v
+
+
 class _Server6(ThreadingHTTPServer):
     address_family = socket.AF_INET6
 
@@ -348,7 +366,7 @@ def _handler(server: MapServer):
                     name, ctype = STATIC[parts.path]
                     self._send(200, (WEB / name).read_bytes(), ctype)
                 elif parts.path == "/state.json":
-                    body = json.dumps(server.state(), allow_nan=False, default=str).encode()
+                    body = state_json(server.state()).encode()
                     self._send(200, body, "application/json")
                 elif parts.path == "/events":
                     self._stream()
@@ -389,7 +407,7 @@ def _handler(server: MapServer):
                     break
                 if new != version:
                     version = new
-                    payload = json.dumps(server.state(), allow_nan=False, default=str)
+                    payload = state_json(server.state())
                     self.wfile.write(f"event: state\ndata: {payload}\n\n".encode())
                     self.wfile.flush()
                     last = time.monotonic()
