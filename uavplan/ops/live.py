@@ -32,8 +32,12 @@ from uavplan.ops.watch import Watch, watch_plan
 
 log = logging.getLogger(__name__)
 
-# The mission check's download: the protocol's timeouts, two whole tries (the watch's loop waits for it).
-_CHECK_TIMEOUTS = Timeouts(attempts=2)
+# The mission check's download: two whole tries (the watch's loop waits for it), each item waited for 1 s (the
+# protocol's 0.25 s, five resends, gave up after 1.5 s without an item: on the 2-core CI host running PX4 SIH beside
+# three ArduCopters, the checks of the merged issue-25 SITL runs failed that way, "no item 6 of 19", and a vehicle
+# whose mission cannot be read has none of its visits credited). A vehicle that does not answer at all still fails
+# within the count's timeouts.
+_CHECK_TIMEOUTS = Timeouts(attempts=2, item_s=1.0)
 
 
 class EventLog:
