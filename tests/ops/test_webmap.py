@@ -23,6 +23,9 @@ from uavplan.ops.webmap import MapServer, is_loopback, map_data, plan_site_statu
 from tests.helpers import MISSIONS, ROOT
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+# The browser tests share the PX4 SITL tests' xdist group: Chromium is the heaviest thing the unit tests run, and
+# PX4 SIH, which runs on the host's clock, flew its patrol 9-10 % slow beside it on the 2-core CI host (0.2 % alone).
+BROWSER = pytest.mark.xdist_group("px4")
 ARTIFACTS = Path(os.environ.get("UAVPLAN_TEST_ARTIFACTS", ROOT / "test-artifacts"))
 
 
@@ -213,6 +216,7 @@ def _screenshot(page, name: str) -> Path:
     return path
 
 
+@BROWSER
 def test_the_plan_page_shows_43_sites_and_3_routes(browser, paper43):
     plan, scen = paper43
     with MapServer(map_data(plan, scen)) as web:
@@ -235,6 +239,7 @@ def test_the_plan_page_shows_43_sites_and_3_routes(browser, paper43):
         assert errors == []
 
 
+@BROWSER
 def test_the_zones_and_rally_points_are_drawn(browser):
     from uavplan.model.scenario import load_scenario
     from uavplan.planning.allocate import balance
@@ -254,6 +259,7 @@ def _fill(page, site: int) -> str:
     return page.locator(f"path.site[data-site='{site}']").get_attribute("fill") or ""
 
 
+@BROWSER
 def test_live_statuses_reach_the_page_and_an_overdue_site_turns_red(browser, paper43):
     plan, scen = paper43
     with MapServer(map_data(plan, scen), live=True) as web:
@@ -278,6 +284,7 @@ def test_live_statuses_reach_the_page_and_an_overdue_site_turns_red(browser, pap
         assert errors == []
 
 
+@BROWSER
 def test_a_flying_mocks_visit_turns_its_site_from_due_to_ok_within_2_s(browser, tmp_path):
     """uavplan watch --web over a flying mock: the page shows the site waiting (due) until the watch credits a
     visit, then ok, at most 2 s after the watch's visit event."""
