@@ -193,3 +193,28 @@ def field_zones_plan() -> tuple[Any, Any]:
 
     scen = load_scenario(FIELD_ZONES)
     return build_plan(scen, [((1, 2, 3, 4, 5, 6), FIELD_ZONES_ROUTE)], seed=0, algorithm="manual"), scen
+
+
+def recorded_item(d: dict, mission_type: int = 0) -> Any:
+    """A ``MissionItem`` from an autopilot recording's item (tests/data/autopilots/*.json: degE7 x/y, "NaN" as text)."""
+    import math
+
+    from uavplan.missions.items import MissionItem
+
+    def num(v):
+        return math.nan if v == "NaN" else float(v)
+
+    return MissionItem(
+        seq=d["seq"],
+        command=d["command"],
+        frame=d["frame"],
+        param1=num(d["param1"]),
+        param2=num(d["param2"]),
+        param3=num(d["param3"]),
+        param4=num(d["param4"]),
+        x_lat=d["x"] / 1e7,
+        y_lon=d["y"] / 1e7,
+        z_m=num(d["z"]),
+        autocontinue=d["autocontinue"],
+        mission_type=mission_type,
+    )

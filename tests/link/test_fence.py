@@ -8,7 +8,6 @@ with plain pymavlink; sitl_tests/test_fence.py re-checks uavplan's own client ag
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from uavplan.link.mock import DEFAULT_PARAMS, FENCE, RALLY, Failure, FailureMode
 from uavplan.link.storage import stored_item
 from uavplan.missions.fence import RALLY_FRAME, fence_items, rally_items
 from uavplan.missions.gates import leg_crossings
+from tests.helpers import recorded_item
 from uavplan.missions.items import Mission, MissionItem
 from uavplan.model.geo import LocalPlane
 from uavplan.model.scenario import load_scenario
@@ -37,25 +37,7 @@ SCENARIO = ROOT / "missions" / "field-zones.toml"
 HOME = (-35.363261, 149.165230, 584.0)
 
 
-def _num(v):
-    return math.nan if v == "NaN" else float(v)
-
-
-def _item(d: dict, mission_type: int = 0) -> MissionItem:
-    return MissionItem(
-        seq=d["seq"],
-        command=d["command"],
-        frame=d["frame"],
-        param1=_num(d["param1"]),
-        param2=_num(d["param2"]),
-        param3=_num(d["param3"]),
-        param4=_num(d["param4"]),
-        x_lat=d["x"] / 1e7,
-        y_lon=d["y"] / 1e7,
-        z_m=_num(d["z"]),
-        autocontinue=d["autocontinue"],
-        mission_type=mission_type,
-    )
+_item = recorded_item  # the recordings' items (tests/helpers.py)
 
 
 def _fields(it: MissionItem) -> tuple:

@@ -19,6 +19,7 @@ from uavplan.link import Timeouts, connect, download_mission, mission_difference
 from uavplan.link._mav import mavlink
 from uavplan.link.mock import MockAutopilot
 from uavplan.link.storage import stored_item, upload_refusal
+from tests.helpers import recorded_item
 from uavplan.missions.items import MissionItem
 
 from tests.helpers import DATA
@@ -27,24 +28,7 @@ RECORDINGS = DATA / "autopilots"  # recorded from the real autopilots
 FIRMWARES = ("ardupilot", "px4")
 
 
-def _num(v):
-    return math.nan if v == "NaN" else float(v)
-
-
-def _item(d: dict) -> MissionItem:
-    return MissionItem(
-        seq=d["seq"],
-        command=d["command"],
-        frame=d["frame"],
-        param1=_num(d["param1"]),
-        param2=_num(d["param2"]),
-        param3=_num(d["param3"]),
-        param4=_num(d["param4"]),
-        x_lat=d["x"] / 1e7,
-        y_lon=d["y"] / 1e7,
-        z_m=_num(d["z"]),
-        autocontinue=d["autocontinue"],
-    )
+_item = recorded_item  # the recordings' items (tests/helpers.py)
 
 
 def _recording(fw: str) -> dict:
