@@ -177,7 +177,7 @@ def build_loops(plan, scenario) -> list[Loop]:
                 route=tuple(u.route),
                 arrivals_s=t[1:-1].copy(),
                 flight_time_s=float(t[-1]),
-                swap_s=float(scenario.swap_total_s),
+                swap_s=float(scenario.for_uav(u.id).swap_total_s),  # a roster's UAV: its base's swap (issue 27)
                 period_s={n: float(scenario.node(n).period_s) for n in nodes},
             )
         )

@@ -176,4 +176,6 @@ def output_options(args) -> tuple[Path, str | None]:
         return outdir, None
     from uavplan.missions.formats import parse_firmwares
 
+    if args.firmware in ("auto", "own"):  # each UAV's own when the roster names them (issue 27), resolved per plan
+        return outdir, args.firmware
     return outdir, ",".join(parse_firmwares(args.firmware))

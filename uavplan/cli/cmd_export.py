@@ -33,7 +33,11 @@ examples:
 
 def add_arguments(p) -> None:
     p.add_argument("plan", help="plan.json written by `uavplan plan`")
-    p.add_argument("--firmware", default="px4", help="px4, ardupilot or both (comma list allowed); default px4")
+    p.add_argument(
+        "--firmware",
+        default="auto",
+        help="px4, ardupilot or both (comma list allowed); default: each UAV's own when [[uavs]] names it, else px4",
+    )
     p.add_argument(
         "--format",
         default="plan,waypoints,geojson,kml",

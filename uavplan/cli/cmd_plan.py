@@ -82,7 +82,11 @@ def add_arguments(p) -> None:
     p.add_argument("--pop-size", type=int, default=None, help="ACIGA population per cluster (default: [planner] pop_size)")
     p.add_argument("--generations", type=int, default=None, help="ACIGA generations per cluster (default: [planner] generations)")
     add_min_slack(p)
-    p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (comma list; default both)")
+    p.add_argument(
+        "--firmware",
+        default="auto",
+        help="missions for px4, ardupilot or both (comma list); default: each UAV's own when [[uavs]] names it, else both",
+    )
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)
     add_quiet(p)

@@ -64,7 +64,11 @@ def add_arguments(p) -> None:
         "its tightest nodes, without editing the scenario",
     )
     add_min_slack(p)
-    p.add_argument("--firmware", default="px4,ardupilot", help="missions for px4, ardupilot or both (default both)")
+    p.add_argument(
+        "--firmware",
+        default="auto",
+        help="missions for px4, ardupilot or both; default: each UAV's own when [[uavs]] names it, else both",
+    )
     p.add_argument("--no-export", action="store_true", help="write plan.json only, no mission files")
     add_json(p)
     add_quiet(p)

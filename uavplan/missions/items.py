@@ -14,7 +14,7 @@ from dataclasses import replace as _replace
 
 from pymavlink import mavutil
 
-from uavplan.errors import MissionError
+from uavplan.errors import MissionError, ScenarioError
 
 mavlink = mavutil.mavlink
 
@@ -257,6 +257,10 @@ def build_mission(
     from uavplan.errors import PlanError
 
     where = f"UAV {uav_id}"
+    try:  # a roster's UAV (issue 27): its speed, timing, base (home, swap) and altitude
+        scenario = scenario.for_uav(uav_id)
+    except ScenarioError as exc:
+        raise MissionError(str(exc)) from None
     if firmware not in FIRMWARES:
         raise MissionError(f"{where}: firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}")
     if swap not in SWAPS:

@@ -82,6 +82,7 @@ class RouteProblem:
         it, from the base at the fleet's ``altitude_m``.
         """
         ids = tuple(scen.node_ids if node_ids is None else node_ids)
+        scen = scen.for_uav(uav_id)  # a roster's UAV: its own speed, endurance, timing and base's swap (issue 27)
         pos = scen.positions_xy(ids, uav_id=uav_id)
         fl, pl = scen.fleet, scen.planner
         return cls(

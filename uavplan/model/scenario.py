@@ -27,6 +27,7 @@ import numpy as np
 from uavplan.errors import ScenarioError
 from uavplan.model.airspace import Airspace, AirspaceGeometry, LegGeometry, airspace_from_dict, route_legs
 from uavplan.model.geo import LocalPlane
+from uavplan.model.roster import UavSpec, assign_slots, spread, uavs_from_tables
 from uavplan.options import NAMES, OptionNames
 from uavplan.model.timing import TimingModel, timing_from_config
 from uavplan.model.wind import Wind, wind_check
@@ -85,6 +86,10 @@ class Base:
     lon: float
     alt_amsl_m: float = 0.0
     pads: tuple[tuple[float, float], ...] | None = None
+    # [[bases]] (issue 27): the base's name, how many UAVs it can hold, its own battery-swap time
+    id: str = ""
+    max_uavs: int | None = None
+    swap_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -212,6 +217,8 @@ class Fleet:
     heading_deg: float | None = None
     face_lat: float | None = None  # a point every site faces (its heading: the bearing from the site to it)
     face_lon: float | None = None
+    # Each roster UAV's own cruise altitude, (id, metres) ([[uavs]] altitude_m, issue 27): not stepped.
+    altitudes: tuple[tuple[int, float], ...] = ()
 
     def __post_init__(self) -> None:
         problem = site_action_problem(
@@ -282,6 +289,9 @@ class Fleet:
         """UAV ``uav_id``'s cruise altitude above home: altitude_m + (uav_id - 1) * step (1-based ids)."""
         if uav_id is None:
             return float(self.altitude_m)
+        for u, alt in self.altitudes:
+            if u == uav_id:
+                return float(alt)
         step = self.altitude_step if altitude_step_m is None else altitude_step_m
         return float(self.altitude_m) + (uav_id - 1) * float(step)
 
@@ -356,10 +366,95 @@ class Scenario:
     source_files: tuple[tuple[str, str], ...] = ()  # (path, sha256) of the scenario file's values and of its node file
     legacy_hash: str = ""  # sha256 of the files' bytes, as plans made before the values hash recorded it
     airspace: Airspace | None = None  # keep-out zones, the keep-in area, rally points (issue 25); None = none given
+    # Several bases and UAVs that differ (issue 27, docs/MODEL.md §13); all empty for a [base] and [fleet] uavs = N.
+    bases: tuple[Base, ...] = ()  # [[bases]]; ``base`` is the first (the plane's origin)
+    roster: tuple[UavSpec, ...] = ()  # the UAVs that fly, each with its base and its own values
+    pool: tuple[UavSpec, ...] | None = None  # [[uavs]] as written (the aircraft there are); None: the [fleet]'s kind
+    origin: tuple[float, float] | None = None  # a UAV's view (``for_uav``): the plane's origin, ``base`` being its own
+    view_of: int | None = None  # the UAV a view is for
+    _views: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def plane(self) -> LocalPlane:
+        if self.origin is not None:
+            return _plane(*self.origin)
         return _plane(self.base.lat, self.base.lon)
+
+    # ---- several bases, UAVs that differ (issue 27)
+
+    @property
+    def multi(self) -> bool:
+        """The scenario flies a roster ([[bases]] or [[uavs]]): each UAV its own base and values."""
+        return bool(self.roster)
+
+    @property
+    def all_bases(self) -> tuple[Base, ...]:
+        return self.bases if self.bases else (self.base,)
+
+    def base_named(self, base_id: str) -> Base:
+        for b in self.all_bases:
+            if b.id == base_id:
+                return b
+        raise ScenarioError(f"{self.source or self.name}: no base {base_id!r} (bases: {', '.join(b.id for b in self.all_bases)})")
+
+    def base_xy(self, base: Base) -> tuple[float, float]:
+        """A base's (east, north) metres on the scenario's plane (the first base at (0, 0))."""
+        lat0, lon0 = self.origin if self.origin is not None else (self.base.lat, self.base.lon)
+        if (base.lat, base.lon) == (lat0, lon0):
+            return (0.0, 0.0)
+        x, y = self.plane.to_local(base.lat, base.lon)
+        return (float(x), float(y))
+
+    def spec(self, uav_id: int) -> UavSpec:
+        """UAV ``uav_id`` of the roster (``ScenarioError`` when it has none)."""
+        for s in self.roster:
+            if s.id == uav_id:
+                return s
+        ids = ", ".join(str(s.id) for s in self.roster)
+        raise ScenarioError(f"{self.source or self.name}: the fleet has no UAV {uav_id} (UAVs: {ids})")
+
+    def base_of(self, uav_id: int) -> Base:
+        """The base UAV ``uav_id`` takes off from, swaps at and lands at (the one base without a roster)."""
+        return self.base_named(self.spec(uav_id).base) if self.multi else self.base
+
+    def uav_ids(self) -> list[int]:
+        """The flying UAVs' ids: the roster's, else 1 .. [fleet] uavs."""
+        return [s.id for s in self.roster] if self.multi else list(range(1, self.fleet.uavs + 1))
+
+    @property
+    def root(self) -> "Scenario":
+        """The scenario a UAV's view (``for_uav``) was made from; the scenario itself otherwise."""
+        return self._views.get("root", self)
+
+    def for_uav(self, uav_id: int | None) -> "Scenario":
+        """The scenario as UAV ``uav_id`` flies it: its speed, endurance, timing model and base (its swap time and
+        home altitude) in ``fleet``, ``timing`` and ``base``, on the same plane. The scenario itself without a roster."""
+        if uav_id is None or not self.multi or self.view_of == uav_id:
+            return self
+        root = self.root
+        view = root._views.get(uav_id)
+        if view is None:
+            spec = root.spec(uav_id)
+            base = root.base_named(spec.base)
+            fl = root.fleet
+            fleet = replace(
+                fl,
+                speed_mps=fl.speed_mps if spec.speed_mps is None else spec.speed_mps,
+                endurance_s=fl.endurance_s if spec.endurance_s is None else spec.endurance_s,
+                swap_s=fl.swap_s if base.swap_s is None else base.swap_s,
+                timing=fl.timing if spec.timing is None else spec.timing,
+            )
+            timing = root.timing if fleet.timing == fl.timing else _roster_timing(root, fleet.timing)
+            view = replace(root, base=base, fleet=fleet, timing=timing, origin=(root.base.lat, root.base.lon), view_of=uav_id)
+            view._views["root"] = root
+            root._views[uav_id] = view
+        return view
+
+    def with_crew(self, specs: Sequence[UavSpec]) -> "Scenario":
+        """The scenario flown by ``specs`` (ids, bases, slots as given): the fleet of that size, their altitudes."""
+        specs = tuple(specs)
+        alts = tuple((s.id, float(s.altitude_m)) for s in specs if s.altitude_m is not None)
+        return replace(self, roster=specs, fleet=replace(self.fleet, uavs=len(specs), altitudes=alts, layout_uavs=None))
 
     @property
     def node_ids(self) -> tuple[int, ...]:
@@ -377,13 +472,18 @@ class Scenario:
         out = np.zeros((len(nodes) + 1, 2))
         if uav_id is not None:
             out[0] = self.pad_xy(uav_id)
+        elif self.origin is not None:
+            out[0] = self.base_xy(self.base)
         for j, n in enumerate(nodes, start=1):
             out[j] = (n.x_m, n.y_m)
         return out
 
     @property
     def pad_layout(self) -> str:
-        """Where the UAVs take off and land: "scenario" ([base] pads), "ring" (the default ring) or "base" (one point)."""
+        """Where the UAVs take off and land: "scenario" ([base] pads), "ring" (the default ring), "base" (one point),
+        or "bases" (a roster: each UAV at its own base, on its slot there)."""
+        if self.multi:
+            return "bases"
         if self.base.pads is not None:
             return "scenario"
         if self.fleet.layout_size >= 2 and not self.fleet.paper:
@@ -393,6 +493,13 @@ class Scenario:
     def pad_xy(self, uav_id: int) -> tuple[float, float]:
         """UAV ``uav_id``'s pad, (east, north) metres on the base plane (docs/MODEL.md §1, "Pads")."""
         layout = self.pad_layout
+        if layout == "bases":
+            spec = self.spec(uav_id)
+            base = self.base_named(spec.base)
+            bx, by = self.base_xy(base)
+            ring = base.pads if base.pads is not None else default_pad_ring(spec.layout)
+            e, n = ring[spec.slot] if spec.slot < len(ring) else (0.0, 0.0)
+            return (bx + float(e), by + float(n))
         if layout == "base":
             return (0.0, 0.0)
         pads = self.base.pads if layout == "scenario" else default_pad_ring(self.fleet.layout_size)
@@ -408,7 +515,11 @@ class Scenario:
     def pad_geo(self, uav_id: int) -> tuple[float, float]:
         """UAV ``uav_id``'s pad as (lat, lon): the base itself when it has no pad of its own."""
         e, n = self.pad_xy(uav_id)
-        if e == 0.0 and n == 0.0:
+        if self.multi:
+            base = self.base_of(uav_id)
+            if (e, n) == self.base_xy(base):
+                return (base.lat, base.lon)
+        elif e == 0.0 and n == 0.0:
             return (self.base.lat, self.base.lon)
         lat, lon = self.plane.to_geo(e, n)
         return (float(lat), float(lon))
@@ -423,16 +534,24 @@ class Scenario:
     def layout_record(self) -> dict[str, Any]:
         """What plan.json records under "layout": the fleet size the pads and altitudes are laid out for, the pads'
         source ("ring", "scenario", "base") and the altitude step in force."""
-        return {"uavs": self.fleet.layout_size, "pads": self.pad_layout, "altitude_step_m": self.fleet.altitude_step}
+        out: dict[str, Any] = {
+            "uavs": self.fleet.layout_size,
+            "pads": self.pad_layout,
+            "altitude_step_m": self.fleet.altitude_step,
+        }
+        if self.multi:
+            out["bases"] = [b.id for b in self.all_bases]
+        return out
 
     def has_layout(self) -> bool:
         """True when the UAVs have pads of their own or a default altitude step (what plans made before
         per-UAV pads did not have: plan.json then records "layout")."""
-        return self.pad_layout != "base" or (self.fleet.altitude_step_m is None and self.fleet.altitude_step > 0)
+        return self.multi or self.pad_layout != "base" or (self.fleet.altitude_step_m is None and self.fleet.altitude_step > 0)
 
     @property
     def swap_total_s(self) -> float:
-        """The swap Δ the model times: [fleet] swap_s, plus [timing] restart_s when a swap power-cycles the vehicle."""
+        """The swap Δ the model times: [fleet] swap_s, plus [timing] restart_s when a swap power-cycles the vehicle
+        (a UAV's view, ``for_uav``: its base's swap_s and its timing's restart_s)."""
         return float(self.fleet.swap_s) + float(getattr(self.timing, "restart_s", 0.0) or 0.0)
 
     def periods(self, node_ids=None) -> np.ndarray:
@@ -488,6 +607,8 @@ class Scenario:
     def bind_timing(self, node_ids=None, uav_id: int | None = None, altitude_m: float | None = None):
         """The scenario's timing bound to these sites (row 0: UAV ``uav_id``'s pad, else the base) at the fleet's
         speed and wind, at ``altitude_m`` (default: that UAV's cruise altitude), with each site's dwell."""
+        if uav_id is not None and self.multi and self.view_of != uav_id:
+            return self.for_uav(uav_id).bind_timing(node_ids, uav_id=uav_id, altitude_m=altitude_m)
         fl = self.fleet
         pos = self.positions_xy(node_ids, uav_id=uav_id)
         alt = fl.cruise_altitude_m(uav_id) if altitude_m is None else altitude_m
@@ -509,16 +630,26 @@ class Scenario:
         if not self.has_zones:
             return None
         assert self.airspace is not None
-        return _geometry(self.airspace, self.base.lat, self.base.lon)
+        lat0, lon0 = self.origin if self.origin is not None else (self.base.lat, self.base.lon)
+        return _geometry(self.airspace, lat0, lon0)
 
     def leg_points(self) -> tuple[np.ndarray, dict[int, int]]:
         """The points legs join, (n, 2): row 0 the base, then each pad of the layout, then the sites in file order;
-        and each UAV's row of its pad (the base's row 0 when the UAVs share it)."""
+        and each UAV's row of its pad (the base's row 0 when the UAVs share it). With a roster, the bases after the
+        first follow the pads, keyed -1, -2, … (``-k`` for ``all_bases[k]``)."""
         layout = self.pad_layout
         pads = [] if layout == "base" else list(range(1, self.fleet.layout_size + 1))
+        if layout == "bases":
+            pads = [sp.id for sp in self.roster]
         if layout == "scenario" and self.base.pads is not None:
             pads = list(range(1, len(self.base.pads) + 1))
-        pts = [(0.0, 0.0)] + [self.pad_xy(u) for u in pads] + [(n.x_m, n.y_m) for n in self.nodes]
+        pts = [(0.0, 0.0)] + [self.pad_xy(u) for u in pads]
+        if layout == "bases":
+            root = self.root
+            others = list(root.all_bases[1:])
+            pts += [root.base_xy(b) for b in others]
+            pads = pads + [-k for k in range(1, len(others) + 1)]
+        pts += [(n.x_m, n.y_m) for n in self.nodes]
         return np.asarray(pts, dtype=float), {u: k for k, u in enumerate(pads, start=1)}
 
     def legs(self) -> LegGeometry | None:
@@ -527,10 +658,11 @@ class Scenario:
         if not self.has_zones:
             return None
         pts, _ = self.leg_points()
+        lat0, lon0 = self.origin if self.origin is not None else (self.base.lat, self.base.lon)
         return _legs(
             self.airspace,
-            self.base.lat,
-            self.base.lon,
+            lat0,
+            lon0,
             pts.tobytes(),
             self.timing,  # type: ignore[arg-type]  # every timing model is a frozen dataclass
             self.fleet.speed_mps,
@@ -543,10 +675,16 @@ class Scenario:
         index = {n.id: k for k, n in enumerate(self.nodes, start=1 + len(pad_rows))}
         ids = self.node_ids if node_ids is None else node_ids
         row0 = 0 if uav_id is None else pad_rows.get(uav_id, 0)
+        if uav_id is None and self.multi and self.origin is not None:
+            root = self.root
+            k = next(i for i, b in enumerate(root.all_bases) if b.id == self.base.id)
+            row0 = 0 if k == 0 else pad_rows[-k]
         return np.asarray([row0] + [index[i] for i in ids], dtype=np.int64)
 
     def legs_for(self, node_ids=None, uav_id: int | None = None) -> LegGeometry | None:
         """``legs()`` for the rows of ``positions_xy(node_ids, uav_id)`` (None without zones)."""
+        if uav_id is not None and self.multi and self.view_of != uav_id:
+            return self.for_uav(uav_id).legs_for(node_ids, uav_id)
         legs = self.legs()
         return None if legs is None else legs.sub(self.leg_rows(node_ids, uav_id))
 
@@ -616,7 +754,7 @@ def _plane(lat: float, lon: float) -> LocalPlane:
 
 # --------------------------------------------------------------------------- parsing helpers
 
-_TOP_KEYS = {"name", "base", "fleet", "planner", "nodes", "timing", "airspace", "zones", "rally"}
+_TOP_KEYS = {"name", "base", "bases", "fleet", "planner", "nodes", "timing", "airspace", "zones", "rally", "uavs"}
 _BASE_KEYS = {"lat": float, "lon": float, "alt_amsl_m": float}  # and pads (``_pads_from``)
 # A site's actions (issue 26): per node, and as [fleet] defaults.
 _SITE_TYPES: dict[str, type] = {
@@ -946,9 +1084,22 @@ def scenario_from_dict(
     ``load_scenario``'s)."""
     _check_top_level(data, where)
     name = _typed(data.get("name", Path(where).stem), str, where, "name")
-    base = _base_from(data["base"], where)
+    bases: tuple[Base, ...] = ()
+    if "bases" in data:
+        bases = _bases_from(data["bases"], where)
+        base = bases[0]
+    else:
+        base = _base_from(data["base"], where)
+    pool = None
+    raw_fleet = data["fleet"]
+    if "uavs" in data:
+        from uavplan.model.timing import TIMING_KINDS
 
-    fleet = _fleet_from(data["fleet"], where)
+        if not bases:
+            base = replace(base, id="base")
+        pool = uavs_from_tables(data["uavs"], where, [b.id for b in (bases or (base,))], TIMING_KINDS)
+        raw_fleet = _fleet_defaults_from_roster(raw_fleet, pool, bases or (base,), where)
+    fleet = _fleet_from(raw_fleet, where)
     if steps_mode is not None:
         if steps_mode not in STEPS_MODES:
             raise ScenarioError(f"{names.steps_mode} must be one of {', '.join(STEPS_MODES)}, got {steps_mode!r}")
@@ -983,13 +1134,17 @@ def scenario_from_dict(
         base=base,
         fleet=fleet,
         planner=planner,
-        nodes=_nodes_from_records(raw_nodes, base, where, fleet),
+        nodes=_nodes_from_records(raw_nodes, base, where, fleet, bases),
         timing=timing,
         timing_table=dict(timing_table),
         source=source,
         source_hash=source_hash,
         airspace=airspace,
+        bases=bases,
+        pool=pool,
     )
+    if bases or pool is not None:
+        scen = _with_roster(scen, where, uavs)
     check_airspace(scen, where)
     if steps == "auto":
         scen = scen.replace(fleet=replace(fleet, steps=min_steps(len(scen.nodes), fleet.uavs if uavs is None else uavs)))
@@ -1003,7 +1158,11 @@ def _check_top_level(data: dict[str, Any], where: str) -> None:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (known top-level keys: {', '.join(sorted(_TOP_KEYS))})")
+    if "base" in data and "bases" in data:
+        raise ScenarioError(f"{where}: give [base] (one base) or [[bases]] (several), not both")
     for key in ("base", "fleet", "nodes"):
+        if key == "base" and "bases" in data:
+            continue
         if key not in data:
             stray = [t for t, v in data.items() if isinstance(v, dict) and key in v]
             if stray:
@@ -1029,6 +1188,158 @@ def _base_from(table: Any, where: str) -> Base:
     if not -180 <= b["lon"] <= 180:
         raise ScenarioError(f"{where}: [base] lon must be in [-180, 180], got {b['lon']}")
     return Base(**b, pads=pads)
+
+
+_BASES_KEYS = {**_BASE_KEYS, "id": str, "max_uavs": int, "swap_s": float}
+
+
+def _bases_from(raw: Any, where: str) -> tuple[Base, ...]:
+    """``[[bases]]``: each a [base] with an ``id`` (distinct), optional ``max_uavs`` (> 0) and ``swap_s`` (>= 0)."""
+    if not isinstance(raw, list) or not raw or not all(isinstance(t, dict) for t in raw):
+        raise ScenarioError(f"{where}: bases must be [[bases]] tables (one per base), got {raw!r}")
+    out: list[Base] = []
+    seen: dict[str, int] = {}
+    for k, t in enumerate(raw, start=1):
+        w = f"{where}: [[bases]] #{k}"
+        if "id" not in t:
+            raise ScenarioError(f"{w}: missing key 'id' (the base's name, e.g. id = \"north\"; [[uavs]] base = … names it)")
+        pads = _pads_from(t["pads"], w) if "pads" in t else None
+        v = _table({kk: vv for kk, vv in t.items() if kk != "pads"}, _BASES_KEYS, w, required=("id", "lat", "lon"))
+        w = f"{where}: [[bases]] #{k} ({v['id']!r})"
+        if not v["id"].strip():
+            raise ScenarioError(f"{w}: id must not be empty")
+        if v["id"] in seen:
+            raise ScenarioError(f"{w}: duplicate base id {v['id']!r} (first at [[bases]] #{seen[v['id']]})")
+        seen[v["id"]] = k
+        if not -90 <= v["lat"] <= 90:
+            raise ScenarioError(f"{w}: lat must be in [-90, 90], got {v['lat']}{_swapped_range_hint(v['lat'], v['lon'])}")
+        if not -180 <= v["lon"] <= 180:
+            raise ScenarioError(f"{w}: lon must be in [-180, 180], got {v['lon']}")
+        if "max_uavs" in v and v["max_uavs"] <= 0:
+            raise ScenarioError(f"{w}: max_uavs must be > 0 (the UAVs the base can hold), got {v['max_uavs']}")
+        if "swap_s" in v and not (math.isfinite(v["swap_s"]) and v["swap_s"] >= 0):
+            raise ScenarioError(f"{w}: swap_s must be a finite number of seconds >= 0, got {v['swap_s']}")
+        if pads is not None and v.get("max_uavs") is not None and len(pads) < v["max_uavs"]:
+            raise ScenarioError(f"{w}: pads lists {len(pads)} pad(s) for max_uavs = {v['max_uavs']}; add pads or lower max_uavs")
+        out.append(Base(**v, pads=pads))
+    first = out[0]
+    plane = _plane(first.lat, first.lon)
+    for k, b in enumerate(out[1:], start=2):
+        d = float(math.hypot(*plane.to_local(b.lat, b.lon)))
+        if d > MAX_NODE_DISTANCE_M:
+            raise ScenarioError(
+                f"{where}: [[bases]] #{k} ({b.id!r}) is {d / 1000:.1f} km from the first base ({first.id!r}), beyond the "
+                f"{MAX_NODE_DISTANCE_M / 1000:.0f} km one plane holds; plan the two areas apart"
+            )
+    return tuple(out)
+
+
+def _fleet_defaults_from_roster(raw_fleet: Any, pool: Sequence[UavSpec], bases: Sequence[Base], where: str) -> Any:
+    """[fleet] with [[uavs]]: ``uavs`` may be left out (the roster's size; given, it must be that), ``speed_mps``
+    when every UAV gives its own, ``swap_s`` when every base does."""
+    if not isinstance(raw_fleet, dict):
+        return raw_fleet
+    out = dict(raw_fleet)
+    if "uavs" in out and isinstance(out["uavs"], int) and out["uavs"] != len(pool):
+        raise ScenarioError(
+            f"{where}: [fleet] uavs = {out['uavs']} but [[uavs]] lists {len(pool)} UAV(s); leave uavs out of [fleet] "
+            f"(the roster is the fleet), or plan fewer UAVs (uavs N)"
+        )
+    out.setdefault("uavs", len(pool))
+    if "speed_mps" not in out and all(s.speed_mps is not None for s in pool):
+        out["speed_mps"] = pool[0].speed_mps
+    if "swap_s" not in out and all(b.swap_s is not None for b in bases):
+        out["swap_s"] = bases[0].swap_s
+    return out
+
+
+def _roster_timing(scen: "Scenario", name: str | None) -> TimingModel:
+    """The timing model ``name`` with the scenario's [timing] table when it suits it (a "paper" table suits "paper" only)."""
+    key = ("timing", name)
+    got = scen._views.get(key)
+    if got is None:
+        same = (name == "paper") == (scen.fleet.timing == "paper")
+        got = timing_from_config(name, scen.timing_table if same else {}, scen.source or scen.name)
+        scen._views[key] = got
+    return got
+
+
+def base_demand(scen: "Scenario", node_ids=None) -> np.ndarray:
+    """Each base's share of the work: over the sites nearest it, the time out and back at the [fleet] speed per
+    second of period (what ``spread`` divides the UAVs by)."""
+    bases = scen.all_bases
+    bxy = np.asarray([scen.base_xy(b) for b in bases], dtype=float)
+    nodes = scen.nodes if node_ids is None else [scen.node(i) for i in node_ids]
+    xy = np.asarray([(n.x_m, n.y_m) for n in nodes], dtype=float).reshape(-1, 2)
+    d = np.hypot(*(xy[:, None, :] - bxy[None, :, :]).transpose(2, 0, 1))
+    near = np.argmin(d, axis=1)
+    per = np.asarray([n.period_s for n in nodes], dtype=float)
+    work = (2.0 * d[np.arange(len(nodes)), near] / scen.fleet.speed_mps + 10.0) / per
+    return np.bincount(near, weights=work, minlength=len(bases))
+
+
+def base_caps(scen: "Scenario") -> list[int]:
+    """How many UAVs each base can fly: its max_uavs, and with [[uavs]] no more than the roster puts there."""
+    caps = []
+    for b in scen.all_bases:
+        c = b.max_uavs if b.max_uavs is not None else len(scen.nodes)
+        if scen.pool is not None:
+            c = min(c, sum(1 for s in scen.pool if s.base == b.id))
+        caps.append(int(c))
+    return caps
+
+
+def crew_of(scen: "Scenario", counts: Sequence[int]) -> tuple[UavSpec, ...]:
+    """The UAVs that fly with ``counts[k]`` at base k: the roster's first there (its order), or, without [[uavs]],
+    UAVs of the [fleet]'s kind numbered 1, 2, … base by base, each on the next slot of its base."""
+    bases = scen.all_bases
+    if scen.pool is not None:
+        out = []
+        for b, c in zip(bases, counts):
+            out += [s for s in scen.pool if s.base == b.id][: int(c)]
+        return tuple(sorted(out, key=lambda s: s.id))
+    specs = [UavSpec(id=0, base=b.id) for b, c in zip(bases, counts) for _ in range(int(c))]
+    specs = [replace(sp, id=k) for k, sp in enumerate(specs, start=1)]
+    return assign_slots(
+        specs, {b.id: (len(b.pads) if b.pads is not None else None) for b in bases}, {b.id: b.max_uavs for b in bases}
+    )
+
+
+def choose_crew(scen: "Scenario", N: int) -> tuple[UavSpec, ...]:
+    """A crew of ``N`` UAVs spread over the bases by their work (``base_demand``, ``spread``) within their places."""
+    counts = spread(base_demand(scen), N, base_caps(scen), scen.source or scen.name)
+    return crew_of(scen, counts)
+
+
+def _with_roster(scen: "Scenario", where: str, uavs: int | None) -> "Scenario":
+    """The scenario with its roster: [[uavs]] as given (checked against max_uavs), else [fleet] uavs of the [fleet]'s
+    kind spread over the bases; every UAV's speed checked against the wind."""
+    bases = scen.all_bases
+    if scen.pool is not None:
+        pads_of = {b.id: (len(b.pads) if b.pads is not None else None) for b in bases}
+        pool = assign_slots(scen.pool, pads_of, {b.id: b.max_uavs for b in bases})
+        for b in bases:
+            here = [s.id for s in pool if s.base == b.id]
+            if b.max_uavs is not None and len(here) > b.max_uavs:
+                raise ScenarioError(
+                    f"{where}: base {b.id!r} has max_uavs = {b.max_uavs} but [[uavs]] puts {len(here)} UAVs there "
+                    f"({', '.join(map(str, here))}); move some to another base, or raise max_uavs"
+                )
+            if b.pads is not None and len(here) > len(b.pads):
+                raise ScenarioError(f"{where}: base {b.id!r} lists {len(b.pads)} pad(s) for its {len(here)} UAVs; add pads")
+        scen = scen.replace(pool=pool).with_crew(pool)
+    else:
+        if len(bases) == 1 and bases[0].max_uavs is not None and scen.fleet.uavs > bases[0].max_uavs:
+            raise ScenarioError(
+                f"{where}: [fleet] uavs = {scen.fleet.uavs} is more than base {bases[0].id!r}'s max_uavs = {bases[0].max_uavs}"
+            )
+        scen = scen.with_crew(choose_crew(scen, scen.fleet.uavs))
+    for s in scen.roster:
+        v = scen.for_uav(s.id)
+        refusal, _ = wind_check(v.fleet.wind, v.fleet.speed_mps, v.timing)
+        if refusal:
+            raise ScenarioError(f"{where}: UAV {s.id}: {refusal}")
+    return scen
 
 
 def _pads_from(raw: Any, where: str) -> tuple[tuple[float, float], ...]:
@@ -1123,9 +1434,12 @@ def _raw_node_records(raw: Any, where: str, base_dir: Path) -> list[dict[str, An
     return raw_nodes
 
 
-def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str, fleet: Fleet | None = None) -> tuple[Node, ...]:
+def _nodes_from_records(
+    raw_nodes: list[dict[str, Any]], base: Base, where: str, fleet: Fleet | None = None, bases: Sequence[Base] = ()
+) -> tuple[Node, ...]:
     """Validate each node record (ids unique, one position, within reach of the base) into a ``Node``."""
     plane = _plane(base.lat, base.lon)
+    others = [(float(a), float(b)) for a, b in (plane.to_local(bb.lat, bb.lon) for bb in bases[1:])]
     nodes = []
     seen: dict[int, str] = {}
     # The sites that have a valid lat/lon, to name [base] when it is the one far from all of them.
@@ -1141,7 +1455,7 @@ def _nodes_from_records(raw_nodes: list[dict[str, Any]], base: Base, where: str,
     bad = _BadRows()
     for rec in raw_nodes:
         with bad.row():
-            node = _node_from_record(rec, seen, plane, base, raw_nodes_ll, where, fleet)
+            node = _node_from_record(rec, seen, plane, base, raw_nodes_ll, where, fleet, others)
             nodes.append(node)
     bad.raise_if_any()
     return tuple(nodes)
@@ -1155,6 +1469,7 @@ def _node_from_record(
     raw_nodes_ll: list,
     where: str,
     fleet: Fleet | None = None,
+    others: Sequence[tuple[float, float]] = (),
 ) -> Node:
     """One node record validated into a ``Node`` (its id noted in ``seen``), or the ``ScenarioError`` naming it."""
     rwhere = rec.pop("_where")
@@ -1169,7 +1484,7 @@ def _node_from_record(
         raise ScenarioError(f"{rwhere}: duplicate node id {v['id']} (first at {seen[v['id']]})")
     seen[v["id"]] = rwhere
     x, y, lat, lon = _node_position(v, rwhere, plane)
-    _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where)
+    _check_node_distance(x, y, lat, lon, "lat" in v, rwhere, base, raw_nodes_ll, where, others)
     actions = _site_actions(v, fleet, float(lat), float(lon), rwhere)
     try:
         return Node(
@@ -1262,9 +1577,11 @@ def _check_node_distance(
     base: Base,
     raw_nodes_ll: list[tuple[float, float]],
     where: str,
+    others: Sequence[tuple[float, float]] = (),
 ) -> None:
-    """A node lies between MIN_NODE_DISTANCE_M and MAX_NODE_DISTANCE_M from the base (a far one names a likely swap)."""
-    dist = math.hypot(x, y)
+    """A node lies between MIN_NODE_DISTANCE_M and MAX_NODE_DISTANCE_M from the base (a far one names a likely swap);
+    with several bases, from the nearest."""
+    dist = min([math.hypot(x, y)] + [math.hypot(x - bx, y - by) for bx, by in others])
     if not math.isfinite(dist):
         raise ScenarioError(f"{rwhere}: position does not project to finite metres (lat {lat}, lon {lon})")
     if dist > MAX_NODE_DISTANCE_M:
@@ -1335,7 +1652,11 @@ def check_airspace(scen: Scenario, where: str) -> None:
     assert scen.airspace is not None
     points: list[tuple[str, float, float, str]] = [("the base", 0.0, 0.0, "move the base")]
     pts, pad_rows = scen.leg_points()
+    for k, b in enumerate(scen.all_bases[1:], start=1):
+        points.append((f"base {b.id!r}", float(pts[pad_rows[-k], 0]), float(pts[pad_rows[-k], 1]), "move the base"))
     for u, row in pad_rows.items():
+        if u < 0:
+            continue
         points.append((f"UAV {u}'s landing pad", float(pts[row, 0]), float(pts[row, 1]), "move the pad ([base] pads)"))
     for n in scen.nodes:
         label = f"node {n.id}" + (f" ({n.name})" if n.name else "")
@@ -1362,6 +1683,8 @@ def check_airspace(scen: Scenario, where: str) -> None:
             f"crosses a keep-out zone or leaves the keep-in area (with their margins); move the site, or reduce margin_m"
         )
     for u, row in pad_rows.items():
+        if u < 0:
+            continue
         if not np.all(np.isfinite(legs.length[row, first_site:])):
             raise ScenarioError(f"{where}: UAV {u}'s landing pad cannot reach every site around the zones; move the pad")
 
@@ -1384,7 +1707,8 @@ def check_fleet_fits(
     n = len(scen.nodes)
     uavs = scen.fleet.uavs if uavs is None else uavs
     steps = scen.fleet.steps if steps is None else steps
-    check_pads(scen, where, uavs)
+    if not scen.multi:
+        check_pads(scen, where, uavs)
     if uavs > n:
         raise ScenarioError(f"{where}: more UAVs ({uavs}) than nodes ({n}); every UAV needs at least one node")
     if steps > 3 and 2 * uavs > n and not scen.fleet.per_uav_steps:
@@ -1400,6 +1724,17 @@ def check_fleet_fits(
             f"that fits, not always one that meets the periods (a site due more often than a cycle takes needs more "
             f"visits): {names.steps_search} finds the least steps that meets every period"
         )
+    if scen.multi:
+        bad_multi = unservable_roster_nodes(scen)
+        if bad_multi:
+            node, need, who = bad_multi[0]
+            more = f" (and {len(bad_multi) - 1} more node(s))" if len(bad_multi) > 1 else ""
+            raise ScenarioError(
+                f"{where}: node {node.id}{f' ({node.name})' if node.name else ''} can never be served: its period_s is "
+                f"{node.period_s:g} s but no UAV of any base can revisit it that often; the closest is {who}, whose "
+                f"shortest revisit (out, back and its battery swap) is {need:.1f} s{more}"
+            )
+        return
     bad = unservable_nodes(scen)
     if bad:
         node, need = bad[0]
@@ -1408,6 +1743,28 @@ def check_fleet_fits(
             f"{where}: node {node.id} can never be served: its period_s is {node.period_s:g} s but the shortest "
             f"possible revisit (out, back and the {scen.swap_total_s:g} s battery swap) is {need:.1f} s{more}"
         )
+
+
+def unservable_roster_nodes(scen: Scenario) -> list[tuple[Node, float, str]]:
+    """With a roster: the nodes no UAV of any base can revisit within their period, each with the shortest revisit
+    of the UAV that comes closest and its name. The UAVs weighed are the [[uavs]] listed, else one UAV of the
+    [fleet]'s kind at each base that may hold one."""
+    if scen.pool is not None:
+        cands = [(scen.with_crew(scen.pool), s.id, f"UAV {s.id} (base {s.base!r})") for s in scen.pool]
+    else:
+        cands = []
+        for b, cap in zip(scen.all_bases, base_caps(scen)):
+            if cap > 0:
+                cands.append((scen.with_crew((UavSpec(id=1, base=b.id),)), 1, f"a UAV at base {b.id!r}"))
+    best = np.full(len(scen.nodes), np.inf)
+    who = [""] * len(scen.nodes)
+    for sc, u, label in cands:
+        v = sc.for_uav(u)
+        bound = v.bind_timing(uav_id=u, altitude_m=v.fleet.cruise_altitude_m(u))
+        need = np.asarray(bound.round_trip_lower_bound_s(), dtype=np.float64) + v.swap_total_s
+        for j in np.flatnonzero(need < best):
+            best[j], who[j] = need[j], label
+    return [(nd, float(best[j]), who[j]) for j, nd in enumerate(scen.nodes) if nd.period_s < best[j] - 1e-9]
 
 
 def unservable_nodes(scen: Scenario) -> list[tuple[Node, float]]:

@@ -245,16 +245,17 @@ def watch_plan(
                 )
         if legs:
             _check_corners(wire, ss, legs, where, check_m)
-        tl = mission_timeline(wire, m.firmware, scenario.timing, m.home)
+        own = scenario.for_uav(m.uav_id)  # a roster's UAV: its own timing model and its base's swap (issue 27)
+        tl = mission_timeline(wire, m.firmware, own.timing, m.home)
         vehicles[m.uav_id] = VehiclePlan(
-            holds=waypoint_holds(wire, m.firmware, scenario.timing),
+            holds=waypoint_holds(wire, m.firmware, own.timing),
             uav_id=m.uav_id,
             firmware=m.firmware,
             items=tuple(wire),
             seq_site=ss,
             timeline=tuple(tl),
             home=m.home,
-            swap_s=float(scenario.swap_total_s),
+            swap_s=float(own.swap_total_s),
             sortie=swap == "sortie",
         )
     return WatchPlan(sites, vehicles, source, swap, cycles, bool(plan.feasible))

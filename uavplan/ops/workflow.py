@@ -97,7 +97,14 @@ def _write(plan: Plan, scenario: Scenario, outdir: Path, firmware: Iterable[str]
     from uavplan.missions.formats import prepare_export, remove_stale, write_export
     from uavplan.planning.plan import save_plan
 
-    export = None if firmware is None else prepare_export(plan, scenario, tuple(firmware))
+    from uavplan.missions.formats import resolve_firmware
+
+    fw = (
+        None
+        if firmware is None
+        else resolve_firmware(plan, scenario, firmware if isinstance(firmware, str) else ",".join(firmware), ",".join(BOTH))
+    )
+    export = None if fw is None else prepare_export(plan, scenario, fw)
     written: list[Path] = []
     if export is not None:
         files, manifests = export
@@ -114,6 +121,8 @@ def _check_outdir(outdir: Path) -> None:
 def _firmwares(firmware: str | Iterable[str] | None) -> tuple[str, ...] | None:
     from uavplan.missions.formats import parse_firmwares
 
+    if isinstance(firmware, str) and firmware in ("auto", "own"):
+        return firmware  # type: ignore[return-value]  # resolved against the plan's roster (resolve_firmware)
     return None if firmware is None else parse_firmwares(firmware)
 
 
@@ -284,16 +293,19 @@ def export_plan_file(
     then, before the first file is written. Mission files of an earlier export of the same
     firmware(s) that this one did not write (``uav4-*`` after a 3-UAV plan) are removed.
     """
-    from uavplan.missions.formats import FORMATS, parse_firmwares, parse_formats, prepare_export, remove_stale, write_export
+    from uavplan.missions.formats import FORMATS, parse_formats, prepare_export, remove_stale, write_export
     from uavplan.planning.plan import load_plan
     from uavplan.missions.gates import check_plan_flyable
 
-    fws = parse_firmwares(firmware)
+    from uavplan.missions.formats import resolve_firmware
+
     fmts = parse_formats(FORMATS if formats is None else formats)
     out = Path(outdir) if outdir is not None else Path(plan).resolve().parent
     p, scenario = load_plan(plan)
+    fws = resolve_firmware(p, scenario, firmware, "px4")
     loud = tuple(check_plan_flyable(p, str(plan), allow_infeasible, names=names))
     files, manifests = prepare_export(p, scenario, fws, fmts, **mission_kw)
+    fws = tuple(manifests)
     manifests = with_plan_path(manifests, Path(plan))  # an export folder elsewhere still finds its plan (watch)
     if before_write is not None:
         before_write(loud)

@@ -376,7 +376,7 @@ class _Engine:
         self.steps = scen.fleet.steps
         self.per_uav_steps = scen.fleet.per_uav_steps
         self.uav_ids = [int(v) for v in uav_ids]
-        self.per_uav = scen.fleet.altitude_step > 0 or scen.pad_layout != "base"
+        self.per_uav = scen.fleet.altitude_step > 0 or scen.pad_layout != "base" or scen.multi
         self.cache: dict[tuple[int, tuple[int, ...]], ClusterResult] = {}
         self.runs = 0
         self.warm_runs = 0
@@ -727,6 +727,79 @@ def sweep_labels(X: np.ndarray, N: int, lo: int, hi: int, rotations: int = SWEEP
     return out
 
 
+def _assign_groups(X: np.ndarray, centres: np.ndarray, weight: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Each point to a group (centre ``g``), nearest by distance / weight first, every group within [lo[g], hi[g]]:
+    the groups below their least first take their cheapest points, then the rest go greedily."""
+    n, G = len(X), len(centres)
+    D = _distances(X, centres) / weight[None, :]
+    labels = np.full(n, -1, dtype=np.int64)
+    counts = np.zeros(G, dtype=np.int64)
+    for g in range(G):  # each group's least: the points nearest it that are not yet taken
+        for j in np.lexsort((np.arange(n), D[:, g])):
+            if counts[g] >= lo[g]:
+                break
+            if labels[j] < 0:
+                labels[j] = g
+                counts[g] += 1
+    order = np.lexsort((np.tile(np.arange(G), n), np.repeat(np.arange(n), G), D.ravel()))
+    for f in order:
+        j, g = divmod(int(f), G)
+        if labels[j] < 0 and counts[g] < hi[g]:
+            labels[j] = g
+            counts[g] += 1
+    if (labels < 0).any():
+        raise ScenarioError(f"{n} nodes do not fit the bases' UAVs")
+    return labels
+
+
+def base_start_labels(
+    scen: Scenario, X: np.ndarray, uav_ids: Sequence[int], lo: int, hi: int, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """Starts for a fleet at several bases (issue 27): every site to a base (the nearest, by distance over the
+    base's UAVs' speeds, each base within its UAVs' capacity), then each base's sites cut among its UAVs by the
+    angular sweeps round it (``sweep_labels``) and by capacity-aware K-means; and a K-means of all sites with its
+    clusters matched to the UAVs by the distance from each cluster's centre to each UAV's pad (Hungarian)."""
+    from scipy.optimize import linear_sum_assignment
+
+    N = len(uav_ids)
+    bases = [b.id for b in scen.all_bases]
+    of = [bases.index(scen.spec(u).base) for u in uav_ids]
+    used = sorted(set(of))
+    bxy = np.asarray([scen.base_xy(scen.all_bases[b]) for b in used], dtype=float)
+    members = [[c for c in range(N) if of[c] == b] for b in used]
+    speed = np.asarray([sum(scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m) for m in members], dtype=float)
+    glo = np.asarray([lo * len(m) for m in members])
+    ghi = np.asarray([hi * len(m) for m in members])
+    group = _assign_groups(X, bxy, speed / speed.mean(), glo, ghi)
+    out: list[np.ndarray] = []
+    per_group: list[list[np.ndarray]] = []
+    for g, m in enumerate(members):
+        idx = np.flatnonzero(group == g)
+        Xg = X[idx] - bxy[g]
+        cands = sweep_labels(Xg, len(m), lo, hi) if len(m) > 1 else [np.zeros(len(idx), dtype=np.int64)]
+        if len(m) > 1:
+            cands.append(ordinary_kmeans(Xg, len(m), lo, hi, rng)[0])
+        per_group.append(cands)
+    for r in range(max(len(c) for c in per_group)):
+        lab = np.empty(len(X), dtype=np.int64)
+        for g, m in enumerate(members):
+            idx = np.flatnonzero(group == g)
+            local = per_group[g][min(r, len(per_group[g]) - 1)]
+            lab[idx] = np.asarray(m)[local]
+        if not any(np.array_equal(lab, o) for o in out):
+            out.append(lab)
+    if len(X) * N <= KMEANS_SCREEN_MAX:
+        labels, centres = ordinary_kmeans(X, N, lo, hi, rng)
+        pads = np.asarray([scen.pad_xy(u) for u in uav_ids], dtype=float)
+        rows, cols = linear_sum_assignment(_distances(centres, pads))
+        to_uav = np.empty(N, dtype=np.int64)
+        to_uav[rows] = cols
+        lab = to_uav[labels]
+        if not any(np.array_equal(lab, o) for o in out):
+            out.append(lab)
+    return out
+
+
 class _Balanced:
     """The feasibility-first allocator (``allocator="balanced"``).
 
@@ -776,8 +849,12 @@ class _Balanced:
         return [search.evaluate(lab) for lab in labels_list]
 
     def start(self, rng: np.random.Generator) -> _Alloc:
-        cands = sweep_labels(self.X, self.N, self.lo, self.hi)
-        if len(self.X) * self.N <= KMEANS_SCREEN_MAX:
+        scen = self.full.engine.scen
+        if scen.multi:
+            cands = base_start_labels(scen, self.X, self.full.engine.uav_ids, self.lo, self.hi, rng)
+        else:
+            cands = sweep_labels(self.X, self.N, self.lo, self.hi)
+        if len(self.X) * self.N <= KMEANS_SCREEN_MAX and not scen.multi:
             cands.append(ordinary_kmeans(self.X, self.N, self.lo, self.hi, rng)[0])
         if self.seed_shares is not None:
             from uavplan.planning.vrp import vrp_labels, vrp_orders
@@ -1078,18 +1155,23 @@ def balance(
     if N <= 0:
         raise ScenarioError(f"uavs must be > 0, got {N}")
     scen = scenario if N == scenario.fleet.uavs else scenario.replace(fleet=replace(scenario.fleet, uavs=N))
+    if scenario.multi and (N != len(scenario.roster)):  # a fleet of another size: spread over the bases (issue 27)
+        from uavplan.model.scenario import choose_crew
+
+        scen = scenario.with_crew(choose_crew(scenario, N))
+    ids = scen.uav_ids()
     _check_fleet(scen, N, scen.source or scen.name)
     seed = _check_seed(scen.planner.seed if seed is None else seed)
     if allocator == "balanced":
         w = resolve_workers(workers, scen)
         shares = _seed_shares
-        if shares is None and scen.fleet.per_uav_steps and N > 1:
+        if shares is None and scen.fleet.per_uav_steps and N > 1 and not scen.multi:
             from uavplan.planning.vrp import vrp_shares
 
             shares = vrp_shares(scen, vehicles=N, seed=seed)
         with (
-            _Engine(scen, seed, w, planner, range(1, N + 1)) as engine,
-            _Engine(_screen_scenario(scen), seed, w, planner, range(1, N + 1)) as cheap,
+            _Engine(scen, seed, w, planner, ids) as engine,
+            _Engine(_screen_scenario(scen), seed, w, planner, ids) as cheap,
         ):
             search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
             screen = _Search(cheap, N, None, 0)
@@ -1098,7 +1180,7 @@ def balance(
                 # search is not run; the plan is the screening planner's (its figures are exact for its routes).
                 return _finish(scen, screen, seed, allocator, t0, {"screened": True})
             return _finish(scen, search, seed, allocator, t0, {})
-    with _Engine(scen, seed, resolve_workers(workers, scen), planner, range(1, N + 1)) as engine:
+    with _Engine(scen, seed, resolve_workers(workers, scen), planner, ids) as engine:
         search = _Search(engine, N, progress, _total_ticks(scen.planner, allocator))
         rng = np.random.default_rng(seed)
         labels, centres = ordinary_kmeans(search.X, N, search.lo, search.hi, rng)

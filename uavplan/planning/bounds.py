@@ -47,7 +47,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from uavplan.model.evaluate import RouteProblem, evaluate_path
-from uavplan.model.scenario import DEFAULT_PAD_RADIUS_M, Scenario, default_pad_ring
+from uavplan.model.scenario import DEFAULT_PAD_RADIUS_M, MAX_PAD_DISTANCE_M, Scenario, default_pad_ring
 
 ROUND_TOL = 1e-9  # subtracted before a ceiling, so that float rounding never raises a bound
 OPTIMAL_RTOL = 1e-6  # a tour within this share of its Held–Karp bound is proved optimal
@@ -58,7 +58,10 @@ PAD_SPACING_M = 10.0  # the default ring's neighbour spacing (uavplan.model.scen
 
 
 def v_max(scen: Scenario) -> float:
-    """The highest ground speed any leg is flown at: cruise speed plus the design wind (and RTL's speed, if faster)."""
+    """The highest ground speed any leg is flown at: cruise speed plus the design wind (and RTL's speed, if faster);
+    with a roster, the fastest UAV's that any plan may fly."""
+    if scen.multi and scen.view_of is None:
+        return max(v_max(v) for v in _roster_views(scen))
     speed = float(scen.fleet.speed_mps)
     if getattr(scen.timing, "return_mode", None) == "rtl":
         speed = max(speed, float(getattr(scen.timing, "rtl_speed_mps", speed)))
@@ -118,8 +121,29 @@ def window_uavs(edges: np.ndarray, reach_m: float) -> int:
 # --------------------------------------------------------------------------- the fleet
 
 
+def _roster_views(scen: Scenario) -> list[Scenario]:
+    """Every UAV any plan of a roster scenario may fly, as its view: the [[uavs]] listed, else one of the [fleet]'s
+    kind at each base."""
+    if scen.pool is not None:
+        crew = scen.with_crew(scen.pool)
+        return [crew.for_uav(s.id) for s in scen.pool]
+    from uavplan.model.roster import UavSpec
+
+    return [scen.with_crew((UavSpec(id=1, base=b.id),)).for_uav(1) for b in scen.all_bases]
+
+
 def _pad_distance(scen: Scenario, xy: np.ndarray) -> np.ndarray:
     """(n,) a lower bound on the distance from each site to the pad of any UAV of any plan of this scenario."""
+    if scen.multi:  # the nearest base, less the farthest a pad may lie from it
+        out = np.full(len(xy), np.inf)
+        for b in scen.all_bases:
+            bx, by = scen.base_xy(b)
+            ring = max(2, b.max_uavs or len(xy))
+            reach = max(MAX_PAD_DISTANCE_M, PAD_SPACING_M / (2.0 * math.sin(math.pi / ring)))
+            if b.pads is not None:
+                reach = max(float(np.hypot(*p)) for p in b.pads)
+            out = np.minimum(out, np.maximum(0.0, np.hypot(xy[:, 0] - bx, xy[:, 1] - by) - reach))
+        return out
     if scen.base.pads is not None:  # a plan of M UAVs flies from the first M of them
         pads = np.asarray(scen.base.pads, dtype=float)
         return np.min(np.hypot(xy[:, None, 0] - pads[None, :, 0], xy[:, None, 1] - pads[None, :, 1]), axis=1)
@@ -184,7 +208,7 @@ def fleet_lower_bound(scen: Scenario) -> FleetBound:
     if n < 1 or per < 1:
         raise ValueError(f"fleet bound: needs at least one site and steps >= 3 (got {n} sites, steps = {K})")
     v = v_max(scen)
-    swap = float(scen.swap_total_s)
+    swap = min(float(w.swap_total_s) for w in _roster_views(scen)) if scen.multi else float(scen.swap_total_s)
     xy = scen.positions_xy(ids)[1:]
     deadline = scen.periods(ids) - float(scen.planner.min_slack_s)
     if not np.all(deadline > 0):
@@ -430,7 +454,7 @@ def loop_bounds(
         hk = length
     else:
         hk = min(held_karp_bound(dist, length, hk_iterations), length)  # float rounding never lifts it above
-    v = v_max(scen)
+    v = v_max(scen.for_uav(uav_id))
     return LoopBound(
         node_ids=ids,
         uav_id=uav_id,

@@ -101,6 +101,8 @@ class Plan:
     layout: dict[str, Any] | None = None
     pads: dict[int, dict[str, float]] = field(default_factory=dict)
     cruise_altitudes_m: dict[int, float] = field(default_factory=dict)
+    # A roster's UAVs (issue 27): each one's base, landing slot and own values (UavSpec.record); empty without one.
+    aircraft: dict[int, dict[str, Any]] = field(default_factory=dict)
     steps_mode: str = "fixed"  # [fleet] steps_mode the plan was made with
     # Lower bounds (docs/MODEL.md §11, ``uavplan.planning.bounds.with_bounds``): the fleet's ("min_uavs", "argument",
     # "text", …) and each UAV's single tour ("loop_lower_s", "loop_tsp_s", "tsp_optimal"); None / empty when not computed.
@@ -141,10 +143,17 @@ def _failures(scen, routes: Sequence[UavRoute]) -> tuple[Failure, ...]:
             R = u.max_revisit_s[nid]
             if R > T + 1e-9:
                 out.append(Failure(uav=u.id, node=nid, required_s=T, actual_s=R, min_slack_s=margin))
-        E = scen.fleet.endurance_s
+        E = scen.for_uav(u.id).fleet.endurance_s  # a roster's UAV: its own (issue 27)
         if E is not None and u.flight_time_s > E + 1e-9:
             out.append(Failure(uav=u.id, node=None, required_s=E, actual_s=u.flight_time_s))
     return tuple(out)
+
+
+def aircraft_record(scen, uav_id: int) -> dict[str, Any]:
+    """What plan.json records of a roster's UAV: its base, its landing slot there (and the ring's size), and the
+    values the scenario gives it (speed, endurance, firmware, sysid, timing, altitude)."""
+    spec = scen.spec(uav_id)
+    return {**spec.record(), "slot": spec.slot, "layout": spec.layout}
 
 
 def build_plan(
@@ -224,6 +233,7 @@ def build_plan(
         layout=layout,
         pads={n: scen.pad_record(n) for n in ids} if padded else {},
         cruise_altitudes_m={n: scen.fleet.cruise_altitude_m(n) for n in ids} if layout else {},
+        aircraft={n: aircraft_record(scen, n) for n in ids} if scen.multi else {},
         steps_mode=scen.fleet.steps_mode,
     )
 
@@ -298,6 +308,7 @@ def plan_to_dict(plan: Plan, plan_path: str | Path | None = None) -> dict[str, A
             }
             | ({"cruise_altitude_m": plan.cruise_altitudes_m[u.id]} if u.id in plan.cruise_altitudes_m else {})
             | ({"pad": dict(plan.pads[u.id])} if u.id in plan.pads else {})
+            | ({"aircraft": dict(plan.aircraft[u.id])} if u.id in plan.aircraft else {})
             | ({"steps": u.steps} if plan.steps_mode == "per-uav" else {})
             | {k: v for k, v in plan.loop_bounds.get(u.id, {}).items() if k in ("loop_lower_s", "loop_tsp_s")}
             for u in plan.uavs
@@ -399,7 +410,9 @@ _UAV = {
     "steps",
     "loop_lower_s",
     "loop_tsp_s",
+    "aircraft",
 }
+_AIRCRAFT = {"base", "slot", "layout", "speed_mps", "endurance_s", "firmware", "sysid", "timing", "altitude_m"}
 _PAD = {"lat", "lon", "east_m", "north_m"}
 _UAV_REQUIRED = ("id", "nodes", "route", "flight_time_s", "difficulty", "overdue_penalty")
 
@@ -438,10 +451,12 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         if d != "any" and not (is_num(d) and 0 <= d <= 360):
             c.fail("wind.wind_from_deg", 'degrees in [0, 360] or "any"', d)
     if "layout" in data:
-        lay = c.keys(data["layout"], "layout", {"uavs", "pads", "altitude_step_m"}, ("uavs", "pads", "altitude_step_m"))
+        lay = c.keys(data["layout"], "layout", {"uavs", "pads", "altitude_step_m", "bases"}, ("uavs", "pads", "altitude_step_m"))
         c.int_(lay, "uavs", "layout.uavs", lo=1)
-        if lay["pads"] not in ("ring", "scenario", "base"):
-            c.fail("layout.pads", '"ring", "scenario" or "base"', lay["pads"])
+        if lay["pads"] not in ("ring", "scenario", "base", "bases"):
+            c.fail("layout.pads", '"ring", "scenario", "base" or "bases"', lay["pads"])
+        if "bases" in lay and not (isinstance(lay["bases"], list) and all(isinstance(b, str) for b in lay["bases"])):
+            c.fail("layout.bases", "a list of base ids", lay["bases"])
         c.num(lay, "altitude_step_m", "layout.altitude_step_m", lo=0.0)
     for k in ("max_deviation", "max_difficulty"):
         c.num(data, k, k, null=True)
@@ -480,6 +495,11 @@ def validate_plan_dict(data: dict[str, Any], path: str | Path) -> None:
         c.int_(u, "steps", f"{key}.steps", lo=3)
         for k in ("loop_lower_s", "loop_tsp_s"):
             c.num(u, k, f"{key}.{k}", lo=0.0)
+        if "aircraft" in u:
+            a = c.keys(u["aircraft"], f"{key}.aircraft", _AIRCRAFT, ("base", "slot", "layout"))
+            c.type_(a, "base", f"{key}.aircraft.base", str, "a base id")
+            c.int_(a, "slot", f"{key}.aircraft.slot", lo=0)
+            c.int_(a, "layout", f"{key}.aircraft.layout", lo=1)
         if "pad" in u:
             c.keys(u["pad"], f"{key}.pad", _PAD, tuple(sorted(_PAD)))
             for k in sorted(_PAD):
@@ -570,6 +590,8 @@ def _with_recorded_layout(path: Path, data: dict[str, Any], scenario):
 
     lay = data.get("layout")
     n_uavs = len(data["uavs"])
+    if scenario.multi or (lay is not None and lay.get("pads") == "bases"):
+        return _with_recorded_crew(path, data, scenario)
     if lay is None:
         one = scenario.replace(fleet=replace(scenario.fleet, layout_uavs=1))
         if (n_uavs > 1 and scenario.has_layout()) or one.has_layout():
@@ -599,6 +621,61 @@ def _with_recorded_layout(path: Path, data: dict[str, Any], scenario):
             raise PlanError(
                 f"{path}: key 'uavs[{i}].pad': UAV {u['id']}'s recorded pad {got} is not its scenario's "
                 f"[{e:g}, {n:g}] (east, north m from the base); plan again"
+            )
+    return scenario
+
+
+def _with_recorded_crew(path: Path, data: dict[str, Any], scenario):
+    """A roster plan's scenario flown by the plan's UAVs (issue 27): each at its recorded base and slot, the
+    [[uavs]] entry of its id (same base) or one of the [fleet]'s kind; each recorded pad checked."""
+    from dataclasses import replace
+
+    from uavplan.model.roster import UavSpec
+
+    lay = data.get("layout") or {}
+    if not scenario.multi or lay.get("pads") != "bases":
+        raise PlanError(
+            f"{path}: key 'layout': the plan was made for "
+            f"{'UAVs at several bases' if lay.get('pads') == 'bases' else 'one base'}, its scenario now gives "
+            f"{'[[bases]]/[[uavs]]' if scenario.multi else 'one [base]'}; plan again"
+        )
+    bases = [b.id for b in scenario.all_bases]
+    if list(lay.get("bases", bases)) != bases:
+        raise PlanError(
+            f"{path}: key 'layout.bases': the plan's bases {lay.get('bases')} are not its scenario's {bases}; plan again"
+        )
+    specs = []
+    for i, u in enumerate(data["uavs"]):
+        rec = u.get("aircraft")
+        if rec is None:
+            raise PlanError(f"{path}: key 'uavs[{i}].aircraft' is missing: a plan for several bases records each UAV's base")
+        if rec["base"] not in bases:
+            raise PlanError(
+                f"{path}: key 'uavs[{i}].aircraft.base': {rec['base']!r} is not a base of the scenario ({', '.join(bases)})"
+            )
+        uid = int(u["id"])
+        if scenario.pool is not None:
+            listed = [s for s in scenario.pool if s.id == uid]
+            if not listed:
+                raise PlanError(f"{path}: key 'uavs[{i}].id': the scenario's [[uavs]] has no UAV {uid}; plan again")
+            spec = listed[0]
+            if spec.base != rec["base"]:
+                raise PlanError(
+                    f"{path}: key 'uavs[{i}].aircraft.base': UAV {uid} flew from {rec['base']!r}, the scenario now puts it at "
+                    f"{spec.base!r}; plan again"
+                )
+        else:
+            spec = UavSpec(id=uid, base=rec["base"])
+        specs.append(replace(spec, slot=int(rec["slot"]), layout=int(rec["layout"])))
+    scenario = scenario.with_crew(specs)
+    for i, u in enumerate(data["uavs"]):
+        rec = u.get("pad")
+        e, n = scenario.pad_xy(int(u["id"]))
+        if rec is None or abs(rec["east_m"] - e) > 1e-6 or abs(rec["north_m"] - n) > 1e-6:
+            got = "none" if rec is None else f"[{rec['east_m']:g}, {rec['north_m']:g}]"
+            raise PlanError(
+                f"{path}: key 'uavs[{i}].pad': UAV {u['id']}'s recorded pad {got} is not its scenario's "
+                f"[{e:g}, {n:g}] (east, north m from the first base); plan again"
             )
     return scenario
 

@@ -27,7 +27,7 @@ from typing import Any, Iterable
 from uavplan.errors import MissionError
 from uavplan.fileio import atomic_write_text
 from uavplan.options import NAMES, OptionNames
-from uavplan.missions.items import FIRMWARES, build_missions, cruise_altitude_m, mission_notes, resolve_return
+from uavplan.missions.items import FIRMWARES, build_mission, cruise_altitude_m, mission_notes, resolve_return
 from uavplan.missions.formats.qgc_plan import param_value
 
 FORMATS = ("plan", "waypoints", "geojson", "kml")
@@ -38,6 +38,33 @@ MANIFEST_VERSION = 1
 def manifest_name(firmware: str) -> str:
     """File name of the manifest for ``firmware``: ``missions-{firmware}.json``."""
     return f"missions-{firmware}.json"
+
+
+def roster_firmwares(plan, scenario) -> dict[int, str]:
+    """Each UAV's own firmware ([[uavs]] firmware, issue 27), when the scenario gives every UAV of the plan one;
+    {} when none does. A roster that gives some and not others is refused (``MissionError``)."""
+    if not getattr(scenario, "multi", False):
+        return {}
+    own = {u.id: scenario.spec(u.id).firmware for u in plan.uavs}
+    if not any(own.values()):
+        return {}
+    missing = [str(u) for u, fw in own.items() if fw is None]
+    if missing:
+        raise MissionError(
+            f"[[uavs]] gives a firmware to some UAVs but not to UAV {', '.join(missing)}: give each one, "
+            f"or choose one for all (firmware px4 or ardupilot)"
+        )
+    return {u: str(fw) for u, fw in own.items()}
+
+
+def resolve_firmware(plan, scenario, firmware, default: str = "px4"):
+    """``firmware`` as ``prepare_export`` takes it: "auto" is each UAV's own when the roster names them ("own"), else
+    ``default``; anything else as given ("own", or the firmware names)."""
+    if isinstance(firmware, str) and firmware == "auto":
+        return "own" if roster_firmwares(plan, scenario) else parse_firmwares(default)
+    if isinstance(firmware, str) and firmware == "own":
+        return "own"
+    return parse_firmwares(firmware)
 
 
 def parse_firmwares(spec: str | Iterable[str]) -> tuple[str, ...]:
@@ -91,7 +118,14 @@ def prepare_export(
     from uavplan.missions.formats.qgc_plan import dumps_plan
     from uavplan.missions.formats.waypoints import dumps_waypoints
 
-    fws = parse_firmwares(firmware)
+    own: dict[int, str] = {}
+    if isinstance(firmware, str) and firmware == "own":  # each UAV in its [[uavs]] firmware (issue 27)
+        own = roster_firmwares(plan, scenario)
+        if not own:
+            raise MissionError("no UAV of the scenario names its firmware ([[uavs]] firmware = …): choose one (firmware px4 or ardupilot)")
+        fws = tuple(f for f in FIRMWARES if f in own.values())
+    else:
+        fws = parse_firmwares(firmware)
     fmts = parse_formats(formats)
     swap = mission_kw.get("swap", "sortie")
     ret = mission_kw.get("ret") or resolve_return(scenario, None)  # build_missions warns on a mismatch
@@ -108,9 +142,10 @@ def prepare_export(
         source["scenario_path"] = str(Path(plan.scenario_path).resolve())
         source["scenario_files"] = [{"path": str(Path(f).resolve()), "sha256": h} for f, h in plan.scenario_files]
     for fw in fws:
-        missions = build_missions(plan, scenario, fw, **mission_kw)
+        flown = [u for u in plan.uavs if not own or own[u.id] == fw]
+        missions = [build_mission(plan, scenario, u.id, fw, **mission_kw) for u in flown]
         uavs = []
-        for u, m in zip(plan.uavs, missions):
+        for u, m in zip(flown, missions):
             names: dict[str, str] = {}
             if "plan" in fmts:
                 names["plan"] = f"uav{m.uav_id}-{fw}.plan"
@@ -132,6 +167,11 @@ def prepare_export(
             )
             if scenario.pad_layout != "base":  # where to put this aircraft (a plan without pads: as before)
                 uavs[-1]["pad"] = scenario.pad_record(m.uav_id)
+            if getattr(scenario, "multi", False):  # its base, and the system id the roster gives it (issue 27)
+                spec = scenario.spec(m.uav_id)
+                uavs[-1]["base"] = spec.base
+                if spec.sysid is not None:
+                    uavs[-1]["sysid"] = spec.sysid
         shared: dict[str, str] = {}  # one fence and one rally file per folder: every UAV shares the airspace
         if fw == "ardupilot" and "waypoints" in fmts:
             for kind, name, items in (("fence", FENCE_FILE, fence), ("rally", RALLY_FILE, rally)):
@@ -142,6 +182,7 @@ def prepare_export(
             "format": MANIFEST_FORMAT,
             "version": MANIFEST_VERSION,
             "firmware": fw,
+            **({"fleet_firmwares": {str(k): v for k, v in sorted(own.items())}} if own else {}),
             "swap": swap,
             "cycles": int(mission_kw.get("cycles", 1)),
             "return": ret,
@@ -317,9 +358,10 @@ _MAN_KEYS = {
     "slack",
     "uavs",
     "airspace",
+    "fleet_firmwares",
 }
 _MAN_AIRSPACE_KEYS = {"zones", "rally_points", "fence_items", "files"}
-_MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes", "pad"}
+_MAN_UAV_KEYS = {"id", "files", "params", "items", "cruise_altitude_m", "route", "flight_time_s", "notes", "pad", "base", "sysid"}
 _PAD_KEYS = {"lat", "lon", "east_m", "north_m"}
 
 
