@@ -454,7 +454,9 @@ class Scenario:
         """The scenario flown by ``specs`` (ids, bases, slots as given): the fleet of that size, their altitudes."""
         specs = tuple(specs)
         alts = tuple((s.id, float(s.altitude_m)) for s in specs if s.altitude_m is not None)
-        return replace(self, roster=specs, fleet=replace(self.fleet, uavs=len(specs), altitudes=alts, layout_uavs=None))
+        # The default altitude step is laid out for the largest id, so a replan's survivors keep their altitudes.
+        top = max((s.id for s in specs), default=1)
+        return replace(self, roster=specs, fleet=replace(self.fleet, uavs=len(specs), altitudes=alts, layout_uavs=top))
 
     @property
     def node_ids(self) -> tuple[int, ...]:
@@ -1098,6 +1100,7 @@ def scenario_from_dict(
         if not bases:
             base = replace(base, id="base")
         pool = uavs_from_tables(data["uavs"], where, [b.id for b in (bases or (base,))], TIMING_KINDS)
+    if pool is not None or bases:
         raw_fleet = _fleet_defaults_from_roster(raw_fleet, pool, bases or (base,), where)
     fleet = _fleet_from(raw_fleet, where)
     if steps_mode is not None:
@@ -1234,12 +1237,16 @@ def _bases_from(raw: Any, where: str) -> tuple[Base, ...]:
     return tuple(out)
 
 
-def _fleet_defaults_from_roster(raw_fleet: Any, pool: Sequence[UavSpec], bases: Sequence[Base], where: str) -> Any:
-    """[fleet] with [[uavs]]: ``uavs`` may be left out (the roster's size; given, it must be that), ``speed_mps``
-    when every UAV gives its own, ``swap_s`` when every base does."""
+def _fleet_defaults_from_roster(raw_fleet: Any, pool: Sequence[UavSpec] | None, bases: Sequence[Base], where: str) -> Any:
+    """[fleet] with [[uavs]] or [[bases]]: ``uavs`` may be left out with [[uavs]] (the roster's size; given, it must
+    be that), ``speed_mps`` when every UAV gives its own, ``swap_s`` when every base does."""
     if not isinstance(raw_fleet, dict):
         return raw_fleet
     out = dict(raw_fleet)
+    if "swap_s" not in out and all(b.swap_s is not None for b in bases):
+        out["swap_s"] = bases[0].swap_s
+    if pool is None:
+        return out
     if "uavs" in out and isinstance(out["uavs"], int) and out["uavs"] != len(pool):
         raise ScenarioError(
             f"{where}: [fleet] uavs = {out['uavs']} but [[uavs]] lists {len(pool)} UAV(s); leave uavs out of [fleet] "
@@ -1248,8 +1255,6 @@ def _fleet_defaults_from_roster(raw_fleet: Any, pool: Sequence[UavSpec], bases: 
     out.setdefault("uavs", len(pool))
     if "speed_mps" not in out and all(s.speed_mps is not None for s in pool):
         out["speed_mps"] = pool[0].speed_mps
-    if "swap_s" not in out and all(b.swap_s is not None for b in bases):
-        out["swap_s"] = bases[0].swap_s
     return out
 
 

@@ -185,7 +185,9 @@ def plan_scenario(
         )
     else:
         plan = balance(scen, uavs=uavs if isinstance(uavs, int) else None, allocator=allocator, seed=seed, progress=progress)
-    scen_n = scen.replace(fleet=dataclasses.replace(scen.fleet, uavs=len(plan.uavs)))
+    from uavplan.planning.plan import crew_scenario
+
+    scen_n = crew_scenario(scen, plan)  # the plan's fleet (with several bases: its UAVs at their bases)
     plan = with_bounds(plan, scen_n)  # docs/MODEL.md §11: the fleet's and each loop's lower bounds
     written, removed = _write(plan, scen_n, outdir, fws)
     return PlanResult(

@@ -1109,6 +1109,8 @@ def _finish(scen: Scenario, search: _Search, seed: int, allocator: str, t0: floa
         },
         **extra,
     }
+    if scen.multi:  # how many UAVs each base flies (issue 27)
+        info["bases"] = {b.id: sum(1 for s in scen.roster if s.base == b.id) for b in scen.all_bases}
     return build_plan(
         scen,
         [(r.nodes, r.route) for r in best.results],
@@ -1241,12 +1243,16 @@ def min_fleet(
         lo = max(lo, min(proved.min_uavs, hi))
     if max_uavs is not None:
         hi = min(hi, int(max_uavs))
+    if scenario.multi:  # the bases hold at most their max_uavs (and, with [[uavs]], the UAVs listed there)
+        from uavplan.model.scenario import base_caps
+
+        hi = min(hi, sum(base_caps(scenario)))
     if hi < lo:
         raise ScenarioError(
             f"{scenario.source or scenario.name}: no fleet size fits {len(scenario.nodes)} nodes with steps = {scenario.fleet.steps}"
         )
     vrp = None
-    if allocator == "balanced" and scenario.fleet.per_uav_steps:
+    if allocator == "balanced" and scenario.fleet.per_uav_steps and not scenario.multi:
         from uavplan.planning.vrp import vrp_shares
 
         vrp = vrp_shares(scenario, seed=_check_seed(scenario.planner.seed if seed is None else seed))
@@ -1260,28 +1266,36 @@ def min_fleet(
     best = None
     for n in order:
         shares = vrp if vrp is not None and vrp.uavs == n else None
-        plan = balance(
-            scenario,
-            uavs=n,
-            allocator=allocator,
-            seed=seed,
-            workers=workers,
-            progress=progress,
-            planner=planner,
-            _seed_shares=shares,
-            _probe=down and n < order[0],  # below PyVRP's feasible fleet: screened first, in full only if that works
-        )
-        tried.append(
-            {
-                "uavs": n,
-                "feasible": plan.feasible,
-                "max_deviation": _fin(plan.max_deviation),
-                "max_difficulty": _fin(plan.max_difficulty),
-                "late_uavs": len({f.uav for f in plan.failures}),
-                "why": "" if plan.feasible else failure_summary(plan.failures, limit=1),
-            }
-            | ({"screened": True} if plan.extra.get("screened") else {})
-        )
+        for crew in _spreads(scenario, n) if scenario.multi else [None]:
+            if crew is not None and plan is not None and plan.feasible:
+                break
+            if crew is not None:
+                crew = crew(plan)  # the next spread over the bases, from the last one's late UAVs
+                if crew is None:
+                    break
+            plan = balance(
+                scenario if crew is None else scenario.with_crew(crew),
+                uavs=n,
+                allocator=allocator,
+                seed=seed,
+                workers=workers,
+                progress=progress,
+                planner=planner,
+                _seed_shares=shares,
+                _probe=down and n < order[0],  # below PyVRP's feasible fleet: screened first, in full only if that works
+            )
+            tried.append(
+                {
+                    "uavs": n,
+                    "feasible": plan.feasible,
+                    "max_deviation": _fin(plan.max_deviation),
+                    "max_difficulty": _fin(plan.max_difficulty),
+                    "late_uavs": len({f.uav for f in plan.failures}),
+                    "why": "" if plan.feasible else failure_summary(plan.failures, limit=1),
+                }
+                | ({"screened": True} if plan.extra.get("screened") else {})
+                | ({"bases": plan.extra["bases"]} if "bases" in plan.extra else {})
+            )
         if down:
             if not plan.feasible:
                 break
@@ -1314,6 +1328,55 @@ def min_fleet(
     if vrp is not None:  # PyVRP's single-visit fleet: the seed of that size's search
         search["pyvrp"] = {"uavs": vrp.uavs, "feasible": vrp.feasible, "loop_limit_s": vrp.limit_s}
     return n, replace(plan, extra={**plan.extra, "fleet_search": search})
+
+
+SPREAD_TRIES = 3  # spreads of one fleet size over the bases tried by ``min_fleet``: the work's, then moves
+
+
+def _spreads(scenario: Scenario, n: int):
+    """The spreads of ``n`` UAVs over a roster's bases that ``min_fleet`` tries, each a function of the last plan
+    (None before the first): the bases' work (``choose_crew``); then, while the last plan leaves UAVs late, one UAV
+    moved to the base with the most late UAVs from the base whose UAVs have the most slack (within its places)."""
+    from uavplan.model.scenario import base_caps, base_demand, crew_of
+    from uavplan.model.roster import spread
+
+    caps = base_caps(scenario)
+    ids = [b.id for b in scenario.all_bases]
+    state: dict[str, Any] = {"counts": None, "seen": []}
+
+    def first(_plan):
+        counts = spread(base_demand(scenario), n, caps, scenario.source or scenario.name)
+        state["counts"] = counts
+        state["seen"].append(tuple(counts))
+        return crew_of(scenario, counts)
+
+    def moved(plan):
+        if plan is None or plan.feasible or state["counts"] is None:
+            return None
+        base_of = {u.id: ids.index(plan.aircraft[u.id]["base"]) for u in plan.uavs if u.id in plan.aircraft}
+        late: dict[int, int] = {}
+        for f in plan.failures:
+            b = base_of.get(f.uav)
+            if b is not None:
+                late[b] = late.get(b, 0) + 1
+        if not late:
+            return None
+        to = max(late, key=lambda b: (late[b], -b))
+        counts = list(state["counts"])
+        C = {b: [u.difficulty for u in plan.uavs if base_of.get(u.id) == b] for b in range(len(ids))}
+        donors = [b for b in range(len(ids)) if b != to and counts[b] > 1 and b not in late]
+        if counts[to] >= caps[to] or not donors:
+            return None
+        frm = min(donors, key=lambda b: (max(C[b]) if C[b] else 0.0, b))
+        counts[frm] -= 1
+        counts[to] += 1
+        if tuple(counts) in state["seen"]:
+            return None
+        state["counts"] = counts
+        state["seen"].append(tuple(counts))
+        return crew_of(scenario, counts)
+
+    return [first] + [moved] * (SPREAD_TRIES - 1)
 
 
 def least_steps(
@@ -1497,7 +1560,12 @@ def _replan_fleet(
         raise ScenarioError(f"replan: steps must be >= 3, got {K}")
     if K != scenario.fleet.steps:
         scenario = scenario.replace(fleet=replace(scenario.fleet, steps=K))
-    scen = scenario.replace(fleet=replace(scenario.fleet, uavs=M))
+    if scenario.multi:  # the survivors at their own bases, on their own pads (issue 27)
+        alive = {u.id for u in survivors}
+        scen = scenario.with_crew([s for s in scenario.roster if s.id in alive])
+        scen = scen.replace(fleet=replace(scen.fleet, layout_uavs=scenario.fleet.layout_uavs))
+    else:
+        scen = scenario.replace(fleet=replace(scenario.fleet, uavs=M))
     lo, hi = size_bounds(scen.fleet.steps, scen.fleet.per_uav_steps)
     n = len(scen.nodes)
     if n > M * hi:

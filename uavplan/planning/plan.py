@@ -149,6 +149,24 @@ def _failures(scen, routes: Sequence[UavRoute]) -> tuple[Failure, ...]:
     return tuple(out)
 
 
+def crew_scenario(scen, plan: "Plan"):
+    """``scen`` flown by ``plan``'s UAVs: a roster plan's crew (each at its recorded base and slot, issue 27), else
+    the scenario with [fleet] uavs the plan's size."""
+    from dataclasses import replace
+
+    if not scen.multi:
+        return scen.replace(fleet=replace(scen.fleet, uavs=len(plan.uavs)))
+    from uavplan.model.roster import UavSpec
+
+    specs = []
+    for u in plan.uavs:
+        rec = plan.aircraft[u.id]
+        listed = [s for s in (scen.pool or ()) if s.id == u.id]
+        spec = listed[0] if listed else UavSpec(id=u.id, base=rec["base"])
+        specs.append(replace(spec, slot=int(rec["slot"]), layout=int(rec["layout"])))
+    return scen.with_crew(specs)
+
+
 def aircraft_record(scen, uav_id: int) -> dict[str, Any]:
     """What plan.json records of a roster's UAV: its base, its landing slot there (and the ring's size), and the
     values the scenario gives it (speed, endurance, firmware, sysid, timing, altitude)."""

@@ -1,0 +1,342 @@
+"""Several bases and UAVs that differ (issue 27): the scenario format, the model, allocation, the fleet search,
+the replan, and the missions each UAV flies from its own base."""
+
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from uavplan.errors import ScenarioError
+from uavplan.model.evaluate import RouteProblem, evaluate_path
+from uavplan.model.scenario import load_scenario, scenario_from_dict
+
+NORTH = (-35.3402, 149.1650)
+SOUTH = (-35.3672, 149.1650)  # about 3.0 km due south
+
+BASES = f"""
+[[bases]]
+id = "north"
+lat = {NORTH[0]}
+lon = {NORTH[1]}
+alt_amsl_m = 580
+max_uavs = 3
+swap_s = 90
+[[bases]]
+id = "south"
+lat = {SOUTH[0]}
+lon = {SOUTH[1]}
+alt_amsl_m = 584
+swap_s = 60
+"""
+
+NODES = """
+[[nodes]]
+id = 1
+x_m = 300
+y_m = 200
+period_s = 600
+[[nodes]]
+id = 2
+x_m = -400
+y_m = 100
+period_s = 600
+[[nodes]]
+id = 3
+x_m = 100
+y_m = -500
+period_s = 700
+[[nodes]]
+id = 4
+x_m = 200
+y_m = -2800
+period_s = 600
+[[nodes]]
+id = 5
+x_m = -300
+y_m = -3200
+period_s = 600
+[[nodes]]
+id = 6
+x_m = 500
+y_m = -3100
+period_s = 800
+"""
+
+UAVS = """
+[fleet]
+steps = 8
+timing = "copter"
+[[uavs]]
+id = 1
+base = "north"
+speed_mps = 12
+endurance_s = 1500
+firmware = "px4"
+[[uavs]]
+id = 2
+base = "north"
+speed_mps = 10
+firmware = "px4"
+[[uavs]]
+id = 3
+base = "south"
+speed_mps = 8
+endurance_s = 900
+altitude_m = 45
+firmware = "ardupilot"
+sysid = 7
+"""
+
+
+def write(tmp_path, body: str, name: str = "two.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(body))
+    return p
+
+
+@pytest.fixture
+def two(tmp_path):
+    return load_scenario(write(tmp_path, 'name = "two-bases"\n' + BASES + UAVS + NODES))
+
+
+def test_each_uav_flies_from_its_own_base_with_its_own_values(two):
+    assert two.multi and [b.id for b in two.all_bases] == ["north", "south"]
+    assert [s.base for s in two.roster] == ["north", "north", "south"]
+    # UAV 3 alone at the south base: its pad is the base itself, about 3 km south of the plane's origin
+    assert two.pad_geo(3) == SOUTH
+    x, y = two.pad_xy(3)
+    assert abs(x) < 1e-6 and -3010 < y < -2980
+    # the two north UAVs on the default ring of the base's max_uavs = 3 (10 m apart), not on the base itself
+    d12 = math.dist(two.pad_xy(1), two.pad_xy(2))
+    assert d12 == pytest.approx(10.0, abs=1e-6)
+    v1, v3 = two.for_uav(1), two.for_uav(3)
+    assert (v1.fleet.speed_mps, v1.fleet.endurance_s, v1.swap_total_s) == (12.0, 1500.0, 90.0)
+    assert (v3.fleet.speed_mps, v3.fleet.endurance_s, v3.swap_total_s) == (8.0, 900.0, 60.0)
+    assert v3.base.id == "south" and v3.base.alt_amsl_m == 584
+    assert v3.plane is two.plane  # one plane for the whole scenario
+    assert two.fleet.cruise_altitude_m(3) == 45.0  # its own altitude, not stepped
+    assert two.fleet.cruise_altitude_m(2) == 45.0  # 40 + one 5 m step
+
+
+def test_a_uav_at_the_south_base_is_timed_as_a_one_base_scenario_there_times_it(two, tmp_path):
+    """Recomputed independently: the same route, flown from a [base] at the south base at UAV 3's speed and swap."""
+    route = [5, 4, 6]
+    problem = RouteProblem.from_scenario(two, tuple(sorted(route)), steps=len(route) + 2, uav_id=3)
+    ev = evaluate_path(problem, problem.path_from_route(route))
+    rows = "".join(
+        f"[[nodes]]\nid = {n.id}\nlat = {n.lat!r}\nlon = {n.lon!r}\nperiod_s = {n.period_s}\n" for n in two.nodes if n.id in route
+    )
+    one = load_scenario(
+        write(
+            tmp_path,
+            f"""
+            [base]
+            lat = {SOUTH[0]}
+            lon = {SOUTH[1]}
+            [fleet]
+            uavs = 1
+            speed_mps = 8
+            swap_s = 60
+            steps = 8
+            endurance_s = 900
+            altitude_m = 45
+            timing = "copter"
+            """
+            + rows,
+            "one.toml",
+        )
+    )
+    p1 = RouteProblem.from_scenario(one, tuple(sorted(route)), steps=len(route) + 2)
+    e1 = evaluate_path(p1, p1.path_from_route(route))
+    assert ev.flight_time_s == pytest.approx(e1.flight_time_s, abs=1e-3)
+    assert problem.swap_s == 60.0 and problem.speed_mps == 8.0 and problem.endurance_s == 900.0
+    for a, b in zip(ev.max_revisit_s, e1.max_revisit_s):
+        assert a == pytest.approx(b, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    "patch, message",
+    [
+        (('base = "north"\nspeed_mps = 12', 'base = "east"\nspeed_mps = 12'), "base 'east' is not a base of the scenario"),
+        (("id = 2\nbase", "id = 1\nbase"), "duplicate UAV id 1"),
+        (('id = "south"', 'id = "north"'), "duplicate base id 'north'"),
+        (("max_uavs = 3", "max_uavs = 1"), "base 'north' has max_uavs = 1 but [[uavs]] puts 2 UAVs there"),
+        (('firmware = "ardupilot"', 'firmware = "inav"'), "firmware must be one of ardupilot, px4"),
+        (("sysid = 7", "sysid = 300"), "sysid must be in 1..255"),
+        (("speed_mps = 8", "speed_mps = 0"), "speed_mps must be > 0"),
+        (("[fleet]\n", "[fleet]\nuavs = 2\n"), "[fleet] uavs = 2 but [[uavs]] lists 3 UAV(s)"),
+        (("[[uavs]]\nid = 1\n", "[[uavs]]\nid = 1\nwings = 2\n"), "unknown key 'wings'"),
+    ],
+)
+def test_bad_bases_and_uavs_are_refused_naming_the_table_and_the_value(tmp_path, patch, message):
+    body = 'name = "two-bases"\n' + BASES + UAVS + NODES
+    old, new = patch
+    assert old in body
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(write(tmp_path, body.replace(old, new, 1)))
+    assert message in str(exc.value)
+    assert "two.toml" in str(exc.value)
+
+
+def test_base_and_bases_together_are_refused(tmp_path):
+    body = f"[base]\nlat = {NORTH[0]}\nlon = {NORTH[1]}\n" + BASES + UAVS + NODES
+    with pytest.raises(ScenarioError, match=r"give \[base\] \(one base\) or \[\[bases\]\] \(several\), not both"):
+        load_scenario(write(tmp_path, body))
+
+
+def test_a_site_no_uav_can_serve_names_the_uav_that_comes_closest(tmp_path):
+    body = 'name = "two-bases"\n' + BASES + UAVS + NODES.replace("period_s = 800", "period_s = 100")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(write(tmp_path, body))
+    msg = str(exc.value)
+    assert "node 6" in msg and "no UAV of any base" in msg
+    assert "the closest is UAV 3 (base 'south')" in msg  # 600 m from south, 3.1 km from north
+
+
+def test_sites_are_checked_against_the_nearest_base(tmp_path):
+    # 3 km south of north is next to the south base: fine; far from both: refused
+    far = NODES + "[[nodes]]\nid = 9\nx_m = 0\ny_m = -60000\nperiod_s = 9000\n"
+    with pytest.raises(ScenarioError, match="node 9.*km from the base"):
+        load_scenario(write(tmp_path, 'name = "x"\n' + BASES + UAVS + far))
+
+
+def test_bases_without_uavs_spread_the_fleet_over_the_bases_by_their_work(tmp_path):
+    body = BASES + "[fleet]\nuavs = 3\nspeed_mps = 10\nsteps = 8\n" + NODES
+    scen = load_scenario(write(tmp_path, body))
+    assert [s.base for s in scen.roster] == ["north", "north", "south"] or [s.base for s in scen.roster] == [
+        "north",
+        "south",
+        "south",
+    ]
+    assert {s.base for s in scen.roster} == {"north", "south"}  # every base with sites gets a UAV
+    assert scen.for_uav(scen.roster[-1].id).swap_total_s == 60.0  # [fleet] swap_s left out: the bases give it
+
+
+def test_a_two_base_plan_meets_every_period_and_reloads_with_its_crew(two, tmp_path):
+    from uavplan.planning.allocate import balance
+    from uavplan.planning.plan import load_plan, save_plan
+
+    scen = two.replace(planner=two.planner.__class__(pop_size=60, generations=15, workers=1))
+    plan = balance(scen, seed=1)
+    assert plan.feasible, plan.failures
+    # every south-side site (y < -2000) is flown by the south UAV: 3 km of transit each way would break 600 s
+    south_sites = {n.id for n in scen.nodes if n.y_m < -2000}
+    assert set(plan.uav(3).nodes) == south_sites
+    assert plan.extra["bases"] == {"north": 2, "south": 1}
+    path = tmp_path / "out" / "plan.json"
+    path.parent.mkdir()
+    save_plan(plan, path)
+    data = json.loads(path.read_text())
+    assert data["layout"]["pads"] == "bases"
+    rec = {u["id"]: u["aircraft"] for u in data["uavs"]}
+    assert rec[3] == {
+        "base": "south",
+        "speed_mps": 8.0,
+        "endurance_s": 900.0,
+        "firmware": "ardupilot",
+        "sysid": 7,
+        "altitude_m": 45.0,
+        "slot": 0,
+        "layout": 1,
+    }
+    again, s2 = load_plan(path, scenario=scen)
+    assert [u.flight_time_s for u in again.uavs] == [u.flight_time_s for u in plan.uavs]
+    # a plan edited to fly UAV 3 from the other base is refused
+    data["uavs"][2]["aircraft"]["base"] = "north"
+    path.write_text(json.dumps(data))
+    with pytest.raises(Exception, match="UAV 3 flew from 'north', the scenario now puts it at 'south'"):
+        load_plan(path, scenario=scen)
+
+
+def test_the_fleet_search_chooses_how_many_uavs_each_base_gets(tmp_path):
+    from uavplan.planning.allocate import min_fleet
+
+    body = BASES.replace("max_uavs = 3", "max_uavs = 2") + (
+        '[fleet]\nuavs = 1\nspeed_mps = 10\nsteps = 8\ntiming = "copter"\n[planner]\npop_size = 60\ngenerations = 15\nworkers = 1\n'
+    )
+    nodes = NODES.replace("period_s = 600", "period_s = 420").replace("period_s = 700", "period_s = 420")
+    scen = load_scenario(write(tmp_path, body + nodes))
+    n, plan = min_fleet(scen, seed=0)
+    assert plan.feasible
+    search = plan.extra["fleet_search"]
+    assert all("bases" in t for t in search["tried"])
+    assert search["tried"][-1]["bases"] == plan.extra["bases"]
+    assert sum(plan.extra["bases"].values()) == n
+    assert plan.extra["bases"]["south"] >= 1 and plan.extra["bases"]["north"] <= 2  # within max_uavs
+    assert search["upper_bound"] <= 2 + len(scen.nodes)
+
+
+def test_a_lost_uavs_sites_may_go_to_another_bases_uav(two):
+    from uavplan.planning.allocate import balance, replan
+
+    scen = two.replace(planner=two.planner.__class__(pop_size=60, generations=15, workers=1))
+    plan = balance(scen, seed=1)
+    new = replan(plan, scen, [3], seed=1)
+    moved = new.extra["replan"]["lost_nodes_to"]
+    assert set(moved) == {str(n) for n in plan.uav(3).nodes}
+    assert set(moved.values()) <= {1, 2}  # the south base has no other UAV: the north ones take its sites
+    assert {u.id for u in new.uavs} == {1, 2}
+    assert new.aircraft[1]["base"] == "north" and new.aircraft[2]["slot"] == 1  # survivors keep their pads
+
+
+def test_each_mission_takes_off_swaps_and_lands_at_its_own_base_in_its_own_firmware(two, tmp_path):
+    from uavplan.missions.formats import prepare_export
+    from uavplan.planning.allocate import balance
+
+    scen = two.replace(planner=two.planner.__class__(pop_size=60, generations=15, workers=1))
+    plan = balance(scen, seed=1)
+    files, manifests = prepare_export(plan, scen, "own", ("plan", "waypoints"), swap="continuous", cycles=2)
+    assert set(manifests) == {"px4", "ardupilot"}
+    assert [u["id"] for u in manifests["px4"]["uavs"]] == [1, 2]
+    assert [u["id"] for u in manifests["ardupilot"]["uavs"]] == [3]
+    assert manifests["ardupilot"]["uavs"][0]["base"] == "south" and manifests["ardupilot"]["uavs"][0]["sysid"] == 7
+    assert manifests["px4"]["fleet_firmwares"] == {"1": "px4", "2": "px4", "3": "ardupilot"}
+    assert "uav3-px4.plan" not in files and "uav1-ardupilot.plan" not in files
+    qgc = json.loads(files["uav3-ardupilot.plan"])
+    home = qgc["mission"]["plannedHomePosition"]
+    assert home[:2] == pytest.approx(list(SOUTH), abs=1e-7) and home[2] == pytest.approx(584)
+    items = qgc["mission"]["items"]
+    takeoffs = [i for i in items if i.get("command") == 22]
+    lands = [i for i in items if i.get("command") == 21]
+    assert len(lands) == 2 and takeoffs  # two cycles: a swap landing and the last landing
+    for it in takeoffs + lands:
+        assert it["params"][4:6] == pytest.approx(list(SOUTH), abs=1e-7)
+    delays = [i for i in items if i.get("command") == 93]
+    assert [d["params"][0] for d in delays] == [60.0]  # the south base's swap
+    north = json.loads(files["uav1-px4.plan"])
+    assert north["mission"]["plannedHomePosition"][:2] == pytest.approx(list(scen.pad_geo(1)), abs=1e-7)
+
+
+def test_simulate_swaps_each_uav_at_its_own_base(two):
+    from uavplan.analysis.simulate import build_loops
+    from uavplan.planning.allocate import balance
+
+    scen = two.replace(planner=two.planner.__class__(pop_size=60, generations=15, workers=1))
+    plan = balance(scen, seed=1)
+    loops = {lp.uav: lp for lp in build_loops(plan, scen)}
+    assert loops[3].swap_s == 60.0 and loops[1].swap_s == 90.0
+    for u in plan.uavs:
+        assert loops[u.id].flight_time_s == pytest.approx(u.flight_time_s, abs=1e-6)
+
+
+def test_a_uav_may_fly_another_timing_model(tmp_path):
+    body = 'name = "mixed"\n' + BASES + UAVS.replace("sysid = 7", 'sysid = 7\ntiming = "px4"') + NODES
+    scen = load_scenario(write(tmp_path, body))
+    assert scen.for_uav(3).timing.name == "px4" and scen.for_uav(1).timing.name == "copter"
+    assert scen.for_uav(3).timing is not scen.timing
+
+
+def test_scenarios_without_bases_or_uavs_are_unchanged():
+    data = {
+        "base": {"lat": NORTH[0], "lon": NORTH[1]},
+        "fleet": {"uavs": 2, "speed_mps": 10.0, "swap_s": 60.0, "steps": 5},
+        "nodes": [{"id": k, "x_m": 100.0 * k, "y_m": 50.0, "period_s": 900.0} for k in range(1, 5)],
+    }
+    scen = scenario_from_dict(data)
+    assert not scen.multi and scen.roster == () and scen.for_uav(2) is scen
+    assert scen.pad_layout == "ring" and scen.layout_record() == {"uavs": 2, "pads": "ring", "altitude_step_m": 5.0}
+    assert np.allclose(scen.positions_xy(uav_id=None)[0], (0.0, 0.0))
