@@ -1296,6 +1296,7 @@ def min_fleet(
                 | ({"screened": True} if plan.extra.get("screened") else {})
                 | ({"bases": plan.extra["bases"]} if "bases" in plan.extra else {})
             )
+        assert plan is not None  # every size plans at least its first spread
         if down:
             if not plan.feasible:
                 break
