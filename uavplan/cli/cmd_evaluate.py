@@ -64,6 +64,11 @@ def run(args) -> int:
         )
     if args.uav is not None and args.uav < 1:
         raise ScenarioError(f"--uav must be a UAV number >= 1, got {args.uav}")
+    if args.uav is None and scen.multi:  # several bases / UAVs that differ: whose route is it? (issue 27)
+        ids = ", ".join(str(u) for u in scen.uav_ids())
+        raise ScenarioError(
+            f"{args.scenario}: its UAVs fly from their own bases with their own values: name one with --uav N ({ids})"
+        )
     try:
         problem = RouteProblem.from_scenario(scen, nodes, steps=steps, uav_id=args.uav)
     except ValueError as exc:
