@@ -340,3 +340,24 @@ def test_scenarios_without_bases_or_uavs_are_unchanged():
     assert not scen.multi and scen.roster == () and scen.for_uav(2) is scen
     assert scen.pad_layout == "ring" and scen.layout_record() == {"uavs": 2, "pads": "ring", "altitude_step_m": 5.0}
     assert np.allclose(scen.positions_xy(uav_id=None)[0], (0.0, 0.0))
+
+
+def test_pyvrps_multi_depot_loops_start_each_uav_at_its_own_base(two):
+    """The seed of the default allocator with several bases: one vehicle per UAV, from its own depot, at its own
+    speed; every site in exactly one loop, the south sites in the south UAV's."""
+    from uavplan.planning.vrp import crew_labels, crew_split, vrp_crew_shares
+
+    shares = vrp_crew_shares(two, seed=0)
+    assert shares is not None and len(shares.routes) == 3
+    flat = sorted(n for r in shares.routes for n in r)
+    assert flat == sorted(two.node_ids)
+    assert set(shares.routes[2]) == {n.id for n in two.nodes if n.y_m < -2000}
+    flying = crew_split(two, shares, 1)  # PyVRP may leave a UAV idle: it takes half a loop at its own base
+    assert flying is not None and all(flying.routes)
+    assert sorted(n for r in flying.routes for n in r) == flat
+    for c, r in enumerate(shares.routes):
+        if not r:  # the idle north UAV took the north loop's second half, not a south site
+            assert set(flying.routes[c]) <= {n.id for n in two.nodes if n.y_m > -2000}
+    labels = crew_labels(two, flying, 1, 6)
+    assert labels is not None and set(labels.tolist()) == {0, 1, 2}
+    assert crew_labels(two, flying, 4, 6) is None  # a loop below the least share is no start

@@ -857,11 +857,16 @@ class _Balanced:
         if len(self.X) * self.N <= KMEANS_SCREEN_MAX and not scen.multi:
             cands.append(ordinary_kmeans(self.X, self.N, self.lo, self.hi, rng)[0])
         if self.seed_shares is not None:
-            from uavplan.planning.vrp import vrp_labels, vrp_orders
+            from uavplan.planning.vrp import crew_labels, crew_split, vrp_labels, vrp_orders
 
-            lab = vrp_labels(self.full.engine.scen, self.seed_shares, self.N, self.lo, self.hi)
-            if lab is not None:
-                orders = vrp_orders(self.seed_shares, self.N)
+            shares = self.seed_shares
+            if scen.multi:  # one loop per UAV, from its own base (vrp_crew_shares)
+                shares = crew_split(scen, shares, self.lo)
+                lab = None if shares is None else crew_labels(scen, shares, self.lo, self.hi)
+            else:
+                lab = vrp_labels(scen, shares, self.N, self.lo, self.hi)
+            if lab is not None and shares is not None:
+                orders = vrp_orders(shares, self.N)
                 if orders is not None:  # PyVRP's own loops (loop c is cluster c): both planners start from them as they are
                     sets = _sets(self.ids, lab, self.N)
                     for c, order in enumerate(orders):
@@ -1167,10 +1172,10 @@ def balance(
     if allocator == "balanced":
         w = resolve_workers(workers, scen)
         shares = _seed_shares
-        if shares is None and scen.fleet.per_uav_steps and N > 1 and not scen.multi:
-            from uavplan.planning.vrp import vrp_shares
+        if shares is None and scen.fleet.per_uav_steps and N > 1:
+            from uavplan.planning.vrp import vrp_crew_shares, vrp_shares
 
-            shares = vrp_shares(scen, vehicles=N, seed=seed)
+            shares = vrp_crew_shares(scen, seed=seed) if scen.multi else vrp_shares(scen, vehicles=N, seed=seed)
         with (
             _Engine(scen, seed, w, planner, ids) as engine,
             _Engine(_screen_scenario(scen), seed, w, planner, ids) as cheap,

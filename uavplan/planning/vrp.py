@@ -185,3 +185,140 @@ def vrp_labels(scen, shares: VrpShares, N: int, lo: int, hi: int) -> np.ndarray 
 def vrp_orders(shares: VrpShares, N: int) -> list[tuple[int, ...]] | None:
     """The loops' flown orders when there are exactly N of them (else None): the routes to start from."""
     return list(shares.routes) if len(shares.routes) == N else None
+
+
+# --------------------------------------------------------------------------- several bases (issue 27)
+
+CREW_MAX_CELLS = 12_000_000  # profiles x locations²: above it the multi-depot instance is not built (memory, time)
+
+
+def _crew_limits(scen, ids: tuple[int, ...], uav_ids: list[int]) -> tuple[list[np.ndarray], list[float]]:
+    """Each UAV's plain leg times over all sites (row 0 its own pad) and its loop limit: the tightest deadline less
+    its base's swap, capped by its endurance."""
+    from uavplan.planning.aciga import leg_times
+
+    legs, limits = [], []
+    for u in uav_ids:
+        p = RouteProblem.from_scenario(scen, ids, steps=len(ids) + 2, uav_id=u)
+        limit = float(p.deadline_s.min()) - float(p.swap_s)
+        if p.endurance_s is not None:
+            limit = min(limit, float(p.endurance_s))
+        legs.append(leg_times(p))
+        limits.append(limit)
+    return legs, limits
+
+
+def _crew_data(legs: list[np.ndarray], limits: list[float], cap: int):
+    """The multi-depot instance: one depot per UAV (its pad), the sites as clients, one vehicle type per UAV (one
+    vehicle, from and back to its own depot, its own duration profile and loop limit, ``cap`` sites)."""
+    from pyvrp import Client, Depot, Location, ProblemData, VehicleType
+
+    N, n = len(legs), legs[0].shape[0] - 1
+    L = N + n
+    big = np.int64(10**12)
+    dur = []
+    for k, leg in enumerate(legs):
+        d = np.full((L, L), big, dtype=np.int64)
+        t = np.ceil(np.where(np.isfinite(leg), leg, 1e10) * SCALE).astype(np.int64)
+        d[N:, N:] = t[1:, 1:]
+        d[k, N:] = t[0, 1:]
+        d[N:, k] = t[1:, 0]
+        np.fill_diagonal(d, 0)
+        dur.append(d)
+    locations = [Location(0.0, 0.0) for _ in range(L)]
+    depots = [Depot(k) for k in range(N)]
+    clients = [Client(N + j, delivery=[1]) for j in range(n)]
+    vtypes = [
+        VehicleType(1, capacity=[cap], start_depot=k, end_depot=k, shift_duration=max(0, int(limits[k] * SCALE)), profile=k)
+        for k in range(N)
+    ]
+    return ProblemData(locations, clients, depots, vtypes, dur, dur)
+
+
+def vrp_crew_shares(scen, seed: int = 0) -> VrpShares | None:
+    """PyVRP's single-visit loops for a fleet at several bases: a multi-depot VRP with one vehicle per UAV, each from
+    its own pad, timed at its own speed, within its own loop limit. ``routes[c]`` is UAV ``scen.uav_ids()[c]``'s
+    loop (possibly empty). None when the instance is too large to build (``CREW_MAX_CELLS``), a UAV's limit is not
+    positive, or PyVRP returns no complete solution; ``feasible`` as ``vrp_shares``'."""
+    from pyvrp import Model
+    from pyvrp.stop import MaxIterations
+
+    from uavplan.planning.aciga import leg_times
+
+    ids = tuple(scen.node_ids)
+    uav_ids = scen.uav_ids()
+    N, n = len(uav_ids), len(ids)
+    if N * (N + n) ** 2 > CREW_MAX_CELLS:
+        return None
+    legs, limits = _crew_limits(scen, ids, uav_ids)
+    if not min(limits) > 0:
+        return None
+    cap = scen.fleet.steps - 2
+    best: VrpShares | None = None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for _ in range(RECHECK_ROUNDS):
+            res = Model.from_data(_crew_data(legs, limits, cap)).solve(
+                MaxIterations(SOLVE_ITERATIONS), seed=int(seed) % (2**31), display=False
+            )
+            routes: list[tuple[int, ...]] = [() for _ in range(N)]
+            for r in res.best.routes():
+                routes[r.vehicle_type()] = tuple(ids[a.idx] for a in r.schedule() if a.is_client())
+            if sum(map(len, routes)) != n:
+                return best
+            if not res.is_feasible():
+                return VrpShares(tuple(routes), False, min(limits), tuple(c for c in range(N) if routes[c]))
+            late = []
+            worst = 1.0
+            for c, seq in enumerate(routes):
+                if not seq:
+                    continue
+                p = RouteProblem.from_scenario(scen, tuple(sorted(seq)), steps=len(seq) + 2, uav_id=uav_ids[c])
+                path = p.path_from_route(seq)
+                ev = evaluate_path(p, path, check=False)
+                if not ev.feasible:
+                    late.append(c)
+                    lt = leg_times(p)
+                    plain = float(sum(lt[path[k], path[k + 1]] for k in range(len(path) - 1)))
+                    worst = max(worst, ev.flight_time_s / max(plain, 1e-9))
+            shares = VrpShares(tuple(routes), not late, min(limits), tuple(late))
+            if best is None or (shares.feasible and not best.feasible):
+                best = shares
+            if not late:
+                return shares
+            limits = [lim / worst - 1.0 / SCALE for lim in limits]
+    return best
+
+
+def crew_split(scen, shares: VrpShares, lo: int) -> VrpShares | None:
+    """``vrp_crew_shares``' loops with every UAV flying: PyVRP leaves a UAV idle when fewer loops are shorter, so an idle
+    UAV takes the second half of the longest loop at its own base (else of any), while that loop can spare
+    ``lo`` sites. None when some UAV still has none."""
+    from dataclasses import replace as _replace
+
+    routes = [list(r) for r in shares.routes]
+    base = [scen.spec(u).base for u in scen.uav_ids()]
+    for c in range(len(routes)):
+        if routes[c]:
+            continue
+        same = [k for k in range(len(routes)) if base[k] == base[c] and len(routes[k]) >= 2 * lo]
+        pool = same or [k for k in range(len(routes)) if len(routes[k]) >= 2 * lo]
+        if not pool:
+            return None
+        k = max(pool, key=lambda i: (len(routes[i]), -i))
+        half = math.ceil(len(routes[k]) / 2)
+        routes[k], routes[c] = routes[k][:half], routes[k][half:]
+    return _replace(shares, routes=tuple(tuple(r) for r in routes))
+
+
+def crew_labels(scen, shares: VrpShares, lo: int, hi: int) -> np.ndarray | None:
+    """``vrp_crew_shares``' loops as cluster labels (loop c is cluster c, UAV ``scen.uav_ids()[c]``), None when a loop
+    holds fewer than ``lo`` or more than ``hi`` sites."""
+    if any(not (lo <= len(r) <= hi) for r in shares.routes):
+        return None
+    index = {nid: k for k, nid in enumerate(scen.node_ids)}
+    labels = np.empty(len(index), dtype=np.int64)
+    for c, r in enumerate(shares.routes):
+        for nid in r:
+            labels[index[nid]] = c
+    return labels
