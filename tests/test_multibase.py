@@ -182,6 +182,12 @@ def test_bad_bases_and_uavs_are_refused_naming_the_table_and_the_value(tmp_path,
     assert "two.toml" in str(exc.value)
 
 
+def test_two_bases_whose_uavs_would_land_on_one_another_are_refused(tmp_path):
+    body = 'name = "x"\n' + BASES.replace(f"lat = {SOUTH[0]}", f"lat = {NORTH[0] + 0.00005}") + UAVS + NODES
+    with pytest.raises(ScenarioError, match=r"UAV \d \(base 'north'\) and UAV 3 \(base 'south'\) would land .* m apart"):
+        load_scenario(write(tmp_path, body))
+
+
 def test_base_and_bases_together_are_refused(tmp_path):
     body = f"[base]\nlat = {NORTH[0]}\nlon = {NORTH[1]}\n" + BASES + UAVS + NODES
     with pytest.raises(ScenarioError, match=r"give \[base\] \(one base\) or \[\[bases\]\] \(several\), not both"):

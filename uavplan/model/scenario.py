@@ -1316,6 +1316,24 @@ def choose_crew(scen: "Scenario", N: int) -> tuple[UavSpec, ...]:
     return crew_of(scen, counts)
 
 
+def check_roster_pads(scen: "Scenario", where: str) -> None:
+    """No two UAVs of a roster land closer than MIN_PAD_SPACING_M (two bases on top of one another, or pads that
+    overlap another base's)."""
+    ids = scen.uav_ids()
+    if len(ids) < 2:
+        return
+    xy = np.asarray([scen.pad_xy(u) for u in ids], dtype=float)
+    dist = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    dist[np.tril_indices(len(ids))] = np.inf
+    i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    if dist[i, j] < MIN_PAD_SPACING_M:
+        a, b = scen.spec(ids[i]), scen.spec(ids[j])
+        raise ScenarioError(
+            f"{where}: UAV {a.id} (base {a.base!r}) and UAV {b.id} (base {b.base!r}) would land {dist[i, j]:.2f} m apart, "
+            f"closer than {MIN_PAD_SPACING_M:g} m; move a base or give its pads"
+        )
+
+
 def _with_roster(scen: "Scenario", where: str, uavs: int | None) -> "Scenario":
     """The scenario with its roster: [[uavs]] as given (checked against max_uavs), else [fleet] uavs of the [fleet]'s
     kind spread over the bases; every UAV's speed checked against the wind."""
@@ -1339,6 +1357,7 @@ def _with_roster(scen: "Scenario", where: str, uavs: int | None) -> "Scenario":
                 f"{where}: [fleet] uavs = {scen.fleet.uavs} is more than base {bases[0].id!r}'s max_uavs = {bases[0].max_uavs}"
             )
         scen = scen.with_crew(choose_crew(scen, scen.fleet.uavs))
+    check_roster_pads(scen, where)
     for s in scen.roster:
         v = scen.for_uav(s.id)
         refusal, _ = wind_check(v.fleet.wind, v.fleet.speed_mps, v.timing)
