@@ -122,7 +122,9 @@ def prepare_export(
     if isinstance(firmware, str) and firmware == "own":  # each UAV in its [[uavs]] firmware (issue 27)
         own = roster_firmwares(plan, scenario)
         if not own:
-            raise MissionError("no UAV of the scenario names its firmware ([[uavs]] firmware = …): choose one (firmware px4 or ardupilot)")
+            raise MissionError(
+                "no UAV of the scenario names its firmware ([[uavs]] firmware = …): choose one (firmware px4 or ardupilot)"
+            )
         fws = tuple(f for f in FIRMWARES if f in own.values())
     else:
         fws = parse_firmwares(firmware)
