@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.helpers import PAPER15, PAPER43, QUICK_PLANNER, TINY, once_per_run, shared_tmp
+from tests.helpers import PAPER15, PAPER43, QUICK_PLANNER, TINY, TWO_BASES, once_per_run, shared_tmp
 
 # The route of docs/MODEL.md §6's best path 0 1 2 3 1 0: sites 1, 2, 3 and 1 again between the base visits.
 TINY_ROUTE = [((1, 2, 3), (1, 2, 3, 1))]
@@ -42,6 +42,17 @@ def tiny_plan(tiny_scenario):
 def tiny_plan_and_scenario(tiny_plan, tiny_scenario):
     """``(tiny_plan, tiny_scenario)``: what the exporters take."""
     return tiny_plan, tiny_scenario
+
+
+@pytest.fixture(scope="session")
+def two_bases():
+    """``(plan, scenario)`` of tests/data/two-bases.toml (issue 27): bases "north" (UAVs 1 and 2, swap 90 s) and
+    "south" (UAV 3, 8 m/s, endurance 900 s, swap 60 s), planned with seed 0."""
+    from uavplan.model.scenario import load_scenario
+    from uavplan.planning.allocate import balance
+
+    scen = load_scenario(TWO_BASES)
+    return balance(scen, seed=0, workers=1), scen
 
 
 @pytest.fixture(scope="session")

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from uavplan.analysis.bases import uav_label
 from uavplan.fileio import atomic_write_bytes, atomic_write_text
 from uavplan.options import NAMES, OptionNames
 
@@ -117,6 +118,8 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
         row["slack_node"] = s.node
     warn = plan_safety_warnings(plan, scenario, names=names)
     out: dict[str, Any] = {"fleet": fleet, "uavs": uavs, "failures": failures, "warnings": warn}
+    if scenario.multi:  # several bases, UAVs that differ (issue 27); reports without a roster unchanged
+        out["bases"] = roster_rows(plan, scenario, fleet, uavs)
     if scenario.has_site_actions:  # issue 26: what the patrol does at each site; reports without actions unchanged
         out["sites"], fleet["photos_per_hour"] = site_rows(plan, scenario)
     from uavplan.analysis.paths import detour_summary
@@ -132,6 +135,40 @@ def report_data(plan, scenario, sim=None, names: OptionNames = NAMES) -> dict[st
             "worst_revisit_ratio": max(sim.max_revisit_s[n] / sim.period_s[n] for n in sim.period_s),
         }
     return out
+
+
+def roster_rows(plan, scenario, fleet: dict[str, Any], uavs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A roster's report (issue 27): each UAV's row gets its aircraft (base, speed, endurance, its base's swap, timing,
+    firmware, sysid, cruise altitude); the fleet's speed_mps / swap_s are the UAVs' one value, or None when they
+    differ (speed_range_mps / swap_range_s say how); returns one row per base: its UAVs in the plan, the sites they
+    serve and their worst slack."""
+    from uavplan.analysis.bases import aircraft, base_records, value_range
+
+    for row in uavs:
+        a = aircraft(scenario, row["id"])
+        a.pop("uav")
+        row.update(a)
+    for key, rng in (("speed_mps", "speed_range_mps"), ("swap_s", "swap_range_s")):
+        lo, hi = value_range([row[key] for row in uavs])
+        fleet[key] = lo if lo == hi else None
+        fleet[rng] = [lo, hi]
+    fleet["timing_models"] = sorted({row["timing"] for row in uavs})
+    by_id = {row["id"]: row for row in uavs}
+    bases = []
+    for b in base_records(scenario, [u.id for u in plan.uavs]):
+        mine = [by_id[u] for u in b["uavs"]]
+        worst = min(mine, key=lambda r: r["slack_s"]) if mine else None
+        sites = sorted(n for r in mine for n in r["nodes"])
+        bases.append(
+            {
+                **b,
+                "sites": sites,
+                "n_sites": len(sites),
+                "worst_slack_s": worst["slack_s"] if worst else None,
+                "worst_slack_uav": worst["id"] if worst else None,
+            }
+        )
+    return bases
 
 
 def site_rows(plan, scenario) -> tuple[list[dict[str, Any]], float]:
@@ -217,13 +254,17 @@ def report_markdown(data: dict[str, Any]) -> str:
         "| fleet | value |",
         "|---|---|",
         f"| UAVs / nodes / steps K | {fl['uavs']} / {fl['nodes']} / {_steps_cell(data)} |",
-        f"| speed / swap time | {fl['speed_mps']:g} m/s / {fl['swap_s']:g} s |",
+        _speed_swap_row(data),
         f"| max deviation C_max − C_min | {_f(fl['max_deviation'], '.4f')} |",
         f"| max difficulty C_max | {_f(fl['max_difficulty'], '.4f')} |",
         f"| algorithm (seed) | {fl['algorithm']} ({fl['seed']}) |",
         f"| planning time | {fl['runtime_s']:.1f} s |",
         f"| timing model | {fl['timing_model']} |",
     ]
+    if data.get("bases"):
+        L.append(f"| bases | {_bases_cell(data)} |")
+        if len(fl["timing_models"]) > 1:
+            L.append(f"| timing models (per UAV) | {', '.join(fl['timing_models'])} |")
     if fl.get("wind"):
         w = fl["wind"]
         d = "any direction (worst case per leg)" if w["wind_from_deg"] == "any" else f"from {w['wind_from_deg']:g}°"
@@ -251,14 +292,22 @@ def report_markdown(data: dict[str, Any]) -> str:
         )
     L += ["", "## UAVs", ""]
     per_uav = fl.get("steps_mode") == "per-uav"
+    roster = bool(data.get("bases"))
     L += [
-        f"| UAV | nodes |{' K |' if per_uav else ''} S (s) | loop (s) | C | min V | slack (s) | feasible | node ids |",
-        f"|---:|---:|{'---:|' if per_uav else ''}---:|---:|---:|---:|---:|:---:|---|",
+        f"| UAV |{' base | speed (m/s) | endurance (s) | swap (s) |' if roster else ''} nodes |{' K |' if per_uav else ''} "
+        "S (s) | loop (s) | C | min V | slack (s) | feasible | node ids |",
+        f"|---:|{'---|---:|---:|---:|' if roster else ''}---:|{'---:|' if per_uav else ''}---:|---:|---:|---:|---:|:---:|---|",
     ]
     for u in data["uavs"]:
         k_cell = f" {u['steps']} |" if per_uav else ""
+        a_cell = (
+            f" {u['base']} | {u['speed_mps']:g} | {'–' if u['endurance_s'] is None else format(u['endurance_s'], 'g')} | "
+            f"{u['swap_s']:g} |"
+            if roster
+            else ""
+        )
         L.append(
-            f"| {u['id']} | {u['n_nodes']} |{k_cell} {_f(u['flight_time_s'])} | {_f(u['loop_period_s'])} | "
+            f"| {u['id']} |{a_cell} {u['n_nodes']} |{k_cell} {_f(u['flight_time_s'])} | {_f(u['loop_period_s'])} | "
             f"{_f(u['difficulty'], '.4f')} | {_f(u['min_waiting_factor'], '.3f')} | {_f(u['slack_s'])} | "
             f"{'yes' if u['feasible'] else '**NO**'} | {_ids(u['nodes'])} |"
         )
@@ -267,8 +316,15 @@ def report_markdown(data: dict[str, Any]) -> str:
         ("K: the UAV's steps per energy cycle, the base at both ends (its own, at most the fleet's); " if per_uav else "")
         + "S: flight time of one energy cycle; loop: S + swap time; C: difficulty level (docs/MODEL.md §3); "
         "min V: the smallest waiting factor; slack: the largest extra delay at a battery swap the UAV "
-        "absorbs with no node overdue (negative: already overdue).",
+        "absorbs with no node overdue (negative: already overdue)."
+        + (
+            " base, speed, endurance (–: not limited), swap: the UAV's own; it takes off, swaps and lands at its base."
+            if roster
+            else ""
+        ),
     ]
+    if roster:
+        L += _bases_table(data)
     if data.get("sites"):
         L += [
             "",
@@ -305,6 +361,54 @@ def report_markdown(data: dict[str, Any]) -> str:
     L += ["", f"## Timing model: {fl['timing_model']}", ""]
     L += _timing_lines(fl["timing"])
     return "\n".join(L) + "\n"
+
+
+def _speed_swap_row(data: dict[str, Any]) -> str:
+    """The fleet's speed and swap time: its one value each, or with a roster whose UAVs differ, their range."""
+    fl = data["fleet"]
+    if not data.get("bases"):
+        return f"| speed / swap time | {fl['speed_mps']:g} m/s / {fl['swap_s']:g} s |"
+    cells = []
+    for key, rng, unit, whose in (("speed_mps", "speed_range_mps", "m/s", "UAV"), ("swap_s", "swap_range_s", "s", "base")):
+        lo, hi = fl[rng]
+        cells.append(f"{lo:g} {unit}" if fl[key] is not None else f"{lo:g}-{hi:g} {unit} (per {whose})")
+    return f"| speed / swap time | {cells[0]} / {cells[1]} |"
+
+
+def _bases_cell(data: dict[str, Any]) -> str:
+    def uavs(ids: list[int]) -> str:
+        return "no UAV" if not ids else f"UAV{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))}"
+
+    return f"{len(data['bases'])}: " + ", ".join(f"{b['id']} ({uavs(b['uavs'])})" for b in data["bases"])
+
+
+def _bases_table(data: dict[str, Any]) -> list[str]:
+    """The roster's per-base summary (issue 27): position, places, swap time, its UAVs, the sites they serve, the
+    worst slack among them."""
+    L = [
+        "",
+        "## Bases",
+        "",
+        "| base | lat, lon | max UAVs | swap (s) | UAVs | sites | worst slack (s) |",
+        "|---|---|---:|---:|---|---|---:|",
+    ]
+    for b in data["bases"]:
+        worst = "–" if b["worst_slack_s"] is None else f"{_f(b['worst_slack_s'])} (UAV {b['worst_slack_uav']})"
+        L.append(
+            f"| {b['id']} | {b['lat']:.7f}, {b['lon']:.7f} | {'–' if b['max_uavs'] is None else b['max_uavs']} | "
+            f"{b['swap_s']:g} | {', '.join(map(str, b['uavs'])) or '–'} | "
+            f"{_sites_cell(b)} | {worst} |"
+        )
+    L += [
+        "",
+        "max UAVs: the places at the base (–: not limited); swap: its battery-swap time; worst slack: the smallest of its UAVs'.",
+    ]
+    return L
+
+
+def _sites_cell(b: dict[str, Any]) -> str:
+    """ "3: 4, 5, 6": how many sites the base's UAVs serve, and which."""
+    return f"{b['n_sites']}: {_ids(b['sites'])}" if b["sites"] else "0"
 
 
 def airspace_text(a: dict[str, Any]) -> str:
@@ -422,10 +526,14 @@ def allocation_figure(plan, scenario, sim=None):
             zorder=5,
             label=f"misses its period ({len(late)} site{'s' if len(late) != 1 else ''})",
         )
-    ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=6, label="base")
+    if scenario.multi:
+        _draw_bases(ax, plan, scenario)
+    else:
+        ax.scatter([0], [0], marker="s", s=120, color="white", edgecolor="black", linewidth=1.5, zorder=6, label="base")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("east (m from base)")
-    ax.set_ylabel("north (m from base)")
+    origin = f" {scenario.base.id!r}" if scenario.multi else ""  # a roster's plane: the first base's
+    ax.set_xlabel(f"east (m from base{origin})")
+    ax.set_ylabel(f"north (m from base{origin})")
     ax.grid(alpha=0.3)
     dev = _f(plan.max_deviation, ".3f")
     what = "labels: site: period" if labels else f"only the {len(named_late)} worst failing sites labelled"
@@ -575,6 +683,52 @@ def _draw_airspace(ax, scenario) -> None:
     ax.autoscale_view()
 
 
+def _draw_bases(ax, plan, scenario) -> None:
+    """A roster's bases (issue 27): each a white square labelled with its id, ringed in the colours of the plan's
+    UAVs that fly from it (innermost the first), one legend entry for them all."""
+    from uavplan.analysis.bases import base_records
+
+    for k, b in enumerate(base_records(scenario, [u.id for u in plan.uavs])):
+        x, y = b["east_m"], b["north_m"]
+        for j, uid in enumerate(b["uavs"]):
+            ax.scatter(
+                [x],
+                [y],
+                marker="s",
+                s=120 + 150 * (j + 1),
+                facecolors="none",
+                edgecolors=uav_colour(uid),
+                linewidths=2.2,
+                zorder=6,
+                gid="base-ring",
+            )
+        ax.scatter(
+            [x],
+            [y],
+            marker="s",
+            s=120,
+            color="white",
+            edgecolor="black",
+            linewidth=1.5,
+            zorder=6,
+            label="base (ringed in its UAVs' colours)" if k == 0 else "_nolegend_",
+            gid="base",
+        )
+        ax.annotate(
+            b["id"],
+            (x, y),
+            xytext=(-10, -8 - 4 * len(b["uavs"])),
+            textcoords="offset points",
+            ha="right",
+            va="top",
+            fontsize=9,
+            fontweight="bold",
+            zorder=7,
+            gid="base-name",
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="black", lw=0.6, alpha=0.9),
+        )
+
+
 def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:
     """One UAV's sites in its colour (the legend entry names its figures), the ``labelled`` ones with name and period."""
     small = n_nodes > 25
@@ -587,7 +741,7 @@ def _draw_sites(ax, u, scenario, c, n_nodes: int, labelled: set[int]) -> None:
         edgecolor="black",
         linewidth=0.5,
         zorder=3,
-        label=f"UAV {u.id}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}",
+        label=f"{uav_label(scenario, u.id)}: {len(u.nodes)} sites, S = {u.flight_time_s:.0f} s, C = {_f(u.difficulty, '.2f')}",
     )
     for nid, (x, y) in zip(u.nodes, pts):
         if nid not in labelled:
@@ -636,7 +790,7 @@ def plot_revisits(plan, scenario, sim=None) -> bytes:
     from matplotlib.patches import Patch
 
     handles, _ = ax.get_legend_handles_labels()
-    handles += [Patch(color=uav_colour(u.id), label=f"UAV {u.id} longest revisit") for u in plan.uavs]
+    handles += [Patch(color=uav_colour(u.id), label=f"{uav_label(scenario, u.id)} longest revisit") for u in plan.uavs]
     ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_ylim(0, max(R.max(), T.max()) * 1.12)
     ax.grid(axis="y", alpha=0.3)
@@ -760,7 +914,8 @@ def _timeline_panel(ax, u, scenario, sim, cycles_shown: int) -> None:
     ax.set_ylim(0, top)
     ax.set_ylabel("wait / period")
     ax.set_title(
-        f"UAV {u.id}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
+        f"{uav_label(scenario, u.id)}: {len(u.nodes)} sites, slack {us.slack_s:.0f} s"
+        + (f", swap {scenario.for_uav(u.id).fleet.swap_s:g} s" if scenario.multi else "")
         + (f", {sum(1 for v in sim.violations if v.uav == u.id)} violation(s)" if sim.violations else ""),
         fontsize=10,
         loc="left",
