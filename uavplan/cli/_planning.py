@@ -66,12 +66,25 @@ def worst_revisit(u, scen) -> tuple[int, float, float]:
 def print_table(plan, scen, out=None) -> None:
     out = out or sys.stdout
     per_uav = plan.steps_mode == "per-uav"  # each UAV's own K (a fixed-K plan prints as before)
-    rows = [("UAV", "nodes", *(("K",) if per_uav else ()), "S (s)", "C", "worst revisit / period", "feasible")]
+    multi = bool(getattr(scen, "multi", False))  # several bases (issue 27): each UAV's base in a column
+    rows = [
+        (
+            "UAV",
+            *(("base",) if multi else ()),
+            "nodes",
+            *(("K",) if per_uav else ()),
+            "S (s)",
+            "C",
+            "worst revisit / period",
+            "feasible",
+        )
+    ]
     for u in plan.uavs:
         nid, R, T = worst_revisit(u, scen)
         rows.append(
             (
                 str(u.id),
+                *((scen.base_of(u.id).id,) if multi else ()),
                 str(len(u.nodes)),
                 *((str(u.steps),) if per_uav else ()),
                 f"{u.flight_time_s:.1f}",
@@ -81,10 +94,9 @@ def print_table(plan, scen, out=None) -> None:
             )
         )
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    right = {0, 1, 2, 3} if not multi else {0, 2, 3, 4}  # as before, the base column (left-aligned) after the UAV
     for r in rows:
-        out.write(
-            "  ".join(c.rjust(w) if i in (0, 1, 2, 3) else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n"
-        )
+        out.write("  ".join(c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip() + "\n")
     out.write(
         f"max deviation C_max - C_min = {_fmt(plan.max_deviation, 4)}, C_max = {_fmt(plan.max_difficulty, 4)} "
         f"({plan.algorithm}, seed {plan.seed}, {plan.runtime_s:.1f} s)\n"

@@ -6,6 +6,10 @@ LineString base -> route steps -> base with its flight time and difficulty level
 Earth) shows the same: one style colour per UAV, routes drawn at the UAV's cruise altitude
 above ground.
 
+With several bases (issue 27) each base is a Point (GeoJSON ``kind`` "base", ``id``, ``max_uavs``,
+``swap_s``, ``uavs``; a KML Placemark "base ID"), and each UAV's pad and route name its base: the
+route runs from its pad at its own base and back.
+
 With an airspace (issue 25) both also hold the zones and rally points, and the routes pass
 through the corners their legs turn at around the zones (``uavplan.analysis.paths``):
 
@@ -138,13 +142,17 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
     """The FeatureCollection as a dict (see ``dumps_geojson``)."""
     base = scenario.base
     owner = _owner(plan)
-    feats: list[dict[str, Any]] = [
-        {
-            "type": "Feature",
-            "geometry": {"type": "Point", "coordinates": [base.lon, base.lat]},
-            "properties": {"kind": "base", "name": "base", "alt_amsl_m": base.alt_amsl_m, "scenario": scenario.name},
-        }
-    ]
+    feats: list[dict[str, Any]] = (
+        _base_features(plan, scenario)
+        if scenario.multi
+        else [
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [base.lon, base.lat]},
+                "properties": {"kind": "base", "name": "base", "alt_amsl_m": base.alt_amsl_m, "scenario": scenario.name},
+            }
+        ]
+    )
     for n in scenario.nodes:
         u = owner.get(n.id)
         props: dict[str, Any] = {
@@ -170,6 +178,8 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
                     "properties": {"kind": "pad", "name": f"pad {u.id}", "uav": u.id, "colour": uav_colour(u.id)},
                 }
             )
+            if scenario.multi:
+                feats[-1]["properties"]["base"] = scenario.base_of(u.id).id
         coords = [[lon, lat] for lat, lon in _route_geo(scenario, u)]
         feats.append(
             {
@@ -190,6 +200,8 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
         )
         if scenario.has_zones:  # where the route turns around the zones (plans without zones: as before)
             feats[-1]["properties"]["corners"] = len(coords) - len(u.route) - 2
+        if scenario.multi:  # the base it takes off from, swaps and lands at (issue 27)
+            feats[-1]["properties"]["base"] = scenario.base_of(u.id).id
     feats += airspace_features(scenario)
     return {
         "type": "FeatureCollection",
@@ -197,6 +209,30 @@ def geojson_dict(plan, scenario, altitude_step_m: float | None = None) -> dict[s
         "properties": {"scenario": scenario.name, "seed": plan.seed, "algorithm": plan.algorithm},
         "features": feats,
     }
+
+
+def _base_features(plan, scenario) -> list[dict[str, Any]]:
+    """A roster's bases (issue 27): a Point per base, ``kind`` "base", ``name`` and ``id`` its id, ``alt_amsl_m``,
+    ``max_uavs`` (null: not limited), ``swap_s`` and the plan's ``uavs`` there."""
+    from uavplan.analysis.bases import base_records
+
+    return [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [b["lon"], b["lat"]]},
+            "properties": {
+                "kind": "base",
+                "name": b["id"],
+                "id": b["id"],
+                "alt_amsl_m": b["alt_amsl_m"],
+                "max_uavs": b["max_uavs"],
+                "swap_s": b["swap_s"],
+                "uavs": b["uavs"],
+                "scenario": scenario.name,
+            },
+        }
+        for b in base_records(scenario, [u.id for u in plan.uavs])
+    ]
 
 
 def dumps_geojson(plan, scenario, altitude_step_m: float | None = None) -> str:
@@ -263,9 +299,12 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
         ET.SubElement(pm, q("styleUrl")).text = f"#{style}"
         return pm
 
-    pm = placemark(doc, "base", "base", f"home, take-off, landing and battery swap; {base.alt_amsl_m:g} m AMSL")
-    pt = ET.SubElement(pm, q("Point"))
-    ET.SubElement(pt, q("coordinates")).text = f"{_fmt(base.lon)},{_fmt(base.lat)},0"
+    if scenario.multi:
+        _kml_bases(doc, q, placemark, plan, scenario)
+    else:
+        pm = placemark(doc, "base", "base", f"home, take-off, landing and battery swap; {base.alt_amsl_m:g} m AMSL")
+        pt = ET.SubElement(pm, q("Point"))
+        ET.SubElement(pt, q("coordinates")).text = f"{_fmt(base.lon)},{_fmt(base.lat)},0"
     owner = _owner(plan)
     nodes_folder = ET.SubElement(doc, q("Folder"))
     ET.SubElement(nodes_folder, q("name")).text = "nodes"
@@ -290,12 +329,15 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
     if scenario.pad_layout != "base":
         for u in plan.uavs:
             pad_lat, pad_lon = scenario.pad_geo(u.id)
-            pm = placemark(doc, f"pad {u.id}", f"uav{u.id}", f"UAV {u.id} takes off and lands here")
+            at = f" (base {scenario.base_of(u.id).id})" if scenario.multi else ""
+            pm = placemark(doc, f"pad {u.id}", f"uav{u.id}", f"UAV {u.id} takes off and lands here{at}")
             pt = ET.SubElement(pm, q("Point"))
             ET.SubElement(pt, q("coordinates")).text = f"{_fmt(pad_lon)},{_fmt(pad_lat)},0"
     for u in plan.uavs:
         alt = cruise_altitude_m(scenario, u.id, altitude_step_m)
         desc = f"flight time {u.flight_time_s:.1f} s; difficulty {u.difficulty:.6g}; route {' '.join(map(str, u.route))}"
+        if scenario.multi:
+            desc += f"; from base {scenario.base_of(u.id).id}"
         pm = placemark(routes, f"UAV {u.id} route", f"uav{u.id}", desc)
         ls = ET.SubElement(pm, q("LineString"))
         ET.SubElement(ls, q("tessellate")).text = "1"
@@ -307,6 +349,27 @@ def dumps_kml(plan, scenario, altitude_step_m: float | None = None) -> str:
         _kml_airspace(doc, q, placemark, scenario)
     ET.indent(kml, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(kml, encoding="unicode") + "\n"
+
+
+def _kml_bases(doc, q, placemark, plan, scenario) -> None:
+    """A roster's bases (issue 27): a Placemark per base named "base ID", its places, swap time and UAVs in the
+    description and as ExtendedData (id, max_uavs, swap_s, uavs)."""
+    from uavplan.analysis.bases import base_records
+
+    for b in base_records(scenario, [u.id for u in plan.uavs]):
+        places = "places not limited" if b["max_uavs"] is None else f"max {b['max_uavs']} UAV(s)"
+        uavs = ", ".join(map(str, b["uavs"])) or "none"
+        desc = (
+            f"base {b['id']}: home, take-off, landing and battery swap of UAV(s) {uavs}; {b['alt_amsl_m']:g} m AMSL; "
+            f"{places}; swap {b['swap_s']:g} s"
+        )
+        pm = placemark(doc, f"base {b['id']}", "base", desc)
+        ed = ET.SubElement(pm, q("ExtendedData"))
+        for key, val in (("id", b["id"]), ("max_uavs", b["max_uavs"]), ("swap_s", b["swap_s"]), ("uavs", uavs)):
+            d = ET.SubElement(ed, q("Data"), name=key)
+            ET.SubElement(d, q("value")).text = "" if val is None else str(val)
+        pt = ET.SubElement(pm, q("Point"))
+        ET.SubElement(pt, q("coordinates")).text = f"{_fmt(b['lon'])},{_fmt(b['lat'])},0"
 
 
 def _kml_airspace(doc, q, placemark, scenario) -> None:
