@@ -76,6 +76,27 @@ def test_map_data_draws_routes_through_the_corners_and_the_zones():
     assert len(d["rally"]) == 1
 
 
+def test_map_data_has_every_base_and_each_pad_at_its_own(two_bases):
+    """Several bases (issue 27): each base where it is with its UAVs and their colours, each pad at its UAV's base,
+    each route from that pad; a one-base map has no "bases" (as before)."""
+    plan, scen = two_bases
+    d = map_data(plan, scen)
+    assert [(b["id"], b["lat"], b["lon"], b["uavs"], b["swap_s"]) for b in d["bases"]] == [
+        ("north", -35.3402, 149.165, [1, 2], 90.0),
+        ("south", -35.3672, 149.165, [3], 60.0),
+    ]
+    assert d["bases"][0]["colours"] == ["#0072B2", "#E69F00"] and d["bases"][1]["colours"] == ["#009E73"]
+    assert [(p["uav"], p["base"]) for p in d["pads"]] == [(1, "north"), (2, "north"), (3, "south")]
+    for p, r in zip(d["pads"], d["routes"]):
+        assert r["points"][0] == r["points"][-1] == [p["lat"], p["lon"]]
+    assert d["pads"][2]["lat"] == -35.3672  # UAV 3 alone at south: its base itself
+
+
+def test_one_base_map_data_has_no_bases(paper43):
+    d = map_data(*paper43)
+    assert "bases" not in d and all("base" not in p for p in d["pads"])
+
+
 @pytest.mark.parametrize(
     ("site", "want"),
     [
@@ -252,6 +273,29 @@ def test_the_zones_and_rally_points_are_drawn(browser):
         assert sorted(kinds) == ["keep-in", "keep-out", "keep-out"]
         assert page.locator("[data-rally]").count() == 1
         _screenshot(page, "map-plan-zones")
+        assert errors == []
+
+
+@BROWSER
+def test_a_two_base_plan_shows_both_bases_ringed_in_their_uavs_colours(browser, two_bases):
+    """Several bases (issue 27): a marker per base (data-base its id, data-uavs its UAVs) named on the map, ringed in
+    its UAVs' colours; each UAV's pad a dot at its own base; a route per UAV."""
+    plan, scen = two_bases
+    with MapServer(map_data(plan, scen)) as web:
+        page, errors = _page(browser, web.url)
+        bases = page.locator(".base[data-base]")
+        assert bases.count() == 2
+        assert bases.evaluate_all("es => es.map(e => [e.dataset.base, e.dataset.uavs])") == [["north", "1,2"], ["south", "3"]]
+        assert page.locator(".base[data-base='south'] .base-id").inner_text() == "south"
+        ring = page.locator(".base[data-base='north'] .base-mark").evaluate("e => getComputedStyle(e).boxShadow")
+        assert "rgb(0, 114, 178)" in ring and "rgb(230, 159, 0)" in ring  # UAV 1's and UAV 2's colours
+        pads = page.locator("path.pad").evaluate_all("es => es.map(e => [e.dataset.pad, e.dataset.padBase])")
+        assert pads == [["1", "north"], ["2", "north"], ["3", "south"]]
+        assert page.locator("path.route").count() == 3
+        # the south base is drawn south of the north one, on screen
+        ys = [bases.nth(k).bounding_box()["y"] for k in range(2)]
+        assert ys[1] > ys[0] + 50
+        _screenshot(page, "map-plan-two-bases")
         assert errors == []
 
 

@@ -63,7 +63,8 @@ def uav_colour(uav_id: int) -> str:
 
 def map_data(plan, scenario) -> dict[str, Any]:
     """The plan's map: base, pads, sites (with the plan's longest revisit), each UAV's route as flown (through the
-    corners round the zones), the zones and the rally points. JSON-ready; positions [lat, lon] degrees."""
+    corners round the zones), the zones and the rally points. JSON-ready; positions [lat, lon] degrees. With several
+    bases (issue 27) also ``bases`` (id, lat, lon, max_uavs, swap_s, its UAVs and their colours), each pad its base."""
     plane = scenario.plane
     owner = {nid: u.id for u in plan.uavs for nid in u.nodes}
     worst: dict[int, float] = {}
@@ -89,6 +90,8 @@ def map_data(plan, scenario) -> dict[str, Any]:
     for u in plan.uavs:
         lat0, lon0 = scenario.pad_geo(u.id)
         pads.append({"uav": u.id, "lat": round(lat0, 7), "lon": round(lon0, 7)})
+        if getattr(scenario, "multi", False):  # its pad at its own base (issue 27)
+            pads[-1]["base"] = scenario.base_of(u.id).id
         corners = scenario.route_corners(list(u.route), u.id)
         pts: list[list[float]] = [[round(lat0, 7), round(lon0, 7)]]
         for k, nid in enumerate(u.route):
@@ -113,7 +116,7 @@ def map_data(plan, scenario) -> dict[str, Any]:
             zones.append(rec)
         rally = [{"lat": r.lat, "lon": r.lon, "alt_m": r.alt_m, "name": r.name} for r in airspace.rally]
     lat, lon = plane.lat0, plane.lon0
-    return {
+    out = {
         "name": scenario.name,
         "base": {"lat": lat, "lon": lon},
         "pads": pads,
@@ -123,6 +126,24 @@ def map_data(plan, scenario) -> dict[str, Any]:
         "rally": rally,
         "feasible": bool(plan.feasible),
     }
+    if getattr(
+        scenario, "multi", False
+    ):  # several bases (issue 27): each with its places, swap time and UAVs; one-base maps unchanged
+        from uavplan.analysis.bases import base_records
+
+        out["bases"] = [
+            {
+                "id": b["id"],
+                "lat": b["lat"],
+                "lon": b["lon"],
+                "max_uavs": b["max_uavs"],
+                "swap_s": b["swap_s"],
+                "uavs": b["uavs"],
+                "colours": [uav_colour(u) for u in b["uavs"]],
+            }
+            for b in base_records(scenario, [u.id for u in plan.uavs])
+        ]
+    return out
 
 
 def site_status(site: dict[str, Any]) -> str:

@@ -57,6 +57,7 @@
     if (tiles && !tileLayer) tileLayer = L.tileLayer(tiles, { maxZoom: 22 }).addTo(map);
     // The view first: Leaflet creates a layer's element only once the map has one.
     const bounds = L.latLngBounds([[m.base.lat, m.base.lon]]);
+    for (const b of m.bases || []) bounds.extend([b.lat, b.lon]);
     for (const s of m.sites) bounds.extend([s.lat, s.lon]);
     for (const r of m.routes) for (const p of r.points) bounds.extend(p);
     for (const z of m.zones) if (z.kind === "keep-in" && z.polygon) for (const p of z.polygon) bounds.extend(p);
@@ -85,17 +86,50 @@
       mk.addTo(layers.plan);
       mark(mk, { "data-rally": r.name || "" });
     }
-    const base = L.marker([m.base.lat, m.base.lon], {
-      icon: L.divIcon({ className: "base", html: "&#8962;", iconSize: [18, 18] }),
-      keyboard: false,
-    }).bindTooltip("base");
-    base.addTo(layers.plan);
-    mark(base, { "data-base": "1" });
+    if (m.bases) {
+      drawBases(m);
+    } else {
+      const base = L.marker([m.base.lat, m.base.lon], {
+        icon: L.divIcon({ className: "base", html: "&#8962;", iconSize: [18, 18] }),
+        keyboard: false,
+      }).bindTooltip("base");
+      base.addTo(layers.plan);
+      mark(base, { "data-base": "1" });
+    }
     for (const s of m.sites) {
       const mk = L.circleMarker([s.lat, s.lon], { radius: 7, weight: 2, color: "#263238", fillOpacity: 0.95, className: "site" });
       mk.addTo(layers.plan);
       mark(mk, { "data-site": String(s.site), "data-status": "due" });
       siteMarkers[s.site] = { marker: mk, info: s };
+    }
+  }
+
+  // Several bases (issue 27): each base named by its id and ringed in its UAVs' colours (innermost the first),
+  // each UAV's pad a small dot in its colour.
+  function drawBases(m) {
+    for (const p of m.pads) {
+      const r = m.routes.find((x) => x.uav === p.uav);
+      const dot = L.circleMarker([p.lat, p.lon], { radius: 4, weight: 1, color: "#263238", fillColor: r ? r.colour : "#fff", fillOpacity: 1, className: "pad" });
+      dot.bindTooltip("UAV " + p.uav + "'s pad at base " + p.base);
+      dot.addTo(layers.plan);
+      mark(dot, { "data-pad": String(p.uav), "data-pad-base": p.base });
+    }
+    for (const b of m.bases) {
+      const rings = b.colours.map((c, k) => "0 0 0 " + 3 * (k + 1) + "px " + c).join(", ");
+      const html =
+        '<span class="base-mark" style="box-shadow:' + (rings || "none") + '">&#8962;</span>' +
+        '<span class="base-id"></span>';
+      const mk = L.marker([b.lat, b.lon], {
+        icon: L.divIcon({ className: "base multi", html: html, iconSize: [20, 20] }),
+        keyboard: false,
+      });
+      const uavs = b.uavs.length ? "UAV" + (b.uavs.length > 1 ? "s " : " ") + b.uavs.join(", ") : "no UAV";
+      const places = b.max_uavs === null ? "" : ", " + b.max_uavs + " places";
+      mk.bindTooltip("base " + b.id + ": " + uavs + ", swap " + b.swap_s + " s" + places);
+      mk.addTo(layers.plan);
+      const el = mk.getElement();
+      if (el) el.querySelector(".base-id").textContent = b.id;
+      mark(mk, { "data-base": b.id, "data-uavs": b.uavs.join(",") });
     }
   }
 
