@@ -46,7 +46,7 @@ def tiny_plan_and_scenario(tiny_plan, tiny_scenario):
 
 @pytest.fixture(scope="session")
 def two_bases():
-    """``(plan, scenario)`` of tests/data/two-bases.toml (issue 27): bases "north" (UAVs 1 and 2, swap 90 s) and
+    """``(plan, scenario)`` of tests/data/good-two-bases.toml (issue 27): bases "north" (UAVs 1 and 2, swap 90 s) and
     "south" (UAV 3, 8 m/s, endurance 900 s, swap 60 s), planned with seed 0."""
     from uavplan.model.scenario import load_scenario
     from uavplan.planning.allocate import balance

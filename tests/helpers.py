@@ -36,7 +36,7 @@ EVAL_KEYS = {
     "feasible",
 }
 DATA = Path(__file__).resolve().parent / "data"  # bad and good input files, autopilot recordings
-TWO_BASES = DATA / "two-bases.toml"  # two bases 3 km apart, three UAVs that differ (issue 27)
+TWO_BASES = DATA / "good-two-bases.toml"  # two bases 3 km apart, three UAVs that differ (issue 27)
 GOLDEN = Path(__file__).resolve().parent / "golden"  # expected exports (UAVPLAN_REGEN_GOLDEN=1 rewrites them)
 
 # `uavplan plan/replan` options for real ACIGA on tiny settings (small population, few generations, one

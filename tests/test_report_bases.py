@@ -1,5 +1,5 @@
 """Several bases and UAVs that differ (issue 27) in the report and the plots: every base drawn and named, each UAV's
-route from its own base in its colour, the report's aircraft and per-base tables (tests/data/two-bases.toml)."""
+route from its own base in its colour, the report's aircraft and per-base tables (tests/data/good-two-bases.toml)."""
 
 from __future__ import annotations
 

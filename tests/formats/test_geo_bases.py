@@ -1,4 +1,4 @@
-"""The map exports with several bases (issue 27; tests/data/two-bases.toml): a Point per base where it is, with its
+"""The map exports with several bases (issue 27; tests/data/good-two-bases.toml): a Point per base where it is, with its
 id, places and swap time; each UAV's pad and route at its own base; the plan's table names each UAV's base."""
 
 from __future__ import annotations
