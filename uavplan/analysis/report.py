@@ -9,7 +9,8 @@ Figures (the paper's numbering):
 * ``allocation.png``: the nodes coloured by UAV, every route, the base, each node's period; with an
   airspace (issue 25) the keep-out zones (filled red, their margin dashed), the keep-in area (green
   outline, its margin dashed inside), the rally points (green triangles) and each route along the
-  corners its legs turn at around the zones (``uavplan.analysis.paths``);
+  corners its legs turn at around the zones (``uavplan.analysis.paths``); with several bases (issue 27) every
+  base, named by its id and ringed in the colours of its UAVs, each route from its UAV's own pad;
 * ``revisits.png``: longest revisit vs period per node (paper Figures 6(b), 9(b, c));
 * ``history.png``: the maximum deviation C_max − C_min over the allocator's iterations (Figure 10);
 * ``timelines.png``: per UAV, each node's waiting time over the simulated time, as a fraction of

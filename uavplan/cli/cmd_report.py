@@ -24,8 +24,9 @@ DESCRIPTION = """\
 Print a plan's summary: per UAV its nodes, flight time S, difficulty C, smallest waiting factor
 min V, slack (the largest extra delay at a battery swap it absorbs) and whether it is feasible;
 per fleet the maximum deviation C_max - C_min, the maximum difficulty, the timing model and its
-parameters; every failure (node period or endurance missed, by how much). The plan is checked
-against its scenario first and simulated for --cycles cycles.
+parameters; every failure (node period or endurance missed, by how much). With several bases,
+each UAV's base, speed, endurance and swap, and a table per base (its UAVs, sites, worst slack).
+The plan is checked against its scenario first and simulated for --cycles cycles.
 
 Exit 0 the plan is feasible, 1 it is not, 2 bad input.
 

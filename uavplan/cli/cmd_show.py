@@ -15,7 +15,8 @@ DESCRIPTION = """\
 Write four PNG plots of a plan into a folder (no display needed):
   allocation.png  nodes coloured by UAV, every route, the base, each node's period; with
                   zones, the keep-out zones (red) and keep-in area (green) with their
-                  margins dashed, the rally points, and the routes along their corners
+                  margins dashed, the rally points, and the routes along their corners;
+                  with several bases, every base named and ringed in its UAVs' colours
   revisits.png    longest revisit vs period per node (the paper's Figures 6(b), 9(b,c))
   history.png     max deviation C_max - C_min over the allocator's iterations (Figure 10)
   timelines.png   per UAV, each node's waiting time / period over the first simulated cycles
