@@ -27,7 +27,11 @@ MIS_OPTIONS bit 2, ORed into the vehicle's value, and DISARM_DELAY=0, even witho
 those the manifest lists and --set-params (set exactly) are set and read back before the upload.
 
 One --connect per vehicle (in the manifest's UAV order), or a single --connect with several
-vehicles behind it (UAV n -> sysid n unless --sysid-map says otherwise).
+vehicles behind it (UAV n -> sysid n, or the sysid the scenario's [[uavs]] gives it, unless
+--sysid-map says otherwise).
+A folder exported with each UAV in its own firmware (--firmware auto, a roster naming them) is
+one fleet: each vehicle gets its own firmware's mission; a vehicle whose heartbeat's autopilot is
+not its mission's firmware refuses the whole upload (exit 1, nothing written).
 From an export folder, the vehicles that verified their mission are recorded in it
 (vehicles-{firmware}.json: UAV, sysid, link, why, items, digest), and `uavplan watch` reaches
 the same vehicles through it; --verify-only refreshes the record too.
@@ -78,7 +82,8 @@ def add_arguments(p) -> None:
         "--firmware",
         choices=("px4", "ardupilot"),
         default=None,
-        help="which export to upload when the folder has both (default: the first vehicle's, from its heartbeat); "
+        help="which export to upload when the folder has both (default: every UAV's own when the export is split by "
+        "firmware, else the first vehicle's, from its heartbeat); "
         "firmware of a .waypoints file (default: its name's -px4 / -ardupilot suffix, else the first vehicle's heartbeat)",
     )
     p.add_argument("--uav", default=None, metavar="N[,M…]", help="upload only these UAVs")
@@ -182,7 +187,7 @@ def _print_targets(targets: list[Target], table: bool) -> None:
 def run(args) -> int:
     from uavplan.missions.formats import load_export
     from uavplan.link import Timeouts, firmware_for_source, parse_params, source_decides_firmware, upload_missions
-    from uavplan.missions.gates import export_airspace, upload_gate
+    from uavplan.missions.gates import export_airspace, export_sysids_of, upload_gate
 
     if args.timeout <= 0 or args.timeout_scale <= 0 or args.retries < 0:
         raise UavplanError("--timeout and --timeout-scale must be > 0, --retries >= 0")
@@ -229,6 +234,7 @@ def run(args) -> int:
                 record_dir=args.source if Path(args.source).is_dir() else None,  # vehicles-{firmware}.json, for watch
                 airspace=airspace,
                 enable_fence=args.enable_fence,
+                planned=export_sysids_of(args.source, firmware, FLAGS),  # the roster's [[uavs]] sysid, as exported
             )
         finally:
             print_warnings(caught)  # printed even with --quiet: watch relies on the record

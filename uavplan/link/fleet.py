@@ -6,6 +6,8 @@ The rule, settled before anything is written to any vehicle:
 - otherwise a ``recorded`` mapping (the vehicles an upload verified, ``uavplan.missions.formats.vehicles``;
   ``uavplan watch`` passes it when no sysid map is given) decides where it names a UAV: UAV n
   goes to its recorded sysid, heard on any of the links given, and nowhere else;
+- otherwise the ``planned`` sysid (the scenario's ``[[uavs]] sysid``, which the export's manifests record;
+  issue 27) decides where it names a UAV, the same way: that sysid, heard on any link, and nowhere else;
 - otherwise UAV n goes to sysid n, whatever subset of UAVs is uploaded, and whatever the order
   of the links: a vehicle with sysid n heard on another of the links given is UAV n's (links
   given in the wrong order cannot swap two missions when the sysids say which is which);
@@ -35,7 +37,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
 
-from uavplan.errors import AirspaceError, LinkError, UavplanError, VerifyError
+from uavplan.errors import AirspaceError, LinkError, UavplanError, UploadError, VerifyError
 from uavplan.link.connection import Link, VehicleInfo, connect
 from uavplan.link.options import DEFAULT_TIMEOUTS, LinkOptions, OptionNames, Timeouts
 from uavplan.link.upload import FleetJob, FleetResult, upload_fleet
@@ -55,6 +57,7 @@ class Target:
     url: str
     vehicle: VehicleInfo
     reason: str  # the sysid map's name ("--sysid-map" in the CLI), "UAV n = sysid n", "the only vehicle on its link"
+    planned: bool = False  # the sysid is the one the plan's roster gives the UAV ([[uavs]] sysid)
 
     @property
     def sysid(self) -> int:
@@ -93,18 +96,25 @@ def assign_targets(
     names: OptionNames = NAMES,
     recorded: Mapping[int, int] | None = None,
     recorded_reason: str = "as uploaded",
+    planned: Mapping[int, int] | None = None,
 ) -> list[Target]:
     """The vehicle of each (uav_id, url), by the rule in this module's docstring.
 
     ``recorded`` (UAV id -> sysid, e.g. ``uavplan.missions.formats.vehicles.recorded_sysids`` of the upload's
     record) applies to the UAVs ``sysid_map`` does not name; its targets give ``recorded_reason`` as
-    their reason. Without it the rule is the one above, unchanged.
+    their reason. ``planned`` (UAV id -> the roster's sysid, ``uavplan.missions.formats.export_sysids``) applies to
+    the UAVs neither names, the same way (reason "[[uavs]] sysid S"; ``Target.planned``). Without them the rule is
+    the one above, unchanged.
 
     Raises ``LinkError`` when a link hears no vehicle or the UAV's sysid is not among those
     heard, ``UavplanError`` when two UAVs would go to one vehicle or the target is ambiguous.
     """
     sysid_map = dict(sysid_map or {})
     recorded = {u: s for u, s in (recorded or {}).items() if u not in sysid_map}
+    roster = {u: s for u, s in (planned or {}).items() if u not in sysid_map and u not in recorded}
+    fixed = {u: (s, recorded_reason) for u, s in recorded.items()}
+    fixed.update({u: (s, planned_reason(s)) for u, s in roster.items()})
+    recorded = {u: s for u, (s, _) in fixed.items()}  # a UAV's sysid before the UAV n = sysid n rule
     # The sysid each UAV not in sysid_map looks for on every link: its recorded one, else its own id.
     want = {uav: recorded.get(uav, uav) for uav, _ in uav_urls if uav not in sysid_map}
     per_url: dict[str, int] = {}
@@ -132,17 +142,22 @@ def assign_targets(
                     f"UAV {uav}: sysid {want[uav]} is not on {url}, the link given for it, but on {len(others)} other links "
                     f"({', '.join(others)}); say which with {names.sysid_map} or give the links in UAV order"
                 )
-            target = _pick(uav, others[0], heard[others[0]], sysid_map, False, names, recorded, recorded_reason)
-            why = recorded_reason if uav in recorded else f"UAV {uav} = sysid {uav}"
+            target = _pick(uav, others[0], heard[others[0]], sysid_map, False, names, fixed)
+            why = fixed[uav][1] if uav in fixed else f"UAV {uav} = sysid {uav}"
             target = replace(target, reason=f"{why}, heard on {others[0]} (not on {url}, the link given for it)")
         else:
             # The own-link rule only for a vehicle no other UAV's sysid rule claims, and never for a recorded UAV.
             free = [v for v in heard[url] if not (v.sysid in ruled and v.sysid != want.get(uav, uav))]
             own = per_url[url] == 1 and uav not in by_rule and uav not in recorded
-            target = _pick(uav, url, free if own else heard[url], sysid_map, own, names, recorded, recorded_reason)
+            target = _pick(uav, url, free if own else heard[url], sysid_map, own, names, fixed)
         _claim(taken, target.url, target.sysid, uav, names)
-        out.append(target)
+        out.append(replace(target, planned=uav in roster))
     return out
+
+
+def planned_reason(sysid: int) -> str:
+    """A target's reason when the plan's roster gives the UAV its sysid."""
+    return f"[[uavs]] sysid {sysid}"
 
 
 def mapping_warnings(targets: Sequence[Target]) -> list[str]:
@@ -151,7 +166,7 @@ def mapping_warnings(targets: Sequence[Target]) -> list[str]:
     and be watched as, the wrong route)."""
     out = []
     for t in targets:
-        if t.sysid != t.uav_id:
+        if t.sysid != t.uav_id and not t.planned:  # the roster's sysid is what the plan says the aircraft is
             out.append(
                 f"UAV {t.uav_id} -> sysid {t.sysid} on {t.url} ({t.reason}), not sysid {t.uav_id}: make sure that vehicle is "
                 f"UAV {t.uav_id}'s aircraft, or give it sysid {t.uav_id} (SYSID_THISMAV / MAV_SYS_ID)"
@@ -214,15 +229,15 @@ def _pick(
     sysid_map: Mapping[int, int],
     own_link: bool,
     names: OptionNames,
-    recorded: Mapping[int, int],
-    recorded_reason: str,
+    fixed: Mapping[int, tuple[int, str]],
 ) -> Target:
-    """UAV ``uav``'s vehicle among ``vs`` (those heard on ``url``), or the error that says how to fix the mapping."""
+    """UAV ``uav``'s vehicle among ``vs`` (those heard on ``url``), or the error that says how to fix the mapping.
+    ``fixed``: UAV id -> (sysid, reason) of the recorded and planned sysids."""
     by_id = {v.sysid: v for v in vs}
     if uav in sysid_map:
         want, reason = sysid_map[uav], names.sysid_map
-    elif uav in recorded:
-        want, reason = recorded[uav], recorded_reason
+    elif uav in fixed:
+        want, reason = fixed[uav]
     elif own_link and len(vs) == 1:
         want, reason = vs[0].sysid, "the only vehicle on its link"
     else:
@@ -234,7 +249,13 @@ def _pick(
             f"UAV {uav}: {len(vs)} vehicles on {url} (sysids heard: {_heard_text(vs)}) and none is sysid {uav}; "
             f"say which one with {names.sysid_map} {uav}=SYSID"
         )
-    if uav in recorded:
+    if uav in fixed and reason == planned_reason(want):
+        raise LinkError(
+            f"UAV {uav}: no vehicle with sysid {want} (the scenario's [[uavs]] sysid) on any link given; sysids heard on "
+            f"{url}: {_heard_text(vs)}; check the vehicle is on and its SYSID_THISMAV / MAV_SYS_ID is {want}, or say which "
+            f"vehicle is UAV {uav} with {names.sysid_map} {uav}=SYSID"
+        )
+    if uav in fixed:
         raise LinkError(
             f"UAV {uav}: no vehicle with sysid {want} ({reason}) on any link given; sysids heard on {url}: {_heard_text(vs)}; "
             f"check the vehicle is on, or say which vehicle is UAV {uav} with {names.sysid_map} (then upload again)"
@@ -266,12 +287,13 @@ def open_fleet(
     settle_s: float = SETTLE_S,
     recorded: Mapping[int, int] | None = None,
     recorded_reason: str = "as uploaded",
+    planned: Mapping[int, int] | None = None,
 ) -> Iterator[FleetLinks]:
     """Open one link per distinct URL and settle every UAV's vehicle (``assign_targets``); the links close on exit.
 
     ``uav_urls`` pairs each UAV id with the URL of its link (several UAVs may share one). Every
     target is settled before the caller writes anything to any vehicle. ``recorded`` and
-    ``recorded_reason``: the mapping an upload recorded (``assign_targets``). ``LinkError`` names a
+    ``recorded_reason``: the mapping an upload recorded; ``planned``: the roster's sysids (``assign_targets``). ``LinkError`` names a
     URL that cannot be opened or a vehicle that is not heard.
     """
     links: dict[str, Link] = {}
@@ -287,6 +309,7 @@ def open_fleet(
             names=names,
             recorded=recorded,
             recorded_reason=recorded_reason,
+            planned=planned,
         )
         yield FleetLinks(links, targets)
     finally:
@@ -307,6 +330,7 @@ def upload_missions(
     record_dir: str | Path | None = None,
     airspace: Airspace | None = None,
     enable_fence: bool = False,
+    planned: Mapping[int, int] | None = None,
 ) -> list[FleetResult]:
     """Upload (or with ``verify_only`` only read back and compare) each UAV's mission on its own vehicle, all at once.
 
@@ -322,6 +346,12 @@ def upload_missions(
     vehicle with its mission, and ``enable_fence`` turns the fence on (``upload_and_verify``). Before any link is
     opened, every mission's legs are checked against the zones: one that enters a keep-out zone or leaves the
     keep-in area refuses the whole upload (``AirspaceError``, nothing written to any vehicle).
+
+    ``planned``: each UAV's sysid as the plan's roster gives it (``[[uavs]] sysid``; ``assign_targets``). The missions
+    may be of both firmwares (a split export, ``uavplan.missions.formats.export_manifests``): once the targets are
+    settled, a vehicle whose heartbeat's autopilot is not the firmware of the mission meant for it refuses the whole
+    upload (``UploadError``, nothing written to any vehicle): with several vehicles of two firmwares, it is the sign
+    of a vehicle taken for another.
     """
     if len(urls) != len(missions):
         raise UavplanError(f"upload_missions: {len(urls)} URLs for {len(missions)} missions; give one URL per mission")
@@ -336,9 +366,21 @@ def upload_missions(
                 + ". The fence goes up with these missions and the vehicles would meet it in flight (PX4 holds inside the "
                 "zone, ArduPilot takes its fence action); plan and export again (uavplan routes legs around the zones)"
             )
-    with open_fleet([(m.uav_id, url) for m, url in zip(missions, urls)], sysid_map, options, names) as fleet:
+    with open_fleet([(m.uav_id, url) for m, url in zip(missions, urls)], sysid_map, options, names, planned=planned) as fleet:
         if on_targets is not None:
             on_targets(fleet.targets)
+        wrong = firmware_mismatches(missions, fleet.targets, names)
+        if wrong:
+            heard = {t.vehicle.firmware for t in fleet.targets if t.vehicle.firmware is not None}
+            if len({m.firmware for m in missions}) == 1 and len(heard) == 1:  # one firmware's export, the other's fleet
+                fix = f"give {names.firmware} {heard.pop()} (or export the missions for it)"
+            else:
+                fix = "export each UAV for the autopilot it flies ([[uavs]] firmware)"
+            raise UploadError(
+                "refused (nothing written to any vehicle): " + "; ".join(wrong) + f"; to fix it, {fix}, or check which "
+                f"vehicle is which UAV ({names.sysid_map}, the vehicles' SYSID_THISMAV / MAV_SYS_ID)",
+                partial=False,
+            )
         jobs = [
             FleetJob(
                 uav_id=m.uav_id,
@@ -368,6 +410,20 @@ def upload_missions(
                 stacklevel=2,
             )
     return results
+
+
+def firmware_mismatches(missions: Sequence[Mission], targets: Sequence[Target], names: OptionNames = NAMES) -> list[str]:
+    """One line for each UAV whose target's heartbeat reports an autopilot (PX4, ArduPilot) other than its mission's
+    firmware. An autopilot that is neither is left to the job (``upload_and_verify`` asks for ``names.firmware``)."""
+    out = []
+    for m, t in zip(missions, targets):
+        heard = t.vehicle.firmware
+        if heard is not None and heard != m.firmware:
+            out.append(
+                f"UAV {m.uav_id}'s mission is for {m.firmware} but its vehicle, sysid {t.sysid} on {t.url} ({t.reason}), "
+                f"reports {heard} in its heartbeat"
+            )
+    return out
 
 
 def record_fleet(
@@ -413,8 +469,26 @@ def source_decides_firmware(source: str | Path) -> bool:
 
     src = Path(source)
     if src.is_dir():
-        return not all((src / manifest_name(fw)).is_file() for fw in ("px4", "ardupilot"))
+        both = all((src / manifest_name(fw)).is_file() for fw in ("px4", "ardupilot"))
+        return not both or is_split_export(src)
     return not (src.is_file() and src.suffix.lower() in (".waypoints", ".txt") and firmware_from_name(src) is None)
+
+
+def is_split_export(folder: str | Path) -> bool:
+    """Whether an export folder's manifests say they are a split export (``fleet_firmwares``: each UAV in its own
+    firmware, issue 27), read loosely: ``uavplan.missions.formats.export_manifests`` checks them."""
+    import json
+
+    from uavplan.missions.formats import manifest_name
+
+    for fw in ("px4", "ardupilot"):
+        try:
+            data = json.loads((Path(folder) / manifest_name(fw)).read_text(encoding="utf-8-sig"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and data.get("fleet_firmwares"):
+            return True
+    return False
 
 
 def firmware_for_source(

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Sequence
 
 from uavplan.analysis.safety import SLACK_WARN_S, UavSlack, slack_warnings
 from uavplan.errors import InfeasibleError, PlanError
-from uavplan.missions.formats import manifest_firmware, manifest_name, read_manifest
+from uavplan.missions.formats import export_manifests, export_sysids, manifest_name, read_manifest
 from uavplan.missions.items import FIRMWARES
 from uavplan.options import NAMES, OptionNames
 from uavplan.planning.failures import failure_summary
@@ -143,25 +143,41 @@ def upload_gate(
     """
 
     path = Path(source)
-    if path.is_dir():
-        fw = manifest_firmware(path, firmware, names)
-        man = read_manifest(path, fw, names)
-        mpath = path / manifest_name(fw)
+    if path.is_dir():  # one manifest, or both of a split export (each UAV in its own firmware): each is checked
+        found = [(mpath, man) for _, mpath, man in export_manifests(path, firmware, names)]
     else:
-        found = _manifest_naming(path, firmware, names)
-        if found is None:
+        one = _manifest_naming(path, firmware, names)
+        if one is None:
             return [f"{path}: no export manifest beside it lists this file, so its plan's feasibility and slack are not checked"]
-        mpath, man = found
-    stale = check_manifest_scenario(man, mpath)
-    return stale + check_manifest_flyable(man, str(mpath), allow_infeasible, uav_ids, names=names)
+        found = [one]
+    out: list[str] = []
+    for mpath, man in found:
+        own = [u["id"] for u in man["uavs"] if uav_ids is None or u["id"] in uav_ids]  # its own UAVs' slack, once
+        if len(found) > 1 and not own:
+            continue
+        out += check_manifest_scenario(man, mpath)
+        out += check_manifest_flyable(man, str(mpath), allow_infeasible, own if len(found) > 1 else uav_ids, names=names)
+    return out
 
 
 def _manifest_of(source: str | os.PathLike, firmware: str | None, names: OptionNames) -> tuple[Path, dict[str, Any]] | None:
     path = Path(source)
-    if path.is_dir():
-        fw = manifest_firmware(path, firmware, names)
-        return path / manifest_name(fw), read_manifest(path, fw, names)
+    if path.is_dir():  # a split export's manifests share their scenario (export_manifests checks it): the first
+        _, mpath, man = export_manifests(path, firmware, names)[0]
+        return mpath, man
     return _manifest_naming(path, firmware, names)
+
+
+def export_sysids_of(source: str | os.PathLike, firmware: str | None, names: OptionNames = NAMES) -> dict[int, int]:
+    """UAV id -> the system id the plan's roster gives it (``[[uavs]] sysid``, issue 27), as the export's manifests
+    record it ({} when they record none, or a mission file has no manifest beside it)."""
+    path = Path(source)
+    if path.is_dir():
+        return export_sysids(export_manifests(path, firmware, names))
+    one = _manifest_naming(path, firmware, names)
+    if one is None:
+        return {}
+    return export_sysids([(str(one[1].get("firmware")), one[0], one[1])])
 
 
 def export_airspace(source: str | os.PathLike, firmware: str | None, names: OptionNames = NAMES):

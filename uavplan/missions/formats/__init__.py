@@ -122,7 +122,9 @@ def prepare_export(
     if isinstance(firmware, str) and firmware == "own":  # each UAV in its [[uavs]] firmware (issue 27)
         own = roster_firmwares(plan, scenario)
         if not own:
-            raise MissionError("no UAV of the scenario names its firmware ([[uavs]] firmware = …): choose one (firmware px4 or ardupilot)")
+            raise MissionError(
+                "no UAV of the scenario names its firmware ([[uavs]] firmware = …): choose one (firmware px4 or ardupilot)"
+            )
         fws = tuple(f for f in FIRMWARES if f in own.values())
     else:
         fws = parse_firmwares(firmware)
@@ -460,6 +462,16 @@ def validate_manifest(data: dict[str, Any], path: str | os.PathLike) -> None:
             c.fail(f"{key}.route", "a list of node ids", u["route"])
         if "notes" in u and not (isinstance(u["notes"], list) and all(isinstance(x, str) for x in u["notes"])):
             c.fail(f"{key}.notes", "a list of strings", u["notes"])
+        c.type_(u, "base", f"{key}.base", str, "a string (the UAV's base id)")
+        if "sysid" in u and not (is_int(u["sysid"]) and 1 <= u["sysid"] <= 255):
+            c.fail(f"{key}.sysid", "a MAVLink system id 1..255", u["sysid"])
+    if "fleet_firmwares" in data:  # a split export (issue 27): every UAV's firmware, the same in each manifest
+        ff = data["fleet_firmwares"]
+        if not isinstance(ff, dict) or not ff or not all(k.isdigit() and int(k) > 0 and v in FIRMWARES for k, v in ff.items()):
+            c.fail("fleet_firmwares", 'an object of UAV id -> "px4" or "ardupilot"', ff)
+        for i, u in enumerate(uavs):
+            if ff.get(str(u["id"])) != data["firmware"]:
+                c.fail(f"uavs[{i}].id", f"a UAV that fleet_firmwares gives {data['firmware']}", u["id"])
 
 
 def firmware_from_name(path: str | os.PathLike) -> str | None:
@@ -488,15 +500,97 @@ def manifest_firmware(folder: Path, firmware: str | None, names: OptionNames = N
     return have[0]
 
 
+# What the manifests of one split export (``--firmware auto`` with a roster naming firmwares) share: a manifest pair
+# that differs in any of these was not written by one export.
+_SPLIT_SAME = (
+    "fleet_firmwares",
+    "scenario_sha256",
+    "scenario_path",
+    "plan_path",
+    "seed",
+    "algorithm",
+    "swap",
+    "cycles",
+    "return",
+)
+
+
+def _fleet_firmwares(man: dict[str, Any]) -> dict[int, str]:
+    return {int(k): v for k, v in (man.get("fleet_firmwares") or {}).items()}
+
+
+def export_manifests(
+    folder: str | os.PathLike, firmware: str | None = None, names: OptionNames = NAMES
+) -> list[tuple[str, Path, dict[str, Any]]]:
+    """The manifests an export folder's fleet is made of, as (firmware, path, manifest), checked.
+
+    ``firmware`` given: that one manifest. Otherwise the only one there, or, when the folder holds both, both if they
+    are one split export (``export --firmware auto`` with a roster naming each UAV's firmware: each carries the same
+    ``fleet_firmwares``, issue 27), so every UAV flies its own firmware's mission. A ``MissionError`` when they are
+    not one export (the other manifest's ``fleet_firmwares``, scenario, plan, seed, swap or cycles differ), when a UAV
+    that ``fleet_firmwares`` names has no mission (its firmware's manifest is gone, or does not list it), and, as
+    before, when the folder holds both firmwares' missions of an export that was not split (choose one with
+    ``names.firmware``).
+    """
+    folder = Path(folder)
+    if firmware is not None:
+        fw = manifest_firmware(folder, firmware, names)
+        return [(fw, folder / manifest_name(fw), read_manifest(folder, fw, names))]
+    have = [fw for fw in FIRMWARES if (folder / manifest_name(fw)).is_file()]
+    if len(have) <= 1:
+        fw = manifest_firmware(folder, None, names)
+        found = [(fw, folder / manifest_name(fw), read_manifest(folder, fw, names))]
+    else:
+        found = [(fw, folder / manifest_name(fw), read_manifest(folder, fw, names)) for fw in have]
+        split = [bool(m.get("fleet_firmwares")) for _, _, m in found]
+        if not any(split):
+            raise MissionError(f"{folder}: holds missions for px4 and ardupilot; choose one with {names.firmware}")
+        if not all(split):
+            one = next(p for (_, p, _), s in zip(found, split) if s)
+            other = next(p for (_, p, _), s in zip(found, split) if not s)
+            raise MissionError(
+                f"{folder}: {one.name} is a split export (each UAV in its own firmware) but {other.name} is not (exported "
+                f"separately): export again into an empty folder, or choose one with {names.firmware}"
+            )
+        (_, p0, m0), (_, p1, m1) = found
+        for key in _SPLIT_SAME:
+            if m0.get(key) != m1.get(key):
+                raise MissionError(
+                    f"{folder}: {p0.name} and {p1.name} are not one export: their {key!r} differs ({m0.get(key)!r} vs "
+                    f"{m1.get(key)!r}); export again into an empty folder, or choose one with {names.firmware}"
+                )
+    fleet = _fleet_firmwares(found[0][2])
+    if fleet and firmware is None:  # a split export: every UAV it names has its mission in its own firmware's manifest
+        listed = {u["id"]: fw for fw, _, m in found for u in m["uavs"]}
+        for uav, fw in sorted(fleet.items()):
+            if uav in listed:
+                continue
+            mpath = folder / manifest_name(fw)
+            where = f"{mpath.name} does not list it" if mpath.is_file() else f"{mpath.name} is not in the folder"
+            raise MissionError(
+                f"{folder}: UAV {uav}'s mission is missing: the export gives it {fw} (fleet_firmwares) but {where}; export "
+                f"again, or choose the other firmware's UAVs alone with {names.firmware}"
+            )
+    return found
+
+
+def export_sysids(manifests: Iterable[tuple[str, Path, dict[str, Any]]]) -> dict[int, int]:
+    """UAV id -> the system id the scenario's roster gives it (``[[uavs]] sysid``, recorded in the manifests)."""
+    return {int(u["id"]): int(u["sysid"]) for _, _, m in manifests for u in m["uavs"] if "sysid" in u}
+
+
 def _load_manifest_missions(folder: Path, firmware: str | None, names: OptionNames) -> list:
+    found = export_manifests(folder, firmware, names)
+    missions = [m for fw, mpath, man in found for m in _manifest_missions(folder, fw, mpath, man)]
+    return sorted(missions, key=lambda m: m.uav_id)
+
+
+def _manifest_missions(folder: Path, fw_req: str, mpath: Path, man: dict[str, Any]) -> list:
     from dataclasses import replace
 
     from uavplan.missions.formats.qgc_plan import read_plan
     from uavplan.missions.formats.waypoints import read_waypoints
 
-    fw_req = manifest_firmware(folder, firmware, names)
-    mpath = folder / manifest_name(fw_req)
-    man = read_manifest(folder, fw_req, names)
     fw = man.get("firmware", fw_req)
     if fw != fw_req:
         raise MissionError(f"{mpath}: missions are for {fw!r}, not {fw_req}")
@@ -528,7 +622,8 @@ def _load_manifest_missions(folder: Path, firmware: str | None, names: OptionNam
 def load_export(source: str | os.PathLike, firmware: str | None = None, names: OptionNames = NAMES) -> list:
     """The ``Mission``s to upload from an export folder (its ``missions-{firmware}.json``) or one file.
 
-    Folder: the manifest of ``firmware`` (or the only one there); each UAV's .plan (else
+    Folder: the manifest of ``firmware`` (or the only one there, or both of a split export:
+    ``export_manifests``, every UAV in its own firmware, in UAV order); each UAV's .plan (else
     .waypoints) with the manifest's params merged over the file's. A ``.plan`` file carries its
     firmware (``firmware``, if given, must match). A ``.waypoints`` file does not: ``firmware``
     if given, else what its name says (``uav1-px4.waypoints``, as ``export`` names it), else
@@ -572,6 +667,8 @@ __all__ = [
     "parse_firmwares",
     "parse_formats",
     "manifest_firmware",
+    "export_manifests",
+    "export_sysids",
     "manifest_name",
     "read_manifest",
     "remove_stale",
