@@ -560,7 +560,12 @@ class LiveWatch:
         if not (v.state in ("flying", "landing") and math.isfinite(v.lat)):
             return None
         tl = mission_timeline(
-            list(vplan.items), m.firmware, rp.scenario.timing, m.home, start_seq=first, start_pos=(v.lat, v.lon)
+            list(vplan.items),
+            m.firmware,
+            rp.scenario.for_uav(m.uav_id).timing,  # a roster's UAV: its own timing model (issue 27)
+            m.home,
+            start_seq=first,
+            start_pos=(v.lat, v.lon),
         )
         return tuple(tl)
 
@@ -626,6 +631,7 @@ class _Setup:
     log_path: Path
     recorded: dict[int, int] = field(default_factory=dict)  # the upload's UAV -> sysid (vehicles-{firmware}.json)
     recorded_reason: str = "as uploaded"
+    planned: dict[int, int] = field(default_factory=dict)  # the roster's UAV -> sysid ([[uavs]] sysid, the manifest's)
 
 
 def _check_values(o: WatchOptions, names: OptionNames, patrol: bool = False) -> None:
@@ -684,8 +690,19 @@ def watch_setup(
     fw = man["firmware"]
     if not sysid_map:  # an explicit mapping wins: the record is not read
         recorded = {u: sid for u, sid in recorded_sysids(read_vehicles(out, fw)).items() if u in wplan.vehicles}
+    planned = {int(u["id"]): int(u["sysid"]) for u in man["uavs"] if "sysid" in u and u["id"] in wplan.vehicles}
     return _Setup(
-        wplan, plan, scen, man, uav_urls, config, link_options, log_path, recorded, f"as uploaded ({vehicles_name(fw)})"
+        wplan,
+        plan,
+        scen,
+        man,
+        uav_urls,
+        config,
+        link_options,
+        log_path,
+        recorded,
+        f"as uploaded ({vehicles_name(fw)})",
+        planned,
     )
 
 
@@ -751,7 +768,13 @@ def live_fleet(
     from uavplan.link import open_fleet
 
     with open_fleet(
-        s.uav_urls, sysid_map, s.link_options, names, recorded=s.recorded, recorded_reason=s.recorded_reason
+        s.uav_urls,
+        sysid_map,
+        s.link_options,
+        names,
+        recorded=s.recorded,
+        recorded_reason=s.recorded_reason,
+        planned=s.planned,
     ) as fleet:
         if on_targets is not None:
             on_targets(fleet.targets, s.log_path)
