@@ -214,3 +214,79 @@ def test_simulate_a_two_base_plan(planned, capsys):
     assert data["max_revisit_s"] == pytest.approx(want, rel=1e-9) and data["violations"] == []
     loops = {u["id"]: u["loop_period_s"] - u["flight_time_s"] for u in data["uavs"]}
     assert loops == pytest.approx({1: 15.0, 2: 60.0})
+
+
+def test_one_watch_follows_a_fleet_of_two_firmwares(tmp_path):
+    """A split export (UAV 1 PX4 at the north base, UAV 2 ArduPilot at the south one): one `upload` and one `watch`
+    with no firmware named follow both, each vehicle's visits credited to its own sites with the plan's revisits."""
+    text = SCENARIO.replace("speed_mps = 10\n", 'speed_mps = 10\nfirmware = "px4"\n').replace(
+        "speed_mps = 8\n", 'speed_mps = 8\nfirmware = "ardupilot"\n'
+    )
+    (tmp_path / "mixed.toml").write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(tmp_path / "mixed.toml"), "-o", str(tmp_path / "plan"), "--no-export", "-q"]) == 0
+    args = ["export", str(tmp_path / "plan" / "plan.json"), "-o", str(out), "--swap", "continuous", "--cycles", "2", "-q"]
+    assert main(args) == 0  # --firmware auto: each UAV its own
+    assert (out / "uav1-px4.plan").is_file() and (out / "uav2-ardupilot.waypoints").is_file()
+    missions = {m.uav_id: m for m in load_export(out)}
+    assert {u: m.firmware for u, m in missions.items()} == {1: "px4", 2: "ardupilot"}
+    mocks = [
+        FlyingAutopilot(
+            firmware=missions[u].firmware, sysid=SYSIDS[u], home=missions[u].home, speed=SPEED, autostart=True
+        ).start()
+        for u in (1, 2)
+    ]
+    events: list[dict] = []
+    try:
+        urls = [a for mk in mocks for a in ("--connect", mk.url)]
+        assert main(["upload", str(out)] + urls + ["--timeout", "5", "-q"]) == 0
+        wp, plan, _, man = load_watch_plan(out)
+        assert man["firmware"] == "own" and sorted(man["firmwares"]) == ["ardupilot", "px4"]
+        res = run_watch(
+            out,
+            [mk.url for mk in mocks],
+            WatchOptions(speed=SPEED, until_done=True, seconds=60, log_path=tmp_path / "w.jsonl"),
+            emit=events.append,
+        )
+    finally:
+        for mk in mocks:
+            mk.stop()
+    checks = {e["uav"]: e["ok"] for e in events if e["event"] == "mission-check"}
+    assert checks == {1: True, 2: True}
+    owner = {s: u.id for u in plan.uavs for s in u.route}
+    visits = [e for e in events if e["event"] == "visit"]
+    assert visits and all(e["uav"] == owner[e["site"]] and e["sysid"] == SYSIDS[e["uav"]] for e in visits)
+    assert {e["site"] for e in visits} == {1, 2, 3, 4, 5}
+    assert not res.overdue
+
+
+def test_one_patrol_relaunches_a_px4_and_an_ardupilot_each_with_its_own_start(tmp_path):
+    """A split sortie export: the patrol starts each vehicle as its firmware wants (ArduPilot AUTO + arm, PX4
+    mission start), and both fly two sorties."""
+    text = SCENARIO.replace("speed_mps = 10\n", 'speed_mps = 10\nfirmware = "px4"\n').replace(
+        "speed_mps = 8\n", 'speed_mps = 8\nfirmware = "ardupilot"\n'
+    )
+    (tmp_path / "mixed.toml").write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(tmp_path / "mixed.toml"), "-o", str(out), "-q"]) == 0
+    missions = {m.uav_id: m for m in load_export(out)}
+    speed = SPEED / 2
+    mocks = [
+        FlyingAutopilot(firmware=missions[u].firmware, sysid=SYSIDS[u], home=missions[u].home, speed=speed).start()
+        for u in (1, 2)
+    ]
+    try:
+        urls = [a for mk in mocks for a in ("--connect", mk.url)]
+        assert main(["upload", str(out)] + urls + ["--timeout", "5", "-q"]) == 0
+        res = run_patrol(
+            out,
+            [mk.url for mk in mocks],
+            WatchOptions(speed=speed, seconds=120, yes=True, log_path=tmp_path / "p.jsonl"),
+            PatrolSettings(swap="auto", swap_wait_s=10.0, cycles=2, min_battery_pct=0),
+        )
+    finally:
+        for mk in mocks:
+            mk.stop()
+    assert res.launched and res.sorties == {1: 2, 2: 2}
+    visits = [e for e in _events(res.log_path) if e["event"] == "visit"]
+    assert {(e["site"], e["sysid"]) for e in visits} == {(1, 11), (2, 11), (3, 12), (4, 12), (5, 12)}

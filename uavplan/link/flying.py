@@ -559,6 +559,10 @@ class FlyingAutopilot(MockAutopilot):
                 if res == mavlink.MAV_RESULT_ACCEPTED:
                     self.armed = True
                     self.events.append((self._boot_s, "armed"))
+                    if self.firmware == "px4" and self._is_auto() and not self.airborne:
+                        # PX4 1.16 armed in MISSION mode takes off on its mission, no MISSION_START (docs/PATROL.md,
+                        # "What the autopilots do": the patrol's start on the SITL build)
+                        self._pending_start = True
             elif self.airborne:
                 res = mavlink.MAV_RESULT_DENIED
             else:

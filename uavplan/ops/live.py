@@ -473,7 +473,7 @@ class LiveWatch:
 
         rp = self.replanner
         assert rp is not None
-        missions = [m for m in load_export(out, rp.firmware) if m.uav_id in self.targets]
+        missions = [m for m in load_export(out, None if rp.firmware == "own" else rp.firmware) if m.uav_id in self.targets]
         jobs = []
         for m in missions:
             tg = self.targets[m.uav_id]
@@ -545,7 +545,7 @@ class LiveWatch:
 
         rp = self.replanner
         assert rp is not None
-        first = 1 if rp.firmware == "ardupilot" else 0
+        first = 1 if m.firmware == "ardupilot" else 0
         v = self.watch.vehicles.get(m.uav_id)
         if v is None or not v.armed:
             return None
@@ -671,11 +671,7 @@ def watch_setup(
     _check_values(o, names, patrol=log_prefix == "patrol")
     config = WatchConfig(lost_after_s=o.lost_after_s, battery_low_pct=o.battery_low_pct, soon_s=o.soon_s, time_scale=o.speed)
     out = Path(source)
-    if o.firmware is None and out.is_dir():
-        have = [fw for fw in ("px4", "ardupilot") if (out / f"missions-{fw}.json").is_file()]
-        if len(have) > 1:
-            raise UavplanError(f"{out}: holds px4 and ardupilot missions; say which fleet flies with {names.firmware}")
-    wplan, plan, scen, man = load_watch_plan(out, o.firmware)
+    wplan, plan, scen, man = load_watch_plan(out, o.firmware)  # both firmwares only when they are one split export
     uavs = sorted(wplan.vehicles)
     urls = list(urls)
     if len(urls) not in (1, len(uavs)):
@@ -687,9 +683,10 @@ def watch_setup(
         raise UavplanError(f"{names.log} {log_path}: is a folder; give a file name")
     link_options = LinkOptions(source_system=o.source_system, signing_key=key, heartbeat_s=o.heartbeat_s)
     recorded: dict[int, int] = {}
-    fw = man["firmware"]
+    fws = list(man.get("firmwares") or [man["firmware"]])
     if not sysid_map:  # an explicit mapping wins: the record is not read
-        recorded = {u: sid for u, sid in recorded_sysids(read_vehicles(out, fw)).items() if u in wplan.vehicles}
+        for fw in fws:  # a split export: each firmware's record names its own UAVs
+            recorded.update({u: sid for u, sid in recorded_sysids(read_vehicles(out, fw)).items() if u in wplan.vehicles})
     planned = {int(u["id"]): int(u["sysid"]) for u in man["uavs"] if "sysid" in u and u["id"] in wplan.vehicles}
     return _Setup(
         wplan,
@@ -701,7 +698,7 @@ def watch_setup(
         link_options,
         log_path,
         recorded,
-        f"as uploaded ({vehicles_name(fw)})",
+        f"as uploaded ({' / '.join(vehicles_name(fw) for fw in fws)})",
         planned,
     )
 

@@ -297,7 +297,7 @@ class Patrol:
         if problem is None:
             t = lw.targets[u.uav]
             link, target = lw.links[t.url], (t.sysid, t.vehicle.compid)
-            results = self._start(link, target, self.firmware)
+            results = self._start(link, target, self.firmware_of(lw, u.uav))
             for r in results:
                 lw.event({"event": "action", "uav": u.uav, "command": r.command, "result": r.text, "ok": r.accepted})
             if results and all(r.accepted for r in results):
@@ -352,6 +352,10 @@ class Patrol:
             if v.battery < self.s.min_battery_pct:
                 return f"UAV {u.uav} battery {v.battery} % is below {self.s.min_battery_pct:g} %"
         return None
+
+    def firmware_of(self, lw, uav: int) -> str:
+        """The firmware UAV ``uav``'s vehicle flies: its mission's (a split export's UAVs differ, issue 27)."""
+        return lw.watch.vehicles[uav].plan.firmware if self.firmware == "own" else self.firmware
 
     def _mission_ready(self, lw, u: _Uav) -> str | None:
         """None when the vehicle holds its UAV's mission (checked now; uploaded and verified first when it does not)."""
@@ -444,13 +448,13 @@ def run_patrol(
 
     names = names or NAMES
     s = watch_setup(source, urls, options, names, sysid_map, log_prefix="patrol")
-    fw = s.manifest["firmware"]
+    fw = s.manifest["firmware"]  # "own": a split export, each UAV in its own firmware (issue 27)
     if s.manifest.get("swap", "sortie") != "sortie":
         raise UavplanError(
             f"{source}: its missions are {s.manifest.get('swap')!r} exports; a patrol flies sortie missions (one cycle, "
             f"ending with LAND): export the plan again as sorties (swap 'sortie', the default)"
         )
-    gate_warnings = upload_gate(source, fw, options.allow_infeasible, names=names)
+    gate_warnings = upload_gate(source, None if fw == "own" else fw, options.allow_infeasible, names=names)
     replanner = replanner_for(s, source, options, confirm, names)
     patrol = Patrol(settings, s.wplan.vehicles, fw)
     overdue = [False]

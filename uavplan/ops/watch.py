@@ -262,19 +262,27 @@ def watch_plan(
 
 
 def load_watch_plan(outdir: str | Path, firmware: str | None = None):
-    """(WatchPlan, plan, scenario, manifest) from an export folder holding plan.json and a manifest."""
-    from uavplan.missions.formats import load_export, manifest_firmware, manifest_name, read_manifest
+    """(WatchPlan, plan, scenario, manifest) from an export folder holding plan.json and a manifest.
+
+    A split export (each UAV in its own firmware, issue 27) is watched whole without ``firmware``: the manifest
+    returned is the two merged, its "firmware" "own", "firmwares" the firmwares it holds, "uavs" every UAV's."""
+    from uavplan.missions.formats import export_manifests, load_export
     from uavplan.planning.plan import load_plan
 
     outdir = Path(outdir)
     if not outdir.is_dir():
         raise MissionError(f"{outdir}: not a folder (watch needs the export folder with plan.json and missions-*.json)")
-    fw = manifest_firmware(outdir, firmware)
-    man = read_manifest(outdir, fw)
+    found = export_manifests(outdir, firmware)
+    man = dict(found[0][2])
+    if len(found) > 1:
+        man["firmware"] = "own"
+        man["uavs"] = sorted((u for _, _, m in found for u in m["uavs"]), key=lambda u: u["id"])
+    man["firmwares"] = [fw for fw, _, _ in found]
     plan_json = _plan_of_export(outdir, man)
     plan, scen = load_plan(plan_json)
-    _check_exported_from(plan, man, plan_json, outdir / manifest_name(fw))
-    missions = load_export(outdir, fw)
+    for _, mpath, m in found:
+        _check_exported_from(plan, m, plan_json, mpath)
+    missions = load_export(outdir, firmware)
     wp = watch_plan(plan, scen, missions, swap=man.get("swap", "sortie"), cycles=int(man.get("cycles", 1)), source=str(outdir))
     return wp, plan, scen, man
 
