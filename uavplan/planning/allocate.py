@@ -752,6 +752,86 @@ def _assign_groups(X: np.ndarray, centres: np.ndarray, weight: np.ndarray, lo: n
     return labels
 
 
+LOOP_OVERHEAD_S = 30.0  # a start's loop estimate: take-off, landing and turns, beyond the tour at cruise speed
+SITE_OVERHEAD_S = 3.0  # ... and per site
+
+
+def _tour_m(xy: np.ndarray, start: np.ndarray) -> float:
+    """A nearest-neighbour tour's length from ``start`` over the points ``xy`` and back (a start's estimate)."""
+    if not len(xy):
+        return 0.0
+    left = list(range(len(xy)))
+    at, total = np.asarray(start, dtype=float), 0.0
+    while left:
+        d = np.hypot(*(xy[left] - at).T)
+        k = int(np.argmin(d))
+        total += float(d[k])
+        at = xy[left.pop(k)]
+    return total + float(np.hypot(*(at - start)))
+
+
+def _bottleneck_pairing(R: np.ndarray) -> np.ndarray:
+    """Segment j -> UAV column ``out[j]`` minimising the largest R[j, c], ties by the sum (threshold search, each
+    threshold checked with the Hungarian method)."""
+    from scipy.optimize import linear_sum_assignment
+
+    vals = np.unique(R)
+    lo, hi = 0, len(vals) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        cost = np.where(R <= vals[mid], 0.0, 1.0)
+        r, c = linear_sum_assignment(cost)
+        if cost[r, c].sum() == 0:
+            hi = mid
+        else:
+            lo = mid + 1
+    cost = np.where(R <= vals[lo], R, 1e12)
+    r, c = linear_sum_assignment(cost)
+    out = np.empty(len(r), dtype=np.int64)
+    out[r] = c
+    return out
+
+
+def _weighted_sweep(X: np.ndarray, weights: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """One angular sweep round the origin cut into runs whose sizes are in proportion to ``weights`` (a faster UAV's
+    run holds more sites), within [lo, hi], starting at the widest angular gap."""
+    n, N = len(X), len(weights)
+    theta = np.arctan2(X[:, 1], X[:, 0])
+    order = np.lexsort((np.arange(n), theta))
+    raw = weights / weights.sum() * n
+    sizes = np.clip(np.floor(raw).astype(np.int64), lo, hi)
+    while sizes.sum() < n:  # largest remainders, within hi
+        room = np.flatnonzero(sizes < hi)
+        sizes[room[np.argmax((raw - sizes)[room])]] += 1
+    while sizes.sum() > n:
+        room = np.flatnonzero(sizes > lo)
+        sizes[room[np.argmin((raw - sizes)[room])]] -= 1
+    gaps = np.diff(np.concatenate([theta[order], [theta[order[0]] + 2 * np.pi]]))
+    s0 = int((np.argmax(gaps) + 1) % n)
+    lab = np.empty(n, dtype=np.int64)
+    lab[order[(np.arange(n) + s0) % n]] = np.repeat(np.arange(N), sizes)
+    return lab
+
+
+def _paired(
+    scen: Scenario, X: np.ndarray, per: np.ndarray, local: np.ndarray, members: list[int], uav_ids: Sequence[int], origin
+) -> np.ndarray:
+    """A base's segments (``local`` labels 0..k-1 over ``X``, its sites) dealt to its UAVs (``members``, clusters) so
+    that the largest estimated loop-to-period ratio is least: each segment's nearest-neighbour tour from the base at
+    the UAV's speed, plus overheads and its base's swap, over the segment's shortest period (``per``: X's periods)."""
+    k = len(members)
+    views = [scen.for_uav(uav_ids[c]) for c in members]
+    R = np.empty((k, k))
+    for j in range(k):
+        sel = np.flatnonzero(local == j)
+        tour = _tour_m(X[sel], np.asarray(origin, dtype=float))
+        tmin = float(per[sel].min()) if len(sel) else np.inf
+        for i, v in enumerate(views):
+            R[j, i] = (tour / v.fleet.speed_mps + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * len(sel) + v.swap_total_s) / tmin
+    deal = _bottleneck_pairing(R)
+    return np.asarray(members)[deal][local]
+
+
 def base_start_labels(
     scen: Scenario, X: np.ndarray, uav_ids: Sequence[int], lo: int, hi: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
@@ -771,21 +851,31 @@ def base_start_labels(
     glo = np.asarray([lo * len(m) for m in members])
     ghi = np.asarray([hi * len(m) for m in members])
     group = _assign_groups(X, bxy, speed / speed.mean(), glo, ghi)
+    periods = scen.periods()
     out: list[np.ndarray] = []
-    per_group: list[list[np.ndarray]] = []
+    per_group: list[list[np.ndarray]] = []  # each base's candidate cuts, as clusters (the base's UAVs dealt to them)
     for g, m in enumerate(members):
         idx = np.flatnonzero(group == g)
         Xg = X[idx] - bxy[g]
-        cands = sweep_labels(Xg, len(m), lo, hi) if len(m) > 1 else [np.zeros(len(idx), dtype=np.int64)]
-        if len(m) > 1:
-            cands.append(ordinary_kmeans(Xg, len(m), lo, hi, rng)[0])
+        if len(m) == 1:
+            per_group.append([np.full(len(idx), m[0], dtype=np.int64)])
+            continue
+        cuts = sweep_labels(Xg, len(m), lo, hi) + [ordinary_kmeans(Xg, len(m), lo, hi, rng)[0]]
+        v = np.asarray([scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m], dtype=float)
+        if np.ptp(v) > 0:  # mixed speeds: runs in proportion to them
+            cuts.append(_weighted_sweep(Xg, v, lo, hi))
+        # Each cut dealt in roster order, and dealt by the estimated loops (a far or tight segment to a fast UAV).
+        cands: list[np.ndarray] = []
+        for cut in cuts:
+            for lab in (np.asarray(m)[cut], _paired(scen, X[idx], periods[idx], cut, m, uav_ids, bxy[g])):
+                if not any(np.array_equal(lab, o) for o in cands):
+                    cands.append(lab)
         per_group.append(cands)
     for r in range(max(len(c) for c in per_group)):
         lab = np.empty(len(X), dtype=np.int64)
         for g, m in enumerate(members):
             idx = np.flatnonzero(group == g)
-            local = per_group[g][min(r, len(per_group[g]) - 1)]
-            lab[idx] = np.asarray(m)[local]
+            lab[idx] = per_group[g][min(r, len(per_group[g]) - 1)]
         if not any(np.array_equal(lab, o) for o in out):
             out.append(lab)
     if len(X) * N <= KMEANS_SCREEN_MAX:
@@ -904,6 +994,30 @@ class _Balanced:
                     lab = labels.copy()
                     lab[a], lab[b] = e, h
                     out.append((h, e, lab))
+            for e in self._share_swaps(h):  # several bases (issue 27): h's whole share for a faster UAV's at its base
+                lab = labels.copy()
+                lab[labels == h], lab[labels == e] = e, h
+                out.append((h, e, lab))
+        return out
+
+    def _share_swaps(self, h: int) -> list[int]:
+        """The clusters whose UAV flies from cluster ``h``'s base with other values (speed, swap, timing): with a roster,
+        a late share may fit a faster UAV there; [] without a roster."""
+        scen = self.full.engine.scen
+        if not scen.multi:
+            return []
+        ids = self.full.engine.uav_ids
+        me = scen.for_uav(ids[h])
+        key = (me.fleet.speed_mps, me.swap_total_s, me.fleet.endurance_s, me.timing.name)
+        out = []
+        for e in range(self.N):
+            v = scen.for_uav(ids[e])
+            if (
+                e != h
+                and v.base.id == me.base.id
+                and (v.fleet.speed_mps, v.swap_total_s, v.fleet.endurance_s, v.timing.name) != key
+            ):
+                out.append(e)
         return out
 
     def repair(self, search: _Search, alloc: _Alloc, rounds: int) -> _Alloc:
