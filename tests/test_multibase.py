@@ -367,3 +367,20 @@ def test_pyvrps_multi_depot_loops_start_each_uav_at_its_own_base(two):
     labels = crew_labels(two, flying, 1, 6)
     assert labels is not None and set(labels.tolist()) == {0, 1, 2}
     assert crew_labels(two, flying, 4, 6) is None  # a loop below the least share is no start
+
+
+@pytest.mark.parametrize("sites,uavs,bases,seed", [(100, 5, 2, 2), (60, 4, 2, 1)])
+def test_the_allocator_meets_every_period_on_planted_multi_base_instances(sites, uavs, bases, seed):
+    """tools/make_planted.py --bases plants a feasible allocation (a sector per UAV round its own base, mixed speeds
+    8/10/12 m/s, swaps 60/90 s by base): the default allocator finds one too. It needs each base's segments dealt to
+    its UAVs by their loops (a far segment to a fast UAV): dealt in roster order, 100:2 left 2 of 5 UAVs late."""
+    from tests.helpers import import_tool
+    from uavplan.planning.allocate import balance
+
+    make_planted = import_tool("make_planted")
+    p = make_planted.planted_bases(sites, uavs, bases, seed=seed)
+    scen = p.scenario()
+    scen = scen.replace(planner=scen.planner.__class__(pop_size=200, generations=40, workers=1))
+    plan = balance(scen, seed=0)
+    assert plan.feasible, plan.failures
+    assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)

@@ -771,7 +771,7 @@ def _tour_m(xy: np.ndarray, start: np.ndarray) -> float:
 
 
 def _bottleneck_pairing(R: np.ndarray) -> np.ndarray:
-    """Segment j -> UAV column ``out[j]`` minimising the largest R[j, c], ties by the sum (threshold search, each
+    """Segment j -> UAV column ``out[j]`` minimising the largest R[j, c], then the sum of R^8 (threshold search, each
     threshold checked with the Hungarian method)."""
     from scipy.optimize import linear_sum_assignment
 
@@ -785,7 +785,10 @@ def _bottleneck_pairing(R: np.ndarray) -> np.ndarray:
             hi = mid
         else:
             lo = mid + 1
-    cost = np.where(R <= vals[lo], R, 1e12)
+    # Under the least threshold, the sum of R^8: every segment's ratio counts, the larger ones far more (a sum of R
+    # alone leaves the pairs below the worst one to chance).
+    scale = float(vals[lo]) if vals[lo] > 0 else 1.0
+    cost = np.where(R <= vals[lo], (R / scale) ** 8, 1e12)
     r, c = linear_sum_assignment(cost)
     out = np.empty(len(r), dtype=np.int64)
     out[r] = c
@@ -818,14 +821,14 @@ def _paired(
 ) -> np.ndarray:
     """A base's segments (``local`` labels 0..k-1 over ``X``, its sites) dealt to its UAVs (``members``, clusters) so
     that the largest estimated loop-to-period ratio is least: each segment's nearest-neighbour tour from the base at
-    the UAV's speed, plus overheads and its base's swap, over the segment's shortest period (``per``: X's periods)."""
+    the UAV's speed, plus overheads and its base's swap, over the segment's median period (``per``: X's periods)."""
     k = len(members)
     views = [scen.for_uav(uav_ids[c]) for c in members]
     R = np.empty((k, k))
     for j in range(k):
         sel = np.flatnonzero(local == j)
         tour = _tour_m(X[sel], np.asarray(origin, dtype=float))
-        tmin = float(per[sel].min()) if len(sel) else np.inf
+        tmin = float(np.median(per[sel])) if len(sel) else np.inf  # the minimum: a site visited twice a loop
         for i, v in enumerate(views):
             R[j, i] = (tour / v.fleet.speed_mps + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * len(sel) + v.swap_total_s) / tmin
     deal = _bottleneck_pairing(R)
@@ -850,34 +853,44 @@ def base_start_labels(
     speed = np.asarray([sum(scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m) for m in members], dtype=float)
     glo = np.asarray([lo * len(m) for m in members])
     ghi = np.asarray([hi * len(m) for m in members])
-    group = _assign_groups(X, bxy, speed / speed.mean(), glo, ghi)
+    fastest = np.asarray([max(scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m) for m in members], dtype=float)
     periods = scen.periods()
     out: list[np.ndarray] = []
-    per_group: list[list[np.ndarray]] = []  # each base's candidate cuts, as clusters (the base's UAVs dealt to them)
-    for g, m in enumerate(members):
-        idx = np.flatnonzero(group == g)
-        Xg = X[idx] - bxy[g]
-        if len(m) == 1:
-            per_group.append([np.full(len(idx), m[0], dtype=np.int64)])
-            continue
-        cuts = sweep_labels(Xg, len(m), lo, hi) + [ordinary_kmeans(Xg, len(m), lo, hi, rng)[0]]
-        v = np.asarray([scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m], dtype=float)
-        if np.ptp(v) > 0:  # mixed speeds: runs in proportion to them
-            cuts.append(_weighted_sweep(Xg, v, lo, hi))
-        # Each cut dealt in roster order, and dealt by the estimated loops (a far or tight segment to a fast UAV).
-        cands: list[np.ndarray] = []
-        for cut in cuts:
-            for lab in (np.asarray(m)[cut], _paired(scen, X[idx], periods[idx], cut, m, uav_ids, bxy[g])):
-                if not any(np.array_equal(lab, o) for o in cands):
-                    cands.append(lab)
-        per_group.append(cands)
-    for r in range(max(len(c) for c in per_group)):
-        lab = np.empty(len(X), dtype=np.int64)
+    # Sites to bases three ways (the rim between two bases is where they differ): by distance over the base's UAVs'
+    # speeds together, over its fastest UAV's speed, and by distance alone; the first with every cut, the others with
+    # the cuts dealt by the estimated loops only.
+    groupings: list[np.ndarray] = []
+    for w in (speed / speed.mean(), fastest / fastest.mean(), np.ones(len(members))):
+        grp = _assign_groups(X, bxy, w, glo, ghi)
+        if not any(np.array_equal(grp, o) for o in groupings):
+            groupings.append(grp)
+    for k, group in enumerate(groupings):
+        per_group: list[list[np.ndarray]] = []  # each base's candidate cuts, as clusters (its UAVs dealt to them)
         for g, m in enumerate(members):
             idx = np.flatnonzero(group == g)
-            lab[idx] = per_group[g][min(r, len(per_group[g]) - 1)]
-        if not any(np.array_equal(lab, o) for o in out):
-            out.append(lab)
+            Xg = X[idx] - bxy[g]
+            if len(m) == 1:
+                per_group.append([np.full(len(idx), m[0], dtype=np.int64)])
+                continue
+            cuts = sweep_labels(Xg, len(m), lo, hi) + [ordinary_kmeans(Xg, len(m), lo, hi, rng)[0]]
+            v = np.asarray([scen.for_uav(uav_ids[c]).fleet.speed_mps for c in m], dtype=float)
+            if np.ptp(v) > 0:  # mixed speeds: runs in proportion to them
+                cuts.append(_weighted_sweep(Xg, v, lo, hi))
+            # Each cut dealt in roster order, and dealt by the estimated loops (a far or tight segment to a fast UAV).
+            cands: list[np.ndarray] = []
+            for cut in cuts:
+                paired = _paired(scen, X[idx], periods[idx], cut, m, uav_ids, bxy[g])
+                for lab in (np.asarray(m)[cut], paired) if k == 0 else (paired,):
+                    if not any(np.array_equal(lab, o) for o in cands):
+                        cands.append(lab)
+            per_group.append(cands)
+        for r in range(max(len(c) for c in per_group)):
+            lab = np.empty(len(X), dtype=np.int64)
+            for g, m in enumerate(members):
+                idx = np.flatnonzero(group == g)
+                lab[idx] = per_group[g][min(r, len(per_group[g]) - 1)]
+            if not any(np.array_equal(lab, o) for o in out):
+                out.append(lab)
     if len(X) * N <= KMEANS_SCREEN_MAX:
         labels, centres = ordinary_kmeans(X, N, lo, hi, rng)
         pads = np.asarray([scen.pad_xy(u) for u in uav_ids], dtype=float)
@@ -980,7 +993,8 @@ class _Balanced:
         for h in sorted(late, key=lambda c: (-alloc.results[c].overdue, c)):
             d = np.sqrt(((centres - centres[h]) ** 2).sum(axis=1))
             d[h] = np.inf
-            for e in [int(v) for v in np.argsort(d, kind="stable")[:REPAIR_NEIGHBOURS] if np.isfinite(d[v])]:
+            near = [int(v) for v in np.argsort(d, kind="stable")[:REPAIR_NEIGHBOURS] if np.isfinite(d[v])]
+            for e in near + [v for v in self._other_bases(h, d) if v not in near]:
                 if counts[h] > self.lo and counts[e] < self.hi:
                     lab = self.full._move(alloc, h, e, 1)
                     if lab is not None:
@@ -999,6 +1013,21 @@ class _Balanced:
                 lab[labels == h], lab[labels == e] = e, h
                 out.append((h, e, lab))
         return out
+
+    def _other_bases(self, h: int, d: np.ndarray) -> list[int]:
+        """With a roster: for each base other than cluster ``h``'s, its cluster nearest ``h``'s (``d``: centroid
+        distances), so a late UAV's rim sites may go to another base's UAV; [] without a roster."""
+        scen = self.full.engine.scen
+        if not scen.multi:
+            return []
+        ids = self.full.engine.uav_ids
+        base = [scen.spec(u).base for u in ids]
+        best: dict[str, int] = {}
+        for e in np.argsort(d, kind="stable"):
+            e = int(e)
+            if e != h and np.isfinite(d[e]) and base[e] != base[h] and base[e] not in best:
+                best[base[e]] = e
+        return list(best.values())
 
     def _share_swaps(self, h: int) -> list[int]:
         """The clusters whose UAV flies from cluster ``h``'s base with other values (speed, swap, timing): with a roster,
