@@ -828,9 +828,10 @@ def _paired(
     for j in range(k):
         sel = np.flatnonzero(local == j)
         tour = _tour_m(X[sel], np.asarray(origin, dtype=float))
-        tmin = float(np.median(per[sel])) if len(sel) else np.inf  # the minimum: a site visited twice a loop
+        # the median period: the minimum is often a site visited twice a loop, which says little of the loop
+        tmed = float(np.median(per[sel])) if len(sel) else np.inf
         for i, v in enumerate(views):
-            R[j, i] = (tour / v.fleet.speed_mps + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * len(sel) + v.swap_total_s) / tmin
+            R[j, i] = (tour / v.fleet.speed_mps + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * len(sel) + v.swap_total_s) / tmed
     deal = _bottleneck_pairing(R)
     return np.asarray(members)[deal][local]
 
@@ -838,10 +839,12 @@ def _paired(
 def base_start_labels(
     scen: Scenario, X: np.ndarray, uav_ids: Sequence[int], lo: int, hi: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
-    """Starts for a fleet at several bases (issue 27): every site to a base (the nearest, by distance over the
-    base's UAVs' speeds, each base within its UAVs' capacity), then each base's sites cut among its UAVs by the
-    angular sweeps round it (``sweep_labels``) and by capacity-aware K-means; and a K-means of all sites with its
-    clusters matched to the UAVs by the distance from each cluster's centre to each UAV's pad (Hungarian)."""
+    """Starts for a fleet at several bases (issue 27, docs/MODEL.md §13): every site to a base (the nearest, three
+    ways: by distance over the base's UAVs' speeds together, over its fastest, and alone; each base within its UAVs'
+    capacity), then each base's sites cut among its UAVs by the angular sweeps round it (``sweep_labels``), by
+    capacity-aware K-means and, with mixed speeds, by a sweep in proportion to them, each cut given to the UAVs in
+    roster order and dealt by the estimated loops (``_paired``); and a K-means of all sites with its clusters
+    matched to the UAVs by the distance from each cluster's centre to each UAV's pad (Hungarian)."""
     from scipy.optimize import linear_sum_assignment
 
     N = len(uav_ids)
