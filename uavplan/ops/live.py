@@ -76,6 +76,9 @@ class Replanner:
     count: int = 0
 
 
+BACKLOG_TICKS = 4  # a tick waits at most this many periods for the queued messages to be fed first
+
+
 class LiveWatch:
     """Run a ``Watch`` over live links (module docstring)."""
 
@@ -344,6 +347,11 @@ class LiveWatch:
                         self._event({"event": "link-error", "t": round(now, 3), "url": url, "message": msg})
                         self._reopen_later(url)
                     if time.monotonic() < next_tick:
+                        continue
+                    # Messages queued meanwhile (the start's mission checks take seconds on a loaded host) are fed
+                    # before the tick judges who is lost, within a few tick periods: a tick over a backlog called a
+                    # vehicle lost whose later heartbeats were still in the queue (CI run 36, sitl_tests/test_watch.py).
+                    if not self._q.empty() and time.monotonic() < next_tick + BACKLOG_TICKS * period:
                         continue
                 except queue.Empty:
                     pass
