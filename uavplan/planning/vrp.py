@@ -75,14 +75,18 @@ def _routes(result, ids: tuple[int, ...]) -> list[tuple[int, ...]]:
     return out
 
 
-def _late(scen, routes: list[tuple[int, ...]]) -> tuple[list[int], float]:
-    """Indices of the loops the evaluator finds late (each once, from the base), and the worst ratio of the
-    evaluated flight to the plain-leg flight among them."""
+def _late(scen, routes: list[tuple[int, ...]], uav_ids: list[int] | None = None) -> tuple[list[int], float]:
+    """Indices of the loops the evaluator finds late (each once, from the base, or with ``uav_ids`` from loop i's
+    UAV's own pad at its own values), and the worst ratio of the evaluated flight to the plain-leg flight among them."""
     from uavplan.planning.aciga import leg_times
 
     late, worst = [], 1.0
     for i, seq in enumerate(routes):
-        p = RouteProblem.from_scenario(scen, tuple(sorted(seq)), steps=len(seq) + 2)
+        if not seq:  # a UAV PyVRP left idle (``vrp_crew_shares``)
+            continue
+        p = RouteProblem.from_scenario(
+            scen, tuple(sorted(seq)), steps=len(seq) + 2, uav_id=None if uav_ids is None else uav_ids[i]
+        )
         path = p.path_from_route(seq)
         ev = evaluate_path(p, path, check=False)
         if not ev.feasible:
@@ -243,8 +247,6 @@ def vrp_crew_shares(scen, seed: int = 0) -> VrpShares | None:
     from pyvrp import Model
     from pyvrp.stop import MaxIterations
 
-    from uavplan.planning.aciga import leg_times
-
     ids = tuple(scen.node_ids)
     uav_ids = scen.uav_ids()
     N, n = len(uav_ids), len(ids)
@@ -268,19 +270,7 @@ def vrp_crew_shares(scen, seed: int = 0) -> VrpShares | None:
                 return best
             if not res.is_feasible():
                 return VrpShares(tuple(routes), False, min(limits), tuple(c for c in range(N) if routes[c]))
-            late = []
-            worst = 1.0
-            for c, seq in enumerate(routes):
-                if not seq:
-                    continue
-                p = RouteProblem.from_scenario(scen, tuple(sorted(seq)), steps=len(seq) + 2, uav_id=uav_ids[c])
-                path = p.path_from_route(seq)
-                ev = evaluate_path(p, path, check=False)
-                if not ev.feasible:
-                    late.append(c)
-                    lt = leg_times(p)
-                    plain = float(sum(lt[path[k], path[k + 1]] for k in range(len(path) - 1)))
-                    worst = max(worst, ev.flight_time_s / max(plain, 1e-9))
+            late, worst = _late(scen, routes, uav_ids)
             shares = VrpShares(tuple(routes), not late, min(limits), tuple(late))
             if best is None or (shares.feasible and not best.feasible):
                 best = shares
