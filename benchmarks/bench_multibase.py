@@ -2,6 +2,7 @@
 
     python benchmarks/bench_multibase.py                   # everything (~12 min, one worker)
     python benchmarks/bench_multibase.py --part planted    # 2-4 bases, 40-1000 sites, mixed speeds
+    python benchmarks/bench_multibase.py --part heldout    # more planted instances, not used while tuning (~6 min)
     python benchmarks/bench_multibase.py --part fleet      # --uavs auto (min_fleet) on the small instances
     python benchmarks/bench_multibase.py --seeds 1         # seed 0 only
 
@@ -43,6 +44,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 SITES_PER_UAV = 20
 # (bases, sites, seeds)
 PLANTED = ((2, 40, (0, 1, 2)), (2, 100, (0, 1, 2)), (3, 200, (0, 1, 2)), (3, 500, (0, 1)), (4, 500, (0,)), (4, 1000, (0,)))
+# Instances nobody looked at while the allocator's multi-base starts were worked on (added with them, to check that
+# they generalise): other seeds, two bases with many sites, three bases at 1000 sites.
+HELD_OUT = ((2, 100, (3, 4)), (3, 200, (3, 4)), (2, 500, (0,)), (3, 1000, (0,)), (4, 1000, (1,)))
 FLEET = ((2, 40, (0, 1, 2)), (2, 100, (0,)))
 
 
@@ -120,15 +124,15 @@ def f(v, nd=3):
     return "inf" if v is None else f"{v:.{nd}f}"
 
 
-def part_planted(out: list[str], seeds_cap: int) -> None:
+def part_planted(out: list[str], seeds_cap: int, instances=PLANTED, title: str = "Planted multi-base instances") -> None:
     out += [
-        "## Planted multi-base instances (balanced allocator, 1 worker)",
+        f"## {title} (balanced allocator, 1 worker)",
         "",
         "| bases | sites | UAVs | K | seed | UAVs feasible (scalar) | late UAV@base | dev | C_max | planted dev | planted C_max "
         "| planted feasible | cross | wall s | full / warm / screening runs | peak MB |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for bases, sites, seeds in PLANTED:
+    for bases, sites, seeds in instances:
         for seed in seeds[:seeds_cap]:
             r = child(f"{bases}:{sites}:{seed}")
             out.append(
@@ -160,7 +164,7 @@ def part_fleet(out: list[str], seeds_cap: int) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--part", choices=("planted", "fleet", "all"), default="all")
+    ap.add_argument("--part", choices=("planted", "heldout", "fleet", "all"), default="all")
     ap.add_argument("--seeds", type=int, default=3, help="at most this many seeds per instance size")
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--uavs", default=None, help=argparse.SUPPRESS)
@@ -174,9 +178,14 @@ def main() -> int:
         "",
     ]
     t0 = time.perf_counter()
-    parts = ("planted", "fleet") if args.part == "all" else (args.part,)
+    parts = ("planted", "heldout", "fleet") if args.part == "all" else (args.part,)
+    run = {
+        "planted": lambda: part_planted(out, args.seeds),
+        "heldout": lambda: part_planted(out, args.seeds, HELD_OUT, "Held-out planted multi-base instances"),
+        "fleet": lambda: part_fleet(out, args.seeds),
+    }
     for p in parts:
-        {"planted": lambda: part_planted(out, args.seeds), "fleet": lambda: part_fleet(out, args.seeds)}[p]()
+        run[p]()
     out.append(f"total {time.perf_counter() - t0:.0f} s; load average at end {os.getloadavg()[0]:.2f}")
     print("\n".join(out))
     return 0

@@ -384,3 +384,124 @@ def test_the_allocator_meets_every_period_on_planted_multi_base_instances(sites,
     plan = balance(scen, seed=0)
     assert plan.feasible, plan.failures
     assert sorted(n for u in plan.uavs for n in u.nodes) == sorted(scen.node_ids)
+
+
+def _planted_start(sites, uavs, bases, seed):
+    """A planted multi-base instance, the balanced allocator's starts on it and a scorer: the share of sites a start
+    puts on their planted UAV, UAVs of one base with the same values counting as one (they are interchangeable)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from tests.helpers import import_tool
+    from uavplan.planning.allocate import base_start_labels, size_bounds
+
+    p = import_tool("make_planted").planted_bases(sites, uavs, bases, seed=seed)
+    scen = p.scenario()
+    ids = scen.uav_ids()
+    planted = {n: ids.index(u) for u, (nodes, _) in zip(p.uav_ids, p.assignments) for n in nodes}
+    truth = np.asarray([planted[n] for n in scen.node_ids])
+    kind = [(scen.for_uav(u).fleet.speed_mps, scen.for_uav(u).base.id) for u in ids]
+    same = np.asarray([[a == b for b in kind] for a in kind])
+
+    def on_planted(lab):
+        M = np.zeros((len(ids), len(ids)))
+        np.add.at(M, (lab, truth), 1)
+        M[~same] = -len(lab)  # a UAV stands for a planted one of its own base and values only
+        r, c = linear_sum_assignment(-M)
+        return float(M[r, c].clip(min=0).sum() / len(lab))
+
+    lo, hi = size_bounds(scen.fleet.steps)
+    starts = base_start_labels(scen, scen.positions_xy()[1:], ids, lo, hi, np.random.default_rng(0))
+    return scen, starts, on_planted
+
+
+@pytest.mark.parametrize("sites,uavs,bases,seed", [(100, 5, 2, 2), (120, 6, 3, 1), (200, 10, 3, 1)])
+def test_the_multi_base_starts_hold_the_planted_allocation(sites, uavs, bases, seed):
+    """Some start puts every site on its planted UAV: sites go to the bases by the least total distance with each
+    base's share fixed, and each base's sweep is cut where the loops say, each arc to a UAV that can fly it. Before
+    (greedy nearest base, equal-count cuts) the best start had 60 %, 67 % and 80 % of the sites right."""
+    scen, starts, on_planted = _planted_start(sites, uavs, bases, seed)
+    lo, hi = 2, scen.fleet.steps - 2
+    for lab in starts:
+        assert np.bincount(lab, minlength=uavs).min() >= lo and np.bincount(lab).max() <= hi
+    assert max(on_planted(lab) for lab in starts) == 1.0
+
+
+def test_transport_groups_is_the_least_total_distance_within_each_groups_bounds():
+    from scipy.optimize import linear_sum_assignment
+
+    from uavplan.planning.allocate import _assign_groups, _distances, _transport_groups
+
+    rng = np.random.default_rng(3)
+    X = rng.uniform(-3000, 3000, size=(90, 2))
+    centres = np.asarray([[-1500.0, 0.0], [1500.0, 0.0], [0.0, 2500.0]])
+    lo, hi = np.asarray([20, 20, 20]), np.asarray([30, 30, 35])
+    lab = _transport_groups(X, centres, lo, hi)
+    counts = np.bincount(lab, minlength=3)
+    assert (counts >= lo).all() and (counts <= hi).all()
+    D = _distances(X, centres)
+    # the optimum by another method: each group's hi slots as columns (no group below its lo here, checked)
+    cols = np.repeat(np.arange(3), hi)
+    r, c = linear_sum_assignment(D[:, cols])
+    assert (np.bincount(cols[c], minlength=3) >= lo).all()
+    assert D[np.arange(90), lab].sum() == pytest.approx(D[r, cols[c]].sum())
+    greedy = _assign_groups(X, centres, np.ones(3), lo, hi)
+    assert D[np.arange(90), lab].sum() <= D[np.arange(90), greedy].sum() + 1e-9
+    assert _transport_groups(X, centres, np.asarray([40, 40, 40]), hi) is None  # no way: nothing, not a guess
+
+
+def test_the_loop_time_cuts_of_a_base_whose_uavs_all_differ_deal_every_uav_one_arc():
+    """Thirteen UAVs at one base, each of its own speed: one state per set of UAVs used would be 2^13; the cuts then
+    treat them as one kind and deal the arcs to the UAVs by their own values. Every UAV gets one arc, sizes within
+    the bounds, and the arcs are contiguous round the base."""
+    from tests.helpers import import_tool
+    from uavplan.planning.allocate import ARC_STATES, _arc_cuts, _arc_kinds, size_bounds
+
+    speeds = tuple(8.0 + 0.5 * i for i in range(13))
+    p = import_tool("make_planted").planted_bases(260, 26, 2, seed=0, speeds=speeds)
+    scen = p.scenario()
+    ids = scen.uav_ids()
+    base = scen.spec(ids[0]).base
+    members = [c for c, u in enumerate(ids) if scen.spec(u).base == base]
+    views = [scen.for_uav(ids[c]) for c in members]
+    assert len({v.fleet.speed_mps for v in views}) == 13 and 2**13 > ARC_STATES
+    of, kinds = _arc_kinds(views)
+    assert len(kinds) == 1 and set(of) == {0}
+    X = scen.positions_xy()[1:]
+    origin = np.asarray(scen.base_xy(scen.base_named(base)))
+    near = np.flatnonzero(
+        np.argmin([np.hypot(*(X - scen.base_xy(b)).T) for b in scen.all_bases], axis=0)
+        == [b.id for b in scen.all_bases].index(base)
+    )
+    lo, hi = size_bounds(scen.fleet.steps)
+    cuts = _arc_cuts(scen, X[near], scen.periods()[near], members, ids, origin, lo, hi)
+    assert cuts
+    theta = np.arctan2(*(X[near] - origin).T[::-1])
+    ring = np.argsort(theta, kind="stable")
+    for lab in cuts:
+        assert sorted(set(lab.tolist())) == members
+        counts = np.bincount(lab)[members]
+        assert counts.min() >= lo and counts.max() <= hi
+        changes = int((lab[ring] != np.roll(lab[ring], 1)).sum())
+        assert changes == len(members)  # one arc each: as many changes of UAV round the ring as UAVs
+
+
+def test_the_loop_time_cuts_join_the_kinds_of_closest_endurance_first_and_never_count_on_the_longer():
+    from types import SimpleNamespace
+
+    from uavplan.planning.allocate import ARC_STATES, _arc_kinds
+
+    def uav(speed, endurance, swap=60.0, steps=23):
+        return SimpleNamespace(fleet=SimpleNamespace(speed_mps=speed, endurance_s=endurance, steps=steps), swap_total_s=swap)
+
+    few = [uav(10, 900), uav(10, 900), uav(12, 1200), uav(10, None)]
+    of, kinds = _arc_kinds(few)
+    assert kinds == [(10, 60.0, 900.0, 23), (10, 60.0, math.inf, 23), (12, 60.0, 1200.0, 23)]
+    assert of == [0, 0, 2, 1]
+    # 13 endurances at one speed: 2^13 states, over ARC_STATES. The closest join first: 1000 + 1001 s (ratio 1.001),
+    # then 2000 + 2100 (1.05), then 1900 with them (1.053): 3 * 4 * 2^8 = 3072 states. A joined kind flies as the
+    # least endurance in it.
+    ends = [1000, 1001] + [1100 + 100 * i for i in range(11)]
+    assert 2**13 > ARC_STATES >= 3 * 4 * 2**8
+    of, kinds = _arc_kinds([uav(10, e) for e in ends])
+    assert [k[2] for k in kinds] == [1000.0] + [1100.0 + 100 * i for i in range(8)] + [1900.0]
+    assert of == [0, 0] + list(range(1, 9)) + [9, 9, 9]

@@ -42,7 +42,7 @@ Exit 0 every mission verified and the plan feasible, 1 otherwise, 2 bad input.
 
 examples:
   uavplan demo
-  uavplan demo -o /tmp/demo --quiet
+  uavplan demo -o demo-run --quiet
   uavplan demo --settings light
 """
 

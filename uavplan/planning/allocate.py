@@ -752,6 +752,32 @@ def _assign_groups(X: np.ndarray, centres: np.ndarray, weight: np.ndarray, lo: n
     return labels
 
 
+def _transport_groups(X: np.ndarray, centres: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """Each point to a group (centre ``g``), every group within [lo[g], hi[g]] points, the total distance least: the
+    transportation problem, solved exactly as a linear programme (its vertices are whole: dual simplex). Unlike the
+    greedy ``_assign_groups`` it weighs where the points it pushes out of a full group go. None if it fails."""
+    from scipy.optimize import linprog
+    from scipy.sparse import coo_matrix, vstack
+
+    n, G = len(X), len(centres)
+    cols = np.arange(n * G)
+    one = np.ones(n * G)
+    A_eq = coo_matrix((one, (np.repeat(np.arange(n), G), cols)), shape=(n, n * G))
+    by_group = coo_matrix((one, (np.tile(np.arange(G), n), cols)), shape=(G, n * G))
+    A_ub = vstack([by_group, -by_group])
+    b_ub = np.concatenate([np.asarray(hi, dtype=float), -np.asarray(lo, dtype=float)])
+    res = linprog(
+        _distances(X, centres).ravel(), A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=np.ones(n), bounds=(0, 1), method="highs-ds"
+    )
+    if res.status != 0 or res.x is None:
+        return None
+    x = res.x.reshape(n, G)
+    labels = np.argmax(x, axis=1)
+    if not np.allclose(x[np.arange(n), labels], 1.0, atol=1e-6):
+        return None
+    return labels.astype(np.int64)
+
+
 LOOP_OVERHEAD_S = 30.0  # a start's loop estimate: take-off, landing and turns, beyond the tour at cruise speed
 SITE_OVERHEAD_S = 3.0  # ... and per site
 
@@ -836,15 +862,216 @@ def _paired(
     return np.asarray(members)[deal][local]
 
 
+ARC_STARTS = 3  # the loop-time cuts round one base: circular orders tried, from its widest angular gaps
+ARC_POWER = 8  # the loop-time cuts minimise the sum of (estimated loop / period)^ARC_POWER: the worst arc far first
+
+
+def _arc_ratios(
+    X: np.ndarray, per: np.ndarray, order: np.ndarray, sizes: np.ndarray, origin: np.ndarray, kinds: list[tuple]
+) -> np.ndarray:
+    """R[s, a, t]: the estimated loop-to-period ratio of the arc of ``sizes[a]`` sites starting at position ``s`` of the
+    circular ``order`` (X's sites round the base at ``origin``), flown by a UAV of kind t = (speed, swap, endurance,
+    steps). The loop: a nearest-neighbour tour from the base at that speed, plus overheads and the swap; the period
+    the loop must hold: the arc's (K − 1 − m)-th smallest (m sites in K − 2 steps leave K − 2 − m spare steps to
+    revisit the tightest ones twice); the flight over the endurance counts too. Every start at once, per size."""
+    n = len(order)
+    P = X[order]
+    d0 = np.hypot(*(P - origin).T)
+    pr = per[order]
+    R = np.full((n, len(sizes), len(kinds)), np.inf)
+    rows = np.arange(n)
+    for a, m in enumerate(sizes):
+        m = int(m)
+        idx = (rows[:, None] + np.arange(m)[None, :]) % n  # arc s: positions s .. s+m-1
+        seen = np.zeros((n, m), dtype=bool)
+        dist = d0[idx]
+        tour = np.zeros(n)
+        at = np.zeros(n, dtype=np.int64)
+        for _ in range(m):  # nearest neighbour from the base, every arc together
+            k = np.argmin(np.where(seen, np.inf, dist), axis=1)
+            tour += dist[rows, k]
+            seen[rows, k] = True
+            at = idx[rows, k]
+            dist = np.hypot(*(P[idx] - P[at][:, None, :]).transpose(2, 0, 1))
+        tour += d0[at]
+        ps = np.sort(pr[idx], axis=1)
+        for t, (v, swap, endurance, steps) in enumerate(kinds):
+            flight = tour / v + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * m
+            hold = ps[:, min(max(steps - 2 - m, 0), m - 1)]
+            R[:, a, t] = np.maximum((flight + swap) / hold, flight / endurance)
+    return R
+
+
+def _endurance(view: Scenario) -> float:
+    """A UAV's endurance in seconds, +inf when it has none."""
+    e = view.fleet.endurance_s
+    return math.inf if e is None else float(e)
+
+
+ESTIMATED_COMBOS = 2  # starts that join each base's best (then second best) cut by the estimate
+
+
+def _share_ratio(X: np.ndarray, per: np.ndarray, origin: np.ndarray, view: Scenario) -> float:
+    """The estimate of ``_arc_ratios`` for one share (sites X, periods ``per``) flown from ``origin`` by the UAV whose
+    view is ``view``: a nearest-neighbour loop from the base at its speed, the overheads and its base's swap, over the
+    share's (K − 1 − m)-th smallest period; or the flight over its endurance, if that is larger."""
+    m = len(X)
+    flight = _tour_m(X, origin) / view.fleet.speed_mps + LOOP_OVERHEAD_S + SITE_OVERHEAD_S * m
+    hold = np.sort(per)[min(max(view.fleet.steps - 2 - m, 0), m - 1)]
+    return max((flight + view.swap_total_s) / hold, flight / _endurance(view))
+
+
+def _estimate(
+    scen: Scenario, X: np.ndarray, per: np.ndarray, lab: np.ndarray, uav_ids: Sequence[int], origin
+) -> tuple[float, float]:
+    """A base's cut (``lab``: clusters over X, its sites, periods ``per``), each share flown by its own UAV
+    (``_share_ratio``): (the largest ratio, the sum of ratio^ARC_POWER over the largest)."""
+    origin = np.asarray(origin, dtype=float)
+    r = np.asarray([_share_ratio(X[lab == c], per[lab == c], origin, scen.for_uav(uav_ids[int(c)])) for c in np.unique(lab)])
+    top = float(r.max())
+    return top, float(((r / top) ** ARC_POWER).sum())
+
+
+ARC_STATES = 4096  # the loop-time cuts' states per position (UAVs of each kind used) at most: kinds join beyond
+
+
+def _arc_kinds(views: list[Scenario]) -> tuple[list[int], list[tuple]]:
+    """The kinds of a base's UAVs for the loop-time cuts, as ``_arc_ratios`` takes them: (speed, swap, endurance, K).
+    UAVs alike in all four are one kind. While the kinds would make more than ARC_STATES states (the product of
+    each kind's count + 1), the two kinds of one speed, swap and K whose endurances are closest become one, with the
+    lesser endurance; when no two are left to join, all UAVs are one kind (the median speed and swap, the least
+    endurance and K). Each kind's arcs then go to its UAVs by their own values (``_arc_cuts``). Returns each UAV's
+    kind and the kinds."""
+    keys = [(float(v.fleet.speed_mps), float(v.swap_total_s), int(v.fleet.steps), _endurance(v)) for v in views]
+    groups = sorted({(k[0], k[1], k[2]) for k in keys})
+    # sub-kinds: (speed, swap, K), endurance, members; by the first, then endurance
+    subs: list[tuple[tuple[float, float, int], float, list[int]]] = [
+        (g, e, [q for q, kk in enumerate(keys) if kk == (*g, e)])
+        for g in groups
+        for e in sorted({kk[3] for kk in keys if kk[:3] == g})
+    ]
+
+    def states() -> int:
+        return math.prod(len(m) + 1 for _, _, m in subs)
+
+    while states() > ARC_STATES:
+        pairs = [
+            (subs[i + 1][1] / subs[i][1] if subs[i][1] > 0 else math.inf, i)
+            for i in range(len(subs) - 1)
+            if subs[i][0] == subs[i + 1][0]
+        ]
+        if not pairs:
+            one = (
+                float(np.median([k[0] for k in keys])),
+                float(np.median([k[1] for k in keys])),
+                min(k[3] for k in keys),
+                min(k[2] for k in keys),
+            )
+            return [0] * len(views), [one]
+        _, i = min(pairs)
+        subs[i] = (subs[i][0], subs[i][1], subs[i][2] + subs[i + 1][2])  # the lesser endurance (sorted): never counts on more
+        del subs[i + 1]
+    of = [0] * len(views)
+    for t, (_, _, members) in enumerate(subs):
+        for q in members:
+            of[q] = t
+    return of, [(g[0], g[1], e, g[2]) for g, e, _ in subs]
+
+
+def _arc_cuts(
+    scen: Scenario, X: np.ndarray, per: np.ndarray, members: list[int], uav_ids: Sequence[int], origin, lo: int, hi: int
+) -> list[np.ndarray]:
+    """A base's sites (``X``, periods ``per``) cut into arcs round it, one per UAV of ``members`` (clusters), sizes free
+    within [lo, hi] and the arcs' estimated loops against their periods (``_arc_ratios``) as even as they go: a dynamic
+    programme over the angular order that deals each arc to a kind of UAV (``_arc_kinds``) as it cuts, minimising the
+    sum of ratio^ARC_POWER; each kind's arcs then go to its UAVs by their own values (``_share_ratio``, the least
+    worst). Equal-count sweeps shift every later cut by one where a base's group holds a rim site of a neighbour;
+    these cuts go where the loops say. One labelling per circular start (the widest gaps)."""
+    n, k = len(X), len(members)
+    origin = np.asarray(origin, dtype=float)
+    views = [scen.for_uav(uav_ids[c]) for c in members]
+    of, kinds = _arc_kinds(views)
+    avail = np.bincount(of, minlength=len(kinds))
+    share = n / k
+    smin, smax = max(lo, int(share // 2), 1), min(hi, int(math.ceil(share * 1.5)), n)
+    if smin * k > n or smax * k < n:
+        return []
+    sizes = np.arange(smin, smax + 1)
+    rel = X - origin
+    theta = np.arctan2(rel[:, 1], rel[:, 0])
+    order = np.lexsort((np.arange(n), theta))
+    R = _arc_ratios(X, per, order, sizes, origin, kinds)
+    worst = float(np.nanmax(R[np.isfinite(R)])) if np.isfinite(R).any() else 1.0
+    C = (R / max(worst, 1e-9)) ** ARC_POWER  # scaled: no overflow at the power
+    gaps = np.diff(np.concatenate([theta[order], [theta[order[0]] + 2 * np.pi]]))
+    shape = tuple(int(a) + 1 for a in avail)
+    out: list[np.ndarray] = []
+    for g0 in np.argsort(-gaps, kind="stable")[:ARC_STARTS]:
+        s0 = int((g0 + 1) % n)
+        # best[i][counts]: least cost covering the first i sites of the order (from s0) with arcs of those kinds;
+        # came[i][counts]: the (start of the last arc, its kind) that got there
+        best = np.full((n + 1,) + shape, np.inf)
+        came_i = np.zeros((n + 1,) + shape, dtype=np.int64)
+        came_t = np.zeros((n + 1,) + shape, dtype=np.int64)
+        best[(0,) + (0,) * len(kinds)] = 0.0
+        for i in range(n):
+            cur = best[i]
+            if not np.isfinite(cur).any():
+                continue
+            s = (s0 + i) % n
+            for a, m in enumerate(sizes):
+                j = i + int(m)
+                if j > n:
+                    break
+                for t in range(len(kinds)):
+                    if not np.isfinite(C[s, a, t]):
+                        continue
+                    src = [slice(None)] * len(kinds)
+                    dst = [slice(None)] * len(kinds)
+                    src[t], dst[t] = slice(0, shape[t] - 1), slice(1, shape[t])
+                    cand = cur[tuple(src)] + C[s, a, t]
+                    tgt = best[j][tuple(dst)]
+                    better = cand < tgt
+                    if better.any():
+                        tgt[better] = cand[better]
+                        came_i[j][tuple(dst)][better] = i
+                        came_t[j][tuple(dst)][better] = t
+        full = tuple(int(a) for a in avail)
+        if not np.isfinite(best[(n,) + full]):
+            continue
+        arcs: list[list[np.ndarray]] = [[] for _ in kinds]  # each kind's arcs, as sites of X
+        j, state = n, list(full)
+        while j > 0:
+            i, t = int(came_i[(j,) + tuple(state)]), int(came_t[(j,) + tuple(state)])
+            arcs[t].append(order[(s0 + np.arange(i, j)) % n])
+            state[t] -= 1
+            j = i
+        lab = np.empty(n, dtype=np.int64)
+        for t, got in enumerate(arcs):
+            mine = [q for q, o in enumerate(of) if o == t]
+            if len(mine) == 1:
+                lab[got[0]] = members[mine[0]]
+                continue
+            Rk = np.asarray([[_share_ratio(X[sel], per[sel], origin, views[q]) for q in mine] for sel in got])
+            for sel, q in zip(got, _bottleneck_pairing(Rk)):
+                lab[sel] = members[mine[int(q)]]
+        if not any(np.array_equal(lab, o) for o in out):
+            out.append(lab)
+    return out
+
+
 def base_start_labels(
     scen: Scenario, X: np.ndarray, uav_ids: Sequence[int], lo: int, hi: int, rng: np.random.Generator
 ) -> list[np.ndarray]:
-    """Starts for a fleet at several bases (issue 27, docs/MODEL.md §13): every site to a base (the nearest, three
-    ways: by distance over the base's UAVs' speeds together, over its fastest, and alone; each base within its UAVs'
-    capacity), then each base's sites cut among its UAVs by the angular sweeps round it (``sweep_labels``), by
-    capacity-aware K-means and, with mixed speeds, by a sweep in proportion to them, each cut given to the UAVs in
-    roster order and dealt by the estimated loops (``_paired``); and a K-means of all sites with its clusters
-    matched to the UAVs by the distance from each cluster's centre to each UAV's pad (Hungarian)."""
+    """Starts for a fleet at several bases (issue 27, docs/MODEL.md §13): every site to a base, five ways (the nearest
+    by distance over the base's UAVs' speeds together, over its fastest, and alone, each base within its UAVs'
+    capacity; and the least total distance with each base's share of the sites fixed by its share of the UAVs, then of
+    their speeds: ``_transport_groups``), then each base's sites cut among its UAVs by the angular sweeps round it
+    (``sweep_labels``), by capacity-aware K-means and, with mixed speeds, by a sweep in proportion to them, each cut
+    given to the UAVs in roster order and dealt by the estimated loops (``_paired``), and by the arcs whose estimated
+    loops are most even (``_arc_cuts``). The bases' cuts are joined r-th with r-th, and each base's best by the
+    estimate (``_estimate``) with each other's. Last, a K-means of all sites with its clusters matched to the UAVs by
+    the distance from each cluster's centre to each UAV's pad (Hungarian)."""
     from scipy.optimize import linear_sum_assignment
 
     N = len(uav_ids)
@@ -863,10 +1090,19 @@ def base_start_labels(
     # speeds together, over its fastest UAV's speed, and by distance alone; the first with every cut, the others with
     # the cuts dealt by the estimated loops only.
     groupings: list[np.ndarray] = []
+    arcs: dict[tuple[int, bytes], list[np.ndarray]] = {}
     for w in (speed / speed.mean(), fastest / fastest.mean(), np.ones(len(members))):
         grp = _assign_groups(X, bxy, w, glo, ghi)
         if not any(np.array_equal(grp, o) for o in groupings):
             groupings.append(grp)
+    # ... and by the least total distance with each base's share of the sites fixed (its share of the UAVs, then of
+    # their speeds): the greedy ways above fill the nearer base first and leave a rim site there that belongs to the
+    # other, which a base cut to K − 2 sites a UAV has no room for.
+    for w in (np.asarray([len(m) for m in members], dtype=float), speed):
+        share = len(X) * w / w.sum()
+        fixed = _transport_groups(X, bxy, np.maximum(glo, np.floor(share)), np.minimum(ghi, np.ceil(share)))
+        if fixed is not None and not any(np.array_equal(fixed, o) for o in groupings):
+            groupings.append(fixed)
     for k, group in enumerate(groupings):
         per_group: list[list[np.ndarray]] = []  # each base's candidate cuts, as clusters (its UAVs dealt to them)
         for g, m in enumerate(members):
@@ -886,12 +1122,30 @@ def base_start_labels(
                 for lab in (np.asarray(m)[cut], paired) if k == 0 else (paired,):
                     if not any(np.array_equal(lab, o) for o in cands):
                         cands.append(lab)
+            key = (g, idx.tobytes())  # groupings that agree on a base's sites share its loop-time cuts
+            if key not in arcs:
+                arcs[key] = _arc_cuts(scen, X[idx], periods[idx], m, uav_ids, bxy[g], lo, hi)
+            for lab in arcs[key]:
+                if not any(np.array_equal(lab, o) for o in cands):
+                    cands.append(lab)
             per_group.append(cands)
-        for r in range(max(len(c) for c in per_group)):
+        combos = [[min(r, len(c) - 1) for c in per_group] for r in range(max(len(c) for c in per_group))]
+        # ... and each base's cuts by their estimate (the bases are cut independently, so the r-th cut of one base
+        # and the r-th of another need not belong together): each base's best, then its second best
+        ranked = []
+        for g, m in enumerate(members):
+            idx = np.flatnonzero(group == g)
+            ranked.append(
+                sorted(
+                    range(len(per_group[g])),
+                    key=lambda i: (_estimate(scen, X[idx], periods[idx], per_group[g][i], uav_ids, bxy[g]), i),
+                )
+            )
+        combos += [[r[min(q, len(r) - 1)] for r in ranked] for q in range(ESTIMATED_COMBOS)]
+        for combo in combos:
             lab = np.empty(len(X), dtype=np.int64)
             for g, m in enumerate(members):
-                idx = np.flatnonzero(group == g)
-                lab[idx] = per_group[g][min(r, len(per_group[g]) - 1)]
+                lab[group == g] = per_group[g][combo[g]]
             if not any(np.array_equal(lab, o) for o in out):
                 out.append(lab)
     if len(X) * N <= KMEANS_SCREEN_MAX:
