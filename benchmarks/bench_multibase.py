@@ -1,8 +1,8 @@
 """Several bases, UAVs that differ (issue 27): the balanced allocator on planted multi-base instances.
 
-    python benchmarks/bench_multibase.py                   # everything (~12 min, one worker)
+    python benchmarks/bench_multibase.py                   # everything (~11 min, one worker)
     python benchmarks/bench_multibase.py --part planted    # 2-4 bases, 40-1000 sites, mixed speeds
-    python benchmarks/bench_multibase.py --part heldout    # more planted instances, not used while tuning (~6 min)
+    python benchmarks/bench_multibase.py --part heldout    # 12 more planted instances, not used while tuning (~6 min)
     python benchmarks/bench_multibase.py --part fleet      # --uavs auto (min_fleet) on the small instances
     python benchmarks/bench_multibase.py --seeds 1         # seed 0 only
 
@@ -44,9 +44,21 @@ sys.path.insert(0, str(ROOT / "tools"))
 SITES_PER_UAV = 20
 # (bases, sites, seeds)
 PLANTED = ((2, 40, (0, 1, 2)), (2, 100, (0, 1, 2)), (3, 200, (0, 1, 2)), (3, 500, (0, 1)), (4, 500, (0,)), (4, 1000, (0,)))
-# Instances nobody looked at while the allocator's multi-base starts were worked on (added with them, to check that
-# they generalise): other seeds, two bases with many sites, three bases at 1000 sites.
-HELD_OUT = ((2, 100, (3, 4)), (3, 200, (3, 4)), (2, 500, (0,)), (3, 1000, (0,)), (4, 1000, (1,)))
+# Instances not used to develop the multi-base starts, to check that they generalise (benchmarks/RESULTS-multibase.md
+# says which set saw which change): other seeds, two bases with many sites, three bases at 1000 sites; then five more
+# run once, after the last change.
+HELD_OUT = (
+    (2, 100, (3, 4)),
+    (3, 200, (3, 4)),
+    (2, 500, (0,)),
+    (3, 1000, (0,)),
+    (4, 1000, (1,)),
+    (2, 200, (5,)),
+    (4, 200, (5,)),
+    (3, 300, (5,)),
+    (4, 800, (2,)),
+    (2, 1000, (0,)),
+)
 FLEET = ((2, 40, (0, 1, 2)), (2, 100, (0,)))
 
 
