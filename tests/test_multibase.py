@@ -450,9 +450,9 @@ def test_transport_groups_is_the_least_total_distance_within_each_groups_bounds(
 
 
 def test_the_loop_time_cuts_of_a_base_whose_uavs_all_differ_deal_every_uav_one_arc():
-    """Thirteen UAVs at one base, each of its own speed: one state per set of UAVs used would be 2^13; the cuts then
-    treat them as one kind and deal the arcs to the UAVs by their own values. Every UAV gets one arc, sizes within
-    the bounds, and the arcs are contiguous round the base."""
+    """Thirteen UAVs at one base, each of its own speed: one state per set of UAVs used would be 2^13; kinds of the
+    closest speeds join (flying as the slower) until the states fit, and each kind's arcs go to its UAVs by their own
+    values. Every UAV gets one arc, sizes within the bounds, and the arcs are contiguous round the base."""
     from tests.helpers import import_tool
     from uavplan.planning.allocate import ARC_STATES, _arc_cuts, _arc_kinds, size_bounds
 
@@ -465,7 +465,10 @@ def test_the_loop_time_cuts_of_a_base_whose_uavs_all_differ_deal_every_uav_one_a
     views = [scen.for_uav(ids[c]) for c in members]
     assert len({v.fleet.speed_mps for v in views}) == 13 and 2**13 > ARC_STATES
     of, kinds = _arc_kinds(views)
-    assert len(kinds) == 1 and set(of) == {0}
+    assert 1 < len(kinds) < 13 and math.prod(of.count(t) + 1 for t in range(len(kinds))) <= ARC_STATES
+    for t, kind in enumerate(kinds):  # a kind: UAVs of neighbouring speeds, flying as the slowest of them
+        mine = sorted(v.fleet.speed_mps for v, o in zip(views, of) if o == t)
+        assert kind[0] == mine[0] and all(b - a == 0.5 for a, b in zip(mine, mine[1:]))
     X = scen.positions_xy()[1:]
     origin = np.asarray(scen.base_xy(scen.base_named(base)))
     near = np.flatnonzero(
@@ -483,6 +486,40 @@ def test_the_loop_time_cuts_of_a_base_whose_uavs_all_differ_deal_every_uav_one_a
         assert counts.min() >= lo and counts.max() <= hi
         changes = int((lab[ring] != np.roll(lab[ring], 1)).sum())
         assert changes == len(members)  # one arc each: as many changes of UAV round the ring as UAVs
+
+
+def test_the_transport_grouping_puts_the_rim_sites_at_their_own_base():
+    """3:500:0 of the planted benchmark: the greedy groupings fill the nearer base first and leave 7-8 sites of a
+    neighbour's rim at another base, one whose 9 UAVs then hold 187-188 sites with room for 189; the least total
+    distance with each base's share fixed puts every site at its planted base."""
+    from tests.helpers import import_tool
+    from uavplan.planning.allocate import _assign_groups, _shares, _transport_groups, size_bounds
+
+    p = import_tool("make_planted").planted_bases(500, 25, 3, seed=0)
+    scen = p.scenario()
+    ids = scen.uav_ids()
+    names = [b.id for b in scen.all_bases]
+    planted = {n: names.index(scen.spec(u).base) for u, (nodes, _) in zip(p.uav_ids, p.assignments) for n in nodes}
+    truth = np.asarray([planted[n] for n in scen.node_ids])
+    X = scen.positions_xy()[1:]
+    bxy = np.asarray([scen.base_xy(b) for b in scen.all_bases], dtype=float)
+    k = np.asarray([sum(scen.spec(u).base == b for u in ids) for b in names], dtype=float)
+    lo, hi = size_bounds(scen.fleet.steps)
+    share = _shares(len(X), k, lo * k, hi * k)
+    assert share.tolist() == [180.0, 160.0, 160.0]
+    fixed = _transport_groups(X, bxy, np.floor(share), np.ceil(share))
+    assert (fixed == truth).all()
+    greedy = _assign_groups(X, bxy, np.ones(3), lo * k, hi * k)
+    assert (greedy != truth).sum() >= 5
+
+
+def test_shares_hold_a_part_at_its_bound_and_split_the_rest():
+    from uavplan.planning.allocate import _shares
+
+    assert _shares(100, [1, 4], [2, 8], [84, 84]).tolist() == [20.0, 80.0]
+    # one fast UAV at a base against four slow ones: its speed share (27.3) is past what it may fly (21)
+    assert _shares(100, [12, 32], [2, 8], [21, 84]).tolist() == [21.0, 79.0]
+    assert _shares(30, [1, 1, 1], [12, 2, 2], [50, 50, 50]).tolist() == [12.0, 9.0, 9.0]
 
 
 def test_the_loop_time_cuts_join_the_kinds_of_closest_endurance_first_and_never_count_on_the_longer():
@@ -505,3 +542,28 @@ def test_the_loop_time_cuts_join_the_kinds_of_closest_endurance_first_and_never_
     of, kinds = _arc_kinds([uav(10, e) for e in ends])
     assert [k[2] for k in kinds] == [1000.0] + [1100.0 + 100 * i for i in range(8)] + [1900.0]
     assert of == [0, 0] + list(range(1, 9)) + [9, 9, 9]
+
+
+def test_a_uav_above_the_legal_ceiling_is_named_with_where_its_altitude_comes_from(tmp_path):
+    """The warning names the highest-flying UAV and why it flies there: its own [[uavs]] altitude_m, or the fleet's
+    stepped altitude by its id (UAV 3's 150 m here, not a step the fleet does not have)."""
+    body = 'name = "high"\n' + BASES + UAVS.replace("altitude_m = 45", "altitude_m = 150") + NODES
+    with pytest.warns(UserWarning, match=r"UAV 3 cruises at 150 m \(\[\[uavs\]\] id = 3 altitude_m\), above 120 m"):
+        load_scenario(write(tmp_path, body, "high.toml"))
+    one_base = """
+        name = "stepped"
+        [base]
+        lat = -35.3402
+        lon = 149.1650
+        alt_amsl_m = 580
+        [fleet]
+        uavs = 18
+        speed_mps = 10
+        swap_s = 60
+        steps = 4
+        altitude_m = 40
+        altitude_step_m = 5
+        timing = "copter"
+    """ + "".join(f"[[nodes]]\nid = {i}\nx_m = {100 * i}\ny_m = 50\nperiod_s = 900\n" for i in range(1, 37))
+    with pytest.warns(UserWarning, match=r"UAV 18 cruises at 125 m \(altitude_m 40 \+ 17 x altitude_step_m 5\)"):
+        load_scenario(write(tmp_path, one_base, "stepped.toml"))

@@ -1812,11 +1812,19 @@ def _warn_odd(scen: Scenario, where: str) -> None:
             UserWarning,
             stacklevel=3,
         )
-    top = scen.fleet.cruise_altitude_m(scen.fleet.uavs)
-    if scen.fleet.uavs > 1 and scen.fleet.altitude_m <= WARN_ALTITUDE_M < top:
+    # the highest cruise: a UAV's own [[uavs]] altitude_m, else the fleet's stepped one by its id
+    given = dict(scen.fleet.altitudes)
+    crew = scen.uav_ids()
+    top_id = max(crew, key=lambda u: (scen.fleet.cruise_altitude_m(u), -u), default=1)
+    top = scen.fleet.cruise_altitude_m(top_id)
+    if len(crew) > 1 and scen.fleet.altitude_m <= WARN_ALTITUDE_M < top:
+        why = (
+            f"[[uavs]] id = {top_id} altitude_m"
+            if top_id in given
+            else f"altitude_m {scen.fleet.altitude_m:g} + {top_id - 1} x altitude_step_m {scen.fleet.altitude_step:g}"
+        )
         warnings.warn(
-            f"{where}: [fleet] UAV {scen.fleet.uavs} cruises at {top:g} m (altitude_m {scen.fleet.altitude_m:g} + "
-            f"{scen.fleet.uavs - 1} x altitude_step_m {scen.fleet.altitude_step:g}), above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",
+            f"{where}: [fleet] UAV {top_id} cruises at {top:g} m ({why}), above {WARN_ALTITUDE_M:g} m, the usual legal ceiling",
             UserWarning,
             stacklevel=3,
         )

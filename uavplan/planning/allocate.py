@@ -778,6 +778,27 @@ def _transport_groups(X: np.ndarray, centres: np.ndarray, lo: np.ndarray, hi: np
     return labels.astype(np.int64)
 
 
+def _shares(n: int, w: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``n`` split in proportion to ``w``, each part within [lo, hi]: a part past its bound is held there and the rest
+    is split again over the others (water filling). The parts sum to ``n`` when the bounds allow it."""
+    w = np.asarray(w, dtype=float)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    held = np.zeros(len(w), dtype=bool)
+    out = np.zeros(len(w))
+    for _ in range(len(w) + 1):
+        free = ~held
+        left = n - out[held].sum()
+        out[free] = left * w[free] / w[free].sum() if w[free].sum() > 0 else 0.0
+        past = free & ((out > hi) | (out < lo))
+        if not past.any():
+            break
+        out[past] = np.clip(out[past], lo[past], hi[past])
+        held |= past
+        if held.all():
+            break
+    return out
+
+
 LOOP_OVERHEAD_S = 30.0  # a start's loop estimate: take-off, landing and turns, beyond the tour at cruise speed
 SITE_OVERHEAD_S = 3.0  # ... and per site
 
@@ -929,48 +950,43 @@ def _estimate(
     origin = np.asarray(origin, dtype=float)
     r = np.asarray([_share_ratio(X[lab == c], per[lab == c], origin, scen.for_uav(uav_ids[int(c)])) for c in np.unique(lab)])
     top = float(r.max())
-    return top, float(((r / top) ** ARC_POWER).sum())
+    return top, float(((r / top) ** ARC_POWER).sum()) if top > 0 else 0.0
 
 
 ARC_STATES = 4096  # the loop-time cuts' states per position (UAVs of each kind used) at most: kinds join beyond
+ARC_WORK = 2e8  # ... and sites x arc sizes x states x kinds at most (each circular start's work): kinds join beyond
 
 
-def _arc_kinds(views: list[Scenario]) -> tuple[list[int], list[tuple]]:
+def _arc_kinds(views: list[Scenario], budget: float = math.inf) -> tuple[list[int], list[tuple]]:
     """The kinds of a base's UAVs for the loop-time cuts, as ``_arc_ratios`` takes them: (speed, swap, endurance, K).
-    UAVs alike in all four are one kind. While the kinds would make more than ARC_STATES states (the product of
-    each kind's count + 1), the two kinds of one speed, swap and K whose endurances are closest become one, with the
-    lesser endurance; when no two are left to join, all UAVs are one kind (the median speed and swap, the least
-    endurance and K). Each kind's arcs then go to its UAVs by their own values (``_arc_cuts``). Returns each UAV's
-    kind and the kinds."""
+    UAVs alike in all four are one kind. While the kinds would make more than ARC_STATES states (the product of each
+    kind's count + 1), or states x kinds above ``budget``, two kinds become one: first the two of one speed, swap and
+    K whose endurances are closest, then the two of closest speeds; a joined kind flies as the slower, with the
+    longer swap, the lesser endurance and K, so a cut never counts on more than its UAVs have. Each kind's arcs then
+    go to its UAVs by their own values (``_arc_cuts``). Returns each UAV's kind and the kinds."""
     keys = [(float(v.fleet.speed_mps), float(v.swap_total_s), int(v.fleet.steps), _endurance(v)) for v in views]
-    groups = sorted({(k[0], k[1], k[2]) for k in keys})
-    # sub-kinds: (speed, swap, K), endurance, members; by the first, then endurance
+    # kinds: ((speed, swap, K), endurance, members), sorted
     subs: list[tuple[tuple[float, float, int], float, list[int]]] = [
-        (g, e, [q for q, kk in enumerate(keys) if kk == (*g, e)])
-        for g in groups
-        for e in sorted({kk[3] for kk in keys if kk[:3] == g})
+        (k, e, [q for q, kk in enumerate(keys) if kk == (*k, e)])
+        for k, e in sorted({((kk[0], kk[1], kk[2]), kk[3]) for kk in keys})
     ]
 
     def states() -> int:
         return math.prod(len(m) + 1 for _, _, m in subs)
 
-    while states() > ARC_STATES:
-        pairs = [
-            (subs[i + 1][1] / subs[i][1] if subs[i][1] > 0 else math.inf, i)
-            for i in range(len(subs) - 1)
-            if subs[i][0] == subs[i + 1][0]
-        ]
-        if not pairs:
-            one = (
-                float(np.median([k[0] for k in keys])),
-                float(np.median([k[1] for k in keys])),
-                min(k[3] for k in keys),
-                min(k[2] for k in keys),
-            )
-            return [0] * len(views), [one]
-        _, i = min(pairs)
-        subs[i] = (subs[i][0], subs[i][1], subs[i][2] + subs[i + 1][2])  # the lesser endurance (sorted): never counts on more
+    while len(subs) > 1 and (states() > ARC_STATES or states() * len(subs) > budget):
+        pairs = []
+        for i in range(len(subs) - 1):
+            (g, e, _), (h, f, _) = subs[i], subs[i + 1]
+            if g == h:  # one speed, swap and K: the closest endurances
+                pairs.append((0, f / e if e > 0 else math.inf, i))
+            else:  # the closest speeds
+                pairs.append((1, max(g[0], h[0]) / min(g[0], h[0]), i))
+        _, _, i = min(pairs)
+        (g, e, m), (h, f, n) = subs[i], subs[i + 1]
+        subs[i] = ((min(g[0], h[0]), max(g[1], h[1]), min(g[2], h[2])), min(e, f), m + n)
         del subs[i + 1]
+        subs.sort(key=lambda t: (t[0], t[1]))
     of = [0] * len(views)
     for t, (_, _, members) in enumerate(subs):
         for q in members:
@@ -990,13 +1006,13 @@ def _arc_cuts(
     n, k = len(X), len(members)
     origin = np.asarray(origin, dtype=float)
     views = [scen.for_uav(uav_ids[c]) for c in members]
-    of, kinds = _arc_kinds(views)
-    avail = np.bincount(of, minlength=len(kinds))
     share = n / k
     smin, smax = max(lo, int(share // 2), 1), min(hi, int(math.ceil(share * 1.5)), n)
     if smin * k > n or smax * k < n:
         return []
     sizes = np.arange(smin, smax + 1)
+    of, kinds = _arc_kinds(views, ARC_WORK / (n * len(sizes)))
+    avail = np.bincount(of, minlength=len(kinds))
     rel = X - origin
     theta = np.arctan2(rel[:, 1], rel[:, 0])
     order = np.lexsort((np.arange(n), theta))
@@ -1099,8 +1115,8 @@ def base_start_labels(
     # their speeds): the greedy ways above fill the nearer base first and leave a rim site there that belongs to the
     # other, which a base cut to K − 2 sites a UAV has no room for.
     for w in (np.asarray([len(m) for m in members], dtype=float), speed):
-        share = len(X) * w / w.sum()
-        fixed = _transport_groups(X, bxy, np.maximum(glo, np.floor(share)), np.minimum(ghi, np.ceil(share)))
+        share = _shares(len(X), w, glo, ghi)
+        fixed = _transport_groups(X, bxy, np.floor(share), np.ceil(share))
         if fixed is not None and not any(np.array_equal(fixed, o) for o in groupings):
             groupings.append(fixed)
     for k, group in enumerate(groupings):
