@@ -167,6 +167,21 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
     threading.Thread(target=read_err, daemon=True).start()
     restarts = {1: 0, 2: 0}
     current = {1: vehicles[0], 2: vehicles[1]}
+    swaps: list[threading.Thread] = []
+    marks: list[str] = []  # what the test did to the vehicles, on the events' wall clock
+
+    def power_cycle(uav: int) -> None:
+        # In a thread of its own: a restart that takes seconds on a loaded host must not hold the reading of the
+        # other UAV's landing. One CI run killed UAV 2 late, after the patrol had launched it again, and it flew its
+        # sortie 3 twice.
+        v = current[uav]
+        v.kill()  # the battery comes out
+        marks.append(f"{time.time():.3f} UAV {uav} killed")
+        time.sleep(1.0)
+        current[uav] = ardupilot(sysid=uav, workdir=v.workdir, wipe=False, instance=v.instance, same_ports=True)
+        marks.append(f"{time.time():.3f} UAV {uav} restarted")
+        restarts[uav] += 1
+
     try:
         assert p.stdout is not None
         for line in p.stdout:
@@ -176,17 +191,20 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
                 continue
             events.append(e)
             if e["event"] == "sortie" and e["phase"] == "landed" and e["cycle"] < SORTIES:
-                uav = int(e["uav"])
-                v = current[uav]
-                v.kill()  # the battery comes out
-                time.sleep(1.0)
-                current[uav] = ardupilot(sysid=uav, workdir=v.workdir, wipe=False, instance=v.instance, same_ports=True)
-                restarts[uav] += 1
+                marks.append(f"{time.time():.3f} UAV {e['uav']} landed (read), patrol wall {e['wall']:.3f}")
+                swaps.append(threading.Thread(target=power_cycle, args=(int(e["uav"]),), daemon=True))
+                swaps[-1].start()
         rc = p.wait(timeout=60)
+        for th in swaps:
+            th.join(timeout=120)
     finally:
         if p.poll() is None:
             p.kill()
-    diag = "\n".join(json.dumps(e)[:240] for e in events if e["event"] not in ("visit", "state"))[-6000:]
+    sortie_log = [
+        f"{e['wall']:.3f} t={e['t']:.1f} UAV {e['uav']} {e['phase']} {e['cycle']}" for e in events if e["event"] == "sortie"
+    ]
+    diag = "\n".join(sortie_log + marks) + "\n--- events ---\n"
+    diag += "\n".join(json.dumps(e)[:240] for e in events if e["event"] not in ("visit", "state"))[-6000:]
     diag += "\n--- stderr ---\n" + "".join(errors[-20:])
     sorties = [(e["uav"], e["cycle"], e["phase"]) for e in events if e["event"] == "sortie"]
     for uav in (1, 2):

@@ -385,3 +385,43 @@ def test_a_vehicle_holding_another_uavs_mission_is_never_credited(fleet_export, 
     }
     assert {(e["uav"], e["seq"], e["boot_s"]) for e in visits} == want and want
     assert w.snapshot(w.start_t)["vehicles"][0]["mission_ok"] is False
+
+
+def test_a_loop_behind_on_its_messages_calls_no_heard_vehicle_lost(fleet_export, tmp_path):
+    """The patrol's launch checks a mission in the loop's thread and blocks it for seconds on a loaded host; the
+    messages of the whole fleet queue meanwhile, and a slow feed cannot drain them within the few tick periods a
+    tick waits. Every vehicle kept talking, so none is lost: the tick counts the messages still queued as heard
+    (one CI run called both UAVs of a patrol lost for 14 s this way)."""
+    fleet = Fleet(fleet_export[0], autostart=True)
+    events: list[dict] = []
+
+    class Busy:
+        """An actor whose one mission check, 1 s into the run, takes 3 s of wall time."""
+
+        def __init__(self) -> None:
+            self.t0 = time.monotonic()
+            self.done = False
+
+        def tick(self, lw, now: float) -> None:
+            if not self.done and time.monotonic() - self.t0 > 1.0:
+                self.done = True
+                time.sleep(3.0)
+
+    try:
+        w, *_ = _watch(fleet_export[0], fleet, lost_after_s=1.0)
+        feed = w.feed
+
+        def slow_feed(*a):
+            time.sleep(0.005)  # about 200 messages a second against the mocks' 120: the backlog takes seconds
+            return feed(*a)
+
+        w.feed = slow_feed  # type: ignore[method-assign]
+        lw = LiveWatch(w, fleet.links, fleet.targets, EventLog(tmp_path / "log.jsonl"), emit=events.append)
+        lw.actor = Busy()
+        fleet.upload()
+        lw.run(seconds=9)
+    finally:
+        fleet.close()
+    assert lw.actor.done
+    assert not [e for e in events if e["event"] == "alarm" and e["kind"] == "lost"]
+    assert {e["uav"] for e in events if e["event"] == "visit"} == {1, 2, 3}  # the backlog was fed: they flew and were seen

@@ -247,6 +247,23 @@ def test_a_take_off_a_few_seconds_late_raises_no_late_swap_alarm():
     assert len(raised) == 1 and raised[0]["t"] >= 67.0 + 10.0
 
 
+def test_a_uav_down_after_its_last_sortie_raises_no_late_swap_alarm():
+    """A patrol's last sortie (``repeat(closing=True)``): the UAV lands for good and waits for no swap, so its time
+    on the ground is no late-swap alarm (one CI run: "UAV 1 on the ground 122 s longer than its 165 s swap allows"
+    after its last landing). The same landing without closing is alarmed."""
+    ends = Watch(_plan(), {1: 1}, WatchConfig(swap_grace_s=2.0, late_swap_confirm_s=10.0, lost_after_s=1000.0))
+    ends.repeat(1, False, closing=True)
+    ev = _flown_and_landed(ends, 50.0)
+    for t in range(66, 120, 2):
+        ev += ends.tick(float(t))
+    assert "late-swap" not in _kinds(ev)
+    goes_on = Watch(_plan(), {1: 1}, WatchConfig(swap_grace_s=2.0, late_swap_confirm_s=10.0, lost_after_s=1000.0))
+    ev = _flown_and_landed(goes_on, 50.0)
+    for t in range(66, 120, 2):
+        ev += goes_on.tick(float(t))
+    assert "late-swap" in _kinds(ev)
+
+
 def test_the_end_of_a_mission_is_one_alarm_per_uav_not_one_per_site():
     """Field trial: 29 "no vehicle is due to visit it" alarms, one per site, when a mission ended. Now one
     mission-ending alarm for the UAV, naming how many of its sites get no more visits and the first to go overdue."""

@@ -107,6 +107,7 @@ class LiveWatch:
         self.replanner = replanner
         self.scale = watch.config.time_scale
         self._q: queue.Queue = queue.Queue()
+        self._rx: dict[tuple[str, int, int], float] = {}  # (url, sysid, compid) -> when its latest message was queued
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._lost_since: dict[int, float] = {}
@@ -206,7 +207,9 @@ class LiveWatch:
                     self._q.put(("error", url, str(exc), self.now()))
                     return
                 if msg is not None:
-                    self._q.put(("msg", url, msg, self.now()))
+                    now = self.now()
+                    self._rx[(url, msg.get_srcSystem(), msg.get_srcComponent())] = now
+                    self._q.put(("msg", url, msg, now))
         finally:
             box.close()
 
@@ -356,6 +359,12 @@ class LiveWatch:
                 except queue.Empty:
                     pass
                 now = self.now()
+                if not self._q.empty():
+                    # A tick over a backlog still left (a loaded host): a vehicle whose messages wait in the queue is
+                    # heard, not lost (the CI run on 0b28735: both UAVs called lost for 14 s after one's mission check and launch).
+                    for (url, sid, comp), t in list(self._rx.items()):
+                        if url in urls:
+                            self.watch.received(sid, comp, t)
                 for e in self.watch.tick(now):
                     self._event(e)
                     if e["event"] == "clear" and e.get("kind") == "lost":

@@ -338,6 +338,7 @@ class _Vehicle:
     offsets: dict[int, float] = field(default_factory=dict)
     compid: int = mavlink.MAV_COMP_ID_AUTOPILOT1  # only the autopilot's messages count
     heard: float | None = None
+    received: float | None = None  # its latest message at the ground station, fed or still queued (Watch.received)
     boot_s: float | None = None
     offset: float = 0.0  # watch time - vehicle boot time (the smallest seen lately: see Watch._offset)
     offsets_seen: deque = field(default_factory=deque)  # (watch time, watch time - boot time) of recent messages
@@ -425,6 +426,13 @@ class Watch:
         self.by_sysid = {v.sysid: v for v in self.vehicles.values()}
 
     # -- input ---------------------------------------------------------------------------------
+    def received(self, sysid: int, compid: int, t: float) -> None:
+        """A message of vehicle ``sysid`` (component ``compid``) reached the ground station at ``t`` and is not fed
+        yet: a loop behind on its messages (``uavplan.ops.live``) does not call a vehicle lost that it has heard."""
+        v = self.by_sysid.get(sysid)
+        if v is not None and compid == v.compid and (v.received is None or t > v.received):
+            v.received = t
+
     def feed(self, sysid: int, msg: Any, now: float) -> list[dict]:
         """One message from vehicle ``sysid``; ``msg`` is a pymavlink message (or anything with
         ``get_type()`` and its fields as attributes)."""
@@ -679,6 +687,12 @@ class Watch:
             ]
         return []
 
+    @staticmethod
+    def _last_heard(v: _Vehicle) -> float:
+        """When the ground station last got a message of it: fed, or received and still waiting to be fed."""
+        h = v.heard if v.heard is not None else -math.inf
+        return max(h, v.received) if v.received is not None else h
+
     def _overrun(self, v: _Vehicle, now: float) -> float:
         """How long the vehicle has been on the ground beyond its swap (0 when it is not on the ground for one)."""
         if v.state != "swap" or v.landed_t is None:
@@ -688,7 +702,7 @@ class Watch:
     def _state(self, v: _Vehicle, now: float) -> str:
         if v.heard is None:
             return "waiting"
-        if (now - v.heard) / self.config.time_scale > self.config.lost_after_s:
+        if (now - self._last_heard(v)) / self.config.time_scale > self.config.lost_after_s:
             if v.quiet_until is not None and now <= v.quiet_until and (not v.armed or v.state == "swap"):
                 return "swap"  # a swap that power-cycles it: silent on the ground, not lost (until quiet_until)
             return "lost"
@@ -824,12 +838,13 @@ class Watch:
                 want[("lost", v.uav)] = {
                     "kind": "lost",
                     "uav": v.uav,
-                    "message": f"UAV {v.uav} (sysid {v.sysid}) not heard for {(now - (v.heard or now)) / cfg.time_scale:.0f} s"
+                    "message": f"UAV {v.uav} (sysid {v.sysid}) not heard for {(now - self._last_heard(v)) / cfg.time_scale:.0f} s"
                     f" (last seen: item {v.cur}, {'armed' if v.armed else 'disarmed'})",
                 }
                 continue
             over = self._overrun(v, now)
-            late = v.state == "swap" and over > cfg.swap_grace_s
+            # A UAV down after its last sortie by design (closing) waits for no swap: its sites' end is no alarm either.
+            late = v.state == "swap" and over > cfg.swap_grace_s and not v.closing
             if not late:
                 v.late_since = None
             elif v.late_since is None:
