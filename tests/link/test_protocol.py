@@ -499,3 +499,36 @@ def test_wire_list_upload_also_sets_required_params():
         finally:
             link.close()
         assert rep.verified and mock.param("MIS_OPTIONS") == 4 and mock.param("DISARM_DELAY") == 0
+
+
+def test_the_watch_asks_for_the_messages_it_reads_and_never_for_every_stream():
+    """ArduCopter streams 27 message types at the asked rate with MAV_DATA_STREAM_ALL (95 kB/s at 10 Hz and a 10x
+    speed-up, more than a 57600-baud radio carries at 1x; docs/WATCH.md "Cost"). The watch asks for its four messages
+    by SET_MESSAGE_INTERVAL at its rate (GPS at 1 Hz), and for the two ArduPilot stream groups that hold them at 2 Hz
+    at most, as a fallback for a firmware without intervals."""
+    from types import SimpleNamespace
+
+    from uavplan.link import request_telemetry
+
+    sent: list = []
+    link = SimpleNamespace(mav=mavlink.MAVLink(None, srcSystem=255, srcComponent=190), send=sent.append)
+    request_telemetry(link, (3, 1), 10.0)
+    streams = {(m.req_stream_id, m.req_message_rate) for m in sent if m.get_type() == "REQUEST_DATA_STREAM"}
+    assert streams == {(mavlink.MAV_DATA_STREAM_POSITION, 2), (mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 2)}
+    intervals = {
+        int(m.param1): m.param2
+        for m in sent
+        if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    }
+    assert intervals == {
+        mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1e5,
+        mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1e5,
+        mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1e5,
+        mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: 1e6,
+    }
+    assert all((m.target_system, m.target_component) == (3, 1) for m in sent)
+    # the groups come first: on ArduPilot a later REQUEST_DATA_STREAM would set these messages' rates again
+    assert [m.get_type() for m in sent][:2] == ["REQUEST_DATA_STREAM", "REQUEST_DATA_STREAM"]
+    sent.clear()
+    request_telemetry(link, (3, 1), 1.0)
+    assert {m.req_message_rate for m in sent if m.get_type() == "REQUEST_DATA_STREAM"} == {1}

@@ -346,6 +346,38 @@ def test_preflight_holds_a_launch_for_each_missing_condition():
     assert why(battery=0, battery_first=0) is None  # reads 0 % and never changes: no battery data
 
 
+def test_a_reboot_after_the_launch_before_the_take_off_aborts_that_sortie_and_launches_it_again():
+    """The start sequence was acknowledged, then the vehicle rebooted on the ground before it was seen armed or flying
+    (a brown-out at arming; in one CI run a battery pulled late). No sortie was flown: it is aborted with a
+    rebooted-at-launch alarm and the UAV goes back to its launch, instead of waiting as "flying" for a landing that
+    never comes. A reboot once it has been seen flying is the in-flight alarm, and its sortie stands."""
+    from types import SimpleNamespace
+
+    from uavplan.ops.patrol import Patrol
+
+    events: list[dict] = []
+    watch = SimpleNamespace(repeat=lambda *a, **k: None, expect_silence=lambda *a, **k: None)
+    lw = SimpleNamespace(scale=1.0, watch=watch, event=events.append)
+    p = Patrol(PatrolSettings(cycles=3), [1], "ardupilot")
+    u = p.uavs[1]
+    u.boot_s = 400.0
+    p._launched(lw, u)
+    assert (u.phase, u.cycle) == ("flying", 1)
+    p._note_boot(lw, u, SimpleNamespace(boot_s=3.0), 1000.0)
+    assert (u.phase, u.cycle) == ("launch", 0)
+    assert [e.get("phase") for e in events if e["event"] == "sortie"] == ["launched", "rebooted", "aborted"]
+    assert [e["kind"] for e in events if e["event"] == "alarm"] == ["rebooted-at-launch"]
+    assert u.next_try == 1000.0 + p.s.launch_retry_s  # tried again as a refused launch is
+
+    events.clear()
+    p._launched(lw, u)
+    u.seen_armed = u.seen_air = True
+    u.boot_s = 500.0
+    p._note_boot(lw, u, SimpleNamespace(boot_s=2.0), 1500.0)
+    assert (u.phase, u.cycle) == ("flying", 1)
+    assert [e["kind"] for e in events if e["event"] == "alarm"] == ["rebooted-in-flight"]
+
+
 @pytest.mark.parametrize(
     "extra,needle",
     [

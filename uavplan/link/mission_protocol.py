@@ -37,6 +37,9 @@ MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 RALLY = mavlink.MAV_MISSION_TYPE_RALLY
 _REQUESTS = ("MISSION_REQUEST_INT", "MISSION_REQUEST")
+# What a mission transfer reads: its inbox queues only these, not the vehicle's telemetry streams beside them (a box
+# that queued every message had to wade through the streams to reach each answer).
+_MISSION_MESSAGES = _REQUESTS + ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK", "MISSION_CURRENT")
 # Silence (not even a heartbeat, sent at 1 Hz) longer than this means the link is gone.
 LINK_LOST_S = 2.5
 _RESTARTABLE = {mavlink.MAV_MISSION_OPERATION_CANCELLED, mavlink.MAV_MISSION_INVALID_SEQUENCE}
@@ -138,7 +141,7 @@ def upload_mission(
     tgt = target_pair(link, target, t.heartbeat_s)
     start = time.monotonic()
     tries = _Tries()
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=_MISSION_MESSAGES) as box:
         while True:
             tries.attempts += 1
             try:
@@ -309,7 +312,7 @@ def download_mission(
     got: dict[int, MissionItem] = {}
     count: int | None = None
     last_reason = ""
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=_MISSION_MESSAGES) as box:
         for _attempt in range(1, t.attempts + 1):
             try:
                 count = _download_attempt(link, box, tgt, mission_type, t, got, count, progress)
@@ -373,7 +376,7 @@ def count_items(link: Link, target: TargetSpec = None, mission_type: int = MISSI
     ``timeouts.retries`` resends), the transfer then closed with a MISSION_ACK. ``UploadError`` when no count came."""
     t = timeouts
     tgt = target_pair(link, target, t.heartbeat_s)
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=_MISSION_MESSAGES) as box:
         box.drain()
         try:
             n = _download_count(link, box, tgt, mission_type, t)
@@ -439,7 +442,7 @@ def clear_mission(
     t = timeouts
     tgt = target_pair(link, target, t.heartbeat_s)
     msg = link.mav.mission_clear_all_encode(target_system=tgt[0], target_component=tgt[1], mission_type=mission_type)
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=_MISSION_MESSAGES) as box:
         box.drain()
         for _ in range(t.retries + 1):
             link.send(msg)
@@ -457,7 +460,7 @@ def set_current(link: Link, seq: int, target: TargetSpec = None, timeouts: Timeo
     t = timeouts
     tgt = target_pair(link, target, t.heartbeat_s)
     msg = link.mav.mission_set_current_encode(target_system=tgt[0], target_component=tgt[1], seq=seq)
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=_MISSION_MESSAGES) as box:
         box.drain()
         for _ in range(t.retries + 1):
             link.send(msg)

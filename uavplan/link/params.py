@@ -40,7 +40,7 @@ def get_param(
     msg = link.mav.param_request_read_encode(
         target_system=tgt[0], target_component=tgt[1], param_id=name.encode("ascii"), param_index=-1
     )
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=("PARAM_VALUE",)) as box:
         for _ in range(t.retries + 1):
             link.send(msg)
             pv = _wait_param(box, name, t.param_s)
@@ -94,7 +94,7 @@ def _set_one(link: Link, tgt: tuple[int, int], name: str, value: float, ptype: i
         target_system=tgt[0], target_component=tgt[1], param_id=name.encode("ascii"), param_value=raw, param_type=ptype
     )
     last: float | None = None
-    with link.inbox(tgt[0], tgt[1]) as box:
+    with link.inbox(tgt[0], tgt[1], types=("PARAM_VALUE",)) as box:
         for _ in range(t.retries + 1):
             link.send(msg)
             pv = _wait_param(box, name, t.param_s)

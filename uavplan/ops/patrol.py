@@ -24,7 +24,7 @@ event log are the same as ``uavplan watch``'s. Each UAV goes through these phase
   sortie starts; a flying UAV finishes its sortie).
 
 Every step is an event: ``sortie`` (``uav``, ``cycle``, ``phase``: ``launched``, ``landed``,
-``swapped``, ``rebooted``) and ``action`` (``uav``, ``command``, ``result``, ``ok``).
+``aborted``, ``swapped``, ``rebooted``) and ``action`` (``uav``, ``command``, ``result``, ``ok``).
 """
 
 from __future__ import annotations
@@ -241,7 +241,24 @@ class Patrol:
             after_landing = u.phase == "swap" or (u.phase == "flying" and u.down_t is not None)
             u.rebooted = u.rebooted or after_landing
             lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle, "phase": "rebooted", "boot_s": round(b, 1)})
-            if u.phase == "flying" and not after_landing:
+            if u.phase == "flying" and not after_landing and not u.seen_air:
+                # Rebooted after its start sequence was acknowledged, before it was seen flying: no sortie was flown
+                # (and "disarmed" after the boot is no disarm it would see as an abort). Launched again, its mission
+                # checked again first; a brown-out at arming is worth a word.
+                lw.event(
+                    {
+                        "event": "alarm",
+                        "kind": "rebooted-at-launch",
+                        "uav": u.uav,
+                        "message": f"UAV {u.uav} rebooted after its launch, before it took off (its boot clock started "
+                        f"again): check its power; the patrol launches it again",
+                    }
+                )
+                u.cycle -= 1
+                lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle + 1, "phase": "aborted"})
+                self._refused(lw, u, now, f"UAV {u.uav} rebooted before it took off")
+                u.phase = "launch"
+            elif u.phase == "flying" and not after_landing:
                 lw.event(
                     {
                         "event": "alarm",
