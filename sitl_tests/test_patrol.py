@@ -135,6 +135,14 @@ def _revisits(events: list[dict]) -> dict[int, float]:
     return out
 
 
+# The two patrol flights are the heaviest SITL runs (two simulators and a patrol process; PX4 SIH and a patrol process),
+# and PX4 SIH flies its legs slower on a loaded host: in the px4 group (one xdist worker) they never run at the same
+# time, nor beside the other PX4 flights (run side by side with other flights under -n 2, PX4 flew its legs 6-12 %
+# slow in two of six runs).
+HEAVY = pytest.mark.xdist_group("px4")
+
+
+@HEAVY
 def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_path):
     scen = _scenario(tmp_path)
     out = tmp_path / "out"
@@ -178,7 +186,11 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
         v.kill()  # the battery comes out
         marks.append(f"{time.time():.3f} UAV {uav} killed")
         time.sleep(1.0)
-        current[uav] = ardupilot(sysid=uav, workdir=v.workdir, wipe=False, instance=v.instance, same_ports=True)
+        try:
+            current[uav] = ardupilot(sysid=uav, workdir=v.workdir, wipe=False, instance=v.instance, same_ports=True)
+        except Exception as exc:  # noqa: BLE001 - said in the failure message (restarts then falls short)
+            marks.append(f"{time.time():.3f} UAV {uav} restart FAILED: {exc}")
+            return
         marks.append(f"{time.time():.3f} UAV {uav} restarted")
         restarts[uav] += 1
 
@@ -210,7 +222,7 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
     for uav in (1, 2):
         launched = [c for u, c, ph in sorties if u == uav and ph == "launched"]
         assert launched == list(range(1, SORTIES + 1)), f"UAV {uav}: sorties {launched}\n{diag}"
-        assert restarts[uav] == SORTIES - 1
+        assert restarts[uav] == SORTIES - 1, f"UAV {uav}: {restarts[uav]} restarts\n{diag}"
         reboots = [c for u, c, ph in sorties if u == uav and ph == "rebooted"]
         assert len(reboots) == SORTIES - 1, f"UAV {uav}: reboots seen {reboots}\n{diag}"
     assert rc == 0, diag
@@ -218,7 +230,15 @@ def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_
     refused = [e for e in events if e["event"] == "action" and not e["ok"] and e["command"] != "arm"]
     assert not refused, diag
     alarms = {e.get("kind") for e in events if e["event"] == "alarm"}
-    assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission", "sortie-incomplete", "rebooted-in-flight"}, diag
+    assert not alarms & {
+        "lost",
+        "overdue",
+        "launch-failed",
+        "wrong-mission",
+        "sortie-incomplete",
+        "rebooted-in-flight",
+        "rebooted-at-launch",
+    }, diag
     # flown revisits against the plan
     owner = {n: u["id"] for u in plan["uavs"] for n in u["nodes"]}
     planned = {int(k): float(x) for u in plan["uavs"] for k, x in u["max_revisit_s"].items()}
@@ -263,6 +283,7 @@ def _px4_scenario(tmp: Path) -> Path:
     return path
 
 
+@HEAVY
 def test_patrol_flies_every_px4_sortie_through_power_cycles(px4, tmp_path):
     """PX4 1.16 SIH, one vehicle, 3 sorties, each swap a stop and a restart of the process with its working folder (its
     mission kept). After a restart PX4's current item is still the final LAND: the patrol's "current item 0" makes it
@@ -318,7 +339,15 @@ def test_patrol_flies_every_px4_sortie_through_power_cycles(px4, tmp_path):
         assert len([c for c, ph in sorties if ph == "rebooted"]) == SORTIES - 1, diag
         assert rc == 0, diag
         alarms = {e.get("kind") for e in events if e["event"] == "alarm"}
-        assert not alarms & {"lost", "overdue", "launch-failed", "wrong-mission", "sortie-incomplete", "rebooted-in-flight"}, diag
+        assert not alarms & {
+            "lost",
+            "overdue",
+            "launch-failed",
+            "wrong-mission",
+            "sortie-incomplete",
+            "rebooted-in-flight",
+            "rebooted-at-launch",
+        }, diag
         return events, diag
 
     planned = {int(k): float(x) for k, x in plan["uavs"][0]["max_revisit_s"].items()}

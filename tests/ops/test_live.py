@@ -425,3 +425,29 @@ def test_a_loop_behind_on_its_messages_calls_no_heard_vehicle_lost(fleet_export,
     assert lw.actor.done
     assert not [e for e in events if e["event"] == "alarm" and e["kind"] == "lost"]
     assert {e["uav"] for e in events if e["event"] == "visit"} == {1, 2, 3}  # the backlog was fed: they flew and were seen
+
+
+def test_a_reboot_seen_in_the_boot_clock_asks_the_vehicle_for_its_telemetry_again(tmp_path):
+    """ArduPilot keeps its stream groups across a boot but not the message intervals the watch asked for, so after a
+    battery swap on a link that stayed open it would stream the watch's messages at the groups' 2 Hz. Once the boot
+    clock goes back the watch asks that vehicle again; ordinary messages ask nothing."""
+    from types import SimpleNamespace
+
+    from tests.ops.test_watch import HOME, _plan, pos
+
+    w = Watch(_plan(), {1: 1}, WatchConfig(lost_after_s=1000.0))
+    target = SimpleNamespace(uav_id=1, url="tcp:127.0.0.1:1", sysid=1, vehicle=SimpleNamespace(compid=1))
+    lw = LiveWatch(w, {}, [target], EventLog(tmp_path / "log.jsonl"), check_missions=False)
+    asked: list = []
+    lw.request = lambda uav=None: asked.append(uav)  # type: ignore[method-assign]
+
+    def sent(boot_ms: int):
+        m = pos(HOME[0], HOME[1], boot_ms, alt_m=0.0)
+        m.get_srcSystem = lambda: 1
+        m.get_srcComponent = lambda: 1
+        return m
+
+    for boot_ms in (100_000, 101_000, 2_000, 3_000):
+        lw._q.put(("msg", target.url, sent(boot_ms), lw.now()))
+    lw.run(seconds=0.5)
+    assert asked == [None, 1]  # the start asks every vehicle; then UAV 1 once, at its new boot

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 from pathlib import Path
 
 import pytest
@@ -97,6 +98,7 @@ def test_every_uav_flies_its_sorties_and_is_launched_again_after_each_swap(sorti
         "wrong-mission",
         "sortie-incomplete",
         "rebooted-in-flight",
+        "rebooted-at-launch",
     }, kinds
     # every sortie's visits were credited: each site visited twice (once per sortie)
     visits = [e for e in ev if e["event"] == "visit"]
@@ -346,22 +348,48 @@ def test_preflight_holds_a_launch_for_each_missing_condition():
     assert why(battery=0, battery_first=0) is None  # reads 0 % and never changes: no battery data
 
 
-def test_a_reboot_after_the_launch_before_the_take_off_aborts_that_sortie_and_launches_it_again():
-    """The start sequence was acknowledged, then the vehicle rebooted on the ground before it was seen armed or flying
-    (a brown-out at arming; in one CI run a battery pulled late). No sortie was flown: it is aborted with a
-    rebooted-at-launch alarm and the UAV goes back to its launch, instead of waiting as "flying" for a landing that
-    never comes. A reboot once it has been seen flying is the in-flight alarm, and its sortie stands."""
+def _actor_world(**vehicle):
+    """A patrol of one UAV with a hand-set vehicle as the watch reports it, and the events it says."""
     from types import SimpleNamespace
 
     from uavplan.ops.patrol import Patrol
 
     events: list[dict] = []
-    watch = SimpleNamespace(repeat=lambda *a, **k: None, expect_silence=lambda *a, **k: None)
+    v = SimpleNamespace(
+        **{
+            "armed": False,
+            "arms": 0,
+            "climbed": False,
+            "state": "ground",
+            "heard": 0.0,
+            "last_reached": None,
+            "flown": False,
+            "finished": False,
+            "boot_s": None,
+            "hb_disarmed": 0,
+            **vehicle,
+        }
+    )
+
+    def count_disarmed_from(uav: int, t: float) -> None:
+        v.hb_disarmed = 0
+
+    watch = SimpleNamespace(
+        repeat=lambda *a, **k: None, expect_silence=lambda *a, **k: None, vehicles={1: v}, count_disarmed_from=count_disarmed_from
+    )
     lw = SimpleNamespace(scale=1.0, watch=watch, event=events.append)
-    p = Patrol(PatrolSettings(cycles=3), [1], "ardupilot")
+    return Patrol(PatrolSettings(cycles=3), [1], "ardupilot"), lw, v, events
+
+
+def test_a_reboot_after_the_launch_before_the_take_off_aborts_that_sortie_and_launches_it_again():
+    """The start sequence was acknowledged, then the vehicle rebooted on the ground before it was seen flying (a
+    brown-out at arming; in one CI run a battery pulled late). No sortie was flown: it is aborted with a
+    rebooted-at-launch alarm and the UAV goes back to its launch. A reboot once it has been seen flying is the in-flight
+    alarm, and its sortie stands."""
+    p, lw, v, events = _actor_world()
     u = p.uavs[1]
     u.boot_s = 400.0
-    p._launched(lw, u)
+    p._launched(lw, u, 900.0)
     assert (u.phase, u.cycle) == ("flying", 1)
     p._note_boot(lw, u, SimpleNamespace(boot_s=3.0), 1000.0)
     assert (u.phase, u.cycle) == ("launch", 0)
@@ -370,12 +398,47 @@ def test_a_reboot_after_the_launch_before_the_take_off_aborts_that_sortie_and_la
     assert u.next_try == 1000.0 + p.s.launch_retry_s  # tried again as a refused launch is
 
     events.clear()
-    p._launched(lw, u)
+    p._launched(lw, u, 1100.0)
     u.seen_armed = u.seen_air = True
     u.boot_s = 500.0
     p._note_boot(lw, u, SimpleNamespace(boot_s=2.0), 1500.0)
     assert (u.phase, u.cycle) == ("flying", 1)
     assert [e["kind"] for e in events if e["event"] == "alarm"] == ["rebooted-in-flight"]
+
+
+def test_a_launch_never_seen_armed_is_aborted_after_its_next_heartbeats_say_disarmed():
+    """Every command acknowledged, but the heartbeats received since all report it disarmed (armed and disarmed between
+    two heartbeats, or a reboot whose boot clock the watch has not seen go back yet): it flew no sortie, and is not
+    left "flying" for a landing that never comes. Counted by the watch from the launch's time as each heartbeat is
+    fed (Watch.count_disarmed_from), so the heartbeats queued before the arm never count, however late the tick."""
+    p, lw, v, events = _actor_world()
+    u = p.uavs[1]
+    p._launched(lw, u, 1000.0)
+    v.hb_disarmed = p.s.arm_seen_heartbeats - 1
+    p.tick(SimpleNamespace(**vars(lw), targets={1: None}), 1060.0)
+    assert u.phase == "flying"
+    v.hb_disarmed = p.s.arm_seen_heartbeats
+    p.tick(SimpleNamespace(**vars(lw), targets={1: None}), 1061.0)
+    assert (u.phase, u.cycle) == ("launch", 0)
+    aborted = [e for e in events if e["event"] == "sortie" and e["phase"] == "aborted"]
+    assert len(aborted) == 1 and "not seen armed" in aborted[0]["why"]
+
+
+def test_a_flight_the_ticks_missed_still_counts_as_flown():
+    """The loop was blocked (another UAV's mission check) while this one armed, climbed and came down; the first tick
+    after sees it disarmed on the ground. The watch counted the arm and the climb as the messages were fed, so the
+    sortie is flown, not aborted as "disarmed without taking off"."""
+    p, lw, v, events = _actor_world()
+    u = p.uavs[1]
+    p._launched(lw, u, 1000.0)
+    # armed, climbed, flew to its last site, landed and disarmed: all between two ticks
+    v.arms, v.climbed, v.heard, v.flown, v.finished, v.last_reached = 1, True, 1200.0, True, True, 3
+    v.plan = SimpleNamespace(seq_site={3: 1})
+    p.tick(SimpleNamespace(**vars(lw), targets={1: None}), 1200.0)
+    assert (u.phase, u.cycle) == ("swap", 1)
+    landed = [e for e in events if e["event"] == "sortie" and e["phase"] == "landed"]
+    assert len(landed) == 1 and landed[0]["complete"]
+    assert not [e for e in events if e.get("phase") == "aborted"]
 
 
 @pytest.mark.parametrize(

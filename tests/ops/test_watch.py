@@ -247,6 +247,36 @@ def test_a_take_off_a_few_seconds_late_raises_no_late_swap_alarm():
     assert len(raised) == 1 and raised[0]["t"] >= 67.0 + 10.0
 
 
+def test_the_watch_counts_each_arm_and_climb_as_they_are_fed():
+    """What a patrol asks after a tick that came late (a loop behind on its messages): did it arm since, and did it
+    climb while armed since its last arm. Counted per message, so a whole flight fed between two ticks still shows."""
+    w = Watch(_plan(), {1: 1}, WatchConfig(lost_after_s=1000.0))
+    v = w.vehicles[1]
+    w.feed(1, hb(armed=False), 0.0)
+    w.feed(1, pos(HOME[0], HOME[1], 1_000, alt_m=0.0), 0.1)
+    assert (v.arms, v.climbed) == (0, False)
+    w.feed(1, pos(HOME[0], HOME[1], 2_000, alt_m=30.0), 0.2)  # carried high while disarmed: no take-off
+    assert v.climbed is False
+    w.feed(1, hb(), 1.0)
+    w.feed(1, pos(HOME[0], HOME[1], 3_000, alt_m=1.0), 1.1)
+    assert (v.arms, v.climbed) == (1, False)  # 1 m: spinning up, not flying
+    w.feed(1, pos(HOME[0], HOME[1], 4_000, alt_m=12.0), 1.2)
+    w.feed(1, pos(HOME[0], HOME[1], 9_000, alt_m=0.0), 1.3)
+    w.feed(1, hb(armed=False), 1.4)
+    assert (v.arms, v.climbed) == (1, True)  # down and disarmed: it still flew since its last arm
+    w.feed(1, hb(), 2.0)
+    assert (v.arms, v.climbed) == (2, False)
+    # A launch at t = 10: heartbeats received before it (queued, fed late) never count; those after it that say
+    # disarmed do.
+    w.count_disarmed_from(1, 10.0)
+    w.feed(1, hb(armed=False), 9.5)
+    assert v.hb_disarmed == 0
+    w.feed(1, hb(armed=False), 10.5)
+    w.feed(1, hb(armed=True), 11.0)
+    w.feed(1, hb(armed=False), 11.5)
+    assert v.hb_disarmed == 2
+
+
 def test_a_uav_down_after_its_last_sortie_raises_no_late_swap_alarm():
     """A patrol's last sortie (``repeat(closing=True)``): the UAV lands for good and waits for no swap, so its time
     on the ground is no late-swap alarm (one CI run: "UAV 1 on the ground 122 s longer than its 165 s swap allows"

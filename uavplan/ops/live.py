@@ -108,6 +108,7 @@ class LiveWatch:
         self.scale = watch.config.time_scale
         self._q: queue.Queue = queue.Queue()
         self._rx: dict[tuple[str, int, int], float] = {}  # (url, sysid, compid) -> when its latest message was queued
+        self._boots: dict[int, float] = {}  # UAV -> the boot clock (s) of its last message that carried one
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._lost_since: dict[int, float] = {}
@@ -212,6 +213,15 @@ class LiveWatch:
                     self._q.put(("msg", url, msg, now))
         finally:
             box.close()
+
+    def _rebooted(self, v, msg) -> bool:
+        """A boot clock that went back (``time_boot_ms`` more than 5 s below the last one of that vehicle): a new boot."""
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is None or msg.get_srcComponent() != v.compid:
+            return False
+        b, last = tb / 1000.0, self._boots.get(v.uav)
+        self._boots[v.uav] = b
+        return last is not None and b < last - 5.0
 
     def request(self, uav: int | None = None) -> None:
         from uavplan.link import request_telemetry
@@ -344,6 +354,8 @@ class LiveWatch:
                             was_armed = v is not None and v.armed
                             for e in self.watch.feed(sid, msg, now):
                                 self._event(e)
+                            if v is not None and self._rebooted(v, msg):
+                                self.request(v.uav)  # ArduPilot keeps its stream groups across a boot, not the intervals
                             if v is not None and was_armed and not v.armed:
                                 self._rechecked.discard(v.uav)  # landed: its next flight is checked again
                     else:
@@ -362,7 +374,7 @@ class LiveWatch:
                 if not self._q.empty():
                     # A tick over a backlog still left (a loaded host): a vehicle whose messages wait in the queue is
                     # heard, not lost (the CI run on 0b28735: both UAVs called lost for 14 s after one's mission check and launch).
-                    for (url, sid, comp), t in list(self._rx.items()):
+                    for (url, sid, comp), t in self._rx.copy().items():
                         if url in urls:
                             self.watch.received(sid, comp, t)
                 for e in self.watch.tick(now):

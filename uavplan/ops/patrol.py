@@ -54,6 +54,9 @@ class PatrolSettings:
     # about 40 s after a reboot while its EKF settles (docs/PATROL.md), which is no fault.
     launch_alarm_s: float = 90.0
     swap_silence_s: float = 300.0  # silent on the ground this long during a swap before it is lost
+    # A launch whose every command was acknowledged, and whose vehicle's next this many heartbeats (received after it)
+    # all report it disarmed, flew no sortie (armed and disarmed between two heartbeats, or rebooted): tried again.
+    arm_seen_heartbeats: int = 3
     upload_missing: bool = True  # upload (and verify) a mission that is gone or different before a launch
 
     def __post_init__(self) -> None:
@@ -67,6 +70,8 @@ class PatrolSettings:
             raise UavplanError(f"patrol: min_battery_pct must be 0..100, got {self.min_battery_pct}")
         if self.cycles is not None and self.cycles < 1:
             raise UavplanError(f"patrol: cycles must be >= 1, got {self.cycles}")
+        if self.arm_seen_heartbeats < 1:
+            raise UavplanError(f"patrol: arm_seen_heartbeats must be >= 1, got {self.arm_seen_heartbeats}")
         if self.launch_tries < 1:
             raise UavplanError(f"patrol: launch_tries must be >= 1, got {self.launch_tries}")
         if self.swap == "auto" and not self.swap_wait_s > 0:
@@ -91,6 +96,7 @@ class _Uav:
     seen_air: bool = False  # seen flying since this sortie's launch (an arm that never took off is no sortie)
     down_t: float | None = None  # when it was first seen down at the end of this sortie (a reboot after it is a swap)
     last_seq: int = -1  # the highest mission item it reported reached in this sortie
+    arms0: int = 0  # the watch's count of its arms at this sortie's launch (more since: it armed, fed in order)
     arming: float | None = None  # wall time until which an unanswered arm may still show as armed
     why: str = ""  # what holds it (the last refusal)
     refused_since: float | None = None  # watch time of the first refusal of this launch
@@ -154,6 +160,8 @@ class Patrol:
                 continue
             if self.stopping and not v.closing:
                 lw.watch.repeat(u.uav, False, closing=True)  # its sortie in the air is its last
+            if u.phase == "flying":
+                self._observe(u, v)
             self._note_boot(lw, u, v, now)
             if u.phase == "launch":
                 self._launch(lw, u, v, now)
@@ -164,17 +172,32 @@ class Patrol:
             elif u.phase == "swap":
                 self._swap(lw, u, v, now)
 
+    def _observe(self, u: _Uav, v) -> None:
+        """What this sortie has shown so far: armed, in the air. Also from the watch's counts made as the messages were
+        fed (``arms``, ``climbed``): a tick after a backlog sees only how the vehicle is now, not what it did."""
+        fresh = v.arms > u.arms0
+        u.seen_armed = u.seen_armed or v.armed or fresh
+        u.seen_air = u.seen_air or (v.armed and v.state in ("flying", "landing")) or (fresh and v.climbed)
+
+    def _abort(self, lw, u: _Uav, now: float, why: str) -> None:
+        """No sortie was flown after this launch: counted back, said, and launched again as a refused launch is."""
+        u.cycle -= 1
+        lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle + 1, "phase": "aborted", "why": why})
+        self._refused(lw, u, now, why)
+        u.phase = "launch"
+
     def _flying(self, lw, u: _Uav, v, now: float) -> None:
-        u.seen_armed = u.seen_armed or v.armed
-        u.seen_air = u.seen_air or (v.armed and v.state in ("flying", "landing"))
+        self._observe(u, v)
         if v.last_reached is not None:
             u.last_seq = max(u.last_seq, int(v.last_reached))
         if u.seen_armed and not v.armed and not u.seen_air:
             # Armed, then disarmed without taking off (a pre-flight failsafe, a disarm timeout): no sortie was flown.
-            u.cycle -= 1
-            lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle + 1, "phase": "aborted"})
-            self._refused(lw, u, now, f"UAV {u.uav} disarmed on the ground without taking off")
-            u.phase = "launch"
+            self._abort(lw, u, now, f"UAV {u.uav} disarmed on the ground without taking off")
+            return
+        if not u.seen_armed and v.hb_disarmed >= self.s.arm_seen_heartbeats:
+            # Its heartbeats received after the launch (fed in order, however late the tick) say disarmed, never armed.
+            n = self.s.arm_seen_heartbeats
+            self._abort(lw, u, now, f"UAV {u.uav} was not seen armed: its {n} heartbeats after its launch say disarmed")
             return
         down = u.seen_air and (v.state == "swap" or (not v.armed and v.flown))
         if down and u.down_t is None:
@@ -208,13 +231,16 @@ class Patrol:
     def _arming(self, lw, u: _Uav, v, now: float) -> None:
         """An arm went unanswered: the vehicle may still be taking off (PX4 climbs as soon as it is armed)."""
         if v.armed:
-            self._launched(lw, u)
+            self._launched(lw, u, now)
         elif time.monotonic() > (u.arming or 0.0):
             u.phase = "launch"
             self._refused(lw, u, now, f"UAV {u.uav} did not answer the arm command and is not armed")
 
-    def _launched(self, lw, u: _Uav) -> None:
+    def _launched(self, lw, u: _Uav, now: float) -> None:
         u.cycle += 1
+        w = lw.watch.vehicles[u.uav]
+        u.arms0 = w.arms - (1 if w.armed else 0)  # armed already (an arm seen late): that arm is this sortie's
+        lw.watch.count_disarmed_from(u.uav, now)
         u.phase, u.tries, u.why, u.refused_since = "flying", 0, "", None
         u.seen_armed = u.seen_air = u.rebooted = False
         u.down_t, u.last_seq, u.arming = None, -1, None
@@ -254,10 +280,7 @@ class Patrol:
                         f"again): check its power; the patrol launches it again",
                     }
                 )
-                u.cycle -= 1
-                lw.event({"event": "sortie", "uav": u.uav, "cycle": u.cycle + 1, "phase": "aborted"})
-                self._refused(lw, u, now, f"UAV {u.uav} rebooted before it took off")
-                u.phase = "launch"
+                self._abort(lw, u, now, f"UAV {u.uav} rebooted before it took off")
             elif u.phase == "flying" and not after_landing:
                 lw.event(
                     {
@@ -318,7 +341,7 @@ class Patrol:
             for r in results:
                 lw.event({"event": "action", "uav": u.uav, "command": r.command, "result": r.text, "ok": r.accepted})
             if results and all(r.accepted for r in results):
-                self._launched(lw, u)
+                self._launched(lw, u, now)
                 return
             problem = results[-1].text if results else "no start command was sent"
             armed = [r for r in results if r.command == "arm"]
@@ -355,6 +378,7 @@ class Patrol:
 
     def _preflight(self, lw, u: _Uav, v, now: float) -> str | None:
         """Why UAV ``u`` may not launch now (None: it may)."""
+        # Strict: the last message fed, not one still queued (Watch.received): a launch judges the vehicle as it is fed.
         if v.heard is None or (now - v.heard) / lw.scale > 2.0:
             return f"UAV {u.uav} not heard"
         if v.gps_fix is not None and v.gps_fix < 3:

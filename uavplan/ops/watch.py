@@ -36,6 +36,7 @@ from uavplan.missions.items import MissionItem
 # A position visit waits this long (wall seconds) for the autopilot's own report of the item.
 POSITION_CONFIRM_S = 2.0
 
+CLIMBED_M = 2.0  # above home while armed: it took off (a patrol's sortie was flown, not only armed)
 STATES = ("waiting", "flying", "landing", "swap", "ground", "lost")
 
 
@@ -361,6 +362,12 @@ class _Vehicle:
     last_reached: int | None = None
     landed_t: float | None = None  # when it last came down (for the swap)
     flown: bool = False
+    # Counted as the messages are fed, not at ticks (a tick may come after a whole flight's backlog): how many times
+    # it was seen to arm, and whether it has been CLIMBED_M above home while armed since its last arm.
+    arms: int = 0
+    climbed: bool = False
+    hb_from: float | None = None  # count_disarmed_from: its HEARTBEATs received from this watch time on ...
+    hb_disarmed: int = 0  # ... that reported it disarmed
     finished: bool = False  # disarmed after flying (the mission's end, or a landing the operator ended)
     ended: bool = False  # the mission pointer went back to its start: the mission is over until re-armed
     # After a replan switched it to a new mission in the air: the highest item seq that shows it flies the new
@@ -433,6 +440,12 @@ class Watch:
         if v is not None and compid == v.compid and (v.received is None or t > v.received):
             v.received = t
 
+    def count_disarmed_from(self, uav: int, t: float) -> None:
+        """Count UAV ``uav``'s HEARTBEATs received from watch time ``t`` on that report it disarmed (``hb_disarmed``):
+        after a launch whose arm was accepted at ``t``, those say it is not armed now, whatever the loop's backlog."""
+        v = self.vehicles[uav]
+        v.hb_from, v.hb_disarmed = t, 0
+
     def feed(self, sysid: int, msg: Any, now: float) -> list[dict]:
         """One message from vehicle ``sysid``; ``msg`` is a pymavlink message (or anything with
         ``get_type()`` and its fields as attributes)."""
@@ -458,9 +471,12 @@ class Watch:
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
                 return ev
             armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if not armed and v.hb_from is not None and now >= v.hb_from:
+                v.hb_disarmed += 1
             if armed and not v.armed:
                 v.ended = v.finished = False  # (re)armed: a new run of the mission starts from its first report
                 v.anchor, v.last_reached, v.near = None, None, None
+                v.arms, v.climbed = v.arms + 1, False
             if v.armed and not armed and v.flown:
                 v.landed_t = now  # disarmed after the flight: on the ground from here
                 v.finished = True
@@ -481,6 +497,7 @@ class Watch:
             ev += self._current(v, int(msg.seq), now)
         elif mtype == "GLOBAL_POSITION_INT":
             v.lat, v.lon, v.alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
+            v.climbed = v.climbed or (v.armed and v.alt_m >= CLIMBED_M)
             hdg = getattr(msg, "hdg", 65535)
             v.heading_deg = hdg / 100.0 if hdg != 65535 else math.nan  # UINT16_MAX: not known
             if v.await_start is None:
