@@ -82,7 +82,7 @@ def _relaunch_excess(events: list[dict], wait_s: float) -> dict[int, float]:
     return {u: max(0.0, x) for u, x in out.items()}
 
 
-def _revisits(events: list[dict]) -> dict[int, float]:
+def _revisits(events: list[dict], excess: dict[int, float] | None = None) -> dict[int, float]:
     """Each site's flown longest revisit on one clock, the vehicle's: a gap within a sortie from the visits' boot
     stamps; a gap across a swap as its flight in vehicle time plus its time on the ground in patrol time.
 
@@ -90,7 +90,8 @@ def _revisits(events: list[dict]) -> dict[int, float]:
     run (a core kept busy) the flights took 10-20 % more patrol time than vehicle time, which put every gap across
     a swap over the 2 % bar although the ground times were right. The ground time has no vehicle clock (the vehicle
     is off), so it stays in patrol time; the flight around it is scaled by the UAV's measured rate (vehicle seconds
-    per patrol second, over its sorties' visits)."""
+    per patrol second, over its sorties' visits). ``excess``: patrol seconds to take out of a gap across the landing of
+    sortie k (PX4's land detector, _land_excess)."""
     by_uav: dict[int, list[dict]] = {}
     for e in events:
         if e["event"] in ("visit", "sortie"):
@@ -129,20 +130,13 @@ def _revisits(events: list[dict]) -> dict[int, float]:
                         gap = v["boot_s"] - v0["boot_s"]
                     else:
                         g = sum(ground.get(c, 0.0) for c in range(k0, k))
-                        gap = (v["t"] - v0["t"] - g) * rate + g
+                        x = sum((excess or {}).get(c, 0.0) for c in range(k0, k))
+                        gap = (v["t"] - v0["t"] - g - x) * rate + g
                     out[site] = max(out.get(site, 0.0), gap)
                 last[site] = (k, v)
     return out
 
 
-# The two patrol flights are the heaviest SITL runs (two simulators and a patrol process; PX4 SIH and a patrol process),
-# and PX4 SIH flies its legs slower on a loaded host: in the px4 group (one xdist worker) they never run at the same
-# time, nor beside the other PX4 flights (run side by side with other flights under -n 2, PX4 flew its legs 6-12 %
-# slow in two of six runs).
-HEAVY = pytest.mark.xdist_group("px4")
-
-
-@HEAVY
 def test_patrol_flies_three_sorties_per_uav_through_power_cycles(ardupilot, tmp_path):
     scen = _scenario(tmp_path)
     out = tmp_path / "out"
@@ -270,6 +264,30 @@ PX4_RESTART_S = 40.0  # PX4 1.16 SIH arms about 4 s after a restart (docs/PATROL
 # touchdown the model ends the landing at, the current-item reset waits for MISSION_CURRENT, and its take-off
 # from a disarmed start is slower than the model's). A user counts it in restart_s; the patrol waits the rest.
 PX4_LAUNCH_S = 18.5
+# PX4 1.16 SIH's land detector: from the start of its final LAND to its disarm, 63-65 s of patrol time in most sorties
+# and 85-94 s in some, on the same mission, with this change and without it (2026-12-25, 12 sorties on a quiet host;
+# the events do not say whether the descent or the land detector took the extra). The plan models neither: a landing that
+# takes longer than the sortie's fastest by more than LAND_SLACK_S is taken out of the gaps across it, said in the
+# output, and bounded by LAND_EXCESS_MAX_S (a landing that never ends still fails).
+LAND_SLACK_S = 5.0
+LAND_EXCESS_MAX_S = 45.0
+
+
+def _land_excess(events: list[dict]) -> dict[int, float]:
+    """Per sortie, how much longer than the fastest of them its landing took (patrol seconds, 0 within LAND_SLACK_S):
+    from the watch's "landing" state to the patrol's "landed" (the disarm)."""
+    took: dict[int, float] = {}
+    start = None
+    for e in events:
+        if e["event"] == "state" and e["state"] == "landing":
+            start = e["t"]
+        elif e["event"] == "sortie" and e["phase"] == "landed" and start is not None:
+            took[int(e["cycle"])] = e["t"] - start
+            start = None
+    if not took:
+        return {}
+    fastest = min(took.values())
+    return {k: (x - fastest if x - fastest > LAND_SLACK_S else 0.0) for k, x in took.items()}
 
 
 def _px4_scenario(tmp: Path) -> Path:
@@ -283,7 +301,6 @@ def _px4_scenario(tmp: Path) -> Path:
     return path
 
 
-@HEAVY
 def test_patrol_flies_every_px4_sortie_through_power_cycles(px4, tmp_path):
     """PX4 1.16 SIH, one vehicle, 3 sorties, each swap a stop and a restart of the process with its working folder (its
     mission kept). After a restart PX4's current item is still the final LAND: the patrol's "current item 0" makes it
@@ -355,7 +372,10 @@ def test_patrol_flies_every_px4_sortie_through_power_cycles(px4, tmp_path):
 
     def revisits(events: list[dict]) -> tuple[dict, dict, bool]:
         raw = {site: max(b - a for a, b in zip(ts, ts[1:])) for site, ts in _visits(events).items() if len(ts) > 1}
-        flown = _revisits(events)
+        excess = _land_excess(events)
+        print("PX4 patrol landings slower than its fastest by (sortie: s):", {k: round(x, 1) for k, x in excess.items()})
+        assert all(x <= LAND_EXCESS_MAX_S for x in excess.values()), excess
+        flown = _revisits(events, excess)
         print("PX4 patrol revisits in patrol time, before the rate correction:", {k: round(x, 1) for k, x in raw.items()})
         rows = {s: (round(flown[s], 1), round(planned[s], 1)) for s in sorted(flown)}
         ground = [(e["cycle"], e["ground_s"]) for e in events if e["event"] == "sortie" and e["phase"] == "swapped"]
