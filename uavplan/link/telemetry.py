@@ -17,9 +17,9 @@ def request_telemetry(link: Link, target: tuple[int, int], hz: float = 10.0) -> 
     SET_MESSAGE_INTERVAL for each message the watch reads (PX4 and ArduPilot), after ArduPilot's two stream groups
     that hold them (REQUEST_DATA_STREAM POSITION and EXTENDED_STATUS) at FALLBACK_HZ at most, for a firmware that
     ignores the interval. Never MAV_DATA_STREAM_ALL: on ArduCopter 4.5.6 SITL that is 27 message types at ``hz``
-    (95 kB/s at 10 Hz and a 10x speed-up, against 15 kB/s for these), more than a 57600-baud radio carries, and a
-    link that full drops the vehicle's answers to a mission download (docs/WATCH.md, "Cost"). Fire and forget: a
-    vehicle that ignores it is seen as not heard by the watch.
+    (95 kB/s at 10 Hz and a 10x speed-up, against 15 kB/s for these), more than a 57600-baud radio carries, and
+    parsing it took 21 % of a core per link where these take 8 % (docs/WATCH.md, "Cost"). Fire and forget: a vehicle
+    that ignores it is seen as not heard by the watch.
     """
     sysid, compid = target
     for stream in (mavlink.MAV_DATA_STREAM_POSITION, mavlink.MAV_DATA_STREAM_EXTENDED_STATUS):
